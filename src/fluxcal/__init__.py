@@ -1,0 +1,23 @@
+"""fluxcal: end-to-end calibration of spacecraft vector fluxgate magnetometers.
+
+The package is organised by role: :mod:`fluxcal.geometry` (Cε, Cδ, R),
+:mod:`fluxcal.profile` (instrument profiles), :mod:`fluxcal.coils` (coil field models),
+:mod:`fluxcal.ground` (ground calibration), :mod:`fluxcal.offsets` (zero offsets and
+temperature), :mod:`fluxcal.inflight` (SAM-C alignment), :mod:`fluxcal.pipeline`
+(telemetry to calibrated field), :mod:`fluxcal.natural` (natural-field calibration),
+:mod:`fluxcal.simulate` (simulators), :mod:`fluxcal.report` and :mod:`fluxcal.cli`.
+"""
+
+from fluxcal.errors import FluxcalError, IdentifiabilityError, InputError
+from fluxcal.profile import InstrumentProfile, load_profile
+
+__version__ = "0.1.0"
+
+__all__ = [
+           "FluxcalError",
+           "IdentifiabilityError",
+           "InputError",
+           "InstrumentProfile",
+           "__version__",
+           "load_profile",
+]

@@ -1,0 +1,5 @@
+"""The ``fluxcal`` command line: a thin layer over the library."""
+
+from fluxcal.cli.main import main
+
+__all__ = ["main"]

@@ -1,0 +1,179 @@
+"""Checked CSV reading for the contract's tabular inputs.
+
+CSV inputs have a header row; extra columns are ignored and the column order is free.
+Every problem names the file, the line (1 = header) and the column.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from fluxcal.errors import InputError
+
+__all__ = ["Column", "parse_times", "read_csv"]
+
+
+@dataclass(frozen=True)
+class Column:
+    """Specification of one CSV column.
+
+    Parameters
+    ----------
+    name : str
+        Header name (matched after stripping blanks, case-sensitive).
+    kind : {"float", "int", "str", "time"}
+        ``time`` is ISO 8601 UTC, returned as ``datetime64[ns]``.
+    choices : tuple of str, optional
+        Allowed values for ``str`` columns.
+    lo, hi : float, optional
+        Inclusive bounds for numbers.
+    finite : bool
+        Reject NaN and infinities in ``float`` columns.
+    required : bool
+        Whether the column must be present.
+    """
+
+    name: str
+    kind: str = "float"
+    choices: tuple[str, ...] | None = None
+    lo: float | None = None
+    hi: float | None = None
+    finite: bool = True
+    required: bool = True
+
+
+def read_csv(path: str | os.PathLike[str], columns: list[Column],
+             min_rows: int = 1) -> dict[str, np.ndarray]:
+    """Read and validate a CSV file.
+
+    Parameters
+    ----------
+    path : path-like
+        The CSV file.
+    columns : list of Column
+        The columns to read; others are ignored.
+    min_rows : int
+        The least number of data rows accepted.
+
+    Returns
+    -------
+    dict of str to ndarray, shape (N,)
+        One array per present column: float64, int64, str (object) or datetime64[ns].
+
+    Raises
+    ------
+    InputError
+        Missing file or column, too few rows, or a value of the wrong type or range.
+    """
+    p = Path(path)
+    src = str(p)
+    try:
+        with open(p, newline="", encoding="utf-8") as fh:
+            reader = csv.reader(fh)
+            try:
+                header = next(reader)
+            except StopIteration:
+                raise InputError(src, None, "a header row and data rows", "an empty file") from None
+            header = [h.strip() for h in header]
+            rows = list(reader)
+    except FileNotFoundError:
+        raise InputError(src, None, "an existing CSV file", "no such file") from None
+    except UnicodeDecodeError:
+        raise InputError(src, None, "UTF-8 text", "undecodable bytes") from None
+    except csv.Error as exc:
+        raise InputError(src, None, "well-formed CSV", str(exc)) from None
+    except OSError as exc:
+        raise InputError(src, None, "a readable CSV file", str(exc.strerror or exc)) from None
+    rows = [r for r in rows if any(c.strip() for c in r)]
+    index: dict[str, int] = {}
+    for i, h in enumerate(header):
+        if h in index:
+            raise InputError(src, "header", "unique column names", f"{h!r} twice")
+        index[h] = i
+    for col in columns:
+        if col.required and col.name not in index:
+            raise InputError(src, "header", f"a column {col.name!r}",
+                             f"columns {', '.join(repr(h) for h in header)}")
+    if len(rows) < min_rows:
+        raise InputError(src, None, f"at least {min_rows} data row(s)", f"{len(rows)}")
+    ncol = len(header)
+    for i, r in enumerate(rows):
+        if len(r) != ncol:
+            raise InputError(src, f"line {i + 2}", f"{ncol} fields", f"{len(r)}")
+    out: dict[str, np.ndarray] = {}
+    for col in columns:
+        if col.name not in index:
+            continue
+        j = index[col.name]
+        raw = [r[j].strip() for r in rows]
+        out[col.name] = _convert(src, col, raw)
+    return out
+
+
+def _where(col: Column, i: int) -> str:
+    return f"line {i + 2}, column {col.name!r}"
+
+
+def _convert(src: str, col: Column, raw: list[str]) -> np.ndarray:
+    if col.kind == "str":
+        arr = np.array(raw, dtype=object)
+        if col.choices is not None:
+            for i, v in enumerate(raw):
+                if v not in col.choices:
+                    raise InputError(src, _where(col, i), f"one of {', '.join(col.choices)}", repr(v))
+        return arr
+    if col.kind == "time":
+        return parse_times(raw, src, col.name)
+    try:
+        if col.kind == "int":
+            vals = np.array([int(v) for v in raw], dtype=np.int64)
+        else:
+            vals = np.array(raw, dtype=np.float64)
+    except ValueError:
+        conv = int if col.kind == "int" else float
+        for i, v in enumerate(raw):
+            try:
+                conv(v)
+            except ValueError:
+                what = "an integer" if col.kind == "int" else "a number"
+                raise InputError(src, _where(col, i), what, repr(v)) from None
+        raise
+    if col.kind == "float" and col.finite:
+        bad = np.flatnonzero(~np.isfinite(vals))
+        if bad.size:
+            i = int(bad[0])
+            raise InputError(src, _where(col, i), "a finite number", repr(raw[i]))
+    if col.lo is not None or col.hi is not None:
+        lo = -np.inf if col.lo is None else col.lo
+        hi = np.inf if col.hi is None else col.hi
+        bad = np.flatnonzero((vals < lo) | (vals > hi))
+        if bad.size:
+            i = int(bad[0])
+            raise InputError(src, _where(col, i), f"a value in [{lo:g}, {hi:g}]", repr(raw[i]))
+    return vals
+
+
+def parse_times(raw: list[str] | np.ndarray, src: str = "<input>", name: str = "time") -> np.ndarray:
+    """Parse ISO 8601 UTC strings (optional trailing ``Z``) into ``datetime64[ns]``.
+
+    Raises
+    ------
+    InputError
+        A string that is not an ISO 8601 time, naming its line (1 = header).
+    """
+    cleaned = [s[:-1] if s.endswith(("Z", "z")) else s for s in raw]
+    try:
+        return np.array(cleaned, dtype="datetime64[ns]")
+    except ValueError:
+        for i, s in enumerate(cleaned):
+            try:
+                np.datetime64(s, "ns")
+            except ValueError:
+                raise InputError(src, f"line {i + 2}, column {name!r}",
+                                 "an ISO 8601 UTC time such as 2008-01-01T00:00:00Z", repr(raw[i])) from None
+        raise

@@ -1,0 +1,1 @@
+"""fluxcal.simulate."""

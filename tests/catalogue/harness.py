@@ -1,0 +1,87 @@
+"""The bad-input catalogue: one declarative case per malformed input.
+
+Each ``tests/catalogue/test_*.py`` module defines ``CASES``, a list of
+:class:`BadInput`, and runs them with :func:`run_case`.  ``scripts/errors_table.py``
+collects every case and writes the summary table of ``docs/errors.md``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from fluxcal.cli.main import main
+
+__all__ = ["BadInput", "CliRun", "run_case", "run_cli"]
+
+
+@dataclass(frozen=True)
+class BadInput:
+    """One malformed input.
+
+    Attributes
+    ----------
+    id : str
+        Short unique name (the pytest id).
+    command : str
+        The command, e.g. ``"ground fit"``.
+    description : str
+        What is wrong with the input, for docs/errors.md.
+    build : callable
+        ``build(tmp_path) -> (argv, outputs)``: writes the input files under ``tmp_path``
+        and returns the argument list (without ``fluxcal``) and the output paths that must
+        not exist after the failed run.
+    expect : tuple of str
+        Substrings the one-line message must contain (e.g. the file name and the field).
+    """
+
+    id: str
+    command: str
+    description: str
+    build: Callable[[Path], tuple[list[str], list[Path]]]
+    expect: tuple[str, ...] = field(default=())
+
+
+@dataclass(frozen=True)
+class CliRun:
+    """The outcome of one in-process CLI run."""
+
+    code: int
+    stdout: str
+    stderr: str
+
+
+def run_cli(argv: list[str]) -> CliRun:
+    """Run ``fluxcal argv`` in-process and capture its exit status and output."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main([str(a) for a in argv])
+        except SystemExit as exc:  # argparse usage errors
+            code = int(exc.code or 0)
+    return CliRun(code, out.getvalue(), err.getvalue())
+
+
+def run_case(case: BadInput, tmp_path: Path) -> str:
+    """Run one case and check the contract: exit 2, one line, no traceback, no output.
+
+    Returns the message, for the documentation table.
+    """
+    argv, outputs = case.build(tmp_path)
+    before = set(tmp_path.rglob("*"))
+    res = run_cli(argv)
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert res.code == 2, f"{case.id}: exit {res.code}, stderr {res.stderr!r}"
+    assert len(lines) == 1, f"{case.id}: expected one line on stderr, got {lines!r}"
+    assert "Traceback" not in res.stderr
+    msg = lines[0]
+    for s in case.expect:
+        assert s in msg, f"{case.id}: message {msg!r} lacks {s!r}"
+    for p in outputs:
+        assert not Path(p).exists(), f"{case.id}: output {p} was left behind"
+    leftovers = [p for p in set(tmp_path.rglob("*")) - before if p.name.endswith(".part")]
+    assert not leftovers, f"{case.id}: temporary files left: {leftovers}"
+    return msg
