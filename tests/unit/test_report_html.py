@@ -8,11 +8,11 @@ import re
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import pytest  # noqa: E402
+import matplotlib.pyplot as plt
+import pytest
 
-from fluxcal.report.browser import check_in_browser, find_chromium  # noqa: E402
-from fluxcal.report.html import Figure, Report, Table  # noqa: E402
+from fluxcal.report.browser import check_in_browser, find_chromium
+from fluxcal.report.html import Figure, Report, Table
 
 
 def _small_report() -> Report:

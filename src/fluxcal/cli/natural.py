@@ -1,11 +1,374 @@
-"""CLI commands of this area (registered into the groups by :func:`register`)."""
+"""CLI of natural-field calibration: ``offset inflight``, ``scalar fit``, ``simulate solarwind``,
+``simulate scalar`` (CONTRACT §6)."""
 
 from __future__ import annotations
 
+import argparse
+import math
 from typing import Any
 
-__all__ = ["register"]
+import numpy as np
+
+from fluxcal.cli._util import add_command, parse_floats
+from fluxcal.errors import InputError
+
+__all__ = ["offsets_document", "register", "scalar_document"]
+
+_XYZ = ("x", "y", "z")
 
 
 def register(groups: dict[str, Any], top: Any) -> None:
-    """Register this area's commands (none yet)."""
+    """Register ``offset inflight``, ``scalar fit``, ``simulate solarwind`` and ``simulate scalar``."""
+    p = add_command(groups["offset"], "inflight",
+                    "zero offsets in flight from the natural field (Davis-Smith family)",
+                    "fluxcal offset inflight solarwind.csv --interval-s 600 --out offsets-inflight.json")
+    p.add_argument("data", metavar="DATA", help="CSV (time, bx, by, bz in nT) or an L1 CDF")
+    p.add_argument("--out", required=True, metavar="OFFSETS.json")
+    p.add_argument("--interval-s", type=float, default=600.0, metavar="T",
+                   help="interval length in seconds (default 600)")
+    p.add_argument("--range", type=int, default=None, help="range the offsets are for (default: the profile's)")
+    p.add_argument("--instrument", default="selene-lmag", help="profile name or path (default selene-lmag)")
+    p.add_argument("--method", default="belcher", choices=("belcher", "davis-smith"),
+                   help="belcher: variance of |B-O| (default, unbiased by compression); davis-smith: of |B-O|^2")
+    p.add_argument("--combine", default="mean", choices=("mean", "weighted"),
+                   help="combination of the intervals: mean (default; sample covariance of the mean, honest "
+                        "in Monte Carlo) or weighted (inverse-covariance, Birge-inflated; z spread about 1.2)")
+    p.add_argument("--min-rotation", type=float, default=0.1,
+                   help="least sqrt(smallest eigenvalue of cov B)/<|B|> of an interval (default 0.1)")
+    p.add_argument("--max-compressibility", type=float, default=0.05,
+                   help="largest std|B-O|/<|B-O|> of an interval after its fit (default 0.05)")
+    p.add_argument("--min-samples", type=int, default=32, help="least samples per interval (default 32)")
+    p.add_argument("--field", default=None, help="CDF: the field variable (or three, comma-separated)")
+    p.add_argument("--frame", default="input", choices=("input", "sensor"),
+                   help="input: offsets in the frame of DATA (default); sensor: DATA are orthogonal "
+                        "sensor-mirror vectors (L1 *_sensor) and the offsets are converted to the sensor "
+                        "frame that 'fluxcal apply' subtracts (O_sensor = C_eps O_mirror)")
+    p.add_argument("--ground", default=None, metavar="RESULT.json",
+                   help="with --frame sensor: C_eps from this ground result's average sensor angles "
+                        "(default: the profile's)")
+    p.add_argument("--previous", default=None, metavar="OFFSETS.json",
+                   help="the offsets already subtracted from DATA (e.g. those 'apply' used): the result is "
+                        "previous + residual, ready for 'apply'")
+    p.set_defaults(func=_offset_inflight)
+
+    p = add_command(groups["scalar"], "fit",
+                    "scales, offsets and non-orthogonality from a scalar reference",
+                    "fluxcal scalar fit scalar.csv --out scalar.json")
+    p.add_argument("data", metavar="DATA", help="CSV (time, bx, by, bz, f in nT) or a CDF with a field and a scalar")
+    p.add_argument("--out", required=True, metavar="SCALAR.json")
+    p.add_argument("--hold", default="", metavar="NAME[=VALUE],...",
+                   help="hold parameters at prior values (nominal: scale 1, offset 0, angle 0), "
+                        "e.g. scale_x,scale_y=1.001")
+    p.add_argument("--prior", default=None, metavar="SCALAR.json",
+                   help="prior (and starting) values from an earlier SCALAR.json's 'parameters' "
+                        "(default nominal); held and undetermined parameters stay at them")
+    p.add_argument("--tolerance-nT", type=float, default=0.5,
+                   help="a combination with 1-sigma above this (nT-equivalent) is undetermined (default 0.5)")
+    p.add_argument("--covariance", default="batch", choices=("batch", "white"),
+                   help="batch-means sandwich (correlated residuals, default) or white-noise")
+    p.add_argument("--instrument", default="selene-lmag", help="profile name written into the output")
+    p.add_argument("--field", default=None, help="CDF: the field variable (or three, comma-separated)")
+    p.add_argument("--scalar", default=None, help="CDF: the scalar variable")
+    p.set_defaults(func=_scalar_fit)
+
+    p = add_command(groups["simulate"], "solarwind",
+                    "solar-wind field data with known zero offsets (input of 'offset inflight')",
+                    "fluxcal simulate solarwind --duration-s 21600 --offset 0.8,-0.5,1.2 --out solarwind.csv")
+    p.add_argument("--out", required=True, metavar="DATA.csv")
+    p.add_argument("--truth", default=None, metavar="TRUTH.json", help="also write the true offsets here")
+    p.add_argument("--duration-s", type=float, default=21600.0)
+    p.add_argument("--rate-Hz", type=float, default=1.0)
+    p.add_argument("--field-nT", type=float, default=5.0)
+    p.add_argument("--offset", default="0.8,-0.5,1.2", metavar="X,Y,Z", help="true offsets, nT")
+    p.add_argument("--rotation", type=float, default=0.6, help="angular amplitude of the fluctuations")
+    p.add_argument("--compressibility", type=float, default=0.02, help="relative rms of |B|")
+    p.add_argument("--noise-nT", type=float, default=0.05)
+    p.add_argument("--correlation-time-s", type=float, default=300.0)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_simulate_solarwind)
+
+    p = add_command(groups["simulate"], "scalar",
+                    "vector readings and a scalar reference with large field rotations (input of 'scalar fit')",
+                    "fluxcal simulate scalar --samples 2000 --out scalar.csv --truth scalar-truth.json")
+    p.add_argument("--out", required=True, metavar="DATA.csv")
+    p.add_argument("--truth", default=None, metavar="TRUTH.json")
+    p.add_argument("--samples", type=int, default=2000)
+    p.add_argument("--noise-nT", type=float, default=0.1)
+    p.add_argument("--scalar-noise-nT", type=float, default=0.05)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_simulate_scalar)
+
+
+def _version() -> str:
+    from fluxcal import __version__
+    return __version__
+
+
+def _iso(t: np.datetime64) -> str:
+    return str(np.datetime_as_string(np.datetime64(t, "ms"), unit="ms")) + "Z"
+
+
+def _end_time(time: np.ndarray) -> np.datetime64:
+    """End of the data span: the last sample plus the median sampling interval (exclusive bound)."""
+    if time.shape[0] < 2:
+        return time[-1]
+    step = np.median(np.diff(time.astype("datetime64[ns]").astype(np.int64)))
+    return time[-1] + np.timedelta64(int(step), "ns")
+
+
+def _instrument(name: str) -> Any:
+    from fluxcal.profile import load_profile
+    return load_profile(name)
+
+
+def offsets_document(res: Any, data: Any, profile_name: str, rng: int) -> dict[str, Any]:
+    """The OFFSETS.json document (CONTRACT §2 form for one range, plus §6 keys)."""
+    xyz = dict(zip(_XYZ, res.offset_nT.tolist(), strict=True))
+    sig = dict(zip(_XYZ, res.sigma_nT.tolist(), strict=True))
+    zeros = dict.fromkeys(_XYZ, 0.0)
+    used = set(res.used)
+    return {
+        "ranges": {str(rng): {
+            "offset_nT": xyz, "offset_sigma_nT": sig,
+            "temperature_slope_nT_per_C": dict(zeros), "temperature_slope_sigma": dict(zeros),
+            "temperature_dependence_significant": dict.fromkeys(_XYZ, False),
+            "offset_covariance_nT2": res.covariance.tolist(),
+        }},
+        "method": res.method,
+        "intervals_used": res.intervals_used,
+        "intervals_total": len(res.intervals),
+        "interval_s": res.interval_s,
+        "valid_from": _iso(data.time[0]),
+        "valid_to": _iso(_end_time(data.time)),
+        "validity": "[valid_from, valid_to): the span of the data, the last sample's interval included",
+        "instrument": profile_name,
+        "fluxcal_version": _version(),
+        "frame": "the frame of the input vectors; offset subtracted: B_true = B_meas - O",
+        "birge_ratio": res.birge_ratio,
+        "status": res.status,
+        "message": res.message,
+        "samples": int(data.b.shape[0]),
+        "samples_dropped": int(data.dropped),
+        "intervals": [
+            {"start": _iso(data.time[0] + np.timedelta64(int(e.start_s * 1e9), "ns")),
+             "samples": e.n, "offset_nT": e.offset_nT.tolist(),
+             "offset_sigma_nT": np.sqrt(np.abs(np.diag(e.covariance))).tolist(),
+             "rotation": e.rotation, "compressibility": e.compressibility,
+             "accepted": e.accepted, "used": i in used, "reason": e.reason}
+            for i, e in enumerate(res.intervals)],
+    }
+
+
+def _offset_inflight(args: argparse.Namespace) -> int:
+    from fluxcal.io.atomic import write_json
+    from fluxcal.natural._data import read_natural
+    from fluxcal.natural.davis_smith import estimate_offsets
+
+    prof = _instrument(args.instrument)
+    rng = args.range if args.range is not None else int(prof.raw.get("default_range", 0))
+    if rng not in prof.ranges:
+        raise InputError("--range", None, f"a range of {prof.name} ({', '.join(map(str, prof.ranges))})", rng)
+    for opt, val, lo in (("--interval-s", args.interval_s, 0.0), ("--min-rotation", args.min_rotation, 0.0),
+                         ("--max-compressibility", args.max_compressibility, 0.0)):
+        if not (math.isfinite(val) and val > lo):
+            raise InputError(opt, None, "a positive finite number", val)
+    if args.min_samples < 4:
+        raise InputError("--min-samples", None, "an integer >= 4", args.min_samples)
+    data = read_natural(args.data, need_scalar=False, min_rows=args.min_samples, field=args.field,
+                        range_index=rng)
+    c_eps = _c_epsilon(args, prof) if args.frame == "sensor" else None
+    previous = _previous_offsets(args.previous, rng) if args.previous else None
+    res = estimate_offsets(data.seconds, data.b, args.interval_s, args.method, args.min_rotation,
+                           args.max_compressibility, args.min_samples, source=str(args.data),
+                           combine=args.combine)
+    doc = offsets_document(res, data, prof.name, rng)
+    tab = doc["ranges"][str(rng)]
+    o, cov = res.offset_nT, res.covariance
+    if c_eps is not None:
+        o, cov = c_eps @ o, c_eps @ cov @ c_eps.T
+        doc["frame"] = "sensor frame of 'fluxcal apply' (O_sensor = C_eps O_mirror); subtracted from A M"
+    if previous is not None:
+        doc["residual_offset_nT"] = dict(zip(_XYZ, o.tolist(), strict=True))
+        o = o + previous
+        doc["previous_offsets"] = str(args.previous)
+    tab["offset_nT"] = dict(zip(_XYZ, o.tolist(), strict=True))
+    tab["offset_sigma_nT"] = dict(zip(_XYZ, np.sqrt(np.diag(cov)).tolist(), strict=True))
+    tab["offset_covariance_nT2"] = cov.tolist()
+    write_json(args.out, doc)
+    return 0
+
+
+def _c_epsilon(args: argparse.Namespace, prof: Any) -> np.ndarray:
+    from fluxcal.geometry import c_epsilon
+
+    angles = prof.sensor_angles_deg
+    if args.ground:
+        g = _read_json(args.ground)
+        try:
+            angles = {k: float(g["average"]["sensor_angles_deg"][k])
+                      for k in ("phi_x", "phi_y", "phi_z", "theta_x", "theta_y", "theta_z")}
+        except (KeyError, TypeError, ValueError):
+            raise InputError(str(args.ground), "key 'average.sensor_angles_deg'",
+                             "the six sensor angles phi_x..theta_z in degrees", "missing or not numbers") from None
+    phi = np.deg2rad([angles["phi_x"], angles["phi_y"], angles["phi_z"]])
+    theta = np.deg2rad([angles["theta_x"], angles["theta_y"], angles["theta_z"]])
+    return c_epsilon(phi, theta)
+
+
+def _read_json(path: str) -> Any:
+    import json
+
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return json.load(fh)
+    except FileNotFoundError:
+        raise InputError(str(path), None, "an existing JSON file", "no such file") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(str(path), None, "a readable JSON file", f"{type(exc).__name__}: {exc}") from None
+
+
+def _previous_offsets(path: str, rng: int) -> np.ndarray:
+    d = _read_json(path)
+    try:
+        tab = d["ranges"][str(rng)]["offset_nT"]
+        vals = np.array([float(tab[a]) for a in _XYZ])
+    except (KeyError, TypeError, ValueError):
+        raise InputError(str(path), f"key 'ranges.{rng}.offset_nT'", "offsets x, y, z in nT",
+                         "missing or not numbers") from None
+    if not np.all(np.isfinite(vals)):
+        raise InputError(str(path), f"key 'ranges.{rng}.offset_nT'", "finite numbers", vals.tolist())
+    return vals
+
+
+def _parse_hold(text: str) -> dict[str, float | None]:
+    from fluxcal.natural.scalar import PARAMETER_NAMES
+
+    out: dict[str, float | None] = {}
+    for item in [s.strip() for s in text.split(",") if s.strip()]:
+        name, _, val = item.partition("=")
+        name = name.strip()
+        if name not in PARAMETER_NAMES:
+            raise InputError("--hold", None, f"parameter names among {', '.join(PARAMETER_NAMES)}", repr(name))
+        if val:
+            try:
+                v = float(val)
+            except ValueError:
+                raise InputError("--hold", f"parameter {name!r}", "a number after '='", repr(val)) from None
+            if not math.isfinite(v):
+                raise InputError("--hold", f"parameter {name!r}", "a finite number", repr(val))
+            out[name] = v
+        else:
+            out[name] = None
+    return out
+
+
+def scalar_document(res: Any, data: Any, instrument: str) -> dict[str, Any]:
+    """The SCALAR.json document (CONTRACT §6)."""
+    names = res.parameter_names
+    return {
+        "parameters": dict(zip(names, res.parameters.tolist(), strict=True)),
+        "sigma": dict(zip(names, res.sigma.tolist(), strict=True)),
+        "condition_number": res.condition_number,
+        "undetermined": list(res.undetermined),
+        "residual_std_nT_before": res.residual_std_before,
+        "residual_std_nT_after": res.residual_std_after,
+        "residual_mean_nT_before": res.residual_mean_before,
+        "residual_mean_nT_after": res.residual_mean_after,
+        "instrument": instrument,
+        "fluxcal_version": _version(),
+        "model": "B = C(nonorth) diag(scale) (reading - offset); rows of C^-1: e_x=(1,0,0), "
+                 "e_y=(sin e_xy, cos e_xy, 0), e_z=(sin e_xz, sin e_yz, sqrt(1-sin^2 e_xz-sin^2 e_yz))",
+        "combination_units": f"nT-equivalent: offsets in nT, scales and angles (rad) times mean F "
+                             f"{res.f_mean_nT:.1f} nT",
+        "combinations": [{"combination": c, "sigma_nT": s, "singular_value": sv}
+                         for c, s, sv in zip(res.combinations, res.combination_sigma_nT.tolist(),
+                                             res.singular_values.tolist(), strict=True)],
+        "free": list(res.free),
+        "held": {n: float(v) for n, v in zip(names, res.parameters.tolist(), strict=True) if n not in res.free},
+        "prior": dict(zip(names, res.prior.tolist(), strict=True)),
+        "covariance": res.covariance.tolist(),
+        "samples": res.n,
+        "samples_dropped": int(data.dropped),
+        "valid_from": _iso(data.time[0]),
+        "valid_to": _iso(_end_time(data.time)),
+        "status": res.status,
+        "message": res.message,
+    }
+
+
+def _scalar_prior(path: str) -> np.ndarray:
+    from fluxcal.natural.scalar import PARAMETER_NAMES
+
+    d = _read_json(path)
+    tab = d.get("parameters") if isinstance(d, dict) else None
+    if not isinstance(tab, dict):
+        raise InputError(str(path), "key 'parameters'", "an object with the nine scalar-calibration parameters",
+                         "missing")
+    vals = []
+    for k in PARAMETER_NAMES:
+        v = tab.get(k)
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+            raise InputError(str(path), f"key 'parameters.{k}'", "a finite number", repr(v))
+        vals.append(float(v))
+    if not all(v > 0 for v in vals[:3]):
+        raise InputError(str(path), "key 'parameters.scale_*'", "positive scales", vals[:3])
+    return np.array(vals)
+
+
+def _scalar_fit(args: argparse.Namespace) -> int:
+    from fluxcal.io.atomic import write_json
+    from fluxcal.natural._data import read_natural
+    from fluxcal.natural.scalar import fit_scalar
+
+    hold = _parse_hold(args.hold)
+    if not (math.isfinite(args.tolerance_nT) and args.tolerance_nT > 0):
+        raise InputError("--tolerance-nT", None, "a positive finite number", args.tolerance_nT)
+    prior = _scalar_prior(args.prior) if args.prior else None
+    data = read_natural(args.data, need_scalar=True, min_rows=1, field=args.field, scalar=args.scalar)
+    res = fit_scalar(data.b, data.f, hold=hold, prior=prior, tolerance_nT=args.tolerance_nT,
+                     covariance=args.covariance, source=str(args.data))
+    write_json(args.out, scalar_document(res, data, args.instrument))
+    return 0
+
+
+def _positive(opt: str, v: float, allow_zero: bool = False) -> None:
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        raise InputError(opt, None, "a non-negative finite number" if allow_zero else "a positive finite number", v)
+
+
+def _simulate_solarwind(args: argparse.Namespace) -> int:
+    from fluxcal.io.atomic import write_json
+    from fluxcal.simulate.solarwind import simulate_solar_wind
+
+    off = parse_floats(args.offset, 3, "--offset")
+    for opt, v in (("--duration-s", args.duration_s), ("--rate-Hz", args.rate_Hz), ("--field-nT", args.field_nT),
+                   ("--correlation-time-s", args.correlation_time_s)):
+        _positive(opt, v)
+    for opt, v in (("--rotation", args.rotation), ("--compressibility", args.compressibility),
+                   ("--noise-nT", args.noise_nT)):
+        _positive(opt, v, allow_zero=True)
+    if args.duration_s * args.rate_Hz < 4 or args.duration_s * args.rate_Hz > 5e7:
+        raise InputError("--duration-s", None, "between 4 and 5e7 samples (duration x rate)",
+                         args.duration_s * args.rate_Hz)
+    sw = simulate_solar_wind(args.duration_s, args.rate_Hz, args.field_nT, off, args.rotation, args.compressibility,
+                             args.noise_nT, args.correlation_time_s, seed=args.seed)
+    if args.truth:
+        write_json(args.truth, {"offset_nT": dict(zip(_XYZ, off, strict=True)), "params": sw.params,
+                                "fluxcal_version": _version()})
+    sw.to_csv(args.out)
+    return 0
+
+
+def _simulate_scalar(args: argparse.Namespace) -> int:
+    from fluxcal.io.atomic import write_json
+    from fluxcal.simulate.scalar import simulate_scalar
+
+    if not 10 <= args.samples <= 10_000_000:
+        raise InputError("--samples", None, "an integer between 10 and 1e7", args.samples)
+    _positive("--noise-nT", args.noise_nT, allow_zero=True)
+    _positive("--scalar-noise-nT", args.scalar_noise_nT, allow_zero=True)
+    d = simulate_scalar(args.samples, noise_nT=args.noise_nT, scalar_noise_nT=args.scalar_noise_nT, seed=args.seed)
+    if args.truth:
+        write_json(args.truth, {"parameters": d.truth, "params": d.params, "fluxcal_version": _version()})
+    d.to_csv(args.out)
+    return 0

@@ -1,11 +1,232 @@
-"""CLI commands of this area (registered into the groups by :func:`register`)."""
+"""CLI of the telemetry pipeline: ``apply``, ``store import|list|show|export``, ``simulate telemetry``."""
 
 from __future__ import annotations
 
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
 from typing import Any
+
+from fluxcal.cli._util import add_command
+from fluxcal.errors import InputError
 
 __all__ = ["register"]
 
+DEFAULT_STORE_ENV = "FLUXCAL_STORE"
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, found {text!r}") from None
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, found {text!r}")
+    return v
+
+
+def _progress(args: argparse.Namespace) -> bool:
+    if args.progress is not None:
+        return bool(args.progress)
+    return sys.stderr.isatty()
+
+
+def _sets(args: argparse.Namespace) -> list[Any]:
+    from fluxcal.pipeline.calibration import load_calibration
+    from fluxcal.profile import load_profile
+
+    if args.store:
+        from fluxcal.store import CalibrationStore
+
+        if args.ground or args.offsets or args.alignment:
+            raise InputError("--store", None, "either --store or --ground/--offsets files", "both")
+        inst = load_profile(args.instrument or "selene-lmag").name
+        with CalibrationStore(args.store, create=False) as st:
+            return st.select(inst)
+    if not args.ground or not args.offsets:
+        missing = "--ground" if not args.ground else "--offsets"
+        raise InputError(missing, None, "a calibration file (or --store DB)", "none given")
+    return [load_calibration(args.ground, args.offsets, args.alignment, args.instrument)]
+
+
+def _apply(args: argparse.Namespace) -> int:
+    from fluxcal.pipeline.run import apply_directory, apply_file
+
+    l0 = Path(args.l0)
+    if not l0.exists():
+        raise InputError(str(l0), None, "an existing L0 file or folder", "no such file")
+    sets = _sets(args)
+    if l0.is_dir():
+        res = apply_directory(l0, args.out, sets, out_format=args.format, scheduler=args.scheduler,
+                              n_workers=args.workers, chunk_size=args.chunk_size,
+                              with_sigma=not args.no_uncertainty, progress=_progress(args))
+        summary = {"files": len(res), "records": sum(int(r["records"]) for r in res),
+                   "flagged": sum(int(r["flagged"]) for r in res), "outputs": [r["output"] for r in res]}
+    else:
+        if Path(args.out).is_dir():
+            raise InputError("--out", None, "an output file name (.csv, .cdf or .nc) for one L0 file",
+                             f"the folder {args.out!r}")
+        summary = apply_file(l0, args.out, sets, chunk_size=args.chunk_size, with_sigma=not args.no_uncertainty,
+                             progress=_progress(args)).as_dict()
+    print(json.dumps(summary))
+    return 0
+
+
+def _store_path(args: argparse.Namespace) -> str:
+    return args.db or os.environ.get(DEFAULT_STORE_ENV) or "calibrations.sqlite"
+
+
+def _store_import(args: argparse.Namespace) -> int:
+    from fluxcal.store import CalibrationStore
+
+    path = Path(_store_path(args))
+    existed = path.exists()
+    try:
+        with CalibrationStore(path) as st:
+            s = st.import_files(args.ground, args.offsets, args.alignment, name=args.name,
+                                valid_from=args.valid_from, valid_to=args.valid_to, method=args.method,
+                                note=args.note, instrument=args.instrument)
+    except BaseException:
+        if not existed:  # a refused first import leaves no empty store behind
+            for suffix in ("", "-wal", "-shm"):
+                Path(str(path) + suffix).unlink(missing_ok=True)
+        raise
+    print(json.dumps(s.as_dict()))
+    return 0
+
+
+def _store_list(args: argparse.Namespace) -> int:
+    from fluxcal.store import CalibrationStore
+
+    with CalibrationStore(_store_path(args), create=False) as st:
+        sets = st.list(args.instrument)
+    if args.json:
+        print(json.dumps([s.as_dict() for s in sets], indent=2))
+        return 0
+    print(f"{'id':>4}  {'name':<28} {'ver':>3}  {'instrument':<12} {'valid_from':<27} {'valid_to':<27} "
+          f"{'created':<27} method")
+    for s in sets:
+        print(f"{s.id:>4}  {s.name:<28} {s.version:>3}  {s.instrument:<12} {s.valid_from or '-':<27} "
+              f"{s.valid_to or '-':<27} {s.created:<27} {s.method}")
+    return 0
+
+
+def _store_show(args: argparse.Namespace) -> int:
+    from fluxcal.store import CalibrationStore
+
+    with CalibrationStore(_store_path(args), create=False) as st:
+        print(json.dumps(st.get(args.id).as_dict(), indent=2))
+    return 0
+
+
+def _store_export(args: argparse.Namespace) -> int:
+    from fluxcal.store import CalibrationStore
+
+    with CalibrationStore(_store_path(args), create=False) as st:
+        out = st.export(args.id, args.out)
+    print(json.dumps({k: str(v) for k, v in out.items()}))
+    return 0
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from fluxcal.io import atomic_write
+    from fluxcal.simulate.telemetry import simulate_telemetry, write_calibration_files, write_l0_cdf, write_l0_csv
+
+    out = Path(args.out)
+    if out.suffix.lower() not in (".csv", ".cdf"):
+        raise InputError("--out", None, "an L0 name ending in .csv or .cdf", repr(str(out)))
+    if not out.parent.is_dir() and str(out.parent):
+        raise InputError("--out", None, "an output path in an existing folder", repr(str(out)))
+    sim = simulate_telemetry(args.samples, seed=args.seed, noise_nT=args.noise_nT, instrument=args.instrument,
+                             start=args.start.rstrip("Z"))
+    (write_l0_cdf if out.suffix.lower() == ".cdf" else write_l0_csv)(out, sim)
+    cal_dir = Path(args.calibration_dir) if args.calibration_dir else out.parent
+    if not cal_dir.is_dir():
+        raise InputError("--calibration-dir", None, "an existing folder", repr(str(cal_dir)))
+    files = write_calibration_files(cal_dir, sim.calibration)
+    if args.truth:
+        import numpy as np
+
+        t = np.datetime_as_string(sim.time_ns.astype("datetime64[ns]"), unit="ns")
+        with atomic_write(args.truth) as fh:
+            fh.write("time,bx_sc,by_sc,bz_sc,bx_sensor,by_sensor,bz_sensor\n")
+            for i in range(len(t)):
+                b, m = sim.b_sc[i], sim.b_mirror[i]
+                fh.write(f"{t[i]}Z,{b[0]:.9g},{b[1]:.9g},{b[2]:.9g},{m[0]:.9g},{m[1]:.9g},{m[2]:.9g}\n")
+    print(json.dumps({"l0": str(out), "samples": int(sim.time_ns.size), "ranges": sorted(set(sim.range.tolist())),
+                      "saturated": int(sim.saturated.sum()), **{k: str(v) for k, v in files.items()}}))
+    return 0
+
 
 def register(groups: dict[str, Any], top: Any) -> None:
-    """Register this area's commands (none yet)."""
+    """Register ``apply``, the ``store`` commands and ``simulate telemetry``."""
+    p = add_command(top, "apply", "raw telemetry (L0 CSV/CDF) to calibrated field (L1 CSV/CDF/NetCDF)",
+                    "fluxcal apply l0.cdf --ground RESULT.json --offsets OFFSETS.json "
+                    "--alignment ALIGNMENT.json --out l1.cdf",
+                    description="Calibrate L0 telemetry: B_mirror = Ceps^-1 (A M - B_offset), B_sc = R^T B_mirror, "
+                                "with quality flags and per-vector uncertainty. L0 may be a folder: every "
+                                "*.csv/*.cdf in it is processed in parallel on dask.distributed into the folder "
+                                "--out.")
+    p.add_argument("l0", metavar="L0", help="L0 file (CSV or ISTP CDF) or a folder of them")
+    p.add_argument("--ground", help="RESULT.json of `fluxcal ground fit`")
+    p.add_argument("--offsets", help="OFFSETS.json of `fluxcal offset fit` / `offset inflight`")
+    p.add_argument("--alignment", help="ALIGNMENT.json of `fluxcal inflight fit` (default: nominal attitude)")
+    p.add_argument("--store", metavar="DB", help="take the calibrations valid at each sample from this store")
+    p.add_argument("--instrument", help="instrument profile (default: the calibration files' instrument)")
+    p.add_argument("--out", required=True, help="L1 output: .csv, .cdf or .nc (a folder for a folder L0)")
+    p.add_argument("--chunk-size", type=_positive_int, default=1 << 18, help="records per chunk (default 262144)")
+    p.add_argument("--no-uncertainty", action="store_true", help="skip the per-vector uncertainty (NaN sigmas)")
+    p.add_argument("--format", choices=("cdf", "csv", "nc"), default="cdf", help="output format in folder mode")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler address (default: a local cluster)")
+    p.add_argument("--workers", type=_positive_int, help="local-cluster workers (default: CPU count)")
+    p.add_argument("--progress", dest="progress", action="store_true", default=None, help="show a progress bar")
+    p.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
+    p.set_defaults(func=_apply)
+
+    g = groups["store"]
+    db_help = f"the store (default ${DEFAULT_STORE_ENV} or ./calibrations.sqlite)"
+    p = add_command(g, "import", "store a calibration set (RESULT/OFFSETS/ALIGNMENT.json) as a new version",
+                    "fluxcal store import --db cal.sqlite --ground RESULT.json --offsets OFFSETS.json "
+                    "--valid-from 2008-01-01T00:00:00Z")
+    p.add_argument("--db", help=db_help)
+    p.add_argument("--ground", required=True)
+    p.add_argument("--offsets", required=True)
+    p.add_argument("--alignment")
+    p.add_argument("--name", help="set name (versions count per name)")
+    p.add_argument("--valid-from", help="ISO 8601 UTC (default: OFFSETS.json valid_from, else open)")
+    p.add_argument("--valid-to", help="ISO 8601 UTC, exclusive (default: OFFSETS.json valid_to, else open)")
+    p.add_argument("--method", help="provenance: how the calibration was made")
+    p.add_argument("--note")
+    p.add_argument("--instrument")
+    p.set_defaults(func=_store_import)
+    p = add_command(g, "list", "the history of calibration sets", "fluxcal store list --db cal.sqlite")
+    p.add_argument("--db", help=db_help)
+    p.add_argument("--instrument")
+    p.add_argument("--json", action="store_true", help="JSON instead of a table")
+    p.set_defaults(func=_store_list)
+    p = add_command(g, "show", "one set with its provenance", "fluxcal store show 3 --db cal.sqlite")
+    p.add_argument("id", type=int)
+    p.add_argument("--db", help=db_help)
+    p.set_defaults(func=_store_show)
+    p = add_command(g, "export", "write a set back as the contract's JSON files",
+                    "fluxcal store export 3 --db cal.sqlite --out exported/")
+    p.add_argument("id", type=int)
+    p.add_argument("--db", help=db_help)
+    p.add_argument("--out", required=True, help="existing folder")
+    p.set_defaults(func=_store_export)
+
+    p = add_command(groups["simulate"], "telemetry",
+                    "simulated L0 from a known true field (all four ranges, switches, saturation) + its calibration",
+                    "fluxcal simulate telemetry --out l0.cdf --samples 20000 --seed 1 --truth truth.csv")
+    p.add_argument("--out", required=True, help="L0 file: .csv or .cdf")
+    p.add_argument("--samples", type=_positive_int, default=8192)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--noise-nT", type=float, default=0.0)
+    p.add_argument("--start", default="2008-01-01T00:00:00Z")
+    p.add_argument("--instrument", default="selene-lmag")
+    p.add_argument("--calibration-dir", help="where to write the true RESULT/OFFSETS/ALIGNMENT.json "
+                                             "(default: beside --out)")
+    p.add_argument("--truth", help="also write the true field as CSV")
+    p.set_defaults(func=_simulate)

@@ -142,7 +142,7 @@ def derivative_coefficients(c: np.ndarray, L: int, axis: int) -> np.ndarray:
     """
     c = np.asarray(c, dtype=complex)
     alpha, beta, gamma = _derivative_tables(L)
-    out = np.zeros((ntri(L + 1),) + c.shape[1:], dtype=complex)
+    out = np.zeros((ntri(L + 1), *c.shape[1:]), dtype=complex)
     ext = (slice(None),) + (None,) * (c.ndim - 1)
     idx = np.arange(ntri(L))
     n = np.concatenate([np.full(i + 1, i) for i in range(L + 1)])
@@ -268,13 +268,30 @@ def _assemble(vals: np.ndarray, radius: float, what: str) -> np.ndarray | tuple[
     return B, G
 
 
-def _synth(what: str, points, degrees, orders, g, h, radius: float, scale: float = 1.0):
-    flat, shape = _check_points(points)
+METHODS = ("fast", "numpy")
+
+
+def _synth(what: str, points, degrees, orders, g, h, radius: float, scale: float = 1.0,
+           method: str = "fast"):
     radius = _check_radius(radius)
     c, N = packed_coefficients(degrees, orders, g, h)
     coef, L = _functionals(c * scale, N, what)
-    vals = _evaluate_numpy(coef, L, flat / radius)
-    res = _assemble(vals, radius, what)
+    p = np.asarray(points, dtype=float)
+    if p.ndim == 0 or p.shape[-1] != 3:
+        raise InputError("points", None, "an array of shape (..., 3) in metres", f"shape {p.shape}")
+    shape = p.shape[:-1]
+    if method == "fast":
+        from fluxcal.coils._fast import evaluate
+
+        flat = p.reshape(-1, 3)
+        bad, res = evaluate(coef, L, flat, radius, what)
+        if bad >= 0:
+            _check_points(flat)  # raises the descriptive error
+    elif method == "numpy":
+        flat, shape = _check_points(p)
+        res = _assemble(_evaluate_numpy(coef, L, flat / radius), radius, what)
+    else:
+        raise FluxcalError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     if what == "potential":
         return res.reshape(shape)
     if what == "field":
@@ -290,7 +307,7 @@ def _check_radius(radius: float) -> float:
 
 
 def potential(points: np.ndarray, degrees: np.ndarray, orders: np.ndarray, g: np.ndarray, h: np.ndarray,
-              radius: float) -> np.ndarray:
+              radius: float, method: str = "fast") -> np.ndarray:
     """Potential V of eq. (7).
 
     Parameters
@@ -301,29 +318,31 @@ def potential(points: np.ndarray, degrees: np.ndarray, orders: np.ndarray, g: np
     g, h : ndarray, shape (K,), nT
     radius : float, m
         The reference radius a.
+    method : {"fast", "numpy"}
+        The fused numba kernel (default) or the NumPy reference; they agree to rounding.
 
     Returns
     -------
     ndarray, shape (...), nT·m
     """
-    return _synth("potential", points, degrees, orders, g, h, radius)
+    return _synth("potential", points, degrees, orders, g, h, radius, method=method)
 
 
 def field(points: np.ndarray, degrees: np.ndarray, orders: np.ndarray, g: np.ndarray, h: np.ndarray,
-          radius: float) -> np.ndarray:
-    """Field B = −∇V of eq. (7).
+          radius: float, method: str = "fast") -> np.ndarray:
+    """Field B = −∇V of eq. (7); parameters as :func:`potential`.
 
     Returns
     -------
     ndarray, shape (..., 3), nT
         Cartesian (Bx, By, Bz) in the coil frame.
     """
-    return _synth("field", points, degrees, orders, g, h, radius)
+    return _synth("field", points, degrees, orders, g, h, radius, method=method)
 
 
 def field_and_gradient(points: np.ndarray, degrees: np.ndarray, orders: np.ndarray, g: np.ndarray,
-                       h: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
-    """Field and its full gradient tensor.
+                       h: np.ndarray, radius: float, method: str = "fast") -> tuple[np.ndarray, np.ndarray]:
+    """Field and its full gradient tensor; parameters as :func:`potential`.
 
     Returns
     -------
@@ -331,7 +350,7 @@ def field_and_gradient(points: np.ndarray, degrees: np.ndarray, orders: np.ndarr
     G : ndarray, shape (..., 3, 3), nT/m
         ``G[..., i, j] = ∂B_i/∂x_j``; symmetric and traceless (curl- and divergence-free).
     """
-    return _synth("both", points, degrees, orders, g, h, radius)
+    return _synth("both", points, degrees, orders, g, h, radius, method=method)
 
 
 def parameter_index(degree: int) -> list[tuple[str, int, int]]:

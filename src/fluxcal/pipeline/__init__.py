@@ -1,1 +1,38 @@
-"""fluxcal.pipeline."""
+"""The telemetry pipeline: L0 digits to calibrated L1 field, with quality flags and per-vector uncertainty.
+
+Public API
+----------
+load_calibration(ground, offsets, alignment=None, instrument=None) -> CalibrationSet
+apply_file(l0, out, sets, chunk_size=..., with_sigma=True) -> RunSummary   (streaming, atomic)
+apply_directory(folder, out_dir, sets, out_format="cdf", scheduler=None, n_workers=None) -> list
+calibrate(t_ns, rng, digits, temp, quality, sets) -> dict of arrays          (one chunk, in memory)
+calibrate_l0(l0, sets) -> dict of arrays                                     (a whole small file)
+iter_l0(path, chunk_size) -> iterator of L0Chunk                             (CSV or CDF)
+open_writer(path, meta) -> L1Writer                                          (.csv, .cdf, .nc)
+quality: the bit mask (SATURATED, FILL, RANGE_SWITCH, ...)
+"""
+
+from fluxcal.pipeline import quality
+from fluxcal.pipeline.calibration import Alignment, CalibrationSet, load_calibration
+from fluxcal.pipeline.chain import calibrate, correct_numpy, make_tables
+from fluxcal.pipeline.readers import L0Chunk, iter_l0
+from fluxcal.pipeline.run import RunSummary, apply_directory, apply_file, calibrate_l0, iter_calibrated
+from fluxcal.pipeline.writers import open_writer
+
+__all__ = [
+    "Alignment",
+    "CalibrationSet",
+    "L0Chunk",
+    "RunSummary",
+    "apply_directory",
+    "apply_file",
+    "calibrate",
+    "calibrate_l0",
+    "correct_numpy",
+    "iter_calibrated",
+    "iter_l0",
+    "load_calibration",
+    "make_tables",
+    "open_writer",
+    "quality",
+]

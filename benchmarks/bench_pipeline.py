@@ -1,0 +1,145 @@
+"""Benchmarks of the telemetry pipeline (baselines measured in the same run).
+
+Rows
+----
+* ``kernel fused (numba), with sigma`` / ``no sigma``: the correction kernel against a
+  plain ``numpy.copyto`` of a buffer as large as every byte the kernel reads plus every
+  byte it writes (the memory-bandwidth limit; the copy itself reads and writes that
+  buffer, so the ratio is conservative).  ``ratio = copy_seconds / kernel_seconds``
+  (throughput as a fraction of the copy's; target >= 0.3).
+* ``naive numpy chain``: :func:`fluxcal.pipeline.correct_numpy` (vectorized numpy with
+  temporaries) against the fused kernel: ``ratio = numpy_seconds / kernel_seconds``.
+* ``CDF -> CDF end to end``: ``apply_file`` on an L0 CDF into an L1 CDF (samples/s in the
+  note) against reading the same L0 alone: ``ratio = read_seconds / end_to_end_seconds``.
+* ``dask directory``: ``apply_directory`` (LocalCluster, one process per core, start-up
+  included) against a single-process loop over the same files: ``ratio = single / dask``.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT / "src") not in sys.path:
+    sys.path.insert(0, str(ROOT / "src"))
+
+
+def _best(fn, repeat: int = 3) -> float:
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return float(best)
+
+
+def _inputs(n: int, seed: int = 0):
+    from fluxcal.pipeline.calibration import euler_derivatives, euler_rotations
+    from fluxcal.pipeline.chain import make_tables
+    from fluxcal.simulate.telemetry import true_calibration
+
+    g = np.random.default_rng(seed)
+    cal = true_calibration()
+    tables = make_tables([cal])
+    digits = g.integers(-30000, 30000, (n, 3)).astype(np.float64)
+    rng = g.integers(0, 4, n).astype(np.int64)
+    temp = g.uniform(-30, 30, n)
+    q = np.zeros(n, np.uint16)
+    set_idx = np.zeros(n, np.int64)
+    ang = (cal.alignment.nominal_rad + cal.alignment.deviation_rad[0])[None]
+    rot, drot, rsig = euler_rotations(ang), euler_derivatives(ang), cal.alignment.sigma_rad[:1]
+    return cal, tables, digits, rng, temp, q, set_idx, set_idx.copy(), rot, drot, rsig
+
+
+def kernel_rows(n: int) -> list[dict]:
+    from fluxcal.pipeline.chain import correct_kernel, correct_numpy
+
+    cal, t, digits, rng, temp, q, sidx, ridx, rot, drot, rsig = _inputs(n)
+    outs = [np.empty((n, 3)) for _ in range(4)]
+
+    def kern(with_sigma: bool):
+        correct_kernel(digits, rng, temp, q, sidx, ridx, t.A, t.A_cov, t.O, t.O_sig, t.t_ref, t.o_slope, t.s_slope,
+                       t.c_inv, t.h_eps, rot, drot, rsig, with_sigma, *outs)
+
+    kern(True)  # compile / load from cache
+    in_bytes = digits.nbytes + rng.nbytes + temp.nbytes + q.nbytes + sidx.nbytes + ridx.nbytes
+    rows = []
+    for with_sigma in (True, False):
+        out_bytes = sum(o.nbytes for o in (outs if with_sigma else outs[:2]))
+        src = np.ones((in_bytes + out_bytes) // 8)
+        dst = np.empty_like(src)
+        np.copyto(dst, src)
+        tc = _best(lambda src=src, dst=dst: np.copyto(dst, src), 5)
+        tk = _best(lambda ws=with_sigma: kern(ws), 5)
+        rows.append({"name": f"kernel fused (numba), {'with' if with_sigma else 'no'} sigma, {n:.0e} samples",
+                     "seconds": tk, "baseline": f"numpy copy of {(in_bytes + out_bytes) / 2**20:.0f} MiB",
+                     "baseline_seconds": tc, "ratio": tc / tk,
+                     "note": f"{n / tk / 1e6:.1f} M samples/s; copy {2 * (in_bytes + out_bytes) / tc / 1e9:.1f} GB/s "
+                             f"moved; ratio = copy/kernel time (target >= 0.3); threads {os.cpu_count()}"})
+    tn = _best(lambda: correct_numpy(digits, rng, temp, q, sidx, ridx, t, rot, drot, rsig, True), 2)
+    tk = _best(lambda: kern(True), 3)
+    rows.append({"name": f"naive numpy chain vs fused kernel, {n:.0e} samples", "seconds": tk,
+                 "baseline": "correct_numpy (vectorized numpy, with sigma)", "baseline_seconds": tn, "ratio": tn / tk,
+                 "note": "ratio = numpy/kernel time (speed-up of the fused kernel)"})
+    return rows
+
+
+def end_to_end_rows(n: int, folder: Path) -> list[dict]:
+    from fluxcal.pipeline import apply_file, iter_l0
+    from fluxcal.simulate.telemetry import simulate_telemetry, true_calibration, write_l0_cdf
+
+    sim = simulate_telemetry(n, seed=1)
+    l0 = write_l0_cdf(folder / "l0.cdf", sim)
+    cal = true_calibration()
+    apply_file(l0, folder / "warm.cdf", [cal], chunk_size=1 << 18)
+    te = _best(lambda: apply_file(l0, folder / "l1.cdf", [cal], chunk_size=1 << 18), 2)
+    tr = _best(lambda: [None for _ in iter_l0(l0, 1 << 18)], 2)
+    return [{"name": f"CDF -> CDF end to end, {n:.0e} samples", "seconds": te, "baseline": "read the L0 CDF only",
+             "baseline_seconds": tr, "ratio": tr / te,
+             "note": f"{n / te / 1e6:.2f} M samples/s end to end (read, flag, calibrate with sigma, ISTP CDF write)"}]
+
+
+def dask_rows(n_files: int, n: int, folder: Path) -> list[dict]:
+    from fluxcal.pipeline import apply_directory, apply_file
+    from fluxcal.simulate.telemetry import simulate_telemetry, true_calibration, write_l0_cdf
+
+    src = folder / "days"
+    src.mkdir()
+    out1, out2 = folder / "single", folder / "dask"
+    out1.mkdir()
+    out2.mkdir()
+    for i in range(n_files):
+        write_l0_cdf(src / f"day{i:02d}.cdf", simulate_telemetry(n, seed=i))
+    cal = true_calibration()
+    files = sorted(src.glob("*.cdf"))
+    t0 = time.perf_counter()
+    for f in files:
+        apply_file(f, out1 / f"{f.stem}_l1.cdf", [cal])
+    ts = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    apply_directory(src, out2, [cal], out_format="cdf", progress=False)
+    td = time.perf_counter() - t0
+    return [{"name": f"dask directory, {n_files} files x {n:.0e} samples", "seconds": td,
+             "baseline": "single-process loop", "baseline_seconds": ts, "ratio": ts / td,
+             "note": f"LocalCluster with {os.cpu_count()} workers, start-up included; ratio = single/dask"}]
+
+
+def run(quick: bool = False) -> list[dict]:
+    """All pipeline benchmark rows (``quick``: smaller sizes)."""
+    with tempfile.TemporaryDirectory() as d:
+        folder = Path(d)
+        rows = kernel_rows(500_000 if quick else 4_000_000)
+        rows += end_to_end_rows(100_000 if quick else 1_000_000, folder)
+        rows += dask_rows(4 if quick else 8, 50_000 if quick else 300_000, folder)
+    return rows
+
+
+if __name__ == "__main__":
+    for r in run(quick="--quick" in sys.argv):
+        print(r)

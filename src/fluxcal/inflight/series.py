@@ -1,0 +1,197 @@
+"""The alignment as a time series: per-event estimates, validity intervals, smoothed trend, ALIGNMENT.json.
+
+Validity: each event's alignment applies from the midpoint to the previous event to the
+midpoint to the next; the first and last intervals extend by the same half-spacing before the
+first and after the last event (a documented margin, so every bound is an ISO 8601 time that
+the telemetry pipeline can parse; outside them it uses the nearest event and flags the
+samples).  A single event is open-ended (``valid_from``/``valid_to`` null).  Times are the
+events' mid-times (``utc`` column when present, else null; ``time_s`` always, as ``*_s`` keys).
+
+Trend: a Gaussian-kernel, inverse-variance weighted local-linear smoother of each angle
+over ``time_s`` (bandwidth default: twice the median event spacing), with its propagated
+standard deviation.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fluxcal.inflight.fit import AlignmentFit
+
+__all__ = ["alignment_document", "default_bandwidth", "smooth_series", "validity_intervals"]
+
+
+def validity_intervals(t: NDArray[np.float64], margin: bool = True) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Midpoint validity intervals of sorted times ``t``.
+
+    Each event is valid from the midpoint to the previous event to the midpoint to the next.
+    The first and last intervals extend by the same half-spacing beyond their event (``margin``,
+    the default; so every bound is a finite time), or are open (±inf) with ``margin=False`` or
+    when there is a single event.
+    """
+    t = np.asarray(t, dtype=float)
+    mid = 0.5 * (t[1:] + t[:-1])
+    lo, hi = np.r_[-np.inf, mid], np.r_[mid, np.inf]
+    if margin and t.size >= 2:
+        lo[0] = t[0] - (mid[0] - t[0])
+        hi[-1] = t[-1] + (t[-1] - mid[-1])
+    return lo, hi
+
+
+def default_bandwidth(t: NDArray[np.float64]) -> float:
+    """Default trend bandwidth: twice the median spacing of the event times ``t`` (s)."""
+    d = np.diff(np.sort(np.asarray(t, float)))
+    return 2.0 * float(np.median(d[d > 0])) if np.any(d > 0) else 1.0
+
+
+def smooth_series(t: NDArray[np.float64], y: NDArray[np.float64], sigma: NDArray[np.float64],
+                  bandwidth_s: float | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Inverse-variance weighted Gaussian-kernel local-linear smoother.
+
+    Parameters
+    ----------
+    t : ndarray, shape (E,), s
+    y, sigma : ndarray, shape (E, ...)
+        Values and their standard deviations.
+    bandwidth_s : float, optional
+        Kernel standard deviation (default twice the median spacing).
+
+    Returns
+    -------
+    trend, trend_sigma : ndarray, shape (E, ...)
+        The smoothed values at ``t`` and their standard deviations (noise propagation only).
+    """
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    s = np.asarray(sigma, float)
+    if t.size < 2:
+        return y.copy(), s.copy()
+    if bandwidth_s is None:
+        bandwidth_s = default_bandwidth(t)
+    order = np.argsort(t, kind="stable")
+    ts = t[order]
+    yy = y.reshape(t.size, -1)[order]
+    ww = 1.0 / np.maximum(s.reshape(t.size, -1)[order], 1e-300) ** 2
+    out = np.empty_like(yy)
+    osig = np.empty_like(yy)
+    block = 256                                          # target rows per block
+    reach = 8.0 * bandwidth_s                            # kernel weights beyond 8 sigma are < 1e-14
+    for b0 in range(0, ts.size, block):
+        b1 = min(b0 + block, ts.size)
+        lo = int(np.searchsorted(ts, ts[b0] - reach, side="left"))
+        hi = int(np.searchsorted(ts, ts[b1 - 1] + reach, side="right"))
+        dt = ts[None, lo:hi] - ts[b0:b1, None]           # (target, source)
+        k = np.exp(-0.5 * (dt / bandwidth_s) ** 2)
+        for j in range(yy.shape[1]):
+            w = k * ww[None, lo:hi, j]
+            s0, s1, s2 = w.sum(1), (w * dt).sum(1), (w * dt**2).sum(1)
+            det = s0 * s2 - s1**2
+            ok = det > 1e-12 * np.maximum(s0 * s2, 1e-300)
+            # local-linear weights l_i = w_i (s2 - s1 dt_i) / det; fall back to local-constant
+            lw = np.where(ok[:, None], w * (s2[:, None] - s1[:, None] * dt) / np.where(ok, det, 1.0)[:, None],
+                          w / s0[:, None])
+            out[b0:b1, j] = lw @ yy[lo:hi, j]
+            osig[b0:b1, j] = np.sqrt((lw**2) @ (1.0 / ww[lo:hi, j]))
+    inv = np.empty_like(order)
+    inv[order] = np.arange(order.size)
+    out, osig = out[inv], osig[inv]
+    return out.reshape(y.shape), osig.reshape(y.shape)
+
+
+def _iso(t: Any) -> str | None:
+    if t is None or np.isnat(t):
+        return None
+    return str(np.datetime_as_string(np.datetime64(t, "ms"), unit="ms")) + "Z"
+
+
+def alignment_document(fit: AlignmentFit, instrument: str, version: str, bandwidth_s: float | None = None,
+                       trend: bool = True) -> dict[str, Any]:
+    """The ALIGNMENT.json document (CONTRACT section 4, plus the telemetry pipeline's extras).
+
+    Keys: the joint estimate (free parameters, deg and m), ``sigma``, ``chi2_reduced``,
+    ``events`` (each event alone); extras ``instrument``, ``fluxcal_version``, ``free``,
+    ``covariance`` (``parameters`` and ``matrix`` in deg and m), ``condition_number``,
+    ``chi2``, ``dof``, ``converged``, ``series`` (per event, sorted by time, with validity
+    intervals) and ``trend``.
+    """
+    keys = fit.keys()
+    est = fit.in_file_units(fit.estimate)
+    sig = fit.in_file_units(fit.sigma)
+    scale = np.array([np.degrees(1.0) if p in ("alpha", "beta", "gamma") else 1.0 for p in fit.parameters])
+    cov = fit.covariance * np.outer(scale, scale)
+    ee = fit.in_file_units(fit.event_estimates)
+    es = fit.in_file_units(fit.event_sigmas)
+    ev = fit.events
+    doc: dict[str, Any] = {"instrument": instrument, "fluxcal_version": version}
+    for k, v in zip(keys, est):
+        doc[k] = float(v)
+    doc["sigma"] = {k: float(v) for k, v in zip(keys, sig)}
+    doc["chi2_reduced"] = fit.chi2_reduced
+    doc["chi2"] = fit.chi2
+    doc["dof"] = fit.dof
+    doc["free"] = keys
+    doc["condition_number"] = fit.condition_number
+    doc["converged"] = fit.converged
+    doc["n_events"] = ev.n_events
+    doc["covariance"] = {"parameters": keys, "matrix": cov.tolist(), "units": "deg and m"}
+    events = []
+    for i, lab in enumerate(ev.labels):
+        e: dict[str, Any] = {"event": lab}
+        for k, v in zip(keys, ee[i]):
+            e[k] = float(v)
+        e["sigma"] = {k: float(v) for k, v in zip(keys, es[i])}
+        e["chi2"] = float(fit.event_chi2[i])
+        e["dof"] = int(fit.event_dof[i])
+        e["time"] = _iso(ev.utc[i])
+        e["time_s"] = float(ev.time_s[i])
+        e["coils"] = [c for c, h in zip(ev.coils, ev.present[i]) if h]
+        e["joint_residual_nT_per_A"] = {c: [float(x) for x in fit.residuals[i, j]]
+                                        for j, c in enumerate(ev.coils) if ev.present[i, j]}
+        events.append(e)
+    doc["events"] = events
+    # time series, sorted by time (utc when every event has one, else time_s)
+    have_utc = not np.any(np.isnat(ev.utc))
+    tsort = ev.utc.astype(np.int64) / 1e9 if have_utc else ev.time_s
+    order = np.argsort(tsort, kind="stable")
+    ts = ev.time_s[order]
+    vf, vt = validity_intervals(ts)
+    if have_utc:
+        us = ev.utc[order].astype(np.int64).astype(float)
+        uf, ut = validity_intervals(us)
+    ang = [k for k in ("alpha_deg", "beta_deg", "gamma_deg") if k in keys]
+    ai = [keys.index(k) for k in ang]
+    series = []
+    for j, i in enumerate(order):
+        row: dict[str, Any] = {"event": ev.labels[i], "time": _iso(ev.utc[i])}
+        if have_utc:
+            row["valid_from"] = None if not np.isfinite(uf[j]) else _iso(np.datetime64(int(uf[j]), "ns"))
+            row["valid_to"] = None if not np.isfinite(ut[j]) else _iso(np.datetime64(int(ut[j]), "ns"))
+        else:
+            row["valid_from"] = None
+            row["valid_to"] = None
+        row["time_s"] = float(ts[j])
+        row["valid_from_s"] = float(vf[j]) if np.isfinite(vf[j]) else None
+        row["valid_to_s"] = float(vt[j]) if np.isfinite(vt[j]) else None
+        for k in ("alpha_deg", "beta_deg", "gamma_deg"):
+            row[k] = float(ee[i, keys.index(k)]) if k in keys else 0.0
+        row["sigma"] = {k: float(es[i, keys.index(k)]) for k in ang}
+        series.append(row)
+    doc["series"] = series
+    doc["validity"] = ("each event from the midpoint to the previous event to the midpoint to the next; the first "
+                       "and last extended by the same half-spacing (a single event: open-ended, null)")
+    if trend and ai:
+        bw = default_bandwidth(ts) if bandwidth_s is None else float(bandwidth_s)
+        tr, trs = smooth_series(ts, ee[order][:, ai], es[order][:, ai], bw)
+        doc["trend"] = {"method": "inverse-variance weighted Gaussian-kernel local-linear smoother",
+                        "bandwidth_s": bw, "points": [
+                            {"event": ev.labels[i], "time": _iso(ev.utc[i]), "time_s": float(ts[j]),
+                             **{k: float(tr[j, m]) for m, k in enumerate(ang)},
+                             "sigma": {k: float(trs[j, m]) for m, k in enumerate(ang)}}
+                            for j, i in enumerate(order)]}
+    return doc
+
+
+

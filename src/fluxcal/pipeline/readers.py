@@ -1,0 +1,367 @@
+"""Chunked readers of L0 telemetry: CSV and ISTP CDF (contract section 5).
+
+L0 content: ``time`` (UTC), ``range`` (0-3), ``mx, my, mz`` (16-bit digits) and an optional
+``temperature_C``.  Readers yield :class:`L0Chunk` objects of at most ``chunk_size``
+records, so a file larger than memory streams through in bounded memory.
+
+Structural problems refuse the file (:class:`~fluxcal.errors.InputError`, exit 2): a
+missing column or variable, an unreadable or truncated file, a time that does not parse,
+times that are not strictly increasing (unsorted or duplicate).  Problems of single
+samples (fill, digits beyond 16 bits, non-integer or out-of-range values, a bad range
+number) are *not* refused: the values come through as read (NaN for empty or
+non-numeric fields) and the pipeline flags them in ``quality``.
+
+L0 CDF layout (as written by ``fluxcal simulate telemetry``): a TT2000 ``Epoch``; the
+digits either as one ``(N, 3)`` variable ``digits`` (or ``M``) or as three variables
+``mx, my, mz``; ``range``; optional ``temperature_C``.  A variable's ``FILLVAL`` marks fill.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from fluxcal.errors import InputError
+from fluxcal.pipeline._time import tt2000_to_datetime64
+
+__all__ = ["L0Chunk", "count_records", "iter_l0", "iter_l0_cdf", "iter_l0_csv", "l0_format"]
+
+DEFAULT_CHUNK = 1 << 18
+
+
+@dataclass(frozen=True)
+class L0Chunk:
+    """A block of consecutive L0 records.
+
+    Attributes
+    ----------
+    start : int
+        Index of the first record in the file.
+    time_ns : ndarray, shape (N,), int64
+        UTC ns since 1970.
+    range : ndarray, shape (N,), float64
+        Range numbers as read (NaN where empty or non-numeric).
+    digits : ndarray, shape (N, 3), float64
+        Raw readings (NaN for fill, empty or non-numeric fields).
+    temperature_C : ndarray, shape (N,), float64, or None
+    """
+
+    start: int
+    time_ns: np.ndarray
+    range: np.ndarray
+    digits: np.ndarray
+    temperature_C: np.ndarray | None
+
+    def __len__(self) -> int:
+        return int(self.time_ns.shape[0])
+
+
+def l0_format(path: str | os.PathLike[str]) -> str:
+    """``"cdf"`` or ``"csv"`` from the file's magic number / name."""
+    p = Path(path)
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(4)
+    except FileNotFoundError:
+        raise InputError(str(p), None, "an existing L0 file (CSV or CDF)", "no such file") from None
+    except OSError as exc:
+        raise InputError(str(p), None, "a readable L0 file", str(exc.strerror or exc)) from None
+    if head in (b"\xcd\xf3\x00\x01", b"\xcd\xf2\x60\x02", b"\x00\x00\xff\xff") or p.suffix.lower() == ".cdf":
+        return "cdf"
+    return "csv"
+
+
+def iter_l0(path: str | os.PathLike[str], chunk_size: int = DEFAULT_CHUNK) -> Iterator[L0Chunk]:
+    """Iterate over an L0 file (CSV or CDF, detected) in chunks, checking time order."""
+    fmt = l0_format(path)
+    it = iter_l0_cdf(path, chunk_size) if fmt == "cdf" else iter_l0_csv(path, chunk_size)
+    yield from _check_order(it, str(path), fmt)
+
+
+def _check_order(it: Iterator[L0Chunk], src: str, fmt: str) -> Iterator[L0Chunk]:
+    last = None
+    for ch in it:
+        t = ch.time_ns
+        if t.size:
+            ext = t if last is None else np.concatenate([[last], t])
+            d = np.diff(ext)
+            bad = np.flatnonzero(d <= 0)
+            if bad.size:
+                k = int(bad[0]) + (0 if last is None else -1) + 1  # index within chunk of the offender
+                rec = ch.start + k
+                where = f"line {rec + 2}, column 'time'" if fmt == "csv" else f"record {rec}, variable 'Epoch'"
+                kind = "a duplicate time" if d[bad[0]] == 0 else "a time earlier than the previous record"
+                prev = ext[bad[0]]
+                raise InputError(src, where, "strictly increasing times", f"{kind} "
+                                 f"({np.datetime64(int(t[k]), 'ns')} after {np.datetime64(int(prev), 'ns')})",
+                                 "sort the records and remove duplicates")
+            last = int(t[-1])
+        yield ch
+
+
+# --------------------------------------------------------------------------- CSV
+_CSV_COLS = ("time", "range", "mx", "my", "mz")
+
+
+def iter_l0_csv(path: str | os.PathLike[str], chunk_size: int = DEFAULT_CHUNK) -> Iterator[L0Chunk]:
+    """Chunks of an L0 CSV file (header row; extra columns ignored; column order free)."""
+    import pandas as pd
+
+    src = str(path)
+    try:
+        with open(path, encoding="utf-8", newline="") as fh:
+            header = fh.readline()
+    except FileNotFoundError:
+        raise InputError(src, None, "an existing L0 CSV file", "no such file") from None
+    except UnicodeDecodeError:
+        raise InputError(src, None, "UTF-8 CSV text", "undecodable bytes") from None
+    names = [h.strip() for h in header.rstrip("\r\n").split(",")]
+    if not header.strip():
+        raise InputError(src, None, "a header row and data rows", "an empty file")
+    missing = [c for c in _CSV_COLS if c not in names]
+    if missing:
+        raise InputError(src, "header", f"a column {missing[0]!r}", f"columns {', '.join(map(repr, names))}")
+    has_t = "temperature_C" in names
+    usecols = [*_CSV_COLS, "temperature_C"] if has_t else list(_CSV_COLS)
+    try:
+        reader = pd.read_csv(path, usecols=lambda c: c.strip() in usecols, dtype=str, chunksize=chunk_size,
+                             skipinitialspace=True, keep_default_na=False, na_filter=False, engine="c")
+        start = 0
+        for df in reader:
+            df.columns = [c.strip() for c in df.columns]
+            n = len(df)
+            t = _parse_csv_times(df["time"].to_numpy(dtype=object), src, start)
+            rng = _to_float(df["range"])
+            dig = np.stack([_to_float(df[c]) for c in ("mx", "my", "mz")], axis=1)
+            temp = _to_float(df["temperature_C"]) if has_t else None
+            yield L0Chunk(start, t, rng, dig, temp)
+            start += n
+        if start == 0:
+            raise InputError(src, None, "at least 1 data row", "0")
+    except InputError:
+        raise
+    except (pd.errors.ParserError, ValueError, UnicodeDecodeError) as exc:
+        raise InputError(src, None, "well-formed CSV", " ".join(str(exc).split())[:160]) from None
+
+
+def _to_float(col) -> np.ndarray:
+    import pandas as pd
+
+    return pd.to_numeric(col.str.strip(), errors="coerce").to_numpy(dtype=np.float64, na_value=np.nan)
+
+
+def _parse_csv_times(raw: np.ndarray, src: str, start: int) -> np.ndarray:
+    import pandas as pd
+
+    try:
+        t = pd.to_datetime(raw, format="ISO8601", utc=True)
+        ns = t.as_unit("ns").asi8 if hasattr(t, "as_unit") else t.asi8
+        bad = np.flatnonzero(ns == np.iinfo(np.int64).min)
+        if not bad.size:
+            return np.asarray(ns, np.int64)
+        i = int(bad[0])
+    except (ValueError, TypeError, OverflowError):
+        t = pd.to_datetime(raw, format="ISO8601", utc=True, errors="coerce")
+        bad = np.flatnonzero(pd.isna(t))
+        i = int(bad[0]) if bad.size else 0
+    raise InputError(src, f"line {start + i + 2}, column 'time'",
+                     "an ISO 8601 UTC time such as 2008-01-01T00:00:00Z", repr(str(raw[i])))
+
+
+# --------------------------------------------------------------------------- CDF
+def _check_cdf_length(path: str | os.PathLike[str]) -> None:
+    """Refuse an uncompressed CDF (v3) shorter than the end-of-file offset its GDR records."""
+    src = str(path)
+    try:
+        size = os.path.getsize(path)
+        with open(path, "rb") as fh:
+            head = fh.read(28)
+            if len(head) < 28 or head[:4] != b"\xcd\xf3\x00\x01" or head[4:8] != b"\x00\x00\xff\xff":
+                return  # not v3 uncompressed: leave it to cdflib
+            gdr = int.from_bytes(head[20:28], "big", signed=True)
+            fh.seek(gdr + 36)
+            raw = fh.read(8)
+    except OSError:
+        return
+    if len(raw) < 8:
+        raise InputError(src, None, "a complete CDF file", f"a truncated file ({size} bytes, header cut)",
+                         "re-create or re-transfer the file")
+    eof = int.from_bytes(raw, "big", signed=True)
+    if size < eof:
+        raise InputError(src, None, "a complete CDF file", f"a truncated file ({size} of {eof} bytes)",
+                         "re-create or re-transfer the file")
+
+
+def _open_cdf(path: str | os.PathLike[str]):
+    import cdflib
+
+    src = str(path)
+    _check_cdf_length(path)
+    try:
+        cdf = cdflib.CDF(str(path))
+        info = cdf.cdf_info()
+    except FileNotFoundError:
+        raise InputError(src, None, "an existing CDF file", "no such file") from None
+    except Exception as exc:  # cdflib raises many kinds on corrupt files
+        raise InputError(src, None, "a readable CDF file", f"a corrupt or truncated file ({type(exc).__name__})",
+                         "re-create or re-transfer the file") from None
+    return cdf, info
+
+
+def _cdf_layout(cdf, info, src: str) -> dict[str, object]:
+    names = list(info.zVariables) + list(info.rVariables)
+    epoch = next((n for n in ("Epoch", "epoch", "time", "Time") if n in names), None)
+    if epoch is None:
+        raise InputError(src, "variables", "a TT2000 time variable 'Epoch'", f"variables {names}")
+    dig = next((n for n in ("digits", "M") if n in names), None)
+    if dig is None and not all(n in names for n in ("mx", "my", "mz")):
+        raise InputError(src, "variables", "the digits: a variable 'digits' (N, 3) or 'mx', 'my', 'mz'",
+                         f"variables {names}")
+    if "range" not in names:
+        raise InputError(src, "variables", "a variable 'range'", f"variables {names}")
+    try:
+        einq = cdf.varinq(epoch)
+    except Exception as exc:
+        raise InputError(src, f"variable {epoch!r}", "a readable CDF variable", type(exc).__name__) from None
+    if einq.Data_Type_Description not in ("CDF_TIME_TT2000",):
+        raise InputError(src, f"variable {epoch!r}", "CDF_TIME_TT2000 epochs", einq.Data_Type_Description)
+    return {"epoch": epoch, "digits": dig, "temp": "temperature_C" if "temperature_C" in names else None,
+            "nrec": int(einq.Last_Rec) + 1}
+
+
+def count_records(path: str | os.PathLike[str]) -> int | None:
+    """Number of records of an L0 CDF (None for CSV, unknown without reading)."""
+    if l0_format(path) != "cdf":
+        return None
+    cdf, info = _open_cdf(path)
+    return int(_cdf_layout(cdf, info, str(path))["nrec"])
+
+
+def _fillval(cdf, name: str) -> float | None:
+    try:
+        att = cdf.varattsget(name)
+    except Exception:
+        return None
+    v = att.get("FILLVAL")
+    if v is None:
+        return None
+    try:
+        return float(np.asarray(v).ravel()[0])
+    except (TypeError, ValueError, IndexError):
+        return None
+
+
+def iter_l0_cdf(path: str | os.PathLike[str], chunk_size: int = DEFAULT_CHUNK) -> Iterator[L0Chunk]:
+    """Chunks of an L0 ISTP CDF (record ranges read with ``varget(startrec, endrec)``)."""
+    src = str(path)
+    cdf, info = _open_cdf(path)
+    lay = _cdf_layout(cdf, info, src)
+    nrec = int(lay["nrec"])
+    if nrec <= 0:
+        raise InputError(src, f"variable {lay['epoch']!r}", "at least 1 record", "0")
+    names = [lay["digits"]] if lay["digits"] else ["mx", "my", "mz"]
+    fills = {n: _fillval(cdf, n) for n in [*names, "range"] + ([lay["temp"]] if lay["temp"] else [])}
+    size = os.path.getsize(path)
+    readers = {n: _RecordReader(cdf, n) for n in [lay["epoch"], *names, "range"] + ([lay["temp"]] if lay["temp"]
+                                                                                   else [])}
+    for start in range(0, nrec, chunk_size):
+        end = min(start + chunk_size, nrec) - 1
+        n = end - start + 1
+        try:
+            tt = np.asarray(readers[lay["epoch"]].read(start, end), dtype=np.int64).reshape(-1)
+            if lay["digits"]:
+                dig = np.asarray(readers[lay["digits"]].read(start, end)).reshape(n, 3)
+                dig = _apply_fill(dig.astype(np.float64), fills[lay["digits"]])
+            else:
+                dig = np.stack([_apply_fill(np.asarray(readers[c].read(start, end), np.float64).reshape(-1), fills[c])
+                                for c in names], axis=1)
+            rng = _apply_fill(np.asarray(readers["range"].read(start, end), np.float64).reshape(-1), fills["range"])
+            temp = None
+            if lay["temp"]:
+                temp = _apply_fill(np.asarray(readers[lay["temp"]].read(start, end), np.float64).reshape(-1),
+                                   fills[lay["temp"]])
+        except InputError:
+            raise
+        except Exception as exc:
+            raise InputError(src, f"records {start}-{end}", "complete variable data",
+                             f"a truncated or corrupt file ({type(exc).__name__}; {size} bytes)",
+                             "re-create or re-transfer the file") from None
+        if tt.shape[0] != n or dig.shape[0] != n or rng.shape[0] != n or (temp is not None and temp.shape[0] != n):
+            raise InputError(src, f"records {start}-{end}", f"{n} records in every variable",
+                             "fewer (a truncated file)", "re-create or re-transfer the file")
+        fill_t = tt == np.iinfo(np.int64).min
+        if fill_t.any():
+            k = int(np.flatnonzero(fill_t)[0])
+            raise InputError(src, f"record {start + k}, variable {lay['epoch']!r}", "a valid time", "the fill value")
+        t = tt2000_to_datetime64(tt).astype(np.int64)
+        yield L0Chunk(start, t, rng, dig, temp)
+
+
+_CDF_DTYPES = {1: "i1", 2: "i2", 4: "i4", 8: "i8", 11: "u1", 12: "u2", 14: "u4", 21: "f4", 22: "f8", 31: "f8",
+               33: "i8", 41: "i1", 44: "f4", 45: "f8"}
+
+
+class _RecordReader:
+    """Read a record range of an uncompressed, non-sparse CDF v3 variable straight from its VVRs.
+
+    ``cdflib``'s ``varget(startrec, endrec)`` reads a whole VVR block and slices it; with the
+    usual one block per variable that is the whole variable for every chunk.  This reader
+    seeks to the records of the chunk only (bounded memory, linear time) and falls back to
+    ``varget`` for layouts it does not handle (compressed or sparse variables).
+    """
+
+    def __init__(self, cdf, name: str) -> None:
+        self.cdf, self.name = cdf, name
+        self.fast = False
+        try:
+            vdr = cdf.vdr_info(name)
+            if cdf.cdfversion != 3 or vdr.sparse != 0 or vdr.data_type not in _CDF_DTYPES:
+                return
+            offs, st, en = cdf._read_vxrs(vdr.head_vxr, vvr_offsets=[], vvr_start=[], vvr_end=[])
+            end = ">" if cdf._endian() == "big-endian" else "<"
+            self.dtype = np.dtype(end + _CDF_DTYPES[vdr.data_type])
+            self.dims = [d for d, v in zip(vdr.dim_sizes, vdr.dim_vary) if v]
+            self.nval = int(np.prod(self.dims)) if self.dims else 1
+            self.blocks = []
+            f = cdf._f
+            for o, a, b in zip(offs, st, en):
+                f.seek(int(o))
+                head = f.read(12)
+                if len(head) < 12 or int.from_bytes(head[8:12], "big") != 7:  # not a plain VVR
+                    return
+                self.blocks.append((int(o) + 12, int(a), int(b)))
+            self.fast = True
+        except Exception:
+            self.fast = False
+
+    def read(self, start: int, end: int) -> np.ndarray:
+        if not self.fast:
+            return np.asarray(self.cdf.varget(self.name, startrec=start, endrec=end))
+        parts = []
+        rec_bytes = self.dtype.itemsize * self.nval
+        f = self.cdf._f
+        for data_off, a, b in self.blocks:
+            lo, hi = max(a, start), min(b, end)
+            if lo > hi:
+                continue
+            f.seek(data_off + (lo - a) * rec_bytes)
+            nbytes = (hi - lo + 1) * rec_bytes
+            buf = f.read(nbytes)
+            if len(buf) != nbytes:
+                raise ValueError("short read")
+            parts.append(np.frombuffer(buf, dtype=self.dtype))
+        arr = np.concatenate(parts) if len(parts) != 1 else parts[0]
+        if arr.size != (end - start + 1) * self.nval:
+            raise ValueError("records missing")
+        return arr.astype(self.dtype.newbyteorder("="), copy=False).reshape((end - start + 1, *self.dims))
+
+
+def _apply_fill(a: np.ndarray, fill: float | None) -> np.ndarray:
+    if fill is not None:
+        a = a.copy() if not a.flags.writeable else a
+        a[a == fill] = np.nan
+    return a

@@ -1,0 +1,229 @@
+"""Drivers: one L0 file to one L1 file (streaming), and a directory in parallel (dask).
+
+:func:`apply_file` reads the L0 file in chunks, calibrates each chunk and appends it to
+an atomic writer, so memory stays bounded by a few chunks whatever the file size; range
+switches across chunk boundaries are flagged exactly as in one pass (a one-chunk
+look-ahead).  Every input record yields one output record, in order.
+
+:func:`apply_directory` runs :func:`apply_file` on every L0 file of a folder on a
+dask.distributed cluster (a ``LocalCluster`` by default, or ``scheduler="tcp://..."``),
+with a tqdm progress bar.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from fluxcal.errors import InputError
+from fluxcal.pipeline.calibration import CalibrationSet, file_sha256
+from fluxcal.pipeline.chain import calibrate, make_tables
+from fluxcal.pipeline.quality import digit_flags, range_flags, range_switch_flags
+from fluxcal.pipeline.readers import DEFAULT_CHUNK, L0Chunk, iter_l0
+from fluxcal.pipeline.writers import open_writer
+
+__all__ = ["RunSummary", "apply_directory", "apply_file", "calibrate_l0", "iter_calibrated"]
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """What one run did: records in/out, flagged records per bit, output path."""
+
+    input: str
+    output: str
+    records: int
+    flagged: int
+    bit_counts: dict[str, int]
+
+    def as_dict(self) -> dict[str, object]:
+        return {"input": self.input, "output": self.output, "records": self.records, "flagged": self.flagged,
+                "bit_counts": self.bit_counts}
+
+
+def _check_sets(sets: list[CalibrationSet], instrument: str | None) -> None:
+    if not sets:
+        raise InputError("calibration", None, "at least one calibration set", "none")
+    for s in sets:
+        if instrument is not None and s.instrument != instrument:
+            raise InputError("calibration", None, f"calibrations of {instrument!r}", repr(s.instrument))
+
+
+def _with_neighbours(it: Iterator[L0Chunk]) -> Iterator[tuple[L0Chunk, float | None, float | None]]:
+    prev_last = None
+    held = None
+    for ch in it:
+        if len(ch) == 0:
+            continue
+        if held is not None:
+            yield held, prev_last, float(ch.range[0])
+            prev_last = float(held.range[-1])
+        held = ch
+    if held is not None:
+        yield held, prev_last, None
+
+
+def iter_calibrated(chunks: Iterator[L0Chunk], sets: list[CalibrationSet], with_sigma: bool = True,
+                    engine: str = "numba", digit_min: int = -32768,
+                    digit_max: int = 32767) -> Iterator[dict[str, np.ndarray]]:
+    """Calibrate a stream of L0 chunks; yields L1 chunk dictionaries (see :mod:`.writers`)."""
+    tables = make_tables(sets)
+    nr = tables.A.shape[1]
+    for ch, prev_r, next_r in _with_neighbours(chunks):
+        q = digit_flags(ch.digits, digit_min, digit_max)
+        q |= range_flags(ch.range, np.ones(nr, bool))
+        q |= range_switch_flags(ch.range, prev_r, next_r)
+        out = calibrate(ch.time_ns, ch.range, ch.digits, ch.temperature_C, q, sets, tables, with_sigma, engine)
+        out["time_ns"] = ch.time_ns
+        out["range"] = ch.range
+        yield out
+
+
+def calibrate_l0(l0: str | os.PathLike[str], sets: list[CalibrationSet], chunk_size: int = DEFAULT_CHUNK,
+                 with_sigma: bool = True, engine: str = "numba") -> dict[str, np.ndarray]:
+    """Calibrate a whole L0 file in memory (convenience for small files and tests)."""
+    parts = list(iter_calibrated(iter_l0(l0, chunk_size), sets, with_sigma, engine))
+    keys = ("time_ns", "b_sensor", "b_sc", "sigma_sensor", "sigma_sc", "quality", "range", "set_index")
+    return {k: np.concatenate([p[k] for p in parts]) for k in keys}
+
+
+def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: list[CalibrationSet],
+               chunk_size: int = DEFAULT_CHUNK, with_sigma: bool = True, engine: str = "numba",
+               progress: bool = False) -> RunSummary:
+    """Calibrate one L0 file (CSV or CDF) into one L1 file (``.csv``, ``.cdf`` or ``.nc``), atomically.
+
+    Raises
+    ------
+    InputError
+        A structurally bad L0 file or calibration; no output file is left behind.
+    """
+    from fluxcal.pipeline.quality import BITS
+
+    _check_sets(sets, None)
+    l0 = Path(l0)
+    out = Path(out)
+    if out.resolve() == l0.resolve():
+        raise InputError("--out", None, "an output path different from the input", str(out))
+    prov = "; ".join(f"set {i}: {s.provenance.get('label', '')} {s.provenance.get('sources', '')}".strip()
+                     for i, s in enumerate(sets))
+    meta = {"instrument": sets[0].instrument, "output": str(out), "input": l0.name, "provenance": prov,
+            "input_sha256": file_sha256(l0) if l0.is_file() else ""}
+    counts = dict.fromkeys(BITS, 0)
+    n = flagged = 0
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=None, unit="rec", unit_scale=True, desc=l0.name, leave=False)
+    with open_writer(out, meta) as w:
+        for part in iter_calibrated(iter_l0(l0, chunk_size), sets, with_sigma, engine):
+            w.write(part)
+            q = part["quality"]
+            n += len(q)
+            flagged += int(np.count_nonzero(q))
+            for name, bit in BITS.items():
+                counts[name] += int(np.count_nonzero(q & bit))
+            if bar is not None:
+                bar.update(len(q))
+    if bar is not None:
+        bar.close()
+    return RunSummary(str(l0), str(out), n, flagged, counts)
+
+
+def _task(l0: str, out: str, sets: list[CalibrationSet], chunk_size: int, with_sigma: bool) -> dict[str, object]:
+    try:
+        return {"ok": True, **apply_file(l0, out, sets, chunk_size, with_sigma).as_dict()}
+    except InputError as exc:
+        return {"ok": False, "input": l0, "error": str(exc)}
+
+
+def l0_files(folder: str | os.PathLike[str]) -> list[Path]:
+    """The L0 files of a folder (``*.csv`` and ``*.cdf``, sorted by name)."""
+    p = Path(folder)
+    return sorted(f for f in p.iterdir() if f.is_file() and f.suffix.lower() in (".csv", ".cdf")
+                  and not f.name.startswith("."))
+
+
+def apply_directory(folder: str | os.PathLike[str], out_dir: str | os.PathLike[str], sets: list[CalibrationSet],
+                    out_format: str = "cdf", scheduler: str | None = None, n_workers: int | None = None,
+                    chunk_size: int = DEFAULT_CHUNK, with_sigma: bool = True, progress: bool = True,
+                    client=None) -> list[dict[str, object]]:
+    """Calibrate every L0 file of ``folder`` into ``out_dir/<stem>_l1.<out_format>`` on dask.distributed.
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        Address of a running dask scheduler (``tcp://host:8786``); default a ``LocalCluster``.
+    n_workers : int, optional
+        Workers of the local cluster (default: the CPU count, at most the number of files).
+    client : distributed.Client, optional
+        An existing client (then ``scheduler``/``n_workers`` are ignored).
+
+    Returns
+    -------
+    list of dict
+        One summary per file (``ok``, ``records``, ``flagged`` ... or ``error``), in file order.
+
+    Raises
+    ------
+    InputError
+        No L0 files, or one or more files refused (the message names the first; the others'
+        outputs are complete).
+    """
+    files = l0_files(folder)
+    if not files:
+        raise InputError(str(folder), None, "a folder with L0 files (*.csv, *.cdf)", "none")
+    out_dir = Path(out_dir)
+    if not out_dir.is_dir():
+        raise InputError(str(out_dir), None, "an existing output folder", "no such folder", "create it first")
+    if out_format not in ("cdf", "csv", "nc"):
+        raise InputError("--format", None, "cdf, csv or nc", repr(out_format))
+    outs = [str(out_dir / f"{f.stem}_l1.{out_format}") for f in files]
+    from distributed import Client, LocalCluster, as_completed
+
+    own = None
+    if client is None:
+        if scheduler:
+            try:
+                client = Client(scheduler, timeout="10s")
+            except (OSError, TimeoutError) as exc:
+                raise InputError("--scheduler", None, "the address of a running dask scheduler",
+                                 f"{scheduler!r} ({type(exc).__name__})") from None
+            own = client
+        else:
+            nw = n_workers or min(os.cpu_count() or 1, len(files))
+            cluster = LocalCluster(n_workers=nw, threads_per_worker=1, processes=True, dashboard_address=None)
+            client = Client(cluster)
+            own = (client, cluster)
+    try:
+        sets_f = client.scatter(sets, broadcast=True)
+        futs = [client.submit(_task, str(f), o, sets_f, chunk_size, with_sigma, pure=False)
+                for f, o in zip(files, outs)]
+        results: dict[str, dict[str, object]] = {}
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(futs), unit="file", desc="fluxcal apply")
+        for fut in as_completed(futs):
+            r = fut.result()
+            results[str(r["input"])] = r
+            if bar is not None:
+                bar.update(1)
+        if bar is not None:
+            bar.close()
+    finally:
+        if isinstance(own, tuple):
+            own[0].close()
+            own[1].close()
+        elif own is not None:
+            own.close()
+    ordered = [results[str(f)] for f in files]
+    bad = [r for r in ordered if not r["ok"]]
+    if bad:
+        raise InputError(str(folder), None, "every L0 file sound",
+                         f"{len(bad)} of {len(files)} refused, first: {bad[0]['error']}")
+    return ordered

@@ -1,0 +1,166 @@
+"""Figures and tables of natural-field calibration (in-flight offsets, scalar calibration).
+
+Every figure function returns a matplotlib Figure (Agg backend, never shown); table functions
+return lists of row dicts.  The seed paper has no natural-field calibration, so the "paper"
+column of the rows says so; the SELENE team's in-flight practice is cited instead.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "accuracy_table",
+    "figure_accuracy",
+    "figure_offset_intervals",
+    "figure_scalar_residuals",
+    "format_accuracy_markdown",
+    "scalar_rows",
+]
+
+
+def _figure(**kw: Any) -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib.figure import Figure
+
+    return Figure(**kw)
+
+
+def accuracy_table(compressibilities: tuple[float, ...] = (0.0, 0.02, 0.05, 0.1),
+                   intervals_s: tuple[float, ...] = (300.0, 900.0, 1800.0, 3600.0),
+                   methods: tuple[str, ...] = ("belcher", "davis-smith"), runs: int = 30,
+                   hours: float = 12.0, rate_Hz: float = 1.0, max_compressibility: float = 0.25,
+                   rotation: float = 0.6, min_rotation: float = 0.1, seed: int = 0) -> list[dict[str, Any]]:
+    """Seeded Monte Carlo of in-flight offset accuracy against interval length and compressibility.
+
+    Each run simulates ``hours`` of 1 Hz solar wind (5 nT, angular amplitude ``rotation``, 0.05 nT
+    noise, 300 s correlation time, offsets (0.8, −0.5, 1.2) nT) and estimates the offsets.
+
+    Returns
+    -------
+    list of dict
+        ``method, compressibility, interval_s, runs, failed, intervals_used, rms_error_nT,
+        mean_sigma_nT, z_std, within_3sigma, hours_for_0.1nT`` — the last scales the rms error as
+        ``1/sqrt(duration)`` to the data volume that gives 0.1 nT (rms over the three axes).
+    """
+    from fluxcal.errors import InputError
+    from fluxcal.natural.davis_smith import estimate_offsets
+    from fluxcal.simulate.solarwind import simulate_solar_wind
+
+    rows = []
+    for method in methods:
+        for c in compressibilities:
+            for t in intervals_s:
+                err, sig, used, failed = [], [], [], 0
+                for k in range(runs):
+                    sw = simulate_solar_wind(duration_s=hours * 3600, rate_Hz=rate_Hz, compressibility=c,
+                                             rotation=rotation, seed=seed + 7919 * k + int(1000 * c))
+                    try:
+                        r = estimate_offsets(sw.seconds, sw.b_meas, t, method=method, min_rotation=min_rotation,
+                                             max_compressibility=max_compressibility)
+                    except InputError:
+                        failed += 1
+                        continue
+                    err.append(r.offset_nT - sw.offset_nT)
+                    sig.append(r.sigma_nT)
+                    used.append(r.intervals_used)
+                e, s = np.array(err), np.array(sig)
+                rms = float(np.sqrt(np.mean(e ** 2))) if e.size else float("nan")
+                z = e / s if e.size else np.array([np.nan])
+                rows.append({
+                    "method": method, "rotation": rotation, "compressibility": c, "interval_s": t, "runs": runs,
+                    "failed": failed,
+                    "intervals_used": float(np.mean(used)) if used else 0.0,
+                    "rms_error_nT": rms, "mean_sigma_nT": float(np.mean(s)) if s.size else float("nan"),
+                    "z_std": float(np.std(z)), "within_3sigma": float(np.mean(np.abs(z) < 3)),
+                    "hours_for_0.1nT": hours * (rms / 0.1) ** 2 if e.size else float("nan"),
+                })
+    return rows
+
+
+def format_accuracy_markdown(rows: list[dict[str, Any]]) -> str:
+    """The accuracy table as Markdown."""
+    head = ("| method | δ|B|/B | interval (s) | intervals used | rms error (nT) | mean σ (nT) | z std | "
+            "within 3σ | hours for 0.1 nT |\n|---|---|---|---|---|---|---|---|---|\n")
+    body = "".join(
+        f"| {r['method']} | {r['compressibility']:g} | {r['interval_s']:g} | {r['intervals_used']:.1f} | "
+        f"{r['rms_error_nT']:.4f} | {r['mean_sigma_nT']:.4f} | {r['z_std']:.2f} | {r['within_3sigma']:.2f} | "
+        f"{r['hours_for_0.1nT']:.2g} |\n" for r in rows)
+    return head + body
+
+
+def figure_accuracy(rows: list[dict[str, Any]]) -> Any:
+    """RMS offset error against interval length, one line per method and compressibility."""
+    fig = _figure(figsize=(6.5, 4.0))
+    ax = fig.add_subplot(1, 1, 1)
+    keys = sorted({(r["method"], r["compressibility"]) for r in rows})
+    for m, c in keys:
+        sel = sorted((r for r in rows if r["method"] == m and r["compressibility"] == c),
+                     key=lambda r: r["interval_s"])
+        ax.loglog([r["interval_s"] for r in sel], [r["rms_error_nT"] for r in sel],
+                  "o-" if m == "belcher" else "s--", label=f"{m}, δ|B|/B = {c:g}")
+    ax.axhline(0.1, color="k", lw=0.8, ls=":")
+    ax.set_xlabel("interval length (s)")
+    ax.set_ylabel("rms offset error (nT)")
+    ax.set_title("In-flight offsets from simulated solar wind")
+    ax.legend(fontsize=7)
+    return fig
+
+
+def figure_offset_intervals(result: Any, truth: np.ndarray | None = None) -> Any:
+    """Per-interval offset estimates (used, rejected) with the combined value and its ±3σ band.
+
+    Parameters
+    ----------
+    result : fluxcal.natural.davis_smith.OffsetResult
+    truth : ndarray, shape (3,), optional
+    """
+    fig = _figure(figsize=(7.0, 6.0))
+    used = set(result.used)
+    for k, axis in enumerate("xyz"):
+        ax = fig.add_subplot(3, 1, k + 1)
+        for i, e in enumerate(result.intervals):
+            if not np.isfinite(e.offset_nT[k]):
+                continue
+            t = 0.5 * (e.start_s + e.stop_s) / 3600.0
+            ok = i in used
+            ax.errorbar(t, e.offset_nT[k], yerr=np.sqrt(abs(e.covariance[k, k])), fmt="o" if ok else "x",
+                        color="C0" if ok else "C3", ms=3, lw=0.8)
+        o, s = result.offset_nT[k], result.sigma_nT[k]
+        ax.axhspan(o - 3 * s, o + 3 * s, color="C1", alpha=0.3)
+        ax.axhline(o, color="C1")
+        if truth is not None:
+            ax.axhline(truth[k], color="k", ls="--", lw=0.8)
+        ax.set_ylabel(f"O_{axis} (nT)")
+    ax.set_xlabel("time (h)")
+    fig.suptitle(f"{result.method}: {result.intervals_used} of {len(result.intervals)} intervals used")
+    return fig
+
+
+def figure_scalar_residuals(time: np.ndarray, before: np.ndarray, after: np.ndarray, title: str = "") -> Any:
+    """``|B| − F`` before and after the scalar calibration."""
+    fig = _figure(figsize=(7.0, 4.0))
+    ax = fig.add_subplot(2, 1, 1)
+    ax.plot(time, before, lw=0.5)
+    ax.set_ylabel("before (nT)")
+    ax.set_title(title or "|B| − F")
+    ax = fig.add_subplot(2, 1, 2)
+    ax.plot(time, after, lw=0.5, color="C2")
+    ax.set_ylabel("after (nT)")
+    return fig
+
+
+def scalar_rows(result: Any) -> list[dict[str, Any]]:
+    """One row per parameter: estimate, sigma, whether it is determined (sigma ≤ tolerance)."""
+    rows = []
+    unit = {"scale": result.f_mean_nT, "offse": 1.0, "nonor": np.deg2rad(1.0) * result.f_mean_nT}
+    for n, v, s in zip(result.parameter_names, result.parameters, result.sigma, strict=True):
+        rows.append({"parameter": n, "ours": float(v), "sigma": float(s),
+                     "sigma_nT_equivalent": float(s * unit[n[:5]]),
+                     "held": n not in result.free,
+                     "paper": "not in the seed paper (Olsen et al. 2003 model)"})
+    return rows

@@ -1,0 +1,157 @@
+"""Simulated solar-wind magnetic field with known zero offsets.
+
+The true field is ``B_true(t) = F(t) b̂(t)``:
+
+* ``b̂(t) = (b₀ + a w(t)) / |b₀ + a w(t)|`` — the direction turns about a mean direction
+  ``b₀`` (Parker-spiral-like, random or given); ``w`` is three independent unit-variance
+  Gaussian processes with a turbulence-like spectrum ``P(f) ∝ 1/(1 + (f τ)^{5/3})`` (flat
+  below the break ``1/τ``, Kolmogorov above); ``a = rotation`` sets the angular amplitude;
+* ``F(t) = F₀ (1 + c ξ(t))`` — ``c = compressibility`` is the relative rms of the magnitude,
+  ``ξ`` another unit-variance process of the same spectrum (``c = 0``: purely Alfvénic);
+
+and the reading is ``B_meas = B_true + O + n`` with white Gaussian noise ``n`` (rms
+``noise_nT`` per component).  The offset is added, so ``B_true = B_meas − O``: the convention of
+:mod:`fluxcal.natural.davis_smith`.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from fluxcal.io.atomic import atomic_write
+
+__all__ = ["SolarWind", "correlated_noise", "simulate_solar_wind"]
+
+
+@dataclass(frozen=True)
+class SolarWind:
+    """Simulated data and truth.
+
+    Attributes
+    ----------
+    seconds : ndarray, shape (N,), s
+    time : ndarray, shape (N,), datetime64[ns]
+    b_meas : ndarray, shape (N, 3), nT
+    b_true : ndarray, shape (N, 3), nT
+    offset_nT : ndarray, shape (3,)
+        The true offset (``B_meas = B_true + O``).
+    params : dict
+        The simulation settings.
+    """
+
+    seconds: np.ndarray
+    time: np.ndarray
+    b_meas: np.ndarray
+    b_true: np.ndarray
+    offset_nT: np.ndarray
+    params: dict
+
+    def to_csv(self, path: str | os.PathLike[str]) -> None:
+        """Write ``time, bx, by, bz`` (the contract's §6 input), atomically."""
+        write_vector_csv(path, self.time, self.b_meas)
+
+
+def write_vector_csv(path: str | os.PathLike[str], time: np.ndarray, b: np.ndarray,
+                     f: np.ndarray | None = None) -> None:
+    """Write ``time, bx, by, bz[, f]`` with ISO 8601 UTC times, atomically."""
+    ts = np.datetime_as_string(time.astype("datetime64[ms]"), unit="ms")
+    with atomic_write(path) as fh:
+        fh.write("time,bx,by,bz" + (",f" if f is not None else "") + "\n")
+        if f is None:
+            for t, row in zip(ts, b, strict=True):
+                fh.write(f"{t}Z,{row[0]:.6f},{row[1]:.6f},{row[2]:.6f}\n")
+        else:
+            for t, row, fv in zip(ts, b, f, strict=True):
+                fh.write(f"{t}Z,{row[0]:.6f},{row[1]:.6f},{row[2]:.6f},{fv:.6f}\n")
+
+
+def correlated_noise(rng: np.random.Generator, n: int, dt_s: float, tau_s: float, k: int = 1) -> np.ndarray:
+    """``k`` independent unit-variance Gaussian processes with spectrum ``1/(1 + (f τ)^{5/3})``.
+
+    Parameters
+    ----------
+    rng : numpy Generator
+    n : int
+        Samples.
+    dt_s : float
+        Sampling interval, s.
+    tau_s : float
+        Correlation time (inverse spectral break), s.
+    k : int
+        Number of processes.
+
+    Returns
+    -------
+    ndarray, shape (n, k)
+    """
+    m = 1 << int(np.ceil(np.log2(max(2 * n, 8))))
+    f = np.fft.rfftfreq(m, dt_s)
+    amp = 1.0 / np.sqrt(1.0 + (f * tau_s) ** (5.0 / 3.0))
+    amp[0] = 0.0
+    spec = (rng.standard_normal((k, f.size)) + 1j * rng.standard_normal((k, f.size))) * amp
+    x = np.fft.irfft(spec, n=m, axis=-1)[:, :n]
+    x = x - x.mean(axis=1, keepdims=True)
+    x /= x.std(axis=1, keepdims=True)
+    return x.T
+
+
+def simulate_solar_wind(duration_s: float = 6 * 3600.0, rate_Hz: float = 1.0, field_nT: float = 5.0,
+                        offset_nT: tuple[float, float, float] | np.ndarray = (0.8, -0.5, 1.2),
+                        rotation: float = 0.6, compressibility: float = 0.02, noise_nT: float = 0.05,
+                        correlation_time_s: float = 300.0, mean_direction: np.ndarray | None = None,
+                        start: str = "2008-01-01T00:00:00", seed: int = 0) -> SolarWind:
+    """Simulate solar-wind field data with a known zero offset.
+
+    Parameters
+    ----------
+    duration_s : float
+        Length, s.
+    rate_Hz : float
+        Sampling rate (SELENE LMAG: 32 Hz; 1 Hz averages are typical for offset work).
+    field_nT : float
+        Mean magnitude F₀, nT (about 5 nT at 1 AU).
+    offset_nT : array_like, shape (3,)
+        True offset, nT.
+    rotation : float
+        Angular amplitude ``a`` of the direction fluctuations (dimensionless; 0.6 ≈ Alfvénic).
+    compressibility : float
+        Relative rms of the magnitude, ``std F / F₀``.
+    noise_nT : float
+        White noise per component, nT.
+    correlation_time_s : float
+        Correlation time of the fluctuations, s.
+    mean_direction : array_like, shape (3,), optional
+        ``b₀``; default a random unit vector.
+    start : str
+        ISO 8601 time of the first sample.
+    seed : int
+        Random seed.
+
+    Returns
+    -------
+    SolarWind
+    """
+    rng = np.random.default_rng(seed)
+    dt = 1.0 / rate_Hz
+    n = round(duration_s * rate_Hz)
+    if mean_direction is None:
+        v = rng.standard_normal(3)
+    else:
+        v = np.asarray(mean_direction, dtype=float)
+    b0 = v / np.linalg.norm(v)
+    w = correlated_noise(rng, n, dt, correlation_time_s, k=4)
+    d = b0 + rotation * w[:, :3]
+    bhat = d / np.linalg.norm(d, axis=1, keepdims=True)
+    mag = field_nT * (1.0 + compressibility * w[:, 3])
+    b_true = bhat * mag[:, None]
+    off = np.asarray(offset_nT, dtype=float)
+    b_meas = b_true + off + noise_nT * rng.standard_normal((n, 3))
+    sec = np.arange(n) * dt
+    time = np.datetime64(start, "ns") + (sec * 1e9).astype("timedelta64[ns]")
+    params = dict(duration_s=duration_s, rate_Hz=rate_Hz, field_nT=field_nT, offset_nT=off.tolist(),
+                  rotation=rotation, compressibility=compressibility, noise_nT=noise_nT,
+                  correlation_time_s=correlation_time_s, mean_direction=b0.tolist(), seed=seed)
+    return SolarWind(sec, time, b_meas, b_true, off, params)

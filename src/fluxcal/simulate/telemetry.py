@@ -1,0 +1,295 @@
+"""Simulated L0 telemetry from a known true field (all four ranges, range switches, saturation).
+
+The forward model inverts the correction chain of :mod:`fluxcal.pipeline.chain`::
+
+    B_mirror = R(t) B_sc,   u = Cε B_mirror,   M = round((u + O(T)) / A(T))   (clipped to 16 bits)
+
+with an automatic range selection that, like the instrument, reacts one sample late: a
+field that grows quickly saturates the ADC for a sample before the range switches up.
+The true calibration is returned and can be written as the contract's JSON files, so the
+pipeline's output can be compared with the truth.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fluxcal import __version__
+from fluxcal.io import write_json
+from fluxcal.pipeline.calibration import NEVER, Alignment, CalibrationSet, euler_rotations
+from fluxcal.profile import AXES, SENSOR_ANGLE_KEYS, load_profile
+
+__all__ = ["TelemetrySim", "calibration_dicts", "digits_from_field", "simulate_telemetry", "true_calibration",
+           "write_calibration_files", "write_l0_cdf", "write_l0_csv"]
+
+
+@dataclass(frozen=True)
+class TelemetrySim:
+    """Simulated L0 and its truth.
+
+    Attributes
+    ----------
+    time_ns : (N,) int64 UTC ns; range : (N,) int64; digits : (N, 3) int64; temperature_C : (N,)
+    b_sc : (N, 3) nT, true spacecraft-frame field; b_mirror : (N, 3) nT, true sensor-mirror field
+    saturated : (N,) bool, samples with a component clipped at the ADC limits
+    calibration : CalibrationSet, the truth used
+    """
+
+    time_ns: np.ndarray
+    range: np.ndarray
+    digits: np.ndarray
+    temperature_C: np.ndarray
+    b_sc: np.ndarray
+    b_mirror: np.ndarray
+    saturated: np.ndarray
+    calibration: CalibrationSet
+
+
+def true_calibration(instrument: str = "selene-lmag", alignment_deg: tuple[float, float, float] = (0.05, -0.08, 0.12),
+                     temperature_model: bool = True, rng: np.random.Generator | None = None) -> CalibrationSet:
+    """A calibration truth from the profile (Tables 3, 6, 7), a small alignment deviation and
+    a temperature model (offset slope 0.01 nT/°C, relative sensitivity slope 2e-5 /°C)."""
+    prof = load_profile(instrument)
+    nr = max(prof.ranges) + 1
+    sens = np.array([prof.ranges[r].sensitivity for r in range(nr)])
+    ssig = np.array([prof.ranges[r].sensitivity_sigma for r in range(nr)])
+    off = np.array([prof.ranges[r].offset_nT for r in range(nr)])
+    osig = np.array([prof.ranges[r].offset_sigma_nT for r in range(nr)])
+    ang = np.radians([prof.sensor_angles_deg[k] for k in SENSOR_ANGLE_KEYS])
+    tref = np.full(nr, 14.7 if temperature_model else np.nan)
+    oslope = np.full((nr, 3), 0.01 if temperature_model else 0.0)
+    sslope = np.full((nr, 3), 2e-5 if temperature_model else 0.0)
+    al = Alignment(np.radians(prof.attitude_deg), np.zeros(1, np.int64), np.radians([alignment_deg]),
+                   np.radians([[0.069, 0.18, 0.10]]), np.array([NEVER[0]]), np.array([NEVER[1]]), False)
+    acov = np.diag(np.radians(np.full(6, 0.01)) ** 2)
+    scov = np.stack([np.diag(s ** 2) for s in ssig])
+    return CalibrationSet(prof.name, sens, scov, off, osig, tref, oslope, sslope, ang, acov, al,
+                          provenance={"label": "simulated truth"})
+
+
+def digits_from_field(b_sc: np.ndarray, rng_idx: np.ndarray, temp: np.ndarray, cal: CalibrationSet,
+                      t_ns: np.ndarray | None = None, digit_min: int = -32768,
+                      digit_max: int = 32767) -> tuple[np.ndarray, np.ndarray]:
+    """Forward model: true spacecraft-frame field -> (digits (N, 3) int64, saturated (N,) bool).
+
+    The exact inverse of the correction chain up to the rounding to integers and clipping.
+    """
+    b_sc = np.asarray(b_sc, float)
+    n = b_sc.shape[0]
+    if cal.alignment.is_constant:
+        rot = euler_rotations(cal.alignment.nominal_rad + cal.alignment.deviation_rad[0])
+        bm = b_sc @ rot.T
+    else:
+        ang, _ = cal.alignment.angles_at(np.zeros(n, np.int64) if t_ns is None else t_ns)
+        bm = np.einsum("nij,nj->ni", euler_rotations(ang), b_sc)
+    u = bm @ cal.c_eps.T
+    r = np.asarray(rng_idx, np.int64)
+    has_t = np.isfinite(cal.temperature_reference_C[r])
+    dt = np.where(has_t, temp - np.nan_to_num(cal.temperature_reference_C[r]), 0.0)[:, None]
+    a = cal.sensitivity[r] * (1 + cal.sensitivity_rel_slope[r] * dt)
+    o = cal.offset[r] + cal.offset_slope[r] * dt
+    m = np.round((u + o) / a)
+    sat = ((m <= digit_min) | (m >= digit_max)).any(axis=1)
+    return np.clip(m, digit_min, digit_max).astype(np.int64), sat
+
+
+def _autorange(u_abs_max_digits: np.ndarray, limit: float) -> np.ndarray:
+    """Most sensitive range whose reading stays under ``limit`` digits; shape (N, R) -> (N,)."""
+    ok = u_abs_max_digits < limit
+    ok[:, -1] = True
+    return np.argmax(ok, axis=1)
+
+
+def simulate_telemetry(n: int = 4096, seed: int = 0, rate_Hz: float = 32.0, start: str = "2008-01-01T00:00:00",
+                       cal: CalibrationSet | None = None, noise_nT: float = 0.0, saturation_spikes: int = 3,
+                       instrument: str = "selene-lmag") -> TelemetrySim:
+    """Simulate L0 telemetry whose field sweeps 5 nT -> 50000 nT -> 5 nT (log-scale) so that all
+    four ranges are used, with range switches, a one-sample range-selection lag (saturation
+    on fast rises) and ``saturation_spikes`` short spikes beyond the current range.
+
+    Parameters
+    ----------
+    n : int
+        Number of samples (at least 64).
+    seed : int
+        Seed of the numpy Generator (noise, directions, spikes).
+    noise_nT : float
+        Gaussian noise added to the true sensor-frame field (1 sigma, per axis).
+    """
+    if n < 64:
+        from fluxcal.errors import InputError
+
+        raise InputError("--samples", None, "at least 64 samples", str(n))
+    g = np.random.default_rng(seed)
+    cal = cal or true_calibration(instrument)
+    dt_ns = round(1e9 / rate_Hz)
+    t0 = int(np.datetime64(start, "ns").astype(np.int64))
+    t = t0 + np.arange(n, dtype=np.int64) * dt_ns
+    x = np.linspace(0.0, 1.0, n)
+    amp = 10 ** (0.7 + 4.0 * (1 - np.abs(2 * x - 1)) ** 1.5)  # 5 nT .. 50 000 nT .. 5 nT
+    phase = 2 * np.pi * (3 * x + g.uniform())
+    tilt = 0.6 * np.sin(2 * np.pi * 2 * x + g.uniform(0, 6.3))
+    direction = np.stack([np.cos(tilt) * np.cos(phase), np.cos(tilt) * np.sin(phase), np.sin(tilt)], axis=1)
+    b_sc = amp[:, None] * direction
+    temp = 0.0 + 30.0 * np.sin(2 * np.pi * x + g.uniform(0, 6.3))
+    # the range each sample needs, selected one sample late
+    rot = euler_rotations(cal.alignment.nominal_rad + cal.alignment.deviation_rad[0])
+    u = np.abs((b_sc @ rot.T) @ cal.c_eps.T)
+    need = _autorange(u.max(axis=1)[:, None] / cal.sensitivity.min(axis=1)[None, :], 0.9 * 32767)
+    rng_idx = np.concatenate([[need[0]], need[:-1]])
+    spikes = g.choice(np.arange(8, n - 8), size=saturation_spikes, replace=False) if saturation_spikes else []
+    for s in spikes:  # a short burst beyond the range in use (e.g. a thruster firing)
+        scale = 1.5 * 32767 * cal.sensitivity[rng_idx[s]].max() / max(np.abs(b_sc[s]).max(), 1e-9)
+        b_sc[s:s + 2] *= scale
+    if noise_nT:
+        b_sc = b_sc + g.normal(0.0, noise_nT, b_sc.shape)
+    digits, sat = digits_from_field(b_sc, rng_idx, temp, cal, t)
+    bm = b_sc @ rot.T
+    return TelemetrySim(t, rng_idx.astype(np.int64), digits, temp, b_sc, bm, sat, cal)
+
+
+# --------------------------------------------------------------------------- files
+def write_l0_csv(path: str | os.PathLike[str], sim: TelemetrySim, temperature: bool = True) -> Path:
+    """Write the simulated L0 as the contract's CSV (``time, range, mx, my, mz[, temperature_C]``)."""
+    from fluxcal.io import atomic_write
+
+    t = np.char.add(np.datetime_as_string(sim.time_ns.astype("datetime64[ns]"), unit="ns"), "Z")
+    cols = [t, sim.range.astype(str), *(sim.digits[:, j].astype(str) for j in range(3))]
+    header = "time,range,mx,my,mz"
+    if temperature:
+        cols.append(np.char.mod("%.3f", sim.temperature_C))
+        header += ",temperature_C"
+    lines = cols[0].astype(object)
+    for c in cols[1:]:
+        lines = lines + "," + c.astype(object)
+    with atomic_write(path) as fh:
+        fh.write(header + "\n")
+        fh.write("\n".join(lines.tolist()) + "\n")
+    return Path(path)
+
+
+def write_l0_cdf(path: str | os.PathLike[str], sim: TelemetrySim | None = None, *, time_ns=None, rng=None,
+                 digits=None, temperature_C=None) -> Path:
+    """Write L0 as an ISTP CDF: ``Epoch`` (TT2000), ``digits`` (N, 3) INT4 with labels, ``range``
+    (INT1), ``temperature_C`` (DOUBLE).  Either a :class:`TelemetrySim` or the arrays."""
+    import cdflib
+
+    from fluxcal.pipeline._time import datetime64_to_tt2000
+
+    if sim is not None:
+        time_ns, rng, digits, temperature_C = sim.time_ns, sim.range, sim.digits, sim.temperature_C
+    p = Path(path)
+    tmp = p.with_name(f".{p.name}.{os.getpid()}.part.cdf")
+    tt = datetime64_to_tt2000(np.asarray(time_ns, np.int64).astype("datetime64[ns]"))
+    C = cdflib.cdfwrite.CDF
+    cdf = C(str(tmp), cdf_spec={"Majority": "Row_major", "Compressed": False}, delete=True)
+    try:
+        g = {"Project": "ISTP>International Solar-Terrestrial Physics", "Source_name": "SELENE>simulated",
+             "Discipline": "Space Physics>Magnetospheric Science", "Data_type": "L0>raw telemetry",
+             "Descriptor": "LMAG>fluxgate magnetometer", "Data_version": "1", "Logical_file_id": p.stem,
+             "Logical_source": "selene_lmag_l0", "Logical_source_description": "raw fluxgate digits",
+             "PI_name": "unknown", "PI_affiliation": "unknown", "TEXT": "simulated by fluxcal",
+             "Instrument_type": "Magnetic Fields (space)", "Mission_group": "SELENE",
+             "Generated_by": f"fluxcal {__version__}"}
+        cdf.write_globalattrs({k: {0: v} for k, v in g.items()})
+
+        def spec(name, dtype, dims=None, ne=1, rv=True):
+            return {"Variable": name, "Var_Type": "zVariable", "Data_Type": dtype, "Num_Elements": ne,
+                    "Rec_Vary": rv, "Dim_Sizes": dims or [], "Compress": 0}
+
+        cdf.write_var(spec("Epoch", C.CDF_TIME_TT2000),
+                      {"FIELDNAM": "Epoch", "CATDESC": "sample time", "VAR_TYPE": "support_data", "UNITS": "ns",
+                       "FILLVAL": [np.int64(-9223372036854775808), "CDF_TIME_TT2000"],
+                       "VALIDMIN": [np.int64(tt.min()), "CDF_TIME_TT2000"],
+                       "VALIDMAX": [np.int64(tt.max()), "CDF_TIME_TT2000"], "MONOTON": "INCREASE"}, tt)
+        cdf.write_var(spec("digits", C.CDF_INT4, [3]),
+                      {"FIELDNAM": "digits", "CATDESC": "raw ADC readings mx, my, mz", "VAR_TYPE": "data",
+                       "DEPEND_0": "Epoch", "LABL_PTR_1": "digits_labl", "UNITS": "digit",
+                       "FILLVAL": [np.int32(-2147483648), "CDF_INT4"], "VALIDMIN": [np.int32(-32768), "CDF_INT4"],
+                       "VALIDMAX": [np.int32(32767), "CDF_INT4"], "FORMAT": "I6", "DISPLAY_TYPE": "time_series",
+                       "COORDINATE_SYSTEM": "SENSOR"},
+                      np.asarray(digits).astype(np.int32))
+        cdf.write_var(spec("digits_labl", C.CDF_CHAR, [3], 2, False),
+                      {"FIELDNAM": "digits labels", "VAR_TYPE": "metadata", "CATDESC": "labels"},
+                      np.array(["mx", "my", "mz"]))
+        cdf.write_var(spec("range", C.CDF_INT1),
+                      {"FIELDNAM": "range", "CATDESC": "range in use", "VAR_TYPE": "support_data",
+                       "DEPEND_0": "Epoch", "UNITS": " ", "FILLVAL": [np.int8(-128), "CDF_INT1"],
+                       "VALIDMIN": [np.int8(0), "CDF_INT1"], "VALIDMAX": [np.int8(3), "CDF_INT1"]},
+                      np.asarray(rng).astype(np.int8))
+        if temperature_C is not None:
+            cdf.write_var(spec("temperature_C", C.CDF_DOUBLE),
+                          {"FIELDNAM": "temperature", "CATDESC": "sensor temperature", "VAR_TYPE": "support_data",
+                           "DEPEND_0": "Epoch", "UNITS": "degC", "FILLVAL": [-1e31, "CDF_DOUBLE"],
+                           "VALIDMIN": [-150.0, "CDF_DOUBLE"], "VALIDMAX": [150.0, "CDF_DOUBLE"]},
+                          np.asarray(temperature_C, np.float64))
+    finally:
+        cdf.close()
+    os.replace(tmp, p)
+    return p
+
+
+def calibration_dicts(cal: CalibrationSet, instrument: str | None = None) -> dict[str, dict[str, Any]]:
+    """The contract's RESULT.json, OFFSETS.json and ALIGNMENT.json contents for a calibration."""
+    from fluxcal.geometry import c_delta, coil_interaxis_angles, sensor_interaxis_angles
+    from fluxcal.profile import COIL_ANGLE_KEYS
+
+    inst = instrument or cal.instrument
+    prof = load_profile(inst) if inst == cal.instrument else load_profile(cal.instrument)
+    coil = {k: float(prof.coil_angles_deg[k]) for k in COIL_ANGLE_KEYS}
+    coil_sig = dict.fromkeys(COIL_ANGLE_KEYS, 0.01)
+    cd = np.radians([coil[k] for k in COIL_ANGLE_KEYS])
+    inter = {"sensor": {k: float(np.degrees(v)) for k, v in sensor_interaxis_angles(cal.c_eps).items()},
+             "coil": {k: float(np.degrees(v)) for k, v in coil_interaxis_angles(c_delta(cd[:3], cd[3:])).items()}}
+    deg = np.degrees(cal.sensor_angles_rad)
+    dsig = np.degrees(np.sqrt(np.diag(cal.sensor_angles_cov)))
+    angles = dict(zip(SENSOR_ANGLE_KEYS, deg.tolist()))
+    sig = dict(zip(SENSOR_ANGLE_KEYS, dsig.tolist()))
+    ranges = {}
+    oranges = {}
+    for r in range(cal.n_ranges):
+        if not np.all(np.isfinite(cal.sensitivity[r])):
+            continue
+        ranges[str(r)] = {"sensitivity_nT_per_digit": dict(zip(AXES, cal.sensitivity[r].tolist())),
+                          "sensitivity_sigma": dict(zip(AXES, np.sqrt(np.diag(cal.sensitivity_cov[r])).tolist())),
+                          "sensor_angles_deg": angles, "sensor_angles_sigma_deg": sig, "coil_angles_deg": coil,
+                          "coil_angles_sigma_deg": coil_sig, "min_correlation": 0.9999, "used_in_average": r > 0}
+        o = {"offset_nT": dict(zip(AXES, cal.offset[r].tolist())),
+             "offset_sigma_nT": dict(zip(AXES, cal.offset_sigma[r].tolist())),
+             "temperature_slope_nT_per_C": dict(zip(AXES, cal.offset_slope[r].tolist())),
+             "temperature_slope_sigma": dict.fromkeys(AXES, 0.0),
+             "temperature_dependence_significant": {a: bool(cal.offset_slope[r, i] != 0) for i, a in enumerate(AXES)}}
+        if np.isfinite(cal.temperature_reference_C[r]):
+            o["temperature_model"] = {
+                "reference_C": float(cal.temperature_reference_C[r]),
+                "offset_slope_nT_per_C": dict(zip(AXES, cal.offset_slope[r].tolist())),
+                "sensitivity_rel_slope_per_C": dict(zip(AXES, cal.sensitivity_rel_slope[r].tolist()))}
+        oranges[str(r)] = o
+    ground = {"instrument": inst, "fluxcal_version": __version__, "ranges": ranges,
+              "average": {"ranges_used": [1, 2, 3], "sensor_angles_deg": angles, "sensor_angles_sigma_deg": sig,
+                          "coil_angles_deg": coil},
+              "interaxis_deg": inter}
+    offsets = {"instrument": inst, "fluxcal_version": __version__, "ranges": oranges}
+    al = cal.alignment
+    d = np.degrees(al.deviation_rad[0])
+    s = np.degrees(al.sigma_rad[0])
+    keys = ("alpha_deg", "beta_deg", "gamma_deg")
+    alignment = {"instrument": inst, "fluxcal_version": __version__, **dict(zip(keys, d.tolist())),
+                 "sigma": dict(zip(keys, s.tolist())), "chi2_reduced": 1.0, "events": []}
+    return {"ground": ground, "offsets": offsets, "alignment": alignment}
+
+
+def write_calibration_files(folder: str | os.PathLike[str], cal: CalibrationSet,
+                            instrument: str | None = None) -> dict[str, Path]:
+    """Write RESULT.json, OFFSETS.json and ALIGNMENT.json of ``cal`` into ``folder``."""
+    f = Path(folder)
+    out = {}
+    for key, name in (("ground", "RESULT.json"), ("offsets", "OFFSETS.json"), ("alignment", "ALIGNMENT.json")):
+        out[key] = f / name
+        write_json(out[key], calibration_dicts(cal, instrument)[key])
+    return out

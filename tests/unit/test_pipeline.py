@@ -1,0 +1,277 @@
+"""The telemetry pipeline: truth recovery, chunking, flags, uncertainty, alignment series."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+
+from fluxcal.geometry import is_rotation, rotation, rotation_derivatives
+from fluxcal.pipeline import calibrate, calibrate_l0, load_calibration, quality
+from fluxcal.pipeline.calibration import c_epsilon_derivatives, euler_derivatives, euler_rotations
+from fluxcal.pipeline.chain import make_tables
+from fluxcal.pipeline.quality import range_switch_flags
+from fluxcal.pipeline.readers import L0Chunk
+from fluxcal.pipeline.run import iter_calibrated
+from fluxcal.simulate.telemetry import digits_from_field, simulate_telemetry, write_l0_cdf, write_l0_csv
+from tests.strategies_pipeline import calibration, field_in_range, write_fixtures
+
+N = 3000
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return simulate_telemetry(N, seed=7)
+
+
+def _quant_bound(sim, cal, q_ok):
+    """|error| bound from rounding to integer digits: 0.5 digit through Rᵀ Cε⁻¹, plus 1e-9 nT."""
+    m = euler_rotations(cal.alignment.nominal_rad + cal.alignment.deviation_rad[0]).T @ np.linalg.inv(cal.c_eps)
+    a = cal.sensitivity[sim.range]
+    return 0.5 * np.abs(a[q_ok]) @ np.abs(m).T + 1e-9
+
+
+@pytest.mark.parametrize("fmt", ["cdf", "csv"])
+def test_truth_recovered_all_ranges(sim, tmp_path, fmt):
+    """Simulated L0 (all four ranges, switches, saturation) -> output equals the truth within quantization."""
+    f = tmp_path / f"l0.{fmt}"
+    (write_l0_cdf if fmt == "cdf" else write_l0_csv)(f, sim)
+    files = write_fixtures(tmp_path)
+    cal = load_calibration(files["ground"], files["offsets"], files["alignment"])
+    out = calibrate_l0(f, [cal], chunk_size=777)
+    assert set(np.unique(sim.range)) == {0, 1, 2, 3}
+    # one output record per input record, in order
+    np.testing.assert_array_equal(out["time_ns"], sim.time_ns)
+    q = out["quality"]
+    sat = (q & quality.SATURATED) != 0
+    np.testing.assert_array_equal(sat, sim.saturated)
+    sw = np.flatnonzero(np.diff(sim.range))
+    assert sw.size >= 6
+    expect_sw = np.zeros(N, bool)
+    expect_sw[sw] = expect_sw[sw + 1] = True
+    np.testing.assert_array_equal((q & quality.RANGE_SWITCH) != 0, expect_sw)
+    ok = q == 0
+    bound = _quant_bound(sim, cal, ok)
+    # CSV stores temperatures with 3 decimals: allow the tiny temperature-model difference
+    slack = 1.0 if fmt == "cdf" else 1.02
+    assert np.all(np.abs(out["b_sc"][ok] - sim.b_sc[ok]) <= slack * bound + (0 if fmt == "cdf" else 1e-5))
+    assert np.all(np.abs(out["b_sensor"][ok] - sim.b_mirror[ok]) <= 2 * bound)
+    for r in range(4):  # every range has good samples
+        assert np.count_nonzero(ok & (sim.range == r)) > 50
+
+
+def _perturbed(cal, g):
+    """A calibration drawn around the truth by its own sigmas (what a real campaign delivers)."""
+    sA = np.sqrt(np.einsum("rii->ri", cal.sensitivity_cov))
+    sE = np.sqrt(np.diag(cal.sensor_angles_cov))
+    al = cal.alignment
+    al2 = dataclasses.replace(al, deviation_rad=al.deviation_rad + g.normal(0, 1, 3) * al.sigma_rad)
+    return dataclasses.replace(cal, sensitivity=cal.sensitivity + g.normal(0, 1, sA.shape) * sA,
+                               offset=cal.offset + g.normal(0, 1, cal.offset.shape) * cal.offset_sigma,
+                               sensor_angles_rad=cal.sensor_angles_rad + g.normal(0, 1, 6) * sE, alignment=al2)
+
+
+def test_truth_within_calibration_uncertainty_coverage():
+    """Monte Carlo (seeded): with calibrations drawn around the truth by their sigmas, the
+    reported per-vector sigma is honest: ~68 % / ~95 % of errors within 1σ / 2σ."""
+    z = []
+    for seed in range(30):
+        sim = simulate_telemetry(400, seed=seed)
+        g = np.random.default_rng(1000 + seed)
+        cal = _perturbed(sim.calibration, g)
+        q0 = np.zeros(400, np.uint16)
+        out = calibrate(sim.time_ns, sim.range, sim.digits.astype(float), sim.temperature_C, q0, [cal])
+        ok = ~sim.saturated
+        z.append(((out["b_sc"] - sim.b_sc) / out["sigma_sc"])[ok])
+    z = np.concatenate(z).ravel()
+    c1, c2 = np.mean(np.abs(z) < 1), np.mean(np.abs(z) < 2)
+    assert 0.55 < c1 < 0.8, c1
+    assert 0.88 < c2 < 0.99, c2
+
+
+def test_sigma_matches_monte_carlo_propagation():
+    """First-order propagated sigma equals the spread of outputs over calibrations drawn by the sigmas."""
+    cal = calibration()
+    t = np.zeros(4, np.int64) + np.arange(4)
+    rng = np.array([0, 1, 2, 3])
+    dig = np.array([[20000.0, -15000, 9000], [-30000, 12000, 5000], [25000, 25000, -25000], [10000, -20000, 30000]])
+    temp = np.array([-20.0, 0.0, 10.0, 30.0])
+    q = np.zeros(4, np.uint16)
+    ref = calibrate(t, rng, dig, temp, q, [cal])
+    g = np.random.default_rng(3)
+    outs = np.array([calibrate(t, rng, dig, temp, q, [_perturbed(cal, g)], with_sigma=False)["b_sc"]
+                     for _ in range(600)])
+    spread = outs.std(axis=0)
+    # remove the quantization term (not a calibration draw) before comparing
+    a = cal.sensitivity[rng]
+    mm = euler_rotations(cal.alignment.nominal_rad + cal.alignment.deviation_rad[0]).T @ np.linalg.inv(cal.c_eps)
+    qvar = (np.abs(mm) ** 2 @ (a ** 2 / 12).T).T
+    pred = np.sqrt(ref["sigma_sc"] ** 2 - qvar)
+    np.testing.assert_allclose(spread, pred, rtol=0.12)
+
+
+def test_numba_kernel_equals_numpy_reference(sim):
+    cal = calibration(alignment_series=True)
+    t = np.datetime64("2007-12-31T18:00", "ns").astype(np.int64) + np.arange(N, dtype=np.int64) * 30_000_000_000
+    q = quality.digit_flags(sim.digits.astype(float))
+    a = calibrate(t, sim.range, sim.digits.astype(float), sim.temperature_C, q, [cal], engine="numba")
+    b = calibrate(t, sim.range, sim.digits.astype(float), sim.temperature_C, q, [cal], engine="numpy")
+    for k in ("b_sensor", "b_sc", "sigma_sensor", "sigma_sc"):
+        np.testing.assert_allclose(a[k], b[k], rtol=1e-12, atol=1e-9)
+    np.testing.assert_array_equal(a["quality"], b["quality"])
+
+
+def test_chunking_gives_identical_output(sim, tmp_path):
+    """Tiny chunks (range switches across chunk borders) give exactly the one-pass result, and
+    identical output files."""
+    f = write_l0_cdf(tmp_path / "l0.cdf", sim)
+    cal = calibration()
+    whole = calibrate_l0(f, [cal], chunk_size=10 ** 6)
+    for cs in (1, 7, 256):
+        part = calibrate_l0(f, [cal], chunk_size=cs) if cs > 1 else None
+        if part is None:  # chunk size 1: only a prefix, to keep the test fast
+            chunks = [L0Chunk(i, sim.time_ns[i:i + 1], sim.range[i:i + 1].astype(float),
+                              sim.digits[i:i + 1].astype(float), sim.temperature_C[i:i + 1]) for i in range(400)]
+            parts = list(iter_calibrated(iter(chunks), [cal]))
+            q1 = np.concatenate([p["quality"] for p in parts])
+            np.testing.assert_array_equal(q1, whole["quality"][:400] & ~np.uint16(
+                quality.RANGE_SWITCH * (np.arange(400) == 399)))
+            continue
+        for k in whole:
+            np.testing.assert_array_equal(part[k], whole[k])
+    from fluxcal.pipeline import apply_file
+
+    apply_file(f, tmp_path / "a.csv", [cal], chunk_size=13)
+    apply_file(f, tmp_path / "b.csv", [cal], chunk_size=10 ** 6)
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+
+
+@settings(max_examples=60)
+@given(field_in_range())
+def test_round_trip_field_digits_field(case):
+    """Property: true field -> digits -> field returns the field within half a digit (through Cε⁻¹, Rᵀ)."""
+    b, r = case
+    cal = calibration()
+    temp = np.array([5.0])
+    dig, sat = digits_from_field(b[None], np.array([r]), temp, cal)
+    assert not sat.any()
+    out = calibrate(np.zeros(1, np.int64), np.array([r]), dig.astype(float), temp, np.zeros(1, np.uint16), [cal])
+    m = euler_rotations(cal.alignment.nominal_rad + cal.alignment.deviation_rad[0]).T @ np.linalg.inv(cal.c_eps)
+    a = cal.sensitivity[r] * (1 + cal.sensitivity_rel_slope[r] * (5.0 - cal.temperature_reference_C[r]))
+    bound = 0.5 * np.abs(m) @ a + 1e-9 * max(1.0, np.abs(b).max())
+    assert np.all(np.abs(out["b_sc"][0] - b) <= bound)
+    assert out["quality"][0] == 0
+
+
+# ------------------------------------------------------------------ flags, parametrized
+def _one(digits, rng=0, temp=10.0, t=0, cal=None):
+    cal = cal or calibration()
+    d = np.asarray([digits], float)
+    q = quality.digit_flags(d) | quality.range_flags(np.array([float(rng)]), np.ones(4, bool))
+    return calibrate(np.array([t], np.int64), np.array([float(rng)]), d,
+                     None if temp is None else np.array([temp]), q, [cal])
+
+
+@pytest.mark.parametrize(("digits", "rng", "temp", "bit", "nan"), [
+    ([40000, 0, 0], 0, 10.0, quality.INVALID_DIGITS, True),
+    ([0, -32769, 0], 0, 10.0, quality.INVALID_DIGITS, True),
+    ([1.5, 0, 0], 0, 10.0, quality.INVALID_DIGITS, True),
+    ([np.nan, 0, 0], 0, 10.0, quality.FILL, True),
+    ([32767, 0, 0], 0, 10.0, quality.SATURATED, False),
+    ([0, 0, -32768], 0, 10.0, quality.SATURATED, False),
+    ([0, 0, 0], 4, 10.0, quality.INVALID_RANGE, True),
+    ([0, 0, 0], -1, 10.0, quality.INVALID_RANGE, True),
+    ([0, 0, 0], np.nan, 10.0, quality.INVALID_RANGE, True),
+    ([0, 0, 0], 0, np.nan, quality.TEMPERATURE_BAD, False),
+    ([0, 0, 0], 0, None, quality.TEMPERATURE_BAD, False),
+    ([0, 0, 0], 0, 400.0, quality.TEMPERATURE_BAD, False),
+])
+def test_bad_sample_is_flagged_and_kept(digits, rng, temp, bit, nan):
+    out = _one(digits, rng, temp)
+    assert out["quality"][0] & bit
+    assert out["b_sc"].shape == (1, 3)
+    assert np.isnan(out["b_sc"]).all() == nan
+    assert np.isnan(out["b_sensor"]).all() == nan
+
+
+def test_uncalibrated_range_and_no_temperature_model():
+    cal = calibration(temperature_model=False)
+    cal = dataclasses.replace(cal, sensitivity=np.where(np.arange(4)[:, None] == 2, np.nan, cal.sensitivity))
+    out = _one([100, 100, 100], rng=2, cal=cal)
+    assert out["quality"][0] == quality.UNCALIBRATED_RANGE and np.isnan(out["b_sc"]).all()
+    out = _one([100, 100, 100], rng=1, temp=None, cal=cal)  # no model: a missing temperature is fine
+    assert out["quality"][0] == 0
+
+
+def test_outside_validity_flagged_with_nearest_set():
+    base = calibration()
+    t0 = int(np.datetime64("2008-01-01T00:00", "ns").astype(np.int64))
+    day = 86_400 * 10 ** 9
+    s1 = dataclasses.replace(base, valid_from_ns=t0, valid_to_ns=t0 + day)
+    s2 = dataclasses.replace(base, valid_from_ns=t0 + 2 * day, valid_to_ns=t0 + 3 * day,
+                             offset=base.offset + 1.0)
+    t = np.array([t0 - 1, t0 + 10, t0 + day + 10, t0 + 2 * day + 5, t0 + 4 * day], np.int64)
+    n = t.size
+    out = calibrate(t, np.zeros(n), np.full((n, 3), 100.0), np.full(n, 10.0), np.zeros(n, np.uint16), [s1, s2])
+    flagged = (out["quality"] & quality.OUTSIDE_VALIDITY) != 0
+    np.testing.assert_array_equal(flagged, [True, False, True, False, True])
+    np.testing.assert_array_equal(out["set_index"], [0, 0, 0, 1, 1])
+    assert np.all(np.isfinite(out["b_sc"]))
+
+
+def test_range_switch_flags_across_chunks():
+    r = np.array([0, 0, 1, 1, 1, 2, 2])
+    whole = range_switch_flags(r)
+    np.testing.assert_array_equal(whole != 0, [0, 1, 1, 0, 1, 1, 0])
+    a = range_switch_flags(r[:3], None, r[3])
+    b = range_switch_flags(r[3:], r[2], None)
+    np.testing.assert_array_equal(np.concatenate([a, b]), whole)
+
+
+# ------------------------------------------------------------------ geometry pieces
+def test_euler_rotations_match_geometry_and_derivatives():
+    g = np.random.default_rng(0)
+    ang = g.uniform(-1, 1, (5, 3))
+    r = euler_rotations(ang)
+    d = euler_derivatives(ang)
+    for k in range(5):
+        np.testing.assert_allclose(r[k], rotation(*ang[k]), atol=1e-14)
+        np.testing.assert_allclose(d[k], rotation_derivatives(*ang[k]), atol=1e-8)
+
+
+def test_c_epsilon_derivatives_finite_differences():
+    from fluxcal.geometry import c_epsilon
+
+    a = np.radians([0.328, -0.035, -0.377, 0.481, 0.324, -0.041]) * 50
+    d = c_epsilon_derivatives(a)
+    h = 1e-6
+    for k in range(6):
+        e = np.zeros(6)
+        e[k] = h
+        fd = (c_epsilon((a + e)[:3], (a + e)[3:]) - c_epsilon((a - e)[:3], (a - e)[3:])) / (2 * h)
+        np.testing.assert_allclose(d[k], fd, atol=1e-9)
+
+
+def test_alignment_series_slerp_stays_rotation_and_hits_events():
+    cal = calibration(alignment_series=True)
+    al = cal.alignment
+    t = np.linspace(al.times_ns[0] - 3600e9, al.times_ns[-1] + 3600e9, 101).astype(np.int64)
+    ang, _sig = al.angles_at(t)
+    for m in euler_rotations(ang):
+        assert is_rotation(m, 1e-12)
+    at, _ = al.angles_at(al.times_ns)
+    np.testing.assert_allclose(at, al.nominal_rad + al.deviation_rad, atol=1e-12)
+    # before the first / after the last event the nearest event's rotation holds
+    np.testing.assert_allclose(ang[0], at[0], atol=1e-12)
+    np.testing.assert_allclose(ang[-1], at[-1], atol=1e-12)
+    out = al.outside(np.array([al.times_ns[0] - 86400 * 10 ** 9, al.times_ns[0]], np.int64))
+    np.testing.assert_array_equal(out, [True, False])
+
+
+def test_tables_stack_sets():
+    c = calibration()
+    t = make_tables([c, c])
+    assert t.A.shape == (2, 4, 3) and t.g_eps.shape == (2, 6, 3, 3)
+    np.testing.assert_allclose(t.c_inv[0] @ c.c_eps, np.eye(3), atol=1e-14)

@@ -1,0 +1,209 @@
+"""Pipeline I/O: readers, ISTP CDF / NetCDF / CSV writers, atomicity, kill-and-rerun, dask directory mode."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from fluxcal.errors import InputError
+from fluxcal.pipeline import apply_directory, apply_file, calibrate_l0, iter_l0
+from fluxcal.pipeline._time import datetime64_to_tt2000, tt2000_to_datetime64
+from fluxcal.simulate.telemetry import simulate_telemetry, write_l0_cdf, write_l0_csv
+from tests.strategies_pipeline import calibration, good_rows, write_fixtures, write_l0_csv_rows
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return simulate_telemetry(1500, seed=11)
+
+
+@pytest.fixture(scope="module")
+def cal():
+    return calibration()
+
+
+def test_cdf_output_is_istp_and_loads_with_cdf_to_xarray(sim, cal, tmp_path):
+    from cdflib.xarray import cdf_to_xarray
+
+    l0 = write_l0_cdf(tmp_path / "l0.cdf", sim)
+    apply_file(l0, tmp_path / "l1.cdf", [cal])
+    ds = cdf_to_xarray(str(tmp_path / "l1.cdf"), to_datetime=True)
+    assert ds.sizes["Epoch"] == 1500
+    for v in ("B_sensor", "B_sc", "B_sensor_sigma", "B_sc_sigma"):
+        a = ds[v].attrs
+        assert a["UNITS"] == "nT" and ds[v].dims == ("Epoch", "component")
+        for key in ("FIELDNAM", "CATDESC", "VAR_TYPE", "DEPEND_0", "LABL_PTR_1", "FILLVAL", "VALIDMIN", "VALIDMAX",
+                    "FORMAT", "COORDINATE_SYSTEM", "DISPLAY_TYPE"):
+            assert key in a, (v, key)
+    labels = [s.strip() for s in ds["B_sc_labl"].values]
+    assert labels == ["Bx_sc", "By_sc", "Bz_sc"]
+    assert "B_sc_labl" in ds.coords
+    assert ds["B_sc"].attrs["COORDINATE_SYSTEM"] == "SC"
+    for g in ("Project", "Source_name", "Discipline", "Data_type", "Descriptor", "Data_version", "Logical_file_id",
+              "PI_name", "PI_affiliation", "TEXT", "Instrument_type", "Mission_group", "Logical_source",
+              "Logical_source_description"):
+        assert g in ds.attrs, g
+    ref = calibrate_l0(l0, [cal])
+    b = ds["B_sc"].values
+    ok = ref["quality"] == 0
+    np.testing.assert_array_equal(b[ok], ref["b_sc"][ok])
+    np.testing.assert_array_equal(ds["quality"].values, ref["quality"])
+    np.testing.assert_array_equal(ds["Epoch"].values.astype("datetime64[ns]").astype(np.int64), sim.time_ns)
+
+
+def test_netcdf_and_csv_outputs(sim, cal, tmp_path):
+    import xarray as xr
+
+    l0 = write_l0_csv(tmp_path / "l0.csv", sim)
+    apply_file(l0, tmp_path / "l1.nc", [cal])
+    apply_file(l0, tmp_path / "l1.csv", [cal])
+    ref = calibrate_l0(l0, [cal])
+    with xr.open_dataset(tmp_path / "l1.nc", engine="h5netcdf") as ds:
+        assert ds["b_sc"].attrs["units"] == "nT"
+        np.testing.assert_array_equal(ds["b_sc"].values, ref["b_sc"])
+        np.testing.assert_array_equal(ds["time"].values.astype("datetime64[ns]").astype(np.int64), sim.time_ns)
+    with open(tmp_path / "l1.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 1500
+    assert list(rows[0])[:8] == ["time", "bx_sensor", "by_sensor", "bz_sensor", "bx_sc", "by_sc", "bz_sc", "quality"]
+    bx = np.array([float(r["bx_sc"]) for r in rows])
+    np.testing.assert_allclose(bx, ref["b_sc"][:, 0], atol=1e-6, equal_nan=True)
+    assert [int(r["quality"]) for r in rows] == ref["quality"].tolist()
+
+
+def test_tt2000_round_trip_across_leap_second():
+    t = np.array(["2008-12-31T23:59:59.9", "2009-01-01T00:00:00.1", "2016-12-31T23:59:59", "2017-01-01T00:00:01"],
+                 dtype="datetime64[ns]")
+    tt = datetime64_to_tt2000(t)
+    assert tt[1] - tt[0] == 1_200_000_000  # the leap second 2008-12-31T23:59:60 lies between
+    np.testing.assert_array_equal(tt2000_to_datetime64(tt), t)
+
+
+@pytest.mark.parametrize("fmt", ["csv", "cdf"])
+def test_unsorted_and_duplicate_times_refused(tmp_path, fmt, cal):
+    rows = good_rows(20)
+    rows[10], rows[11] = rows[11], rows[10]
+    dup = good_rows(20)
+    dup[5] = dup[4]
+    for name, rr in (("uns", rows), ("dup", dup)):
+        f = write_l0_csv_rows(tmp_path / f"{name}.csv", rr)
+        if fmt == "cdf":
+            d = calibrate_l0_raw(f)
+            f = write_l0_cdf(tmp_path / f"{name}.cdf", time_ns=d[0], rng=d[1], digits=d[2])
+        with pytest.raises(InputError, match="strictly increasing"):
+            apply_file(f, tmp_path / f"{name}_out.cdf", [cal])
+        assert not (tmp_path / f"{name}_out.cdf").exists()
+        assert not list(tmp_path.glob(".*part*"))
+
+
+def calibrate_l0_raw(csv_path):
+    import pandas as pd
+
+    df = pd.read_csv(csv_path)
+    t = pd.to_datetime(df["time"].str.rstrip("Z"), format="ISO8601").to_numpy()
+    t = t.astype("datetime64[ns]").astype(np.int64)
+    return t, df["range"].to_numpy(), df[["mx", "my", "mz"]].to_numpy()
+
+
+def test_bad_samples_in_sound_csv_are_kept_in_order(tmp_path, cal):
+    rows = good_rows(8)
+    rows[1] = (rows[1][0], 0, 70000, 1, 1)       # beyond 16 bits
+    rows[2] = (rows[2][0], 7, 1, 1, 1)           # range outside 0-3
+    rows[3] = (rows[3][0], 0, "", 1, 1)          # fill
+    rows[4] = (rows[4][0], 0, "abc", 1, 1)       # not a number
+    rows[5] = (rows[5][0], 0, 32767, 1, 1)       # saturated
+    f = write_l0_csv_rows(tmp_path / "l0.csv", rows)
+    out = calibrate_l0(f, [cal])
+    from fluxcal.pipeline import quality as Q
+
+    q = out["quality"]
+    assert len(q) == 8
+    assert q[1] & Q.INVALID_DIGITS and q[2] & Q.INVALID_RANGE and q[3] & Q.FILL and q[4] & Q.INVALID_DIGITS | Q.FILL
+    assert q[5] & Q.SATURATED and np.isfinite(out["b_sc"][5]).all()
+    assert np.isnan(out["b_sc"][1:5]).all()
+    assert (q[[0, 6, 7]] & ~np.uint16(Q.RANGE_SWITCH | Q.TEMPERATURE_BAD) == 0).all()
+
+
+def test_truncated_cdf_refused_without_output(tmp_path, sim, cal):
+    l0 = write_l0_cdf(tmp_path / "l0.cdf", sim)
+    data = l0.read_bytes()
+    for cut in (200, len(data) // 2, len(data) - 100):
+        f = tmp_path / f"cut{cut}.cdf"
+        f.write_bytes(data[:cut])
+        with pytest.raises(InputError, match=r"truncated|corrupt"):
+            apply_file(f, tmp_path / "out.cdf", [cal])
+        assert not (tmp_path / "out.cdf").exists()
+
+
+@settings(max_examples=25)
+@given(st.binary(min_size=0, max_size=600))
+def test_fuzz_readers_only_clean_errors(tmp_path_factory, blob):
+    d = tmp_path_factory.mktemp("fuzz")
+    for name in ("x.cdf", "x.csv"):
+        f = d / name
+        f.write_bytes(blob)
+        try:
+            for _ in iter_l0(f, 64):
+                pass
+        except InputError:
+            pass
+
+
+def test_kill_mid_run_then_rerun_completes(tmp_path):
+    """A run killed half-way leaves no output; a rerun writes the complete result."""
+    sim = simulate_telemetry(60000, seed=3)
+    l0 = write_l0_csv(tmp_path / "l0.csv", sim)
+    files = write_fixtures(tmp_path)
+    out = tmp_path / "l1.csv"
+    argv = [sys.executable, "-m", "fluxcal", "apply", str(l0), "--ground", str(files["ground"]), "--offsets",
+            str(files["offsets"]), "--out", str(out), "--chunk-size", "500"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src") + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    p = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        parts = list(tmp_path.glob(".l1.csv.*.part"))
+        if parts and parts[0].stat().st_size > 200_000:
+            break
+        if p.poll() is not None:
+            break
+        time.sleep(0.02)
+    assert p.poll() is None, "the run finished before it could be killed; make the input larger"
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    assert not out.exists()
+    assert list(tmp_path.glob(".l1.csv.*.part"))  # the killed run's temporary file
+    r = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    with open(out) as fh:
+        assert sum(1 for _ in fh) == 60001
+    assert not list(tmp_path.glob(".l1.csv.*.part"))  # stale temporary file removed
+
+
+def test_directory_mode_with_dask(tmp_path, cal):
+    src = tmp_path / "l0"
+    src.mkdir()
+    dst = tmp_path / "l1"
+    dst.mkdir()
+    sims = [simulate_telemetry(700, seed=s, start=f"2008-01-0{s + 1}T00:00:00") for s in range(3)]
+    for i, s in enumerate(sims):
+        (write_l0_cdf if i % 2 else write_l0_csv)(src / f"day{i}.{'cdf' if i % 2 else 'csv'}", s)
+    res = apply_directory(src, dst, [cal], out_format="nc", n_workers=2, progress=False)
+    assert [r["records"] for r in res] == [700, 700, 700]
+    import xarray as xr
+
+    for i in range(len(sims)):
+        with xr.open_dataset(dst / f"day{i}_l1.nc", engine="h5netcdf") as ds:
+            ref = calibrate_l0(src / f"day{i}.{'cdf' if i % 2 else 'csv'}", [cal])
+            np.testing.assert_array_equal(ds["b_sc"].values, ref["b_sc"])
