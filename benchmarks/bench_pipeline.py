@@ -60,7 +60,7 @@ def _inputs(n: int, seed: int = 0):
 def kernel_rows(n: int) -> list[dict]:
     from fluxcal.pipeline.chain import correct_kernel, correct_numpy
 
-    cal, t, digits, rng, temp, q, sidx, ridx, rot, drot, rsig = _inputs(n)
+    _cal, t, digits, rng, temp, q, sidx, ridx, rot, drot, rsig = _inputs(n)
     outs = [np.empty((n, 3)) for _ in range(4)]
 
     def kern(with_sigma: bool):

@@ -271,3 +271,18 @@ def test_simulator_is_seeded_and_jumps_only_after_eclipses() -> None:
     assert np.all(np.abs(a.columns["current_A"]) <= 2.6 + 1e-12)
     q = a.b / 0.002
     np.testing.assert_allclose(q, np.round(q), atol=1e-6)      # range-0 quantization
+
+
+def test_row_order_of_runs_does_not_matter() -> None:
+    """Runs listed in any order (events reversed, coils interleaved row by row) give the same fit."""
+    sim = simulate_samc(3, seed=14)
+    c = sim.columns
+    ref = _fit(c)
+    n = c["time_s"].size
+    idx = np.arange(n).reshape(3, 2, 576)[::-1].transpose(0, 2, 1).reshape(-1)   # events reversed, A/B alternating
+    shuffled = {k: v[idx] for k, v in c.items()}
+    f = _fit(shuffled)
+    order = [f.events.labels.index(lab) for lab in ref.events.labels]
+    np.testing.assert_allclose(f.event_estimates[order], ref.event_estimates, rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(f.estimate, ref.estimate, rtol=1e-10, atol=1e-14)
+    assert f.events.labels == (2, 1, 0)

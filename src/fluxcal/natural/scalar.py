@@ -316,14 +316,20 @@ def fit_scalar(r: np.ndarray, f: np.ndarray, hold: dict[str, float | None] | Non
     while it < max_iterations:
         it += 1
         jx = scalar_jacobian(p, r)[:, free_idx] * unit
-        u, s, vt = np.linalg.svd(jx, full_matrices=False)
+        # steps from the normal equations (fast; their precision, about sqrt(eps) of the largest
+        # singular value, is ample for a step); the final covariance uses the SVD of jx itself
+        w, v = np.linalg.eigh(jx.T @ jx)
+        w, v = w[::-1], v[:, ::-1]
+        s = np.sqrt(np.maximum(w, 0.0))
+        ok = s > s[0] * 1e-7
+        ur = np.zeros_like(s)
+        ur[ok] = (v[:, ok].T @ (jx.T @ res)) / s[ok]       # = Uᵀ res on the kept directions
         # noise level after the linearised full step (the fit is nearly linear near the solution)
-        ur = u.T @ res
         sig_r = np.sqrt(max(cost - float(ur @ ur), 0.0) / max(n - len(free_idx), 1))
-        keep = (s > s[0] * 1e-13) & (sig_r / np.maximum(s, 1e-300) <= tolerance_nT)
+        keep = ok & (sig_r / np.maximum(s, 1e-300) <= tolerance_nT)
         if not keep.any():
             keep[0] = True
-        dx = -(vt[keep].T @ (ur[keep] / s[keep]))
+        dx = -(v[:, keep] @ (ur[keep] / s[keep]))
         lam = 1.0
         while True:
             trial = p.copy()
