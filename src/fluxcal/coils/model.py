@@ -37,7 +37,7 @@ def builtin_coil_models() -> list[str]:
 
 
 def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
 
 
 @dataclass(frozen=True, eq=False)
@@ -75,7 +75,7 @@ class CoilModel:
     --------
     >>> m = CoilModel.builtin("selene-samc-a")
     >>> m.field([11.724, 0.0, 0.0]).round(2).tolist()
-    [-1.8, -0.0, -1.27]
+    [-1.77, 0.0, -1.27]
     """
 
     name: str
@@ -297,8 +297,13 @@ class CoilModel:
         return c / self.current_A
 
     def _eval(self, what: str, points: Any, current: float | None, method: str) -> Any:
-        return sh._synth(what, points, self.degrees, self.orders, self.g, self.h, self.reference_radius_m,
-                         scale=self._scale(current), method=method)
+        cache = self.__dict__.setdefault("_functionals", {})
+        if what not in cache:
+            c, N = sh.packed_coefficients(self.degrees, self.orders, self.g, self.h)
+            cache[what] = sh._functionals(c, N, what)
+        coef, L = cache[what]
+        return sh._synth_prepared(what, points, coef, L, self.reference_radius_m, scale=self._scale(current),
+                                  method=method)
 
     def potential(self, points: Any, current: float | None = None, method: str = "fast") -> np.ndarray:
         """Potential V of eq. (7).

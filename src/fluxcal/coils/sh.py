@@ -275,7 +275,15 @@ def _synth(what: str, points, degrees, orders, g, h, radius: float, scale: float
            method: str = "fast"):
     radius = _check_radius(radius)
     c, N = packed_coefficients(degrees, orders, g, h)
-    coef, L = _functionals(c * scale, N, what)
+    coef, L = _functionals(c, N, what)
+    return _synth_prepared(what, points, coef, L, radius, scale, method)
+
+
+def _synth_prepared(what: str, points, coef: np.ndarray, L: int, radius: float, scale: float = 1.0,
+                    method: str = "fast"):
+    """Evaluate prepared functionals (from :func:`_functionals`) at ``points``, times ``scale``."""
+    if scale != 1.0:
+        coef = coef * scale
     p = np.asarray(points, dtype=float)
     if p.ndim == 0 or p.shape[-1] != 3:
         raise InputError("points", None, "an array of shape (..., 3) in metres", f"shape {p.shape}")
