@@ -58,14 +58,15 @@ def _inputs(n: int, seed: int = 0):
 
 
 def kernel_rows(n: int) -> list[dict]:
-    from fluxcal.pipeline.chain import correct_kernel, correct_numpy
+    from fluxcal.pipeline.chain import correct_kernel, correct_numpy, sigma_tables
 
     _cal, t, digits, rng, temp, q, sidx, ridx, rot, drot, rsig = _inputs(n)
     outs = [np.empty((n, 3)) for _ in range(4)]
+    w_m, k_m, w_sc, k_sc = sigma_tables(t, np.zeros(1, np.int64), rot, drot, rsig)
 
     def kern(with_sigma: bool):
         correct_kernel(digits, rng, temp, q, sidx, ridx, t.A, t.A_cov, t.O, t.O_sig, t.t_ref, t.o_slope, t.s_slope,
-                       t.c_inv, t.h_eps, rot, drot, rsig, with_sigma, *outs)
+                       t.c_inv, w_m, k_m, rot, w_sc, k_sc, with_sigma, *outs)
 
     kern(True)  # compile / load from cache
     in_bytes = digits.nbytes + rng.nbytes + temp.nbytes + q.nbytes + sidx.nbytes + ridx.nbytes

@@ -181,9 +181,47 @@ def step_offsets(ctx: _Ctx) -> None:
          ro.sensitivity_figure(result))
 
 
+def step_inflight(ctx: _Ctx) -> None:
+    """SAM-C in flight (section 3.3): error budget (eqs. 13-27) and a day of events fitted."""
+    from fluxcal.report import inflight as ri
+    from fluxcal.report.tables import alignment_table
+    from fluxcal.simulate.samc import simulate_samc
+
+    sec = ctx.report.section("In-flight alignment with SAM-C (eqs. 10-27)")
+    sec.text("Error budget of the linearized inversion at the nominal attitude with the Table 9 models: condition "
+             "numbers and one-sigma errors, ours beside the printed values (eqs. 24-27). The printed errors follow "
+             "from a per-component noise of 0.1/√2 nT; see docs/paper-reproduction.md.")
+    sec.table(_rows_table("Error budget: ours and the paper's", ri.budget_rows()))
+    sec.table(_rows_table("Which noise assumption reproduces eqs. 24-25", ri.noise_candidate_rows()))
+    n_events = 48 if ctx.quick else 144
+    sim = simulate_samc(n_events=n_events, seed=ctx.seed + 3, spacing_s=86400.0 / n_events,
+                        start_utc=ctx.truth.setdefault("start_utc", "2008-01-01T00:00:00"))
+    events = ctx.inputs("samc") / "EVENTS.csv"
+    sim.write_csv(events)
+    from fluxcal.io import write_json
+
+    write_json(ctx.inputs("samc") / "truth.json", sim.truth.to_dict())
+    out = ctx.cal / "ALIGNMENT.json"
+    cli("inflight", "fit", events, "--out", out)
+    ctx.files["alignment"] = out
+    doc = json.loads(out.read_text())
+    ctx.truth["samc"] = sim.truth
+    mean_truth = {k: float(np.mean(v)) for k, v in sim.truth.to_dict().items()
+                  if k in ("alpha_deg", "beta_deg", "gamma_deg", "dx_m", "dz_m")}
+    sec.text(f"{n_events} simulated SAM-C events over one day (coils A and B, 2.6 A triangle waveform, natural "
+             "field 5-10 nT with its own variations, 0.1 nT sensor noise, range-0 quantization), with a mast "
+             "alignment that drifts with the orbit's thermal cycle and jumps after eclipses; each event fitted "
+             "alone and all jointly (five parameters).")
+    sec.table(alignment_table(doc, mean_truth))
+    ctx.summary["alignment_chi2_reduced"] = doc.get("chi2_reduced")
+    _fig(ctx, sec, "inflight_alignment_series", "Recovered alignment time series with the simulated truth",
+         ri.figure_alignment_series(doc, sim.truth.to_dict()))
+
+
 STEPS: list[tuple[str, Callable[[_Ctx], None]]] = [
     ("ground calibration", step_ground),
     ("zero offsets and temperature", step_offsets),
+    ("in-flight alignment", step_inflight),
 ]
 
 

@@ -6,6 +6,8 @@ import warnings
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from fluxcal.coils import CoilModel
 from fluxcal.coils.fit import fit_coil_model, pair_differences, truncation_study
@@ -13,6 +15,7 @@ from fluxcal.coils.loops import MU0, loop_field, samc_loop_coil
 from fluxcal.coils.turntable import CoilMap, rz
 from fluxcal.errors import IdentifiabilityError, InputError
 from fluxcal.simulate.coilmap import simulate_coil_map
+from tests.strategies_coils import random_model, seeds
 
 TABLE9_A = CoilModel.builtin("selene-samc-a")
 
@@ -153,3 +156,14 @@ def test_truncation_study_decreases_for_a_physical_coil():
         assert by[(1, mag)]["rms_misfit_percent"] > 0.3
         assert by[(6, mag)]["rms_truth_misfit_percent"] < by[(1, mag)]["rms_truth_misfit_percent"] / 50
         assert by[(4, mag)]["max_misfit_percent"] < 3.0  # the paper's "better than 3%" at degree 4
+
+
+@given(seeds, st.integers(1, 5))
+@settings(max_examples=15)
+def test_noise_free_map_of_any_model_is_recovered(seed, degree):
+    """Property: the Fig. 7 geometry determines every coefficient up to degree 5 exactly."""
+    rng = np.random.default_rng(seed)
+    truth = random_model(rng, degree, scale=200.0)
+    sim = simulate_coil_map(truth, seed=seed, noise_nT=0.0)
+    fit = fit_coil_model(sim.map, degree, noise_nT=1.0)
+    np.testing.assert_allclose(fit.estimates, truth.parameters(), atol=1e-8 * np.abs(truth.parameters()).max())

@@ -131,3 +131,20 @@ def test_write_json_converts_numpy_and_non_finite(tmp_path):
     p = tmp_path / "o.json"
     write_json(p, {"x": np.float64(1.5), "n": np.int32(3), "a": np.arange(2), "bad": float("nan"), "b": np.bool_(1)})
     assert json.loads(p.read_text()) == {"x": 1.5, "n": 3, "a": [0, 1], "bad": None, "b": True}
+
+
+@given(st.lists(st.tuples(st.integers(0, 3), st.floats(-1e6, 1e6, allow_nan=False), st.sampled_from(["x", "y"]),
+                          st.datetimes()), min_size=1, max_size=30))
+def test_fast_and_exact_readers_agree(tmp_path_factory, rows):
+    from pathlib import Path
+
+    from fluxcal.io.tables import _read_exact, _read_fast
+
+    p = Path(tmp_path_factory.mktemp("agree")) / "x.csv"
+    lines = ["c,  b,a,t,extra"] + [f"{c}, {b!r},{a},{t.isoformat()}Z,1" for a, b, c, t in rows]
+    p.write_text("\n".join(lines) + "\n")
+    fast = _read_fast(p, COLS, 1)
+    exact = _read_exact(p, COLS, 1)
+    assert fast is not None
+    for k in exact:
+        np.testing.assert_array_equal(fast[k], exact[k])

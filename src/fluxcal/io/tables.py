@@ -7,6 +7,7 @@ Every problem names the file, the line (1 = header) and the column.
 from __future__ import annotations
 
 import csv
+import io
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -71,6 +72,86 @@ def read_csv(path: str | os.PathLike[str], columns: list[Column],
         Missing file or column, too few rows, or a value of the wrong type or range.
     """
     p = Path(path)
+    fast = _read_fast(p, columns, min_rows)
+    if fast is not None:
+        return fast
+    return _read_exact(p, columns, min_rows)
+
+
+def _read_fast(p: Path, columns: list[Column], min_rows: int) -> dict[str, np.ndarray] | None:
+    """The vectorized path (pandas' C parser) for well-formed files; None sends to the exact path.
+
+    Every check of :func:`_read_exact` is made here too, vectorized; whenever a check fails
+    the file is re-read by the exact path, which names the first offending line.
+    """
+    try:
+        raw = p.read_bytes()
+        raw.decode("utf-8")
+    except (OSError, UnicodeDecodeError):
+        return None
+    if b'"' in raw or b"\r" in raw or not raw.strip():
+        return None
+    buf = np.frombuffer(raw, dtype=np.uint8)
+    ends = np.flatnonzero(buf == 10)
+    if ends.size == 0 or ends[-1] != buf.size - 1:
+        ends = np.append(ends, buf.size)
+    starts = np.concatenate([[0], ends[:-1] + 1])
+    lengths = ends - starts
+    per_line = np.add.reduceat((buf == 44).view(np.uint8), starts, dtype=np.int64) if starts.size else starts
+    nonblank = lengths > 0
+    if not nonblank.any() or not np.all(per_line[nonblank] == per_line[nonblank][0]):
+        return None
+    header = [h.strip() for h in raw[starts[0]:ends[0]].decode("utf-8").split(",")]
+    if len(set(header)) != len(header) or int(nonblank.sum()) - 1 < min_rows:
+        return None
+    if any(c.required and c.name not in header for c in columns):
+        return None
+    import pandas as pd
+
+    present = [c for c in columns if c.name in header]
+    dtypes = {c.name: str for c in present if c.kind in ("str", "time")}
+    try:
+        df = pd.read_csv(io.BytesIO(raw), usecols=[c.name for c in present], dtype=dtypes, na_filter=False,
+                         skipinitialspace=True, engine="c", index_col=False)
+    except Exception:
+        return None
+    df.columns = [str(c).strip() for c in df.columns]
+    out: dict[str, np.ndarray] = {}
+    for col in present:
+        ser = df[col.name]
+        if col.kind == "str":
+            vals = np.array([v.strip() for v in ser.tolist()], dtype=object)
+            if col.choices is not None and not np.isin(vals, list(col.choices)).all():
+                return None
+            out[col.name] = vals
+            continue
+        if col.kind == "time":
+            try:
+                out[col.name] = parse_times([v.strip() for v in ser.tolist()], str(p), col.name)
+            except InputError:
+                return None
+            continue
+        if ser.dtype.kind not in "if":
+            return None
+        vals = ser.to_numpy()
+        if col.kind == "int":
+            if vals.dtype.kind != "i":
+                return None
+            vals = vals.astype(np.int64)
+        else:
+            vals = vals.astype(np.float64)
+            if col.finite and not np.isfinite(vals).all():
+                return None
+        lo = -np.inf if col.lo is None else col.lo
+        hi = np.inf if col.hi is None else col.hi
+        if ((vals < lo) | (vals > hi)).any():
+            return None
+        out[col.name] = vals
+    return out
+
+
+def _read_exact(p: Path, columns: list[Column], min_rows: int) -> dict[str, np.ndarray]:
+    """Row-by-row reading that names the first offending line and column."""
     src = str(p)
     try:
         with open(p, newline="", encoding="utf-8") as fh:

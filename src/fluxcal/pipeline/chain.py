@@ -48,7 +48,7 @@ from fluxcal.pipeline.quality import (
     UNCALIBRATED_RANGE,
 )
 
-__all__ = ["Tables", "calibrate", "correct_kernel", "correct_numpy", "make_tables", "select_sets"]
+__all__ = ["Tables", "calibrate", "correct_kernel", "correct_numpy", "make_tables", "select_sets", "sigma_tables"]
 
 
 @dataclass(frozen=True)
@@ -98,10 +98,15 @@ def make_tables(sets: list[CalibrationSet]) -> Tables:
 
 
 def _correct(digits, rng, temp, quality, set_idx, rot_idx,
-             A, A_cov, O, O_sig, t_ref, o_slope, s_slope, c_inv, h_eps,
-             rot, drot, rot_sig, with_sigma,
+             A, A_cov, O, O_sig, t_ref, o_slope, s_slope, c_inv, w_m, k_m,
+             rot, w_sc, k_sc, with_sigma,
              b_m_out, b_sc_out, s_m_out, s_sc_out):  # pragma: no cover - compiled
-    """Fused correction kernel (scalar locals only: no allocation per sample)."""
+    """Fused correction kernel (scalar locals only: no allocation per sample).
+
+    The variances are quadratic forms with precomputed coefficients (see :func:`sigma_tables`)::
+
+        var_p = w[p] · (Σu00, Σu11, Σu22, Σu01, Σu02, Σu12) + k[p] · (b0², b1², b2², b0b1, b0b2, b1b2)
+    """
     n = digits.shape[0]
     for i in numba.prange(n):
         q = quality[i]
@@ -137,7 +142,7 @@ def _correct(digits, rng, temp, quality, set_idx, rot_idx,
             b_sc_out[i, j] = rot[k, 0, j] * b0 + rot[k, 1, j] * b1 + rot[k, 2, j] * b2
         if not with_sigma:
             continue
-        # Σ_u (symmetric): sensitivity covariance scaled by the digits, offset and quantization on the diagonal
+        # Σ_u: sensitivity covariance scaled by the digits; offset and 1-digit quantization on the diagonal
         mg0, mg1, mg2 = m0 * g0, m1 * g1, m2 * g2
         c00 = mg0 * mg0 * A_cov[s, r, 0, 0] + O_sig[s, r, 0] ** 2 + a0 * a0 / 12.0
         c11 = mg1 * mg1 * A_cov[s, r, 1, 1] + O_sig[s, r, 1] ** 2 + a1 * a1 / 12.0
@@ -145,44 +150,18 @@ def _correct(digits, rng, temp, quality, set_idx, rot_idx,
         c01 = mg0 * mg1 * A_cov[s, r, 0, 1]
         c02 = mg0 * mg2 * A_cov[s, r, 0, 2]
         c12 = mg1 * mg2 * A_cov[s, r, 1, 2]
-        # Σ_m = C⁻¹ Σ_u C⁻ᵀ + quadratic form of the sensor-angle term, H[p, m, x, y] b_x b_y
-        bb00, bb11, bb22 = b0 * b0, b1 * b1, b2 * b2
-        bb01, bb02, bb12 = b0 * b1, b0 * b2, b1 * b2
-        cm00 = cm11 = cm22 = cm01 = cm02 = cm12 = 0.0
+        e00, e11, e22, e01, e02, e12 = b0 * b0, b1 * b1, b2 * b2, b0 * b1, b0 * b2, b1 * b2
         for p in range(3):
-            for mm in range(p, 3):
-                x0, x1, x2 = c_inv[s, p, 0], c_inv[s, p, 1], c_inv[s, p, 2]
-                y0, y1, y2 = c_inv[s, mm, 0], c_inv[s, mm, 1], c_inv[s, mm, 2]
-                v = (x0 * (c00 * y0 + c01 * y1 + c02 * y2) + x1 * (c01 * y0 + c11 * y1 + c12 * y2)
-                     + x2 * (c02 * y0 + c12 * y1 + c22 * y2))
-                v += (h_eps[s, p, mm, 0, 0] * bb00 + h_eps[s, p, mm, 1, 1] * bb11 + h_eps[s, p, mm, 2, 2] * bb22
-                      + (h_eps[s, p, mm, 0, 1] + h_eps[s, p, mm, 1, 0]) * bb01
-                      + (h_eps[s, p, mm, 0, 2] + h_eps[s, p, mm, 2, 0]) * bb02
-                      + (h_eps[s, p, mm, 1, 2] + h_eps[s, p, mm, 2, 1]) * bb12)
-                if p == 0 and mm == 0:
-                    cm00 = v
-                elif p == 0 and mm == 1:
-                    cm01 = v
-                elif p == 0:
-                    cm02 = v
-                elif mm == 1:
-                    cm11 = v
-                elif p == 1:
-                    cm12 = v
-                else:
-                    cm22 = v
-        s_m_out[i, 0] = np.sqrt(cm00)
-        s_m_out[i, 1] = np.sqrt(cm11)
-        s_m_out[i, 2] = np.sqrt(cm22)
-        # Σ_sc diagonal = (Rᵀ Σ_m R)_pp + Σ_k ((∂R/∂a_k)ᵀ b)_p² σ_k²
-        for p in range(3):
-            r0, r1, r2 = rot[k, 0, p], rot[k, 1, p], rot[k, 2, p]
-            acc = (r0 * (cm00 * r0 + cm01 * r1 + cm02 * r2) + r1 * (cm01 * r0 + cm11 * r1 + cm12 * r2)
-                   + r2 * (cm02 * r0 + cm12 * r1 + cm22 * r2))
-            for kk in range(3):
-                jr = drot[k, kk, 0, p] * b0 + drot[k, kk, 1, p] * b1 + drot[k, kk, 2, p] * b2
-                acc += jr * jr * rot_sig[k, kk] ** 2
-            s_sc_out[i, p] = np.sqrt(acc)
+            v = (w_m[s, p, 0] * c00 + w_m[s, p, 1] * c11 + w_m[s, p, 2] * c22 + w_m[s, p, 3] * c01
+                 + w_m[s, p, 4] * c02 + w_m[s, p, 5] * c12
+                 + k_m[s, p, 0] * e00 + k_m[s, p, 1] * e11 + k_m[s, p, 2] * e22 + k_m[s, p, 3] * e01
+                 + k_m[s, p, 4] * e02 + k_m[s, p, 5] * e12)
+            s_m_out[i, p] = np.sqrt(v)
+            v = (w_sc[k, p, 0] * c00 + w_sc[k, p, 1] * c11 + w_sc[k, p, 2] * c22 + w_sc[k, p, 3] * c01
+                 + w_sc[k, p, 4] * c02 + w_sc[k, p, 5] * c12
+                 + k_sc[k, p, 0] * e00 + k_sc[k, p, 1] * e11 + k_sc[k, p, 2] * e22 + k_sc[k, p, 3] * e01
+                 + k_sc[k, p, 4] * e02 + k_sc[k, p, 5] * e12)
+            s_sc_out[i, p] = np.sqrt(v)
 
 
 _correct_serial = numba.njit(cache=True, nogil=True)(_correct)
@@ -194,14 +173,65 @@ def correct_kernel(digits, *args) -> None:
     """Fused numba kernel of the chain (see the module docstring); writes into the ``*_out`` arrays.
 
     Arguments, in order: ``digits (N, 3) float64; rng, set_idx, rot_idx (N,) int64; temp (N,)
-    float64; quality (N,) uint16; A, A_cov, O, O_sig, t_ref, o_slope, s_slope, c_inv, h_eps``
-    (see :class:`Tables`); ``rot (T, 3, 3); drot (T, 3, 3, 3); rot_sig (T, 3);
-    with_sigma; b_m_out, b_sc_out, s_m_out, s_sc_out (N, 3)``.  Chunks of at least
+    float64; quality (N,) uint16; A, A_cov, O, O_sig, t_ref, o_slope, s_slope, c_inv``
+    (see :class:`Tables`); ``w_m, k_m (S, 3, 6)``; ``rot (T, 3, 3); w_sc, k_sc (T, 3, 6)``
+    (see :func:`sigma_tables`); ``with_sigma; b_m_out, b_sc_out, s_m_out, s_sc_out (N, 3)``.  Chunks of at least
     ``PARALLEL_MIN`` samples run multi-threaded (numba ``prange``), smaller ones serially
     (thread start-up would dominate).
     """
     fn = _correct_parallel if digits.shape[0] >= PARALLEL_MIN else _correct_serial
     fn(digits, *args)
+
+
+def _quad(m: np.ndarray) -> np.ndarray:
+    """Coefficients c (..., 3, 6) with diag(M S Mᵀ)_p = c[p] · (S00, S11, S22, S01, S02, S12) for symmetric S."""
+    c = np.empty((*m.shape[:-2], 3, 6))
+    c[..., 0], c[..., 1], c[..., 2] = m[..., :, 0] ** 2, m[..., :, 1] ** 2, m[..., :, 2] ** 2
+    c[..., 3] = 2 * m[..., :, 0] * m[..., :, 1]
+    c[..., 4] = 2 * m[..., :, 0] * m[..., :, 2]
+    c[..., 5] = 2 * m[..., :, 1] * m[..., :, 2]
+    return c
+
+
+def _sym6(q: np.ndarray) -> np.ndarray:
+    """(..., 3, 3, 3) tensor Q[p, x, y] of quadratic forms b·Q[p]·b -> coefficients (..., 3, 6) on
+    (b0², b1², b2², b0b1, b0b2, b1b2)."""
+    c = np.empty((*q.shape[:-2], 6))
+    c[..., 0], c[..., 1], c[..., 2] = q[..., 0, 0], q[..., 1, 1], q[..., 2, 2]
+    c[..., 3] = q[..., 0, 1] + q[..., 1, 0]
+    c[..., 4] = q[..., 0, 2] + q[..., 2, 0]
+    c[..., 5] = q[..., 1, 2] + q[..., 2, 1]
+    return c
+
+
+def sigma_tables(tables: Tables, rot_set: np.ndarray, rot: np.ndarray, drot: np.ndarray,
+                 rot_sig: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Coefficients of the variance quadratic forms used by the fused kernel.
+
+    Parameters
+    ----------
+    rot_set : (T,) int
+        The calibration set of each rotation entry.
+    rot, drot, rot_sig : (T, 3, 3), (T, 3, 3, 3), (T, 3)
+
+    Returns
+    -------
+    w_m, k_m : (S, 3, 6)
+        Sensor-mirror frame: ``diag(Cε⁻¹ Σu Cε⁻ᵀ)`` and ``diag(J_ε Σ_ε J_εᵀ)`` coefficients.
+    w_sc, k_sc : (T, 3, 6)
+        Spacecraft frame: ``diag(Rᵀ Cε⁻¹ Σu Cε⁻ᵀ R)`` and ``diag(Rᵀ J_ε Σ_ε J_εᵀ R + J_R Σ_R J_Rᵀ)``.
+    """
+    h = tables.h_eps
+    w_m = _quad(tables.c_inv)
+    k_m = _sym6(np.einsum("sppxy->spxy", h))
+    p_sc = np.einsum("tqp,tqx->tpx", rot, tables.c_inv[rot_set])
+    w_sc = _quad(p_sc)
+    q_sc = np.empty((rot.shape[0], 3, 3, 3))
+    for s in np.unique(rot_set):
+        m = rot_set == s
+        q_sc[m] = np.einsum("tqp,tmp,qmxy->tpxy", rot[m], rot[m], h[s])
+    q_sc += np.einsum("tk,tkxp,tkyp->tpxy", rot_sig ** 2, drot, drot)
+    return w_m, k_m, w_sc, _sym6(q_sc)
 
 
 def correct_numpy(digits, rng, temp, quality, set_idx, rot_idx, tables: Tables, rot, drot, rot_sig,
@@ -331,9 +361,15 @@ def calibrate(t_ns: np.ndarray, rng: np.ndarray, digits: np.ndarray, temp: np.nd
     else:
         bm, bsc = np.empty((n, 3)), np.empty((n, 3))
         sm, ssc = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
+        rot_set = np.arange(len(sets)) if rot_idx is set_idx else set_idx
+        if with_sigma:
+            w_m, k_m, w_sc, k_sc = sigma_tables(tables, rot_set, rot, drot, rsig)
+        else:
+            w_m = k_m = np.zeros((len(sets), 3, 6))
+            w_sc = k_sc = np.zeros((rot.shape[0], 3, 6))
         correct_kernel(dig, ri, temp_arr, q, set_idx, rot_idx, tables.A, tables.A_cov, tables.O, tables.O_sig,
-                       tables.t_ref, tables.o_slope, tables.s_slope, tables.c_inv, tables.h_eps,
-                       rot, drot, rsig, with_sigma, bm, bsc, sm, ssc)
+                       tables.t_ref, tables.o_slope, tables.s_slope, tables.c_inv, w_m, k_m,
+                       rot, w_sc, k_sc, with_sigma, bm, bsc, sm, ssc)
     return {"b_sensor": bm, "b_sc": bsc, "sigma_sensor": sm, "sigma_sc": ssc, "quality": q, "set_index": set_idx}
 
 
