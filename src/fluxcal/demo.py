@@ -181,6 +181,40 @@ def step_offsets(ctx: _Ctx) -> None:
          ro.sensitivity_figure(result))
 
 
+def step_coils(ctx: _Ctx) -> None:
+    """SAM-C field models (section 3.2): turntable maps fitted (Table 9), eqs. 8, 9, 19, Figs. 8-9."""
+    import tomllib
+
+    from fluxcal.report import coils as rc
+    from fluxcal.report.tables import gauss_table
+    from fluxcal.simulate.coilmap import simulate_coil_map
+
+    sec = ctx.report.section("SAM-C coil field models (eq. 7, Tables 8-9, Figs. 8-9, eqs. 8, 9, 19)")
+    sec.text("The Fig. 7 experiment simulated for each coil: the coil on a turntable (0-330 degrees in 30-degree "
+             "steps), the 12 magnetometers of Table 8, +2 A and -2 A (the difference cancels the ambient field "
+             "and the magnetometer offsets), sensor noise; the Table 9 coefficients are the truth. Fitted at "
+             "degree 4 by linear least squares with covariance.")
+    for coil, name in (("A", "selene-samc-a"), ("B", "selene-samc-b")):
+        sim = simulate_coil_map(name, seed=ctx.seed + 10 + ord(coil))
+        folder = ctx.inputs(f"coilmap-{coil.lower()}")
+        paths = sim.write(folder)
+        out = ctx.cal / f"SAMC-{coil}.toml"
+        cli("coil", "fit", paths["map"], "--degree", 4, "--out", out)
+        ctx.files[f"coil_{coil}"] = out
+        model = tomllib.loads(out.read_text())
+        sec.table(gauss_table(model, coil))
+    sec.text("Fields at the nominal position (11.724, 0, 0) m from Table 9, against eqs. (8), (9) and (19). The "
+             "printed SAM-C(A) values follow exactly if g20 is +4.2798 instead of the printed -4.2798, and the "
+             "printed F of SAM-C(B) does not follow from its own printed components; see "
+             "docs/paper-reproduction.md.")
+    sec.table(_rows_table("Eqs. 8, 9 and 19 from Table 9", rc.nominal_field_rows()))
+    rows = rc.truncation_rows(seed=ctx.seed + 20, max_degree=6 if ctx.quick else 8)
+    _fig(ctx, sec, "fig8_truncation", "Fig. 8 redrawn: misfit of intensity against truncation degree at "
+         "magnetometers 1-4 (a physical current-loop coil as truth)", rc.figure_truncation(rows))
+    _fig(ctx, sec, "fig9_field_map", "Fig. 9 redrawn: SAM-C(A) field around the magnetometer position at 2 A",
+         rc.figure_field_map("selene-samc-a", n=31 if ctx.quick else 61))
+
+
 def step_inflight(ctx: _Ctx) -> None:
     """SAM-C in flight (section 3.3): error budget (eqs. 13-27) and a day of events fitted."""
     from fluxcal.report import inflight as ri
@@ -221,6 +255,7 @@ def step_inflight(ctx: _Ctx) -> None:
 STEPS: list[tuple[str, Callable[[_Ctx], None]]] = [
     ("ground calibration", step_ground),
     ("zero offsets and temperature", step_offsets),
+    ("SAM-C coil models", step_coils),
     ("in-flight alignment", step_inflight),
 ]
 
