@@ -126,9 +126,20 @@ def dask_rows(n_files: int, n: int, folder: Path) -> list[dict]:
     t0 = time.perf_counter()
     apply_directory(src, out2, [cal], out_format="cdf", progress=False)
     td = time.perf_counter() - t0
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=os.cpu_count(), threads_per_worker=1, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        apply_directory(src, out2, [cal], out_format="cdf", progress=False, client=client)  # warm the workers
+        t0 = time.perf_counter()
+        apply_directory(src, out2, [cal], out_format="cdf", progress=False, client=client)
+        tw = time.perf_counter() - t0
     return [{"name": f"dask directory, {n_files} files x {n:.0e} samples", "seconds": td,
              "baseline": "single-process loop", "baseline_seconds": ts, "ratio": ts / td,
-             "note": f"LocalCluster with {os.cpu_count()} workers, start-up included; ratio = single/dask"}]
+             "note": f"LocalCluster with {os.cpu_count()} workers, start-up included; ratio = single/dask"},
+            {"name": f"dask directory, running cluster, {n_files} files x {n:.0e} samples", "seconds": tw,
+             "baseline": "single-process loop", "baseline_seconds": ts, "ratio": ts / tw,
+             "note": f"{os.cpu_count()} warm workers (start-up excluded); ratio = single/dask"}]
 
 
 def run(quick: bool = False) -> list[dict]:

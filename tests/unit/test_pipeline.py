@@ -275,3 +275,40 @@ def test_tables_stack_sets():
     t = make_tables([c, c])
     assert t.A.shape == (2, 4, 3) and t.g_eps.shape == (2, 6, 3, 3)
     np.testing.assert_allclose(t.c_inv[0] @ c.c_eps, np.eye(3), atol=1e-14)
+
+
+def test_parallel_kernel_path_equals_numpy():
+    """Chunks above PARALLEL_MIN take the multi-threaded kernel; it agrees with the numpy reference."""
+    from fluxcal.pipeline.chain import PARALLEL_MIN
+
+    n = PARALLEL_MIN + 1234
+    g = np.random.default_rng(5)
+    cal = calibration()
+    dig = g.integers(-32768, 32768, (n, 3)).astype(float)
+    rng = g.integers(0, 4, n).astype(float)
+    temp = g.uniform(-40, 40, n)
+    q = quality.digit_flags(dig)
+    t = np.arange(n, dtype=np.int64)
+    a = calibrate(t, rng, dig, temp, q, [cal], engine="numba")
+    b = calibrate(t, rng, dig, temp, q, [cal], engine="numpy")
+    for k in ("b_sensor", "b_sc", "sigma_sensor", "sigma_sc"):
+        np.testing.assert_allclose(a[k], b[k], rtol=1e-11, atol=1e-9)
+
+
+def test_format_extras_sensitivity_at_average_angles_and_null_validity():
+    """RESULT.json's sensitivities refitted at the average angles are preferred (they belong with Cε
+    from those angles); null valid_from/valid_to mean open intervals."""
+    from fluxcal.pipeline.calibration import calibration_from_dicts
+    from fluxcal.profile import load_profile
+    from tests.strategies_pipeline import fixture_dicts
+
+    d = fixture_dicts(alignment_series=True)
+    d["ground"]["ranges"]["1"]["sensitivity_at_average_angles_nT_per_digit"] = {"x": 0.01, "y": 0.011, "z": 0.012}
+    d["ground"]["ranges"]["1"]["sensitivity_at_average_angles_sigma"] = {"x": 1e-6, "y": 1e-6, "z": 1e-6}
+    d["offsets"].update(valid_from=None, valid_to=None)
+    for ev in d["alignment"]["series"]:
+        ev["valid_from"] = ev["valid_to"] = None
+    cal = calibration_from_dicts(d["ground"], d["offsets"], d["alignment"], load_profile("selene-lmag"))
+    np.testing.assert_array_equal(cal.sensitivity[1], [0.01, 0.011, 0.012])
+    assert cal.valid_from_ns < -10 ** 18 and cal.valid_to_ns > 10 ** 18
+    assert not cal.alignment.restricted

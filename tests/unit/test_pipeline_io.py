@@ -207,3 +207,42 @@ def test_directory_mode_with_dask(tmp_path, cal):
         with xr.open_dataset(dst / f"day{i}_l1.nc", engine="h5netcdf") as ds:
             ref = calibrate_l0(src / f"day{i}.{'cdf' if i % 2 else 'csv'}", [cal])
             np.testing.assert_array_equal(ds["b_sc"].values, ref["b_sc"])
+
+
+def test_disk_full_is_a_clean_error(tmp_path, sim, cal, monkeypatch):
+    """A write failure (e.g. ENOSPC) becomes the contract's InputError and leaves nothing behind."""
+    import errno
+
+    from fluxcal.pipeline import writers
+
+    l0 = write_l0_cdf(tmp_path / "l0.cdf", sim)
+
+    def full(self, chunk):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(writers.CSVWriter, "write", full)
+    with pytest.raises(InputError, match="No space left"):
+        apply_file(l0, tmp_path / "l1.csv", [cal])
+    assert not (tmp_path / "l1.csv").exists()
+    assert not list(tmp_path.glob(".l1.csv*"))
+
+
+@settings(max_examples=30)
+@given(st.lists(st.tuples(st.integers(1, 10 ** 9), st.integers(-3, 6),
+                          st.lists(st.integers(-40000, 40000), min_size=3, max_size=3),
+                          st.floats(-60, 60, allow_nan=False)), min_size=1, max_size=40))
+def test_csv_reader_property_every_row_in_order(tmp_path_factory, rows):
+    """Property: the L0 CSV reader returns every row, in order, with the values written (any chunking)."""
+    d = tmp_path_factory.mktemp("prop")
+    t0 = np.datetime64("2008-01-01T00:00:00", "ns")
+    t = t0 + np.cumsum([r[0] for r in rows]).astype("timedelta64[ns]")
+    lines = [f"{np.datetime_as_string(ti, unit='ns')}Z,{r[1]},{r[2][0]},{r[2][1]},{r[2][2]},{r[3]!r}"
+             for ti, r in zip(t, rows)]
+    f = d / "l0.csv"
+    f.write_text("time,range,mx,my,mz,temperature_C\n" + "\n".join(lines) + "\n")
+    for cs in (1, 7, 1000):
+        chunks = list(iter_l0(f, cs))
+        np.testing.assert_array_equal(np.concatenate([c.time_ns for c in chunks]), t.astype(np.int64))
+        np.testing.assert_array_equal(np.concatenate([c.range for c in chunks]), [r[1] for r in rows])
+        np.testing.assert_array_equal(np.concatenate([c.digits for c in chunks]), [r[2] for r in rows])
+        np.testing.assert_array_equal(np.concatenate([c.temperature_C for c in chunks]), [r[3] for r in rows])

@@ -12,6 +12,7 @@ import importlib
 import os
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from fluxcal import __version__
 from fluxcal.errors import FluxcalError
@@ -33,9 +34,16 @@ GROUPS = {
 MODULES = ("coil", "ground", "offset", "inflight", "natural", "pipeline", "demo")
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one stderr line (exit 2), like every other bad input."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Build the full argument parser."""
-    parser = argparse.ArgumentParser(
+    parser = _OneLineParser(
         prog="fluxcal",
         description="Calibrate spacecraft vector fluxgate magnetometers end to end.",
         epilog="example:\n  fluxcal demo --out demo-output",

@@ -131,6 +131,8 @@ def _store_export(args: argparse.Namespace) -> int:
 
 
 def _simulate(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from fluxcal.io import atomic_write
     from fluxcal.simulate.telemetry import simulate_telemetry, write_calibration_files, write_l0_cdf, write_l0_csv
 
@@ -139,16 +141,18 @@ def _simulate(args: argparse.Namespace) -> int:
         raise InputError("--out", None, "an L0 name ending in .csv or .cdf", repr(str(out)))
     if not out.parent.is_dir() and str(out.parent):
         raise InputError("--out", None, "an output path in an existing folder", repr(str(out)))
-    sim = simulate_telemetry(args.samples, seed=args.seed, noise_nT=args.noise_nT, instrument=args.instrument,
-                             start=args.start.rstrip("Z"))
-    (write_l0_cdf if out.suffix.lower() == ".cdf" else write_l0_csv)(out, sim)
-    cal_dir = Path(args.calibration_dir) if args.calibration_dir else out.parent
+    cal_dir = Path(args.calibration_dir) if args.calibration_dir else (out.parent if str(out.parent) else Path("."))
     if not cal_dir.is_dir():
         raise InputError("--calibration-dir", None, "an existing folder", repr(str(cal_dir)))
+    try:
+        start = np.datetime64(args.start.rstrip("Z"), "ns")
+    except ValueError:
+        raise InputError("--start", None, "an ISO 8601 UTC time", repr(args.start)) from None
+    sim = simulate_telemetry(args.samples, seed=args.seed, noise_nT=args.noise_nT, instrument=args.instrument,
+                             start=str(start))
+    (write_l0_cdf if out.suffix.lower() == ".cdf" else write_l0_csv)(out, sim)
     files = write_calibration_files(cal_dir, sim.calibration)
     if args.truth:
-        import numpy as np
-
         t = np.datetime_as_string(sim.time_ns.astype("datetime64[ns]"), unit="ns")
         with atomic_write(args.truth) as fh:
             fh.write("time,bx_sc,by_sc,bz_sc,bx_sensor,by_sensor,bz_sensor\n")

@@ -89,6 +89,8 @@ def _check_k(value: object, src: str, name: str) -> np.ndarray:
     if not ok:
         raise InputError(src, where, "a 3x3 matrix [[..], [..], [..]] of numbers", repr(value))
     k = np.asarray(value, dtype=float)
+    if not np.all(np.isfinite(k)):
+        raise InputError(src, where, "a 3x3 matrix of finite numbers", repr(value))
     if not (is_signed_permutation(k) or is_rotation(k, tol=1e-6)):
         det = np.linalg.det(k)
         raise InputError(src, where, "a signed permutation or a proper rotation matrix (KᵀK = I, det K = +1)",
@@ -203,7 +205,7 @@ def load_campaign(path: str | os.PathLike[str]) -> Campaign:
         raise InputError(src, "key 'data'", "the path of an existing CSV file (relative to the campaign file)",
                          repr(data))
     cols = [Column("setup", "str"), Column("range", "int"), Column("coil_axis", "str", choices=("x", "y", "z")),
-            Column("applied_nT", "float")] + [Column(c, "int", lo=profile.digit_min, hi=profile.digit_max)
-                                               for c in ("mx", "my", "mz")]
+            Column("applied_nT", "float", lo=-1e6, hi=1e6)]
+    cols += [Column(c, "int", lo=profile.digit_min, hi=profile.digit_max) for c in ("mx", "my", "mz")]
     table = read_csv(csv_path, cols, min_rows=1)
     return make_campaign(profile, setups, table, source=src, data_source=str(csv_path))

@@ -71,7 +71,7 @@ def read_events(path: str | os.PathLike[str], coils: tuple[str, ...] = ("A", "B"
     from fluxcal.io import Column, read_csv
 
     cols = [Column("event", "str"), Column("coil", "str", choices=coils), Column("time_s"),
-            Column("current_A"), Column("bx"), Column("by"), Column("bz"),
+            Column("current_A"), *(Column(c, lo=-1e6, hi=1e6) for c in ("bx", "by", "bz")),
             Column("utc", "time", required=False)]
     return read_csv(path, cols, min_rows=1)
 

@@ -215,7 +215,7 @@ def _convert(src: str, col: Column, raw: list[str]) -> np.ndarray:
             vals = np.array([int(v) for v in raw], dtype=np.int64)
         else:
             vals = np.array(raw, dtype=np.float64)
-    except ValueError:
+    except (ValueError, OverflowError):
         conv = int if col.kind == "int" else float
         for i, v in enumerate(raw):
             try:
@@ -223,6 +223,8 @@ def _convert(src: str, col: Column, raw: list[str]) -> np.ndarray:
             except ValueError:
                 what = "an integer" if col.kind == "int" else "a number"
                 raise InputError(src, _where(col, i), what, repr(v)) from None
+            if col.kind == "int" and not -(2 ** 63) <= int(v) < 2 ** 63:
+                raise InputError(src, _where(col, i), "an integer of at most 64 bits", repr(v)) from None
         raise
     if col.kind == "float" and col.finite:
         bad = np.flatnonzero(~np.isfinite(vals))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import tomllib
 from pathlib import Path
@@ -70,6 +71,8 @@ def get_key(table: dict[str, Any], key: str, source: str, kind: type | tuple[typ
         if bad_bool or not isinstance(value, kinds):
             names = " or ".join(k.__name__ for k in (kind if isinstance(kind, tuple) else (kind,)))
             raise InputError(source, label, f"a {names}", repr(value))
+        if float in kinds and isinstance(value, float) and not math.isfinite(value):
+            raise InputError(source, label, "a finite number", repr(value))
     return value
 
 

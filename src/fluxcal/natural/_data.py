@@ -59,6 +59,11 @@ class NaturalData:
         return (self.time - self.time[0]).astype("timedelta64[ns]").astype(np.float64) * 1e-9
 
 
+#: Largest plausible field component or intensity (nT): the strongest planetary surface field is
+#: ~6.5e4 nT and no fluxgate range reaches 1e6 nT, so a larger value is a corrupt sample.
+MAX_FIELD_NT = 1.0e6
+
+
 def read_natural(path: str | os.PathLike[str], need_scalar: bool = False, min_rows: int = 2,
                  field: str | None = None, scalar: str | None = None,
                  range_index: int | None = None) -> NaturalData:
@@ -150,14 +155,19 @@ def _check(d: NaturalData, min_rows: int, need_scalar: bool) -> None:
     if bad.size:
         i = int(bad[0])
         raise InputError(d.source, _row(d, i, "bx/by/bz"), "finite field components", repr(d.b[i].tolist()))
+    bad = np.flatnonzero((np.abs(d.b) > MAX_FIELD_NT).any(axis=1))
+    if bad.size:
+        i = int(bad[0])
+        raise InputError(d.source, _row(d, i, "bx/by/bz"), f"field components within ±{MAX_FIELD_NT:g} nT",
+                         repr(d.b[i].tolist()), "a larger value is a corrupt sample, not a magnetic field")
     if need_scalar:
         if d.f is None:  # pragma: no cover - guarded by the readers
             raise InputError(d.source, None, "a scalar column 'f'", "none")
-        bad = np.flatnonzero(~np.isfinite(d.f) | (d.f <= 0))
+        bad = np.flatnonzero(~np.isfinite(d.f) | (d.f <= 0) | (d.f > MAX_FIELD_NT))
         if bad.size:
             i = int(bad[0])
-            raise InputError(d.source, _row(d, i, "f"), "a finite, positive scalar intensity (nT)",
-                             repr(float(d.f[i])))
+            raise InputError(d.source, _row(d, i, "f"),
+                             f"a finite, positive scalar intensity up to {MAX_FIELD_NT:g} nT", repr(float(d.f[i])))
 
 
 def _row(d: NaturalData, i: int, col: str) -> str:
@@ -168,6 +178,18 @@ def _row(d: NaturalData, i: int, col: str) -> str:
 
 _SPLIT_SUFFIXES = (("x", "y", "z"), ("h", "e", "z"), ("h", "d", "z"), ("n", "e", "d"))
 _SCALAR_NAMES = ("f", "s", "scalar", "b_total", "btotal", "f_nt", "babs", "b_abs")
+
+
+#: The first four bytes of a CDF file (version 3, and version 2.6+ uncompressed/compressed).
+_CDF_MAGIC = (b"\xcd\xf3\x00\x01", b"\xcd\xf2\x60\x02", b"\x00\x00\xff\xff")
+
+
+def _head(p: Path) -> bytes:
+    try:
+        with open(p, "rb") as fh:
+            return fh.read(4)
+    except OSError:
+        return b""
 
 
 def _read_cdf(p: Path, need_scalar: bool, field: str | None, scalar: str | None,
@@ -182,7 +204,9 @@ def _read_cdf(p: Path, need_scalar: bool, field: str | None, scalar: str | None,
         cdf = cdflib.CDF(str(p))
         info = cdf.cdf_info()
     except Exception as exc:  # cdflib raises assorted errors on a non-CDF file
-        raise InputError(src, None, "a readable CDF file", f"{type(exc).__name__}: {exc}") from None
+        what = "a corrupt or truncated CDF" if _head(p) in _CDF_MAGIC else "a non-CDF file"
+        raise InputError(src, None, "a readable CDF file", f"{what} ({type(exc).__name__}: {exc})",
+                         "re-create or re-transfer the file") from None
     names = list(info.zVariables) + list(info.rVariables)
 
     def get(v: str) -> np.ndarray:

@@ -175,6 +175,10 @@ def load_calibration(profile: InstrumentProfile, ground: str | os.PathLike[str] 
         raise InputError(src, None, "valid JSON", f"a syntax error ({exc.msg}, line {exc.lineno})") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("ranges"), dict):
         raise InputError(src, "key 'ranges'", "an object of ranges (CONTRACT §1)", "it is missing")
+    inst = doc.get("instrument")
+    if inst is not None and inst != profile.name:
+        raise InputError(src, "key 'instrument'", f"a ground result of {profile.name!r} (the campaign's instrument)",
+                         repr(inst), "use the RESULT.json of this instrument's ground calibration")
     sens: dict[int, NDArray[np.float64]] = {}
     sig: dict[int, NDArray[np.float64]] = {}
     for r in ranges if ranges is not None else [int(k) for k in doc["ranges"] if str(k).isdigit()]:
@@ -354,7 +358,7 @@ def read_sweep_campaign(path: str | os.PathLike[str]) -> SweepCampaign:
         raise InputError(src, "key 'coil_axis'", "one of x, y, z", repr(axis))
     setup = _matrix(tab["setup"], src, "key 'setup'") if "setup" in tab else None
     data_path = resolve_path(p, data_rel)
-    cols = [Column("temperature_C", "float", lo=-273.15, hi=1000.0), Column("applied_nT", "float"),
+    cols = [Column("temperature_C", "float", lo=-273.15, hi=1000.0), Column("applied_nT", "float", lo=-1e6, hi=1e6),
             *(Column(c, "float", lo=profile.digit_min, hi=profile.digit_max) for c in ("mx", "my", "mz"))]
     d = read_csv(data_path, cols, min_rows=6)
     return SweepCampaign(path=p, profile=profile, range=rng, reference_C=ref, coil_axis=axis, setup=setup,

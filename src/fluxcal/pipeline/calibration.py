@@ -399,8 +399,14 @@ def calibration_from_dicts(gdat: dict[str, Any], odat: dict[str, Any], adat: dic
     for key, tab in granges.items():
         r = _range_key(key, gsrc, nr)
         w = f"ranges.{key}"
-        sens[r] = _xyz(tab, "sensitivity_nT_per_digit", gsrc, w, positive=True)
-        sig = _xyz(tab, "sensitivity_sigma", gsrc, w, required=False)
+        # the sensitivities refitted at the average angles (the paper's Table 6 practice) belong with
+        # Cε from those average angles; the per-range fit's own values otherwise
+        at_avg = isinstance(tab, dict) and isinstance(tab.get("sensitivity_at_average_angles_nT_per_digit"), dict)
+        key = "sensitivity_at_average_angles_nT_per_digit" if at_avg else "sensitivity_nT_per_digit"
+        skey = "sensitivity_at_average_angles_sigma" if at_avg and isinstance(
+            tab.get("sensitivity_at_average_angles_sigma"), dict) else "sensitivity_sigma"
+        sens[r] = _xyz(tab, key, gsrc, w, positive=True)
+        sig = _xyz(tab, skey, gsrc, w, required=False)
         scov[r] = np.diag(np.zeros(3) if sig is None else sig ** 2)
         cov = _covariance(tab.get("covariance"), gsrc, w)
         if cov is not None:
@@ -430,7 +436,6 @@ def calibration_from_dicts(gdat: dict[str, Any], odat: dict[str, Any], adat: dic
     oranges = odat.get("ranges")
     if not isinstance(oranges, dict) or not oranges:
         raise InputError(osrc, "key 'ranges'", "an object of per-range offsets", repr(oranges))
-    fallback = []
     for r, spec in profile.ranges.items():
         off[r], osig[r] = spec.offset_nT, spec.offset_sigma_nT
     seen = set()
@@ -452,9 +457,9 @@ def calibration_from_dicts(gdat: dict[str, Any], odat: dict[str, Any], adat: dic
     fallback = sorted(set(profile.ranges) - seen)
     vf = NEVER[0] if valid_from_ns is None else valid_from_ns
     vt = NEVER[1] if valid_to_ns is None else valid_to_ns
-    if valid_from_ns is None and "valid_from" in odat:
+    if valid_from_ns is None and odat.get("valid_from") is not None:
         vf = parse_time(odat["valid_from"], osrc, "key 'valid_from'")
-    if valid_to_ns is None and "valid_to" in odat:
+    if valid_to_ns is None and odat.get("valid_to") is not None:
         vt = parse_time(odat["valid_to"], osrc, "key 'valid_to'")
     if vt <= vf:
         raise InputError(osrc, "keys 'valid_from'/'valid_to'", "valid_to later than valid_from",
@@ -532,9 +537,10 @@ def _alignment(adat: dict[str, Any] | None, src: str, nominal: np.ndarray) -> Al
         d, s = one(ev, w)
         devs.append(d)
         sigs.append(s)
-        vfs.append(parse_time(ev["valid_from"], src, f"key {w}.valid_from") if "valid_from" in ev else NEVER[0])
-        vts.append(parse_time(ev["valid_to"], src, f"key {w}.valid_to") if "valid_to" in ev else NEVER[1])
-        restricted |= ("valid_from" in ev) or ("valid_to" in ev)
+        has_f, has_t = ev.get("valid_from") is not None, ev.get("valid_to") is not None
+        vfs.append(parse_time(ev["valid_from"], src, f"key {w}.valid_from") if has_f else NEVER[0])
+        vts.append(parse_time(ev["valid_to"], src, f"key {w}.valid_to") if has_t else NEVER[1])
+        restricted |= has_f or has_t
     order = np.argsort(times, kind="stable")
     t = np.asarray(times, np.int64)[order]
     if np.any(np.diff(t) <= 0):

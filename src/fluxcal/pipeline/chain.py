@@ -144,9 +144,9 @@ def _correct(digits, rng, temp, quality, set_idx, rot_idx,
             continue
         # Σ_u: sensitivity covariance scaled by the digits; offset and 1-digit quantization on the diagonal
         mg0, mg1, mg2 = m0 * g0, m1 * g1, m2 * g2
-        c00 = mg0 * mg0 * A_cov[s, r, 0, 0] + O_sig[s, r, 0] ** 2 + a0 * a0 / 12.0
-        c11 = mg1 * mg1 * A_cov[s, r, 1, 1] + O_sig[s, r, 1] ** 2 + a1 * a1 / 12.0
-        c22 = mg2 * mg2 * A_cov[s, r, 2, 2] + O_sig[s, r, 2] ** 2 + a2 * a2 / 12.0
+        c00 = mg0 * mg0 * A_cov[s, r, 0, 0] + O_sig[s, r, 0] * O_sig[s, r, 0] + a0 * a0 * (1.0 / 12.0)
+        c11 = mg1 * mg1 * A_cov[s, r, 1, 1] + O_sig[s, r, 1] * O_sig[s, r, 1] + a1 * a1 * (1.0 / 12.0)
+        c22 = mg2 * mg2 * A_cov[s, r, 2, 2] + O_sig[s, r, 2] * O_sig[s, r, 2] + a2 * a2 * (1.0 / 12.0)
         c01 = mg0 * mg1 * A_cov[s, r, 0, 1]
         c02 = mg0 * mg2 * A_cov[s, r, 0, 2]
         c12 = mg1 * mg2 * A_cov[s, r, 1, 2]
@@ -164,8 +164,10 @@ def _correct(digits, rng, temp, quality, set_idx, rot_idx,
             s_sc_out[i, p] = np.sqrt(v)
 
 
-_correct_serial = numba.njit(cache=True, nogil=True)(_correct)
-_correct_parallel = numba.njit(parallel=True, cache=True, nogil=True)(_correct)
+# fastmath without 'nnan'/'ninf' (the NaN checks must stay): contraction and reassociation only
+_FASTMATH = {"contract", "reassoc", "arcp", "nsz"}
+_correct_serial = numba.njit(cache=True, nogil=True, fastmath=_FASTMATH)(_correct)
+_correct_parallel = numba.njit(parallel=True, cache=True, nogil=True, fastmath=_FASTMATH)(_correct)
 PARALLEL_MIN = 50_000
 
 
@@ -340,9 +342,7 @@ def calibrate(t_ns: np.ndarray, rng: np.ndarray, digits: np.ndarray, temp: np.nd
     if all(s.alignment.is_constant for s in sets):
         ang = np.stack([s.alignment.nominal_rad + s.alignment.deviation_rad[0] for s in sets])
         rsig = np.stack([s.alignment.sigma_rad[0] for s in sets])
-        rot_idx = set_idx
-        for s in sets:
-            s.alignment.outside(t_ns)  # constant alignments are never restricted
+        rot_idx = set_idx  # constant alignments carry no validity restriction of their own
     else:
         ang = np.empty((n, 3))
         rsig = np.empty((n, 3))

@@ -118,22 +118,32 @@ def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: li
         from tqdm import tqdm
 
         bar = tqdm(total=None, unit="rec", unit_scale=True, desc=l0.name, leave=False)
-    with open_writer(out, meta) as w:
-        for part in iter_calibrated(iter_l0(l0, chunk_size), sets, with_sigma, engine):
-            w.write(part)
-            q = part["quality"]
-            n += len(q)
-            flagged += int(np.count_nonzero(q))
-            for name, bit in BITS.items():
-                counts[name] += int(np.count_nonzero(q & bit))
-            if bar is not None:
-                bar.update(len(q))
-    if bar is not None:
-        bar.close()
+    try:
+        with open_writer(out, meta) as w:
+            for part in iter_calibrated(iter_l0(l0, chunk_size), sets, with_sigma, engine):
+                w.write(part)
+                q = part["quality"]
+                n += len(q)
+                flagged += int(np.count_nonzero(q))
+                for name, bit in BITS.items():
+                    counts[name] += int(np.count_nonzero(q & bit))
+                if bar is not None:
+                    bar.update(len(q))
+    except OSError as exc:  # disk full, folder removed, ...: the writer has removed its temporary file
+        raise InputError(str(out), None, "room to write the output", f"{exc.strerror or exc}",
+                         "free disk space or choose another --out") from None
+    finally:
+        if bar is not None:
+            bar.close()
     return RunSummary(str(l0), str(out), n, flagged, counts)
 
 
-def _task(l0: str, out: str, sets: list[CalibrationSet], chunk_size: int, with_sigma: bool) -> dict[str, object]:
+def _task(l0: str, out: str, sets: list[CalibrationSet], chunk_size: int, with_sigma: bool,
+          kernel_threads: int | None = 1) -> dict[str, object]:
+    if kernel_threads:  # one file per worker process: no nested numba threads (no oversubscription)
+        import numba
+
+        numba.set_num_threads(max(1, min(kernel_threads, numba.config.NUMBA_NUM_THREADS)))
     try:
         return {"ok": True, **apply_file(l0, out, sets, chunk_size, with_sigma).as_dict()}
     except InputError as exc:
@@ -199,7 +209,7 @@ def apply_directory(folder: str | os.PathLike[str], out_dir: str | os.PathLike[s
             client = Client(cluster)
             own = (client, cluster)
     try:
-        sets_f = client.scatter(sets, broadcast=True)
+        sets_f = client.scatter(sets, broadcast=True, hash=False)
         futs = [client.submit(_task, str(f), o, sets_f, chunk_size, with_sigma, pure=False)
                 for f, o in zip(files, outs)]
         results: dict[str, dict[str, object]] = {}

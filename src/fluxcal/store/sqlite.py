@@ -176,6 +176,8 @@ class CalibrationStore:
         od = dicts["offsets"]
         vf = valid_from if valid_from is not None else od.get("valid_from")
         vt = valid_to if valid_to is not None else od.get("valid_to")
+        if od.get("valid_from") is None and od.get("valid_to") is None and valid_from is None and valid_to is None:
+            vf = vt = None
         vf_ns = parse_time(vf, "--valid-from", None) if vf is not None else None
         vt_ns = parse_time(vt, "--valid-to", None) if vt is not None else None
         if vf_ns is not None and vt_ns is not None and vt_ns <= vf_ns:
