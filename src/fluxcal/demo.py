@@ -228,8 +228,12 @@ def step_inflight(ctx: _Ctx) -> None:
     sec.table(_rows_table("Error budget: ours and the paper's", ri.budget_rows()))
     sec.table(_rows_table("Which noise assumption reproduces eqs. 24-25", ri.noise_candidate_rows()))
     n_events = 48 if ctx.quick else 144
-    sim = simulate_samc(n_events=n_events, seed=ctx.seed + 3, spacing_s=86400.0 / n_events,
-                        start_utc=ctx.truth.setdefault("start_utc", "2008-01-01T00:00:00"))
+    spacing = 86400.0 / n_events
+    day0 = np.datetime64(ctx.truth.setdefault("start_utc", "2008-01-01T00:00:00"), "ns")
+    shift = np.timedelta64(int(spacing / 2 * 1e9), "ns")
+    ctx.truth["samc_shift_ns"] = -int(shift.astype(np.int64))
+    sim = simulate_samc(n_events=n_events + 1, seed=ctx.seed + 3, spacing_s=spacing,
+                        start_utc=str(day0 - shift))
     events = ctx.inputs("samc") / "EVENTS.csv"
     sim.write_csv(events)
     from fluxcal.io import write_json
@@ -252,11 +256,160 @@ def step_inflight(ctx: _Ctx) -> None:
          ri.figure_alignment_series(doc, sim.truth.to_dict()))
 
 
+def orbit_field(t_s: np.ndarray, seed: int) -> np.ndarray:
+    """A lunar-orbit field in the spacecraft frame, nT, shape (N, 3).
+
+    The interplanetary field (5-8 nT, its direction turning over hours), turbulence of about
+    0.4 nT with a correlation time of minutes, and on every 118-minute polar orbit a crustal
+    anomaly signature of up to 1.5 nT lasting a few minutes.
+    """
+    g = np.random.default_rng(seed)
+    t = np.asarray(t_s, float)
+    mag = 6.5 + 1.5 * np.sin(2 * np.pi * t / 43200.0 + g.uniform(0, 6.3))
+    lon = 2 * np.pi * t / 21600.0 + g.uniform(0, 6.3)
+    lat = 0.6 * np.sin(2 * np.pi * t / 30000.0 + g.uniform(0, 6.3))
+    b = mag[:, None] * np.stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], axis=1)
+    # turbulence: a sum of random-phase sinusoids (periods 20 s - 30 min), about 0.4 nT rms per component
+    periods = np.exp(g.uniform(np.log(20.0), np.log(1800.0), 24))
+    amp = 0.4 * np.sqrt(2.0 / periods.size)
+    for k in range(3):
+        ph = g.uniform(0, 2 * np.pi, periods.size)
+        b[:, k] += amp * np.sin(2 * np.pi * t[:, None] / periods[None, :] + ph[None, :]).sum(axis=1)
+    # crustal anomalies: a Gaussian bump per orbit
+    period = 7080.0
+    centre = (np.floor(t / period) + 0.37) * period
+    bump = 1.5 * np.exp(-0.5 * ((t - centre) / 90.0) ** 2)
+    b += bump[:, None] * np.array([0.3, -0.5, 0.81])
+    return b
+
+
+def step_telemetry(ctx: _Ctx) -> None:
+    """A day of orbit telemetry: raw digits from the true instrument, calibrated by ``fluxcal apply``."""
+    import cdflib
+
+    from fluxcal.pipeline.calibration import Alignment, CalibrationSet
+    from fluxcal.pipeline.quality import BITS
+    from fluxcal.simulate.telemetry import digits_from_field, write_l0_cdf
+
+    prof = ctx.profile
+    rate = prof.sampling_rate_Hz
+    duration = 3 * 3600.0 if ctx.quick else 86400.0
+    n = int(duration * rate)
+    t0 = np.datetime64(ctx.truth["start_utc"], "ns").astype(np.int64)
+    t_s = np.arange(n) / rate
+    t_ns = t0 + np.round(t_s * 1e9).astype(np.int64)
+    g = np.random.default_rng(ctx.seed + 5)
+    b_sc = orbit_field(t_s, ctx.seed + 6)
+    # a commanded hour (quick: 20 min) in range-1, and three short spikes that saturate range-0
+    rng_idx = np.zeros(n, np.int64)
+    r1 = slice(int(0.25 * n), int(0.25 * n + (1200 if ctx.quick else 3600) * rate))
+    rng_idx[r1] = 1
+    spikes = g.choice(np.arange(int(0.5 * n), n - 10), size=3, replace=False)
+    for k in spikes:
+        b_sc[k:k + 3] *= 120.0 / np.linalg.norm(b_sc[k])
+    # the true instrument: Table 6 sensitivities, average angles, Table 7 offsets, the SAM-C truth alignment
+    samc = ctx.truth["samc"]
+    nr = max(prof.ranges) + 1
+    sens = np.array([prof.ranges[r].sensitivity for r in range(nr)])
+    offs = np.array([prof.ranges[r].offset_nT for r in range(nr)])
+    angles = np.radians([prof.sensor_angles_deg[k] for k in SENSOR_ANGLE_KEYS])
+    ev_ns = t0 + np.round(samc.time_s * 1e9).astype(np.int64) + ctx.truth["samc_shift_ns"]
+    truth_align = Alignment(np.radians(prof.attitude_deg), ev_ns, np.radians(samc.angles_deg),
+                            np.zeros((len(ev_ns), 3)), np.full(len(ev_ns), np.iinfo(np.int64).min),
+                            np.full(len(ev_ns), np.iinfo(np.int64).max), False)
+    truth_cal = CalibrationSet(prof.name, sens, np.zeros((nr, 3, 3)), offs, np.zeros((nr, 3)), np.full(nr, np.nan),
+                               np.zeros((nr, 3)), np.zeros((nr, 3)), angles, np.zeros((6, 6)), truth_align)
+    noise_nT = 0.03
+    temp = 20.0 * np.sin(2 * np.pi * t_s / 7080.0) - 5.0
+    # white sensor noise (isotropic, so it may be added in the spacecraft frame)
+    b_seen = b_sc + g.normal(0.0, noise_nT, b_sc.shape)
+    digits, sat = digits_from_field(b_seen, rng_idx, temp, truth_cal, t_ns, prof.digit_min, prof.digit_max)
+    l0 = ctx.inputs("telemetry") / "selene_lmag_l0_day.cdf"
+    write_l0_cdf(l0, time_ns=t_ns, rng=rng_idx, digits=digits, temperature_C=temp)
+    l1dir = ctx.out / "l1"
+    l1dir.mkdir(parents=True, exist_ok=True)
+    l1 = l1dir / "selene_lmag_l1_day.cdf"
+    cli("apply", l0, "--ground", ctx.files["ground"], "--offsets", ctx.files["offsets"], "--alignment",
+        ctx.files["alignment"], "--alignment-source", "trend", "--no-progress", "--out", l1)
+    ctx.files["l1"] = l1
+    store = ctx.cal / "calibrations.sqlite"
+    cli("store", "import", "--db", store, "--ground", ctx.files["ground"], "--offsets", ctx.files["offsets"],
+        "--alignment", ctx.files["alignment"])
+    ctx.files["store"] = store
+    cdf = cdflib.CDF(str(l1))
+    q = np.asarray(cdf.varget("quality")).astype(np.int64)
+    out_sc = np.asarray(cdf.varget("B_sc"), float)
+    sig_sc = np.asarray(cdf.varget("B_sc_sigma"), float)
+    fill = float(cdf.varattsget("B_sc").get("FILLVAL", -1e31))
+    out_sc[out_sc == fill] = np.nan
+    sig_sc[sig_sc == fill] = np.nan
+    good = q == 0
+    err = out_sc[good] - b_sc[good]
+    rms = np.sqrt(np.mean(err ** 2, axis=0))
+    # the systematic part: errors averaged over 1-minute blocks, which removes the white noise
+    m = int(60 * rate)
+    nb = good.sum() // m
+    sys_err = err[: nb * m].reshape(nb, m, 3).mean(axis=1)
+    sys_rms = np.sqrt(np.mean(sys_err ** 2, axis=0))
+    flagged = {name: int(np.count_nonzero(q & bit)) for name, bit in BITS.items() if np.any(q & bit)}
+    ctx.summary["end_to_end_rms_nT"] = [float(v) for v in rms]
+    ctx.summary["end_to_end_systematic_rms_nT"] = [float(v) for v in sys_rms]
+    ctx.summary["telemetry_samples"] = int(n)
+    ctx.summary["telemetry_flagged"] = flagged
+    ctx.summary["saturated_samples_simulated"] = int(sat.sum())
+    ctx.summary["mean_reported_sigma_nT"] = [float(v) for v in np.nanmean(sig_sc[good], axis=0)]
+    sec = ctx.report.section("End-to-end accuracy: a calibrated day of orbit telemetry")
+    sec.text(f"{n:,} raw samples ({duration / 3600:.0f} h at {rate:g} Hz) simulated from a known lunar-orbit field "
+             "through the true instrument (Table 6 sensitivities, the average Cε, Table 7 offsets, the drifting "
+             f"mast of the SAM-C simulation), {noise_nT} nT sensor noise, 16-bit quantization, a commanded interval "
+             "in range-1 and three spikes that saturate range-0; calibrated by `fluxcal apply` with the "
+             "calibrations fitted above (the in-flight alignment's smoothed trend), written as ISTP CDF.")
+    sec.table(Table("End-to-end accuracy of the calibrated field in the spacecraft frame, quality = 0 samples (nT)",
+                    ["component", "rms error (all)", "systematic rms (1-min means)", "mean reported σ", "goal"],
+                    [[c, float(rms[i]), float(sys_rms[i]), float(np.nanmean(sig_sc[good][:, i])), 0.1]
+                     for i, c in enumerate(("x", "y", "z"))], fmt="{:.4f}",
+                    note=f"{int(good.sum()):,} good samples; flagged: {flagged}. Computed from the output CDF "
+                         "against the simulation's truth, not typed in."))
+    _fig(ctx, sec, "telemetry_day", "Calibrated field (spacecraft frame) and its error against the truth",
+         _telemetry_figure(t_s, b_sc, out_sc, good, rate))
+
+
+def _telemetry_figure(t_s: np.ndarray, truth: np.ndarray, out: np.ndarray, good: np.ndarray, rate: float) -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib.figure import Figure as MplFigure
+
+    fig = MplFigure(figsize=(9, 6))
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    step = max(1, int(rate * 10))
+    h = t_s[::step] / 3600.0
+    for i, c in enumerate("xyz"):
+        ax1.plot(h, np.where(good, out[:, i], np.nan)[::step], lw=0.7, color=f"C{i}", label=f"B{c} calibrated")
+        ax1.plot(h, truth[::step, i], lw=0.5, ls="--", color="k")
+        m = int(60 * rate)
+        e = np.where(good[:, None], out - truth, np.nan)
+        nb = len(e) // m
+        em = np.nanmean(e[: nb * m].reshape(nb, m, 3), axis=1)
+        ax2.plot(np.arange(nb) * m / rate / 3600.0 + 0.5 / 60, em[:, i], lw=0.8, color=f"C{i}", label=f"B{c}")
+    ax2.axhline(0.1, color="k", ls=":", lw=0.8)
+    ax2.axhline(-0.1, color="k", ls=":", lw=0.8)
+    ax1.set_ylabel("B (nT)")
+    ax1.legend(fontsize=7, ncol=3)
+    ax1.set_title("Calibrated field (solid) and truth (dashed), spacecraft frame")
+    ax2.set_ylabel("error, 1-min mean (nT)")
+    ax2.set_xlabel("time (h)")
+    ax2.legend(fontsize=7, ncol=3)
+    fig.tight_layout()
+    return fig
+
+
 STEPS: list[tuple[str, Callable[[_Ctx], None]]] = [
     ("ground calibration", step_ground),
     ("zero offsets and temperature", step_offsets),
     ("SAM-C coil models", step_coils),
     ("in-flight alignment", step_inflight),
+    ("calibrated telemetry", step_telemetry),
 ]
 
 

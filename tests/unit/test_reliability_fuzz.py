@@ -313,8 +313,8 @@ def test_valid_input_reads(tid: str, valid_inputs: dict[str, Path]) -> None:
 
 def _main_path(d: Path, make: Callable[[Path], Path], rel: str) -> Path:
     names = {_ground: "CAMPAIGN.toml", _shield: "CAMPAIGN.toml", _sweep: "sw/sweep.toml", _events: "EVENTS.csv",
-             _natural_csv: "sc.csv", _natural_cdf: "l1.cdf", _l0_cdf: "l0.cdf", _l0_csv: "l0.csv", _calibration: "RESULT.json",
-             _coil_model: "model.toml", _coil_map: "map.toml"}
+             _natural_csv: "sc.csv", _natural_cdf: "l1.cdf", _l0_cdf: "l0.cdf", _l0_csv: "l0.csv",
+             _calibration: "RESULT.json", _coil_model: "model.toml", _coil_map: "map.toml"}
     return d / names[make]
 
 

@@ -48,7 +48,8 @@ def _sets(args: argparse.Namespace) -> list[Any]:
     if not args.ground or not args.offsets:
         missing = "--ground" if not args.ground else "--offsets"
         raise InputError(missing, None, "a calibration file (or --store DB)", "none given")
-    return [load_calibration(args.ground, args.offsets, args.alignment, args.instrument)]
+    return [load_calibration(args.ground, args.offsets, args.alignment, args.instrument,
+                             alignment_source=args.alignment_source)]
 
 
 def _apply(args: argparse.Namespace) -> int:
@@ -177,6 +178,9 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--ground", help="RESULT.json of `fluxcal ground fit`")
     p.add_argument("--offsets", help="OFFSETS.json of `fluxcal offset fit` / `offset inflight`")
     p.add_argument("--alignment", help="ALIGNMENT.json of `fluxcal inflight fit` (default: nominal attitude)")
+    p.add_argument("--alignment-source", choices=("events", "trend", "joint"), default="events",
+                   help="interpolate the per-event alignments (default), their smoothed trend, or hold the joint "
+                        "estimate of all events")
     p.add_argument("--store", metavar="DB", help="take the calibrations valid at each sample from this store")
     p.add_argument("--instrument", help="instrument profile (default: the calibration files' instrument)")
     p.add_argument("--out", required=True, help="L1 output: .csv, .cdf or .nc (a folder for a folder L0)")

@@ -41,11 +41,12 @@ method in flight (Takahashi et al. 2009).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from fluxcal.errors import InputError
+from fluxcal.errors import ConvergenceWarning, InputError
 
 __all__ = [
     "METHODS",
@@ -114,6 +115,11 @@ def belcher_offset(b: np.ndarray, start: np.ndarray | None = None, iterations: i
         o = o + step
         if np.max(np.abs(step)) < tol_nT:
             break
+    else:
+        if iterations > 0:
+            warnings.warn(ConvergenceWarning(
+                f"Belcher offset iteration stopped after {iterations} steps with a last step of "
+                f"{float(np.max(np.abs(step))):.3g} nT (tolerance {tol_nT:g} nT)"), stacklevel=2)
     return o
 
 

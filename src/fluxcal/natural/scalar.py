@@ -36,11 +36,12 @@ are fixed at their prior values.  The covariance is ``σ² (JᵀJ)⁻¹`` with t
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
-from fluxcal.errors import ConvergenceError, InputError
+from fluxcal.errors import ConvergenceError, ConvergenceWarning, IllConditionedWarning, InputError
 
 __all__ = [
     "NOMINAL",
@@ -194,7 +195,9 @@ class ScalarCalibration:
     f_mean_nT : float
         Mean intensity, the nT-equivalent scale for scales and angles.
     iterations : int
-    status : {"ok", "undetermined"}
+    status : {"ok", "undetermined", "not_converged"}
+        ``undetermined`` comes with an :class:`~fluxcal.errors.IllConditionedWarning` naming the
+        condition number, ``not_converged`` with a :class:`~fluxcal.errors.ConvergenceWarning`.
     message : str
     parameter_names : tuple of str
     """
@@ -313,6 +316,7 @@ def fit_scalar(r: np.ndarray, f: np.ndarray, hold: dict[str, float | None] | Non
     res = res0
     cost = float(res @ res)
     it = 0
+    converged = False
     while it < max_iterations:
         it += 1
         jx = scalar_jacobian(p, r)[:, free_idx] * unit
@@ -343,13 +347,15 @@ def fit_scalar(r: np.ndarray, f: np.ndarray, hold: dict[str, float | None] | Non
             lam *= 0.5
             if lam < 1e-8:
                 break
-        if lam < 1e-8:
+        if lam < 1e-8:      # no step lowers the misfit: at the minimum to machine precision
+            converged = True
             break
         step = float(np.max(np.abs(lam * dx)))
         p, res, new = trial, rt, float(rt @ rt)
         done = step < 1e-7 or abs(cost - new) <= 1e-14 * max(cost, 1e-300)
         cost = new
         if done:
+            converged = True
             break
     if not np.all(np.isfinite(res)):  # pragma: no cover - guarded by the line search
         raise ConvergenceError(f"{source}: the scalar calibration did not converge (non-finite misfit)")
@@ -385,6 +391,15 @@ def fit_scalar(r: np.ndarray, f: np.ndarray, hold: dict[str, float | None] | Non
     status = "undetermined" if und else "ok"
     msg = (f"{len(und)} of {len(free_idx)} parameter combinations undetermined (1 sigma > {tolerance_nT:g} nT); "
            "they stay at the prior values" if und else f"all {len(free_idx)} free parameters determined")
+    if und:
+        warnings.warn(IllConditionedWarning(
+            f"{source}: the scalar calibration design is ill-conditioned (condition number {cond:.3g}): "
+            f"{msg}: {'; '.join(und)}"), stacklevel=2)
+    if not converged:
+        status = "not_converged"
+        msg = (f"Gauss-Newton stopped at the iteration limit ({max_iterations}) before its tolerance; "
+               f"the estimates may be inaccurate; {msg}")
+        warnings.warn(ConvergenceWarning(f"{source}: scalar calibration: {msg}"), stacklevel=2)
     return ScalarCalibration(
         parameters=p, covariance=cov, sigma=sigma, free=tuple(names), prior=p0, condition_number=cond,
         singular_values=s, combination_sigma_nT=comb_sigma, combinations=combos, undetermined=und,

@@ -42,6 +42,7 @@ __all__ = [
     "load_calibration",
     "parse_time",
     "read_json",
+    "select_alignment",
 ]
 
 #: Sentinels for open validity bounds (int64 ns since 1970).
@@ -338,7 +339,8 @@ class CalibrationSet:
 
 def load_calibration(ground: str | os.PathLike[str], offsets: str | os.PathLike[str],
                      alignment: str | os.PathLike[str] | None = None,
-                     instrument: str | os.PathLike[str] | None = None) -> CalibrationSet:
+                     instrument: str | os.PathLike[str] | None = None,
+                     alignment_source: str = "events") -> CalibrationSet:
     """Build a :class:`CalibrationSet` from RESULT.json, OFFSETS.json and ALIGNMENT.json.
 
     Parameters
@@ -351,6 +353,11 @@ def load_calibration(ground: str | os.PathLike[str], offsets: str | os.PathLike[
         ALIGNMENT.json of ``fluxcal inflight fit`` (section 4). Without it: nominal attitude.
     instrument : str or path, optional
         Profile name or file; default: the ``instrument`` key of RESULT.json, else ``selene-lmag``.
+    alignment_source : {"events", "trend", "joint"}
+        Which alignment of ALIGNMENT.json is interpolated in time: the per-event estimates
+        (``series``, the default), the smoothed ``trend`` at the same events (less noise, for a
+        mast whose drift is slow compared with the event spacing), or the joint estimate of all
+        events held constant.
 
     Raises
     ------
@@ -371,9 +378,47 @@ def load_calibration(ground: str | os.PathLike[str], offsets: str | os.PathLike[
     for d, p in ((gdat, ground), (odat, offsets), (adat, alignment)):
         if d is not None:
             _check_instrument(d, str(p), profile)
+    if adat is not None:
+        adat = select_alignment(adat, alignment_source, str(alignment))
     return calibration_from_dicts(gdat, odat, adat, profile,
                                   sources={"ground": str(ground), "offsets": str(offsets),
-                                           "alignment": None if alignment is None else str(alignment)})
+                                           "alignment": None if alignment is None else str(alignment),
+                                           "alignment_source": alignment_source})
+
+
+def select_alignment(adat: dict[str, Any], source: str, src: str = "ALIGNMENT.json") -> dict[str, Any]:
+    """Choose the alignment of an ALIGNMENT.json document that the chain interpolates.
+
+    ``events``: the per-event ``series`` (unchanged); ``trend``: the ``series`` entries with their
+    angles and sigmas replaced by the smoothed ``trend`` points at the same events (validity
+    intervals kept); ``joint``: the joint estimate only.  A series without absolute times
+    (EVENTS.csv without ``utc``) cannot be placed in time, so the joint estimate is used.
+    """
+    if source not in ("events", "trend", "joint"):
+        raise InputError("--alignment-source", None, "one of events, trend, joint", repr(source))
+    series = adat.get("series")
+    joint = {k: v for k, v in adat.items() if k not in ("series", "trend")}
+    if source == "joint" or series is None:
+        return joint
+    if isinstance(series, list) and series and all(isinstance(e, dict) and e.get("time") is None for e in series):
+        return joint
+    if source == "events":
+        return adat
+    trend = adat.get("trend")
+    points = trend.get("points") if isinstance(trend, dict) else None
+    if not isinstance(points, list) or not isinstance(series, list) or len(points) != len(series):
+        raise InputError(src, "key 'trend.points'", "one smoothed point per series entry (--alignment-source trend)",
+                         "no matching trend")
+    merged = []
+    for ev, pt in zip(series, points):
+        if not isinstance(ev, dict) or not isinstance(pt, dict):
+            raise InputError(src, "key 'trend.points'", "objects", repr(pt)[:60])
+        e = dict(ev)
+        for k in ("alpha_deg", "beta_deg", "gamma_deg", "sigma"):
+            if k in pt:
+                e[k] = pt[k]
+        merged.append(e)
+    return {**joint, "series": merged}
 
 
 def calibration_from_dicts(gdat: dict[str, Any], odat: dict[str, Any], adat: dict[str, Any] | None,
@@ -464,6 +509,8 @@ def calibration_from_dicts(gdat: dict[str, Any], odat: dict[str, Any], adat: dic
     if vt <= vf:
         raise InputError(osrc, "keys 'valid_from'/'valid_to'", "valid_to later than valid_from",
                          f"{odat.get('valid_from')!r} .. {odat.get('valid_to')!r}")
+    if adat is not None:
+        adat = select_alignment(adat, "events", asrc)  # a series without times: the joint estimate
     align = _alignment(adat, asrc, np.radians(profile.attitude_deg))
     prov = {"instrument": profile.name, "sources": sources, "offset_fallback_ranges": fallback,
             "offset_method": odat.get("method", "sensor flips (ground)"),
