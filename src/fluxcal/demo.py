@@ -28,7 +28,8 @@ import numpy as np
 from fluxcal import __version__
 from fluxcal.errors import FluxcalError
 from fluxcal.profile import COIL_ANGLE_KEYS, SENSOR_ANGLE_KEYS, InstrumentProfile, load_profile
-from fluxcal.report.html import Figure, Report, Table
+from fluxcal.report import build
+from fluxcal.report.html import Report
 
 __all__ = ["DemoResult", "run_demo"]
 
@@ -78,20 +79,6 @@ def cli(*argv: object) -> str:
     return out.getvalue()
 
 
-def _fig(ctx: _Ctx, section: Any, name: str, caption: str, fig: Any) -> None:
-    section.figure(Figure.from_matplotlib(name, caption, fig))
-
-
-def _rows_table(caption: str, rows: list[dict[str, Any]], note: str = "") -> Table:
-    """A Table from the area report modules' row dicts (keys become columns)."""
-    keys: list[str] = []
-    for r in rows:
-        for k in r:
-            if k not in keys:
-                keys.append(k)
-    return Table(caption, keys, [[r.get(k) for k in keys] for r in rows], note=note)
-
-
 def _truth_params(profile: InstrumentProfile) -> dict[int, np.ndarray]:
     """One physical sensor: Table 6 sensitivities per range, the average angles for every range."""
     sens = np.radians([profile.sensor_angles_deg[k] for k in SENSOR_ANGLE_KEYS])
@@ -102,9 +89,6 @@ def _truth_params(profile: InstrumentProfile) -> dict[int, np.ndarray]:
 # ----------------------------------------------------------------------------- steps
 def step_ground(ctx: _Ctx) -> None:
     """Ground campaign (section 2.1): simulate K1-K3 in all four ranges, fit, Tables 3-6, Fig. 3."""
-    from fluxcal.ground import load_campaign
-    from fluxcal.report import ground as rg
-    from fluxcal.report.tables import angle_tables, interaxis_table, sensitivity_table
     from fluxcal.simulate.ground import simulate_ground
 
     sim = simulate_ground(ctx.profile, seed=ctx.seed, truth=_truth_params(ctx.profile),
@@ -113,34 +97,17 @@ def step_ground(ctx: _Ctx) -> None:
     out = ctx.cal / "RESULT.json"
     cli("ground", "fit", campaign, "--out", out)
     ctx.files["ground"] = out
-    res = json.loads(out.read_text())
+    res = build.ground_section(
+        ctx.report, out, campaign,
+        intro="Simulated coil campaign in setups K1-K3 (eq. 6) with the applied fields of Table 2, a facility "
+              "residual field with slow disturbances, 16-bit quantization and noise, fitted jointly per range (15 "
+              "parameters). The simulated sensor has the same axes in every range (the average angles of Tables "
+              "3-4); the paper's per-range rows are printed beside ours for comparison.")
     ctx.summary["ground_ranges_used"] = res["average"]["ranges_used"]
-    sec = ctx.report.section("Ground calibration: sensitivity and alignment (Tables 3-6, Fig. 3)")
-    sec.text(f"Simulated coil campaign in setups K1-K3 (eq. 6) with the applied fields of Table 2, fitted jointly "
-             f"per range (15 parameters). Ranges entering the average, chosen from their uncertainties: "
-             f"{res['average']['ranges_used']}.")
-    for t in angle_tables(res):
-        sec.table(t)
-    sec.table(interaxis_table(res))
-    sec.table(sensitivity_table(res))
-    camp = load_campaign(campaign)
-    _fig(ctx, sec, "fig3_linearity", "Fig. 3 redrawn: output M against applied B, range-1",
-         rg.linearity_figure(camp, range_index=1))
-    _fig(ctx, sec, "ground_nonlinearity", "Residual non-linearity per run against the 1e-3 specification",
-         rg.residual_figure(res))
 
 
 def step_offsets(ctx: _Ctx) -> None:
     """Shield flips and the cooled-box sensitivity sweep (section 2.2): Table 7, Figs. 5-6."""
-    from fluxcal.offsets.campaign import (
-        analyse_sweep,
-        fit_shield_campaign,
-        load_calibration,
-        read_shield_campaign,
-        read_sweep_campaign,
-    )
-    from fluxcal.report import offsets as ro
-    from fluxcal.report.tables import offset_table
     from fluxcal.simulate.shield import (
         simulate_sensitivity,
         simulate_shield,
@@ -159,109 +126,73 @@ def step_offsets(ctx: _Ctx) -> None:
     sens_out = ctx.cal / "SENSITIVITY.json"
     cli("offset", "temperature", sweep_toml, "--ground", ctx.files["ground"], "--out", sens_out)
     ctx.files["sensitivity"] = sens_out
-    offs = json.loads(out.read_text())
-    sens = json.loads(sens_out.read_text())
-    ctx.summary["sensitivity_diagnosis"] = sens.get("diagnosis")
-    sec = ctx.report.section("Zero offsets and temperature dependence (Table 7, Figs. 5-6)")
-    sec.text("Sensor flips in a shield (Fig. 4 orientations) at temperature steps from -35 to 33 °C; offsets and "
-             "the shield's residual field fitted together per range, with a temperature slope per axis and its "
-             "significance test.")
-    sec.table(offset_table(offs))
-    cal = load_calibration(ctx.profile, ctx.files["ground"])
-    fits = fit_shield_campaign(read_shield_campaign(camp), cal)
-    _fig(ctx, sec, "fig5_offset_temperature", "Fig. 5 redrawn: offsets against temperature",
-         ro.offset_temperature_figure(fits))
-    result = analyse_sweep(read_sweep_campaign(sweep_toml), cal)
-    sec.text(f"Relative sensitivity against temperature (cooled box, one oblique setup, reference 14.7 °C): "
-             f"diagnosis '{sens.get('diagnosis')}'. The simulated truth is a 0.7-degree movement of the sensor "
-             "in the box, the pattern the paper reports (components change by about 1.7 %, the total by less "
-             "than 0.34 %).")
-    sec.table(_rows_table("Sensitivity against temperature: ours and the paper's", ro.sensitivity_rows(result)))
-    _fig(ctx, sec, "fig6_sensitivity_temperature", "Fig. 6 redrawn: relative sensitivity against temperature",
-         ro.sensitivity_figure(result))
+    build.offsets_section(
+        ctx.report, out, ctx.files["ground"], camp, sweep_toml, sens_out,
+        intro="Sensor flips in a shield (Fig. 4 orientations) at temperature steps from -35 to 33 °C; offsets and "
+              "the shield's residual field fitted together per range, with a temperature slope per axis and its "
+              "significance test (the simulated truth: Table 7 offsets, no temperature dependence).",
+        sweep_note="The simulated truth is a 0.7-degree movement of the sensor in the cooled box, the pattern the "
+                   "paper reports (components change by about 1.7 %, the total by less than 0.34 %).")
+    ctx.summary["sensitivity_diagnosis"] = json.loads(sens_out.read_text()).get("diagnosis")
 
 
 def step_coils(ctx: _Ctx) -> None:
     """SAM-C field models (section 3.2): turntable maps fitted (Table 9), eqs. 8, 9, 19, Figs. 8-9."""
-    import tomllib
-
     from fluxcal.report import coils as rc
-    from fluxcal.report.tables import gauss_table
     from fluxcal.simulate.coilmap import simulate_coil_map
 
-    sec = ctx.report.section("SAM-C coil field models (eq. 7, Tables 8-9, Figs. 8-9, eqs. 8, 9, 19)")
-    sec.text("The Fig. 7 experiment simulated for each coil: the coil on a turntable (0-330 degrees in 30-degree "
-             "steps), the 12 magnetometers of Table 8, +2 A and -2 A (the difference cancels the ambient field "
-             "and the magnetometer offsets), sensor noise; the Table 9 coefficients are the truth. Fitted at "
-             "degree 4 by linear least squares with covariance.")
+    models = {}
     for coil, name in (("A", "selene-samc-a"), ("B", "selene-samc-b")):
         sim = simulate_coil_map(name, seed=ctx.seed + 10 + ord(coil))
-        folder = ctx.inputs(f"coilmap-{coil.lower()}")
-        paths = sim.write(folder)
+        paths = sim.write(ctx.inputs(f"coilmap-{coil.lower()}"))
         out = ctx.cal / f"SAMC-{coil}.toml"
         cli("coil", "fit", paths["map"], "--degree", 4, "--out", out)
         ctx.files[f"coil_{coil}"] = out
-        model = tomllib.loads(out.read_text())
-        sec.table(gauss_table(model, coil))
-    sec.text("Fields at the nominal position (11.724, 0, 0) m from Table 9, against eqs. (8), (9) and (19). The "
-             "printed SAM-C(A) values follow exactly if g20 is +4.2798 instead of the printed -4.2798, and the "
-             "printed F of SAM-C(B) does not follow from its own printed components; see "
-             "docs/paper-reproduction.md.")
-    sec.table(_rows_table("Eqs. 8, 9 and 19 from Table 9", rc.nominal_field_rows()))
+        models[coil] = out
     rows = rc.truncation_rows(seed=ctx.seed + 20, max_degree=6 if ctx.quick else 8)
-    _fig(ctx, sec, "fig8_truncation", "Fig. 8 redrawn: misfit of intensity against truncation degree at "
-         "magnetometers 1-4 (a physical current-loop coil as truth)", rc.figure_truncation(rows))
-    _fig(ctx, sec, "fig9_field_map", "Fig. 9 redrawn: SAM-C(A) field around the magnetometer position at 2 A",
-         rc.figure_field_map("selene-samc-a", n=31 if ctx.quick else 61))
+    build.coils_section(
+        ctx.report, models, truncation=rows, field_map_points=31 if ctx.quick else 61,
+        intro="The Fig. 7 experiment simulated for each coil: the coil on a turntable (0-330 degrees in 30-degree "
+              "steps), the 12 magnetometers of Table 8, +2 A and -2 A (the difference cancels the ambient field and "
+              "the magnetometer offsets), sensor noise; the Table 9 coefficients are the truth, fitted at degree 4 "
+              "by linear least squares with covariance. The truncation study (Fig. 8) uses a physical coil "
+              "(current loops by Biot-Savart), which carries every degree.")
 
 
 def step_inflight(ctx: _Ctx) -> None:
     """SAM-C in flight (section 3.3): error budget (eqs. 13-27) and a day of events fitted."""
-    from fluxcal.report import inflight as ri
-    from fluxcal.report.tables import alignment_table
+    from fluxcal.io import write_json
     from fluxcal.simulate.samc import simulate_samc
 
-    sec = ctx.report.section("In-flight alignment with SAM-C (eqs. 10-27)")
-    sec.text("Error budget of the linearized inversion at the nominal attitude with the Table 9 models: condition "
-             "numbers and one-sigma errors, ours beside the printed values (eqs. 24-27). The printed errors follow "
-             "from a per-component noise of 0.1/√2 nT; see docs/paper-reproduction.md.")
-    sec.table(_rows_table("Error budget: ours and the paper's", ri.budget_rows()))
-    sec.table(_rows_table("Which noise assumption reproduces eqs. 24-25", ri.noise_candidate_rows()))
     n_events = 48 if ctx.quick else 144
     spacing = 86400.0 / n_events
     day0 = np.datetime64(ctx.truth.setdefault("start_utc", "2008-01-01T00:00:00"), "ns")
+    # start half a spacing before the day, with one more event, so the day lies inside the validity intervals
     shift = np.timedelta64(int(spacing / 2 * 1e9), "ns")
     ctx.truth["samc_shift_ns"] = -int(shift.astype(np.int64))
-    sim = simulate_samc(n_events=n_events + 1, seed=ctx.seed + 3, spacing_s=spacing,
-                        start_utc=str(day0 - shift))
+    sim = simulate_samc(n_events=n_events + 1, seed=ctx.seed + 3, spacing_s=spacing, start_utc=str(day0 - shift))
     events = ctx.inputs("samc") / "EVENTS.csv"
     sim.write_csv(events)
-    from fluxcal.io import write_json
-
     write_json(ctx.inputs("samc") / "truth.json", sim.truth.to_dict())
     out = ctx.cal / "ALIGNMENT.json"
     cli("inflight", "fit", events, "--out", out)
     ctx.files["alignment"] = out
-    doc = json.loads(out.read_text())
     ctx.truth["samc"] = sim.truth
-    mean_truth = {k: float(np.mean(v)) for k, v in sim.truth.to_dict().items()
-                  if k in ("alpha_deg", "beta_deg", "gamma_deg", "dx_m", "dz_m")}
-    sec.text(f"{n_events} simulated SAM-C events over one day (coils A and B, 2.6 A triangle waveform, natural "
-             "field 5-10 nT with its own variations, 0.1 nT sensor noise, range-0 quantization), with a mast "
-             "alignment that drifts with the orbit's thermal cycle and jumps after eclipses; each event fitted "
-             "alone and all jointly (five parameters).")
-    sec.table(alignment_table(doc, mean_truth))
+    doc = build.alignment_section(
+        ctx.report, out, sim.truth.to_dict(),
+        intro=f"{n_events + 1} simulated SAM-C events over one day (coils A and B, 2.6 A triangle waveform, natural "
+              "field 5-10 nT with its own variations, 0.1 nT sensor noise, range-0 quantization), with a mast "
+              "alignment that drifts with the orbit's thermal cycle and jumps after eclipses; each event fitted "
+              "alone and all jointly (five parameters). The truth column is the day's mean deviation.")
     ctx.summary["alignment_chi2_reduced"] = doc.get("chi2_reduced")
-    _fig(ctx, sec, "inflight_alignment_series", "Recovered alignment time series with the simulated truth",
-         ri.figure_alignment_series(doc, sim.truth.to_dict()))
 
 
 def orbit_field(t_s: np.ndarray, seed: int) -> np.ndarray:
     """A lunar-orbit field in the spacecraft frame, nT, shape (N, 3).
 
     The interplanetary field (5-8 nT, its direction turning over hours), turbulence of about
-    0.4 nT with a correlation time of minutes, and on every 118-minute polar orbit a crustal
-    anomaly signature of up to 1.5 nT lasting a few minutes.
+    0.4 nT with correlation times of seconds to half an hour, and on every 118-minute polar orbit a
+    crustal anomaly signature of up to 1.5 nT lasting a few minutes.
     """
     g = np.random.default_rng(seed)
     t = np.asarray(t_s, float)
@@ -269,13 +200,12 @@ def orbit_field(t_s: np.ndarray, seed: int) -> np.ndarray:
     lon = 2 * np.pi * t / 21600.0 + g.uniform(0, 6.3)
     lat = 0.6 * np.sin(2 * np.pi * t / 30000.0 + g.uniform(0, 6.3))
     b = mag[:, None] * np.stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], axis=1)
-    # turbulence: a sum of random-phase sinusoids (periods 20 s - 30 min), about 0.4 nT rms per component
     periods = np.exp(g.uniform(np.log(20.0), np.log(1800.0), 24))
     amp = 0.4 * np.sqrt(2.0 / periods.size)
     for k in range(3):
         ph = g.uniform(0, 2 * np.pi, periods.size)
-        b[:, k] += amp * np.sin(2 * np.pi * t[:, None] / periods[None, :] + ph[None, :]).sum(axis=1)
-    # crustal anomalies: a Gaussian bump per orbit
+        for p_, f_ in zip(periods, ph):
+            b[:, k] += amp * np.sin(2 * np.pi * t / p_ + f_)
     period = 7080.0
     centre = (np.floor(t / period) + 0.37) * period
     bump = 1.5 * np.exp(-0.5 * ((t - centre) / 90.0) ** 2)
@@ -285,10 +215,7 @@ def orbit_field(t_s: np.ndarray, seed: int) -> np.ndarray:
 
 def step_telemetry(ctx: _Ctx) -> None:
     """A day of orbit telemetry: raw digits from the true instrument, calibrated by ``fluxcal apply``."""
-    import cdflib
-
-    from fluxcal.pipeline.calibration import Alignment, CalibrationSet
-    from fluxcal.pipeline.quality import BITS
+    from fluxcal.pipeline.calibration import NEVER, Alignment, CalibrationSet
     from fluxcal.simulate.telemetry import digits_from_field, write_l0_cdf
 
     prof = ctx.profile
@@ -300,12 +227,10 @@ def step_telemetry(ctx: _Ctx) -> None:
     t_ns = t0 + np.round(t_s * 1e9).astype(np.int64)
     g = np.random.default_rng(ctx.seed + 5)
     b_sc = orbit_field(t_s, ctx.seed + 6)
-    # a commanded hour (quick: 20 min) in range-1, and three short spikes that saturate range-0
+    # a commanded interval in range-1, and three short spikes that saturate range-0
     rng_idx = np.zeros(n, np.int64)
-    r1 = slice(int(0.25 * n), int(0.25 * n + (1200 if ctx.quick else 3600) * rate))
-    rng_idx[r1] = 1
-    spikes = g.choice(np.arange(int(0.5 * n), n - 10), size=3, replace=False)
-    for k in spikes:
+    rng_idx[int(0.25 * n): int(0.25 * n + (1200 if ctx.quick else 3600) * rate)] = 1
+    for k in g.choice(np.arange(int(0.5 * n), n - 10), size=3, replace=False):
         b_sc[k:k + 3] *= 120.0 / np.linalg.norm(b_sc[k])
     # the true instrument: Table 6 sensitivities, average angles, Table 7 offsets, the SAM-C truth alignment
     samc = ctx.truth["samc"]
@@ -314,9 +239,9 @@ def step_telemetry(ctx: _Ctx) -> None:
     offs = np.array([prof.ranges[r].offset_nT for r in range(nr)])
     angles = np.radians([prof.sensor_angles_deg[k] for k in SENSOR_ANGLE_KEYS])
     ev_ns = t0 + np.round(samc.time_s * 1e9).astype(np.int64) + ctx.truth["samc_shift_ns"]
-    truth_align = Alignment(np.radians(prof.attitude_deg), ev_ns, np.radians(samc.angles_deg),
-                            np.zeros((len(ev_ns), 3)), np.full(len(ev_ns), np.iinfo(np.int64).min),
-                            np.full(len(ev_ns), np.iinfo(np.int64).max), False)
+    k = len(ev_ns)
+    truth_align = Alignment(np.radians(prof.attitude_deg), ev_ns, np.radians(samc.angles_deg), np.zeros((k, 3)),
+                            np.full(k, NEVER[0]), np.full(k, NEVER[1]), False)
     truth_cal = CalibrationSet(prof.name, sens, np.zeros((nr, 3, 3)), offs, np.zeros((nr, 3)), np.full(nr, np.nan),
                                np.zeros((nr, 3)), np.zeros((nr, 3)), angles, np.zeros((6, 6)), truth_align)
     noise_nT = 0.03
@@ -336,72 +261,19 @@ def step_telemetry(ctx: _Ctx) -> None:
     cli("store", "import", "--db", store, "--ground", ctx.files["ground"], "--offsets", ctx.files["offsets"],
         "--alignment", ctx.files["alignment"])
     ctx.files["store"] = store
-    cdf = cdflib.CDF(str(l1))
-    q = np.asarray(cdf.varget("quality")).astype(np.int64)
-    out_sc = np.asarray(cdf.varget("B_sc"), float)
-    sig_sc = np.asarray(cdf.varget("B_sc_sigma"), float)
-    fill = float(cdf.varattsget("B_sc").get("FILLVAL", -1e31))
-    out_sc[out_sc == fill] = np.nan
-    sig_sc[sig_sc == fill] = np.nan
-    good = q == 0
-    err = out_sc[good] - b_sc[good]
-    rms = np.sqrt(np.mean(err ** 2, axis=0))
-    # the systematic part: errors averaged over 1-minute blocks, which removes the white noise
-    m = int(60 * rate)
-    nb = good.sum() // m
-    sys_err = err[: nb * m].reshape(nb, m, 3).mean(axis=1)
-    sys_rms = np.sqrt(np.mean(sys_err ** 2, axis=0))
-    flagged = {name: int(np.count_nonzero(q & bit)) for name, bit in BITS.items() if np.any(q & bit)}
-    ctx.summary["end_to_end_rms_nT"] = [float(v) for v in rms]
-    ctx.summary["end_to_end_systematic_rms_nT"] = [float(v) for v in sys_rms]
-    ctx.summary["telemetry_samples"] = int(n)
-    ctx.summary["telemetry_flagged"] = flagged
+    summary = build.telemetry_section(
+        ctx.report, l1, b_sc, rate_Hz=rate,
+        intro=f"{n:,} raw samples ({duration / 3600:.0f} h at {rate:g} Hz) simulated from a known lunar-orbit field "
+              "through the true instrument (Table 6 sensitivities, the average Cε, Table 7 offsets, the drifting "
+              f"mast of the SAM-C simulation), {noise_nT} nT sensor noise, 16-bit quantization, a commanded "
+              "interval in range-1 and three spikes that saturate range-0; calibrated by `fluxcal apply` with the "
+              "calibrations fitted above (the in-flight alignment's smoothed trend) and written as ISTP CDF.")
+    ctx.summary["end_to_end_rms_nT"] = summary["rms_nT"]
+    ctx.summary["end_to_end_systematic_rms_nT"] = summary["systematic_rms_nT"]
+    ctx.summary["mean_reported_sigma_nT"] = summary["mean_reported_sigma_nT"]
+    ctx.summary["telemetry_samples"] = summary["samples"]
+    ctx.summary["telemetry_flagged"] = summary["flagged"]
     ctx.summary["saturated_samples_simulated"] = int(sat.sum())
-    ctx.summary["mean_reported_sigma_nT"] = [float(v) for v in np.nanmean(sig_sc[good], axis=0)]
-    sec = ctx.report.section("End-to-end accuracy: a calibrated day of orbit telemetry")
-    sec.text(f"{n:,} raw samples ({duration / 3600:.0f} h at {rate:g} Hz) simulated from a known lunar-orbit field "
-             "through the true instrument (Table 6 sensitivities, the average Cε, Table 7 offsets, the drifting "
-             f"mast of the SAM-C simulation), {noise_nT} nT sensor noise, 16-bit quantization, a commanded interval "
-             "in range-1 and three spikes that saturate range-0; calibrated by `fluxcal apply` with the "
-             "calibrations fitted above (the in-flight alignment's smoothed trend), written as ISTP CDF.")
-    sec.table(Table("End-to-end accuracy of the calibrated field in the spacecraft frame, quality = 0 samples (nT)",
-                    ["component", "rms error (all)", "systematic rms (1-min means)", "mean reported σ", "goal"],
-                    [[c, float(rms[i]), float(sys_rms[i]), float(np.nanmean(sig_sc[good][:, i])), 0.1]
-                     for i, c in enumerate(("x", "y", "z"))], fmt="{:.4f}",
-                    note=f"{int(good.sum()):,} good samples; flagged: {flagged}. Computed from the output CDF "
-                         "against the simulation's truth, not typed in."))
-    _fig(ctx, sec, "telemetry_day", "Calibrated field (spacecraft frame) and its error against the truth",
-         _telemetry_figure(t_s, b_sc, out_sc, good, rate))
-
-
-def _telemetry_figure(t_s: np.ndarray, truth: np.ndarray, out: np.ndarray, good: np.ndarray, rate: float) -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    from matplotlib.figure import Figure as MplFigure
-
-    fig = MplFigure(figsize=(9, 6))
-    ax1, ax2 = fig.subplots(2, 1, sharex=True)
-    step = max(1, int(rate * 10))
-    h = t_s[::step] / 3600.0
-    for i, c in enumerate("xyz"):
-        ax1.plot(h, np.where(good, out[:, i], np.nan)[::step], lw=0.7, color=f"C{i}", label=f"B{c} calibrated")
-        ax1.plot(h, truth[::step, i], lw=0.5, ls="--", color="k")
-        m = int(60 * rate)
-        e = np.where(good[:, None], out - truth, np.nan)
-        nb = len(e) // m
-        em = np.nanmean(e[: nb * m].reshape(nb, m, 3), axis=1)
-        ax2.plot(np.arange(nb) * m / rate / 3600.0 + 0.5 / 60, em[:, i], lw=0.8, color=f"C{i}", label=f"B{c}")
-    ax2.axhline(0.1, color="k", ls=":", lw=0.8)
-    ax2.axhline(-0.1, color="k", ls=":", lw=0.8)
-    ax1.set_ylabel("B (nT)")
-    ax1.legend(fontsize=7, ncol=3)
-    ax1.set_title("Calibrated field (solid) and truth (dashed), spacecraft frame")
-    ax2.set_ylabel("error, 1-min mean (nT)")
-    ax2.set_xlabel("time (h)")
-    ax2.legend(fontsize=7, ncol=3)
-    fig.tight_layout()
-    return fig
 
 
 STEPS: list[tuple[str, Callable[[_Ctx], None]]] = [

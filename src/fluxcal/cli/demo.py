@@ -1,11 +1,13 @@
-"""``fluxcal demo`` and ``fluxcal report``."""
+"""``fluxcal demo`` (the main job) and ``fluxcal report`` (a report from a user's own results)."""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 from fluxcal.cli._util import add_command
+from fluxcal.errors import InputError
 
 __all__ = ["register"]
 
@@ -20,6 +22,64 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _existing(path: str | None, option: str) -> Path | None:
+    if path is None:
+        return None
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(option, None, "an existing file", repr(path))
+    return p
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from fluxcal import __version__
+    from fluxcal.report import build
+    from fluxcal.report.html import Report
+
+    files = {k: _existing(getattr(args, k), f"--{k.replace('_', '-')}") for k in
+             ("ground", "ground_campaign", "offsets", "shield_campaign", "sweep", "alignment", "l1")}
+    models: dict[str, Path] = {}
+    for spec in args.coil_model or []:
+        label, sep, path = spec.partition("=")
+        if not sep or not label:
+            raise InputError("--coil-model", None, "LABEL=MODEL.toml (e.g. A=SAMC-A.toml)", repr(spec))
+        models[label] = _existing(path, "--coil-model") or Path(path)
+    if not any(files[k] for k in ("ground", "offsets", "alignment", "l1")) and not models:
+        raise InputError("fluxcal report", None, "at least one of --ground, --offsets, --coil-model, --alignment, "
+                         "--l1", "none")
+    if files["ground_campaign"] and not files["ground"]:
+        raise InputError("--ground-campaign", None, "--ground RESULT.json beside it", "no --ground")
+    if (files["shield_campaign"] or files["sweep"]) and not files["offsets"]:
+        raise InputError("--shield-campaign/--sweep", None, "--offsets OFFSETS.json beside them", "no --offsets")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(str(out), None, "an output folder", "a file")
+    rep = Report(args.title or f"fluxcal {__version__}: calibration report",
+                 "Calibration results set beside the seed paper's printed values where the paper has them.")
+    if files["ground"]:
+        build.ground_section(rep, files["ground"], files["ground_campaign"])
+    if files["offsets"]:
+        build.offsets_section(rep, files["offsets"], files["ground"], files["shield_campaign"], files["sweep"])
+    if models:
+        build.coils_section(rep, models, paper=False)
+    if files["alignment"]:
+        build.alignment_section(rep, files["alignment"], budget=args.budget)
+    if files["l1"]:
+        build.telemetry_section(rep, files["l1"])
+    out.mkdir(parents=True, exist_ok=True)
+    page = rep.write(out)
+    print(f"report: {page}")
+    if args.check:
+        from fluxcal.report.browser import check_in_browser
+
+        res = check_in_browser(page, out / "report-screenshot.png")
+        print(f"browser check: {res.check} ({res.figures} figures, {res.tables} tables, "
+              f"{len(res.console_errors)} console errors)")
+        if res.check != "ok" or res.console_errors:
+            return 1
+    return 0
+
+
 def register(groups: dict[str, Any], top: Any) -> None:
     """Register ``demo`` and ``report``."""
     p = add_command(top, "demo", "run the whole SELENE calibration on the embedded default data and write the report",
@@ -29,3 +89,21 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--quick", action="store_true", help="smaller simulations, the same steps (for tests)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_demo)
+
+    p = add_command(top, "report", "build the HTML report (with PNG figures) from your own calibration results",
+                    "fluxcal report --ground RESULT.json --ground-campaign CAMPAIGN.toml --offsets OFFSETS.json "
+                    "--coil-model A=SAMC-A.toml --alignment ALIGNMENT.json --l1 day.cdf --out report/")
+    p.add_argument("--out", required=True, help="output folder for report.html and figures/")
+    p.add_argument("--ground", help="RESULT.json of `fluxcal ground fit` (Tables 3-6)")
+    p.add_argument("--ground-campaign", help="its CAMPAIGN.toml, to redraw Fig. 3")
+    p.add_argument("--offsets", help="OFFSETS.json of `fluxcal offset fit` (Table 7)")
+    p.add_argument("--shield-campaign", help="the shield CAMPAIGN.toml, to redraw Fig. 5")
+    p.add_argument("--sweep", help="the sensitivity SWEEP.toml of `offset temperature`, to redraw Fig. 6")
+    p.add_argument("--coil-model", action="append", metavar="LABEL=MODEL.toml",
+                   help="a fitted coil model (Table 9 when LABEL is A or B; Fig. 9); repeatable")
+    p.add_argument("--alignment", help="ALIGNMENT.json of `fluxcal inflight fit` (time series)")
+    p.add_argument("--budget", action="store_true", help="include the in-flight error budget beside eqs. 24-27")
+    p.add_argument("--l1", help="an L1 CDF of `fluxcal apply` (quality flags)")
+    p.add_argument("--title", help="report title")
+    p.add_argument("--check", action="store_true", help="render the page in headless Chromium and check it")
+    p.set_defaults(func=_cmd_report)

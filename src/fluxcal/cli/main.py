@@ -11,8 +11,9 @@ import argparse
 import importlib
 import os
 import sys
+import warnings
 from collections.abc import Sequence
-from typing import NoReturn
+from typing import NoReturn, TextIO
 
 from fluxcal import __version__
 from fluxcal.errors import FluxcalError
@@ -60,8 +61,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                      file: TextIO | None = None, line: str | None = None) -> None:
+    """Show a warning as one stderr line (``fluxcal: warning: Category: text``), not two."""
+    text = " ".join(str(message).split())
+    print(f"fluxcal: warning: {category.__name__}: {text}", file=file if file is not None else sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the ``fluxcal`` command; returns the exit status."""
+    """Run the ``fluxcal`` command; returns the exit status.
+
+    Warnings (ill-conditioned designs, non-convergence) are shown as one stderr line each.
+    """
+    with warnings.catch_warnings():
+        warnings.showwarning = _one_line_warning
+        return _main(argv)
+
+
+def _main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     func = getattr(args, "func", None)

@@ -485,6 +485,8 @@ def fit_range(campaign: Campaign, index: int, loss: str = "linear", bootstrap: i
                else "Gauss-Newton stopped at the iteration limit before its tolerance")
     if status != "converged":
         warnings.warn(f"range {index}: {message}", ConvergenceWarning, stacklevel=2)
+    if cond > 1e12:
+        message += f"; the normal matrix is ill-conditioned (condition number {cond:.3g})"
     # sample residuals about the fitted model (digits)
     gfit = slope_matrices(p, ks)
     cfit = slopes.ybar - gfit * slopes.bbar                       # (S, 3, 3): intercepts [s, i, j]

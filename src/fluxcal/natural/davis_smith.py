@@ -41,12 +41,11 @@ method in flight (Takahashi et al. 2009).
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from fluxcal.errors import ConvergenceWarning, InputError
+from fluxcal.errors import InputError
 
 __all__ = [
     "METHODS",
@@ -84,8 +83,13 @@ def davis_smith_offset(b: np.ndarray) -> np.ndarray:
     return 0.5 * np.linalg.solve(c, g[..., None])[..., 0]
 
 
+#: A Belcher iteration whose last step is below this (nT, far below any fluxgate's resolution) has
+#: converged even when the nominal tolerance was not reached (floating-point floor).
+CONVERGED_STEP_NT = 1e-6
+
+
 def belcher_offset(b: np.ndarray, start: np.ndarray | None = None, iterations: int = 20,
-                   tol_nT: float = 1e-9) -> np.ndarray:
+                   tol_nT: float = 1e-9, info: dict | None = None) -> np.ndarray:
     """Offset that minimises the variance of the magnitude ``|B − O|`` (Belcher 1973 style).
 
     Parameters
@@ -97,6 +101,9 @@ def belcher_offset(b: np.ndarray, start: np.ndarray | None = None, iterations: i
         Most Gauss–Newton steps.
     tol_nT : float
         Stop when a step is smaller than this.
+    info : dict, optional
+        Filled with ``converged`` (bool) and ``last_step_nT``: non-convergence is reported, never
+        silent (:func:`estimate_offsets` rejects such an interval and says why).
 
     Returns
     -------
@@ -104,6 +111,7 @@ def belcher_offset(b: np.ndarray, start: np.ndarray | None = None, iterations: i
     """
     b = np.asarray(b, dtype=float)
     o = davis_smith_offset(b) if start is None else np.asarray(start, dtype=float).copy()
+    last = 0.0
     for _ in range(iterations):
         d = b - o
         m = np.linalg.norm(d, axis=-1)
@@ -113,13 +121,12 @@ def belcher_offset(b: np.ndarray, start: np.ndarray | None = None, iterations: i
         step = np.linalg.lstsq(du, dm, rcond=None)[0]
         # |B − (O + δ)| ≈ m − u·δ, so var(dm − du·δ) is least at δ = lstsq(du, dm)
         o = o + step
-        if np.max(np.abs(step)) < tol_nT:
+        last = float(np.max(np.abs(step)))
+        if last < tol_nT:
             break
-    else:
-        if iterations > 0:
-            warnings.warn(ConvergenceWarning(
-                f"Belcher offset iteration stopped after {iterations} steps with a last step of "
-                f"{float(np.max(np.abs(step))):.3g} nT (tolerance {tol_nT:g} nT)"), stacklevel=2)
+    if info is not None:
+        info["last_step_nT"] = last
+        info["converged"] = last <= max(tol_nT, CONVERGED_STEP_NT)
     return o
 
 
@@ -228,13 +235,16 @@ def _batch_cov(z: np.ndarray, nblocks: int = 16) -> np.ndarray:
     return sums.T @ sums * nb / (nb - 1)
 
 
-def interval_offset(b: np.ndarray, method: str = "davis-smith") -> tuple[np.ndarray, np.ndarray, float, float]:
+def interval_offset(b: np.ndarray, method: str = "davis-smith",
+                    info: dict | None = None) -> tuple[np.ndarray, np.ndarray, float, float]:
     """Offset, covariance, rotation and compressibility of one interval.
 
     Parameters
     ----------
     b : ndarray, shape (N, 3), nT
     method : {"davis-smith", "belcher"}
+    info : dict, optional
+        Filled by the Belcher iteration with ``converged`` and ``last_step_nT``.
 
     Returns
     -------
@@ -261,7 +271,7 @@ def interval_offset(b: np.ndarray, method: str = "davis-smith") -> tuple[np.ndar
         z = db * r[:, None]                         # estimating equations: Σ db r = 0
         h = 2.0 * c
     elif method == "belcher":
-        o = belcher_offset(b)
+        o = belcher_offset(b, info=info)
         d = b - o
         m = np.linalg.norm(d, axis=1)
         uu = d / m[:, None]
@@ -333,10 +343,13 @@ def estimate_offsets(seconds: np.ndarray, b: np.ndarray, interval_s: float = 600
             ests.append(IntervalEstimate(t0, t1, int(idx.size), nan3, np.full((3, 3), np.nan), 0.0, np.nan,
                                          False, f"fewer than {min_samples} samples"))
             continue
-        o, cov, rot, comp = interval_offset(b[idx], method)
+        info: dict = {}
+        o, cov, rot, comp = interval_offset(b[idx], method, info)
         if not np.isfinite(o).all():
             reason = "the field direction does not change in all three directions"
             ok = False
+        elif not info.get("converged", True):
+            reason, ok = f"the Belcher iteration did not converge (last step {info['last_step_nT']:.3g} nT)", False
         elif rot < min_rotation:
             reason, ok = f"rotation {rot:.3g} < {min_rotation:g}", False
         elif not comp <= max_compressibility:

@@ -134,6 +134,10 @@ def invert_scalar_calibration(params: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.asarray(b, dtype=float) @ e.T / q[0:3] + q[3:6]
 
 
+#: Condition number (column-normalised Jacobian) above which the fit warns.
+COND_WARN = 1e6
+
+
 def scalar_residuals(params: np.ndarray, r: np.ndarray, f: np.ndarray) -> np.ndarray:
     """``|B(p)| − F``, shape (N,), nT."""
     return np.linalg.norm(apply_scalar_calibration(params, r), axis=-1) - np.asarray(f, dtype=float)
@@ -391,10 +395,10 @@ def fit_scalar(r: np.ndarray, f: np.ndarray, hold: dict[str, float | None] | Non
     status = "undetermined" if und else "ok"
     msg = (f"{len(und)} of {len(free_idx)} parameter combinations undetermined (1 sigma > {tolerance_nT:g} nT); "
            "they stay at the prior values" if und else f"all {len(free_idx)} free parameters determined")
-    if und:
+    if cond > COND_WARN:
         warnings.warn(IllConditionedWarning(
-            f"{source}: the scalar calibration design is ill-conditioned (condition number {cond:.3g}): "
-            f"{msg}: {'; '.join(und)}"), stacklevel=2)
+            f"{source}: the scalar calibration design is ill-conditioned (condition number {cond:.3g} of the "
+            f"column-normalised Jacobian); {msg}"), stacklevel=2)
     if not converged:
         status = "not_converged"
         msg = (f"Gauss-Newton stopped at the iteration limit ({max_iterations}) before its tolerance; "

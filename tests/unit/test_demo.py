@@ -1,0 +1,101 @@
+"""The main job end to end (quick size): every step's files, the report, and its accuracy figure."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+
+import numpy as np
+import pytest
+
+from fluxcal.demo import run_demo
+from fluxcal.report.browser import check_in_browser
+from tests.catalogue.harness import run_cli
+from tests.unit.test_report_html import require_chromium
+
+FIGURES = ["fig3_linearity", "fig5_offset_temperature", "fig6_sensitivity_temperature", "fig8_truncation",
+           "fig9_field_map", "inflight_alignment_series", "telemetry_day"]
+TABLES = ["Table 3", "Table 4", "Table 5", "Table 6", "Table 7", "Table 9: Gauss coefficients of SAM-C(A)",
+          "Table 9: Gauss coefficients of SAM-C(B)", "Error budget", "End-to-end accuracy"]
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo")
+    return run_demo(out, seed=2007, quick=True, progress=False)
+
+
+def test_demo_writes_every_calibration_in_the_contract_format(demo):
+    f = demo.files
+    res = json.loads(f["ground"].read_text())
+    assert set(res) >= {"ranges", "average", "interaxis_deg"} and res["average"]["ranges_used"] == [1, 2, 3]
+    offs = json.loads(f["offsets"].read_text())
+    assert all(set(v) >= {"offset_nT", "offset_sigma_nT", "temperature_dependence_significant"}
+               for v in offs["ranges"].values())
+    model = tomllib.loads(f["coil_A"].read_text())
+    assert model["reference_radius_m"] == 2.1 and len(model["coefficients_sigma"]) == len(model["coefficients"])
+    al = json.loads(f["alignment"].read_text())
+    assert {"alpha_deg", "beta_deg", "gamma_deg", "sigma", "chi2_reduced", "events"} <= set(al)
+    assert f["l1"].stat().st_size > 0 and f["store"].stat().st_size > 0
+    assert json.loads((demo.report.parent / "summary.json").read_text())["telemetry_samples"] > 0
+
+
+def test_demo_end_to_end_accuracy_is_computed_and_meets_the_goal(demo):
+    """The paper's goal: about 0.1 nT. Computed from the output CDF against the simulation's truth."""
+    s = demo.summary
+    assert len(s["end_to_end_rms_nT"]) == 3
+    assert max(s["end_to_end_rms_nT"]) <= 0.1
+    assert max(s["end_to_end_systematic_rms_nT"]) <= 0.05
+    # every saturated sample the simulator produced is flagged
+    assert s["telemetry_flagged"].get("SATURATED", 0) >= s["saturated_samples_simulated"] > 0
+    assert s["sensitivity_diagnosis"] == "rotation"
+
+
+def test_report_holds_every_table_and_figure(demo):
+    html = demo.report.read_text()
+    for t in TABLES:
+        assert t in html, t
+    for name in FIGURES:
+        assert (demo.report.parent / "figures" / f"{name}.png").stat().st_size > 1000
+        assert f'id="fig-{name}"' in html
+    # the accuracy table is the last section of the report
+    assert html.rfind("End-to-end accuracy") > html.rfind("In-flight alignment")
+
+
+@pytest.mark.browser
+def test_report_renders_in_chromium_without_errors(demo, artifacts_dir):
+    require_chromium()
+    res = check_in_browser(demo.report, artifacts_dir / "demo-report.png")
+    assert res.check == "ok"
+    assert res.console_errors == []
+    assert res.broken == 0 and res.figures == demo.report.read_text().count("<figure")
+    assert res.tables == demo.report.read_text().count("<table>")
+    assert res.screenshot is not None and res.screenshot.stat().st_size > 10_000
+
+
+def test_report_command_rebuilds_from_user_files(demo, tmp_path):
+    d = demo.report.parent
+    r = run_cli(["report", "--out", tmp_path / "rep", "--ground", d / "calibrations" / "RESULT.json",
+                 "--ground-campaign", d / "inputs" / "ground" / "CAMPAIGN.toml",
+                 "--offsets", d / "calibrations" / "OFFSETS.json",
+                 "--coil-model", f"A={d / 'calibrations' / 'SAMC-A.toml'}",
+                 "--alignment", d / "calibrations" / "ALIGNMENT.json", "--l1", d / "l1" / "selene_lmag_l1_day.cdf"])
+    assert r.code == 0, r.stderr
+    html = (tmp_path / "rep" / "report.html").read_text()
+    assert "Table 3" in html and "Table 7" in html and "Quality flags" in html
+    assert (tmp_path / "rep" / "figures" / "fig3_linearity.png").exists()
+
+
+def test_report_command_refuses_no_input(tmp_path):
+    r = run_cli(["report", "--out", tmp_path / "rep"])
+    assert r.code == 2 and "at least one of" in r.stderr
+    assert not (tmp_path / "rep").exists()
+
+
+def test_orbit_field_is_deterministic_and_in_range_0():
+    from fluxcal.demo import orbit_field
+
+    t = np.arange(0, 7200.0, 1.0)
+    a, b = orbit_field(t, 1), orbit_field(t, 1)
+    np.testing.assert_array_equal(a, b)
+    assert np.abs(a).max() < 64.0
