@@ -247,6 +247,8 @@ CASES = [
              _argv("ground", "fit", "{tmp}/CAMPAIGN.toml"), ("--out", "neither")),
     BadInput("usage-missing-campaign", "ground fit", "no CAMPAIGN.toml argument (usage error, one line)",
              _argv("ground", "fit"), ("fluxcal ground fit", "required: campaign", "--help")),
+    BadInput("usage-no-subcommand", "ground", "a command group without its sub-command (fluxcal ground)",
+             _argv("ground"), ("fluxcal ground", "command is required")),
     BadInput("usage-misspelt-subcommand", "ground", "a misspelt sub-command (ground fitt)",
              _argv("ground", "fitt", "x.toml"), ("fitt", "invalid choice")),
     # offset fit / temperature
@@ -258,7 +260,7 @@ CASES = [
              _offset_toml_syntax, ("CAMPAIGN.toml", "TOML")),
     BadInput("offset-ragged-row", "offset fit", "an offset.csv row with fewer fields than the header",
              _offset_ragged, ("offset.csv", "line 4", "fields")),
-    BadInput("offset-ground-folder", "offset fit", "--ground naming a folder",
+    BadInput("offset-ground-folder", "offset fit", "offset fit --ground naming a folder",
              _offset_folder_ground, ("RESULT.json", "directory")),
     BadInput("sweep-ground-other-instrument", "offset temperature", "--ground RESULT.json of another instrument "
              "for a sensitivity sweep", _sweep_other_ground, ("RESULT.json", "'instrument'", "other-magnetometer")),
@@ -294,7 +296,7 @@ CASES = [
     # apply / store / coil (areas in progress: these pass today)
     BadInput("apply-l0-garbage", "apply", "an L0 CSV of binary garbage",
              _apply_garbage_l0, ("l0.csv", "UTF-8")),
-    BadInput("apply-ground-folder", "apply", "--ground naming a folder",
+    BadInput("apply-ground-folder", "apply", "apply --ground naming a folder instead of RESULT.json",
              _apply_ground_folder, ("G", "directory")),
     BadInput("store-garbage", "store list", "a --db file that is not an SQLite store (binary garbage)",
              _store_garbage, ("cal.db", "SQLite")),

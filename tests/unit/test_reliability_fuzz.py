@@ -357,3 +357,76 @@ def test_folder_instead_of_file(tid: str, valid_inputs: dict[str, Path], tmp_pat
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             reader(_main_path(work, make, rel))
+
+
+# --------------------------------------------------------------------------- whole commands
+
+
+def _cli_ground(d: Path) -> tuple[Path, list[str]]:
+    p = _ground(d)
+    return d / "alignment.csv", ["ground", "fit", str(p), "--out", str(d / "OUT.json")]
+
+
+def _cli_offset(d: Path) -> tuple[Path, list[str]]:
+    p = _shield(d)
+    return d / "offset.csv", ["offset", "fit", str(p), "--out", str(d / "OUT.json")]
+
+
+def _cli_inflight(d: Path) -> tuple[Path, list[str]]:
+    p = _events(d)
+    return p, ["inflight", "fit", str(p), "--out", str(d / "OUT.json")]
+
+
+def _cli_scalar(d: Path) -> tuple[Path, list[str]]:
+    p = _natural_csv(d)
+    return p, ["scalar", "fit", str(p), "--out", str(d / "OUT.json")]
+
+
+def _cli_natural(d: Path) -> tuple[Path, list[str]]:
+    from tests.catalogue import test_natural as tn
+
+    p = tn._write(d, "sw.csv", "time,bx,by,bz", tn._sw_rows(1200))
+    return p, ["offset", "inflight", str(p), "--out", str(d / "OUT.json")]
+
+
+def _cli_coil(d: Path) -> tuple[Path, list[str]]:
+    p = _coil_map(d)
+    return d / "map.csv", ["coil", "fit", str(p), "--degree", "1", "--out", str(d / "OUT.toml")]
+
+
+def _cli_apply(d: Path) -> tuple[Path, list[str]]:
+    from tests.strategies_pipeline import write_fixtures
+
+    p = _l0_csv(d)
+    f = write_fixtures(d)
+    return p, ["apply", str(p), "--ground", str(f["ground"]), "--offsets", str(f["offsets"]), "--out",
+               str(d / "OUT.csv")]
+
+
+CLI_TARGETS = {"ground fit": _cli_ground, "offset fit": _cli_offset, "inflight fit": _cli_inflight,
+               "scalar fit": _cli_scalar, "offset inflight": _cli_natural, "coil fit": _cli_coil,
+               "apply": _cli_apply}
+
+
+@pytest.mark.parametrize("command", list(CLI_TARGETS))
+@settings(max_examples=max(EXAMPLES // 4, 8), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                                                 HealthCheck.too_slow])
+@given(mutate=mutations(table=True))
+def test_fuzz_whole_command(command: str, tmp_path: Path, mutate) -> None:
+    """The whole command on a mutated data file: exit 0, or exit 2 with one line; never exit 1."""
+    from tests.catalogue.harness import run_cli
+
+    work = tmp_path / "cli"
+    if work.exists():
+        shutil.rmtree(work)
+    work.mkdir()
+    data, argv = CLI_TARGETS[command](work)
+    data.write_bytes(mutate(data.read_bytes()))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = run_cli(argv)
+    errors = [ln for ln in res.stderr.splitlines() if ln.startswith("fluxcal") and "warning" not in ln]
+    assert res.code in (0, 2), res.stderr
+    assert "Traceback" not in res.stderr
+    if res.code == 2:
+        assert len(errors) == 1 and not any(p.name.startswith("OUT") for p in work.iterdir()), res.stderr

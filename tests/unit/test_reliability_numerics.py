@@ -49,8 +49,7 @@ def test_ground_iteration_limit_is_reported(monkeypatch):
 
     real = gf.gauss_newton
     monkeypatch.setattr(gf, "gauss_newton", lambda *a, **k: real(*a, **{**k, "max_iter": 1}))
-    from tests.catalogue.test_ground import GOOD_SETUPS  # noqa: F401  (the standard, sound design)
-    camp = _near_degenerate_ground(0.5)
+    camp = _near_degenerate_ground(0.5)      # a sound design (setup 3 turned by 0.5 rad)
     with pytest.warns(ConvergenceWarning, match="iteration limit"):
         fit = gf.fit_range(camp, 1)
     assert fit.status == "max_iter" and "iteration limit" in fit.message
@@ -93,33 +92,19 @@ def test_inflight_iteration_limit_is_reported():
     # (the 6-parameter IllConditionedWarning is tested in test_inflight_fit.py)
 
 
-def test_coil_fit_of_too_high_a_degree_warns():
+def test_coil_fit_with_two_nearly_coincident_magnetometers_warns(tmp_path):
+    """Magnetometer 2 sits 1e-9 m from magnetometer 1: the degree-3 design is nearly rank deficient."""
     from fluxcal.coils.fit import fit_coil_model
     from fluxcal.coils.turntable import CoilMap
     from tests.catalogue.test_coils import MAP_TOML, _map_rows
 
-    import tempfile
-    from pathlib import Path
-
-    with tempfile.TemporaryDirectory() as d:
-        (Path(d) / "map.toml").write_text(MAP_TOML.replace("2 = [0.0, 1.6, 0.5]", "2 = [0.0, 1.6, 0.5]\n"
-                                                           "3 = [0.9, 0.9, -0.4]\n4 = [-1.3, 0.2, 0.8]"))
-        rows = _map_rows(angles=tuple(float(a) for a in range(0, 360, 30)))
-        rows += [r.replace("2,", "3,", 1) for r in rows if r.split(",")[0] == "2"]
-        rows += [r.replace("2,", "4,", 1) for r in rows if r.split(",")[0] == "2"]
-        (Path(d) / "map.csv").write_text("magnetometer,turntable_deg,current_A,bx,by,bz\n" + "\n".join(rows) + "\n")
-        cmap = CoilMap.from_toml(Path(d) / "map.toml")
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            try:
-                fit = fit_coil_model(cmap, degree=6)
-            except Exception as exc:  # refused outright (identifiability) is honest too
-                assert "undetermined" in str(exc) or "coefficients" in str(exc)
-                return
-    ill = [w for w in caught if issubclass(w.category, IllConditionedWarning)]
-    assert fit.status == "ok" or (ill and "condition number" in str(ill[0].message))
-    if fit.status != "ok":
-        assert "condition number" in fit.message
+    (tmp_path / "map.toml").write_text(MAP_TOML.replace("2 = [0.0, 1.6, 0.5]", "2 = [1.2, 0.0, 1e-9]"))
+    rows = _map_rows(angles=tuple(float(a) for a in range(0, 360, 30)))
+    (tmp_path / "map.csv").write_text("magnetometer,turntable_deg,current_A,bx,by,bz\n" + "\n".join(rows) + "\n")
+    cmap = CoilMap.from_toml(tmp_path / "map.toml")
+    with pytest.warns(IllConditionedWarning, match=r"condition number \d"):
+        fit = fit_coil_model(cmap, degree=3)
+    assert fit.status == "ill-conditioned" and "condition number" in fit.message
 
 
 def test_scalar_iteration_limit_is_reported():

@@ -84,7 +84,8 @@ def _main(argv: Sequence[str] | None = None) -> int:
     func = getattr(args, "func", None)
     if func is None:
         gp = getattr(args, "_group_parser", parser)
-        gp.print_help(sys.stderr)
+        gp.print_help(sys.stdout)           # the help is information; the error is one stderr line
+        print(f"{gp.prog}: error: a command is required (see '{gp.prog} --help')", file=sys.stderr)
         return 2
     try:
         return int(func(args) or 0)
