@@ -163,6 +163,14 @@ def _garbage_csv(command: str, name: str = "data.csv"):
     return build
 
 
+def _previous_other(tmp: Path):
+    argv, outs = tn._inflight(tn._sw_rows)(tmp)
+    prev = tmp / "previous.json"
+    prev.write_text(json.dumps({"instrument": "other-magnetometer",
+                                "ranges": {"0": {"offset_nT": {"x": 0.1, "y": 0.2, "z": 0.3}}}}))
+    return [*argv, "--previous", str(prev)], outs
+
+
 # --- inflight fit / budget -------------------------------------------------------------
 
 
@@ -206,6 +214,15 @@ def _coil_map_garbage(tmp: Path):
     m = _garbage_file(tmp, "map.toml")
     out = tmp / "MODEL.toml"
     return ["coil", "fit", str(m), "--degree", "2", "--out", str(out)], [out]
+
+
+def _coil_map_absurd(tmp: Path):
+    from tests.catalogue.test_coils import _fit_case, _map_rows
+
+    rows = _map_rows()
+    parts = rows[0].split(",")
+    parts[3] = "1e20"
+    return _fit_case(rows=[",".join(parts), *rows[1:]])(tmp)
 
 
 def _argv(*args: str, outs: tuple[str, ...] = ()):
@@ -273,6 +290,13 @@ CASES = [
              lambda t: _truncated_cdf(t, "offset inflight"), ("data.cdf", "truncated")),
     BadInput("natural-garbage", "offset inflight", "a natural-field CSV of binary garbage",
              _garbage_csv("offset inflight"), ("data.csv", "UTF-8")),
+    BadInput("natural-previous-other-instrument", "offset inflight", "--previous OFFSETS.json of another instrument",
+             _previous_other, ("previous.json", "'instrument'", "other-magnetometer")),
+    BadInput("natural-year-3000", "offset inflight", "a time in the year 3000 (silently wrapped by numpy's ns clock)",
+             tn._inflight(lambda: tn._set(tn._sw_rows(), 5, 0, "3000-01-01T00:00:00Z")), ("sw.csv", "line 7", "'time'",
+                                                                                        "3000")),
+    BadInput("natural-integer-time", "scalar fit", "a time given as a bare 20-digit integer",
+             tn._scalar(lambda: tn._set(tn._sc_rows(), 2, 0, "99999999999999999999")), ("sc.csv", "line 4", "'time'")),
     BadInput("natural-implausible-field", "offset inflight", "a field component of 1e20 nT in the in-flight data",
              tn._inflight(lambda: tn._set(tn._sw_rows(), 7, 1, "1e20")), ("sw.csv", "line 9", "1e+06")),
     BadInput("scalar-implausible-field", "scalar fit", "a field component of 1e20 nT in scalar calibration data",
@@ -284,6 +308,8 @@ CASES = [
     # inflight fit / budget
     BadInput("inflight-implausible-field", "inflight fit", "a coil-run reading of 1e20 nT",
              ti._fit(_huge_bx), ("EVENTS.csv", "line 7", "'bx'", "1e20")),
+    BadInput("inflight-empty-utc", "inflight fit", "an empty utc cell (would average as a garbage event time)",
+             ti._fit(lambda rows: ti._set(rows, lambda r: r is rows[3], "utc", "")), ("EVENTS.csv", "line 5", "'utc'")),
     BadInput("inflight-events-folder", "inflight fit", "a folder given where EVENTS.csv is expected",
              _events_folder, ("EVENTS.csv", "directory")),
     BadInput("inflight-garbage", "inflight fit", "EVENTS.csv of binary garbage",
@@ -304,6 +330,13 @@ CASES = [
              _coil_map_garbage, ("map.toml", "UTF-8")),
     BadInput("coil-field-nan-point", "coil field", "coil field --at with a NaN coordinate",
              _argv("coil", "field", "selene-samc-a", "--at", "nan,0,0"), ("--at", "finite")),
+    BadInput("coil-field-over-limit", "coil field", "coil field --current above the coil's 2.6 A limit",
+             _argv("coil", "field", "selene-samc-a", "--at", "1,0,0", "--current", "100"), ("--current", "2.6 A")),
+    BadInput("coilmap-over-limit", "simulate coilmap", "simulate coilmap --current above the coil's limit",
+             _argv("simulate", "coilmap", "--current", "100", "--out", "{tmp}/cm", outs=("cm",)),
+             ("--current", "2.6 A")),
+    BadInput("coil-map-absurd-reading", "coil fit", "a map reading of 1e20 nT (beyond ±1e6 nT)",
+             _coil_map_absurd, ("map.csv", "line 2", "'bx'", "1e20")),
 ]
 
 

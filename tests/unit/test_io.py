@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import datetime
 import errno
 import os
 
@@ -13,6 +14,9 @@ from hypothesis import strategies as st
 from fluxcal.errors import InputError
 from fluxcal.io import Column, atomic_write, load_toml, read_csv, write_json
 from fluxcal.io.tables import parse_times
+
+#: Times datetime64[ns] can hold (numpy wraps years outside 1678-2261; parse_times refuses them).
+NS_DATETIMES = st.datetimes(min_value=datetime.datetime(1678, 1, 1), max_value=datetime.datetime(2261, 12, 31))
 
 COLS = [Column("a", "int", lo=0, hi=3), Column("b"), Column("c", "str", choices=("x", "y")), Column("t", "time")]
 
@@ -82,8 +86,9 @@ def test_load_toml_random_text_only_clean_errors(tmp_path_factory, text):
         assert str(p) in str(exc)
 
 
-@given(st.lists(st.datetimes(), min_size=1, max_size=20))
+@given(st.lists(NS_DATETIMES, min_size=1, max_size=20))
 def test_parse_times_round_trip(times):
+    """Within datetime64[ns]'s span (1678-2261); outside it numpy wraps and parse_times refuses."""
     raw = [t.isoformat() + "Z" for t in times]
     got = parse_times(raw)
     want = np.array([np.datetime64(t.isoformat(), "ns") for t in times])
@@ -134,7 +139,7 @@ def test_write_json_converts_numpy_and_non_finite(tmp_path):
 
 
 @given(st.lists(st.tuples(st.integers(0, 3), st.floats(-1e6, 1e6, allow_nan=False), st.sampled_from(["x", "y"]),
-                          st.datetimes()), min_size=1, max_size=30))
+                          NS_DATETIMES), min_size=1, max_size=30))
 def test_fast_and_exact_readers_agree(tmp_path_factory, rows):
     from pathlib import Path
 

@@ -312,3 +312,52 @@ def test_format_extras_sensitivity_at_average_angles_and_null_validity():
     np.testing.assert_array_equal(cal.sensitivity[1], [0.01, 0.011, 0.012])
     assert cal.valid_from_ns < -10 ** 18 and cal.valid_to_ns > 10 ** 18
     assert not cal.alignment.restricted
+
+
+@pytest.mark.parametrize("bad", ["inf", "1e400", "99999999999999999999", "-1", "4", "1.5"])
+@pytest.mark.parametrize("suffix", [".csv", ".nc"])
+def test_absurd_range_value_is_flagged_not_cast(tmp_path, bad, suffix):
+    """A bad range cell is kept and flagged INVALID_RANGE, for every writer, without numpy warnings."""
+    import warnings
+
+    from fluxcal.pipeline.quality import INVALID_RANGE
+    from tests.catalogue.harness import run_cli
+    from tests.strategies_pipeline import good_rows, write_fixtures, write_l0_csv_rows
+
+    files = write_fixtures(tmp_path)
+    rows = good_rows(8)
+    rows[3] = (rows[3][0], bad, *rows[3][2:])
+    l0 = write_l0_csv_rows(tmp_path / "l0.csv", rows)
+    out = tmp_path / f"l1{suffix}"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = run_cli(["apply", l0, "--ground", files["ground"], "--offsets", files["offsets"], "--out", out])
+    assert r.code == 0, r.stderr
+    assert "Warning" not in r.stderr
+    if suffix == ".csv":
+        import csv
+
+        q = [int(row["quality"]) for row in csv.DictReader(out.open())]
+        assert len(q) == 8 and q[3] & INVALID_RANGE and not any(v & INVALID_RANGE for i, v in enumerate(q) if i != 3)
+
+
+def test_select_alignment_sources():
+    """events: the series as is; trend: smoothed angles at the same events; joint: constant; no times: joint."""
+    from fluxcal.errors import InputError
+    from fluxcal.pipeline.calibration import select_alignment
+
+    ev = [{"event": i, "time": f"2008-01-01T0{i}:00:00Z", "valid_from": None, "valid_to": None,
+           "alpha_deg": 0.1 * i, "beta_deg": 0.0, "gamma_deg": 0.0, "sigma": {"alpha_deg": 0.1}} for i in range(3)]
+    tr = {"points": [{"event": i, "alpha_deg": 0.05 * i, "beta_deg": 0.0, "gamma_deg": 0.0,
+                      "sigma": {"alpha_deg": 0.05}} for i in range(3)]}
+    doc = {"alpha_deg": 0.1, "beta_deg": 0.0, "gamma_deg": 0.0, "sigma": {}, "series": ev, "trend": tr}
+    assert select_alignment(doc, "events") is doc
+    t = select_alignment(doc, "trend")
+    assert [e["alpha_deg"] for e in t["series"]] == [0.0, 0.05, 0.1] and t["series"][1]["time"] == ev[1]["time"]
+    assert "series" not in select_alignment(doc, "joint")
+    untimed = {**doc, "series": [{**e, "time": None} for e in ev]}
+    assert "series" not in select_alignment(untimed, "events")
+    with pytest.raises(InputError, match="trend"):
+        select_alignment({**doc, "trend": {"points": tr["points"][:2]}}, "trend")
+    with pytest.raises(InputError, match="alignment-source"):
+        select_alignment(doc, "median")

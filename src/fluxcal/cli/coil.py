@@ -22,6 +22,13 @@ def _meta(instrument: str) -> dict[str, Any]:
     return {"instrument": instrument, "fluxcal_version": __version__}
 
 
+def _check_limit(current: float | None, limit: float | None, name: str) -> None:
+    """Refuse a current beyond the coil's limit (the model file's ``max_current_A``)."""
+    if current is not None and limit is not None and abs(current) > limit:
+        raise InputError("--current", None, f"at most {limit:g} A in magnitude (the limit of coil {name})",
+                         f"{current:g} A")
+
+
 def _field(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -34,6 +41,7 @@ def _field(args: argparse.Namespace) -> int:
                          "singular at the origin)", repr(args.at))
     if args.current is not None and not math.isfinite(args.current):
         raise InputError("--current", None, "a finite current in amperes", repr(args.current))
+    _check_limit(args.current, getattr(model, "max_current_A", None), model.name)
     B, G = model.field_and_gradient(np.array(at), current=args.current)
     cur = model.current_A if args.current is None else float(args.current)
     out = {"B_nT": B.tolist(), "gradient_nT_per_m": G.tolist(), "F_nT": float(np.linalg.norm(B)),
@@ -107,6 +115,10 @@ def _simulate(args: argparse.Namespace) -> int:
                          str(args.current))
     if args.samples < 1:
         raise InputError("--samples", None, "at least 1 sample", str(args.samples))
+    from fluxcal.simulate.coilmap import resolve_truth
+
+    truth = resolve_truth(args.truth)
+    _check_limit(args.current, getattr(truth, "max_current_A", None), getattr(truth, "name", str(args.truth)))
     sim = simulate_coil_map(args.truth, profile=args.instrument, currents=(args.current, -args.current),
                             noise_nT=args.noise_nT, offset_sigma_nT=args.offset_sigma_nT,
                             ambient_drift_nT=args.ambient_drift_nT, samples=args.samples, seed=args.seed)

@@ -177,7 +177,7 @@ def _offset_inflight(args: argparse.Namespace) -> int:
     data = read_natural(args.data, need_scalar=False, min_rows=args.min_samples, field=args.field,
                         range_index=rng)
     c_eps = _c_epsilon(args, prof) if args.frame == "sensor" else None
-    previous = _previous_offsets(args.previous, rng) if args.previous else None
+    previous = _previous_offsets(args.previous, rng, prof.name) if args.previous else None
     res = estimate_offsets(data.seconds, data.b, args.interval_s, args.method, args.min_rotation,
                            args.max_compressibility, args.min_samples, source=str(args.data),
                            combine=args.combine)
@@ -227,8 +227,12 @@ def _read_json(path: str) -> Any:
         raise InputError(str(path), None, "a readable JSON file", f"{type(exc).__name__}: {exc}") from None
 
 
-def _previous_offsets(path: str, rng: int) -> np.ndarray:
+def _previous_offsets(path: str, rng: int, instrument: str | None = None) -> np.ndarray:
     d = _read_json(path)
+    inst = d.get("instrument") if isinstance(d, dict) else None
+    if instrument is not None and inst is not None and inst != instrument:
+        raise InputError(str(path), "key 'instrument'", f"offsets of {instrument!r} (--instrument)", repr(inst),
+                         "use the OFFSETS.json of this instrument")
     try:
         tab = d["ranges"][str(rng)]["offset_nT"]
         vals = np.array([float(tab[a]) for a in _XYZ])

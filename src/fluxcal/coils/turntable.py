@@ -108,8 +108,10 @@ class CoilMap:
                                  "eq. (7) is singular at the origin)", repr(v))
             positions[str(k)] = p
         csv_path = resolve_path(src, data)
-        t = read_csv(csv_path, [Column("magnetometer", "str"), Column("turntable_deg"), Column("current_A"),
-                                Column("bx"), Column("by"), Column("bz")])
+        big = 1e6  # nT: no laboratory coil map reads more; a larger value is a corrupt row
+        t = read_csv(csv_path, [Column("magnetometer", "str"), Column("turntable_deg", lo=-1e4, hi=1e4),
+                                Column("current_A", lo=-1e3, hi=1e3), Column("bx", lo=-big, hi=big),
+                                Column("by", lo=-big, hi=big), Column("bz", lo=-big, hi=big)])
         labels = np.array([str(s) for s in t["magnetometer"]], dtype=object)
         for i, lab in enumerate(labels):
             if lab not in positions:

@@ -250,13 +250,29 @@ def parse_times(raw: list[str] | np.ndarray, src: str = "<input>", name: str = "
         A string that is not an ISO 8601 time, naming its line (1 = header).
     """
     cleaned = [s[:-1] if s.endswith(("Z", "z")) else s for s in raw]
+    expected = "an ISO 8601 UTC time such as 2008-01-01T00:00:00Z"
     try:
-        return np.array(cleaned, dtype="datetime64[ns]")
+        out = np.array(cleaned, dtype="datetime64[ns]")
     except ValueError:
         for i, s in enumerate(cleaned):
             try:
                 np.datetime64(s, "ns")
             except ValueError:
-                raise InputError(src, f"line {i + 2}, column {name!r}",
-                                 "an ISO 8601 UTC time such as 2008-01-01T00:00:00Z", repr(raw[i])) from None
+                raise InputError(src, f"line {i + 2}, column {name!r}", expected, repr(raw[i])) from None
         raise
+    if out.size:
+        # numpy also accepts '' and 'NaT' (NaT), a bare integer (a year, or an overflowing count) and
+        # wraps years outside 1678-2261 silently: require YYYY-MM-DD and the year to survive the parse
+        text = np.asarray(cleaned, dtype=str)
+        bad = np.isnat(out) | (np.char.str_len(text) < 10) | (np.char.find(text, "-") != 4)
+        if not bad.any():
+            years = text.astype("U4")
+            digits = np.char.isdigit(years)
+            bad |= ~digits
+            if digits.all():
+                bad |= years.astype(np.int64) != out.astype("datetime64[Y]").astype(np.int64) + 1970
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise InputError(src, f"line {i + 2}, column {name!r}", expected + " between 1678 and 2261",
+                             repr(raw[i]))
+    return out

@@ -151,7 +151,8 @@ class CSVWriter(L1Writer):
         for key in ("sigma_sensor", "sigma_sc"):
             cols += [_fmt(chunk[key][:, j], "%.4g") for j in range(3)]
         r = np.asarray(chunk["range"], np.float64)
-        cols.append(np.where(np.isfinite(r), np.nan_to_num(r).astype(np.int64).astype(str), ""))
+        ok = np.isfinite(r) & (np.abs(r) < 1e9)  # an absurd range value is written empty, not cast
+        cols.append(np.where(ok, np.where(ok, r, 0.0).astype(np.int64).astype(str), ""))
         lines = cols[0].astype(object)
         for c in cols[1:]:
             lines = lines + "," + c.astype(object)
@@ -221,8 +222,8 @@ class NetCDFWriter(L1Writer):
             self._vars[k][lo:hi, :] = chunk[k]
         self._vars["quality"][lo:hi] = chunk["quality"]
         r = np.asarray(chunk["range"], np.float64)
-        self._vars["range"][lo:hi] = np.where(np.isfinite(r) & (np.abs(r) < 127), np.nan_to_num(r),
-                                              FILL_I1).astype(np.int8)
+        ok = np.isfinite(r) & (np.abs(r) < 127)
+        self._vars["range"][lo:hi] = np.where(ok, np.where(ok, r, 0.0), FILL_I1).astype(np.int8)
         self.n = hi
 
     def _finish(self):
@@ -263,8 +264,8 @@ class CDFWriter(L1Writer):
             self._files[k].write(np.where(np.isfinite(a), a, FILL_F8).tobytes())
         self._files["quality"].write(np.asarray(chunk["quality"], np.uint16).tobytes())
         r = np.asarray(chunk["range"], np.float64)
-        self._files["range"].write(np.where(np.isfinite(r) & (np.abs(r) < 127), np.nan_to_num(r),
-                                            FILL_I1).astype(np.int8).tobytes())
+        ok = np.isfinite(r) & (np.abs(r) < 127)
+        self._files["range"].write(np.where(ok, np.where(ok, r, 0.0), FILL_I1).astype(np.int8).tobytes())
         self.n += len(tt)
 
     def _load(self, k: str, shape: tuple[int, ...]) -> np.ndarray:
