@@ -130,6 +130,13 @@ def coils_section(report: Report, models: dict[str, PathLike], intro: str = "", 
                  "docs/paper-reproduction.md.")
         sec.table(rows_table("Eqs. 8, 9 and 19 from Table 9", rc.nominal_field_rows()))
     if truncation:
+        mags = ["1", "2", "3", "4"]
+        degrees = sorted({int(r["degree"]) for r in truncation})
+        cell = {(int(r["degree"]), str(r["magnetometer"])): r.get("rms_misfit_percent") for r in truncation}
+        sec.table(Table("Fig. 8 as a table: rms misfit of |B| (%) against truncation degree, magnetometers 1-4",
+                        ["degree N", *[f"magnetometer {m}" for m in mags]],
+                        [[n, *[cell.get((n, m)) for m in mags]] for n in degrees], fmt="{:.3g}",
+                        note="The paper: degree 4 fits magnetometers 1-4 to better than 3 %."))
         sec.figure(Figure.from_matplotlib("fig8_truncation", "Fig. 8 redrawn: misfit of intensity against "
                                           "truncation degree at magnetometers 1-4", rc.figure_truncation(truncation)))
     first = next(iter(models.values()), None)
