@@ -161,7 +161,12 @@ def alignment_section(report: Report, alignment_path: PathLike, truth: dict[str,
                  "condition numbers and one-sigma errors, ours beside the printed values (eqs. 24-27). The printed "
                  "errors follow from a per-component noise of 0.1/√2 nT; see docs/paper-reproduction.md.")
         sec.table(rows_table("Error budget: ours and the paper's", ri.budget_rows()))
-        sec.table(rows_table("Which noise assumption reproduces eqs. 24-25", ri.noise_candidate_rows()))
+        cand = ri.noise_candidate_rows()
+        implied = cand[0].get("implied_noise_nT", {}) if cand else {}
+        sec.table(rows_table("Which noise assumption reproduces eqs. 24-25",
+                             [{k: v for k, v in r.items() if k != "implied_noise_nT"} for r in cand],
+                             note="Noise implied by each printed value of eqs. 24-25 (printed σ over ours at 1 nT): "
+                                  + ", ".join(f"{k} {v:.4f} nT" for k, v in implied.items())))
     if intro:
         sec.text(intro)
     mean_truth = None

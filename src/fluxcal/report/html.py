@@ -32,12 +32,21 @@ class Table:
     note: str = ""
 
     def cell(self, v: Any) -> str:
-        if isinstance(v, bool) or v is None:
-            return "—" if v is None else ("yes" if v else "no")
-        if isinstance(v, (int,)) and not isinstance(v, bool):
-            return str(v)
-        if isinstance(v, float):
-            return self.fmt.format(v)
+        """One cell as HTML: booleans as yes/no, None as a dash, numbers with ``fmt``, dicts as k = v."""
+        import numpy as np
+
+        if v is None:
+            return "—"
+        if isinstance(v, (bool, np.bool_)):
+            return "yes" if v else "no"
+        if isinstance(v, (int, np.integer)):
+            return str(int(v))
+        if isinstance(v, (float, np.floating)):
+            return self.fmt.format(float(v))
+        if isinstance(v, dict):
+            return "; ".join(f"{html.escape(str(k))} = {self.cell(x)}" for k, x in v.items())
+        if isinstance(v, (list, tuple)):
+            return ", ".join(self.cell(x) for x in v)
         return html.escape(str(v))
 
 
