@@ -7,7 +7,6 @@ and returns the parsed result so callers can summarise it.
 
 from __future__ import annotations
 
-import json
 import os
 import tomllib
 from pathlib import Path
@@ -255,7 +254,3 @@ def _telemetry_figure(t_s: np.ndarray, truth: np.ndarray, out: np.ndarray, good:
     fig.tight_layout()
     return fig
 
-
-def json_of(path: PathLike) -> dict[str, Any]:
-    """Parse a JSON file (for callers that want the raw document)."""
-    return json.loads(Path(path).read_text(encoding="utf-8"))
