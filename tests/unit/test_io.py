@@ -153,3 +153,14 @@ def test_fast_and_exact_readers_agree(tmp_path_factory, rows):
     assert fast is not None
     for k in exact:
         np.testing.assert_array_equal(fast[k], exact[k])
+
+
+def test_atomic_output_has_ordinary_permissions(tmp_path):
+    """Outputs are readable like any new file (mkstemp's private 0600 is not kept)."""
+    import stat
+
+    p = tmp_path / "o.json"
+    write_json(p, {"a": 1})
+    mask = os.umask(0)
+    os.umask(mask)
+    assert stat.S_IMODE(p.stat().st_mode) == 0o666 & ~mask

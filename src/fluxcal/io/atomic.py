@@ -62,6 +62,8 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w",
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
+        # mkstemp creates the file private (0600); give the output the mode of an ordinary new file
+        os.chmod(tmp, _file_mode())
         os.replace(tmp, target)
     except OSError as exc:
         _unlink(tmp)
@@ -70,6 +72,20 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w",
     except BaseException:
         _unlink(tmp)
         raise
+
+
+def _file_mode() -> int:
+    """The permission bits a newly created file gets here (0o666 less the umask)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return 0o666 & ~int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
 
 
 def _unlink(p: str) -> None:
