@@ -14,8 +14,7 @@ from fluxcal.paper import paper_tables
 from fluxcal.profile import AXES, COIL_ANGLE_KEYS, SENSOR_ANGLE_KEYS
 from fluxcal.report.html import Table
 
-__all__ = ["angle_tables", "interaxis_table", "sensitivity_table", "offset_table", "gauss_table",
-           "budget_table", "alignment_table"]
+__all__ = ["angle_tables", "interaxis_table", "sensitivity_table", "offset_table", "gauss_table", "alignment_table"]
 
 
 def _fmt_sig(v: float, s: float | None, digits: int = 3) -> str:
@@ -116,23 +115,6 @@ def gauss_table(model: dict[str, Any], coil: str) -> Table:
                      ph if nm[1] else None, None if (ph is None or not nm[1]) else h2 - ph])
     return Table(f"Table 9: Gauss coefficients of SAM-C({coil}) at +2 A (nT), a = {model['reference_radius_m']} m",
                  ["(n,m)", "g ours", "σ", "g paper", "diff", "h ours", "σ", "h paper", "diff"], rows, fmt="{:.4f}")
-
-
-def budget_table(rows_in: list[tuple[str, dict[str, Any], dict[str, float]]]) -> Table:
-    """In-flight error budget: our condition numbers and sigmas beside eqs. (24)-(27).
-
-    Parameters
-    ----------
-    rows_in : list of (label, budget JSON, printed values by key)
-    """
-    keys = ("alpha_deg", "beta_deg", "gamma_deg", "dx_m", "dy_m", "dz_m")
-    rows = []
-    for label, b, printed in rows_in:
-        rows.append([f"{label} (ours)", b.get("condition_number"), *[b.get("sigma", {}).get(k) for k in keys]])
-        if printed:
-            rows.append([f"{label} (paper)", printed.get("condition_number"), *[printed.get(k) for k in keys]])
-    return Table("In-flight error budget: condition number and 1σ errors", ["case", "cond", *keys], rows,
-                 fmt="{:.3g}")
 
 
 def alignment_table(alignment: dict[str, Any], truth: dict[str, float] | None = None) -> Table:
