@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-__all__ = ["add_command", "parse_floats"]
+__all__ = ["add_command", "parse_floats", "positive_int"]
 
 
 def add_command(group: Any, name: str, help: str, example: str, description: str | None = None,
@@ -32,3 +32,14 @@ def parse_floats(text: str, n: int, option: str) -> list[float]:
     if not all(math.isfinite(v) for v in vals):
         raise InputError(option, None, "finite numbers", repr(text))
     return vals
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, found {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, found {text!r}")
+    return v

@@ -9,6 +9,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+from fluxcal import __version__
 from fluxcal.cli._util import add_command, parse_floats
 from fluxcal.errors import InputError
 
@@ -41,15 +42,11 @@ def _budget(args: argparse.Namespace) -> int:
     att = parse_floats(args.attitude, 3, "--attitude") if args.attitude else None
     b = budget_for_profile(prof, current_A=_num(args.current, "--current"), noise_nT=_num(args.noise_nT, "--noise-nT"),
                            samples=_num(args.samples, "--samples"), free=free, attitude_deg=att)
-    doc = {**b.to_dict(), "instrument": prof.name, "fluxcal_version": _version()}
+    doc = {**b.to_dict(), "instrument": prof.name, "fluxcal_version": __version__}
     print(json.dumps(doc, indent=2))
     return 0
 
 
-def _version() -> str:
-    from fluxcal import __version__
-
-    return __version__
 
 
 def _fit(args: argparse.Namespace) -> int:
@@ -74,7 +71,7 @@ def _fit(args: argparse.Namespace) -> int:
         fit = fit_events(args.events, prof, free=free, degree=degree, noise_nT=noise)
     for w in caught:
         _warn_line(w)
-    doc = alignment_document(fit, prof.name, _version(), bandwidth_s=bandwidth)
+    doc = alignment_document(fit, prof.name, __version__, bandwidth_s=bandwidth)
     write_json(out, doc)
     print(f"{out}: {fit.events.n_events} event(s), chi2_reduced {fit.chi2_reduced:.3g}, "
           + ", ".join(f"{k} {v:.4g} ± {s:.2g}" for (k, v), s in zip(fit.estimate_dict().items(),
@@ -110,7 +107,7 @@ def _simulate(args: argparse.Namespace) -> int:
                         drift_pp_deg=tuple(drift), offset_m=tuple(offm))
     truth_path = Path(args.truth) if args.truth else out.with_name(out.stem + "-truth.json")
     sim.write_csv(out, utc=not args.no_utc)
-    write_json(truth_path, {"instrument": sim.config["instrument"], "fluxcal_version": _version(),
+    write_json(truth_path, {"instrument": sim.config["instrument"], "fluxcal_version": __version__,
                             "config": sim.config, "truth": sim.truth.to_dict()})
     print(f"{out}: {n_events} event(s), {sim.columns['time_s'].size} samples; truth in {truth_path}")
     return 0

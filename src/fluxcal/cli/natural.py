@@ -9,8 +9,10 @@ from typing import Any
 
 import numpy as np
 
+from fluxcal import __version__
 from fluxcal.cli._util import add_command, parse_floats
 from fluxcal.errors import InputError
+from fluxcal.pipeline.calibration import read_json
 
 __all__ = ["offsets_document", "register", "scalar_document"]
 
@@ -99,9 +101,6 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.set_defaults(func=_simulate_scalar)
 
 
-def _version() -> str:
-    from fluxcal import __version__
-    return __version__
 
 
 def _iso(t: np.datetime64) -> str:
@@ -142,7 +141,7 @@ def offsets_document(res: Any, data: Any, profile_name: str, rng: int) -> dict[s
         "valid_to": _iso(_end_time(data.time)),
         "validity": "[valid_from, valid_to): the span of the data, the last sample's interval included",
         "instrument": profile_name,
-        "fluxcal_version": _version(),
+        "fluxcal_version": __version__,
         "frame": "the frame of the input vectors; offset subtracted: B_true = B_meas - O",
         "birge_ratio": res.birge_ratio,
         "status": res.status,
@@ -203,7 +202,7 @@ def _c_epsilon(args: argparse.Namespace, prof: Any) -> np.ndarray:
 
     angles = prof.sensor_angles_deg
     if args.ground:
-        g = _read_json(args.ground)
+        g = read_json(args.ground)
         try:
             angles = {k: float(g["average"]["sensor_angles_deg"][k])
                       for k in ("phi_x", "phi_y", "phi_z", "theta_x", "theta_y", "theta_z")}
@@ -215,20 +214,10 @@ def _c_epsilon(args: argparse.Namespace, prof: Any) -> np.ndarray:
     return c_epsilon(phi, theta)
 
 
-def _read_json(path: str) -> Any:
-    import json
-
-    try:
-        with open(path, encoding="utf-8") as fh:
-            return json.load(fh)
-    except FileNotFoundError:
-        raise InputError(str(path), None, "an existing JSON file", "no such file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(str(path), None, "a readable JSON file", f"{type(exc).__name__}: {exc}") from None
 
 
 def _previous_offsets(path: str, rng: int, instrument: str | None = None) -> np.ndarray:
-    d = _read_json(path)
+    d = read_json(path)
     inst = d.get("instrument") if isinstance(d, dict) else None
     if instrument is not None and inst is not None and inst != instrument:
         raise InputError(str(path), "key 'instrument'", f"offsets of {instrument!r} (--instrument)", repr(inst),
@@ -279,7 +268,7 @@ def scalar_document(res: Any, data: Any, instrument: str) -> dict[str, Any]:
         "residual_mean_nT_before": res.residual_mean_before,
         "residual_mean_nT_after": res.residual_mean_after,
         "instrument": instrument,
-        "fluxcal_version": _version(),
+        "fluxcal_version": __version__,
         "model": "B = C(nonorth) diag(scale) (reading - offset); rows of C^-1: e_x=(1,0,0), "
                  "e_y=(sin e_xy, cos e_xy, 0), e_z=(sin e_xz, sin e_yz, sqrt(1-sin^2 e_xz-sin^2 e_yz))",
         "combination_units": f"nT-equivalent: offsets in nT, scales and angles (rad) times mean F "
@@ -303,7 +292,7 @@ def scalar_document(res: Any, data: Any, instrument: str) -> dict[str, Any]:
 def _scalar_prior(path: str) -> np.ndarray:
     from fluxcal.natural.scalar import PARAMETER_NAMES
 
-    d = _read_json(path)
+    d = read_json(path)
     tab = d.get("parameters") if isinstance(d, dict) else None
     if not isinstance(tab, dict):
         raise InputError(str(path), "key 'parameters'", "an object with the nine scalar-calibration parameters",
@@ -358,7 +347,7 @@ def _simulate_solarwind(args: argparse.Namespace) -> int:
                              args.noise_nT, args.correlation_time_s, seed=args.seed)
     if args.truth:
         write_json(args.truth, {"offset_nT": dict(zip(_XYZ, off, strict=True)), "params": sw.params,
-                                "fluxcal_version": _version()})
+                                "fluxcal_version": __version__})
     sw.to_csv(args.out)
     return 0
 
@@ -373,6 +362,6 @@ def _simulate_scalar(args: argparse.Namespace) -> int:
     _positive("--scalar-noise-nT", args.scalar_noise_nT, allow_zero=True)
     d = simulate_scalar(args.samples, noise_nT=args.noise_nT, scalar_noise_nT=args.scalar_noise_nT, seed=args.seed)
     if args.truth:
-        write_json(args.truth, {"parameters": d.truth, "params": d.params, "fluxcal_version": _version()})
+        write_json(args.truth, {"parameters": d.truth, "params": d.params, "fluxcal_version": __version__})
     d.to_csv(args.out)
     return 0

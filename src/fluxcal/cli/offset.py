@@ -11,7 +11,8 @@ import math
 from pathlib import Path
 from typing import Any
 
-from fluxcal.cli._util import add_command, parse_floats
+from fluxcal import __version__
+from fluxcal.cli._util import add_command, parse_floats, positive_int
 from fluxcal.errors import InputError
 
 __all__ = ["register"]
@@ -44,20 +45,8 @@ def _nonneg(text: str) -> float:
     return v
 
 
-def _posint(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, found {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, found {text!r}")
-    return v
 
 
-def _version() -> str:
-    from fluxcal import __version__
-
-    return __version__
 
 
 def _cmd_fit(args: argparse.Namespace) -> int:
@@ -76,7 +65,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     models = read_sensitivity_models(args.sensitivity) if args.sensitivity else None
     results = fit_shield_campaign(camp, cal, reference_C=args.reference_C, alpha=args.alpha,
                                   temperature_fit=not args.no_temperature_fit, tolerance_C=args.block_tolerance_C)
-    doc = offsets_document(results, camp.profile, cal, models, version=_version())
+    doc = offsets_document(results, camp.profile, cal, models, version=__version__)
     write_json(args.out, doc)
     return 0
 
@@ -88,7 +77,7 @@ def _cmd_temperature(args: argparse.Namespace) -> int:
     sweep = read_sweep_campaign(args.sweep)
     cal = load_calibration(sweep.profile, args.ground, [sweep.range])
     res = analyse_sweep(sweep, cal, alpha=args.alpha, tolerance_C=args.block_tolerance_C)
-    write_json(args.out, sweep_document(res, sweep, cal, version=_version()))
+    write_json(args.out, sweep_document(res, sweep, cal, version=__version__))
     print(res.message)
     return 0
 
@@ -200,7 +189,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--orientations", choices=("all", "x", "y", "z"), default="all",
                    help="Fig. 4 flips for every axis (all) or for one axis (4 orientations)")
     p.add_argument("--temperatures", default="-35,-25,-15,-5,5,15,25,33", help="temperature steps, C")
-    p.add_argument("--samples", type=_posint, default=32, help="readings per orientation and temperature step")
+    p.add_argument("--samples", type=positive_int, default=32, help="readings per orientation and temperature step")
     p.add_argument("--offsets", default=None, help="true offsets x,y,z nT (default: the profile, Table 7)")
     p.add_argument("--slope", default="0,0,0", help="true offset slopes x,y,z nT/C")
     p.add_argument("--residual", default="0.8,-0.4,1.2", help="shield residual field x,y,z nT (shield frame)")
@@ -215,7 +204,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--out", required=True, help="folder for sweep.toml, sweep.csv, truth.json")
     p.add_argument("--instrument", default="selene-lmag")
     p.add_argument("--range", type=int, default=0)
-    p.add_argument("--samples", type=_posint, default=64)
+    p.add_argument("--samples", type=positive_int, default=64)
     p.add_argument("--noise-nT", type=_nonneg, default=0.1)
     p.add_argument("--rotation-deg", type=_finite, default=0.0, help="sensor turn once below --change-below-C")
     p.add_argument("--gain-change", type=_finite, default=0.0, help="relative step of A once below --change-below-C")

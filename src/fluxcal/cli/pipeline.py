@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from fluxcal.cli._util import add_command
+from fluxcal.cli._util import add_command, positive_int
 from fluxcal.errors import InputError
 
 __all__ = ["register"]
@@ -17,14 +17,6 @@ __all__ = ["register"]
 DEFAULT_STORE_ENV = "FLUXCAL_STORE"
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, found {text!r}") from None
-    if v <= 0:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, found {text!r}")
-    return v
 
 
 def _progress(args: argparse.Namespace) -> bool:
@@ -184,11 +176,11 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--store", metavar="DB", help="take the calibrations valid at each sample from this store")
     p.add_argument("--instrument", help="instrument profile (default: the calibration files' instrument)")
     p.add_argument("--out", required=True, help="L1 output: .csv, .cdf or .nc (a folder for a folder L0)")
-    p.add_argument("--chunk-size", type=_positive_int, default=1 << 18, help="records per chunk (default 262144)")
+    p.add_argument("--chunk-size", type=positive_int, default=1 << 18, help="records per chunk (default 262144)")
     p.add_argument("--no-uncertainty", action="store_true", help="skip the per-vector uncertainty (NaN sigmas)")
     p.add_argument("--format", choices=("cdf", "csv", "nc"), default="cdf", help="output format in folder mode")
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler address (default: a local cluster)")
-    p.add_argument("--workers", type=_positive_int, help="local-cluster workers (default: CPU count)")
+    p.add_argument("--workers", type=positive_int, help="local-cluster workers (default: CPU count)")
     p.add_argument("--progress", dest="progress", action="store_true", default=None, help="show a progress bar")
     p.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
     p.set_defaults(func=_apply)
@@ -229,7 +221,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
                     "simulated L0 from a known true field (all four ranges, switches, saturation) + its calibration",
                     "fluxcal simulate telemetry --out l0.cdf --samples 20000 --seed 1 --truth truth.csv")
     p.add_argument("--out", required=True, help="L0 file: .csv or .cdf")
-    p.add_argument("--samples", type=_positive_int, default=8192)
+    p.add_argument("--samples", type=positive_int, default=8192)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--noise-nT", type=float, default=0.0)
     p.add_argument("--start", default="2008-01-01T00:00:00Z")

@@ -324,24 +324,6 @@ class CDFWriter(L1Writer):
 
         shutil.rmtree(self._spool, ignore_errors=True)
 
-    def close(self):
-        if self._closed:
-            return
-        try:
-            self._finish()
-            fd = os.open(self.tmp, os.O_RDONLY)
-            os.fsync(fd)
-            os.close(fd)
-            _publish(self.tmp, self.path)
-        except OSError as exc:
-            self.abort()
-            raise InputError(str(self.path), None, "room to write the output", f"{exc.strerror or exc}",
-                             "free disk space or choose another --out") from None
-        except BaseException:
-            self.abort()
-            raise
-        self._closed = True
-
     def abort(self):
         self._rm_spool()
         super().abort()
