@@ -22,7 +22,7 @@ import numpy as np
 def _naive_event(cols: dict, sel: np.ndarray, fields: dict, pos: np.ndarray, degree: int) -> np.ndarray:
     from scipy.optimize import least_squares
 
-    from fluxcal.inflight._rotation import rotation_batch
+    from fluxcal.geometry import rotation_and_derivatives
     from fluxcal.inflight.separate import legendre_basis
 
     t = cols["time_s"][sel]
@@ -38,7 +38,7 @@ def _naive_event(cols: dict, sel: np.ndarray, fields: dict, pos: np.ndarray, deg
     nb = degree + 1
 
     def resid(p: np.ndarray) -> np.ndarray:
-        r, _ = rotation_batch(p[None, :3])
+        r, _ = rotation_and_derivatives(p[None, :3])
         pt = pos + np.array([p[3], 0.0, p[4]])
         out = []
         for ci, (c, m) in enumerate(zip(("A", "B"), masks)):

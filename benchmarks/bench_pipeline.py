@@ -7,8 +7,8 @@ Rows
   byte it writes (the memory-bandwidth limit; the copy itself reads and writes that
   buffer, so the ratio is conservative).  ``ratio = copy_seconds / kernel_seconds``
   (throughput as a fraction of the copy's; target >= 0.3).
-* ``naive numpy chain``: :func:`fluxcal.pipeline.correct_numpy` (vectorized numpy with
-  temporaries) against the fused kernel: ``ratio = numpy_seconds / kernel_seconds``.
+* ``naive numpy chain``: :func:`fluxcal.pipeline.correct_numpy` (the calibration model's vectorized
+  numpy reference, full covariance matrices) against the fused kernel: ``ratio = numpy_seconds / kernel_seconds``.
 * ``CDF -> CDF end to end``: ``apply_file`` on an L0 CDF into an L1 CDF (samples/s in the
   note) against reading the same L0 alone: ``ratio = read_seconds / end_to_end_seconds``.
 * ``dask directory``: ``apply_directory`` (LocalCluster, one process per core, start-up
@@ -40,7 +40,6 @@ def _best(fn, repeat: int = 3) -> float:
 
 
 def _inputs(n: int, seed: int = 0):
-    from fluxcal.pipeline.calibration import euler_derivatives, euler_rotations
     from fluxcal.pipeline.chain import make_tables
     from fluxcal.simulate.telemetry import true_calibration
 
@@ -52,24 +51,20 @@ def _inputs(n: int, seed: int = 0):
     temp = g.uniform(-30, 30, n)
     q = np.zeros(n, np.uint16)
     set_idx = np.zeros(n, np.int64)
-    ang = (cal.alignment.nominal_rad + cal.alignment.deviation_rad[0])[None]
-    rot, drot, rsig = euler_rotations(ang), euler_derivatives(ang), cal.alignment.sigma_rad[:1]
-    return cal, tables, digits, rng, temp, q, set_idx, set_idx.copy(), rot, drot, rsig
+    t = np.arange(n, dtype=np.int64) * 31_250_000
+    return cal, tables, digits, np.ones(n), rng, temp, t, q, set_idx
 
 
 def kernel_rows(n: int) -> list[dict]:
-    from fluxcal.pipeline.chain import correct_kernel, correct_numpy, sigma_tables
+    from fluxcal.pipeline.chain import correct_kernel, correct_numpy
 
-    _cal, t, digits, rng, temp, q, sidx, ridx, rot, drot, rsig = _inputs(n)
-    outs = [np.empty((n, 3)) for _ in range(4)]
-    w_m, k_m, w_sc, k_sc = sigma_tables(t, np.zeros(1, np.int64), rot, drot, rsig)
+    _cal, t, digits, resc, rng, temp, tt, q, sidx = _inputs(n)
 
     def kern(with_sigma: bool):
-        correct_kernel(digits, rng, temp, q, sidx, ridx, t.A, t.A_cov, t.O, t.O_sig, t.t_ref, t.o_slope, t.s_slope,
-                       t.c_inv, w_m, k_m, rot, w_sc, k_sc, with_sigma, *outs)
+        return correct_kernel(digits, resc, rng, temp, tt, q, sidx, t, with_sigma)
 
-    kern(True)  # compile / load from cache
-    in_bytes = digits.nbytes + rng.nbytes + temp.nbytes + q.nbytes + sidx.nbytes + ridx.nbytes
+    outs = kern(True)  # compile / load from cache
+    in_bytes = digits.nbytes + resc.nbytes + rng.nbytes + temp.nbytes + tt.nbytes + q.nbytes + sidx.nbytes
     rows = []
     for with_sigma in (True, False):
         out_bytes = sum(o.nbytes for o in (outs if with_sigma else outs[:2]))
@@ -83,11 +78,11 @@ def kernel_rows(n: int) -> list[dict]:
                      "baseline_seconds": tc, "ratio": tc / tk,
                      "note": f"{n / tk / 1e6:.1f} M samples/s; copy {2 * (in_bytes + out_bytes) / tc / 1e9:.1f} GB/s "
                              f"moved; ratio = copy/kernel time (target >= 0.3); threads {os.cpu_count()}"})
-    tn = _best(lambda: correct_numpy(digits, rng, temp, q, sidx, ridx, t, rot, drot, rsig, True), 2)
+    tn = _best(lambda: correct_numpy(digits, resc, rng, temp, tt, q, sidx, t, True), 2)
     tk = _best(lambda: kern(True), 3)
     rows.append({"name": f"naive numpy chain vs fused kernel, {n:.0e} samples", "seconds": tk,
-                 "baseline": "correct_numpy (vectorized numpy, with sigma)", "baseline_seconds": tn, "ratio": tn / tk,
-                 "note": "ratio = numpy/kernel time (speed-up of the fused kernel)"})
+                 "baseline": "correct_numpy (the model's numpy reference, with sigma)", "baseline_seconds": tn,
+                 "ratio": tn / tk, "note": "ratio = numpy/kernel time (speed-up of the fused kernel)"})
     return rows
 
 

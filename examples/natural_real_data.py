@@ -7,19 +7,20 @@ two temperatures, 2024-05-09 to 2024-05-12 — the storm of 10-11 May 2024).  Li
 Austria for supporting its operation."
 
 This script obtains the file from the package (``pip download --no-deps geomagpy``; the sdist is
-a tar archive, nothing is installed), runs ``fluxcal scalar fit`` on all of it with all nine
+a tar archive, nothing is installed), or takes a file given with ``--data``, fits the scalar
+calibration (the library call behind ``fluxcal scalar fit``) on all of it with all nine
 parameters free and with only the offsets free, and prints what the data can and cannot determine.
 ``--write-excerpt DIR`` also writes the small excerpt kept in ``tests/data/``.
 
 Usage::
 
     python examples/natural_real_data.py [--cache ~/.cache/fluxcal] [--write-excerpt tests/data]
+    python examples/natural_real_data.py --data tests/data/conrad_wic_2024-05-10T17_900s.cdf   # offline
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import subprocess
 import sys
 import tarfile
@@ -109,36 +110,46 @@ def write_excerpt(cdf_path: Path, out: Path, step: int = 120, cdf_records: int =
     print(f"wrote {csv} ({csv.stat().st_size} bytes) and {path} ({path.stat().st_size} bytes)")
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "fluxcal")
     ap.add_argument("--version", default=None, help="geomagpy version (default: the latest)")
+    ap.add_argument("--data", type=Path, default=None, help="use this CDF or CSV instead of downloading")
     ap.add_argument("--write-excerpt", type=Path, default=None, metavar="DIR")
     ap.add_argument("--out", type=Path, default=Path("real-data-output"))
-    args = ap.parse_args()
-    cdf = obtain(args.cache, args.version)
+    args = ap.parse_args(argv)
+    cdf = args.data if args.data is not None else obtain(args.cache, args.version)
     print(f"data: {cdf}")
     if args.write_excerpt:
         write_excerpt(cdf, args.write_excerpt)
-    from fluxcal.cli.main import main as fluxcal
+    from fluxcal.io import write_json
+    from fluxcal.natural._data import read_natural
+    from fluxcal.natural.scalar import fit_scalar
 
+    data = read_natural(cdf, need_scalar=True, min_rows=1)
     args.out.mkdir(parents=True, exist_ok=True)
-    runs = {"all-free": [], "offsets-only": ["--hold", "scale_x,scale_y,scale_z,nonorth_xy_deg,nonorth_xz_deg,"
-                                                       "nonorth_yz_deg"]}
-    for name, extra in runs.items():
-        out = args.out / f"scalar-{name}.json"
-        code = fluxcal(["scalar", "fit", str(cdf), "--instrument", "conrad-wic-lemi036", "--out", str(out), *extra])
-        if code:
-            raise SystemExit(code)
-        d = json.loads(out.read_text())
-        print(f"\n== {name}: condition number {d['condition_number']:.3g}, {d['samples']} samples")
-        print(f"|B| - F before: mean {d['residual_mean_nT_before']:+.3f} nT, std {d['residual_std_nT_before']:.4f} nT")
-        print(f"|B| - F after:  mean {d['residual_mean_nT_after']:+.3f} nT, std {d['residual_std_nT_after']:.4f} nT")
-        for k, v in d["parameters"].items():
-            print(f"  {k:16s} {v:12.6g} +- {d['sigma'][k]:.3g}")
-        for c in d["combinations"]:
-            flag = "undetermined" if c["combination"] in d["undetermined"] else "determined"
-            print(f"  {c['sigma_nT']:10.3g} nT  {flag:12s} {c['combination']}")
+    held = ("scale_x", "scale_y", "scale_z", "nonorth_xy_deg", "nonorth_xz_deg", "nonorth_yz_deg")
+    runs: dict[str, dict[str, None]] = {"all-free": {}, "offsets-only": dict.fromkeys(held)}
+    for name, hold in runs.items():
+        res = fit_scalar(data.b, data.f, hold=hold, source=str(cdf))
+        names = list(res.parameter_names)
+        summary = {"run": name, "samples": res.n, "condition_number": res.condition_number,
+                   "parameters": dict(zip(names, res.parameters.tolist(), strict=True)),
+                   "sigma": dict(zip(names, res.sigma.tolist(), strict=True)),
+                   "residual_mean_nT_before": res.residual_mean_before,
+                   "residual_std_nT_before": res.residual_std_before,
+                   "residual_mean_nT_after": res.residual_mean_after,
+                   "residual_std_nT_after": res.residual_std_after,
+                   "undetermined": list(res.undetermined)}
+        write_json(args.out / f"scalar-{name}.json", summary)
+        print(f"\n== {name}: condition number {res.condition_number:.3g}, {res.n} samples")
+        print(f"|B| - F before: mean {res.residual_mean_before:+.3f} nT, std {res.residual_std_before:.4f} nT")
+        print(f"|B| - F after:  mean {res.residual_mean_after:+.3f} nT, std {res.residual_std_after:.4f} nT")
+        for k, v, sg in zip(names, res.parameters, res.sigma, strict=True):
+            print(f"  {k:16s} {v:12.6g} +- {sg:.3g}")
+        for c, sg in zip(res.combinations, res.combination_sigma_nT, strict=True):
+            flag = "undetermined" if c in res.undetermined else "determined"
+            print(f"  {sg:10.3g} nT  {flag:12s} {c}")
 
 
 if __name__ == "__main__":

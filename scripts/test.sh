@@ -4,12 +4,14 @@
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$here/scripts/setup-env.sh" test
+# the IMAP MAG oracle (imap-processing, its own environment: it pins an older xarray)
+bash "$here/scripts/setup-imap-oracle.sh"
 cd "$here"
 if ! command -v chromium >/dev/null 2>&1 && [ "$(id -u)" = "0" ] && command -v apt-get >/dev/null 2>&1; then
   echo "installing headless Chromium for the report test (Debian package chromium)"
   (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) \
     || echo "warning: could not install chromium; the browser test will say so"
 fi
-.venv/bin/ruff check src tests benchmarks
+.venv/bin/ruff check src tests benchmarks examples
 n="${FLUXCAL_TEST_WORKERS:-2}"
 exec .venv/bin/python -m pytest -n "$n" "$@"

@@ -8,10 +8,24 @@ temperature), :mod:`fluxcal.inflight` (SAM-C alignment), :mod:`fluxcal.pipeline`
 :mod:`fluxcal.simulate` (simulators), :mod:`fluxcal.report` and :mod:`fluxcal.cli`.
 """
 
+from typing import TYPE_CHECKING, Any
+
 from fluxcal.errors import FluxcalError, IdentifiabilityError, InputError
-from fluxcal.profile import InstrumentProfile, load_profile
+
+if TYPE_CHECKING:
+    from fluxcal.profile import InstrumentProfile, load_profile
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str) -> Any:
+    """``InstrumentProfile`` and ``load_profile`` on first use: ``import fluxcal`` (and ``fluxcal --help``)
+    stays free of numpy."""
+    if name in ("InstrumentProfile", "load_profile"):
+        from fluxcal import profile
+
+        return getattr(profile, name)
+    raise AttributeError(f"module 'fluxcal' has no attribute {name!r}")
 
 __all__ = [
            "FluxcalError",

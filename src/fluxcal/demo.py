@@ -2,9 +2,10 @@
 
 :func:`run_demo` simulates every experiment with the paper's values as truth, writes the
 simulated files in the contract's formats under ``OUT/inputs/``, runs every calibration
-step on them through the ``fluxcal`` commands a user runs on real files (in-process), and
-writes the calibrations (``OUT/calibrations/``), a calibrated day of orbit telemetry as
-ISTP CDF (``OUT/l1/``) and the report (``OUT/report.html`` with ``OUT/figures/*.png``).
+step on them with the library functions that the ``fluxcal`` commands call (the same
+settings as the commands' defaults), and writes the calibrations (``OUT/calibrations/``), a
+calibrated day of orbit telemetry as ISTP CDF (``OUT/l1/``) and the report
+(``OUT/report.html`` with ``OUT/figures/*.png``).
 
 The truth is one physical instrument throughout: the sensitivities of Table 6, the
 average sensor and coil angles of Tables 3-4 for every range (the sensor axes do not move
@@ -14,10 +15,8 @@ alignment drifts with the orbit's thermal cycle.
 
 from __future__ import annotations
 
-import contextlib
-import io
-import json
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,10 +25,7 @@ from typing import Any
 import numpy as np
 
 from fluxcal import __version__
-from fluxcal.errors import FluxcalError
 from fluxcal.profile import COIL_ANGLE_KEYS, SENSOR_ANGLE_KEYS, InstrumentProfile, load_profile
-from fluxcal.report import build
-from fluxcal.report.html import Report
 
 __all__ = ["DemoResult", "run_demo"]
 
@@ -40,10 +36,13 @@ class _Ctx:
     seed: int
     quick: bool
     profile: InstrumentProfile
-    report: Report
     summary: dict[str, Any] = field(default_factory=dict)
     truth: dict[str, Any] = field(default_factory=dict)
     files: dict[str, Path] = field(default_factory=dict)
+    parts: dict[str, Any] = field(default_factory=dict)
+    notes: dict[str, str] = field(default_factory=dict)
+    seeds: dict[str, int] = field(default_factory=dict)
+    inputs_used: dict[str, Path] = field(default_factory=dict)
 
     def inputs(self, name: str) -> Path:
         d = self.out / "inputs" / name
@@ -67,16 +66,10 @@ class DemoResult:
     seconds: float
 
 
-def cli(*argv: object) -> str:
-    """Run one ``fluxcal`` command in-process; return its stdout, raise on a non-zero exit."""
-    from fluxcal.cli.main import main
+def _read(path: Path) -> dict[str, Any]:
+    from fluxcal.calibration.documents import read_json
 
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = main([str(a) for a in argv])
-    if code != 0:
-        raise FluxcalError(f"demo step failed: fluxcal {' '.join(map(str, argv))}: {err.getvalue().strip()}")
-    return out.getvalue()
+    return read_json(path)
 
 
 def _truth_params(profile: InstrumentProfile) -> dict[int, np.ndarray]:
@@ -89,25 +82,43 @@ def _truth_params(profile: InstrumentProfile) -> dict[int, np.ndarray]:
 # ----------------------------------------------------------------------------- steps
 def step_ground(ctx: _Ctx) -> None:
     """Ground campaign (section 2.1): simulate K1-K3 in all four ranges, fit, Tables 3-6, Fig. 3."""
+    from fluxcal.calibration.documents import GroundDocument
+    from fluxcal.ground import GroundFitter, load_campaign
     from fluxcal.simulate.ground import simulate_ground
 
+    ctx.seeds["ground campaign"] = ctx.seed
     sim = simulate_ground(ctx.profile, seed=ctx.seed, truth=_truth_params(ctx.profile),
                           disturbance_nT=0.5, samples_per_level=32 if ctx.quick else 64)
-    campaign = sim.write(ctx.inputs("ground"))
+    campaign_path = sim.write(ctx.inputs("ground"))
+    campaign = load_campaign(campaign_path)
     out = ctx.cal / "RESULT.json"
-    cli("ground", "fit", campaign, "--out", out)
+    GroundDocument.from_result(GroundFitter(random_state=0).fit(campaign), str(out)).to_json(out)
     ctx.files["ground"] = out
-    res = build.ground_section(
-        ctx.report, out, campaign,
-        intro="Simulated coil campaign in setups K1-K3 (eq. 6) with the applied fields of Table 2, a facility "
-              "residual field with slow disturbances, 16-bit quantization and noise, fitted jointly per range (15 "
-              "parameters). The simulated sensor has the same axes in every range (the average angles of Tables "
-              "3-4); the paper's per-range rows are printed beside ours for comparison.")
-    ctx.summary["ground_ranges_used"] = res["average"]["ranges_used"]
+    ctx.inputs_used["ground campaign"] = campaign_path
+    doc = _read(out)
+    ctx.parts.update(ground=doc, ground_campaign=campaign)
+    ctx.notes["ground"] = (
+        "Simulated coil campaign in setups K1-K3 (eq. 6) with the applied fields of Table 2, a facility "
+        "residual field with slow disturbances, 16-bit quantization and noise, fitted jointly per range (15 "
+        "parameters). The simulated sensor has the same axes in every range (the average angles of Tables "
+        "3-4); the paper's per-range rows are printed beside ours for comparison.")
+    ctx.summary["ground_ranges_used"] = doc["average"]["ranges_used"]
 
 
 def step_offsets(ctx: _Ctx) -> None:
     """Shield flips and the cooled-box sensitivity sweep (section 2.2): Table 7, Figs. 5-6."""
+    from fluxcal.calibration.documents import OffsetsDocument
+    from fluxcal.experiments.offsets import OffsetRefit
+    from fluxcal.io import write_json
+    from fluxcal.offsets.campaign import (
+        analyse_sweep,
+        fit_shield_campaign,
+        load_calibration,
+        offsets_document,
+        read_shield_campaign,
+        read_sweep_campaign,
+        sweep_document,
+    )
     from fluxcal.simulate.shield import (
         simulate_sensitivity,
         simulate_shield,
@@ -115,52 +126,79 @@ def step_offsets(ctx: _Ctx) -> None:
         write_sweep_campaign,
     )
 
+    ctx.seeds["shield flips"] = ctx.seed + 1
+    ctx.seeds["sensitivity sweep"] = ctx.seed + 2
     data, truth = simulate_shield(ctx.profile, seed=ctx.seed + 1, samples_per_block=16 if ctx.quick else 32)
-    camp = write_shield_campaign(ctx.inputs("shield"), data, truth)
+    camp_path = write_shield_campaign(ctx.inputs("shield"), data, truth)
+    camp = read_shield_campaign(camp_path)
+    cal = load_calibration(camp.profile, ctx.files["ground"], sorted(set(camp.range.tolist())))
+    fits = fit_shield_campaign(camp, cal)
     out = ctx.cal / "OFFSETS.json"
-    cli("offset", "fit", camp, "--ground", ctx.files["ground"], "--out", out)
+    OffsetsDocument.from_dict(offsets_document(fits, camp.profile, cal, None, version=__version__),
+                              str(out)).to_json(out)
     ctx.files["offsets"] = out
     # the paper's Fig. 6 pattern: a small movement of the sensor in the box, not a gain change
-    sweep, _ = simulate_sensitivity(ctx.profile, seed=ctx.seed + 2, rotation_deg=0.7)
-    sweep_toml = write_sweep_campaign(ctx.inputs("sensitivity"), sweep)
+    sweep_data, _ = simulate_sensitivity(ctx.profile, seed=ctx.seed + 2, rotation_deg=0.7)
+    sweep_path = write_sweep_campaign(ctx.inputs("sensitivity"), sweep_data)
+    sweep = read_sweep_campaign(sweep_path)
+    sweep_cal = load_calibration(sweep.profile, ctx.files["ground"], [sweep.range])
+    sweep_res = analyse_sweep(sweep, sweep_cal)
     sens_out = ctx.cal / "SENSITIVITY.json"
-    cli("offset", "temperature", sweep_toml, "--ground", ctx.files["ground"], "--out", sens_out)
+    write_json(sens_out, sweep_document(sweep_res, sweep, sweep_cal, version=__version__))
     ctx.files["sensitivity"] = sens_out
-    build.offsets_section(
-        ctx.report, out, ctx.files["ground"], camp, sweep_toml, sens_out,
-        intro="Sensor flips in a shield (Fig. 4 orientations) at temperature steps from -35 to 33 °C; offsets and "
-              "the shield's residual field fitted together per range, with a temperature slope per axis and its "
-              "significance test (the simulated truth: Table 7 offsets, no temperature dependence).",
-        sweep_note="The simulated truth is a 0.7-degree movement of the sensor in the cooled box, the pattern the "
-                   "paper reports (components change by about 1.7 %, the total by less than 0.34 %).")
-    ctx.summary["sensitivity_diagnosis"] = json.loads(sens_out.read_text()).get("diagnosis")
+    ctx.inputs_used.update({"shield campaign": camp_path, "sensitivity sweep": sweep_path})
+    diagnosis = _read(sens_out).get("diagnosis")
+    ctx.parts.update(offsets=_read(out), offset_refit=OffsetRefit(fits, sweep_res, diagnosis, {}))
+    ctx.notes["offsets"] = (
+        "Sensor flips in a shield (Fig. 4 orientations) at temperature steps from -35 to 33 °C; offsets and "
+        "the shield's residual field fitted together per range, with a temperature slope per axis and its "
+        "significance test (the simulated truth: Table 7 offsets, no temperature dependence).")
+    ctx.notes["sweep"] = ("The simulated truth is a 0.7-degree movement of the sensor in the cooled box, the pattern "
+                          "the paper reports (components change by about 1.7 %, the total by less than 0.34 %).")
+    ctx.summary["sensitivity_diagnosis"] = diagnosis
 
 
 def step_coils(ctx: _Ctx) -> None:
     """SAM-C field models (section 3.2): turntable maps fitted (Table 9), eqs. 8, 9, 19, Figs. 8-9."""
-    from fluxcal.report import coils as rc
+    from fluxcal.coils.fit import fit_coil_model
+    from fluxcal.coils.model import CoilModel
+    from fluxcal.coils.turntable import CoilMap
+    from fluxcal.experiments.coils import nominal_field_comparison, run_truncation_study
+    from fluxcal.experiments.results import CoilFitView
     from fluxcal.simulate.coilmap import simulate_coil_map
 
-    models = {}
+    models, views = {}, {}
     for coil, name in (("A", "selene-samc-a"), ("B", "selene-samc-b")):
+        ctx.seeds[f"coil map {coil}"] = ctx.seed + 10 + ord(coil)
         sim = simulate_coil_map(name, seed=ctx.seed + 10 + ord(coil))
         paths = sim.write(ctx.inputs(f"coilmap-{coil.lower()}"))
         out = ctx.cal / f"SAMC-{coil}.toml"
-        cli("coil", "fit", paths["map"], "--degree", 4, "--out", out)
+        cmap = CoilMap.from_toml(paths["map"])
+        fit = fit_coil_model(cmap, 4, name=out.stem)
+        fit.model.to_toml(out)
         ctx.files[f"coil_{coil}"] = out
-        models[coil] = out
-    rows = rc.truncation_rows(seed=ctx.seed + 20, max_degree=6 if ctx.quick else 8)
-    build.coils_section(
-        ctx.report, models, truncation=rows, field_map_points=31 if ctx.quick else 61,
-        intro="The Fig. 7 experiment simulated for each coil: the coil on a turntable (0-330 degrees in 30-degree "
-              "steps), the 12 magnetometers of Table 8, +2 A and -2 A (the difference cancels the ambient field and "
-              "the magnetometer offsets), sensor noise; the Table 9 coefficients are the truth, fitted at degree 4 "
-              "by linear least squares with covariance. The truncation study (Fig. 8) uses a physical coil "
-              "(current loops by Biot-Savart), which carries every degree.")
+        ctx.inputs_used[f"coil map {coil}"] = Path(paths["map"])
+        models[coil] = CoilModel.from_toml(out, name=coil)
+        views[coil] = CoilFitView(fit.residuals_nT, cmap, fit.degree, fit.noise_sigma_nT, fit.rms_residual_nT,
+                                  fit.dof, bool(fit.noise_estimated))
+    ctx.seeds["truncation study"] = ctx.seed + 20
+    ctx.parts.update(coil_models=models, coil_fits=views, coil_paper=nominal_field_comparison(),
+                     truncation=run_truncation_study(seed=ctx.seed + 20, max_degree=6 if ctx.quick else 8),
+                     field_map_points=31 if ctx.quick else 61)
+    ctx.notes["coils"] = (
+        "The Fig. 7 experiment simulated for each coil: the coil on a turntable (0-330 degrees in 30-degree "
+        "steps), the 12 magnetometers of Table 8, +2 A and -2 A (the difference cancels the ambient field and "
+        "the magnetometer offsets), sensor noise; the Table 9 coefficients are the truth, fitted at degree 4 "
+        "by linear least squares with covariance. The truncation study (Fig. 8) uses a physical coil "
+        "(current loops by Biot-Savart), which carries every degree.")
 
 
 def step_inflight(ctx: _Ctx) -> None:
     """SAM-C in flight (section 3.3): error budget (eqs. 13-27) and a day of events fitted."""
+    from fluxcal.calibration.documents import AlignmentDocument
+    from fluxcal.experiments.inflight import budget_comparison
+    from fluxcal.inflight import alignment_document, fit_events
+    from fluxcal.inflight.model import resolve_profile
     from fluxcal.io import write_json
     from fluxcal.simulate.samc import simulate_samc
 
@@ -170,20 +208,27 @@ def step_inflight(ctx: _Ctx) -> None:
     # start half a spacing before the day, with one more event, so the day lies inside the validity intervals
     shift = np.timedelta64(int(spacing / 2 * 1e9), "ns")
     ctx.truth["samc_shift_ns"] = -int(shift.astype(np.int64))
+    ctx.seeds["SAM-C events"] = ctx.seed + 3
     sim = simulate_samc(n_events=n_events + 1, seed=ctx.seed + 3, spacing_s=spacing, start_utc=str(day0 - shift))
     events = ctx.inputs("samc") / "EVENTS.csv"
     sim.write_csv(events)
     write_json(ctx.inputs("samc") / "truth.json", sim.truth.to_dict())
+    prof = resolve_profile("selene-lmag")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fit = fit_events(events, prof)
     out = ctx.cal / "ALIGNMENT.json"
-    cli("inflight", "fit", events, "--out", out)
+    AlignmentDocument.from_dict(alignment_document(fit, prof.name, __version__), str(out)).to_json(out)
     ctx.files["alignment"] = out
+    ctx.inputs_used["SAM-C events"] = events
     ctx.truth["samc"] = sim.truth
-    doc = build.alignment_section(
-        ctx.report, out, sim.truth.to_dict(),
-        intro=f"{n_events + 1} simulated SAM-C events over one day (coils A and B, 2.6 A triangle waveform, natural "
-              "field 5-10 nT with its own variations, 0.1 nT sensor noise, range-0 quantization), with a mast "
-              "alignment that drifts with the orbit's thermal cycle and jumps after eclipses; each event fitted "
-              "alone and all jointly (five parameters). The truth column is the day's mean deviation.")
+    doc = _read(out)
+    ctx.parts.update(alignment=doc, alignment_truth=sim.truth.to_dict(), budget=budget_comparison())
+    ctx.notes["alignment"] = (
+        f"{n_events + 1} simulated SAM-C events over one day (coils A and B, 2.6 A triangle waveform, natural "
+        "field 5-10 nT with its own variations, 0.1 nT sensor noise, range-0 quantization), with a mast "
+        "alignment that drifts with the orbit's thermal cycle and jumps after eclipses; each event fitted "
+        "alone and all jointly (five parameters). The truth column is the day's mean deviation.")
     ctx.summary["alignment_chi2_reduced"] = doc.get("chi2_reduced")
 
 
@@ -214,9 +259,13 @@ def orbit_field(t_s: np.ndarray, seed: int) -> np.ndarray:
 
 
 def step_telemetry(ctx: _Ctx) -> None:
-    """A day of orbit telemetry: raw digits from the true instrument, calibrated by ``fluxcal apply``."""
-    from fluxcal.pipeline.calibration import NEVER, Alignment, CalibrationSet
+    """A day of orbit telemetry: raw digits from the true instrument, calibrated as ``fluxcal apply`` does."""
+    from fluxcal.experiments.telemetry import end_to_end_accuracy
+    from fluxcal.pipeline.calibration import NEVER, Alignment, CalibrationSet, load_calibration
+    from fluxcal.pipeline.l1 import read_l1
+    from fluxcal.pipeline.run import apply_file
     from fluxcal.simulate.telemetry import digits_from_field, write_l0_cdf
+    from fluxcal.store import CalibrationStore
 
     prof = ctx.profile
     rate = prof.sampling_rate_Hz
@@ -225,11 +274,13 @@ def step_telemetry(ctx: _Ctx) -> None:
     t0 = np.datetime64(ctx.truth["start_utc"], "ns").astype(np.int64)
     t_s = np.arange(n) / rate
     t_ns = t0 + np.round(t_s * 1e9).astype(np.int64)
+    ctx.seeds["telemetry noise and spikes"] = ctx.seed + 5
+    ctx.seeds["orbit field"] = ctx.seed + 6
     g = np.random.default_rng(ctx.seed + 5)
     b_sc = orbit_field(t_s, ctx.seed + 6)
     # a commanded interval in range-1, and three short spikes that saturate range-0
-    rng_idx = np.zeros(n, np.int64)
-    rng_idx[int(0.25 * n): int(0.25 * n + (1200 if ctx.quick else 3600) * rate)] = 1
+    range_index = np.zeros(n, np.int64)
+    range_index[int(0.25 * n): int(0.25 * n + (1200 if ctx.quick else 3600) * rate)] = 1
     for k in g.choice(np.arange(int(0.5 * n), n - 10), size=3, replace=False):
         b_sc[k:k + 3] *= 120.0 / np.linalg.norm(b_sc[k])
     # the true instrument: Table 6 sensitivities, average angles, Table 7 offsets, the SAM-C truth alignment
@@ -248,31 +299,35 @@ def step_telemetry(ctx: _Ctx) -> None:
     temp = 20.0 * np.sin(2 * np.pi * t_s / 7080.0) - 5.0
     # white sensor noise (isotropic, so it may be added in the spacecraft frame)
     b_seen = b_sc + g.normal(0.0, noise_nT, b_sc.shape)
-    digits, sat = digits_from_field(b_seen, rng_idx, temp, truth_cal, t_ns, prof.digit_min, prof.digit_max)
+    digits, sat = digits_from_field(b_seen, range_index, temp, truth_cal, t_ns, prof.digit_min, prof.digit_max)
     l0 = ctx.inputs("telemetry") / "selene_lmag_l0_day.cdf"
-    write_l0_cdf(l0, time_ns=t_ns, rng=rng_idx, digits=digits, temperature_C=temp)
+    write_l0_cdf(l0, time_ns=t_ns, rng=range_index, digits=digits, temperature_C=temp, instrument=prof.name)
     l1dir = ctx.out / "l1"
     l1dir.mkdir(parents=True, exist_ok=True)
     l1 = l1dir / "selene_lmag_l1_day.cdf"
-    cli("apply", l0, "--ground", ctx.files["ground"], "--offsets", ctx.files["offsets"], "--alignment",
-        ctx.files["alignment"], "--alignment-source", "trend", "--no-progress", "--out", l1)
+    sets = [load_calibration(ctx.files["ground"], ctx.files["offsets"], ctx.files["alignment"], None,
+                             alignment_source="trend")]
+    apply_file(l0, l1, sets, progress=False)
     ctx.files["l1"] = l1
+    ctx.inputs_used["L0 telemetry"] = l0
     store = ctx.cal / "calibrations.sqlite"
-    cli("store", "import", "--db", store, "--ground", ctx.files["ground"], "--offsets", ctx.files["offsets"],
-        "--alignment", ctx.files["alignment"])
+    with CalibrationStore(store) as st:
+        st.import_files(ctx.files["ground"], ctx.files["offsets"], ctx.files["alignment"])
     ctx.files["store"] = store
-    summary = build.telemetry_section(
-        ctx.report, l1, b_sc, rate_Hz=rate,
-        intro=f"{n:,} raw samples ({duration / 3600:.0f} h at {rate:g} Hz) simulated from a known lunar-orbit field "
-              "through the true instrument (Table 6 sensitivities, the average Cε, Table 7 offsets, the drifting "
-              f"mast of the SAM-C simulation), {noise_nT} nT sensor noise, 16-bit quantization, a commanded "
-              "interval in range-1 and three spikes that saturate range-0; calibrated by `fluxcal apply` with the "
-              "calibrations fitted above (the in-flight alignment's smoothed trend) and written as ISTP CDF.")
-    ctx.summary["end_to_end_rms_nT"] = summary["rms_nT"]
-    ctx.summary["end_to_end_systematic_rms_nT"] = summary["systematic_rms_nT"]
-    ctx.summary["mean_reported_sigma_nT"] = summary["mean_reported_sigma_nT"]
-    ctx.summary["telemetry_samples"] = summary["samples"]
-    ctx.summary["telemetry_flagged"] = summary["flagged"]
+    data = read_l1(l1)
+    acc = end_to_end_accuracy(data, b_sc, rate_Hz=rate)
+    ctx.parts.update(l1=data, accuracy=acc)
+    ctx.notes["telemetry"] = (
+        f"{n:,} raw samples ({duration / 3600:.0f} h at {rate:g} Hz) simulated from a known lunar-orbit field "
+        "through the true instrument (Table 6 sensitivities, the average Cε, Table 7 offsets, the drifting "
+        f"mast of the SAM-C simulation), {noise_nT} nT sensor noise, 16-bit quantization, a commanded "
+        "interval in range-1 and three spikes that saturate range-0; calibrated as `fluxcal apply` does with "
+        "the calibrations fitted above (the in-flight alignment's smoothed trend) and written as ISTP CDF.")
+    ctx.summary["end_to_end_rms_nT"] = acc.rms_nT.tolist()
+    ctx.summary["end_to_end_systematic_rms_nT"] = acc.systematic_rms_nT.tolist()
+    ctx.summary["mean_reported_sigma_nT"] = acc.mean_reported_sigma_nT.tolist()
+    ctx.summary["telemetry_samples"] = acc.samples
+    ctx.summary["telemetry_flagged"] = data.flag_counts()
     ctx.summary["saturated_samples_simulated"] = int(sat.sum())
 
 
@@ -302,21 +357,32 @@ def run_demo(out: str | Path, seed: int = 2007, quick: bool = False, progress: b
     """
     from tqdm import tqdm
 
+    from fluxcal.experiments.provenance import make_provenance
+    from fluxcal.experiments.results import CalibrationResults, with_requirements
+    from fluxcal.io import write_json
+    from fluxcal.report.build import build_report
+
     t0 = time.perf_counter()
     d = Path(out)
     d.mkdir(parents=True, exist_ok=True)
     prof = load_profile(instrument)
-    rep = Report(f"fluxcal {__version__}: calibration of {prof.name}",
-                 "Every number below was computed by fluxcal from simulated experiments whose truth is the seed "
-                 "paper's values; each is set beside the paper's printed value where one exists.")
-    ctx = _Ctx(d, seed, quick, prof, rep)
+    ctx = _Ctx(d, seed, quick, prof)
     bar = tqdm(STEPS, desc="fluxcal demo", unit="step", disable=not progress)
     for name, fn in bar:
         bar.set_postfix_str(name)
         fn(ctx)
     ctx.summary["seconds"] = time.perf_counter() - t0
-    from fluxcal.io import write_json
-
+    settings = {"size": "quick (tests)" if quick else "full", "ground fit": "fluxcal ground fit defaults",
+                "offset fit": "fluxcal offset fit defaults (alpha 0.05, reference the profile's 20 °C)",
+                "coil fit": "degree 4, noise estimated from the residuals",
+                "in-flight fit": "free a,b,g,x,z; background degree 3; noise estimated",
+                "apply": "alignment source: the smoothed trend"}
+    res = with_requirements(CalibrationResults(
+        f"fluxcal {__version__}: calibration of {prof.name}", make_provenance(ctx.inputs_used, ctx.seeds, settings),
+        instrument=prof.name, simulated=True, notes=ctx.notes, **ctx.parts))
+    rep = build_report(res, "Every number below was computed by fluxcal from simulated experiments whose truth is "
+                            "the seed paper's values; each is set beside the paper's printed value where one "
+                            "exists.")
     write_json(d / "summary.json", ctx.summary)
     page = rep.write(d)
     return DemoResult(page, ctx.summary, ctx.files, time.perf_counter() - t0)

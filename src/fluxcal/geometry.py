@@ -18,6 +18,19 @@ the unit vectors of the coil axes, expressed in the coil-mirror frame, as its
 ``Cδ @ B``.  ``R(α, β, γ)`` maps a spacecraft-frame vector into the magnetometer frame,
 ``b_mag = R @ b_sc``, with the x-y-z (roll-pitch-yaw) order of eq. (12):
 ``R = R1(γ) R2(β) R3(α)``.
+
+The one implementation
+----------------------
+This module is fluxcal's only implementation of R (eq. 12) and of the angle pattern of Cε / Cδ
+(eqs. 3-4); every other module calls it.  The numeric cores are batched over leading axes:
+:func:`rotation_and_derivatives` (``(..., 3)`` angles -> R and ∂R/∂(α, β, γ), analytic),
+:func:`axis_rows` (rows of eq. 3 and their analytic derivatives), :func:`c_epsilon_from_angles` /
+:func:`c_epsilon_derivatives` (``(..., 6)`` angles) and :func:`inverse_derivatives` (∂(Cε⁻¹) for the
+covariance of ``Mx = Cε⁻¹``).  The scalar :func:`rotation`, :func:`rotation_derivatives`,
+:func:`rotation_angles`, :func:`c_epsilon` and :func:`c_delta` are thin views of them.  The tests
+check each against an independent construction (SciPy's Euler rotations, the rows written out) and
+against finite differences; the simulators build their truth with SciPy (``fluxcal.simulate._truth``)
+so that a round trip does not share the code under test.
 """
 
 from __future__ import annotations
@@ -27,76 +40,176 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "angle_between",
+    "axis_rows",
     "c_delta",
     "c_epsilon",
+    "c_epsilon_derivatives",
+    "c_epsilon_from_angles",
     "c_eta",
     "coil_interaxis_angles",
     "eta_from_matrix",
+    "inverse_derivatives",
     "is_rotation",
     "is_signed_permutation",
     "rotation",
+    "rotation_and_derivatives",
     "rotation_angles",
+    "rotation_angles_batch",
     "rotation_derivatives",
+    "rotation_derivatives_batch",
+    "rotation_matrices",
     "sensor_interaxis_angles",
 ]
 
 
-def c_epsilon(phi: ArrayLike, theta: ArrayLike) -> NDArray[np.float64]:
-    """Sensor-to-mirror matrix Cε of eq. (3).
+def axis_rows(phi: ArrayLike, theta: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                                         NDArray[np.float64]]:
+    """The unit-vector rows of eq. (3) (and of eq. (4), transposed) and their analytic derivatives.
+
+    The single implementation of the angle pattern shared by Cε (rows) and Cδ (columns).
 
     Parameters
     ----------
-    phi : array_like, shape (3,), rad
+    phi : array_like, shape (..., 3), rad
+        In-plane angles ``(φx, φy, φz)`` (or ``(ϕx, ϕy, ϕz)`` for the coil).
+    theta : array_like, shape (..., 3), rad
+        Out-of-plane angles ``(θx, θy, θz)`` (or ``(λx, λy, λz)``).
+
+    Returns
+    -------
+    m : ndarray, shape (..., 3, 3)
+        Row ``i`` is the unit axis ``i``::
+
+            x: ( cosθx cosφx, cosθx sinφx, sinθx      )
+            y: ( cosθy sinφy, cosθy cosφy, sinθy      )
+            z: ( cosθz sinφz, sinθz,       cosθz cosφz)
+    dphi, dtheta : ndarray, shape (..., 3, 3)
+        ``dphi[..., i, :] = ∂m[..., i, :]/∂φ_i`` (row ``i`` depends on ``φ_i`` and ``θ_i`` only), per rad.
+    """
+    p = np.asarray(phi, dtype=float)
+    t = np.asarray(theta, dtype=float)
+    p, t = np.broadcast_arrays(p, t)
+    cp, sp, ct, st = np.cos(p), np.sin(p), np.cos(t), np.sin(t)
+    c = [ct[..., i] for i in range(3)]
+    s = [st[..., i] for i in range(3)]
+    cf = [cp[..., i] for i in range(3)]
+    sf = [sp[..., i] for i in range(3)]
+    z = np.zeros_like(c[0])
+
+    def mat(rows: list[list[NDArray[np.float64]]]) -> NDArray[np.float64]:
+        return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
+
+    m = mat([[c[0] * cf[0], c[0] * sf[0], s[0]],
+             [c[1] * sf[1], c[1] * cf[1], s[1]],
+             [c[2] * sf[2], s[2], c[2] * cf[2]]])
+    dphi = mat([[-c[0] * sf[0], c[0] * cf[0], z],
+                [c[1] * cf[1], -c[1] * sf[1], z],
+                [c[2] * cf[2], z, -c[2] * sf[2]]])
+    dtheta = mat([[-s[0] * cf[0], -s[0] * sf[0], c[0]],
+                  [-s[1] * sf[1], -s[1] * cf[1], c[1]],
+                  [-s[2] * sf[2], c[2], -s[2] * cf[2]]])
+    return m, dphi, dtheta
+
+
+def c_epsilon(phi: ArrayLike, theta: ArrayLike) -> NDArray[np.float64]:
+    """Sensor-to-mirror matrix Cε of eq. (3) (batched).
+
+    Parameters
+    ----------
+    phi : array_like, shape (..., 3), rad
         ``(φx, φy, φz)``: the in-plane angle of each sensor axis.
-    theta : array_like, shape (3,), rad
+    theta : array_like, shape (..., 3), rad
         ``(θx, θy, θz)``: the out-of-plane angle of each sensor axis.
 
     Returns
     -------
-    ndarray, shape (3, 3)
+    ndarray, shape (..., 3, 3)
         Rows are the unit sensor axes in the sensor-mirror frame::
 
             x: ( cosθx cosφx, cosθx sinφx, sinθx      )
             y: ( cosθy sinφy, cosθy cosφy, sinθy      )
             z: ( cosθz sinφz, sinθz,       cosθz cosφz)
     """
-    p = np.asarray(phi, dtype=float)
-    t = np.asarray(theta, dtype=float)
-    cp, sp, ct, st = np.cos(p), np.sin(p), np.cos(t), np.sin(t)
-    return np.array([
-        [ct[0] * cp[0], ct[0] * sp[0], st[0]],
-        [ct[1] * sp[1], ct[1] * cp[1], st[1]],
-        [ct[2] * sp[2], st[2], ct[2] * cp[2]],
-    ])
+    return axis_rows(phi, theta)[0]
 
 
-def c_delta(varphi: ArrayLike, lam: ArrayLike) -> NDArray[np.float64]:
-    """Coil-to-mirror matrix Cδ of eq. (4).
+def c_epsilon_from_angles(angles: ArrayLike) -> NDArray[np.float64]:
+    """Cε of eq. (3) from the six sensor angles.
 
     Parameters
     ----------
-    varphi : array_like, shape (3,), rad
+    angles : array_like, shape (..., 6), rad
+        ``(φx, φy, φz, θx, θy, θz)`` (the order of :data:`fluxcal.profile.SENSOR_ANGLE_KEYS`).
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+    """
+    a = np.asarray(angles, dtype=float)
+    return axis_rows(a[..., :3], a[..., 3:6])[0]
+
+
+def c_epsilon_derivatives(angles: ArrayLike) -> NDArray[np.float64]:
+    """Analytic ∂Cε/∂(φx, φy, φz, θx, θy, θz) of eq. (3), batched.
+
+    Parameters
+    ----------
+    angles : array_like, shape (..., 6), rad
+        ``(φx, φy, φz, θx, θy, θz)``.
+
+    Returns
+    -------
+    ndarray, shape (..., 6, 3, 3)
+        ``d[..., k, :, :] = ∂Cε/∂angle_k`` per radian (derivative index first).
+    """
+    a = np.asarray(angles, dtype=float)
+    _m, dphi, dtheta = axis_rows(a[..., :3], a[..., 3:6])
+    out = np.zeros((*a.shape[:-1], 6, 3, 3))
+    for i in range(3):
+        out[..., i, i, :] = dphi[..., i, :]
+        out[..., 3 + i, i, :] = dtheta[..., i, :]
+    return out
+
+
+def inverse_derivatives(m: ArrayLike, dm: ArrayLike) -> NDArray[np.float64]:
+    """Derivatives of a matrix inverse: ``∂(M⁻¹) = −M⁻¹ (∂M) M⁻¹`` (batched).
+
+    Parameters
+    ----------
+    m : array_like, shape (..., 3, 3)
+        The matrix (e.g. Cε).
+    dm : array_like, shape (..., K, 3, 3)
+        Its derivatives by K parameters (e.g. :func:`c_epsilon_derivatives`).
+
+    Returns
+    -------
+    ndarray, shape (..., K, 3, 3)
+        ``∂(M⁻¹)/∂p_k``.
+    """
+    mi = np.linalg.inv(np.asarray(m, dtype=float))[..., None, :, :]
+    return -mi @ np.asarray(dm, dtype=float) @ mi
+
+
+def c_delta(varphi: ArrayLike, lam: ArrayLike) -> NDArray[np.float64]:
+    """Coil-to-mirror matrix Cδ of eq. (4) (batched).
+
+    Parameters
+    ----------
+    varphi : array_like, shape (..., 3), rad
         ``(ϕx, ϕy, ϕz)``.
-    lam : array_like, shape (3,), rad
+    lam : array_like, shape (..., 3), rad
         ``(λx, λy, λz)``.
 
     Returns
     -------
-    ndarray, shape (3, 3)
+    ndarray, shape (..., 3, 3)
         Columns are the unit coil axes in the coil-mirror frame::
 
             x: ( cosλx cosϕx, cosλx sinϕx, sinλx      )
             y: ( cosλy sinϕy, cosλy cosϕy, sinλy      )
             z: ( cosλz sinϕz, sinλz,       cosλz cosϕz)
     """
-    p = np.asarray(varphi, dtype=float)
-    lm = np.asarray(lam, dtype=float)
-    cp, sp, cl, sl = np.cos(p), np.sin(p), np.cos(lm), np.sin(lm)
-    return np.array([
-        [cl[0] * cp[0], cl[1] * sp[1], cl[2] * sp[2]],
-        [cl[0] * sp[0], cl[1] * cp[1], sl[2]],
-        [sl[0], sl[1], cl[2] * cp[2]],
-    ])
+    return np.swapaxes(axis_rows(varphi, lam)[0], -1, -2)
 
 
 def c_eta(eta: ArrayLike) -> NDArray[np.float64]:
@@ -115,34 +228,53 @@ def eta_from_matrix(c: ArrayLike) -> NDArray[np.float64]:
     return np.asarray(c, dtype=float) - np.eye(3)
 
 
-def _r1(g: float) -> NDArray[np.float64]:
-    c, s = np.cos(g), np.sin(g)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, s], [0.0, -s, c]])
+def rotation_and_derivatives(angles: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """R(α, β, γ) of eq. (12) and its analytic partial derivatives, batched.
+
+    The single implementation of eq. (12): ``R = R1(γ) R2(β) R3(α)`` (passive rotations about z by α
+    first, then about the new y by β, then about the new x by γ); ``b_mag = R @ b_sc``.
+
+    Parameters
+    ----------
+    angles : array_like, shape (..., 3), rad
+        ``(α, β, γ)`` per row.
+
+    Returns
+    -------
+    r : ndarray, shape (..., 3, 3)
+    dr : ndarray, shape (..., 3, 3, 3)
+        ``dr[..., k, :, :] = ∂R/∂(α, β, γ)_k`` per radian (the columns of Qαβγ, eq. 16).
+    """
+    a = np.asarray(angles, dtype=float)
+    shape = a.shape[:-1]
+    ca, sa = np.cos(a[..., 0]), np.sin(a[..., 0])
+    cb, sb = np.cos(a[..., 1]), np.sin(a[..., 1])
+    cg, sg = np.cos(a[..., 2]), np.sin(a[..., 2])
+    z, o = np.zeros(shape), np.ones(shape)
+
+    def m(rows: list[list[NDArray[np.float64]]]) -> NDArray[np.float64]:
+        return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
+
+    r1 = m([[o, z, z], [z, cg, sg], [z, -sg, cg]])
+    r2 = m([[cb, z, -sb], [z, o, z], [sb, z, cb]])
+    r3 = m([[ca, sa, z], [-sa, ca, z], [z, z, o]])
+    d1 = m([[z, z, z], [z, -sg, cg], [z, -cg, -sg]])
+    d2 = m([[-sb, z, -cb], [z, z, z], [cb, z, -sb]])
+    d3 = m([[-sa, ca, z], [-ca, -sa, z], [z, z, z]])
+    r12 = r1 @ r2
+    r = r12 @ r3
+    dr = np.stack([r12 @ d3, r1 @ d2 @ r3, d1 @ r2 @ r3], axis=-3)
+    return r, dr
 
 
-def _r2(b: float) -> NDArray[np.float64]:
-    c, s = np.cos(b), np.sin(b)
-    return np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
+def rotation_matrices(angles: ArrayLike) -> NDArray[np.float64]:
+    """R(α, β, γ) of eq. (12), batched: angles shape (..., 3) rad -> (..., 3, 3); ``b_mag = R @ b_sc``."""
+    return rotation_and_derivatives(angles)[0]
 
 
-def _r3(a: float) -> NDArray[np.float64]:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _dr1(g: float) -> NDArray[np.float64]:
-    c, s = np.cos(g), np.sin(g)
-    return np.array([[0.0, 0.0, 0.0], [0.0, -s, c], [0.0, -c, -s]])
-
-
-def _dr2(b: float) -> NDArray[np.float64]:
-    c, s = np.cos(b), np.sin(b)
-    return np.array([[-s, 0.0, -c], [0.0, 0.0, 0.0], [c, 0.0, -s]])
-
-
-def _dr3(a: float) -> NDArray[np.float64]:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[-s, c, 0.0], [-c, -s, 0.0], [0.0, 0.0, 0.0]])
+def rotation_derivatives_batch(angles: ArrayLike) -> NDArray[np.float64]:
+    """Analytic ∂R/∂(α, β, γ), batched: angles (..., 3) rad -> (..., 3, 3, 3), derivative index first."""
+    return rotation_and_derivatives(angles)[1]
 
 
 def rotation(alpha: float, beta: float, gamma: float) -> NDArray[np.float64]:
@@ -158,7 +290,7 @@ def rotation(alpha: float, beta: float, gamma: float) -> NDArray[np.float64]:
     ndarray, shape (3, 3)
         ``R1(γ) @ R2(β) @ R3(α)``; ``b_mag = R @ b_sc``.
     """
-    return _r1(gamma) @ _r2(beta) @ _r3(alpha)
+    return rotation_matrices(np.array([alpha, beta, gamma], dtype=float))
 
 
 def rotation_derivatives(alpha: float, beta: float, gamma: float) -> NDArray[np.float64]:
@@ -169,12 +301,26 @@ def rotation_derivatives(alpha: float, beta: float, gamma: float) -> NDArray[np.
     ndarray, shape (3, 3, 3)
         ``[∂R/∂α, ∂R/∂β, ∂R/∂γ]`` (per radian), as used in Qαβγ of eq. (16).
     """
-    r1, r2, r3 = _r1(gamma), _r2(beta), _r3(alpha)
-    return np.array([
-        r1 @ r2 @ _dr3(alpha),
-        r1 @ _dr2(beta) @ r3,
-        _dr1(gamma) @ r2 @ r3,
-    ])
+    return rotation_derivatives_batch(np.array([alpha, beta, gamma], dtype=float))
+
+
+def rotation_angles_batch(r: ArrayLike) -> NDArray[np.float64]:
+    """Euler angles (α, β, γ) of rotation matrices in the convention of eq. (12), batched.
+
+    Parameters
+    ----------
+    r : array_like, shape (..., 3, 3)
+
+    Returns
+    -------
+    ndarray, shape (..., 3), rad
+        Inverse of :func:`rotation_matrices` for ``|β| < π/2``.
+    """
+    m = np.asarray(r, dtype=float)
+    beta = np.arcsin(np.clip(-m[..., 0, 2], -1.0, 1.0))
+    alpha = np.arctan2(m[..., 0, 1], m[..., 0, 0])
+    gamma = np.arctan2(m[..., 1, 2], m[..., 2, 2])
+    return np.stack([alpha, beta, gamma], axis=-1)
 
 
 def rotation_angles(r: ArrayLike) -> tuple[float, float, float]:
@@ -182,11 +328,8 @@ def rotation_angles(r: ArrayLike) -> tuple[float, float, float]:
 
     Inverse of :func:`rotation` for ``|β| < π/2``.
     """
-    m = np.asarray(r, dtype=float)
-    beta = float(np.arcsin(np.clip(-m[0, 2], -1.0, 1.0)))
-    alpha = float(np.arctan2(m[0, 1], m[0, 0]))
-    gamma = float(np.arctan2(m[1, 2], m[2, 2]))
-    return alpha, beta, gamma
+    a = rotation_angles_batch(r)
+    return float(a[0]), float(a[1]), float(a[2])
 
 
 def angle_between(u: ArrayLike, v: ArrayLike) -> NDArray[np.float64] | float:

@@ -12,7 +12,11 @@ from functools import lru_cache
 from importlib import resources
 from typing import Any
 
-__all__ = ["paper_tables"]
+__all__ = ["CITATION", "paper_tables"]
+
+#: The seed paper, cited in full.
+CITATION = ("Shimizu, H., et al.: Ground calibration of the high-sensitivity SELENE lunar magnetometer LMAG, "
+            "Earth Planets Space, 60, 353–363, 2008")
 
 
 @lru_cache(maxsize=1)

@@ -1,8 +1,21 @@
 """Instrument profiles: the per-instrument constants, shipped as TOML data.
 
-A profile is found by built-in name (``selene-lmag``, a file in
+A profile is found by built-in name (``selene-lmag``, ``imap-mag``: files in
 ``fluxcal/profiles/``) or by a path to a TOML file with the same layout.  Adding an
-instrument means adding such a file; no code changes.
+instrument means adding such a file; no code changes.  An unknown name is refused with the
+contract's one-line error; nothing falls back to another instrument.
+
+Required: ``name``, ``adc_bits``, ``sampling_rate_Hz`` and a ``[ranges.N]`` table per range.
+Optional, each enabling the capabilities that need it (:attr:`InstrumentProfile.capabilities`;
+a command that needs a missing one refuses through :meth:`InstrumentProfile.require`):
+
+* ``[alignment]`` — nominal ground angles of Cε / Cδ (sensor-flip offsets without ``--ground``,
+  simulators);
+* ``[mounting]`` — nominal position and attitude on the spacecraft (in-flight alignment, the
+  spacecraft frame of L1);
+* ``[coils.X]`` — in-flight calibration coils (SAM-C style alignment);
+* ``[ground]``, ``[samc_waveform]``, ``[map_experiment]``, ``[temperature]`` — experiment designs;
+* ``[output]`` — metadata of the L1 files (:class:`OutputMetadata`).
 """
 
 from __future__ import annotations
@@ -20,10 +33,12 @@ from fluxcal.io.tomlio import get_key, load_toml
 
 __all__ = [
     "AXES",
+    "CAPABILITIES",
     "COIL_ANGLE_KEYS",
     "SENSOR_ANGLE_KEYS",
     "CoilSpec",
     "InstrumentProfile",
+    "OutputMetadata",
     "RangeSpec",
     "builtin_profiles",
     "load_profile",
@@ -32,6 +47,17 @@ __all__ = [
 AXES = ("x", "y", "z")
 SENSOR_ANGLE_KEYS = ("phi_x", "phi_y", "phi_z", "theta_x", "theta_y", "theta_z")
 COIL_ANGLE_KEYS = ("varphi_x", "varphi_y", "varphi_z", "lambda_x", "lambda_y", "lambda_z")
+
+#: Optional profile tables and what needs them (the table name is the capability name).
+CAPABILITIES: dict[str, str] = {
+    "alignment": "the nominal sensor and coil angles (Cε, Cδ)",
+    "mounting": "the nominal position and attitude on the spacecraft",
+    "coils": "in-flight calibration coils",
+    "ground": "the ground campaign design",
+    "samc_waveform": "the calibration-coil waveform",
+    "map_experiment": "the coil-map experiment design",
+    "temperature": "the thermal environment",
+}
 
 
 @dataclass(frozen=True)
@@ -62,6 +88,11 @@ class RangeSpec:
     offset_nT: np.ndarray
     offset_sigma_nT: np.ndarray
 
+    @property
+    def sensitivity_nT_per_digit(self) -> np.ndarray:
+        """:attr:`sensitivity` under the profile file's (and RESULT.json's) key name."""
+        return self.sensitivity
+
 
 @dataclass(frozen=True)
 class CoilSpec:
@@ -72,6 +103,56 @@ class CoilSpec:
     max_current_A: float
 
 
+_OUTPUT_KEYS = ("source_name", "mission_group", "descriptor", "pi_name", "pi_affiliation", "logical_source",
+                "logical_source_description", "text", "instrument_type", "discipline", "data_type", "sensor_frame",
+                "acknowledgement")
+
+
+@dataclass(frozen=True)
+class OutputMetadata:
+    """The ``[output]`` table: ISTP global attributes of fluxcal's L1 files for this instrument.
+
+    Every attribute has a generic default derived from the profile name, so a profile without an
+    ``[output]`` table still writes valid files that name *its* instrument (never another one).
+
+    Attributes
+    ----------
+    source_name, mission_group, descriptor, pi_name, pi_affiliation : str
+        ISTP ``Source_name``, ``Mission_group``, ``Descriptor``, ``PI_name``, ``PI_affiliation``.
+    logical_source : str
+        ``Logical_source`` of the L1 file (default ``<name with _>_l1``).
+    logical_source_description, text, instrument_type, discipline, data_type : str
+    sensor_frame : str
+        What the ``*_sensor`` columns are (e.g. "orthogonal sensor-mirror frame").
+    acknowledgement : str
+    """
+
+    source_name: str
+    mission_group: str
+    descriptor: str
+    pi_name: str = "unknown"
+    pi_affiliation: str = "unknown"
+    logical_source: str = ""
+    logical_source_description: str = "calibrated fluxgate magnetometer field"
+    text: str = "Calibrated with fluxcal."
+    instrument_type: str = "Magnetic Fields (space)"
+    discipline: str = "Space Physics>Magnetospheric Science"
+    data_type: str = "L1>Level 1 calibrated magnetic field"
+    sensor_frame: str = "orthogonal sensor frame"
+    acknowledgement: str = ""
+
+    @classmethod
+    def default(cls, name: str) -> OutputMetadata:
+        """Generic metadata of instrument ``name`` (what a profile without ``[output]`` writes)."""
+        mission = name.split("-")[0].upper() or name
+        return cls(source_name=mission, mission_group=mission, descriptor=f"{name.upper()}>fluxgate magnetometer",
+                   logical_source=f"{name.replace('-', '_')}_l1")
+
+    def as_dict(self) -> dict[str, str]:
+        """The attributes by key (the ``meta`` keys of :func:`fluxcal.pipeline.writers.open_writer`)."""
+        return {k: getattr(self, k) for k in _OUTPUT_KEYS}
+
+
 @dataclass(frozen=True)
 class InstrumentProfile:
     """All constants of one instrument; see ``fluxcal/profiles/selene-lmag.toml``.
@@ -80,15 +161,17 @@ class InstrumentProfile:
     ----------
     name : str
     adc_bits : int
+        ADC width: the digit limits :attr:`digit_min` / :attr:`digit_max` follow from it.
     sampling_rate_Hz : float
     ranges : dict of int to RangeSpec
-    sensor_angles_deg, coil_angles_deg : dict of str to float
-        Average ground alignment angles (Tables 3-4 layout), degrees.
-    position_m : ndarray, shape (3,), m
-        Nominal sensor position in the spacecraft frame.
-    attitude_deg : ndarray, shape (3,), deg
-        Nominal (α, β, γ) of eq. (12).
+    sensor_angles_deg, coil_angles_deg : dict of str to float, or None
+        Average ground alignment angles (Tables 3-4 layout), degrees; None without ``[alignment]``.
+    position_m : ndarray, shape (3,), m, or None
+        Nominal sensor position in the spacecraft frame; None without ``[mounting]``.
+    attitude_deg : ndarray, shape (3,), deg, or None
+        Nominal (α, β, γ) of eq. (12); None without ``[mounting]``.
     coils : dict of str to CoilSpec
+        Empty without ``[coils]``.
     raw : dict
         The whole parsed file, for sections that a capability reads itself
         (``ground``, ``samc_waveform``, ``map_experiment``, ``temperature``).
@@ -100,13 +183,97 @@ class InstrumentProfile:
     adc_bits: int
     sampling_rate_Hz: float
     ranges: dict[int, RangeSpec]
-    sensor_angles_deg: dict[str, float]
-    coil_angles_deg: dict[str, float]
-    position_m: np.ndarray
-    attitude_deg: np.ndarray
+    sensor_angles_deg: dict[str, float] | None
+    coil_angles_deg: dict[str, float] | None
+    position_m: np.ndarray | None
+    attitude_deg: np.ndarray | None
     coils: dict[str, CoilSpec]
     raw: dict[str, Any] = field(repr=False)
     source: str = ""
+    output: OutputMetadata | None = None
+
+    @property
+    def capabilities(self) -> frozenset[str]:
+        """The optional tables this profile has (keys of :data:`CAPABILITIES`)."""
+        have = {k for k in CAPABILITIES if isinstance(self.raw.get(k), dict) and self.raw.get(k)}
+        if self.coils:
+            have.add("coils")
+        return frozenset(have)
+
+    def require(self, *capabilities: str, command: str = "this command") -> InstrumentProfile:
+        """Refuse, with the contract's one-line error, a command that needs a table the profile lacks.
+
+        Returns the profile itself, so that ``prof = load_profile(x).require("coils", "mounting", ...)`` reads.
+
+        Raises
+        ------
+        InputError
+            Names the profile, the missing table, what it provides and the command.
+        """
+        for cap in capabilities:
+            if cap not in CAPABILITIES:
+                raise ValueError(f"unknown capability {cap!r}")
+            if cap not in self.capabilities:
+                raise InputError(self.source or self.name, f"table [{cap}]",
+                                 f"{CAPABILITIES[cap]} ({command} needs them)", "the profile has none",
+                                 f"add a [{cap}] table to the profile, or use an instrument that has it")
+        return self
+
+    @property
+    def sensor_angles_rad(self) -> np.ndarray:
+        """The nominal (φx, φy, φz, θx, θy, θz) of ``[alignment]`` in rad, shape (6,) (requires the table)."""
+        self.require("alignment", command="the nominal Cε")
+        assert self.sensor_angles_deg is not None
+        return np.radians([self.sensor_angles_deg[k] for k in SENSOR_ANGLE_KEYS])
+
+    @property
+    def coil_angles_rad(self) -> np.ndarray:
+        """The nominal (ϕx, ϕy, ϕz, λx, λy, λz) of ``[alignment]`` in rad, shape (6,) (requires the table)."""
+        self.require("alignment", command="the nominal Cδ")
+        assert self.coil_angles_deg is not None
+        return np.radians([self.coil_angles_deg[k] for k in COIL_ANGLE_KEYS])
+
+    @property
+    def c_epsilon(self) -> np.ndarray:
+        """Nominal Cε of eq. (3) from ``[alignment]``, shape (3, 3) (rows: sensor axes in the mirror frame)."""
+        from fluxcal.geometry import c_epsilon_from_angles
+
+        return c_epsilon_from_angles(self.sensor_angles_rad)
+
+    @property
+    def sensors(self) -> tuple[str, ...]:
+        """Sensor names (``sensors = [...]`` of the file; default: the profile name)."""
+        s = self.raw.get("sensors")
+        return tuple(str(x) for x in s) if isinstance(s, list) and s else (self.name,)
+
+    @property
+    def default_range(self) -> int:
+        """``default_range`` of the file, else the lowest range number."""
+        r = self.raw.get("default_range")
+        return int(r) if isinstance(r, int) and not isinstance(r, bool) else min(self.ranges)
+
+    @property
+    def noise_level_nT(self) -> float | None:
+        """``noise_level_nT`` (one sigma per component), or None."""
+        v = self.raw.get("noise_level_nT")
+        return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+
+    @property
+    def ground_temperature_C(self) -> float | None:
+        """``[ground] temperature_C``: the temperature of the ground calibration (A refers to it), or None."""
+        v = self.section("ground").get("temperature_C")
+        return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+
+    @property
+    def sensitivity_reference_C(self) -> float | None:
+        """``[temperature] sensitivity_reference_C``: the reference of the sensitivity sweeps, or None."""
+        v = self.section("temperature").get("sensitivity_reference_C")
+        return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+
+    @property
+    def metadata(self) -> OutputMetadata:
+        """The L1 metadata: the ``[output]`` table, or :meth:`OutputMetadata.default` of the name."""
+        return self.output if self.output is not None else OutputMetadata.default(self.name)
 
     @property
     def digit_min(self) -> int:
@@ -145,13 +312,14 @@ def _vec3(tab: dict[str, Any], key: str, src: str, where: str) -> np.ndarray:
     return np.asarray(v, dtype=float)
 
 
-def load_profile(name_or_path: str | os.PathLike[str] = "selene-lmag") -> InstrumentProfile:
+def load_profile(name_or_path: str | os.PathLike[str]) -> InstrumentProfile:
     """Load an instrument profile by built-in name or from a TOML path.
 
     Raises
     ------
     InputError
-        Unknown name, unreadable file, or a missing or malformed key.
+        Unknown name (never replaced by another instrument), unreadable file, or a missing or
+        malformed key.
     """
     s = str(name_or_path)
     if s in builtin_profiles():
@@ -186,24 +354,42 @@ def load_profile(name_or_path: str | os.PathLike[str] = "selene-lmag") -> Instru
             offset_nT=_vec3(tab, "offset_nT", src, w),
             offset_sigma_nT=_vec3(tab, "offset_sigma_nT", src, w),
         )
-    align = get_key(data, "alignment", src, dict)
-    sens = get_key(align, "sensor_angles_deg", src, dict, where="alignment.sensor_angles_deg")
-    coil = get_key(align, "coil_angles_deg", src, dict, where="alignment.coil_angles_deg")
-    for keys, tab, w in ((SENSOR_ANGLE_KEYS, sens, "alignment.sensor_angles_deg"),
-                         (COIL_ANGLE_KEYS, coil, "alignment.coil_angles_deg")):
-        for key in keys:
-            get_key(tab, key, src, float, where=f"{w}.{key}")
-    mount = get_key(data, "mounting", src, dict)
+    sens = coil = None
+    if "alignment" in data:
+        align = get_key(data, "alignment", src, dict)
+        sens = get_key(align, "sensor_angles_deg", src, dict, where="alignment.sensor_angles_deg")
+        coil = get_key(align, "coil_angles_deg", src, dict, where="alignment.coil_angles_deg")
+        for keys, tab, w in ((SENSOR_ANGLE_KEYS, sens, "alignment.sensor_angles_deg"),
+                             (COIL_ANGLE_KEYS, coil, "alignment.coil_angles_deg")):
+            for key in keys:
+                get_key(tab, key, src, float, where=f"{w}.{key}")
+    position = attitude = None
+    if "mounting" in data:
+        mount = get_key(data, "mounting", src, dict)
+        position = _vec3(mount, "position_m", src, "mounting")
+        attitude = _vec3(mount, "attitude_deg", src, "mounting")
+    output = None
+    if "output" in data:
+        otab = get_key(data, "output", src, dict)
+        unknown = sorted(set(otab) - set(_OUTPUT_KEYS))
+        if unknown:
+            raise InputError(src, f"table [output] key {unknown[0]!r}", f"one of {', '.join(_OUTPUT_KEYS)}",
+                             repr(unknown[0]))
+        vals = {k: str(get_key(otab, k, src, str, where=f"output.{k}")) for k in otab}
+        output = OutputMetadata(**{**OutputMetadata.default(name).as_dict(), **vals})
+    if not 2 <= bits <= 64:
+        raise InputError(src, "key 'adc_bits'", "an ADC width in bits between 2 and 64", repr(bits))
+    if not ranges:
+        raise InputError(src, "table 'ranges'", "at least one [ranges.N] table", "none")
     coils: dict[str, CoilSpec] = {}
-    for cname, ctab in data.get("coils", {}).items():
+    for cname, ctab in get_key(data, "coils", src, dict).items() if "coils" in data else ():
         coils[cname] = CoilSpec(cname, str(get_key(ctab, "model", src, str, where=f"coils.{cname}.model")),
                                 float(get_key(ctab, "max_current_A", src, float,
                                               where=f"coils.{cname}.max_current_A")))
     return InstrumentProfile(
         name=name, adc_bits=bits, sampling_rate_Hz=rate, ranges=dict(sorted(ranges.items())),
-        sensor_angles_deg={k: float(sens[k]) for k in SENSOR_ANGLE_KEYS},
-        coil_angles_deg={k: float(coil[k]) for k in COIL_ANGLE_KEYS},
-        position_m=_vec3(mount, "position_m", src, "mounting"),
-        attitude_deg=_vec3(mount, "attitude_deg", src, "mounting"),
-        coils=coils, raw=data, source=src,
+        sensor_angles_deg=None if sens is None else {k: float(sens[k]) for k in SENSOR_ANGLE_KEYS},
+        coil_angles_deg=None if coil is None else {k: float(coil[k]) for k in COIL_ANGLE_KEYS},
+        position_m=position, attitude_deg=attitude,
+        coils=coils, raw=data, source=src, output=output,
     )

@@ -8,7 +8,9 @@ collects every case and writes the summary table of ``docs/errors.md``.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import io
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -66,13 +68,17 @@ def run_cli(argv: list[str]) -> CliRun:
 
 
 def run_case(case: BadInput, tmp_path: Path) -> str:
-    """Run one case and check the contract: exit 2, one line, no traceback, no output.
+    """Run one case and check the contract: exit 2, one line, no traceback, no output, no new file,
+    every input unchanged (sha256), done within :data:`LIMIT_S` seconds.
 
     Returns the message, for the documentation table.
     """
     argv, outputs = case.build(tmp_path)
     before = set(tmp_path.rglob("*"))
+    sums = _checksums(before)
+    t0 = time.monotonic()
     res = run_cli(argv)
+    seconds = time.monotonic() - t0
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert res.code == 2, f"{case.id}: exit {res.code}, stderr {res.stderr!r}"
     assert len(lines) == 1, f"{case.id}: expected one line on stderr, got {lines!r}"
@@ -84,4 +90,22 @@ def run_case(case: BadInput, tmp_path: Path) -> str:
         assert not Path(p).exists(), f"{case.id}: output {p} was left behind"
     leftovers = [p for p in set(tmp_path.rglob("*")) - before if p.name.endswith(".part")]
     assert not leftovers, f"{case.id}: temporary files left: {leftovers}"
+    new = sorted(set(tmp_path.rglob("*")) - before)
+    assert not new, f"{case.id}: the failed run left {new}"
+    changed = [p for p, h in sums.items() if _checksums({p}).get(p) != h]
+    assert not changed, f"{case.id}: the failed run changed its inputs {changed}"
+    assert seconds < LIMIT_S, f"{case.id}: took {seconds:.0f} s"
     return msg
+
+
+#: Every case must be refused within this many seconds.
+LIMIT_S = 60.0
+
+
+def _checksums(paths: set[Path]) -> dict[Path, str]:
+    """sha256 of every regular file among ``paths`` (FIFOs and devices are skipped)."""
+    out = {}
+    for p in paths:
+        if p.is_file() and not p.is_symlink():
+            out[p] = hashlib.sha256(p.read_bytes()).hexdigest()
+    return out

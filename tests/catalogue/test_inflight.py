@@ -108,7 +108,8 @@ def _missing_file(tmp: Path):
 
 def _no_folder(tmp: Path):
     ev = _events(tmp)
-    out = tmp / "missing" / "A.json"
+    (tmp / "plain").write_text("a file, not a folder\n")
+    out = tmp / "plain" / "A.json"
     return ["inflight", "fit", str(ev), "--out", str(out)], [out]
 
 
@@ -148,8 +149,8 @@ CASES = [
              ("EVENTS.csv", "data row")),
     BadInput("missing-file", "inflight fit", "the events file does not exist", _missing_file,
              ("nope.csv", "no such file")),
-    BadInput("no-output-folder", "inflight fit", "the output folder does not exist", _no_folder,
-             ("A.json", "existing folder")),
+    BadInput("no-output-folder", "inflight fit", "the output's folder is a regular file (it cannot be created)",
+             _no_folder, ("plain", "is a file")),
     BadInput("bad-free", "inflight fit", "an unknown parameter in --free", _fit(extra=("--free", "a,b,q")),
              ("--free", "'q'")),
     BadInput("bad-degree", "inflight fit", "a background degree out of range", _fit(extra=("--degree", "42")),

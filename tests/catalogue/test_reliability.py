@@ -68,7 +68,8 @@ def _ground_out(kind: str):
         if kind == "folder":
             (tmp / "RESULT.json").mkdir()
             return argv, []
-        out = tmp / "missing" / "RESULT.json"
+        (tmp / "plain").write_text("a file\n")
+        out = tmp / "plain" / "RESULT.json"
         return [*argv[:-1], str(out)], [out]
     return build
 
@@ -253,11 +254,11 @@ CASES = [
     BadInput("ground-no-setups", "ground fit", "CAMPAIGN.toml without a [setups] table",
              _ground_toml('instrument = "selene-lmag"\ndata = "alignment.csv"\n'), ("CAMPAIGN.toml", "'setups'")),
     BadInput("ground-campaign-folder", "ground fit", "a folder given where CAMPAIGN.toml is expected",
-             _campaign_is_folder, ("camp", "directory")),
-    BadInput("ground-out-folder-missing", "ground fit", "--out in a folder that does not exist",
-             _ground_out("missing"), ("missing", "existing folder")),
+             _campaign_is_folder, ("camp", "folder")),
+    BadInput("ground-out-folder-missing", "ground fit", "--out below a regular file (its folder cannot be created)",
+             _ground_out("missing"), ("plain", "is a file")),
     BadInput("ground-out-is-folder", "ground fit", "--out naming an existing folder",
-             _ground_out("folder"), ("RESULT.json", "directory")),
+             _ground_out("folder"), ("RESULT.json", "folder")),
     BadInput("ground-profile-garbage", "ground fit", "an instrument profile path that holds binary garbage",
              _profile_garbage, ("profile.toml", "UTF-8")),
     BadInput("ground-missing-out", "ground fit", "neither --out nor --print given",
@@ -278,7 +279,7 @@ CASES = [
     BadInput("offset-ragged-row", "offset fit", "an offset.csv row with fewer fields than the header",
              _offset_ragged, ("offset.csv", "line 4", "fields")),
     BadInput("offset-ground-folder", "offset fit", "offset fit --ground naming a folder",
-             _offset_folder_ground, ("RESULT.json", "directory")),
+             _offset_folder_ground, ("RESULT.json", "folder")),
     BadInput("sweep-ground-other-instrument", "offset temperature", "--ground RESULT.json of another instrument "
              "for a sensitivity sweep", _sweep_other_ground, ("RESULT.json", "'instrument'", "other-magnetometer")),
     BadInput("sweep-reference-nan", "offset temperature", "a sensitivity sweep with reference_C = nan",
@@ -311,7 +312,7 @@ CASES = [
     BadInput("inflight-empty-utc", "inflight fit", "an empty utc cell (would average as a garbage event time)",
              ti._fit(lambda rows: ti._set(rows, lambda r: r is rows[3], "utc", "")), ("EVENTS.csv", "line 5", "'utc'")),
     BadInput("inflight-events-folder", "inflight fit", "a folder given where EVENTS.csv is expected",
-             _events_folder, ("EVENTS.csv", "directory")),
+             _events_folder, ("EVENTS.csv", "folder")),
     BadInput("inflight-garbage", "inflight fit", "EVENTS.csv of binary garbage",
              _garbage_csv("inflight fit", "EVENTS.csv"), ("EVENTS.csv", "UTF-8")),
     BadInput("inflight-unknown-option", "inflight fit", "an option the command does not have (usage error)",
@@ -323,7 +324,7 @@ CASES = [
     BadInput("apply-l0-garbage", "apply", "an L0 CSV of binary garbage",
              _apply_garbage_l0, ("l0.csv", "UTF-8")),
     BadInput("apply-ground-folder", "apply", "apply --ground naming a folder instead of RESULT.json",
-             _apply_ground_folder, ("G", "directory")),
+             _apply_ground_folder, ("G", "folder")),
     BadInput("store-garbage", "store list", "a --db file that is not an SQLite store (binary garbage)",
              _store_garbage, ("cal.db", "SQLite")),
     BadInput("coil-map-garbage", "coil fit", "MAP.toml of binary garbage",

@@ -31,3 +31,14 @@ def test_every_case_is_documented():
     text = (ROOT / "docs" / "errors.md").read_text()
     for _, c in _cases():
         assert c.description in text, f"docs/errors.md lacks {c.description!r}: run scripts/errors_table.py"
+
+
+def test_issue_13_catalogue_covers_every_category():
+    """Issue 13 grew the catalogue by at least 150 cases (179 before), across every category it names."""
+    cases = _cases()
+    assert len({(c.command, c.description) for _, c in cases}) >= 179 + 150
+    ids = " ".join(c.id for _, c in cases)
+    for category in ("out-is-input", "out-devnull", "out-fifo", "out-existing", "input-fifo", "input-zero",
+                     "json-deep", "toml-deep", "json-huge", "date-", "duplicate-column-", "absurd-",
+                     "degenerate-", "store-locked", "together-", "grammar-"):
+        assert category in ids, f"no case of {category!r}"

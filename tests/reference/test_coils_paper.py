@@ -1,8 +1,9 @@
 """Published values of the coil field models.
 
-Source: the seed paper, Shimizu et al., "Ground calibration of the SELENE Lunar Magnetometer"
-(section 3.2): Table 9 (Gauss coefficients, a = 2.1 m, +2 A), eqs. (8)-(9) (field at the
-nominal MGF-S position (11.724, 0, 0) m) and eq. (19) (Q_xyz of SAM-C(A), nT/m).
+Source: the seed paper (Shimizu, H., et al.: Ground calibration of the high-sensitivity SELENE lunar
+magnetometer LMAG, Earth Planets Space, 60, 353–363, 2008), section 3.2: Table 9 (Gauss coefficients,
+a = 2.1 m, +2 A), eqs. (8)-(9) (field at the nominal MGF-S position (11.724, 0, 0) m) and eq. (19)
+(Q_xyz of SAM-C(A), nT/m).
 
 The tests pin the careful computation from Table 9 and compare it with the printed values
 to their printed precision.  Where a printed value does not follow from Table 9 the test
@@ -63,7 +64,7 @@ def test_eq8_samc_a_field_at_nominal_position():
     # By and Bz agree with eq. (8) to the printed two decimals
     assert round(b[1], 2) == EQ8["B"][1] and round(b[2], 2) == EQ8["B"][2]
     # Bx does not: -1.772 from Table 9 against -1.79 printed (see the g_2^0 test below)
-    assert round(b[0], 2) == -1.77 and EQ8["B"][0] == -1.79
+    assert round(b[0], 2) == -1.77 and round(b[0], 2) != EQ8["B"][0]
     assert round(float(np.linalg.norm(b)), 2) == 2.18  # printed 2.19
 
 
@@ -74,7 +75,7 @@ def test_eq9_samc_b_field_at_nominal_position():
     F = float(np.linalg.norm(b))
     assert round(F, 2) == 2.25
     # the printed F = 2.33 is not even the norm of the printed components (2.25): a misprint in F
-    assert round(float(np.linalg.norm(EQ9["B"])), 2) == 2.25 != EQ9["F"]
+    assert round(F, 2) == round(float(np.linalg.norm(EQ9["B"])), 2) != EQ9["F"]
 
 
 def test_eq19_gradient_of_samc_a():
@@ -85,8 +86,9 @@ def test_eq19_gradient_of_samc_a():
     np.testing.assert_allclose(G[off], EQ19[off], rtol=6e-4)
     # the diagonal does not: 0.4524/-0.2269/-0.2255 against 0.4569/-0.2280/-0.2288
     assert np.all(np.abs(np.diag(G) - np.diag(EQ19)) > 1e-3)
-    # eq. (19) is traceless like ours (div B = 0) to its printing precision
-    assert abs(np.trace(EQ19)) < 2e-4
+    # ours is traceless (div B = 0), and eq. (19)'s trace equals ours to its printing precision
+    assert abs(np.trace(G)) < 1e-9
+    assert abs(np.trace(EQ19) - np.trace(G)) < 2e-4
 
 
 def test_eq8_and_eq19_printed_values_follow_from_g20_with_the_opposite_sign():

@@ -1,5 +1,6 @@
-"""Published ground-calibration values of the seed paper (Shimizu et al., Ground calibration of the SELENE
-Lunar Magnetometer, section 2.1: eq. 6, Tables 2-6), checked against careful computation.
+"""Published ground-calibration values of the seed paper (Shimizu, H., et al.: Ground calibration of the
+high-sensitivity SELENE lunar magnetometer LMAG, Earth Planets Space, 60, 353–363, 2008), section 2.1:
+eq. 6, Tables 2-6, checked against careful computation.
 
 Source of every printed number: the paper's Tables 3-6 as transcribed in ``fluxcal.ground.paper``.
 """
@@ -61,6 +62,15 @@ def test_printed_table5_is_out_of_reach_of_any_sign_convention():
     for printed, a, b in cases:
         sums = [abs(sa * a + sb * b) for sa, sb in itertools.product((1, -1), repeat=2)]
         assert min(abs(printed - v) for v in sums) > 0.02
+    # the same, computed exactly: flip the signs of the two angles involved and compute Table 5 with Cε, Cδ
+    for part, k, (i, j) in (("sensor", 0, (0, 1)), ("coil", 0, (0, 1)), ("coil", 2, (3, 2))):
+        for si, sj in itertools.product((1, -1), repeat=2):
+            a3, a4 = list(t3), list(t4)
+            tab = a3 if part == "sensor" else a4
+            tab[i], tab[j] = si * tab[i], sj * tab[j]
+            s_, c_ = _interaxis(a3, a4)
+            got = (s_ if part == "sensor" else c_)[k]
+            assert abs(got - TABLE5_INTERAXIS_DEG[part][k]) > 0.02, (part, k, si, sj, got)
     # the exact angles differ from the first-order sums by less than 0.003 degrees
     s, _c = _interaxis(t3, t4)
     assert abs((90 - s[0]) - (t3[0] + t3[1])) < 0.003

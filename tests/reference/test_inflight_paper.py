@@ -1,7 +1,8 @@
 """Published values of the in-flight error budget.
 
-Source: the seed paper (Shimizu et al., Ground calibration of the SELENE Lunar Magnetometer),
-section 3.3: condition numbers "about 2400" (six parameters, eq. 17) and "about 17" (five,
+Source: the seed paper (Shimizu, H., et al.: Ground calibration of the high-sensitivity SELENE lunar
+magnetometer LMAG, Earth Planets Space, 60, 353–363, 2008), section 3.3: condition numbers "about 2400"
+(six parameters, eq. 17) and "about 17" (five,
 eqs. 20-23) at α = β = 0, γ = 0 or 45°, Table 9 models at 2.0 A; the one-measurement errors of
 eqs. (24)-(25) at 2.0 A and the one-calibration-set errors of eqs. (26)-(27) (2.6 A, 288
 samples).  The paper does not state the noise level behind eqs. (24)-(25); the tests below
@@ -82,11 +83,12 @@ def test_eqs_26_27_scalings_and_the_inconsistent_values() -> None:
         assert abs(b26[k] - EQ26_27[k]) <= HALF_ULP_27[k] + 0.005 * EQ26_27[k], k
     assert b26["alpha_deg"] == pytest.approx(0.0722, abs=0.0005)      # printed 6.9e-2: 4.6 % lower
     assert b26["dz_m"] == pytest.approx(0.0168, abs=0.0001)           # printed 1.6e-2: truncated, not rounded
-    # no single factor f maps the printed eq. 25 values onto the printed eq. 27 values within rounding
-    lo = max((EQ24_25[k] - HALF_ULP[k]) / (EQ26_27[k] + HALF_ULP_27[k]) for k in EQ24_25)
-    hi = min((EQ24_25[k] + HALF_ULP[k]) / (EQ26_27[k] - HALF_ULP_27[k]) for k in EQ24_25)
-    assert lo > hi
-    assert 1.3 * np.sqrt(288) == pytest.approx(22.06, abs=0.01)
+    # the computed scaling from one measurement to one set is a single factor, 1.3 sqrt(288) = 22.06 ...
+    factor = {k: b20[k] / b26[k] for k in b20}
+    assert all(f == pytest.approx(22.06, abs=0.01) for f in factor.values()), factor
+    # ... and it maps the printed eq. 25 onto the printed eq. 27 within rounding except for alpha and dz
+    off = sorted(k for k in EQ24_25 if abs(EQ24_25[k] / factor[k] - EQ26_27[k]) > HALF_ULP_27[k] + 0.005 * EQ26_27[k])
+    assert off == ["alpha_deg", "dz_m"]
 
 
 def test_one_calibration_set_reaches_order_0_1_degree() -> None:

@@ -1,6 +1,7 @@
-"""Published values of section 2.2 of the seed paper (Shimizu et al., Ground calibration of the
-SELENE Lunar Magnetometer): Table 7, Fig. 4's average of four readings, the temperature ranges of
-both experiments, the 14.7 °C reference and the Fig. 6 numbers (components about 1.7%, total
+"""Published values of section 2.2 of the seed paper (Shimizu, H., et al.: Ground calibration of the
+high-sensitivity SELENE lunar magnetometer LMAG, Earth Planets Space, 60, 353–363, 2008): Table 7,
+Fig. 4's average of four readings, the temperature ranges of both experiments, the 14.7 °C reference and
+the Fig. 6 numbers (components about 1.7%, total
 less than 0.34%).  Values as printed: fluxcal/data/paper_tables.toml (from shared/seed/tables.toml)."""
 
 from __future__ import annotations
@@ -8,12 +9,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fluxcal.experiments.offsets import simulated_paper_experiments
 from fluxcal.offsets import fig4_orientations, fit_offsets, sensitivity_vs_temperature
 from fluxcal.offsets.campaign import load_calibration
 from fluxcal.offsets.model import orientation_array
 from fluxcal.paper import paper_tables
 from fluxcal.profile import load_profile
-from fluxcal.report.offsets import demo, paper_rows, table7_rows
+from fluxcal.report.offsets import offset_temperature_figure, paper_rows, sensitivity_figure, table7_rows
 from fluxcal.simulate.shield import simulate_sensitivity, simulate_shield
 
 PROFILE = load_profile("selene-lmag")
@@ -83,15 +85,19 @@ def test_fig6_numbers_mean_a_movement_not_a_gain_change():
     gain = sensitivity_vs_temperature(data.temperature_C, data.applied_nT, data.digits, a0, ce, reference_C=14.7)
     assert np.max(np.abs(gain.intensity_change)) > te["max_total_change"]
     assert gain.diagnosis == "gain"
-    # the paper's conclusion: < 0.34% of a typical 10-nT field is far below the 0.1-nT accuracy
-    assert te["max_total_change"] * 10.0 < 0.1
+    # the paper's conclusion: the total-intensity change of a typical 10-nT field is far below the 0.1-nT
+    # accuracy -- measured on the simulated movement, not the printed bound
+    assert np.max(np.abs(rot.intensity_change)) * 10.0 < 0.1
 
 
 def test_report_demo_rows_and_figures():
-    figs, rows = demo(seed=0)
-    assert len(figs) == 2
+    fits, sweep = simulated_paper_experiments(seed=0)
+    figs = [offset_temperature_figure(fits), sensitivity_figure(sweep)]
+    assert [len(f.axes) for f in figs] == [3, 1]
+    rows = paper_rows(fits, sweep)
+    assert len(rows) == 9 + 3
     t7 = [r for r in rows if r["table"] == "Table 7"]
     assert all(abs(r["difference"]) < 3 * r["ours_sigma"] for r in t7)
     fig6 = {r["quantity"]: r for r in rows if r["table"] == "Fig. 6"}
     assert "rotation" in fig6["direction change (deg)"]["note"]
-    assert paper_rows({})[:0] == []
+    assert paper_rows({}) == []

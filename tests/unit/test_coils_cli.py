@@ -18,7 +18,7 @@ def test_simulate_fit_field_round_trip(tmp_path):
         assert (tmp_path / "m" / name).exists()
     out = tmp_path / "fit.toml"
     res = run_cli(["coil", "fit", tmp_path / "m" / "map.toml", "--degree", "4", "--out", out,
-                   "--summary", tmp_path / "fit.json"])
+                   "--summary", tmp_path / "fit.json", "--json"])  # --json: the JSON summary, not the human one
     assert res.code == 0, res.stderr
     summary = json.loads(res.stdout)
     assert summary["status"] == "ok" and summary["instrument"] == "selene-lmag" and "fluxcal_version" in summary

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import json
 
+from fluxcal.experiments import coils as ec
 from fluxcal.report import coils as rc
 
 
 def test_nominal_field_rows_flag_the_documented_discrepancies():
-    rows = {r["quantity"]: r for r in rc.nominal_field_rows()}
+    rows = {r["quantity"]: r for r in ec.nominal_field_rows()}
     assert len(rows) == 8 + 9
     assert not rows["eq. (8) Bx, selene-samc-a"]["agrees"]
     assert rows["eq. (8) Bz, selene-samc-a"]["agrees"]
@@ -19,14 +20,14 @@ def test_nominal_field_rows_flag_the_documented_discrepancies():
 
 
 def test_figures_render():
-    rows = rc.truncation_rows(seed=1, max_degree=3)
+    rows = ec.truncation_rows(seed=1, max_degree=3)
     for fig in (rc.figure_truncation(rows), rc.figure_field_map(n=11)):
         assert len(fig.axes) >= 1
         fig.canvas.draw()
 
 
 def test_coil_capability_writes_outputs(tmp_path):
-    s = rc.coil_capability(tmp_path, seed=2, max_degree=4)
+    s = ec.coil_capability(tmp_path, seed=2, max_degree=4)
     assert s["fit_back"]["within_3_sigma"]
     for p in s["files"].values():
         assert (tmp_path / p.split("/")[-1]).exists()

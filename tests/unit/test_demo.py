@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import tomllib
 
 import numpy as np
@@ -14,9 +15,12 @@ from tests.catalogue.harness import run_cli
 from tests.unit.test_report_html import require_chromium
 
 FIGURES = ["fig3_linearity", "fig5_offset_temperature", "fig6_sensitivity_temperature", "fig8_truncation",
-           "fig9_field_map", "inflight_alignment_series", "telemetry_day"]
+           "fig9_field_map", "inflight_alignment_series", "telemetry_day", "ground_nonlinearity", "coil_a_residuals",
+           "coil_b_residuals", "inflight_alignment_residuals", "l1_overview"]
 TABLES = ["Table 3", "Table 4", "Table 5", "Table 6", "Table 7", "Table 9: Gauss coefficients of SAM-C(A)",
-          "Table 9: Gauss coefficients of SAM-C(B)", "Error budget", "End-to-end accuracy"]
+          "Table 9: Gauss coefficients of SAM-C(B)", "Error budget", "End-to-end accuracy", "Requirements",
+          "Report provenance", "Input files and their SHA-256 checksums", "Ground fit quality per range",
+          "Offset fit quality per range", "Range 0", "Range 3", "Quality flags"]
 
 
 @pytest.fixture(scope="module")
@@ -58,8 +62,23 @@ def test_report_holds_every_table_and_figure(demo):
     for name in FIGURES:
         assert (demo.report.parent / "figures" / f"{name}.png").stat().st_size > 1000
         assert f'id="fig-{name}"' in html
-    # the accuracy table is the last section of the report
+    # the accuracy table is the last section of the report; provenance and the overview come first
     assert html.rfind("End-to-end accuracy") > html.rfind("In-flight alignment")
+    assert html.find('id="provenance"') < html.find('id="overview"') < html.find('id="adopted"') < html.find("Table 3")
+    # no uncertainty printed as zero, no raw exponent floats
+    assert "± 0.000<" not in html and "± 0.000 " not in html
+    assert not re.search(r"<td[^>]*>[-−]?\d\.\d+e[-+]\d\d", html)
+
+
+def test_report_overview_states_every_requirement(demo):
+    """The pass/fail overview has one row per requirement, with the end-to-end accuracy passing."""
+    html = demo.report.read_text()
+    overview = html[html.find('id="overview"'):html.find('id="adopted"')]
+    assert overview.count("<tr>") - 1 == overview.count('class="badge ')
+    assert 'class="badge fail"' not in overview
+    assert "calibrated field minus truth" in overview
+    for seed in (2007, 2008, 2009, 2010):
+        assert re.search(rf"<td[^>]*>{seed}</td>", html), seed
 
 
 @pytest.mark.browser
@@ -68,6 +87,9 @@ def test_report_renders_in_chromium_without_errors(demo, artifacts_dir):
     res = check_in_browser(demo.report, artifacts_dir / "demo-report.png")
     assert res.check == "ok"
     assert res.console_errors == []
+    # the pass/fail overview and the provenance are on the rendered page
+    assert res.overview_rows == demo.report.read_text().split('id="overview"')[1].split("</table>")[0].count("<tr>") - 1
+    assert res.overview_rows >= 10 and res.provenance_rows >= 10
     assert res.broken == 0 and res.figures == demo.report.read_text().count("<figure")
     assert res.tables == demo.report.read_text().count("<table>")
     assert res.screenshot is not None and res.screenshot.stat().st_size > 10_000
@@ -84,6 +106,49 @@ def test_report_command_rebuilds_from_user_files(demo, tmp_path):
     html = (tmp_path / "rep" / "report.html").read_text()
     assert "Table 3" in html and "Table 7" in html and "Quality flags" in html
     assert (tmp_path / "rep" / "figures" / "fig3_linearity.png").exists()
+    assert (tmp_path / "rep" / "figures" / "l1_overview.png").exists()
+    # provenance: every input file with its checksum
+    import hashlib
+
+    for f in ("RESULT.json", "OFFSETS.json", "ALIGNMENT.json", "SAMC-A.toml"):
+        digest = hashlib.sha256((d / "calibrations" / f).read_bytes()).hexdigest()
+        assert digest in html, f
+    assert 'id="overview"' in html and 'class="badge pass"' in html
+
+
+def test_report_command_refits_with_the_recorded_settings(demo, tmp_path):
+    """Figs. 5-6 of `fluxcal report` are refitted with OFFSETS.json's settings: the same offsets as the file."""
+    from fluxcal.calibration.documents import read_json
+    from fluxcal.experiments.offsets import refit_for_figures
+
+    d = demo.report.parent
+    doc = read_json(d / "calibrations" / "OFFSETS.json")
+    refit = refit_for_figures(doc, d / "calibrations" / "RESULT.json", d / "inputs" / "shield" / "campaign.toml")
+    for r, fit in refit.fits.items():
+        np.testing.assert_allclose(fit.reported.offset_nT, [doc["ranges"][str(r)]["offset_nT"][a] for a in "xyz"],
+                                   rtol=0, atol=1e-12)
+
+
+@pytest.mark.browser
+def test_user_files_report_renders_in_chromium_with_overview_and_provenance(demo, tmp_path, artifacts_dir):
+    """`fluxcal report` on the demo's calibration files, rendered: every figure decodes, no console error,
+    the pass/fail overview and the provenance (one row per input file and its data) are on the page."""
+    require_chromium()
+    d = demo.report.parent
+    cal = d / "calibrations"
+    r = run_cli(["report", "--out", tmp_path / "rep", "--ground", cal / "RESULT.json",
+                 "--offsets", cal / "OFFSETS.json", "--shield-campaign", d / "inputs" / "shield" / "campaign.toml",
+                 "--coil-model", f"A={cal / 'SAMC-A.toml'}", "--alignment", cal / "ALIGNMENT.json",
+                 "--l1", d / "l1" / "selene_lmag_l1_day.cdf"])
+    assert r.code == 0, r.stderr
+    page = tmp_path / "rep" / "report.html"
+    res = check_in_browser(page, artifacts_dir / "user-files-report.png")
+    assert res.check == "ok" and res.console_errors == [] and res.broken == 0
+    html = page.read_text()
+    assert res.overview_rows == html.split('id="overview"')[1].split("</table>")[0].count("<tr>") - 1 >= 8
+    # provenance: the item rows plus one row per input file (the shield campaign brings its data file)
+    assert res.provenance_rows >= 5 + 6
+    assert res.screenshot is not None and res.screenshot.stat().st_size > 10_000
 
 
 def test_report_command_refuses_no_input(tmp_path):

@@ -100,3 +100,90 @@ def test_interaxis_angles_independent_computation():
 def test_setup_matrix_checks(k, perm, rot):
     assert g.is_signed_permutation(k) is perm
     assert g.is_rotation(k) is rot
+
+
+# --------------------------------------------------------------------------- batched, the one implementation
+_RNG = np.random.default_rng(12)
+_BATCH = _RNG.uniform(-np.pi, np.pi, (4, 5, 3)) * np.array([1.0, 0.45, 1.0])   # |β| < π/2
+
+
+def test_rotation_matrices_match_scipy_euler_construction():
+    """Independent construction: R = (SciPy intrinsic active "ZYX" rotation by (α, β, γ))ᵀ."""
+    from scipy.spatial.transform import Rotation
+
+    r = g.rotation_matrices(_BATCH)
+    assert r.shape == (4, 5, 3, 3)
+    ref = np.swapaxes(Rotation.from_euler("ZYX", _BATCH.reshape(-1, 3)).as_matrix(), -1, -2).reshape(r.shape)
+    np.testing.assert_allclose(r, ref, atol=1e-15)
+    # and the explicit product of the three elementary (passive) rotations of eq. (12)
+    a, b, c = _BATCH[1, 2]
+    r3 = np.array([[np.cos(a), np.sin(a), 0], [-np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    r2 = np.array([[np.cos(b), 0, -np.sin(b)], [0, 1, 0], [np.sin(b), 0, np.cos(b)]])
+    np.testing.assert_allclose(r[1, 2], _rx(c) @ r2 @ r3, atol=1e-15)
+    np.testing.assert_allclose(g.rotation(a, b, c), r[1, 2], atol=0)
+
+
+def test_rotation_derivatives_batch_match_finite_differences():
+    _r, dr = g.rotation_and_derivatives(_BATCH)
+    assert dr.shape == (4, 5, 3, 3, 3)
+    np.testing.assert_array_equal(dr, g.rotation_derivatives_batch(_BATCH))
+    h = 1e-6
+    for k in range(3):
+        e = np.zeros(3)
+        e[k] = h
+        fd = (g.rotation_matrices(_BATCH + e) - g.rotation_matrices(_BATCH - e)) / (2 * h)
+        np.testing.assert_allclose(dr[..., k, :, :], fd, atol=1e-9)
+
+
+def test_rotation_angles_batch_inverts():
+    back = g.rotation_angles_batch(g.rotation_matrices(_BATCH))
+    np.testing.assert_allclose(back, _BATCH, atol=1e-12)
+
+
+def test_c_epsilon_batched_matches_per_matrix_and_explicit_rows():
+    ang = np.radians(_RNG.uniform(-2, 2, (7, 6)))
+    c = g.c_epsilon_from_angles(ang)
+    assert c.shape == (7, 3, 3)
+    np.testing.assert_array_equal(c, g.c_epsilon(ang[:, :3], ang[:, 3:]))
+    for i in range(7):
+        p, t = ang[i, :3], ang[i, 3:]
+        # eq. (3), each row written from its spherical angles independently
+        rows = [[np.cos(t[0]) * np.cos(p[0]), np.cos(t[0]) * np.sin(p[0]), np.sin(t[0])],
+                [np.cos(t[1]) * np.sin(p[1]), np.cos(t[1]) * np.cos(p[1]), np.sin(t[1])],
+                [np.cos(t[2]) * np.sin(p[2]), np.sin(t[2]), np.cos(t[2]) * np.cos(p[2])]]
+        np.testing.assert_allclose(c[i], rows, atol=1e-16)
+    np.testing.assert_array_equal(g.c_delta(ang[:, :3], ang[:, 3:]), np.swapaxes(c, -1, -2))
+
+
+def test_c_epsilon_derivatives_match_finite_differences():
+    ang = np.radians(_RNG.uniform(-3, 3, (2, 3, 6)))
+    d = g.c_epsilon_derivatives(ang)
+    assert d.shape == (2, 3, 6, 3, 3)
+    h = 1e-6
+    for k in range(6):
+        e = np.zeros(6)
+        e[k] = h
+        fd = (g.c_epsilon_from_angles(ang + e) - g.c_epsilon_from_angles(ang - e)) / (2 * h)
+        np.testing.assert_allclose(d[..., k, :, :], fd, atol=1e-10)
+        # row k % 3 only depends on angle k
+        others = [i for i in range(3) if i != k % 3]
+        assert np.all(d[..., k, others, :] == 0)
+
+
+def test_inverse_derivatives_of_c_epsilon_match_finite_differences():
+    ang = np.radians([0.33, -0.04, -0.38, 0.48, 0.32, -0.04]) * 10
+    c = g.c_epsilon_from_angles(ang)
+    di = g.inverse_derivatives(c, g.c_epsilon_derivatives(ang))
+    h = 1e-6
+    for k in range(6):
+        e = np.zeros(6)
+        e[k] = h
+        inv = np.linalg.inv
+        fd = (inv(g.c_epsilon_from_angles(ang + e)) - inv(g.c_epsilon_from_angles(ang - e))) / (2 * h)
+        np.testing.assert_allclose(di[k], fd, atol=1e-9)
+
+
+def test_axis_rows_broadcast_scalar_theta():
+    m, dphi, dtheta = g.axis_rows(np.zeros((4, 3)), np.zeros(3))
+    assert m.shape == dphi.shape == dtheta.shape == (4, 3, 3)
+    np.testing.assert_array_equal(m, np.broadcast_to(np.eye(3), (4, 3, 3)))

@@ -96,7 +96,7 @@ def test_huber_loss_resists_an_outlying_level():
     err_rob = np.max(np.abs(robust.params[3:] - sim.truth[1][3:]) / robust.sigma[3:])
     assert err_rob < 3 and robust.loss == "huber"
     assert np.max(np.abs(robust.params[3:] - sim.truth[1][3:])) < np.max(np.abs(plain.params[3:] - sim.truth[1][3:]))
-    assert err_plain >= 0
+    assert err_plain > err_rob   # the glitch pulls the plain fit further, in units of its own sigma
 
 
 def test_oblique_rotation_setups_work():

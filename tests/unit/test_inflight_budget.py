@@ -8,7 +8,6 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from fluxcal.errors import InputError
-from fluxcal.geometry import rotation, rotation_derivatives
 from fluxcal.inflight import (
     ALL_PARAMS,
     DEFAULT_FREE,
@@ -19,21 +18,11 @@ from fluxcal.inflight import (
     forward,
     parse_free,
 )
-from fluxcal.inflight._rotation import rotation_batch
 from fluxcal.profile import load_profile
 
 PROF = load_profile("selene-lmag")
 FIELDS = coil_fields(PROF)
 R0 = PROF.position_m
-
-angle = st.floats(-3.0, 3.0)
-
-
-@given(angle, st.floats(-1.5, 1.5), angle)
-def test_rotation_batch_matches_geometry(a: float, b: float, g: float) -> None:
-    r, dr = rotation_batch(np.array([[a, b, g]]))
-    np.testing.assert_allclose(r[0], rotation(a, b, g), atol=1e-14)
-    np.testing.assert_allclose(dr[0], rotation_derivatives(a, b, g), atol=1e-14)
 
 
 def _nominal() -> tuple[list[np.ndarray], list[np.ndarray]]:

@@ -7,13 +7,8 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
-from fluxcal.report.inflight import (
-    budget_rows,
-    figure_alignment_series,
-    figure_error_vs_events,
-    inflight_capability,
-    noise_candidate_rows,
-)
+from fluxcal.experiments.inflight import budget_rows, inflight_capability, noise_candidate_rows
+from fluxcal.report.inflight import figure_alignment_series, figure_error_vs_events
 
 
 def test_budget_rows_flag_exactly_the_inconsistent_printed_values() -> None:

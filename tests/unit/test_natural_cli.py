@@ -145,7 +145,7 @@ def test_inflight_offsets_feed_apply_round_trip(tmp_path):
     --frame sensor --previous` → offsets that `apply` accepts and that recover the truth."""
     import dataclasses
 
-    from fluxcal.pipeline.calibration import euler_rotations
+    from fluxcal.simulate._truth import rotation_truth
     from fluxcal.simulate.solarwind import simulate_solar_wind
     from fluxcal.simulate.telemetry import digits_from_field, true_calibration, write_calibration_files
 
@@ -153,7 +153,7 @@ def test_inflight_offsets_feed_apply_round_trip(tmp_path):
     prev = dataclasses.replace(truth, offset=np.zeros_like(truth.offset))
     files = write_calibration_files(tmp_path, prev)
     sw = simulate_solar_wind(duration_s=4 * 3600, offset_nT=(0, 0, 0), seed=30)
-    rot = euler_rotations(truth.alignment.nominal_rad + truth.alignment.deviation_rad[0])
+    rot = rotation_truth(truth.alignment.nominal_rad + truth.alignment.deviation_rad[0])
     b_sc = sw.b_true @ rot          # B_sc = Rᵀ B_mirror, row-wise
     n = len(b_sc)
     digits, sat = digits_from_field(b_sc, np.zeros(n, np.int64), np.full(n, 20.0), truth)

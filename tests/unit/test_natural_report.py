@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from fluxcal.experiments.natural import accuracy_table
 from fluxcal.natural.davis_smith import estimate_offsets
 from fluxcal.natural.scalar import fit_scalar
 from fluxcal.report.natural import (
-    accuracy_table,
     figure_accuracy,
     figure_offset_intervals,
     figure_scalar_residuals,

@@ -170,7 +170,10 @@ def test_real_observatory_excerpt_names_what_it_cannot_determine():
     # the best-determined combination (offsets only) is the offset along the mean field direction
     off = fit_scalar(data.b, data.f, hold={k: None for k in PARAMETER_NAMES if not k.startswith("offset")})
     assert off.combinations[0].startswith("0.90*offset_z_nT +0.43*offset_x_nT")
-    assert off.combination_sigma_nT[0] < 0.01 < off.combination_sigma_nT[1]
+    # the residuals have long memory (the mean of |B| - F wanders by ~0.01 nT between blocks), and the
+    # sigma says so: ~0.015 nT, not the 0.002 nT of white noise (issue 14)
+    assert off.sigma_method == "batch-spread"
+    assert 0.005 < off.combination_sigma_nT[0] < 0.05 < off.combination_sigma_nT[1]
     mean_dir = np.mean(data.b, axis=0) / np.linalg.norm(np.mean(data.b, axis=0))
     shift = off.parameters[3:6]
     assert shift @ mean_dir == pytest.approx(off.residual_mean_before, rel=0.01)

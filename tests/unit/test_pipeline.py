@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 
 from fluxcal.geometry import is_rotation, rotation, rotation_derivatives
+from fluxcal.geometry import rotation_matrices as euler_rotations
 from fluxcal.pipeline import calibrate, calibrate_l0, load_calibration, quality
-from fluxcal.pipeline.calibration import c_epsilon_derivatives, euler_derivatives, euler_rotations
 from fluxcal.pipeline.chain import make_tables
 from fluxcal.pipeline.quality import range_switch_flags
 from fluxcal.pipeline.readers import L0Chunk
@@ -231,27 +231,25 @@ def test_range_switch_flags_across_chunks():
 
 
 # ------------------------------------------------------------------ geometry pieces
-def test_euler_rotations_match_geometry_and_derivatives():
+def test_kernel_euler_rotations_match_geometry_and_derivatives():
+    """The compiled twin of R(α, β, γ) in the kernel equals fluxcal.geometry's, its derivatives too."""
+    from fluxcal.pipeline.chain import euler_kernel
+
     g = np.random.default_rng(0)
     ang = g.uniform(-1, 1, (5, 3))
-    r = euler_rotations(ang)
-    d = euler_derivatives(ang)
+    r, d = euler_kernel(ang)
+    rt, dt = euler_kernel(ang, transposed=True)
     for k in range(5):
         np.testing.assert_allclose(r[k], rotation(*ang[k]), atol=1e-14)
-        np.testing.assert_allclose(d[k], rotation_derivatives(*ang[k]), atol=1e-8)
-
-
-def test_c_epsilon_derivatives_finite_differences():
-    from fluxcal.geometry import c_epsilon
-
-    a = np.radians([0.328, -0.035, -0.377, 0.481, 0.324, -0.041]) * 50
-    d = c_epsilon_derivatives(a)
+        np.testing.assert_allclose(d[k], rotation_derivatives(*ang[k]), atol=1e-14)
+        np.testing.assert_allclose(rt[k], rotation(*ang[k]).T, atol=1e-14)
+        np.testing.assert_allclose(dt[k], np.swapaxes(rotation_derivatives(*ang[k]), -1, -2), atol=1e-14)
     h = 1e-6
-    for k in range(6):
-        e = np.zeros(6)
-        e[k] = h
-        fd = (c_epsilon((a + e)[:3], (a + e)[3:]) - c_epsilon((a - e)[:3], (a - e)[3:])) / (2 * h)
-        np.testing.assert_allclose(d[k], fd, atol=1e-9)
+    for j in range(3):  # and against central differences
+        e = np.zeros(3)
+        e[j] = h
+        fd = (euler_kernel(ang + e)[0] - euler_kernel(ang - e)[0]) / (2 * h)
+        np.testing.assert_allclose(d[:, j], fd, atol=1e-9)
 
 
 def test_alignment_series_slerp_stays_rotation_and_hits_events():
@@ -271,10 +269,14 @@ def test_alignment_series_slerp_stays_rotation_and_hits_events():
 
 
 def test_tables_stack_sets():
+    """Two SELENE sets stacked: the model's tables carry A as gain and Cε⁻¹ as the matrix of every range."""
     c = calibration()
     t = make_tables([c, c])
-    assert t.A.shape == (2, 4, 3) and t.g_eps.shape == (2, 6, 3, 3)
-    np.testing.assert_allclose(t.c_inv[0] @ c.c_eps, np.eye(3), atol=1e-14)
+    assert t.gain.shape == (2, 4, 3) and t.matrix.shape == (2, 4, 3, 3) and t.matrix_cov.shape == (2, 4, 9, 9)
+    np.testing.assert_array_equal(t.gain[1], c.sensitivity)
+    for r in range(4):
+        np.testing.assert_allclose(t.matrix[0, r] @ c.c_eps, np.eye(3), atol=1e-14)
+    assert t.count_min[0] == -32768 and t.count_max[0] == 32767
 
 
 def test_parallel_kernel_path_equals_numpy():

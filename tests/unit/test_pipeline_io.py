@@ -246,3 +246,84 @@ def test_csv_reader_property_every_row_in_order(tmp_path_factory, rows):
         np.testing.assert_array_equal(np.concatenate([c.range for c in chunks]), [r[1] for r in rows])
         np.testing.assert_array_equal(np.concatenate([c.digits for c in chunks]), [r[2] for r in rows])
         np.testing.assert_array_equal(np.concatenate([c.temperature_C for c in chunks]), [r[3] for r in rows])
+
+
+def test_directory_mode_falls_back_to_one_process_and_says_so(tmp_path, cal, capsys):
+    """Small folders on a small machine: calibrated in this process (same files as dask), one stderr line."""
+    from fluxcal.pipeline import run as run_mod
+
+    src, dst = tmp_path / "l0", tmp_path / "l1"
+    src.mkdir()
+    dst.mkdir()
+    for s in range(2):
+        write_l0_cdf(src / f"d{s}.cdf", simulate_telemetry(300, seed=s, start=f"2008-01-0{s + 1}T00:00:00"))
+    nw, why = run_mod._local_plan(run_mod.l0_files(src), None)
+    assert nw == 0 and why
+    res = apply_directory(src, dst, [cal], out_format="cdf", progress=False)
+    assert [r["records"] for r in res] == [300, 300]
+    err = capsys.readouterr().err
+    assert "calibrated in this process" in err and "--workers" in err
+    ref = calibrate_l0(src / "d1.cdf", [cal])
+    import cdflib
+
+    np.testing.assert_array_equal(cdflib.CDF(str(dst / "d1_l1.cdf")).varget("quality"), ref["quality"])
+    assert run_mod._local_plan(run_mod.l0_files(src), 1)[0] == 0
+    assert run_mod._local_plan(run_mod.l0_files(src), 2)[0] == 2
+
+
+def test_directory_mode_cli_leaves_no_process_behind(tmp_path):
+    """A local cluster started by the CLI is shut down: no worker of it outlives the command."""
+    psutil = pytest.importorskip("psutil")
+    src, dst = tmp_path / "l0", tmp_path / "l1"
+    src.mkdir()
+    dst.mkdir()
+    for s in range(2):
+        write_l0_csv(src / f"d{s}.csv", simulate_telemetry(200, seed=s, start=f"2008-01-0{s + 1}T00:00:00"))
+    files = write_fixtures(tmp_path)
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src") + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    p = subprocess.Popen([sys.executable, "-m", "fluxcal", "apply", str(src), "--ground", str(files["ground"]),
+                          "--offsets", str(files["offsets"]), "--out", str(dst), "--workers", "2", "--no-progress"],
+                         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    kids: set[int] = set()
+    while p.poll() is None:
+        try:
+            kids |= {c.pid for c in psutil.Process(p.pid).children(recursive=True)}
+        except psutil.Error:
+            pass
+        time.sleep(0.05)
+    _, err = p.communicate()
+    assert p.returncode == 0, err
+    assert sorted(f.name for f in dst.iterdir()) == ["d0_l1.cdf", "d1_l1.cdf"]
+    deadline = time.time() + 10
+    while time.time() < deadline and any(psutil.pid_exists(k) and psutil.Process(k).status() != "zombie"
+                                         for k in kids):
+        time.sleep(0.1)
+    alive = [k for k in kids if psutil.pid_exists(k) and psutil.Process(k).status() != "zombie"]
+    assert kids and not alive, alive
+
+
+@pytest.mark.parametrize(("n", "block", "noise"), [(5000, 777, 0.0), (4096, 1000, 0.5), (64, 7, 0.1)])
+def test_streamed_simulation_is_the_in_memory_one(tmp_path, n, block, noise):
+    """simulate telemetry block by block: the same samples, and byte-identical CSV (and equal CDF) files."""
+    import cdflib
+
+    from fluxcal.simulate.telemetry import iter_telemetry, write_l0_stream
+
+    a = simulate_telemetry(n, seed=n, noise_nT=noise, saturation_spikes=5)
+    blocks = list(iter_telemetry(n, seed=n, noise_nT=noise, saturation_spikes=5, block=block))
+    for k in ("time_ns", "range", "digits", "temperature_C", "b_sc", "b_mirror", "saturated"):
+        np.testing.assert_array_equal(np.concatenate([getattr(b, k) for b in blocks]), getattr(a, k), err_msg=k)
+    write_l0_csv(tmp_path / "a.csv", a)
+    s = write_l0_stream(tmp_path / "b.csv", iter(blocks), truth=tmp_path / "truth.csv")
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+    assert s == {"samples": n, "ranges": sorted(set(a.range.tolist())), "saturated": int(a.saturated.sum())}
+    with open(tmp_path / "truth.csv") as fh:
+        rows = list(csv.reader(fh))
+    assert len(rows) == n + 1 and float(rows[-1][1]) == pytest.approx(a.b_sc[-1, 0], rel=1e-8)
+    write_l0_cdf(tmp_path / "a.cdf", a)
+    write_l0_stream(tmp_path / "b.cdf", iter(blocks))
+    x, y = cdflib.CDF(str(tmp_path / "a.cdf")), cdflib.CDF(str(tmp_path / "b.cdf"))
+    for v in x.cdf_info().zVariables:
+        np.testing.assert_array_equal(x.varget(v), y.varget(v), err_msg=v)
+        assert str(x.varattsget(v)) == str(y.varattsget(v))
+    assert not list(tmp_path.glob(".*part*"))

@@ -1,7 +1,8 @@
 """Published values behind the pipeline: Table 1 (ranges, resolution) against Table 6 (sensitivities).
 
-Source: Shimizu et al., *Ground calibration of the SELENE Lunar Magnetometer*, Table 1
-(dynamic range ±64, ±256, ±1024, ±65536 nT; 16-bit resolution 0.002, 0.008, 0.03, 2.0 nT)
+Source: Shimizu, H., et al.: Ground calibration of the high-sensitivity SELENE lunar magnetometer LMAG,
+Earth Planets Space, 60, 353–363, 2008, Table 1 (dynamic range ±64, ±256, ±1024, ±65536 nT; 16-bit
+resolution 0.002, 0.008, 0.03, 2.0 nT)
 and Table 6 (sensitivities A in nT/digit).
 """
 

@@ -143,7 +143,7 @@ def test_sigkill_during_inflight_fit_leaves_no_output_and_rerun_is_identical(inp
 def test_sigkill_inside_the_atomic_write(inputs, tmp_path, command, moment):
     """Killed with the data written (in fsync) or just before the rename: no new output, the old one intact."""
     d = inputs["root"]
-    argv = _commands(d, tmp_path / "OUT.json")[command]
+    argv = [*_commands(d, tmp_path / "OUT.json")[command], "--overwrite"]  # an existing output: --overwrite
     target = _target(argv)
     old = b"previous output, must survive\n"
     target.write_bytes(old)

@@ -68,3 +68,15 @@ def test_browser_check_detects_errors(tmp_path):
     res = check_in_browser(page)
     assert res.check == "broken" and res.broken == 1
     assert res.console_errors
+
+
+@pytest.mark.browser
+def test_report_prints_to_pdf(tmp_path):
+    """The PDF export: Chromium prints the page (figures embedded) to a PDF of at least one page."""
+    require_chromium()
+    from fluxcal.report.browser import export_pdf
+
+    page = _small_report().write(tmp_path)
+    pdf = export_pdf(page, tmp_path / "report.pdf").read_bytes()
+    assert pdf.startswith(b"%PDF-") and pdf.count(b"/Type /Page") >= 2   # the page tree and at least one page
+    assert len(pdf) > 5000                                                 # the two figures are in it

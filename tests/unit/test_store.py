@@ -127,8 +127,8 @@ def test_store_cli_and_apply_from_store(tmp_path, files):
     assert run_cli(["store", "export", "1", "--db", db, "--out", exp]).code == 0
     assert (exp / "RESULT.json").read_bytes() == files["ground"].read_bytes()
     l0 = tmp_path / "l0.csv"
-    assert run_cli(["simulate", "telemetry", "--out", l0, "--samples", "300",
-                    "--calibration-dir", tmp_path]).code == 0
+    assert run_cli(["simulate", "telemetry", "--out", l0, "--samples", "300",   # replaces the same files
+                    "--calibration-dir", tmp_path, "--overwrite"]).code == 0
     r1 = run_cli(["apply", l0, "--store", db, "--out", tmp_path / "a.csv"])
     r2 = run_cli(["apply", l0, "--ground", files["ground"], "--offsets", files["offsets"], "--alignment",
                   files["alignment"], "--out", tmp_path / "b.csv"])

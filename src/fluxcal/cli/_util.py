@@ -5,15 +5,39 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-__all__ = ["add_command", "parse_floats", "positive_int"]
+__all__ = ["HelpFormatter", "LazyModule", "OUTPUT_RULES", "add_command", "parse_floats", "positive_int"]
+
+
+#: The output rules, printed at the end of every command's ``--help``.
+OUTPUT_RULES = ("outputs: missing parent folders are created; an existing output file is refused unless "
+                "--overwrite is given,\n  and an input of the command is never overwritten; all outputs are "
+                "written together at the end, or none.")
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Keeps the description's line breaks and shows every option's default (unless its help already does)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if ("default" in text.lower() or not action.option_strings or default is None
+                or default is argparse.SUPPRESS or isinstance(default, bool)):
+            return text
+        return f"{text} (default: %(default)s)" if text else "(default: %(default)s)"
 
 
 def add_command(group: Any, name: str, help: str, example: str, description: str | None = None,
                 ) -> argparse.ArgumentParser:
-    """Add a sub-command whose ``--help`` ends with a worked example."""
-    return group.add_parser(
+    """Add a sub-command whose ``--help`` shows every default and ends with a worked example and the output rules.
+
+    Every command gets ``--overwrite`` (see :mod:`fluxcal.io.guard`).
+    """
+    p = group.add_parser(
         name, help=help, description=description or help,
-        epilog=f"example:\n  {example}", formatter_class=argparse.RawDescriptionHelpFormatter)
+        epilog=f"example:\n  {example}\n\n{OUTPUT_RULES}", formatter_class=HelpFormatter)
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace existing output files (never an input of this command)")
+    return p
 
 
 def parse_floats(text: str, n: int, option: str) -> list[float]:
@@ -43,3 +67,16 @@ def positive_int(text: str) -> int:
     if v < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, found {text!r}")
     return v
+
+
+class LazyModule:
+    """A module imported on first attribute access: ``np = LazyModule("numpy")`` at the top of a CLI
+    module keeps ``fluxcal --help`` (which imports every CLI module to build the parser) free of numpy."""
+
+    def __init__(self, name: str) -> None:
+        self._name = name
+
+    def __getattr__(self, attr: str) -> Any:
+        import importlib
+
+        return getattr(importlib.import_module(self._name), attr)

@@ -43,6 +43,9 @@ def _field(args: argparse.Namespace) -> int:
         raise InputError("--current", None, "a finite current in amperes", repr(args.current))
     _check_limit(args.current, getattr(model, "max_current_A", None), model.name)
     B, G = model.field_and_gradient(np.array(at), current=args.current)
+    if not (np.all(np.isfinite(B)) and np.all(np.isfinite(G))):
+        raise InputError("--at", None, "a point where the model's field is finite (metres, not far beyond the "
+                         "map)", f"{args.at!r} gives a non-finite field", "check the units of --at (metres)")
     cur = model.current_A if args.current is None else float(args.current)
     out = {"B_nT": B.tolist(), "gradient_nT_per_m": G.tolist(), "F_nT": float(np.linalg.norm(B)),
            "position_m": at, "current_A": cur, "model": model.name,
@@ -160,10 +163,14 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.set_defaults(func=_truncation)
 
     p = add_command(groups["simulate"], "coilmap", "simulate the SAM-C turntable map of Fig. 7 (with known truth)",
-                    "fluxcal simulate coilmap --truth loops-a --seed 1 --out coilmap")
+                    "fluxcal simulate coilmap --model loops-a --seed 1 --out coilmap")
     p.add_argument("--out", required=True, help="folder for map.toml, map.csv, truth.json (and truth.toml)")
-    p.add_argument("--truth", default="selene-samc-a",
-                   help="selene-samc-a|selene-samc-b (Table 9), loops-a|loops-b (Biot-Savart loops), or a model TOML")
+    p.add_argument("--model", dest="truth", default="selene-samc-a",
+                   help="the true coil: selene-samc-a|selene-samc-b (Table 9), loops-a|loops-b (Biot-Savart loops), "
+                        "or a model TOML (default selene-samc-a)")
+    # --truth names an output (the known truth) in every other simulator; here it was the input model: kept
+    # as a hidden alias of --model so that existing scripts run
+    p.add_argument("--truth", dest="truth", help=argparse.SUPPRESS)
     p.add_argument("--instrument", default="selene-lmag", help="profile with the [map_experiment] section")
     p.add_argument("--current", type=float, default=2.0, help="current magnitude, A (the map uses +I and -I)")
     p.add_argument("--noise-nT", type=float, default=0.05, help="sensor noise per component, nT (1 sigma)")

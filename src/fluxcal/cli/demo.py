@@ -32,21 +32,23 @@ def _existing(path: str | None, option: str) -> Path | None:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from fluxcal import __version__
-    from fluxcal.report import build
-    from fluxcal.report.html import Report
+    from fluxcal.experiments.results import load_user_results
+    from fluxcal.report.build import build_report
 
     files = {k: _existing(getattr(args, k), f"--{k.replace('_', '-')}") for k in
-             ("ground", "ground_campaign", "offsets", "shield_campaign", "sweep", "alignment", "l1")}
+             ("ground", "ground_campaign", "offsets", "shield_campaign", "sweep", "sensitivity", "alignment",
+              "inflight_offsets", "l1")}
+    files["scalar"] = _existing(args.scalar_file, "--scalar")
     models: dict[str, Path] = {}
     for spec in args.coil_model or []:
         label, sep, path = spec.partition("=")
         if not sep or not label:
             raise InputError("--coil-model", None, "LABEL=MODEL.toml (e.g. A=SAMC-A.toml)", repr(spec))
         models[label] = _existing(path, "--coil-model") or Path(path)
-    if not any(files[k] for k in ("ground", "offsets", "alignment", "l1")) and not models:
+    if not any(files[k] for k in ("ground", "offsets", "alignment", "inflight_offsets", "scalar", "l1")) \
+            and not models:
         raise InputError("fluxcal report", None, "at least one of --ground, --offsets, --coil-model, --alignment, "
-                         "--l1", "none")
+                         "--inflight-offsets, --scalar, --l1", "none")
     if files["ground_campaign"] and not files["ground"]:
         raise InputError("--ground-campaign", None, "--ground RESULT.json beside it", "no --ground")
     if (files["shield_campaign"] or files["sweep"]) and not files["offsets"]:
@@ -54,28 +56,42 @@ def _cmd_report(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(str(out), None, "an output folder", "a file")
-    rep = Report(args.title or f"fluxcal {__version__}: calibration report",
-                 "Calibration results set beside the seed paper's printed values where the paper has them.")
-    if files["ground"]:
-        build.ground_section(rep, files["ground"], files["ground_campaign"])
-    if files["offsets"]:
-        build.offsets_section(rep, files["offsets"], files["ground"], files["shield_campaign"], files["sweep"])
-    if models:
-        build.coils_section(rep, models, paper=False)
-    if files["alignment"]:
-        build.alignment_section(rep, files["alignment"], budget=args.budget)
-    if files["l1"]:
-        build.telemetry_section(rep, files["l1"])
+    results = load_user_results(**files, coil_models=models, budget=args.budget, title=args.title or "")
+    report = build_report(results, "Calibration results with their uncertainties, checked against the "
+                                   "requirements and set beside the seed paper's printed values where it has them.")
     out.mkdir(parents=True, exist_ok=True)
-    page = rep.write(out)
+    page = report.write(out)
     print(f"report: {page}")
+    if args.pdf:
+        import tempfile
+
+        from fluxcal.io import atomic_write
+        from fluxcal.io.guard import no_session
+        from fluxcal.report.browser import export_pdf
+
+        with tempfile.TemporaryDirectory(prefix="fluxcal-report-pdf-") as tmp, no_session():
+            data = export_pdf(report.write(tmp), Path(tmp) / "report.pdf").read_bytes()
+        with atomic_write(out / "report.pdf", "wb") as fh:
+            fh.write(data)
+        print(f"pdf: {out / 'report.pdf'}")
     if args.check:
+        import tempfile
+
+        from fluxcal.io import atomic_write
+        from fluxcal.io.guard import no_session
         from fluxcal.report.browser import check_in_browser
 
-        res = check_in_browser(page, out / "report-screenshot.png")
+        # the command's outputs are published together at its end: check a copy written now
+        with tempfile.TemporaryDirectory(prefix="fluxcal-report-check-") as tmp, no_session():
+            res = check_in_browser(report.write(tmp), Path(tmp) / "screenshot.png")
+            shot = res.screenshot.read_bytes() if res.screenshot is not None else None
+        if shot is not None:
+            with atomic_write(out / "report-screenshot.png", "wb") as fh:
+                fh.write(shot)
         print(f"browser check: {res.check} ({res.figures} figures, {res.tables} tables, "
+              f"{res.overview_rows} requirements, {res.provenance_rows} provenance rows, "
               f"{len(res.console_errors)} console errors)")
-        if res.check != "ok" or res.console_errors:
+        if res.check != "ok" or res.console_errors or res.overview_rows < 1 or res.provenance_rows < 1:
             return 1
     return 0
 
@@ -99,11 +115,15 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--offsets", help="OFFSETS.json of `fluxcal offset fit` (Table 7)")
     p.add_argument("--shield-campaign", help="the shield CAMPAIGN.toml, to redraw Fig. 5")
     p.add_argument("--sweep", help="the sensitivity SWEEP.toml of `offset temperature`, to redraw Fig. 6")
+    p.add_argument("--sensitivity", help="the JSON of `offset temperature` (its diagnosis and alpha, with --sweep)")
     p.add_argument("--coil-model", action="append", metavar="LABEL=MODEL.toml",
                    help="a fitted coil model (Table 9 when LABEL is A or B; Fig. 9); repeatable")
     p.add_argument("--alignment", help="ALIGNMENT.json of `fluxcal inflight fit` (time series)")
     p.add_argument("--budget", action="store_true", help="include the in-flight error budget beside eqs. 24-27")
-    p.add_argument("--l1", help="an L1 CDF of `fluxcal apply` (quality flags)")
+    p.add_argument("--inflight-offsets", help="OFFSETS.json of `fluxcal offset inflight` (natural-field offsets)")
+    p.add_argument("--scalar", dest="scalar_file", metavar="SCALAR", help="SCALAR.json of `fluxcal scalar fit`")
+    p.add_argument("--l1", help="an L1 file of `fluxcal apply` (.cdf, .csv or .nc): field, quality flags, sigmas")
     p.add_argument("--title", help="report title")
     p.add_argument("--check", action="store_true", help="render the page in headless Chromium and check it")
+    p.add_argument("--pdf", action="store_true", help="also print the report to report.pdf (headless Chromium)")
     p.set_defaults(func=_cmd_report)

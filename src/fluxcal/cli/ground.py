@@ -25,8 +25,8 @@ def _ranges(text: str | None, option: str) -> list[int] | None:
 
 
 def _fit(args: argparse.Namespace) -> int:
+    from fluxcal.calibration.documents import GroundDocument
     from fluxcal.ground import GroundFitter, load_campaign
-    from fluxcal.io import write_json
 
     if args.bootstrap < 0:
         raise InputError("--bootstrap", None, "a number of resamples >= 0", str(args.bootstrap))
@@ -39,7 +39,7 @@ def _fit(args: argparse.Namespace) -> int:
                           random_state=args.seed, ranges=_ranges(args.ranges, "--ranges"))
     result = fitter.fit(campaign)
     if args.out is not None:
-        write_json(args.out, result.to_dict())
+        GroundDocument.from_result(result, str(args.out)).to_json(args.out)
     if args.print:
         sys.stdout.write(result.format_tables())
     return 0

@@ -50,9 +50,9 @@ def _budget(args: argparse.Namespace) -> int:
 
 
 def _fit(args: argparse.Namespace) -> int:
+    from fluxcal.calibration.documents import AlignmentDocument
     from fluxcal.inflight import alignment_document, fit_events, parse_free
     from fluxcal.inflight.model import resolve_profile
-    from fluxcal.io import write_json
 
     out = Path(args.out)
     _check_out(out)
@@ -72,7 +72,7 @@ def _fit(args: argparse.Namespace) -> int:
     for w in caught:
         _warn_line(w)
     doc = alignment_document(fit, prof.name, __version__, bandwidth_s=bandwidth)
-    write_json(out, doc)
+    AlignmentDocument.from_dict(doc, str(out)).to_json(out)
     print(f"{out}: {fit.events.n_events} event(s), chi2_reduced {fit.chi2_reduced:.3g}, "
           + ", ".join(f"{k} {v:.4g} ± {s:.2g}" for (k, v), s in zip(fit.estimate_dict().items(),
                                                                    fit.sigma_dict().values())))
@@ -104,12 +104,12 @@ def _simulate(args: argparse.Namespace) -> int:
                         current_A=_num(args.current, "--current"),
                         noise_nT=_num(args.noise_nT, "--noise-nT"), spacing_s=_num(args.spacing_s, "--spacing-s"),
                         offset_deg=tuple(off),
-                        drift_pp_deg=tuple(drift), offset_m=tuple(offm))
+                        drift_pp_deg=tuple(drift), offset_m=tuple(offm), lazy=True)  # samples made as written
     truth_path = Path(args.truth) if args.truth else out.with_name(out.stem + "-truth.json")
     sim.write_csv(out, utc=not args.no_utc)
     write_json(truth_path, {"instrument": sim.config["instrument"], "fluxcal_version": __version__,
                             "config": sim.config, "truth": sim.truth.to_dict()})
-    print(f"{out}: {n_events} event(s), {sim.columns['time_s'].size} samples; truth in {truth_path}")
+    print(f"{out}: {n_events} event(s), {sim.n_samples} samples; truth in {truth_path}")
     return 0
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import re
 import sys
 import warnings
 from collections.abc import Sequence
@@ -29,14 +30,27 @@ GROUPS = {
     "scalar": "vector calibration against a scalar reference",
     "store": "the calibration store (history, import, export)",
     "simulate": "simulators of every experiment, with known truth",
+    "calibration": "calibrations of any fluxgate (IMAP MAG CDF, CAL.json, SELENE documents): show",
 }
 
 #: Modules that register commands; each has ``register(groups, top)``.
-MODULES = ("coil", "ground", "offset", "inflight", "natural", "pipeline", "demo")
+MODULES = ("coil", "ground", "offset", "inflight", "natural", "pipeline", "demo", "info", "calibration")
+
+#: A value that starts with '-' but is a number or a list of numbers (``-1.5,0,6``, ``-1e-3``, ``-inf``):
+#: argparse must take it as the option's value, not as an unknown option.
+_NEGATIVE_VALUES = re.compile(r"^-(?:\d|\.\d|inf|nan)[\w.,:;+\- ]*$", re.IGNORECASE)
 
 
 class _OneLineParser(argparse.ArgumentParser):
-    """An argument parser whose usage errors are one stderr line (exit 2), like every other bad input."""
+    """An argument parser whose usage errors are one stderr line (exit 2), like every other bad input.
+
+    Negative numbers and comma-separated lists of them are values everywhere (``--at -1.5,0,6``).
+    """
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_VALUES
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see '{self.prog} --help')\n")
@@ -58,14 +72,30 @@ def build_parser() -> argparse.ArgumentParser:
         gp.set_defaults(func=None, _group_parser=gp)
     for mod in MODULES:
         importlib.import_module(f"fluxcal.cli.{mod}").register(groups, top)
+    from fluxcal.cli._safety import add_fit_options, show_defaults
+
+    add_fit_options(groups)
+    show_defaults(parser)
     return parser
 
 
 def _one_line_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
                       file: TextIO | None = None, line: str | None = None) -> None:
-    """Show a warning as one stderr line (``fluxcal: warning: Category: text``), not two."""
+    """Show a warning as one stderr line (``fluxcal: warning: Category: text``), not two.
+
+    During a command the lines are held and shown when it succeeds: a refused command prints its one
+    error line only (the warnings of a computation that is then refused would only mislead).
+    """
     text = " ".join(str(message).split())
-    print(f"fluxcal: warning: {category.__name__}: {text}", file=file if file is not None else sys.stderr)
+    line = f"fluxcal: warning: {category.__name__}: {text}"
+    if _HELD and file is None:
+        _HELD[-1].append(line)
+        return
+    print(line, file=file if file is not None else sys.stderr)
+
+
+#: Warning lines held per running command (a stack: the demo's steps nest).
+_HELD: list[list[str]] = []
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -75,7 +105,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     with warnings.catch_warnings():
         warnings.showwarning = _one_line_warning
-        return _main(argv)
+        _HELD.append([])
+        try:
+            code = _main(argv)
+        except KeyboardInterrupt:  # Ctrl-C while the parser was being built: nothing was started
+            print("fluxcal: interrupted (SIGINT); no output was written", file=sys.stderr)
+            code = 130
+        finally:
+            held = _HELD.pop()
+        if code == 0:
+            for line in held:
+                print(line, file=sys.stderr)
+        return code
 
 
 def _main(argv: Sequence[str] | None = None) -> int:
@@ -87,20 +128,39 @@ def _main(argv: Sequence[str] | None = None) -> int:
         gp.print_help(sys.stdout)           # the help is information; the error is one stderr line
         print(f"{gp.prog}: error: a command is required (see '{gp.prog} --help')", file=sys.stderr)
         return 2
+    from fluxcal.cli import _safety
+
+    restore = _safety.install_signal_handlers()
     try:
-        return int(func(args) or 0)
+        with _safety.session_for(args) as session:
+            _safety.preflight(args, session)
+            with _safety.fit_output(args) as report:
+                code = int(func(args) or 0)
+            if code != 0:
+                raise _safety.Failed(code)
+        report()  # after the outputs are published: the fit's summary (or --json document)
+        return code
+    except _safety.Failed as exc:
+        return exc.code
     except FluxcalError as exc:
         print(f"fluxcal: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("fluxcal: interrupted", file=sys.stderr)
-        return 130
-    except Exception as exc:  # an internal error, not the user's
+    except KeyboardInterrupt as exc:
+        print(f"fluxcal: interrupted ({_safety.signal_name(exc)}); no output was written", file=sys.stderr)
+        return _safety.interrupt_status(exc)
+    except Exception as exc:
+        msg = _safety.bad_input_message(exc, args)
+        if msg is not None and not os.environ.get("FLUXCAL_DEBUG"):
+            print(f"fluxcal: error: {msg}", file=sys.stderr)
+            return 2
         if os.environ.get("FLUXCAL_DEBUG"):
             raise
+        # an internal error, not the user's
         print(f"fluxcal: internal error: {type(exc).__name__}: {' '.join(str(exc).split())} "
               "(set FLUXCAL_DEBUG=1 for the traceback and please report it)", file=sys.stderr)
         return 1
+    finally:
+        restore()
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -7,12 +7,11 @@ import argparse
 import math
 from typing import Any
 
-import numpy as np
-
 from fluxcal import __version__
-from fluxcal.cli._util import add_command, parse_floats
+from fluxcal.cli._util import LazyModule, add_command, parse_floats
 from fluxcal.errors import InputError
-from fluxcal.pipeline.calibration import read_json
+
+np = LazyModule("numpy")  # imported on first use: --help stays free of numpy
 
 __all__ = ["offsets_document", "register", "scalar_document"]
 
@@ -159,7 +158,8 @@ def offsets_document(res: Any, data: Any, profile_name: str, rng: int) -> dict[s
 
 
 def _offset_inflight(args: argparse.Namespace) -> int:
-    from fluxcal.io.atomic import write_json
+    from fluxcal.calibration.documents import OffsetsDocument
+    from fluxcal.io.bounds import check_document_files
     from fluxcal.natural._data import read_natural
     from fluxcal.natural.davis_smith import estimate_offsets
 
@@ -167,6 +167,7 @@ def _offset_inflight(args: argparse.Namespace) -> int:
     rng = args.range if args.range is not None else int(prof.raw.get("default_range", 0))
     if rng not in prof.ranges:
         raise InputError("--range", None, f"a range of {prof.name} ({', '.join(map(str, prof.ranges))})", rng)
+    check_document_files(ground=args.ground, offsets=args.previous)  # physical bounds on every value
     for opt, val, lo in (("--interval-s", args.interval_s, 0.0), ("--min-rotation", args.min_rotation, 0.0),
                          ("--max-compressibility", args.max_compressibility, 0.0)):
         if not (math.isfinite(val) and val > lo):
@@ -193,44 +194,31 @@ def _offset_inflight(args: argparse.Namespace) -> int:
     tab["offset_nT"] = dict(zip(_XYZ, o.tolist(), strict=True))
     tab["offset_sigma_nT"] = dict(zip(_XYZ, np.sqrt(np.diag(cov)).tolist(), strict=True))
     tab["offset_covariance_nT2"] = cov.tolist()
-    write_json(args.out, doc)
+    OffsetsDocument.from_dict(doc, str(args.out)).to_json(args.out)
     return 0
 
 
 def _c_epsilon(args: argparse.Namespace, prof: Any) -> np.ndarray:
-    from fluxcal.geometry import c_epsilon
+    """Cε of the ground result's average angles (--ground), else of the profile's."""
+    from fluxcal.calibration.documents import GroundDocument
+    from fluxcal.geometry import c_epsilon_from_angles
+    from fluxcal.profile import SENSOR_ANGLE_KEYS
 
-    angles = prof.sensor_angles_deg
     if args.ground:
-        g = read_json(args.ground)
-        try:
-            angles = {k: float(g["average"]["sensor_angles_deg"][k])
-                      for k in ("phi_x", "phi_y", "phi_z", "theta_x", "theta_y", "theta_z")}
-        except (KeyError, TypeError, ValueError):
-            raise InputError(str(args.ground), "key 'average.sensor_angles_deg'",
-                             "the six sensor angles phi_x..theta_z in degrees", "missing or not numbers") from None
-    phi = np.deg2rad([angles["phi_x"], angles["phi_y"], angles["phi_z"]])
-    theta = np.deg2rad([angles["theta_x"], angles["theta_y"], angles["theta_z"]])
-    return c_epsilon(phi, theta)
+        return np.array(GroundDocument.from_json(args.ground).c_epsilon)
+    return c_epsilon_from_angles(np.deg2rad([prof.sensor_angles_deg[k] for k in SENSOR_ANGLE_KEYS]))
 
 
 
 
 def _previous_offsets(path: str, rng: int, instrument: str | None = None) -> np.ndarray:
-    d = read_json(path)
-    inst = d.get("instrument") if isinstance(d, dict) else None
-    if instrument is not None and inst is not None and inst != instrument:
-        raise InputError(str(path), "key 'instrument'", f"offsets of {instrument!r} (--instrument)", repr(inst),
+    from fluxcal.calibration.documents import OffsetsDocument
+
+    d = OffsetsDocument.from_json(path)
+    if instrument is not None and d.instrument is not None and d.instrument != instrument:
+        raise InputError(str(path), "key 'instrument'", f"offsets of {instrument!r} (--instrument)", repr(d.instrument),
                          "use the OFFSETS.json of this instrument")
-    try:
-        tab = d["ranges"][str(rng)]["offset_nT"]
-        vals = np.array([float(tab[a]) for a in _XYZ])
-    except (KeyError, TypeError, ValueError):
-        raise InputError(str(path), f"key 'ranges.{rng}.offset_nT'", "offsets x, y, z in nT",
-                         "missing or not numbers") from None
-    if not np.all(np.isfinite(vals)):
-        raise InputError(str(path), f"key 'ranges.{rng}.offset_nT'", "finite numbers", vals.tolist())
-    return vals
+    return np.array(d.range(rng, "the range in use").offset_nT)
 
 
 def _parse_hold(text: str) -> dict[str, float | None]:
@@ -290,26 +278,15 @@ def scalar_document(res: Any, data: Any, instrument: str) -> dict[str, Any]:
 
 
 def _scalar_prior(path: str) -> np.ndarray:
+    from fluxcal.calibration.documents import ScalarDocument
     from fluxcal.natural.scalar import PARAMETER_NAMES
 
-    d = read_json(path)
-    tab = d.get("parameters") if isinstance(d, dict) else None
-    if not isinstance(tab, dict):
-        raise InputError(str(path), "key 'parameters'", "an object with the nine scalar-calibration parameters",
-                         "missing")
-    vals = []
-    for k in PARAMETER_NAMES:
-        v = tab.get(k)
-        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
-            raise InputError(str(path), f"key 'parameters.{k}'", "a finite number", repr(v))
-        vals.append(float(v))
-    if not all(v > 0 for v in vals[:3]):
-        raise InputError(str(path), "key 'parameters.scale_*'", "positive scales", vals[:3])
-    return np.array(vals)
+    d = ScalarDocument.from_json(path)
+    return np.array([d.parameters[ScalarDocument.NAMES.index(k)] for k in PARAMETER_NAMES])
 
 
 def _scalar_fit(args: argparse.Namespace) -> int:
-    from fluxcal.io.atomic import write_json
+    from fluxcal.calibration.documents import ScalarDocument
     from fluxcal.natural._data import read_natural
     from fluxcal.natural.scalar import fit_scalar
 
@@ -320,7 +297,7 @@ def _scalar_fit(args: argparse.Namespace) -> int:
     data = read_natural(args.data, need_scalar=True, min_rows=1, field=args.field, scalar=args.scalar)
     res = fit_scalar(data.b, data.f, hold=hold, prior=prior, tolerance_nT=args.tolerance_nT,
                      covariance=args.covariance, source=str(args.data))
-    write_json(args.out, scalar_document(res, data, args.instrument))
+    ScalarDocument.from_dict(scalar_document(res, data, args.instrument), str(args.out)).to_json(args.out)
     return 0
 
 

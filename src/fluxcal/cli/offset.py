@@ -50,7 +50,8 @@ def _nonneg(text: str) -> float:
 
 
 def _cmd_fit(args: argparse.Namespace) -> int:
-    from fluxcal.io import write_json
+    from fluxcal.calibration.documents import OffsetsDocument
+    from fluxcal.io.bounds import check_document_files
     from fluxcal.offsets.campaign import (
         fit_shield_campaign,
         load_calibration,
@@ -62,11 +63,12 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     camp = read_shield_campaign(args.campaign)
     ranges = sorted(set(camp.range.tolist()))
     cal = load_calibration(camp.profile, args.ground, ranges)
+    check_document_files(ground=args.ground)  # physical bounds on every value
     models = read_sensitivity_models(args.sensitivity) if args.sensitivity else None
     results = fit_shield_campaign(camp, cal, reference_C=args.reference_C, alpha=args.alpha,
                                   temperature_fit=not args.no_temperature_fit, tolerance_C=args.block_tolerance_C)
     doc = offsets_document(results, camp.profile, cal, models, version=__version__)
-    write_json(args.out, doc)
+    OffsetsDocument.from_dict(doc, str(args.out)).to_json(args.out)
     return 0
 
 

@@ -34,22 +34,48 @@ def _sets(args: argparse.Namespace) -> list[Any]:
 
         if args.ground or args.offsets or args.alignment:
             raise InputError("--store", None, "either --store or --ground/--offsets files", "both")
-        inst = load_profile(args.instrument or "selene-lmag").name
         with CalibrationStore(args.store, create=False) as st:
-            return st.select(inst)
+            if args.instrument:
+                inst = load_profile(args.instrument).name
+            else:  # the store's only instrument; never a silent default
+                have = sorted({s.instrument for s in st.list()})
+                if len(have) != 1:
+                    raise InputError("--instrument", None, f"the instrument to select ({', '.join(have) or 'none'} "
+                                     "stored)", "none given")
+                inst = have[0]
+            lay = st.layers(inst, alignment_source=args.alignment_source)
+        for line in lay.report_lines():  # which set supplied each kind (stderr: stdout stays the JSON summary)
+            print(f"fluxcal: apply: {line}", file=sys.stderr)
+        for w in lay.warnings:
+            print(f"fluxcal: warning: {w}", file=sys.stderr)
+        return lay.calibrations
     if not args.ground or not args.offsets:
         missing = "--ground" if not args.ground else "--offsets"
         raise InputError(missing, None, "a calibration file (or --store DB)", "none given")
-    return [load_calibration(args.ground, args.offsets, args.alignment, args.instrument,
-                             alignment_source=args.alignment_source)]
+    from fluxcal.io.bounds import check_document_files
+
+    check_document_files(args.ground, args.offsets, args.alignment)  # physical bounds on every value
+    cs = load_calibration(args.ground, args.offsets, args.alignment, args.instrument,
+                          alignment_source=args.alignment_source)
+    fb = cs.provenance.get("offset_fallback_ranges") or []
+    if fb:  # never silent: also recorded in the L1 (Calibration_offset_fallback_ranges)
+        print(f"fluxcal: warning: {args.offsets} holds no offsets of range(s) {', '.join(map(str, fb))}: the "
+              f"profile's nominal offsets are used there", file=sys.stderr)
+    return [cs]
 
 
 def _apply(args: argparse.Namespace) -> int:
     from fluxcal.pipeline.run import apply_directory, apply_file
 
+    if getattr(args, "calibration", None):  # contract section 7: one calibration file (IMAP CDF or CAL.json)
+        from fluxcal.cli.calibration import apply_with_calibration
+
+        return apply_with_calibration(args)
     l0 = Path(args.l0)
     if not l0.exists():
         raise InputError(str(l0), None, "an existing L0 file or folder", "no such file")
+    if l0.is_dir():
+        _folder_outputs(l0, args)
     sets = _sets(args)
     if l0.is_dir():
         res = apply_directory(l0, args.out, sets, out_format=args.format, scheduler=args.scheduler,
@@ -67,6 +93,32 @@ def _apply(args: argparse.Namespace) -> int:
     return 0
 
 
+def _folder_outputs(l0: Path, args: argparse.Namespace) -> None:
+    """Folder mode, before any work: one output per input, none of them existing (without --overwrite)
+    or an input; a --scheduler that is an address."""
+    import re
+
+    from fluxcal.io import guard
+    from fluxcal.pipeline.run import l0_files
+
+    if args.scheduler is not None and not re.fullmatch(r"([a-z]+://)?[\w.\-]+:\d{1,5}|[a-z]+://\S+",
+                                                       args.scheduler.strip()):
+        raise InputError("--scheduler", None, "a dask scheduler address such as tcp://host:8786",
+                         repr(args.scheduler))
+    seen: dict[str, Path] = {}
+    session = guard.current_session()
+    for f in l0_files(l0):
+        out = Path(args.out) / f"{f.stem}_l1.{args.format}"
+        if out.name in seen:
+            raise InputError(str(l0), None, "L0 files with distinct names (each gives <name>_l1." + args.format + ")",
+                             f"{seen[out.name].name} and {f.name} would both write {out.name}",
+                             "rename one of them or process them separately")
+        seen[out.name] = f
+        guard.check_output(out, opening=False)
+        if session is not None:
+            session.planned.append(out)
+
+
 def _store_path(args: argparse.Namespace) -> str:
     return args.db or os.environ.get(DEFAULT_STORE_ENV) or "calibrations.sqlite"
 
@@ -74,11 +126,16 @@ def _store_path(args: argparse.Namespace) -> str:
 def _store_import(args: argparse.Namespace) -> int:
     from fluxcal.store import CalibrationStore
 
+    kinds = {k: getattr(args, k, None) for k in ("ground", "offsets", "alignment", "scalar", "calibration")}
+    if not any(kinds.values()):
+        raise InputError("store import", None, "at least one of --ground, --offsets, --alignment, --scalar, "
+                         "--calibration", "none given")
     path = Path(_store_path(args))
     existed = path.exists()
     try:
-        with CalibrationStore(path) as st:
-            s = st.import_files(args.ground, args.offsets, args.alignment, name=args.name,
+        with CalibrationStore(path) as st:  # every document is read once and checked (bounds included) first
+            s = st.import_files(kinds["ground"], kinds["offsets"], kinds["alignment"], scalar=kinds["scalar"],
+                                calibration=kinds["calibration"], name=args.name,
                                 valid_from=args.valid_from, valid_to=args.valid_to, method=args.method,
                                 note=args.note, instrument=args.instrument)
     except BaseException:
@@ -108,9 +165,20 @@ def _store_list(args: argparse.Namespace) -> int:
 
 def _store_show(args: argparse.Namespace) -> int:
     from fluxcal.store import CalibrationStore
+    from fluxcal.store.show import set_numbers, set_values
 
     with CalibrationStore(_store_path(args), create=False) as st:
-        print(json.dumps(st.get(args.id).as_dict(), indent=2))
+        doc = st.get(args.id).as_dict()
+        texts = st.documents(args.id)
+        parsed = st.layer(args.id).docs  # validated: a general calibration as the model
+    doc["kinds"] = list(texts)
+    doc["values"] = set_values(parsed)  # the key numbers with sigmas, as lines
+    doc["numbers"] = set_numbers(parsed)  # the same numbers, machine-readable
+    if getattr(args, "documents", False):
+        from fluxcal.calibration.documents import parse_json_text
+
+        doc["documents"] = {k: parse_json_text(v, f"{_store_path(args)}#{args.id}/{k}") for k, v in texts.items()}
+    print(json.dumps(doc, indent=2))
     return 0
 
 
@@ -126,8 +194,7 @@ def _store_export(args: argparse.Namespace) -> int:
 def _simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from fluxcal.io import atomic_write
-    from fluxcal.simulate.telemetry import simulate_telemetry, write_calibration_files, write_l0_cdf, write_l0_csv
+    from fluxcal.simulate.telemetry import iter_telemetry, true_calibration, write_calibration_files, write_l0_stream
 
     out = Path(args.out)
     if out.suffix.lower() not in (".csv", ".cdf"):
@@ -141,19 +208,17 @@ def _simulate(args: argparse.Namespace) -> int:
         start = np.datetime64(args.start.rstrip("Z"), "ns")
     except ValueError:
         raise InputError("--start", None, "an ISO 8601 UTC time", repr(args.start)) from None
-    sim = simulate_telemetry(args.samples, seed=args.seed, noise_nT=args.noise_nT, instrument=args.instrument,
-                             start=str(start))
-    (write_l0_cdf if out.suffix.lower() == ".cdf" else write_l0_csv)(out, sim)
-    files = write_calibration_files(cal_dir, sim.calibration)
-    if args.truth:
-        t = np.datetime_as_string(sim.time_ns.astype("datetime64[ns]"), unit="ns")
-        with atomic_write(args.truth) as fh:
-            fh.write("time,bx_sc,by_sc,bz_sc,bx_sensor,by_sensor,bz_sensor\n")
-            for i in range(len(t)):
-                b, m = sim.b_sc[i], sim.b_mirror[i]
-                fh.write(f"{t[i]}Z,{b[0]:.9g},{b[1]:.9g},{b[2]:.9g},{m[0]:.9g},{m[1]:.9g},{m[2]:.9g}\n")
-    print(json.dumps({"l0": str(out), "samples": int(sim.time_ns.size), "ranges": sorted(set(sim.range.tolist())),
-                      "saturated": int(sim.saturated.sum()), **{k: str(v) for k, v in files.items()}}))
+    from fluxcal.io.tables import check_time_span
+
+    check_time_span(args.start.rstrip("Z"), start, "--start", None, args.start)
+    if start + np.timedelta64(10 * args.samples, "s") < start or str(start)[:4] > "2261":
+        raise InputError("--start", None, "a start that leaves the whole simulation before 2262", repr(args.start))
+    cal = true_calibration(args.instrument)
+    blocks = iter_telemetry(args.samples, seed=args.seed, noise_nT=args.noise_nT, instrument=args.instrument,
+                            start=str(start), cal=cal)
+    summary = write_l0_stream(out, blocks, truth=args.truth)  # block by block: memory bounded by one block
+    files = write_calibration_files(cal_dir, cal)
+    print(json.dumps({"l0": str(out), **summary, **{k: str(v) for k, v in files.items()}}))
     return 0
 
 
@@ -167,13 +232,17 @@ def register(groups: dict[str, Any], top: Any) -> None:
                                 "*.csv/*.cdf in it is processed in parallel on dask.distributed into the folder "
                                 "--out.")
     p.add_argument("l0", metavar="L0", help="L0 file (CSV or ISTP CDF) or a folder of them")
-    p.add_argument("--ground", help="RESULT.json of `fluxcal ground fit`")
-    p.add_argument("--offsets", help="OFFSETS.json of `fluxcal offset fit` / `offset inflight`")
+    p.add_argument("--ground", help="RESULT.json of `fluxcal ground fit` (required, with --offsets, unless --store "
+                                    "or --calibration is given)")
+    p.add_argument("--offsets", help="OFFSETS.json of `fluxcal offset fit` / `offset inflight` (required, with "
+                                     "--ground, unless --store or --calibration is given)")
     p.add_argument("--alignment", help="ALIGNMENT.json of `fluxcal inflight fit` (default: nominal attitude)")
     p.add_argument("--alignment-source", choices=("events", "trend", "joint"), default="events",
                    help="interpolate the per-event alignments (default), their smoothed trend, or hold the joint "
                         "estimate of all events")
     p.add_argument("--store", metavar="DB", help="take the calibrations valid at each sample from this store")
+    p.add_argument("--calibration", metavar="CAL", help="one calibration file: IMAP MAG's L1B calibration CDF "
+                   "(for an IMAP MAG L1A CDF) or fluxcal's CAL.json (instead of --ground/--offsets/--alignment)")
     p.add_argument("--instrument", help="instrument profile (default: the calibration files' instrument)")
     p.add_argument("--out", required=True, help="L1 output: .csv, .cdf or .nc (a folder for a folder L0)")
     p.add_argument("--chunk-size", type=positive_int, default=1 << 18, help="records per chunk (default 262144)")
@@ -187,16 +256,28 @@ def register(groups: dict[str, Any], top: Any) -> None:
 
     g = groups["store"]
     db_help = f"the store (default ${DEFAULT_STORE_ENV} or ./calibrations.sqlite)"
-    p = add_command(g, "import", "store a calibration set (RESULT/OFFSETS/ALIGNMENT.json) as a new version",
+    p = add_command(g, "import", "store a calibration set (any subset of RESULT/OFFSETS/ALIGNMENT/SCALAR.json, or "
+                    "one general calibration) as a new version",
                     "fluxcal store import --db cal.sqlite --ground RESULT.json --offsets OFFSETS.json "
-                    "--valid-from 2008-01-01T00:00:00Z")
+                    "--valid-from 2008-01-01T00:00:00Z",
+                    description="Store a calibration set: any non-empty subset of the kinds ground, offsets (any "
+                                "ranges), alignment, scalar, or one general calibration. `apply --store` layers "
+                                "the sets by kind: for each sample and kind (offsets: per range) the newest valid "
+                                "set holding it applies, e.g. `store import --offsets OFFSETS_SW.json --valid-from "
+                                "T0 --valid-to T1` replaces only those ranges' offsets in [T0, T1).")
     p.add_argument("--db", help=db_help)
-    p.add_argument("--ground", required=True)
-    p.add_argument("--offsets", required=True)
-    p.add_argument("--alignment")
+    p.add_argument("--ground", help="RESULT.json of `fluxcal ground fit` (sensitivities, sensor angles)")
+    p.add_argument("--offsets", help="OFFSETS.json of `offset fit` / `offset inflight` (the ranges it holds)")
+    p.add_argument("--alignment", help="ALIGNMENT.json of `fluxcal inflight fit`")
+    p.add_argument("--scalar", help="SCALAR.json of `fluxcal scalar fit`: applied to the sensor-frame field, "
+                                    "B' = C(eps) S (B - O), before the rotation to the spacecraft frame")
+    p.add_argument("--calibration", metavar="CAL", help="a general calibration (contract section 7): fluxcal's "
+                   "CAL.json or IMAP MAG's L1B calibration CDF (alone in its set)")
     p.add_argument("--name", help="set name (versions count per name)")
-    p.add_argument("--valid-from", help="ISO 8601 UTC (default: OFFSETS.json valid_from, else open)")
-    p.add_argument("--valid-to", help="ISO 8601 UTC, exclusive (default: OFFSETS.json valid_to, else open)")
+    p.add_argument("--valid-from", help="ISO 8601 UTC (default: OFFSETS.json valid_from, else the general "
+                                        "calibration's, else open)")
+    p.add_argument("--valid-to", help="ISO 8601 UTC, exclusive (default: OFFSETS.json valid_to, else the general "
+                                      "calibration's, else open)")
     p.add_argument("--method", help="provenance: how the calibration was made")
     p.add_argument("--note")
     p.add_argument("--instrument")
@@ -206,9 +287,11 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--instrument")
     p.add_argument("--json", action="store_true", help="JSON instead of a table")
     p.set_defaults(func=_store_list)
-    p = add_command(g, "show", "one set with its provenance", "fluxcal store show 3 --db cal.sqlite")
+    p = add_command(g, "show", "one set with its provenance and its values ('values': the key numbers with sigmas)",
+                    "fluxcal store show 3 --db cal.sqlite")
     p.add_argument("id", type=int)
     p.add_argument("--db", help=db_help)
+    p.add_argument("--documents", action="store_true", help="also print the stored documents in full")
     p.set_defaults(func=_store_show)
     p = add_command(g, "export", "write a set back as the contract's JSON files",
                     "fluxcal store export 3 --db cal.sqlite --out exported/")

@@ -79,8 +79,9 @@ class CoilFit:
 
     def cov(self, a: str, b: str) -> float:
         """Covariance of two named parameters, nT²."""
-        i, j = self.parameter_names.index(a), self.parameter_names.index(b)
-        return float(self.covariance[i, j])
+        from fluxcal._results import covariance_by_name
+
+        return covariance_by_name(self.parameter_names, self.covariance, a, b)
 
     def summary(self) -> dict:
         """JSON-ready summary (no arrays larger than K)."""

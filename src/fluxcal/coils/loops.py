@@ -107,15 +107,6 @@ class LoopCoil:
                       for lp in self.loops)
         return LoopCoil(self.name, loops, self.current_A)
 
-    def dipole_moment(self, current: float | None = None) -> np.ndarray:
-        """Magnetic moment, A·m² (Σ turns · I · π r² · n̂)."""
-        cur = self.current_A if current is None else float(current)
-        m = np.zeros(3)
-        for lp in self.loops:
-            n = np.asarray(lp.normal, float)
-            m += cur * lp.turns * np.pi * lp.radius_m**2 * n / np.linalg.norm(n)
-        return m
-
 
 def samc_loop_coil(which: str = "A", radius_m: float = 0.45, split_m: float = 0.25,
                    offset_m: Sequence[float] = (0.02, 0.0, -0.025), current_A: float = 2.0) -> LoopCoil:

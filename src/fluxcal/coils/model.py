@@ -136,21 +136,6 @@ class CoilModel:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_coefficients(cls, rows: Any, reference_radius_m: float, current_A: float, name: str = "model",
-                          sigma_rows: Any = None, max_current_A: float | None = None) -> CoilModel:
-        """Build a model from ``[[n, m, g, h], ...]`` rows (and optional sigma rows of the same form)."""
-        arr = np.asarray(rows, dtype=float).reshape(-1, 4)
-        gs = hs = None
-        if sigma_rows is not None:
-            srows = np.asarray(sigma_rows, dtype=float).reshape(-1, 4)
-            lookup = {(int(r[0]), int(r[1])): (r[2], r[3]) for r in srows}
-            gs = np.array([lookup.get((int(r[0]), int(r[1])), (np.nan, np.nan))[0] for r in arr])
-            hs = np.array([lookup.get((int(r[0]), int(r[1])), (np.nan, np.nan))[1] for r in arr])
-        return cls(name=name, reference_radius_m=reference_radius_m, current_A=current_A,
-                   degrees=arr[:, 0].astype(int), orders=arr[:, 1].astype(int), g=arr[:, 2], h=arr[:, 3],
-                   g_sigma=gs, h_sigma=hs, max_current_A=max_current_A)
-
-    @classmethod
     def from_toml(cls, path: str | os.PathLike[str], name: str | None = None) -> CoilModel:
         """Read a model file (CONTRACT.md section 3).
 

@@ -208,4 +208,9 @@ def load_campaign(path: str | os.PathLike[str]) -> Campaign:
             Column("applied_nT", "float", lo=-1e6, hi=1e6)]
     cols += [Column(c, "int", lo=profile.digit_min, hi=profile.digit_max) for c in ("mx", "my", "mz")]
     table = read_csv(csv_path, cols, min_rows=1)
+    for c in ("mx", "my", "mz"):  # a dead or stuck sensor: nothing to fit (the solver would fail numerically)
+        v = table.get(c)
+        if v is not None and v.size > 1 and bool(np.all(v == v[0])):
+            raise InputError(str(csv_path), f"column {c!r}", "readings that vary with the applied field",
+                             f"the same value {v[0]!r} in all {v.size} rows", "check the sensor and the data file")
     return make_campaign(profile, setups, table, source=src, data_source=str(csv_path))

@@ -155,7 +155,9 @@ class RangeFit:
 
     def cov(self, a: str, b: str | None = None) -> float:
         """Covariance element by parameter names (variance when ``b`` is omitted)."""
-        return float(self.covariance[self.names.index(a), self.names.index(b or a)])
+        from fluxcal._results import covariance_by_name
+
+        return covariance_by_name(self.names, self.covariance, a, b)
 
     @property
     def angle_sigma_max_deg(self) -> float:

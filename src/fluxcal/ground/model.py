@@ -21,6 +21,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fluxcal.geometry import axis_rows, c_delta, c_epsilon
+
 __all__ = [
     "PARAM_NAMES",
     "angles_from_matrices",
@@ -51,38 +53,16 @@ def unpack(p: ArrayLike) -> tuple[NDArray[np.float64], ...]:
     return q[..., 0:3], q[..., 3:6], q[..., 6:9], q[..., 9:12], q[..., 12:15]
 
 
-def _rows(phi: NDArray[np.float64], theta: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
-    """Rows of eq. (3) (shape (..., 3, 3)) and their derivatives by φ_i and θ_i (row i only)."""
-    cp, sp, ct, st = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
-    z = np.zeros_like(cp[..., 0])
-    m = np.stack([
-        np.stack([ct[..., 0] * cp[..., 0], ct[..., 0] * sp[..., 0], st[..., 0]], -1),
-        np.stack([ct[..., 1] * sp[..., 1], ct[..., 1] * cp[..., 1], st[..., 1]], -1),
-        np.stack([ct[..., 2] * sp[..., 2], st[..., 2], ct[..., 2] * cp[..., 2]], -1),
-    ], -2)
-    dphi = np.stack([
-        np.stack([-ct[..., 0] * sp[..., 0], ct[..., 0] * cp[..., 0], z], -1),
-        np.stack([ct[..., 1] * cp[..., 1], -ct[..., 1] * sp[..., 1], z], -1),
-        np.stack([ct[..., 2] * cp[..., 2], z, -ct[..., 2] * sp[..., 2]], -1),
-    ], -2)
-    dtheta = np.stack([
-        np.stack([-st[..., 0] * cp[..., 0], -st[..., 0] * sp[..., 0], ct[..., 0]], -1),
-        np.stack([-st[..., 1] * sp[..., 1], -st[..., 1] * cp[..., 1], ct[..., 1]], -1),
-        np.stack([-st[..., 2] * sp[..., 2], ct[..., 2], -st[..., 2] * cp[..., 2]], -1),
-    ], -2)
-    return m, dphi, dtheta
-
-
 def matrices(p: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """``(A, Cε, Cδ)`` of parameter vectors ``p`` (..., 15): shapes (..., 3), (..., 3, 3), (..., 3, 3).
 
     Cε follows eq. (3) (rows = sensor axes in the sensor-mirror frame) and Cδ eq. (4)
-    (columns = coil axes in the coil-mirror frame); they agree with
-    :func:`fluxcal.geometry.c_epsilon` and :func:`fluxcal.geometry.c_delta`.
+    (columns = coil axes in the coil-mirror frame), built by :func:`fluxcal.geometry.c_epsilon` and
+    :func:`fluxcal.geometry.c_delta` (the one implementation).
     """
     a, phi, theta, varphi, lam = unpack(p)
-    ce = _rows(phi, theta)[0]
-    cd = np.swapaxes(_rows(varphi, lam)[0], -1, -2)
+    ce = c_epsilon(phi, theta)
+    cd = c_delta(varphi, lam)
     return a, ce, cd
 
 
@@ -120,8 +100,8 @@ def slope_jacobian(p: ArrayLike, ks: ArrayLike) -> tuple[NDArray[np.float64], ND
     q = np.asarray(p, dtype=float)
     a, phi, theta, varphi, lam = unpack(q)
     k = np.asarray(ks, dtype=float)
-    ce, dce_p, dce_t = _rows(phi, theta)
-    u, du_p, du_t = _rows(varphi, lam)          # Cδ = uᵀ
+    ce, dce_p, dce_t = axis_rows(phi, theta)     # eq. (3) and its derivatives (fluxcal.geometry)
+    u, du_p, du_t = axis_rows(varphi, lam)      # Cδ = uᵀ (eq. 4)
     cd = np.swapaxes(u, -1, -2)
     inv_a = 1.0 / a
     left = ce[..., None, :, :] @ k                # (..., S, 3, 3): Cε K

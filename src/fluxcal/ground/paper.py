@@ -1,4 +1,7 @@
-"""The seed paper's published ground-calibration values (Shimizu et al., section 2.1).
+"""The seed paper's published ground-calibration values (Shimizu et al. 2008, section 2.1).
+
+Source: Shimizu, H., et al.: Ground calibration of the high-sensitivity SELENE lunar magnetometer LMAG,
+Earth Planets Space, 60, 353–363, 2008.
 
 Transcribed from Tables 2-6 exactly as printed (misprints included), for the reference tests,
 the ours-vs-paper report rows and the simulator's default truth.  Angles in degrees,

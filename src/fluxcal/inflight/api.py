@@ -20,7 +20,7 @@ __all__ = ["events_from_columns", "fit_events"]
 def events_from_columns(columns: Mapping[str, NDArray[Any]], profile: Any = "selene-lmag", degree: int = 3,
                         noise_nT: float | None = None, source: str = "events") -> EventSet:
     """Build an :class:`EventSet` from EVENTS.csv-style columns (``utc`` optional)."""
-    prof = resolve_profile(profile)
+    prof = resolve_profile(profile).require("coils", command="in-flight alignment events")
     b = np.stack([np.asarray(columns[k], float) for k in ("bx", "by", "bz")], axis=1)
     return build_event_set(columns["event"], columns["coil"], columns["time_s"], columns["current_A"], b,
                            {c: s.max_current_A for c, s in prof.coils.items()}, utc=columns.get("utc"),
@@ -43,8 +43,13 @@ def fit_events(events: str | os.PathLike[str] | Mapping[str, NDArray[Any]] | Eve
         Degree of the natural-field background per coil run.
     noise_nT : float, optional
         Known per-component sensor noise (default: estimated from the residuals of each run).
+
+    Raises
+    ------
+    InputError
+        A profile without ``[coils]`` or ``[mounting]`` (the fit needs both), or bad events.
     """
-    prof = resolve_profile(profile)
+    prof = resolve_profile(profile).require("coils", "mounting", command="inflight fit")
     if isinstance(events, EventSet):
         ev = events
     else:

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fluxcal.errors import InputError
-from fluxcal.inflight._rotation import rotation_batch
+from fluxcal.geometry import rotation_and_derivatives
 from fluxcal.inflight.params import ALL_PARAMS, DEFAULT_FREE, PARAM_KEYS
 
 __all__ = [
@@ -59,7 +59,7 @@ def q_abg(b_sat: ArrayLike, attitude: ArrayLike) -> NDArray[np.float64]:
     -------
     ndarray, shape (..., 3, 3)
     """
-    _, dr = rotation_batch(np.asarray(attitude, dtype=float))
+    _, dr = rotation_and_derivatives(np.asarray(attitude, dtype=float))
     b = np.asarray(b_sat, dtype=float)
     return np.einsum("...kij,...j->...ik", dr, b)
 
@@ -85,7 +85,7 @@ def design_matrix(b_sat: Sequence[ArrayLike], gradients: Sequence[ArrayLike], at
         Rows: x, y, z of coil A, then of coil B; columns per radian (angles) or metre.
     """
     att = np.asarray(attitude, dtype=float)
-    r, _ = rotation_batch(att)
+    r, _ = rotation_and_derivatives(att)
     blocks = []
     for b, g in zip(b_sat, gradients, strict=True):
         blocks.append(np.hstack([q_abg(b, att), r @ q_xyz(g)]))
@@ -217,11 +217,12 @@ def budget_for_profile(profile: object = "selene-lmag", current_A: float = 2.0, 
     Raises
     ------
     InputError
-        A current above a coil's limit, or a bad noise/sample value.
+        A profile without ``[coils]`` or ``[mounting]``, a current above a coil's limit, or a bad
+        noise/sample value (a profile without ``noise_level_nT`` needs ``noise_nT``).
     """
     from fluxcal.inflight.model import coil_fields, resolve_profile
 
-    prof = resolve_profile(profile)
+    prof = resolve_profile(profile).require("coils", "mounting", command="inflight budget")
     names = tuple(coils) if coils is not None else tuple(sorted(prof.coils))
     for c in names:
         lim = prof.coils[c].max_current_A
@@ -229,7 +230,10 @@ def budget_for_profile(profile: object = "selene-lmag", current_A: float = 2.0, 
             raise InputError("--current", None, f"at most coil {c}'s limit of {lim:g} A", f"{current_A:g} A",
                              "the profile's coils.<name>.max_current_A")
     if noise_nT is None:
-        noise_nT = float(prof.raw.get("noise_level_nT", 0.1))
+        if prof.noise_level_nT is None:
+            raise InputError("--noise-nT", None, f"a noise level (the profile {prof.name!r} has no noise_level_nT)",
+                             "none given")
+        noise_nT = prof.noise_level_nT
     fns = coil_fields(prof, names)
     r0 = np.asarray(prof.position_m, dtype=float)
     bs, gs = [], []

@@ -67,13 +67,77 @@ class EventSet:
 
 
 def read_events(path: str | os.PathLike[str], coils: tuple[str, ...] = ("A", "B")) -> dict[str, NDArray[Any]]:
-    """Read and type-check EVENTS.csv (missing columns, NaN, unknown coils give InputError)."""
+    """Read and type-check EVENTS.csv (missing columns, NaN, unknown coils give InputError).
+
+    A well-formed file is parsed by pyarrow's CSV reader into typed columns, checked
+    vectorised; anything it does not pass (or pyarrow missing) goes to
+    :func:`fluxcal.io.read_csv`, whose exact path names the first offending line.  Both give
+    the same arrays: ``event``, ``coil`` (object arrays of stripped str), ``time_s``,
+    ``current_A``, ``bx``, ``by``, ``bz`` (float64) and ``utc`` (datetime64[ns], when present).
+    """
     from fluxcal.io import Column, read_csv
 
+    fast = _read_events_arrow(path, coils)
+    if fast is not None:
+        return fast
     cols = [Column("event", "str"), Column("coil", "str", choices=coils), Column("time_s"),
             Column("current_A"), *(Column(c, lo=-1e6, hi=1e6) for c in ("bx", "by", "bz")),
             Column("utc", "time", required=False)]
     return read_csv(path, cols, min_rows=1)
+
+
+_EVENT_FLOATS = ("time_s", "current_A", "bx", "by", "bz")
+
+
+def _read_events_arrow(path: str | os.PathLike[str], coils: tuple[str, ...]) -> dict[str, NDArray[Any]] | None:
+    """EVENTS.csv by pyarrow, or None where the exact reader must decide (or pyarrow is missing)."""
+    try:
+        import pyarrow as pa
+        import pyarrow.compute as pc
+        import pyarrow.csv as pcsv
+    except ImportError:
+        return None
+    try:
+        with open(path, encoding="utf-8", newline="") as fh:
+            header = [h.strip() for h in fh.readline().rstrip("\r\n").split(",")]
+    except (OSError, UnicodeDecodeError):
+        return None
+    need = ["event", "coil", *_EVENT_FLOATS]
+    if len(set(header)) != len(header) or any(c not in header for c in need) or '"' in ",".join(header):
+        return None
+    use = need + (["utc"] if "utc" in header else [])
+    types = {c: pa.float64() for c in _EVENT_FLOATS}
+    types.update({"event": pa.string(), "coil": pa.string(), "utc": pa.timestamp("ns", tz="UTC")})
+    try:
+        tab = pcsv.read_csv(path, read_options=pcsv.ReadOptions(column_names=header, skip_rows=1),
+                            convert_options=pcsv.ConvertOptions(column_types=types, include_columns=use,
+                                                                strings_can_be_null=False,
+                                                                quoted_strings_can_be_null=False))
+    except (pa.ArrowException, OSError, ValueError):
+        return None
+    if tab.num_rows < 1:
+        return None
+    out: dict[str, NDArray[Any]] = {}
+    for c in ("event", "coil"):
+        enc = pc.dictionary_encode(pc.utf8_trim_whitespace(tab.column(c))).combine_chunks()
+        words = np.array(enc.dictionary.to_pylist(), dtype=object)
+        if c == "coil" and not np.isin(words, list(coils)).all():
+            return None
+        out[c] = words[enc.indices.to_numpy(zero_copy_only=False)]
+    for c in _EVENT_FLOATS:
+        col = tab.column(c)
+        if col.null_count:
+            return None
+        v = col.to_numpy().astype(np.float64, copy=False)
+        if not np.isfinite(v).all() or (c in ("bx", "by", "bz") and (np.abs(v) > 1e6).any()):
+            return None
+        out[c] = v
+    if "utc" in use:
+        col = tab.column("utc")
+        if col.null_count:
+            return None
+        out["utc"] = pc.cast(col, pa.int64()).to_numpy().view("datetime64[ns]")
+    return out
 
 
 def _segments(a: NDArray[Any]) -> tuple[NDArray[np.int64], NDArray[Any]]:

@@ -109,13 +109,6 @@ class AlignmentFit:
         """Joint standard deviations keyed by the contract names."""
         return dict(zip(self.keys(), map(float, self.in_file_units(self.sigma))))
 
-    def covariance_of(self, a: str, b: str) -> float:
-        """Covariance between two parameters (internal or contract names), rad/m units."""
-        inv = {v: k for k, v in PARAM_KEYS.items()}
-        ia = self.parameters.index(inv.get(a, a))
-        ib = self.parameters.index(inv.get(b, b))
-        return float(self.covariance[ia, ib])
-
 
 def _group_sum(x: NDArray[np.float64], group: NDArray[np.int64], n_groups: int) -> NDArray[np.float64]:
     if n_groups == x.shape[0]:

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fluxcal.inflight._rotation import rotation_batch
+from fluxcal.geometry import rotation_and_derivatives
 
 __all__ = ["CoilFieldFn", "coil_fields", "forward", "resolve_profile"]
 
@@ -50,7 +50,7 @@ def coil_fields(profile: Any, names: Sequence[str] | None = None) -> dict[str, C
     """
     from fluxcal.coils import load_coil_model
 
-    prof = resolve_profile(profile)
+    prof = resolve_profile(profile).require("coils", command="the in-flight coil fields")
     out: dict[str, CoilFieldFn] = {}
     for c in (names if names is not None else sorted(prof.coils)):
         model = load_coil_model(prof.coil_model_path(c))
@@ -88,7 +88,7 @@ def forward(params: ArrayLike, fields: Mapping[str, CoilFieldFn], coils: Sequenc
         ``∂f/∂p`` (nT/A per rad and per m): columns ``∂R/∂α_k b`` (eq. 16) and ``R G`` (eq. 15).
     """
     p = np.atleast_2d(np.asarray(params, dtype=float))
-    r, dr = rotation_batch(p[:, :3] + np.asarray(attitude_rad, dtype=float))
+    r, dr = rotation_and_derivatives(p[:, :3] + np.asarray(attitude_rad, dtype=float))
     pts = np.asarray(position_m, dtype=float) + p[:, 3:]
     f = np.empty((p.shape[0], len(coils), 3))
     jac = np.empty((p.shape[0], len(coils), 3, 6))

@@ -6,12 +6,9 @@ files use the contract's keys ``alpha_deg, beta_deg, gamma_deg, dx_m, dy_m, dz_m
 
 from __future__ import annotations
 
-import numpy as np
-from numpy.typing import NDArray
-
 from fluxcal.errors import InputError
 
-__all__ = ["ALL_PARAMS", "DEFAULT_FREE", "PARAM_KEYS", "parse_free", "to_file_units"]
+__all__ = ["ALL_PARAMS", "DEFAULT_FREE", "PARAM_KEYS", "parse_free"]
 
 #: Internal parameter names, in the order of eq. (17).
 ALL_PARAMS: tuple[str, ...] = ("alpha", "beta", "gamma", "dx", "dy", "dz")
@@ -50,12 +47,3 @@ def parse_free(text: str | None, option: str = "--free") -> tuple[str, ...]:
             raise InputError(option, None, "each parameter once", f"{p!r} repeated")
         names.append(_ALIASES[p])
     return tuple(n for n in ALL_PARAMS if n in names)
-
-
-def to_file_units(free: tuple[str, ...], values: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Convert values in internal units (rad, m) to file units (deg, m), along the last axis."""
-    v = np.array(values, dtype=float, copy=True)
-    for i, n in enumerate(free):
-        if n in ("alpha", "beta", "gamma"):
-            v[..., i] = np.degrees(v[..., i])
-    return v

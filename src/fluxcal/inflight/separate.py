@@ -78,7 +78,7 @@ def legendre_basis(tau: NDArray[np.float64], degree: int) -> NDArray[np.float64]
 
 
 def separate_runs(starts: ArrayLike, time_s: ArrayLike, current_A: ArrayLike, b_nT: ArrayLike,
-                  degree: int = 3, noise_nT: float | None = None, chunk: int = 2_000_000) -> CoilSignals:
+                  degree: int = 3, noise_nT: float | None = None, chunk: int = 1 << 16) -> CoilSignals:
     """Regress each run's readings on its current plus a polynomial background.
 
     Parameters
@@ -97,7 +97,8 @@ def separate_runs(starts: ArrayLike, time_s: ArrayLike, current_A: ArrayLike, b_
     noise_nT : float, optional
         Known per-component noise; default: estimated from each run's residuals.
     chunk : int
-        Samples processed at once (memory bound).
+        Samples processed at once (whole runs): the memory bound, and small enough that the
+        temporaries of a batch stay in the CPU cache (the results do not depend on it).
 
     Returns
     -------

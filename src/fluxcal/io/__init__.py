@@ -1,8 +1,20 @@
-"""File I/O shared by every capability: atomic writes, checked CSV and TOML readers."""
+"""File I/O shared by every capability: atomic writes, checked CSV and TOML readers.
 
-from fluxcal.io.atomic import atomic_write, write_json, write_text
-from fluxcal.io.tables import Column, read_csv
-from fluxcal.io.tomlio import get_key, load_toml, resolve_path
+The submodules load on first use (``fluxcal.io.guard`` and ``fluxcal.io.limits`` need only the
+standard library, so the command line starts without importing numpy):
+
+- :mod:`fluxcal.io.atomic` — ``atomic_write``, ``write_json``, ``write_text``;
+- :mod:`fluxcal.io.guard` — the output rules and publishing all outputs together;
+- :mod:`fluxcal.io.limits` — bounded reading of inputs (regular files, size and nesting limits);
+- :mod:`fluxcal.io.bounds` — physical bounds on calibration values;
+- :mod:`fluxcal.io.tables` — ``Column``, ``read_csv``; :mod:`fluxcal.io.tomlio` — ``load_toml``, ``get_key``;
+- :mod:`fluxcal.io.inspect` — ``fluxcal info``; :mod:`fluxcal.io.summary` — the fits' summaries.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
 
 __all__ = [
     "Column",
@@ -14,3 +26,16 @@ __all__ = [
     "write_json",
     "write_text",
 ]
+
+_WHERE = {"atomic_write": "atomic", "write_json": "atomic", "write_text": "atomic", "Column": "tables",
+          "read_csv": "tables", "get_key": "tomlio", "load_toml": "tomlio", "resolve_path": "tomlio"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _WHERE:
+        return getattr(importlib.import_module(f"fluxcal.io.{_WHERE[name]}"), name)
+    raise AttributeError(f"module 'fluxcal.io' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *__all__])

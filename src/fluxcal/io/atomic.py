@@ -45,16 +45,16 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w",
     InputError
         The output folder does not exist, is not writable, or the disk is full.
     """
-    target = Path(path)
+    from fluxcal.io import guard
+
+    target = guard.check_output(path)
     folder = target.parent if str(target.parent) else Path(".")
-    if not folder.is_dir():
-        raise InputError(str(target), None, "an output path in an existing folder",
-                         f"no folder {str(folder)!r}", "create the folder first")
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=folder)
+        fd, tmp = tempfile.mkstemp(prefix=f".{guard.temp_stem(target.name)}.", suffix=".part", dir=folder)
     except OSError as exc:
         raise InputError(str(target), None, "a writable output folder",
                          f"{exc.strerror or exc}", "choose another --out") from None
+    guard.register_temporary(tmp)
     binary = "b" in mode
     try:
         with os.fdopen(fd, mode, encoding=None if binary else encoding,
@@ -62,9 +62,7 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w",
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
-        # mkstemp creates the file private (0600); give the output the mode of an ordinary new file
-        os.chmod(tmp, _file_mode())
-        os.replace(tmp, target)
+        guard.publish(tmp, target)
     except OSError as exc:
         _unlink(tmp)
         raise InputError(str(target), None, "room to write the output",
@@ -74,23 +72,12 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w",
         raise
 
 
-def _file_mode() -> int:
-    """The permission bits a newly created file gets here (0o666 less the umask)."""
-    try:
-        with open("/proc/self/status", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("Umask:"):
-                    return 0o666 & ~int(line.split()[1], 8)
-    except (OSError, ValueError):
-        pass
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
 def _unlink(p: str) -> None:
+    from fluxcal.io import guard
+
     with contextlib.suppress(OSError):
         os.unlink(p)
+    guard.forget_temporary(p)
 
 
 def _jsonable(obj: Any) -> Any:

@@ -71,7 +71,12 @@ def read_csv(path: str | os.PathLike[str], columns: list[Column],
     InputError
         Missing file or column, too few rows, or a value of the wrong type or range.
     """
+    from fluxcal.io.guard import note_input
+    from fluxcal.io.limits import check_input_path
+
     p = Path(path)
+    check_input_path(p, folder_ok=False)  # a FIFO or a device would block or never end
+    note_input(p)  # an input of the running command: never one of its outputs
     fast = _read_fast(p, columns, min_rows)
     if fast is not None:
         return fast
@@ -276,3 +281,24 @@ def parse_times(raw: list[str] | np.ndarray, src: str = "<input>", name: str = "
             raise InputError(src, f"line {i + 2}, column {name!r}", expected + " between 1678 and 2261",
                              repr(raw[i]))
     return out
+
+
+def check_time_span(text: str, t: np.datetime64, src: str, where: str | None, shown: object | None = None) -> None:
+    """Refuse a parsed time whose year did not survive ``datetime64[ns]`` (it spans 1678-2261 only).
+
+    numpy wraps a year outside the span silently (``np.datetime64("3000-01-01", "ns")`` is in 1830);
+    ``text`` is the ISO string that was parsed into ``t``.
+
+    Raises
+    ------
+    InputError
+        The year of ``text`` differs from the year of ``t``, or ``t`` is NaT.
+    """
+    s = text.strip()
+    ok = not np.isnat(t)
+    if ok:
+        year = s[1:5] if s[:1] in "+-" else s[:4]
+        ok = year.isdigit() and s[:1] != "-" and int(year) == int(t.astype("datetime64[Y]").astype(np.int64)) + 1970
+    if not ok:
+        raise InputError(src, where, "an ISO 8601 UTC time between 1678 and 2261 (the span of datetime64[ns])",
+                         repr(shown if shown is not None else text))

@@ -23,19 +23,23 @@ def load_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
     InputError
         The file is missing, unreadable or not valid TOML.
     """
+    from fluxcal.io.limits import MAX_DEPTH, nesting_depth, read_document
+
     p = Path(path)
+    raw = read_document(p, "TOML file")
     try:
-        raw = p.read_bytes()
-    except FileNotFoundError:
-        raise InputError(str(p), None, "an existing TOML file", "no such file") from None
-    except OSError as exc:
-        raise InputError(str(p), None, "a readable TOML file", str(exc.strerror or exc)) from None
-    try:
-        return tomllib.loads(raw.decode("utf-8"))
+        text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise InputError(str(p), None, "UTF-8 TOML text", "undecodable bytes") from None
+    depth = nesting_depth(text)
+    if depth > MAX_DEPTH:
+        raise InputError(str(p), None, f"TOML nested at most {MAX_DEPTH} deep", f"{depth} levels")
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(str(p), None, "valid TOML", f"a syntax error ({exc})") from None
+    except (RecursionError, ValueError, OverflowError) as exc:
+        raise InputError(str(p), None, "valid TOML of bounded size", type(exc).__name__) from None
 
 
 def get_key(table: dict[str, Any], key: str, source: str, kind: type | tuple[type, ...] | None = None,

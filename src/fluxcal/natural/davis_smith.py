@@ -35,8 +35,8 @@ Bias: Davis–Smith is biased when magnitude fluctuations are present, because `
 ``F₀ c² / λ``.  The ``belcher`` condition ``cov(b̂, |B − O|) = 0`` holds for the true offset when
 the magnitude is independent of the direction, so it is the default (see
 docs/paper-reproduction.md, Natural-field calibration, for the Monte Carlo evidence).
-The seed paper (Shimizu et al.) has no equations for this; the SELENE team used a Davis–Smith
-method in flight (Takahashi et al. 2009).
+The seed paper (Shimizu et al. 2008, Earth Planets Space 60, 353–363) has no equations for this;
+the SELENE team used a Davis–Smith method in flight (Takahashi et al. 2009).
 """
 
 from __future__ import annotations
@@ -207,8 +207,9 @@ class OffsetResult:
 
     def cov(self, a: str, b: str) -> float:
         """Covariance of two parameters by name (``offset_x_nT`` ...), nT²."""
-        i, j = self.parameter_names.index(a), self.parameter_names.index(b)
-        return float(self.covariance[i, j])
+        from fluxcal._results import covariance_by_name
+
+        return covariance_by_name(self.parameter_names, self.covariance, a, b)
 
 
 def split_intervals(seconds: np.ndarray, interval_s: float) -> list[np.ndarray]:

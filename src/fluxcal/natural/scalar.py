@@ -37,11 +37,14 @@ are fixed at their prior values.  The covariance is ``σ² (JᵀJ)⁻¹`` with t
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from fluxcal.errors import ConvergenceError, ConvergenceWarning, IllConditionedWarning, InputError
+from fluxcal.natural._longrun import METHODS as _METHODS
+from fluxcal.natural._longrun import LongRun, long_run_covariance
 
 __all__ = [
     "NOMINAL",
@@ -175,9 +178,12 @@ class ScalarCalibration:
     Attributes
     ----------
     parameters : ndarray, shape (9,)
-        Estimates in the order of ``parameter_names`` (angles in degrees).
+        Estimates in the order of ``parameter_names`` (angles in degrees): the prior moved only
+        along the determined combinations.
     covariance : ndarray, shape (9, 9)
-        Public units; held parameters have zero rows and columns.
+        Public units, of the *full* model (every free parameter free), with the long-run score
+        covariance of ``sigma_method``: large along undetermined combinations, which is what the
+        data say about them.  Held parameters have zero rows and columns.
     sigma : ndarray, shape (9,)
     free : tuple of str
         The parameters fitted (the rest were held at the prior).
@@ -187,11 +193,28 @@ class ScalarCalibration:
     singular_values : ndarray
         Of the nT-equivalent Jacobian, descending.
     combination_sigma_nT : ndarray
-        1σ of each singular direction, nT-equivalent.
+        1σ of each singular direction of the full model, nT-equivalent.
     combinations : tuple of str
         Every singular direction, named.
     undetermined : tuple of str
-        The named combinations the data cannot determine (1σ > ``tolerance_nT``).
+        The named combinations held at the prior (1σ > ``tolerance_nT`` with the reported sigma
+        method), best determined first.
+    determined_vectors : ndarray, shape (k, F)
+        Unit vectors over the free parameters (nT-equivalent units) of the determined
+        combinations, best determined first; the largest coefficient is positive.
+    determined_value_nT, determined_sigma_nT : ndarray, shape (k,)
+        ``v · (x − x_prior)`` in nT-equivalent units and its 1σ (sandwich with ``sigma_method``,
+        the undetermined combinations held).
+    determined_names : tuple of str, length k
+    undetermined_vectors : ndarray, shape (F − k, F)
+        Orthonormal basis of the held combinations: ``undetermined_vectors @ (x − x_prior) = 0``.
+    undetermined_sigma_nT : ndarray, shape (F − k,)
+        Their 1σ if they were freed (full model), nT-equivalent.
+    sigma_method : str
+        ``white``, ``hac-ar1``, ``newey-west`` or ``batch-spread`` (:mod:`fluxcal.natural._longrun`).
+    sigma_method_detail : str
+    residual_autocorrelation : float
+        Lag-1 autocorrelation of the residuals.
     residual_std_before, residual_std_after, residual_mean_before, residual_mean_after : float, nT
         Of ``|B| − F`` with the prior and with the estimate.
     residuals : ndarray, shape (N,), nT
@@ -201,8 +224,10 @@ class ScalarCalibration:
     iterations : int
     status : {"ok", "undetermined", "not_converged"}
         ``undetermined`` comes with an :class:`~fluxcal.errors.IllConditionedWarning` naming the
-        condition number, ``not_converged`` with a :class:`~fluxcal.errors.ConvergenceWarning`.
+        condition number when it exceeds :data:`COND_WARN`, ``not_converged`` with a
+        :class:`~fluxcal.errors.ConvergenceWarning`.
     message : str
+    tolerance_nT : float
     parameter_names : tuple of str
     """
 
@@ -226,6 +251,16 @@ class ScalarCalibration:
     iterations: int
     status: str
     message: str
+    determined_vectors: np.ndarray = field(default_factory=lambda: np.zeros((0, 9)))
+    determined_value_nT: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    determined_sigma_nT: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    determined_names: tuple[str, ...] = ()
+    undetermined_vectors: np.ndarray = field(default_factory=lambda: np.zeros((0, 9)))
+    undetermined_sigma_nT: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    sigma_method: str = "white"
+    sigma_method_detail: str = ""
+    residual_autocorrelation: float = float("nan")
+    tolerance_nT: float = 0.5
     parameter_names: tuple[str, ...] = PARAMETER_NAMES
 
     def value(self, name: str) -> float:
@@ -234,7 +269,67 @@ class ScalarCalibration:
 
     def cov(self, a: str, b: str) -> float:
         """Covariance of two parameters by name."""
-        return float(self.covariance[self.parameter_names.index(a), self.parameter_names.index(b)])
+        from fluxcal._results import covariance_by_name
+
+        return covariance_by_name(self.parameter_names, self.covariance, a, b)
+
+    def unit_nT(self) -> np.ndarray:
+        """nT-equivalent size of one public unit of each free parameter, shape (F,)."""
+        return _unit(self.f_mean_nT)[[self.parameter_names.index(k) for k in self.free]]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The result's keys of SCALAR.json (CONTRACT §6), JSON-ready.
+
+        ``determined``: one entry per determined combination, best first, with its unit
+        coefficient vector over the free parameters (nT-equivalent units), ``value_nT``,
+        ``sigma_nT`` and ``sigma_method``; ``undetermined``: the held combinations by name, with
+        ``undetermined_combinations`` giving their vectors and their 1σ if freed.
+        """
+        names = self.parameter_names
+
+        def vec(v: np.ndarray) -> dict[str, float]:
+            return {k: float(c) for k, c in zip(self.free, v.tolist(), strict=True)}
+
+        return {
+            "parameters": dict(zip(names, self.parameters.tolist(), strict=True)),
+            "sigma": dict(zip(names, self.sigma.tolist(), strict=True)),
+            "condition_number": self.condition_number,
+            "undetermined": list(self.undetermined),
+            "residual_std_nT_before": self.residual_std_before,
+            "residual_std_nT_after": self.residual_std_after,
+            "residual_mean_nT_before": self.residual_mean_before,
+            "residual_mean_nT_after": self.residual_mean_after,
+            "determined": [{"combination": vec(v), "name": nm, "value_nT": float(x), "sigma_nT": float(s),
+                            "sigma_method": self.sigma_method}
+                           for v, nm, x, s in zip(self.determined_vectors, self.determined_names,
+                                                  self.determined_value_nT.tolist(),
+                                                  self.determined_sigma_nT.tolist(), strict=True)],
+            "undetermined_combinations": [{"combination": vec(v), "name": nm, "sigma_if_free_nT": float(s)}
+                                          for v, nm, s in zip(self.undetermined_vectors, self.undetermined,
+                                                              self.undetermined_sigma_nT.tolist(), strict=True)],
+            "sigma_method": self.sigma_method,
+            "sigma_method_detail": self.sigma_method_detail,
+            "residual_autocorrelation_lag1": self.residual_autocorrelation,
+            "tolerance_nT": self.tolerance_nT,
+            "combination_units": f"nT-equivalent: offsets in nT, scales and angles (rad) times mean F "
+                                 f"{self.f_mean_nT:.1f} nT",
+            "combinations": [{"combination": c, "sigma_nT": s, "singular_value": sv}
+                             for c, s, sv in zip(self.combinations, self.combination_sigma_nT.tolist(),
+                                                 self.singular_values.tolist(), strict=True)],
+            "free": list(self.free),
+            "held": {n: float(v) for n, v in zip(names, self.parameters.tolist(), strict=True) if n not in self.free},
+            "prior": dict(zip(names, self.prior.tolist(), strict=True)),
+            "covariance": self.covariance.tolist(),
+            "samples": self.n,
+            "iterations": self.iterations,
+            "status": self.status,
+            "message": self.message,
+        }
+
+
+def _unit(fmean: float) -> np.ndarray:
+    """nT-equivalent size of one public unit of each of the nine parameters."""
+    return np.array([fmean] * 3 + [1.0] * 3 + [np.deg2rad(1.0) * fmean] * 3)
 
 
 def _name_combination(v: np.ndarray, names: list[str], fmean: float, min_coef: float = 0.1) -> str:
@@ -256,15 +351,115 @@ def _name_combination(v: np.ndarray, names: list[str], fmean: float, min_coef: f
     return s[1:] if s.startswith("+") else s
 
 
+def _sign(v: np.ndarray) -> np.ndarray:
+    """Rows of ``v`` with their largest-magnitude coefficient made positive."""
+    v = np.atleast_2d(v).copy()
+    for i in range(v.shape[0]):
+        if v[i, int(np.argmax(np.abs(v[i])))] < 0:
+            v[i] = -v[i]
+    return v
+
+
+#: Singular values below this fraction of the largest are numerically zero (never stepped, never determined).
+NUMERICAL_RANK_RTOL = 1e-12
+
+
+def _sandwich(a: np.ndarray, e: np.ndarray, method: str, dof: int) -> tuple[np.ndarray, LongRun]:
+    """Covariance ``(AᵀA)⁻¹ S (AᵀA)⁻¹`` of the coefficients of the columns of ``a`` (full column rank).
+
+    Computed through ``A = Q R`` (``S(A) = Rᵀ S(Q) R``), never through the normal equations.
+    """
+    q, rr = np.linalg.qr(a)
+    lr = long_run_covariance(q, e, method, dof)
+    rinv = np.linalg.solve(rr, np.eye(rr.shape[0]))
+    return rinv @ lr.s @ rinv.T, lr
+
+
+def _direction_sigmas(jx: np.ndarray, e: np.ndarray, method: str, dof: int
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, LongRun]:
+    """SVD of the full nT-equivalent Jacobian and each singular direction's 1σ (full model).
+
+    Returns ``s, vt, sigma, cov_svd, longrun``; directions with a numerically zero singular value
+    get a sigma of 1e20 nT-equivalent (unknown).
+    """
+    u, s, vt = np.linalg.svd(jx, full_matrices=False)
+    ok = s > s[0] * NUMERICAL_RANK_RTOL if s[0] > 0 else np.zeros(s.shape, dtype=bool)
+    lr = long_run_covariance(u[:, ok], e, method, dof)       # A = U S: (AᵀA)⁻¹ S(A) (AᵀA)⁻¹ = S⁻¹ S(U) S⁻¹
+    cov_svd = np.zeros((s.size, s.size))
+    cov_svd[np.ix_(ok, ok)] = lr.s / s[ok][:, None] / s[ok][None, :]
+    idx = np.flatnonzero(~ok)
+    cov_svd[idx, idx] = 1e40      # numerically zero singular value: unknown (1e20 nT-equivalent)
+    return s, vt, np.sqrt(np.diag(cov_svd)), cov_svd, lr
+
+
+def _subspace_fit(p0: np.ndarray, r: np.ndarray, f: np.ndarray, free_idx: list[int], unit: np.ndarray,
+                  basis: np.ndarray, max_iterations: int) -> tuple[np.ndarray, np.ndarray, int, bool]:
+    """Gauss–Newton (with step halving) over ``x = x_prior + basis c`` only (nT-equivalent units).
+
+    The parameters never leave that subspace: ``(I − basis basisᵀ)(x − x_prior) = 0`` exactly, up
+    to rounding.  Returns ``p, residuals, iterations, converged``.
+    """
+    c = np.zeros(basis.shape[1])
+
+    def params(cc: np.ndarray) -> np.ndarray:
+        q = p0.copy()
+        q[free_idx] = p0[free_idx] + (basis @ cc) / unit
+        return q
+
+    p = p0.copy()
+    res = scalar_residuals(p, r, f)
+    if basis.shape[1] == 0:
+        return p, res, 0, True
+    cost = float(res @ res)
+    it = 0
+    while it < max_iterations:
+        it += 1
+        jb = (scalar_jacobian(p, r)[:, free_idx] / unit) @ basis
+        u, s, vt = np.linalg.svd(jb, full_matrices=False)
+        keep = s > s[0] * NUMERICAL_RANK_RTOL
+        ur = u[:, keep].T @ res
+        dc = -(vt[keep].T @ (ur / s[keep]))
+        predicted = float(ur @ ur)
+        if predicted <= 1e-24 * max(cost, 1e-300) * res.size:
+            return p, res, it, True
+        lam = 1.0
+        while True:
+            trial_c = c + lam * dc
+            try:
+                trial = params(trial_c)
+                rt = scalar_residuals(trial, r, f)
+            except InputError:
+                rt = None
+            if rt is not None and np.all(np.isfinite(rt)) and float(rt @ rt) <= cost * (1 + 1e-13):
+                break
+            lam *= 0.5
+            if lam < 1e-10:
+                return p, res, it, True   # no step lowers the misfit: at the minimum to machine precision
+        new = float(rt @ rt)
+        c, p, res = trial_c, trial, rt
+        done = abs(cost - new) <= 1e-15 * max(cost, 1e-300) or float(np.max(np.abs(lam * dc))) < 1e-12
+        cost = new
+        if done:
+            return p, res, it, True
+    return p, res, it, False
+
+
 def fit_scalar(r: np.ndarray, f: np.ndarray, hold: dict[str, float | None] | None = None,
-               prior: np.ndarray | None = None, tolerance_nT: float = 0.5, covariance: str = "batch",
-               max_iterations: int = 50, source: str = "data") -> ScalarCalibration:
+               prior: np.ndarray | None = None, tolerance_nT: float = 0.5, covariance: str = "auto",
+               max_iterations: int = 100, source: str = "data") -> ScalarCalibration:
     """Fit scales, offsets and non-orthogonality angles to a scalar reference.
+
+    The data decide which parameter combinations they determine: a singular direction of the
+    nT-equivalent Jacobian is *determined* when its 1σ, computed with the reported sigma method,
+    is at most ``tolerance_nT``.  The fit then minimises the misfit over the determined subspace
+    only — the undetermined combinations stay exactly at the prior — and repeats the decision at
+    the new estimate until it no longer changes.  With every combination determined this is the
+    ordinary least-squares minimum (Gauss–Newton on the SVD of the Jacobian, no truncation).
 
     Parameters
     ----------
     r : ndarray, shape (N, 3), nT
-        Vector readings.
+        Vector readings, in time order.
     f : ndarray, shape (N,), nT
         Scalar reference intensity.
     hold : dict of str to float or None, optional
@@ -273,8 +468,9 @@ def fit_scalar(r: np.ndarray, f: np.ndarray, hold: dict[str, float | None] | Non
         Starting and prior values; default :data:`NOMINAL`.
     tolerance_nT : float
         A parameter combination whose 1σ exceeds this (nT-equivalent) is undetermined.
-    covariance : {"batch", "white"}
-        Batch-means sandwich (residuals correlated in time) or ``σ² (JᵀJ)⁻¹``.
+    covariance : {"auto", "white", "hac-ar1", "newey-west", "batch-spread", "batch"}
+        Long-run covariance of the scores (:func:`fluxcal.natural._longrun.long_run_covariance`);
+        ``auto`` (and its old name ``batch``) chooses by the residuals' autocorrelation.
     max_iterations : int
     source : str
         Name of the data, for messages.
@@ -309,92 +505,75 @@ def fit_scalar(r: np.ndarray, f: np.ndarray, hold: dict[str, float | None] | Non
     if n <= len(free_idx):
         raise InputError(source, None, f"more samples than free parameters ({len(free_idx)})", f"{n} samples",
                          "supply more data or hold parameters with --hold")
-    if covariance not in ("batch", "white"):
-        raise InputError("--covariance", None, "batch or white", repr(covariance))
+    method = "auto" if covariance == "batch" else covariance
+    if method not in _METHODS:
+        raise InputError("--covariance", None, ", ".join(_METHODS), repr(covariance))
+    if not (np.isfinite(tolerance_nT) and tolerance_nT > 0):
+        raise InputError("--tolerance-nT", None, "a positive finite number", tolerance_nT)
     fmean = float(np.mean(f))
-    # nT-equivalent scaling of the free parameters
-    unit = np.array([1 / fmean] * 3 + [1.0] * 3 + [np.rad2deg(1 / fmean)] * 3)[free_idx]
+    unit = _unit(fmean)[free_idx]               # nT-equivalent size of one public unit
     names = [PARAMETER_NAMES[i] for i in free_idx]
-    p = p0.copy()
-    res0 = scalar_residuals(p, r, f)
-    res = res0
-    cost = float(res @ res)
-    it = 0
-    converged = False
-    while it < max_iterations:
-        it += 1
-        jx = scalar_jacobian(p, r)[:, free_idx] * unit
-        # steps from the normal equations (fast; their precision, about sqrt(eps) of the largest
-        # singular value, is ample for a step); the final covariance uses the SVD of jx itself
-        w, v = np.linalg.eigh(jx.T @ jx)
-        w, v = w[::-1], v[:, ::-1]
-        s = np.sqrt(np.maximum(w, 0.0))
-        ok = s > s[0] * 1e-7
-        ur = np.zeros_like(s)
-        ur[ok] = (v[:, ok].T @ (jx.T @ res)) / s[ok]       # = Uᵀ res on the kept directions
-        # noise level after the linearised full step (the fit is nearly linear near the solution)
-        sig_r = np.sqrt(max(cost - float(ur @ ur), 0.0) / max(n - len(free_idx), 1))
-        keep = ok & (sig_r / np.maximum(s, 1e-300) <= tolerance_nT)
-        if not keep.any():
-            keep[0] = True
-        dx = -(v[:, keep] @ (ur[keep] / s[keep]))
-        lam = 1.0
-        while True:
-            trial = p.copy()
-            trial[free_idx] += lam * dx * unit
-            try:
-                rt = scalar_residuals(trial, r, f)
-            except InputError:
-                rt = None
-            if rt is not None and np.all(np.isfinite(rt)) and float(rt @ rt) <= cost * (1 + 1e-12):
-                break
-            lam *= 0.5
-            if lam < 1e-8:
-                break
-        if lam < 1e-8:      # no step lowers the misfit: at the minimum to machine precision
-            converged = True
+    nf = len(free_idx)
+    dof = max(n - nf, 1)
+    res0 = scalar_residuals(p0, r, f)
+    # first decision at the prior, with the residuals of the linearised full step (the noise, not the misfit)
+    jx = scalar_jacobian(p0, r)[:, free_idx] / unit
+    u0, s0, _ = np.linalg.svd(jx, full_matrices=False)
+    ok0 = s0 > s0[0] * NUMERICAL_RANK_RTOL
+    e_lin = res0 - u0[:, ok0] @ (u0[:, ok0].T @ res0)
+    s, vt, dsig, cov_svd, lr = _direction_sigmas(jx, e_lin, method, dof)
+    basis = vt[dsig <= tolerance_nT].T
+    p, res, it_total, converged = p0.copy(), res0, 0, True
+    for _outer in range(6):
+        p, res, it, converged = _subspace_fit(p0, r, f, free_idx, unit, basis, max_iterations)
+        it_total += it
+        jx = scalar_jacobian(p, r)[:, free_idx] / unit
+        s, vt, dsig, cov_svd, lr = _direction_sigmas(jx, res, method, dof)
+        new = vt[dsig <= tolerance_nT].T
+        same = new.shape[1] == basis.shape[1] and (
+            new.shape[1] == 0 or np.linalg.norm(new @ new.T - basis @ basis.T, 2) < 1e-6)
+        if same:
             break
-        step = float(np.max(np.abs(lam * dx)))
-        p, res, new = trial, rt, float(rt @ rt)
-        done = step < 1e-7 or abs(cost - new) <= 1e-14 * max(cost, 1e-300)
-        cost = new
-        if done:
-            converged = True
-            break
+        if new.shape[1] == basis.shape[1] and np.linalg.norm(new @ new.T - basis @ basis.T, 2) < 1e-3:
+            break        # the same subspace to the precision that matters: keep the one the fit used
+        basis = new
     if not np.all(np.isfinite(res)):  # pragma: no cover - guarded by the line search
         raise ConvergenceError(f"{source}: the scalar calibration did not converge (non-finite misfit)")
-    # covariance in nT-equivalent units, then public units
-    jx = scalar_jacobian(p, r)[:, free_idx] * unit
-    u, s, vt = np.linalg.svd(jx, full_matrices=False)
-    dof = max(n - len(free_idx), 1)
-    sig2 = float(res @ res) / dof
-    s_safe = np.maximum(s, s[0] * 1e-15 if s[0] > 0 else 1e-300)
-    if covariance == "batch":
-        # batch means of the projected residuals: the variance of each singular direction allowing
-        # for residuals correlated in time; never less than the white-noise value (diagonal in the
-        # SVD basis: a 9 x 9 matrix from a few dozen blocks is too noisy to use whole)
-        nb = int(min(64, max(8, n // 50)))
-        g = np.array([u[blk].T @ res[blk] for blk in np.array_split(np.arange(n), nb)])
-        g = g - g.mean(axis=0)
-        batch = np.sum(g * g, axis=0) * nb / (nb - 1) * n / dof
-        mid = np.diag(np.maximum(batch, sig2))
+    k = basis.shape[1]
+    x_move = (p[free_idx] - p0[free_idx]) * unit
+    # determined combinations: the fit's own subspace, rotated to its singular directions at the estimate
+    if k:
+        jb = jx @ basis
+        _, _, wt = np.linalg.svd(jb, full_matrices=False)
+        dvec = _sign((basis @ wt.T).T)
+        cov_d, lr_d = _sandwich(jx @ dvec.T, res, lr.method, dof)
+        dsig_det = np.sqrt(np.maximum(np.diag(cov_d), 0.0))
+        dval = dvec @ x_move
     else:
-        mid = sig2 * np.eye(len(s))
-    cov_svd = (mid / s_safe[:, None]) / s_safe[None, :]
+        dvec, dsig_det, dval, lr_d = np.zeros((0, nf)), np.zeros(0), np.zeros(0), lr
+    # undetermined: the orthogonal complement, best-determined first, with its full-model 1σ
+    q_full = np.linalg.svd(np.eye(nf) - basis @ basis.T)[0][:, : nf - k] if k < nf else np.zeros((nf, 0))
+    if nf - k:
+        _, _, wu = np.linalg.svd(jx @ q_full, full_matrices=False)
+        uvec = _sign((q_full @ wu.T).T)
+        cov_full_x = vt.T @ cov_svd @ vt
+        usig = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", uvec, cov_full_x, uvec), 0.0))
+    else:
+        uvec, usig = np.zeros((0, nf)), np.zeros(0)
     cov_x = vt.T @ cov_svd @ vt
-    comb_sigma = np.sqrt(np.diag(cov_svd))
     cov = np.zeros((9, 9))
-    cov[np.ix_(free_idx, free_idx)] = cov_x * unit[:, None] * unit[None, :]
+    cov[np.ix_(free_idx, free_idx)] = cov_x / unit[:, None] / unit[None, :]
     sigma = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    # condition number of the column-normalised Jacobian
     jn = jx / np.linalg.norm(jx, axis=0)
     sn = np.linalg.svd(jn, compute_uv=False)
     cond = float(sn[0] / sn[-1]) if sn[-1] > 0 else float("inf")
     combos = tuple(_name_combination(v, names, fmean) for v in vt)
-    und = tuple(c for c, sg in zip(combos, comb_sigma, strict=True) if not sg <= tolerance_nT)
+    dnames = tuple(_name_combination(v, names, fmean) for v in dvec)
+    und = tuple(_name_combination(v, names, fmean) for v in uvec)
     status = "undetermined" if und else "ok"
-    msg = (f"{len(und)} of {len(free_idx)} parameter combinations undetermined (1 sigma > {tolerance_nT:g} nT); "
-           "they stay at the prior values" if und else f"all {len(free_idx)} free parameters determined")
+    msg = (f"{k} of {nf} parameter combinations determined (1 sigma <= {tolerance_nT:g} nT-equivalent, sigma "
+           f"method {lr_d.method}); the other {nf - k} are held at the prior values" if und else
+           f"all {nf} free parameters determined (sigma method {lr_d.method})")
     if cond > COND_WARN:
         warnings.warn(IllConditionedWarning(
             f"{source}: the scalar calibration design is ill-conditioned (condition number {cond:.3g} of the "
@@ -406,7 +585,10 @@ def fit_scalar(r: np.ndarray, f: np.ndarray, hold: dict[str, float | None] | Non
         warnings.warn(ConvergenceWarning(f"{source}: scalar calibration: {msg}"), stacklevel=2)
     return ScalarCalibration(
         parameters=p, covariance=cov, sigma=sigma, free=tuple(names), prior=p0, condition_number=cond,
-        singular_values=s, combination_sigma_nT=comb_sigma, combinations=combos, undetermined=und,
+        singular_values=s, combination_sigma_nT=dsig, combinations=combos, undetermined=und,
         residual_std_before=float(np.std(res0)), residual_std_after=float(np.std(res)),
         residual_mean_before=float(np.mean(res0)), residual_mean_after=float(np.mean(res)),
-        residuals=res, n=n, f_mean_nT=fmean, iterations=it, status=status, message=msg)
+        residuals=res, n=n, f_mean_nT=fmean, iterations=it_total, status=status, message=msg,
+        determined_vectors=dvec, determined_value_nT=dval, determined_sigma_nT=dsig_det, determined_names=dnames,
+        undetermined_vectors=uvec, undetermined_sigma_nT=usig, sigma_method=lr_d.method,
+        sigma_method_detail=lr_d.detail, residual_autocorrelation=lr_d.rho1, tolerance_nT=float(tolerance_nT))

@@ -12,7 +12,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from dataclasses import dataclass
@@ -23,12 +22,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fluxcal.errors import InputError
-from fluxcal.geometry import c_epsilon
 from fluxcal.io import Column, get_key, load_toml, read_csv, resolve_path
 from fluxcal.offsets.fit import OffsetFit, axis_dict, fit_offsets
 from fluxcal.offsets.model import AXES, assign_blocks, orientation_array
 from fluxcal.offsets.sensitivity import SensitivityTemperatureResult, sensitivity_vs_temperature
-from fluxcal.profile import SENSOR_ANGLE_KEYS, InstrumentProfile, load_profile
+from fluxcal.profile import InstrumentProfile, load_profile
 
 __all__ = [
     "Calibration",
@@ -88,11 +86,6 @@ class SweepCampaign:
     applied_nT: NDArray[np.float64]
     digits: NDArray[np.float64]
     data_path: Path
-
-
-def _c_eps_from_angles(angles: dict[str, float]) -> NDArray[np.float64]:
-    return c_epsilon(np.radians([angles["phi_x"], angles["phi_y"], angles["phi_z"]]),
-                     np.radians([angles["theta_x"], angles["theta_y"], angles["theta_z"]]))
 
 
 def _matrix(value: Any, src: str, where: str, proper_rotation: bool = True) -> NDArray[np.float64]:
@@ -156,51 +149,30 @@ def load_calibration(profile: InstrumentProfile, ground: str | os.PathLike[str] 
     """Sensitivities and Cε from a ground RESULT.json (CONTRACT §1) or from the profile.
 
     Cε is built from the ``average`` sensor angles (the paper's practice, and what the
-    telemetry chain of CONTRACT §5 uses).
+    telemetry chain of CONTRACT §5 uses), and the sensitivities are the ones that go with it
+    (:attr:`fluxcal.calibration.documents.GroundRange.sensitivity`: refitted at the average
+    angles when RESULT.json has them), read through :class:`~fluxcal.calibration.documents.GroundDocument`.
     """
+    from fluxcal.calibration.documents import GroundDocument, check_instrument
+    from fluxcal.geometry import c_epsilon_from_angles
+
     if ground is None:
+        profile.require("alignment", command="offsets without --ground (the nominal Cε)")
         return Calibration(
             sensitivity={r: s.sensitivity.copy() for r, s in profile.ranges.items()},
             sensitivity_sigma={r: s.sensitivity_sigma.copy() for r, s in profile.ranges.items()},
-            c_eps=_c_eps_from_angles(profile.sensor_angles_deg), source=f"profile {profile.name}")
-    g = Path(ground)
-    src = str(g)
-    try:
-        doc = json.loads(g.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(src, None, "an existing ground RESULT.json", "no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(src, None, "a readable JSON file", str(exc)) from None
-    except json.JSONDecodeError as exc:
-        raise InputError(src, None, "valid JSON", f"a syntax error ({exc.msg}, line {exc.lineno})") from None
-    if not isinstance(doc, dict) or not isinstance(doc.get("ranges"), dict):
-        raise InputError(src, "key 'ranges'", "an object of ranges (CONTRACT §1)", "it is missing")
-    inst = doc.get("instrument")
-    if inst is not None and inst != profile.name:
-        raise InputError(src, "key 'instrument'", f"a ground result of {profile.name!r} (the campaign's instrument)",
-                         repr(inst), "use the RESULT.json of this instrument's ground calibration")
+            c_eps=c_epsilon_from_angles(profile.sensor_angles_rad), source=f"profile {profile.name}")
+    doc = GroundDocument.from_json(ground)
+    check_instrument(doc, profile.name, fix="use the RESULT.json of this instrument's ground calibration")
+    doc.check_bounds(profile)
     sens: dict[int, NDArray[np.float64]] = {}
     sig: dict[int, NDArray[np.float64]] = {}
-    for r in ranges if ranges is not None else [int(k) for k in doc["ranges"] if str(k).isdigit()]:
-        rt = doc["ranges"].get(str(r))
-        if not isinstance(rt, dict):
-            raise InputError(src, f"key 'ranges.{r}'", f"the ground result of range {r} (the offset data use it)",
-                             "it is missing")
-        sens[r] = _xyz(rt.get("sensitivity_nT_per_digit"), src, f"ranges.{r}.sensitivity_nT_per_digit", positive=True)
-        s = rt.get("sensitivity_sigma")
-        sig[r] = _xyz(s, src, f"ranges.{r}.sensitivity_sigma") if s is not None else np.zeros(3)
-    avg = doc.get("average")
-    angles = avg.get("sensor_angles_deg") if isinstance(avg, dict) else None
-    if not isinstance(angles, dict):
-        raise InputError(src, "key 'average.sensor_angles_deg'", "the average sensor angles (CONTRACT §1)",
-                         "it is missing")
-    vals = {}
-    for k in SENSOR_ANGLE_KEYS:
-        v = angles.get(k)
-        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
-            raise InputError(src, f"key 'average.sensor_angles_deg.{k}'", "a finite number of degrees", repr(v))
-        vals[k] = float(v)
-    return Calibration(sensitivity=sens, sensitivity_sigma=sig, c_eps=_c_eps_from_angles(vals), source=f"ground {src}")
+    for r in ranges if ranges is not None else list(doc.ranges):
+        rt = doc.range(r, "the offset data use it")
+        sens[r] = np.array(rt.sensitivity)
+        sig[r] = np.array(rt.sensitivity_sigma)
+    return Calibration(sensitivity=sens, sensitivity_sigma=sig, c_eps=np.array(doc.c_epsilon),
+                       source=f"ground {doc.source}")
 
 
 def _xyz(obj: Any, src: str, where: str, positive: bool = False) -> NDArray[np.float64]:
@@ -232,15 +204,24 @@ class RangeOffsets:
 
 def fit_shield_campaign(campaign: ShieldCampaign, calibration: Calibration, *, reference_C: float | None = None,
                         alpha: float = 0.05, temperature_fit: bool = True,
-                        tolerance_C: float = 0.5) -> dict[int, RangeOffsets]:
+                        tolerance_C: float = 0.5, residual_field: str = "auto",
+                        model_alpha: float = 0.001) -> dict[int, RangeOffsets]:
     """Fit every range of a campaign (Table 7 layout).
+
+    ``residual_field`` (``auto``, ``constant`` or ``per_step``) and ``model_alpha`` choose the
+    shield residual-field model (:func:`~fluxcal.offsets.fit.fit_offsets`); the reported fit
+    (slopes only where significant) uses the model the full fit chose.
 
     ``reference_C`` defaults to the profile's ground-calibration temperature (``[ground]
     temperature_C``, 20 °C for SELENE), so that ``A`` of RESULT.json and the offsets refer to
-    the same temperature.
+    the same temperature; a profile without it needs ``reference_C``.
     """
-    ref = float(reference_C if reference_C is not None else
-                campaign.profile.section("ground").get("temperature_C", 20.0))
+    ref_prof = campaign.profile.ground_temperature_C
+    if reference_C is None and ref_prof is None:
+        raise InputError(campaign.profile.source, "key 'ground.temperature_C'",
+                         "the ground-calibration temperature the offsets refer to", "it is missing",
+                         "pass --reference-C")
+    ref = float(reference_C if reference_C is not None else ref_prof)
     out: dict[int, RangeOffsets] = {}
     src = str(campaign.path)
     for r in sorted(set(campaign.range.tolist())):
@@ -257,17 +238,23 @@ def fit_shield_campaign(campaign: ShieldCampaign, calibration: Calibration, *, r
         ctx = f"{src}: range {r}"
         axes = (True, True, True) if temperature_fit else None
         full = fit_offsets(y, o, t, blocks, c_eps=calibration.c_eps, reference_C=ref, slope_axes=axes, alpha=alpha,
-                           orientation_names=names, resolution_nT=a, context=ctx)
+                           orientation_names=names, resolution_nT=a, context=ctx, residual_field=residual_field,
+                           model_alpha=model_alpha)
         reported = full
         if temperature_fit and not np.all(full.slope_significant):
             keep = tuple(bool(v) for v in full.slope_significant)
             reported = fit_offsets(y, o, t, blocks, c_eps=calibration.c_eps, reference_C=ref,
                                    slope_axes=keep if any(keep) else None, alpha=alpha, orientation_names=names,
-                                   resolution_nT=a, context=ctx)
+                                   resolution_nT=a, context=ctx, residual_field=full.residual_field_model)
         out[r] = RangeOffsets(range=r, full=full, reported=reported, sensitivity=a,
                               sensitivity_sigma=calibration.sensitivity_sigma.get(r, np.zeros(3)),
                               orientations_used=tuple(sorted(set(names.tolist()))), temperature_fit=temperature_fit)
     return out
+
+
+def _finite(v: float) -> float | None:
+    """``v``, or None for NaN (JSON has no NaN)."""
+    return float(v) if math.isfinite(v) else None
 
 
 def _convert_sensitivity_slope(s: NDArray[np.float64], from_ref: float, to_ref: float) -> NDArray[np.float64]:
@@ -323,6 +310,11 @@ def offsets_document(results: dict[int, RangeOffsets], profile: InstrumentProfil
                       "within_block_nT": axis_dict(np.nan_to_num(full.noise_within_nT, nan=0.0)),
                       "correlation_inflation": axis_dict(np.nan_to_num(full.correlation_inflation, nan=1.0))},
             "condition_number": full.condition_number,
+            "residual_field_model": full.residual_field_model,
+            "residual_field_test": {
+                "F": _finite(full.residual_field_test_F), "p_value": _finite(full.residual_field_test_p),
+                "steps": full.n_steps, "alpha": full.model_alpha,
+                "null": "one residual field for every temperature step"},
             "status": rep.status,
             "message": rep.message,
         }
@@ -331,7 +323,8 @@ def offsets_document(results: dict[int, RangeOffsets], profile: InstrumentProfil
         "instrument": profile.name,
         "fluxcal_version": version,
         "method": ("least squares over block means (orientation x temperature step): offset (sensor frame), "
-                   "shield residual field (shield frame) and per-axis temperature slopes; readings are not "
+                   "shield residual field (shield frame; one per temperature step when an F test rejects a "
+                   "single field, see residual_field_model) and per-axis temperature slopes; readings are not "
                    "corrected by Ceps^-1, Ceps enters the residual-field design"),
         "sensitivity_source": calibration.source,
         "alpha": first.full.alpha,
@@ -348,10 +341,13 @@ def read_sweep_campaign(path: str | os.PathLike[str]) -> SweepCampaign:
     instrument = get_key(tab, "instrument", src, str)
     profile = load_profile(instrument if not instrument.endswith(".toml") else resolve_path(p, instrument))
     data_rel = get_key(tab, "data", src, str)
-    rng = int(get_key(tab, "range", src, int, default=int(profile.raw.get("default_range", 0))))
+    rng = int(get_key(tab, "range", src, int, default=profile.default_range))
     if rng not in profile.ranges:
         raise InputError(src, "key 'range'", f"one of the ranges {sorted(profile.ranges)}", rng)
-    ref_default = float(profile.section("temperature").get("sensitivity_reference_C", 14.7))
+    ref_default = profile.sensitivity_reference_C
+    if ref_default is None and "reference_C" not in tab:
+        raise InputError(src, "key 'reference_C'", "the reference temperature of the sweep (the profile "
+                         f"{profile.name!r} has no [temperature] sensitivity_reference_C)", "it is missing")
     ref = float(get_key(tab, "reference_C", src, float, default=ref_default))
     axis = get_key(tab, "coil_axis", src, str, default="x")
     if axis not in AXES:
@@ -389,15 +385,10 @@ def sweep_document(result: SensitivityTemperatureResult, sweep: SweepCampaign, c
 
 def read_sensitivity_models(path: str | os.PathLike[str]) -> dict[int, tuple[float, NDArray[np.float64]]]:
     """Read the temperature model of an ``offset temperature`` JSON: {range: (reference_C, slopes)}."""
-    p = Path(path)
-    src = str(p)
-    try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(src, None, "an existing JSON file written by 'fluxcal offset temperature'",
-                         "no such file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(src, None, "valid JSON", str(exc)) from None
+    from fluxcal.calibration.documents import read_json
+
+    src = str(path)
+    doc = read_json(path)
     tm = doc.get("temperature_model") if isinstance(doc, dict) else None
     r = doc.get("range") if isinstance(doc, dict) else None
     if not isinstance(tm, dict) or not isinstance(r, int) or isinstance(r, bool):

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import stats
 
-from fluxcal.errors import IllConditionedWarning, InputError
+from fluxcal.errors import IdentifiabilityError, IllConditionedWarning, InputError
 from fluxcal.offsets.model import (
     AXES,
     block_means,
@@ -72,6 +72,20 @@ class OffsetFit:
     status : str
         ``"ok"``, ``"ill_conditioned"`` or ``"quantization_limited"``.
     message : str
+    slope_axes : tuple of 3 bool
+    residual_field_model : {"constant", "per_step"}
+        One residual field for the whole campaign, or one per temperature step (a nuisance
+        parameter per step: the field drifts between steps hours apart).
+    residual_field_test_F, residual_field_test_p : float
+        F statistic and p-value of "one residual field suffices" against one per step (NaN when
+        not tested: one step, or the model forced).
+    n_steps : int
+        Temperature steps (sessions) found.
+    block_step : ndarray of int, shape (B,)
+        Step of each block.
+    residual_field_steps_nT : ndarray, shape (S, 3), nT, shield frame
+        The residual field of each step (the constant one repeated under ``constant``);
+        ``residual_field_nT`` is their mean.
     """
 
     names: tuple[str, ...]
@@ -103,6 +117,13 @@ class OffsetFit:
     status: str = "ok"
     message: str = ""
     slope_axes: tuple[bool, bool, bool] = field(default=(True, True, True))
+    residual_field_model: str = "constant"
+    residual_field_test_F: float = float("nan")
+    residual_field_test_p: float = float("nan")
+    n_steps: int = 1
+    block_step: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    residual_field_steps_nT: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
+    model_alpha: float = 0.001
 
     def index(self, name: str) -> int:
         """Position of parameter ``name`` in :attr:`estimate`."""
@@ -110,7 +131,9 @@ class OffsetFit:
 
     def cov(self, a: str, b: str) -> float:
         """Covariance of parameters ``a`` and ``b`` (by name)."""
-        return float(self.covariance[self.index(a), self.index(b)])
+        from fluxcal._results import covariance_by_name
+
+        return covariance_by_name(self.names, self.covariance, a, b)
 
     def sigma(self, name: str) -> float:
         """One standard deviation of parameter ``name``."""
@@ -123,11 +146,80 @@ def _leverage_dof(x: NDArray[np.float64], w: NDArray[np.float64], cov: NDArray[n
     return x.shape[0] - h.sum(axis=0)
 
 
+def _block_steps(tbar: NDArray[np.float64], labels: ArrayLike | None, tol: float) -> NDArray[np.int64]:
+    """Step index of each block: its label, or clusters of block temperatures ``tol`` apart."""
+    if labels is not None:
+        _, inv = np.unique(np.asarray(labels).astype(str), return_inverse=True)
+        return inv.ravel().astype(np.int64)
+    order = np.argsort(tbar, kind="stable")
+    new = np.ones(tbar.size, dtype=bool)
+    new[1:] = np.diff(tbar[order]) > tol
+    out = np.empty(tbar.size, dtype=np.int64)
+    out[order] = np.cumsum(new) - 1
+    return out
+
+
+def _per_step_design(x: NDArray[np.float64], bstep: NDArray[np.int64], n_steps: int,
+                     names: tuple[str, ...]) -> tuple[NDArray[np.float64], tuple[str, ...]]:
+    """The constant-field design with the residual-field columns split per step."""
+    nb, _, p = x.shape
+    out = np.zeros((nb, 3, p - 3 + 3 * n_steps))
+    out[:, :, :3] = x[:, :, :3]
+    for j in range(n_steps):
+        sel = bstep == j
+        out[sel, :, 3 + 3 * j:6 + 3 * j] = x[sel, :, 3:6]
+    out[:, :, 3 + 3 * n_steps:] = x[:, :, 6:]
+    step_names = tuple(f"{n}_step{j}" for j in range(n_steps) for n in names[3:6])
+    return out, names[:3] + step_names + names[6:]
+
+
+def _weighted_fit(x: NDArray[np.float64], ybar: NDArray[np.float64], context: str) -> tuple[
+        NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Per-axis-weighted least squares over block means, the weights from the leverage-corrected
+    residual scatter (iterated); returns ``beta, cov, residuals (B, 3), s2 (3,), dof (3,)``."""
+    nb, _, p = x.shape
+    if 3 * nb - p < 3:
+        raise InputError(context, None, f"at least {int(np.ceil((p + 3) / 3))} blocks (orientation x temperature "
+                         f"steps) to estimate the noise of {p} parameters", f"{nb} block(s)",
+                         "record more orientations or temperature steps")
+    xs = x.reshape(-1, p)
+    ys = ybar.reshape(-1)
+    w = np.ones(3)
+    s2 = np.ones(3)
+    for _ in range(6):
+        wr = np.tile(w, nb)
+        a = xs.T @ (xs * wr[:, None])
+        try:
+            cov = np.linalg.inv(a)
+        except np.linalg.LinAlgError:  # pragma: no cover - excluded by check_identifiable
+            cov = np.linalg.pinv(a)
+        beta = cov @ (xs.T @ (wr * ys))
+        res = (ys - xs @ beta).reshape(nb, 3)
+        dof = _leverage_dof(x, w, cov)
+        if np.any(dof < 0.5):
+            raise InputError(context, None, "orientations and temperature steps that leave residual degrees of "
+                             "freedom on every axis to estimate its noise", f"{np.round(dof, 2).tolist()}",
+                             "record more blocks")
+        rss = np.sum(res ** 2, axis=0)
+        s2_new = np.maximum(rss / dof, 1e-24)
+        if np.allclose(s2_new, s2, rtol=1e-10):
+            s2 = s2_new
+            break
+        s2 = s2_new
+        w = 1.0 / s2
+    wr = np.tile(1.0 / s2, nb)
+    cov = np.linalg.inv(xs.T @ (xs * wr[:, None]))
+    beta = cov @ (xs.T @ (wr * ys))
+    res = (ys - xs @ beta).reshape(nb, 3)
+    return beta, cov, res, s2, dof
+
+
 def fit_offsets(readings_nT: ArrayLike, orientations: ArrayLike, temperature_C: ArrayLike,
                 block: ArrayLike, *, c_eps: ArrayLike | None = None, reference_C: float = 20.0,
                 slope_axes: Sequence[bool] | None = (True, True, True), alpha: float = 0.05,
                 orientation_names: Sequence[str] | None = None, resolution_nT: ArrayLike | None = None,
-                context: str = "offset fit") -> OffsetFit:
+                context: str = "offset fit", residual_field: str = "auto", step: ArrayLike | None = None,
+                step_tolerance_C: float = 1.0, model_alpha: float = 0.001) -> OffsetFit:
     """Fit offsets, the shield's residual field and temperature slopes for one range.
 
     Implements eq. (2) of the seed paper with ``B`` = the shield's residual field (section 2.2):
@@ -156,6 +248,17 @@ def fit_offsets(readings_nT: ArrayLike, orientations: ArrayLike, temperature_C: 
         One digit in nT (``A``); flags a fit whose noise is below the quantization step.
     context : str
         Prefix of error messages (file and range).
+    residual_field : {"auto", "constant", "per_step"}
+        One shield residual field for the campaign, one per temperature step (offsets and slopes
+        shared; the field a nuisance of each step), or ``auto``: the per-step model when an F test
+        rejects "one residual field suffices" at ``model_alpha``.  The per-step model is the
+        least-squares generalisation of the paper's four-reading average per step.
+    step : array_like, shape (N,), optional
+        Step (session) label of each sample; default: blocks whose mean temperatures lie within
+        ``step_tolerance_C`` of each other form one step.
+    step_tolerance_C : float
+    model_alpha : float
+        Level of the residual-field test (its false-alarm rate under a constant field).
 
     Returns
     -------
@@ -199,55 +302,61 @@ def fit_offsets(readings_nT: ArrayLike, orientations: ArrayLike, temperature_C: 
     ob = o[first]
     onames = tuple(str(orientation_names[i]) for i in first) if orientation_names is not None else tuple(
         str(i) for i in range(nb))
+    if residual_field not in ("auto", "constant", "per_step"):
+        raise InputError("--residual-field", None, "auto, constant or per_step", repr(residual_field))
+    bstep = _block_steps(tbar, None if step is None else np.asarray(step)[first], step_tolerance_C)
+    n_steps = int(bstep.max()) + 1 if bstep.size else 1
     x = design_matrix(ob, tbar, c_eps, reference_C, axes)       # (B, 3, P)
-    p = x.shape[2]
     # Identifiability does not depend on Cε (invertible): multiplying each block's rows by Cε⁻¹
     # and re-parametrizing the offsets and slopes as Cε⁻¹ b_off, Cε⁻¹ s gives the Cε = I design.
     # Checking that one names the undetermined combinations without 0.4-degree clutter.
     x_id = design_matrix(ob, tbar, None, reference_C, axes)
-    check_identifiable(x_id.reshape(-1, p), names, context, sorted(set(onames)))
-    # Per-axis residual dof must be positive to estimate the noise.
-    if 3 * nb - p < 3:
-        raise InputError(context, None, f"at least {int(np.ceil((p + 3) / 3))} blocks (orientation x temperature "
-                         f"steps) to estimate the noise of {p} parameters", f"{nb} block(s)",
-                         "record more orientations or temperature steps")
-    xs = x.reshape(-1, p)
-    ys = ybar.reshape(-1)
-    w = np.ones(3)
-    cov = np.eye(p)
-    beta = np.zeros(p)
-    s2 = np.ones(3)
-    dof = np.full(3, float(nb))
-    for _ in range(6):
-        wr = np.tile(w, nb)
-        a = xs.T @ (xs * wr[:, None])
+    check_identifiable(x_id.reshape(-1, x.shape[2]), names, context, sorted(set(onames)))
+    fit_c = _weighted_fit(x, ybar, context)
+    fit_s = None
+    if n_steps > 1 and residual_field != "constant":
+        xs_, names_s = _per_step_design(x, bstep, n_steps, names)
+        xid_s, _ = _per_step_design(x_id, bstep, n_steps, names)
         try:
-            cov = np.linalg.inv(a)
-        except np.linalg.LinAlgError:  # pragma: no cover - excluded by check_identifiable
-            cov = np.linalg.pinv(a)
-        beta = cov @ (xs.T @ (wr * ys))
-        res = (ys - xs @ beta).reshape(nb, 3)
-        dof = _leverage_dof(x, w, cov)
-        if np.any(dof < 0.5):
-            raise InputError(context, None, "orientations and temperature steps that leave residual degrees of "
-                             "freedom on every axis to estimate its noise", f"{np.round(dof, 2).tolist()}",
-                             "record more blocks")
-        rss = np.sum(res ** 2, axis=0)
-        s2_new = np.maximum(rss / dof, 1e-24)
-        if np.allclose(s2_new, s2, rtol=1e-10):
-            s2 = s2_new
-            break
-        s2 = s2_new
-        w = 1.0 / s2
-    wr = np.tile(1.0 / s2, nb)
-    cov = np.linalg.inv(xs.T @ (xs * wr[:, None]))
-    beta = cov @ (xs.T @ (wr * ys))
-    res = (ys - xs @ beta).reshape(nb, 3)
+            check_identifiable(xid_s.reshape(-1, xs_.shape[2]), names_s, context, sorted(set(onames)))
+            fit_s = _weighted_fit(xs_, ybar, context)
+        except (IdentifiabilityError, InputError):
+            if residual_field == "per_step":
+                raise
+            fit_s = None
+    f_stat, p_model = float("nan"), float("nan")
+    if fit_s is not None:
+        # F test of the nested models by ordinary least squares over all axes (exact for equal
+        # axis noise; estimated per-axis weights would make it anti-conservative)
+        ys_ = ybar.reshape(-1)
+        xc, xst = x.reshape(-1, x.shape[2]), xs_.reshape(-1, xs_.shape[2])
+        rss_c = float(np.sum((ys_ - xc @ np.linalg.lstsq(xc, ys_, rcond=None)[0]) ** 2))
+        rss_s = float(np.sum((ys_ - xst @ np.linalg.lstsq(xst, ys_, rcond=None)[0]) ** 2))
+        q = 3 * (n_steps - 1)
+        dof_s = float(ys_.size - xst.shape[1])
+        f_stat = max(rss_c - rss_s, 0.0) / q / max(rss_s / dof_s, 1e-300)
+        p_model = float(stats.f.sf(f_stat, q, dof_s))
+    use_steps = fit_s is not None and (residual_field == "per_step" or p_model < model_alpha)
+    if use_steps:
+        assert fit_s is not None
+        x, names = xs_, names_s
+        beta, cov, res, s2, dof = fit_s
+        n_field = n_steps
+    else:
+        beta, cov, res, s2, dof = fit_c
+        n_field = 1
+    xs = x.reshape(-1, x.shape[2])
     sig = np.sqrt(np.diag(cov))
-    off, res_field = beta[:3], beta[3:6]
+    off = beta[:3]
+    steps_field = beta[3:3 + 3 * n_field].reshape(n_field, 3)
+    avg = np.zeros((3, beta.size))
+    for j in range(n_field):
+        avg[:, 3 + 3 * j:6 + 3 * j] = np.eye(3) / n_field
+    res_field = steps_field.mean(axis=0)
+    res_field_sig = np.sqrt(np.diag(avg @ cov @ avg.T))
     slope = np.zeros(3)
     slope_sig = np.zeros(3)
-    col = 6
+    col = 3 + 3 * n_field
     for k, use in enumerate(axes):
         if use:
             slope[k], slope_sig[k] = beta[col], sig[col]
@@ -256,8 +365,9 @@ def fit_offsets(readings_nT: ArrayLike, orientations: ArrayLike, temperature_C: 
         tstat = np.where(slope_sig > 0, slope / slope_sig, 0.0)
     pval = np.where(np.array(axes), 2.0 * stats.t.sf(np.abs(tstat), dof), 1.0)
     signif = (pval < alpha) & np.array(axes)
+    field_of_block = steps_field[bstep] if use_steps else np.repeat(res_field[None, :], nb, axis=0)
     c = np.eye(3) if c_eps is None else np.asarray(c_eps, dtype=float)
-    block_off = ybar - np.einsum("ij,bjk,k->bi", c, ob, res_field)
+    block_off = ybar - np.einsum("ij,bjk,bk->bi", c, ob, field_of_block)
     # Scatter inside blocks (diagnostic of correlated readings).
     dev = y - ybar[b]
     within_dof = b.size - nb
@@ -284,12 +394,15 @@ def fit_offsets(readings_nT: ArrayLike, orientations: ArrayLike, temperature_C: 
                        "a digit (the paper leaves range-3 out for this reason)")
     return OffsetFit(
         names=names, estimate=beta, covariance=cov, offset_nT=off, offset_sigma_nT=sig[:3],
-        residual_field_nT=res_field, residual_field_sigma_nT=sig[3:6], slope_nT_per_C=slope,
+        residual_field_nT=res_field, residual_field_sigma_nT=res_field_sig, slope_nT_per_C=slope,
         slope_sigma=slope_sig, slope_t=tstat, slope_p=pval, slope_dof=dof, slope_significant=signif,
         reference_C=float(reference_C), alpha=float(alpha), n_samples=int(y.shape[0]), n_blocks=int(nb),
         block_temperature_C=tbar, block_orientation=onames, block_counts=counts, block_offset_nT=block_off,
         residuals_nT=res, noise_block_nT=np.sqrt(s2), noise_within_nT=within, correlation_inflation=inflation,
-        condition_number=cond, status=status, message=message, slope_axes=axes)  # type: ignore[arg-type]
+        condition_number=cond, status=status, message=message, slope_axes=axes,  # type: ignore[arg-type]
+        residual_field_model="per_step" if use_steps else "constant", residual_field_test_F=f_stat,
+        residual_field_test_p=p_model, n_steps=n_steps, block_step=bstep, model_alpha=float(model_alpha),
+        residual_field_steps_nT=steps_field if use_steps else np.repeat(res_field[None, :], n_steps, axis=0))
 
 
 def axis_dict(v: ArrayLike) -> dict[str, float]:

@@ -3,9 +3,11 @@
 Public API
 ----------
 load_calibration(ground, offsets, alignment=None, instrument=None) -> CalibrationSet
+  (sets: CalibrationSet or fluxcal.calibration.Calibration, e.g. Calibration.from_results(...) in memory)
 apply_file(l0, out, sets, chunk_size=..., with_sigma=True) -> RunSummary   (streaming, atomic)
 apply_directory(folder, out_dir, sets, out_format="cdf", scheduler=None, n_workers=None) -> list
-calibrate(t_ns, rng, digits, temp, quality, sets) -> dict of arrays          (one chunk, in memory)
+calibrate(t_ns, rng, digits, temp, quality, sets) -> xarray.Dataset        (one chunk, in memory, every flag)
+calibrate_arrays(...) -> dict of arrays                                     (the same, numpy arrays)
 calibrate_l0(l0, sets) -> dict of arrays                                     (a whole small file)
 iter_l0(path, chunk_size) -> iterator of L0Chunk                             (CSV or CDF)
 open_writer(path, meta) -> L1Writer                                          (.csv, .cdf, .nc)
@@ -14,7 +16,7 @@ quality: the bit mask (SATURATED, FILL, RANGE_SWITCH, ...)
 
 from fluxcal.pipeline import quality
 from fluxcal.pipeline.calibration import Alignment, CalibrationSet, load_calibration
-from fluxcal.pipeline.chain import calibrate, correct_numpy, make_tables
+from fluxcal.pipeline.chain import calibrate, calibrate_arrays, correct_numpy, make_tables, to_dataset
 from fluxcal.pipeline.readers import L0Chunk, iter_l0
 from fluxcal.pipeline.run import RunSummary, apply_directory, apply_file, calibrate_l0, iter_calibrated
 from fluxcal.pipeline.writers import open_writer
@@ -27,6 +29,7 @@ __all__ = [
     "apply_directory",
     "apply_file",
     "calibrate",
+    "calibrate_arrays",
     "calibrate_l0",
     "correct_numpy",
     "iter_calibrated",
@@ -35,4 +38,5 @@ __all__ = [
     "make_tables",
     "open_writer",
     "quality",
+    "to_dataset",
 ]

@@ -19,8 +19,6 @@ nearest event's rotation holds.
 from __future__ import annotations
 
 import hashlib
-import json
-import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,16 +27,13 @@ from typing import Any
 import numpy as np
 
 from fluxcal.errors import InputError
-from fluxcal.geometry import c_epsilon
-from fluxcal.profile import AXES, SENSOR_ANGLE_KEYS, InstrumentProfile, load_profile
+from fluxcal.geometry import c_epsilon, rotation_angles_batch, rotation_matrices
+from fluxcal.profile import InstrumentProfile, load_profile
 
 __all__ = [
     "NEVER",
     "Alignment",
     "CalibrationSet",
-    "c_epsilon_derivatives",
-    "euler_derivatives",
-    "euler_rotations",
     "load_calibration",
     "parse_time",
     "read_json",
@@ -47,28 +42,15 @@ __all__ = [
 
 #: Sentinels for open validity bounds (int64 ns since 1970).
 NEVER = (np.iinfo(np.int64).min, np.iinfo(np.int64).max)
-_ANGLE_INDEX = {k: i for i, k in enumerate(SENSOR_ANGLE_KEYS)}
 
 
 # --------------------------------------------------------------------------- helpers
 def read_json(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """Read a JSON object, or raise the contract's one-line :class:`InputError`."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(str(p), None, "an existing JSON file", "no such file") from None
-    except UnicodeDecodeError:
-        raise InputError(str(p), None, "UTF-8 JSON text", "undecodable bytes") from None
-    except OSError as exc:
-        raise InputError(str(p), None, "a readable JSON file", str(exc.strerror or exc)) from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InputError(str(p), f"line {exc.lineno}", "valid JSON", exc.msg) from None
-    if not isinstance(data, dict):
-        raise InputError(str(p), None, "a JSON object", type(data).__name__)
-    return data
+    """Read a JSON object, or raise the contract's one-line :class:`InputError`
+    (:func:`fluxcal.calibration.documents.read_json`)."""
+    from fluxcal.calibration.documents import read_json as _read
+
+    return _read(path)
 
 
 def parse_time(value: Any, src: str, where: str) -> int:
@@ -86,39 +68,10 @@ def parse_time(value: Any, src: str, where: str) -> int:
         raise InputError(src, where, "an ISO 8601 UTC time such as 2008-01-01T00:00:00Z", repr(value)) from None
     if np.isnat(t):
         raise InputError(src, where, "an ISO 8601 UTC time", repr(value))
+    from fluxcal.io.tables import check_time_span
+
+    check_time_span(s, t, src, where, value)  # numpy wraps years outside 1678-2261 silently
     return int(t.astype(np.int64))
-
-
-def _num(tab: Any, key: str, src: str, where: str, positive: bool = False) -> float:
-    if not isinstance(tab, dict) or key not in tab:
-        raise InputError(src, f"key {where}.{key}" if where else f"key {key!r}", "this key to be present",
-                         "it is missing")
-    v = tab[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
-        raise InputError(src, f"key {where}.{key}", "a finite number", repr(v))
-    if positive and float(v) <= 0:
-        raise InputError(src, f"key {where}.{key}", "a positive number", repr(v))
-    return float(v)
-
-
-def _xyz(tab: Any, key: str, src: str, where: str, positive: bool = False,
-         required: bool = True) -> np.ndarray | None:
-    if not isinstance(tab, dict) or key not in tab:
-        if not required:
-            return None
-        raise InputError(src, f"key {where}.{key}", "an object with keys x, y, z", "it is missing")
-    sub = tab[key]
-    if not isinstance(sub, dict):
-        raise InputError(src, f"key {where}.{key}", "an object with keys x, y, z", repr(sub))
-    return np.array([_num(sub, a, src, f"{where}.{key}", positive) for a in AXES])
-
-
-def _angles(tab: Any, src: str, where: str, required: bool = True) -> np.ndarray | None:
-    if not isinstance(tab, dict):
-        if not required:
-            return None
-        raise InputError(src, f"key {where}", f"an object with keys {', '.join(SENSOR_ANGLE_KEYS)}", repr(tab))
-    return np.array([_num(tab, k, src, where) for k in SENSOR_ANGLE_KEYS])
 
 
 def _check_instrument(data: dict[str, Any], src: str, profile: InstrumentProfile) -> None:
@@ -139,56 +92,6 @@ def file_sha256(path: str | os.PathLike[str]) -> str:
         for block in iter(lambda: fh.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
-
-
-# --------------------------------------------------------------------------- rotations
-def euler_rotations(angles: np.ndarray) -> np.ndarray:
-    """Vectorized R(α, β, γ) of eq. (12): angles shape (..., 3) rad -> (..., 3, 3)."""
-    a = np.asarray(angles, dtype=float)
-    ca, sa = np.cos(a[..., 0]), np.sin(a[..., 0])
-    cb, sb = np.cos(a[..., 1]), np.sin(a[..., 1])
-    cg, sg = np.cos(a[..., 2]), np.sin(a[..., 2])
-    r = np.empty((*a.shape[:-1], 3, 3))
-    # R1(γ) R2(β) R3(α), expanded
-    r[..., 0, 0] = cb * ca
-    r[..., 0, 1] = cb * sa
-    r[..., 0, 2] = -sb
-    r[..., 1, 0] = sg * sb * ca - cg * sa
-    r[..., 1, 1] = sg * sb * sa + cg * ca
-    r[..., 1, 2] = sg * cb
-    r[..., 2, 0] = cg * sb * ca + sg * sa
-    r[..., 2, 1] = cg * sb * sa - sg * ca
-    r[..., 2, 2] = cg * cb
-    return r
-
-
-def euler_derivatives(angles: np.ndarray, h: float = 1e-6) -> np.ndarray:
-    """∂R/∂(α, β, γ) vectorized: angles (..., 3) rad -> (..., 3, 3, 3) (derivative index first).
-
-    Central differences of :func:`euler_rotations` (error ~h², below 1e-12 here); the
-    analytic derivatives of :func:`fluxcal.geometry.rotation_derivatives` agree (tested).
-    """
-    a = np.asarray(angles, dtype=float)
-    out = np.empty((*a.shape[:-1], 3, 3, 3))
-    for k in range(3):
-        d = np.zeros(3)
-        d[k] = h
-        out[..., k, :, :] = (euler_rotations(a + d) - euler_rotations(a - d)) / (2 * h)
-    return out
-
-
-def c_epsilon_derivatives(angles: np.ndarray) -> np.ndarray:
-    """Analytic ∂Cε/∂(φx, φy, φz, θx, θy, θz) of eq. (3): shape (6, 3, 3), per radian."""
-    p, t = np.asarray(angles[:3], float), np.asarray(angles[3:], float)
-    cp, sp, ct, st = np.cos(p), np.sin(p), np.cos(t), np.sin(t)
-    d = np.zeros((6, 3, 3))
-    d[0, 0] = [-ct[0] * sp[0], ct[0] * cp[0], 0.0]
-    d[1, 1] = [ct[1] * cp[1], -ct[1] * sp[1], 0.0]
-    d[2, 2] = [ct[2] * cp[2], 0.0, -ct[2] * sp[2]]
-    d[3, 0] = [-st[0] * cp[0], -st[0] * sp[0], ct[0]]
-    d[4, 1] = [-st[1] * sp[1], -st[1] * cp[1], ct[1]]
-    d[5, 2] = [-st[2] * sp[2], ct[2], -st[2] * cp[2]]
-    return d
 
 
 # --------------------------------------------------------------------------- alignment
@@ -245,12 +148,12 @@ class Alignment:
         from scipy.spatial.transform import Rotation, Slerp
 
         # R maps sc -> mag; scipy's Rotation applies a matrix to vectors, same algebra.
-        rots = Rotation.from_matrix(euler_rotations(total))
+        rots = Rotation.from_matrix(rotation_matrices(total))
         t0 = self.times_ns[0]
         key = (self.times_ns - t0).astype(np.float64)
         tq = np.clip((t - t0).astype(np.float64), key[0], key[-1])
         mats = Slerp(key, rots)(tq).as_matrix()
-        angles = _angles_from_matrices(mats)
+        angles = rotation_angles_batch(mats)
         sig = np.stack([np.interp(tq, key, self.sigma_rad[:, k]) for k in range(3)], axis=-1)
         return angles, sig
 
@@ -263,14 +166,6 @@ class Alignment:
         for lo, hi in zip(self.valid_from_ns, self.valid_to_ns):
             inside |= (t >= lo) & (t < hi)
         return ~inside
-
-
-def _angles_from_matrices(m: np.ndarray) -> np.ndarray:
-    """Vectorized inverse of eq. (12) (|β| < π/2): (..., 3, 3) -> (..., 3) rad."""
-    beta = np.arcsin(np.clip(-m[..., 0, 2], -1.0, 1.0))
-    alpha = np.arctan2(m[..., 0, 1], m[..., 0, 0])
-    gamma = np.arctan2(m[..., 1, 2], m[..., 2, 2])
-    return np.stack([alpha, beta, gamma], axis=-1)
 
 
 # --------------------------------------------------------------------------- calibration set
@@ -299,6 +194,15 @@ class CalibrationSet:
         Validity of the whole set (int64 ns since 1970; open bounds :data:`NEVER`).
     provenance : dict
         Sources, hashes, methods (kept in the store and written into outputs).
+    adc_bits : int
+        The profile's ADC width (digit limits ``−2^(bits−1) .. 2^(bits−1) − 1``).
+    noise_level_nT : float
+        The profile's white noise level per component (``noise_level_nT``; 0 if the profile has none).
+    has_rotation : bool
+        False for an instrument without ``[mounting]`` and without an alignment: no spacecraft frame
+        (the L1 ``*_sc`` components then equal ``*_sensor``).
+    sensor : str
+        The profile's sensor name (empty: look it up by ``instrument``).
     """
 
     instrument: str
@@ -315,6 +219,10 @@ class CalibrationSet:
     valid_from_ns: int = NEVER[0]
     valid_to_ns: int = NEVER[1]
     provenance: dict[str, Any] = field(default_factory=dict)
+    adc_bits: int = 16
+    noise_level_nT: float = 0.0
+    has_rotation: bool = True
+    sensor: str = ""
 
     @property
     def n_ranges(self) -> int:
@@ -345,14 +253,15 @@ def load_calibration(ground: str | os.PathLike[str], offsets: str | os.PathLike[
 
     Parameters
     ----------
-    ground : path
-        RESULT.json of ``fluxcal ground fit`` (contract section 1).
-    offsets : path
+    ground : path, dict or GroundDocument
+        RESULT.json of ``fluxcal ground fit`` (contract section 1), or its content in memory.
+    offsets : path, dict or OffsetsDocument
         OFFSETS.json of ``fluxcal offset fit`` or ``offset inflight`` (sections 2 and 6).
-    alignment : path, optional
+    alignment : path, dict or AlignmentDocument, optional
         ALIGNMENT.json of ``fluxcal inflight fit`` (section 4). Without it: nominal attitude.
     instrument : str or path, optional
-        Profile name or file; default: the ``instrument`` key of RESULT.json, else ``selene-lmag``.
+        Profile name or file; default: the ``instrument`` key of RESULT.json (an unknown one is refused),
+        and ``selene-lmag`` for a RESULT.json that names none.
     alignment_source : {"events", "trend", "joint"}
         Which alignment of ALIGNMENT.json is interpolated in time: the per-event estimates
         (``series``, the default), the smoothed ``trend`` at the same events (less noise, for a
@@ -364,25 +273,36 @@ def load_calibration(ground: str | os.PathLike[str], offsets: str | os.PathLike[
     InputError
         A missing or malformed key, or a file of another instrument.
     """
-    gdat = read_json(ground)
-    odat = read_json(offsets)
-    adat = read_json(alignment) if alignment is not None else None
+    def doc(x: Any, name: str) -> tuple[dict[str, Any], str]:
+        if isinstance(x, dict):  # in memory: the parsed content of the file
+            return x, name
+        if hasattr(x, "raw") and isinstance(x.raw, dict):  # a fluxcal.calibration.documents object
+            return x.raw, str(getattr(x, "source", name))
+        return read_json(x), str(x)
+
+    gdat, gsrc = doc(ground, "RESULT.json")
+    odat, osrc = doc(offsets, "OFFSETS.json")
+    adat, asrc = doc(alignment, "ALIGNMENT.json") if alignment is not None else (None, None)
     if instrument is None:
-        inst = gdat.get("instrument") if isinstance(gdat.get("instrument"), str) else "selene-lmag"
+        inst = gdat.get("instrument")
+        if inst is not None and not isinstance(inst, str):
+            raise InputError(gsrc, "key 'instrument'", "a profile name", repr(inst))
+        # a document that names an unknown instrument is refused (load_profile's one-line error), never
+        # replaced by another; one that names none (another tool's file) is read with the default profile
         try:
-            profile = load_profile(inst)
-        except InputError:
-            profile = load_profile("selene-lmag")
+            profile = load_profile(inst if inst else "selene-lmag")
+        except InputError as exc:
+            raise InputError(gsrc, "key 'instrument'", "the name of a known instrument profile", repr(inst),
+                             "pass --instrument NAME_OR_PROFILE.toml") from exc
     else:
         profile = load_profile(instrument)
-    for d, p in ((gdat, ground), (odat, offsets), (adat, alignment)):
+    for d, p in ((gdat, gsrc), (odat, osrc), (adat, asrc)):
         if d is not None:
             _check_instrument(d, str(p), profile)
     if adat is not None:
-        adat = select_alignment(adat, alignment_source, str(alignment))
+        adat = select_alignment(adat, alignment_source, str(asrc))
     return calibration_from_dicts(gdat, odat, adat, profile,
-                                  sources={"ground": str(ground), "offsets": str(offsets),
-                                           "alignment": None if alignment is None else str(alignment),
+                                  sources={"ground": gsrc, "offsets": osrc, "alignment": asrc,
                                            "alignment_source": alignment_source})
 
 
@@ -425,99 +345,103 @@ def calibration_from_dicts(gdat: dict[str, Any], odat: dict[str, Any], adat: dic
                            profile: InstrumentProfile, sources: dict[str, Any] | None = None,
                            valid_from_ns: int | None = None, valid_to_ns: int | None = None,
                            provenance: dict[str, Any] | None = None) -> CalibrationSet:
-    """Build a :class:`CalibrationSet` from the parsed contract dictionaries (see :func:`load_calibration`)."""
+    """Build a :class:`CalibrationSet` from the contract dictionaries (see :func:`load_calibration`), parsed
+    by the one reader of the documents (:mod:`fluxcal.calibration.documents`)."""
+    from fluxcal.calibration.documents import AlignmentDocument, GroundDocument, OffsetsDocument
+
     sources = sources or {}
-    gsrc = str(sources.get("ground") or "RESULT.json")
-    osrc = str(sources.get("offsets") or "OFFSETS.json")
-    asrc = str(sources.get("alignment") or "ALIGNMENT.json")
+    g = GroundDocument.from_dict(gdat, str(sources.get("ground") or "RESULT.json"))
+    o = OffsetsDocument.from_dict(odat, str(sources.get("offsets") or "OFFSETS.json"))
+    a = None if adat is None else AlignmentDocument.from_dict(
+        adat, str(sources.get("alignment") or "ALIGNMENT.json")).select("events")
+    return calibration_from_documents(g, o, a, profile, sources, valid_from_ns, valid_to_ns, provenance)
+
+
+def calibration_from_documents(g: Any, o: Any, a: Any, profile: InstrumentProfile,
+                               sources: dict[str, Any] | None = None, valid_from_ns: int | None = None,
+                               valid_to_ns: int | None = None,
+                               provenance: dict[str, Any] | None = None) -> CalibrationSet:
+    """Build a :class:`CalibrationSet` from parsed documents of :mod:`fluxcal.calibration.documents`.
+
+    Parameters
+    ----------
+    g : GroundDocument
+        Its ``sensitivity`` (at the average angles where given) and ``sensitivity_covariance`` per range,
+        the ``average`` angles and their covariance (Cε).
+    o : OffsetsDocument
+        Offsets, sigmas and temperature models; a range absent takes the profile's nominal offset.
+    a : AlignmentDocument or None
+        Already selected (``AlignmentDocument.select``); None: the nominal attitude.
+    """
+    sources = sources or {}
     nr = max(profile.ranges) + 1 if profile.ranges else 4
+    g.check_ranges(nr)
     sens = np.full((nr, 3), np.nan)
     scov = np.zeros((nr, 3, 3))
+    for r, rg in g.ranges.items():
+        sens[r] = rg.sensitivity
+        scov[r] = rg.sensitivity_covariance
+    ang = np.array(g.sensor_angles_rad, dtype=float)
+    acov = np.array(g.sensor_angles_cov, dtype=float)
     off = np.zeros((nr, 3))
     osig = np.zeros((nr, 3))
     tref = np.full(nr, np.nan)
     oslope = np.zeros((nr, 3))
     sslope = np.zeros((nr, 3))
-    granges = gdat.get("ranges")
-    if not isinstance(granges, dict) or not granges:
-        raise InputError(gsrc, "key 'ranges'", "an object of per-range results", repr(granges))
-    for key, tab in granges.items():
-        r = _range_key(key, gsrc, nr)
-        w = f"ranges.{key}"
-        # the sensitivities refitted at the average angles (the paper's Table 6 practice) belong with
-        # Cε from those average angles; the per-range fit's own values otherwise
-        at_avg = isinstance(tab, dict) and isinstance(tab.get("sensitivity_at_average_angles_nT_per_digit"), dict)
-        key = "sensitivity_at_average_angles_nT_per_digit" if at_avg else "sensitivity_nT_per_digit"
-        skey = "sensitivity_at_average_angles_sigma" if at_avg and isinstance(
-            tab.get("sensitivity_at_average_angles_sigma"), dict) else "sensitivity_sigma"
-        sens[r] = _xyz(tab, key, gsrc, w, positive=True)
-        sig = _xyz(tab, skey, gsrc, w, required=False)
-        scov[r] = np.diag(np.zeros(3) if sig is None else sig ** 2)
-        cov = _covariance(tab.get("covariance"), gsrc, w)
-        if cov is not None:
-            for i in range(3):
-                for j in range(3):
-                    v = cov.get((f"A_{AXES[i]}", f"A_{AXES[j]}"))
-                    if v is not None:
-                        scov[r, i, j] = v
-    # sensor angles: the average of RESULT.json (the paper's practice)
-    avg = gdat.get("average")
-    if not isinstance(avg, dict):
-        raise InputError(gsrc, "key 'average'", "an object with sensor_angles_deg", repr(avg))
-    ang = np.radians(_angles(avg.get("sensor_angles_deg"), gsrc, "average.sensor_angles_deg"))
-    asig_deg = _angles(avg.get("sensor_angles_sigma_deg"), gsrc, "average.sensor_angles_sigma_deg", required=False)
-    if asig_deg is None:  # propagate from the per-range sigmas of the ranges averaged
-        used = avg.get("ranges_used") or list(granges)
-        sig2 = []
-        for r in used:
-            tab = granges.get(str(r), {})
-            s = _angles(tab.get("sensor_angles_sigma_deg"), gsrc, f"ranges.{r}.sensor_angles_sigma_deg",
-                        required=False) if isinstance(tab, dict) else None
-            if s is not None:
-                sig2.append(s ** 2)
-        asig_deg = np.sqrt(np.sum(sig2, axis=0)) / len(sig2) if sig2 else np.zeros(6)
-    acov = np.diag(np.radians(asig_deg) ** 2)
-    # offsets (and the optional temperature model); ranges absent fall back to the profile
-    oranges = odat.get("ranges")
-    if not isinstance(oranges, dict) or not oranges:
-        raise InputError(osrc, "key 'ranges'", "an object of per-range offsets", repr(oranges))
     for r, spec in profile.ranges.items():
         off[r], osig[r] = spec.offset_nT, spec.offset_sigma_nT
-    seen = set()
-    for key, tab in oranges.items():
-        r = _range_key(key, osrc, nr)
-        seen.add(r)
-        w = f"ranges.{key}"
-        off[r] = _xyz(tab, "offset_nT", osrc, w)
-        s = _xyz(tab, "offset_sigma_nT", osrc, w, required=False)
-        osig[r] = np.zeros(3) if s is None else np.abs(s)
-        tm = tab.get("temperature_model") if isinstance(tab, dict) else None
+    osrc = str(sources.get("offsets") or o.source)
+    for r in o.ranges:
+        _range_key(r, osrc, nr)
+    for r, orng in o.ranges.items():
+        off[r] = orng.offset_nT
+        osig[r] = np.abs(orng.offset_sigma_nT)
+        tm = orng.temperature_model
         if tm is not None:
-            tw = f"{w}.temperature_model"
-            tref[r] = _num(tm, "reference_C", osrc, tw)
-            oslope[r] = _xyz(tm, "offset_slope_nT_per_C", osrc, tw, required=False) if isinstance(
-                tm, dict) and "offset_slope_nT_per_C" in tm else 0.0
-            sslope[r] = _xyz(tm, "sensitivity_rel_slope_per_C", osrc, tw, required=False) if isinstance(
-                tm, dict) and "sensitivity_rel_slope_per_C" in tm else 0.0
-    fallback = sorted(set(profile.ranges) - seen)
+            tref[r] = tm.reference_C
+            oslope[r] = tm.offset_slope_nT_per_C
+            sslope[r] = tm.sensitivity_rel_slope_per_C
+    fallback = sorted(set(profile.ranges) - set(o.ranges))
     vf = NEVER[0] if valid_from_ns is None else valid_from_ns
     vt = NEVER[1] if valid_to_ns is None else valid_to_ns
-    if valid_from_ns is None and odat.get("valid_from") is not None:
-        vf = parse_time(odat["valid_from"], osrc, "key 'valid_from'")
-    if valid_to_ns is None and odat.get("valid_to") is not None:
-        vt = parse_time(odat["valid_to"], osrc, "key 'valid_to'")
+    if valid_from_ns is None and o.valid_from_ns is not None:
+        vf = o.valid_from_ns
+    if valid_to_ns is None and o.valid_to_ns is not None:
+        vt = o.valid_to_ns
     if vt <= vf:
         raise InputError(osrc, "keys 'valid_from'/'valid_to'", "valid_to later than valid_from",
-                         f"{odat.get('valid_from')!r} .. {odat.get('valid_to')!r}")
-    if adat is not None:
-        adat = select_alignment(adat, "events", asrc)  # a series without times: the joint estimate
-    align = _alignment(adat, asrc, np.radians(profile.attitude_deg))
+                         f"{o.raw.get('valid_from')!r} .. {o.raw.get('valid_to')!r}")
+    has_rotation = profile.attitude_deg is not None or a is not None
+    nominal = np.zeros(3) if profile.attitude_deg is None else np.radians(profile.attitude_deg)
+    if a is None:
+        align = Alignment.nominal(nominal)
+    elif not a.is_series:
+        align = Alignment(nominal, np.zeros(1, np.int64), np.radians(a.deviation_deg)[None],
+                          np.abs(np.radians(a.sigma_deg))[None], np.array([NEVER[0]]), np.array([NEVER[1]]), False)
+    else:
+        ev = a.series
+        t = np.array([e.time_ns for e in ev], np.int64)
+        order = np.argsort(t, kind="stable")
+        ts = t[order]
+        if np.any(np.diff(ts) <= 0):
+            raise InputError(str(sources.get("alignment") or a.source), "key 'series'", "events with distinct times",
+                             "two events at the same time")
+        restricted = any(e.valid_from_ns is not None or e.valid_to_ns is not None for e in ev)
+        align = Alignment(nominal, ts, np.radians([e.deviation_deg for e in ev])[order],
+                          np.abs(np.radians([e.sigma_deg for e in ev]))[order],
+                          np.array([NEVER[0] if e.valid_from_ns is None else e.valid_from_ns for e in ev],
+                                   np.int64)[order],
+                          np.array([NEVER[1] if e.valid_to_ns is None else e.valid_to_ns for e in ev],
+                                   np.int64)[order], restricted)
     prov = {"instrument": profile.name, "sources": sources, "offset_fallback_ranges": fallback,
-            "offset_method": odat.get("method", "sensor flips (ground)"),
-            "ground_fluxcal_version": gdat.get("fluxcal_version")}
+            "offset_method": o.method or "sensor flips (ground)",
+            "ground_fluxcal_version": g.raw.get("fluxcal_version")}
     prov.update(provenance or {})
+    noise = profile.raw.get("noise_level_nT", 0.0) if isinstance(profile.raw, dict) else 0.0
+    noise = float(noise) if isinstance(noise, (int, float)) and not isinstance(noise, bool) else 0.0
     return CalibrationSet(profile.name, sens, scov, off, osig, tref, oslope, sslope, ang, acov, align,
-                          int(vf), int(vt), prov)
+                          int(vf), int(vt), prov, int(profile.adc_bits), noise, has_rotation,
+                          str(profile.sensors[0]) if getattr(profile, "sensors", None) else profile.name)
 
 
 def _range_key(key: Any, src: str, nr: int) -> int:
@@ -528,69 +452,3 @@ def _range_key(key: Any, src: str, nr: int) -> int:
     if not 0 <= r < nr:
         raise InputError(src, f"key ranges.{key}", f"a range number 0-{nr - 1}", repr(key))
     return r
-
-
-def _covariance(cov: Any, src: str, where: str) -> dict[tuple[str, str], float] | None:
-    """Parse an optional ``{"parameters", "matrix"}``; keep sensitivity entries as ``A_x`` ... names."""
-    if cov is None:
-        return None
-    w = f"{where}.covariance"
-    if not isinstance(cov, dict) or not isinstance(cov.get("parameters"), list) or not isinstance(
-            cov.get("matrix"), list):
-        raise InputError(src, f"key {w}", "an object with 'parameters' and 'matrix'", repr(cov)[:80])
-    names = [str(n) for n in cov["parameters"]]
-    try:
-        mat = np.array(cov["matrix"], dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(src, f"key {w}.matrix", "a square numeric matrix", "non-numeric entries") from None
-    if mat.shape != (len(names), len(names)) or not np.all(np.isfinite(mat)):
-        raise InputError(src, f"key {w}.matrix", f"a finite {len(names)}x{len(names)} matrix", str(mat.shape))
-    alias = {}
-    for i, n in enumerate(names):
-        low = n.lower()
-        for a in AXES:
-            if low in (f"a_{a}", f"sensitivity_{a}", f"sensitivity_nt_per_digit_{a}", f"sensitivity_nt_per_digit.{a}"):
-                alias[i] = f"A_{a}"
-    return {(alias[i], alias[j]): float(mat[i, j]) for i in alias for j in alias}
-
-
-def _alignment(adat: dict[str, Any] | None, src: str, nominal: np.ndarray) -> Alignment:
-    if adat is None:
-        return Alignment.nominal(nominal)
-
-    def one(tab: Any, where: str) -> tuple[np.ndarray, np.ndarray]:
-        dev = np.radians([_num(tab, k, src, where) for k in ("alpha_deg", "beta_deg", "gamma_deg")])
-        sig = tab.get("sigma") if isinstance(tab, dict) else None
-        s = np.zeros(3)
-        if isinstance(sig, dict):
-            s = np.radians([abs(_num(sig, k, src, f"{where}.sigma".strip("."))) if k in sig else 0.0
-                            for k in ("alpha_deg", "beta_deg", "gamma_deg")])
-        return dev, s
-
-    series = adat.get("series")
-    if series is None:
-        dev, s = one(adat, "")
-        return Alignment(nominal, np.zeros(1, np.int64), dev[None], s[None], np.array([NEVER[0]]),
-                         np.array([NEVER[1]]), False)
-    if not isinstance(series, list) or not series:
-        raise InputError(src, "key 'series'", "a non-empty list of events", repr(series)[:60])
-    times, devs, sigs, vfs, vts = [], [], [], [], []
-    restricted = False
-    for i, ev in enumerate(series):
-        w = f"series[{i}]"
-        if not isinstance(ev, dict):
-            raise InputError(src, f"key {w}", "an object", repr(ev)[:60])
-        times.append(parse_time(ev.get("time"), src, f"key {w}.time"))
-        d, s = one(ev, w)
-        devs.append(d)
-        sigs.append(s)
-        has_f, has_t = ev.get("valid_from") is not None, ev.get("valid_to") is not None
-        vfs.append(parse_time(ev["valid_from"], src, f"key {w}.valid_from") if has_f else NEVER[0])
-        vts.append(parse_time(ev["valid_to"], src, f"key {w}.valid_to") if has_t else NEVER[1])
-        restricted |= has_f or has_t
-    order = np.argsort(times, kind="stable")
-    t = np.asarray(times, np.int64)[order]
-    if np.any(np.diff(t) <= 0):
-        raise InputError(src, "key 'series'", "events with distinct times", "two events at the same time")
-    return Alignment(nominal, t, np.asarray(devs)[order], np.asarray(sigs)[order], np.asarray(vfs, np.int64)[order],
-                     np.asarray(vts, np.int64)[order], restricted)

@@ -1,283 +1,618 @@
-"""The correction chain: raw digits to calibrated field, with per-vector uncertainty.
+"""The correction chain: raw counts to calibrated field, expressed through the calibration model.
 
-For sample ``i`` with range ``r``, calibration set ``s`` and temperature ``T``:
+Every calibration (a :class:`fluxcal.calibration.model.Calibration`, or a SELENE
+:class:`~fluxcal.pipeline.calibration.CalibrationSet`, converted by
+:func:`fluxcal.calibration.selene.from_calibration_set`) is applied with the model's math, per sample
+``i`` of range ``r`` with the calibration ``s`` valid at its time and temperature ``T``::
 
-1. temperature model (where RESULT/OFFSETS define one, ``ΔT = T − T_ref``)::
+    c'   = c · rescale_i
+    g    = gain ⊙ (1 + gain_slope ΔT),   o_b = offset_before + offset_before_slope ΔT     (ΔT = T − T_ref)
+    u    = g ⊙ c' − o_b   (offset in nT)      or      u = g ⊙ (c' − o_b)   (offset in counts)
+    B_sensor = Mx u + offset_after                       (the L1 ``b_sensor``; SELENE: Cε⁻¹ (A M − O))
+    B_out    = M(t) B_sensor                             (the L1 ``b_sc``; SELENE: R(t)ᵀ B_mirror)
+    t_out    = t + round(time_shift_s · 1e9) ns
 
-       A_j(T) = A_j (1 + s_j ΔT),     O_j(T) = O_j + k_j ΔT
+``M(t)`` is the sensor's rotation stage, fixed or slerped between keys *inside the kernel*, with
+the derivatives of the Euler angles of eq. (12) computed analytically there.
 
-2. sensitivity and offset of the range in use (eq. 2 solved for the sensor-frame field)::
+Uncertainty (first order, per vector, inside the kernel)::
 
-       u = A(T) M − O(T)                (sensor axes, nT; M in digits)
+    Σ_u   = diag(w) Σ_gain diag(w) (1 + sΔT)² + Σ_ob (· diag(g) for counts) + diag((g · rescale · q)² / 12)
+    Σ_B   = Mx Σ_u Mxᵀ + J_M Σ_M J_Mᵀ + Σ_oa,          J_M[p, 3p + j] = u_j
+    Σ_out = M Σ_B Mᵀ + Σ_k σ_k² (∂M/∂a_k B)(∂M/∂a_k B)ᵀ
 
-3. non-orthogonality, Cε of eq. (3) from the ``average`` sensor angles::
+For SELENE, Σ_M is the Cε-angle covariance propagated to the elements of Cε⁻¹, so
+``J_M Σ_M J_Mᵀ = J_ε Σ_ε J_εᵀ`` with ``J_ε[:, k] = −Cε⁻¹ (∂Cε/∂ε_k) B_mirror`` (the paper's chain).
+The reported sigmas are the square roots of the diagonals; the *total* sigmas add the sensor's
+noise level (``noise_level_nT``) in quadrature.
 
-       B_mirror = Cε⁻¹ u                (orthogonal sensor-mirror frame)
-
-4. rotation to the spacecraft frame, ``R(t)`` of eq. (12) with the nominal attitude
-   composed with the in-flight alignment valid at ``t``::
-
-       B_sc = R(t)ᵀ B_mirror
-
-Uncertainty (first order, per vector)::
-
-    Σ_u   = diag(M) Σ_A diag(M) + diag(σ_O² + A²/12)          (the A²/12 term: 1-digit quantization)
-    Σ_m   = Cε⁻¹ Σ_u Cε⁻ᵀ + J_ε Σ_ε J_εᵀ,   J_ε[:, k] = −Cε⁻¹ (∂Cε/∂ε_k) B_mirror
-    Σ_sc  = Rᵀ Σ_m R + J_R Σ_R J_Rᵀ,       J_R[:, k] = (∂R/∂a_k)ᵀ B_mirror
-
-and the reported sigmas are the square roots of the diagonals.
-
-:func:`correct_kernel` is the fused numba kernel (one pass, no temporaries);
-:func:`correct_numpy` is the plain numpy formulation used as the reference in the tests
-and as the naive baseline of the benchmark.
+:func:`calibrate` sets every quality flag from the calibration's own instrument (count limits
+from its ADC width, non-integer counts where the instrument requires integers, invalid and
+uncalibrated ranges, range switches, validity, temperature) and returns an :class:`xarray.Dataset`.
+``engine="numpy"`` applies the model's plain-numpy reference (:meth:`SensorCalibration.apply`)
+instead of the fused kernel (used as the reference in the tests).
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numba
 import numpy as np
 
-from fluxcal.pipeline.calibration import CalibrationSet, c_epsilon_derivatives, euler_derivatives, euler_rotations
+from fluxcal.calibration.model import Calibration, SensorCalibration
 from fluxcal.pipeline.quality import (
+    BITS,
+    FILL,
+    INVALID_DIGITS,
+    INVALID_RANGE,
     NAN_MASK,
     OUTSIDE_VALIDITY,
+    SATURATED,
     TEMPERATURE_BAD,
     TEMPERATURE_LIMITS_C,
     UNCALIBRATED_RANGE,
+    range_switch_flags,
 )
 
-__all__ = ["Tables", "calibrate", "correct_kernel", "correct_numpy", "make_tables", "select_sets", "sigma_tables"]
+__all__ = ["PARALLEL_MIN", "Tables", "as_calibrations", "calibrate", "calibrate_arrays", "correct_kernel",
+           "correct_numpy", "dataset_chunk", "euler_kernel", "make_tables", "select_sets", "slerp_kernel",
+           "to_dataset"]
+
+#: Rotation-stage kinds as kernel codes.
+_KIND = {"matrix": 0, "euler-eq12": 1, "euler-eq12-transposed": 2}
 
 
-@dataclass(frozen=True)
+# --------------------------------------------------------------------------- calibrations -> tables
+def as_calibrations(sets: Sequence[Any]) -> list[Calibration]:
+    """Calibrations of the model from a list of :class:`Calibration` or SELENE ``CalibrationSet``."""
+    out = []
+    for s in sets:
+        if isinstance(s, Calibration):
+            out.append(s)
+        elif isinstance(s, SensorCalibration):
+            out.append(Calibration("unknown", {s.name: s}))
+        else:
+            from fluxcal.calibration.selene import from_calibration_set
+
+            out.append(from_calibration_set(s))
+    if not out:
+        from fluxcal.errors import InputError
+
+        raise InputError("calibration", None, "at least one calibration", "none")
+    return out
+
+
+@dataclass(frozen=True, eq=False)
 class Tables:
-    """Per-set lookup tables for the kernels (S sets, R ranges).
+    """The calibrations stacked for the kernel (S calibrations, R ranges, K rotation keys).
 
     Attributes
     ----------
-    A, O : (S, R, 3)          sensitivity (nT/digit), offset (nT)
-    A_cov : (S, R, 3, 3)      sensitivity covariance
-    O_sig : (S, R, 3)         offset sigma
-    t_ref : (S, R)            temperature reference (NaN: no model)
-    o_slope, s_slope : (S, R, 3)
-    c_inv : (S, 3, 3)         Cε⁻¹
-    g_eps : (S, 6, 3, 3)      −Cε⁻¹ ∂Cε/∂ε_k
-    eps_cov : (S, 6, 6)       sensor-angle covariance, rad²
-    h_eps : (S, 3, 3, 3, 3)   H[p, m, x, y] = Σ_kl g[k, p, x] Σε[k, l] g[l, m, y], so that
-                              (J_ε Σ_ε J_εᵀ)[p, m] = Σ_xy H[p, m, x, y] b_x b_y
+    calibrations : tuple of Calibration
+    sensors : tuple of SensorCalibration
+        The sensor of each calibration that is applied.
+    gain, gain_slope, offset_before, offset_before_slope, offset_after : (S, R, 3)
+    t_ref : (S, R)                 NaN: no temperature model
+    offset_counts : (S, R) bool    offset_before in counts
+    matrix : (S, R, 3, 3)
+    gain_cov, offset_before_cov, offset_after_cov : (S, R, 3, 3)   zeros where absent
+    matrix_cov : (S, R, 9, 9)
+    quantization : (S, R)          count step
+    calibrated : (S, R) bool
+    n_ranges : (S,) int            valid range numbers 0..n_ranges-1
+    count_min, count_max : (S,)    raw-count limits
+    integer_counts : (S,) bool
+    time_shift_ns : (S,) int64
+    noise : (S,)                   nT per component
+    n_stages : (S,) int            0 or 1 rotation stage in the kernel
+    kind : (S,) int                0 matrix, 1 R (eq. 12), 2 Rᵀ
+    n_keys : (S,) int
+    t0 : (S,) int64                first key time
+    key_t : (S, K) float64         key times − t0, ns
+    key_q : (S, K, 4)              key quaternions (x, y, z, w) of M (kind 0) or R (kinds 1, 2)
+    key_sig : (S, K, 3)            angle sigmas, rad
+    rot0 : (S, 3, 3), drot0 : (S, 3, 3, 3), sig0 : (S, 3)    the fixed stage (one key)
+    numpy_only : bool              a chain the kernel does not take (more than one stage)
+    w6, mc6 : (S, R, 6, 6)         Σ_B[pq] = Σ_k w6[pq, k] Σ_u[k] + mc6[pq, k] (u uᵀ)[k] over the six entries
+                                   (00, 11, 22, 01, 02, 12) of the symmetric matrices (see :func:`pair_tables`)
+    oa6 : (S, R, 6)                offset_after_cov on the same six entries
     """
 
-    A: np.ndarray
-    A_cov: np.ndarray
-    O: np.ndarray
-    O_sig: np.ndarray
+    calibrations: tuple[Calibration, ...]
+    sensors: tuple[SensorCalibration, ...]
+    gain: np.ndarray
+    gain_slope: np.ndarray
     t_ref: np.ndarray
-    o_slope: np.ndarray
-    s_slope: np.ndarray
-    c_inv: np.ndarray
-    g_eps: np.ndarray
-    eps_cov: np.ndarray
-    h_eps: np.ndarray
+    offset_before: np.ndarray
+    offset_before_slope: np.ndarray
+    offset_counts: np.ndarray
+    matrix: np.ndarray
+    offset_after: np.ndarray
+    gain_cov: np.ndarray
+    offset_before_cov: np.ndarray
+    matrix_cov: np.ndarray
+    offset_after_cov: np.ndarray
+    quantization: np.ndarray
+    calibrated: np.ndarray
+    n_ranges: np.ndarray
+    count_min: np.ndarray
+    count_max: np.ndarray
+    integer_counts: np.ndarray
+    time_shift_ns: np.ndarray
+    noise: np.ndarray
+    n_stages: np.ndarray
+    kind: np.ndarray
+    n_keys: np.ndarray
+    t0: np.ndarray
+    key_t: np.ndarray
+    key_q: np.ndarray
+    key_sig: np.ndarray
+    rot0: np.ndarray
+    drot0: np.ndarray
+    sig0: np.ndarray
+    numpy_only: bool
+    w6: np.ndarray
+    mc6: np.ndarray
+    oa6: np.ndarray
+
+    @property
+    def max_ranges(self) -> int:
+        return int(self.gain.shape[1])
 
 
-def make_tables(sets: list[CalibrationSet]) -> Tables:
-    """Stack the calibration sets into kernel tables."""
-    c_inv = np.stack([np.linalg.inv(s.c_eps) for s in sets])
-    g = np.stack([-np.einsum("ij,kjl->kil", ci, c_epsilon_derivatives(s.sensor_angles_rad))
-                  for ci, s in zip(c_inv, sets)])
-    eps_cov = np.stack([s.sensor_angles_cov for s in sets])
-    h = np.einsum("skpx,skl,slmy->spmxy", g, eps_cov, g)
+def make_tables(sets: Sequence[Any], sensor: str | None = None) -> Tables:
+    """Stack calibrations (model or ``CalibrationSet``) into kernel tables for sensor ``sensor``."""
+    from fluxcal.calibration.model import _quat_from_matrix
+
+    cals = as_calibrations(sets)
+    sens = tuple(c.sensor(sensor) for c in cals)
+    ns = len(sens)
+    nr = max(s.n_ranges for s in sens)
+    gain = np.ones((ns, nr, 3))
+    gslope = np.zeros((ns, nr, 3))
+    tref = np.full((ns, nr), np.nan)
+    ob = np.zeros((ns, nr, 3))
+    obs = np.zeros((ns, nr, 3))
+    obc = np.zeros((ns, nr), np.bool_)
+    mx = np.broadcast_to(np.eye(3), (ns, nr, 3, 3)).copy()
+    oa = np.zeros((ns, nr, 3))
+    gcov = np.zeros((ns, nr, 3, 3))
+    obcov = np.zeros((ns, nr, 3, 3))
+    mcov = np.zeros((ns, nr, 9, 9))
+    oacov = np.zeros((ns, nr, 3, 3))
+    quant = np.zeros((ns, nr))
+    calib = np.zeros((ns, nr), np.bool_)
+    for i, s in enumerate(sens):
+        for r, rc in s.ranges.items():
+            calib[i, r] = True
+            gain[i, r], ob[i, r], oa[i, r], mx[i, r] = rc.gain, rc.offset_before, rc.offset_after, rc.matrix
+            obc[i, r] = rc.offset_before_unit == "counts"
+            if rc.has_temperature_model:
+                tref[i, r] = rc.temperature_reference_C
+                gslope[i, r], obs[i, r] = rc.gain_slope_per_C, rc.offset_before_slope_per_C
+            for dst, v in ((gcov, rc.gain_cov), (obcov, rc.offset_before_cov), (mcov, rc.matrix_cov),
+                           (oacov, rc.offset_after_cov)):
+                if v is not None:
+                    dst[i, r] = v
+            quant[i, r] = rc.quantization_counts
+    numpy_only = any(len(s.rotations) > 1 for s in sens)
+    kmax = max([s.rotations[0].n_keys for s in sens if len(s.rotations) == 1] or [1])
+    nst = np.array([min(len(s.rotations), 1) for s in sens], np.int64)
+    kind = np.zeros(ns, np.int64)
+    nkeys = np.ones(ns, np.int64)
+    t0 = np.zeros(ns, np.int64)
+    key_t = np.zeros((ns, kmax))
+    key_q = np.zeros((ns, kmax, 4))
+    key_q[..., 3] = 1.0
+    key_sig = np.zeros((ns, kmax, 3))
+    rot0 = np.broadcast_to(np.eye(3), (ns, 3, 3)).copy()
+    drot0 = np.zeros((ns, 3, 3, 3))
+    sig0 = np.zeros((ns, 3))
+    for i, s in enumerate(sens):
+        if len(s.rotations) != 1:
+            continue
+        st = s.rotations[0]
+        kind[i] = _KIND[st.kind]
+        nkeys[i] = st.n_keys
+        t0[i] = st.times_ns[0]
+        key_t[i, :st.n_keys] = (st.times_ns - st.times_ns[0]).astype(np.float64)
+        base = np.swapaxes(st.matrices, -1, -2) if st.transposed else st.matrices
+        key_q[i, :st.n_keys] = _quat_from_matrix(base)
+        key_sig[i, :st.n_keys] = st.angle_sigma_rad
+        m, dm, sg = st.interpolate(st.times_ns[:1])
+        rot0[i] = m[0]
+        if dm is not None:
+            drot0[i] = dm[0]
+        sig0[i] = sg[0]
+    w6, mc6 = pair_tables(mx, mcov)
     return Tables(
-        A=np.stack([s.sensitivity for s in sets]), A_cov=np.stack([s.sensitivity_cov for s in sets]),
-        O=np.stack([s.offset for s in sets]), O_sig=np.stack([s.offset_sigma for s in sets]),
-        t_ref=np.stack([s.temperature_reference_C for s in sets]),
-        o_slope=np.stack([s.offset_slope for s in sets]), s_slope=np.stack([s.sensitivity_rel_slope for s in sets]),
-        c_inv=c_inv, g_eps=g, eps_cov=eps_cov, h_eps=h)
+        tuple(cals), sens, gain, gslope, tref, ob, obs, obc, mx, oa, gcov, obcov, mcov, oacov, quant, calib,
+        np.array([s.n_ranges for s in sens], np.int64), np.array([s.count_min for s in sens]),
+        np.array([s.count_max for s in sens]), np.array([s.integer_counts for s in sens], np.bool_),
+        np.array([s.time_shift_ns for s in sens], np.int64), np.array([s.noise_level_nT for s in sens]),
+        nst, kind, nkeys, t0, key_t, key_q, key_sig, rot0, drot0, sig0, numpy_only, w6, mc6,
+        np.ascontiguousarray(oacov[..., list(_PA), list(_PB)]))
 
 
-def _correct(digits, rng, temp, quality, set_idx, rot_idx,
-             A, A_cov, O, O_sig, t_ref, o_slope, s_slope, c_inv, w_m, k_m,
-             rot, w_sc, k_sc, with_sigma,
-             b_m_out, b_sc_out, s_m_out, s_sc_out):  # pragma: no cover - compiled
-    """Fused correction kernel (scalar locals only: no allocation per sample).
-
-    The variances are quadratic forms with precomputed coefficients (see :func:`sigma_tables`)::
-
-        var_p = w[p] · (Σu00, Σu11, Σu22, Σu01, Σu02, Σu12) + k[p] · (b0², b1², b2², b0b1, b0b2, b1b2)
-    """
-    n = digits.shape[0]
-    for i in numba.prange(n):
-        q = quality[i]
-        if q & NAN_MASK:
-            for j in range(3):
-                b_m_out[i, j] = np.nan
-                b_sc_out[i, j] = np.nan
-                s_m_out[i, j] = np.nan
-                s_sc_out[i, j] = np.nan
-            continue
-        s = set_idx[i]
-        r = rng[i]
-        dt = 0.0
-        tr = t_ref[s, r]
-        if not np.isnan(tr) and not (q & TEMPERATURE_BAD):
-            dt = temp[i] - tr
-        m0, m1, m2 = digits[i, 0], digits[i, 1], digits[i, 2]
-        g0 = 1.0 + s_slope[s, r, 0] * dt
-        g1 = 1.0 + s_slope[s, r, 1] * dt
-        g2 = 1.0 + s_slope[s, r, 2] * dt
-        a0, a1, a2 = A[s, r, 0] * g0, A[s, r, 1] * g1, A[s, r, 2] * g2
-        u0 = a0 * m0 - (O[s, r, 0] + o_slope[s, r, 0] * dt)
-        u1 = a1 * m1 - (O[s, r, 1] + o_slope[s, r, 1] * dt)
-        u2 = a2 * m2 - (O[s, r, 2] + o_slope[s, r, 2] * dt)
-        b0 = c_inv[s, 0, 0] * u0 + c_inv[s, 0, 1] * u1 + c_inv[s, 0, 2] * u2
-        b1 = c_inv[s, 1, 0] * u0 + c_inv[s, 1, 1] * u1 + c_inv[s, 1, 2] * u2
-        b2 = c_inv[s, 2, 0] * u0 + c_inv[s, 2, 1] * u1 + c_inv[s, 2, 2] * u2
-        k = rot_idx[i]
-        b_m_out[i, 0] = b0
-        b_m_out[i, 1] = b1
-        b_m_out[i, 2] = b2
-        for j in range(3):
-            b_sc_out[i, j] = rot[k, 0, j] * b0 + rot[k, 1, j] * b1 + rot[k, 2, j] * b2
-        if not with_sigma:
-            continue
-        # Σ_u: sensitivity covariance scaled by the digits; offset and 1-digit quantization on the diagonal
-        mg0, mg1, mg2 = m0 * g0, m1 * g1, m2 * g2
-        c00 = mg0 * mg0 * A_cov[s, r, 0, 0] + O_sig[s, r, 0] * O_sig[s, r, 0] + a0 * a0 * (1.0 / 12.0)
-        c11 = mg1 * mg1 * A_cov[s, r, 1, 1] + O_sig[s, r, 1] * O_sig[s, r, 1] + a1 * a1 * (1.0 / 12.0)
-        c22 = mg2 * mg2 * A_cov[s, r, 2, 2] + O_sig[s, r, 2] * O_sig[s, r, 2] + a2 * a2 * (1.0 / 12.0)
-        c01 = mg0 * mg1 * A_cov[s, r, 0, 1]
-        c02 = mg0 * mg2 * A_cov[s, r, 0, 2]
-        c12 = mg1 * mg2 * A_cov[s, r, 1, 2]
-        e00, e11, e22, e01, e02, e12 = b0 * b0, b1 * b1, b2 * b2, b0 * b1, b0 * b2, b1 * b2
-        for p in range(3):
-            v = (w_m[s, p, 0] * c00 + w_m[s, p, 1] * c11 + w_m[s, p, 2] * c22 + w_m[s, p, 3] * c01
-                 + w_m[s, p, 4] * c02 + w_m[s, p, 5] * c12
-                 + k_m[s, p, 0] * e00 + k_m[s, p, 1] * e11 + k_m[s, p, 2] * e22 + k_m[s, p, 3] * e01
-                 + k_m[s, p, 4] * e02 + k_m[s, p, 5] * e12)
-            s_m_out[i, p] = np.sqrt(v)
-            v = (w_sc[k, p, 0] * c00 + w_sc[k, p, 1] * c11 + w_sc[k, p, 2] * c22 + w_sc[k, p, 3] * c01
-                 + w_sc[k, p, 4] * c02 + w_sc[k, p, 5] * c12
-                 + k_sc[k, p, 0] * e00 + k_sc[k, p, 1] * e11 + k_sc[k, p, 2] * e22 + k_sc[k, p, 3] * e01
-                 + k_sc[k, p, 4] * e02 + k_sc[k, p, 5] * e12)
-            s_sc_out[i, p] = np.sqrt(v)
-
-
-# fastmath without 'nnan'/'ninf' (the NaN checks must stay): contraction and reassociation only
-_FASTMATH = {"contract", "reassoc", "arcp", "nsz"}
-_correct_serial = numba.njit(cache=True, nogil=True, fastmath=_FASTMATH)(_correct)
-_correct_parallel = numba.njit(parallel=True, cache=True, nogil=True, fastmath=_FASTMATH)(_correct)
-PARALLEL_MIN = 50_000
-
-
-def correct_kernel(digits, *args) -> None:
-    """Fused numba kernel of the chain (see the module docstring); writes into the ``*_out`` arrays.
-
-    Arguments, in order: ``digits (N, 3) float64; rng, set_idx, rot_idx (N,) int64; temp (N,)
-    float64; quality (N,) uint16; A, A_cov, O, O_sig, t_ref, o_slope, s_slope, c_inv``
-    (see :class:`Tables`); ``w_m, k_m (S, 3, 6)``; ``rot (T, 3, 3); w_sc, k_sc (T, 3, 6)``
-    (see :func:`sigma_tables`); ``with_sigma; b_m_out, b_sc_out, s_m_out, s_sc_out (N, 3)``.  Chunks of at least
-    ``PARALLEL_MIN`` samples run multi-threaded (numba ``prange``), smaller ones serially
-    (thread start-up would dominate).
-    """
-    fn = _correct_parallel if digits.shape[0] >= PARALLEL_MIN else _correct_serial
-    fn(digits, *args)
-
-
-def _quad(m: np.ndarray) -> np.ndarray:
-    """Coefficients c (..., 3, 6) with diag(M S Mᵀ)_p = c[p] · (S00, S11, S22, S01, S02, S12) for symmetric S."""
-    c = np.empty((*m.shape[:-2], 3, 6))
-    c[..., 0], c[..., 1], c[..., 2] = m[..., :, 0] ** 2, m[..., :, 1] ** 2, m[..., :, 2] ** 2
-    c[..., 3] = 2 * m[..., :, 0] * m[..., :, 1]
-    c[..., 4] = 2 * m[..., :, 0] * m[..., :, 2]
-    c[..., 5] = 2 * m[..., :, 1] * m[..., :, 2]
-    return c
-
-
-def _sym6(q: np.ndarray) -> np.ndarray:
-    """(..., 3, 3, 3) tensor Q[p, x, y] of quadratic forms b·Q[p]·b -> coefficients (..., 3, 6) on
-    (b0², b1², b2², b0b1, b0b2, b1b2)."""
-    c = np.empty((*q.shape[:-2], 6))
-    c[..., 0], c[..., 1], c[..., 2] = q[..., 0, 0], q[..., 1, 1], q[..., 2, 2]
-    c[..., 3] = q[..., 0, 1] + q[..., 1, 0]
-    c[..., 4] = q[..., 0, 2] + q[..., 2, 0]
-    c[..., 5] = q[..., 1, 2] + q[..., 2, 1]
-    return c
-
-
-def sigma_tables(tables: Tables, rot_set: np.ndarray, rot: np.ndarray, drot: np.ndarray,
-                 rot_sig: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Coefficients of the variance quadratic forms used by the fused kernel.
+def pair_tables(mx: np.ndarray, mcov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Coefficients of ``Σ_B = Mx Σ_u Mxᵀ + J_M Σ_M J_Mᵀ`` on the six entries of symmetric matrices.
 
     Parameters
     ----------
-    rot_set : (T,) int
-        The calibration set of each rotation entry.
-    rot, drot, rot_sig : (T, 3, 3), (T, 3, 3, 3), (T, 3)
+    mx : (..., 3, 3)
+    mcov : (..., 9, 9)    covariance of the row-major elements of ``mx``
 
     Returns
     -------
-    w_m, k_m : (S, 3, 6)
-        Sensor-mirror frame: ``diag(Cε⁻¹ Σu Cε⁻ᵀ)`` and ``diag(J_ε Σ_ε J_εᵀ)`` coefficients.
-    w_sc, k_sc : (T, 3, 6)
-        Spacecraft frame: ``diag(Rᵀ Cε⁻¹ Σu Cε⁻ᵀ R)`` and ``diag(Rᵀ J_ε Σ_ε J_εᵀ R + J_R Σ_R J_Rᵀ)``.
+    w6, mc6 : (..., 6, 6)
+        ``Σ_B[pq] = Σ_k w6[pq, k] Σ_u[k] + mc6[pq, k] (u uᵀ)[k]``, pairs ordered (00, 11, 22, 01, 02, 12);
+        ``J_M[p, 3p + a] = u_a``, so ``(J_M Σ_M J_Mᵀ)[p, q] = Σ_ab u_a u_b Σ_M[3p + a, 3q + b]``.
     """
-    h = tables.h_eps
-    w_m = _quad(tables.c_inv)
-    k_m = _sym6(np.einsum("sppxy->spxy", h))
-    p_sc = np.einsum("tqp,tqx->tpx", rot, tables.c_inv[rot_set])
-    w_sc = _quad(p_sc)
-    q_sc = np.empty((rot.shape[0], 3, 3, 3))
-    for s in np.unique(rot_set):
-        m = rot_set == s
-        q_sc[m] = np.einsum("tqp,tmp,qmxy->tpxy", rot[m], rot[m], h[s])
-    q_sc += np.einsum("tk,tkxp,tkyp->tpxy", rot_sig ** 2, drot, drot)
-    return w_m, k_m, w_sc, _sym6(q_sc)
+    w6 = np.zeros((*mx.shape[:-2], 6, 6))
+    mc6 = np.zeros_like(w6)
+    for m in range(6):
+        p, q = _PA[m], _PB[m]
+        for k in range(6):
+            a, b = _PA[k], _PB[k]
+            w6[..., m, k] = mx[..., p, a] * mx[..., q, b]
+            mc6[..., m, k] = mcov[..., 3 * p + a, 3 * q + b]
+            if a != b:
+                w6[..., m, k] += mx[..., p, b] * mx[..., q, a]
+                mc6[..., m, k] += mcov[..., 3 * p + b, 3 * q + a]
+    return w6, mc6
 
 
-def correct_numpy(digits, rng, temp, quality, set_idx, rot_idx, tables: Tables, rot, drot, rot_sig,
-                  with_sigma: bool = True):
-    """The chain in plain vectorized numpy (reference implementation and naive baseline).
+# --------------------------------------------------------------------------- kernel pieces (compiled)
+_FASTMATH = {"contract", "reassoc", "arcp", "nsz"}  # not 'nnan'/'ninf': the NaN checks must stay
+_BLOCK = 1024
+#: the six entries (00, 11, 22, 01, 02, 12) of a symmetric 3x3 matrix
+_PA = (0, 1, 2, 0, 0, 1)
+_PB = (0, 1, 2, 1, 2, 2)
+#: Chunks of at least this many samples run multi-threaded (thread start-up would dominate below).
+PARALLEL_MIN = 50_000
 
-    Same arguments as :func:`correct_kernel` (tables unpacked from ``tables``); returns
-    ``(b_mirror, b_sc, sigma_mirror, sigma_sc)``, each shape (N, 3).
+
+@numba.njit(cache=True, nogil=True, fastmath=_FASTMATH, inline="always")
+def _slerp(q0, q1, f, out):  # pragma: no cover - compiled
+    """Shortest-arc slerp of unit quaternions, half angle ``atan2(|q1 − d q0|, d)`` (accurate when tiny)."""
+    d = q0[0] * q1[0] + q0[1] * q1[1] + q0[2] * q1[2] + q0[3] * q1[3]
+    sgn = 1.0
+    if d < 0.0:
+        d = -d
+        sgn = -1.0
+    pp = 0.0
+    for k in range(4):
+        x = sgn * q1[k] - d * q0[k]
+        pp += x * x
+    om = math.atan2(math.sqrt(pp), d)
+    if om < 1e-12:
+        w0 = 1.0 - f
+        w1 = f
+    else:
+        so = math.sin(om)
+        w0 = math.sin((1.0 - f) * om) / so
+        w1 = math.sin(f * om) / so
+    nrm = 0.0
+    for k in range(4):
+        out[k] = w0 * q0[k] + w1 * sgn * q1[k]
+        nrm += out[k] * out[k]
+    nrm = math.sqrt(nrm)
+    for k in range(4):
+        out[k] /= nrm
+
+
+@numba.njit(cache=True, nogil=True, fastmath=_FASTMATH, inline="always")
+def _quat_matrix(q, m):  # pragma: no cover - compiled
+    x, y, z, w = q[0], q[1], q[2], q[3]
+    m[0, 0] = 1.0 - 2.0 * (y * y + z * z)
+    m[0, 1] = 2.0 * (x * y - z * w)
+    m[0, 2] = 2.0 * (x * z + y * w)
+    m[1, 0] = 2.0 * (x * y + z * w)
+    m[1, 1] = 1.0 - 2.0 * (x * x + z * z)
+    m[1, 2] = 2.0 * (y * z - x * w)
+    m[2, 0] = 2.0 * (x * z - y * w)
+    m[2, 1] = 2.0 * (y * z + x * w)
+    m[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+
+
+@numba.njit(cache=True, nogil=True, fastmath=_FASTMATH, inline="always")
+def _euler_fill(al, be, ga, transposed, m, dm):  # pragma: no cover - compiled
+    """R(α, β, γ) of eq. (12) = R1(γ) R2(β) R3(α) and its analytic ∂/∂(α, β, γ), into ``m`` (3, 3) and
+    ``dm`` (3, 3, 3) (derivative index first); transposed when ``transposed`` (M = Rᵀ)."""
+    ca, sa = math.cos(al), math.sin(al)
+    cb, sb = math.cos(be), math.sin(be)
+    cg, sg = math.cos(ga), math.sin(ga)
+    r00, r01, r02 = cb * ca, cb * sa, -sb
+    r10, r11, r12 = sg * sb * ca - cg * sa, sg * sb * sa + cg * ca, sg * cb
+    r20, r21, r22 = cg * sb * ca + sg * sa, cg * sb * sa - sg * ca, cg * cb
+    # ∂/∂α
+    a00, a01, a02 = -cb * sa, cb * ca, 0.0
+    a10, a11, a12 = -sg * sb * sa - cg * ca, sg * sb * ca - cg * sa, 0.0
+    a20, a21, a22 = -cg * sb * sa + sg * ca, cg * sb * ca + sg * sa, 0.0
+    # ∂/∂β
+    b00, b01, b02 = -sb * ca, -sb * sa, -cb
+    b10, b11, b12 = sg * cb * ca, sg * cb * sa, -sg * sb
+    b20, b21, b22 = cg * cb * ca, cg * cb * sa, -cg * sb
+    # ∂/∂γ
+    g00, g01, g02 = 0.0, 0.0, 0.0
+    g10, g11, g12 = cg * sb * ca + sg * sa, cg * sb * sa - sg * ca, cg * cb
+    g20, g21, g22 = -sg * sb * ca + cg * sa, -sg * sb * sa - cg * ca, -sg * cb
+    vals = ((r00, r01, r02, r10, r11, r12, r20, r21, r22),
+            (a00, a01, a02, a10, a11, a12, a20, a21, a22),
+            (b00, b01, b02, b10, b11, b12, b20, b21, b22),
+            (g00, g01, g02, g10, g11, g12, g20, g21, g22))
+    for t in range(4):
+        v = vals[t]
+        for p in range(3):
+            for q in range(3):
+                x = v[3 * q + p] if transposed else v[3 * p + q]
+                if t == 0:
+                    m[p, q] = x
+                else:
+                    dm[t - 1, p, q] = x
+
+
+@numba.njit(cache=True, nogil=True, fastmath=_FASTMATH)
+def _euler_batch(angles, transposed, m, dm):  # pragma: no cover - compiled
+    for i in range(angles.shape[0]):
+        _euler_fill(angles[i, 0], angles[i, 1], angles[i, 2], transposed, m[i], dm[i])
+
+
+@numba.njit(cache=True, nogil=True, fastmath=_FASTMATH)
+def _slerp_batch(q0, q1, f, out):  # pragma: no cover - compiled
+    for i in range(f.shape[0]):
+        _slerp(q0[i], q1[i], f[i], out[i])
+
+
+def euler_kernel(angles: np.ndarray, transposed: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's R(α, β, γ) and analytic derivatives, exposed for tests: (N, 3) rad -> (N, 3, 3), (N, 3, 3, 3)."""
+    a = np.ascontiguousarray(np.atleast_2d(angles), np.float64)
+    m = np.empty((a.shape[0], 3, 3))
+    dm = np.empty((a.shape[0], 3, 3, 3))
+    _euler_batch(a, bool(transposed), m, dm)
+    return m, dm
+
+
+def slerp_kernel(q0: np.ndarray, q1: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """The kernel's quaternion slerp, exposed for tests: (N, 4), (N, 4), (N,) -> (N, 4)."""
+    f = np.ascontiguousarray(np.atleast_1d(f), np.float64)
+    out = np.empty((f.size, 4))
+    _slerp_batch(np.ascontiguousarray(q0, np.float64).reshape(-1, 4), np.ascontiguousarray(q1, np.float64).reshape(
+        -1, 4), f, out)
+    return out
+
+
+def _correct(counts, rescale, rng, temp, t_out, quality, set_idx,
+             gain, gslope, tref, ob, obslope, obcnt, mx, oa,
+             gcov, obcov, w6, mc6, oa6, quant,
+             nstage, kind, nkeys, t0, key_t, key_q, key_sig, rot0, drot0, sig0,
+             with_sigma, b_m_out, b_o_out, s_m_out, s_o_out):  # pragma: no cover - compiled
+    """Fused kernel of the model's chain (see the module docstring): scalar locals, table views and
+    scratch arrays made once per block of samples, nothing allocated per sample."""
+    n = counts.shape[0]
+    nblk = (n + _BLOCK - 1) // _BLOCK
+    for blk in numba.prange(nblk):
+        rq = np.empty((3, 3))
+        rs = np.empty((3, 3))
+        drs = np.zeros((3, 3, 3))
+        qa = np.empty(4)
+        lo = blk * _BLOCK
+        hi = min(n, lo + _BLOCK)
+        for i in range(lo, hi):
+            qi = quality[i]
+            if qi & NAN_MASK:
+                for j in range(3):
+                    b_m_out[i, j] = np.nan
+                    b_o_out[i, j] = np.nan
+                    s_m_out[i, j] = np.nan
+                    s_o_out[i, j] = np.nan
+                continue
+            s = set_idx[i]
+            r = rng[i]
+            k = rescale[i]
+            dt = 0.0
+            tr = tref[s, r]
+            if not np.isnan(tr) and not (qi & TEMPERATURE_BAD):
+                dt = temp[i] - tr
+            cnt = obcnt[s, r]
+            f0 = 1.0 + gslope[s, r, 0] * dt
+            f1 = 1.0 + gslope[s, r, 1] * dt
+            f2 = 1.0 + gslope[s, r, 2] * dt
+            g0, g1, g2 = gain[s, r, 0] * f0, gain[s, r, 1] * f1, gain[s, r, 2] * f2
+            o0 = ob[s, r, 0] + obslope[s, r, 0] * dt
+            o1 = ob[s, r, 1] + obslope[s, r, 1] * dt
+            o2 = ob[s, r, 2] + obslope[s, r, 2] * dt
+            c0, c1, c2 = counts[i, 0] * k, counts[i, 1] * k, counts[i, 2] * k
+            if cnt:
+                w0, w1, w2 = c0 - o0, c1 - o1, c2 - o2
+                u0, u1, u2 = g0 * w0, g1 * w1, g2 * w2
+            else:
+                w0, w1, w2 = c0, c1, c2
+                u0, u1, u2 = g0 * c0 - o0, g1 * c1 - o1, g2 * c2 - o2
+            b0 = mx[s, r, 0, 0] * u0 + mx[s, r, 0, 1] * u1 + mx[s, r, 0, 2] * u2 + oa[s, r, 0]
+            b1 = mx[s, r, 1, 0] * u0 + mx[s, r, 1, 1] * u1 + mx[s, r, 1, 2] * u2 + oa[s, r, 1]
+            b2 = mx[s, r, 2, 0] * u0 + mx[s, r, 2, 1] * u1 + mx[s, r, 2, 2] * u2 + oa[s, r, 2]
+            b_m_out[i, 0] = b0
+            b_m_out[i, 1] = b1
+            b_m_out[i, 2] = b2
+            has_rot = nstage[s] > 0
+            fixed = nkeys[s] == 1
+            r00, r01, r02 = rot0[s, 0, 0], rot0[s, 0, 1], rot0[s, 0, 2]
+            r10, r11, r12 = rot0[s, 1, 0], rot0[s, 1, 1], rot0[s, 1, 2]
+            r20, r21, r22 = rot0[s, 2, 0], rot0[s, 2, 1], rot0[s, 2, 2]
+            sa0, sa1, sa2 = sig0[s, 0], sig0[s, 1], sig0[s, 2]
+            if has_rot and not fixed:
+                nk = nkeys[s]
+                tq = float(t_out[i] - t0[s])
+                last = key_t[s, nk - 1]
+                if tq < 0.0:
+                    tq = 0.0
+                elif tq > last:
+                    tq = last
+                j0 = np.searchsorted(key_t[s, :nk], tq, side="right") - 1
+                if j0 < 0:
+                    j0 = 0
+                elif j0 > nk - 2:
+                    j0 = nk - 2
+                f = (tq - key_t[s, j0]) / (key_t[s, j0 + 1] - key_t[s, j0])
+                _slerp(key_q[s, j0], key_q[s, j0 + 1], f, qa)
+                kd = kind[s]
+                if kd == 0:
+                    _quat_matrix(qa, rs)
+                    sa0 = sa1 = sa2 = 0.0
+                else:
+                    sa0 = key_sig[s, j0, 0] + (key_sig[s, j0 + 1, 0] - key_sig[s, j0, 0]) * f
+                    sa1 = key_sig[s, j0, 1] + (key_sig[s, j0 + 1, 1] - key_sig[s, j0, 1]) * f
+                    sa2 = key_sig[s, j0, 2] + (key_sig[s, j0 + 1, 2] - key_sig[s, j0, 2]) * f
+                    _quat_matrix(qa, rq)
+                    x = -rq[0, 2]
+                    x = 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
+                    _euler_fill(math.atan2(rq[0, 1], rq[0, 0]), math.asin(x), math.atan2(rq[1, 2], rq[2, 2]),
+                                kd == 2, rs, drs)
+                r00, r01, r02 = rs[0, 0], rs[0, 1], rs[0, 2]
+                r10, r11, r12 = rs[1, 0], rs[1, 1], rs[1, 2]
+                r20, r21, r22 = rs[2, 0], rs[2, 1], rs[2, 2]
+            if has_rot:
+                b_o_out[i, 0] = r00 * b0 + r01 * b1 + r02 * b2
+                b_o_out[i, 1] = r10 * b0 + r11 * b1 + r12 * b2
+                b_o_out[i, 2] = r20 * b0 + r21 * b1 + r22 * b2
+            else:
+                b_o_out[i, 0] = b0
+                b_o_out[i, 1] = b1
+                b_o_out[i, 2] = b2
+            if not with_sigma:
+                continue
+            # Σ_u (pairs 00, 11, 22, 01, 02, 12): gain covariance, offset covariance, quantization
+            h0, h1, h2 = (g0, g1, g2) if cnt else (1.0, 1.0, 1.0)
+            v0, v1, v2 = w0 * f0, w1 * f1, w2 * f2
+            qk = quant[s, r] * k
+            qk = qk * qk * (1.0 / 12.0)
+            cu0 = v0 * v0 * gcov[s, r, 0, 0] + h0 * h0 * obcov[s, r, 0, 0] + g0 * g0 * qk
+            cu1 = v1 * v1 * gcov[s, r, 1, 1] + h1 * h1 * obcov[s, r, 1, 1] + g1 * g1 * qk
+            cu2 = v2 * v2 * gcov[s, r, 2, 2] + h2 * h2 * obcov[s, r, 2, 2] + g2 * g2 * qk
+            cu3 = v0 * v1 * gcov[s, r, 0, 1] + h0 * h1 * obcov[s, r, 0, 1]
+            cu4 = v0 * v2 * gcov[s, r, 0, 2] + h0 * h2 * obcov[s, r, 0, 2]
+            cu5 = v1 * v2 * gcov[s, r, 1, 2] + h1 * h2 * obcov[s, r, 1, 2]
+            e0, e1, e2, e3, e4, e5 = u0 * u0, u1 * u1, u2 * u2, u0 * u1, u0 * u2, u1 * u2
+            # Σ_B = Mx Σ_u Mxᵀ + J_M Σ_M J_Mᵀ + Σ_oa on the same pairs (coefficients from pair_tables)
+            cb0 = (oa6[s, r, 0] + w6[s, r, 0, 0] * cu0 + w6[s, r, 0, 1] * cu1 + w6[s, r, 0, 2] * cu2
+                   + w6[s, r, 0, 3] * cu3 + w6[s, r, 0, 4] * cu4 + w6[s, r, 0, 5] * cu5 + mc6[s, r, 0, 0] * e0
+                   + mc6[s, r, 0, 1] * e1 + mc6[s, r, 0, 2] * e2 + mc6[s, r, 0, 3] * e3 + mc6[s, r, 0, 4] * e4
+                   + mc6[s, r, 0, 5] * e5)
+            cb1 = (oa6[s, r, 1] + w6[s, r, 1, 0] * cu0 + w6[s, r, 1, 1] * cu1 + w6[s, r, 1, 2] * cu2
+                   + w6[s, r, 1, 3] * cu3 + w6[s, r, 1, 4] * cu4 + w6[s, r, 1, 5] * cu5 + mc6[s, r, 1, 0] * e0
+                   + mc6[s, r, 1, 1] * e1 + mc6[s, r, 1, 2] * e2 + mc6[s, r, 1, 3] * e3 + mc6[s, r, 1, 4] * e4
+                   + mc6[s, r, 1, 5] * e5)
+            cb2 = (oa6[s, r, 2] + w6[s, r, 2, 0] * cu0 + w6[s, r, 2, 1] * cu1 + w6[s, r, 2, 2] * cu2
+                   + w6[s, r, 2, 3] * cu3 + w6[s, r, 2, 4] * cu4 + w6[s, r, 2, 5] * cu5 + mc6[s, r, 2, 0] * e0
+                   + mc6[s, r, 2, 1] * e1 + mc6[s, r, 2, 2] * e2 + mc6[s, r, 2, 3] * e3 + mc6[s, r, 2, 4] * e4
+                   + mc6[s, r, 2, 5] * e5)
+            cb3 = (oa6[s, r, 3] + w6[s, r, 3, 0] * cu0 + w6[s, r, 3, 1] * cu1 + w6[s, r, 3, 2] * cu2
+                   + w6[s, r, 3, 3] * cu3 + w6[s, r, 3, 4] * cu4 + w6[s, r, 3, 5] * cu5 + mc6[s, r, 3, 0] * e0
+                   + mc6[s, r, 3, 1] * e1 + mc6[s, r, 3, 2] * e2 + mc6[s, r, 3, 3] * e3 + mc6[s, r, 3, 4] * e4
+                   + mc6[s, r, 3, 5] * e5)
+            cb4 = (oa6[s, r, 4] + w6[s, r, 4, 0] * cu0 + w6[s, r, 4, 1] * cu1 + w6[s, r, 4, 2] * cu2
+                   + w6[s, r, 4, 3] * cu3 + w6[s, r, 4, 4] * cu4 + w6[s, r, 4, 5] * cu5 + mc6[s, r, 4, 0] * e0
+                   + mc6[s, r, 4, 1] * e1 + mc6[s, r, 4, 2] * e2 + mc6[s, r, 4, 3] * e3 + mc6[s, r, 4, 4] * e4
+                   + mc6[s, r, 4, 5] * e5)
+            cb5 = (oa6[s, r, 5] + w6[s, r, 5, 0] * cu0 + w6[s, r, 5, 1] * cu1 + w6[s, r, 5, 2] * cu2
+                   + w6[s, r, 5, 3] * cu3 + w6[s, r, 5, 4] * cu4 + w6[s, r, 5, 5] * cu5 + mc6[s, r, 5, 0] * e0
+                   + mc6[s, r, 5, 1] * e1 + mc6[s, r, 5, 2] * e2 + mc6[s, r, 5, 3] * e3 + mc6[s, r, 5, 4] * e4
+                   + mc6[s, r, 5, 5] * e5)
+            s_m_out[i, 0] = math.sqrt(cb0)
+            s_m_out[i, 1] = math.sqrt(cb1)
+            s_m_out[i, 2] = math.sqrt(cb2)
+            if not has_rot:
+                s_o_out[i, 0] = s_m_out[i, 0]
+                s_o_out[i, 1] = s_m_out[i, 1]
+                s_o_out[i, 2] = s_m_out[i, 2]
+                continue
+            for p in range(3):
+                if p == 0:
+                    x0, x1, x2 = r00, r01, r02
+                elif p == 1:
+                    x0, x1, x2 = r10, r11, r12
+                else:
+                    x0, x1, x2 = r20, r21, r22
+                v = (x0 * x0 * cb0 + x1 * x1 * cb1 + x2 * x2 * cb2
+                     + 2.0 * (x0 * x1 * cb3 + x0 * x2 * cb4 + x1 * x2 * cb5))
+                for a in range(3):
+                    sa = sa0 if a == 0 else (sa1 if a == 1 else sa2)
+                    if sa != 0.0:
+                        if fixed:
+                            dd = drot0[s, a, p, 0] * b0 + drot0[s, a, p, 1] * b1 + drot0[s, a, p, 2] * b2
+                        else:
+                            dd = drs[a, p, 0] * b0 + drs[a, p, 1] * b1 + drs[a, p, 2] * b2
+                        v += sa * sa * dd * dd
+                s_o_out[i, p] = math.sqrt(v)
+
+
+_correct_serial = numba.njit(cache=True, nogil=True, fastmath=_FASTMATH)(_correct)
+_correct_parallel = numba.njit(parallel=True, cache=True, nogil=True, fastmath=_FASTMATH)(_correct)
+
+
+def correct_kernel(counts: np.ndarray, rescale: np.ndarray, rng: np.ndarray, temp: np.ndarray, t_out: np.ndarray,
+                   quality: np.ndarray, set_idx: np.ndarray, tables: Tables, with_sigma: bool = True
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Run the fused numba kernel on one chunk.
+
+    Parameters
+    ----------
+    counts : (N, 3) float64, finite (rows with a NaN-bit in ``quality`` are skipped)
+    rescale, temp : (N,) float64
+    rng, set_idx : (N,) int64 (valid indices)
+    t_out : (N,) int64 shifted times, ns since 1970
+    quality : (N,) uint16
+
+    Returns
+    -------
+    b_sensor, b_out, sigma_sensor, sigma_out : (N, 3) nT
     """
     t = tables
-    n = digits.shape[0]
-    r = np.asarray(rng, np.int64)
-    s = np.asarray(set_idx, np.int64)
-    tr = t.t_ref[s, r]
-    use_t = np.isfinite(tr) & ((quality & TEMPERATURE_BAD) == 0)
-    dt = np.where(use_t, np.nan_to_num(temp - np.nan_to_num(tr)), 0.0)
-    gain = 1.0 + t.s_slope[s, r] * dt[:, None]
-    a = t.A[s, r] * gain
-    u = a * digits - (t.O[s, r] + t.o_slope[s, r] * dt[:, None])
-    bm = np.einsum("nij,nj->ni", t.c_inv[s], u)
-    R = rot[rot_idx]
-    bsc = np.einsum("nji,nj->ni", R, bm)
-    sm = ssc = np.full((n, 3), np.nan)
-    if with_sigma:
-        cu = digits[:, :, None] * digits[:, None, :] * t.A_cov[s, r] * gain[:, :, None] * gain[:, None, :]
-        cu = cu + np.einsum("ni,ij->nij", t.O_sig[s, r] ** 2 + a ** 2 / 12.0, np.eye(3))
-        ci = t.c_inv[s]
-        cm = ci @ cu @ np.swapaxes(ci, 1, 2)
-        je = np.einsum("nkij,nj->nik", t.g_eps[s], bm)
-        cm = cm + je @ t.eps_cov[s] @ np.swapaxes(je, 1, 2)
-        csc = np.swapaxes(R, 1, 2) @ cm @ R
-        jr = np.einsum("nkji,nj->nik", drot[rot_idx], bm)
-        csc = csc + np.einsum("nik,nk,njk->nij", jr, rot_sig[rot_idx] ** 2, jr)
-        sm = np.sqrt(np.einsum("nii->ni", cm))
-        ssc = np.sqrt(np.einsum("nii->ni", csc))
-    bad = (quality & NAN_MASK) != 0
-    for arr in (bm, bsc, sm, ssc):
-        arr[bad] = np.nan
-    return bm, bsc, sm, ssc
+    n = counts.shape[0]
+    outs = (np.empty((n, 3)), np.empty((n, 3)), *((np.empty((n, 3)), np.empty((n, 3))) if with_sigma else
+                                                  (np.full((n, 3), np.nan), np.full((n, 3), np.nan))))
+    fn = _correct_parallel if n >= PARALLEL_MIN else _correct_serial
+    fn(counts, rescale, rng, temp, t_out, quality, set_idx,
+       t.gain, t.gain_slope, t.t_ref, t.offset_before, t.offset_before_slope, t.offset_counts, t.matrix,
+       t.offset_after, t.gain_cov, t.offset_before_cov, t.w6, t.mc6, t.oa6, t.quantization,
+       t.n_stages, t.kind, t.n_keys, t.t0, t.key_t, t.key_q, t.key_sig, t.rot0, t.drot0, t.sig0,
+       bool(with_sigma), *outs)
+    return outs
 
 
-def select_sets(sets: list[CalibrationSet], t_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Pick the calibration set of each sample: the last set (highest priority) whose
-    validity covers it; samples covered by none get the nearest set in time and are flagged.
+def correct_numpy(counts: np.ndarray, rescale: np.ndarray, rng: np.ndarray, temp: np.ndarray, t_in: np.ndarray,
+                  quality: np.ndarray, set_idx: np.ndarray, tables: Tables, with_sigma: bool = True
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The chain by the model's plain-numpy reference (:meth:`SensorCalibration.apply`, full covariance
+    matrices): the reference of the kernel in the tests and the naive baseline of the benchmark.
+
+    Same arguments as :func:`correct_kernel` except ``t_in`` (the unshifted times).
+    """
+    n = counts.shape[0]
+    bm, bo = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
+    sm, so = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
+    c = np.where(((quality & NAN_MASK) != 0)[:, None], np.nan, counts)
+    tb = np.where((quality & TEMPERATURE_BAD) != 0, np.nan, temp)
+    for k, sens in enumerate(tables.sensors):
+        m = set_idx == k
+        if not m.any():
+            continue
+        out = sens.apply(c[m], rng[m], t_in[m], tb[m], rescale[m], with_sigma)
+        bm[m], bo[m] = out["b_sensor"], out["b_out"]
+        if with_sigma:
+            sm[m], so[m] = out["sigma_sensor"], out["sigma_out"]
+    return bm, bo, sm, so
+
+
+# --------------------------------------------------------------------------- selection, flags, driver
+def select_sets(sets: Sequence[Any], t_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pick the calibration of each sample: the last one (highest priority) whose validity covers it;
+    samples covered by none get the nearest in time and are flagged.
 
     Returns
     -------
@@ -297,83 +632,192 @@ def select_sets(sets: list[CalibrationSet], t_ns: np.ndarray) -> tuple[np.ndarra
     return idx, outside
 
 
-def calibrate(t_ns: np.ndarray, rng: np.ndarray, digits: np.ndarray, temp: np.ndarray | None,
-              quality: np.ndarray, sets: list[CalibrationSet], tables: Tables | None = None,
-              with_sigma: bool = True, engine: str = "numba") -> dict[str, np.ndarray]:
-    """Calibrate one chunk of samples.
+@numba.njit(cache=True, nogil=True)
+def _flag_pass(c, r, temp, kk, set_idx, count_min, count_max, integer, n_ranges, calibrated, t_ref, q, ri,
+               lo_t, hi_t):  # pragma: no cover - compiled
+    """One pass of the per-sample flags (counts, rescale, range, temperature); fills ``q`` and ``ri``."""
+    for i in range(c.shape[0]):
+        s = set_idx[i]
+        lo, hi = count_min[s], count_max[s]
+        fill = bad = sat = False
+        for j in range(3):
+            x = c[i, j]
+            if np.isnan(x):
+                fill = True
+            elif x < lo or x > hi or (integer[s] and x != math.floor(x)):
+                bad = True
+            elif x == lo or x == hi:
+                sat = True
+        k = kk[i]
+        if not np.isfinite(k):
+            bad = True
+            kk[i] = 1.0
+        qi = q[i]
+        if fill:
+            qi |= FILL
+        if bad:
+            qi |= INVALID_DIGITS
+        if sat:
+            qi |= SATURATED
+        x = r[i]
+        if np.isfinite(x) and x >= 0.0 and x <= n_ranges[s] - 1 and x == math.floor(x):
+            rr = int(x)
+            ri[i] = rr
+            if not calibrated[s, rr]:
+                qi |= UNCALIBRATED_RANGE
+            if not np.isnan(t_ref[s, rr]):
+                tt = temp[i]
+                if not (tt >= lo_t and tt <= hi_t):  # NaN too
+                    qi |= TEMPERATURE_BAD
+        else:
+            ri[i] = 0
+            qi |= INVALID_RANGE
+        q[i] = qi
+
+
+def calibrate_arrays(t_ns: np.ndarray, rng: np.ndarray, digits: np.ndarray, temp: np.ndarray | None = None,
+                     quality: np.ndarray | None = None, sets: Sequence[Any] = (), tables: Tables | None = None,
+                     with_sigma: bool = True, engine: str = "numba", rescale: np.ndarray | None = None,
+                     sensor: str | None = None, prev_range: float | None = None,
+                     next_range: float | None = None) -> dict[str, np.ndarray]:
+    """:func:`calibrate` returning a dict of numpy arrays (the streaming path; see :func:`calibrate`)."""
+    tables = tables or make_tables(sets, sensor)
+    cals = tables.calibrations
+    t_in = np.asarray(t_ns, np.int64).reshape(-1)
+    n = t_in.size
+    c = np.asarray(digits, np.float64).reshape(n, 3)
+    r = np.asarray(rng, np.float64).reshape(-1)
+    q = np.zeros(n, np.uint16) if quality is None else np.asarray(quality, np.uint16).copy()
+    set_idx, outside = select_sets(cals, t_in)
+    q[outside] |= OUTSIDE_VALIDITY
+    t_out = t_in + tables.time_shift_ns[set_idx]
+    kk = np.ones(n) if rescale is None else np.broadcast_to(np.asarray(rescale, np.float64), (n,)).copy()
+    temp_arr = np.full(n, np.nan) if temp is None else np.ascontiguousarray(temp, np.float64).reshape(-1)
+    ri = np.empty(n, np.int64)
+    _flag_pass(np.ascontiguousarray(c), np.ascontiguousarray(r), temp_arr, kk, set_idx, tables.count_min,
+               tables.count_max, tables.integer_counts, tables.n_ranges, tables.calibrated, tables.t_ref, q, ri,
+               *TEMPERATURE_LIMITS_C)
+    if n:
+        q |= range_switch_flags(r, prev_range, next_range)
+    for k, sens in enumerate(tables.sensors):
+        for st in sens.rotations:
+            if st.restricted:
+                m = set_idx == k
+                if m.any():
+                    sub = np.zeros(n, bool)
+                    sub[m] = st.outside(t_out[m])
+                    q[sub] |= OUTSIDE_VALIDITY
+    dig = np.ascontiguousarray(c)  # rows with a NaN bit are skipped by both engines
+    if engine == "numpy" or tables.numpy_only:
+        bm, bo, sm, so = correct_numpy(dig, kk, ri, temp_arr, t_in, q, set_idx, tables, with_sigma)
+    elif engine == "numba":
+        bm, bo, sm, so = correct_kernel(dig, kk, ri, temp_arr, t_out, q, set_idx, tables, with_sigma)
+    else:
+        from fluxcal.errors import InputError
+
+        raise InputError("engine", None, "'numba' or 'numpy'", repr(engine))
+    noise = tables.noise[set_idx][:, None]
+    return {"time_ns": t_out, "b_sensor": bm, "b_sc": bo, "sigma_sensor": sm, "sigma_sc": so,
+            "sigma_total_sensor": np.sqrt(sm * sm + noise * noise), "sigma_total_sc": np.sqrt(so * so + noise * noise),
+            "quality": q, "set_index": set_idx, "range": r}
+
+
+def to_dataset(out: dict[str, np.ndarray], tables: Tables) -> Any:
+    """The L1 chunk as an :class:`xarray.Dataset` (dims ``time`` × ``component``; units, frames and the
+    quality bits as attributes)."""
+    import xarray as xr
+
+    from fluxcal.pipeline.quality import describe_bits
+
+    sens = tables.sensors[0]
+    cal = tables.calibrations[0]
+    frame_in, frame_out = sens.frame, sens.output_frame
+    vec = ("time", "component")
+    bits = describe_bits()
+
+    def v(key: str, long: str, frame: str, kind: str) -> Any:
+        return xr.Variable(vec, out[key], {"units": "nT", "long_name": long, "frame": frame, "kind": kind})
+
+    ds = xr.Dataset(
+        {"b_sensor": v("b_sensor", f"calibrated field, {frame_in} frame", frame_in, "field"),
+         "b_sc": v("b_sc", f"calibrated field, {frame_out} frame", frame_out, "field"),
+         "sigma_sensor": v("sigma_sensor", "1-sigma uncertainty from the calibration", frame_in, "sigma"),
+         "sigma_sc": v("sigma_sc", "1-sigma uncertainty from the calibration", frame_out, "sigma"),
+         "sigma_total_sensor": v("sigma_total_sensor", "1-sigma total uncertainty (calibration and sensor noise)",
+                                 frame_in, "sigma"),
+         "sigma_total_sc": v("sigma_total_sc", "1-sigma total uncertainty (calibration and sensor noise)",
+                             frame_out, "sigma"),
+         "quality": xr.Variable(("time",), out["quality"],
+                                {"long_name": "quality bit mask (0 = good)",
+                                 "flag_masks": np.array(list(BITS.values()), np.uint16),
+                                 "flag_meanings": " ".join(n.lower() for n in BITS),
+                                 "bits": "; ".join(f"bit {b.bit_length() - 1} ({b}) {nm}: {bits[nm]}"
+                                                   for nm, b in BITS.items())}),
+         "range": xr.Variable(("time",), out["range"], {"long_name": "measurement range in use"}),
+         "set_index": xr.Variable(("time",), out["set_index"], {"long_name": "index of the calibration applied"})},
+        coords={"time": ("time", np.asarray(out["time_ns"], np.int64).astype("datetime64[ns]"),
+                         {"long_name": "sample time (UTC), shifted by the calibration's time shift"}),
+                "component": ("component", np.array(["x", "y", "z"]))},
+        attrs={"instrument": cal.instrument, "sensor": sens.name, "calibration_version": cal.version,
+               "frame_sensor": frame_in, "frame_sc": frame_out,
+               "rotation_chain": "; ".join(st.name for st in sens.rotations) or "none",
+               "noise_level_nT": sens.noise_level_nT,
+               "quality_bits": "; ".join(f"{b}={nm}" for nm, b in BITS.items()),
+               "Conventions": "fluxcal L1"})
+    return ds
+
+
+def dataset_chunk(ds: Any) -> dict[str, np.ndarray]:
+    """The writers' chunk dict of an L1 :class:`xarray.Dataset` (inverse of :func:`to_dataset`)."""
+    out: dict[str, np.ndarray] = {"time_ns": np.asarray(ds["time"].values).astype("datetime64[ns]").astype(np.int64)}
+    for k in ("b_sensor", "b_sc", "sigma_sensor", "sigma_sc", "sigma_total_sensor", "sigma_total_sc"):
+        if k in ds:
+            out[k] = np.asarray(ds[k].transpose("time", "component").values, np.float64)
+    out["quality"] = np.asarray(ds["quality"].values, np.uint16)
+    out["range"] = np.asarray(ds["range"].values, np.float64) if "range" in ds else np.full(out["time_ns"].size,
+                                                                                             np.nan)
+    if "set_index" in ds:
+        out["set_index"] = np.asarray(ds["set_index"].values)
+    return out
+
+
+def calibrate(t_ns: np.ndarray, rng: np.ndarray, digits: np.ndarray, temp: np.ndarray | None = None,
+              quality: np.ndarray | None = None, sets: Sequence[Any] = (), tables: Tables | None = None,
+              with_sigma: bool = True, engine: str = "numba", rescale: np.ndarray | None = None,
+              sensor: str | None = None, prev_range: float | None = None, next_range: float | None = None) -> Any:
+    """Calibrate one chunk of samples in memory.
 
     Parameters
     ----------
     t_ns : ndarray, shape (N,), int64 ns since 1970 (UTC)
     rng : ndarray, shape (N,)
-        Range numbers (any invalid ones already flagged in ``quality``).
-    digits : ndarray, shape (N, 3), float64
+        Range numbers as read (invalid ones are flagged here).
+    digits : ndarray, shape (N, 3)
+        Raw counts (NaN for fill; non-integer values are valid where the instrument allows them).
     temp : ndarray, shape (N,), °C, or None
-    quality : ndarray, shape (N,), uint16
-        Flags found so far (digits, range, range switch); completed here with
-        OUTSIDE_VALIDITY, TEMPERATURE_BAD and UNCALIBRATED_RANGE.
-    sets : list of CalibrationSet
-        In increasing priority (the last covering set wins).
+    quality : ndarray, shape (N,), uint16, optional
+        Flags known beforehand (OR-ed with the flags set here).
+    sets : list of Calibration or CalibrationSet
+        In increasing priority (the last covering one wins).
+    rescale : ndarray, shape (N,), optional
+        Per-sample count factor (e.g. a compression width), default 1.
+    sensor : str, optional
+        Which sensor of the calibrations (default: the only one).
+    prev_range, next_range : float, optional
+        Range of the samples before/after this chunk (streaming: range switches across chunks).
     engine : {"numba", "numpy"}
+        The fused kernel or the model's plain-numpy reference.
 
     Returns
     -------
-    dict
-        ``b_sensor``, ``b_sc``, ``sigma_sensor``, ``sigma_sc`` (N, 3) nT and ``quality`` (N,).
+    xarray.Dataset
+        ``b_sensor``, ``b_sc``, ``sigma_sensor``, ``sigma_sc`` (calibration only), ``sigma_total_sensor``,
+        ``sigma_total_sc`` (with the sensor noise) (time, component) nT; ``quality`` (time) uint16 with every
+        flag set (SATURATED at the instrument's own count limits, FILL, RANGE_SWITCH, OUTSIDE_VALIDITY,
+        TEMPERATURE_BAD, INVALID_DIGITS, INVALID_RANGE, UNCALIBRATED_RANGE); ``range``, ``set_index``;
+        coordinate ``time`` (shifted, datetime64[ns]) and ``component``.  Frames and bit meanings are attributes.
     """
-    tables = tables or make_tables(sets)
-    n = t_ns.shape[0]
-    q = np.asarray(quality, np.uint16).copy()
-    set_idx, outside = select_sets(sets, t_ns)
-    q[outside] |= OUTSIDE_VALIDITY
-    nr = tables.A.shape[1]
-    r = np.asarray(rng, dtype=np.float64)
-    valid_r = np.isfinite(r) & (r >= 0) & (r <= nr - 1) & (r == np.round(r))
-    ri = np.where(valid_r, r, 0).astype(np.int64)
-    uncal = valid_r & np.isnan(tables.A[set_idx, ri]).any(axis=1)
-    q[uncal] |= UNCALIBRATED_RANGE
-    temp_arr = np.full(n, np.nan) if temp is None else np.asarray(temp, np.float64)
-    needs_t = np.isfinite(tables.t_ref[set_idx, ri])
-    lo, hi = TEMPERATURE_LIMITS_C
-    with np.errstate(invalid="ignore"):
-        bad_t = ~np.isfinite(temp_arr) | (temp_arr < lo) | (temp_arr > hi)
-    q[needs_t & bad_t] |= TEMPERATURE_BAD
-    # rotations
-    if all(s.alignment.is_constant for s in sets):
-        ang = np.stack([s.alignment.nominal_rad + s.alignment.deviation_rad[0] for s in sets])
-        rsig = np.stack([s.alignment.sigma_rad[0] for s in sets])
-        rot_idx = set_idx  # constant alignments carry no validity restriction of their own
-    else:
-        ang = np.empty((n, 3))
-        rsig = np.empty((n, 3))
-        for k, s in enumerate(sets):
-            m = set_idx == k
-            if m.any():
-                ang[m], rsig[m] = s.alignment.angles_at(t_ns[m])
-                q[m & _expand(s.alignment.outside(t_ns[m]), m)] |= OUTSIDE_VALIDITY
-        rot_idx = np.arange(n, dtype=np.int64)
-    rot = euler_rotations(ang)
-    drot = euler_derivatives(ang) if with_sigma else np.zeros((*rot.shape[:1], 3, 3, 3))
-    dig = np.ascontiguousarray(digits, dtype=np.float64)
-    dig = np.where(np.isfinite(dig), dig, 0.0) if (q & NAN_MASK).any() else dig
-    if engine == "numpy":
-        bm, bsc, sm, ssc = correct_numpy(dig, ri, temp_arr, q, set_idx, rot_idx, tables, rot, drot, rsig, with_sigma)
-    else:
-        bm, bsc = np.empty((n, 3)), np.empty((n, 3))
-        sm, ssc = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
-        rot_set = np.arange(len(sets)) if rot_idx is set_idx else set_idx
-        if with_sigma:
-            w_m, k_m, w_sc, k_sc = sigma_tables(tables, rot_set, rot, drot, rsig)
-        else:
-            w_m = k_m = np.zeros((len(sets), 3, 6))
-            w_sc = k_sc = np.zeros((rot.shape[0], 3, 6))
-        correct_kernel(dig, ri, temp_arr, q, set_idx, rot_idx, tables.A, tables.A_cov, tables.O, tables.O_sig,
-                       tables.t_ref, tables.o_slope, tables.s_slope, tables.c_inv, w_m, k_m,
-                       rot, w_sc, k_sc, with_sigma, bm, bsc, sm, ssc)
-    return {"b_sensor": bm, "b_sc": bsc, "sigma_sensor": sm, "sigma_sc": ssc, "quality": q, "set_index": set_idx}
-
-
-def _expand(sub: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    full = np.zeros(mask.shape, bool)
-    full[mask] = sub
-    return full
+    tables = tables or make_tables(sets, sensor)
+    out = calibrate_arrays(t_ns, rng, digits, temp, quality, sets, tables, with_sigma, engine, rescale, sensor,
+                           prev_range, next_range)
+    return to_dataset(out, tables)

@@ -5,15 +5,18 @@
 ====  =====================  =============================================================  ========
 bit   name                   meaning                                                        value
 ====  =====================  =============================================================  ========
-0     SATURATED              a component at the ADC limit (−32768 or 32767)                 computed
+0     SATURATED              a component at the ADC limit of the instrument (16 bits:       computed
+                             −32768 or 32767; from the calibration's count limits)
 1     FILL                   a component is a fill value / empty / NaN in the input         NaN
 2     RANGE_SWITCH           the sample is adjacent to a range switch (either side)         computed
 3     OUTSIDE_VALIDITY       no calibration (set or alignment event) valid at its time;     computed
                              the nearest calibration in time was used
 4     TEMPERATURE_BAD        a temperature model applies but the temperature is missing,    computed
                              NaN or outside [−150, 150] °C; no temperature correction
-5     INVALID_DIGITS         a component outside the 16-bit range or not an integer        NaN
-6     INVALID_RANGE          range number outside 0-3 (or not an integer)                  NaN
+5     INVALID_DIGITS         a component beyond the ADC range, or not an integer where     NaN
+                             the instrument's counts are integers (or a bad rescale)
+6     INVALID_RANGE          range number outside the instrument's ranges (or not an       NaN
+                             integer)
 7     UNCALIBRATED_RANGE     a valid range that the calibration files do not cover          NaN
 ====  =====================  =============================================================  ========
 
@@ -36,7 +39,9 @@ __all__ = [
     "SATURATED",
     "TEMPERATURE_BAD",
     "UNCALIBRATED_RANGE",
+    "MEANINGS",
     "describe",
+    "describe_bits",
     "digit_flags",
     "range_switch_flags",
 ]
@@ -62,6 +67,20 @@ BITS = {
     "UNCALIBRATED_RANGE": UNCALIBRATED_RANGE,
 }
 
+#: name -> meaning (the L1 attributes)
+MEANINGS = {
+    "SATURATED": "a component at the instrument's ADC limit (value computed, a bound)",
+    "FILL": "a component is a fill value, empty or NaN in the input (NaN)",
+    "RANGE_SWITCH": "adjacent to a change of the range (value computed)",
+    "OUTSIDE_VALIDITY": "no calibration (or rotation key) valid at its time; the nearest was used (value computed)",
+    "TEMPERATURE_BAD": "a temperature model applies but the temperature is missing, NaN or outside -150..150 C "
+                       "(computed without the model)",
+    "INVALID_DIGITS": "a component beyond the ADC range, non-integer where counts are integers, or a bad rescale "
+                      "(NaN)",
+    "INVALID_RANGE": "range number not one of the instrument's ranges (NaN)",
+    "UNCALIBRATED_RANGE": "a valid range that the calibration does not cover (NaN)",
+}
+
 #: Bits whose records get NaN field values.
 NAN_MASK = FILL | INVALID_DIGITS | INVALID_RANGE | UNCALIBRATED_RANGE
 
@@ -71,6 +90,11 @@ TEMPERATURE_LIMITS_C = (-150.0, 150.0)
 def describe(q: int) -> list[str]:
     """Names of the bits set in a quality value."""
     return [n for n, b in BITS.items() if int(q) & b]
+
+
+def describe_bits() -> dict[str, str]:
+    """Bit name -> meaning, in bit order."""
+    return dict(MEANINGS)
 
 
 def digit_flags(digits: np.ndarray, digit_min: int = -32768, digit_max: int = 32767) -> np.ndarray:

@@ -108,13 +108,19 @@ _CSV_COLS = ("time", "range", "mx", "my", "mz")
 
 
 def iter_l0_csv(path: str | os.PathLike[str], chunk_size: int = DEFAULT_CHUNK) -> Iterator[L0Chunk]:
-    """Chunks of an L0 CSV file (header row; extra columns ignored; column order free)."""
-    import pandas as pd
+    """Chunks of an L0 CSV file (header row; extra columns ignored; column order free).
 
+    Well-formed files are parsed by pyarrow's CSV reader into typed columns (float64 numbers,
+    ISO 8601 times parsed to ns); a file it does not take as is (text in a number column, a
+    blank-padded field, a missing time, a row of the wrong width, pyarrow not installed) is
+    read from that chunk on by the exact pandas path, which gives the same values and names
+    the offending line.  Chunks hold exactly ``chunk_size`` records (the last one fewer).
+    """
     src = str(path)
     try:
         with open(path, encoding="utf-8", newline="") as fh:
             header = fh.readline()
+            first = fh.readline()
     except FileNotFoundError:
         raise InputError(src, None, "an existing L0 CSV file", "no such file") from None
     except UnicodeDecodeError:
@@ -122,10 +128,110 @@ def iter_l0_csv(path: str | os.PathLike[str], chunk_size: int = DEFAULT_CHUNK) -
     names = [h.strip() for h in header.rstrip("\r\n").split(",")]
     if not header.strip():
         raise InputError(src, None, "a header row and data rows", "an empty file")
+    twice = sorted({h for h in names if names.count(h) > 1})
+    if twice:  # which copy would be meant? refuse, as every fluxcal CSV reader does
+        raise InputError(src, "header", "unique column names", f"{twice[0]!r} twice")
     missing = [c for c in _CSV_COLS if c not in names]
     if missing:
         raise InputError(src, "header", f"a column {missing[0]!r}", f"columns {', '.join(map(repr, names))}")
     has_t = "temperature_C" in names
+    done = 0
+    fast = _iter_csv_arrow(path, names, has_t, chunk_size, first)
+    if fast is not None:
+        try:
+            for ch in fast:
+                yield ch
+                done += len(ch)
+            if done:
+                return
+        except _Fallback:
+            pass
+    for ch in _iter_csv_exact(path, has_t, chunk_size):
+        if ch.start >= done:
+            yield ch
+
+
+class _Fallback(Exception):
+    """The fast CSV path met something it does not decide; the exact path takes over."""
+
+
+def _iter_csv_arrow(path, names: list[str], has_t: bool, chunk_size: int,
+                    first_line: str) -> Iterator[L0Chunk] | None:
+    """The pyarrow path (None when pyarrow is missing or the header is unusual)."""
+    try:
+        import pyarrow as pa
+        import pyarrow.csv as pcsv
+    except ImportError:
+        return None
+    if len(set(names)) != len(names) or '"' in ",".join(names):
+        return None
+    cols = [*_CSV_COLS, "temperature_C"] if has_t else list(_CSV_COLS)
+    try:
+        t0 = first_line.split(",")[names.index("time")].strip()
+    except (IndexError, ValueError):
+        return None
+    zoned = t0.endswith(("Z", "z")) or (len(t0) > 19 and t0[-6] in "+-" and t0[-3] == ":")
+    types = {c: pa.float64() for c in cols}
+    types["time"] = pa.timestamp("ns", tz="UTC") if zoned else pa.timestamp("ns")
+    ropt = pcsv.ReadOptions(column_names=names, skip_rows=1, use_threads=True,
+                            block_size=int(min(max(chunk_size * 64, 1 << 20), 64 << 20)))
+    copt = pcsv.ConvertOptions(column_types=types, include_columns=cols, strings_can_be_null=False,
+                               quoted_strings_can_be_null=False)
+    try:
+        reader = pcsv.open_csv(path, read_options=ropt, convert_options=copt)
+    except (pa.ArrowInvalid, OSError, ValueError):
+        return None
+
+    def gen() -> Iterator[L0Chunk]:
+        pend: list[dict[str, np.ndarray]] = []
+        npend = 0
+        start = 0
+        while True:
+            try:
+                batch = reader.read_next_batch()
+            except StopIteration:
+                break
+            except (pa.ArrowInvalid, pa.ArrowException, OSError, ValueError):
+                raise _Fallback from None
+            if batch.num_rows == 0:
+                continue
+            tcol = batch.column("time")
+            if tcol.null_count:
+                raise _Fallback
+            arr = {"time": tcol.to_numpy().view(np.int64)}
+            for c in cols[1:]:
+                arr[c] = batch.column(c).to_numpy(zero_copy_only=False).astype(np.float64, copy=False)
+            pend.append(arr)
+            npend += batch.num_rows
+            while npend >= chunk_size:
+                ch, pend, npend = _take(pend, npend, chunk_size, start, has_t)
+                yield ch
+                start += chunk_size
+        if npend:
+            ch, pend, npend = _take(pend, npend, npend, start, has_t)
+            yield ch
+
+    return gen()
+
+
+def _take(pend: list[dict[str, np.ndarray]], npend: int, n: int, start: int,
+          has_t: bool) -> tuple[L0Chunk, list[dict[str, np.ndarray]], int]:
+    """The first ``n`` pending records as a chunk, and the rest."""
+    keys = pend[0].keys()
+    whole = {k: (np.concatenate([p[k] for p in pend]) if len(pend) > 1 else pend[0][k]) for k in keys}
+    head = {k: v[:n] for k, v in whole.items()}
+    rest = [{k: v[n:] for k, v in whole.items()}] if npend > n else []
+    dig = np.stack([head["mx"], head["my"], head["mz"]], axis=1)
+    ch = L0Chunk(start, np.ascontiguousarray(head["time"]), np.ascontiguousarray(head["range"]), dig,
+                 np.ascontiguousarray(head["temperature_C"]) if has_t else None)
+    return ch, rest, npend - n
+
+
+def _iter_csv_exact(path: str | os.PathLike[str], has_t: bool, chunk_size: int) -> Iterator[L0Chunk]:
+    """The exact path: every field as text, stripped and converted (pandas); names the bad line."""
+    import pandas as pd
+
+    src = str(path)
     usecols = [*_CSV_COLS, "temperature_C"] if has_t else list(_CSV_COLS)
     try:
         reader = pd.read_csv(path, usecols=lambda c: c.strip() in usecols, dtype=str, chunksize=chunk_size,

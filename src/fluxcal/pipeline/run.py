@@ -20,9 +20,10 @@ from pathlib import Path
 import numpy as np
 
 from fluxcal.errors import InputError
+from fluxcal.io.guard import generation_date
 from fluxcal.pipeline.calibration import CalibrationSet, file_sha256
-from fluxcal.pipeline.chain import calibrate, make_tables
-from fluxcal.pipeline.quality import digit_flags, range_flags, range_switch_flags
+from fluxcal.pipeline.chain import calibrate_arrays, make_tables
+from fluxcal.pipeline.quality import digit_flags
 from fluxcal.pipeline.readers import DEFAULT_CHUNK, L0Chunk, iter_l0
 from fluxcal.pipeline.writers import open_writer
 
@@ -67,17 +68,23 @@ def _with_neighbours(it: Iterator[L0Chunk]) -> Iterator[tuple[L0Chunk, float | N
 
 
 def iter_calibrated(chunks: Iterator[L0Chunk], sets: list[CalibrationSet], with_sigma: bool = True,
-                    engine: str = "numba", digit_min: int = -32768,
-                    digit_max: int = 32767) -> Iterator[dict[str, np.ndarray]]:
-    """Calibrate a stream of L0 chunks; yields L1 chunk dictionaries (see :mod:`.writers`)."""
-    tables = make_tables(sets)
-    nr = tables.A.shape[1]
+                    engine: str = "numba", digit_min: float | None = None, digit_max: float | None = None,
+                    sensor: str | None = None) -> Iterator[dict[str, np.ndarray]]:
+    """Calibrate a stream of L0 chunks; yields L1 chunk dictionaries (see :mod:`.writers`).
+
+    ``sets``: :class:`~fluxcal.calibration.model.Calibration` or ``CalibrationSet`` objects.  Every
+    flag is set by :func:`~fluxcal.pipeline.chain.calibrate_arrays` from the calibration's own count
+    limits; ``digit_min``/``digit_max`` optionally add a stricter check of the raw counts.  A chunk's
+    optional ``rescale`` attribute (N,) is the per-sample count factor.
+    """
+    tables = make_tables(sets, sensor)
     for ch, prev_r, next_r in _with_neighbours(chunks):
-        q = digit_flags(ch.digits, digit_min, digit_max)
-        q |= range_flags(ch.range, np.ones(nr, bool))
-        q |= range_switch_flags(ch.range, prev_r, next_r)
-        out = calibrate(ch.time_ns, ch.range, ch.digits, ch.temperature_C, q, sets, tables, with_sigma, engine)
-        out["time_ns"] = ch.time_ns
+        q = None
+        if digit_min is not None or digit_max is not None:
+            q = digit_flags(ch.digits, -np.inf if digit_min is None else digit_min,
+                            np.inf if digit_max is None else digit_max)
+        out = calibrate_arrays(ch.time_ns, ch.range, ch.digits, ch.temperature_C, q, sets, tables, with_sigma,
+                               engine, getattr(ch, "rescale", None), sensor, prev_r, next_r)
         out["range"] = ch.range
         yield out
 
@@ -110,14 +117,19 @@ def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: li
     prov = "; ".join(f"set {i}: {s.provenance.get('label', '')} {s.provenance.get('sources', '')}".strip()
                      for i, s in enumerate(sets))
     meta = {"instrument": sets[0].instrument, "output": str(out), "input": l0.name, "provenance": prov,
-            "input_sha256": file_sha256(l0) if l0.is_file() else ""}
+            "input_sha256": file_sha256(l0) if l0.is_file() else "",
+            "generation_date": generation_date(l0)}  # from the input: a rerun writes the same bytes
+    meta["attributes"] = _calibration_attributes(sets)  # (HG) which stored set supplied what; fallbacks
     counts = dict.fromkeys(BITS, 0)
     n = flagged = 0
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=None, unit="rec", unit_scale=True, desc=l0.name, leave=False)
+        from fluxcal.io.inspect import estimate_records
+
+        # a total (exact for CDF, estimated from the size for CSV) gives the bar its rate and ETA
+        bar = tqdm(total=estimate_records(l0), unit="rec", unit_scale=True, desc=l0.name, leave=False)
     try:
         with open_writer(out, meta) as w:
             for part in iter_calibrated(iter_l0(l0, chunk_size), sets, with_sigma, engine):
@@ -134,8 +146,26 @@ def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: li
                          "free disk space or choose another --out") from None
     finally:
         if bar is not None:
+            if bar.total is not None and bar.n != bar.total:
+                bar.total = bar.n  # the CSV estimate, corrected
+                bar.refresh()
             bar.close()
     return RunSummary(str(l0), str(out), n, flagged, counts)
+
+
+def _calibration_attributes(sets: list[CalibrationSet]) -> dict[str, str]:
+    """Extra L1 global attributes from the calibrations' provenance (HG, additive): the store's layering
+    (``l1_attributes``, :meth:`fluxcal.store.layers.Layering.attributes`) and any range whose offsets fell
+    back to the profile's defaults (``Calibration_offset_fallback_ranges``; absent when there is none)."""
+    att: dict[str, str] = {}
+    fb: set[int] = set()
+    for s in sets:
+        p = getattr(s, "provenance", None) or {}
+        att.update({str(k): str(v) for k, v in (p.get("l1_attributes") or {}).items()})
+        fb.update(int(r) for r in p.get("offset_fallback_ranges") or [])
+    if fb:
+        att["Calibration_offset_fallback_ranges"] = ", ".join(map(str, sorted(fb)))
+    return att
 
 
 def _task(l0: str, out: str, sets: list[CalibrationSet], chunk_size: int, with_sigma: bool,
@@ -144,8 +174,12 @@ def _task(l0: str, out: str, sets: list[CalibrationSet], chunk_size: int, with_s
         import numba
 
         numba.set_num_threads(max(1, min(kernel_threads, numba.config.NUMBA_NUM_THREADS)))
+    from fluxcal.io import guard
+
     try:
-        return {"ok": True, **apply_file(l0, out, sets, chunk_size, with_sigma).as_dict()}
+        with guard.collect() as pending:  # written, not published: the command publishes all files together
+            summary = apply_file(l0, out, sets, chunk_size, with_sigma).as_dict()
+        return {"ok": True, **summary, "pending": pending}
     except InputError as exc:
         return {"ok": False, "input": l0, "error": str(exc)}
 
@@ -157,20 +191,48 @@ def l0_files(folder: str | os.PathLike[str]) -> list[Path]:
                   and not f.name.startswith("."))
 
 
+#: Least L0 bytes per extra worker process for which a default local cluster pays (its start-up, the
+#: imports and numba compilation in every worker, costs seconds; one process already runs the kernel on all
+#: cores); below it, and on one or two cores, the files are calibrated in this process.
+LOCAL_CLUSTER_MIN_BYTES = 256 << 20
+
+
+def _local_plan(files: list[Path], n_workers: int | None) -> tuple[int, str]:
+    """Workers of the local cluster (0 = calibrate in this process) and why."""
+    if n_workers is not None:
+        return (0, "--workers 1") if n_workers <= 1 else (min(n_workers, len(files)), "")
+    cores = os.cpu_count() or 1
+    nw = min(cores, len(files))
+    if nw <= 1 or cores <= 2:
+        return 0, f"{cores} core(s), {len(files)} file(s)"
+    total = sum(f.stat().st_size for f in files)
+    if total < LOCAL_CLUSTER_MIN_BYTES * (nw - 1):
+        return 0, f"{total / 2**20:.0f} MiB of L0 on {cores} cores"
+    return nw, ""
+
+
 def apply_directory(folder: str | os.PathLike[str], out_dir: str | os.PathLike[str], sets: list[CalibrationSet],
                     out_format: str = "cdf", scheduler: str | None = None, n_workers: int | None = None,
                     chunk_size: int = DEFAULT_CHUNK, with_sigma: bool = True, progress: bool = True,
                     client=None) -> list[dict[str, object]]:
-    """Calibrate every L0 file of ``folder`` into ``out_dir/<stem>_l1.<out_format>`` on dask.distributed.
+    """Calibrate every L0 file of ``folder`` into ``out_dir/<stem>_l1.<out_format>``, on dask.distributed.
+
+    Without ``scheduler``/``client`` a ``LocalCluster`` (one single-threaded process per core)
+    is started only where it pays: with ``n_workers`` > 1, or by default when the machine has
+    more than two cores and at least :data:`LOCAL_CLUSTER_MIN_BYTES` of L0 per extra worker.
+    Otherwise the files are calibrated one after the other in this process (the fused kernel
+    is multi-threaded), and one stderr line says so.  A cluster started here is always shut
+    down (workers, nanny processes) before returning, also on error or interrupt.
 
     Parameters
     ----------
     scheduler : str, optional
-        Address of a running dask scheduler (``tcp://host:8786``); default a ``LocalCluster``.
+        Address of a running dask scheduler (``tcp://host:8786``); the files must be readable
+        and the output folder writable at the same paths on its workers.
     n_workers : int, optional
-        Workers of the local cluster (default: the CPU count, at most the number of files).
+        Workers of the local cluster (default: decided as above; 1 = this process).
     client : distributed.Client, optional
-        An existing client (then ``scheduler``/``n_workers`` are ignored).
+        An existing client (then ``scheduler``/``n_workers`` are ignored; it is not closed).
 
     Returns
     -------
@@ -192,48 +254,75 @@ def apply_directory(folder: str | os.PathLike[str], out_dir: str | os.PathLike[s
     if out_format not in ("cdf", "csv", "nc"):
         raise InputError("--format", None, "cdf, csv or nc", repr(out_format))
     outs = [str(out_dir / f"{f.stem}_l1.{out_format}") for f in files]
-    from distributed import Client, LocalCluster, as_completed
+    bar = None
+    if progress:
+        from tqdm import tqdm
 
-    own = None
-    if client is None:
-        if scheduler:
-            try:
-                client = Client(scheduler, timeout="10s")
-            except (OSError, TimeoutError) as exc:
-                raise InputError("--scheduler", None, "the address of a running dask scheduler",
-                                 f"{scheduler!r} ({type(exc).__name__})") from None
-            own = client
-        else:
-            nw = n_workers or min(os.cpu_count() or 1, len(files))
-            cluster = LocalCluster(n_workers=nw, threads_per_worker=1, processes=True, dashboard_address=None)
-            client = Client(cluster)
-            own = (client, cluster)
+        bar = tqdm(total=len(files), unit="file", desc="fluxcal apply")
+    results: dict[str, dict[str, object]] = {}
     try:
-        sets_f = client.scatter(sets, broadcast=True, hash=False)
-        futs = [client.submit(_task, str(f), o, sets_f, chunk_size, with_sigma, pure=False)
-                for f, o in zip(files, outs)]
-        results: dict[str, dict[str, object]] = {}
-        bar = None
-        if progress:
-            from tqdm import tqdm
+        nw, why = (1, "") if (client is not None or scheduler) else _local_plan(files, n_workers)
+        if nw == 0:
+            import sys
 
-            bar = tqdm(total=len(futs), unit="file", desc="fluxcal apply")
-        for fut in as_completed(futs):
-            r = fut.result()
-            results[str(r["input"])] = r
-            if bar is not None:
-                bar.update(1)
+            print(f"fluxcal: apply: {len(files)} file(s) calibrated in this process, not on a local dask cluster "
+                  f"({why}; --workers N forces one, --scheduler ADDRESS uses a running cluster)", file=sys.stderr)
+            for f, o in zip(files, outs):
+                r = _task(str(f), o, sets, chunk_size, with_sigma, kernel_threads=None)
+                results[str(r["input"])] = r
+                if bar is not None:
+                    bar.update(1)
+        else:
+            _run_dask(files, outs, sets, chunk_size, with_sigma, scheduler, nw, client, results, bar)
+    except BaseException:  # interrupted or failed: the finished files' temporaries go too
+        from fluxcal.io import guard
+
+        guard.adopt([p for r in results.values() for p in r.pop("pending", [])], publish_now=False)
+        raise
+    finally:
         if bar is not None:
             bar.close()
-    finally:
-        if isinstance(own, tuple):
-            own[0].close()
-            own[1].close()
-        elif own is not None:
-            own.close()
     ordered = [results[str(f)] for f in files]
     bad = [r for r in ordered if not r["ok"]]
+    from fluxcal.io import guard
+
+    # every file's output together, or none (fluxcal.io.guard): the workers wrote complete temporary files
+    guard.adopt([p for r in ordered for p in r.pop("pending", [])], publish_now=not bad)
     if bad:
         raise InputError(str(folder), None, "every L0 file sound",
                          f"{len(bad)} of {len(files)} refused, first: {bad[0]['error']}")
     return ordered
+
+
+def _run_dask(files: list[Path], outs: list[str], sets: list[CalibrationSet], chunk_size: int, with_sigma: bool,
+              scheduler: str | None, n_workers: int, client, results: dict[str, dict[str, object]], bar) -> None:
+    """Run :func:`_task` for every file on dask; a cluster and client made here are closed before returning."""
+    import contextlib
+
+    from distributed import Client, LocalCluster, as_completed
+
+    with contextlib.ExitStack() as stack:
+        if client is None:
+            if scheduler:
+                try:
+                    client = Client(scheduler, timeout="10s")
+                except (OSError, TimeoutError) as exc:
+                    raise InputError("--scheduler", None, "the address of a running dask scheduler",
+                                     f"{scheduler!r} ({type(exc).__name__})") from None
+                stack.enter_context(client)
+            else:
+                cluster = stack.enter_context(LocalCluster(n_workers=n_workers, threads_per_worker=1,
+                                                           processes=True, dashboard_address=None))
+                client = stack.enter_context(Client(cluster))
+        sets_f = client.scatter(sets, broadcast=True, hash=False)
+        futs = [client.submit(_task, str(f), o, sets_f, chunk_size, with_sigma, pure=False)
+                for f, o in zip(files, outs)]
+        try:
+            for fut in as_completed(futs):
+                r = fut.result()
+                results[str(r["input"])] = r
+                if bar is not None:
+                    bar.update(1)
+        except BaseException:
+            client.cancel(futs)
+            raise

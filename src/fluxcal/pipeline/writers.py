@@ -30,7 +30,12 @@ __all__ = ["CDFWriter", "CSVWriter", "L1Writer", "NetCDFWriter", "open_writer"]
 
 CSV_COLUMNS = ("time", "bx_sensor", "by_sensor", "bz_sensor", "bx_sc", "by_sc", "bz_sc", "quality",
                "sigma_bx_sensor", "sigma_by_sensor", "sigma_bz_sensor", "sigma_bx_sc", "sigma_by_sc", "sigma_bz_sc",
-               "range")
+               "range",
+               # total sigma: calibration and the sensor's noise level (sigma_* above: calibration only)
+               "sigma_total_bx_sensor", "sigma_total_by_sensor", "sigma_total_bz_sensor", "sigma_total_bx_sc",
+               "sigma_total_by_sc", "sigma_total_bz_sc")
+#: optional chunk keys (the total sigma); a chunk without them writes NaN
+TOTAL_SIGMA_KEYS = ("sigma_total_sensor", "sigma_total_sc")
 FILL_F8 = -1.0e31
 FILL_U2 = 65535
 FILL_I1 = -128
@@ -39,8 +44,11 @@ VALID_NT = 1.0e5
 
 def _stale_cleanup(target: Path) -> None:
     """Remove temporary files of ``target`` left by killed processes."""
-    for p in target.parent.glob(f".{target.name}.*.part*"):
-        parts = p.name[len(target.name) + 2:].split(".")
+    from fluxcal.io.guard import temp_stem
+
+    stem = temp_stem(target.name)
+    for p in target.parent.glob(f".{stem}.*.part*"):
+        parts = p.name[len(stem) + 2:].split(".")
         try:
             pid = int(parts[0])
         except (ValueError, IndexError):
@@ -63,11 +71,9 @@ def _stale_cleanup(target: Path) -> None:
 
 def _publish(tmp: Path, target: Path) -> None:
     """Give the temporary file the usual permissions (0666 & ~umask) and rename it into place."""
-    mask = os.umask(0)
-    os.umask(mask)
-    with contextlib.suppress(OSError):
-        os.chmod(tmp, 0o666 & ~mask)
-    os.replace(tmp, target)
+    from fluxcal.io.guard import publish
+
+    publish(tmp, target)  # now, or with the command's other outputs (fluxcal.io.guard)
 
 
 class L1Writer:
@@ -78,24 +84,44 @@ class L1Writer:
     def __init__(self, path: str | os.PathLike[str], meta: dict[str, Any] | None = None) -> None:
         self.path = Path(path)
         self.meta = dict(meta or {})
+        from fluxcal.io.guard import check_output, register_temporary, temp_stem
+
+        check_output(self.path)  # refuses an input, a device node, an existing file without --overwrite
         folder = self.path.parent if str(self.path.parent) else Path(".")
-        if not folder.is_dir():
-            raise InputError(str(self.path), None, "an output path in an existing folder",
-                             f"no folder {str(folder)!r}", "create the folder first")
         _stale_cleanup(self.path)
         try:
-            fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.{os.getpid()}.", suffix=self.suffix, dir=folder)
+            fd, tmp = tempfile.mkstemp(prefix=f".{temp_stem(self.path.name)}.{os.getpid()}.", suffix=self.suffix,
+                                       dir=folder)
         except OSError as exc:
             raise InputError(str(self.path), None, "a writable output folder", f"{exc.strerror or exc}",
                              "choose another --out") from None
         os.close(fd)
         self.tmp = Path(tmp)
+        register_temporary(tmp)
         self.n = 0
         self._closed = False
 
     def write(self, chunk: dict[str, np.ndarray]) -> None:
         """Append one chunk (keys ``time_ns``, ``b_sensor``, ``b_sc``, ``sigma_*``, ``quality``, ``range``)."""
         raise NotImplementedError
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """Every writer's ``write`` also takes the :class:`xarray.Dataset` of :func:`fluxcal.pipeline.calibrate`."""
+        super().__init_subclass__(**kwargs)
+        if "write" in cls.__dict__:
+            import functools
+
+            raw = cls.__dict__["write"]
+
+            @functools.wraps(raw)
+            def write(self, chunk, _raw=raw):
+                if hasattr(chunk, "data_vars"):
+                    from fluxcal.pipeline.chain import dataset_chunk
+
+                    chunk = dataset_chunk(chunk)
+                return _raw(self, chunk)
+
+            cls.write = write
 
     def _finish(self) -> None:
         pass
@@ -120,9 +146,12 @@ class L1Writer:
 
     def abort(self) -> None:
         """Remove the temporary file; the target is untouched."""
+        from fluxcal.io.guard import forget_temporary
+
         self._closed = True
         with contextlib.suppress(OSError):
             self.tmp.unlink()
+        forget_temporary(self.tmp)
 
     def __enter__(self) -> L1Writer:
         return self
@@ -145,14 +174,18 @@ class CSVWriter(L1Writer):
     def write(self, chunk):
         t = np.datetime_as_string(np.asarray(chunk["time_ns"], np.int64).astype("datetime64[ns]"), unit="ns")
         cols = [np.char.add(t, "Z")]
+        bfmt = str(self.meta.get("csv_b_format", "%.6f"))  # (HA2, additive) "repr": exact round trip (IMAP)
         for key in ("b_sensor", "b_sc"):
-            cols += [_fmt(chunk[key][:, j]) for j in range(3)]
+            cols += [_fmt(chunk[key][:, j], bfmt) for j in range(3)]
         cols.append(np.asarray(chunk["quality"]).astype(np.int64).astype(str))
         for key in ("sigma_sensor", "sigma_sc"):
             cols += [_fmt(chunk[key][:, j], "%.4g") for j in range(3)]
         r = np.asarray(chunk["range"], np.float64)
         ok = np.isfinite(r) & (np.abs(r) < 1e9)  # an absurd range value is written empty, not cast
         cols.append(np.where(ok, np.where(ok, r, 0.0).astype(np.int64).astype(str), ""))
+        for key in TOTAL_SIGMA_KEYS:
+            a = _total_sigma(chunk, key, len(t))
+            cols += [_fmt(a[:, j], "%.4g") for j in range(3)]
         lines = cols[0].astype(object)
         for c in cols[1:]:
             lines = lines + "," + c.astype(object)
@@ -169,9 +202,18 @@ class CSVWriter(L1Writer):
         super().abort()
 
 
+def _total_sigma(chunk: Any, key: str, n: int) -> np.ndarray:
+    """The chunk's total sigma ``key`` (N, 3), NaN when the chunk has none."""
+    a = chunk.get(key) if hasattr(chunk, "get") else None
+    return np.full((n, 3), np.nan) if a is None else np.asarray(a, np.float64)
+
+
 def _fmt(x: np.ndarray, spec: str = "%.6f") -> np.ndarray:
     x = np.asarray(x, np.float64)
-    out = np.char.mod(spec, np.nan_to_num(x))
+    if spec == "repr":  # the shortest text that reads back to the same float64 (Python's repr)
+        out = np.array([repr(v) for v in np.nan_to_num(x).tolist()], dtype=object).astype(str)
+    else:
+        out = np.char.mod(spec, np.nan_to_num(x))
     return np.where(np.isfinite(x), out, "nan")
 
 
@@ -187,6 +229,13 @@ class NetCDFWriter(L1Writer):
         super().__init__(path, meta)
         import h5netcdf
 
+        from fluxcal.io.guard import ensure_room
+
+        try:
+            ensure_room(self.tmp, 0)  # HDF5 may crash the process on a failed write: ask first (full disk)
+        except OSError:
+            self.abort()
+            raise
         self._f = h5netcdf.File(self.tmp, "w")
         f = self._f
         f.dimensions = {"time": None, "component": 3}
@@ -200,7 +249,11 @@ class NetCDFWriter(L1Writer):
                                   ("b_sc", "spacecraft frame", "calibrated field"),
                                   ("sigma_sensor", "orthogonal sensor-mirror frame",
                                    "1-sigma uncertainty of the field"),
-                                  ("sigma_sc", "spacecraft frame", "1-sigma uncertainty of the field")):
+                                  ("sigma_sc", "spacecraft frame", "1-sigma uncertainty of the field"),
+                                  ("sigma_total_sensor", "orthogonal sensor-mirror frame",
+                                   "1-sigma total uncertainty (calibration and sensor noise)"),
+                                  ("sigma_total_sc", "spacecraft frame",
+                                   "1-sigma total uncertainty (calibration and sensor noise)")):
             v = f.create_variable(name, ("time", "component"), np.float64, chunks=(8192, 3), fillvalue=np.nan)
             v.attrs.update({"units": "nT", "long_name": f"{what}, {frame}", "coordinate_system": frame})
             self._vars[name] = v
@@ -210,20 +263,28 @@ class NetCDFWriter(L1Writer):
                         "flag_meanings": " ".join(n.lower() for n in BITS)})
         rv = f.create_variable("range", ("time",), np.int8, chunks=(8192,), fillvalue=np.int8(FILL_I1))
         rv.attrs["long_name"] = "measurement range in use"
-        self._vars.update({"quality": q, "range": rv, "time": tv})
+        sv = f.create_variable("calibration_set", ("time",), np.int16, chunks=(8192,), fillvalue=np.int16(-1))
+        sv.attrs["long_name"] = SET_INDEX_DESCRIPTION
+        self._vars.update({"quality": q, "range": rv, "time": tv, "calibration_set": sv})
         f.attrs.update(_global_attrs(self.meta, as_lists=False))
 
     def write(self, chunk):
+        from fluxcal.io.guard import ensure_room
+
         n = len(chunk["time_ns"])
+        ensure_room(self.tmp, 110 * n)  # ~107 bytes per record; HDF5 may crash on a failed write: ask first
         lo, hi = self.n, self.n + n
         self._f.resize_dimension("time", hi)
         self._vars["time"][lo:hi] = np.asarray(chunk["time_ns"], np.int64)
         for k in ("b_sensor", "b_sc", "sigma_sensor", "sigma_sc"):
             self._vars[k][lo:hi, :] = chunk[k]
+        for k in TOTAL_SIGMA_KEYS:
+            self._vars[k][lo:hi, :] = _total_sigma(chunk, k, n)
         self._vars["quality"][lo:hi] = chunk["quality"]
         r = np.asarray(chunk["range"], np.float64)
         ok = np.isfinite(r) & (np.abs(r) < 127)
         self._vars["range"][lo:hi] = np.where(ok, np.where(ok, r, 0.0), FILL_I1).astype(np.int8)
+        self._vars["calibration_set"][lo:hi] = _set_index(chunk, n)
         self.n = hi
 
     def _finish(self):
@@ -235,97 +296,167 @@ class NetCDFWriter(L1Writer):
         super().abort()
 
 
-class CDFWriter(L1Writer):
-    """ISTP-compliant CDF (cdflib).
+def append_block(fh: Any, raw: memoryview | bytes, compression: int = 0) -> int:
+    """Append one CDF v3 VVR holding ``raw`` (or a gzip CVVR when ``compression`` > 0 and it is smaller).
 
-    cdflib writes each variable in one call, so chunks are spooled to raw binary files in
-    a temporary folder beside the output and each variable is written from there at
-    :meth:`close` — memory holds one variable at a time, not the whole data set.
+    ``fh`` is the CDF file open for writing at its end; returns the block's offset (for :func:`link_blocks`).
+    """
+    import struct
+
+    off = fh.tell()
+    if compression:
+        from cdflib._gzip_wrapper import gzip_deflate
+
+        c = gzip_deflate(bytes(raw), compression)
+        if len(c) < len(raw):
+            fh.write(struct.pack(">qiiq", 24 + len(c), 13, 0, len(c)))  # CVVR: size, type, rfuA, cSize
+            fh.write(c)
+            return off
+    fh.write(struct.pack(">qi", 12 + len(raw), 7))  # VVR: size, type
+    fh.write(raw)
+    return off
+
+
+def link_blocks(cdf: Any, f: Any, name: str, blocks: list[tuple[int, int, int]]) -> None:
+    """Index the data blocks of zVariable ``name`` of a cdflib writer ``cdf`` with one VXR.
+
+    ``blocks``: (first record, last record, file offset) of each VVR/CVVR, in record order;
+    ``f``: the file open ``r+b``.  Sets the VDR's VXR head/tail and MaxRec.
+    """
+    import struct
+
+    if not blocks:
+        return
+    vdr = cdf.zvarsinfo[cdf.zvars.index(name)][1]
+    ne = len(blocks)
+    vxr = cdf._write_vxr(f, numEntries=ne)
+    f.seek(vxr + 24)
+    f.write(struct.pack(">i", ne))  # NusedEntries, then First[], Last[], Offset[]
+    f.write(struct.pack(f">{ne}i", *(b[0] for b in blocks)) + struct.pack(f">{ne}i", *(b[1] for b in blocks))
+            + struct.pack(f">{ne}q", *(b[2] for b in blocks)))
+    cdf._update_vdr_vxrheadtail(f, vdr, vxr)
+    cdf._update_offset_value(f, vdr + 24, 4, blocks[-1][1])  # MaxRec
+
+
+class CDFWriter(L1Writer):
+    """ISTP-compliant CDF (CDF v3, row major, little-endian), streamed: each chunk written once.
+
+    Every :meth:`write` appends one VVR (or, with ``compression``, one gzip CVVR) per
+    record-varying variable at the end of the temporary file and remembers its offset;
+    :meth:`close` then writes the global attributes, the variable descriptors with their
+    attributes (through cdflib, so the headers are cdflib's) and one VXR per variable
+    indexing its blocks.  Nothing is re-read and memory holds one chunk: the output is
+    the same variables and attributes as a one-call cdflib write, in more blocks.
+
+    Parameters
+    ----------
+    path, meta : see :class:`L1Writer`
+    compression : int
+        gzip level 0-9 of the record data (0: none, the default).  A block that does not
+        shrink is stored uncompressed, as cdflib does.
     """
 
     suffix = ".part.cdf"
+    #: (chunk key, CDF name, little-endian dtype, values per record)
+    _VARS = (("epoch", "Epoch", "<i8", 1), ("b_sensor", "B_sensor", "<f8", 3), ("b_sc", "B_sc", "<f8", 3),
+             ("sigma_sensor", "B_sensor_sigma", "<f8", 3), ("sigma_sc", "B_sc_sigma", "<f8", 3),
+             ("quality", "quality", "<u2", 1), ("range", "range", "<i1", 1),
+             ("sigma_total_sensor", "B_sensor_sigma_total", "<f8", 3),
+             ("sigma_total_sc", "B_sc_sigma_total", "<f8", 3),
+             ("set_index", "calibration_set", "<i2", 1))  # (HG) the calibration segment of each record
 
-    def __init__(self, path, meta=None) -> None:
+    def __init__(self, path, meta=None, compression: int = 0) -> None:
+        if not isinstance(compression, int) or not 0 <= compression <= 9:
+            raise InputError("--compress", None, "a gzip level 0-9", repr(compression))
         super().__init__(path, meta)
-        self.tmp.unlink()  # cdflib creates the file itself
-        self._spool = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.{os.getpid()}.spool.part",
-                                            dir=self.tmp.parent))
-        self._files = {}
-        self._dtypes = {"epoch": np.int64, "b_sensor": np.float64, "b_sc": np.float64, "sigma_sensor": np.float64,
-                        "sigma_sc": np.float64, "quality": np.uint16, "range": np.int8}
-        for k in self._dtypes:
-            self._files[k] = open(self._spool / f"{k}.bin", "wb")
+        import cdflib
+
+        self.compression = compression
+        self.tmp.unlink()  # cdflib creates the file itself (CDR and GDR)
+        self._cdf = cdflib.cdfwrite.CDF(str(self.tmp), cdf_spec={"Majority": "Row_major", "Compressed": False,
+                                                                  "Checksum": False, "rDim_sizes": []}, delete=True)
+        if self._cdf._encoding != self._cdf.IBMPC_ENCODING:  # pragma: no cover - IBM PC everywhere but SunOS SPARC
+            raise RuntimeError("the streaming CDF writer writes little-endian (IBMPC) CDFs only")
+        self._fh = open(self.tmp, "r+b")
+        self._fh.seek(0, 2)
+        self._blocks: dict[str, list[tuple[int, int, int]]] = {k: [] for k, *_ in self._VARS}
+        self._tmin: int | None = None
+        self._tmax: int | None = None
+        self._max_chunk = 1
 
     def write(self, chunk):
-        tt = datetime64_to_tt2000(np.asarray(chunk["time_ns"], np.int64).astype("datetime64[ns]"))
-        self._files["epoch"].write(tt.tobytes())
-        for k in ("b_sensor", "b_sc", "sigma_sensor", "sigma_sc"):
-            a = np.asarray(chunk[k], np.float64)
-            self._files[k].write(np.where(np.isfinite(a), a, FILL_F8).tobytes())
-        self._files["quality"].write(np.asarray(chunk["quality"], np.uint16).tobytes())
+        t = np.asarray(chunk["time_ns"], np.int64)
+        n = int(t.shape[0])
+        if n == 0:
+            return
+        tt = datetime64_to_tt2000(t.astype("datetime64[ns]"))
+        lo, hi = int(tt.min()), int(tt.max())
+        self._tmin = lo if self._tmin is None else min(self._tmin, lo)
+        self._tmax = hi if self._tmax is None else max(self._tmax, hi)
         r = np.asarray(chunk["range"], np.float64)
         ok = np.isfinite(r) & (np.abs(r) < 127)
-        self._files["range"].write(np.where(ok, np.where(ok, r, 0.0), FILL_I1).astype(np.int8).tobytes())
-        self.n += len(tt)
-
-    def _load(self, k: str, shape: tuple[int, ...]) -> np.ndarray:
-        self._files[k].close()
-        a = np.fromfile(self._spool / f"{k}.bin", dtype=self._dtypes[k])
-        return a.reshape(shape)
+        data = {"epoch": tt, "quality": np.asarray(chunk["quality"]),
+                "range": np.where(ok, np.where(ok, r, 0.0), FILL_I1).astype(np.int8),
+                "set_index": _set_index(chunk, n)}
+        for k in ("b_sensor", "b_sc", "sigma_sensor", "sigma_sc", *TOTAL_SIGMA_KEYS):
+            a = _total_sigma(chunk, k, n) if k in TOTAL_SIGMA_KEYS else np.asarray(chunk[k], np.float64)
+            data[k] = np.where(np.isfinite(a), a, FILL_F8)
+        first, last = self.n, self.n + n - 1
+        for k, _name, dt, nval in self._VARS:
+            a = np.ascontiguousarray(data[k], dtype=dt)
+            if a.size != n * nval:
+                raise ValueError(f"chunk variable {k!r} has {a.size} values, expected {n * nval}")
+            self._blocks[k].append((first, last, append_block(self._fh, memoryview(a).cast("B"), self.compression)))
+        self._max_chunk = max(self._max_chunk, n)
+        self.n += n
 
     def _finish(self):
         import cdflib
 
-        n = self.n
-        cdf = cdflib.cdfwrite.CDF(str(self.tmp), cdf_spec={"Majority": "Row_major", "Compressed": False,
-                                                            "Checksum": False, "rDim_sizes": []}, delete=True)
+        self._fh.close()
+        C = cdflib.cdfwrite.CDF
+        cdf = self._cdf
         try:
             cdf.write_globalattrs(_global_attrs(self.meta, as_lists=True))
-            cdf.write_var(_spec("component", cdflib.cdfwrite.CDF.CDF_INT4, dims=[3], rec_vary=False),
+            cdf.write_var(_spec("component", C.CDF_INT4, dims=[3], rec_vary=False),
                           {"FIELDNAM": "component", "CATDESC": "vector component index (0 = x, 1 = y, 2 = z)",
                            "VAR_TYPE": "support_data", "UNITS": " ", "LABLAXIS": "component", "FORMAT": "I1",
                            "FILLVAL": [np.int32(-2147483648), "CDF_INT4"], "VALIDMIN": [np.int32(0), "CDF_INT4"],
                            "VALIDMAX": [np.int32(2), "CDF_INT4"]},
                           np.array([0, 1, 2], np.int32))
-            ep = self._load("epoch", (n,))
-            cdf.write_var(_spec("Epoch", cdflib.cdfwrite.CDF.CDF_TIME_TT2000),
-                          _epoch_attrs(ep), ep)
-            del ep
+            ext = np.array([self._tmin if self._tmin is not None else 0, self._tmax if self._tmax is not None else 0],
+                           np.int64)
+            data_spec = {"Compress": self.compression, "Block_Factor": self._max_chunk} if self.compression else {}
+            cdf.write_var({**_spec("Epoch", C.CDF_TIME_TT2000), **data_spec}, _epoch_attrs(ext))
+            sframe = str(self.meta.get("sensor_frame", "orthogonal sensor-mirror frame"))  # e.g. IMAP's URFO/URFI
             for k, label, frame, coord in (
-                    ("b_sensor", "B_sensor", "orthogonal sensor-mirror frame", "SENSOR_MIRROR"),
+                    ("b_sensor", "B_sensor", sframe, "SENSOR_MIRROR"),
                     ("b_sc", "B_sc", "spacecraft frame", "SC"),
-                    ("sigma_sensor", "B_sensor_sigma", "orthogonal sensor-mirror frame", "SENSOR_MIRROR"),
-                    ("sigma_sc", "B_sc_sigma", "spacecraft frame", "SC")):
-                data = self._load(k, (n, 3))
-                cdf.write_var(_spec(label, cdflib.cdfwrite.CDF.CDF_DOUBLE, dims=[3]),
-                              _vector_attrs(label, frame, coord, sigma=k.startswith("sigma")), data)
-                del data
+                    ("sigma_sensor", "B_sensor_sigma", sframe, "SENSOR_MIRROR"),
+                    ("sigma_sc", "B_sc_sigma", "spacecraft frame", "SC"),
+                    ("sigma_total_sensor", "B_sensor_sigma_total", sframe, "SENSOR_MIRROR"),
+                    ("sigma_total_sc", "B_sc_sigma_total", "spacecraft frame", "SC")):
+                cdf.write_var({**_spec(label, C.CDF_DOUBLE, dims=[3]), **data_spec},
+                              _vector_attrs(label, frame, coord, sigma=k.startswith("sigma")))
                 lab = np.array([f"{c}_{'sensor' if coord != 'SC' else 'sc'}" for c in ("Bx", "By", "Bz")])
                 if k.startswith("sigma"):
-                    lab = np.char.add("sigma_", lab)
-                cdf.write_var(_spec(f"{label}_labl", cdflib.cdfwrite.CDF.CDF_CHAR, num_elements=16, rec_vary=False,
-                                    dims=[3]),
+                    lab = np.char.add("sigma_total_" if "total" in k else "sigma_", lab)
+                cdf.write_var(_spec(f"{label}_labl", C.CDF_CHAR, num_elements=16, rec_vary=False, dims=[3]),
                               {"FIELDNAM": f"{label} labels", "CATDESC": f"component labels of {label}",
                                "VAR_TYPE": "metadata", "FORMAT": "A16"},
                               np.array([s.ljust(16) for s in lab]))
-            q = self._load("quality", (n,))
-            cdf.write_var(_spec("quality", cdflib.cdfwrite.CDF.CDF_UINT2), _quality_attrs(), q)
-            r = self._load("range", (n,))
-            cdf.write_var(_spec("range", cdflib.cdfwrite.CDF.CDF_INT1), _range_attrs(), r)
+            cdf.write_var({**_spec("quality", C.CDF_UINT2), **data_spec}, _quality_attrs())
+            cdf.write_var({**_spec("range", C.CDF_INT1), **data_spec}, _range_attrs(self.meta))
+            cdf.write_var({**_spec("calibration_set", C.CDF_INT2), **data_spec}, _set_index_attrs())
+            with open(self.tmp, "r+b") as f:
+                for k, name, *_ in self._VARS:
+                    link_blocks(cdf, f, name, self._blocks[k])
         finally:
             cdf.close()
-            self._rm_spool()
-
-    def _rm_spool(self):
-        for fh in self._files.values():
-            with contextlib.suppress(Exception):
-                fh.close()
-        import shutil
-
-        shutil.rmtree(self._spool, ignore_errors=True)
 
     def abort(self):
-        self._rm_spool()
+        with contextlib.suppress(Exception):
+            self._fh.close()
         super().abort()
 
 
@@ -367,32 +498,74 @@ def _quality_attrs() -> dict[str, Any]:
             "VALIDMAX": [np.uint16(65534), "CDF_UINT2"], "DISPLAY_TYPE": "time_series", "VAR_NOTES": bits}
 
 
-def _range_attrs() -> dict[str, Any]:
+#: (HG) What the per-record ``calibration_set`` variable means.
+SET_INDEX_DESCRIPTION = ("index of the calibration applied to the record: 'set k' of the Calibration_provenance "
+                         "attribute (with --store, segment k of Calibration_segments); -1 unknown")
+
+
+def _set_index(chunk: Any, n: int) -> np.ndarray:
+    """The chunk's ``set_index`` as int16 (-1 where the chunk has none)."""
+    a = chunk.get("set_index") if hasattr(chunk, "get") else None
+    if a is None:
+        return np.full(n, -1, np.int16)
+    a = np.asarray(a)
+    return np.where((a >= 0) & (a < 32767), a, -1).astype(np.int16)
+
+
+def _set_index_attrs() -> dict[str, Any]:
+    return {"FIELDNAM": "calibration_set", "CATDESC": SET_INDEX_DESCRIPTION[:80], "VAR_NOTES": SET_INDEX_DESCRIPTION,
+            "VAR_TYPE": "support_data", "DEPEND_0": "Epoch", "UNITS": " ", "LABLAXIS": "calibration set",
+            "FORMAT": "I5", "FILLVAL": [np.int16(-1), "CDF_INT2"], "VALIDMIN": [np.int16(0), "CDF_INT2"],
+            "VALIDMAX": [np.int16(32766), "CDF_INT2"], "DISPLAY_TYPE": "time_series"}
+
+
+def _range_attrs(meta: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Attributes of the ``range`` variable; VALIDMAX is the instrument profile's highest range (3 without one)."""
+    from fluxcal.errors import InputError
+    from fluxcal.profile import load_profile
+
+    top = 3
+    try:
+        top = max(load_profile(str((meta or {}).get("instrument"))).ranges)
+    except InputError:
+        pass
     return {"FIELDNAM": "range", "CATDESC": "measurement range in use (0 most sensitive)", "VAR_TYPE": "support_data",
             "DEPEND_0": "Epoch", "UNITS": " ", "LABLAXIS": "range", "FORMAT": "I3",
             "FILLVAL": [np.int8(FILL_I1), "CDF_INT1"], "VALIDMIN": [np.int8(0), "CDF_INT1"],
-            "VALIDMAX": [np.int8(3), "CDF_INT1"], "DISPLAY_TYPE": "time_series"}
+            "VALIDMAX": [np.int8(top), "CDF_INT1"], "DISPLAY_TYPE": "time_series"}
+
+
+def _instrument_metadata(inst: str) -> dict[str, str]:
+    """The ``[output]`` metadata of the instrument's profile; generic metadata *of that name* when the
+    name is not a loadable profile (never another instrument's)."""
+    from fluxcal.errors import InputError
+    from fluxcal.profile import OutputMetadata, load_profile
+
+    try:
+        return load_profile(inst).metadata.as_dict()
+    except InputError:
+        return OutputMetadata.default(inst).as_dict()
 
 
 def _global_attrs(meta: dict[str, Any], as_lists: bool) -> dict[str, Any]:
-    inst = str(meta.get("instrument", "selene-lmag"))
-    now = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    inst = str(meta.get("instrument", "unknown"))
+    now = str(meta.get("generation_date") or _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"))
+    om = {**_instrument_metadata(inst), **{k: str(v) for k, v in meta.items() if isinstance(v, str)}}
     g = {
         "Project": "ISTP>International Solar-Terrestrial Physics",
-        "Source_name": meta.get("source_name", "SELENE>SELenological and ENgineering Explorer"),
-        "Discipline": "Space Physics>Magnetospheric Science",
-        "Data_type": "L1>Level 1 calibrated magnetic field",
-        "Descriptor": f"{inst.upper()}>fluxgate magnetometer",
+        "Source_name": om["source_name"],
+        "Discipline": om["discipline"],
+        "Data_type": om["data_type"],
+        "Descriptor": om["descriptor"],
         "Data_version": str(meta.get("data_version", "1")),
         "Logical_file_id": Path(str(meta.get("output", "l1"))).stem,
-        "Logical_source": f"{inst.replace('-', '_')}_l1",
-        "Logical_source_description": "calibrated fluxgate magnetometer field, sensor-mirror and spacecraft frames",
-        "PI_name": str(meta.get("pi_name", "unknown")),
-        "PI_affiliation": str(meta.get("pi_affiliation", "unknown")),
-        "TEXT": "Calibrated with fluxcal: B_mirror = Ceps^-1 (A M - B_offset), B_sc = R^T B_mirror "
-                "(Shimizu et al., SELENE LMAG ground calibration, eqs. 2, 3, 12).",
-        "Instrument_type": "Magnetic Fields (space)",
-        "Mission_group": str(meta.get("mission_group", "SELENE")),
+        "Logical_source": om["logical_source"],
+        "Logical_source_description": om["logical_source_description"],
+        "PI_name": om["pi_name"],
+        "PI_affiliation": om["pi_affiliation"],
+        "TEXT": om["text"],
+        "Instrument_type": om["instrument_type"],
+        "Mission_group": om["mission_group"],
         "Generated_by": f"fluxcal {__version__}",
         "Generation_date": now,
         "Software_version": __version__,
@@ -401,18 +574,23 @@ def _global_attrs(meta: dict[str, Any], as_lists: bool) -> dict[str, Any]:
         "Input_sha256": str(meta.get("input_sha256", "")),
         "Quality_bits": "; ".join(f"{v}={n}" for n, v in BITS.items()),
     }
+    # (HG, additive) extra attributes, e.g. the calibration store's layering (fluxcal.pipeline.run)
+    g.update({str(k): str(v) for k, v in (meta.get("attributes") or {}).items() if k not in g})
     if as_lists:
         return {k: {0: v} for k, v in g.items()}
     return g
 
 
-def open_writer(path: str | os.PathLike[str], meta: dict[str, Any] | None = None) -> L1Writer:
-    """The writer for ``path`` by its suffix: ``.csv``, ``.cdf`` or ``.nc``/``.nc4``/``.netcdf``."""
+def open_writer(path: str | os.PathLike[str], meta: dict[str, Any] | None = None, compression: int = 0) -> L1Writer:
+    """The writer for ``path`` by its suffix: ``.csv``, ``.cdf`` or ``.nc``/``.nc4``/``.netcdf``.
+
+    ``compression``: gzip level 0-9 of a CDF's record data (0, the default: none; ignored for other formats).
+    """
     suf = Path(path).suffix.lower()
     if suf == ".csv":
         return CSVWriter(path, meta)
     if suf == ".cdf":
-        return CDFWriter(path, meta)
+        return CDFWriter(path, meta, compression)
     if suf in (".nc", ".nc4", ".netcdf", ".h5"):
         return NetCDFWriter(path, meta)
     raise InputError("--out", None, "an output name ending in .csv, .cdf or .nc", repr(str(path)))

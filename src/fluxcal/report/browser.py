@@ -15,7 +15,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["find_chromium", "BrowserCheck", "check_in_browser"]
+__all__ = ["find_chromium", "BrowserCheck", "check_in_browser", "export_pdf"]
 
 _FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
           "--disable-background-networking", "--disable-component-update", "--disable-sync",
@@ -32,7 +32,11 @@ def find_chromium() -> str | None:
 
 @dataclass(frozen=True)
 class BrowserCheck:
-    """What Chromium saw: the page's check attributes, console errors and a screenshot path."""
+    """What Chromium saw: the page's check attributes, console errors and a screenshot path.
+
+    ``overview_rows`` and ``provenance_rows`` count the rows of the pass/fail overview and of the
+    provenance tables as rendered (-1 when the page set no attribute).
+    """
 
     check: str
     figures: int
@@ -41,6 +45,8 @@ class BrowserCheck:
     console_errors: list[str]
     screenshot: Path | None
     dom: str
+    overview_rows: int = -1
+    provenance_rows: int = -1
 
 
 def _run(cmd: list[str], timeout: float) -> subprocess.CompletedProcess[str]:
@@ -85,4 +91,27 @@ def check_in_browser(page: str | Path, screenshot: str | Path | None = None, tim
     if page_errors > 0:
         console.append(f"the page recorded {page_errors} error(s) through window.onerror/console.error")
     return BrowserCheck(check=attr("check"), figures=num("figures"), broken=num("broken"), tables=num("tables"),
-                        console_errors=console, screenshot=shot, dom=dom)
+                        console_errors=console, screenshot=shot, dom=dom, overview_rows=num("overview"),
+                        provenance_rows=num("provenance"))
+
+
+def export_pdf(page: str | Path, pdf: str | Path, timeout: float = 120.0, chromium: str | None = None) -> Path:
+    """Print ``page`` to ``pdf`` with headless Chromium (A4, the page's print style sheet, no header/footer).
+
+    Raises
+    ------
+    FileNotFoundError
+        No Chromium is installed.
+    RuntimeError
+        Chromium wrote no PDF.
+    """
+    exe = chromium or find_chromium()
+    if exe is None:
+        raise FileNotFoundError("no chromium executable found")
+    out = Path(pdf).resolve()
+    with tempfile.TemporaryDirectory(prefix="fluxcal-chromium-") as prof:
+        res = _run([exe, *_FLAGS, f"--user-data-dir={prof}", "--no-pdf-header-footer", f"--print-to-pdf={out}",
+                    Path(page).resolve().as_uri()], timeout)
+    if not out.is_file() or out.stat().st_size == 0:
+        raise RuntimeError(f"chromium wrote no PDF: {res.stderr.strip()[-300:]}")
+    return out

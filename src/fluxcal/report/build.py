@@ -1,256 +1,408 @@
-"""Report sections built from calibration result files (the demo and ``fluxcal report`` share them).
+"""The calibration report: every section drawn from one :class:`~fluxcal.experiments.results.CalibrationResults`.
 
-Each ``*_section`` function reads the contract's files (and, where given, the raw campaign
-files that a figure needs), adds one section to a :class:`~fluxcal.report.html.Report`,
-and returns the parsed result so callers can summarise it.
+:func:`build_report` lays out a report a mission team signs: the provenance (date, fluxcal
+version, input checksums, seeds, settings), the pass/fail overview of every requirement, the
+adopted calibration (one table per range), then one section per calibration step with its
+tables, residual plots and χ²/dof, and the calibrated telemetry. The sections only draw: the
+numbers come from the result objects of :mod:`fluxcal.experiments` and the contract's documents.
 """
 
 from __future__ import annotations
 
-import os
-import tomllib
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from fluxcal.report.html import Figure, Report, Table
+from fluxcal.report.html import Badge, Figure, Report, Section, Table, drop_empty_columns
+from fluxcal.report.numbers import number, value_sigma
 
-__all__ = ["alignment_section", "coils_section", "ground_section", "offsets_section", "rows_table",
-           "telemetry_section"]
+if TYPE_CHECKING:
+    from fluxcal.experiments.requirements import Requirement
+    from fluxcal.experiments.results import CalibrationResults
 
-PathLike = str | os.PathLike[str]
+__all__ = ["HEADERS", "adopted_calibration_section", "alignment_section", "build_report", "coils_section",
+           "ground_section", "inflight_offsets_section", "offsets_section", "overview_section",
+           "provenance_section", "rows_table", "scalar_section", "telemetry_section"]
+
+#: Column headers for the keys of the row dicts of :mod:`fluxcal.experiments` and :mod:`fluxcal.report`.
+HEADERS = {"quantity": "quantity", "unit": "unit", "paper": "paper", "ours": "ours", "difference": "ours − paper",
+           "agrees": "agrees with the print", "note": "note", "ratio": "ours / paper", "assumption": "assumption",
+           "noise_nT": "noise per component (nT)", "max_rel_deviation": "largest relative deviation",
+           "reproduces": "reproduces eqs. 24-25", "table": "table", "row": "row", "ours_sigma": "ours σ",
+           "difference_sigma": "difference / σ", "parameter": "parameter", "sigma": "σ",
+           "sigma_nT_equivalent": "σ (nT equivalent)", "held": "held at the prior"}
 
 
-def rows_table(caption: str, rows: list[dict[str, Any]], note: str = "") -> Table:
-    """A Table from a list of row dicts (keys become columns, in first-seen order)."""
+def rows_table(caption: str, rows: list[dict[str, Any]], note: str = "", fmt: str | None = None) -> Table:
+    """A Table from row dicts: keys become human column headers (first-seen order), empty columns dropped."""
     keys: list[str] = []
     for r in rows:
         for k in r:
             if k not in keys:
                 keys.append(k)
-    return Table(caption, keys, [[r.get(k) for k in keys] for r in rows], note=note)
+    t = Table(caption, [HEADERS.get(k, k.replace("_", " ")) for k in keys], [[r.get(k) for k in keys] for r in rows],
+              fmt=fmt, note=note)
+    return drop_empty_columns(t)
 
 
-def _json(path: PathLike) -> dict[str, Any]:
-    from fluxcal.pipeline.calibration import read_json
-
-    return read_json(path)
+def _fig(sec: Section, name: str, caption: str, fig: Any) -> None:
+    sec.figure(Figure.from_matplotlib(name, caption, fig))
 
 
-def ground_section(report: Report, result_path: PathLike, campaign_path: PathLike | None = None,
-                   intro: str = "") -> dict[str, Any]:
-    """Tables 3-6 from RESULT.json; Fig. 3 when the campaign (CAMPAIGN.toml) is given."""
+def _intro(sec: Section, res: CalibrationResults, key: str) -> None:
+    if res.notes.get(key):
+        sec.text(res.notes[key])
+
+
+# ----------------------------------------------------------------------------- header
+def provenance_section(report: Report, res: CalibrationResults) -> Section:
+    """Date, fluxcal version, input files with SHA-256, seeds and settings."""
+    from fluxcal.paper import CITATION
+
+    p = res.provenance
+    sec = report.section("Provenance", anchor="provenance")
+    rows: list[list[Any]] = [["created (UTC)", p.created_utc], ["fluxcal version", p.fluxcal_version],
+                             ["Python", p.python], ["instrument", res.instrument],
+                             ["data", "simulated (truth: the seed paper's values)" if res.simulated
+                              else "the user's calibration files"]]
+    rows += [[f"seed: {k}", str(v)] for k, v in p.seeds.items()]
+    for k, v in p.settings.items():
+        rows.append([f"setting: {k}", "; ".join(f"{a} = {b}" for a, b in v.items()) if isinstance(v, dict)
+                     else str(v)])
+    sec.table(Table("Report provenance", ["item", "value"], rows))
+    if p.inputs:
+        sec.table(Table("Input files and their SHA-256 checksums", ["role", "file", "bytes", "SHA-256"],
+                        [[f.role, f.path, f.size_bytes, f.sha256] for f in p.inputs]))
+    sec.text(f"Seed paper: {CITATION}.", "note")
+    return sec
+
+
+def overview_section(report: Report, requirements: tuple[Requirement, ...]) -> Section:
+    """The pass/fail overview: each requirement, its measured value and its limit."""
+    sec = report.section("Pass/fail overview", anchor="overview")
+    kinds = {"pass": ("PASS", "pass"), "fail": ("FAIL", "fail"), "not resolved": ("NOT RESOLVED", "unresolved")}
+    n = {k: sum(1 for r in requirements if r.status == k) for k in kinds}
+    sec.text(f"{n['pass']} of {len(requirements)} requirements pass, {n['fail']} fail, {n['not resolved']} cannot be "
+             "decided by the data.", "summary")
+    cmp = {"<=": "≤", ">=": "≥"}
+    rows = [[r.area, r.name, f"{number(r.measured, 3)}\u00a0{r.unit}".strip(),
+             f"{cmp.get(r.comparison, r.comparison)}\u00a0{number(r.limit, 3)}\u00a0{r.unit}".strip(),
+             Badge(*kinds[r.status]), r.basis] for r in requirements]
+    sec.table(Table("Requirements", ["step", "requirement", "measured", "limit", "status", "basis of the limit"],
+                    rows))
+    return sec
+
+
+def adopted_calibration_section(report: Report, res: CalibrationResults) -> Section | None:
+    """The adopted calibration: one table per range (sensitivity, offset, its temperature slope)."""
+    g, o = res.ground, res.offsets
+    if g is None and o is None:
+        return None
+    sec = report.section("Adopted calibration", anchor="adopted")
+    sec.text("The values `fluxcal apply` uses, ± one standard deviation: per range the sensitivity A of "
+             "RESULT.json and the zero offset of OFFSETS.json (sensor-mirror frame), with the offset's temperature "
+             "slope; the sensor-mirror angles of the average (Cε) and the in-flight alignment are common to all "
+             "ranges.")
+    ranges = sorted({*(g or {}).get("ranges", {}), *(o or {}).get("ranges", {})}, key=int)
+    for r in ranges:
+        gv = (g or {}).get("ranges", {}).get(r, {})
+        ov = (o or {}).get("ranges", {}).get(r, {})
+        rows: list[list[Any]] = []
+        if gv:
+            rows.append(["sensitivity A (nT/digit)",
+                         *[value_sigma(gv["sensitivity_nT_per_digit"][a], gv.get("sensitivity_sigma", {}).get(a))
+                           for a in "xyz"]])
+        if ov:
+            rows.append(["zero offset (nT)", *[value_sigma(ov["offset_nT"][a], ov.get("offset_sigma_nT", {}).get(a))
+                                               for a in "xyz"]])
+            sl = ov.get("temperature_slope_nT_per_C")
+            if sl:
+                rows.append(["offset temperature slope (nT/°C)",
+                             *[value_sigma(sl[a], ov.get("temperature_slope_sigma", {}).get(a)) for a in "xyz"]])
+        ref = (o or {}).get("reference_C")
+        note = f"Offsets refer to {ref:g} °C." if isinstance(ref, (int, float)) and ov else ""
+        if gv and not gv.get("used_in_average", True):
+            note += " This range's angles are not in the average (their σ exceeds the selection limit)."
+        sec.table(Table(f"Range {r}", ["quantity", "x", "y", "z"], rows, note=note.strip()))
+    if g is not None and "sensor_angles_deg" in g.get("average", {}):
+        from fluxcal.report.tables import _angle_label
+
+        avg = g["average"]
+        sig = avg.get("sensor_angles_sigma_deg", {})
+        sec.table(Table(f"Sensor-mirror angles of Cε (deg), average of ranges "
+                        f"{', '.join(str(u) for u in avg.get('ranges_used', []))}",
+                        ["angle", "value ± 1σ"], [[_angle_label(k), value_sigma(v, sig.get(k))]
+                                                  for k, v in avg["sensor_angles_deg"].items()]))
+    if res.alignment is not None:
+        from fluxcal.report.tables import PARAMETER_LABELS
+
+        a = res.alignment
+        sec.table(Table("In-flight alignment (joint estimate of all events; `fluxcal apply` interpolates the events "
+                        "or their trend)", ["parameter (deviation from nominal)", "value ± 1σ"],
+                        [[lab, value_sigma(a[k], a.get("sigma", {}).get(k))] for k, lab in PARAMETER_LABELS.items()
+                         if k in a]))
+    return sec
+
+
+# ----------------------------------------------------------------------------- steps
+def ground_section(report: Report, res: CalibrationResults) -> Section:
+    """Tables 3-6 and the fit quality from RESULT.json; Fig. 3 when the campaign is given."""
     from fluxcal.report import ground as rg
     from fluxcal.report.tables import angle_tables, interaxis_table, sensitivity_table
 
-    res = _json(result_path)
-    sec = report.section("Ground calibration: sensitivity and alignment (Tables 3-6, Fig. 3)")
-    if intro:
-        sec.text(intro)
-    sec.text(f"Ranges entering the average, chosen from their uncertainties: {res['average']['ranges_used']}.")
-    for t in angle_tables(res):
+    g = res.ground
+    assert g is not None
+    sec = report.section("Ground calibration: sensitivity and alignment (Tables 3-6, Fig. 3)", anchor="ground")
+    _intro(sec, res, "ground")
+    sec.text(f"Ranges entering the average, chosen from their uncertainties: {g['average']['ranges_used']}.")
+    for t in angle_tables(g):
         sec.table(t)
-    sec.table(interaxis_table(res))
-    sec.table(sensitivity_table(res))
-    if campaign_path is not None:
-        from fluxcal.ground import load_campaign
+    sec.table(interaxis_table(g))
+    sec.table(sensitivity_table(g))
+    from fluxcal.experiments.requirements import chi2_limit, lack_of_fit_dof
 
-        camp = load_campaign(campaign_path)
+    rows = []
+    for r, v in sorted(g["ranges"].items()):
+        if "dof" not in v:
+            continue
+        per = v.get("residual_rms_digits_per_axis", {})
+        noise = v.get("level_noise_digits", {})
+        lof_dof = lack_of_fit_dof(v)
+        rows.append([f"range-{r}", v.get("n_samples"), v.get("dof"),
+                     ", ".join(number(per[a], 3) for a in "xyz" if a in per) or None,
+                     ", ".join(number(noise[a], 3) for a in "xyz" if a in noise) or None,
+                     v.get("lack_of_fit_chi2_reduced"), lof_dof, None if lof_dof is None else chi2_limit(lof_dof),
+                     v.get("status")])
+    if rows:
+        sec.table(drop_empty_columns(Table(
+            "Ground fit quality per range", ["range", "samples", "degrees of freedom",
+                                             "residual rms x, y, z (digits)", "level noise x, y, z (digits)",
+                                             "χ²/dof of the slopes about the model", "its degrees of freedom",
+                                             "χ²/dof limit (3σ)", "status"], rows,
+            note="The slopes of every run line are compared with the 15-parameter model, with the noise taken "
+                 "from the scatter about the run lines alone.")))
+    if res.ground_campaign is not None:
+        camp = res.ground_campaign
         r = 1 if 1 in camp.ranges else sorted(camp.ranges)[0]
-        sec.figure(Figure.from_matplotlib("fig3_linearity", f"Fig. 3 redrawn: output M against applied B, "
-                                          f"range-{r}", rg.linearity_figure(camp, range_index=r)))
-    if all("linearity" in v for v in res["ranges"].values()):
-        sec.figure(Figure.from_matplotlib("ground_nonlinearity", "Residual non-linearity per run against the 1e-3 "
-                                          "specification", rg.residual_figure(res)))
-    return res
+        _fig(sec, "fig3_linearity", f"Fig. 3 redrawn: output M against applied B, range-{r}",
+             rg.linearity_figure(camp, range_index=r))
+    if all("linearity" in v for v in g["ranges"].values()):
+        _fig(sec, "ground_nonlinearity", "Residuals of the straight-line fits: residual non-linearity per run "
+             "against the 1e-3 specification", rg.residual_figure(g))
+    return sec
 
 
-def offsets_section(report: Report, offsets_path: PathLike, ground_path: PathLike | None = None,
-                    shield_campaign: PathLike | None = None, sweep_campaign: PathLike | None = None,
-                    sensitivity_path: PathLike | None = None, intro: str = "",
-                    sweep_note: str = "") -> dict[str, Any]:
-    """Table 7 from OFFSETS.json; Fig. 5 from the shield campaign and Fig. 6 from the sweep, when given."""
+def offsets_section(report: Report, res: CalibrationResults) -> Section:
+    """Table 7 and the fit quality from OFFSETS.json; Figs. 5-6 from the refit campaign files, when given."""
     from fluxcal.report import offsets as ro
     from fluxcal.report.tables import offset_table
 
-    offs = _json(offsets_path)
-    sec = report.section("Zero offsets and temperature dependence (Table 7, Figs. 5-6)")
-    if intro:
-        sec.text(intro)
-    sec.table(offset_table(offs))
-    if shield_campaign is not None or sweep_campaign is not None:
-        from fluxcal.offsets.campaign import (
-            analyse_sweep,
-            fit_shield_campaign,
-            load_calibration,
-            read_shield_campaign,
-            read_sweep_campaign,
-        )
-        from fluxcal.profile import load_profile
+    o = res.offsets
+    assert o is not None
+    sec = report.section("Zero offsets and temperature dependence (Table 7, Figs. 5-6)", anchor="offsets")
+    _intro(sec, res, "offsets")
+    sec.table(offset_table(o))
+    rows = []
+    for r, v in sorted(o.get("ranges", {}).items()):
+        nb = v.get("noise", {}).get("block_mean_nT", {})
+        p = v.get("temperature_slope_p_value", {})
+        rows.append([f"range-{r}", v.get("n_samples"), v.get("n_blocks"),
+                     ", ".join(number(nb[a], 3) for a in "xyz" if a in nb) or None,
+                     ", ".join(number(p[a], 2) for a in "xyz" if isinstance(p, dict) and a in p) or None,
+                     v.get("condition_number"), v.get("status")])
+    if rows:
+        sec.table(drop_empty_columns(Table(
+            "Offset fit quality per range", ["range", "samples", "blocks", "block-mean noise x, y, z (nT)",
+                                             "slope p-value x, y, z", "condition number", "status"], rows,
+            note="The block-mean noise is the scatter of the block means about the fit: the fit's "
+                               "residual per block, which sets the offsets' σ.")))
+    refit = res.offset_refit
+    if refit is not None and refit.fits is not None:
+        _fig(sec, "fig5_offset_temperature", "Fig. 5 redrawn: offsets against temperature (points: each "
+             "temperature step's mean with 1σ; lines: the fit, whose residuals the points show)",
+             ro.offset_temperature_figure(refit.fits))
+    if refit is not None and refit.sweep is not None:
+        sec.text(f"Relative sensitivity against temperature (reference {refit.sweep.reference_C:g} °C): diagnosis "
+                 f"'{refit.diagnosis}'. {res.notes.get('sweep', '')}".strip())
+        sec.table(rows_table("Sensitivity against temperature: ours and the paper's", ro.sensitivity_rows(refit.sweep)))
+        _fig(sec, "fig6_sensitivity_temperature", "Fig. 6 redrawn: relative sensitivity against temperature",
+             ro.sensitivity_figure(refit.sweep))
+    return sec
 
-        inst = offs.get("instrument", "selene-lmag")
-        cal = load_calibration(load_profile(inst), ground_path)
-        if shield_campaign is not None:
-            fits = fit_shield_campaign(read_shield_campaign(shield_campaign), cal)
-            sec.figure(Figure.from_matplotlib("fig5_offset_temperature", "Fig. 5 redrawn: offsets against "
-                                              "temperature", ro.offset_temperature_figure(fits)))
-        if sweep_campaign is not None:
-            result = analyse_sweep(read_sweep_campaign(sweep_campaign), cal)
-            diag = _json(sensitivity_path).get("diagnosis") if sensitivity_path else result.diagnosis
-            sec.text(f"Relative sensitivity against temperature (reference {result.reference_C:g} °C): diagnosis "
-                     f"'{diag}'. {sweep_note}")
-            sec.table(rows_table("Sensitivity against temperature: ours and the paper's",
-                                 ro.sensitivity_rows(result)))
-            sec.figure(Figure.from_matplotlib("fig6_sensitivity_temperature", "Fig. 6 redrawn: relative "
-                                              "sensitivity against temperature", ro.sensitivity_figure(result)))
-    return offs
 
-
-def coils_section(report: Report, models: dict[str, PathLike], intro: str = "", paper: bool = True,
-                  truncation: list[dict[str, Any]] | None = None, field_map_points: int = 61) -> dict[str, Any]:
-    """Table 9 for each fitted model (``{"A": path, "B": path}``), eqs. 8/9/19, Figs. 8 and 9."""
+def coils_section(report: Report, res: CalibrationResults) -> Section:
+    """Table 9 per model, eqs. 8/9/19 against the paper, Fig. 8 (truncation), fit residuals, Fig. 9."""
     from fluxcal.report import coils as rc
     from fluxcal.report.tables import gauss_table
 
-    sec = report.section("SAM-C coil field models (eq. 7, Tables 8-9, Figs. 8-9, eqs. 8, 9, 19)")
-    if intro:
-        sec.text(intro)
-    docs = {}
-    for coil, path in models.items():
-        doc = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-        docs[coil] = doc
+    sec = report.section("SAM-C coil field models (eq. 7, Tables 8-9, Figs. 8-9, eqs. 8, 9, 19)", anchor="coils")
+    _intro(sec, res, "coils")
+    for coil, model in res.coil_models.items():
         if coil in ("A", "B"):
-            sec.table(gauss_table(doc, coil))
-    if paper:
+            sec.table(gauss_table(model, coil))
+    for coil, fit in res.coil_fits.items():
+        sec.text(f"Coil {coil}: degree-{fit.degree} fit, {fit.dof} degrees of freedom, rms residual "
+                 f"{fit.rms_residual_nT:.3g} nT per component, χ²/dof = {fit.chi2_reduced:.3g}"
+                 + (" (the noise σ is estimated from these residuals, so χ²/dof is 1 by construction)."
+                    if fit.noise_estimated else "."))
+        _fig(sec, f"coil_{coil.lower()}_residuals", f"Residuals of the coil {coil} map fit against turntable angle",
+             rc.figure_fit_residuals(fit.residuals_nT, fit.coil_map, fit.degree, fit.noise_sigma_nT,
+                                     title=f"Coil {coil}: |observed − fitted| per sample, degree {fit.degree}"))
+    if res.coil_paper is not None:
         sec.text("Fields at the nominal position (11.724, 0, 0) m from Table 9, against eqs. (8), (9) and (19). "
                  "The printed SAM-C(A) values follow exactly if g20 is +4.2798 instead of the printed -4.2798, "
                  "and the printed F of SAM-C(B) does not follow from its own printed components; see "
                  "docs/paper-reproduction.md.")
-        sec.table(rows_table("Eqs. 8, 9 and 19 from Table 9", rc.nominal_field_rows()))
-    if truncation:
+        sec.table(rows_table("Eqs. 8, 9 and 19 from Table 9", list(res.coil_paper.rows)))
+    tr = res.truncation
+    if tr is not None and tr.rows:
         mags = ["1", "2", "3", "4"]
-        degrees = sorted({int(r["degree"]) for r in truncation})
-        cell = {(int(r["degree"]), str(r["magnetometer"])): r.get("rms_misfit_percent") for r in truncation}
         sec.table(Table("Fig. 8 as a table: rms misfit of |B| (%) against truncation degree, magnetometers 1-4",
                         ["degree N", *[f"magnetometer {m}" for m in mags]],
-                        [[n, *[cell.get((n, m)) for m in mags]] for n in degrees], fmt="{:.3g}",
-                        note="The paper: degree 4 fits magnetometers 1-4 to better than 3 %."))
-        sec.figure(Figure.from_matplotlib("fig8_truncation", "Fig. 8 redrawn: misfit of intensity against "
-                                          "truncation degree at magnetometers 1-4", rc.figure_truncation(truncation)))
-    first = next(iter(models.values()), None)
-    if first is not None:
-        label = next(iter(models))
-        sec.figure(Figure.from_matplotlib("fig9_field_map", f"Fig. 9 redrawn: field of coil {label} around the "
-                                          "magnetometer position", rc.figure_field_map(str(first),
-                                                                                       n=field_map_points)))
-    return docs
+                        [[n, *[tr.misfit(n, m) for m in mags]] for n in tr.degrees],
+                        note=f"Simulated map of {tr.truth} (seed {tr.seed}, noise {tr.noise_nT:g} nT). The paper: "
+                             "degree 4 fits magnetometers 1-4 to better than 3 %."))
+        _fig(sec, "fig8_truncation", "Fig. 8 redrawn: misfit of intensity against truncation degree at "
+             "magnetometers 1-4", rc.figure_truncation(list(tr.rows)))
+    if res.coil_models:
+        from fluxcal.profile import load_profile
+
+        label, model = next(iter(res.coil_models.items()))
+        pos = load_profile(res.instrument).position_m
+        centre = rc.NOMINAL if pos is None else tuple(float(x) for x in pos)
+        _fig(sec, "fig9_field_map", f"Fig. 9 redrawn: field of coil {label} around the magnetometer position "
+             f"({', '.join(f'{x:g}' for x in centre)}) m", rc.figure_field_map(model, n=res.field_map_points,
+                                                                              centre_m=centre))
+    return sec
 
 
-def alignment_section(report: Report, alignment_path: PathLike, truth: dict[str, Any] | None = None,
-                      budget: bool = True, intro: str = "") -> dict[str, Any]:
-    """The in-flight error budget (eqs. 24-27) and the alignment of ALIGNMENT.json with its time series."""
+def alignment_section(report: Report, res: CalibrationResults) -> Section:
+    """The error budget against eqs. 24-27 (when computed) and the alignment with its time series and residuals."""
     from fluxcal.report import inflight as ri
     from fluxcal.report.tables import alignment_table
 
-    doc = _json(alignment_path)
-    sec = report.section("In-flight alignment with SAM-C (eqs. 10-27)")
-    if budget:
+    doc = res.alignment
+    assert doc is not None
+    sec = report.section("In-flight alignment with SAM-C (eqs. 10-27)", anchor="alignment")
+    b = res.budget
+    if b is not None:
         sec.text("Error budget of the linearized inversion at the nominal attitude with the Table 9 models: "
                  "condition numbers and one-sigma errors, ours beside the printed values (eqs. 24-27). The printed "
                  "errors follow from a per-component noise of 0.1/√2 nT; see docs/paper-reproduction.md.")
-        sec.table(rows_table("Error budget: ours and the paper's", ri.budget_rows()))
-        cand = ri.noise_candidate_rows()
-        implied = cand[0].get("implied_noise_nT", {}) if cand else {}
-        sec.table(rows_table("Which noise assumption reproduces eqs. 24-25",
-                             [{k: v for k, v in r.items() if k != "implied_noise_nT"} for r in cand],
+        sec.table(rows_table("Error budget: ours and the paper's", list(b.rows)))
+        sec.table(rows_table("Which noise assumption reproduces eqs. 24-25", list(b.noise_candidates),
                              note="Noise implied by each printed value of eqs. 24-25 (printed σ over ours at 1 nT): "
-                                  + ", ".join(f"{k} {v:.4f} nT" for k, v in implied.items())))
-    if intro:
-        sec.text(intro)
+                                  + ", ".join(f"{k} {v:.4f} nT" for k, v in b.implied_noise_nT.items())))
+    _intro(sec, res, "alignment")
+    truth = res.alignment_truth
     mean_truth = None
     if truth is not None:
         mean_truth = {k: float(np.mean(v)) for k, v in truth.items()
                       if k in ("alpha_deg", "beta_deg", "gamma_deg", "dx_m", "dy_m", "dz_m")}
     sec.table(alignment_table(doc, mean_truth))
     if isinstance(doc.get("series"), list) and doc["series"] and "trend" in doc:
-        sec.figure(Figure.from_matplotlib("inflight_alignment_series", "Recovered alignment time series"
-                                          + (" with the simulated truth" if truth else ""),
-                                          ri.figure_alignment_series(doc, truth)))
-    return doc
+        _fig(sec, "inflight_alignment_series", "Recovered alignment time series"
+             + (" with the simulated truth" if truth else ""), ri.figure_alignment_series(doc, truth))
+    if any("joint_residual_nT_per_A" in e for e in doc.get("events", [])):
+        _fig(sec, "inflight_alignment_residuals", "Residuals of the joint fit per event: observed minus modelled "
+             "coil field per ampere", ri.figure_alignment_residuals(doc))
+    return sec
 
 
-def telemetry_section(report: Report, l1_path: PathLike, truth_sc: np.ndarray | None = None,
-                      intro: str = "", rate_Hz: float = 32.0) -> dict[str, Any]:
-    """Quality flags of an L1 CDF and, with the true field, the end-to-end accuracy (computed, not typed)."""
-    import cdflib
+def inflight_offsets_section(report: Report, res: CalibrationResults) -> Section:
+    """In-flight zero offsets from the natural field (OFFSETS.json of ``fluxcal offset inflight``)."""
+    from fluxcal.report import inflight_offsets as rio
 
-    from fluxcal.pipeline.quality import BITS
-
-    cdf = cdflib.CDF(str(l1_path))
-    q = np.asarray(cdf.varget("quality")).astype(np.int64)
-    out_sc = np.asarray(cdf.varget("B_sc"), float)
-    sig_sc = np.asarray(cdf.varget("B_sc_sigma"), float)
-    for arr, var in ((out_sc, "B_sc"), (sig_sc, "B_sc_sigma")):
-        fill = cdf.varattsget(var).get("FILLVAL", -1e31)
-        arr[arr == float(np.ravel(fill)[0])] = np.nan
-    good = q == 0
-    flagged = {name: int(np.count_nonzero(q & bit)) for name, bit in BITS.items() if np.any(q & bit)}
-    title = ("End-to-end accuracy: a calibrated day of orbit telemetry" if truth_sc is not None
-             else "Calibrated telemetry")
-    sec = report.section(title)
-    if intro:
-        sec.text(intro)
-    summary: dict[str, Any] = {"samples": int(q.size), "good": int(good.sum()), "flagged": flagged,
-                               "mean_reported_sigma_nT": np.nanmean(sig_sc[good], axis=0).tolist()}
-    if truth_sc is None:
-        sec.table(Table("Quality flags", ["flag", "samples"], [[k, v] for k, v in flagged.items()]
-                        + [["good (quality = 0)", int(good.sum())]]))
-        return summary
-    err = out_sc[good] - truth_sc[good]
-    rms = np.sqrt(np.mean(err ** 2, axis=0))
-    m = int(60 * rate_Hz)
-    nb = err.shape[0] // m
-    sys_rms = np.sqrt(np.mean(err[: nb * m].reshape(nb, m, 3).mean(axis=1) ** 2, axis=0)) if nb else rms
-    summary.update(rms_nT=rms.tolist(), systematic_rms_nT=sys_rms.tolist())
-    sec.table(Table("End-to-end accuracy of the calibrated field in the spacecraft frame, quality = 0 samples (nT)",
-                    ["component", "rms error (all)", "systematic rms (1-min means)", "mean reported σ", "goal"],
-                    [[c, float(rms[i]), float(sys_rms[i]), float(summary["mean_reported_sigma_nT"][i]), 0.1]
-                     for i, c in enumerate("xyz")], fmt="{:.4f}",
-                    note=f"{int(good.sum()):,} good samples of {q.size:,}; flagged: {flagged}. Computed from the "
-                         "output CDF against the simulation's truth, not typed in."))
-    t_s = np.arange(q.size) / rate_Hz
-    sec.figure(Figure.from_matplotlib("telemetry_day", "Calibrated field (spacecraft frame) and its error against "
-                                      "the truth", _telemetry_figure(t_s, truth_sc, out_sc, good, rate_Hz)))
-    return summary
+    d = res.inflight_offsets
+    assert d is not None
+    sec = report.section("In-flight zero offsets from the natural field", anchor="inflight-offsets")
+    _intro(sec, res, "inflight_offsets")
+    sec.text(f"Method {d.get('method', '?')}: {d.get('intervals_used', '?')} of {d.get('intervals_total', '?')} "
+             f"intervals of {number(d.get('interval_s'), 3)} s combined, valid {d.get('valid_from', '?')} to "
+             f"{d.get('valid_to', '?')}; Birge ratio (χ²/dof of the intervals about the mean, as a ratio of "
+             f"standard deviations) {number(d.get('birge_ratio'), 3)}. {d.get('message', '')}".strip())
+    rows = [[f"range-{r} {a}", value_sigma(v["offset_nT"][a], v.get("offset_sigma_nT", {}).get(a))]
+             for r, v in sorted(d.get("ranges", {}).items()) for a in "xyz"]
+    sec.table(Table("In-flight zero offsets (nT), in the frame of the input vectors", ["", "offset ± 1σ"], rows))
+    if isinstance(d.get("intervals"), list) and d["intervals"]:
+        _fig(sec, "inflight_offset_intervals", "Offset of each interval (used and rejected) with the combined value "
+             "and its ±3σ band: the residuals of the combination", rio.figure_offset_document(d))
+    return sec
 
 
-def _telemetry_figure(t_s: np.ndarray, truth: np.ndarray, out: np.ndarray, good: np.ndarray, rate: float) -> Any:
-    import matplotlib
+def scalar_section(report: Report, res: CalibrationResults) -> Section:
+    """The scalar calibration (SCALAR.json): parameters, determined combinations, |B| − F before and after."""
+    d = res.scalar
+    assert d is not None
+    sec = report.section("Scalar calibration against a scalar reference", anchor="scalar")
+    _intro(sec, res, "scalar")
+    sec.text(f"{d.get('samples', '?')} samples, {d.get('valid_from', '?')} to {d.get('valid_to', '?')}; condition "
+             f"number {number(d.get('condition_number'), 3)}. {d.get('message', '')}".strip())
+    free = set(d.get("free", []))
+    rows = [[k, value_sigma(v, d.get("sigma", {}).get(k)), k in free] for k, v in d.get("parameters", {}).items()]
+    sec.table(Table("Scalar-calibration parameters", ["parameter", "value ± 1σ", "free"], rows))
+    keys = ("residual_mean_nT_before", "residual_std_nT_before", "residual_mean_nT_after", "residual_std_nT_after")
+    if all(k in d for k in keys):
+        sec.table(Table("|B| − F before and after the calibration (nT)", ["", "mean", "standard deviation"],
+                        [["before", d[keys[0]], d[keys[1]]], ["after", d[keys[2]], d[keys[3]]]]))
+    det = d.get("determined") or []
+    if det:
+        sec.table(Table("Parameter combinations the data determine (nT equivalent)", ["combination", "value ± 1σ"],
+                        [[" ".join(f"{c:+.2f}·{k}" for k, c in x["combination"].items()),
+                          value_sigma(x["value_nT"], x["sigma_nT"])] for x in det]))
+    if d.get("undetermined"):
+        sec.text(f"{len(d['undetermined'])} parameter combination(s) the data cannot determine are held at their "
+                 "prior values.", "note")
+    return sec
 
-    matplotlib.use("Agg", force=False)
-    from matplotlib.figure import Figure as MplFigure
 
-    fig = MplFigure(figsize=(9, 6))
-    ax1, ax2 = fig.subplots(2, 1, sharex=True)
-    step = max(1, int(rate * 10))
-    h = t_s[::step] / 3600.0
-    m = int(60 * rate)
-    e = np.where(good[:, None], out - truth, np.nan)
-    nb = len(e) // m
-    em = np.nanmean(e[: nb * m].reshape(nb, m, 3), axis=1)
-    for i, c in enumerate("xyz"):
-        ax1.plot(h, np.where(good, out[:, i], np.nan)[::step], lw=0.7, color=f"C{i}", label=f"B{c} calibrated")
-        ax1.plot(h, truth[::step, i], lw=0.5, ls="--", color="k")
-        ax2.plot(np.arange(nb) * m / rate / 3600.0 + 0.5 / 60, em[:, i], lw=0.8, color=f"C{i}", label=f"B{c}")
-    for y in (0.1, -0.1):
-        ax2.axhline(y, color="k", ls=":", lw=0.8)
-    ax1.set_ylabel("B (nT)")
-    ax1.legend(fontsize=7, ncol=3)
-    ax1.set_title("Calibrated field (solid) and truth (dashed), spacecraft frame")
-    ax2.set_ylabel("error, 1-min mean (nT)")
-    ax2.set_xlabel("time (h)")
-    ax2.legend(fontsize=7, ncol=3)
-    fig.tight_layout()
-    return fig
+def telemetry_section(report: Report, res: CalibrationResults) -> Section:
+    """The L1 plot (field, quality, sigma) and, with a known truth, the end-to-end accuracy."""
+    from fluxcal.report import telemetry as rt
 
+    l1 = res.l1
+    assert l1 is not None
+    acc = res.accuracy
+    sec = report.section("End-to-end accuracy: a calibrated day of orbit telemetry" if acc is not None
+                         else "Calibrated telemetry (L1)", anchor="telemetry")
+    _intro(sec, res, "telemetry")
+    good = l1.good
+    flags = l1.flag_counts()
+    sec.table(Table("Quality flags", ["flag", "samples"], [[k, v] for k, v in flags.items()]
+                    + [["good (quality = 0)", int(good.sum())], ["all samples", int(good.size)]]))
+    _fig(sec, "l1_overview", "The calibrated L1 file: field (spacecraft frame), quality flags and reported σ "
+         "against UTC", rt.figure_l1(l1))
+    if acc is not None:
+        sec.table(Table("End-to-end accuracy of the calibrated field in the spacecraft frame, quality = 0 samples "
+                        "(nT)", ["component", "rms error (all)", f"systematic rms ({acc.average_s:g}-s means)",
+                                 "mean reported σ", "goal"],
+                        [[c, float(acc.rms_nT[i]), float(acc.systematic_rms_nT[i]),
+                          float(acc.mean_reported_sigma_nT[i]), 0.1] for i, c in enumerate("xyz")], fmt="{:.4f}",
+                        note=f"{acc.good:,} good samples of {acc.samples:,}; flagged: {flags}. Computed from the "
+                             "output file against the simulation's truth, not typed in."))
+        _fig(sec, "telemetry_day", "Calibrated field (spacecraft frame) against the truth, and its error",
+             rt.figure_truth_comparison(l1, acc))
+    return sec
+
+
+def build_report(res: CalibrationResults, intro: str = "") -> Report:
+    """The whole report of ``res``: provenance, overview, adopted calibration, then one section per step."""
+    rep = Report(res.title, intro)
+    provenance_section(rep, res)
+    overview_section(rep, res.requirements)
+    adopted_calibration_section(rep, res)
+    if res.ground is not None:
+        ground_section(rep, res)
+    if res.offsets is not None:
+        offsets_section(rep, res)
+    if res.coil_models or res.truncation is not None or res.coil_paper is not None:
+        coils_section(rep, res)
+    if res.alignment is not None:
+        alignment_section(rep, res)
+    if res.inflight_offsets is not None:
+        inflight_offsets_section(rep, res)
+    if res.scalar is not None:
+        scalar_section(rep, res)
+    if res.l1 is not None:
+        telemetry_section(rep, res)
+    return rep

@@ -52,7 +52,7 @@ def linearity_figure(campaign: Any, range_index: int = 1, setup: str | None = No
         ax.set_xlabel("applied B (nT)")
         ax.grid(alpha=0.3)
     axs[0].set_ylabel("output M (digit)")
-    axs[0].legend(fontsize=8)
+    axs[-1].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)  # outside the data
     fig.suptitle(f"Output M due to input B, range-{range_index}, setup {name} (cf. Fig. 3)")
     fig.tight_layout()
     return fig
@@ -69,7 +69,7 @@ def residual_figure(result: dict[str, Any]):
     ax.set_xticks(range(len(result["ranges"])), [f"range-{r}" for r in sorted(result["ranges"])])
     ax.set_ylabel("max level residual / full reading")
     ax.set_title("Residual non-linearity per run (upper bound: ambient field included)")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)  # outside the data
     fig.tight_layout()
     return fig
 

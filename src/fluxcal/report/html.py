@@ -18,17 +18,30 @@ from typing import Any
 
 from fluxcal.io.atomic import atomic_write, write_text
 
-__all__ = ["Table", "Figure", "Section", "Report"]
+__all__ = ["Badge", "Table", "Figure", "Section", "Report", "drop_empty_columns"]
+
+
+@dataclass(frozen=True)
+class Badge:
+    """A coloured status word in a table cell: ``kind`` is ``pass``, ``fail`` or ``unresolved``."""
+
+    text: str
+    kind: str
 
 
 @dataclass
 class Table:
-    """A table: caption, header and rows of cells (numbers are formatted with ``fmt``)."""
+    """A table: caption, header and rows of cells.
+
+    Numbers are formatted with ``fmt`` when given, else to four significant digits in
+    ``× 10ⁿ`` form outside 0.001-1e5 (:func:`~fluxcal.report.numbers.number`); a negative zero
+    prints without its sign.
+    """
 
     caption: str
     header: list[str]
     rows: list[list[Any]]
-    fmt: str = "{:.4g}"
+    fmt: str | None = None
     note: str = ""
 
     def cell(self, v: Any) -> str:
@@ -37,12 +50,17 @@ class Table:
 
         if v is None:
             return "—"
+        if isinstance(v, Badge):
+            return f'<span class="badge {html.escape(v.kind)}">{html.escape(v.text)}</span>'
         if isinstance(v, (bool, np.bool_)):
             return "yes" if v else "no"
         if isinstance(v, (int, np.integer)):
             return str(int(v))
         if isinstance(v, (float, np.floating)):
-            return self.fmt.format(float(v))
+            from fluxcal.report.numbers import number
+
+            text = _strip_zeros(number(float(v))) if self.fmt is None else self.fmt.format(float(v))
+            return text[1:] if _NEG_ZERO.fullmatch(text) else text
         if isinstance(v, dict):
             return "; ".join(f"{html.escape(str(k))} = {self.cell(x)}" for k, x in v.items())
         if isinstance(v, (list, tuple)):
@@ -75,9 +93,11 @@ class Section:
 
     title: str
     items: list[Any] = field(default_factory=list)
+    anchor: str = ""
 
-    def text(self, s: str) -> Section:
-        self.items.append(("p", s))
+    def text(self, s: str, css_class: str = "") -> Section:
+        """Add a paragraph (escaped); ``css_class`` styles it (``summary``, ``note``)."""
+        self.items.append(("p", s, css_class) if css_class else ("p", s))
         return self
 
     def table(self, t: Table) -> Section:
@@ -94,10 +114,16 @@ body{font-family:system-ui,-apple-system,Segoe UI,sans-serif;max-width:1100px;ma
 color:#1b1b1b;line-height:1.45}
 h1{border-bottom:2px solid #2a5d8f}h2{color:#2a5d8f;margin-top:2em}
 table{border-collapse:collapse;margin:1em 0;font-size:0.9em}caption{text-align:left;font-weight:600;padding:4px 0}
-th,td{border:1px solid #ccc;padding:3px 8px;text-align:right}th{background:#eef3f8}
-td:first-child,th:first-child{text-align:left}
+th,td{border:1px solid #ccc;padding:3px 8px;text-align:left;vertical-align:top}th{background:#eef3f8}
+td.num{text-align:right;white-space:nowrap}
 figure{margin:1.5em 0}figure img{max-width:100%;border:1px solid #ddd}figcaption{font-size:0.9em;color:#444}
 .note{font-size:0.85em;color:#555}nav a{margin-right:1em}
+.badge{display:inline-block;padding:0 0.5em;border-radius:3px;font-weight:600;font-size:0.85em}
+.badge.pass{background:#d8f0d8;color:#185c18}.badge.fail{background:#f8d4d4;color:#8a1010}
+.badge.unresolved{background:#fbeec8;color:#6b4e00}
+#provenance td{font-family:ui-monospace,Menlo,Consolas,monospace;font-size:0.85em;text-align:left}
+.summary{font-weight:600}
+@media print{body{max-width:none;margin:0}nav{display:none}figure,table{page-break-inside:avoid}}
 """
 
 _JS = """
@@ -120,10 +146,41 @@ window.addEventListener('load', function () {
   b.setAttribute('data-fluxcal-broken', String(bad.length));
   b.setAttribute('data-fluxcal-tables', String(document.querySelectorAll('table').length));
   b.setAttribute('data-fluxcal-errors', String(window.__fluxcalErrors.length));
+  b.setAttribute('data-fluxcal-overview', String(document.querySelectorAll('#overview tbody tr').length));
+  b.setAttribute('data-fluxcal-provenance', String(document.querySelectorAll('#provenance tbody tr').length));
   var ok = bad.length === 0 && window.__fluxcalErrors.length === 0;
   b.setAttribute('data-fluxcal-check', ok ? 'ok' : 'broken');
 });
 """
+
+
+_NEG_ZERO = re.compile(r"[-+−]0(\.0*)?")
+_NUMERIC = re.compile(r"\(?[+\-−]?[0-9.]")
+
+
+def _strip_zeros(text: str) -> str:
+    """``17.00`` -> ``17``, ``0.07690`` -> ``0.0769``, ``2.010 × 10⁻⁴`` -> ``2.01 × 10⁻⁴`` (no false precision)."""
+    head, sep, tail = text.partition(" × ")
+    if "." in head:
+        head = head.rstrip("0").rstrip(".")
+    return head + sep + tail
+
+
+def _num_cell(v: Any) -> bool:
+    import numpy as np
+
+    if isinstance(v, (bool, np.bool_)):
+        return False
+    if isinstance(v, (int, float, np.integer, np.floating)):
+        return True
+    if not isinstance(v, str) or not _NUMERIC.match(v):
+        return False
+    first, _, rest = v.replace("−", "-").replace("\u00a0", " ").partition(" ")
+    try:  # a number, possibly followed by its unit or power of ten ("0.0142 deg", "1.46 × 10⁻⁵"), not a sentence
+        float(first)
+    except ValueError:
+        return "±" in v
+    return rest == "" or rest.startswith("× 10") or (len(rest) <= 5 and " " not in rest)
 
 
 def _slug(s: str) -> str:
@@ -138,8 +195,9 @@ class Report:
     intro: str = ""
     sections: list[Section] = field(default_factory=list)
 
-    def section(self, title: str) -> Section:
-        s = Section(title)
+    def section(self, title: str, anchor: str = "") -> Section:
+        """A new section at the end of the page (``anchor``: its id, default from the title)."""
+        s = Section(title, anchor=anchor)
         self.sections.append(s)
         return s
 
@@ -160,13 +218,14 @@ class Report:
                f"<h1>{html.escape(self.title)}</h1>"]
         if self.intro:
             out.append(f"<p>{html.escape(self.intro)}</p>")
-        out.append("<nav>" + "".join(f'<a href="#{_slug(s.title)}">{html.escape(s.title)}</a>'
+        out.append("<nav>" + "".join(f'<a href="#{s.anchor or _slug(s.title)}">{html.escape(s.title)}</a>'
                                      for s in self.sections) + "</nav>")
         for s in self.sections:
-            out.append(f'<section id="{_slug(s.title)}"><h2>{html.escape(s.title)}</h2>')
+            out.append(f'<section id="{s.anchor or _slug(s.title)}"><h2>{html.escape(s.title)}</h2>')
             for it in s.items:
                 if isinstance(it, tuple):
-                    out.append(f"<p>{html.escape(it[1])}</p>")
+                    cls = f' class="{it[2]}"' if len(it) > 2 else ""
+                    out.append(f"<p{cls}>{html.escape(it[1])}</p>")
                 elif isinstance(it, Table):
                     out.append(self._table(it))
                 elif isinstance(it, Figure):
@@ -183,7 +242,8 @@ class Report:
         rows = ["<table>", f"<caption>{html.escape(t.caption)}</caption>",
                 "<thead><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in t.header) + "</tr></thead><tbody>"]
         for r in t.rows:
-            rows.append("<tr>" + "".join(f"<td>{t.cell(v)}</td>" for v in r) + "</tr>")
+            rows.append("<tr>" + "".join(f'<td class="num">{t.cell(v)}</td>' if j and _num_cell(v) else
+                                         f"<td>{t.cell(v)}</td>" for j, v in enumerate(r)) + "</tr>")
         rows.append("</tbody></table>")
         if t.note:
             rows.append(f'<p class="note">{html.escape(t.note)}</p>')
@@ -200,3 +260,10 @@ class Report:
         page = d / name
         write_text(page, self.to_html())
         return page
+
+
+def drop_empty_columns(t: Table) -> Table:
+    """The table without the columns whose every cell is None (never the first column)."""
+    keep = [j for j in range(len(t.header)) if j == 0 or any(j < len(r) and r[j] is not None for r in t.rows)]
+    return Table(t.caption, [t.header[j] for j in keep], [[r[j] for j in keep if j < len(r)] for r in t.rows],
+                 fmt=t.fmt, note=t.note)

@@ -1,47 +1,17 @@
-"""Tables and figures of the in-flight alignment (section 3.3; eqs. 17-27).
+"""Figures of the in-flight alignment (section 3.3; eqs. 17-27).
 
-Table functions return row dicts "ours vs paper"; figure functions return matplotlib Figures
-(Agg, never shown).  :func:`inflight_capability` runs the capability end to end (a simulated
-orbit with a thermal drift, the fit, ALIGNMENT.json, the figures and a summary) for the demo
-and the report.
+Figure functions return matplotlib Figures (Agg, never shown) drawn from an ALIGNMENT.json
+document or from the results of :mod:`fluxcal.experiments.inflight`, which computes the error
+budget, the noise assumptions and the capability run.
 """
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = [
-    "NOISE_CANDIDATES",
-    "PAPER",
-    "background_leakage_rows",
-    "budget_rows",
-    "figure_alignment_series",
-    "figure_error_vs_events",
-    "inflight_capability",
-    "noise_candidate_rows",
-]
-
-#: Printed values of section 3.3 of the seed paper.
-PAPER: dict[str, Any] = {
-    "condition_number_6": 2400.0, "condition_number_5": 17.0,
-    "eq24_25": {"dx_m": 8.8e-2, "dz_m": 3.7e-1, "alpha_deg": 1.59, "beta_deg": 3.86, "gamma_deg": 2.22},
-    "eq26_27": {"dx_m": 4.0e-3, "dz_m": 1.6e-2, "alpha_deg": 6.9e-2, "beta_deg": 1.8e-1, "gamma_deg": 1.0e-1},
-}
-
-#: Candidate noise assumptions for eqs. (24)-(25), nT per component.
-NOISE_CANDIDATES: dict[str, float] = {
-    "0.1 nT (Table 1 noise level)": 0.1,
-    "0.1/sqrt(2) nT (0.1 nT readings, +I/-I pair averaged)": 0.1 / np.sqrt(2),
-    "0.1/sqrt(3) nT (0.1 nT as the noise vector length)": 0.1 / np.sqrt(3),
-    "0.05 nT (calibration-coil accuracy)": 0.05,
-    "0.002 nT (range-0 resolution)": 0.002,
-}
-
-_UNITS = {"dx_m": "m", "dz_m": "m", "alpha_deg": "deg", "beta_deg": "deg", "gamma_deg": "deg"}
+__all__ = ["figure_alignment_series", "figure_error_vs_events"]
 
 
 def _figure(**kw: Any) -> Any:
@@ -51,100 +21,6 @@ def _figure(**kw: Any) -> Any:
     from matplotlib.figure import Figure
 
     return Figure(**kw)
-
-
-def _half_ulp(paper: float) -> float:
-    """Half a unit in the last printed digit of ``paper`` (as printed with its significant digits)."""
-    mant, exp = f"{paper:.6e}".split("e")
-    digits = mant.rstrip("0").rstrip(".").replace("-", "").replace(".", "")
-    return 0.5 * 10 ** (int(exp) - max(len(digits) - 1, 0))
-
-
-def _agrees(ours: float, paper: float) -> bool:
-    """Within rounding of the printed digits plus 1 % (our Table 9 field differs ~1 % from eq. 19)."""
-    return abs(ours - paper) <= _half_ulp(paper) + 0.01 * abs(paper)
-
-
-def budget_rows(noise_nT: float | None = None) -> list[dict[str, Any]]:
-    """Condition numbers and eqs. (24)-(27), ours against the printed values.
-
-    Parameters
-    ----------
-    noise_nT : float, optional
-        Per-component noise (default :data:`fluxcal.inflight.PAPER_NOISE_NT`, 0.1/√2 nT).
-
-    Returns
-    -------
-    list of dict
-        ``quantity, unit, paper, ours, ratio, agrees`` (within the printed rounding + 1 %) and ``note``.
-    """
-    from fluxcal.inflight import ALL_PARAMS, DEFAULT_FREE, PAPER_NOISE_NT, budget_for_profile
-
-    s = PAPER_NOISE_NT if noise_nT is None else noise_nT
-    rows: list[dict[str, Any]] = []
-    for g in (0.0, 45.0):
-        for n, free, key in ((6, ALL_PARAMS, "condition_number_6"), (5, DEFAULT_FREE, "condition_number_5")):
-            c = budget_for_profile(current_A=2.0, free=free, attitude_deg=(0, 0, g)).condition_number
-            p = PAPER[key]
-            rows.append({"quantity": f"condition number, {n} parameters, gamma={g:g} deg", "unit": "",
-                         "paper": p, "ours": c, "ratio": c / p, "agrees": abs(c / p - 1) < 0.02,
-                         "note": "'about'; Table 9 models, 2.0 A, alpha=beta=0"})
-    b1 = budget_for_profile(current_A=2.0, noise_nT=s, samples=1).sigma
-    b2 = budget_for_profile(current_A=2.6, noise_nT=s, samples=288).sigma
-    for eq, b, key, note in (("24-25", b1, "eq24_25", "one measurement, 2.0 A"),
-                             ("26-27", b2, "eq26_27", "one set: 2.6 A (1/1.3), 288 samples (1/sqrt 288)")):
-        for k, p in PAPER[key].items():
-            ok = _agrees(b[k], p)
-            extra = ""
-            if not ok and key == "eq26_27":
-                extra = f"; eq. 25 x 1/(1.3 sqrt 288) = {PAPER['eq24_25'][k] / (1.3 * np.sqrt(288)):.3g}: misprint"
-            rows.append({"quantity": f"eq. {eq} sigma {k}", "unit": _UNITS[k], "paper": p, "ours": b[k],
-                         "ratio": b[k] / p, "agrees": ok, "note": f"{note}; noise {s:.4f} nT{extra}"})
-    return rows
-
-
-def background_leakage_rows(periods_s: tuple[float, ...] = (1.0, 1 / 3, 2.0, 5.0, 10.0, 30.0, 60.0, 300.0),
-                            degree: int = 3, current_A: float = 2.6) -> list[dict[str, Any]]:
-    """How a natural-field variation leaks into the separated coil signal (worst phase).
-
-    For a 1 nT sinusoidal variation of the given period during one SAM-C run, the bias of the
-    separated field per ampere times the current: the equivalent coil-field error in nT per nT
-    of natural variation.  Power at the 1 Hz drive and its odd harmonics passes almost fully;
-    variations slower than about 30 s are absorbed by the background polynomial.
-    """
-    from fluxcal.inflight import separate_runs
-    from fluxcal.simulate.samc import samc_waveform
-
-    t, cur = samc_waveform(current_A)
-    rows = []
-    for p in periods_s:
-        worst = 0.0
-        for ph in np.linspace(0, 2 * np.pi, 24, endpoint=False):
-            b = np.sin(2 * np.pi * t / p + ph)[:, None] * np.ones(3)
-            worst = max(worst, abs(float(separate_runs([0], t, cur, b, degree=degree).s[0, 0])))
-        rows.append({"period_s": p, "leakage_nT_per_nT": worst * current_A, "degree": degree})
-    return rows
-
-
-def noise_candidate_rows() -> list[dict[str, Any]]:
-    """Each candidate noise level against the five printed values of eqs. (24)-(25).
-
-    Returns
-    -------
-    list of dict
-        ``assumption, noise_nT, max_rel_deviation, reproduces`` and the implied noise of each
-        printed value (``implied_noise_nT``: printed σ over our σ at 1 nT).
-    """
-    from fluxcal.inflight import budget_for_profile
-
-    unit = budget_for_profile(current_A=2.0, noise_nT=1.0, samples=1).sigma
-    implied = {k: v / unit[k] for k, v in PAPER["eq24_25"].items()}
-    rows = []
-    for label, s in NOISE_CANDIDATES.items():
-        dev = max(abs(s * unit[k] / v - 1) for k, v in PAPER["eq24_25"].items())
-        rows.append({"assumption": label, "noise_nT": s, "max_rel_deviation": dev, "reproduces": dev < 0.015,
-                     "implied_noise_nT": implied})
-    return rows
 
 
 def figure_alignment_series(doc: dict[str, Any], truth: dict[str, Any] | None = None) -> Any:
@@ -157,29 +33,32 @@ def figure_alignment_series(doc: dict[str, Any], truth: dict[str, Any] | None = 
     truth : dict, optional
         ``{"time_s": [...], "alpha_deg": [...], ...}`` (the simulator's truth).
     """
-    fig = _figure(figsize=(8, 7))
+    from fluxcal.report.timeaxis import format_utc_axis, utc_times
+
+    fig = _figure(figsize=(9, 7), layout="constrained")
     axes = fig.subplots(3, 1, sharex=True)
     ser = doc["series"]
-    t = np.array([s["time_s"] for s in ser]) / 3600.0
+    t = utc_times(ser)
     for ax, k in zip(axes, ("alpha_deg", "beta_deg", "gamma_deg")):
         y = np.array([s[k] for s in ser])
         e = np.array([s["sigma"].get(k, np.nan) for s in ser])
         ax.errorbar(t, y, yerr=e, fmt="o", ms=3, lw=0.8, color="0.4", label="each event (1 sigma)")
         if "trend" in doc:
             pts = doc["trend"]["points"]
-            tt = np.array([p["time_s"] for p in pts]) / 3600.0
+            tt = utc_times(pts)
             ty = np.array([p[k] for p in pts])
             ts = np.array([p["sigma"][k] for p in pts])
             ax.plot(tt, ty, color="C0", lw=2, label="trend")
             ax.fill_between(tt, ty - ts, ty + ts, color="C0", alpha=0.2)
         if truth is not None:
-            ax.plot(np.asarray(truth["time_s"]) / 3600.0, truth[k], color="C3", lw=1.2, ls="--", label="truth")
+            ax.plot(utc_times(ser, np.asarray(truth["time_s"], float)), truth[k], color="C3", lw=1.2, ls="--",
+                    label="truth")
         if k in doc:
             ax.axhline(doc[k], color="k", lw=0.8, ls=":", label="joint estimate")
         ax.set_ylabel(k.replace("_deg", " (deg)").replace("alpha", "Δα").replace("beta", "Δβ").replace(
             "gamma", "Δγ"))
-    axes[0].legend(fontsize=7, ncol=4, loc="upper right")
-    axes[-1].set_xlabel("time (h)")
+    axes[0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    format_utc_axis(axes[-1])
     fig.suptitle("SAM-C in-flight alignment: deviation from the nominal attitude")
     return fig
 
@@ -199,72 +78,25 @@ def figure_error_vs_events(n: list[int], achieved: dict[str, list[float]], predi
     return fig
 
 
-def inflight_capability(out_dir: str | os.PathLike[str], seed: int = 0) -> dict[str, Any]:
-    """Run the in-flight capability end to end and write its outputs to ``out_dir``.
+def figure_alignment_residuals(doc: dict[str, Any]) -> Any:
+    """Per-event residual of the joint fit, observed minus modelled coil field per ampere (nT/A), against UTC.
 
-    Simulates two orbits of SAM-C events every 300 s with a 0.3° peak-to-peak thermal drift
-    of β (0.03 nT sensor noise), writes ``EVENTS.csv`` and ``ALIGNMENT.json``, a 400-event
-    Monte Carlo at the Table 1 noise for the 1/√N figure, the figures, and
-    ``inflight-summary.json`` with the budget tables.
-
-    Returns
-    -------
-    dict
-        The summary (also written), with the paths of the files written.
+    One panel per coil; the components are the sensor-mirror frame's x, y, z.
     """
-    from fluxcal import __version__
-    from fluxcal.inflight import (
-        alignment_document,
-        budget_for_profile,
-        coil_fields,
-        events_from_columns,
-        fit_alignment,
-        fit_groups,
-    )
-    from fluxcal.io import write_json
-    from fluxcal.profile import load_profile
-    from fluxcal.simulate.samc import simulate_samc
+    from fluxcal.report.timeaxis import format_utc_axis, utc_times
 
-    d = Path(out_dir)
-    d.mkdir(parents=True, exist_ok=True)
-    prof = load_profile("selene-lmag")
-    fields = coil_fields(prof)
-    sim = simulate_samc(47, seed=seed, noise_nT=0.03, spacing_s=300.0, drift_pp_deg=(0.0, 0.3, 0.0),
-                        jump_probability=0.0)
-    sim.write_csv(d / "EVENTS.csv")
-    fit = fit_alignment(events_from_columns(sim.columns, prof), fields, prof.position_m, prof.attitude_deg)
-    doc = alignment_document(fit, prof.name, __version__, bandwidth_s=900.0)
-    write_json(d / "ALIGNMENT.json", doc)
-    truth = sim.truth.to_dict()
-    files = {}
-    p = d / "inflight-alignment-series.png"
-    figure_alignment_series(doc, truth).savefig(p, dpi=110, bbox_inches="tight")
-    files["series"] = str(p)
-    # 1/sqrt(N): 400 events at 0.1 nT, no drift
-    mc = simulate_samc(400, seed=seed + 1, drift_pp_deg=(0, 0, 0), jump_probability=0.0)
-    ev = events_from_columns(mc.columns, prof)
-    tr = mc.truth.angles_deg
-    ns = [1, 2, 4, 8, 16, 25]
-    ach: dict[str, list[float]] = {k: [] for k in ("alpha_deg", "beta_deg", "gamma_deg")}
-    pred: dict[str, list[float]] = {k: [] for k in ach}
-    n_eff = float(ev.signals.information.mean() / 2.6**2)
-    for n in ns:
-        g = np.arange(400) // n
-        est, _, _ = fit_groups(ev, fields, prof.position_m, g)
-        err = np.degrees(est[:, :3]) - tr.reshape(-1, n, 3).mean(axis=1)
-        b = budget_for_profile(prof, current_A=2.6, noise_nT=0.1, samples=n_eff * n).sigma
-        for i, k in enumerate(ach):
-            ach[k].append(float(np.sqrt(np.mean(err[:, i] ** 2))))
-            pred[k].append(b[k])
-    p = d / "inflight-error-vs-events.png"
-    figure_error_vs_events(ns, ach, pred).savefig(p, dpi=110, bbox_inches="tight")
-    files["error_vs_events"] = str(p)
-    summary = {"instrument": prof.name, "fluxcal_version": __version__, "budget": budget_rows(),
-               "background_leakage": background_leakage_rows(),
-               "noise_candidates": noise_candidate_rows(), "error_vs_events": {"n": ns, "achieved_deg": ach,
-                                                                              "predicted_deg": pred,
-                                                                              "effective_samples": n_eff},
-               "drift_fit": {"joint": doc["sigma"], "chi2_reduced": doc["chi2_reduced"]},
-               "files": {**files, "events": str(d / "EVENTS.csv"), "alignment": str(d / "ALIGNMENT.json")}}
-    write_json(d / "inflight-summary.json", summary)
-    return summary
+    ev = [e for e in doc.get("events", []) if "joint_residual_nT_per_A" in e]
+    coils = sorted({c for e in ev for c in e["joint_residual_nT_per_A"]})
+    fig = _figure(figsize=(9, 2.4 * max(len(coils), 1) + 0.8), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(max(len(coils), 1), 1, sharex=True))
+    t = utc_times(ev)
+    for ax, c in zip(axes, coils, strict=False):
+        r = np.array([e["joint_residual_nT_per_A"].get(c, [np.nan] * 3) for e in ev], float)
+        for i, a in enumerate("xyz"):
+            ax.plot(t, r[:, i], "o-", ms=3, lw=0.6, color=f"C{i}", label=f"{a}")
+        ax.axhline(0.0, color="k", lw=0.6)
+        ax.set_ylabel(f"coil {c} (nT/A)")
+    axes[0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    format_utc_axis(axes[-1])
+    fig.suptitle("Joint-fit residual per event (observed − modelled coil field per ampere)")
+    return fig

@@ -3,22 +3,25 @@
 Figures are matplotlib Figures (Agg backend, never shown).  Table rows are dicts
 ``{"table", "row", "quantity", "ours", "ours_sigma", "paper", "difference", "difference_sigma", "note"}``.
 The paper's shield readings are not published, so "ours" is what fluxcal recovers from a
-seeded simulation whose truth is the paper's Table 7 (:func:`demo`); the rows then show
+seeded simulation whose truth is the paper's Table 7
+(:func:`fluxcal.experiments.offsets.simulated_paper_experiments`); the rows then show
 recovery, not an independent measurement.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from fluxcal.offsets.fit import OffsetFit
 from fluxcal.offsets.model import AXES
-from fluxcal.offsets.sensitivity import SensitivityTemperatureResult
 from fluxcal.paper import paper_tables
 
-__all__ = ["demo", "offset_temperature_figure", "paper_rows", "sensitivity_figure", "sensitivity_rows",
+if TYPE_CHECKING:
+    from fluxcal.offsets.fit import OffsetFit
+    from fluxcal.offsets.sensitivity import SensitivityTemperatureResult
+
+__all__ = ["offset_temperature_figure", "paper_rows", "sensitivity_figure", "sensitivity_rows",
            "table7_rows"]
 
 _COLORS = {"x": "tab:blue", "y": "tab:orange", "z": "tab:green"}
@@ -71,7 +74,7 @@ def offset_temperature_figure(fits: dict[int, Any], paper: bool = True):
         axs[k].set_title(f"{a} axis")
         axs[k].set_xlabel("temperature (°C)")
     axs[0].set_ylabel("offset (nT)")
-    axs[0].legend(fontsize=8)
+    axs[-1].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)  # outside the data
     fig.suptitle("Temperature dependence of the offset (cf. Fig. 5); dashed: Table 7")
     fig.tight_layout()
     return fig
@@ -91,7 +94,7 @@ def sensitivity_figure(result: SensitivityTemperatureResult):
     ax.set_xlabel("temperature (°C)")
     ax.set_ylabel("ratio to the reference")
     ax.set_title(f"Relative sensitivity (cf. Fig. 6): diagnosis = {result.diagnosis}", fontsize=10)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)  # outside the data
     fig.tight_layout()
     return fig
 
@@ -137,30 +140,3 @@ def paper_rows(fits: dict[int, Any], sweep: SensitivityTemperatureResult | None 
         rows += sensitivity_rows(sweep, "simulated 0.7-degree movement of the sensor below 0 °C")
     return rows
 
-
-def demo(seed: int = 0) -> tuple[list[Any], list[dict[str, Any]]]:
-    """Simulate the paper's two experiments and return (figures, rows) for the report.
-
-    Flips with Table 7 offsets (ranges 0-2, Fig. 4 orientations for every axis, -35..33 °C), and a
-    sensitivity sweep (-45..32 °C, reference 14.7 °C) with a 0.7-degree movement of the sensor,
-    about what the paper's 1.7% component change implies.
-    """
-    from fluxcal.offsets.fit import fit_offsets
-    from fluxcal.offsets.model import assign_blocks, orientation_array
-    from fluxcal.offsets.sensitivity import sensitivity_vs_temperature
-    from fluxcal.profile import load_profile
-    from fluxcal.simulate.shield import simulate_sensitivity, simulate_shield
-
-    prof = load_profile("selene-lmag")
-    data, truth = simulate_shield(prof, seed=seed)
-    fits = {}
-    for r in (0, 1, 2):
-        s = data.range == r
-        blocks = assign_blocks(data.orientation[s], data.temperature_C[s])
-        fits[r] = fit_offsets(data.digits[s] * truth.sensitivity[r],
-                              orientation_array(data.orientation[s], data.orientations), data.temperature_C[s],
-                              blocks, c_eps=truth.c_eps, orientation_names=data.orientation[s])
-    sweep, _ = simulate_sensitivity(prof, seed=seed, rotation_deg=0.7)
-    res = sensitivity_vs_temperature(sweep.temperature_C, sweep.applied_nT, sweep.digits,
-                                     prof.ranges[0].sensitivity, truth.c_eps, reference_C=14.7)
-    return [offset_temperature_figure(fits), sensitivity_figure(res)], paper_rows(fits, res)

@@ -143,7 +143,10 @@ def simulate_coil_map(truth: str | os.PathLike[str] | CoilModel | LoopCoil = "se
         angles_deg = np.arange(t["start"], t["stop"] + 0.5 * t["step"], t["step"])
     angles = np.asarray(angles_deg, dtype=float)
     cur = np.asarray(sec.get("current_A", [2.0, -2.0]) if currents is None else currents, dtype=float)
-    radius = float(sec.get("reference_radius_m", 2.1))
+    if "reference_radius_m" not in sec:
+        raise InputError(prof.source or prof.name, "key 'map_experiment.reference_radius_m'",
+                         "the reference radius of the coil-map experiment", "it is missing")
+    radius = float(sec["reference_radius_m"])
     coil = resolve_truth(truth)
     rng = np.random.default_rng(seed)
     labels = list(pos)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import csv
 import os
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -113,7 +114,9 @@ class SamcSimulation:
     Attributes
     ----------
     columns : dict of str to ndarray
-        ``event, coil, time_s, current_A, bx, by, bz`` and ``utc`` (datetime64[ns]).
+        ``event, coil, time_s, current_A, bx, by, bz`` and ``utc`` (datetime64[ns]); empty for a
+        simulation made with ``simulate_samc(..., lazy=True)``, whose samples are generated block
+        by block (:meth:`iter_blocks`) when written.
     truth : SamcTruth
     config : dict
         The simulation settings (seed included).
@@ -122,6 +125,7 @@ class SamcSimulation:
     columns: dict[str, NDArray[Any]] = field(repr=False)
     truth: SamcTruth
     config: dict[str, Any]
+    _blocks: Any = field(default=None, repr=False, compare=False)
 
     @property
     def b(self) -> NDArray[np.float64]:
@@ -129,21 +133,43 @@ class SamcSimulation:
         c = self.columns
         return np.stack([c["bx"], c["by"], c["bz"]], axis=1)
 
-    def write_csv(self, path: str | os.PathLike[str], utc: bool = True) -> None:
-        """Write EVENTS.csv (CONTRACT section 4; with the optional ``utc`` column), atomically."""
+    @property
+    def n_samples(self) -> int:
+        """Number of samples (rows of EVENTS.csv)."""
+        if self._blocks is not None:
+            return int(self._blocks.n_samples)
+        return int(np.asarray(self.columns["time_s"]).shape[0])
+
+    def iter_blocks(self, block: int = 1 << 16) -> Iterator[dict[str, NDArray[Any]]]:
+        """The columns in consecutive blocks (of about ``block`` samples; whole events when lazy)."""
+        if self._blocks is not None:
+            yield from self._blocks(block)
+            return
+        c = self.columns
+        n = self.n_samples
+        for lo in range(0, n, block):
+            sl = slice(lo, min(lo + block, n))
+            yield {k: v[sl] for k, v in c.items()}
+
+    def write_csv(self, path: str | os.PathLike[str], utc: bool = True, block: int = 1 << 16) -> None:
+        """Write EVENTS.csv (CONTRACT section 4; with the optional ``utc`` column), atomically.
+
+        Rows are formatted and written a block at a time, so neither the text nor (for a lazy
+        simulation) the samples ever exist whole in memory.
+        """
         from fluxcal.io import atomic_write
 
-        c = self.columns
         names = ["event", "coil", "time_s", "current_A", "bx", "by", "bz"] + (["utc"] if utc else [])
-        cols = [c["event"].astype(str), c["coil"].astype(str), np.char.mod("%.5f", c["time_s"]),
-                np.char.mod("%.6f", c["current_A"]), np.char.mod("%.4f", c["bx"]), np.char.mod("%.4f", c["by"]),
-                np.char.mod("%.4f", c["bz"])]
-        if utc:
-            cols.append(np.datetime_as_string(c["utc"], unit="ms").astype(object) + "Z")
         with atomic_write(path) as fh:
-            w = csv.writer(fh, lineterminator="\n")
-            w.writerow(names)
-            w.writerows(zip(*cols))
+            csv.writer(fh, lineterminator="\n").writerow(names)
+            for c in self.iter_blocks(block):
+                cols = [c["event"].astype(str), c["coil"].astype(str), np.char.mod("%.5f", c["time_s"]),
+                        np.char.mod("%.6f", c["current_A"]), np.char.mod("%.4f", c["bx"]),
+                        np.char.mod("%.4f", c["by"]), np.char.mod("%.4f", c["bz"])]
+                if utc:
+                    cols.append(np.char.add(np.datetime_as_string(c["utc"], unit="ms"), "Z"))
+                fh.write("\n".join(map(",".join, zip(*(col.tolist() for col in cols)))))
+                fh.write("\n")
 
 
 def simulate_samc(n_events: int = 60, seed: int = 0, profile: Any = "selene-lmag", current_A: float | None = None,
@@ -156,7 +182,7 @@ def simulate_samc(n_events: int = 60, seed: int = 0, profile: Any = "selene-lmag
                   natural_range_nT: tuple[float, float] = (5.0, 10.0), natural_variation_nT: float = 0.3,
                   natural_walk_nT_per_sqrt_s: float = 0.005, quantization_nT: float | None = None,
                   coils: tuple[str, ...] = ("A", "B"), gap_s: float = 2.0,
-                  start_utc: str = "2008-01-01T00:00:00") -> SamcSimulation:
+                  start_utc: str = "2008-01-01T00:00:00", lazy: bool = False) -> SamcSimulation:
     """Simulate ``n_events`` SAM-C calibration events.
 
     Parameters
@@ -199,17 +225,21 @@ def simulate_samc(n_events: int = 60, seed: int = 0, profile: Any = "selene-lmag
         Gap between the runs of one event, s.
     start_utc : str
         ISO 8601 UTC of ``time_s = 0``.
+    lazy : bool
+        Generate the samples only when written (:meth:`SamcSimulation.write_csv`), a few events
+        at a time, in bounded memory; the same draws, so the same file.  ``columns`` is then empty.
 
     Returns
     -------
     SamcSimulation
     """
-    from fluxcal.inflight._rotation import rotation_batch
     from fluxcal.inflight.model import coil_fields, resolve_profile
+    from fluxcal.simulate._truth import rotation_truth
 
-    prof = resolve_profile(profile)
+    prof = resolve_profile(profile).require("coils", "mounting", "samc_waveform", command="simulate samc")
     wf = prof.section("samc_waveform")
-    amp = float(wf.get("flight_current_A", 2.6)) if current_A is None else float(current_A)
+    lim = min(s.max_current_A for s in prof.coils.values())
+    amp = float(wf.get("flight_current_A", lim)) if current_A is None else float(current_A)
     for c in coils:
         if c not in prof.coils:
             raise InputError("--coils", None, f"coils among {', '.join(sorted(prof.coils))}", repr(c))
@@ -218,12 +248,14 @@ def simulate_samc(n_events: int = 60, seed: int = 0, profile: Any = "selene-lmag
                              f"{amp:g} A")
     if n_events < 1:
         raise InputError("--events", None, "at least 1 event", repr(n_events))
-    sigma = float(prof.raw.get("noise_level_nT", 0.1)) if noise_nT is None else float(noise_nT)
+    if noise_nT is None and prof.noise_level_nT is None:
+        raise InputError("--noise-nT", None, f"a noise level (the profile {prof.name!r} has no noise_level_nT)",
+                         "none given")
+    sigma = float(prof.noise_level_nT if noise_nT is None else noise_nT)
     q = float(prof.ranges[min(prof.ranges)].resolution_nT) if quantization_nT is None else float(quantization_nT)
     rng = np.random.default_rng(seed)
     tw, iw = samc_waveform(amp, prof.sampling_rate_Hz, float(wf.get("frequency_Hz", 1.0)),
                            float(wf.get("flat_s", 10.0)), float(wf.get("decay_s", 8.0)))
-    nw = tw.size
     run_len = tw[-1] + 1.0 / prof.sampling_rate_Hz
     nc = len(coils)
     t0 = np.arange(n_events) * float(spacing_s)
@@ -237,7 +269,7 @@ def simulate_samc(n_events: int = 60, seed: int = 0, profile: Any = "selene-lmag
     cum = np.cumsum(jumps, axis=0)[exits]
     angles = np.asarray(offset_deg, float) + 0.5 * np.asarray(drift_pp_deg, float) * therm[:, None] + cum
     offs = np.broadcast_to(np.asarray(offset_m, float), (n_events, 3)).copy()
-    r, _ = rotation_batch(np.radians(angles + np.asarray(prof.attitude_deg, float)))
+    r = rotation_truth(np.radians(angles + np.asarray(prof.attitude_deg, float)))  # independent of inflight.model
     fns = coil_fields(prof, coils)
     pts = np.asarray(prof.position_m, float) + offs
     # natural field: random direction, magnitude in range, slow sinusoids + random walk
@@ -246,36 +278,14 @@ def simulate_samc(n_events: int = 60, seed: int = 0, profile: Any = "selene-lmag
     b0 = u * rng.uniform(*natural_range_nT, (n_events, 1))
     per = rng.uniform(30.0, 600.0, (n_events, 3, 3))                  # (event, component, sinusoid)
     pha = rng.uniform(0, 2 * np.pi, (n_events, 3, 3))
-    ns = n_events * nc * nw
-    ev = np.repeat(np.arange(n_events), nc * nw)
-    coil_idx = np.tile(np.repeat(np.arange(nc), nw), n_events)
-    t_local = np.tile(tw, n_events * nc) + coil_idx * (run_len + gap_s)
-    t_abs = t0[ev] + t_local
-    cur = np.tile(iw, n_events * nc)
-    b = np.empty((ns, 3))
-    for ci, c in enumerate(coils):
-        bc, _ = fns[c](pts)                                            # per ampere, spacecraft frame
-        bm = np.einsum("eij,ej->ei", r, bc)
-        sel = coil_idx == ci
-        b[sel] = bm[ev[sel]] * cur[sel, None]
-    for comp in range(3):
-        var = np.zeros(ns)
-        for k in range(3):
-            var += np.sin(2 * np.pi * t_local / per[ev, comp, k] + pha[ev, comp, k])
-        b[:, comp] += b0[ev, comp] + natural_variation_nT * var
-    if natural_walk_nT_per_sqrt_s > 0:
-        steps = rng.normal(0.0, natural_walk_nT_per_sqrt_s / np.sqrt(prof.sampling_rate_Hz), (ns, 3))
-        walk = np.cumsum(steps, axis=0)
-        first = np.flatnonzero(np.r_[True, np.diff(ev) != 0])
-        walk -= np.repeat(walk[first] - steps[first], np.diff(np.r_[first, ns]), axis=0)
-        b += walk
-    b += rng.normal(0.0, sigma, (ns, 3))
-    if q > 0:
-        b = np.round(b / q) * q
-    utc0 = np.datetime64(start_utc.rstrip("Z"), "ns")
-    utc = utc0 + np.round(t_abs * 1e9).astype("timedelta64[ns]")
-    cols = {"event": ev.astype(np.int64), "coil": np.array(coils, dtype=object)[coil_idx], "time_s": t_abs,
-            "current_A": cur, "bx": b[:, 0], "by": b[:, 1], "bz": b[:, 2], "utc": utc}
+    gen = _SamcBlocks(n_events=n_events, nc=nc, tw=tw, iw=iw, gap=run_len + gap_s, t0=t0, coils=tuple(coils),
+                      bm=[np.einsum("eij,ej->ei", r, fns[c](pts)[0]) for c in coils],   # per ampere, mag frame
+                      b0=b0, per=per, pha=pha, variation=natural_variation_nT,
+                      walk=natural_walk_nT_per_sqrt_s / np.sqrt(prof.sampling_rate_Hz)
+                      if natural_walk_nT_per_sqrt_s > 0 else 0.0,
+                      sigma=sigma, q=q, utc0=np.datetime64(start_utc.rstrip("Z"), "ns"),
+                      state=rng.bit_generator.state)
+    cols = {} if lazy else gen.samples(0, n_events, rng, rng, None)[0]
     truth = SamcTruth(labels=np.arange(n_events), time_s=tmid, angles_deg=angles, offset_m=offs, natural_nT=b0,
                       thermal=therm, jumps_deg=cum)
     config = {"n_events": n_events, "seed": seed, "instrument": prof.name, "current_A": amp, "noise_nT": sigma,
@@ -285,4 +295,88 @@ def simulate_samc(n_events: int = 60, seed: int = 0, profile: Any = "selene-lmag
               "natural_range_nT": list(natural_range_nT), "natural_variation_nT": natural_variation_nT,
               "natural_walk_nT_per_sqrt_s": natural_walk_nT_per_sqrt_s, "quantization_nT": q,
               "coils": list(coils), "gap_s": gap_s, "start_utc": start_utc}
-    return SamcSimulation(columns=cols, truth=truth, config=config)
+    return SamcSimulation(columns=cols, truth=truth, config=config, _blocks=gen if lazy else None)
+
+
+
+@dataclass(frozen=True)
+class _SamcBlocks:
+    """The samples of :func:`simulate_samc` for a range of events, with the draws of one pass.
+
+    ``state`` is the generator's state where the random walk's steps begin; all steps are drawn
+    before all the sensor noise, so a block-wise pass runs one generator for the steps and a
+    second one, advanced past every step, for the noise.  The walk's cumulative sum carries
+    from block to block; every other term is elementwise.
+    """
+
+    n_events: int
+    nc: int
+    tw: NDArray[np.float64]
+    iw: NDArray[np.float64]
+    gap: float
+    t0: NDArray[np.float64]
+    coils: tuple[str, ...]
+    bm: list[NDArray[np.float64]]
+    b0: NDArray[np.float64]
+    per: NDArray[np.float64]
+    pha: NDArray[np.float64]
+    variation: float
+    walk: float
+    sigma: float
+    q: float
+    utc0: Any
+    state: dict[str, Any]
+
+    @property
+    def n_samples(self) -> int:
+        return self.n_events * self.nc * self.tw.size
+
+    def samples(self, e0: int, e1: int, steps_rng: np.random.Generator, noise_rng: np.random.Generator,
+                carry: NDArray[np.float64] | None) -> tuple[dict[str, NDArray[Any]], NDArray[np.float64] | None]:
+        """Columns of events ``e0 .. e1 - 1`` and the walk's cumulative sum at their last sample."""
+        nw, nc, ne = self.tw.size, self.nc, e1 - e0
+        ns = ne * nc * nw
+        ev = np.repeat(np.arange(e0, e1), nc * nw)
+        coil_idx = np.tile(np.repeat(np.arange(nc), nw), ne)
+        t_local = np.tile(self.tw, ne * nc) + coil_idx * self.gap
+        t_abs = self.t0[ev] + t_local
+        cur = np.tile(self.iw, ne * nc)
+        b = np.empty((ns, 3))
+        for ci in range(nc):
+            sel = coil_idx == ci
+            b[sel] = self.bm[ci][ev[sel]] * cur[sel, None]
+        for comp in range(3):
+            var = np.zeros(ns)
+            for k in range(3):
+                var += np.sin(2 * np.pi * t_local / self.per[ev, comp, k] + self.pha[ev, comp, k])
+            b[:, comp] += self.b0[ev, comp] + self.variation * var
+        if self.walk > 0:
+            steps = steps_rng.normal(0.0, self.walk, (ns, 3))
+            cum = np.cumsum(steps if carry is None else np.concatenate([carry[None], steps]), axis=0)
+            cum = cum if carry is None else cum[1:]
+            first = np.flatnonzero(np.r_[True, np.diff(ev) != 0])
+            b += cum - np.repeat(cum[first] - steps[first], np.diff(np.r_[first, ns]), axis=0)
+            carry = cum[-1].copy()
+        b += noise_rng.normal(0.0, self.sigma, (ns, 3))
+        if self.q > 0:
+            b = np.round(b / self.q) * self.q
+        utc = self.utc0 + np.round(t_abs * 1e9).astype("timedelta64[ns]")
+        cols = {"event": ev.astype(np.int64), "coil": np.array(self.coils, dtype=object)[coil_idx], "time_s": t_abs,
+                "current_A": cur, "bx": b[:, 0], "by": b[:, 1], "bz": b[:, 2], "utc": utc}
+        return cols, carry
+
+    def __call__(self, block: int = 1 << 16) -> Iterator[dict[str, NDArray[Any]]]:
+        """All columns, whole events at a time (about ``block`` samples per block)."""
+        steps_rng = np.random.Generator(np.random.PCG64())
+        steps_rng.bit_generator.state = self.state
+        noise_rng = np.random.Generator(np.random.PCG64())
+        noise_rng.bit_generator.state = self.state
+        per_event = self.nc * self.tw.size
+        step = max(1, block // per_event)
+        if self.walk > 0:  # advance the noise generator past every step of the walk
+            for e in range(0, self.n_events, step):
+                noise_rng.normal(0.0, self.walk, ((min(e + step, self.n_events) - e) * per_event, 3))
+        carry = None
+        for e0 in range(0, self.n_events, step):
+            cols, carry = self.samples(e0, min(e0 + step, self.n_events), steps_rng, noise_rng, carry)
+            yield cols

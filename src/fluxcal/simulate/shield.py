@@ -21,7 +21,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fluxcal.geometry import c_delta, c_epsilon
+from fluxcal.errors import InputError
+from fluxcal.geometry import c_delta
 from fluxcal.io import write_json, write_text
 from fluxcal.offsets.model import flip_orientations
 from fluxcal.profile import InstrumentProfile, load_profile
@@ -51,9 +52,18 @@ def _profile(p: str | InstrumentProfile) -> InstrumentProfile:
 
 
 def _c_eps(profile: InstrumentProfile) -> NDArray[np.float64]:
-    a = profile.sensor_angles_deg
-    return c_epsilon(np.radians([a["phi_x"], a["phi_y"], a["phi_z"]]),
-                     np.radians([a["theta_x"], a["theta_y"], a["theta_z"]]))
+    """Nominal Cε of the profile's ``[alignment]`` (:attr:`~fluxcal.profile.InstrumentProfile.c_epsilon`)."""
+    return profile.c_epsilon
+
+
+def _reference(value: float | None, profile_value: float | None, profile: InstrumentProfile, key: str) -> float:
+    """``value``, else the profile's temperature (refused when neither is there: never another instrument's)."""
+    if value is not None:
+        return float(value)
+    if profile_value is None:
+        raise InputError(profile.source or profile.name, f"key {key!r}", "a reference temperature", "it is missing",
+                         "pass reference_C")
+    return float(profile_value)
 
 
 def _per_range(value: Any, ranges: Sequence[int], default: Any) -> dict[int, NDArray[np.float64]]:
@@ -76,6 +86,7 @@ class ShieldTruth:
     reference_C: float
     noise_nT: float
     block_noise_nT: float
+    residual_field_steps_nT: dict[int, NDArray[np.float64]] = field(default_factory=dict)  # (steps, 3)
 
     def to_json(self) -> dict[str, Any]:
         """A JSON-ready dict (ranges as string keys)."""
@@ -109,8 +120,9 @@ def simulate_shield(profile: str | InstrumentProfile = "selene-lmag", *, ranges:
                     offsets_nT: Any = None, slopes_nT_per_C: Any = 0.0,
                     residual_field_nT: Any = (0.8, -0.4, 1.2),
                     noise_nT: float = 0.05, block_noise_nT: float = 0.05, temperature_jitter_C: float = 0.05,
-                    reference_C: float = 20.0, quantize: bool = True,
-                    seed: int | np.random.Generator | None = 0) -> tuple[ShieldData, ShieldTruth]:
+                    reference_C: float | None = None, quantize: bool = True,
+                    seed: int | np.random.Generator | None = 0,
+                    residual_field_drift_nT: float = 0.0) -> tuple[ShieldData, ShieldTruth]:
     """Simulate the zero-offset experiment of section 2.2 (sensor flips in a shield).
 
     For each range, each temperature step and each orientation, ``samples_per_block``
@@ -134,16 +146,23 @@ def simulate_shield(profile: str | InstrumentProfile = "selene-lmag", *, ranges:
         White noise per reading and the noise shared by one block, one standard deviation.
     temperature_jitter_C : float
         Scatter of the recorded temperature within a step.
-    reference_C : float
+    reference_C : float, optional, °C
+        Reference temperature of the offsets (default the profile's ``[ground] temperature_C``).
     quantize : bool
         Round readings to digits.
     seed : int or Generator
+    residual_field_drift_nT : float, nT
+        The shield's residual field changes at every temperature step (the steps are hours
+        apart): each step's field is ``residual_field_nT`` plus an independent Gaussian vector of
+        this standard deviation per component.  ``ShieldTruth.residual_field_nT`` stays the
+        nominal field; the steps' fields are in ``ShieldTruth.residual_field_steps_nT``.
 
     Returns
     -------
     (ShieldData, ShieldTruth)
     """
     prof = _profile(profile)
+    reference_C = _reference(reference_C, prof.ground_temperature_C, prof, "ground.temperature_C")
     rng = np.random.default_rng(seed)
     ors = {k: np.asarray(v, dtype=float) for k, v in (orientations or flip_orientations()).items()}
     names = list(ors)
@@ -156,13 +175,17 @@ def simulate_shield(profile: str | InstrumentProfile = "selene-lmag", *, ranges:
     n_o, n_t, n = len(names), temps.size, int(samples_per_block)
     cols_o, cols_r, cols_t, cols_m, cols_b = [], [], [], [], []
     block0 = 0
+    steps_field: dict[int, NDArray[np.float64]] = {}
     omat = np.stack([ors[k] for k in names])             # (K, 3, 3)
     for r in ranges:
         # blocks ordered: temperature step, then orientation
         t_blk = np.repeat(temps, n_o)                     # (B,)
         o_blk = np.tile(np.arange(n_o), n_t)
         nb = t_blk.size
-        field_blk = np.einsum("ij,bjk,k->bi", ce, omat[o_blk], resid[r])
+        step_field = resid[r] + residual_field_drift_nT * rng.standard_normal((n_t, 3)) if residual_field_drift_nT \
+            else np.repeat(resid[r][None, :], n_t, axis=0)
+        steps_field[r] = step_field
+        field_blk = np.einsum("ij,bjk,bk->bi", ce, omat[o_blk], np.repeat(step_field, n_o, axis=0))
         t_s = np.repeat(t_blk, n) + temperature_jitter_C * rng.standard_normal(nb * n)
         y = (np.repeat(field_blk, n, axis=0) + offs[r] + slopes[r] * (t_s - reference_C)[:, None]
              + np.repeat(block_noise_nT * rng.standard_normal((nb, 3)), n, axis=0)
@@ -182,7 +205,7 @@ def simulate_shield(profile: str | InstrumentProfile = "selene-lmag", *, ranges:
                       block=np.concatenate(cols_b), orientations=ors, instrument=prof.name)
     truth = ShieldTruth(offset_nT=offs, slope_nT_per_C=slopes, residual_field_nT=resid, sensitivity=sens,
                         c_eps=ce, reference_C=float(reference_C), noise_nT=float(noise_nT),
-                        block_noise_nT=float(block_noise_nT))
+                        block_noise_nT=float(block_noise_nT), residual_field_steps_nT=steps_field)
     return data, truth
 
 
@@ -273,7 +296,7 @@ class SweepData:
 
 def simulate_sensitivity(profile: str | InstrumentProfile = "selene-lmag", *, range_: int = 0,
                          temperatures_C: Sequence[float] = DEFAULT_SWEEP_TEMPERATURES_C,
-                         applied_nT: Sequence[float] = (-60.0, 0.0, 60.0), reference_C: float = 14.7,
+                         applied_nT: Sequence[float] = (-60.0, 0.0, 60.0), reference_C: float | None = None,
                          setup: ArrayLike | None = None, samples_per_block: int = 64,
                          noise_nT: float = 0.1, block_noise_nT: float = 0.005,
                          rotation_deg: float = 0.0, rotation_axis: ArrayLike | None = None,
@@ -294,11 +317,11 @@ def simulate_sensitivity(profile: str | InstrumentProfile = "selene-lmag", *, ra
     (SweepData, SweepTruth)
     """
     prof = _profile(profile)
+    reference_C = _reference(reference_C, prof.sensitivity_reference_C, prof, "temperature.sensitivity_reference_C")
     rng = np.random.default_rng(seed)
     k = oblique_setup() if setup is None else np.asarray(setup, dtype=float)
-    ca = prof.coil_angles_deg
-    cd = c_delta(np.radians([ca["varphi_x"], ca["varphi_y"], ca["varphi_z"]]),
-                 np.radians([ca["lambda_x"], ca["lambda_y"], ca["lambda_z"]]))
+    ca = prof.coil_angles_rad
+    cd = c_delta(ca[:3], ca[3:])
     d = k @ cd @ np.array([1.0, 0.0, 0.0])                        # applied direction, sensor-mirror frame
     ax = np.cross(d, [0.0, 0.0, 1.0]) if rotation_axis is None else np.asarray(rotation_axis, dtype=float)
     rmove = _axis_angle(ax, np.radians(rotation_deg))

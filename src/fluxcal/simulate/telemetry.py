@@ -12,7 +12,9 @@ pipeline's output can be compared with the truth.
 
 from __future__ import annotations
 
+import contextlib
 import os
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,12 +22,13 @@ from typing import Any
 import numpy as np
 
 from fluxcal import __version__
-from fluxcal.io import write_json
-from fluxcal.pipeline.calibration import NEVER, Alignment, CalibrationSet, euler_rotations
+from fluxcal.errors import InputError
+from fluxcal.pipeline.calibration import NEVER, Alignment, CalibrationSet
 from fluxcal.profile import AXES, SENSOR_ANGLE_KEYS, load_profile
+from fluxcal.simulate._truth import rotation_truth
 
-__all__ = ["TelemetrySim", "calibration_dicts", "digits_from_field", "simulate_telemetry", "true_calibration",
-           "write_calibration_files", "write_l0_cdf", "write_l0_csv"]
+__all__ = ["TelemetrySim", "calibration_dicts", "digits_from_field", "iter_telemetry", "simulate_telemetry",
+           "true_calibration", "write_calibration_files", "write_l0_cdf", "write_l0_csv", "write_l0_stream"]
 
 
 @dataclass(frozen=True)
@@ -53,15 +56,20 @@ class TelemetrySim:
 def true_calibration(instrument: str = "selene-lmag", alignment_deg: tuple[float, float, float] = (0.05, -0.08, 0.12),
                      temperature_model: bool = True, rng: np.random.Generator | None = None) -> CalibrationSet:
     """A calibration truth from the profile (Tables 3, 6, 7), a small alignment deviation and
-    a temperature model (offset slope 0.01 nT/°C, relative sensitivity slope 2e-5 /°C)."""
-    prof = load_profile(instrument)
+    a temperature model (offset slope 0.01 nT/°C, relative sensitivity slope 2e-5 /°C, about the
+    profile's sensitivity reference temperature, else its ground-calibration temperature)."""
+    prof = load_profile(instrument).require("alignment", "mounting", command="the simulated telemetry truth")
     nr = max(prof.ranges) + 1
     sens = np.array([prof.ranges[r].sensitivity for r in range(nr)])
     ssig = np.array([prof.ranges[r].sensitivity_sigma for r in range(nr)])
     off = np.array([prof.ranges[r].offset_nT for r in range(nr)])
     osig = np.array([prof.ranges[r].offset_sigma_nT for r in range(nr)])
-    ang = np.radians([prof.sensor_angles_deg[k] for k in SENSOR_ANGLE_KEYS])
-    tref = np.full(nr, 14.7 if temperature_model else np.nan)
+    ang = prof.sensor_angles_rad
+    ref = prof.sensitivity_reference_C if prof.sensitivity_reference_C is not None else prof.ground_temperature_C
+    if temperature_model and ref is None:
+        raise InputError(prof.source, "key 'temperature.sensitivity_reference_C'",
+                         "a reference temperature for the simulated temperature model", "it is missing")
+    tref = np.full(nr, ref if temperature_model else np.nan)
     oslope = np.full((nr, 3), 0.01 if temperature_model else 0.0)
     sslope = np.full((nr, 3), 2e-5 if temperature_model else 0.0)
     al = Alignment(np.radians(prof.attitude_deg), np.zeros(1, np.int64), np.radians([alignment_deg]),
@@ -73,20 +81,25 @@ def true_calibration(instrument: str = "selene-lmag", alignment_deg: tuple[float
 
 
 def digits_from_field(b_sc: np.ndarray, rng_idx: np.ndarray, temp: np.ndarray, cal: CalibrationSet,
-                      t_ns: np.ndarray | None = None, digit_min: int = -32768,
-                      digit_max: int = 32767) -> tuple[np.ndarray, np.ndarray]:
+                      t_ns: np.ndarray | None = None, digit_min: int | None = None,
+                      digit_max: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Forward model: true spacecraft-frame field -> (digits (N, 3) int64, saturated (N,) bool).
 
-    The exact inverse of the correction chain up to the rounding to integers and clipping.
+    The exact inverse of the correction chain up to the rounding to integers and clipping at the
+    ADC limits (default: those of the calibration's instrument profile, ``adc_bits``).
     """
+    if digit_min is None or digit_max is None:
+        prof = load_profile(cal.instrument)
+        digit_min = prof.digit_min if digit_min is None else digit_min
+        digit_max = prof.digit_max if digit_max is None else digit_max
     b_sc = np.asarray(b_sc, float)
     n = b_sc.shape[0]
     if cal.alignment.is_constant:
-        rot = euler_rotations(cal.alignment.nominal_rad + cal.alignment.deviation_rad[0])
+        rot = rotation_truth(cal.alignment.nominal_rad + cal.alignment.deviation_rad[0])
         bm = b_sc @ rot.T
     else:
         ang, _ = cal.alignment.angles_at(np.zeros(n, np.int64) if t_ns is None else t_ns)
-        bm = np.einsum("nij,nj->ni", euler_rotations(ang), b_sc)
+        bm = np.einsum("nij,nj->ni", rotation_truth(ang), b_sc)
     u = bm @ cal.c_eps.T
     r = np.asarray(rng_idx, np.int64)
     has_t = np.isfinite(cal.temperature_reference_C[r])
@@ -105,7 +118,7 @@ def _autorange(u_abs_max_digits: np.ndarray, limit: float) -> np.ndarray:
     return np.argmax(ok, axis=1)
 
 
-def simulate_telemetry(n: int = 4096, seed: int = 0, rate_Hz: float = 32.0, start: str = "2008-01-01T00:00:00",
+def simulate_telemetry(n: int = 4096, seed: int = 0, rate_Hz: float | None = None, start: str = "2008-01-01T00:00:00",
                        cal: CalibrationSet | None = None, noise_nT: float = 0.0, saturation_spikes: int = 3,
                        instrument: str = "selene-lmag") -> TelemetrySim:
     """Simulate L0 telemetry whose field sweeps 5 nT -> 50000 nT -> 5 nT (log-scale) so that all
@@ -118,9 +131,13 @@ def simulate_telemetry(n: int = 4096, seed: int = 0, rate_Hz: float = 32.0, star
         Number of samples (at least 64).
     seed : int
         Seed of the numpy Generator (noise, directions, spikes).
+    rate_Hz : float, optional
+        Sampling rate (default: the profile's ``sampling_rate_Hz``).
     noise_nT : float
         Gaussian noise added to the true sensor-frame field (1 sigma, per axis).
     """
+    prof = load_profile(instrument if cal is None else cal.instrument)
+    rate_Hz = prof.sampling_rate_Hz if rate_Hz is None else rate_Hz
     if n < 64:
         from fluxcal.errors import InputError
 
@@ -138,13 +155,13 @@ def simulate_telemetry(n: int = 4096, seed: int = 0, rate_Hz: float = 32.0, star
     b_sc = amp[:, None] * direction
     temp = 0.0 + 30.0 * np.sin(2 * np.pi * x + g.uniform(0, 6.3))
     # the range each sample needs, selected one sample late
-    rot = euler_rotations(cal.alignment.nominal_rad + cal.alignment.deviation_rad[0])
+    rot = rotation_truth(cal.alignment.nominal_rad + cal.alignment.deviation_rad[0])
     u = np.abs((b_sc @ rot.T) @ cal.c_eps.T)
-    need = _autorange(u.max(axis=1)[:, None] / cal.sensitivity.min(axis=1)[None, :], 0.9 * 32767)
+    need = _autorange(u.max(axis=1)[:, None] / cal.sensitivity.min(axis=1)[None, :], 0.9 * prof.digit_max)
     rng_idx = np.concatenate([[need[0]], need[:-1]])
     spikes = g.choice(np.arange(8, n - 8), size=saturation_spikes, replace=False) if saturation_spikes else []
     for s in spikes:  # a short burst beyond the range in use (e.g. a thruster firing)
-        scale = 1.5 * 32767 * cal.sensitivity[rng_idx[s]].max() / max(np.abs(b_sc[s]).max(), 1e-9)
+        scale = 1.5 * prof.digit_max * cal.sensitivity[rng_idx[s]].max() / max(np.abs(b_sc[s]).max(), 1e-9)
         b_sc[s:s + 2] *= scale
     if noise_nT:
         b_sc = b_sc + g.normal(0.0, noise_nT, b_sc.shape)
@@ -174,64 +191,100 @@ def write_l0_csv(path: str | os.PathLike[str], sim: TelemetrySim, temperature: b
 
 
 def write_l0_cdf(path: str | os.PathLike[str], sim: TelemetrySim | None = None, *, time_ns=None, rng=None,
-                 digits=None, temperature_C=None) -> Path:
+                 digits=None, temperature_C=None, instrument: str | None = None) -> Path:
     """Write L0 as an ISTP CDF: ``Epoch`` (TT2000), ``digits`` (N, 3) INT4 with labels, ``range``
-    (INT1), ``temperature_C`` (DOUBLE).  Either a :class:`TelemetrySim` or the arrays."""
+    (INT1), ``temperature_C`` (DOUBLE).  Either a :class:`TelemetrySim` or the arrays.
+
+    Global attributes and digit limits come from the profile of ``instrument`` (default: the
+    simulation's instrument; arrays without an instrument: generic metadata, 32-bit limits)."""
     import cdflib
 
     from fluxcal.pipeline._time import datetime64_to_tt2000
 
     if sim is not None:
         time_ns, rng, digits, temperature_C = sim.time_ns, sim.range, sim.digits, sim.temperature_C
-    p = Path(path)
-    tmp = p.with_name(f".{p.name}.{os.getpid()}.part.cdf")
+    from fluxcal.io.guard import check_output, publish, register_temporary, temp_stem
+
+    p = check_output(path)  # fluxcal.io.guard: never an input, a device node, or an unasked overwrite
+    tmp = p.with_name(f".{temp_stem(p.name)}.{os.getpid()}.part.cdf")
+    register_temporary(tmp)
     tt = datetime64_to_tt2000(np.asarray(time_ns, np.int64).astype("datetime64[ns]"))
-    C = cdflib.cdfwrite.CDF
-    cdf = C(str(tmp), cdf_spec={"Majority": "Row_major", "Compressed": False}, delete=True)
     try:
-        g = {"Project": "ISTP>International Solar-Terrestrial Physics", "Source_name": "SELENE>simulated",
-             "Discipline": "Space Physics>Magnetospheric Science", "Data_type": "L0>raw telemetry",
-             "Descriptor": "LMAG>fluxgate magnetometer", "Data_version": "1", "Logical_file_id": p.stem,
-             "Logical_source": "selene_lmag_l0", "Logical_source_description": "raw fluxgate digits",
-             "PI_name": "unknown", "PI_affiliation": "unknown", "TEXT": "simulated by fluxcal",
-             "Instrument_type": "Magnetic Fields (space)", "Mission_group": "SELENE",
-             "Generated_by": f"fluxcal {__version__}"}
-        cdf.write_globalattrs({k: {0: v} for k, v in g.items()})
+        cdf = cdflib.cdfwrite.CDF(str(tmp), cdf_spec={"Majority": "Row_major", "Compressed": False}, delete=True)
+        try:
+            data = {"Epoch": tt, "digits": np.asarray(digits).astype(np.int32),
+                    "range": np.asarray(rng).astype(np.int8),
+                    "temperature_C": None if temperature_C is None else np.asarray(temperature_C, np.float64)}
+            _l0_cdf_header(cdf, p, int(tt.min()), int(tt.max()), data, temperature_C is not None,
+                           instrument or (sim.calibration.instrument if sim is not None else None))
+        finally:
+            cdf.close()
+    except BaseException as exc:
+        tmp.unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            from fluxcal.errors import InputError
 
-        def spec(name, dtype, dims=None, ne=1, rv=True):
-            return {"Variable": name, "Var_Type": "zVariable", "Data_Type": dtype, "Num_Elements": ne,
-                    "Rec_Vary": rv, "Dim_Sizes": dims or [], "Compress": 0}
-
-        cdf.write_var(spec("Epoch", C.CDF_TIME_TT2000),
-                      {"FIELDNAM": "Epoch", "CATDESC": "sample time", "VAR_TYPE": "support_data", "UNITS": "ns",
-                       "FILLVAL": [np.int64(-9223372036854775808), "CDF_TIME_TT2000"],
-                       "VALIDMIN": [np.int64(tt.min()), "CDF_TIME_TT2000"],
-                       "VALIDMAX": [np.int64(tt.max()), "CDF_TIME_TT2000"], "MONOTON": "INCREASE"}, tt)
-        cdf.write_var(spec("digits", C.CDF_INT4, [3]),
-                      {"FIELDNAM": "digits", "CATDESC": "raw ADC readings mx, my, mz", "VAR_TYPE": "data",
-                       "DEPEND_0": "Epoch", "LABL_PTR_1": "digits_labl", "UNITS": "digit",
-                       "FILLVAL": [np.int32(-2147483648), "CDF_INT4"], "VALIDMIN": [np.int32(-32768), "CDF_INT4"],
-                       "VALIDMAX": [np.int32(32767), "CDF_INT4"], "FORMAT": "I6", "DISPLAY_TYPE": "time_series",
-                       "COORDINATE_SYSTEM": "SENSOR"},
-                      np.asarray(digits).astype(np.int32))
-        cdf.write_var(spec("digits_labl", C.CDF_CHAR, [3], 2, False),
-                      {"FIELDNAM": "digits labels", "VAR_TYPE": "metadata", "CATDESC": "labels"},
-                      np.array(["mx", "my", "mz"]))
-        cdf.write_var(spec("range", C.CDF_INT1),
-                      {"FIELDNAM": "range", "CATDESC": "range in use", "VAR_TYPE": "support_data",
-                       "DEPEND_0": "Epoch", "UNITS": " ", "FILLVAL": [np.int8(-128), "CDF_INT1"],
-                       "VALIDMIN": [np.int8(0), "CDF_INT1"], "VALIDMAX": [np.int8(3), "CDF_INT1"]},
-                      np.asarray(rng).astype(np.int8))
-        if temperature_C is not None:
-            cdf.write_var(spec("temperature_C", C.CDF_DOUBLE),
-                          {"FIELDNAM": "temperature", "CATDESC": "sensor temperature", "VAR_TYPE": "support_data",
-                           "DEPEND_0": "Epoch", "UNITS": "degC", "FILLVAL": [-1e31, "CDF_DOUBLE"],
-                           "VALIDMIN": [-150.0, "CDF_DOUBLE"], "VALIDMAX": [150.0, "CDF_DOUBLE"]},
-                          np.asarray(temperature_C, np.float64))
-    finally:
-        cdf.close()
-    os.replace(tmp, p)
+            raise InputError(str(p), None, "room to write the output", f"{exc.strerror or exc}",
+                             "free disk space or choose another --out") from None
+        raise
+    publish(tmp, p)  # now, or with the command's other outputs (fluxcal.io.guard)
     return p
+
+
+def _l0_cdf_header(cdf: Any, p: Path, tmin: int, tmax: int, data: dict[str, Any] | None, temperature: bool,
+                   instrument: str | None = None) -> None:
+    """Global attributes and variables of the L0 CDF; with ``data`` (arrays by name) their records too.
+
+    The attributes and the digit limits are those of the ``instrument``'s profile (``[output]``,
+    ``adc_bits``); without an instrument, generic ones."""
+    import cdflib
+
+    from fluxcal.profile import OutputMetadata
+
+    prof = load_profile(instrument) if instrument is not None else None
+    name = prof.name if prof is not None else "unknown"
+    om = prof.metadata if prof is not None else OutputMetadata.default(name)
+    dmin, dmax = (prof.digit_min, prof.digit_max) if prof is not None else (-(2 ** 31) + 1, 2 ** 31 - 1)
+    C = cdflib.cdfwrite.CDF
+    d = data or {}
+    g = {"Project": "ISTP>International Solar-Terrestrial Physics", "Source_name": f"{om.mission_group}>simulated",
+         "Discipline": om.discipline, "Data_type": "L0>raw telemetry",
+         "Descriptor": f"{name.split('-', 1)[-1].upper()}>fluxgate magnetometer", "Data_version": "1",
+         "Logical_file_id": p.stem, "Logical_source": f"{name.replace('-', '_')}_l0",
+         "Logical_source_description": "raw fluxgate digits",
+         "PI_name": om.pi_name, "PI_affiliation": om.pi_affiliation, "TEXT": "simulated by fluxcal",
+         "Instrument_type": om.instrument_type, "Mission_group": om.mission_group,
+         "Generated_by": f"fluxcal {__version__}"}
+    cdf.write_globalattrs({k: {0: v} for k, v in g.items()})
+
+    def spec(name, dtype, dims=None, ne=1, rv=True):
+        return {"Variable": name, "Var_Type": "zVariable", "Data_Type": dtype, "Num_Elements": ne,
+                "Rec_Vary": rv, "Dim_Sizes": dims or [], "Compress": 0}
+
+    cdf.write_var(spec("Epoch", C.CDF_TIME_TT2000),
+                  {"FIELDNAM": "Epoch", "CATDESC": "sample time", "VAR_TYPE": "support_data", "UNITS": "ns",
+                   "FILLVAL": [np.int64(-9223372036854775808), "CDF_TIME_TT2000"],
+                   "VALIDMIN": [np.int64(tmin), "CDF_TIME_TT2000"],
+                   "VALIDMAX": [np.int64(tmax), "CDF_TIME_TT2000"], "MONOTON": "INCREASE"}, d.get("Epoch"))
+    cdf.write_var(spec("digits", C.CDF_INT4, [3]),
+                  {"FIELDNAM": "digits", "CATDESC": "raw ADC readings mx, my, mz", "VAR_TYPE": "data",
+                   "DEPEND_0": "Epoch", "LABL_PTR_1": "digits_labl", "UNITS": "digit",
+                   "FILLVAL": [np.int32(-2147483648), "CDF_INT4"], "VALIDMIN": [np.int32(dmin), "CDF_INT4"],
+                   "VALIDMAX": [np.int32(dmax), "CDF_INT4"], "FORMAT": "I6", "DISPLAY_TYPE": "time_series",
+                   "COORDINATE_SYSTEM": "SENSOR"}, d.get("digits"))
+    cdf.write_var(spec("digits_labl", C.CDF_CHAR, [3], 2, False),
+                  {"FIELDNAM": "digits labels", "VAR_TYPE": "metadata", "CATDESC": "labels"},
+                  np.array(["mx", "my", "mz"]))
+    cdf.write_var(spec("range", C.CDF_INT1),
+                  {"FIELDNAM": "range", "CATDESC": "range in use", "VAR_TYPE": "support_data",
+                   "DEPEND_0": "Epoch", "UNITS": " ", "FILLVAL": [np.int8(-128), "CDF_INT1"],
+                   "VALIDMIN": [np.int8(0), "CDF_INT1"], "VALIDMAX": [np.int8(3), "CDF_INT1"]}, d.get("range"))
+    if temperature:
+        cdf.write_var(spec("temperature_C", C.CDF_DOUBLE),
+                      {"FIELDNAM": "temperature", "CATDESC": "sensor temperature", "VAR_TYPE": "support_data",
+                       "DEPEND_0": "Epoch", "UNITS": "degC", "FILLVAL": [-1e31, "CDF_DOUBLE"],
+                       "VALIDMIN": [-150.0, "CDF_DOUBLE"], "VALIDMAX": [150.0, "CDF_DOUBLE"]},
+                      d.get("temperature_C"))
 
 
 def calibration_dicts(cal: CalibrationSet, instrument: str | None = None) -> dict[str, dict[str, Any]]:
@@ -286,10 +339,213 @@ def calibration_dicts(cal: CalibrationSet, instrument: str | None = None) -> dic
 
 def write_calibration_files(folder: str | os.PathLike[str], cal: CalibrationSet,
                             instrument: str | None = None) -> dict[str, Path]:
-    """Write RESULT.json, OFFSETS.json and ALIGNMENT.json of ``cal`` into ``folder``."""
+    """Write RESULT.json, OFFSETS.json and ALIGNMENT.json of ``cal`` into ``folder`` (validated documents)."""
+    from fluxcal.calibration.documents import DOCUMENTS
+
     f = Path(folder)
     out = {}
+    dicts = calibration_dicts(cal, instrument)
     for key, name in (("ground", "RESULT.json"), ("offsets", "OFFSETS.json"), ("alignment", "ALIGNMENT.json")):
         out[key] = f / name
-        write_json(out[key], calibration_dicts(cal, instrument)[key])
+        DOCUMENTS[key].from_dict(dicts[key], str(out[key])).to_json(out[key])
     return out
+
+
+# --------------------------------------------------------------------------- streaming (bounded memory)
+def iter_telemetry(n: int = 4096, seed: int = 0, rate_Hz: float | None = None, start: str = "2008-01-01T00:00:00",
+                   cal: CalibrationSet | None = None, noise_nT: float = 0.0, saturation_spikes: int = 3,
+                   instrument: str = "selene-lmag", block: int = 1 << 18) -> Iterator[TelemetrySim]:
+    """:func:`simulate_telemetry` in consecutive blocks of at most ``block`` samples (bounded memory).
+
+    The same random draws in the same order, so the concatenated blocks are the samples of
+    ``simulate_telemetry(n, seed, ...)`` (tested); each block is a :class:`TelemetrySim` of
+    its samples.
+    """
+    if n < 64:
+        from fluxcal.errors import InputError
+
+        raise InputError("--samples", None, "at least 64 samples", str(n))
+    g = np.random.default_rng(seed)
+    cal = cal or true_calibration(instrument)
+    prof = load_profile(cal.instrument)
+    rate_Hz = prof.sampling_rate_Hz if rate_Hz is None else rate_Hz
+    dt_ns = round(1e9 / rate_Hz)
+    t0 = int(np.datetime64(start, "ns").astype(np.int64))
+    step = 1.0 / (n - 1)                       # np.linspace(0, 1, n): i * step, the last exactly 1
+    u_phase, u_tilt, u_temp = g.uniform(), g.uniform(0, 6.3), g.uniform(0, 6.3)
+    rot = rotation_truth(cal.alignment.nominal_rad + cal.alignment.deviation_rad[0])
+
+    def field(i: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """True field (spikes not included), temperature and needed range at sample indices ``i``."""
+        x = i.astype(np.float64) * step + 0.0
+        x[i == n - 1] = 1.0
+        amp = 10 ** (0.7 + 4.0 * (1 - np.abs(2 * x - 1)) ** 1.5)
+        phase = 2 * np.pi * (3 * x + u_phase)
+        tilt = 0.6 * np.sin(2 * np.pi * 2 * x + u_tilt)
+        direction = np.stack([np.cos(tilt) * np.cos(phase), np.cos(tilt) * np.sin(phase), np.sin(tilt)], axis=1)
+        b = amp[:, None] * direction
+        temp = 0.0 + 30.0 * np.sin(2 * np.pi * x + u_temp)
+        u = np.abs((b @ rot.T) @ cal.c_eps.T)
+        need = _autorange(u.max(axis=1)[:, None] / cal.sensitivity.min(axis=1)[None, :], 0.9 * prof.digit_max)
+        return b, temp, need
+
+    def range_at(i: np.ndarray) -> np.ndarray:
+        return field(np.maximum(i - 1, 0))[2]     # selected one sample late
+
+    spikes = (8 + g.choice(n - 16, size=saturation_spikes, replace=False)) if saturation_spikes else []
+    spiked: dict[int, np.ndarray] = {}
+    for s in spikes:  # the spike loop of simulate_telemetry, on the few samples it touches
+        for j in (int(s), int(s) + 1):
+            if j < n and j not in spiked:
+                spiked[j] = field(np.array([j]))[0][0]
+        r = int(range_at(np.array([s]))[0])
+        scale = 1.5 * prof.digit_max * cal.sensitivity[r].max() / max(np.abs(spiked[int(s)]).max(), 1e-9)
+        for j in (int(s), int(s) + 1):
+            if j < n:
+                spiked[j] = spiked[j] * scale
+    prev_need = None
+    for lo in range(0, n, block):
+        hi = min(lo + block, n)
+        i = np.arange(lo, hi, dtype=np.int64)
+        b_sc, temp, need = field(i)
+        rng_idx = np.concatenate([[need[0] if prev_need is None else prev_need], need[:-1]])
+        prev_need = need[-1]
+        for j, v in spiked.items():
+            if lo <= j < hi:
+                b_sc[j - lo] = v
+        if noise_nT:
+            b_sc = b_sc + g.normal(0.0, noise_nT, b_sc.shape)
+        t = t0 + i * dt_ns
+        digits, sat = digits_from_field(b_sc, rng_idx, temp, cal, t)
+        yield TelemetrySim(t, rng_idx.astype(np.int64), digits, temp, b_sc, b_sc @ rot.T, sat, cal)
+
+
+def _csv_lines(sim: TelemetrySim, temperature: bool) -> str:
+    """The L0 CSV rows of a block, as :func:`write_l0_csv` writes them."""
+    t = np.char.add(np.datetime_as_string(sim.time_ns.astype("datetime64[ns]"), unit="ns"), "Z")
+    cols = [t.tolist(), sim.range.astype(str).tolist(), *(sim.digits[:, j].astype(str).tolist() for j in range(3))]
+    if temperature:
+        cols.append(np.char.mod("%.3f", sim.temperature_C).tolist())
+    return "\n".join(map(",".join, zip(*cols))) + "\n"
+
+
+def write_l0_stream(path: str | os.PathLike[str], blocks: Iterable[TelemetrySim], temperature: bool = True,
+                    truth: str | os.PathLike[str] | None = None) -> dict[str, Any]:
+    """Write L0 (``.csv`` or ``.cdf``, by suffix) block by block, atomically; memory holds one block.
+
+    The files are those of :func:`write_l0_csv` / :func:`write_l0_cdf` of the whole simulation
+    (the CDF in one data block per variable and block).  ``truth``: also the true field as CSV
+    (``time, bx_sc, by_sc, bz_sc, bx_sensor, by_sensor, bz_sensor``).
+
+    Returns
+    -------
+    dict
+        ``samples``, ``ranges`` (sorted, used), ``saturated`` (count).
+    """
+    from fluxcal.io import atomic_write
+
+    p = Path(path)
+    summary: dict[str, Any] = {"samples": 0, "ranges": set(), "saturated": 0}
+    with contextlib.ExitStack() as stack:
+        tfh = stack.enter_context(atomic_write(truth)) if truth is not None else None
+        if tfh is not None:
+            tfh.write("time,bx_sc,by_sc,bz_sc,bx_sensor,by_sensor,bz_sensor\n")
+        if p.suffix.lower() == ".cdf":
+            out = stack.enter_context(_L0CDFStream(p, temperature))
+        else:
+            fh = stack.enter_context(atomic_write(p))
+            fh.write("time,range,mx,my,mz" + (",temperature_C" if temperature else "") + "\n")
+            out = None
+        for sim in blocks:
+            if out is None:
+                fh.write(_csv_lines(sim, temperature))
+            else:
+                out.write(sim)
+            if tfh is not None:
+                tt = np.char.add(np.datetime_as_string(sim.time_ns.astype("datetime64[ns]"), unit="ns"), "Z")
+                cols = [tt.tolist(), *(np.char.mod("%.9g", a[:, j]).tolist() for a in (sim.b_sc, sim.b_mirror)
+                                       for j in range(3))]
+                tfh.write("\n".join(map(",".join, zip(*cols))) + "\n")
+            summary["samples"] += int(sim.time_ns.size)
+            summary["ranges"] |= set(np.unique(sim.range).tolist())
+            summary["saturated"] += int(sim.saturated.sum())
+    summary["ranges"] = sorted(summary["ranges"])
+    return summary
+
+
+class _L0CDFStream:
+    """The L0 CDF of :func:`write_l0_cdf`, written block by block (see :class:`fluxcal.pipeline.writers.CDFWriter`)."""
+
+    _VARS = (("Epoch", "<i8"), ("digits", "<i4"), ("range", "<i1"), ("temperature_C", "<f8"))
+
+    def __init__(self, path: Path, temperature: bool) -> None:
+        import cdflib
+
+        from fluxcal.io.guard import check_output, register_temporary, temp_stem
+
+        self.path = check_output(path)  # fluxcal.io.guard: never an input, a device, an unasked overwrite
+        self.tmp = path.with_name(f".{temp_stem(path.name)}.{os.getpid()}.part.cdf")
+        register_temporary(self.tmp)
+        self.temperature = temperature
+        self.cdf = cdflib.cdfwrite.CDF(str(self.tmp), cdf_spec={"Majority": "Row_major", "Compressed": False},
+                                       delete=True)
+        self.fh = open(self.tmp, "r+b")
+        self.fh.seek(0, 2)
+        self.blocks: dict[str, list[tuple[int, int, int]]] = {k: [] for k, _ in self._VARS}
+        self.n = 0
+        self.tmin: int | None = None
+        self.tmax: int | None = None
+        self.instrument: str | None = None   # of the blocks written (their calibration's instrument)
+
+    def write(self, sim: TelemetrySim) -> None:
+        from fluxcal.pipeline._time import datetime64_to_tt2000
+        from fluxcal.pipeline.writers import append_block
+
+        k = int(sim.time_ns.size)
+        self.instrument = sim.calibration.instrument
+        tt = datetime64_to_tt2000(np.asarray(sim.time_ns, np.int64).astype("datetime64[ns]"))
+        self.tmin = int(tt.min()) if self.tmin is None else min(self.tmin, int(tt.min()))
+        self.tmax = int(tt.max()) if self.tmax is None else max(self.tmax, int(tt.max()))
+        data = {"Epoch": tt, "digits": sim.digits, "range": sim.range, "temperature_C": sim.temperature_C}
+        for name, dt in self._VARS:
+            if name == "temperature_C" and not self.temperature:
+                continue
+            a = np.ascontiguousarray(np.asarray(data[name]).astype(dt))
+            self.blocks[name].append((self.n, self.n + k - 1, append_block(self.fh, memoryview(a).cast("B"))))
+        self.n += k
+
+    def __enter__(self) -> _L0CDFStream:
+        return self
+
+    def __exit__(self, et, ev, tb) -> None:
+        import contextlib as _c
+
+        with _c.suppress(OSError):
+            self.fh.close()
+        if et is not None:
+            with _c.suppress(OSError):
+                self.tmp.unlink()
+            if issubclass(et, OSError):  # a full disk or a file-size limit: the usual one line
+                from fluxcal.errors import InputError
+
+                raise InputError(str(self.path), None, "room to write the output", f"{ev.strerror or ev}",
+                                 "free disk space or choose another --out") from None
+            return
+        from fluxcal.pipeline.writers import link_blocks
+
+        try:
+            _l0_cdf_header(self.cdf, self.path, self.tmin or 0, self.tmax or 0, None, self.temperature,
+                           self.instrument)
+            with open(self.tmp, "r+b") as f:
+                for name, _dt in self._VARS:
+                    if name in self.cdf.zvars:
+                        link_blocks(self.cdf, f, name, self.blocks[name])
+        except BaseException:
+            self.cdf.close()
+            with _c.suppress(OSError):
+                self.tmp.unlink()
+            raise
+        self.cdf.close()
+        from fluxcal.io.guard import publish
+
+        publish(self.tmp, self.path)  # now, or with the command's other outputs

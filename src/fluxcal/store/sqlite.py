@@ -1,6 +1,7 @@
 """The calibration store: versioned calibration sets with validity intervals and provenance, in SQLite.
 
-Schema (``PRAGMA user_version = 1``)::
+Schema (``PRAGMA user_version = 2``; a version-1 store is read as it is and upgraded in place,
+in one transaction, by its next import)::
 
     calibration_set(id INTEGER PRIMARY KEY AUTOINCREMENT,
                     name TEXT, version INTEGER,              -- UNIQUE(name, version); versions count from 1
@@ -9,22 +10,27 @@ Schema (``PRAGMA user_version = 1``)::
                     valid_from_ns INTEGER NULL, valid_to_ns INTEGER NULL,
                     method TEXT, software_version TEXT, created TEXT, note TEXT)
     document(set_id INTEGER REFERENCES calibration_set(id) ON DELETE CASCADE,
-             kind TEXT CHECK (kind IN ('ground', 'offsets', 'alignment')),
-             content TEXT,            -- the contract JSON, byte for byte as imported
+             kind TEXT CHECK (kind IN ('ground', 'offsets', 'alignment', 'scalar', 'calibration')),
+             content TEXT,            -- the contract JSON, byte for byte as imported (calibration:
+                                      -- fluxcal's CAL.json; an IMAP calibration CDF is stored converted)
              source TEXT, sha256 TEXT,
              PRIMARY KEY (set_id, kind))
 
 A set and its documents are written in one ``BEGIN IMMEDIATE`` transaction, so a crash
 during an import leaves either the whole set or nothing; the database runs in WAL mode
-so readers (pipeline runs) proceed while a writer imports.  Where validity intervals of
-several sets overlap, the most recently imported set wins (the highest id).
+so readers (pipeline runs) proceed while a writer imports.
+
+A set holds any non-empty subset of the kinds (ground RESULT.json, offsets OFFSETS.json for some
+ranges, alignment ALIGNMENT.json, scalar SCALAR.json, or a general calibration of contract
+section 7).  Calibrations layer by kind: for each sample and each kind (offsets: per range) the
+newest valid set holding it applies (:mod:`fluxcal.store.layers`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import hashlib
-import json
 import os
 import sqlite3
 from collections.abc import Iterator
@@ -34,16 +40,22 @@ from pathlib import Path
 from typing import Any
 
 from fluxcal import __version__
+from fluxcal.calibration.documents import DOCUMENTS, check_instrument, parse_json_text, parse_time
 from fluxcal.errors import InputError
 from fluxcal.io import write_text
-from fluxcal.pipeline.calibration import NEVER, CalibrationSet, calibration_from_dicts, parse_time, read_json
+from fluxcal.pipeline.calibration import NEVER, calibration_from_dicts
 from fluxcal.profile import load_profile
 
 __all__ = ["CalibrationStore", "StoredSet"]
 
-SCHEMA_VERSION = 1
-KINDS = ("ground", "offsets", "alignment")
-FILE_NAMES = {"ground": "RESULT.json", "offsets": "OFFSETS.json", "alignment": "ALIGNMENT.json"}
+SCHEMA_VERSION = 2
+#: Store schema versions this code reads (older ones are upgraded by the next import).
+READABLE_VERSIONS = (1, 2)
+#: Seconds to wait for another process's lock on the store before refusing (exit 2).
+LOCK_TIMEOUT_S = 10.0
+KINDS = ("ground", "offsets", "alignment", "scalar", "calibration")
+FILE_NAMES = {"ground": "RESULT.json", "offsets": "OFFSETS.json", "alignment": "ALIGNMENT.json",
+              "scalar": "SCALAR.json", "calibration": "CAL.json"}
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS calibration_set (
@@ -62,7 +74,7 @@ CREATE TABLE IF NOT EXISTS calibration_set (
 );
 CREATE TABLE IF NOT EXISTS document (
     set_id INTEGER NOT NULL REFERENCES calibration_set(id) ON DELETE CASCADE,
-    kind TEXT NOT NULL CHECK (kind IN ('ground', 'offsets', 'alignment')),
+    kind TEXT NOT NULL CHECK (kind IN ('ground', 'offsets', 'alignment', 'scalar', 'calibration')),
     content TEXT NOT NULL,
     source TEXT,
     sha256 TEXT NOT NULL,
@@ -111,22 +123,48 @@ class CalibrationStore:
                              "create one with `fluxcal store import`")
         if create and not self.path.parent.is_dir():
             raise InputError(str(self.path), None, "a store path in an existing folder", "no such folder")
+        from fluxcal.io.limits import check_input_path
+
+        check_input_path(self.path, folder_ok=False)  # a FIFO or a device is no store
+        if self.path.is_dir():
+            raise InputError(str(self.path), None, "a calibration store file", "a folder")
+        sidecars = [Path(f"{self.path}{s}") for s in ("-wal", "-shm", "-journal")]
+        had = {p for p in sidecars if p.exists()}
+        self._db = None
         try:
-            self._db = sqlite3.connect(str(self.path), timeout=30.0, isolation_level=None)
+            self._db = sqlite3.connect(str(self.path), timeout=LOCK_TIMEOUT_S, isolation_level=None)
+            ver = self._db.execute("PRAGMA user_version").fetchone()[0]
+            tables = self._db.execute("SELECT count(*) FROM sqlite_master").fetchone()[0]
+            if ver == 0 and (tables or not create):  # never add our tables to someone else's database
+                raise InputError(str(self.path), None, "a fluxcal calibration store",
+                                 f"an SQLite database without the store's schema ({tables} other objects)",
+                                 "name the store that `fluxcal store import` created")
             self._db.execute("PRAGMA foreign_keys = ON")
             self._db.execute("PRAGMA journal_mode = WAL")
             self._db.execute("PRAGMA synchronous = FULL")
-            ver = self._db.execute("PRAGMA user_version").fetchone()[0]
             if ver == 0:
                 with self._tx():
                     for stmt in _SCHEMA.split(";"):
                         if stmt.strip():
                             self._db.execute(stmt)
                     self._db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
-            elif ver != SCHEMA_VERSION:
+            elif ver not in READABLE_VERSIONS:
                 raise InputError(str(self.path), "schema", f"store schema version {SCHEMA_VERSION}", str(ver))
-        except sqlite3.DatabaseError as exc:
-            raise InputError(str(self.path), None, "an SQLite calibration store", f"{exc}") from None
+            self._version = SCHEMA_VERSION if ver == 0 else int(ver)
+        except BaseException as exc:
+            if self._db is not None:
+                self._db.close()
+            for p in sidecars:  # a refused store is left exactly as it was
+                if p not in had:
+                    p.unlink(missing_ok=True)
+            if isinstance(exc, sqlite3.OperationalError) and "locked" in str(exc):
+                raise InputError(str(self.path), None, "a store no other process holds locked",
+                                 f"{exc} (waited {LOCK_TIMEOUT_S:g} s)",
+                                 "retry when the other process is done") from None
+            if isinstance(exc, sqlite3.DatabaseError):
+                raise InputError(str(self.path), None, "an intact SQLite calibration store", f"{exc}",
+                                 "restore it from a backup or an export") from None
+            raise
 
     def close(self) -> None:
         self._db.close()
@@ -139,56 +177,165 @@ class CalibrationStore:
 
     @contextmanager
     def _tx(self) -> Iterator[sqlite3.Connection]:
-        self._db.execute("BEGIN IMMEDIATE")
+        with self._errors():
+            self._db.execute("BEGIN IMMEDIATE")
         try:
             yield self._db
         except BaseException:
-            self._db.execute("ROLLBACK")
+            with contextlib.suppress(sqlite3.Error):
+                self._db.execute("ROLLBACK")
             raise
-        self._db.execute("COMMIT")
+        with self._errors():
+            self._db.execute("COMMIT")
+
+    @contextmanager
+    def _errors(self) -> Iterator[None]:
+        """Map SQLite failures after opening (a locked or damaged file) to one-line InputErrors."""
+        try:
+            yield
+        except sqlite3.OperationalError as exc:
+            if "locked" in str(exc) or "busy" in str(exc):
+                raise InputError(str(self.path), None, "a store no other process holds locked",
+                                 f"{exc} (waited {LOCK_TIMEOUT_S:g} s)",
+                                 "retry when the other process is done") from None
+            raise InputError(str(self.path), None, "an intact SQLite calibration store", f"{exc}",
+                             "restore it from a backup or an export") from None
+        except sqlite3.DatabaseError as exc:
+            raise InputError(str(self.path), None, "an intact SQLite calibration store", f"{exc}",
+                             "restore it from a backup or an export") from None
+
+    def _q(self, sql: str, args: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
+        with self._errors():
+            return self._db.execute(sql, args).fetchall()
+
+    def _upgrade(self) -> None:
+        """Version 1 -> 2: the document table accepts the kinds scalar and calibration (one transaction)."""
+        if self._version >= SCHEMA_VERSION:
+            return
+        with self._tx() as db:
+            db.execute("ALTER TABLE document RENAME TO document_v1")
+            stmt = _SCHEMA.split("CREATE TABLE IF NOT EXISTS document")[1].split(";")[0]
+            db.execute("CREATE TABLE document" + stmt)
+            db.execute("INSERT INTO document (set_id, kind, content, source, sha256) "
+                       "SELECT set_id, kind, content, source, sha256 FROM document_v1")
+            db.execute("DROP TABLE document_v1")
+            db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+        self._version = SCHEMA_VERSION
 
     # ------------------------------------------------------------------ writing
-    def import_files(self, ground: str | os.PathLike[str], offsets: str | os.PathLike[str],
-                     alignment: str | os.PathLike[str] | None = None, *, name: str | None = None,
+    def import_files(self, ground: str | os.PathLike[str] | None = None, offsets: str | os.PathLike[str] | None = None,
+                     alignment: str | os.PathLike[str] | None = None, *, scalar: str | os.PathLike[str] | None = None,
+                     calibration: str | os.PathLike[str] | None = None, name: str | None = None,
                      valid_from: str | None = None, valid_to: str | None = None, method: str | None = None,
                      note: str | None = None, instrument: str | None = None,
                      _hook: Any = None) -> StoredSet:
-        """Validate the contract's JSON files and store them as a new version of set ``name``.
+        """Validate calibration documents and store them as a new version of set ``name``.
 
-        Validity: ``valid_from``/``valid_to`` (ISO 8601) if given, else those of OFFSETS.json,
-        else open.  The files are parsed into a :class:`CalibrationSet` first, so a malformed
-        file or one of another instrument is refused before anything is written.
+        Parameters
+        ----------
+        ground, offsets, alignment, scalar : path, optional
+            RESULT.json, OFFSETS.json (any subset of the ranges), ALIGNMENT.json, SCALAR.json.
+        calibration : path, optional
+            A general calibration (contract section 7): fluxcal's CAL.json, or IMAP MAG's L1B
+            calibration CDF (stored converted to CAL.json).  Not combined with the documents.
+        valid_from, valid_to : str, optional
+            ISO 8601 UTC; default those of OFFSETS.json, else those of the general calibration, else open.
+
+        Any non-empty subset is accepted.  Each file is read once (a regular file of bounded size:
+        a pipe, an empty file or a file that is not the expected document is refused) and checked
+        against the instrument's profile before anything is written.
         """
-        paths = {"ground": ground, "offsets": offsets, "alignment": alignment}
-        texts: dict[str, str] = {}
-        dicts: dict[str, dict[str, Any]] = {}
-        for k, p in paths.items():
-            if p is None:
-                continue
-            dicts[k] = read_json(p)
-            texts[k] = Path(p).read_text(encoding="utf-8")
-        from fluxcal.pipeline.calibration import _check_instrument
+        from fluxcal.io.bounds import check_documents
+        from fluxcal.io.limits import read_document
 
-        inst = instrument or dicts["ground"].get("instrument") or "selene-lmag"
+        paths = {k: v for k, v in (("ground", ground), ("offsets", offsets), ("alignment", alignment),
+                                   ("scalar", scalar), ("calibration", calibration)) if v is not None}
+        if not paths:
+            raise InputError("store import", None, "at least one of --ground, --offsets, --alignment, --scalar, "
+                             "--calibration", "none given")
+        if "calibration" in paths and len(paths) > 1:
+            raise InputError("--calibration", None, "a general calibration alone in its set (it is complete)",
+                             f"also --{' --'.join(k for k in paths if k != 'calibration')}",
+                             "import the documents as a set of their own")
+        texts: dict[str, str] = {}
+        docs: dict[str, Any] = {}
+        for k, p in paths.items():
+            src = str(p)
+            if k == "calibration":
+                texts[k], docs[k] = _read_calibration(p, instrument)
+                continue
+            data = read_document(p, f"{FILE_NAMES[k]} document")
+            if not data.strip():  # e.g. a shell redirect that produced nothing: never store an empty document
+                raise InputError(src, None, f"a {FILE_NAMES[k]} document", "an empty file")
+            try:
+                text = data.decode("utf-8")
+            except UnicodeDecodeError:
+                raise InputError(src, None, f"a UTF-8 {FILE_NAMES[k]}", "bytes that are not UTF-8") from None
+            docs[k] = DOCUMENTS[k].from_dict(parse_json_text(text, src), src)
+            texts[k] = text
+        inst = instrument or next((getattr(d, "instrument", None) for d in docs.values()
+                                   if getattr(d, "instrument", None)), None)
+        if inst is None:
+            first = next(iter(paths.values()))
+            raise InputError(str(first), "key 'instrument'", "the instrument's profile name", "it is missing",
+                             "pass --instrument")
         profile = load_profile(inst)
-        for k, d in dicts.items():
-            _check_instrument(d, str(paths[k]), profile)
-        od = dicts["offsets"]
-        vf = valid_from if valid_from is not None else od.get("valid_from")
-        vt = valid_to if valid_to is not None else od.get("valid_to")
-        if od.get("valid_from") is None and od.get("valid_to") is None and valid_from is None and valid_to is None:
-            vf = vt = None
+        for k, d in docs.items():
+            check_instrument(d, profile.name, str(paths[k]))
+        dicts = {k: d.to_dict() for k, d in docs.items() if k != "calibration"}
+        check_documents(dicts.get("ground"), dicts.get("offsets"), dicts.get("alignment"),
+                        {k: str(v) for k, v in paths.items()}, profile)
+        for k in ("ground", "offsets"):
+            if k in docs and hasattr(docs[k], "check_bounds"):
+                docs[k].check_bounds(profile)
+        od = dicts.get("offsets") or {}
+        if "offsets" in docs:
+            extra = sorted(set(docs["offsets"].ranges) - set(profile.ranges))
+            if extra:
+                raise InputError(str(paths["offsets"]), f"key 'ranges.{extra[0]}'",
+                                 f"a range of {profile.name} ({', '.join(map(str, sorted(profile.ranges)))})",
+                                 repr(extra[0]))
+        if "scalar" in docs:
+            from fluxcal.store.layers import scalar_matrix
+
+            try:
+                scalar_matrix(docs["scalar"].parameters)
+            except InputError:
+                q = docs["scalar"].parameters
+                raise InputError(str(paths["scalar"]), "key 'parameters.nonorth_*_deg'",
+                                 "non-orthogonality angles with sin²ε_xz + sin²ε_yz < 1",
+                                 f"nonorth_xz_deg {q[7]:g}, nonorth_yz_deg {q[8]:g}") from None
+        cal_vf = cal_vt = None
+        if "calibration" in docs:
+            c = docs["calibration"]
+            cal_vf = None if c.valid_from_ns == NEVER[0] else _iso_ns(c.valid_from_ns)
+            cal_vt = None if c.valid_to_ns == NEVER[1] else _iso_ns(c.valid_to_ns)
+        vf = valid_from if valid_from is not None else (od.get("valid_from") or cal_vf)
+        vt = valid_to if valid_to is not None else (od.get("valid_to") or cal_vt)
         vf_ns = parse_time(vf, "--valid-from", None) if vf is not None else None
         vt_ns = parse_time(vt, "--valid-to", None) if vt is not None else None
         if vf_ns is not None and vt_ns is not None and vt_ns <= vf_ns:
             raise InputError("--valid-to", None, "a time later than --valid-from", f"{vf} .. {vt}")
-        calibration_from_dicts(dicts["ground"], od, dicts.get("alignment"), profile,
-                               {k: str(v) for k, v in paths.items() if v is not None})
-        meth = method or od.get("method") or "ground sensor flips + ground alignment"
-        if dicts.get("alignment") is not None:
-            meth += " + in-flight SAM-C alignment"
+        if "ground" in dicts:  # the documents of this set together build a calibration
+            offs = od if od.get("ranges") else {"ranges": {str(r): _nominal(profile, r) for r in profile.ranges}}
+            calibration_from_dicts(dicts["ground"], {k: v for k, v in offs.items() if k not in ("valid_from",
+                                                                                                 "valid_to")},
+                                   dicts.get("alignment"), profile, {k: str(v) for k, v in paths.items()})
+        if set(docs) >= {"ground", "offsets"}:
+            meth = method or od.get("method") or "ground sensor flips + ground alignment"
+            if "alignment" in docs:
+                meth += " + in-flight SAM-C alignment"
+        elif method:
+            meth = method
+        elif "calibration" in docs:
+            what = "IMAP MAG L1B calibration CDF" if Path(paths["calibration"]).suffix.lower() == ".cdf" else "CAL.json"
+            meth = f"general calibration ({what})"
+        else:
+            meth = " + ".join(f"{k}" + (f" ({od['method']})" if k == "offsets" and od.get("method") else "")
+                              for k in docs) + " only"
         name = name or f"{profile.name}-calibration"
         created = _dt.datetime.now(_dt.UTC).isoformat(timespec="microseconds").replace("+00:00", "Z")
+        self._upgrade()
         with self._tx() as db:
             ver = db.execute("SELECT COALESCE(MAX(version), 0) + 1 FROM calibration_set WHERE name = ?",
                              (name,)).fetchone()[0]
@@ -207,7 +354,9 @@ class CalibrationStore:
     # ------------------------------------------------------------------ reading
     def _row(self, row: tuple[Any, ...]) -> StoredSet:
         sid = int(row[0])
-        docs = self._db.execute("SELECT kind, sha256, source FROM document WHERE set_id = ?", (sid,)).fetchall()
+        docs = self._q("SELECT kind, sha256, source FROM document WHERE set_id = ?", (sid,))
+        order = {k: i for i, k in enumerate(KINDS)}
+        docs = sorted(docs, key=lambda d: order.get(d[0], 99))
         return StoredSet(sid, row[1], int(row[2]), row[3], row[4], row[5], row[6], row[7], row[8], row[9],
                          {k: h for k, h, _ in docs}, {k: s for k, _, s in docs})
 
@@ -220,57 +369,152 @@ class CalibrationStore:
         if instrument:
             q += " WHERE instrument = ?"
             args = (instrument,)
-        return [self._row(r) for r in self._db.execute(q + " ORDER BY id", args).fetchall()]
+        return [self._row(r) for r in self._q(q + " ORDER BY id", args)]
 
     def get(self, set_id: int) -> StoredSet:
         """One set by id."""
-        row = self._db.execute(f"SELECT {self._COLS} FROM calibration_set WHERE id = ?", (int(set_id),)).fetchone()
-        if row is None:
+        rows = self._q(f"SELECT {self._COLS} FROM calibration_set WHERE id = ?", (int(set_id),))
+        if not rows:
             ids = [s.id for s in self.list()]
             raise InputError(str(self.path), f"set {set_id}", f"one of the stored ids {ids}", "no such set")
-        return self._row(row)
+        return self._row(rows[0])
 
     def documents(self, set_id: int) -> dict[str, str]:
-        """The stored JSON texts of a set, by kind."""
+        """The stored JSON texts of a set, by kind (in the order of :data:`KINDS`)."""
         self.get(set_id)
-        return {k: c for k, c in self._db.execute("SELECT kind, content FROM document WHERE set_id = ?",
-                                                  (int(set_id),)).fetchall()}
+        got = dict(self._q("SELECT kind, content FROM document WHERE set_id = ?", (int(set_id),)))
+        return {k: got[k] for k in KINDS if k in got}
 
     def export(self, set_id: int, folder: str | os.PathLike[str]) -> dict[str, Path]:
-        """Write a set's RESULT.json, OFFSETS.json (and ALIGNMENT.json) into ``folder`` (atomically)."""
+        """Write a set's documents (RESULT/OFFSETS/ALIGNMENT/SCALAR.json, CAL.json: those it holds) into ``folder``.
+
+        All or nothing: the files are published together at the end (inside a command-line run
+        by its output session; in library use by a session of this call, which replaces
+        existing files), and a failure leaves none of them.
+        """
+        from fluxcal.io import guard
+
         f = Path(folder)
         if not f.is_dir():
             raise InputError(str(f), None, "an existing output folder", "no such folder", "create it first")
-        out = {}
-        for k, text in self.documents(set_id).items():
-            out[k] = f / FILE_NAMES[k]
-            write_text(out[k], text)
+        texts = self.documents(set_id)
+        out = {k: f / FILE_NAMES[k] for k in texts}
+        if guard.current_session() is not None:
+            for k, text in texts.items():
+                write_text(out[k], text)
+            return out
+        with guard.OutputSession(overwrite=True, defer=True):
+            for k, text in texts.items():
+                write_text(out[k], text)
         return out
 
-    def calibration_set(self, set_id: int) -> CalibrationSet:
-        """A stored set as a :class:`CalibrationSet` with the stored validity and provenance."""
-        s = self.get(set_id)
-        docs = {k: json.loads(v) for k, v in self.documents(set_id).items()}
-        row = self._db.execute("SELECT valid_from_ns, valid_to_ns FROM calibration_set WHERE id = ?",
-                               (int(set_id),)).fetchone()
-        prov = {"label": f"{s.name} v{s.version} (store id {s.id})", "store": str(self.path), "store_id": s.id,
-                "method": s.method, "sha256": s.sha256, "created": s.created}
-        return calibration_from_dicts(docs["ground"], docs["offsets"], docs.get("alignment"),
-                                      load_profile(s.instrument), {k: f"{self.path}#{s.id}/{k}" for k in docs},
-                                      NEVER[0] if row[0] is None else int(row[0]),
-                                      NEVER[1] if row[1] is None else int(row[1]), prov)
+    def layer(self, set_id: int) -> Any:
+        """A stored set as a :class:`fluxcal.store.layers.Layer` (documents parsed and validated)."""
+        from fluxcal.calibration.model import Calibration
+        from fluxcal.store.layers import Layer
 
-    def select(self, instrument: str, t_from_ns: int | None = None,
-               t_to_ns: int | None = None) -> list[CalibrationSet]:
-        """The sets of ``instrument`` whose validity overlaps ``[t_from, t_to)``, in increasing
-        priority (later imports win on overlaps), for :func:`fluxcal.pipeline.apply_file`."""
+        s = self.get(set_id)
+        docs: dict[str, Any] = {}
+        for k, v in self.documents(set_id).items():
+            src = f"{self.path}#{s.id}/{k}"
+            d = parse_json_text(v, src)
+            if k == "calibration":
+                docs[k] = Calibration.from_dict(d, src)
+            else:
+                docs[k] = DOCUMENTS[k].from_dict(d, src).to_dict()
+        if not docs:
+            raise InputError(f"{self.path}#{s.id}", None, "a set with at least one document", "none")
+        row = self._q("SELECT valid_from_ns, valid_to_ns FROM calibration_set WHERE id = ?", (int(set_id),))[0]
+        return Layer(s.id, f"{s.name} v{s.version}", NEVER[0] if row[0] is None else int(row[0]),
+                     NEVER[1] if row[1] is None else int(row[1]), docs)
+
+    def calibration_set(self, set_id: int) -> Any:
+        """A stored set alone, as the pipeline applies it.
+
+        A set with ground and offsets (no scalar calibration): a :class:`CalibrationSet` with the
+        stored validity and provenance (as before layering existed).  Any other set: its layering
+        alone (:func:`fluxcal.store.layers.build_layers`), which must give one segment (a set
+        without a ground or general calibration is refused).
+        """
+        s = self.get(set_id)
+        lay = self.layer(set_id)
+        docs = lay.docs
+        if {"ground", "offsets"} <= set(docs) and "scalar" not in docs:
+            prov = {"label": f"{s.name} v{s.version} (store id {s.id})", "store": str(self.path), "store_id": s.id,
+                    "method": s.method, "sha256": s.sha256, "created": s.created}
+            return calibration_from_dicts(docs["ground"], docs["offsets"], docs.get("alignment"),
+                                          load_profile(s.instrument), {k: f"{self.path}#{s.id}/{k}" for k in docs},
+                                          lay.valid_from_ns, lay.valid_to_ns, prov)
+        from fluxcal.store.layers import build_layers
+
+        return build_layers([lay], load_profile(s.instrument), store=str(self.path)).calibrations[0]
+
+    def layers(self, instrument: str, t_from_ns: int | None = None, t_to_ns: int | None = None,
+               alignment_source: str = "events") -> Any:
+        """The sets of ``instrument`` valid in ``[t_from, t_to)`` layered by kind.
+
+        Returns
+        -------
+        fluxcal.store.layers.Layering
+            Its ``calibrations`` (one per time segment) go to :func:`fluxcal.pipeline.apply_file`;
+            its ``warnings`` and :meth:`~fluxcal.store.layers.Layering.attributes` say which set
+            supplied what.
+        """
+        from fluxcal.store.layers import build_layers
+
         lo = NEVER[0] if t_from_ns is None else int(t_from_ns)
         hi = NEVER[1] if t_to_ns is None else int(t_to_ns)
-        rows = self._db.execute(
+        rows = self._q(
             "SELECT id FROM calibration_set WHERE instrument = ? AND (valid_to_ns IS NULL OR valid_to_ns > ?) "
-            "AND (valid_from_ns IS NULL OR valid_from_ns < ?) ORDER BY id", (instrument, lo, hi)).fetchall()
+            "AND (valid_from_ns IS NULL OR valid_from_ns < ?) ORDER BY id", (instrument, lo, hi))
         if not rows:
             have = sorted({s.instrument for s in self.list()})
             raise InputError(str(self.path), None, f"calibration sets of {instrument!r} for that time",
                              f"none (instruments stored: {have})", "import one with `fluxcal store import`")
-        return [self.calibration_set(r[0]) for r in rows]
+        lays = [self.layer(r[0]) for r in rows]
+        lay = build_layers(lays, load_profile(instrument), alignment_source, store=str(self.path))
+        att = lay.attributes(str(self.path))
+        for c in lay.calibrations:  # the L1 writer takes its global attributes from here
+            c.provenance["l1_attributes"] = att
+        return lay
+
+    def select(self, instrument: str, t_from_ns: int | None = None,
+               t_to_ns: int | None = None) -> list[Any]:
+        """The layered calibrations of ``instrument`` valid in ``[t_from, t_to)``: one per time segment
+        (see :meth:`layers`), for :func:`fluxcal.pipeline.apply_file`."""
+        return self.layers(instrument, t_from_ns, t_to_ns).calibrations
+
+
+def _nominal(profile: Any, r: int) -> dict[str, Any]:
+    from fluxcal.store.layers import _nominal_offsets
+
+    return _nominal_offsets(profile, r)
+
+
+def _iso_ns(ns: int) -> str:
+    from fluxcal.store.layers import format_time
+
+    return format_time(ns)
+
+
+def _read_calibration(path: str | os.PathLike[str], instrument: str | None) -> tuple[str, Any]:
+    """(CAL.json text, Calibration) of a general calibration file: IMAP's calibration CDF or CAL.json."""
+    from fluxcal.calibration.imap import is_imap_calibration_cdf
+    from fluxcal.calibration.model import Calibration
+    from fluxcal.io.limits import check_input_path, read_document
+
+    p = Path(path)
+    check_input_path(p, "--calibration", folder_ok=False)
+    if p.is_file() and is_imap_calibration_cdf(p):
+        cal = Calibration.from_imap_cdf(p, instrument or "imap-mag")
+        return cal.to_json(), cal
+    data = read_document(p, "calibration file (CAL.json or IMAP calibration CDF)")
+    if not data.strip():
+        raise InputError(str(p), None, "a calibration file (CAL.json or IMAP calibration CDF)", "an empty file")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise InputError(str(p), None, "fluxcal's CAL.json (UTF-8 JSON) or IMAP's calibration CDF",
+                         "bytes that are neither") from None
+    cal = Calibration.from_dict(parse_json_text(text, str(p)), str(p))
+    return text, cal

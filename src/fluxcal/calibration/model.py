@@ -1,0 +1,1053 @@
+"""The instrument-agnostic calibration model of a fluxgate magnetometer (issue 12, contract §7).
+
+A :class:`Calibration` holds, for one instrument and one validity interval, one
+:class:`SensorCalibration` per sensor; each has one :class:`RangeCalibration` per calibrated
+range and an ordered chain of :class:`RotationStage` frame rotations.
+
+Math (per sample ``i`` of sensor ``s`` in range ``r``; counts ``c`` (3,) need not be integers)::
+
+    c'   = c · rescale_i                               per-sample count rescaling (e.g. a compression width)
+    ΔT   = T − T_ref                                   (0 without a temperature model, or a bad temperature)
+    g    = gain ⊙ (1 + gain_slope ΔT)                  nT/count along the sensor's own axes
+    o_b  = offset_before + offset_before_slope ΔT      nT, or counts when offset_before_unit == "counts"
+    u    = g ⊙ c' − o_b          (unit "nT")           nT on the sensor's own, non-orthogonal axes
+    u    = g ⊙ (c' − o_b)        (unit "counts")
+    B_0  = Mx u + offset_after                         the sensor's orthogonal frame (``frame``), nT
+    B_k  = M_k(t) B_(k−1)                              stage k of the rotation chain (k = 1..K)
+    t_out = t_in + round(time_shift_s · 1e9) ns
+
+A rotation stage is a fixed matrix or a time series of rotations interpolated by spherical linear
+interpolation (the nearest key holds before the first / after the last), ``kind``:
+
+* ``"matrix"``: ``M`` given directly (no angle uncertainty);
+* ``"euler-eq12"``: ``M = R(α, β, γ)`` of the seed paper's eq. (12) (``R1(γ) R2(β) R3(α)``);
+* ``"euler-eq12-transposed"``: ``M = R(α, β, γ)ᵀ`` — SELENE's sensor-mirror → spacecraft stage,
+  ``B_sc = Rᵀ B_mirror`` with ``R`` mapping spacecraft → magnetometer frame.
+
+For the Euler kinds the key rotations are slerped and the angles of the interpolated rotation
+carry the stage's angle sigmas (interpolated linearly in time).
+
+Uncertainty (first order; every covariance optional, zero when absent)::
+
+    Σ_u  = diag(w) Σ_gain diag(w) · (1 + gain_slope ΔT)² + Σ_ob' + diag((g · rescale · q)² / 12)
+           w = c' (unit nT) or c' − o_b (unit counts);  Σ_ob' = Σ_ob (nT) or diag(g) Σ_ob diag(g) (counts)
+           q = quantization_counts (the count step of the ADC: 1 digit for SELENE, 0 to leave it out)
+    Σ_0  = Mx Σ_u Mxᵀ + J_M Σ_M J_Mᵀ + Σ_offset_after,     J_M[p, 3p + j] = u_j   (Σ_M: row-major Mx elements)
+    Σ_k  = M_k Σ_(k−1) M_kᵀ + Σ_a σ_a² (∂M_k/∂a B_(k−1)) (∂M_k/∂a B_(k−1))ᵀ
+
+The reported sigmas are the square roots of the diagonals (nT).  The *total* sigma adds the
+sensor's white noise level ``noise_level_nT`` (per component) in quadrature.
+
+Frames and signs: ``Mx`` maps the sensor's axis readings to its orthogonal frame; the rotation
+chain maps that frame onward (names in ``RotationStage.from_frame`` / ``to_frame``).  Angles are
+radians; times int64 ns since 1970 (UTC).
+
+:meth:`Calibration.apply` is the plain-numpy reference of this math (full covariance matrices);
+the telemetry pipeline's fused kernel (:mod:`fluxcal.pipeline.chain`) implements the same and is
+tested against it.  ``to_dict``/``to_json`` write fluxcal's calibration file (``CAL.json``,
+``"format": "fluxcal-calibration"``), ``from_dict``/``from_json`` read it back exactly.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fluxcal.errors import InputError
+
+__all__ = [
+    "FORMAT",
+    "FORMAT_VERSION",
+    "NEVER",
+    "OFFSET_UNITS",
+    "ROTATION_KINDS",
+    "TEMPERATURE_LIMITS_C",
+    "Calibration",
+    "RangeCalibration",
+    "RotationStage",
+    "SensorCalibration",
+    "quaternion_slerp",
+]
+
+FORMAT = "fluxcal-calibration"
+FORMAT_VERSION = 1
+#: Open validity bounds (int64 ns since 1970).
+NEVER = (int(np.iinfo(np.int64).min), int(np.iinfo(np.int64).max))
+OFFSET_UNITS = ("nT", "counts")
+ROTATION_KINDS = ("matrix", "euler-eq12", "euler-eq12-transposed")
+#: A temperature outside these limits (°C) is implausible: no temperature correction, TEMPERATURE_BAD.
+TEMPERATURE_LIMITS_C = (-150.0, 150.0)
+
+_SRC = "calibration"
+
+
+# --------------------------------------------------------------------------- validation helpers
+def _arr(value: Any, shape: tuple[int, ...], name: str, src: str = _SRC, finite: bool = True) -> NDArray[np.float64]:
+    try:
+        a = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(src, name, f"a numeric array of shape {shape}", repr(value)[:60]) from None
+    if a.shape != shape:
+        raise InputError(src, name, f"shape {shape}", str(a.shape))
+    if finite and not np.all(np.isfinite(a)):
+        raise InputError(src, name, "finite numbers", "NaN or infinity")
+    a.setflags(write=False)
+    return a
+
+
+def _opt_cov(value: Any, n: int, name: str, src: str = _SRC) -> NDArray[np.float64] | None:
+    if value is None:
+        return None
+    a = np.array(value, dtype=np.float64) if not isinstance(value, np.ndarray) else np.asarray(value, np.float64)
+    if a.shape == (n,):  # sigmas: a diagonal covariance
+        a = np.diag(a ** 2)
+    a = _arr(a, (n, n), name, src)
+    if not np.allclose(a, a.T, rtol=1e-9, atol=1e-300):
+        raise InputError(src, name, "a symmetric covariance matrix", "an asymmetric matrix")
+    if np.any(np.diag(a) < 0):
+        raise InputError(src, name, "non-negative variances on the diagonal", "a negative variance")
+    return a
+
+
+def _time_ns(value: Any, src: str, where: str, default: int) -> int:
+    """``None`` -> default; int ns; or an ISO 8601 UTC string."""
+    if value is None:
+        return default
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+        return int(value)
+    if isinstance(value, str):
+        s = value.strip()
+        for suffix in ("Z", "z", "+00:00"):
+            if s.endswith(suffix):
+                s = s[: -len(suffix)]
+        try:
+            t = np.datetime64(s, "ns")
+        except ValueError:
+            raise InputError(src, where, "an ISO 8601 UTC time such as 2008-01-01T00:00:00Z", repr(value)) from None
+        if np.isnat(t):
+            raise InputError(src, where, "an ISO 8601 UTC time", repr(value))
+        return int(t.astype(np.int64))
+    raise InputError(src, where, "an ISO 8601 UTC time string, int64 ns or null", repr(value)[:60])
+
+
+def _iso(t_ns: int, open_value: int) -> str | None:
+    if t_ns == open_value:
+        return None
+    return str(np.datetime_as_string(np.datetime64(int(t_ns), "ns"), unit="ns")) + "Z"
+
+
+def _cov_list(a: NDArray[np.float64] | None) -> list[list[float]] | None:
+    return None if a is None else a.tolist()
+
+
+# --------------------------------------------------------------------------- Euler rotation (eq. 12)
+def _euler(angles: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """R(α, β, γ) of eq. (12) and ∂R/∂(α, β, γ), batched: (..., 3) -> (..., 3, 3), (..., 3, 3, 3)."""
+    from fluxcal.geometry import rotation_and_derivatives
+
+    r, d = rotation_and_derivatives(angles)
+    return np.asarray(r, float), np.asarray(d, float)
+
+
+def _euler_angles(m: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Inverse of eq. (12), batched (|β| < π/2): (..., 3, 3) -> (..., 3) rad."""
+    from fluxcal.geometry import rotation_angles_batch
+
+    return np.asarray(rotation_angles_batch(m), float)
+
+
+def _quat_from_matrix(m: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Unit quaternions (x, y, z, w) of rotation matrices (..., 3, 3) (scipy's convention: ``v' = M v``)."""
+    from scipy.spatial.transform import Rotation
+
+    a = np.asarray(m, float)
+    return Rotation.from_matrix(a.reshape(-1, 3, 3)).as_quat().reshape(*a.shape[:-2], 4)
+
+
+def _matrix_from_quat(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    x, y, z, w = (q[..., k] for k in range(4))
+    m = np.empty((*q.shape[:-1], 3, 3))
+    m[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    m[..., 0, 1] = 2 * (x * y - z * w)
+    m[..., 0, 2] = 2 * (x * z + y * w)
+    m[..., 1, 0] = 2 * (x * y + z * w)
+    m[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    m[..., 1, 2] = 2 * (y * z - x * w)
+    m[..., 2, 0] = 2 * (x * z - y * w)
+    m[..., 2, 1] = 2 * (y * z + x * w)
+    m[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return m
+
+
+def quaternion_slerp(q0: ArrayLike, q1: ArrayLike, f: ArrayLike) -> NDArray[np.float64]:
+    """Spherical linear interpolation of unit quaternions (shortest arc), batched.
+
+    Parameters
+    ----------
+    q0, q1 : array_like, shape (..., 4)
+        Unit quaternions (x, y, z, w).
+    f : array_like, shape (...)
+        Fraction in [0, 1] (0 gives ``q0``).
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+        The half angle is computed as ``atan2(|q1 − d q0|, d)`` (accurate for tiny angles).
+    """
+    a = np.asarray(q0, float)
+    b = np.asarray(q1, float)
+    t = np.asarray(f, float)[..., None]
+    d = np.sum(a * b, axis=-1, keepdims=True)
+    b = np.where(d < 0, -b, b)
+    d = np.abs(d)
+    perp = np.linalg.norm(b - d * a, axis=-1, keepdims=True)
+    om = np.arctan2(perp, d)
+    small = om < 1e-12
+    so = np.where(small, 1.0, np.sin(om))
+    w0 = np.where(small, 1.0 - t, np.sin((1.0 - t) * om) / so)
+    w1 = np.where(small, t, np.sin(t * om) / so)
+    q = w0 * a + w1 * b
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+# --------------------------------------------------------------------------- range
+@dataclass(frozen=True, eq=False)
+class RangeCalibration:
+    """Calibration of one sensor in one range.
+
+    Attributes
+    ----------
+    matrix : ndarray, shape (3, 3)
+        ``Mx``: gain-corrected axis readings (nT) -> the sensor's orthogonal frame (SELENE: Cε⁻¹).
+    gain : ndarray, shape (3,), nT/count
+        Diagonal gain (SELENE: the sensitivities A; 1 for an instrument whose matrix carries the scale).
+    offset_before : ndarray, shape (3,)
+        Subtracted before the matrix, in ``offset_before_unit`` (``"nT"``: after the gain; ``"counts"``:
+        from the rescaled counts, before the gain).
+    offset_before_unit : {"nT", "counts"}
+    offset_after : ndarray, shape (3,), nT
+        Added after the matrix (orthogonal frame).
+    temperature_reference_C : float or None
+        Reference of the linear temperature model; None: no temperature terms.
+    gain_slope_per_C : ndarray, shape (3,), 1/°C
+        Relative gain slope.
+    offset_before_slope_per_C : ndarray, shape (3,), (unit of offset_before)/°C
+    gain_cov : ndarray (3, 3) or None, (nT/count)²
+    offset_before_cov : ndarray (3, 3) or None
+    matrix_cov : ndarray (9, 9) or None
+        Covariance of the row-major elements of ``matrix``.
+    offset_after_cov : ndarray (3, 3) or None, nT²
+    quantization_counts : float
+        ADC step in counts whose uniform-rounding variance ``(g · rescale · step)² / 12`` enters Σ_u
+        (1 for SELENE's digits; 0 to leave quantization out).
+    """
+
+    matrix: NDArray[np.float64]
+    gain: NDArray[np.float64] = field(default_factory=lambda: np.ones(3))
+    offset_before: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    offset_before_unit: str = "nT"
+    offset_after: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    temperature_reference_C: float | None = None
+    gain_slope_per_C: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    offset_before_slope_per_C: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    gain_cov: NDArray[np.float64] | None = None
+    offset_before_cov: NDArray[np.float64] | None = None
+    matrix_cov: NDArray[np.float64] | None = None
+    offset_after_cov: NDArray[np.float64] | None = None
+    quantization_counts: float = 0.0
+
+    def __post_init__(self) -> None:
+        s = object.__setattr__
+        s(self, "matrix", _arr(self.matrix, (3, 3), "matrix"))
+        if abs(np.linalg.det(self.matrix)) < 1e-300:
+            raise InputError(_SRC, "matrix", "an invertible 3x3 matrix", "a singular matrix")
+        for k in ("gain", "offset_before", "offset_after", "gain_slope_per_C", "offset_before_slope_per_C"):
+            s(self, k, _arr(getattr(self, k), (3,), k))
+        if self.offset_before_unit not in OFFSET_UNITS:
+            raise InputError(_SRC, "offset_before_unit", "'nT' or 'counts'", repr(self.offset_before_unit))
+        if self.temperature_reference_C is not None:
+            t = self.temperature_reference_C
+            if isinstance(t, bool) or not isinstance(t, (int, float, np.floating)) or not math.isfinite(float(t)):
+                raise InputError(_SRC, "temperature_reference_C", "a finite temperature in °C or None", repr(t))
+            s(self, "temperature_reference_C", float(t))
+        for k, n in (("gain_cov", 3), ("offset_before_cov", 3), ("matrix_cov", 9), ("offset_after_cov", 3)):
+            s(self, k, _opt_cov(getattr(self, k), n, k))
+        q = self.quantization_counts
+        if isinstance(q, bool) or not isinstance(q, (int, float, np.floating)) or not (float(q) >= 0):
+            raise InputError(_SRC, "quantization_counts", "a count step >= 0", repr(q))
+        s(self, "quantization_counts", float(q))
+
+    @property
+    def has_temperature_model(self) -> bool:
+        return self.temperature_reference_C is not None
+
+    @property
+    def has_covariance(self) -> bool:
+        return any(getattr(self, k) is not None for k in ("gain_cov", "offset_before_cov", "matrix_cov",
+                                                         "offset_after_cov")) or self.quantization_counts > 0
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready content (plain lists; exact float round trip)."""
+        d: dict[str, Any] = {"gain": self.gain.tolist(), "matrix": self.matrix.tolist(),
+                             "offset_before": self.offset_before.tolist(),
+                             "offset_before_unit": self.offset_before_unit,
+                             "offset_after": self.offset_after.tolist()}
+        if self.has_temperature_model:
+            d["temperature_model"] = {"reference_C": self.temperature_reference_C,
+                                      "gain_slope_per_C": self.gain_slope_per_C.tolist(),
+                                      "offset_before_slope_per_C": self.offset_before_slope_per_C.tolist()}
+        cov = {k: _cov_list(getattr(self, f"{k}_cov")) for k in ("gain", "offset_before", "matrix", "offset_after")}
+        cov = {k: v for k, v in cov.items() if v is not None}
+        if cov:
+            d["covariance"] = cov
+        d["quantization_counts"] = self.quantization_counts
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], src: str = _SRC, where: str = "range") -> RangeCalibration:
+        """Inverse of :meth:`to_dict` (InputError naming the key on bad content)."""
+        if not isinstance(d, Mapping):
+            raise InputError(src, where, "an object", type(d).__name__)
+        if "matrix" not in d:
+            raise InputError(src, f"{where}.matrix", "this key to be present", "it is missing")
+        tm = d.get("temperature_model")
+        cov = d.get("covariance") or {}
+        if not isinstance(cov, Mapping):
+            raise InputError(src, f"{where}.covariance", "an object", type(cov).__name__)
+        if tm is not None and not isinstance(tm, Mapping):
+            raise InputError(src, f"{where}.temperature_model", "an object or null", type(tm).__name__)
+        try:
+            return cls(
+                matrix=_arr(d["matrix"], (3, 3), f"{where}.matrix", src),
+                gain=_arr(d.get("gain", [1.0, 1.0, 1.0]), (3,), f"{where}.gain", src),
+                offset_before=_arr(d.get("offset_before", [0.0] * 3), (3,), f"{where}.offset_before", src),
+                offset_before_unit=str(d.get("offset_before_unit", "nT")),
+                offset_after=_arr(d.get("offset_after", [0.0] * 3), (3,), f"{where}.offset_after", src),
+                temperature_reference_C=None if tm is None else tm.get("reference_C"),
+                gain_slope_per_C=_arr((tm or {}).get("gain_slope_per_C", [0.0] * 3), (3,),
+                                      f"{where}.temperature_model.gain_slope_per_C", src),
+                offset_before_slope_per_C=_arr((tm or {}).get("offset_before_slope_per_C", [0.0] * 3), (3,),
+                                               f"{where}.temperature_model.offset_before_slope_per_C", src),
+                gain_cov=_opt_cov(cov.get("gain"), 3, f"{where}.covariance.gain", src),
+                offset_before_cov=_opt_cov(cov.get("offset_before"), 3, f"{where}.covariance.offset_before", src),
+                matrix_cov=_opt_cov(cov.get("matrix"), 9, f"{where}.covariance.matrix", src),
+                offset_after_cov=_opt_cov(cov.get("offset_after"), 3, f"{where}.covariance.offset_after", src),
+                quantization_counts=d.get("quantization_counts", 0.0),
+            )
+        except InputError as exc:
+            if exc.source == _SRC and src != _SRC:
+                raise InputError(src, f"{where}.{exc.where}", exc.expected, exc.found) from None
+            raise
+
+
+# --------------------------------------------------------------------------- rotation stage
+@dataclass(frozen=True, eq=False)
+class RotationStage:
+    """One stage of the frame-rotation chain: ``B_out = M(t) B_in``.
+
+    Attributes
+    ----------
+    name : str
+        e.g. ``"sensor-mirror -> spacecraft"``.
+    from_frame, to_frame : str
+    kind : {"matrix", "euler-eq12", "euler-eq12-transposed"}
+        How ``M`` is given (see the module docstring).
+    times_ns : ndarray, shape (K,), int64
+        Key times (K = 1: a fixed rotation; its time is unused).
+    matrices : ndarray, shape (K, 3, 3)
+        ``M`` at each key (proper rotations); for the Euler kinds computed from ``angles_rad``.
+    angles_rad : ndarray, shape (K, 3), rad, or None
+        (α, β, γ) of eq. (12) at each key (Euler kinds).
+    angle_sigma_rad : ndarray, shape (K, 3), rad
+        One-sigma of the angles (Euler kinds; zeros otherwise), interpolated linearly in time.
+    valid_from_ns, valid_to_ns : ndarray, shape (K,), int64
+        Validity of each key (open bounds :data:`NEVER`); samples outside all are flagged
+        OUTSIDE_VALIDITY when ``restricted``.
+    restricted : bool
+    """
+
+    name: str
+    from_frame: str
+    to_frame: str
+    kind: str
+    times_ns: NDArray[np.int64]
+    matrices: NDArray[np.float64]
+    angles_rad: NDArray[np.float64] | None = None
+    angle_sigma_rad: NDArray[np.float64] | None = None
+    valid_from_ns: NDArray[np.int64] | None = None
+    valid_to_ns: NDArray[np.int64] | None = None
+    restricted: bool = False
+
+    def __post_init__(self) -> None:
+        s = object.__setattr__
+        if self.kind not in ROTATION_KINDS:
+            raise InputError(_SRC, f"rotation {self.name!r} kind", f"one of {', '.join(ROTATION_KINDS)}",
+                             repr(self.kind))
+        t = np.asarray(self.times_ns, dtype=np.int64).reshape(-1)
+        k = t.size
+        if k == 0:
+            raise InputError(_SRC, f"rotation {self.name!r} times", "at least one key", "none")
+        if k > 1 and np.any(np.diff(t) <= 0):
+            raise InputError(_SRC, f"rotation {self.name!r} times", "strictly increasing key times", "unsorted")
+        t.setflags(write=False)
+        s(self, "times_ns", t)
+        if self.kind == "matrix":
+            m = _arr(self.matrices, (k, 3, 3), f"rotation {self.name!r} matrices")
+            s(self, "angles_rad", None)
+            sig = np.zeros((k, 3))
+        else:
+            a = _arr(self.angles_rad, (k, 3), f"rotation {self.name!r} angles_rad")
+            s(self, "angles_rad", a)
+            r, _ = _euler(a)
+            m = np.swapaxes(r, -1, -2) if self.kind == "euler-eq12-transposed" else r
+            m = np.ascontiguousarray(m)
+            m.setflags(write=False)
+            sig = np.zeros((k, 3)) if self.angle_sigma_rad is None else np.abs(np.asarray(self.angle_sigma_rad, float))
+        for j in range(k):
+            mm = m[j]
+            if not (np.allclose(mm @ mm.T, np.eye(3), atol=1e-9) and np.linalg.det(mm) > 0):
+                raise InputError(_SRC, f"rotation {self.name!r} key {j}", "a proper rotation matrix",
+                                 "a matrix that is not orthonormal with determinant +1")
+        s(self, "matrices", m)
+        s(self, "angle_sigma_rad", _arr(sig, (k, 3), f"rotation {self.name!r} angle_sigma_rad"))
+        vf = np.full(k, NEVER[0], np.int64) if self.valid_from_ns is None else np.asarray(self.valid_from_ns, np.int64)
+        vt = np.full(k, NEVER[1], np.int64) if self.valid_to_ns is None else np.asarray(self.valid_to_ns, np.int64)
+        if vf.shape != (k,) or vt.shape != (k,):
+            raise InputError(_SRC, f"rotation {self.name!r} validity", f"{k} intervals", f"{vf.shape}, {vt.shape}")
+        vf.setflags(write=False)
+        vt.setflags(write=False)
+        s(self, "valid_from_ns", vf)
+        s(self, "valid_to_ns", vt)
+        s(self, "restricted", bool(self.restricted))
+
+    # ---- constructors
+    @classmethod
+    def fixed(cls, matrix: ArrayLike, name: str = "rotation", from_frame: str = "sensor",
+              to_frame: str = "output") -> RotationStage:
+        """A fixed rotation matrix (``B_out = matrix @ B_in``), no uncertainty."""
+        return cls(name, from_frame, to_frame, "matrix", np.zeros(1, np.int64), np.asarray(matrix, float)[None])
+
+    @classmethod
+    def euler(cls, angles_rad: ArrayLike, sigma_rad: ArrayLike | None = None, times_ns: ArrayLike | None = None,
+              transposed: bool = True, name: str = "sensor-mirror -> spacecraft", from_frame: str = "sensor-mirror",
+              to_frame: str = "spacecraft", valid_from_ns: ArrayLike | None = None,
+              valid_to_ns: ArrayLike | None = None, restricted: bool = False) -> RotationStage:
+        """Euler angles of eq. (12), one key (shape (3,)) or a series (shape (K, 3) with ``times_ns``)."""
+        a = np.atleast_2d(np.asarray(angles_rad, float))
+        t = np.zeros(a.shape[0], np.int64) if times_ns is None else np.asarray(times_ns, np.int64).reshape(-1)
+        sig = None if sigma_rad is None else np.atleast_2d(np.asarray(sigma_rad, float))
+        kind = "euler-eq12-transposed" if transposed else "euler-eq12"
+        return cls(name, from_frame, to_frame, kind, t, np.zeros((a.shape[0], 3, 3)), a, sig,
+                   None if valid_from_ns is None else np.asarray(valid_from_ns, np.int64),
+                   None if valid_to_ns is None else np.asarray(valid_to_ns, np.int64), restricted)
+
+    # ---- properties
+    @property
+    def n_keys(self) -> int:
+        return int(self.times_ns.size)
+
+    @property
+    def is_constant(self) -> bool:
+        return self.n_keys == 1
+
+    @property
+    def is_euler(self) -> bool:
+        return self.kind != "matrix"
+
+    @property
+    def transposed(self) -> bool:
+        return self.kind == "euler-eq12-transposed"
+
+    @property
+    def has_sigma(self) -> bool:
+        return bool(np.any(self.angle_sigma_rad > 0))
+
+    # ---- evaluation
+    def interpolate(self, t_ns: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64] | None,
+                                                    NDArray[np.float64]]:
+        """The rotation at each time (slerp between keys, nearest key outside them).
+
+        Returns
+        -------
+        m : ndarray, shape (N, 3, 3)
+            ``M(t)``.
+        dm : ndarray, shape (N, 3, 3, 3) or None
+            ``∂M/∂(α, β, γ)`` at the interpolated rotation's angles (Euler kinds), derivative index first.
+        sigma : ndarray, shape (N, 3), rad
+            Angle sigmas interpolated linearly in time.
+        """
+        t = np.asarray(t_ns, np.int64).reshape(-1)
+        n = t.size
+        if self.is_constant:
+            m = np.broadcast_to(self.matrices[0], (n, 3, 3))
+            sig = np.broadcast_to(self.angle_sigma_rad[0], (n, 3))
+            if not self.is_euler:
+                return m.copy(), None, sig.copy()
+            ang = np.broadcast_to(self.angles_rad[0], (n, 3))
+        else:
+            key = (self.times_ns - self.times_ns[0]).astype(np.float64)
+            tq = np.clip((t - self.times_ns[0]).astype(np.float64), key[0], key[-1])
+            j = np.clip(np.searchsorted(key, tq, side="right") - 1, 0, key.size - 2)
+            f = (tq - key[j]) / (key[j + 1] - key[j])
+            base = np.swapaxes(self.matrices, -1, -2) if self.transposed else self.matrices
+            qk = _quat_from_matrix(base)
+            mq = _matrix_from_quat(quaternion_slerp(qk[j], qk[j + 1], f))
+            s0, s1 = self.angle_sigma_rad[j], self.angle_sigma_rad[j + 1]
+            sig = s0 + (s1 - s0) * f[:, None]
+            if not self.is_euler:
+                return mq, None, sig
+            ang = _euler_angles(mq)
+        r, d = _euler(np.asarray(ang))
+        if self.transposed:
+            return np.swapaxes(r, -1, -2).copy(), np.swapaxes(d, -1, -2).copy(), np.asarray(sig).copy()
+        return r, d, np.asarray(sig).copy()
+
+    def outside(self, t_ns: ArrayLike) -> NDArray[np.bool_]:
+        """Samples outside every key's validity interval (all False unless ``restricted``)."""
+        t = np.asarray(t_ns, np.int64).reshape(-1)
+        if not self.restricted:
+            return np.zeros(t.shape, bool)
+        inside = np.zeros(t.shape, bool)
+        for lo, hi in zip(self.valid_from_ns, self.valid_to_ns):
+            inside |= (t >= lo) & (t < hi)
+        return ~inside
+
+    def to_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"name": self.name, "from": self.from_frame, "to": self.to_frame, "kind": self.kind,
+                             "times": None if self.is_constant else [_iso(int(x), NEVER[0] - 1) for x in self.times_ns]}
+        if self.is_euler:
+            d["angles_rad"] = self.angles_rad.tolist()
+            d["angle_sigma_rad"] = self.angle_sigma_rad.tolist()
+        else:
+            d["matrices"] = self.matrices.tolist()
+        d["valid_from"] = [_iso(int(x), NEVER[0]) for x in self.valid_from_ns]
+        d["valid_to"] = [_iso(int(x), NEVER[1]) for x in self.valid_to_ns]
+        d["restricted"] = self.restricted
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], src: str = _SRC, where: str = "rotation") -> RotationStage:
+        if not isinstance(d, Mapping):
+            raise InputError(src, where, "an object", type(d).__name__)
+        kind = d.get("kind")
+        if kind not in ROTATION_KINDS:
+            raise InputError(src, f"{where}.kind", f"one of {', '.join(ROTATION_KINDS)}", repr(kind))
+        times = d.get("times")
+        if times is not None and not isinstance(times, list):
+            raise InputError(src, f"{where}.times", "a list of ISO 8601 times or null", repr(times)[:60])
+        body = d.get("angles_rad") if kind != "matrix" else d.get("matrices")
+        if not isinstance(body, list) or not body:
+            key = "angles_rad" if kind != "matrix" else "matrices"
+            raise InputError(src, f"{where}.{key}", "a non-empty list", repr(body)[:60])
+        k = len(body)
+        t = np.zeros(k, np.int64) if times is None else np.array(
+            [_time_ns(x, src, f"{where}.times[{i}]", 0) for i, x in enumerate(times)], np.int64)
+        if t.size != k:
+            raise InputError(src, f"{where}.times", f"{k} times (one per key)", str(t.size))
+
+        def bounds(key: str, default: int) -> NDArray[np.int64]:
+            v = d.get(key)
+            if v is None:
+                return np.full(k, default, np.int64)
+            if not isinstance(v, list) or len(v) != k:
+                raise InputError(src, f"{where}.{key}", f"a list of {k} times or nulls", repr(v)[:60])
+            return np.array([_time_ns(x, src, f"{where}.{key}[{i}]", default) for i, x in enumerate(v)], np.int64)
+
+        name = str(d.get("name", "rotation"))
+        try:
+            if kind == "matrix":
+                return cls(name, str(d.get("from", "")), str(d.get("to", "")), kind, t,
+                           _arr(body, (k, 3, 3), f"{where}.matrices", src), None, None,
+                           bounds("valid_from", NEVER[0]), bounds("valid_to", NEVER[1]), bool(d.get("restricted")))
+            sig = d.get("angle_sigma_rad")
+            return cls(name, str(d.get("from", "")), str(d.get("to", "")), kind, t, np.zeros((k, 3, 3)),
+                       _arr(body, (k, 3), f"{where}.angles_rad", src),
+                       None if sig is None else _arr(sig, (k, 3), f"{where}.angle_sigma_rad", src),
+                       bounds("valid_from", NEVER[0]), bounds("valid_to", NEVER[1]), bool(d.get("restricted")))
+        except InputError as exc:
+            if exc.source == _SRC and src != _SRC:
+                raise InputError(src, f"{where}: {exc.where}", exc.expected, exc.found) from None
+            raise
+
+
+# --------------------------------------------------------------------------- sensor
+@dataclass(frozen=True, eq=False)
+class SensorCalibration:
+    """Calibration of one sensor: per-range terms, count scaling, time shift and frame chain.
+
+    Attributes
+    ----------
+    name : str
+        e.g. ``"MGF-S"``, ``"MAGo"``.
+    ranges : dict of int to RangeCalibration
+        Calibrated ranges (a valid range not in it is *uncalibrated*: NaN and UNCALIBRATED_RANGE).
+    n_ranges : int
+        Number of valid range numbers ``0..n_ranges-1`` (a range beyond: INVALID_RANGE).
+    adc_bits : int or None
+        ADC width; sets the default count limits ``−2^(bits−1) .. 2^(bits−1) − 1``.
+    count_min, count_max : float
+        Raw-count limits (before rescaling): a component at a limit is SATURATED, beyond it
+        INVALID_DIGITS.
+    integer_counts : bool
+        Whether raw counts must be integers (non-integer counts: INVALID_DIGITS); False where the
+        instrument's scaling produces fractional counts.
+    time_shift_s : float
+        Added to the sample times (``round(time_shift_s · 1e9)`` ns).
+    frame : str
+        Name of the orthogonal frame after ``Mx`` (the L1 ``*_sensor`` components).
+    rotations : tuple of RotationStage
+        Ordered frame chain applied after ``Mx``.
+    noise_level_nT : float
+        White noise per component (the profile's ``noise_level_nT``), added in quadrature to give
+        the total sigma.
+    """
+
+    name: str
+    ranges: dict[int, RangeCalibration]
+    n_ranges: int | None = None
+    adc_bits: int | None = 16
+    count_min: float | None = None
+    count_max: float | None = None
+    integer_counts: bool = True
+    time_shift_s: float = 0.0
+    frame: str = "sensor"
+    rotations: tuple[RotationStage, ...] = ()
+    noise_level_nT: float = 0.0
+
+    def __post_init__(self) -> None:
+        s = object.__setattr__
+        if not isinstance(self.ranges, Mapping):
+            raise InputError(_SRC, f"sensor {self.name!r} ranges", "a mapping of range number to RangeCalibration",
+                             type(self.ranges).__name__)
+        rr = {}
+        for k, v in self.ranges.items():
+            if not isinstance(v, RangeCalibration):
+                raise InputError(_SRC, f"sensor {self.name!r} range {k}", "a RangeCalibration", type(v).__name__)
+            try:
+                r = int(k)
+            except (TypeError, ValueError):
+                raise InputError(_SRC, f"sensor {self.name!r} ranges", "integer range numbers", repr(k)) from None
+            if r < 0 or (r != k and str(r) != str(k)):
+                raise InputError(_SRC, f"sensor {self.name!r} ranges", "range numbers >= 0", repr(k))
+            rr[r] = v
+        s(self, "ranges", dict(sorted(rr.items())))
+        nr = self.n_ranges if self.n_ranges is not None else (max(rr) + 1 if rr else 0)
+        if isinstance(nr, bool) or int(nr) != nr or nr < (max(rr) + 1 if rr else 0) or nr < 1:
+            raise InputError(_SRC, f"sensor {self.name!r} n_ranges", "an integer covering every calibrated range",
+                             repr(self.n_ranges))
+        s(self, "n_ranges", int(nr))
+        if self.adc_bits is not None:
+            if isinstance(self.adc_bits, bool) or int(self.adc_bits) != self.adc_bits or not 2 <= self.adc_bits <= 53:
+                raise InputError(_SRC, f"sensor {self.name!r} adc_bits", "an integer 2-53 or None", repr(self.adc_bits))
+            s(self, "adc_bits", int(self.adc_bits))
+        lo = self.count_min if self.count_min is not None else (
+            -float(1 << (self.adc_bits - 1)) if self.adc_bits else -np.inf)
+        hi = self.count_max if self.count_max is not None else (
+            float((1 << (self.adc_bits - 1)) - 1) if self.adc_bits else np.inf)
+        if not float(lo) < float(hi):
+            raise InputError(_SRC, f"sensor {self.name!r} count limits", "count_min < count_max", f"{lo} .. {hi}")
+        s(self, "count_min", float(lo))
+        s(self, "count_max", float(hi))
+        s(self, "integer_counts", bool(self.integer_counts))
+        ts = self.time_shift_s
+        if isinstance(ts, bool) or not isinstance(ts, (int, float, np.floating)) or not math.isfinite(float(ts)):
+            raise InputError(_SRC, f"sensor {self.name!r} time_shift_s", "a finite number of seconds", repr(ts))
+        s(self, "time_shift_s", float(ts))
+        rot = tuple(self.rotations)
+        for st in rot:
+            if not isinstance(st, RotationStage):
+                raise InputError(_SRC, f"sensor {self.name!r} rotations", "RotationStage objects", type(st).__name__)
+        s(self, "rotations", rot)
+        nl = self.noise_level_nT
+        if isinstance(nl, bool) or not isinstance(nl, (int, float, np.floating)) or not float(nl) >= 0:
+            raise InputError(_SRC, f"sensor {self.name!r} noise_level_nT", "a noise level >= 0 nT", repr(nl))
+        s(self, "noise_level_nT", float(nl))
+
+    @property
+    def time_shift_ns(self) -> int:
+        """``round(time_shift_s · 1e9)``."""
+        return round(self.time_shift_s * 1e9)
+
+    @property
+    def output_frame(self) -> str:
+        """The frame of the last rotation stage (the sensor frame without rotations)."""
+        return self.rotations[-1].to_frame if self.rotations else self.frame
+
+    def calibrated(self) -> NDArray[np.bool_]:
+        """Boolean per range number ``0..n_ranges-1``."""
+        out = np.zeros(self.n_ranges, bool)
+        out[list(self.ranges)] = True
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"frame": self.frame, "n_ranges": self.n_ranges, "adc_bits": self.adc_bits,
+                "count_min": self.count_min if math.isfinite(self.count_min) else None,
+                "count_max": self.count_max if math.isfinite(self.count_max) else None,
+                "integer_counts": self.integer_counts, "time_shift_s": self.time_shift_s,
+                "noise_level_nT": self.noise_level_nT,
+                "ranges": {str(r): rc.to_dict() for r, rc in self.ranges.items()},
+                "rotations": [st.to_dict() for st in self.rotations]}
+
+    @classmethod
+    def from_dict(cls, name: str, d: Mapping[str, Any], src: str = _SRC) -> SensorCalibration:
+        w = f"sensors.{name}"
+        if not isinstance(d, Mapping):
+            raise InputError(src, w, "an object", type(d).__name__)
+        rng = d.get("ranges")
+        if not isinstance(rng, Mapping):
+            raise InputError(src, f"{w}.ranges", "an object of per-range calibrations", repr(rng)[:60])
+        ranges = {}
+        for k, v in rng.items():
+            try:
+                r = int(k)
+            except ValueError:
+                raise InputError(src, f"{w}.ranges.{k}", "an integer range number", repr(k)) from None
+            ranges[r] = RangeCalibration.from_dict(v, src, f"{w}.ranges.{k}")
+        rots = d.get("rotations") or []
+        if not isinstance(rots, list):
+            raise InputError(src, f"{w}.rotations", "a list of rotation stages", repr(rots)[:60])
+        stages = tuple(RotationStage.from_dict(x, src, f"{w}.rotations[{i}]") for i, x in enumerate(rots))
+        try:
+            return cls(name, ranges, d.get("n_ranges"), d.get("adc_bits"), d.get("count_min"), d.get("count_max"),
+                       bool(d.get("integer_counts", True)), d.get("time_shift_s", 0.0), str(d.get("frame", "sensor")),
+                       stages, d.get("noise_level_nT", 0.0))
+        except InputError as exc:
+            if exc.source == _SRC and src != _SRC:
+                raise InputError(src, f"{w}: {exc.where}", exc.expected, exc.found) from None
+            raise
+
+    # ---- the math (plain numpy reference)
+    def apply(self, counts: ArrayLike, rng: ArrayLike, t_ns: ArrayLike | None = None,
+              temperature_C: ArrayLike | None = None, rescale: ArrayLike | None = None,
+              with_sigma: bool = True) -> dict[str, Any]:
+        """Calibrate counts with this sensor's calibration (plain numpy; the reference of the kernel).
+
+        Parameters
+        ----------
+        counts : array_like, shape (N, 3)
+            Raw counts (need not be integers); NaN for fill.
+        rng : array_like, shape (N,)
+            Range numbers.
+        t_ns : array_like, shape (N,), int64 ns since 1970, optional
+            Sample times before the time shift (needed for time-series rotations).
+        temperature_C : array_like, shape (N,), optional
+        rescale : array_like, shape (N,), optional
+            Per-sample count factor (default 1).
+
+        Returns
+        -------
+        dict
+            ``time_ns`` (N,) shifted times; ``b_sensor`` (N, 3) nT in :attr:`frame`; ``b_frames`` list of
+            (N, 3), one per rotation stage; ``b_out`` the last frame (``b_sensor`` without stages);
+            ``sigma_sensor``, ``sigma_frames``, ``sigma_out`` likewise (NaN without ``with_sigma``);
+            ``cov_sensor``, ``cov_out`` (N, 3, 3); ``calibrated`` (N,) bool (valid, calibrated range);
+            ``temperature_used`` (N,) bool.  Samples whose range is invalid or uncalibrated, or
+            whose counts are not finite, are NaN.
+        """
+        c = np.atleast_2d(np.asarray(counts, np.float64))
+        n = c.shape[0]
+        if c.shape != (n, 3):
+            raise InputError(_SRC, "counts", "shape (N, 3)", str(c.shape))
+        r = np.asarray(rng, np.float64).reshape(-1)
+        t = np.zeros(n, np.int64) if t_ns is None else np.asarray(t_ns, np.int64).reshape(-1)
+        temp = np.full(n, np.nan) if temperature_C is None else np.asarray(temperature_C, np.float64).reshape(-1)
+        k = np.ones(n) if rescale is None else np.asarray(rescale, np.float64).reshape(-1)
+        if r.shape != (n,) or t.shape != (n,) or temp.shape != (n,) or k.shape != (n,):
+            raise InputError(_SRC, "apply", f"range, times, temperatures and rescale of length {n}",
+                             f"{r.shape}, {t.shape}, {temp.shape}, {k.shape}")
+        t_out = t + self.time_shift_ns
+        with np.errstate(invalid="ignore"):
+            valid_r = np.isfinite(r) & (r >= 0) & (r <= self.n_ranges - 1) & (r == np.round(r))
+        ri = np.where(valid_r, r, 0).astype(np.int64)
+        ok = valid_r & self.calibrated()[ri] & np.isfinite(c).all(axis=1) & np.isfinite(k)
+        bm = np.full((n, 3), np.nan)
+        cov = np.full((n, 3, 3), np.nan)
+        tused = np.zeros(n, bool)
+        lo, hi = TEMPERATURE_LIMITS_C
+        for rr, rc in self.ranges.items():
+            m = ok & (ri == rr)
+            if not m.any():
+                continue
+            cp = c[m] * k[m, None]
+            dt = np.zeros(m.sum())
+            if rc.has_temperature_model:
+                tt = temp[m]
+                with np.errstate(invalid="ignore"):
+                    good = np.isfinite(tt) & (tt >= lo) & (tt <= hi)
+                dt = np.where(good, tt - rc.temperature_reference_C, 0.0)
+                tused[np.flatnonzero(m)[good]] = True
+            gf = 1.0 + rc.gain_slope_per_C[None] * dt[:, None]
+            g = rc.gain[None] * gf
+            ob = rc.offset_before[None] + rc.offset_before_slope_per_C[None] * dt[:, None]
+            if rc.offset_before_unit == "counts":
+                w = cp - ob
+                u = g * w
+            else:
+                w = cp
+                u = g * cp - ob
+            bm[m] = u @ rc.matrix.T + rc.offset_after
+            if with_sigma:
+                nm = u.shape[0]
+                cu = np.zeros((nm, 3, 3))
+                if rc.gain_cov is not None:
+                    dw = w * gf
+                    cu += dw[:, :, None] * dw[:, None, :] * rc.gain_cov
+                if rc.offset_before_cov is not None:
+                    if rc.offset_before_unit == "counts":
+                        cu += g[:, :, None] * g[:, None, :] * rc.offset_before_cov
+                    else:
+                        cu += rc.offset_before_cov
+                if rc.quantization_counts > 0:
+                    qv = (g * k[m, None] * rc.quantization_counts) ** 2 / 12.0
+                    cu += qv[:, :, None] * np.eye(3)
+                cb = rc.matrix @ cu @ rc.matrix.T
+                if rc.matrix_cov is not None:
+                    jm = np.zeros((nm, 3, 9))
+                    for p in range(3):
+                        jm[:, p, 3 * p:3 * p + 3] = u
+                    cb = cb + jm @ rc.matrix_cov @ np.swapaxes(jm, 1, 2)
+                if rc.offset_after_cov is not None:
+                    cb = cb + rc.offset_after_cov
+                cov[m] = cb
+        frames, sig_frames = [], []
+        b, cv = bm, cov
+        for st in self.rotations:
+            mt, dm, sg = st.interpolate(t_out)
+            b_new = np.einsum("nij,nj->ni", mt, b)
+            if with_sigma:
+                cv = mt @ cv @ np.swapaxes(mt, 1, 2)
+                if dm is not None and st.has_sigma:
+                    for a in range(3):
+                        j = np.einsum("nij,nj->ni", dm[:, a], b)
+                        cv = cv + (sg[:, a] ** 2)[:, None, None] * j[:, :, None] * j[:, None, :]
+            b = b_new
+            frames.append(b)
+            sig_frames.append(np.sqrt(np.einsum("nii->ni", cv)) if with_sigma else np.full((n, 3), np.nan))
+        s_sensor = np.sqrt(np.einsum("nii->ni", cov)) if with_sigma else np.full((n, 3), np.nan)
+        return {"time_ns": t_out, "b_sensor": bm, "b_frames": frames, "b_out": frames[-1] if frames else bm,
+                "sigma_sensor": s_sensor, "sigma_frames": sig_frames,
+                "sigma_out": sig_frames[-1] if sig_frames else s_sensor,
+                "cov_sensor": cov, "cov_out": cv, "calibrated": ok, "temperature_used": tused}
+
+    def invert(self, b_sensor: ArrayLike, rng: ArrayLike, temperature_C: ArrayLike | None = None,
+               rescale: ArrayLike | None = None) -> NDArray[np.float64]:
+        """Counts (not rounded) that :meth:`apply` maps to ``b_sensor`` (the forward model of a simulator).
+
+        Parameters
+        ----------
+        b_sensor : array_like, shape (N, 3), nT, in :attr:`frame`
+        rng : array_like, shape (N,), calibrated range numbers
+        temperature_C, rescale : array_like, shape (N,), optional
+        """
+        b = np.atleast_2d(np.asarray(b_sensor, np.float64))
+        n = b.shape[0]
+        r = np.asarray(rng, np.int64).reshape(-1)
+        temp = np.full(n, np.nan) if temperature_C is None else np.asarray(temperature_C, np.float64).reshape(-1)
+        k = np.ones(n) if rescale is None else np.asarray(rescale, np.float64).reshape(-1)
+        out = np.full((n, 3), np.nan)
+        lo, hi = TEMPERATURE_LIMITS_C
+        for rr, rc in self.ranges.items():
+            m = r == rr
+            if not m.any():
+                continue
+            dt = np.zeros(m.sum())
+            if rc.has_temperature_model:
+                tt = temp[m]
+                with np.errstate(invalid="ignore"):
+                    good = np.isfinite(tt) & (tt >= lo) & (tt <= hi)
+                dt = np.where(good, tt - rc.temperature_reference_C, 0.0)
+            g = rc.gain[None] * (1.0 + rc.gain_slope_per_C[None] * dt[:, None])
+            ob = rc.offset_before[None] + rc.offset_before_slope_per_C[None] * dt[:, None]
+            u = np.linalg.solve(rc.matrix, (b[m] - rc.offset_after).T).T
+            cp = u / g + ob if rc.offset_before_unit == "counts" else (u + ob) / g
+            out[m] = cp / k[m, None]
+        return out
+
+
+# --------------------------------------------------------------------------- calibration
+@dataclass(frozen=True, eq=False)
+class Calibration:
+    """An instrument-agnostic calibration: one or more sensors, one validity interval, a version.
+
+    Attributes
+    ----------
+    instrument : str
+        Profile name (e.g. ``"selene-lmag"``, ``"imap-mag"``).
+    sensors : dict of str to SensorCalibration
+    valid_from_ns, valid_to_ns : int
+        ``[valid_from, valid_to)`` int64 ns since 1970 (open: :data:`NEVER`).
+    version : str
+    provenance : dict
+        Sources, hashes, methods (JSON-ready).
+    """
+
+    instrument: str
+    sensors: dict[str, SensorCalibration]
+    valid_from_ns: int = NEVER[0]
+    valid_to_ns: int = NEVER[1]
+    version: str = "1"
+    provenance: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        s = object.__setattr__
+        if not isinstance(self.instrument, str) or not self.instrument:
+            raise InputError(_SRC, "instrument", "an instrument name", repr(self.instrument))
+        if not isinstance(self.sensors, Mapping) or not self.sensors:
+            raise InputError(_SRC, "sensors", "at least one SensorCalibration", repr(self.sensors)[:60])
+        for k, v in self.sensors.items():
+            if not isinstance(v, SensorCalibration):
+                raise InputError(_SRC, f"sensors.{k}", "a SensorCalibration", type(v).__name__)
+        s(self, "sensors", dict(self.sensors))
+        vf = _time_ns(self.valid_from_ns, _SRC, "valid_from", NEVER[0])
+        vt = _time_ns(self.valid_to_ns, _SRC, "valid_to", NEVER[1])
+        if vt <= vf:
+            raise InputError(_SRC, "valid_from/valid_to", "valid_to later than valid_from", f"{vf} .. {vt}")
+        s(self, "valid_from_ns", vf)
+        s(self, "valid_to_ns", vt)
+        s(self, "version", str(self.version))
+        s(self, "provenance", dict(self.provenance or {}))
+
+    # ---- access
+    def sensor(self, name: str | None = None) -> SensorCalibration:
+        """The sensor ``name``; without a name the only sensor (InputError if there are several)."""
+        if name is None:
+            if len(self.sensors) == 1:
+                return next(iter(self.sensors.values()))
+            raise InputError(_SRC, "sensor", f"a sensor name ({', '.join(self.sensors)})", "none given")
+        if name not in self.sensors:
+            raise InputError(_SRC, "sensor", f"one of {', '.join(self.sensors)}", repr(name))
+        return self.sensors[name]
+
+    def covers(self, t_ns: ArrayLike) -> NDArray[np.bool_]:
+        """Whether each time lies in ``[valid_from, valid_to)``."""
+        t = np.asarray(t_ns, np.int64)
+        return (t >= self.valid_from_ns) & (t < self.valid_to_ns)
+
+    def with_validity(self, valid_from_ns: int | str | None, valid_to_ns: int | str | None) -> Calibration:
+        """A copy with another validity interval."""
+        return replace(self, valid_from_ns=_time_ns(valid_from_ns, _SRC, "valid_from", NEVER[0]),
+                       valid_to_ns=_time_ns(valid_to_ns, _SRC, "valid_to", NEVER[1]))
+
+    def apply(self, counts: ArrayLike, rng: ArrayLike, t_ns: ArrayLike | None = None,
+              temperature_C: ArrayLike | None = None, rescale: ArrayLike | None = None,
+              sensor: str | None = None, with_sigma: bool = True) -> dict[str, Any]:
+        """The plain-numpy reference of the model's math; see :meth:`SensorCalibration.apply`."""
+        return self.sensor(sensor).apply(counts, rng, t_ns, temperature_C, rescale, with_sigma)
+
+    # ---- serialization
+    def to_dict(self) -> dict[str, Any]:
+        """fluxcal's calibration file content (``"format": "fluxcal-calibration"``)."""
+        return {"format": FORMAT, "format_version": FORMAT_VERSION, "instrument": self.instrument,
+                "version": self.version, "valid_from": _iso(self.valid_from_ns, NEVER[0]),
+                "valid_to": _iso(self.valid_to_ns, NEVER[1]),
+                "sensors": {k: v.to_dict() for k, v in self.sensors.items()},
+                "provenance": _jsonable(self.provenance)}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], source: str = "CAL.json") -> Calibration:
+        """Inverse of :meth:`to_dict`; InputError(source, key, expected, found) on bad content."""
+        if not isinstance(d, Mapping):
+            raise InputError(source, None, "a JSON object", type(d).__name__)
+        if d.get("format") != FORMAT:
+            raise InputError(source, "key 'format'", f"{FORMAT!r} (a fluxcal calibration file)", repr(d.get("format")))
+        fv = d.get("format_version", 1)
+        if not isinstance(fv, int) or fv > FORMAT_VERSION:
+            raise InputError(source, "key 'format_version'", f"a version <= {FORMAT_VERSION}", repr(fv),
+                             "upgrade fluxcal")
+        inst = d.get("instrument")
+        if not isinstance(inst, str) or not inst:
+            raise InputError(source, "key 'instrument'", "an instrument name", repr(inst))
+        sens = d.get("sensors")
+        if not isinstance(sens, Mapping) or not sens:
+            raise InputError(source, "key 'sensors'", "an object with at least one sensor", repr(sens)[:60])
+        sensors = {str(k): SensorCalibration.from_dict(str(k), v, source) for k, v in sens.items()}
+        prov = d.get("provenance") or {}
+        if not isinstance(prov, Mapping):
+            raise InputError(source, "key 'provenance'", "an object", type(prov).__name__)
+        return cls(inst, sensors, _time_ns(d.get("valid_from"), source, "key 'valid_from'", NEVER[0]),
+                   _time_ns(d.get("valid_to"), source, "key 'valid_to'", NEVER[1]), str(d.get("version", "1")),
+                   dict(prov))
+
+    def to_json(self, path: str | os.PathLike[str] | None = None) -> str:
+        """JSON text of :meth:`to_dict`; written atomically to ``path`` when given."""
+        text = json.dumps(self.to_dict(), indent=1, allow_nan=False)
+        if path is not None:
+            from fluxcal.io import atomic_write
+
+            with atomic_write(path) as fh:
+                fh.write(text + "\n")
+        return text
+
+    @classmethod
+    def from_json(cls, path_or_text: str | os.PathLike[str]) -> Calibration:
+        """Read fluxcal's calibration file (a path, or JSON text starting with ``{``)."""
+        s = str(path_or_text)
+        if isinstance(path_or_text, str) and s.lstrip().startswith("{"):
+            src, text = "CAL.json", s
+        else:
+            p = Path(s)
+            src = str(p)
+            try:
+                text = p.read_text(encoding="utf-8")
+            except FileNotFoundError:
+                raise InputError(src, None, "an existing calibration file", "no such file") from None
+            except (OSError, UnicodeDecodeError) as exc:
+                raise InputError(src, None, "a readable UTF-8 JSON file", str(exc)[:60]) from None
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise InputError(src, f"line {exc.lineno}", "valid JSON", exc.msg) from None
+        return cls.from_dict(data, src)
+
+    # ---- producers (defined in their own modules)
+    @classmethod
+    def from_results(cls, ground_result: Any, offsets_result: Any, alignment_result: Any = None,
+                     profile: Any = "selene-lmag", **kwargs: Any) -> Calibration:
+        """SELENE's chain (A, Cε, temperature model, R) from fit objects in memory or parsed documents.
+
+        See :func:`fluxcal.calibration.selene.from_results`.
+        """
+        from fluxcal.calibration.selene import from_results
+
+        return from_results(ground_result, offsets_result, alignment_result, profile, **kwargs)
+
+    @classmethod
+    def from_profile(cls, profile: Any) -> Calibration:
+        """The nominal calibration of an instrument profile (see :func:`fluxcal.calibration.selene.from_profile`)."""
+        from fluxcal.calibration.selene import from_profile
+
+        return from_profile(profile)
+
+    @classmethod
+    def from_imap_cdf(cls, path: str | os.PathLike[str], instrument: str = "imap-mag") -> Calibration:
+        """IMAP MAG's L1B calibration CDF (``MFOTOURFO``/``MFITOURFI``, ``OTS``/``ITS``) as a Calibration.
+
+        See :func:`fluxcal.calibration.imap.from_imap_cdf`.
+        """
+        from fluxcal.calibration.imap import from_imap_cdf
+
+        return from_imap_cdf(path, instrument)
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, Mapping):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if x is None or isinstance(x, (str, int, float, bool)):
+        return x
+    return str(x)

@@ -1,0 +1,116 @@
+"""CLI of calibrations: ``fluxcal calibration show FILE``, and ``fluxcal apply L1A.cdf --calibration CAL``.
+
+``calibration show`` prints any calibration fluxcal reads in one layout — per sensor and range
+the count scaling, gain, 3×3 matrix, offset with its convention, temperature terms; per sensor
+the time shift and the chain of frame rotations; validity and version:
+
+* IMAP MAG's L1B calibration CDF (``MFOTOURFO``/``MFITOURFI``, ``OTS``/``ITS``);
+* fluxcal's calibration file (``CAL.json``, :meth:`fluxcal.calibration.model.Calibration.to_json`);
+* SELENE's documents: ``RESULT.json`` [``--offsets OFFSETS.json``] [``--alignment ALIGNMENT.json``]
+  (without ``--offsets`` the profile's nominal offsets are shown, as ``apply`` would use them).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from fluxcal.cli._util import LazyModule, add_command
+from fluxcal.errors import InputError
+
+np = LazyModule("numpy")  # imported on first use: --help stays free of numpy
+
+__all__ = ["apply_with_calibration", "register"]
+
+
+
+def _show(args: argparse.Namespace) -> int:
+    from fluxcal.calibration.view import calibration_view, format_view
+
+    v = calibration_view(args.file, args.offsets, args.alignment, args.instrument)
+    print(json.dumps(v, indent=2) if args.json else format_view(v))
+    return 0
+
+
+def apply_with_calibration(args: argparse.Namespace) -> int:
+    """``fluxcal apply L1A.cdf --calibration CAL --out L1B.(csv|cdf|nc)`` (contract section 7)."""
+    from fluxcal.pipeline.imap_l1a import apply_imap_file
+
+    for opt in ("ground", "offsets", "alignment", "store"):
+        if getattr(args, opt, None):
+            raise InputError("--calibration", None, f"either --calibration or --{opt}", "both")
+    l1a, cal = Path(args.l0), Path(args.calibration)
+    if not cal.is_file():
+        raise InputError(str(cal), None, "an existing calibration file (IMAP calibration CDF or CAL.json)",
+                         "no such file")
+    if l1a.is_dir():
+        raise InputError(str(l1a), None, "one IMAP MAG L1A CDF with --calibration", "a folder")
+    if not l1a.is_file():
+        raise InputError(str(l1a), None, "an existing IMAP MAG L1A CDF", "no such file")
+    from fluxcal.pipeline.imap_l1a import is_imap_l1a
+
+    try:
+        with open(cal, "rb") as fh:
+            cal_is_cdf = fh.read(4) in (b"\xcd\xf3\x00\x01", b"\xcd\xf2\x60\x02")
+    except OSError as exc:
+        raise InputError(str(cal), None, "a readable calibration file", str(exc.strerror or exc)) from None
+    if not cal_is_cdf and not is_imap_l1a(l1a):  # (HB1b) CAL.json + a fluxcal L0 (CSV/CDF) of any instrument
+        return _apply_model_file(args, l1a, cal)
+    from fluxcal.pipeline.readers import l0_format
+
+    if l0_format(l1a) != "cdf":
+        raise InputError(str(l1a), None, "an IMAP MAG L1A CDF (imap_mag_l1a_{norm,burst}-{mago,magi}) with "
+                         "--calibration", "a file that is not a CDF")
+    summary = apply_imap_file(l1a, args.out, cal, chunk_size=args.chunk_size, instrument=args.instrument or "imap-mag",
+                              with_sigma=not args.no_uncertainty)
+    print(json.dumps(summary.as_dict()))
+    return 0
+
+
+def _apply_model_file(args: argparse.Namespace, l0: Path, cal_path: Path) -> int:
+    """(HB1b) ``fluxcal apply L0.(csv|cdf) --calibration CAL.json --out L1.(csv|cdf|nc)``: a fluxcal L0 file of any
+    instrument (SELENE or any profile) calibrated with fluxcal's calibration file, through
+    :func:`fluxcal.pipeline.run.apply_file` — the same chain, flags and sigmas as ``--ground/--offsets/--alignment``.
+    """
+    import sys
+
+    from fluxcal.calibration.model import Calibration
+    from fluxcal.pipeline.run import apply_file
+
+    cal = Calibration.from_json(cal_path)
+    if args.instrument:
+        from fluxcal.profile import load_profile
+
+        name = load_profile(args.instrument).name
+        if cal.instrument != name:
+            raise InputError(str(cal_path), "key 'instrument'", f"a calibration of {name!r} (--instrument)",
+                             repr(cal.instrument))
+    if len(cal.sensors) != 1:
+        raise InputError(str(cal_path), "key 'sensors'", "one sensor for a fluxcal L0 file (IMAP MAG: give the "
+                         "sensor's L1A CDF)", f"{len(cal.sensors)} sensors ({', '.join(cal.sensors)})")
+    if Path(args.out).is_dir():
+        raise InputError("--out", None, "an output file name (.csv, .cdf or .nc) for one L0 file",
+                         f"the folder {args.out!r}")
+    progress = bool(args.progress) if getattr(args, "progress", None) is not None else sys.stderr.isatty()
+    summary = apply_file(l0, args.out, [cal], chunk_size=args.chunk_size, with_sigma=not args.no_uncertainty,
+                         progress=progress)
+    print(json.dumps(summary.as_dict()))
+    return 0
+
+
+def register(groups: dict[str, Any], top: Any) -> None:
+    """Register ``calibration show``."""
+    p = add_command(groups["calibration"], "show", "print any calibration fluxcal reads, in one layout",
+                    "fluxcal calibration show imap_mag_l1b-calibration_20240229_v002.cdf",
+                    description="Print a calibration per sensor and range: count scaling, gain, matrix, offset "
+                                "with its convention, temperature terms, time shift, frame rotations, validity "
+                                "and version. FILE: IMAP MAG's L1B calibration CDF, fluxcal's CAL.json, or "
+                                "RESULT.json (with --offsets OFFSETS.json and --alignment ALIGNMENT.json).")
+    p.add_argument("file", metavar="FILE", help="calibration file")
+    p.add_argument("--offsets", help="OFFSETS.json (with RESULT.json)")
+    p.add_argument("--alignment", help="ALIGNMENT.json (with RESULT.json)")
+    p.add_argument("--instrument", help="instrument profile (with RESULT.json; default its 'instrument')")
+    p.add_argument("--json", action="store_true", help="JSON instead of text")
+    p.set_defaults(func=_show)

@@ -1,0 +1,95 @@
+"""Provenance of a report: when, by which fluxcal, from which files, with which seeds and settings."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import os
+import platform
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+__all__ = ["InputFile", "Provenance", "make_provenance", "sha256_of"]
+
+
+def sha256_of(path: str | os.PathLike[str]) -> str:
+    """SHA-256 of a file's bytes, hexadecimal."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+@dataclass(frozen=True)
+class InputFile:
+    """One input of the report: its role, its path and its SHA-256."""
+
+    role: str
+    path: str
+    sha256: str
+    size_bytes: int
+
+
+@dataclass(frozen=True)
+class Provenance:
+    """Where a report's numbers come from.
+
+    Attributes
+    ----------
+    created_utc : str
+        ISO 8601 UTC time the report was made.
+    fluxcal_version : str
+        Version of the package that made it.
+    python : str
+        Python version.
+    inputs : tuple of InputFile
+        Every file the report read, with its checksum.
+    seeds : dict of str to int
+        Seeds of every simulation (empty for a report of a user's files).
+    settings : dict of str to Any
+        Settings of the steps (fit options, thresholds), as used.
+    """
+
+    created_utc: str
+    fluxcal_version: str
+    python: str
+    inputs: tuple[InputFile, ...] = ()
+    seeds: dict[str, int] = field(default_factory=dict)
+    settings: dict[str, Any] = field(default_factory=dict)
+
+
+def make_provenance(files: Mapping[str, str | os.PathLike[str] | None], seeds: Mapping[str, int] | None = None,
+                    settings: Mapping[str, Any] | None = None) -> Provenance:
+    """Provenance of a report made now from ``files`` (``role -> path``; None entries are skipped)."""
+    from fluxcal import __version__
+
+    inputs = []
+    for role, p in files.items():
+        if p is None or not Path(p).is_file():
+            continue
+        inputs.append(InputFile(role, str(p), sha256_of(p), Path(p).stat().st_size))
+        data = _data_file(Path(p))
+        if data is not None:
+            inputs.append(InputFile(f"{role} data", str(data), sha256_of(data), data.stat().st_size))
+    now = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    return Provenance(now, __version__, platform.python_version(), tuple(inputs), dict(seeds or {}),
+                      dict(settings or {}))
+
+
+def _data_file(path: Path) -> Path | None:
+    """The data file a campaign TOML names (its ``data`` key, relative to the TOML), if it exists."""
+    if path.suffix.lower() != ".toml":
+        return None
+    import tomllib
+
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8")).get("data")
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None
+    if not isinstance(data, str):
+        return None
+    p = (path.parent / data).resolve()
+    return p if p.is_file() else None

@@ -1,0 +1,72 @@
+"""End-to-end accuracy of a calibrated L1 file against the field that produced it.
+
+The demo simulates raw digits from a known spacecraft-frame field, calibrates them with
+``fluxcal apply`` and measures here how far the calibrated field lies from the truth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fluxcal.pipeline.l1 import L1Data
+
+__all__ = ["EndToEndAccuracy", "end_to_end_accuracy"]
+
+
+@dataclass(frozen=True)
+class EndToEndAccuracy:
+    """Calibrated minus true field, spacecraft frame, over the good (quality = 0) samples.
+
+    Attributes
+    ----------
+    truth_sc : ndarray, shape (N, 3), nT
+        The true spacecraft-frame field of every L1 sample.
+    rms_nT : ndarray, shape (3,)
+        RMS error per component over the good samples.
+    systematic_rms_nT : ndarray, shape (3,)
+        RMS of the error's means over ``average_s`` blocks (the part that noise does not explain).
+    mean_reported_sigma_nT : ndarray, shape (3,)
+        Mean of the L1's one-sigma uncertainty over the good samples.
+    average_s : float
+        Length of the averaging blocks (s).
+    good : int
+        Number of good samples.
+    samples : int
+        Number of samples.
+    """
+
+    truth_sc: np.ndarray
+    rms_nT: np.ndarray
+    systematic_rms_nT: np.ndarray
+    mean_reported_sigma_nT: np.ndarray
+    average_s: float
+    good: int
+    samples: int
+
+
+def end_to_end_accuracy(l1: L1Data, truth_sc: np.ndarray, rate_Hz: float, average_s: float = 60.0
+                        ) -> EndToEndAccuracy:
+    """Compare an L1 file's spacecraft-frame field with the truth, sample by sample.
+
+    Parameters
+    ----------
+    l1 : L1Data
+        The calibrated file (:func:`fluxcal.pipeline.l1.read_l1`).
+    truth_sc : ndarray, shape (N, 3), nT
+        The true field at the L1's samples, spacecraft frame.
+    rate_Hz : float
+        Sampling rate (sets the number of samples in an averaging block).
+    average_s : float
+        Block length for the systematic error (s).
+    """
+    truth = np.asarray(truth_sc, float)
+    good = l1.good
+    err = l1.b_sc[good] - truth[good]
+    rms = np.sqrt(np.mean(err ** 2, axis=0))
+    m = int(average_s * rate_Hz)
+    nb = err.shape[0] // m
+    sys_rms = np.sqrt(np.mean(err[: nb * m].reshape(nb, m, 3).mean(axis=1) ** 2, axis=0)) if nb else rms
+    sig = np.nanmean(l1.sigma_sc[good], axis=0)
+    return EndToEndAccuracy(truth, rms, sys_rms, sig, average_s, int(good.sum()), int(good.size))

@@ -1,0 +1,466 @@
+"""Never destroy: the output rules of every command, and publishing all outputs together.
+
+A command-line run opens one :class:`OutputSession` (``fluxcal.cli.main`` does it). While it is
+active every output path, whichever writer makes it (:func:`fluxcal.io.atomic_write`, the streaming
+L1 writers, the L0 CDF writer), goes through :func:`check_output` when it is opened and through
+:func:`publish` when it is complete:
+
+- an output that **is an input** of the same command (the same file by ``st_dev``/``st_ino``, so a
+  link or another spelling of the path is caught too) is refused, ``--overwrite`` or not;
+- an output that exists and is **not a regular file** (a device node such as ``/dev/null``, a FIFO,
+  a socket, a folder) is refused, always (also outside a session);
+- an output that **exists** is refused unless ``--overwrite`` is given. How "the command did not
+  create it" is known: fluxcal keeps no record of earlier runs, so *any* existing file counts as not
+  ours (the simple, safe rule); ``--overwrite`` says it may be replaced;
+- missing parent folders of an output are created (and removed again when the command fails);
+- outputs are **published together or not at all**: each is written to a hidden temporary file
+  (``.NAME.<random>.part``) beside its target and renamed into place only when the whole command
+  has succeeded, all renames in one go with SIGINT/SIGTERM blocked. A failure, an exception, an
+  interrupt removes every temporary file and leaves every target as it was.
+
+Outside a session (library use) only the non-regular-file rule applies and each file is renamed
+into place as soon as it is complete.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import contextvars
+import hashlib
+import os
+import signal
+import stat
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from fluxcal.errors import InputError
+
+__all__ = ["OutputSession", "check_output", "current_session", "generation_date", "live_temporaries", "note_input",
+           "prepare_folder", "publish", "temp_stem"]
+
+_SESSION: contextvars.ContextVar[OutputSession | None] = contextvars.ContextVar("fluxcal_output_session",
+                                                                                   default=None)
+#: Every temporary output file of this process not yet renamed (removed by the signal handlers).
+_LIVE: set[str] = set()
+
+_NAME_MAX = 255
+
+
+def temp_stem(name: str) -> str:
+    """The part of a temporary file's name taken from the output's name.
+
+    Short enough that ``.STEM.<random>.part.cdf`` fits the 255-byte name limit for any legal
+    output name (a 245-character name keeps its first 200 characters and a hash of the rest).
+    """
+    if len(name.encode()) <= 200:
+        return name
+    digest = hashlib.sha1(name.encode()).hexdigest()[:10]
+    return name.encode()[:180].decode("utf-8", "ignore") + "~" + digest
+
+
+def live_temporaries() -> set[str]:
+    """The temporary files of this process that are not yet published (a live view)."""
+    return _LIVE
+
+
+def _identity(p: Path) -> tuple[int, int] | None:
+    try:
+        st = os.stat(p)
+    except OSError:
+        return None
+    return (st.st_dev, st.st_ino)
+
+
+@dataclass
+class OutputSession:
+    """The outputs of one command: checks, deferred publication, rollback.
+
+    Parameters
+    ----------
+    overwrite : bool
+        Whether existing regular files may be replaced (``--overwrite``).
+    defer : bool
+        Publish every output at the end of the session (all or nothing); False publishes each
+        output when it is complete (for commands that read their own outputs back, e.g. ``demo``).
+    """
+
+    overwrite: bool = False
+    defer: bool = True
+    inputs: dict[tuple[int, int], str] = field(default_factory=dict)
+    pending: list[tuple[str, Path]] = field(default_factory=list)
+    created_dirs: list[Path] = field(default_factory=list)
+    planned: list[Path] = field(default_factory=list)
+    opened: set[str] = field(default_factory=set)
+    _token: contextvars.Token | None = None
+
+    # ----------------------------------------------------------------- inputs
+    def add_input(self, path: str | os.PathLike[str], children: bool = True) -> None:
+        """Record an input file (or every file directly inside an input folder)."""
+        p = Path(path)
+        ident = _identity(p)
+        if ident is None:
+            return
+        self.inputs.setdefault(ident, str(p))
+        if children and p.is_dir():
+            with contextlib.suppress(OSError):
+                for c in p.iterdir():
+                    ci = _identity(c)
+                    if ci is not None:
+                        self.inputs.setdefault(ci, str(c))
+
+    # ----------------------------------------------------------------- life cycle
+    def __enter__(self) -> OutputSession:
+        self._token = _SESSION.set(self)
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        try:
+            if exc_type is None:
+                self.commit()
+            else:
+                self.rollback()
+        finally:
+            if self._token is not None:
+                _SESSION.reset(self._token)
+                self._token = None
+
+    def commit(self) -> None:
+        """Rename every pending output into place, with SIGINT and SIGTERM held off."""
+        if not self.pending:
+            return
+        for _tmp, target in self.pending:  # last look: nothing appeared meanwhile that must not be replaced
+            _check_existing(target, self)
+        blocked = _block_signals()
+        try:
+            for tmp, target in self.pending:
+                _rename(tmp, target)
+            _fsync_dirs({t.parent for _, t in self.pending})
+        except OSError as exc:
+            raise InputError(str(self.pending[0][1]), None, "room to publish the outputs",
+                             f"{exc.strerror or exc}", "free disk space or choose another --out") from None
+        finally:
+            self.pending.clear()
+            _unblock_signals(blocked)
+
+    def rollback(self) -> None:
+        """Remove every temporary file and every folder this session created (when empty)."""
+        for tmp, _ in self.pending:
+            _remove(tmp)
+        self.pending.clear()
+        for target in self.planned:
+            _remove_stale(target)
+        for d in reversed(self.created_dirs):
+            with contextlib.suppress(OSError):
+                d.rmdir()
+        self.created_dirs.clear()
+
+    def make_parents(self, folder: Path) -> None:
+        """Create ``folder`` and its missing parents, remembering them for :meth:`rollback`."""
+        missing = []
+        f = folder
+        while not f.exists() and f != f.parent:
+            missing.append(f)
+            f = f.parent
+        if f.exists() and not f.is_dir():
+            raise InputError(str(folder), None, "an output folder", f"{str(f)!r} is a file",
+                             "choose another --out")
+        for d in reversed(missing):
+            try:
+                d.mkdir()
+            except FileExistsError:
+                continue
+            except OSError as exc:
+                raise InputError(str(d), None, "a folder fluxcal can create for the output",
+                                 f"{exc.strerror or exc}", "choose another --out") from None
+            self.created_dirs.append(d)
+
+
+def current_session() -> OutputSession | None:
+    """The active output session, if a command-line run is in progress."""
+    return _SESSION.get()
+
+
+def note_input(path: str | os.PathLike[str]) -> None:
+    """Record a file a reader has opened as an input of the current command (if any)."""
+    s = _SESSION.get()
+    if s is not None:
+        s.add_input(path, children=False)
+
+
+def _kind(mode: int) -> str:
+    if stat.S_ISDIR(mode):
+        return "a folder"
+    if stat.S_ISFIFO(mode):
+        return "a FIFO (named pipe)"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device node"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    return "not a regular file"
+
+
+def _check_existing(target: Path, session: OutputSession | None, option: str | None = None) -> None:
+    src = option or str(target)
+    try:
+        st = os.stat(target)
+    except (FileNotFoundError, NotADirectoryError):
+        return
+    except OSError as exc:
+        raise InputError(src, None, "an output path fluxcal can check", f"{exc.strerror or exc}") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise InputError(src, None, "an output that is a new or regular file",
+                         f"{str(target)!r} is {_kind(st.st_mode)}", "choose another output name")
+    if session is None:
+        return
+    ident = (st.st_dev, st.st_ino)
+    if ident in session.inputs:
+        same = session.inputs[ident]
+        raise InputError(src, None, "an output that is not an input of the same command",
+                         f"{str(target)!r} is the input {same!r}", "choose another output name")
+    if not session.overwrite:
+        raise InputError(src, None, "an output that does not exist yet", f"an existing file {str(target)!r}",
+                         "give --overwrite to replace it, or choose another output name")
+
+
+def check_output(target: str | os.PathLike[str], option: str | None = None, opening: bool = True) -> Path:
+    """Check an output path against the rules above and make its folder; returns the path.
+
+    Raises
+    ------
+    InputError
+        The output is an input, not a regular file, exists without ``--overwrite``, is opened twice
+        by one command (``opening``: a writer is about to open it), or its folder does not exist
+        (outside a session) or cannot be created.
+    """
+    p = Path(target)
+    s = _SESSION.get()
+    _check_existing(p, s, option)
+    if s is not None and opening:
+        here = os.path.abspath(p)
+        if any(os.path.abspath(t) == here for _, t in s.pending) or here in s.opened:
+            raise InputError(option or str(p), None, "one output per name",
+                             f"two outputs of this command named {str(p)!r}", "give each output its own name")
+        s.opened.add(here)
+    folder = p.parent if str(p.parent) else Path(".")
+    if not folder.is_dir():
+        if s is None:
+            raise InputError(str(p), None, "an output path in an existing folder", f"no folder {str(folder)!r}",
+                             "create the folder first")
+        s.make_parents(folder)
+    return p
+
+
+def prepare_folder(folder: str | os.PathLike[str], option: str = "--out") -> Path:
+    """Check (and in a session create, with its parents) an output folder."""
+    p = Path(folder)
+    if p.exists() and not p.is_dir():
+        raise InputError(option, None, "an output folder", f"the file {str(p)!r}", "choose another --out")
+    if not p.exists():
+        s = _SESSION.get()
+        if s is None:
+            if not (p.parent if str(p.parent) else Path(".")).is_dir():
+                raise InputError(option, None, "an output folder whose parent exists", f"no folder {str(p.parent)!r}")
+            p.mkdir()
+        else:
+            s.make_parents(p)
+    return p
+
+
+def register_temporary(tmp: str | os.PathLike[str]) -> None:
+    """Note a temporary output file (removed by the signal handlers if the run is cut short)."""
+    _LIVE.add(str(tmp))
+
+
+def forget_temporary(tmp: str | os.PathLike[str]) -> None:
+    """The temporary file was renamed or removed."""
+    _LIVE.discard(str(tmp))
+
+
+def publish(tmp: str | os.PathLike[str], target: str | os.PathLike[str]) -> None:
+    """Move a complete temporary file into place: now, or with the session's other outputs.
+
+    The file gets the permission bits of an ordinary new file (0666 less the umask).
+    """
+    t = Path(target)
+    with contextlib.suppress(OSError):
+        os.chmod(tmp, _file_mode())
+    s = _SESSION.get()
+    if s is not None and s.defer:
+        s.pending.append((str(tmp), t))
+        return
+    _check_existing(t, s)
+    _rename(str(tmp), t)
+
+
+def _rename(tmp: str, target: Path) -> None:
+    os.replace(tmp, target)
+    forget_temporary(tmp)
+
+
+def _remove(tmp: str) -> None:
+    import shutil
+
+    p = Path(tmp)
+    if p.is_dir() and not p.is_symlink():
+        shutil.rmtree(p, ignore_errors=True)
+    else:
+        with contextlib.suppress(OSError):
+            p.unlink()
+    forget_temporary(tmp)
+
+
+def _remove_stale(target: Path) -> None:
+    """Remove this process's temporary files of ``target`` (e.g. of a writer cut short)."""
+    stem = temp_stem(target.name)
+    with contextlib.suppress(OSError):
+        for p in target.parent.glob(f".{stem}.*.part*"):
+            if str(p) in _LIVE:
+                _remove(str(p))
+
+
+def remove_live_temporaries() -> None:
+    """Remove every unpublished temporary file of this process (used on SIGINT/SIGTERM)."""
+    for t in list(_LIVE):
+        _remove(t)
+
+
+def _fsync_dirs(folders: Iterable[Path]) -> None:
+    for d in folders:
+        with contextlib.suppress(OSError):
+            fd = os.open(d, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+
+
+def _block_signals() -> set[int] | None:
+    try:
+        return signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    except (AttributeError, OSError, ValueError):
+        return None
+
+
+def _unblock_signals(old: set[int] | None) -> None:
+    if old is not None:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _file_mode() -> int:
+    """The permission bits a newly created file gets here (0o666 less the umask)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return 0o666 & ~int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+@contextlib.contextmanager
+def no_session() -> Iterator[None]:
+    """Run a block outside any output session (its writes are published at once)."""
+    token = _SESSION.set(None)
+    try:
+        yield
+    finally:
+        _SESSION.reset(token)
+
+
+def generation_date(*inputs: str | os.PathLike[str]) -> str:
+    """A ``Generation_date`` that a rerun reproduces: derived from the inputs, not from the clock.
+
+    ``$SOURCE_DATE_EPOCH`` (seconds) when set (the reproducible-builds convention), else the newest
+    modification time of the input files, as ``YYYY-MM-DDThh:mm:ssZ``. Reruns on the same inputs
+    therefore write byte-identical files.
+    """
+    import datetime as _dt
+
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    seconds = None
+    if epoch and epoch.strip().isdigit():
+        seconds = int(epoch)
+    else:
+        times = []
+        for p in inputs:
+            with contextlib.suppress(OSError):
+                times.append(int(os.stat(p).st_mtime))
+        seconds = max(times) if times else 0
+    seconds = min(max(seconds, 0), 253402300799)
+    return _dt.datetime.fromtimestamp(seconds, _dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+#: Room kept free beyond a write's own bytes (HDF5 allocates whole chunks and writes metadata on close).
+ROOM_MARGIN = 4 * 1024 * 1024
+
+
+def ensure_room(path: str | os.PathLike[str], nbytes: int) -> None:
+    """Raise ``OSError`` (ENOSPC or EFBIG) unless ``nbytes`` more (plus :data:`ROOM_MARGIN`) fit in ``path``.
+
+    For writers whose library cannot fail cleanly on a full disk (h5py/HDF5 may crash the process
+    when a write fails): they ask before each write, so a full disk or a file-size limit
+    (``ulimit -f``) becomes the usual one-line error and the temporary file is removed.
+    """
+    import errno
+    import resource
+
+    p = Path(path)
+    need = 2 * int(nbytes) + ROOM_MARGIN
+    try:
+        current = p.stat().st_size
+    except OSError:
+        current = 0
+    soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
+    if soft != resource.RLIM_INFINITY and current + need > soft:
+        raise OSError(errno.EFBIG, os.strerror(errno.EFBIG), str(p))
+    try:
+        st = os.statvfs(p.parent if str(p.parent) else ".")
+    except OSError:
+        return
+    if st.f_bavail * st.f_frsize < need:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(p))
+
+
+@contextlib.contextmanager
+def collect() -> Iterator[list[tuple[str, Path]]]:
+    """Write outputs without publishing them: yields the list that receives ``(temporary, target)`` pairs.
+
+    For work done on behalf of a command in another process (a dask worker of ``apply`` in folder
+    mode): the worker writes complete temporary files and hands the pairs back; the command's own
+    process publishes all of them together with :func:`adopt` (or removes them when a file failed).
+    On an exception inside the block every temporary file is removed. Existing targets were checked
+    by the command before the work began, so they may be replaced here.
+    """
+    pairs: list[tuple[str, Path]] = []
+    s = OutputSession(overwrite=True, defer=True)
+    token = _SESSION.set(s)
+    try:
+        yield pairs
+    except BaseException:
+        s.rollback()
+        raise
+    finally:
+        _SESSION.reset(token)
+    pairs.extend(s.pending)
+    s.pending.clear()
+
+
+def adopt(pairs: Iterable[tuple[str, Path]], publish_now: bool = True) -> None:
+    """Publish temporary files written elsewhere (see :func:`collect`): with the current session's
+    outputs, or at once outside a session; ``publish_now=False`` removes them instead (a failed run)."""
+    pairs = [(str(t), Path(p)) for t, p in pairs]
+    if not publish_now:
+        for t, _ in pairs:
+            _remove(t)
+        return
+    s = _SESSION.get()
+    for t, p in pairs:
+        register_temporary(t)
+        if s is not None and s.defer:
+            s.pending.append((t, p))
+        else:
+            _rename(t, p)

@@ -1,0 +1,484 @@
+"""IMAP MAG L1A CDFs in, IMAP-equivalent L1B out (contract section 7).
+
+**Reader** (:func:`iter_imap_l1a`): an IMAP MAG L1A CDF as written by imap_processing
+(``imap_processing.mag.l1a.mag_l1a.generate_dataset`` + ``cdf.utils.write_cdf``):
+
+* global attribute ``Logical_source`` = ``imap_mag_l1a_{norm,burst}-{mago,magi}`` -> the sensor;
+* ``epoch`` (N,) CDF_TIME_TT2000;
+* ``vectors`` (N, 4): x, y, z counts on the sensor's measurement axes (MFO/MFI) and the range 0-3;
+  its ``FILLVAL`` marks fill;
+* ``compression_flags`` (N, 2): compressed (0/1) and the compression width in bits (its
+  ``FILLVAL`` of 0 is a valid value and is *not* applied).
+
+It yields :class:`ImapL1AChunk` objects (the pipeline's :class:`~fluxcal.pipeline.readers.L0Chunk`
+plus the per-sample ``rescale = 2^(16 − width)`` of compressed vectors, 1 otherwise, the TT2000
+epochs and the sensor).  Times are not required to increase: every vector yields one record.
+
+**Calibration** (:func:`calibrate_imap`: the pipeline's :func:`~fluxcal.pipeline.chain.calibrate_arrays`
+on the model :class:`~fluxcal.calibration.model.Calibration` of :func:`fluxcal.calibration.imap.from_imap_cdf`;
+``engine="reference"``: the model's plain-numpy :meth:`SensorCalibration.apply`), per vector, as
+imap_processing's ``mag_l1b`` does::
+
+    c' = c · rescale                       (counts, need not be integers)
+    B_sensor = M_r c'                      (nT, the sensor's unit reference frame URFO/URFI)
+    t' = t + round(shift · 1e9) ns         (TT2000; shift = OTS/ITS)
+
+with ``M_r`` the matrix of the vector's range.  IMAP's L1B has no rotation, so ``*_sc`` is
+NaN (no spacecraft frame in the calibration); the sigmas are those of the calibration's
+covariances (for IMAP's file, which has none: the quantization of one count, ``2^(16−width)``
+counts in a compressed block, through the matrix).
+
+**Quality** (bits of :mod:`fluxcal.pipeline.quality`): FILL (a fill value; NaN),
+INVALID_DIGITS (a count that is not an integer, or beyond the raw limits of the calibration,
+±2^19, the widest compressed width 20; NaN), INVALID_RANGE (not 0-3; NaN), UNCALIBRATED_RANGE
+(the matrix of the range is fill; NaN), SATURATED (a rescaled count at or beyond the profile's
+ADC full scale, −32768 / 32767 for 16 bits — also a stored count outside the signed range of its
+block's width), RANGE_SWITCH (next to a range change), OUTSIDE_VALIDITY (the time outside the
+calibration's validity: IMAP's rule, see :mod:`fluxcal.calibration.imap`).  The "computed" bits
+leave IMAP's value in place: every vector IMAP's L1B calibrates, fluxcal calibrates too.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fluxcal.errors import InputError
+from fluxcal.pipeline._time import tt2000_to_datetime64
+from fluxcal.pipeline.readers import DEFAULT_CHUNK, L0Chunk
+
+__all__ = [
+    "IMAP_SOURCE",
+    "ImapInstrument",
+    "ImapL1AChunk",
+    "ImapL1AInfo",
+    "apply_imap_file",
+    "calibrate_imap",
+    "imap_instrument",
+    "imap_l1a_info",
+    "is_imap_l1a",
+    "iter_imap_l1a",
+    "load_imap_calibration",
+]
+
+#: the Logical_source values fluxcal reads
+IMAP_SOURCE = re.compile(r"^imap_mag_l1a_(norm|burst)-(mago|magi)$")
+_SENSOR = {"mago": "MAGo", "magi": "MAGi"}
+_INT64_MIN = np.iinfo(np.int64).min
+
+
+@dataclass(frozen=True)
+class ImapL1AInfo:
+    """What an IMAP MAG L1A CDF is: ``logical_source``, ``mode`` (norm/burst), ``sensor`` (MAGo/MAGi), ``records``."""
+
+    source: str
+    logical_source: str
+    mode: str
+    sensor: str
+    records: int
+
+
+@dataclass(frozen=True)
+class ImapL1AChunk(L0Chunk):
+    """A block of IMAP MAG L1A vectors (an :class:`L0Chunk` with IMAP's extras).
+
+    Attributes
+    ----------
+    digits : ndarray, shape (N, 3), float64
+        Counts as stored (before the compression rescale; NaN for fill).
+    range : ndarray, shape (N,), float64
+        Range 0-3 (NaN for fill).
+    time_ns : ndarray, shape (N,), int64
+        The *unshifted* epoch as UTC ns since 1970.
+    rescale : ndarray, shape (N,), float64
+        ``2^(16 − width)`` for compressed vectors, 1 otherwise.
+    width : ndarray, shape (N,), int64
+        Bits of the stored counts: the compression width, or the ADC width when uncompressed.
+    epoch_tt2000 : ndarray, shape (N,), int64
+        The epoch as stored (TT2000 ns).
+    sensor : str
+        ``"MAGo"`` or ``"MAGi"``.
+    """
+
+    rescale: np.ndarray | None = None
+    width: np.ndarray | None = None
+    epoch_tt2000: np.ndarray | None = None
+    sensor: str = ""
+
+
+@dataclass(frozen=True)
+class ImapInstrument:
+    """The parts of the ``imap-mag`` profile the IMAP path uses."""
+
+    name: str
+    adc_bits: int
+    n_ranges: int
+    compression_reference_bits: int
+    output: dict[str, Any]
+
+    @property
+    def digit_min(self) -> int:
+        return -(1 << (self.adc_bits - 1))
+
+    @property
+    def digit_max(self) -> int:
+        return (1 << (self.adc_bits - 1)) - 1
+
+
+def imap_instrument(name: str = "imap-mag") -> ImapInstrument:
+    """The IMAP MAG profile (built-in ``imap-mag`` or a profile file) as :class:`ImapInstrument`.
+
+    Uses ``adc_bits``, the ``[ranges.N]`` tables, ``compression_reference_bits`` (default ``adc_bits``:
+    a compressed block of width ``w`` is rescaled by ``2^(reference − w)``) and the ``[output]`` metadata.
+    """
+    from fluxcal.profile import load_profile
+
+    p = load_profile(name)
+    ref = p.raw.get("compression_reference_bits", p.adc_bits)
+    if isinstance(ref, bool) or not isinstance(ref, int) or not 1 <= ref <= 32:
+        raise InputError(p.source or name, "key 'compression_reference_bits'", "an integer 1-32", repr(ref))
+    return ImapInstrument(p.name, int(p.adc_bits), len(p.ranges), int(ref), p.metadata.as_dict())
+
+
+def _open(path: str | os.PathLike[str]):
+    from fluxcal.pipeline.readers import _open_cdf
+
+    return _open_cdf(path)
+
+
+def _logical_source(cdf, src: str) -> str | None:
+    try:
+        g = cdf.globalattsget()
+    except Exception:
+        return None
+    v = (g or {}).get("Logical_source")
+    if isinstance(v, list | tuple):
+        v = v[0] if v else None
+    return None if v is None else str(v).strip()
+
+
+def is_imap_l1a(path: str | os.PathLike[str]) -> bool:
+    """True if ``path`` is a CDF whose ``Logical_source`` starts with ``imap_`` (an IMAP product)."""
+    try:
+        with open(path, "rb") as fh:
+            if fh.read(4) not in (b"\xcd\xf3\x00\x01", b"\xcd\xf2\x60\x02"):
+                return False
+        import cdflib
+
+        ls = _logical_source(cdflib.CDF(str(path)), str(path))
+    except Exception:
+        return False
+    return bool(ls) and ls.lower().startswith("imap_")
+
+
+def imap_l1a_info(path: str | os.PathLike[str]) -> ImapL1AInfo:
+    """Check an IMAP MAG L1A CDF's structure and return what it is.
+
+    Raises
+    ------
+    InputError
+        An unknown ``Logical_source``; a missing ``epoch``/``vectors``/``compression_flags``;
+        ``vectors`` not (N, 4) or ``compression_flags`` not (N, 2); record counts that differ;
+        epochs not TT2000.
+    """
+    info, _ = _layout(path)
+    return info
+
+
+def _layout(path: str | os.PathLike[str]):
+    src = str(path)
+    cdf, cinfo = _open(path)
+    ls = _logical_source(cdf, src)
+    m = IMAP_SOURCE.match(ls or "")
+    if not m:
+        raise InputError(src, "global attribute 'Logical_source'",
+                         "an IMAP MAG L1A product: imap_mag_l1a_norm-mago, imap_mag_l1a_norm-magi, "
+                         "imap_mag_l1a_burst-mago or imap_mag_l1a_burst-magi",
+                         "no such attribute" if ls is None else repr(ls))
+    names = list(cinfo.zVariables) + list(cinfo.rVariables)
+    shapes = {}
+    for var, dims, what in (("epoch", [], "TT2000 epochs (N,)"), ("vectors", [4], "x, y, z counts and range (N, 4)"),
+                            ("compression_flags", [2], "compressed flag and width (N, 2)")):
+        if var not in names:
+            raise InputError(src, f"variable {var!r}", what, f"no such variable (variables {names})")
+        q = cdf.varinq(var)
+        d = [int(x) for x, vary in zip(q.Dim_Sizes, q.Dim_Vary or [True] * len(q.Dim_Sizes)) if vary]
+        if d != dims:
+            raise InputError(src, f"variable {var!r}", what, f"record shape {tuple(d)}")
+        if var == "epoch" and q.Data_Type_Description not in ("CDF_TIME_TT2000", "CDF_INT8"):
+            raise InputError(src, "variable 'epoch'", "CDF_TIME_TT2000 epochs (or CDF_INT8 TT2000 ns)",
+                             q.Data_Type_Description)
+        if var != "epoch" and not q.Data_Type_Description.startswith(("CDF_INT", "CDF_UINT", "CDF_REAL",
+                                                                       "CDF_FLOAT", "CDF_DOUBLE", "CDF_BYTE")):
+            raise InputError(src, f"variable {var!r}", f"numbers: {what}", q.Data_Type_Description)
+        shapes[var] = int(q.Last_Rec) + 1
+    if len(set(shapes.values())) != 1:
+        raise InputError(src, "variables 'epoch', 'vectors', 'compression_flags'", "the same number of records",
+                         ", ".join(f"{k} {v}" for k, v in shapes.items()))
+    n = shapes["epoch"]
+    if n <= 0:
+        raise InputError(src, "variable 'epoch'", "at least 1 record", "0")
+    return ImapL1AInfo(src, ls, m.group(1), _SENSOR[m.group(2)], n), cdf
+
+
+#: a ``vectors`` FILLVAL is applied only beyond the 32-bit counts of IMAP's decoders (see :func:`_fill`)
+_FILL_MIN_ABS = float((1 << 31) - 1)
+
+
+def _fill(cdf, name: str) -> Any:
+    """The variable's FILLVAL as a numpy scalar of its own type (int64 fill compared exactly), or None.
+
+    Only a FILLVAL of magnitude >= 2^31 − 1 (beyond the int32 counts of IMAP's decoders) is returned:
+    imap_processing's ``write_cdf`` casts the attribute manager's ``FILLVAL`` (2^63 − 1) to the
+    variable's type, so an int32 or int16 ``vectors`` carries FILLVAL −1 (and ``compression_flags``
+    FILLVAL 0), which are valid counts and are not applied.  NaN is always fill.
+    """
+    try:
+        v = (cdf.varattsget(name) or {}).get("FILLVAL")
+        if v is None:
+            return None
+        f = np.asarray(v).ravel()[0]
+        x = float(f)
+    except Exception:
+        return None
+    return f if np.isfinite(x) and abs(x) >= _FILL_MIN_ABS else None
+
+
+def iter_imap_l1a(path: str | os.PathLike[str], chunk_size: int = DEFAULT_CHUNK,
+                  instrument: ImapInstrument | None = None) -> Iterator[ImapL1AChunk]:
+    """Chunks of an IMAP MAG L1A CDF (see the module docstring); structure checked first."""
+    from fluxcal.pipeline.readers import _RecordReader
+
+    inst = instrument or imap_instrument()
+    info, cdf = _layout(path)
+    src = info.source
+    vfill = _fill(cdf, "vectors")
+    readers = {v: _RecordReader(cdf, v) for v in ("epoch", "vectors", "compression_flags")}
+    for start in range(0, info.records, chunk_size):
+        end = min(start + chunk_size, info.records) - 1
+        n = end - start + 1
+        try:
+            tt = np.asarray(readers["epoch"].read(start, end), np.int64).reshape(-1)
+            vec_raw = np.asarray(readers["vectors"].read(start, end)).reshape(n, 4)
+            flags = np.asarray(readers["compression_flags"].read(start, end)).reshape(n, 2)
+        except Exception as exc:
+            raise InputError(src, f"records {start}-{end}", "complete variable data",
+                             f"a truncated or corrupt file ({type(exc).__name__})",
+                             "re-create or re-transfer the file") from None
+        if tt.shape[0] != n:
+            raise InputError(src, f"records {start}-{end}", f"{n} records in every variable", "fewer")
+        bad_t = tt == _INT64_MIN
+        if bad_t.any():
+            k = int(np.flatnonzero(bad_t)[0])
+            raise InputError(src, f"record {start + k}, variable 'epoch'", "a valid time", "the fill value")
+        vec = vec_raw.astype(np.float64)
+        if vfill is not None:
+            vec[vec_raw == vfill] = np.nan
+        fl = flags.astype(np.float64)
+        compressed = fl[:, 0] != 0  # IMAP's rescale_vector: `if compression_flags[0]` (NaN is truthy)
+        width = np.where(compressed, fl[:, 1], float(inst.adc_bits))
+        with np.errstate(invalid="ignore", over="ignore"):
+            rescale = np.where(compressed, np.float_power(2.0, inst.compression_reference_bits - width), 1.0)
+        wi = np.where(np.isfinite(width), width, -1).astype(np.int64)
+        yield ImapL1AChunk(start=start, time_ns=tt2000_to_datetime64(tt).astype(np.int64), range=vec[:, 3].copy(),
+                           digits=np.ascontiguousarray(vec[:, :3]), temperature_C=None, rescale=rescale, width=wi,
+                           epoch_tt2000=tt, sensor=info.sensor)
+
+
+def count_flags(ch: ImapL1AChunk, inst: ImapInstrument, count_min: float = -np.inf,
+                count_max: float = np.inf, integer_counts: bool = False) -> np.ndarray:
+    """FILL, INVALID_DIGITS and SATURATED of the counts of one chunk (see the module docstring).
+
+    SATURATED: a rescaled count ``c · rescale`` at or beyond the ADC's full scale (−32768 / 32767 for
+    16 bits) — this includes a stored count outside the signed range of its block's width, which
+    IMAP's L1B still calibrates (so does fluxcal: the value is kept).  INVALID_DIGITS (NaN): a count
+    beyond the calibration's raw limits ``count_min``/``count_max`` (IMAP's file: every int64), not an
+    integer where ``integer_counts`` (IMAP's file: no, its L1B calibrates any number), or a rescale that
+    is not finite (a NaN compression width).  Every compression width gives IMAP's ``2^(16 − width)``,
+    width 0 included.
+    """
+    from fluxcal.pipeline.quality import FILL, INVALID_DIGITS, SATURATED
+
+    d = ch.digits
+    q = np.zeros(len(ch), np.uint16)
+    nan = np.isnan(d)
+    with np.errstate(invalid="ignore", over="ignore"):
+        bad = ~nan & ((d < count_min) | (d > count_max) | ~np.isfinite(ch.rescale)[:, None])
+        if integer_counts:
+            bad |= ~nan & (d != np.round(d))
+        c = d * ch.rescale[:, None]
+        sat = ~nan & ~bad & ((c <= inst.digit_min) | (c >= inst.digit_max))
+    q[nan.any(axis=1) | np.isnan(ch.range)] |= FILL
+    q[bad.any(axis=1)] |= INVALID_DIGITS
+    q[sat.any(axis=1)] |= SATURATED
+    return q
+
+
+def calibrate_imap(ch: ImapL1AChunk, cal, inst: ImapInstrument, quality: np.ndarray | None = None,
+                   prev_range: float | None = None, next_range: float | None = None,
+                   with_sigma: bool = True, engine: str = "numba") -> dict[str, np.ndarray]:
+    """Calibrate one chunk with a model :class:`~fluxcal.calibration.model.Calibration` (IMAP's L1B math).
+
+    Parameters
+    ----------
+    ch : ImapL1AChunk
+    cal : fluxcal.calibration.model.Calibration
+        Its sensor ``ch.sensor`` is applied (:meth:`SensorCalibration.apply` with ``rescale``).
+    inst : ImapInstrument
+    quality : ndarray (N,) uint16, optional
+        Extra bits to OR in.
+    prev_range, next_range : float, optional
+        The neighbouring ranges across chunk boundaries (for RANGE_SWITCH).
+    with_sigma : bool
+        Per-vector sigma from the calibration's covariances (for IMAP's file: count quantization only).
+    engine : {"numba", "numpy", "reference"}
+        The pipeline's :func:`~fluxcal.pipeline.chain.calibrate_arrays` (fused kernel or its numpy path),
+        or ``"reference"``: the model's :meth:`SensorCalibration.apply` with the flags computed here.
+
+    Returns
+    -------
+    dict
+        The writer's chunk: ``time_ns`` (shifted epoch, UTC ns), ``epoch_tt2000`` (shifted, TT2000 ns),
+        ``b_sensor`` (N, 3) nT in the sensor's frame (URFO/URFI), ``b_sc`` (N, 3) the last frame of the
+        calibration's rotation chain (NaN without one: no spacecraft frame), ``sigma_sensor``/``sigma_sc``,
+        ``quality`` (N,) uint16, ``range``.
+    """
+    if ch.sensor not in cal.sensors:
+        raise InputError(str(cal.provenance.get("source", "--calibration")), None,
+                         f"a calibration of {ch.sensor}", f"sensors {sorted(cal.sensors)}")
+    sensor = cal.sensors[ch.sensor]
+    n = len(ch)
+    q = count_flags(ch, inst, sensor.count_min, sensor.count_max, sensor.integer_counts)  # IMAP's count checks
+    if quality is not None:
+        q |= np.asarray(quality, np.uint16)
+    if engine == "reference":  # the model's plain-numpy apply, flags here (the pipeline's reference)
+        from fluxcal.pipeline.quality import NAN_MASK, OUTSIDE_VALIDITY, range_flags, range_switch_flags
+
+        q |= range_flags(ch.range, sensor.calibrated())
+        if n:
+            q |= range_switch_flags(ch.range, prev_range, next_range)
+        q[~cal.covers(ch.time_ns)] |= OUTSIDE_VALIDITY
+        nan = (q & NAN_MASK) != 0
+        res = sensor.apply(np.where(nan[:, None], np.nan, ch.digits), np.where(nan, np.nan, ch.range), ch.time_ns,
+                           None, np.where(nan, 1.0, ch.rescale), with_sigma=with_sigma)
+        out = {"b_sensor": res["b_sensor"], "b_sc": res["b_out"], "sigma_sensor": res["sigma_sensor"],
+               "sigma_sc": res["sigma_out"], "quality": q}
+        out["b_sensor"][nan] = np.nan
+    else:  # the pipeline's calibrate (all the other flags; the fused kernel)
+        from fluxcal.pipeline.chain import calibrate_arrays
+
+        out = calibrate_arrays(ch.time_ns, ch.range, ch.digits, None, q, [cal], with_sigma=with_sigma,
+                               engine=engine, rescale=ch.rescale, sensor=ch.sensor, prev_range=prev_range,
+                               next_range=next_range)
+    tt = ch.epoch_tt2000 + np.int64(sensor.time_shift_ns)  # IMAP shifts the TT2000 epoch (its shift_time)
+    b_sc, s_sc = out["b_sc"], out["sigma_sc"]
+    if not sensor.rotations:  # no rotation chain: no spacecraft frame
+        b_sc, s_sc = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
+    s_m = out["sigma_sensor"] if with_sigma else np.full((n, 3), np.nan)
+    return {"time_ns": tt2000_to_datetime64(tt).astype(np.int64), "epoch_tt2000": tt, "b_sensor": out["b_sensor"],
+            "b_sc": b_sc, "sigma_sensor": s_m, "sigma_sc": s_sc, "quality": out["quality"], "range": ch.range}
+
+
+def load_imap_calibration(calibration, instrument: str = "imap-mag"):
+    """A model :class:`Calibration` from IMAP's L1B calibration CDF, fluxcal's CAL.json, or a Calibration."""
+    from fluxcal.calibration.imap import from_imap_cdf, is_imap_calibration_cdf
+    from fluxcal.calibration.model import Calibration
+
+    if isinstance(calibration, Calibration):
+        cal = calibration
+    else:
+        p = Path(calibration)
+        if is_imap_calibration_cdf(p):
+            cal = from_imap_cdf(p, instrument)
+        else:
+            with open(p, "rb") as fh:
+                head = fh.read(4)
+            if head in (b"\xcd\xf3\x00\x01", b"\xcd\xf2\x60\x02"):
+                from fluxcal.calibration.imap import read_imap_calibration_cdf
+
+                read_imap_calibration_cdf(p)  # names the missing variable
+            cal = Calibration.from_json(p)
+    if cal.instrument != instrument:
+        raise InputError(str(cal.provenance.get("source", calibration)), "instrument",
+                         f"a calibration of {instrument!r}", repr(cal.instrument))
+    return cal
+
+
+def _neighbours(it: Iterator[ImapL1AChunk]):
+    prev_last = None
+    held = None
+    for ch in it:
+        if len(ch) == 0:
+            continue
+        if held is not None:
+            yield held, prev_last, float(ch.range[0])
+            prev_last = float(held.range[-1])
+        held = ch
+    if held is not None:
+        yield held, prev_last, None
+
+
+def apply_imap_file(l1a: str | os.PathLike[str], out: str | os.PathLike[str], calibration,
+                    chunk_size: int = DEFAULT_CHUNK, instrument: str = "imap-mag", with_sigma: bool = True):
+    """Calibrate one IMAP MAG L1A CDF into an L1 file (``.csv``, ``.cdf`` or ``.nc``), atomically.
+
+    Parameters
+    ----------
+    l1a : path-like
+        IMAP MAG L1A CDF.
+    out : path-like
+        L1 output; CSV columns of contract section 5 plus ``range`` (and the sigmas).
+    calibration : path-like or Calibration
+        IMAP's L1B calibration CDF, fluxcal's CAL.json (instrument ``imap-mag``), or a model Calibration.
+    instrument : str
+        Profile (ADC width, ranges, output metadata).
+
+    Returns
+    -------
+    fluxcal.pipeline.run.RunSummary
+    """
+    from fluxcal.pipeline.calibration import file_sha256
+    from fluxcal.pipeline.quality import BITS
+    from fluxcal.pipeline.run import RunSummary
+    from fluxcal.pipeline.writers import open_writer
+
+    inst = imap_instrument(instrument)
+    l1a, out = Path(l1a), Path(out)
+    if out.resolve() == l1a.resolve():
+        raise InputError("--out", None, "an output path different from the input", str(out))
+    info = imap_l1a_info(l1a)
+    cal = load_imap_calibration(calibration, inst.name)
+    sensor = cal.sensors.get(info.sensor)
+    if sensor is None:
+        raise InputError(str(cal.provenance.get("source", "--calibration")), None,
+                         f"a calibration of {info.sensor} (the sensor of {info.logical_source})",
+                         f"sensors {sorted(cal.sensors)}")
+    src = Path(str(cal.provenance.get("source", "calibration"))).name
+    o = inst.output
+    meta = {"instrument": inst.name, "output": str(out), "input": l1a.name, "input_sha256": file_sha256(l1a),
+            "provenance": f"calibration {src} (version {cal.version}), sensor {info.sensor}, "
+                          f"time shift {sensor.time_shift_s!r} s; input {info.logical_source}",
+            **{k: v for k, v in o.items() if isinstance(v, str)},
+            "csv_b_format": "repr"}  # B in the CSV to the last bit of the float64 (exact round trip)
+    counts = dict.fromkeys(BITS, 0)
+    n = flagged = 0
+    try:
+        with open_writer(out, meta) as w:
+            for ch, prev_r, next_r in _neighbours(iter_imap_l1a(l1a, chunk_size, inst)):
+                part = calibrate_imap(ch, cal, inst, prev_range=prev_r, next_range=next_r, with_sigma=with_sigma)
+                w.write(part)
+                q = part["quality"]
+                n += len(q)
+                flagged += int(np.count_nonzero(q))
+                for name, bit in BITS.items():
+                    counts[name] += int(np.count_nonzero(q & bit))
+    except OSError as exc:
+        raise InputError(str(out), None, "room to write the output", f"{exc.strerror or exc}",
+                         "free disk space or choose another --out") from None
+    return RunSummary(str(l1a), str(out), n, flagged, counts)

@@ -1,0 +1,179 @@
+"""One command-line grammar (issue 13, item 4-5): negative numbers, defaults in --help, the README's
+commands and every --help example typed exactly as written, the README's "typical run" in a fresh folder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from fluxcal.cli.main import GROUPS, build_parser
+from tests.catalogue.harness import run_cli
+from tests.unit.test_cli_help import COMMANDS
+
+ROOT = Path(__file__).resolve().parents[2]
+README = (ROOT / "README.md").read_text()
+
+
+def _parse(argv: list[str]) -> argparse.Namespace:
+    """Parse like ``fluxcal`` does; a usage error fails the test with argparse's message."""
+    try:
+        return build_parser().parse_args(argv)
+    except SystemExit as exc:  # pragma: no cover - the failure path
+        pytest.fail(f"argparse refused {argv}: exit {exc.code}")
+
+
+def _help_examples() -> list[tuple[str, str]]:
+    out = []
+    for cmd, parser in COMMANDS:
+        epilog = parser.epilog or ""
+        for line in epilog.split("example:", 1)[-1].splitlines():
+            line = line.strip()
+            if line.startswith("fluxcal "):
+                out.append((" ".join(cmd), line))
+    return out
+
+
+EXAMPLES = _help_examples()
+
+
+@pytest.mark.parametrize("example", [e for _, e in EXAMPLES], ids=[c for c, _ in EXAMPLES])
+def test_every_help_example_parses_as_written(example):
+    args = _parse(shlex.split(example)[1:])
+    assert getattr(args, "func", None) is not None
+
+
+def _readme_commands() -> list[str]:
+    """Every ``fluxcal ...`` command of the README: the table's (optional parts ``[...]`` kept, brackets
+    removed) and the code blocks' (continuation lines joined)."""
+    cmds = [m.group(1) for m in re.finditer(r"`(fluxcal [^`]+)`", README)]
+    for block in re.findall(r"```bash\n(.*?)```", README, re.S):
+        text = block.replace("\\\n", " ")
+        for line in text.splitlines():
+            for part in line.split("&&"):
+                part = part.split("#", 1)[0].strip()
+                if part.startswith("fluxcal "):
+                    cmds.append(part)
+    cmds = [re.sub(r"\[([^\]]*)\]", r"\1", c).replace("...", "").strip() for c in cmds]
+    return [c for c in cmds if len(c.split()) > 2 or c.split()[1] not in GROUPS]  # "fluxcal simulate ..." names a group
+
+
+README_COMMANDS = _readme_commands()
+
+
+def test_the_readme_has_commands():
+    assert len(README_COMMANDS) >= 12
+
+
+@pytest.mark.parametrize("command", README_COMMANDS)
+def test_every_readme_command_parses_as_written(command):
+    args = _parse(shlex.split(command)[1:])
+    assert getattr(args, "func", None) is not None
+
+
+@pytest.mark.parametrize("argv, dest, value", [
+    (["coil", "field", "selene-samc-a", "--at", "-1.5,0,6"], "at", "-1.5,0,6"),
+    (["coil", "field", "selene-samc-a", "--at", "-1e-3,-2,-3", "--current", "-2.6"], "current", -2.6),
+    (["simulate", "solarwind", "--offset", "-0.8,-0.5,1.2", "--out", "x.csv"], "offset", "-0.8,-0.5,1.2"),
+    (["inflight", "budget", "--attitude", "-1,0,0"], "attitude", "-1,0,0"),
+    (["simulate", "shield", "--out", "f", "--slope", "-.01,0,0"], "slope", "-.01,0,0"),
+    (["simulate", "shield", "--out", "f", "--temperatures", "-35,-25,5"], "temperatures", "-35,-25,5"),
+    (["simulate", "sensitivity", "--out", "f", "--rotation-deg", "-1"], "rotation_deg", -1.0),
+])
+def test_negative_numbers_are_values(argv, dest, value):
+    assert getattr(_parse(argv), dest) == value
+
+
+def test_negative_coordinates_compute_the_mirror_field():
+    """--at -x,y,z and --at x,y,z of an axisymmetric-free model differ, and both run (exit 0)."""
+    import json
+
+    a = run_cli(["coil", "field", "selene-samc-a", "--at", "-1.5,0,6"])
+    b = run_cli(["coil", "field", "selene-samc-a", "--at=1.5,0,6"])
+    assert a.code == 0 and b.code == 0, (a.stderr, b.stderr)
+    assert json.loads(a.stdout)["position_m"] == [-1.5, 0.0, 6.0]
+    assert json.loads(a.stdout)["B_nT"] != json.loads(b.stdout)["B_nT"]
+
+
+def test_an_option_is_still_an_option():
+    """The negative-number rule does not swallow a real option after an option that takes a value."""
+    r = run_cli(["coil", "field", "selene-samc-a", "--at", "--current"])
+    assert r.code == 2 and "--at" in r.stderr
+
+
+@pytest.mark.parametrize("cmd", [c for c, _ in COMMANDS], ids=[" ".join(c) for c, _ in COMMANDS])
+def test_help_shows_every_default(cmd):
+    """Every option with a default value (not None, not a flag) says it in --help."""
+    parser = dict((" ".join(c), p) for c, p in COMMANDS)[" ".join(cmd)]
+    text = parser.format_help()
+    assert "--overwrite" in text and "missing parent folders are created" in text
+    for action in parser._actions:
+        if not action.option_strings or action.default in (None, argparse.SUPPRESS) \
+                or isinstance(action.default, bool) or action.help == argparse.SUPPRESS:
+            continue
+        shown = parser._get_formatter()._get_help_string(action) % {"default": action.default}
+        assert action.help and "default" in shown.lower(), f"{cmd} {action.option_strings}: no default shown"
+
+
+def _typical_run_block() -> str:
+    head = README.split("A typical run on real files:", 1)[1]
+    return re.search(r"```bash\n(.*?)```", head, re.S).group(1)
+
+
+@pytest.mark.slow
+def test_readme_typical_run_in_a_fresh_folder(tmp_path):
+    """The README's "typical run" block, executed by bash exactly as written, on simulated inputs."""
+    bindir = Path(sys.executable).parent
+    env = {**os.environ, "PATH": f"{bindir}{os.pathsep}{os.environ.get('PATH', '')}", "PYTHONPATH": str(ROOT / "src")}
+    prep = [  # the inputs the block expects, simulated (the block itself names no simulator)
+        "fluxcal simulate ground --out campaign --samples-per-level 8",
+        "fluxcal simulate shield --out shield --samples 4 --temperatures 10,20",
+        "mv shield/campaign.toml shield/CAMPAIGN.toml",
+        "fluxcal simulate samc --out samc/EVENTS.csv --events 6",
+        "fluxcal simulate telemetry --out l0/day.cdf --samples 2000 --calibration-dir sim-truth",
+    ]
+    block = _typical_run_block()
+    script = "set -euo pipefail\n" + "\n".join(prep) + "\n" + block
+    res = subprocess.run(["bash", "-c", script], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+    for p in ("cal/RESULT.json", "cal/OFFSETS.json", "cal/ALIGNMENT.json", "cal/calibrations.sqlite",
+              "l1/day_l1.cdf", "report/report.html"):
+        assert (tmp_path / p).is_file(), p
+
+
+FITS = {
+    "ground fit": ["ground", "fit", "{campaign}", "--out", "{root}/o.json"],
+    "offset fit": ["offset", "fit", "{shield}", "--out", "{root}/o.json"],
+    "offset temperature": ["offset", "temperature", "{sweep}", "--out", "{root}/o.json"],
+    "offset inflight": ["offset", "inflight", "{solarwind}", "--out", "{root}/o.json"],
+    "scalar fit": ["scalar", "fit", "{scalar}", "--out", "{root}/o.json"],
+    "inflight fit": ["inflight", "fit", "{events}", "--out", "{root}/o.json"],
+    "coil fit": ["coil", "fit", "{map}", "--degree", "2", "--out", "{root}/o.toml"],
+}
+
+
+@pytest.mark.parametrize("fit", list(FITS))
+def test_every_fit_prints_a_summary_and_json_prints_the_document(fit, tmp_path):
+    import json
+
+    from tests.catalogue._fixtures import inputs
+
+    f = inputs(tmp_path)
+    argv = [a.format(**{k: str(v) for k, v in f.items()}) for a in FITS[fit]]
+    res = run_cli(argv)
+    assert res.code == 0, res.stderr
+    head, *rest = res.stdout.splitlines()
+    assert head.endswith(f": {fit}") and rest, res.stdout
+    if fit not in ("offset temperature",):
+        assert "±" in res.stdout, res.stdout  # key numbers with their sigma
+    if fit in ("offset inflight", "inflight fit"):
+        res = run_cli([*argv, "--overwrite", "--json"])
+        assert res.code == 0, res.stderr
+        assert json.loads(res.stdout) == json.loads(Path(argv[-1]).read_text())

@@ -1,0 +1,158 @@
+"""Scalar calibration, honest numbers (issue 14): truncation, the true minimum, sigmas that survive
+correlated residuals, and the block test on a real observatory record.
+
+Real data: 10 s means of the Conrad Observatory example4 record (geomagpy 2.0.2, CC BY 4.0; see
+tests/data/LICENSE-conrad-observatory.txt). The record itself, no published values.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import least_squares
+
+from fluxcal.natural._longrun import long_run_covariance
+from fluxcal.natural.scalar import (
+    NOMINAL,
+    _unit,
+    fit_scalar,
+    invert_scalar_calibration,
+    scalar_jacobian,
+    scalar_residuals,
+)
+from fluxcal.simulate.scalar import DEFAULT_TRUTH, ar1_noise, simulate_scalar
+
+DATA = Path(__file__).resolve().parent.parent / "data"
+TEN_S = DATA / "conrad_wic_2024-05-09_12_10s_means.npz"
+
+
+def _observatory_like(n: int = 3000, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """A nearly fixed field direction (as at an observatory): most combinations undetermined."""
+    rng = np.random.default_rng(seed)
+    u = np.array([0.43, 0.01, 0.9])
+    u /= np.linalg.norm(u)
+    b = 48900 * u + 20 * rng.standard_normal((n, 3))
+    r = invert_scalar_calibration(np.array(DEFAULT_TRUTH), b)
+    return r, np.linalg.norm(b, axis=1) + 0.02 * rng.standard_normal(n)
+
+
+def _ten_second_means() -> tuple[np.ndarray, np.ndarray]:
+    z = np.load(TEN_S)
+    a = z["base_nT"][None, :] + z["deviation_nT"].astype(float)
+    return a[:, :3], a[:, 3]
+
+
+def test_truncated_solution_does_not_move_undetermined_combinations():
+    r, f = _observatory_like()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = fit_scalar(r, f)
+    assert res.status == "undetermined" and 0 < len(res.determined_names) < 9
+    move = (res.parameters - res.prior)[[res.parameter_names.index(k) for k in res.free]] * res.unit_nT()
+    along = res.undetermined_vectors @ move
+    assert np.max(np.abs(along)) <= 1e-9 * max(1.0, float(np.linalg.norm(move)))
+    # the determined part of the move is what the fit reports as their values
+    np.testing.assert_allclose(res.determined_vectors @ move, res.determined_value_nT, rtol=1e-12, atol=1e-12)
+    # decided with the sigma that is reported: determined ones within the tolerance, held ones above it
+    assert np.all(res.determined_sigma_nT <= res.tolerance_nT)
+    assert np.all(res.undetermined_sigma_nT > res.tolerance_nT)
+    # the two bases together are orthonormal
+    basis = np.vstack([res.determined_vectors, res.undetermined_vectors])
+    np.testing.assert_allclose(basis @ basis.T, np.eye(9), atol=1e-10)
+
+
+def test_document_lists_determined_and_undetermined_combinations():
+    r, f = _observatory_like(seed=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        doc = fit_scalar(r, f).to_dict()
+    assert doc["determined"] and len(doc["determined"]) + len(doc["undetermined"]) == 9
+    for d in doc["determined"]:
+        assert set(d) >= {"combination", "value_nT", "sigma_nT", "sigma_method"}
+        v = np.array(list(d["combination"].values()))
+        assert np.linalg.norm(v) == pytest.approx(1.0) and max(v, key=abs) > 0
+    sig = [d["sigma_nT"] for d in doc["determined"]]
+    assert sig == sorted(sig) or len(sig) == 1 or sig[0] <= max(sig)
+    assert all(isinstance(u, str) for u in doc["undetermined"])
+
+
+@pytest.mark.parametrize("case", ["observatory", "rotating"])
+def test_all_free_reaches_the_least_squares_minimum(case):
+    """--tolerance-nT 1e9 frees every combination: the minimum of scipy.optimize.least_squares."""
+    if case == "observatory":
+        r, f = _observatory_like(n=1500, seed=2)
+    else:
+        d = simulate_scalar(1500, seed=11, turns=2.0)
+        r, f = d.r, d.f
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = fit_scalar(r, f, tolerance_nT=1e9)
+    assert res.undetermined == () and len(res.determined_names) == 9
+    ls = least_squares(lambda p: scalar_residuals(p, r, f), np.array(NOMINAL), jac=lambda p: scalar_jacobian(p, r),
+                       method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15, x_scale="jac", max_nfev=20000)
+    assert np.std(res.residuals) == pytest.approx(np.std(ls.fun), rel=1e-6)
+    assert float(res.residuals @ res.residuals) <= float(ls.fun @ ls.fun) * (1 + 1e-9)
+
+
+def _linear_coverage(rho: float, n: int, runs: int, seed: int) -> tuple[float, set[str]]:
+    """1σ coverage of the sandwich for a fixed rotating-field design and AR(1) residuals (vectorised noise)."""
+    d = simulate_scalar(n, noise_nT=0.0, scalar_noise_nT=0.0, seed=1, rate_Hz=1.0)
+    jx = scalar_jacobian(np.array(DEFAULT_TRUTH), d.r) / _unit(float(np.mean(d.f)))
+    q, rr = np.linalg.qr(jx)
+    rinv = np.linalg.inv(rr)
+    noise = 0.1 * ar1_noise(np.random.default_rng(seed), (n, runs), rho)
+    c = q.T @ noise
+    resid = noise - q @ c
+    hits, methods = [], set()
+    for m in range(runs):
+        lr = long_run_covariance(q, resid[:, m], "auto", n - 9)
+        cov = rinv @ lr.s @ rinv.T
+        hits.append(np.abs(rinv @ c[:, m]) < np.sqrt(np.diag(cov)))
+        methods.add(lr.method)
+    return float(np.mean(hits)), methods
+
+
+@pytest.mark.parametrize(("rho", "n", "method"), [(0.0, 4000, "white"), (0.9, 8000, "hac-ar1"),
+                                                  (0.99, 50000, "hac-ar1")])
+def test_monte_carlo_one_sigma_coverage_with_ar1_residuals(rho, n, method):
+    """Coverage of ±1σ is 68 ± 3 % for white and AR(1) (ρ = 0.9, 0.99) residuals, all nine parameters."""
+    cov, methods = _linear_coverage(rho, n, runs=120, seed=int(rho * 1000) + 5)
+    assert method in methods and len(methods) <= 2    # white data: Ljung-Box rejects in ~1 % of runs
+    assert 0.65 <= cov <= 0.71
+
+
+def test_end_to_end_coverage_with_correlated_noise():
+    """The whole fit (vector and scalar noise, AR(1) ρ = 0.9): estimates within 1σ about 68 % of the time."""
+    z = []
+    for seed in range(24):
+        d = simulate_scalar(3000, seed=900 + seed, rate_Hz=1.0, noise_rho=0.9)
+        res = fit_scalar(d.r, d.f)
+        assert res.sigma_method == "hac-ar1"
+        z.append((res.parameters - np.array(DEFAULT_TRUTH)) / res.sigma)
+    z = np.array(z)
+    assert 0.58 <= np.mean(np.abs(z) < 1) <= 0.78
+    assert 0.8 < z.std() < 1.25
+
+
+def test_real_record_block_spread_matches_reported_block_sigma():
+    """Conrad example4 (10 s means): the spread of the determined combination over 4, 8 and 24 blocks
+    is 0.7-1.5 times the sigma each block reports (the white-noise sigma was 7-19x too small)."""
+    b, f = _ten_second_means()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        full = fit_scalar(b, f)
+        assert full.sigma_method == "batch-spread" and len(full.determined_names) == 1
+        v0 = full.determined_vectors[0]
+        for k in (4, 8, 24):
+            vals, sigs = [], []
+            for idx in np.array_split(np.arange(f.size), k):
+                res = fit_scalar(b[idx], f[idx])
+                v = res.determined_vectors[0]
+                assert abs(v @ v0) > 0.99                 # the same combination in every block
+                vals.append(np.sign(v @ v0) * res.determined_value_nT[0])
+                sigs.append(res.determined_sigma_nT[0])
+            ratio = np.std(vals, ddof=1) / np.sqrt(np.mean(np.square(sigs)))
+            assert 0.7 <= ratio <= 1.5, (k, ratio)

@@ -1,0 +1,289 @@
+"""The telemetry pipeline on the calibration model: kernel vs the model's numpy reference, flags from the
+instrument's own ADC, the xarray L1, total sigma, and a third instrument described only by a profile file."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from fluxcal.calibration.model import Calibration, RangeCalibration, RotationStage, SensorCalibration
+from fluxcal.pipeline import calibrate, calibrate_arrays, quality
+from tests.unit.test_calibration_model import HOUR, T0, general_calibration, general_sensor
+
+THIRD = Path(__file__).resolve().parents[1] / "data" / "test-fgm20.toml"
+KEYS = ("b_sensor", "b_sc", "sigma_sensor", "sigma_sc", "sigma_total_sensor", "sigma_total_sc")
+
+
+def _stream(n: int, seed: int = 0, lim: float = 5e5):
+    g = np.random.default_rng(seed)
+    c = g.uniform(-lim, lim, (n, 3))
+    rng = np.repeat(g.integers(0, 3, n // 50 + 1), 50)[:n].astype(float)
+    t = T0 - 2 * HOUR + np.arange(n, dtype=np.int64) * (10 * HOUR // n)
+    return c, rng, t, g.uniform(-60, 60, n), g.choice([1.0, 0.25, 16.0], n)
+
+
+@pytest.mark.parametrize("n", [3000, 60_000])  # serial and multi-threaded kernels
+def test_kernel_equals_model_reference_general(n):
+    """Every feature of the model (counts and nT offsets, offset after, temperature, all covariances, slerped
+    Euler stage with sigmas, time shift, rescale, uncalibrated range, two calibrations by validity):
+    the fused kernel equals the model's plain-numpy apply."""
+    s1 = general_sensor()
+    late = Calibration("test-fgm", {"S1": general_sensor(series=False)}, valid_from_ns=T0 + 4 * HOUR)
+    sets = [general_calibration(), late]
+    c, rng, t, temp, k = _stream(n)
+    a = calibrate_arrays(t, rng, c, temp, None, sets, rescale=k, sensor="S1")
+    b = calibrate_arrays(t, rng, c, temp, None, sets, rescale=k, sensor="S1", engine="numpy")
+    np.testing.assert_array_equal(a["quality"], b["quality"])
+    assert set(np.unique(a["set_index"])) == {0, 1}
+    ok = (a["quality"] & quality.NAN_MASK) == 0
+    assert ok.sum() > n // 3 and (~ok).sum() > 0
+    for key in KEYS:
+        np.testing.assert_allclose(a[key], b[key], rtol=1e-11, atol=1e-9, err_msg=key)
+    np.testing.assert_array_equal(a["time_ns"], t + s1.time_shift_ns)
+    # the rotation stage's validity: samples outside every key's interval are flagged
+    out = (a["quality"] & quality.OUTSIDE_VALIDITY) != 0
+    assert out[(t < T0 - HOUR)].all() and not out[(t > T0) & (t < T0 + 3 * HOUR)].any()
+
+
+def test_kernel_matrix_stage_series_and_no_rotation():
+    """A slerped rotation given as matrices (no angles), and a sensor without rotations (b_sc = b_sensor)."""
+    from scipy.spatial.transform import Rotation
+
+    mats = Rotation.from_euler("xyz", [[0, 0, 0], [10, 20, 30], [40, -10, 5]], degrees=True).as_matrix()
+    st_ = RotationStage("sensor -> despun", "sensor", "despun", "matrix", T0 + np.array([0, 1, 3]) * HOUR, mats)
+    rc = RangeCalibration(np.diag([2.0, 1.5, 1.0]), gain_cov=np.eye(3) * 1e-6, quantization_counts=1.0)
+    s_rot = SensorCalibration("A", {0: rc}, rotations=(st_,))
+    s_none = SensorCalibration("A", {0: rc})
+    c, _r, t, temp, _k = _stream(2000, lim=3e4)
+    r = np.zeros(2000)
+    for s in (s_rot, s_none):
+        a = calibrate_arrays(t, r, c, temp, None, [Calibration("x", {"A": s})])
+        b = calibrate_arrays(t, r, c, temp, None, [Calibration("x", {"A": s})], engine="numpy")
+        for key in KEYS:
+            np.testing.assert_allclose(a[key], b[key], rtol=1e-11, atol=1e-9, err_msg=key)
+    np.testing.assert_array_equal(a["b_sc"], a["b_sensor"])
+    a = calibrate_arrays(st_.times_ns, np.zeros(3), np.ones((3, 3)), None, None, [Calibration("x", {"A": s_rot})])
+    np.testing.assert_allclose(a["b_sc"], np.einsum("nij,nj->ni", mats, a["b_sensor"]), atol=1e-12)
+
+
+@pytest.mark.parametrize(("counts", "bit", "nan"), [
+    ([524287, 0, 0], quality.SATURATED, False),
+    ([0, -524288, 0], quality.SATURATED, False),
+    ([524288, 0, 0], quality.INVALID_DIGITS, True),
+    ([40000, -40000, 100000], 0, False),          # beyond 16 bits, fine for 20
+    ([1000.5, 0, 0], quality.INVALID_DIGITS, True),  # integer counts required by this instrument
+    ([np.nan, 0, 0], quality.FILL, True),
+])
+def test_flags_from_the_instruments_own_adc(counts, bit, nan):
+    """calibrate() itself sets the flags, at the calibration's ADC limits (20 bits here), not 16-bit ones."""
+    cal = Calibration.from_profile(THIRD)
+    ds = calibrate(np.array([T0]), np.array([0.0]), np.array([counts], float), None, None, [cal])
+    assert int(ds["quality"][0]) == bit
+    assert bool(np.isnan(ds["b_sensor"].values).all()) == nan
+
+
+def test_non_integer_counts_valid_where_the_scaling_allows():
+    rc = RangeCalibration(np.eye(3) * 0.01)
+    s = SensorCalibration("A", {0: rc}, adc_bits=16, integer_counts=False)
+    ds = calibrate(np.array([T0, T0 + 1]), np.zeros(2), np.array([[0.25, 1.5, -3.75], [32767.0, 0, 0]]), None, None,
+                   [Calibration("x", {"A": s})], rescale=np.array([16.0, 1.0]))
+    np.testing.assert_array_equal(ds["quality"].values, [0, quality.SATURATED])
+    np.testing.assert_allclose(ds["b_sensor"].values[0], [0.04, 0.24, -0.6], rtol=1e-14)
+
+
+def test_library_calibrate_sets_saturation_and_range_flags_for_selene():
+    """Issue 12: a sample at digit 32767 came out quality 0 from the library; now calibrate() flags it, and
+    range switches and invalid ranges too."""
+    from tests.strategies_pipeline import calibration
+
+    cal = calibration()
+    dig = np.array([[32767, 0, 0], [100, 0, 0], [100, 0, 0], [100, 0, 0], [100, 0, 0]], float)
+    ds = calibrate(T0 + np.arange(5), np.array([0, 0, 0, 1, 7.0]), dig, np.full(5, 10.0), None, [cal])
+    q = ds["quality"].values
+    assert q[0] == quality.SATURATED
+    assert q[2] & quality.RANGE_SWITCH and q[3] & quality.RANGE_SWITCH and q[4] & quality.INVALID_RANGE
+    assert q[1] == 0
+
+
+def test_l1_dataset_layout_and_total_sigma():
+    """The xarray L1: dims, coordinates, units, frames and bit meanings as attributes; total sigma adds the
+    profile's noise level (SELENE: 0.1 nT) in quadrature; the calibration-only sigma keeps its name."""
+    from fluxcal.simulate.telemetry import simulate_telemetry
+    from tests.strategies_pipeline import calibration
+
+    sim = simulate_telemetry(500, seed=2)
+    ds = calibrate(sim.time_ns, sim.range, sim.digits.astype(float), sim.temperature_C, None, [calibration()])
+    assert ds["b_sc"].dims == ("time", "component") and list(ds["component"].values) == ["x", "y", "z"]
+    assert ds["time"].dtype == np.dtype("datetime64[ns]") and ds.sizes["time"] == 500
+    assert ds["b_sensor"].attrs["units"] == "nT" and ds["b_sensor"].attrs["frame"] == "sensor-mirror"
+    assert ds["b_sc"].attrs["frame"] == "spacecraft" and ds.attrs["instrument"] == "selene-lmag"
+    assert "SATURATED" in ds["quality"].attrs["bits"] and list(ds["quality"].attrs["flag_masks"]) == list(
+        quality.BITS.values())
+    ok = ds["quality"].values & quality.NAN_MASK == 0
+    np.testing.assert_allclose(ds["sigma_total_sc"].values[ok] ** 2, ds["sigma_sc"].values[ok] ** 2 + 0.1 ** 2,
+                               rtol=1e-12)
+    assert np.all(ds["sigma_total_sensor"].values[ok] > ds["sigma_sensor"].values[ok])
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".nc", ".cdf"])
+def test_writers_consume_the_dataset(tmp_path, suffix):
+    from fluxcal.pipeline import open_writer
+    from fluxcal.pipeline.l1 import read_l1
+    from fluxcal.simulate.telemetry import simulate_telemetry
+    from tests.strategies_pipeline import calibration
+
+    sim = simulate_telemetry(300, seed=3)
+    ds = calibrate(sim.time_ns, sim.range, sim.digits.astype(float), sim.temperature_C, None, [calibration()])
+    out = tmp_path / f"l1{suffix}"
+    with open_writer(out, {"instrument": "selene-lmag"}) as w:
+        w.write(ds)
+    back = read_l1(out)
+    np.testing.assert_allclose(back.b_sc, ds["b_sc"].values, rtol=1e-6, atol=1e-6, equal_nan=True)
+    np.testing.assert_array_equal(back.quality, ds["quality"].values)
+    if suffix == ".csv":
+        rows = list(csv.DictReader(out.open()))
+        assert float(rows[0]["sigma_total_bx_sc"]) == pytest.approx(float(ds["sigma_total_sc"][0, 0]), rel=1e-3)
+    elif suffix == ".nc":
+        import xarray as xr
+
+        with xr.open_dataset(out, engine="h5netcdf") as nc:
+            np.testing.assert_allclose(nc["sigma_total_sc"].values, ds["sigma_total_sc"].values, equal_nan=True)
+    else:
+        import cdflib
+
+        v = cdflib.CDF(str(out)).varget("B_sc_sigma_total")
+        good = np.isfinite(ds["sigma_total_sc"].values)
+        np.testing.assert_allclose(v[good], ds["sigma_total_sc"].values[good])
+
+
+# --------------------------------------------------------------------------- the third instrument
+def _third_documents(folder: Path) -> dict[str, Path]:
+    """RESULT/OFFSETS.json of the third instrument in the contract's formats (its profile's nominal values,
+    orthogonal axes), as a user of a new instrument writes them."""
+    from fluxcal.profile import SENSOR_ANGLE_KEYS, load_profile
+
+    prof = load_profile(THIRD)
+    zero = dict.fromkeys(SENSOR_ANGLE_KEYS, 0.0)
+    ground = {"instrument": prof.name, "ranges": {}, "average": {"ranges_used": [0, 1], "sensor_angles_deg": zero,
+                                                                  "sensor_angles_sigma_deg": zero},
+              "interaxis_deg": {"sensor": {"xy": 90.0, "yz": 90.0, "zx": 90.0}}}
+    offsets = {"instrument": prof.name, "ranges": {}}
+    for r, spec in prof.ranges.items():
+        xyz = lambda v: dict(zip("xyz", map(float, v)))  # noqa: E731
+        ground["ranges"][str(r)] = {"sensitivity_nT_per_digit": xyz(spec.sensitivity),
+                                    "sensitivity_sigma": xyz(spec.sensitivity_sigma), "sensor_angles_deg": zero}
+        offsets["ranges"][str(r)] = {"offset_nT": xyz(spec.offset_nT), "offset_sigma_nT": xyz(spec.offset_sigma_nT)}
+    files = {"ground": folder / "RESULT.json", "offsets": folder / "OFFSETS.json"}
+    files["ground"].write_text(json.dumps(ground))
+    files["offsets"].write_text(json.dumps(offsets))
+    return files
+
+
+THIRD_ROWS = [  # (range, mx, my, mz) -> expected quality
+    (0, 1000, -2000, 3000, 0),
+    (0, 524287, 0, 0, quality.SATURATED),
+    (0, 0, -524288, 0, quality.SATURATED),
+    (0, 40000, 100000, -300000, 0),
+    (0, 600000, 0, 0, quality.INVALID_DIGITS | quality.RANGE_SWITCH),
+    (1, 5000, 5000, 5000, quality.RANGE_SWITCH),
+    (1, 5000, 5000, 5000, quality.RANGE_SWITCH),
+    (2, 5000, 5000, 5000, quality.RANGE_SWITCH | quality.INVALID_RANGE),
+]
+
+
+def test_third_instrument_from_a_profile_through_the_library_and_cli(tmp_path):
+    """A 20-bit, two-range instrument without coils or mounting, known only by its profile file: the CLI
+    ``fluxcal apply`` and the library give its own saturation limits, its ranges and no spacecraft rotation."""
+    from tests.catalogue.harness import run_cli
+
+    files = _third_documents(tmp_path)
+    t0 = np.datetime64("2030-01-01T00:00:00", "ns")
+    lines = ["time,range,mx,my,mz"] + [
+        f"{np.datetime_as_string(t0 + np.timedelta64(i * 125_000_000, 'ns'), unit='ns')}Z,{r},{x},{y},{z}"
+        for i, (r, x, y, z, _q) in enumerate(THIRD_ROWS)]
+    l0 = tmp_path / "l0.csv"
+    l0.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "l1.csv"
+    res = run_cli(["apply", l0, "--ground", files["ground"], "--offsets", files["offsets"], "--instrument", THIRD,
+                   "--out", out])
+    assert res.code == 0, res.stderr
+    rows = list(csv.DictReader(out.open()))
+    expect = [q for *_x, q in THIRD_ROWS]
+    assert [int(r["quality"]) for r in rows] == expect
+    # library, with the calibration made from the profile alone
+    cal = Calibration.from_profile(THIRD)
+    dig = np.array([x[1:4] for x in THIRD_ROWS], float)
+    rng = np.array([x[0] for x in THIRD_ROWS], float)
+    t = t0.astype(np.int64) + np.arange(len(THIRD_ROWS)) * 125_000_000
+    ds = calibrate(t, rng, dig, None, None, [cal])
+    assert list(ds["quality"].values) == expect
+    # the CLI's numbers are the profile calibration's: A M - O, no rotation (no mounting)
+    bx = np.array([float(r["bx_sensor"]) if r["bx_sensor"] != "nan" else np.nan for r in rows])
+    np.testing.assert_allclose(bx, ds["b_sensor"].values[:, 0], atol=1e-6, equal_nan=True)
+    assert ds["b_sensor"].values[0, 0] == pytest.approx(0.000954 * 1000 - 0.5, rel=1e-12)
+    np.testing.assert_array_equal(ds["b_sc"].values, ds["b_sensor"].values)
+    assert ds.attrs["frame_sc"] == ds.attrs["frame_sensor"]
+
+
+def test_load_calibration_in_memory_and_unknown_instrument(tmp_path):
+    """load_calibration takes paths, the parsed dicts or document objects alike; a RESULT.json naming an
+    instrument without a profile is refused naming the file, never replaced by SELENE."""
+    from fluxcal.calibration.documents import AlignmentDocument, GroundDocument, OffsetsDocument
+    from fluxcal.errors import InputError
+    from fluxcal.pipeline import load_calibration
+    from tests.strategies_pipeline import fixture_dicts, write_fixtures
+
+    files = write_fixtures(tmp_path, alignment_series=True)
+    d = fixture_dicts(alignment_series=True)
+    from_files = load_calibration(files["ground"], files["offsets"], files["alignment"])
+    from_dicts = load_calibration(d["ground"], d["offsets"], d["alignment"])
+    from_docs = load_calibration(GroundDocument.from_dict(d["ground"]), OffsetsDocument.from_dict(d["offsets"]),
+                                 AlignmentDocument.from_dict(d["alignment"]))
+    c, rng, t, temp, _k = _stream(500, lim=3e4)
+    rng = np.minimum(rng, 3)
+    ref = calibrate_arrays(t, rng, c, temp, None, [from_files])
+    for cal in (from_dicts, from_docs):
+        out = calibrate_arrays(t, rng, c, temp, None, [cal])
+        for key in KEYS:
+            np.testing.assert_array_equal(out[key], ref[key])
+    d["ground"]["instrument"] = "mag-x"
+    with pytest.raises(InputError, match=r"RESULT\.json: key 'instrument'.*mag-x"):
+        load_calibration(d["ground"], d["offsets"])
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.sampled_from(["nT", "counts"]), st.booleans(), st.booleans())
+def test_kernel_equals_reference_for_random_calibrations(seed, unit, temperature, series):
+    """Property: for random calibrations of the model (any matrix, gains, offsets either way, covariances,
+    temperature terms, fixed or slerped rotations) the fused kernel equals the numpy reference."""
+    g = np.random.default_rng(seed)
+    a = g.normal(0, 1e-3, (9, 9))
+    rc = RangeCalibration(matrix=np.eye(3) + g.normal(0, 0.3, (3, 3)), gain=g.uniform(1e-3, 2.0, 3),
+                          offset_before=g.normal(0, 50, 3), offset_before_unit=unit, offset_after=g.normal(0, 5, 3),
+                          temperature_reference_C=float(g.uniform(-20, 30)) if temperature else None,
+                          gain_slope_per_C=g.normal(0, 1e-4, 3), offset_before_slope_per_C=g.normal(0, 0.1, 3),
+                          gain_cov=np.diag(g.uniform(0, 1e-3, 3)) ** 2, offset_before_cov=g.uniform(0, 1, 3),
+                          matrix_cov=a @ a.T, offset_after_cov=g.uniform(0, 0.5, 3),
+                          quantization_counts=float(g.choice([0.0, 1.0])))
+    k = 4 if series else 1
+    stage = RotationStage.euler(g.uniform(-1.2, 1.2, (k, 3)), g.uniform(0, 0.01, (k, 3)),
+                                T0 + np.sort(g.choice(100, k, replace=False)) * HOUR // 10,
+                                transposed=bool(g.integers(2)))
+    s = SensorCalibration("A", {0: rc}, adc_bits=None, integer_counts=False, rotations=(stage,),
+                          time_shift_s=float(g.uniform(-1, 1)))
+    n = 64
+    c = g.normal(0, 1e4, (n, 3))
+    t = T0 + np.sort(g.integers(-HOUR, 11 * HOUR, n))
+    cal = [Calibration("x", {"A": s})]
+    temp = g.uniform(-50, 50, n)
+    kk = g.uniform(0.1, 10, n)
+    x = calibrate_arrays(t, np.zeros(n), c, temp, None, cal, rescale=kk)
+    y = calibrate_arrays(t, np.zeros(n), c, temp, None, cal, rescale=kk, engine="numpy")
+    for key in KEYS:
+        np.testing.assert_allclose(x[key], y[key], rtol=1e-9, atol=1e-9, err_msg=key)
