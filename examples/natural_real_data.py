@@ -140,16 +140,20 @@ def main(argv: list[str] | None = None) -> None:
                    "residual_std_nT_before": res.residual_std_before,
                    "residual_mean_nT_after": res.residual_mean_after,
                    "residual_std_nT_after": res.residual_std_after,
-                   "undetermined": list(res.undetermined)}
+                   **{k: v for k, v in res.to_dict().items() if k in (
+                       "undetermined", "determined", "undetermined_combinations", "sigma_method",
+                       "sigma_method_detail")}}
         write_json(args.out / f"scalar-{name}.json", summary)
         print(f"\n== {name}: condition number {res.condition_number:.3g}, {res.n} samples")
         print(f"|B| - F before: mean {res.residual_mean_before:+.3f} nT, std {res.residual_std_before:.4f} nT")
         print(f"|B| - F after:  mean {res.residual_mean_after:+.3f} nT, std {res.residual_std_after:.4f} nT")
         for k, v, sg in zip(names, res.parameters, res.sigma, strict=True):
             print(f"  {k:16s} {v:12.6g} +- {sg:.3g}")
-        for c, sg in zip(res.combinations, res.combination_sigma_nT, strict=True):
-            flag = "undetermined" if c in res.undetermined else "determined"
-            print(f"  {sg:10.3g} nT  {flag:12s} {c}")
+        print(f"sigma method: {res.sigma_method} ({res.sigma_method_detail})")
+        for c, v, sg in zip(res.determined_names, res.determined_value_nT, res.determined_sigma_nT, strict=True):
+            print(f"  determined   {v:+10.4f} +- {sg:.4f} nT-equivalent  {c}")
+        for c, sg in zip(res.undetermined, res.undetermined_sigma_nT, strict=True):
+            print(f"  undetermined (1 sigma if freed {sg:.3g} nT-equivalent; held at the prior)  {c}")
 
 
 if __name__ == "__main__":

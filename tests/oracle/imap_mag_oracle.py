@@ -21,8 +21,13 @@ back and ``mag_l1b`` runs on it, with
 
 Packets: uncompressed (16 bit) and compressed of widths 12, 18, 16 and 20, two per range 0-3 and
 width, each sensor's vectors starting at an extreme of the width (−2^(w−1), 2^(w−1) − 1 in every
-combination) and walking randomly, clipped at the extremes.  Only SPICE's MET -> TT2000 conversion is
-replaced (see :func:`_patch_spice`).
+combination) and walking randomly, clipped at the extremes; compressed widths 4, 8, 10, 14, 24; every
+ADC extreme per range (uncompressed); compressed packets with a range-data section (range switches
+inside a packet) and with a > 60-bit vector (IMAP's switch to uncompressed vectors); MAGi as the
+primary sensor; burst rates (128/64 vectors per s); a gap of three days with missing sequence counts.
+L1A datasets: ``generate_dataset``'s, and four built directly with other dtypes (:func:`direct_dataset`).
+Calibrations: the shipped file, a modified copy, and one named with an end date (v011).  Only SPICE's
+MET -> TT2000 conversion is replaced (see :func:`_patch_spice`).
 
 Outputs in OUT_DIR: ``<case>/l1a.cdf`` (a copy of the L1A), ``<case>/<calibration file name>``,
 ``<case>/l1b.cdf`` (imap_processing's L1B) and ``<case>/l1b.npz`` (``epoch`` TT2000 ns,
@@ -202,6 +207,12 @@ def build_l1a(rng: np.random.Generator):
                 pri = block_vectors(rng, w, r, n, starts[(r + 2 * k) % 4], step)
                 sec = block_vectors(rng, w, r, n, starts[(r + 2 * k + 1) % 4], step)
                 add(pri, sec, width, f"w{width}-r{r}")
+    # other compression widths (the 6-bit header allows 1-63; IMAP's int32 decoder up to 31): 2^(16 - w)
+    for width in (4, 8, 10, 14, 24):
+        lo, hi = -(1 << (width - 1)), (1 << (width - 1)) - 1
+        pri = block_vectors(rng, width, width % 4, n, [lo, hi, lo], max(1, min(1 << (width - 4), 3000)))
+        sec = block_vectors(rng, width, (width + 1) % 4, n, [hi, lo, hi], max(1, min(1 << (width - 4), 3000)))
+        add(pri, sec, width, f"wx-w{width}")
     # every ADC extreme of an uncompressed vector, every range: the 8 corners, each axis alone, near-extremes
     lo, hi = -32768, 32767
     corners = [list(c) for c in itertools.product((lo, hi), repeat=3)]

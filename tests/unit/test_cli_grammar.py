@@ -73,8 +73,14 @@ def test_the_readme_has_commands():
 
 
 @pytest.mark.parametrize("command", README_COMMANDS)
-def test_every_readme_command_parses_as_written(command):
-    args = _parse(shlex.split(command)[1:])
+def test_every_readme_command_parses_as_written(command, capsys):
+    argv = shlex.split(command)[1:]
+    if argv[-1] in ("--help", "-h"):  # a help request: argparse prints the help and exits 0
+        with pytest.raises(SystemExit) as exc:
+            build_parser().parse_args(argv)
+        assert exc.value.code == 0 and "usage:" in capsys.readouterr().out
+        return
+    args = _parse(argv)
     assert getattr(args, "func", None) is not None
 
 

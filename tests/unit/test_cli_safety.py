@@ -242,6 +242,7 @@ FULL_DISK = {
     "l0-cdf": ["simulate", "telemetry", "--samples", "2000", "--out", "{out}/l0.cdf", "--calibration-dir", "{out}"],
     "sqlite": ["store", "import", "--db", "{out}/s.sqlite", "--ground", "{ground}", "--offsets", "{offsets}"],
     "export": ["store", "export", "1", "--db", "{db}", "--out", "{out}/exp"],
+    "html-png": ["report", "--out", "{out}/rep", "--ground", "{ground}"],
 }
 
 

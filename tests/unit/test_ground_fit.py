@@ -207,3 +207,28 @@ def test_lack_of_fit_flags_correlated_level_errors():
 
     assert mean_lof(5.0) > 0.85
     assert mean_lof(0.0) < 0.75
+
+
+def test_linearity_false_alarm_rate_is_nominal_over_2000_linear_campaigns():
+    """A perfectly linear sensor: "non-linearity detected" in 5 % ± 1 % of 2000 campaigns (9 runs, 7
+    levels each, noise estimated with 60 dof), and "out of spec" (1e-3 with significance) in < 5 %."""
+    from fluxcal.ground.linearity import linearity_test, poly_coefficients
+
+    rng = np.random.default_rng(2026)
+    n, runs, dof, sigma = 2000, 9, 60, 3.0
+    b = np.broadcast_to(np.linspace(-60000.0, 60000.0, 7), (n, runs, 7))
+    g = rng.uniform(8000, 12000, (n, runs, 1))        # digits per unit field: readings of ~1e4 digits
+    y = 50.0 + g * b / 60000.0 + sigma * rng.standard_normal((n, runs, 7))
+    s_hat = sigma * np.sqrt(rng.chisquare(dof, (n, 1)) / dof)
+    nu, cov = poly_coefficients(b, y, np.broadcast_to(s_hat, (n, runs)))
+    t = linearity_test(nu, cov, dof, spec=1e-3, alpha=0.05)
+    assert abs(np.mean(t.detected) - 0.05) < 0.01, np.mean(t.detected)
+    assert np.mean(t.out_of_spec) < 0.05
+
+
+def test_a_linear_simulated_campaign_is_never_out_of_spec():
+    """Simulated truth non-linearity 0: no range is called out of spec (issue 14: range 0 was)."""
+    res = fit_campaign(simulate_ground(seed=3).campaign())
+    for r, fit in res.ranges.items():
+        assert fit.linearity_verdict != "out of spec", (r, fit.linearity_test)
+        assert fit.linearity_test is not None and fit.linearity_test.m in (9, 18)

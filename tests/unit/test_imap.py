@@ -452,3 +452,19 @@ def test_calibration_show_and_apply_of_another_calibration_cdf(tmp_path, name, v
     assert run_cli(["apply", p, "--calibration", cal, "--out", tmp_path / "l1b.csv"]).code == 0
     b = _csv(tmp_path / "l1b.csv")[["bx_sensor", "by_sensor", "bz_sensor"]].to_numpy()
     np.testing.assert_allclose(b, _expected(vec, fl, mi), rtol=1e-13, atol=1e-9)
+
+
+def test_a_calibration_of_one_sensor_only(tmp_path):
+    """A file with MFITOURFI/ITS alone calibrates MAGi (as IMAP's L1B does) and refuses a MAGo L1A in one line."""
+    raw = _raw_matrices(CAL)
+    cal = write_imap_calibration(tmp_path / "imap_mag_l1b-calibration_20240229_v013.cdf", raw["MAGo"], raw["MAGi"],
+                                 skip=("MFOTOURFO", "OTS"))
+    assert sorted(from_imap_cdf(cal).sensors) == ["MAGi"]
+    assert "sensor MAGi" in _show([cal]) and "sensor MAGo" not in _show([cal])
+    vec, fl = _mixed(n=2)
+    for source, code in (("imap_mag_l1a_norm-magi", 0), ("imap_mag_l1a_norm-mago", 2)):
+        p = write_imap_l1a(tmp_path / "l1a.cdf", vec, fl, logical_source=source)
+        res = run_cli(["apply", p, "--calibration", cal, "--out", tmp_path / f"{source}.csv"])
+        assert res.code == code, res.stderr
+    assert "a calibration of MAGo" in res.stderr and not (tmp_path / "imap_mag_l1a_norm-mago.csv").exists()
+    assert len(res.stderr.strip().splitlines()) == 1

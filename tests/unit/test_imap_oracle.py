@@ -4,12 +4,14 @@ The oracle runs in its own environment (``scripts/setup-imap-oracle.sh`` -> ``.v
 imap-processing pins ``xarray<2026``, fluxcal pins 2026.9.0): ``tests/oracle/imap_mag_oracle.py``
 builds MAGo and MAGi L1A CDFs from MAG packets with imap_processing's own L1A processing and CDF
 writer (all four ranges, the extremes of every width, uncompressed and compressed blocks of widths
-12, 16, 18 and 20) and runs
-imap_processing's ``mag_l1b`` with the calibration CDF it ships and with a modified copy
-(full perturbed matrices, non-zero OTS/ITS).  fluxcal then calibrates the same L1A CDF through
-its CLI with the same calibration CDF.  Required: max |ΔB| ≤ 1e-5 nT per sensor, range and
-width; times equal to 1 µs (CSV: UTC ISO 8601; CDF: TT2000).  Frames: B in the sensor's unit
-reference frame (URFO/URFI), nT.
+4-24, every ADC extreme per range, range switches inside compressed packets (range-data section),
+IMAP's > 60-bit switch to uncompressed vectors, MAGi primary, burst rates, a gap of days with missing
+sequences; and four L1A datasets built directly with other dtypes) and runs
+imap_processing's ``mag_l1b`` with the calibration CDF it ships, a modified copy (full perturbed
+matrices, non-zero OTS/ITS) and another one named with an end date (version v011).  fluxcal then
+calibrates the same L1A CDF through its CLI with the same calibration CDF.  Required: max |ΔB| ≤
+1e-5 nT per sensor, block and width, no NaN; times equal to 1 µs (CSV: UTC ISO 8601; CDF: TT2000).
+Frames: B in the sensor's unit reference frame (URFO/URFI), nT.
 """
 
 from __future__ import annotations

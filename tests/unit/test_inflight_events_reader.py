@@ -3,6 +3,7 @@ every refusal to it (same message), and the run separation does not depend on it
 
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,7 @@ from fluxcal.inflight.separate import separate_runs
 from fluxcal.io import Column, read_csv
 from fluxcal.simulate.samc import simulate_samc
 
-pytest.importorskip("pyarrow")
+needs_arrow = pytest.mark.skipif(importlib.util.find_spec("pyarrow") is None, reason="pyarrow not installed")
 
 COLS = [Column("event", "str"), Column("coil", "str", choices=("A", "B")), Column("time_s"),
         Column("current_A"), *(Column(c, lo=-1e6, hi=1e6) for c in ("bx", "by", "bz")),
@@ -37,6 +38,7 @@ def _same(a: dict, b: dict) -> None:
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
 
 
+@needs_arrow
 @pytest.mark.parametrize("kind", ["utc", "plain"])
 def test_fast_reader_equals_checked_reader(files, kind) -> None:
     fast = ev._read_events_arrow(files[kind], ("A", "B"))
@@ -45,6 +47,7 @@ def test_fast_reader_equals_checked_reader(files, kind) -> None:
     _same(ev.read_events(files[kind]), fast)
 
 
+@needs_arrow
 def test_blanks_quotes_and_column_order(tmp_path) -> None:
     rows = [f' {i // 10} ,"{"AB"[i // 5 % 2]}",{-i},{0.5 * i},{i / 10},1,2,2008-01-01T00:00:{i:02d}.250Z'
             for i in range(40)]
@@ -65,6 +68,7 @@ def _edit(src: Path, dst: Path, line: int, column: int, value: str) -> Path:
     return dst
 
 
+@needs_arrow
 @pytest.mark.parametrize(("column", "value"), [(1, "C"), (2, "nan"), (4, "abc"), (6, "2e6"), (7, "yesterday"),
                                                (7, ""), (3, ""), (7, "2008-01-01T00:00:00")])
 def test_refusals_are_the_checked_readers(files, tmp_path, column, value) -> None:

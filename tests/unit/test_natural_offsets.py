@@ -169,3 +169,14 @@ def test_davis_smith_is_biased_by_compression():
     """Documented limitation: Davis–Smith sigmas are too small once |B| fluctuates."""
     z = _coverage("davis-smith", 0.03, range(20))
     assert z.std() > 1.5
+
+
+@pytest.mark.parametrize("cadence_s", [60.0, 3600.0])
+def test_too_coarse_solar_wind_data_are_refused(cadence_s):
+    """1-minute (PSP FIELDS L2-like) and 1-hour (ACE-like) averages hold fewer than --min-samples
+    samples per interval of turning field: refused with the criterion named, never an offset."""
+    from fluxcal.natural.davis_smith import estimate_offsets
+
+    sw = simulate_solar_wind(4 * 86400.0, 1.0 / cadence_s, 5.0, (0.8, -0.5, 1.2), 0.6, 0.02, 0.05, 300.0, seed=1)
+    with pytest.raises(InputError, match="interval"):
+        estimate_offsets(sw.seconds, sw.b_meas, 600.0)

@@ -125,16 +125,18 @@ def test_monte_carlo_one_sigma_coverage_with_ar1_residuals(rho, n, method):
 
 
 def test_end_to_end_coverage_with_correlated_noise():
-    """The whole fit (vector and scalar noise, AR(1) ρ = 0.9): estimates within 1σ about 68 % of the time."""
+    """The whole fit (vector and scalar noise, AR(1) ρ = 0.9, N = 10,000).  Measured over 120 runs:
+    61.9 % within 1σ, pull std 1.13 — below the linearised 68 % (the noise projected on the turning
+    field is not exactly AR(1)); this test guards against a regression to the white sigma (~30 %)."""
     z = []
-    for seed in range(24):
-        d = simulate_scalar(3000, seed=900 + seed, rate_Hz=1.0, noise_rho=0.9)
+    for seed in range(16):
+        d = simulate_scalar(10000, seed=900 + seed, rate_Hz=1.0, noise_rho=0.9)
         res = fit_scalar(d.r, d.f)
         assert res.sigma_method == "hac-ar1"
         z.append((res.parameters - np.array(DEFAULT_TRUTH)) / res.sigma)
     z = np.array(z)
-    assert 0.58 <= np.mean(np.abs(z) < 1) <= 0.78
-    assert 0.8 < z.std() < 1.25
+    assert 0.52 <= np.mean(np.abs(z) < 1) <= 0.80
+    assert 0.8 < z.std() < 1.35
 
 
 def test_real_record_block_spread_matches_reported_block_sigma():
@@ -156,3 +158,34 @@ def test_real_record_block_spread_matches_reported_block_sigma():
                 sigs.append(res.determined_sigma_nT[0])
             ratio = np.std(vals, ddof=1) / np.sqrt(np.mean(np.square(sigs)))
             assert 0.7 <= ratio <= 1.5, (k, ratio)
+
+
+@pytest.mark.parametrize("method", ["white", "hac-ar1", "newey-west", "batch-spread"])
+def test_every_sigma_method_can_be_forced_and_is_named(method):
+    d = simulate_scalar(2000, seed=4, rate_Hz=1.0, noise_rho=0.5)
+    res = fit_scalar(d.r, d.f, covariance=method)
+    assert res.sigma_method == method and res.to_dict()["determined"][0]["sigma_method"] == method
+    assert np.all(np.isfinite(res.sigma)) and np.all(res.sigma > 0)
+
+
+def test_iaga2002_files_are_read_with_missing_markers_dropped(tmp_path):
+    """INTERMAGNET IAGA-2002 (geomagpy's example5.sec layout): H, E, Z as the vector, F the scalar."""
+    from fluxcal.errors import InputError
+    from fluxcal.natural._data import read_natural
+
+    head = (" Format                 IAGA-2002                                    |\n"
+            " IAGA Code              WIC                                          |\n"
+            "DATE       TIME         DOY     WICE      WICH      WICZ      WICF   |\n")
+    rows = ["2018-08-29 00:00:00.000 241        16.56  21027.32  43859.29  48632.86",
+            "2018-08-29 00:00:01.000 241        16.55  21027.32  43859.29  88888.00",
+            "2018-08-29 00:00:02.000 241        16.55  21027.33  43859.28  48632.85"]
+    p = tmp_path / "wic.sec"
+    p.write_text(head + "\n".join(rows) + "\n")
+    d = read_natural(p, need_scalar=True)
+    assert d.field_names == ("WICH", "WICE", "WICZ") and d.dropped == 1
+    np.testing.assert_allclose(d.b[0], [21027.32, 16.56, 43859.29])
+    np.testing.assert_allclose(d.f, [48632.86, 48632.85])
+    q = tmp_path / "hdz.sec"
+    q.write_text(head.replace("WICE", "WICD") + "\n".join(rows) + "\n")
+    with pytest.raises(InputError, match="H, E, Z"):
+        read_natural(q, need_scalar=True)

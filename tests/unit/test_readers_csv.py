@@ -3,6 +3,7 @@ over to it, from the chunk where it stops, for anything it does not take as is."
 
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +14,7 @@ from fluxcal.pipeline import readers
 from fluxcal.pipeline.readers import iter_l0, iter_l0_csv
 from fluxcal.simulate.telemetry import simulate_telemetry, write_l0_csv
 
-pytest.importorskip("pyarrow")
+needs_arrow = pytest.mark.skipif(importlib.util.find_spec("pyarrow") is None, reason="pyarrow not installed")
 
 FIELDS = ("time_ns", "range", "digits", "temperature_C")
 
@@ -39,6 +40,7 @@ def _same(a: list, b: list) -> None:
             np.testing.assert_array_equal(u, v, err_msg=k)
 
 
+@needs_arrow
 @pytest.mark.parametrize("chunk", [1, 7, 500, 1 << 18])
 def test_arrow_path_equals_exact_path(l0, chunk, monkeypatch, tmp_path) -> None:
     if chunk == 1:  # one record per chunk: a shorter file keeps the exact path's 1-row reads quick

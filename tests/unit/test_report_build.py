@@ -110,6 +110,8 @@ def _write_l1(tmp_path, suffix):
              "b_sensor": g.normal(size=(n, 3)), "b_sc": g.normal(size=(n, 3)),
              "sigma_sensor": np.abs(g.normal(size=(n, 3))), "sigma_sc": np.abs(g.normal(size=(n, 3))),
              "quality": np.where(np.arange(n) % 7 == 0, 1, 0).astype(np.uint16), "range": np.arange(n) % 2}
+    chunk["sigma_total_sensor"] = np.hypot(chunk["sigma_sensor"], 0.1)
+    chunk["sigma_total_sc"] = np.hypot(chunk["sigma_sc"], 0.1)
     chunk["b_sc"][3] = np.nan
     path = tmp_path / f"l1{suffix}"
     w = open_writer(path)
@@ -127,6 +129,8 @@ def test_l1_reader_reads_back_what_the_writers_wrote(tmp_path, suffix):
     np.testing.assert_allclose(d.b_sc, c["b_sc"], atol=tol, equal_nan=True)
     np.testing.assert_allclose(d.b_sensor, c["b_sensor"], atol=tol)
     np.testing.assert_allclose(d.sigma_sc, c["sigma_sc"], rtol=1e-3 if suffix == ".csv" else 0.0)
+    for key in ("sigma_total_sensor", "sigma_total_sc"):  # the total sigma (calibration and sensor noise)
+        np.testing.assert_allclose(getattr(d, key), c[key], rtol=1e-3 if suffix == ".csv" else 0.0)
     np.testing.assert_array_equal(d.quality, c["quality"])
     np.testing.assert_array_equal(d.range_index, c["range"])
     assert d.flag_counts() == {"SATURATED": int(np.count_nonzero(c["quality"]))}

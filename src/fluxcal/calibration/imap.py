@@ -96,7 +96,7 @@ class ImapCalibrationFile:
     source : str
         The file.
     sensors : dict of str to ImapSensorCalibration
-        ``"MAGo"`` and ``"MAGi"``.
+        ``"MAGo"`` and ``"MAGi"`` (one of them for a file of one sensor).
     valid_from_ns, valid_to_ns : int or None
         Validity as IMAP's processing uses it (UTC ns since 1970, ``valid_to`` exclusive; None = open):
         from the file name's start date to the day after its end date (open-ended without one);
@@ -171,7 +171,8 @@ def read_imap_calibration_cdf(path: str | os.PathLike[str]) -> ImapCalibrationFi
     Raises
     ------
     InputError
-        Not a readable CDF; a missing ``MFOTOURFO``/``MFITOURFI``/``OTS``/``ITS``; a matrix
+        Not a readable CDF; neither ``MFOTOURFO`` nor ``MFITOURFI``; a sensor's matrix without its time
+        shift (``OTS``/``ITS``) or the reverse (a file of one sensor only is read); a matrix
         variable not of shape (3, 3, 4); a time shift that is not one finite number.
     """
     import cdflib
@@ -206,6 +207,8 @@ def read_imap_calibration_cdf(path: str | os.PathLike[str]) -> ImapCalibrationFi
 
     sensors: dict[str, ImapSensorCalibration] = {}
     for sensor, (mname, tname) in SENSORS.items():
+        if mname not in names and tname not in names and any(a in names for a, _ in SENSORS.values()):
+            continue  # a file for one sensor only: IMAP's L1B calibrates that sensor (the other is refused)
         m = get(mname, f"{sensor}'s calibration matrices, shape (3, 3, 4)")
         if m.ndim == 4 and m.shape[0] == 1:  # one record of a record-varying variable
             m = m[0]

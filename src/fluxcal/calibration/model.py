@@ -289,11 +289,6 @@ class RangeCalibration:
     def has_temperature_model(self) -> bool:
         return self.temperature_reference_C is not None
 
-    @property
-    def has_covariance(self) -> bool:
-        return any(getattr(self, k) is not None for k in ("gain_cov", "offset_before_cov", "matrix_cov",
-                                                         "offset_after_cov")) or self.quantization_counts > 0
-
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready content (plain lists; exact float round trip)."""
         d: dict[str, Any] = {"gain": self.gain.tolist(), "matrix": self.matrix.tolist(),
@@ -989,22 +984,13 @@ class Calibration:
     @classmethod
     def from_json(cls, path_or_text: str | os.PathLike[str]) -> Calibration:
         """Read fluxcal's calibration file (a path, or JSON text starting with ``{``)."""
+        from fluxcal.io.limits import load_json, parse_json
+
         s = str(path_or_text)
         if isinstance(path_or_text, str) and s.lstrip().startswith("{"):
-            src, text = "CAL.json", s
-        else:
-            p = Path(s)
-            src = str(p)
-            try:
-                text = p.read_text(encoding="utf-8")
-            except FileNotFoundError:
-                raise InputError(src, None, "an existing calibration file", "no such file") from None
-            except (OSError, UnicodeDecodeError) as exc:
-                raise InputError(src, None, "a readable UTF-8 JSON file", str(exc)[:60]) from None
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise InputError(src, f"line {exc.lineno}", "valid JSON", exc.msg) from None
+            src, data = "CAL.json", parse_json(s, "CAL.json")
+        else:  # size, nesting and file-kind limits of fluxcal.io.limits
+            src, data = str(Path(s)), load_json(s, "calibration file")
         return cls.from_dict(data, src)
 
     # ---- producers (defined in their own modules)

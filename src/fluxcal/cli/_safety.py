@@ -30,7 +30,8 @@ from fluxcal.errors import InputError
 from fluxcal.io import guard
 from fluxcal.io.limits import MAX_DOCUMENT_BYTES, check_input_path
 
-__all__ = ["GRACE_S", "OUTPUTS", "Failed", "bad_input_message", "install_signal_handlers", "interrupt_status",
+__all__ = ["GRACE_S", "OUTPUTS", "Failed", "bad_input_message", "hold_interrupts", "install_signal_handlers",
+           "interrupt_status",
            "preflight", "session_for", "signal_name"]
 
 #: Seconds a run has to unwind after SIGINT/SIGTERM before it is ended at once.
@@ -226,6 +227,17 @@ def install_signal_handlers() -> Callable[[], None]:
                 signal.signal(sig, h)
 
     return restore
+
+
+def hold_interrupts() -> None:
+    """Ignore SIGINT/SIGTERM from here on (main thread only): called once every output is in place, so that an
+    interrupt arriving during the closing summary cannot report a published run as "no output was written".
+    The handlers of :func:`install_signal_handlers` are put back by its undo function."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for sig in _INTERRUPTS:
+        with contextlib.suppress(ValueError, OSError, TypeError):
+            signal.signal(sig, signal.SIG_IGN)
 
 
 # --------------------------------------------------------------------------- exceptions

@@ -35,7 +35,8 @@ def _show(args: argparse.Namespace) -> int:
 
 
 def apply_with_calibration(args: argparse.Namespace) -> int:
-    """``fluxcal apply L1A.cdf --calibration CAL --out L1B.(csv|cdf|nc)`` (contract section 7)."""
+    """``fluxcal apply L1A.cdf --calibration CAL --out L1B.(csv|cdf|nc)`` (contract section 7); a fluxcal L0
+    (CSV/CDF, not an IMAP product) with a CAL.json goes to :func:`_apply_model_file` (any instrument)."""
     from fluxcal.pipeline.imap_l1a import apply_imap_file
 
     for opt in ("ground", "offsets", "alignment", "store"):

@@ -138,6 +138,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
                 code = int(func(args) or 0)
             if code != 0:
                 raise _safety.Failed(code)
+        _safety.hold_interrupts()  # the outputs are published: an interrupt can no longer undo them
         report()  # after the outputs are published: the fit's summary (or --json document)
         return code
     except _safety.Failed as exc:

@@ -66,7 +66,8 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--tolerance-nT", type=float, default=0.5,
                    help="a combination with 1-sigma above this (nT-equivalent) is undetermined (default 0.5)")
     p.add_argument("--covariance", default="batch", choices=("batch", "white"),
-                   help="batch-means sandwich (correlated residuals, default) or white-noise")
+                   help="batch (default): the sigma method chosen by the residuals' autocorrelation (white, "
+                        "hac-ar1 or batch-spread; named in SCALAR.json sigma_method); white: sigma^2 (J^T J)^-1")
     p.add_argument("--instrument", default="selene-lmag", help="profile name written into the output")
     p.add_argument("--field", default=None, help="CDF: the field variable (or three, comma-separated)")
     p.add_argument("--scalar", default=None, help="CDF: the scalar variable")
@@ -251,6 +252,9 @@ def scalar_document(res: Any, data: Any, instrument: str) -> dict[str, Any]:
         "sigma": dict(zip(names, res.sigma.tolist(), strict=True)),
         "condition_number": res.condition_number,
         "undetermined": list(res.undetermined),
+        **{k: v for k, v in res.to_dict().items() if k in (
+            "determined", "undetermined_combinations", "sigma_method", "sigma_method_detail",
+            "residual_autocorrelation_lag1", "tolerance_nT")},
         "residual_std_nT_before": res.residual_std_before,
         "residual_std_nT_after": res.residual_std_after,
         "residual_mean_nT_before": res.residual_mean_before,

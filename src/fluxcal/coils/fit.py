@@ -241,7 +241,7 @@ def fit_coil_model(cmap: CoilMap, degree: int, noise_nT: float | None = None, na
     sig = np.sqrt(np.diag(cov))
     cond = float(s.max() / s.min())
     status, message = "ok", f"fitted {K} coefficients to {n_data} independent data"
-    if cond > 1e8:
+    if cond > ILL_CONDITIONED_COILS:
         status = "ill-conditioned"
         message = (f"condition number {cond:.3g}: coefficients are poorly determined; consider a lower degree")
         warnings.warn(message, IllConditionedWarning, stacklevel=2)

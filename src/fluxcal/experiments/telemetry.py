@@ -28,13 +28,17 @@ class EndToEndAccuracy:
     systematic_rms_nT : ndarray, shape (3,)
         RMS of the error's means over ``average_s`` blocks (the part that noise does not explain).
     mean_reported_sigma_nT : ndarray, shape (3,)
-        Mean of the L1's one-sigma uncertainty over the good samples.
+        Mean of the L1's one-sigma uncertainty over the good samples: the total one
+        (``sigma_total_sc``, calibration and sensor noise) when the L1 carries it, the rms error's
+        counterpart; else the calibration-only ``sigma_sc`` (see ``sigma_kind``).
     average_s : float
         Length of the averaging blocks (s).
     good : int
         Number of good samples.
     samples : int
         Number of samples.
+    sigma_kind : str
+        Which sigma ``mean_reported_sigma_nT`` is.
     """
 
     truth_sc: np.ndarray
@@ -44,6 +48,7 @@ class EndToEndAccuracy:
     average_s: float
     good: int
     samples: int
+    sigma_kind: str = "calibration only: excludes the sensor noise"
 
 
 def end_to_end_accuracy(l1: L1Data, truth_sc: np.ndarray, rate_Hz: float, average_s: float = 60.0
@@ -68,5 +73,11 @@ def end_to_end_accuracy(l1: L1Data, truth_sc: np.ndarray, rate_Hz: float, averag
     m = int(average_s * rate_Hz)
     nb = err.shape[0] // m
     sys_rms = np.sqrt(np.mean(err[: nb * m].reshape(nb, m, 3).mean(axis=1) ** 2, axis=0)) if nb else rms
-    sig = np.nanmean(l1.sigma_sc[good], axis=0)
-    return EndToEndAccuracy(truth, rms, sys_rms, sig, average_s, int(good.sum()), int(good.size))
+    total = getattr(l1, "sigma_total_sc", None)
+    if total is not None:
+        sig = np.nanmean(np.asarray(total)[good], axis=0)
+        kind = "total: calibration and sensor noise"
+    else:
+        sig = np.nanmean(l1.sigma_sc[good], axis=0)
+        kind = "calibration only: excludes the sensor noise"
+    return EndToEndAccuracy(truth, rms, sys_rms, sig, average_s, int(good.sum()), int(good.size), kind)

@@ -24,7 +24,7 @@ own uncertainties.  Inter-axis angles (Table 5) follow from the average Cε and 
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,6 +33,7 @@ from fluxcal.errors import ConvergenceWarning, FluxcalError, IllConditionedWarni
 from fluxcal.geometry import coil_interaxis_angles, sensor_interaxis_angles
 from fluxcal.ground.campaign import Campaign, RangeData
 from fluxcal.ground.identifiability import DesignReport, require_identifiable
+from fluxcal.ground.linearity import LinearityTest, linearity_test, poly_coefficients
 from fluxcal.ground.model import PARAM_NAMES, matrices, slope_jacobian, slope_matrices
 from fluxcal.ground.solver import gauss_newton, level_means, line_fits
 from fluxcal.profile import COIL_ANGLE_KEYS, SENSOR_ANGLE_KEYS
@@ -66,6 +67,12 @@ class Linearity:
     poly_nonlinearity_sigma : float
         Its one-sigma uncertainty (from the axis's level noise); a value below about twice this is
         not a detected non-linearity.
+    poly_coefficients_rel : tuple of float
+        ``(q, k) / |g|`` of :func:`fluxcal.ground.linearity.poly_coefficients` (empty: too few levels).
+    poly_covariance_rel : tuple of tuple of float
+        Their covariance, with the level noise about the polynomial pooled over the runs of the axis.
+    poly_noise_dof : float
+        Degrees of freedom of that pooled noise.
     """
 
     setup: str
@@ -75,6 +82,9 @@ class Linearity:
     nonlinearity: float
     poly_nonlinearity: float = float("nan")
     poly_nonlinearity_sigma: float = float("nan")
+    poly_coefficients_rel: tuple[float, ...] = ()
+    poly_covariance_rel: tuple[tuple[float, ...], ...] = ()
+    poly_noise_dof: float = float("nan")
 
     @property
     def within_spec(self) -> bool | None:
@@ -175,12 +185,21 @@ class RangeFit:
         return float(max(lin.nonlinearity for lin in self.linearity))
 
     @property
+    def linearity_test(self) -> LinearityTest | None:
+        """The calibrated linearity test over all runs (:mod:`fluxcal.ground.linearity`), spec 1e-3 (Table 1)."""
+        runs = [lin for lin in self.linearity if lin.poly_coefficients_rel]
+        if not runs or len({len(lin.poly_coefficients_rel) for lin in runs}) != 1:
+            return None
+        nu = np.array([lin.poly_coefficients_rel for lin in runs])
+        cov = np.array([lin.poly_covariance_rel for lin in runs])
+        dof = min(lin.poly_noise_dof for lin in runs)
+        return linearity_test(nu, cov, max(dof, 1.0), spec=1e-3, alpha=0.05)
+
+    @property
     def linearity_verdict(self) -> str:
-        """``"within spec"``, ``"out of spec"`` or ``"not resolved"`` (polynomial test, 2 sigma, all runs)."""
-        v = [lin.within_spec for lin in self.linearity]
-        if any(x is False for x in v):
-            return "out of spec"
-        return "within spec" if all(x is True for x in v) else "not resolved"
+        """``"within spec"``, ``"out of spec"`` (above 1e-3 with significance) or ``"not resolved"``."""
+        t = self.linearity_test
+        return "not resolved" if t is None else t.verdict
 
 
 @dataclass(frozen=True)
@@ -254,10 +273,14 @@ class GroundResult:
                 "max_angle_sigma_deg": fit.angle_sigma_max_deg,
                 "max_nonlinearity": fit.max_nonlinearity,
                 "linearity_verdict": fit.linearity_verdict,
+                "linearity_test": fit.linearity_test.to_dict() if fit.linearity_test is not None else None,
                 "linearity": [{"setup": lin.setup, "coil_axis": lin.coil_axis, "sensor_axis": lin.sensor_axis,
                                "correlation": lin.correlation, "nonlinearity": lin.nonlinearity,
                                "poly_nonlinearity": lin.poly_nonlinearity,
-                               "poly_nonlinearity_sigma": lin.poly_nonlinearity_sigma}
+                               "poly_nonlinearity_sigma": lin.poly_nonlinearity_sigma,
+                               "poly_coefficients_rel": list(lin.poly_coefficients_rel),
+                               "poly_coefficients_sigma_rel": [float(np.sqrt(max(lin.poly_covariance_rel[k][k], 0.0)))
+                                                               for k in range(len(lin.poly_coefficients_rel))]}
                               for lin in fit.linearity],
             }
             if r in self.sensitivity_at_average:
@@ -362,7 +385,8 @@ def _poly_nonlinearity(b: NDArray[np.float64], y: NDArray[np.float64], sigma: fl
 
 def _linearity(rd: RangeData, names: tuple[str, ...], ks: NDArray[np.float64], lm, slopes,
                sigma: NDArray[np.float64]) -> tuple:
-    out = []
+    out: list[Linearity] = []
+    runs = []
     for s, sname in enumerate(names):
         for j in range(3):
             i = int(np.argmax(np.abs(ks[s][:, j])))
@@ -379,6 +403,26 @@ def _linearity(rd: RangeData, names: tuple[str, ...], ks: NDArray[np.float64], l
             nl = float(np.max(np.abs(res)) / full) if full > 0 else float("inf")
             pn, ps = _poly_nonlinearity(lm.b[lsel], lm.y[lsel, i], float(sigma[i]))
             out.append(Linearity(sname, "xyz"[j], "xyz"[i], r, nl, pn, ps))
+            runs.append((len(out) - 1, lm.b[lsel], lm.y[lsel, i], i))
+    # the calibrated test: noise of a level mean about the polynomial itself, pooled per loaded axis
+    # (the straight-line fit's noise would contain the non-linearity being tested)
+    rss, dof = np.zeros(3), np.zeros(3)
+    fits = []
+    for k, b, y, i in runs:
+        nlev = np.unique(b).size
+        deg = 3 if nlev >= 5 else 2
+        if nlev < deg + 2:
+            continue
+        x = (b / np.max(np.abs(b)))[:, None] ** np.arange(deg + 1)
+        res = y - x @ np.linalg.lstsq(x, y, rcond=None)[0]
+        rss[i] += float(res @ res)
+        dof[i] += b.size - deg - 1
+        fits.append((k, b, y, i, deg))
+    for k, b, y, i, deg in fits:
+        s_i = np.sqrt(rss[i] / dof[i])
+        nu, cv = poly_coefficients(b, y, s_i, deg)
+        out[k] = replace(out[k], poly_coefficients_rel=tuple(nu.tolist()),
+                         poly_covariance_rel=tuple(tuple(row) for row in cv.tolist()), poly_noise_dof=float(dof[i]))
     return tuple(out)
 
 
@@ -478,7 +522,7 @@ def fit_range(campaign: Campaign, index: int, loss: str = "linear", bootstrap: i
     js = jw * scl
     jtj = js.T @ js
     cond = np.linalg.cond(jtj)
-    if cond > 1e12:
+    if cond > ILL_CONDITIONED_NORMAL:
         warnings.warn(f"range {index}: the normal matrix is ill-conditioned (condition number {cond:.3g})",
                       IllConditionedWarning, stacklevel=2)
     cov = np.linalg.inv(jtj) / np.outer(1 / scl, 1 / scl)
@@ -487,7 +531,7 @@ def fit_range(campaign: Campaign, index: int, loss: str = "linear", bootstrap: i
                else "Gauss-Newton stopped at the iteration limit before its tolerance")
     if status != "converged":
         warnings.warn(f"range {index}: {message}", ConvergenceWarning, stacklevel=2)
-    if cond > 1e12:
+    if cond > ILL_CONDITIONED_NORMAL:
         message += f"; the normal matrix is ill-conditioned (condition number {cond:.3g})"
     # sample residuals about the fitted model (digits)
     gfit = slope_matrices(p, ks)

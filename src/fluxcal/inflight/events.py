@@ -107,7 +107,8 @@ def _read_events_arrow(path: str | os.PathLike[str], coils: tuple[str, ...]) -> 
         return None
     use = need + (["utc"] if "utc" in header else [])
     types = {c: pa.float64() for c in _EVENT_FLOATS}
-    types.update({"event": pa.string(), "coil": pa.string(), "utc": pa.timestamp("ns", tz="UTC")})
+    label = pa.dictionary(pa.int32(), pa.string())    # few distinct labels: parsed straight into codes
+    types.update({"event": label, "coil": label, "utc": pa.timestamp("ns", tz="UTC")})
     try:
         tab = pcsv.read_csv(path, read_options=pcsv.ReadOptions(column_names=header, skip_rows=1),
                             convert_options=pcsv.ConvertOptions(column_types=types, include_columns=use,
@@ -119,8 +120,8 @@ def _read_events_arrow(path: str | os.PathLike[str], coils: tuple[str, ...]) -> 
         return None
     out: dict[str, NDArray[Any]] = {}
     for c in ("event", "coil"):
-        enc = pc.dictionary_encode(pc.utf8_trim_whitespace(tab.column(c))).combine_chunks()
-        words = np.array(enc.dictionary.to_pylist(), dtype=object)
+        enc = tab.column(c).unify_dictionaries().combine_chunks()
+        words = np.array([w.strip() for w in enc.dictionary.to_pylist()], dtype=object)
         if c == "coil" and not np.isin(words, list(coils)).all():
             return None
         out[c] = words[enc.indices.to_numpy(zero_copy_only=False)]
@@ -230,21 +231,20 @@ def build_event_set(event: ArrayLike, coil: ArrayLike, time_s: ArrayLike, curren
     ev_idx, labels = _labels(np.asarray(event))
     nc = len(coils)
     key = ev_idx * nc + ci
-    if np.all(np.diff(key) >= 0):
+    if np.all(key[1:] >= key[:-1]):  # (comparisons, not np.diff: no int64 temporaries over N samples)
         order = None
         key_s = key
     else:
         order = np.argsort(key, kind="stable")
         key_s = key[order]
-    starts = np.flatnonzero(np.r_[True, np.diff(key_s) != 0])
+    new_run = key_s[1:] != key_s[:-1]
+    starts = np.flatnonzero(np.r_[True, new_run])
     def take(a: NDArray[Any]) -> NDArray[Any]:
         return a if order is None else a[order]
     t_s, cur_s, b_s = take(t), take(cur), take(b)
     rows = np.arange(n) if order is None else order
     # strictly increasing time within each run
-    dt = np.diff(t_s)
-    same_run = np.diff(key_s) == 0
-    nm = np.flatnonzero(same_run & ~(dt > 0))
+    nm = np.flatnonzero(~new_run & ~(t_s[1:] > t_s[:-1]))   # t[i] > t[i-1] <=> t[i] - t[i-1] > 0 (finite)
     if nm.size:
         j = int(nm[0]) + 1
         i, ip = int(rows[j]), int(rows[j - 1])
@@ -280,7 +280,7 @@ def build_event_set(event: ArrayLike, coil: ArrayLike, time_s: ArrayLike, curren
     tmid = np.bincount(ev_of_sample, weights=t_s, minlength=ne) / cnt
     if utc is not None:
         u = take(np.asarray(utc, dtype="datetime64[ns]")).astype(np.int64)
-        ev_first = np.r_[0, np.flatnonzero(np.diff(ev_of_sample) != 0) + 1]
+        ev_first = np.r_[0, np.flatnonzero(ev_of_sample[1:] != ev_of_sample[:-1]) + 1]
         umin = np.minimum.reduceat(u, ev_first)
         umax = np.maximum.reduceat(u, ev_first)
         utc_mid = np.full(ne, np.datetime64("NaT", "ns"))

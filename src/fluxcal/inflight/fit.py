@@ -30,7 +30,7 @@ from fluxcal.inflight.params import ALL_PARAMS, DEFAULT_FREE, PARAM_KEYS
 __all__ = ["COND_WARN", "AlignmentFit", "fit_alignment", "fit_groups"]
 
 #: Condition number above which a fit warns (:class:`~fluxcal.errors.IllConditionedWarning`).
-COND_WARN = 1000.0
+COND_WARN = ILL_CONDITIONED_ALIGNMENT
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,7 @@ import hashlib
 import os
 import signal
 import stat
+import threading
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -132,15 +133,19 @@ class OutputSession:
         for _tmp, target in self.pending:  # last look: nothing appeared meanwhile that must not be replaced
             _check_existing(target, self)
         blocked = _block_signals()
+        published = False
         try:
             for tmp, target in self.pending:
                 _rename(tmp, target)
             _fsync_dirs({t.parent for _, t in self.pending})
+            published = True
         except OSError as exc:
             raise InputError(str(self.pending[0][1]), None, "room to publish the outputs",
                              f"{exc.strerror or exc}", "free disk space or choose another --out") from None
         finally:
             self.pending.clear()
+            if published:  # the run's work is complete and in place: an interrupt held off meanwhile is moot
+                _discard_pending_interrupts()
             _unblock_signals(blocked)
 
     def rollback(self) -> None:
@@ -150,8 +155,12 @@ class OutputSession:
         self.pending.clear()
         for target in self.planned:
             _remove_stale(target)
-        for d in reversed(self.created_dirs):
+        for d in reversed(self.created_dirs):  # with the empty folders a command made inside them
             with contextlib.suppress(OSError):
+                for sub in sorted((p for p in d.rglob("*") if p.is_dir() and not p.is_symlink()),
+                                  key=lambda p: len(p.parts), reverse=True):
+                    with contextlib.suppress(OSError):
+                        sub.rmdir()
                 d.rmdir()
         self.created_dirs.clear()
 
@@ -340,6 +349,24 @@ def _block_signals() -> set[int] | None:
         return signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
     except (AttributeError, OSError, ValueError):
         return None
+
+
+def _discard_pending_interrupts() -> None:
+    """Drop a SIGINT/SIGTERM that arrived while the outputs were being renamed (signals still blocked).
+
+    POSIX discards a pending signal whose action is set to ``SIG_IGN``; the handlers are put back at once.
+    Only the main thread may change signal actions: elsewhere nothing is done.
+    """
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "sigpending"):
+        return
+    try:
+        pending = signal.sigpending() & {signal.SIGINT, signal.SIGTERM}
+    except OSError:
+        return
+    for sig in pending:
+        with contextlib.suppress(ValueError, OSError, TypeError):
+            previous = signal.signal(sig, signal.SIG_IGN)
+            signal.signal(sig, previous)
 
 
 def _unblock_signals(old: set[int] | None) -> None:

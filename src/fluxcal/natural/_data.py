@@ -1,4 +1,7 @@
-"""Reading natural-field time series: CSV (``time, bx, by, bz[, f]``) or CDF.
+"""Reading natural-field time series: CSV (``time, bx, by, bz[, f]``), CDF or IAGA-2002.
+
+IAGA-2002 text files (INTERMAGNET ``.sec``/``.min``, first line ``Format IAGA-2002``): the vector is
+X, Y, Z or H, E, Z as recorded, the scalar F; 88888/99999 markers drop the row (counted).
 
 CDF files are read with :mod:`cdflib` directly.  Variables are found by name:
 
@@ -97,6 +100,8 @@ def read_natural(path: str | os.PathLike[str], need_scalar: bool = False, min_ro
         raise InputError(src, None, "an existing CSV or CDF file", "no such file")
     if p.suffix.lower() == ".cdf":
         data = _read_cdf(p, need_scalar, field, scalar, range_index)
+    elif _is_iaga2002(p):
+        data = _read_iaga2002(p, need_scalar)
     else:
         names = ("bx", "by", "bz")
         header = _csv_header(p)
@@ -124,6 +129,62 @@ def read_natural(path: str | os.PathLike[str], need_scalar: bool = False, min_ro
         data = NaturalData(t, b, f, src, dropped, names)
     _check(data, min_rows, need_scalar)
     return data
+
+
+#: IAGA-2002 missing-value markers (88888: not recorded; 99999: missing).
+_IAGA_MISSING = 88887.0
+
+
+def _is_iaga2002(p: Path) -> bool:
+    """A text file whose first line is the IAGA-2002 ``Format`` header."""
+    try:
+        with open(p, encoding="ascii", errors="replace") as fh:
+            first = fh.readline()
+    except OSError:
+        return False
+    return first.strip().lower().startswith("format") and "iaga-2002" in first.lower()
+
+
+def _read_iaga2002(p: Path, need_scalar: bool) -> NaturalData:
+    """INTERMAGNET IAGA-2002 (``.sec``/``.min``): components X, Y, Z or H, E, Z (any order) and F.
+
+    The vector is (X, Y, Z) or (H, E, Z) as recorded (nT); ``F`` is the scalar.  Rows with a value of
+    88888 or 99999 (IAGA-2002 missing markers) in a used column are dropped and counted.  Declination
+    components (D, in minutes of arc) and ΔF (``G``) are refused.
+    """
+    src = str(p)
+    with open(p, encoding="ascii", errors="replace") as fh:
+        lines = fh.read().splitlines()
+    try:
+        k = next(i for i, ln in enumerate(lines) if ln.startswith("DATE"))
+    except StopIteration:
+        raise InputError(src, None, "an IAGA-2002 column header line starting with 'DATE'", "none") from None
+    cols = lines[k].replace("|", " ").split()
+    comp = [c[-1].upper() for c in cols[3:]]
+    for want in (("X", "Y", "Z"), ("H", "E", "Z")):
+        if all(w in comp for w in want):
+            vec = [3 + comp.index(w) for w in want]
+            break
+    else:
+        raise InputError(src, f"line {k + 1}", "IAGA-2002 components X, Y, Z or H, E, Z",
+                         " ".join(cols[3:]), "convert D (minutes of arc) to E = H sin D first")
+    if need_scalar and "F" not in comp:
+        raise InputError(src, f"line {k + 1}", "an F column (the scalar reference)", " ".join(cols[3:]))
+    fcol = 3 + comp.index("F") if "F" in comp else None
+    rows = [ln.split() for ln in lines[k + 1:] if ln.strip()]
+    if not rows:
+        raise InputError(src, None, "data rows after the header", "none")
+    try:
+        t = np.array([np.datetime64(f"{r[0]}T{r[1]}", "ns") for r in rows])
+        used = vec + ([fcol] if fcol is not None else [])
+        v = np.array([[float(r[c]) for c in used] for r in rows])
+    except (ValueError, IndexError) as exc:
+        raise InputError(src, "a data row", "DATE TIME DOY and numeric components", str(exc)) from None
+    good = np.all(np.abs(v) < _IAGA_MISSING, axis=1)
+    b = v[good, :3]
+    f = v[good, 3] if fcol is not None else None
+    names = tuple(cols[c] for c in vec)
+    return NaturalData(t[good], b, f, src, int((~good).sum()), names)
 
 
 def _csv_header(p: Path) -> set[str]:

@@ -150,6 +150,8 @@ def _ar1_sandwich(a: np.ndarray, e: np.ndarray, rho1: float) -> tuple[np.ndarray
     """``S = Σ_t Σ_s a_t a_sᵀ σ² ρ^|t−s|``: the exact score covariance for AR(1) residuals.
 
     ``Σ_s ρ^|t−s| a_s`` is a forward plus a backward exponential filter of the design (O(N k)).
+    (An AR(1)-plus-white model, ``ρ = γ(2)/γ(1)``, was tried: no better in the end-to-end Monte
+    Carlo, and it made more real-data blocks look short-memory.)
     """
     from scipy.signal import lfilter
 

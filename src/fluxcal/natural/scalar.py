@@ -27,11 +27,14 @@ The fit minimises ``Σ (|B_k(p)| − F_k)²`` by Gauss–Newton with the analyti
 
 Identifiability: the Jacobian is expressed in "nT-equivalent" units (scales and angles
 multiplied by the mean intensity ``F̄``, offsets in nT) and decomposed by SVD.  A right
-singular vector whose 1σ (in nT) exceeds ``tolerance_nT`` is an *undetermined combination*; it
-is named, and Gauss–Newton steps leave it at the prior value (a truncated-SVD, minimum-norm
-step), while its parameters get the large sigmas the full covariance gives.  Held parameters
-are fixed at their prior values.  The covariance is ``σ² (JᵀJ)⁻¹`` with the residual variance
-``σ²``, or by default a batch-means sandwich that allows for residuals correlated in time.
+singular vector whose 1σ (in nT, with the reported sigma method) exceeds ``tolerance_nT`` is an
+*undetermined combination*: it is named and held exactly at the prior — Gauss–Newton runs over
+the determined subspace only, and the decision is repeated at the estimate until it no longer
+changes.  With every combination determined this is the plain least-squares minimum.  Held
+parameters are fixed at their prior values.  The covariance is the sandwich
+``(JᵀJ)⁻¹ S (JᵀJ)⁻¹`` with the long-run score covariance ``S`` chosen by the residuals'
+autocorrelation (:mod:`fluxcal.natural._longrun`: ``white``, ``hac-ar1`` or ``batch-spread``),
+named in ``sigma_method``.
 """
 
 from __future__ import annotations
@@ -138,7 +141,7 @@ def invert_scalar_calibration(params: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 #: Condition number (column-normalised Jacobian) above which the fit warns.
-COND_WARN = 1e6
+COND_WARN = ILL_CONDITIONED_DESIGN
 
 
 def scalar_residuals(params: np.ndarray, r: np.ndarray, f: np.ndarray) -> np.ndarray:

@@ -86,6 +86,13 @@ class OffsetFit:
     residual_field_steps_nT : ndarray, shape (S, 3), nT, shield frame
         The residual field of each step (the constant one repeated under ``constant``);
         ``residual_field_nT`` is their mean.
+    model_alpha : float
+        Level of the residual-field test.
+    step_temperature_C : ndarray, shape (S,), °C
+    step_offset_nT, step_offset_sigma_nT : ndarray, shape (S, 3), nT, sensor frame
+        Offset of each step (mean of its blocks' ``block_offset_nT``) and its exact one-sigma
+        (block-mean noise and the uncertainty of the fitted residual field(s) propagated), the
+        points and error bars of Fig. 5.
     """
 
     names: tuple[str, ...]
@@ -124,6 +131,9 @@ class OffsetFit:
     block_step: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     residual_field_steps_nT: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
     model_alpha: float = 0.001
+    step_temperature_C: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    step_offset_nT: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
+    step_offset_sigma_nT: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
 
     def index(self, name: str) -> int:
         """Position of parameter ``name`` in :attr:`estimate`."""
@@ -368,6 +378,22 @@ def fit_offsets(readings_nT: ArrayLike, orientations: ArrayLike, temperature_C: 
     field_of_block = steps_field[bstep] if use_steps else np.repeat(res_field[None, :], nb, axis=0)
     c = np.eye(3) if c_eps is None else np.asarray(c_eps, dtype=float)
     block_off = ybar - np.einsum("ij,bjk,bk->bi", c, ob, field_of_block)
+    # each step's offset (Fig. 5 points: mean of its block offsets) and its exact one-sigma: the
+    # points are linear in the block means, m = L ȳ with L = A − (field part of the design) cov Xᵀ W
+    xfield = x.copy()
+    xfield[:, :, :3] = 0.0
+    xfield[:, :, 3 + 3 * n_field:] = 0.0
+    wvec = np.tile(1.0 / s2, nb)
+    gain = cov @ (xs * wvec[:, None]).T                               # (P, 3B): β = gain ȳ
+    step_t, step_off, step_sig = np.zeros(n_steps), np.zeros((n_steps, 3)), np.zeros((n_steps, 3))
+    for j in range(n_steps):
+        sel = np.flatnonzero(bstep == j)
+        lmat = -np.einsum("bkp,pq->kq", xfield[sel], gain) / sel.size   # (3, 3B)
+        for bb in sel:
+            lmat[:, 3 * bb:3 * bb + 3] += np.eye(3) / sel.size
+        step_t[j] = float(np.mean(tbar[sel]))
+        step_off[j] = block_off[sel].mean(axis=0)
+        step_sig[j] = np.sqrt(np.einsum("kq,q,kq->k", lmat, 1.0 / wvec, lmat))
     # Scatter inside blocks (diagnostic of correlated readings).
     dev = y - ybar[b]
     within_dof = b.size - nb
@@ -383,7 +409,7 @@ def fit_offsets(readings_nT: ArrayLike, orientations: ArrayLike, temperature_C: 
     sv = np.linalg.svd(xs / scale, compute_uv=False)
     cond = float(sv[0] / sv[-1])
     status, message = "ok", "offsets, residual field and slopes determined"
-    if cond > 1e6:
+    if cond > ILL_CONDITIONED_DESIGN:
         status, message = "ill_conditioned", f"design condition number {cond:.3g}; estimates may be unstable"
         warnings.warn(f"{context}: {message}", IllConditionedWarning, stacklevel=2)
     elif resolution_nT is not None:
@@ -402,7 +428,8 @@ def fit_offsets(readings_nT: ArrayLike, orientations: ArrayLike, temperature_C: 
         condition_number=cond, status=status, message=message, slope_axes=axes,  # type: ignore[arg-type]
         residual_field_model="per_step" if use_steps else "constant", residual_field_test_F=f_stat,
         residual_field_test_p=p_model, n_steps=n_steps, block_step=bstep, model_alpha=float(model_alpha),
-        residual_field_steps_nT=steps_field if use_steps else np.repeat(res_field[None, :], n_steps, axis=0))
+        residual_field_steps_nT=steps_field if use_steps else np.repeat(res_field[None, :], n_steps, axis=0),
+        step_temperature_C=step_t, step_offset_nT=step_off, step_offset_sigma_nT=step_sig)
 
 
 def axis_dict(v: ArrayLike) -> dict[str, float]:

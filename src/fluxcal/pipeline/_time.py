@@ -28,6 +28,9 @@ def _day_offset(day: int) -> int:
 
 
 def _offsets(days: np.ndarray) -> np.ndarray:
+    lo, hi = (int(days.min()), int(days.max())) if days.size else (0, 0)
+    if lo == hi:  # the usual chunk: one UTC day, no sort needed
+        return np.full(days.shape, _day_offset(lo), dtype=np.int64)
     uniq, inv = np.unique(days, return_inverse=True)
     table = np.array([_day_offset(int(d)) for d in uniq], dtype=np.int64)
     return table[inv]

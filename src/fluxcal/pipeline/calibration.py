@@ -234,11 +234,6 @@ class CalibrationSet:
         a = self.sensor_angles_rad
         return c_epsilon(a[:3], a[3:])
 
-    @property
-    def has_temperature_model(self) -> np.ndarray:
-        """Boolean per range, shape (R,)."""
-        return np.isfinite(self.temperature_reference_C)
-
     def covers(self, t_ns: np.ndarray) -> np.ndarray:
         """Whether each time lies in ``[valid_from, valid_to)``."""
         t = np.asarray(t_ns, np.int64)

@@ -159,10 +159,6 @@ class Tables:
     mc6: np.ndarray
     oa6: np.ndarray
 
-    @property
-    def max_ranges(self) -> int:
-        return int(self.gain.shape[1])
-
 
 def make_tables(sets: Sequence[Any], sensor: str | None = None) -> Tables:
     """Stack calibrations (model or ``CalibrationSet``) into kernel tables for sensor ``sensor``."""

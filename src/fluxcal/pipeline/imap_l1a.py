@@ -7,8 +7,12 @@
 * ``epoch`` (N,) CDF_TIME_TT2000;
 * ``vectors`` (N, 4): x, y, z counts on the sensor's measurement axes (MFO/MFI) and the range 0-3;
   its ``FILLVAL`` marks fill;
-* ``compression_flags`` (N, 2): compressed (0/1) and the compression width in bits (its
-  ``FILLVAL`` of 0 is a valid value and is *not* applied).
+* ``compression_flags`` (N, 2): compressed (any non-zero value, as IMAP's ``rescale_vector``) and the
+  compression width in bits (its ``FILLVAL`` of 0 is a valid value and is *not* applied); every width
+  gives ``2^(16 − width)``, width 0 included.
+
+Any numeric CDF type of ``vectors``/``compression_flags`` is read (a dataset built by hand and written
+by ``write_cdf`` gets its types from the numpy dtypes); ``epoch`` may also be CDF_INT8 (TT2000 ns).
 
 It yields :class:`ImapL1AChunk` objects (the pipeline's :class:`~fluxcal.pipeline.readers.L0Chunk`
 plus the per-sample ``rescale = 2^(16 − width)`` of compressed vectors, 1 otherwise, the TT2000
@@ -28,9 +32,11 @@ NaN (no spacecraft frame in the calibration); the sigmas are those of the calibr
 covariances (for IMAP's file, which has none: the quantization of one count, ``2^(16−width)``
 counts in a compressed block, through the matrix).
 
-**Quality** (bits of :mod:`fluxcal.pipeline.quality`): FILL (a fill value; NaN),
-INVALID_DIGITS (a count that is not an integer, or beyond the raw limits of the calibration,
-±2^19, the widest compressed width 20; NaN), INVALID_RANGE (not 0-3; NaN), UNCALIBRATED_RANGE
+**Quality** (bits of :mod:`fluxcal.pipeline.quality`): FILL (NaN, or the ``vectors`` FILLVAL when its
+magnitude is >= 2^31 − 1: ``write_cdf`` wraps IMAP's 2^63 − 1 to −1 in an int32/int16 variable, a valid
+count; NaN), INVALID_DIGITS (no finite rescale: a NaN compression flag; or beyond/non-integer where a
+calibration of fluxcal's sets count limits — IMAP's file sets none, its L1B calibrates any number; NaN),
+INVALID_RANGE (not 0-3; NaN), UNCALIBRATED_RANGE
 (the matrix of the range is fill; NaN), SATURATED (a rescaled count at or beyond the profile's
 ADC full scale, −32768 / 32767 for 16 bits — also a stored count outside the signed range of its
 block's width), RANGE_SWITCH (next to a range change), OUTSIDE_VALIDITY (the time outside the

@@ -36,6 +36,9 @@ class L1Data:
         Measurement range in use (-1 where unknown).
     source : str
         The file read.
+    sigma_total_sensor, sigma_total_sc : ndarray, shape (N, 3), nT, or None
+        Total one-sigma uncertainty (calibration and the sensor's noise level), when the file carries it;
+        ``sigma_sensor``/``sigma_sc`` are the calibration-only part.
     """
 
     time: np.ndarray
@@ -46,6 +49,8 @@ class L1Data:
     quality: np.ndarray
     range_index: np.ndarray
     source: str
+    sigma_total_sensor: np.ndarray | None = None
+    sigma_total_sc: np.ndarray | None = None
 
     @property
     def good(self) -> np.ndarray:
@@ -74,8 +79,10 @@ def _cdf(path: Path) -> L1Data:
     try:
         t = tt2000_to_datetime64(np.asarray(cdf.varget("Epoch"), np.int64))
         rng = np.asarray(cdf.varget("range"), np.int64)
+        names = set(cdf.cdf_info().zVariables)
+        total = [vec(v) if v in names else None for v in ("B_sensor_sigma_total", "B_sc_sigma_total")]
         out = L1Data(t, vec("B_sensor"), vec("B_sc"), vec("B_sensor_sigma"), vec("B_sc_sigma"),
-                     np.asarray(cdf.varget("quality"), np.int64), np.where(rng < 0, -1, rng), str(path))
+                     np.asarray(cdf.varget("quality"), np.int64), np.where(rng < 0, -1, rng), str(path), *total)
     except (ValueError, KeyError) as e:
         raise InputError(str(path), None, "an L1 CDF of `fluxcal apply` (Epoch, B_sensor, B_sc, their sigmas, "
                          "quality, range)", str(e)) from None
@@ -87,9 +94,10 @@ def _csv(path: Path) -> L1Data:
 
     names = ("bx_sensor", "by_sensor", "bz_sensor", "bx_sc", "by_sc", "bz_sc")
     sig = tuple(f"sigma_{n}" for n in names)
+    tot = tuple(f"sigma_total_{n}" for n in names)
     # the writer marks a value it could not compute as "nan" and an unknown range as empty
     cols = [Column("time", "time"), *(Column(n, finite=False) for n in names), Column("quality", "int"),
-            *(Column(n, finite=False, required=False) for n in sig), Column("range", "str", required=False)]
+            *(Column(n, finite=False, required=False) for n in (*sig, *tot)), Column("range", "str", required=False)]
     tab = read_csv(path, cols, min_rows=1)
     n = tab["time"].shape[0]
 
@@ -100,8 +108,9 @@ def _csv(path: Path) -> L1Data:
     if "range" in tab:
         raw = np.asarray(tab["range"], str)
         rng = np.array([int(v) if v.strip() else -1 for v in raw], np.int64)
+    total = [stack(k) if all(c in tab for c in k) else None for k in (tot[:3], tot[3:])]
     return L1Data(tab["time"].astype("datetime64[ns]"), stack(names[:3]), stack(names[3:]), stack(sig[:3]),
-                  stack(sig[3:]), np.asarray(tab["quality"], np.int64), rng, str(path))
+                  stack(sig[3:]), np.asarray(tab["quality"], np.int64), rng, str(path), *total)
 
 
 def _netcdf(path: Path) -> L1Data:
@@ -109,10 +118,12 @@ def _netcdf(path: Path) -> L1Data:
 
     with h5netcdf.File(path, "r") as f:
         r = np.asarray(f["range"][:], np.int64)
+        total = [np.asarray(f[k][:], float) if k in f.variables else None
+                 for k in ("sigma_total_sensor", "sigma_total_sc")]
         return L1Data(np.asarray(f["time"][:], np.int64).astype("datetime64[ns]"), np.asarray(f["b_sensor"][:], float),
                       np.asarray(f["b_sc"][:], float), np.asarray(f["sigma_sensor"][:], float),
                       np.asarray(f["sigma_sc"][:], float), np.asarray(f["quality"][:], np.int64),
-                      np.where(r < 0, -1, r), str(path))
+                      np.where(r < 0, -1, r), str(path), *total)
 
 
 def read_l1(path: str | os.PathLike[str]) -> L1Data:

@@ -174,6 +174,12 @@ def _task(l0: str, out: str, sets: list[CalibrationSet], chunk_size: int, with_s
         import numba
 
         numba.set_num_threads(max(1, min(kernel_threads, numba.config.NUMBA_NUM_THREADS)))
+        try:  # nor nested pyarrow CSV-parsing threads
+            import pyarrow
+
+            pyarrow.set_cpu_count(kernel_threads)
+        except ImportError:
+            pass
     from fluxcal.io import guard
 
     try:

@@ -210,6 +210,8 @@ def _total_sigma(chunk: Any, key: str, n: int) -> np.ndarray:
 
 def _fmt(x: np.ndarray, spec: str = "%.6f") -> np.ndarray:
     x = np.asarray(x, np.float64)
+    if not np.isfinite(x).any():  # e.g. IMAP's *_sc columns: no spacecraft frame
+        return np.full(x.shape, "nan")
     if spec == "repr":  # the shortest text that reads back to the same float64 (Python's repr)
         out = np.array([repr(v) for v in np.nan_to_num(x).tolist()], dtype=object).astype(str)
     else:

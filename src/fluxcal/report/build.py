@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from fluxcal.calibration.documents import sensitivity_keys
 from fluxcal.report.html import Badge, Figure, Report, Section, Table, drop_empty_columns
 from fluxcal.report.numbers import number, value_sigma
 
@@ -108,10 +109,10 @@ def adopted_calibration_section(report: Report, res: CalibrationResults) -> Sect
         gv = (g or {}).get("ranges", {}).get(r, {})
         ov = (o or {}).get("ranges", {}).get(r, {})
         rows: list[list[Any]] = []
-        if gv:
+        if gv:  # the sensitivity that goes with Cε of the average angles: the one `apply` uses
+            skey, sigkey = sensitivity_keys(gv)
             rows.append(["sensitivity A (nT/digit)",
-                         *[value_sigma(gv["sensitivity_nT_per_digit"][a], gv.get("sensitivity_sigma", {}).get(a))
-                           for a in "xyz"]])
+                         *[value_sigma(gv[skey][a], gv.get(sigkey, {}).get(a)) for a in "xyz"]])
         if ov:
             rows.append(["zero offset (nT)", *[value_sigma(ov["offset_nT"][a], ov.get("offset_sigma_nT", {}).get(a))
                                                for a in "xyz"]])
@@ -375,7 +376,7 @@ def telemetry_section(report: Report, res: CalibrationResults) -> Section:
     if acc is not None:
         sec.table(Table("End-to-end accuracy of the calibrated field in the spacecraft frame, quality = 0 samples "
                         "(nT)", ["component", "rms error (all)", f"systematic rms ({acc.average_s:g}-s means)",
-                                 "mean reported σ", "goal"],
+                                 f"mean reported σ ({getattr(acc, 'sigma_kind', 'calibration only')})", "goal"],
                         [[c, float(acc.rms_nT[i]), float(acc.systematic_rms_nT[i]),
                           float(acc.mean_reported_sigma_nT[i]), 0.1] for i, c in enumerate("xyz")], fmt="{:.4f}",
                         note=f"{acc.good:,} good samples of {acc.samples:,}; flagged: {flags}. Computed from the "

@@ -59,16 +59,35 @@ def linearity_figure(campaign: Any, range_index: int = 1, setup: str | None = No
 
 
 def residual_figure(result: dict[str, Any]):
-    """Residual nonlinearity of every run against the Table 1 specification (1e-3), per range."""
+    """Non-linearity of every run against the Table 1 specification (1e-3), per range.
+
+    Points: the larger relative polynomial coefficient ``|ν|`` of each run (deviation from a straight
+    line at full field over the reading there), error bars its one sigma; the range's verdict of the
+    calibrated test (:mod:`fluxcal.ground.linearity`: out of spec only above 1e-3 with significance)
+    in the legend.  Falls back to the max-residual bound for results written before issue 14.
+    """
     fig = _fig(figsize=(6, 3.4))
     ax = fig.subplots()
     for k, (r, v) in enumerate(sorted(result["ranges"].items())):
-        nl = [x["nonlinearity"] for x in v.get("linearity", [])]
-        ax.semilogy(np.full(len(nl), k) + np.linspace(-0.2, 0.2, len(nl)), nl, "o", ms=4, label=f"range-{r}")
+        runs = v.get("linearity", [])
+        test = v.get("linearity_test") or {}
+        label = f"range-{r}" + (f": {test['verdict']}" if test.get("verdict") else "")
+        if runs and all(x.get("poly_coefficients_rel") for x in runs):
+            nu = [np.abs(np.asarray(x["poly_coefficients_rel"], float)) for x in runs]
+            sg = [np.asarray(x["poly_coefficients_sigma_rel"], float) for x in runs]
+            i = [int(np.argmax(a)) for a in nu]
+            val = np.array([a[j] for a, j in zip(nu, i)])
+            err = np.array([s_[j] for s_, j in zip(sg, i)])
+            xs = np.full(len(val), k) + np.linspace(-0.2, 0.2, len(val))
+            ax.errorbar(xs, np.maximum(val, 1e-7), yerr=err, fmt="o", ms=4, capsize=2, color=f"C{k}", label=label)
+        else:
+            nl = [x["nonlinearity"] for x in runs]
+            ax.semilogy(np.full(len(nl), k) + np.linspace(-0.2, 0.2, len(nl)), nl, "o", ms=4, label=label)
+    ax.set_yscale("log")
     ax.axhline(1e-3, color="k", ls="--", lw=0.8, label="spec 1e-3")
     ax.set_xticks(range(len(result["ranges"])), [f"range-{r}" for r in sorted(result["ranges"])])
-    ax.set_ylabel("max level residual / full reading")
-    ax.set_title("Residual non-linearity per run (upper bound: ambient field included)")
+    ax.set_ylabel("|quadratic or cubic| / reading at full field")
+    ax.set_title("Non-linearity per run (±1σ); verdict: above spec with significance only")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)  # outside the data
     fig.tight_layout()
     return fig

@@ -43,8 +43,9 @@ def _fit_of(v: Any) -> OffsetFit:
 def offset_temperature_figure(fits: dict[int, Any], paper: bool = True):
     """Fig. 5: offset of each axis against temperature, one panel per axis, one series per range.
 
-    Points: the offset of each temperature step (mean of its blocks' offsets, ``ȳ_b − Cε O_b b_res``)
-    with one-sigma bars from the fit's block noise; lines: the fitted ``offset + slope (T − T_ref)``;
+    Points: the offset of each temperature step (mean of its blocks' offsets,
+    ``ȳ_b − Cε O_b b_res``, with the step's own residual field under the per-step model) with its
+    exact one-sigma bar; lines: the fitted ``offset + slope (T − T_ref)``;
     dashed: the paper's Table 7 average.
 
     Parameters
@@ -57,12 +58,12 @@ def offset_temperature_figure(fits: dict[int, Any], paper: bool = True):
     markers = ["o", "s", "^", "D"]
     for i, (r, v) in enumerate(sorted(fits.items())):
         f = _fit_of(v)
-        temps = np.round(f.block_temperature_C, 1)
-        steps = np.unique(temps)
+        steps = f.step_temperature_C
         for k in range(3):
             ax = axs[k]
-            mean = np.array([f.block_offset_nT[temps == s, k].mean() for s in steps])
-            err = np.array([f.noise_block_nT[k] / np.sqrt(np.sum(temps == s)) for s in steps])
+            # error bar = one sigma of the plotted step offset itself (block noise and the fitted
+            # residual field(s) propagated; fluxcal.offsets.fit.OffsetFit.step_offset_sigma_nT)
+            mean, err = f.step_offset_nT[:, k], f.step_offset_sigma_nT[:, k]
             ax.errorbar(steps, mean, yerr=err, fmt=markers[i % 4], ms=4, capsize=2, label=f"range-{r}",
                         color=f"C{i}")
             tt = np.linspace(steps.min(), steps.max(), 2)
