@@ -128,8 +128,8 @@ rate_Hz = 1.0
 t_s = np.arange(int(86400 * rate_Hz)) / rate_Hz
 t_ns = day0_ns + np.round(t_s * 1e9).astype(np.int64)
 b_true = orbit_field(t_s, SEED + 6)                                       # spacecraft frame, nT (N, 3)
-rng = np.zeros(t_s.size, np.int64)
-rng[20000:23600] = 1                                                      # one commanded hour in range 1
+range_index = np.zeros(t_s.size, np.int64)
+range_index[20000:23600] = 1                                                      # one commanded hour in range 1
 temperature = 20.0 * np.sin(2 * np.pi * t_s / 7080.0) - 5.0
 
 nr = max(profile.ranges) + 1
@@ -142,14 +142,14 @@ true_instrument = CalibrationSet(
     np.array([profile.ranges[r].offset_nT for r in range(nr)]), np.zeros((nr, 3)), np.full(nr, np.nan),
     np.zeros((nr, 3)), np.zeros((nr, 3)), sensor_angles, np.zeros((6, 6)), true_alignment)
 noise = np.random.default_rng(SEED + 5).normal(0.0, 0.03, b_true.shape)
-digits, saturated = digits_from_field(b_true + noise, rng, temperature, true_instrument, t_ns,
+digits, saturated = digits_from_field(b_true + noise, range_index, temperature, true_instrument, t_ns,
                                       profile.digit_min, profile.digit_max)
 
 # %% [markdown]
 # ### As numpy arrays (the streaming path)
 
 # %%
-arrays = calibrate_arrays(t_ns, rng, digits, temperature, None, [cal])   # dict of numpy arrays
+arrays = calibrate_arrays(t_ns, range_index, digits, temperature, None, [cal])   # dict of numpy arrays
 good = arrays["quality"] == 0
 err = arrays["b_sc"][good] - b_true[good]
 rms = np.sqrt(np.mean(err ** 2, axis=0))
@@ -167,7 +167,7 @@ print(f"end-to-end rms error: x {rms[0]:.4f} y {rms[1]:.4f} z {rms[2]:.4f} total
 # %%
 import xarray as xr  # noqa: E402
 
-l0 = xr.Dataset({"digits": (("time", "component"), digits), "range": ("time", rng),
+l0 = xr.Dataset({"digits": (("time", "component"), digits), "range": ("time", range_index),
                  "temperature_C": ("time", temperature)},
                 coords={"time": t_ns.astype("datetime64[ns]"), "component": ["x", "y", "z"]})
 ds = calibrate(l0["time"].values.astype(np.int64), l0["range"].values, l0["digits"].values,

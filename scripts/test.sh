@@ -14,4 +14,6 @@ if ! command -v chromium >/dev/null 2>&1 && [ "$(id -u)" = "0" ] && command -v a
 fi
 .venv/bin/ruff check src tests benchmarks examples
 n="${FLUXCAL_TEST_WORKERS:-2}"
+# one BLAS thread per test worker: with 2 workers on 2 cores, threaded BLAS only waits on itself
+export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}" OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}"
 exec .venv/bin/python -m pytest -n "$n" "$@"

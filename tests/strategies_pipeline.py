@@ -52,10 +52,10 @@ def write_l0_csv_rows(path: Path, rows: list[tuple[Any, ...]], header: str = "ti
     return path
 
 
-def good_rows(n: int = 10, rng: int = 0, start_s: int = 0) -> list[tuple[Any, ...]]:
+def good_rows(n: int = 10, range_index: int = 0, start_s: int = 0) -> list[tuple[Any, ...]]:
     t0 = np.datetime64("2008-01-01T00:00:00", "ns")
     return [(f"{np.datetime_as_string(t0 + np.timedelta64((start_s * 32 + i) * 31_250_000, 'ns'), unit='ns')}Z",
-             rng, 1000 + i, -2000 + i, 3000 - i) for i in range(n)]
+             range_index, 1000 + i, -2000 + i, 3000 - i) for i in range(n)]
 
 
 #: a field vector well inside a range's dynamic range, and that range

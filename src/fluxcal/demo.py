@@ -114,7 +114,6 @@ def step_offsets(ctx: _Ctx) -> None:
         analyse_sweep,
         fit_shield_campaign,
         load_calibration,
-        offsets_document,
         read_shield_campaign,
         read_sweep_campaign,
         sweep_document,
@@ -134,8 +133,7 @@ def step_offsets(ctx: _Ctx) -> None:
     cal = load_calibration(camp.profile, ctx.files["ground"], sorted(set(camp.range.tolist())))
     fits = fit_shield_campaign(camp, cal)
     out = ctx.cal / "OFFSETS.json"
-    OffsetsDocument.from_dict(offsets_document(fits, camp.profile, cal, None, version=__version__),
-                              str(out)).to_json(out)
+    OffsetsDocument.from_results(fits, camp.profile, cal, None, version=__version__, source=str(out)).to_json(out)
     ctx.files["offsets"] = out
     # the paper's Fig. 6 pattern: a small movement of the sensor in the box, not a gain change
     sweep_data, _ = simulate_sensitivity(ctx.profile, seed=ctx.seed + 2, rotation_deg=0.7)
@@ -197,7 +195,7 @@ def step_inflight(ctx: _Ctx) -> None:
     """SAM-C in flight (section 3.3): error budget (eqs. 13-27) and a day of events fitted."""
     from fluxcal.calibration.documents import AlignmentDocument
     from fluxcal.experiments.inflight import budget_comparison
-    from fluxcal.inflight import alignment_document, fit_events
+    from fluxcal.inflight import fit_events
     from fluxcal.inflight.model import resolve_profile
     from fluxcal.io import write_json
     from fluxcal.simulate.samc import simulate_samc
@@ -218,7 +216,7 @@ def step_inflight(ctx: _Ctx) -> None:
         warnings.simplefilter("ignore")
         fit = fit_events(events, prof)
     out = ctx.cal / "ALIGNMENT.json"
-    AlignmentDocument.from_dict(alignment_document(fit, prof.name, __version__), str(out)).to_json(out)
+    AlignmentDocument.from_fit(fit, prof.name, __version__, source=str(out)).to_json(out)
     ctx.files["alignment"] = out
     ctx.inputs_used["SAM-C events"] = events
     ctx.truth["samc"] = sim.truth
@@ -301,7 +299,7 @@ def step_telemetry(ctx: _Ctx) -> None:
     b_seen = b_sc + g.normal(0.0, noise_nT, b_sc.shape)
     digits, sat = digits_from_field(b_seen, range_index, temp, truth_cal, t_ns, prof.digit_min, prof.digit_max)
     l0 = ctx.inputs("telemetry") / "selene_lmag_l0_day.cdf"
-    write_l0_cdf(l0, time_ns=t_ns, rng=range_index, digits=digits, temperature_C=temp, instrument=prof.name)
+    write_l0_cdf(l0, time_ns=t_ns, range_index=range_index, digits=digits, temperature_C=temp, instrument=prof.name)
     l1dir = ctx.out / "l1"
     l1dir.mkdir(parents=True, exist_ok=True)
     l1 = l1dir / "selene_lmag_l1_day.cdf"

@@ -148,7 +148,7 @@ class OutputMetadata:
         return cls(source_name=mission, mission_group=mission, descriptor=f"{name.upper()}>fluxgate magnetometer",
                    logical_source=f"{name.replace('-', '_')}_l1")
 
-    def as_dict(self) -> dict[str, str]:
+    def to_dict(self) -> dict[str, str]:
         """The attributes by key (the ``meta`` keys of :func:`fluxcal.pipeline.writers.open_writer`)."""
         return {k: getattr(self, k) for k in _OUTPUT_KEYS}
 
@@ -376,7 +376,7 @@ def load_profile(name_or_path: str | os.PathLike[str]) -> InstrumentProfile:
             raise InputError(src, f"table [output] key {unknown[0]!r}", f"one of {', '.join(_OUTPUT_KEYS)}",
                              repr(unknown[0]))
         vals = {k: str(get_key(otab, k, src, str, where=f"output.{k}")) for k in otab}
-        output = OutputMetadata(**{**OutputMetadata.default(name).as_dict(), **vals})
+        output = OutputMetadata(**{**OutputMetadata.default(name).to_dict(), **vals})
     if not 2 <= bits <= 64:
         raise InputError(src, "key 'adc_bits'", "an ADC width in bits between 2 and 64", repr(bits))
     if not ranges:

@@ -74,7 +74,7 @@ def _dup_cdf(tmp: Path) -> Path:
     sim = simulate_telemetry(100, seed=2)
     t = sim.time_ns.copy()
     t[50] = t[49]
-    return write_l0_cdf(tmp / "dup.cdf", time_ns=t, rng=sim.range, digits=sim.digits,
+    return write_l0_cdf(tmp / "dup.cdf", time_ns=t, range_index=sim.range, digits=sim.digits,
                         temperature_C=np.asarray(sim.temperature_C))
 
 

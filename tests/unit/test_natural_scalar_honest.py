@@ -124,19 +124,55 @@ def test_monte_carlo_one_sigma_coverage_with_ar1_residuals(rho, n, method):
     assert 0.65 <= cov <= 0.71
 
 
-def test_end_to_end_coverage_with_correlated_noise():
-    """The whole fit (vector and scalar noise, AR(1) ρ = 0.9, N = 10,000).  Measured over 120 runs:
-    61.9 % within 1σ, pull std 1.13 — below the linearised 68 % (the noise projected on the turning
-    field is not exactly AR(1)); this test guards against a regression to the white sigma (~30 %)."""
+@pytest.mark.parametrize(("rho", "n"), [(0.0, 2000), (0.9, 4000), (0.99, 12000)])
+def test_end_to_end_coverage_with_correlated_noise(rho, n):
+    """The whole fit (vector noise 0.1 nT per axis and scalar noise 0.05 nT, both AR(1) with ``rho``),
+    120 seeded runs, all nine parameters: ±1σ covers 68 ± 3 %, pull std 0.9-1.1.
+
+    Measured (120 runs each): 67.5 % / 69.0 % / 69.6 %, pull std 1.03 / 0.99 / 0.98.  Before the
+    vector noise was modelled as entering through the turning field direction (``loadings``) the
+    plain AR(1) sandwich gave 61.9 %, pull std 1.13 at ρ = 0.9 (N = 10,000): the residual's lag-1
+    autocorrelation is ρ times the direction's own (0.85 for 0.9), so ρ and the long-run variance
+    came out ~20 % low."""
     z = []
-    for seed in range(16):
-        d = simulate_scalar(10000, seed=900 + seed, rate_Hz=1.0, noise_rho=0.9)
-        res = fit_scalar(d.r, d.f)
-        assert res.sigma_method == "hac-ar1"
+    for seed in range(120):
+        d = simulate_scalar(n, seed=900 + seed, rate_Hz=1.0, noise_rho=rho)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = fit_scalar(d.r, d.f)
+        if rho:
+            assert res.sigma_method == "hac-ar1"
         z.append((res.parameters - np.array(DEFAULT_TRUTH)) / res.sigma)
     z = np.array(z)
-    assert 0.52 <= np.mean(np.abs(z) < 1) <= 0.80
-    assert 0.8 < z.std() < 1.35
+    assert 0.65 <= np.mean(np.abs(z) < 1) <= 0.71
+    assert 0.9 < z.std() < 1.1
+    assert abs(z.mean()) < 0.1
+
+
+def test_turning_loadings_sandwich_matches_brute_force():
+    """``hac-ar1`` with loadings equals the dense double sum ``Σ_t Σ_s a_t a_sᵀ Cov(e_t, e_s)`` of its
+    own noise model (vector share φ, common ρ), with the residual-variance correction ``n / (n − tr(HΣ)/σ²)``;
+    with loadings that do not turn it is the plain AR(1) sandwich."""
+    from fluxcal.natural._longrun import _vector_share
+
+    rng = np.random.default_rng(3)
+    n = 300
+    d = simulate_scalar(n, noise_nT=0.0, scalar_noise_nT=0.0, seed=5, rate_Hz=1.0, turns=30.0)
+    w = -scalar_jacobian(np.array(DEFAULT_TRUTH), d.r)[:, 3:6]
+    a = scalar_jacobian(np.array(DEFAULT_TRUTH), d.r) / _unit(float(np.mean(d.f)))
+    e = np.einsum("ni,ni->n", w, 0.1 * ar1_noise(rng, (n, 3), 0.8)) + 0.05 * ar1_noise(rng, (n,), 0.8)
+    lr = long_run_covariance(a, e, "hac-ar1", loadings=w)
+    phi, rho = _vector_share(e, w, lr.rho1)
+    assert 0.0 < phi <= 1.0
+    var = float(np.mean((e - e.mean()) ** 2))
+    lag = np.abs(np.subtract.outer(np.arange(n), np.arange(n)))
+    sig = var * rho ** lag * ((1 - phi) + phi * (w @ w.T) / float(np.mean(np.sum(w ** 2, axis=1))))
+    s = a.T @ sig @ a
+    lost = float(np.trace(np.linalg.solve(a.T @ a, s))) / var
+    np.testing.assert_allclose(lr.s, s * n / (n - lost), rtol=1e-9)
+    fixed = np.tile(w[:1], (n, 1))
+    np.testing.assert_allclose(long_run_covariance(a, e, "hac-ar1", loadings=fixed).s,
+                               long_run_covariance(a, e, "hac-ar1").s, rtol=1e-9)
 
 
 def test_real_record_block_spread_matches_reported_block_sigma():

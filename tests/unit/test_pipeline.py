@@ -95,17 +95,17 @@ def test_sigma_matches_monte_carlo_propagation():
     """First-order propagated sigma equals the spread of outputs over calibrations drawn by the sigmas."""
     cal = calibration()
     t = np.zeros(4, np.int64) + np.arange(4)
-    rng = np.array([0, 1, 2, 3])
+    range_index = np.array([0, 1, 2, 3])
     dig = np.array([[20000.0, -15000, 9000], [-30000, 12000, 5000], [25000, 25000, -25000], [10000, -20000, 30000]])
     temp = np.array([-20.0, 0.0, 10.0, 30.0])
     q = np.zeros(4, np.uint16)
-    ref = calibrate(t, rng, dig, temp, q, [cal])
+    ref = calibrate(t, range_index, dig, temp, q, [cal])
     g = np.random.default_rng(3)
-    outs = np.array([calibrate(t, rng, dig, temp, q, [_perturbed(cal, g)], with_sigma=False)["b_sc"]
+    outs = np.array([calibrate(t, range_index, dig, temp, q, [_perturbed(cal, g)], with_sigma=False)["b_sc"]
                      for _ in range(600)])
     spread = outs.std(axis=0)
     # remove the quantization term (not a calibration draw) before comparing
-    a = cal.sensitivity[rng]
+    a = cal.sensitivity[range_index]
     mm = euler_rotations(cal.alignment.nominal_rad + cal.alignment.deviation_rad[0]).T @ np.linalg.inv(cal.c_eps)
     qvar = (np.abs(mm) ** 2 @ (a ** 2 / 12).T).T
     pred = np.sqrt(ref["sigma_sc"] ** 2 - qvar)
@@ -166,15 +166,15 @@ def test_round_trip_field_digits_field(case):
 
 
 # ------------------------------------------------------------------ flags, parametrized
-def _one(digits, rng=0, temp=10.0, t=0, cal=None):
+def _one(digits, range_index=0, temp=10.0, t=0, cal=None):
     cal = cal or calibration()
     d = np.asarray([digits], float)
-    q = quality.digit_flags(d) | quality.range_flags(np.array([float(rng)]), np.ones(4, bool))
-    return calibrate(np.array([t], np.int64), np.array([float(rng)]), d,
+    q = quality.digit_flags(d) | quality.range_flags(np.array([float(range_index)]), np.ones(4, bool))
+    return calibrate(np.array([t], np.int64), np.array([float(range_index)]), d,
                      None if temp is None else np.array([temp]), q, [cal])
 
 
-@pytest.mark.parametrize(("digits", "rng", "temp", "bit", "nan"), [
+@pytest.mark.parametrize(("digits", "range_index", "temp", "bit", "nan"), [
     ([40000, 0, 0], 0, 10.0, quality.INVALID_DIGITS, True),
     ([0, -32769, 0], 0, 10.0, quality.INVALID_DIGITS, True),
     ([1.5, 0, 0], 0, 10.0, quality.INVALID_DIGITS, True),
@@ -188,8 +188,8 @@ def _one(digits, rng=0, temp=10.0, t=0, cal=None):
     ([0, 0, 0], 0, None, quality.TEMPERATURE_BAD, False),
     ([0, 0, 0], 0, 400.0, quality.TEMPERATURE_BAD, False),
 ])
-def test_bad_sample_is_flagged_and_kept(digits, rng, temp, bit, nan):
-    out = _one(digits, rng, temp)
+def test_bad_sample_is_flagged_and_kept(digits, range_index, temp, bit, nan):
+    out = _one(digits, range_index, temp)
     assert out["quality"][0] & bit
     assert out["b_sc"].shape == (1, 3)
     assert np.isnan(out["b_sc"]).all() == nan
@@ -199,9 +199,9 @@ def test_bad_sample_is_flagged_and_kept(digits, rng, temp, bit, nan):
 def test_uncalibrated_range_and_no_temperature_model():
     cal = calibration(temperature_model=False)
     cal = dataclasses.replace(cal, sensitivity=np.where(np.arange(4)[:, None] == 2, np.nan, cal.sensitivity))
-    out = _one([100, 100, 100], rng=2, cal=cal)
+    out = _one([100, 100, 100], range_index=2, cal=cal)
     assert out["quality"][0] == quality.UNCALIBRATED_RANGE and np.isnan(out["b_sc"]).all()
-    out = _one([100, 100, 100], rng=1, temp=None, cal=cal)  # no model: a missing temperature is fine
+    out = _one([100, 100, 100], range_index=1, temp=None, cal=cal)  # no model: a missing temperature is fine
     assert out["quality"][0] == 0
 
 
@@ -287,12 +287,12 @@ def test_parallel_kernel_path_equals_numpy():
     g = np.random.default_rng(5)
     cal = calibration()
     dig = g.integers(-32768, 32768, (n, 3)).astype(float)
-    rng = g.integers(0, 4, n).astype(float)
+    range_index = g.integers(0, 4, n).astype(float)
     temp = g.uniform(-40, 40, n)
     q = quality.digit_flags(dig)
     t = np.arange(n, dtype=np.int64)
-    a = calibrate(t, rng, dig, temp, q, [cal], engine="numba")
-    b = calibrate(t, rng, dig, temp, q, [cal], engine="numpy")
+    a = calibrate(t, range_index, dig, temp, q, [cal], engine="numba")
+    b = calibrate(t, range_index, dig, temp, q, [cal], engine="numpy")
     for k in ("b_sensor", "b_sc", "sigma_sensor", "sigma_sc"):
         np.testing.assert_allclose(a[k], b[k], rtol=1e-11, atol=1e-9)
 

@@ -101,7 +101,7 @@ def test_unsorted_and_duplicate_times_refused(tmp_path, fmt, cal):
         f = write_l0_csv_rows(tmp_path / f"{name}.csv", rr)
         if fmt == "cdf":
             d = calibrate_l0_raw(f)
-            f = write_l0_cdf(tmp_path / f"{name}.cdf", time_ns=d[0], rng=d[1], digits=d[2])
+            f = write_l0_cdf(tmp_path / f"{name}.cdf", time_ns=d[0], range_index=d[1], digits=d[2])
         with pytest.raises(InputError, match="strictly increasing"):
             apply_file(f, tmp_path / f"{name}_out.cdf", [cal])
         assert not (tmp_path / f"{name}_out.cdf").exists()

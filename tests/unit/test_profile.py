@@ -79,7 +79,7 @@ def test_profile_without_coils_mounting_alignment_loads(tmp_path):
     np.testing.assert_array_equal(p.ranges[1].sensitivity_nT_per_digit, p.ranges[1].sensitivity)
     # generic metadata that names this instrument, never SELENE
     m = p.metadata
-    assert "SELENE" not in str(m.as_dict()) and m.mission_group == "MAG" and m.logical_source == "mag_20_l1"
+    assert "SELENE" not in str(m.to_dict()) and m.mission_group == "MAG" and m.logical_source == "mag_20_l1"
 
 
 @pytest.mark.parametrize("caps,table", [(("coils",), "[coils]"), (("mounting",), "[mounting]"),

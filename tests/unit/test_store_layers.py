@@ -117,7 +117,7 @@ def test_apply_store_names_both_sets_and_warns(layered, tmp_path):
 
     rows = []
     for k in range(4):
-        rows += good_rows(40, rng=k, start_s=10 * k)
+        rows += good_rows(40, range_index=k, start_s=10 * k)
     l0 = write_l0_csv_rows(tmp_path / "l0.csv", rows)  # all inside 00:00-06:00
     d = fixture_dicts()
     d["offsets"]["ranges"]["0"] = NEW_R0
@@ -159,7 +159,7 @@ def test_offsets_fallback_warned_and_recorded(tmp_path):
     o["ranges"] = {"0": o["ranges"]["0"], "2": o["ranges"]["2"]}
     part = tmp_path / "OFFSETS_part.json"
     part.write_text(json.dumps(o))
-    l0 = write_l0_csv_rows(tmp_path / "l0.csv", good_rows(30, rng=1))
+    l0 = write_l0_csv_rows(tmp_path / "l0.csv", good_rows(30, range_index=1))
     r = run_cli(["apply", l0, "--ground", files["ground"], "--offsets", part, "--out", tmp_path / "p.nc"])
     assert r.code == 0, r.stderr
     assert "fluxcal: warning:" in r.stderr and "1, 3" in r.stderr

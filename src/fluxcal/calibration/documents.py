@@ -277,12 +277,17 @@ class _Document:
         """The whole JSON object (contract keys and extras), a deep copy."""
         return copy.deepcopy(self.raw)
 
-    def to_json(self, path: str | os.PathLike[str]) -> Path:
-        """Write the document atomically (indented JSON; NaN and inf become ``null``)."""
-        from fluxcal.io.atomic import write_json
+    def to_json(self, path: str | os.PathLike[str] | None = None) -> str:
+        """JSON text of the document (indented; NaN and inf become ``null``), written atomically to ``path``
+        when given (the bytes of :func:`fluxcal.io.write_json`)."""
+        import json
 
-        write_json(path, self.raw)
-        return Path(path)
+        from fluxcal.io.atomic import _jsonable, write_text
+
+        text = json.dumps(_jsonable(self.raw), indent=2, sort_keys=False) + "\n"
+        if path is not None:
+            write_text(path, text)
+        return text
 
 
 # --------------------------------------------------------------------------- RESULT.json
@@ -675,6 +680,65 @@ class OffsetsDocument(_Document):
 
         return cls.from_dict(offsets_document(results, profile, calibration, models, version=version), source)
 
+    @classmethod
+    def from_inflight(cls, result: Any, data: Any, instrument: str, range_index: int, version: str = "",
+                      source: str = "OFFSETS.json") -> OffsetsDocument:
+        """The document of in-flight (natural-field) offsets in memory, for one range.
+
+        Parameters
+        ----------
+        result : fluxcal.natural.davis_smith result
+            :func:`fluxcal.natural.davis_smith.estimate_offsets`; offsets in the frame of the input vectors
+            (``B_true = B_meas - O``).
+        data : object with ``time`` (datetime64, shape (N,)), ``b`` (N, 3) and ``dropped`` (int)
+            The samples used (:func:`fluxcal.natural._data.read_natural`); ``valid_from``/``valid_to`` are
+            their span, the last sample's interval included.
+        instrument : str
+            Instrument profile name.
+        range_index : int
+            The measurement range the offsets are for.
+        version : str
+            ``fluxcal_version``; the installed version when empty.
+        """
+        if not version:
+            from fluxcal import __version__ as version
+        res = result
+        xyz = dict(zip(AXES, res.offset_nT.tolist(), strict=True))
+        sig = dict(zip(AXES, res.sigma_nT.tolist(), strict=True))
+        zeros = dict.fromkeys(AXES, 0.0)
+        used = set(res.used)
+        doc = {
+            "ranges": {str(range_index): {
+                "offset_nT": xyz, "offset_sigma_nT": sig,
+                "temperature_slope_nT_per_C": dict(zeros), "temperature_slope_sigma": dict(zeros),
+                "temperature_dependence_significant": dict.fromkeys(AXES, False),
+                "offset_covariance_nT2": res.covariance.tolist(),
+            }},
+            "method": res.method,
+            "intervals_used": res.intervals_used,
+            "intervals_total": len(res.intervals),
+            "interval_s": res.interval_s,
+            "valid_from": iso_ms(data.time[0]),
+            "valid_to": iso_ms(span_end(data.time)),
+            "validity": "[valid_from, valid_to): the span of the data, the last sample's interval included",
+            "instrument": instrument,
+            "fluxcal_version": version,
+            "frame": "the frame of the input vectors; offset subtracted: B_true = B_meas - O",
+            "birge_ratio": res.birge_ratio,
+            "status": res.status,
+            "message": res.message,
+            "samples": int(data.b.shape[0]),
+            "samples_dropped": int(data.dropped),
+            "intervals": [
+                {"start": iso_ms(data.time[0] + np.timedelta64(int(e.start_s * 1e9), "ns")),
+                 "samples": e.n, "offset_nT": e.offset_nT.tolist(),
+                 "offset_sigma_nT": np.sqrt(np.abs(np.diag(e.covariance))).tolist(),
+                 "rotation": e.rotation, "compressibility": e.compressibility,
+                 "accepted": e.accepted, "used": i in used, "reason": e.reason}
+                for i, e in enumerate(res.intervals)],
+        }
+        return cls.from_dict(doc, source)
+
     @property
     def valid_from(self) -> str | None:
         """``valid_from`` as written (ISO 8601), or None."""
@@ -934,6 +998,74 @@ class ScalarDocument(_Document):
             raise InputError(src, _key("undetermined"), "a list of parameter combinations", repr(und)[:80])
         return cls(_ro(vals), sig, None if cond is None else float(cond), tuple(str(u) for u in und), inst,
                    copy.deepcopy(d), src)
+
+    @classmethod
+    def from_result(cls, result: Any, data: Any, instrument: str, version: str = "",
+                    source: str = "SCALAR.json") -> ScalarDocument:
+        """The SCALAR.json document (contract section 6) of a scalar fit in memory.
+
+        Parameters
+        ----------
+        result : fluxcal.natural.scalar.ScalarCalibration
+            The fit (:func:`fluxcal.natural.fit_scalar`); its :meth:`to_dict` gives the result's keys.
+        data : object with ``time`` (datetime64, shape (N,)) and ``dropped`` (int)
+            The samples fitted (:func:`fluxcal.natural._data.read_natural`); ``valid_from``/``valid_to``
+            are their span, the last sample's interval included.
+        instrument : str
+            Instrument profile name written to ``instrument``.
+        version : str
+            ``fluxcal_version``; the installed version when empty.
+        """
+        if not version:
+            from fluxcal import __version__ as version
+        res = result
+        names = res.parameter_names
+        doc = {
+            "parameters": dict(zip(names, res.parameters.tolist(), strict=True)),
+            "sigma": dict(zip(names, res.sigma.tolist(), strict=True)),
+            "condition_number": res.condition_number,
+            "undetermined": list(res.undetermined),
+            **{k: v for k, v in res.to_dict().items() if k in (
+                "determined", "undetermined_combinations", "sigma_method", "sigma_method_detail",
+                "residual_autocorrelation_lag1", "tolerance_nT")},
+            "residual_std_nT_before": res.residual_std_before,
+            "residual_std_nT_after": res.residual_std_after,
+            "residual_mean_nT_before": res.residual_mean_before,
+            "residual_mean_nT_after": res.residual_mean_after,
+            "instrument": instrument,
+            "fluxcal_version": version,
+            "model": "B = C(nonorth) diag(scale) (reading - offset); rows of C^-1: e_x=(1,0,0), "
+                     "e_y=(sin e_xy, cos e_xy, 0), e_z=(sin e_xz, sin e_yz, sqrt(1-sin^2 e_xz-sin^2 e_yz))",
+            "combination_units": f"nT-equivalent: offsets in nT, scales and angles (rad) times mean F "
+                                 f"{res.f_mean_nT:.1f} nT",
+            "combinations": [{"combination": c, "sigma_nT": s, "singular_value": sv}
+                             for c, s, sv in zip(res.combinations, res.combination_sigma_nT.tolist(),
+                                                 res.singular_values.tolist(), strict=True)],
+            "free": list(res.free),
+            "held": {n: float(v) for n, v in zip(names, res.parameters.tolist(), strict=True) if n not in res.free},
+            "prior": dict(zip(names, res.prior.tolist(), strict=True)),
+            "covariance": res.covariance.tolist(),
+            "samples": res.n,
+            "samples_dropped": int(data.dropped),
+            "valid_from": iso_ms(data.time[0]),
+            "valid_to": iso_ms(span_end(data.time)),
+            "status": res.status,
+            "message": res.message,
+        }
+        return cls.from_dict(doc, source)
+
+
+def iso_ms(t: np.datetime64) -> str:
+    """ISO 8601 UTC text of a time, to the millisecond, with ``Z`` (the documents' time format)."""
+    return str(np.datetime_as_string(np.datetime64(t, "ms"), unit="ms")) + "Z"
+
+
+def span_end(time: np.ndarray) -> np.datetime64:
+    """End of a data span: the last sample plus the median sampling interval (exclusive ``valid_to``)."""
+    if time.shape[0] < 2:
+        return time[-1]
+    step = np.median(np.diff(time.astype("datetime64[ns]").astype(np.int64)))
+    return time[-1] + np.timedelta64(int(step), "ns")
 
 
 #: The document class of each kind (the calibration store's ``kind`` column and file names).

@@ -696,11 +696,11 @@ class SensorCalibration:
         w = f"sensors.{name}"
         if not isinstance(d, Mapping):
             raise InputError(src, w, "an object", type(d).__name__)
-        rng = d.get("ranges")
-        if not isinstance(rng, Mapping):
-            raise InputError(src, f"{w}.ranges", "an object of per-range calibrations", repr(rng)[:60])
+        ranges_obj = d.get("ranges")
+        if not isinstance(ranges_obj, Mapping):
+            raise InputError(src, f"{w}.ranges", "an object of per-range calibrations", repr(ranges_obj)[:60])
         ranges = {}
-        for k, v in rng.items():
+        for k, v in ranges_obj.items():
             try:
                 r = int(k)
             except ValueError:
@@ -720,7 +720,7 @@ class SensorCalibration:
             raise
 
     # ---- the math (plain numpy reference)
-    def apply(self, counts: ArrayLike, rng: ArrayLike, t_ns: ArrayLike | None = None,
+    def apply(self, counts: ArrayLike, range_index: ArrayLike, t_ns: ArrayLike | None = None,
               temperature_C: ArrayLike | None = None, rescale: ArrayLike | None = None,
               with_sigma: bool = True) -> dict[str, Any]:
         """Calibrate counts with this sensor's calibration (plain numpy; the reference of the kernel).
@@ -729,7 +729,7 @@ class SensorCalibration:
         ----------
         counts : array_like, shape (N, 3)
             Raw counts (need not be integers); NaN for fill.
-        rng : array_like, shape (N,)
+        range_index : array_like, shape (N,)
             Range numbers.
         t_ns : array_like, shape (N,), int64 ns since 1970, optional
             Sample times before the time shift (needed for time-series rotations).
@@ -751,7 +751,7 @@ class SensorCalibration:
         n = c.shape[0]
         if c.shape != (n, 3):
             raise InputError(_SRC, "counts", "shape (N, 3)", str(c.shape))
-        r = np.asarray(rng, np.float64).reshape(-1)
+        r = np.asarray(range_index, np.float64).reshape(-1)
         t = np.zeros(n, np.int64) if t_ns is None else np.asarray(t_ns, np.int64).reshape(-1)
         temp = np.full(n, np.nan) if temperature_C is None else np.asarray(temperature_C, np.float64).reshape(-1)
         k = np.ones(n) if rescale is None else np.asarray(rescale, np.float64).reshape(-1)
@@ -832,19 +832,19 @@ class SensorCalibration:
                 "sigma_out": sig_frames[-1] if sig_frames else s_sensor,
                 "cov_sensor": cov, "cov_out": cv, "calibrated": ok, "temperature_used": tused}
 
-    def invert(self, b_sensor: ArrayLike, rng: ArrayLike, temperature_C: ArrayLike | None = None,
+    def invert(self, b_sensor: ArrayLike, range_index: ArrayLike, temperature_C: ArrayLike | None = None,
                rescale: ArrayLike | None = None) -> NDArray[np.float64]:
         """Counts (not rounded) that :meth:`apply` maps to ``b_sensor`` (the forward model of a simulator).
 
         Parameters
         ----------
         b_sensor : array_like, shape (N, 3), nT, in :attr:`frame`
-        rng : array_like, shape (N,), calibrated range numbers
+        range_index : array_like, shape (N,), calibrated range numbers
         temperature_C, rescale : array_like, shape (N,), optional
         """
         b = np.atleast_2d(np.asarray(b_sensor, np.float64))
         n = b.shape[0]
-        r = np.asarray(rng, np.int64).reshape(-1)
+        r = np.asarray(range_index, np.int64).reshape(-1)
         temp = np.full(n, np.nan) if temperature_C is None else np.asarray(temperature_C, np.float64).reshape(-1)
         k = np.ones(n) if rescale is None else np.asarray(rescale, np.float64).reshape(-1)
         out = np.full((n, 3), np.nan)
@@ -931,11 +931,11 @@ class Calibration:
         return replace(self, valid_from_ns=_time_ns(valid_from_ns, _SRC, "valid_from", NEVER[0]),
                        valid_to_ns=_time_ns(valid_to_ns, _SRC, "valid_to", NEVER[1]))
 
-    def apply(self, counts: ArrayLike, rng: ArrayLike, t_ns: ArrayLike | None = None,
+    def apply(self, counts: ArrayLike, range_index: ArrayLike, t_ns: ArrayLike | None = None,
               temperature_C: ArrayLike | None = None, rescale: ArrayLike | None = None,
               sensor: str | None = None, with_sigma: bool = True) -> dict[str, Any]:
         """The plain-numpy reference of the model's math; see :meth:`SensorCalibration.apply`."""
-        return self.sensor(sensor).apply(counts, rng, t_ns, temperature_C, rescale, with_sigma)
+        return self.sensor(sensor).apply(counts, range_index, t_ns, temperature_C, rescale, with_sigma)
 
     # ---- serialization
     def to_dict(self) -> dict[str, Any]:

@@ -73,8 +73,12 @@ class steps:
         if self._i < len(self._names):
             self._bar.set_postfix_str(self._names[self._i])
 
+    def close(self) -> None:
+        """Close the bar (also done on leaving a ``with`` block)."""
+        self._bar.close()
+
     def __enter__(self) -> steps:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        self._bar.close()
+        self.close()

@@ -42,6 +42,10 @@ def apply_with_calibration(args: argparse.Namespace) -> int:
     for opt in ("ground", "offsets", "alignment", "store"):
         if getattr(args, opt, None):
             raise InputError("--calibration", None, f"either --calibration or --{opt}", "both")
+    if getattr(args, "alignment_source", None):  # never silently ignored: CAL's alignment was chosen when it was built
+        raise InputError("--alignment-source", None, "no --alignment-source with --calibration (CAL holds the "
+                         "alignment chosen when it was built)", repr(args.alignment_source),
+                         "drop --alignment-source, or rebuild CAL with the alignment source wanted")
     l1a, cal = Path(args.l0), Path(args.calibration)
     if not cal.is_file():
         raise InputError(str(cal), None, "an existing calibration file (IMAP calibration CDF or CAL.json)",
@@ -64,9 +68,11 @@ def apply_with_calibration(args: argparse.Namespace) -> int:
     if l0_format(l1a) != "cdf":
         raise InputError(str(l1a), None, "an IMAP MAG L1A CDF (imap_mag_l1a_{norm,burst}-{mago,magi}) with "
                          "--calibration", "a file that is not a CDF")
+    from fluxcal.cli._progress import wanted
+
     summary = apply_imap_file(l1a, args.out, cal, chunk_size=args.chunk_size, instrument=args.instrument or "imap-mag",
-                              with_sigma=not args.no_uncertainty)
-    print(json.dumps(summary.as_dict()))
+                              with_sigma=not args.no_uncertainty, progress=wanted(args))
+    print(json.dumps(summary.to_dict()))
     return 0
 
 
@@ -97,7 +103,7 @@ def _apply_model_file(args: argparse.Namespace, l0: Path, cal_path: Path) -> int
     progress = bool(args.progress) if getattr(args, "progress", None) is not None else sys.stderr.isatty()
     summary = apply_file(l0, args.out, [cal], chunk_size=args.chunk_size, with_sigma=not args.no_uncertainty,
                          progress=progress)
-    print(json.dumps(summary.as_dict()))
+    print(json.dumps(summary.to_dict()))
     return 0
 
 

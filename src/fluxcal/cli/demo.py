@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from fluxcal.cli._progress import add_progress_options
 from fluxcal.cli._util import add_command
 from fluxcal.errors import InputError
 
@@ -13,9 +14,10 @@ __all__ = ["register"]
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    from fluxcal.cli._progress import wanted
     from fluxcal.demo import run_demo
 
-    res = run_demo(args.out, seed=args.seed, quick=args.quick, progress=not args.no_progress)
+    res = run_demo(args.out, seed=args.seed, quick=args.quick, progress=wanted(args))  # a terminal or --progress
     print(f"report: {res.report}")
     for k, v in res.summary.items():
         print(f"{k}: {v}")
@@ -56,11 +58,21 @@ def _cmd_report(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(str(out), None, "an output folder", "a file")
+    from fluxcal.cli._progress import steps
+
+    names = ["read the results", "build the report", "draw the figures"] + ["pdf"] * bool(args.pdf) \
+        + ["browser check"] * bool(args.check)
+    bar = steps(args, names, "fluxcal report")
     results = load_user_results(**files, coil_models=models, budget=args.budget, title=args.title or "")
+    bar.next()
     report = build_report(results, "Calibration results with their uncertainties, checked against the "
                                    "requirements and set beside the seed paper's printed values where it has them.")
+    bar.next()
     out.mkdir(parents=True, exist_ok=True)
     page = report.write(out)
+    bar.next()
+    if not (args.pdf or args.check):
+        bar.close()
     print(f"report: {page}")
     if args.pdf:
         import tempfile
@@ -74,6 +86,9 @@ def _cmd_report(args: argparse.Namespace) -> int:
         with atomic_write(out / "report.pdf", "wb") as fh:
             fh.write(data)
         print(f"pdf: {out / 'report.pdf'}")
+        bar.next()
+        if not args.check:
+            bar.close()
     if args.check:
         import tempfile
 
@@ -85,6 +100,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
         with tempfile.TemporaryDirectory(prefix="fluxcal-report-check-") as tmp, no_session():
             res = check_in_browser(report.write(tmp), Path(tmp) / "screenshot.png")
             shot = res.screenshot.read_bytes() if res.screenshot is not None else None
+        bar.next()
+        bar.close()
         if shot is not None:
             with atomic_write(out / "report-screenshot.png", "wb") as fh:
                 fh.write(shot)
@@ -103,7 +120,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--out", default="demo-output", help="output folder (default demo-output)")
     p.add_argument("--seed", type=int, default=2007, help="seed of every simulation (default 2007)")
     p.add_argument("--quick", action="store_true", help="smaller simulations, the same steps (for tests)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_progress_options(p)
     p.set_defaults(func=_cmd_demo)
 
     p = add_command(top, "report", "build the HTML report (with PNG figures) from your own calibration results",
@@ -126,4 +143,5 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--title", help="report title")
     p.add_argument("--check", action="store_true", help="render the page in headless Chromium and check it")
     p.add_argument("--pdf", action="store_true", help="also print the report to report.pdf (headless Chromium)")
+    add_progress_options(p)
     p.set_defaults(func=_cmd_report)

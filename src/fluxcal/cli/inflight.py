@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from fluxcal import __version__
+from fluxcal.cli._progress import add_progress_options, steps
 from fluxcal.cli._util import add_command, parse_floats
 from fluxcal.errors import InputError
 
@@ -51,7 +52,7 @@ def _budget(args: argparse.Namespace) -> int:
 
 def _fit(args: argparse.Namespace) -> int:
     from fluxcal.calibration.documents import AlignmentDocument
-    from fluxcal.inflight import alignment_document, fit_events, parse_free
+    from fluxcal.inflight import fit_events, parse_free
     from fluxcal.inflight.model import resolve_profile
 
     out = Path(args.out)
@@ -66,13 +67,16 @@ def _fit(args: argparse.Namespace) -> int:
         raise InputError("--degree", None, "an integer 0..10", repr(args.degree))
     noise = _num(args.noise_nT, "--noise-nT")
     bandwidth = _num(args.bandwidth_s, "--bandwidth-s")
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        fit = fit_events(args.events, prof, free=free, degree=degree, noise_nT=noise)
-    for w in caught:
-        _warn_line(w)
-    doc = alignment_document(fit, prof.name, __version__, bandwidth_s=bandwidth)
-    AlignmentDocument.from_dict(doc, str(out)).to_json(out)
+    with steps(args, ["read and fit the events", "trend and document"], "inflight fit") as st:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            fit = fit_events(args.events, prof, free=free, degree=degree, noise_nT=noise)
+        st.next()
+        for w in caught:
+            _warn_line(w)
+        doc = AlignmentDocument.from_fit(fit, prof.name, __version__, bandwidth_s=bandwidth, source=str(out))
+        st.next()
+    doc.to_json(out)
     print(f"{out}: {fit.events.n_events} event(s), chi2_reduced {fit.chi2_reduced:.3g}, "
           + ", ".join(f"{k} {v:.4g} ± {s:.2g}" for (k, v), s in zip(fit.estimate_dict().items(),
                                                                    fit.sigma_dict().values())))
@@ -106,7 +110,10 @@ def _simulate(args: argparse.Namespace) -> int:
                         offset_deg=tuple(off),
                         drift_pp_deg=tuple(drift), offset_m=tuple(offm), lazy=True)  # samples made as written
     truth_path = Path(args.truth) if args.truth else out.with_name(out.stem + "-truth.json")
-    sim.write_csv(out, utc=not args.no_utc)
+    from fluxcal.cli._progress import bar
+
+    with bar(args, sim.n_samples, f"simulate samc ({n_events} events)", "sample", scale=True) as b:
+        sim.write_csv(out, utc=not args.no_utc, on_block=b.update)  # total samples: rate and ETA
     write_json(truth_path, {"instrument": sim.config["instrument"], "fluxcal_version": __version__,
                             "config": sim.config, "truth": sim.truth.to_dict()})
     print(f"{out}: {n_events} event(s), {sim.n_samples} samples; truth in {truth_path}")
@@ -142,6 +149,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
                    help="known sensor noise per component, nT (default: estimated from the residuals)")
     p.add_argument("--bandwidth-s", dest="bandwidth_s", default=None,
                    help="trend smoother bandwidth, s (default twice the median event spacing)")
+    add_progress_options(p)
     p.set_defaults(func=_fit)
 
     p = add_command(groups["simulate"], "samc", "simulate SAM-C calibration events in orbit -> EVENTS.csv "
@@ -162,4 +170,5 @@ def register(groups: dict[str, Any], top: Any) -> None:
                    help="mean true angle deviation, deg")
     p.add_argument("--offset-m", dest="offset_m", default="0.01,0,-0.02", help="true position deviation, m")
     p.add_argument("--no-utc", dest="no_utc", action="store_true", help="omit the utc column")
+    add_progress_options(p)
     p.set_defaults(func=_simulate)

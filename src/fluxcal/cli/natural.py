@@ -8,12 +8,13 @@ import math
 from typing import Any
 
 from fluxcal import __version__
+from fluxcal.cli._progress import add_progress_options
 from fluxcal.cli._util import LazyModule, add_command, parse_floats
 from fluxcal.errors import InputError
 
 np = LazyModule("numpy")  # imported on first use: --help stays free of numpy
 
-__all__ = ["offsets_document", "register", "scalar_document"]
+__all__ = ["register"]
 
 _XYZ = ("x", "y", "z")
 
@@ -50,6 +51,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--previous", default=None, metavar="OFFSETS.json",
                    help="the offsets already subtracted from DATA (e.g. those 'apply' used): the result is "
                         "previous + residual, ready for 'apply'")
+    add_progress_options(p)
     p.set_defaults(func=_offset_inflight)
 
     p = add_command(groups["scalar"], "fit",
@@ -71,6 +73,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--instrument", default="selene-lmag", help="profile name written into the output")
     p.add_argument("--field", default=None, help="CDF: the field variable (or three, comma-separated)")
     p.add_argument("--scalar", default=None, help="CDF: the scalar variable")
+    add_progress_options(p)
     p.set_defaults(func=_scalar_fit)
 
     p = add_command(groups["simulate"], "solarwind",
@@ -87,6 +90,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--noise-nT", type=float, default=0.05)
     p.add_argument("--correlation-time-s", type=float, default=300.0)
     p.add_argument("--seed", type=int, default=0)
+    add_progress_options(p)
     p.set_defaults(func=_simulate_solarwind)
 
     p = add_command(groups["simulate"], "scalar",
@@ -98,64 +102,13 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--noise-nT", type=float, default=0.1)
     p.add_argument("--scalar-noise-nT", type=float, default=0.05)
     p.add_argument("--seed", type=int, default=0)
+    add_progress_options(p)
     p.set_defaults(func=_simulate_scalar)
-
-
-
-
-def _iso(t: np.datetime64) -> str:
-    return str(np.datetime_as_string(np.datetime64(t, "ms"), unit="ms")) + "Z"
-
-
-def _end_time(time: np.ndarray) -> np.datetime64:
-    """End of the data span: the last sample plus the median sampling interval (exclusive bound)."""
-    if time.shape[0] < 2:
-        return time[-1]
-    step = np.median(np.diff(time.astype("datetime64[ns]").astype(np.int64)))
-    return time[-1] + np.timedelta64(int(step), "ns")
 
 
 def _instrument(name: str) -> Any:
     from fluxcal.profile import load_profile
     return load_profile(name)
-
-
-def offsets_document(res: Any, data: Any, profile_name: str, rng: int) -> dict[str, Any]:
-    """The OFFSETS.json document (CONTRACT §2 form for one range, plus §6 keys)."""
-    xyz = dict(zip(_XYZ, res.offset_nT.tolist(), strict=True))
-    sig = dict(zip(_XYZ, res.sigma_nT.tolist(), strict=True))
-    zeros = dict.fromkeys(_XYZ, 0.0)
-    used = set(res.used)
-    return {
-        "ranges": {str(rng): {
-            "offset_nT": xyz, "offset_sigma_nT": sig,
-            "temperature_slope_nT_per_C": dict(zeros), "temperature_slope_sigma": dict(zeros),
-            "temperature_dependence_significant": dict.fromkeys(_XYZ, False),
-            "offset_covariance_nT2": res.covariance.tolist(),
-        }},
-        "method": res.method,
-        "intervals_used": res.intervals_used,
-        "intervals_total": len(res.intervals),
-        "interval_s": res.interval_s,
-        "valid_from": _iso(data.time[0]),
-        "valid_to": _iso(_end_time(data.time)),
-        "validity": "[valid_from, valid_to): the span of the data, the last sample's interval included",
-        "instrument": profile_name,
-        "fluxcal_version": __version__,
-        "frame": "the frame of the input vectors; offset subtracted: B_true = B_meas - O",
-        "birge_ratio": res.birge_ratio,
-        "status": res.status,
-        "message": res.message,
-        "samples": int(data.b.shape[0]),
-        "samples_dropped": int(data.dropped),
-        "intervals": [
-            {"start": _iso(data.time[0] + np.timedelta64(int(e.start_s * 1e9), "ns")),
-             "samples": e.n, "offset_nT": e.offset_nT.tolist(),
-             "offset_sigma_nT": np.sqrt(np.abs(np.diag(e.covariance))).tolist(),
-             "rotation": e.rotation, "compressibility": e.compressibility,
-             "accepted": e.accepted, "used": i in used, "reason": e.reason}
-            for i, e in enumerate(res.intervals)],
-    }
 
 
 def _offset_inflight(args: argparse.Namespace) -> int:
@@ -165,9 +118,9 @@ def _offset_inflight(args: argparse.Namespace) -> int:
     from fluxcal.natural.davis_smith import estimate_offsets
 
     prof = _instrument(args.instrument)
-    rng = args.range if args.range is not None else int(prof.raw.get("default_range", 0))
-    if rng not in prof.ranges:
-        raise InputError("--range", None, f"a range of {prof.name} ({', '.join(map(str, prof.ranges))})", rng)
+    range_index = args.range if args.range is not None else int(prof.raw.get("default_range", 0))
+    if range_index not in prof.ranges:
+        raise InputError("--range", None, f"a range of {prof.name} ({', '.join(map(str, prof.ranges))})", range_index)
     check_document_files(ground=args.ground, offsets=args.previous)  # physical bounds on every value
     for opt, val, lo in (("--interval-s", args.interval_s, 0.0), ("--min-rotation", args.min_rotation, 0.0),
                          ("--max-compressibility", args.max_compressibility, 0.0)):
@@ -175,15 +128,20 @@ def _offset_inflight(args: argparse.Namespace) -> int:
             raise InputError(opt, None, "a positive finite number", val)
     if args.min_samples < 4:
         raise InputError("--min-samples", None, "an integer >= 4", args.min_samples)
-    data = read_natural(args.data, need_scalar=False, min_rows=args.min_samples, field=args.field,
-                        range_index=rng)
-    c_eps = _c_epsilon(args, prof) if args.frame == "sensor" else None
-    previous = _previous_offsets(args.previous, rng, prof.name) if args.previous else None
-    res = estimate_offsets(data.seconds, data.b, args.interval_s, args.method, args.min_rotation,
-                           args.max_compressibility, args.min_samples, source=str(args.data),
-                           combine=args.combine)
-    doc = offsets_document(res, data, prof.name, rng)
-    tab = doc["ranges"][str(rng)]
+    from fluxcal.cli._progress import steps
+
+    with steps(args, ["read DATA", "fit the intervals"], "offset inflight") as bar:  # a terminal or --progress
+        data = read_natural(args.data, need_scalar=False, min_rows=args.min_samples, field=args.field,
+                            range_index=range_index)
+        bar.next()
+        c_eps = _c_epsilon(args, prof) if args.frame == "sensor" else None
+        previous = _previous_offsets(args.previous, range_index, prof.name) if args.previous else None
+        res = estimate_offsets(data.seconds, data.b, args.interval_s, args.method, args.min_rotation,
+                               args.max_compressibility, args.min_samples, source=str(args.data),
+                               combine=args.combine)
+        bar.next()
+    doc = OffsetsDocument.from_inflight(res, data, prof.name, range_index, __version__).to_dict()
+    tab = doc["ranges"][str(range_index)]
     o, cov = res.offset_nT, res.covariance
     if c_eps is not None:
         o, cov = c_eps @ o, c_eps @ cov @ c_eps.T
@@ -212,14 +170,14 @@ def _c_epsilon(args: argparse.Namespace, prof: Any) -> np.ndarray:
 
 
 
-def _previous_offsets(path: str, rng: int, instrument: str | None = None) -> np.ndarray:
+def _previous_offsets(path: str, range_index: int, instrument: str | None = None) -> np.ndarray:
     from fluxcal.calibration.documents import OffsetsDocument
 
     d = OffsetsDocument.from_json(path)
     if instrument is not None and d.instrument is not None and d.instrument != instrument:
         raise InputError(str(path), "key 'instrument'", f"offsets of {instrument!r} (--instrument)", repr(d.instrument),
                          "use the OFFSETS.json of this instrument")
-    return np.array(d.range(rng, "the range in use").offset_nT)
+    return np.array(d.range(range_index, "the range in use").offset_nT)
 
 
 def _parse_hold(text: str) -> dict[str, float | None]:
@@ -244,43 +202,6 @@ def _parse_hold(text: str) -> dict[str, float | None]:
     return out
 
 
-def scalar_document(res: Any, data: Any, instrument: str) -> dict[str, Any]:
-    """The SCALAR.json document (CONTRACT §6)."""
-    names = res.parameter_names
-    return {
-        "parameters": dict(zip(names, res.parameters.tolist(), strict=True)),
-        "sigma": dict(zip(names, res.sigma.tolist(), strict=True)),
-        "condition_number": res.condition_number,
-        "undetermined": list(res.undetermined),
-        **{k: v for k, v in res.to_dict().items() if k in (
-            "determined", "undetermined_combinations", "sigma_method", "sigma_method_detail",
-            "residual_autocorrelation_lag1", "tolerance_nT")},
-        "residual_std_nT_before": res.residual_std_before,
-        "residual_std_nT_after": res.residual_std_after,
-        "residual_mean_nT_before": res.residual_mean_before,
-        "residual_mean_nT_after": res.residual_mean_after,
-        "instrument": instrument,
-        "fluxcal_version": __version__,
-        "model": "B = C(nonorth) diag(scale) (reading - offset); rows of C^-1: e_x=(1,0,0), "
-                 "e_y=(sin e_xy, cos e_xy, 0), e_z=(sin e_xz, sin e_yz, sqrt(1-sin^2 e_xz-sin^2 e_yz))",
-        "combination_units": f"nT-equivalent: offsets in nT, scales and angles (rad) times mean F "
-                             f"{res.f_mean_nT:.1f} nT",
-        "combinations": [{"combination": c, "sigma_nT": s, "singular_value": sv}
-                         for c, s, sv in zip(res.combinations, res.combination_sigma_nT.tolist(),
-                                             res.singular_values.tolist(), strict=True)],
-        "free": list(res.free),
-        "held": {n: float(v) for n, v in zip(names, res.parameters.tolist(), strict=True) if n not in res.free},
-        "prior": dict(zip(names, res.prior.tolist(), strict=True)),
-        "covariance": res.covariance.tolist(),
-        "samples": res.n,
-        "samples_dropped": int(data.dropped),
-        "valid_from": _iso(data.time[0]),
-        "valid_to": _iso(_end_time(data.time)),
-        "status": res.status,
-        "message": res.message,
-    }
-
-
 def _scalar_prior(path: str) -> np.ndarray:
     from fluxcal.calibration.documents import ScalarDocument
     from fluxcal.natural.scalar import PARAMETER_NAMES
@@ -298,10 +219,15 @@ def _scalar_fit(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.tolerance_nT) and args.tolerance_nT > 0):
         raise InputError("--tolerance-nT", None, "a positive finite number", args.tolerance_nT)
     prior = _scalar_prior(args.prior) if args.prior else None
-    data = read_natural(args.data, need_scalar=True, min_rows=1, field=args.field, scalar=args.scalar)
-    res = fit_scalar(data.b, data.f, hold=hold, prior=prior, tolerance_nT=args.tolerance_nT,
-                     covariance=args.covariance, source=str(args.data))
-    ScalarDocument.from_dict(scalar_document(res, data, args.instrument), str(args.out)).to_json(args.out)
+    from fluxcal.cli._progress import steps
+
+    with steps(args, ["read DATA", "fit"], "scalar fit") as bar:  # a terminal or --progress
+        data = read_natural(args.data, need_scalar=True, min_rows=1, field=args.field, scalar=args.scalar)
+        bar.next()
+        res = fit_scalar(data.b, data.f, hold=hold, prior=prior, tolerance_nT=args.tolerance_nT,
+                         covariance=args.covariance, source=str(args.data))
+        bar.next()
+    ScalarDocument.from_result(res, data, args.instrument, __version__, str(args.out)).to_json(args.out)
     return 0
 
 
@@ -324,12 +250,17 @@ def _simulate_solarwind(args: argparse.Namespace) -> int:
     if args.duration_s * args.rate_Hz < 4 or args.duration_s * args.rate_Hz > 5e7:
         raise InputError("--duration-s", None, "between 4 and 5e7 samples (duration x rate)",
                          args.duration_s * args.rate_Hz)
-    sw = simulate_solar_wind(args.duration_s, args.rate_Hz, args.field_nT, off, args.rotation, args.compressibility,
-                             args.noise_nT, args.correlation_time_s, seed=args.seed)
-    if args.truth:
-        write_json(args.truth, {"offset_nT": dict(zip(_XYZ, off, strict=True)), "params": sw.params,
-                                "fluxcal_version": __version__})
-    sw.to_csv(args.out)
+    from fluxcal.cli._progress import steps
+
+    with steps(args, ["simulate", "write DATA"], "simulate solarwind") as bar:  # a terminal or --progress
+        sw = simulate_solar_wind(args.duration_s, args.rate_Hz, args.field_nT, off, args.rotation,
+                                 args.compressibility, args.noise_nT, args.correlation_time_s, seed=args.seed)
+        bar.next()
+        if args.truth:
+            write_json(args.truth, {"offset_nT": dict(zip(_XYZ, off, strict=True)), "params": sw.params,
+                                    "fluxcal_version": __version__})
+        sw.to_csv(args.out)
+        bar.next()
     return 0
 
 
@@ -341,8 +272,14 @@ def _simulate_scalar(args: argparse.Namespace) -> int:
         raise InputError("--samples", None, "an integer between 10 and 1e7", args.samples)
     _positive("--noise-nT", args.noise_nT, allow_zero=True)
     _positive("--scalar-noise-nT", args.scalar_noise_nT, allow_zero=True)
-    d = simulate_scalar(args.samples, noise_nT=args.noise_nT, scalar_noise_nT=args.scalar_noise_nT, seed=args.seed)
-    if args.truth:
-        write_json(args.truth, {"parameters": d.truth, "params": d.params, "fluxcal_version": __version__})
-    d.to_csv(args.out)
+    from fluxcal.cli._progress import steps
+
+    with steps(args, ["simulate", "write DATA"], "simulate scalar") as bar:  # a terminal or --progress
+        d = simulate_scalar(args.samples, noise_nT=args.noise_nT, scalar_noise_nT=args.scalar_noise_nT,
+                            seed=args.seed)
+        bar.next()
+        if args.truth:
+            write_json(args.truth, {"parameters": d.truth, "params": d.params, "fluxcal_version": __version__})
+        d.to_csv(args.out)
+        bar.next()
     return 0

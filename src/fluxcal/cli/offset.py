@@ -55,7 +55,6 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     from fluxcal.offsets.campaign import (
         fit_shield_campaign,
         load_calibration,
-        offsets_document,
         read_sensitivity_models,
         read_shield_campaign,
     )
@@ -67,8 +66,8 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     models = read_sensitivity_models(args.sensitivity) if args.sensitivity else None
     results = fit_shield_campaign(camp, cal, reference_C=args.reference_C, alpha=args.alpha,
                                   temperature_fit=not args.no_temperature_fit, tolerance_C=args.block_tolerance_C)
-    doc = offsets_document(results, camp.profile, cal, models, version=__version__)
-    OffsetsDocument.from_dict(doc, str(args.out)).to_json(args.out)
+    OffsetsDocument.from_results(results, camp.profile, cal, models, version=__version__,
+                                 source=str(args.out)).to_json(args.out)
     return 0
 
 

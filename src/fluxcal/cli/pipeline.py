@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from fluxcal.cli._progress import add_progress_options
 from fluxcal.cli._util import add_command, positive_int
 from fluxcal.errors import InputError
 
@@ -43,7 +44,7 @@ def _sets(args: argparse.Namespace) -> list[Any]:
                     raise InputError("--instrument", None, f"the instrument to select ({', '.join(have) or 'none'} "
                                      "stored)", "none given")
                 inst = have[0]
-            lay = st.layers(inst, alignment_source=args.alignment_source)
+            lay = st.layers(inst, alignment_source=args.alignment_source or "events")
         for line in lay.report_lines():  # which set supplied each kind (stderr: stdout stays the JSON summary)
             print(f"fluxcal: apply: {line}", file=sys.stderr)
         for w in lay.warnings:
@@ -56,7 +57,7 @@ def _sets(args: argparse.Namespace) -> list[Any]:
 
     check_document_files(args.ground, args.offsets, args.alignment)  # physical bounds on every value
     cs = load_calibration(args.ground, args.offsets, args.alignment, args.instrument,
-                          alignment_source=args.alignment_source)
+                          alignment_source=args.alignment_source or "events")
     fb = cs.provenance.get("offset_fallback_ranges") or []
     if fb:  # never silent: also recorded in the L1 (Calibration_offset_fallback_ranges)
         print(f"fluxcal: warning: {args.offsets} holds no offsets of range(s) {', '.join(map(str, fb))}: the "
@@ -88,7 +89,7 @@ def _apply(args: argparse.Namespace) -> int:
             raise InputError("--out", None, "an output file name (.csv, .cdf or .nc) for one L0 file",
                              f"the folder {args.out!r}")
         summary = apply_file(l0, args.out, sets, chunk_size=args.chunk_size, with_sigma=not args.no_uncertainty,
-                             progress=_progress(args)).as_dict()
+                             progress=_progress(args)).to_dict()
     print(json.dumps(summary))
     return 0
 
@@ -143,7 +144,7 @@ def _store_import(args: argparse.Namespace) -> int:
             for suffix in ("", "-wal", "-shm"):
                 Path(str(path) + suffix).unlink(missing_ok=True)
         raise
-    print(json.dumps(s.as_dict()))
+    print(json.dumps(s.to_dict()))
     return 0
 
 
@@ -153,7 +154,7 @@ def _store_list(args: argparse.Namespace) -> int:
     with CalibrationStore(_store_path(args), create=False) as st:
         sets = st.list(args.instrument)
     if args.json:
-        print(json.dumps([s.as_dict() for s in sets], indent=2))
+        print(json.dumps([s.to_dict() for s in sets], indent=2))
         return 0
     print(f"{'id':>4}  {'name':<28} {'ver':>3}  {'instrument':<12} {'valid_from':<27} {'valid_to':<27} "
           f"{'created':<27} method")
@@ -168,7 +169,7 @@ def _store_show(args: argparse.Namespace) -> int:
     from fluxcal.store.show import set_numbers, set_values
 
     with CalibrationStore(_store_path(args), create=False) as st:
-        doc = st.get(args.id).as_dict()
+        doc = st.get(args.id).to_dict()
         texts = st.documents(args.id)
         parsed = st.layer(args.id).docs  # validated: a general calibration as the model
     doc["kinds"] = list(texts)
@@ -216,6 +217,10 @@ def _simulate(args: argparse.Namespace) -> int:
     cal = true_calibration(args.instrument)
     blocks = iter_telemetry(args.samples, seed=args.seed, noise_nT=args.noise_nT, instrument=args.instrument,
                             start=str(start), cal=cal)
+    from fluxcal.cli._progress import track
+
+    blocks = track(args, blocks, args.samples, "simulate telemetry", "sample", size=lambda b: len(b.time_ns),
+                   scale=True)  # total samples: rate and ETA on stderr (a terminal or --progress)
     summary = write_l0_stream(out, blocks, truth=args.truth)  # block by block: memory bounded by one block
     files = write_calibration_files(cal_dir, cal)
     print(json.dumps({"l0": str(out), **summary, **{k: str(v) for k, v in files.items()}}))
@@ -237,9 +242,10 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--offsets", help="OFFSETS.json of `fluxcal offset fit` / `offset inflight` (required, with "
                                      "--ground, unless --store or --calibration is given)")
     p.add_argument("--alignment", help="ALIGNMENT.json of `fluxcal inflight fit` (default: nominal attitude)")
-    p.add_argument("--alignment-source", choices=("events", "trend", "joint"), default="events",
-                   help="interpolate the per-event alignments (default), their smoothed trend, or hold the joint "
-                        "estimate of all events")
+    p.add_argument("--alignment-source", choices=("events", "trend", "joint"), default=None,
+                   help="interpolate the per-event alignments (default: events), their smoothed trend, or hold the "
+                        "joint estimate of all events (not with --calibration: CAL holds the alignment it was "
+                        "built with)")
     p.add_argument("--store", metavar="DB", help="take the calibrations valid at each sample from this store")
     p.add_argument("--calibration", metavar="CAL", help="one calibration file: IMAP MAG's L1B calibration CDF "
                    "(for an IMAP MAG L1A CDF) or fluxcal's CAL.json (instead of --ground/--offsets/--alignment)")
@@ -312,4 +318,5 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--calibration-dir", help="where to write the true RESULT/OFFSETS/ALIGNMENT.json "
                                              "(default: beside --out)")
     p.add_argument("--truth", help="also write the true field as CSV")
+    add_progress_options(p)
     p.set_defaults(func=_simulate)

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fluxcal._thresholds import ILL_CONDITIONED_COILS
 from fluxcal.coils import sh
 from fluxcal.coils.model import CoilModel
 from fluxcal.coils.turntable import CoilMap, rz

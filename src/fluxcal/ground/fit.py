@@ -29,6 +29,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from fluxcal._thresholds import ILL_CONDITIONED_NORMAL
 from fluxcal.errors import ConvergenceWarning, FluxcalError, IllConditionedWarning
 from fluxcal.geometry import coil_interaxis_angles, sensor_interaxis_angles
 from fluxcal.ground.campaign import Campaign, RangeData

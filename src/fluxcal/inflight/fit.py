@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fluxcal._thresholds import ILL_CONDITIONED_ALIGNMENT
 from fluxcal.errors import ConvergenceWarning, IdentifiabilityError, IllConditionedWarning
 from fluxcal.inflight.events import EventSet
 from fluxcal.inflight.model import CoilFieldFn, forward
@@ -29,7 +30,8 @@ from fluxcal.inflight.params import ALL_PARAMS, DEFAULT_FREE, PARAM_KEYS
 
 __all__ = ["COND_WARN", "AlignmentFit", "fit_alignment", "fit_groups"]
 
-#: Condition number above which a fit warns (:class:`~fluxcal.errors.IllConditionedWarning`).
+#: Condition number above which a fit warns (:class:`~fluxcal.errors.IllConditionedWarning`;
+#: :data:`fluxcal._thresholds.ILL_CONDITIONED_ALIGNMENT`).
 COND_WARN = ILL_CONDITIONED_ALIGNMENT
 
 

@@ -57,12 +57,12 @@ def _first_bad(source: str, where: str, vals: np.ndarray, ok: np.ndarray, expect
                          "the file is corrupt or of another instrument")
 
 
-def range_limits(profile: Any, rng: int) -> dict[str, Any]:
+def range_limits(profile: Any, range_index: int) -> dict[str, Any]:
     """The profile's numbers for one range: ``dynamic_range_nT`` and ``sensitivity_nT_per_digit`` (or None)."""
     spec = None
     ranges = getattr(profile, "ranges", None)
     if isinstance(ranges, dict):
-        spec = ranges.get(rng, ranges.get(str(rng)))
+        spec = ranges.get(range_index, ranges.get(str(range_index)))
     dyn = getattr(spec, "dynamic_range_nT", None) if spec is not None else None
     sens = getattr(spec, "sensitivity_nT_per_digit", None) if spec is not None else None
     if isinstance(spec, dict):

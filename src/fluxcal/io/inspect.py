@@ -207,7 +207,7 @@ def _store(p: Path) -> dict[str, Any]:
     from fluxcal.store import CalibrationStore
 
     with CalibrationStore(p, create=False) as st:
-        sets = [s.as_dict() for s in st.list(None)]
+        sets = [s.to_dict() for s in st.list(None)]
     return {"kind": "calibration store (SQLite)", "sets": len(sets),
             "history": [{k: s.get(k) for k in ("id", "name", "version", "instrument", "valid_from", "valid_to",
                                                   "method")} for s in sets]}

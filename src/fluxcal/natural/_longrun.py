@@ -12,8 +12,13 @@ scores.  Three estimates of ``S``, chosen by the autocorrelation of the residual
     The sandwich with the residuals' own AR(1) autocovariance ``σ² ρ^|lag|`` (``ρ`` their lag-1
     autocorrelation, ``σ²`` their variance), ``S = σ² Σ_t Σ_s a_t a_sᵀ ρ^|t−s|``, computed exactly for
     the time-varying design by a forward and a backward exponential filter, and scaled by
-    ``n_eff / (n_eff − k)`` with ``n_eff = N (1 − ρ)/(1 + ρ)`` (the residuals lack the ``k`` fitted
-    directions).  Chosen for autocorrelated residuals unless the long-memory check below fires.
+    ``N / (N − tr(H Σ)/σ²)`` (``H`` the hat matrix, ``Σ`` the model's residual covariance: the
+    residuals lack the fitted part; ≈ ``n_eff / (n_eff − k)`` with ``n_eff = N (1 − ρ)/(1 + ρ)`` for a
+    slowly varying design).  With ``loadings`` (scalar calibration: the vector noise reaches
+    ``|B| − F`` through the calibrated field direction, which turns between samples) the residual
+    is modelled as projected vector noise plus scalar noise, both AR(1) with one ``ρ``; the share of
+    each and ``ρ`` come from the residual's autocorrelation against the loadings' own
+    (:func:`_vector_share`).  Chosen for autocorrelated residuals unless the long-memory check below fires.
     (Prewhitened Newey–West, ``method="newey-west"``, is kept on request only: on the rotating-field
     simulator its ±1σ coverage was 62 % at ρ = 0.9, because the design's own sample-to-sample
     variation breaks the prewhitening.)
@@ -94,7 +99,8 @@ def _bartlett(u: np.ndarray, lag: int) -> np.ndarray:
     return (w.T @ w) / (lag + 1) * n / (n - lag)
 
 
-def long_run_covariance(a: np.ndarray, e: np.ndarray, method: str = "auto", dof: int | None = None) -> LongRun:
+def long_run_covariance(a: np.ndarray, e: np.ndarray, method: str = "auto", dof: int | None = None,
+                        loadings: np.ndarray | None = None) -> LongRun:
     """Long-run covariance ``S = Cov(Σ_t A_t e_t)`` of least-squares scores.
 
     Parameters
@@ -106,6 +112,13 @@ def long_run_covariance(a: np.ndarray, e: np.ndarray, method: str = "auto", dof:
     method : {"auto", "white", "hac-ar1", "newey-west", "batch-spread"}
     dof : int, optional
         Residual degrees of freedom of the white estimate (default ``N − k``).
+    loadings : ndarray, shape (N, m), optional
+        How noise on ``m`` input components enters the residual: ``e_t = w_t · n_t + n'_t``
+        (scalar calibration: ``w_t = ∂|B|/∂r``, the calibrated field direction through ``C S``, for
+        the three vector components; ``n'`` the scalar reference's own noise).  When the loadings
+        turn in time, the residual's autocovariance is not a function of the lag alone; ``hac-ar1``
+        then splits the residual variance between the projected vector noise and the scalar noise
+        (see :func:`_ar1_sandwich`).  None: the residual noise is one stationary process.
 
     Returns
     -------
@@ -128,7 +141,7 @@ def long_run_covariance(a: np.ndarray, e: np.ndarray, method: str = "auto", dof:
     if method == "newey-west":
         s_nw, lag, nw_detail = _newey_west(g, rho1)
         return LongRun(s_nw, "newey-west", nw_detail, rho1, p_lb, lag, float("nan"))
-    s_ar, ar_detail = _ar1_sandwich(a, e, rho1)
+    s_ar, ar_detail = _ar1_sandwich(a, e, rho1, loadings)
     if method == "hac-ar1" or (method == "auto" and n < 10 * N_BATCHES):
         return LongRun(s_ar, "hac-ar1", ar_detail, rho1, p_lb, 0, float("nan"))
     gb = np.array([blk.sum(axis=0) for blk in np.array_split(g, N_BATCHES)])
@@ -146,27 +159,104 @@ def long_run_covariance(a: np.ndarray, e: np.ndarray, method: str = "auto", dof:
                    f"uncertainty of one of {N_BATCHES} consecutive batches, not averaged down", rho1, p_lb, 0, ratio)
 
 
-def _ar1_sandwich(a: np.ndarray, e: np.ndarray, rho1: float) -> tuple[np.ndarray, str]:
+def _acf_fft(e: np.ndarray, lags: int) -> np.ndarray:
+    """Autocorrelation of ``e`` at lags ``0 … lags`` (biased estimator, FFT)."""
+    x = e - e.mean()
+    m = 1 << int(np.ceil(np.log2(2 * x.size)))
+    f = np.fft.rfft(x, m)
+    ac = np.fft.irfft(f * np.conj(f), m)[: lags + 1]
+    return ac / ac[0] if ac[0] > 0 else np.zeros(lags + 1)
+
+
+def _loading_correlation(w: np.ndarray, lags: int) -> np.ndarray:
+    """``d(l) = Σ_t w_t · w_{t+l} / Σ_t |w_t|²`` for ``l = 0 … lags`` (FFT, summed over components)."""
+    m = 1 << int(np.ceil(np.log2(2 * w.shape[0])))
+    f = np.fft.rfft(w, m, axis=0)
+    ac = np.fft.irfft(np.sum(f * np.conj(f), axis=1), m)[: lags + 1]
+    return ac / ac[0] if ac[0] > 0 else np.ones(lags + 1)
+
+
+def _vector_share(e: np.ndarray, w: np.ndarray, rho1: float) -> tuple[float, float]:
+    """Share ``φ`` of the residual variance carried by the projected vector noise, and the AR(1) ``ρ``.
+
+    Model: ``e_t = w_t · n_t + n'_t`` with ``n`` (each component) and ``n'`` AR(1) with the same
+    ``ρ``, so the residual autocorrelation is ``r(l) = ρ^l (φ d(l) + 1 − φ)`` with ``d`` the loadings'
+    own correlation (:func:`_loading_correlation`).  The lag-1 value is matched exactly
+    (``ρ = r̂(1) / (φ d(1) + 1 − φ)``) and ``φ ∈ [0, 1]`` is chosen by least squares over lags
+    2 … ``m`` (``m`` where ``r̂(1)^m`` falls to 0.001, at most ``N/4``), allowing the sample
+    autocorrelation a constant downward offset (its finite-sample bias from the estimated mean,
+    which otherwise pulls ``φ`` and ``ρ`` low).  With loadings that do not turn (``d ≡ 1``, a fixed
+    field direction) every ``φ`` gives ``ρ = r̂(1)``: the plain AR(1) model.
+    """
+    r1 = float(np.clip(rho1, -0.995, 0.9995))
+    if r1 <= 0.0:
+        return 0.0, r1
+    m = int(max(2, min(max(5, np.ceil(np.log(1e-3) / np.log(r1))), e.size // 4)))
+    acf = _acf_fft(e, m)
+    d = _loading_correlation(w, m)
+    lag = np.arange(m + 1)
+    best = (np.inf, 0.0, r1)
+    for phi in np.linspace(0.0, 1.0, 101):
+        mix = phi * d + 1.0 - phi
+        if mix[1] <= 0:
+            continue
+        rho = r1 / mix[1]
+        if not rho < 0.9995:
+            continue
+        dev = acf[2:] - rho ** lag[2:] * mix[2:]
+        dev = dev - min(float(np.mean(dev)), 0.0)
+        sse = float(np.sum(dev ** 2))
+        if sse < best[0]:
+            best = (sse, float(phi), float(rho))
+    return best[1], best[2]
+
+
+def _ar1_sandwich(a: np.ndarray, e: np.ndarray, rho1: float, loadings: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, str]:
     """``S = Σ_t Σ_s a_t a_sᵀ σ² ρ^|t−s|``: the exact score covariance for AR(1) residuals.
 
     ``Σ_s ρ^|t−s| a_s`` is a forward plus a backward exponential filter of the design (O(N k)).
+    With ``loadings`` ``w`` (N, m) the residual is ``w_t · n_t + n'_t``: the vector part's score
+    covariance is ``σ_v² Σ_t Σ_s a_t a_sᵀ ρ^|t−s| (w_t · w_s)``, i.e. the same filter applied to the
+    design times each loading column, summed; the variance share ``φ`` and ``ρ`` come from
+    :func:`_vector_share`.  (When the field direction turns between samples the residual's lag-1
+    autocorrelation is ``ρ`` times the loadings' own lag-1 correlation: the plain AR(1) model then
+    underestimated the long-run variance by ~20 % on the rotating-field simulator, ρ = 0.9.)
     (An AR(1)-plus-white model, ``ρ = γ(2)/γ(1)``, was tried: no better in the end-to-end Monte
     Carlo, and it made more real-data blocks look short-memory.)
     """
     from scipy.signal import lfilter
 
-    rho = float(np.clip(rho1, -0.995, 0.9995))
     var = float(np.mean((e - e.mean()) ** 2))
-    fwd = lfilter([1.0], [1.0, -rho], a, axis=0)
-    bwd = lfilter([1.0], [1.0, -rho], a[::-1], axis=0)[::-1]
-    h = fwd + bwd - a
-    # residuals underestimate the errors by the k fitted directions out of n_eff independent ones
+    phi, rho = (0.0, float(np.clip(rho1, -0.995, 0.9995))) if loadings is None else \
+        _vector_share(e, np.asarray(loadings, dtype=float), rho1)
+
+    def filt(x: np.ndarray) -> np.ndarray:
+        fwd = lfilter([1.0], [1.0, -rho], x, axis=0)
+        bwd = lfilter([1.0], [1.0, -rho], x[::-1], axis=0)[::-1]
+        return x.T @ (fwd + bwd - x)
+
     n, k = a.shape
+    s = (1.0 - phi) * var * filt(a)
+    if phi > 0:
+        w = np.asarray(loadings, dtype=float)
+        sv = phi * var / float(np.mean(np.sum(w ** 2, axis=1)))
+        for i in range(w.shape[1]):
+            s = s + sv * filt(a * w[:, i:i + 1])
+    # residuals lack the fitted part: E[e_resᵀ e_res] = tr((I − H) Σ), and tr(H Σ) = tr((AᵀA)⁻¹ AᵀΣA) is
+    # the model's own score covariance (a design-aware form of n_eff / (n_eff − k))
     n_eff = n * (1 - abs(rho)) / (1 + abs(rho))
-    s = var * (a.T @ h) * max(n_eff / max(n_eff - k, 1.0), 1.0)
+    try:
+        lost = float(np.trace(np.linalg.solve(a.T @ a, s))) / var if var > 0 else 0.0
+    except np.linalg.LinAlgError:  # pragma: no cover - the design has full column rank
+        lost = k * (1 + abs(rho)) / (1 - abs(rho))
+    s = s * n / max(n - lost, 0.5 * n)
     s = 0.5 * (s + s.T)
+    split = "" if loadings is None else f"; {100 * phi:.0f} % of the residual variance from the projected " \
+        "vector noise, whose loadings turn with the field"
     return s, (f"HAC sandwich with the residuals' AR(1) autocovariance sigma^2 rho^|lag| (rho = {rho:.4f}, "
-               f"from the data; {n_eff:.0f} effectively independent samples), exact for the time-varying design")
+               f"from the data; {n_eff:.0f} effectively independent samples{split}), exact for the time-varying "
+               f"design")
 
 
 def _newey_west(g: np.ndarray, rho1: float) -> tuple[np.ndarray, int, str]:

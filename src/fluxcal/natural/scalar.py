@@ -34,7 +34,9 @@ changes.  With every combination determined this is the plain least-squares mini
 parameters are fixed at their prior values.  The covariance is the sandwich
 ``(JᵀJ)⁻¹ S (JᵀJ)⁻¹`` with the long-run score covariance ``S`` chosen by the residuals'
 autocorrelation (:mod:`fluxcal.natural._longrun`: ``white``, ``hac-ar1`` or ``batch-spread``),
-named in ``sigma_method``.
+named in ``sigma_method``.  The vector noise reaches ``|B| − F`` through ``b̂ᵀ C S = −∂|B|/∂O``, which
+turns with the field: those rows are passed as the noise ``loadings``, so ``hac-ar1`` models the
+residual as projected vector noise plus scalar noise rather than as one stationary AR(1) process.
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from fluxcal._thresholds import ILL_CONDITIONED_DESIGN
 from fluxcal.errors import ConvergenceError, ConvergenceWarning, IllConditionedWarning, InputError
 from fluxcal.natural._longrun import METHODS as _METHODS
 from fluxcal.natural._longrun import LongRun, long_run_covariance
@@ -140,7 +143,8 @@ def invert_scalar_calibration(params: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.asarray(b, dtype=float) @ e.T / q[0:3] + q[3:6]
 
 
-#: Condition number (column-normalised Jacobian) above which the fit warns.
+#: Condition number (column-normalised Jacobian) above which the fit warns
+#: (:data:`fluxcal._thresholds.ILL_CONDITIONED_DESIGN`, shared with the offsets fit).
 COND_WARN = ILL_CONDITIONED_DESIGN
 
 
@@ -367,18 +371,19 @@ def _sign(v: np.ndarray) -> np.ndarray:
 NUMERICAL_RANK_RTOL = 1e-12
 
 
-def _sandwich(a: np.ndarray, e: np.ndarray, method: str, dof: int) -> tuple[np.ndarray, LongRun]:
+def _sandwich(a: np.ndarray, e: np.ndarray, method: str, dof: int, loadings: np.ndarray | None = None
+              ) -> tuple[np.ndarray, LongRun]:
     """Covariance ``(AᵀA)⁻¹ S (AᵀA)⁻¹`` of the coefficients of the columns of ``a`` (full column rank).
 
     Computed through ``A = Q R`` (``S(A) = Rᵀ S(Q) R``), never through the normal equations.
     """
     q, rr = np.linalg.qr(a)
-    lr = long_run_covariance(q, e, method, dof)
+    lr = long_run_covariance(q, e, method, dof, loadings)
     rinv = np.linalg.solve(rr, np.eye(rr.shape[0]))
     return rinv @ lr.s @ rinv.T, lr
 
 
-def _direction_sigmas(jx: np.ndarray, e: np.ndarray, method: str, dof: int
+def _direction_sigmas(jx: np.ndarray, e: np.ndarray, method: str, dof: int, loadings: np.ndarray | None = None
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, LongRun]:
     """SVD of the full nT-equivalent Jacobian and each singular direction's 1σ (full model).
 
@@ -387,7 +392,7 @@ def _direction_sigmas(jx: np.ndarray, e: np.ndarray, method: str, dof: int
     """
     u, s, vt = np.linalg.svd(jx, full_matrices=False)
     ok = s > s[0] * NUMERICAL_RANK_RTOL if s[0] > 0 else np.zeros(s.shape, dtype=bool)
-    lr = long_run_covariance(u[:, ok], e, method, dof)       # A = U S: (AᵀA)⁻¹ S(A) (AᵀA)⁻¹ = S⁻¹ S(U) S⁻¹
+    lr = long_run_covariance(u[:, ok], e, method, dof, loadings)       # A = U S: (AᵀA)⁻¹ S(A) (AᵀA)⁻¹ = S⁻¹ S(U) S⁻¹
     cov_svd = np.zeros((s.size, s.size))
     cov_svd[np.ix_(ok, ok)] = lr.s / s[ok][:, None] / s[ok][None, :]
     idx = np.flatnonzero(~ok)
@@ -520,18 +525,21 @@ def fit_scalar(r: np.ndarray, f: np.ndarray, hold: dict[str, float | None] | Non
     dof = max(n - nf, 1)
     res0 = scalar_residuals(p0, r, f)
     # first decision at the prior, with the residuals of the linearised full step (the noise, not the misfit)
-    jx = scalar_jacobian(p0, r)[:, free_idx] / unit
+    jfull = scalar_jacobian(p0, r)
+    jx = jfull[:, free_idx] / unit
     u0, s0, _ = np.linalg.svd(jx, full_matrices=False)
     ok0 = s0 > s0[0] * NUMERICAL_RANK_RTOL
     e_lin = res0 - u0[:, ok0] @ (u0[:, ok0].T @ res0)
-    s, vt, dsig, cov_svd, lr = _direction_sigmas(jx, e_lin, method, dof)
+    # the vector noise reaches |B| - F through -d|B|/dO = b^T C S (the calibrated field direction)
+    s, vt, dsig, cov_svd, lr = _direction_sigmas(jx, e_lin, method, dof, -jfull[:, 3:6])
     basis = vt[dsig <= tolerance_nT].T
     p, res, it_total, converged = p0.copy(), res0, 0, True
     for _outer in range(6):
         p, res, it, converged = _subspace_fit(p0, r, f, free_idx, unit, basis, max_iterations)
         it_total += it
-        jx = scalar_jacobian(p, r)[:, free_idx] / unit
-        s, vt, dsig, cov_svd, lr = _direction_sigmas(jx, res, method, dof)
+        jfull = scalar_jacobian(p, r)
+        jx = jfull[:, free_idx] / unit
+        s, vt, dsig, cov_svd, lr = _direction_sigmas(jx, res, method, dof, -jfull[:, 3:6])
         new = vt[dsig <= tolerance_nT].T
         same = new.shape[1] == basis.shape[1] and (
             new.shape[1] == 0 or np.linalg.norm(new @ new.T - basis @ basis.T, 2) < 1e-6)
@@ -549,7 +557,7 @@ def fit_scalar(r: np.ndarray, f: np.ndarray, hold: dict[str, float | None] | Non
         jb = jx @ basis
         _, _, wt = np.linalg.svd(jb, full_matrices=False)
         dvec = _sign((basis @ wt.T).T)
-        cov_d, lr_d = _sandwich(jx @ dvec.T, res, lr.method, dof)
+        cov_d, lr_d = _sandwich(jx @ dvec.T, res, lr.method, dof, -jfull[:, 3:6])
         dsig_det = np.sqrt(np.maximum(np.diag(cov_d), 0.0))
         dval = dvec @ x_move
     else:

@@ -341,9 +341,9 @@ def read_sweep_campaign(path: str | os.PathLike[str]) -> SweepCampaign:
     instrument = get_key(tab, "instrument", src, str)
     profile = load_profile(instrument if not instrument.endswith(".toml") else resolve_path(p, instrument))
     data_rel = get_key(tab, "data", src, str)
-    rng = int(get_key(tab, "range", src, int, default=profile.default_range))
-    if rng not in profile.ranges:
-        raise InputError(src, "key 'range'", f"one of the ranges {sorted(profile.ranges)}", rng)
+    range_index = int(get_key(tab, "range", src, int, default=profile.default_range))
+    if range_index not in profile.ranges:
+        raise InputError(src, "key 'range'", f"one of the ranges {sorted(profile.ranges)}", range_index)
     ref_default = profile.sensitivity_reference_C
     if ref_default is None and "reference_C" not in tab:
         raise InputError(src, "key 'reference_C'", "the reference temperature of the sweep (the profile "
@@ -357,7 +357,7 @@ def read_sweep_campaign(path: str | os.PathLike[str]) -> SweepCampaign:
     cols = [Column("temperature_C", "float", lo=-273.15, hi=1000.0), Column("applied_nT", "float", lo=-1e6, hi=1e6),
             *(Column(c, "float", lo=profile.digit_min, hi=profile.digit_max) for c in ("mx", "my", "mz"))]
     d = read_csv(data_path, cols, min_rows=6)
-    return SweepCampaign(path=p, profile=profile, range=rng, reference_C=ref, coil_axis=axis, setup=setup,
+    return SweepCampaign(path=p, profile=profile, range=range_index, reference_C=ref, coil_axis=axis, setup=setup,
                          temperature_C=d["temperature_C"], applied_nT=d["applied_nT"],
                          digits=np.stack([d["mx"], d["my"], d["mz"]], axis=1), data_path=data_path)
 
@@ -379,7 +379,7 @@ def sweep_document(result: SensitivityTemperatureResult, sweep: SweepCampaign, c
     """The JSON written by ``fluxcal offset temperature``."""
     doc = {"instrument": sweep.profile.name, "fluxcal_version": version, "range": sweep.range,
            "coil_axis": sweep.coil_axis, "sensitivity_source": calibration.source}
-    doc.update(result.to_json())
+    doc.update(result.to_dict())
     return doc
 
 

@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import stats
 
+from fluxcal._thresholds import ILL_CONDITIONED_DESIGN
 from fluxcal.errors import IdentifiabilityError, IllConditionedWarning, InputError
 from fluxcal.offsets.model import (
     AXES,

@@ -118,7 +118,7 @@ class SensitivityTemperatureResult:
     alpha: float
     message: str
 
-    def to_json(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
         """The JSON layout of ``fluxcal offset temperature`` (without instrument/version)."""
         def ax(v: ArrayLike) -> dict[str, Any]:
             a = np.asarray(v)

@@ -6,7 +6,7 @@ load_calibration(ground, offsets, alignment=None, instrument=None) -> Calibratio
   (sets: CalibrationSet or fluxcal.calibration.Calibration, e.g. Calibration.from_results(...) in memory)
 apply_file(l0, out, sets, chunk_size=..., with_sigma=True) -> RunSummary   (streaming, atomic)
 apply_directory(folder, out_dir, sets, out_format="cdf", scheduler=None, n_workers=None) -> list
-calibrate(t_ns, rng, digits, temp, quality, sets) -> xarray.Dataset        (one chunk, in memory, every flag)
+calibrate(t_ns, range_index, digits, temp, quality, sets) -> xarray.Dataset        (one chunk, in memory, every flag)
 calibrate_arrays(...) -> dict of arrays                                     (the same, numpy arrays)
 calibrate_l0(l0, sets) -> dict of arrays                                     (a whole small file)
 iter_l0(path, chunk_size) -> iterator of L0Chunk                             (CSV or CDF)

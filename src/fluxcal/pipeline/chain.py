@@ -382,7 +382,7 @@ def slerp_kernel(q0: np.ndarray, q1: np.ndarray, f: np.ndarray) -> np.ndarray:
     return out
 
 
-def _correct(counts, rescale, rng, temp, t_out, quality, set_idx,
+def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
              gain, gslope, tref, ob, obslope, obcnt, mx, oa,
              gcov, obcov, w6, mc6, oa6, quant,
              nstage, kind, nkeys, t0, key_t, key_q, key_sig, rot0, drot0, sig0,
@@ -408,7 +408,7 @@ def _correct(counts, rescale, rng, temp, t_out, quality, set_idx,
                     s_o_out[i, j] = np.nan
                 continue
             s = set_idx[i]
-            r = rng[i]
+            r = range_index[i]
             k = rescale[i]
             dt = 0.0
             tr = tref[s, r]
@@ -551,8 +551,8 @@ _correct_serial = numba.njit(cache=True, nogil=True, fastmath=_FASTMATH)(_correc
 _correct_parallel = numba.njit(parallel=True, cache=True, nogil=True, fastmath=_FASTMATH)(_correct)
 
 
-def correct_kernel(counts: np.ndarray, rescale: np.ndarray, rng: np.ndarray, temp: np.ndarray, t_out: np.ndarray,
-                   quality: np.ndarray, set_idx: np.ndarray, tables: Tables, with_sigma: bool = True
+def correct_kernel(counts: np.ndarray, rescale: np.ndarray, range_index: np.ndarray, temp: np.ndarray,
+                   t_out: np.ndarray, quality: np.ndarray, set_idx: np.ndarray, tables: Tables, with_sigma: bool = True
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Run the fused numba kernel on one chunk.
 
@@ -560,7 +560,7 @@ def correct_kernel(counts: np.ndarray, rescale: np.ndarray, rng: np.ndarray, tem
     ----------
     counts : (N, 3) float64, finite (rows with a NaN-bit in ``quality`` are skipped)
     rescale, temp : (N,) float64
-    rng, set_idx : (N,) int64 (valid indices)
+    range_index, set_idx : (N,) int64 (valid indices)
     t_out : (N,) int64 shifted times, ns since 1970
     quality : (N,) uint16
 
@@ -573,7 +573,7 @@ def correct_kernel(counts: np.ndarray, rescale: np.ndarray, rng: np.ndarray, tem
     outs = (np.empty((n, 3)), np.empty((n, 3)), *((np.empty((n, 3)), np.empty((n, 3))) if with_sigma else
                                                   (np.full((n, 3), np.nan), np.full((n, 3), np.nan))))
     fn = _correct_parallel if n >= PARALLEL_MIN else _correct_serial
-    fn(counts, rescale, rng, temp, t_out, quality, set_idx,
+    fn(counts, rescale, range_index, temp, t_out, quality, set_idx,
        t.gain, t.gain_slope, t.t_ref, t.offset_before, t.offset_before_slope, t.offset_counts, t.matrix,
        t.offset_after, t.gain_cov, t.offset_before_cov, t.w6, t.mc6, t.oa6, t.quantization,
        t.n_stages, t.kind, t.n_keys, t.t0, t.key_t, t.key_q, t.key_sig, t.rot0, t.drot0, t.sig0,
@@ -581,7 +581,7 @@ def correct_kernel(counts: np.ndarray, rescale: np.ndarray, rng: np.ndarray, tem
     return outs
 
 
-def correct_numpy(counts: np.ndarray, rescale: np.ndarray, rng: np.ndarray, temp: np.ndarray, t_in: np.ndarray,
+def correct_numpy(counts: np.ndarray, rescale: np.ndarray, range_index: np.ndarray, temp: np.ndarray, t_in: np.ndarray,
                   quality: np.ndarray, set_idx: np.ndarray, tables: Tables, with_sigma: bool = True
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The chain by the model's plain-numpy reference (:meth:`SensorCalibration.apply`, full covariance
@@ -598,7 +598,7 @@ def correct_numpy(counts: np.ndarray, rescale: np.ndarray, rng: np.ndarray, temp
         m = set_idx == k
         if not m.any():
             continue
-        out = sens.apply(c[m], rng[m], t_in[m], tb[m], rescale[m], with_sigma)
+        out = sens.apply(c[m], range_index[m], t_in[m], tb[m], rescale[m], with_sigma)
         bm[m], bo[m] = out["b_sensor"], out["b_out"]
         if with_sigma:
             sm[m], so[m] = out["sigma_sensor"], out["sigma_out"]
@@ -671,7 +671,7 @@ def _flag_pass(c, r, temp, kk, set_idx, count_min, count_max, integer, n_ranges,
         q[i] = qi
 
 
-def calibrate_arrays(t_ns: np.ndarray, rng: np.ndarray, digits: np.ndarray, temp: np.ndarray | None = None,
+def calibrate_arrays(t_ns: np.ndarray, range_index: np.ndarray, digits: np.ndarray, temp: np.ndarray | None = None,
                      quality: np.ndarray | None = None, sets: Sequence[Any] = (), tables: Tables | None = None,
                      with_sigma: bool = True, engine: str = "numba", rescale: np.ndarray | None = None,
                      sensor: str | None = None, prev_range: float | None = None,
@@ -682,7 +682,7 @@ def calibrate_arrays(t_ns: np.ndarray, rng: np.ndarray, digits: np.ndarray, temp
     t_in = np.asarray(t_ns, np.int64).reshape(-1)
     n = t_in.size
     c = np.asarray(digits, np.float64).reshape(n, 3)
-    r = np.asarray(rng, np.float64).reshape(-1)
+    r = np.asarray(range_index, np.float64).reshape(-1)
     q = np.zeros(n, np.uint16) if quality is None else np.asarray(quality, np.uint16).copy()
     set_idx, outside = select_sets(cals, t_in)
     q[outside] |= OUTSIDE_VALIDITY
@@ -777,7 +777,7 @@ def dataset_chunk(ds: Any) -> dict[str, np.ndarray]:
     return out
 
 
-def calibrate(t_ns: np.ndarray, rng: np.ndarray, digits: np.ndarray, temp: np.ndarray | None = None,
+def calibrate(t_ns: np.ndarray, range_index: np.ndarray, digits: np.ndarray, temp: np.ndarray | None = None,
               quality: np.ndarray | None = None, sets: Sequence[Any] = (), tables: Tables | None = None,
               with_sigma: bool = True, engine: str = "numba", rescale: np.ndarray | None = None,
               sensor: str | None = None, prev_range: float | None = None, next_range: float | None = None) -> Any:
@@ -786,7 +786,7 @@ def calibrate(t_ns: np.ndarray, rng: np.ndarray, digits: np.ndarray, temp: np.nd
     Parameters
     ----------
     t_ns : ndarray, shape (N,), int64 ns since 1970 (UTC)
-    rng : ndarray, shape (N,)
+    range_index : ndarray, shape (N,)
         Range numbers as read (invalid ones are flagged here).
     digits : ndarray, shape (N, 3)
         Raw counts (NaN for fill; non-integer values are valid where the instrument allows them).
@@ -814,6 +814,6 @@ def calibrate(t_ns: np.ndarray, rng: np.ndarray, digits: np.ndarray, temp: np.nd
         coordinate ``time`` (shifted, datetime64[ns]) and ``component``.  Frames and bit meanings are attributes.
     """
     tables = tables or make_tables(sets, sensor)
-    out = calibrate_arrays(t_ns, rng, digits, temp, quality, sets, tables, with_sigma, engine, rescale, sensor,
+    out = calibrate_arrays(t_ns, range_index, digits, temp, quality, sets, tables, with_sigma, engine, rescale, sensor,
                            prev_range, next_range)
     return to_dataset(out, tables)

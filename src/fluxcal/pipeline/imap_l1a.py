@@ -149,7 +149,7 @@ def imap_instrument(name: str = "imap-mag") -> ImapInstrument:
     ref = p.raw.get("compression_reference_bits", p.adc_bits)
     if isinstance(ref, bool) or not isinstance(ref, int) or not 1 <= ref <= 32:
         raise InputError(p.source or name, "key 'compression_reference_bits'", "an integer 1-32", repr(ref))
-    return ImapInstrument(p.name, int(p.adc_bits), len(p.ranges), int(ref), p.metadata.as_dict())
+    return ImapInstrument(p.name, int(p.adc_bits), len(p.ranges), int(ref), p.metadata.to_dict())
 
 
 def _open(path: str | os.PathLike[str]):
@@ -431,7 +431,8 @@ def _neighbours(it: Iterator[ImapL1AChunk]):
 
 
 def apply_imap_file(l1a: str | os.PathLike[str], out: str | os.PathLike[str], calibration,
-                    chunk_size: int = DEFAULT_CHUNK, instrument: str = "imap-mag", with_sigma: bool = True):
+                    chunk_size: int = DEFAULT_CHUNK, instrument: str = "imap-mag", with_sigma: bool = True,
+                    progress: bool = False):
     """Calibrate one IMAP MAG L1A CDF into an L1 file (``.csv``, ``.cdf`` or ``.nc``), atomically.
 
     Parameters
@@ -444,11 +445,15 @@ def apply_imap_file(l1a: str | os.PathLike[str], out: str | os.PathLike[str], ca
         IMAP's L1B calibration CDF, fluxcal's CAL.json (instrument ``imap-mag``), or a model Calibration.
     instrument : str
         Profile (ADC width, ranges, output metadata).
+    progress : bool
+        A tqdm bar on stderr, its total the L1A's records (rate and ETA).
 
     Returns
     -------
     fluxcal.pipeline.run.RunSummary
     """
+    from tqdm import tqdm
+
     from fluxcal.pipeline.calibration import file_sha256
     from fluxcal.pipeline.quality import BITS
     from fluxcal.pipeline.run import RunSummary
@@ -474,13 +479,15 @@ def apply_imap_file(l1a: str | os.PathLike[str], out: str | os.PathLike[str], ca
             "csv_b_format": "repr"}  # B in the CSV to the last bit of the float64 (exact round trip)
     counts = dict.fromkeys(BITS, 0)
     n = flagged = 0
+    bar = tqdm(total=info.records, unit="rec", unit_scale=True, desc=l1a.name, disable=not progress)
     try:
-        with open_writer(out, meta) as w:
+        with bar, open_writer(out, meta) as w:
             for ch, prev_r, next_r in _neighbours(iter_imap_l1a(l1a, chunk_size, inst)):
                 part = calibrate_imap(ch, cal, inst, prev_range=prev_r, next_range=next_r, with_sigma=with_sigma)
                 w.write(part)
                 q = part["quality"]
                 n += len(q)
+                bar.update(len(q))
                 flagged += int(np.count_nonzero(q))
                 for name, bit in BITS.items():
                     counts[name] += int(np.count_nonzero(q & bit))

@@ -78,11 +78,12 @@ def _cdf(path: Path) -> L1Data:
 
     try:
         t = tt2000_to_datetime64(np.asarray(cdf.varget("Epoch"), np.int64))
-        rng = np.asarray(cdf.varget("range"), np.int64)
+        range_index = np.asarray(cdf.varget("range"), np.int64)
         names = set(cdf.cdf_info().zVariables)
         total = [vec(v) if v in names else None for v in ("B_sensor_sigma_total", "B_sc_sigma_total")]
         out = L1Data(t, vec("B_sensor"), vec("B_sc"), vec("B_sensor_sigma"), vec("B_sc_sigma"),
-                     np.asarray(cdf.varget("quality"), np.int64), np.where(rng < 0, -1, rng), str(path), *total)
+                     np.asarray(cdf.varget("quality"), np.int64), np.where(range_index < 0, -1, range_index), str(path),
+                     *total)
     except (ValueError, KeyError) as e:
         raise InputError(str(path), None, "an L1 CDF of `fluxcal apply` (Epoch, B_sensor, B_sc, their sigmas, "
                          "quality, range)", str(e)) from None
@@ -104,13 +105,13 @@ def _csv(path: Path) -> L1Data:
     def stack(keys: tuple[str, ...]) -> np.ndarray:
         return np.column_stack([tab[k] if k in tab else np.full(n, np.nan) for k in keys])
 
-    rng = np.full(n, -1, np.int64)
+    range_index = np.full(n, -1, np.int64)
     if "range" in tab:
         raw = np.asarray(tab["range"], str)
-        rng = np.array([int(v) if v.strip() else -1 for v in raw], np.int64)
+        range_index = np.array([int(v) if v.strip() else -1 for v in raw], np.int64)
     total = [stack(k) if all(c in tab for c in k) else None for k in (tot[:3], tot[3:])]
     return L1Data(tab["time"].astype("datetime64[ns]"), stack(names[:3]), stack(names[3:]), stack(sig[:3]),
-                  stack(sig[3:]), np.asarray(tab["quality"], np.int64), rng, str(path), *total)
+                  stack(sig[3:]), np.asarray(tab["quality"], np.int64), range_index, str(path), *total)
 
 
 def _netcdf(path: Path) -> L1Data:

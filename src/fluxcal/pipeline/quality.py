@@ -117,10 +117,10 @@ def digit_flags(digits: np.ndarray, digit_min: int = -32768, digit_max: int = 32
     return q
 
 
-def range_flags(rng: np.ndarray, calibrated: np.ndarray) -> np.ndarray:
+def range_flags(range_index: np.ndarray, calibrated: np.ndarray) -> np.ndarray:
     """INVALID_RANGE for range numbers outside ``0..len(calibrated)-1`` (or NaN / non-integer),
     UNCALIBRATED_RANGE for valid ranges with ``calibrated[r]`` False."""
-    r = np.asarray(rng, dtype=np.float64)
+    r = np.asarray(range_index, dtype=np.float64)
     q = np.zeros(r.shape, np.uint16)
     n = len(calibrated)
     with np.errstate(invalid="ignore"):
@@ -131,14 +131,14 @@ def range_flags(rng: np.ndarray, calibrated: np.ndarray) -> np.ndarray:
     return q
 
 
-def range_switch_flags(rng: np.ndarray, prev_range: float | None = None,
+def range_switch_flags(range_index: np.ndarray, prev_range: float | None = None,
                        next_range: float | None = None) -> np.ndarray:
     """RANGE_SWITCH on both samples adjacent to every change of the range number.
 
     ``prev_range``/``next_range`` are the neighbours across chunk boundaries (streaming),
     so that chunked processing flags exactly what whole-file processing does.
     """
-    r = np.asarray(rng, dtype=np.float64)
+    r = np.asarray(range_index, dtype=np.float64)
     ext = np.concatenate([[r[0] if prev_range is None else prev_range], r,
                           [r[-1] if next_range is None else next_range]]) if r.size else r
     q = np.zeros(r.shape, np.uint16)

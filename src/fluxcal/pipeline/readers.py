@@ -241,10 +241,10 @@ def _iter_csv_exact(path: str | os.PathLike[str], has_t: bool, chunk_size: int) 
             df.columns = [c.strip() for c in df.columns]
             n = len(df)
             t = _parse_csv_times(df["time"].to_numpy(dtype=object), src, start)
-            rng = _to_float(df["range"])
+            range_index = _to_float(df["range"])
             dig = np.stack([_to_float(df[c]) for c in ("mx", "my", "mz")], axis=1)
             temp = _to_float(df["temperature_C"]) if has_t else None
-            yield L0Chunk(start, t, rng, dig, temp)
+            yield L0Chunk(start, t, range_index, dig, temp)
             start += n
         if start == 0:
             raise InputError(src, None, "at least 1 data row", "0")
@@ -385,7 +385,8 @@ def iter_l0_cdf(path: str | os.PathLike[str], chunk_size: int = DEFAULT_CHUNK) -
             else:
                 dig = np.stack([_apply_fill(np.asarray(readers[c].read(start, end), np.float64).reshape(-1), fills[c])
                                 for c in names], axis=1)
-            rng = _apply_fill(np.asarray(readers["range"].read(start, end), np.float64).reshape(-1), fills["range"])
+            range_index = _apply_fill(np.asarray(readers["range"].read(start, end), np.float64).reshape(-1),
+                                      fills["range"])
             temp = None
             if lay["temp"]:
                 temp = _apply_fill(np.asarray(readers[lay["temp"]].read(start, end), np.float64).reshape(-1),
@@ -396,7 +397,8 @@ def iter_l0_cdf(path: str | os.PathLike[str], chunk_size: int = DEFAULT_CHUNK) -
             raise InputError(src, f"records {start}-{end}", "complete variable data",
                              f"a truncated or corrupt file ({type(exc).__name__}; {size} bytes)",
                              "re-create or re-transfer the file") from None
-        if tt.shape[0] != n or dig.shape[0] != n or rng.shape[0] != n or (temp is not None and temp.shape[0] != n):
+        if (tt.shape[0] != n or dig.shape[0] != n or range_index.shape[0] != n
+                or (temp is not None and temp.shape[0] != n)):
             raise InputError(src, f"records {start}-{end}", f"{n} records in every variable",
                              "fewer (a truncated file)", "re-create or re-transfer the file")
         fill_t = tt == np.iinfo(np.int64).min
@@ -404,7 +406,7 @@ def iter_l0_cdf(path: str | os.PathLike[str], chunk_size: int = DEFAULT_CHUNK) -
             k = int(np.flatnonzero(fill_t)[0])
             raise InputError(src, f"record {start + k}, variable {lay['epoch']!r}", "a valid time", "the fill value")
         t = tt2000_to_datetime64(tt).astype(np.int64)
-        yield L0Chunk(start, t, rng, dig, temp)
+        yield L0Chunk(start, t, range_index, dig, temp)
 
 
 _CDF_DTYPES = {1: "i1", 2: "i2", 4: "i4", 8: "i8", 11: "u1", 12: "u2", 14: "u4", 21: "f4", 22: "f8", 31: "f8",

@@ -40,7 +40,8 @@ class RunSummary:
     flagged: int
     bit_counts: dict[str, int]
 
-    def as_dict(self) -> dict[str, object]:
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready summary (what ``fluxcal apply`` prints)."""
         return {"input": self.input, "output": self.output, "records": self.records, "flagged": self.flagged,
                 "bit_counts": self.bit_counts}
 
@@ -184,7 +185,7 @@ def _task(l0: str, out: str, sets: list[CalibrationSet], chunk_size: int, with_s
 
     try:
         with guard.collect() as pending:  # written, not published: the command publishes all files together
-            summary = apply_file(l0, out, sets, chunk_size, with_sigma).as_dict()
+            summary = apply_file(l0, out, sets, chunk_size, with_sigma).to_dict()
         return {"ok": True, **summary, "pending": pending}
     except InputError as exc:
         return {"ok": False, "input": l0, "error": str(exc)}

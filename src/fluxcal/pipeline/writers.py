@@ -544,9 +544,9 @@ def _instrument_metadata(inst: str) -> dict[str, str]:
     from fluxcal.profile import OutputMetadata, load_profile
 
     try:
-        return load_profile(inst).metadata.as_dict()
+        return load_profile(inst).metadata.to_dict()
     except InputError:
-        return OutputMetadata.default(inst).as_dict()
+        return OutputMetadata.default(inst).to_dict()
 
 
 def _global_attrs(meta: dict[str, Any], as_lists: bool) -> dict[str, Any]:

@@ -28,13 +28,13 @@ def figure_offset_document(doc: dict[str, Any]) -> Any:
     used = np.array([bool(x.get("used")) for x in iv])
     off = np.array([x.get("offset_nT") or [np.nan] * 3 for x in iv], float)
     sig = np.array([x.get("offset_sigma_nT") or [np.nan] * 3 for x in iv], float)
-    rng = next(iter(doc.get("ranges", {}).values()), {})
+    combined = next(iter(doc.get("ranges", {}).values()), {})
     for k, (ax, a) in enumerate(zip(axes, "xyz", strict=True)):
         ax.errorbar(t[used], off[used, k], yerr=sig[used, k], fmt="o", ms=3, lw=0.7, color="C0", label="used")
         if (~used).any():
             ax.plot(t[~used], off[~used, k], "x", color="C3", label="rejected")
-        o = rng.get("offset_nT", {}).get(a)
-        s = rng.get("offset_sigma_nT", {}).get(a)
+        o = combined.get("offset_nT", {}).get(a)
+        s = combined.get("offset_sigma_nT", {}).get(a)
         if o is not None and s is not None:
             ax.axhspan(o - 3 * s, o + 3 * s, color="C1", alpha=0.3, label="combined ±3σ")
             ax.axhline(o, color="C1")

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import csv
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -151,11 +151,13 @@ class SamcSimulation:
             sl = slice(lo, min(lo + block, n))
             yield {k: v[sl] for k, v in c.items()}
 
-    def write_csv(self, path: str | os.PathLike[str], utc: bool = True, block: int = 1 << 16) -> None:
+    def write_csv(self, path: str | os.PathLike[str], utc: bool = True, block: int = 1 << 16,
+                  on_block: Callable[[int], object] | None = None) -> None:
         """Write EVENTS.csv (CONTRACT section 4; with the optional ``utc`` column), atomically.
 
         Rows are formatted and written a block at a time, so neither the text nor (for a lazy
-        simulation) the samples ever exist whole in memory.
+        simulation) the samples ever exist whole in memory.  ``on_block(n)`` is called after each
+        block with its number of samples (a progress bar's update; the total is :attr:`n_samples`).
         """
         from fluxcal.io import atomic_write
 
@@ -170,6 +172,8 @@ class SamcSimulation:
                     cols.append(np.char.add(np.datetime_as_string(c["utc"], unit="ms"), "Z"))
                 fh.write("\n".join(map(",".join, zip(*(col.tolist() for col in cols)))))
                 fh.write("\n")
+                if on_block is not None:
+                    on_block(len(cols[0]))
 
 
 def simulate_samc(n_events: int = 60, seed: int = 0, profile: Any = "selene-lmag", current_A: float | None = None,

@@ -88,7 +88,7 @@ class ShieldTruth:
     block_noise_nT: float
     residual_field_steps_nT: dict[int, NDArray[np.float64]] = field(default_factory=dict)  # (steps, 3)
 
-    def to_json(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict (ranges as string keys)."""
         ax = ("x", "y", "z")
         return {"reference_C": self.reference_C, "noise_nT": self.noise_nT, "block_noise_nT": self.block_noise_nT,
@@ -231,7 +231,7 @@ def write_shield_campaign(folder: str | os.PathLike[str], data: ShieldData, trut
         out.append(f"{o},{int(r)},{t:.3f},{fmt_d(m[0])},{fmt_d(m[1])},{fmt_d(m[2])}")
     write_text(d / "offset.csv", "\n".join(out) + "\n")
     if truth is not None:
-        write_json(d / "truth.json", truth.to_json())
+        write_json(d / "truth.json", truth.to_dict())
     return d / "campaign.toml"
 
 
@@ -272,7 +272,7 @@ class SweepTruth:
     sensitivity: NDArray[np.float64]
     offset_nT: NDArray[np.float64]
 
-    def to_json(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict."""
         return {"kind": self.kind, "rotation_deg": self.rotation_deg, "rotation_axis": self.rotation_axis.tolist(),
                 "change_below_C": self.change_below_C, "gain_change": self.gain_change.tolist(),
@@ -371,5 +371,5 @@ def write_sweep_campaign(folder: str | os.PathLike[str], data: SweepData, truth:
         out.append(f"{t:.3f},{h:g},{int(m[0])},{int(m[1])},{int(m[2])}")
     write_text(d / "sweep.csv", "\n".join(out) + "\n")
     if truth is not None:
-        write_json(d / "truth.json", truth.to_json())
+        write_json(d / "truth.json", truth.to_dict())
     return d / "sweep.toml"

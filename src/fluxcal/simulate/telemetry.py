@@ -4,6 +4,10 @@ The forward model inverts the correction chain of :mod:`fluxcal.pipeline.chain`:
 
     B_mirror = R(t) B_sc,   u = Cε B_mirror,   M = round((u + O(T)) / A(T))   (clipped to 16 bits)
 
+(the contract's ``A M = Cε K Cδ B + B_offset``).  R and Cε are the simulator's own constructions
+(:mod:`fluxcal.simulate._truth`: SciPy's Euler rotations and eq. (3) written out), not the
+pipeline's, so a convention error in :mod:`fluxcal.geometry` does not cancel in a round trip.
+
 with an automatic range selection that, like the instrument, reacts one sample late: a
 field that grows quickly saturates the ADC for a sample before the range switches up.
 The true calibration is returned and can be written as the contract's JSON files, so the
@@ -25,7 +29,7 @@ from fluxcal import __version__
 from fluxcal.errors import InputError
 from fluxcal.pipeline.calibration import NEVER, Alignment, CalibrationSet
 from fluxcal.profile import AXES, SENSOR_ANGLE_KEYS, load_profile
-from fluxcal.simulate._truth import rotation_truth
+from fluxcal.simulate._truth import c_epsilon_truth, rotation_truth
 
 __all__ = ["TelemetrySim", "calibration_dicts", "digits_from_field", "iter_telemetry", "simulate_telemetry",
            "true_calibration", "write_calibration_files", "write_l0_cdf", "write_l0_csv", "write_l0_stream"]
@@ -80,7 +84,7 @@ def true_calibration(instrument: str = "selene-lmag", alignment_deg: tuple[float
                           provenance={"label": "simulated truth"})
 
 
-def digits_from_field(b_sc: np.ndarray, rng_idx: np.ndarray, temp: np.ndarray, cal: CalibrationSet,
+def digits_from_field(b_sc: np.ndarray, range_index: np.ndarray, temp: np.ndarray, cal: CalibrationSet,
                       t_ns: np.ndarray | None = None, digit_min: int | None = None,
                       digit_max: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Forward model: true spacecraft-frame field -> (digits (N, 3) int64, saturated (N,) bool).
@@ -100,8 +104,8 @@ def digits_from_field(b_sc: np.ndarray, rng_idx: np.ndarray, temp: np.ndarray, c
     else:
         ang, _ = cal.alignment.angles_at(np.zeros(n, np.int64) if t_ns is None else t_ns)
         bm = np.einsum("nij,nj->ni", rotation_truth(ang), b_sc)
-    u = bm @ cal.c_eps.T
-    r = np.asarray(rng_idx, np.int64)
+    u = bm @ c_epsilon_truth(cal.sensor_angles_rad).T   # eq. (3) written out, not the pipeline's Cε
+    r = np.asarray(range_index, np.int64)
     has_t = np.isfinite(cal.temperature_reference_C[r])
     dt = np.where(has_t, temp - np.nan_to_num(cal.temperature_reference_C[r]), 0.0)[:, None]
     a = cal.sensitivity[r] * (1 + cal.sensitivity_rel_slope[r] * dt)
@@ -156,18 +160,18 @@ def simulate_telemetry(n: int = 4096, seed: int = 0, rate_Hz: float | None = Non
     temp = 0.0 + 30.0 * np.sin(2 * np.pi * x + g.uniform(0, 6.3))
     # the range each sample needs, selected one sample late
     rot = rotation_truth(cal.alignment.nominal_rad + cal.alignment.deviation_rad[0])
-    u = np.abs((b_sc @ rot.T) @ cal.c_eps.T)
+    u = np.abs((b_sc @ rot.T) @ c_epsilon_truth(cal.sensor_angles_rad).T)
     need = _autorange(u.max(axis=1)[:, None] / cal.sensitivity.min(axis=1)[None, :], 0.9 * prof.digit_max)
-    rng_idx = np.concatenate([[need[0]], need[:-1]])
+    range_index = np.concatenate([[need[0]], need[:-1]])
     spikes = g.choice(np.arange(8, n - 8), size=saturation_spikes, replace=False) if saturation_spikes else []
     for s in spikes:  # a short burst beyond the range in use (e.g. a thruster firing)
-        scale = 1.5 * prof.digit_max * cal.sensitivity[rng_idx[s]].max() / max(np.abs(b_sc[s]).max(), 1e-9)
+        scale = 1.5 * prof.digit_max * cal.sensitivity[range_index[s]].max() / max(np.abs(b_sc[s]).max(), 1e-9)
         b_sc[s:s + 2] *= scale
     if noise_nT:
         b_sc = b_sc + g.normal(0.0, noise_nT, b_sc.shape)
-    digits, sat = digits_from_field(b_sc, rng_idx, temp, cal, t)
+    digits, sat = digits_from_field(b_sc, range_index, temp, cal, t)
     bm = b_sc @ rot.T
-    return TelemetrySim(t, rng_idx.astype(np.int64), digits, temp, b_sc, bm, sat, cal)
+    return TelemetrySim(t, range_index.astype(np.int64), digits, temp, b_sc, bm, sat, cal)
 
 
 # --------------------------------------------------------------------------- files
@@ -190,7 +194,7 @@ def write_l0_csv(path: str | os.PathLike[str], sim: TelemetrySim, temperature: b
     return Path(path)
 
 
-def write_l0_cdf(path: str | os.PathLike[str], sim: TelemetrySim | None = None, *, time_ns=None, rng=None,
+def write_l0_cdf(path: str | os.PathLike[str], sim: TelemetrySim | None = None, *, time_ns=None, range_index=None,
                  digits=None, temperature_C=None, instrument: str | None = None) -> Path:
     """Write L0 as an ISTP CDF: ``Epoch`` (TT2000), ``digits`` (N, 3) INT4 with labels, ``range``
     (INT1), ``temperature_C`` (DOUBLE).  Either a :class:`TelemetrySim` or the arrays.
@@ -202,7 +206,7 @@ def write_l0_cdf(path: str | os.PathLike[str], sim: TelemetrySim | None = None, 
     from fluxcal.pipeline._time import datetime64_to_tt2000
 
     if sim is not None:
-        time_ns, rng, digits, temperature_C = sim.time_ns, sim.range, sim.digits, sim.temperature_C
+        time_ns, range_index, digits, temperature_C = sim.time_ns, sim.range, sim.digits, sim.temperature_C
     from fluxcal.io.guard import check_output, publish, register_temporary, temp_stem
 
     p = check_output(path)  # fluxcal.io.guard: never an input, a device node, or an unasked overwrite
@@ -213,7 +217,7 @@ def write_l0_cdf(path: str | os.PathLike[str], sim: TelemetrySim | None = None, 
         cdf = cdflib.cdfwrite.CDF(str(tmp), cdf_spec={"Majority": "Row_major", "Compressed": False}, delete=True)
         try:
             data = {"Epoch": tt, "digits": np.asarray(digits).astype(np.int32),
-                    "range": np.asarray(rng).astype(np.int8),
+                    "range": np.asarray(range_index).astype(np.int8),
                     "temperature_C": None if temperature_C is None else np.asarray(temperature_C, np.float64)}
             _l0_cdf_header(cdf, p, int(tt.min()), int(tt.max()), data, temperature_C is not None,
                            instrument or (sim.calibration.instrument if sim is not None else None))
@@ -385,7 +389,7 @@ def iter_telemetry(n: int = 4096, seed: int = 0, rate_Hz: float | None = None, s
         direction = np.stack([np.cos(tilt) * np.cos(phase), np.cos(tilt) * np.sin(phase), np.sin(tilt)], axis=1)
         b = amp[:, None] * direction
         temp = 0.0 + 30.0 * np.sin(2 * np.pi * x + u_temp)
-        u = np.abs((b @ rot.T) @ cal.c_eps.T)
+        u = np.abs((b @ rot.T) @ c_epsilon_truth(cal.sensor_angles_rad).T)
         need = _autorange(u.max(axis=1)[:, None] / cal.sensitivity.min(axis=1)[None, :], 0.9 * prof.digit_max)
         return b, temp, need
 
@@ -408,7 +412,7 @@ def iter_telemetry(n: int = 4096, seed: int = 0, rate_Hz: float | None = None, s
         hi = min(lo + block, n)
         i = np.arange(lo, hi, dtype=np.int64)
         b_sc, temp, need = field(i)
-        rng_idx = np.concatenate([[need[0] if prev_need is None else prev_need], need[:-1]])
+        range_index = np.concatenate([[need[0] if prev_need is None else prev_need], need[:-1]])
         prev_need = need[-1]
         for j, v in spiked.items():
             if lo <= j < hi:
@@ -416,8 +420,8 @@ def iter_telemetry(n: int = 4096, seed: int = 0, rate_Hz: float | None = None, s
         if noise_nT:
             b_sc = b_sc + g.normal(0.0, noise_nT, b_sc.shape)
         t = t0 + i * dt_ns
-        digits, sat = digits_from_field(b_sc, rng_idx, temp, cal, t)
-        yield TelemetrySim(t, rng_idx.astype(np.int64), digits, temp, b_sc, b_sc @ rot.T, sat, cal)
+        digits, sat = digits_from_field(b_sc, range_index, temp, cal, t)
+        yield TelemetrySim(t, range_index.astype(np.int64), digits, temp, b_sc, b_sc @ rot.T, sat, cal)
 
 
 def _csv_lines(sim: TelemetrySim, temperature: bool) -> str:

@@ -36,15 +36,15 @@ def set_numbers(docs: Mapping[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     g = docs.get("ground")
     if isinstance(g, Mapping):
-        rng = {}
+        ranges = {}
         for r, tab in (g.get("ranges") or {}).items():
             if isinstance(tab, Mapping):
                 from fluxcal.calibration.documents import sensitivity_keys
 
                 sens = tab.get(sensitivity_keys(tab)[0])  # the one choice of fluxcal.calibration.documents
-                rng[str(r)] = {"sensitivity_nT_per_digit": _xyz(sens)}
+                ranges[str(r)] = {"sensitivity_nT_per_digit": _xyz(sens)}
         avg = g.get("average") if isinstance(g.get("average"), Mapping) else {}
-        out["ground"] = {"ranges": rng, "sensor_angles_deg": avg.get("sensor_angles_deg")}
+        out["ground"] = {"ranges": ranges, "sensor_angles_deg": avg.get("sensor_angles_deg")}
     o = docs.get("offsets")
     if isinstance(o, Mapping):
         out["offsets"] = {"ranges": {str(r): {"offset_nT": _xyz(t.get("offset_nT")),

@@ -101,7 +101,8 @@ class StoredSet:
     sha256: dict[str, str]
     sources: dict[str, str | None]
 
-    def as_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready fields of the record."""
         return dict(self.__dict__)
 
 
