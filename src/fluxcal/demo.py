@@ -18,7 +18,7 @@ from __future__ import annotations
 import time
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -303,8 +303,11 @@ def step_telemetry(ctx: _Ctx) -> None:
     l1dir = ctx.out / "l1"
     l1dir.mkdir(parents=True, exist_ok=True)
     l1 = l1dir / "selene_lmag_l1_day.cdf"
-    sets = [load_calibration(ctx.files["ground"], ctx.files["offsets"], ctx.files["alignment"], None,
-                             alignment_source="trend")]
+    # the total sigma of the L1 adds the sensor's white noise level: the profile holds Table 1's upper bound
+    # (< 0.1 nT); this simulated sensor's noise is known, so the demo states it (as a team would after measuring it)
+    cal_set = load_calibration(ctx.files["ground"], ctx.files["offsets"], ctx.files["alignment"], None,
+                               alignment_source="trend")
+    sets = [replace(cal_set, noise_level_nT=noise_nT)]
     apply_file(l0, l1, sets, progress=False)
     ctx.files["l1"] = l1
     ctx.inputs_used["L0 telemetry"] = l0
@@ -318,7 +321,9 @@ def step_telemetry(ctx: _Ctx) -> None:
     ctx.notes["telemetry"] = (
         f"{n:,} raw samples ({duration / 3600:.0f} h at {rate:g} Hz) simulated from a known lunar-orbit field "
         "through the true instrument (Table 6 sensitivities, the average Cε, Table 7 offsets, the drifting "
-        f"mast of the SAM-C simulation), {noise_nT} nT sensor noise, 16-bit quantization, a commanded "
+        f"mast of the SAM-C simulation), {noise_nT} nT sensor noise (also the noise level of the L1's total σ; "
+        f"the profile's {prof.raw.get('noise_level_nT', 0.0)} nT is Table 1's upper bound), 16-bit quantization, "
+        "a commanded "
         "interval in range-1 and three spikes that saturate range-0; calibrated as `fluxcal apply` does with "
         "the calibrations fitted above (the in-flight alignment's smoothed trend) and written as ISTP CDF.")
     ctx.summary["end_to_end_rms_nT"] = acc.rms_nT.tolist()

@@ -92,7 +92,7 @@ def test_chi2_limit_and_requirement_statuses():
               "ranges": {"0": {"max_nonlinearity": 0.02, "linearity_verdict": "not resolved",
                                "lack_of_fit_chi2_reduced": 3.0, "setups": ["1", "2", "3"]},
                          "1": {"max_nonlinearity": 5e-4, "linearity_verdict": "within spec"},
-                         "2": {"max_nonlinearity": 5e-3, "linearity_verdict": "exceeds spec"}}}
+                         "2": {"max_nonlinearity": 5e-3, "linearity_verdict": "out of spec"}}}
     reqs = requirements_of(ground=ground)
     status = [r.status for r in reqs]
     # angle sigma 0.15 deg > 0.1: fail; range-0 linearity unresolved; its chi2 3.0 > limit: fail; range-1 pass

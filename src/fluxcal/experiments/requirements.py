@@ -112,10 +112,16 @@ def ground_requirements(result: dict[str, Any]) -> list[Requirement]:
         if "max_nonlinearity" in v:
             verdict = str(v.get("linearity_verdict", ""))
             nl = float(v["max_nonlinearity"])
-            status = PASS if nl <= LINEARITY else (NOT_RESOLVED if verdict == "not resolved" else FAIL)
+            # the verdict of the calibrated test (fluxcal.ground.linearity): out of spec only when the
+            # non-linearity is detected and exceeds 1e-3 with significance; the residual bound is shown beside it
+            if verdict in ("within spec", "out of spec", "not resolved"):
+                status = {"within spec": PASS, "out of spec": FAIL, "not resolved": NOT_RESOLVED}[verdict]
+            else:  # a RESULT.json without the test: the residual bound alone
+                status = PASS if nl <= LINEARITY else NOT_RESOLVED
             out.append(Requirement("ground", f"range-{r} linearity (largest level residual / full reading)", nl,
                                    LINEARITY, "", status, "Table 1: better than 1e-3"
-                                   + ("; an upper bound that includes the facility's ambient field"
+                                   + ("; the data cannot tell (the residual bound includes the facility's ambient "
+                                      "field and noise; the calibrated test is not significant)"
                                       if status == NOT_RESOLVED else "")))
         out += _chi2("ground", f"range-{r} fit (slopes about the model)", v.get("lack_of_fit_chi2_reduced"),
                      lack_of_fit_dof(v))

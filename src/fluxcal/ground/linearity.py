@@ -11,9 +11,10 @@ of freedom).
   runs of a range; ``W / m ~ F(m, dof)`` for a perfectly linear sensor (``m`` coefficients in all),
   so "non-linearity detected" (``p < alpha``) has false-alarm rate ``alpha`` (Monte Carlo in
   tests/unit/test_ground_fit.py).
-* **Out of spec** only when some coefficient exceeds the spec *with significance*: its one-sided
-  lower bound ``|ν| − z σ_ν`` is above ``spec``, with ``z`` Bonferroni-adjusted over the ``m``
-  coefficients (so a linear sensor is called out of spec with probability below ``alpha``).
+* **Out of spec** only when the non-linearity is detected (``p < alpha``) *and* some coefficient
+  exceeds the spec with significance: its one-sided lower bound ``|ν| − t σ_ν`` is above ``spec``,
+  with ``t`` the Student quantile for ``dof`` Bonferroni-adjusted over the ``m`` coefficients (so a
+  linear sensor is called out of spec with probability below ``alpha``).
   **Within spec** when every upper bound ``|ν| + z σ_ν`` is below ``spec``; otherwise not resolved.
 """
 
@@ -130,10 +131,13 @@ def linearity_test(nu: NDArray[np.float64], cov: NDArray[np.float64], dof: float
     stat = np.sum(w, axis=-1) / m
     dof = float(dof)
     p = stats.chi2.sf(stat * m, m) if not np.isfinite(dof) else stats.f.sf(stat, m, max(dof, 1.0))
-    z = stats.norm.isf(alpha / m)
+    # Bonferroni over the m coefficients; Student's t since the noise is estimated with `dof` degrees of freedom
+    z = stats.norm.isf(alpha / m) if not np.isfinite(dof) else stats.t.isf(alpha / m, max(dof, 1.0))
     sig = np.sqrt(np.maximum(np.diagonal(cov, axis1=-2, axis2=-1), 0.0))
     a = np.abs(nu)
-    out = np.any(ok[..., None] & (a - z * sig > spec), axis=(-2, -1))
+    # out of spec needs both: the non-linearity is detected at all (the Wald test), and some coefficient's
+    # lower bound is above the spec -- a single large-but-uncertain coefficient in an undetected set is not enough
+    out = (p < alpha) & np.any(ok[..., None] & (a - z * sig > spec), axis=(-2, -1))
     within = np.all(ok[..., None] & (a + z * sig < spec), axis=(-2, -1))
     verdict = np.where(out, "out of spec", np.where(within, "within spec", "not resolved"))
     if np.ndim(stat) == 0:
