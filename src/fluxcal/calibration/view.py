@@ -123,7 +123,7 @@ def load_any_calibration(path: str, offsets: str | None = None, alignment: str |
         from fluxcal.calibration.imap import read_imap_calibration_cdf
 
         read_imap_calibration_cdf(p)  # names what is missing
-    from fluxcal.pipeline.calibration import read_json
+    from fluxcal.calibration.documents import read_json
 
     data = read_json(p)
     from fluxcal.calibration.model import FORMAT, Calibration

@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from fluxcal.errors import InputError
+from fluxcal.io.limits import file_kind
 
 __all__ = ["OutputSession", "check_output", "current_session", "generation_date", "live_temporaries", "note_input",
            "prepare_folder", "publish", "temp_stem"]
@@ -197,18 +198,6 @@ def note_input(path: str | os.PathLike[str]) -> None:
         s.add_input(path, children=False)
 
 
-def _kind(mode: int) -> str:
-    if stat.S_ISDIR(mode):
-        return "a folder"
-    if stat.S_ISFIFO(mode):
-        return "a FIFO (named pipe)"
-    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
-        return "a device node"
-    if stat.S_ISSOCK(mode):
-        return "a socket"
-    return "not a regular file"
-
-
 def _check_existing(target: Path, session: OutputSession | None, option: str | None = None) -> None:
     src = option or str(target)
     try:
@@ -219,7 +208,7 @@ def _check_existing(target: Path, session: OutputSession | None, option: str | N
         raise InputError(src, None, "an output path fluxcal can check", f"{exc.strerror or exc}") from None
     if not stat.S_ISREG(st.st_mode):
         raise InputError(src, None, "an output that is a new or regular file",
-                         f"{str(target)!r} is {_kind(st.st_mode)}", "choose another output name")
+                         f"{str(target)!r} is {file_kind(st.st_mode)}", "choose another output name")
     if session is None:
         return
     ident = (st.st_dev, st.st_ino)

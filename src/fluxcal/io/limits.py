@@ -27,7 +27,8 @@ MAX_DEPTH = 64
 _MAX_INT_DIGITS = 30
 
 
-def _kind(mode: int) -> str:
+def file_kind(mode: int) -> str:
+    """What a non-regular file is, in words (for the one-line refusals), from its ``st_mode``."""
     if stat.S_ISDIR(mode):
         return "a folder"
     if stat.S_ISFIFO(mode):
@@ -50,7 +51,7 @@ def check_input_path(path: str | os.PathLike[str], option: str | None = None, fo
         return
     if stat.S_ISREG(st.st_mode) or (folder_ok and stat.S_ISDIR(st.st_mode)):
         return
-    raise InputError(option or str(path), None, "a regular file", f"{str(path)!r} is {_kind(st.st_mode)}",
+    raise InputError(option or str(path), None, "a regular file", f"{str(path)!r} is {file_kind(st.st_mode)}",
                      "give the path of an ordinary file")
 
 
@@ -72,7 +73,7 @@ def read_document(path: str | os.PathLike[str], what: str = "file", limit: int =
     if stat.S_ISDIR(st.st_mode):
         raise InputError(str(p), None, f"a {what}", "a folder")
     if not stat.S_ISREG(st.st_mode):
-        raise InputError(str(p), None, f"a {what} (a regular file)", _kind(st.st_mode),
+        raise InputError(str(p), None, f"a {what} (a regular file)", file_kind(st.st_mode),
                          "give the path of an ordinary file")
     if st.st_size > limit:
         raise InputError(str(p), None, f"a {what} of at most {limit // (1024 * 1024)} MiB", f"{st.st_size} bytes")

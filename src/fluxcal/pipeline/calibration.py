@@ -54,24 +54,10 @@ def read_json(path: str | os.PathLike[str]) -> dict[str, Any]:
 
 
 def parse_time(value: Any, src: str, where: str) -> int:
-    """ISO 8601 UTC string -> int64 ns since 1970 (trailing ``Z`` allowed)."""
-    if not isinstance(value, str):
-        raise InputError(src, where, "an ISO 8601 UTC time string", repr(value))
-    s = value.strip()
-    if s.endswith(("Z", "z")):
-        s = s[:-1]
-    if s.endswith("+00:00"):
-        s = s[:-6]
-    try:
-        t = np.datetime64(s, "ns")
-    except ValueError:
-        raise InputError(src, where, "an ISO 8601 UTC time such as 2008-01-01T00:00:00Z", repr(value)) from None
-    if np.isnat(t):
-        raise InputError(src, where, "an ISO 8601 UTC time", repr(value))
-    from fluxcal.io.tables import check_time_span
+    """ISO 8601 UTC string -> int64 ns since 1970 (:func:`fluxcal.calibration.documents.parse_time`)."""
+    from fluxcal.calibration.documents import parse_time as _parse
 
-    check_time_span(s, t, src, where, value)  # numpy wraps years outside 1678-2261 silently
-    return int(t.astype(np.int64))
+    return _parse(value, src, where)
 
 
 def _check_instrument(data: dict[str, Any], src: str, profile: InstrumentProfile) -> None:

@@ -416,20 +416,6 @@ def load_imap_calibration(calibration, instrument: str = "imap-mag"):
     return cal
 
 
-def _neighbours(it: Iterator[ImapL1AChunk]):
-    prev_last = None
-    held = None
-    for ch in it:
-        if len(ch) == 0:
-            continue
-        if held is not None:
-            yield held, prev_last, float(ch.range[0])
-            prev_last = float(held.range[-1])
-        held = ch
-    if held is not None:
-        yield held, prev_last, None
-
-
 def apply_imap_file(l1a: str | os.PathLike[str], out: str | os.PathLike[str], calibration,
                     chunk_size: int = DEFAULT_CHUNK, instrument: str = "imap-mag", with_sigma: bool = True,
                     progress: bool = False):
@@ -482,7 +468,9 @@ def apply_imap_file(l1a: str | os.PathLike[str], out: str | os.PathLike[str], ca
     bar = tqdm(total=info.records, unit="rec", unit_scale=True, desc=l1a.name, disable=not progress)
     try:
         with bar, open_writer(out, meta) as w:
-            for ch, prev_r, next_r in _neighbours(iter_imap_l1a(l1a, chunk_size, inst)):
+            from fluxcal.pipeline.run import _with_neighbours
+
+            for ch, prev_r, next_r in _with_neighbours(iter_imap_l1a(l1a, chunk_size, inst)):
                 part = calibrate_imap(ch, cal, inst, prev_range=prev_r, next_range=next_r, with_sigma=with_sigma)
                 w.write(part)
                 q = part["quality"]
