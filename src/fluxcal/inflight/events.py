@@ -130,7 +130,8 @@ def _read_events_arrow(path: str | os.PathLike[str], coils: tuple[str, ...]) -> 
         if col.null_count:
             return None
         v = col.to_numpy().astype(np.float64, copy=False)
-        if not np.isfinite(v).all() or (c in ("bx", "by", "bz") and (np.abs(v) > 1e6).any()):
+        lo, hi = float(v.min()), float(v.max())   # NaN propagates, ±inf is an extreme: no N-sized temporaries
+        if not (np.isfinite(lo) and np.isfinite(hi)) or (c in ("bx", "by", "bz") and max(-lo, hi) > 1e6):
             return None
         out[c] = v
     if "utc" in use:
@@ -217,13 +218,18 @@ def build_event_set(event: ArrayLike, coil: ArrayLike, time_s: ArrayLike, curren
         seg_ci[j] = cmap[str(v)]
     ci = np.repeat(seg_ci, np.diff(np.r_[cstarts, n]))
     for name, arr in (("time_s", t), ("current_A", cur), ("bx", b[:, 0]), ("by", b[:, 1]), ("bz", b[:, 2])):
+        if np.isfinite(arr.min()) and np.isfinite(arr.max()):   # NaN propagates: all finite, no temporaries
+            continue
         badf = np.flatnonzero(~np.isfinite(arr))
         if badf.size:
             i = int(badf[0])
             raise InputError(source, f"line {i + 2}, column {name!r}", "a finite number", repr(float(arr[i])))
-    lim = np.array([max_current_A[c] for c in coils])[ci]
-    over = np.flatnonzero(np.abs(cur) > lim * (1 + 1e-9))
-    if over.size:
+    lims = np.array([max_current_A[c] for c in coils])
+    # max |current| per coil segment (max(max, -min) = max |x| exactly): the per-sample test only on failure
+    seg_amax = np.maximum(np.maximum.reduceat(cur, cstarts), -np.minimum.reduceat(cur, cstarts))
+    lim = lims[ci] if np.any(seg_amax > lims[seg_ci] * (1 + 1e-9)) else None
+    over = np.flatnonzero(np.abs(cur) > lim * (1 + 1e-9)) if lim is not None else np.zeros(0, np.int64)
+    if lim is not None and over.size:
         i = int(over[0])
         raise InputError(source, f"line {i + 2}, column 'current_A'",
                          f"|current| at most coil {coils[ci[i]]}'s limit of {lim[i]:g} A", f"{cur[i]:g} A",
@@ -242,10 +248,10 @@ def build_event_set(event: ArrayLike, coil: ArrayLike, time_s: ArrayLike, curren
     def take(a: NDArray[Any]) -> NDArray[Any]:
         return a if order is None else a[order]
     t_s, cur_s, b_s = take(t), take(cur), take(b)
-    rows = np.arange(n) if order is None else order
     # strictly increasing time within each run
     nm = np.flatnonzero(~new_run & ~(t_s[1:] > t_s[:-1]))   # t[i] > t[i-1] <=> t[i] - t[i-1] > 0 (finite)
     if nm.size:
+        rows = np.arange(n) if order is None else order
         j = int(nm[0]) + 1
         i, ip = int(rows[j]), int(rows[j - 1])
         raise InputError(source, f"line {i + 2}, column 'time_s'",
@@ -255,7 +261,7 @@ def build_event_set(event: ArrayLike, coil: ArrayLike, time_s: ArrayLike, curren
     run_event = run_key // nc
     run_coil = run_key % nc
     ends = np.append(starts[1:], n)
-    imax = np.maximum.reduceat(np.abs(cur_s), starts)
+    imax = np.maximum(np.maximum.reduceat(cur_s, starts), -np.minimum.reduceat(cur_s, starts))   # max |current|
     zero = np.flatnonzero(imax <= 0)
     if zero.size:
         r = int(zero[0])

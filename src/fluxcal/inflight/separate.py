@@ -135,16 +135,23 @@ def separate_runs(starts: ArrayLike, time_s: ArrayLike, current_A: ArrayLike, b_
         t_last = np.repeat(tt[loc + lens - 1], lens)
         span = np.where(t_last > t_first, t_last - t_first, 1.0)
         tau = 2.0 * (tt - t_first) / span - 1.0
-        x = np.concatenate([ii[:, None], legendre_basis(tau, degree)], axis=1)
+        # rows of x: the current, then P_0..P_degree (legendre_basis's recurrence, written in place)
+        x = np.empty((p, hi - lo))
+        x[0] = ii
+        x[1] = 1.0
+        if degree >= 1:
+            x[2] = tau
+        for k in range(1, degree):
+            x[k + 2] = ((2 * k + 1) * tau * x[k + 1] - k * x[k]) / (k + 1)
         sums_b = np.add.reduceat(bb, loc, axis=0)
         bm = sums_b / lens[:, None]
         bc = bb - np.repeat(bm, lens, axis=0)
         for a_ in range(p):
             for c_ in range(a_, p):
-                v = np.add.reduceat(x[:, a_] * x[:, c_], loc)
+                v = np.add.reduceat(x[a_] * x[c_], loc)
                 xtx[r0:r1, a_, c_] = v
                 xtx[r0:r1, c_, a_] = v
-            xtb[r0:r1, a_] = np.add.reduceat(x[:, a_, None] * bc, loc, axis=0)
+            xtb[r0:r1, a_] = np.add.reduceat(x[a_, :, None] * bc, loc, axis=0)
         for a_ in range(3):
             for c_ in range(a_, 3):
                 v = np.add.reduceat(bc[:, a_] * bc[:, c_], loc)
