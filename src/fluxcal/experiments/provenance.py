@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import datetime as _dt
-import hashlib
 import os
 import platform
 from collections.abc import Mapping
@@ -15,12 +14,10 @@ __all__ = ["InputFile", "Provenance", "make_provenance", "sha256_of"]
 
 
 def sha256_of(path: str | os.PathLike[str]) -> str:
-    """SHA-256 of a file's bytes, hexadecimal."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+    """SHA-256 of a file's bytes, hexadecimal (:func:`fluxcal.pipeline.calibration.file_sha256`)."""
+    from fluxcal.pipeline.calibration import file_sha256
+
+    return file_sha256(path)
 
 
 @dataclass(frozen=True)
