@@ -105,7 +105,7 @@ def _l0(folder: Path, n: int, fmt: str) -> Path:
     temp = np.tile(piece.temperature_C, reps)[:n]
     path = folder / f"l0_{n}.{fmt}"
     if fmt == "cdf":
-        write_l0_cdf(path, time_ns=t, rng=rng, digits=digits.astype(np.int32), temperature_C=temp)
+        write_l0_cdf(path, time_ns=t, range_index=rng, digits=digits.astype(np.int32), temperature_C=temp)
     else:
         zeros = np.zeros((n, 3))
         write_l0_stream(path, [TelemetrySim(t, rng, digits, temp, zeros, zeros, np.zeros(n, bool), piece.calibration)])
@@ -141,9 +141,41 @@ def _bench_apply(c: dict) -> list[dict]:
         rows.append({"name": f"apply {fmt.upper()}->CDF, {n:.0e} records", "seconds": fx,
                      "baseline": "I/O floor (io_floor.py)", "baseline_seconds": fl, "ratio": fx / fl,
                      "note": "ratio = fluxcal / floor (target <= 1.3)"})
+        if fmt == "cdf":  # the same file with a time-varying alignment (slerped series) against the constant one
+            series = _series_alignment(d, l0)
+            cal_series = [*c["cal"][:4], "--alignment", str(series), "--no-progress"]
+            fs, fc = _alternate([_fluxcal("apply", str(l0), *cal_series, "--out", str(out), *c["ov"]),
+                                 _fluxcal("apply", str(l0), *c["cal"], "--out", str(d / "l1_const.cdf"), *c["ov"])],
+                                reps=2 if c["quick"] else 3)
+            rows.append({"name": f"apply CDF->CDF, time-varying alignment, {n:.0e} records", "seconds": fs,
+                         "baseline": "the same with a constant alignment", "baseline_seconds": fc, "ratio": fs / fc,
+                         "note": "ratio = series / constant (target <= 1.2); 24 events slerped"})
+            (d / "l1_const.cdf").unlink(missing_ok=True)
         out.unlink(missing_ok=True)
         l0.unlink()
     return rows
+
+
+def _series_alignment(d: Path, l0: Path) -> Path:
+    """ALIGNMENT.json with a series of 24 events spread over the L0 file's span (angles drifting by 0.1°)."""
+    import json
+
+    import cdflib
+
+    from fluxcal.simulate.telemetry import calibration_dicts, true_calibration
+
+    ep = cdflib.CDF(str(l0)).varget("Epoch")
+    t0, t1 = (np.datetime64(int(x), "ns") for x in cdflib.cdfepoch.to_datetime(np.array([ep[0], ep[-1]]))
+              .astype("datetime64[ns]").astype(np.int64))
+    doc = calibration_dicts(true_calibration())["alignment"]
+    times = t0 + (np.arange(24) * ((t1 - t0) / 23)).astype("timedelta64[ns]")
+    sig = {"alpha_deg": 0.01, "beta_deg": 0.02, "gamma_deg": 0.01}
+    doc["series"] = [{"event": f"e{k}", "time": f"{np.datetime_as_string(t, unit='ms')}Z",
+                      "alpha_deg": doc["alpha_deg"] + 0.1 * np.sin(k), "beta_deg": doc["beta_deg"] + 0.05 * k / 24,
+                      "gamma_deg": doc["gamma_deg"] - 0.1 * np.cos(k), "sigma": sig} for k, t in enumerate(times)]
+    path = d / "ALIGNMENT_series.json"
+    path.write_text(json.dumps(doc, indent=1))
+    return path
 
 
 def _bench_rss(c: dict) -> list[dict]:

@@ -86,6 +86,39 @@ def kernel_rows(n: int) -> list[dict]:
     return rows
 
 
+def calibrate_rows(n_chunks: int) -> list[dict]:
+    """``calibrate_arrays`` (flags, set selection, kernel, total sigma: all ``apply`` does per chunk) on
+    chunks of ``apply``'s size, with sigma, against a numpy copy of every byte it reads and writes."""
+    from fluxcal.pipeline._memory import keep_freed_memory
+    from fluxcal.pipeline.chain import calibrate_arrays
+    from fluxcal.pipeline.readers import DEFAULT_CHUNK
+
+    keep_freed_memory()  # as ``fluxcal apply`` does
+    cal, tables, digits, _resc, rng, temp, t, _q, _sidx = _inputs(DEFAULT_CHUNK, seed=3)
+    rng = rng.astype(np.float64)
+    out = calibrate_arrays(t, rng, digits, temp, None, [cal], tables, True)
+    in_bytes = t.nbytes + rng.nbytes + digits.nbytes + temp.nbytes
+    out_bytes = sum(v.nbytes for v in out.values())
+    src = np.ones((in_bytes + out_bytes) // 8)
+    dst = np.empty_like(src)
+
+    def chunks() -> None:
+        for _ in range(n_chunks):
+            calibrate_arrays(t, rng, digits, temp, None, [cal], tables, True)
+
+    def copies() -> None:
+        for _ in range(n_chunks):
+            np.copyto(dst, src)
+
+    tc = _best(copies, 5)
+    tk = _best(chunks, 5)
+    return [{"name": f"calibrate_arrays, with sigma, {n_chunks} chunks x {DEFAULT_CHUNK}", "seconds": tk,
+             "baseline": f"numpy copy of the {(in_bytes + out_bytes) / 2**20:.0f} MiB it reads and writes per chunk",
+             "baseline_seconds": tc, "ratio": tc / tk,
+             "note": f"{n_chunks * DEFAULT_CHUNK / tk / 1e6:.1f} M samples/s; ratio = copy/calibrate time "
+                     "(target >= 0.5)"}]
+
+
 def end_to_end_rows(n: int, folder: Path) -> list[dict]:
     from fluxcal.pipeline import apply_file, iter_l0
     from fluxcal.simulate.telemetry import simulate_telemetry, true_calibration, write_l0_cdf
@@ -142,6 +175,7 @@ def run(quick: bool = False) -> list[dict]:
     with tempfile.TemporaryDirectory() as d:
         folder = Path(d)
         rows = kernel_rows(500_000 if quick else 4_000_000)
+        rows += calibrate_rows(2 if quick else 8)
         rows += end_to_end_rows(100_000 if quick else 1_000_000, folder)
         rows += dask_rows(4 if quick else 8, 50_000 if quick else 300_000, folder)
     return rows

@@ -7,9 +7,10 @@ Usage::
 No calibration: the L0 file is read in one go (cdflib ``varget`` of every variable, or
 ``pandas.read_csv`` with typed columns and vectorised ISO time parsing), the L1 arrays of
 the right shapes and types are made from it with one cheap operation each (the record-varying
-variables of fluxcal's L1 CDF, taken from ``CDFWriter._VARS``: ``Epoch``, the (N, 3) doubles
-``B_sensor``, ``B_sc`` and their sigmas, ``quality`` UINT2, ``range`` INT1), and each is
-written with one cdflib ``write_var`` call, with no attributes.  ``benchmarks/bench_io.py`` runs it alternately
+variables of fluxcal's L1 CDF, :data:`L1_VARIABLES`: ``Epoch``, the (N, 3) doubles ``B_sensor``,
+``B_sc`` and their four sigmas, ``quality`` UINT2, ``range`` INT1, ``calibration_set`` INT2), and
+each is written with one cdflib ``write_var`` call, with no attributes.  It imports numpy, pandas
+(CSV only) and cdflib, nothing of fluxcal.  ``benchmarks/bench_io.py`` runs it alternately
 with ``fluxcal apply`` on the same file and reports the ratio.
 """
 
@@ -19,6 +20,15 @@ import sys
 from pathlib import Path
 
 import numpy as np
+
+#: The record-varying variables of fluxcal's L1 CDF: (chunk key, CDF name, dtype, values per record).
+#: A copy of ``fluxcal.pipeline.writers.CDFWriter._VARS`` (``tests/unit/test_benchmarks.py`` checks
+#: they agree): the floor must not import fluxcal's pipeline, whose import (numba) is fluxcal's cost.
+L1_VARIABLES = (("epoch", "Epoch", "<i8", 1), ("b_sensor", "B_sensor", "<f8", 3), ("b_sc", "B_sc", "<f8", 3),
+                ("sigma_sensor", "B_sensor_sigma", "<f8", 3), ("sigma_sc", "B_sc_sigma", "<f8", 3),
+                ("quality", "quality", "<u2", 1), ("range", "range", "<i1", 1),
+                ("sigma_total_sensor", "B_sensor_sigma_total", "<f8", 3),
+                ("sigma_total_sc", "B_sc_sigma_total", "<f8", 3), ("set_index", "calibration_set", "<i2", 1))
 
 
 def read_l0(path: Path) -> dict[str, np.ndarray]:
@@ -42,12 +52,7 @@ def write_l1(path: Path, l0: dict[str, np.ndarray]) -> None:
     """Every record-varying variable of fluxcal's L1 CDF (the writer's own list), one ``write_var`` each."""
     import cdflib
 
-    from fluxcal.pipeline.writers import CDFWriter
-
-    classic = (("epoch", "Epoch", "<i8", 1), ("b_sensor", "B_sensor", "<f8", 3), ("b_sc", "B_sc", "<f8", 3),
-               ("sigma_sensor", "B_sensor_sigma", "<f8", 3), ("sigma_sc", "B_sc_sigma", "<f8", 3),
-               ("quality", "quality", "<u2", 1), ("range", "range", "<i1", 1))   # fluxcal 0.1's L1
-    variables = getattr(CDFWriter, "_VARS", classic)
+    variables = L1_VARIABLES
     C = cdflib.cdfwrite.CDF
     types = {"<i8": C.CDF_TIME_TT2000, "<f8": C.CDF_DOUBLE, "<u2": C.CDF_UINT2, "<i1": C.CDF_INT1, "<i2": C.CDF_INT2,
              "<i4": C.CDF_INT4, "<u1": C.CDF_UINT1, "<u4": C.CDF_UINT4, "<f4": C.CDF_FLOAT}

@@ -44,7 +44,7 @@ def build_l0(path: Path, size_bytes: int) -> int:
     digits = np.tile(piece.digits.astype(np.int32), (reps, 1))[:n]
     rng = np.tile(piece.range.astype(np.int8), reps)[:n]
     temp = np.tile(piece.temperature_C, reps)[:n]
-    write_l0_cdf(path, time_ns=t, rng=rng, digits=digits, temperature_C=temp)
+    write_l0_cdf(path, time_ns=t, range_index=rng, digits=digits, temperature_C=temp)
     return n
 
 

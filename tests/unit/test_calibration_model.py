@@ -192,6 +192,27 @@ def test_apply_then_invert_recovers_counts(r, temp, rescale, counts):
     np.testing.assert_allclose(back, c, rtol=1e-9, atol=1e-6)
 
 
+def test_quaternion_of_matrix_matches_scipy():
+    """The written-out Shepperd conversion against scipy, with every branch (each diagonal element and
+    the trace largest) and the 180° rotations about each axis; q and -q are the same rotation."""
+    from scipy.spatial.transform import Rotation
+
+    from fluxcal.calibration.model import _matrix_from_quat, _quat_from_matrix
+
+    r = Rotation.random(3000, random_state=7)
+    m = np.concatenate([r.as_matrix(), np.diag([1.0, -1, -1])[None], np.diag([-1.0, 1, -1])[None],
+                        np.diag([-1.0, -1, 1])[None], np.eye(3)[None]])
+    q = _quat_from_matrix(m)
+    ref = Rotation.from_matrix(m).as_quat()
+    err = np.minimum(np.abs(q - ref).max(axis=1), np.abs(q + ref).max(axis=1))
+    assert err.max() < 1e-14
+    tr = np.trace(m, axis1=1, axis2=2)
+    choice = np.argmax(np.column_stack([m[:, 0, 0], m[:, 1, 1], m[:, 2, 2], tr]), axis=1)
+    assert set(choice.tolist()) == {0, 1, 2, 3}  # every branch exercised
+    np.testing.assert_allclose(_matrix_from_quat(q), m, atol=1e-14)
+    assert _quat_from_matrix(m[:3000].reshape(30, 100, 3, 3)).shape == (30, 100, 4)
+
+
 # --------------------------------------------------------------------------- rotations
 def test_slerp_matches_scipy_and_model():
     from scipy.spatial.transform import Rotation, Slerp

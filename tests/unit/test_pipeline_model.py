@@ -287,3 +287,42 @@ def test_kernel_equals_reference_for_random_calibrations(seed, unit, temperature
     y = calibrate_arrays(t, np.zeros(n), c, temp, None, cal, rescale=kk, engine="numpy")
     for key in KEYS:
         np.testing.assert_allclose(x[key], y[key], rtol=1e-9, atol=1e-9, err_msg=key)
+
+
+@pytest.mark.parametrize("n", [2000, 60_000])  # serial and multi-threaded kernels
+@pytest.mark.parametrize("neighbours", [(None, None), (0.0, 2.0), (float("nan"), 1.0), (1.0, None)])
+def test_fused_flags_equal_the_flag_pass(n, neighbours):
+    """The flags the fused kernel sets in its own pass equal the separate flag pass and
+    ``range_switch_flags`` of the numpy engine, on samples built to hit every flag: NaN, out-of-limit,
+    saturated and non-integer counts, non-finite rescale factors, NaN/negative/too-large/fractional and
+    uncalibrated ranges (with switches at the chunk's ends against the given neighbours), NaN and
+    out-of-bounds temperatures."""
+    g = np.random.default_rng(11)
+    cal = general_calibration()
+    c = g.integers(-(1 << 19) + 3, (1 << 19) - 3, (n, 3)).astype(float)
+    pick = g.uniform(size=(n, 3))
+    c[pick < 0.02] = np.nan
+    c[(pick > 0.02) & (pick < 0.03)] = (1 << 19) - 1
+    c[(pick > 0.03) & (pick < 0.04)] = 1 << 22
+    c[(pick > 0.04) & (pick < 0.05)] += 0.5
+    rng = np.repeat(g.integers(0, 3, n // 40 + 1), 40)[:n].astype(float)
+    rp = g.uniform(size=n)
+    rng[rp < 0.01] = np.nan
+    rng[(rp > 0.01) & (rp < 0.02)] = -1
+    rng[(rp > 0.02) & (rp < 0.03)] = 7
+    rng[(rp > 0.03) & (rp < 0.04)] = 0.5
+    temp = g.uniform(-60, 60, n)
+    temp[g.uniform(size=n) < 0.02] = np.nan
+    temp[g.uniform(size=n) < 0.02] = 400.0
+    k = g.choice([1.0, 0.25, 16.0, np.nan, np.inf], n, p=[0.6, 0.2, 0.16, 0.02, 0.02])
+    t = T0 + np.arange(n, dtype=np.int64) * 1_000_000
+    prev, nxt = neighbours
+    a = calibrate_arrays(t, rng, c, temp, None, [cal], rescale=k, sensor="S1", prev_range=prev, next_range=nxt)
+    b = calibrate_arrays(t, rng, c, temp, None, [cal], rescale=k, sensor="S1", prev_range=prev, next_range=nxt,
+                         engine="numpy")
+    np.testing.assert_array_equal(a["quality"], b["quality"])
+    for bit in ("FILL", "INVALID_DIGITS", "SATURATED", "RANGE_SWITCH", "INVALID_RANGE", "TEMPERATURE_BAD",
+                "UNCALIBRATED_RANGE"):
+        assert ((a["quality"] & quality.BITS[bit]) != 0).any(), bit  # every flag is exercised
+    for key in KEYS:
+        np.testing.assert_allclose(a[key], b[key], rtol=1e-11, atol=1e-9, err_msg=key)

@@ -165,11 +165,37 @@ def _euler_angles(m: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def _quat_from_matrix(m: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Unit quaternions (x, y, z, w) of rotation matrices (..., 3, 3) (scipy's convention: ``v' = M v``)."""
-    from scipy.spatial.transform import Rotation
+    """Unit quaternions (x, y, z, w) of rotation matrices (..., 3, 3) (scipy's convention: ``v' = M v``).
 
+    Shepperd's method: the largest of 1 + trace and 1 + 2 m_ii - trace picks the component computed
+    from the diagonal, the other three come from sums/differences of the off-diagonal pairs; the
+    result is normalised (so a slightly non-orthogonal matrix gives the nearest rotation's quaternion
+    to first order).  The sign is arbitrary (q and -q are the same rotation).  Written out here so the
+    pipeline does not import :mod:`scipy.spatial` (0.17 s of every ``apply``); tested against
+    :meth:`scipy.spatial.transform.Rotation.from_matrix`.
+    """
     a = np.asarray(m, float)
-    return Rotation.from_matrix(a.reshape(-1, 3, 3)).as_quat().reshape(*a.shape[:-2], 4)
+    flat = a.reshape(-1, 3, 3)
+    q = np.empty((flat.shape[0], 4))
+    tr = flat[:, 0, 0] + flat[:, 1, 1] + flat[:, 2, 2]
+    choice = np.argmax(np.stack([flat[:, 0, 0], flat[:, 1, 1], flat[:, 2, 2], tr], axis=1), axis=1)
+    w_big = choice == 3
+    if w_big.any():
+        f = flat[w_big]
+        q[w_big] = np.stack([f[:, 2, 1] - f[:, 1, 2], f[:, 0, 2] - f[:, 2, 0], f[:, 1, 0] - f[:, 0, 1],
+                             1.0 + tr[w_big]], axis=1)
+    for i in range(3):
+        sel = choice == i
+        if not sel.any():
+            continue
+        j, k = (i + 1) % 3, (i + 2) % 3
+        f = flat[sel]
+        q[sel, i] = 1.0 - tr[sel] + 2.0 * f[:, i, i]
+        q[sel, j] = f[:, j, i] + f[:, i, j]
+        q[sel, k] = f[:, k, i] + f[:, i, k]
+        q[sel, 3] = f[:, k, j] - f[:, j, k]
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    return q.reshape(*a.shape[:-2], 4)
 
 
 def _matrix_from_quat(q: NDArray[np.float64]) -> NDArray[np.float64]:

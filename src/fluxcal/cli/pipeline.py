@@ -66,7 +66,10 @@ def _sets(args: argparse.Namespace) -> list[Any]:
 
 
 def _apply(args: argparse.Namespace) -> int:
+    from fluxcal.pipeline._memory import keep_freed_memory
     from fluxcal.pipeline.run import apply_directory, apply_file
+
+    keep_freed_memory()  # chunks reuse the memory of the previous ones (no page faults per chunk)
 
     if getattr(args, "calibration", None):  # contract section 7: one calibration file (IMAP CDF or CAL.json)
         from fluxcal.cli.calibration import apply_with_calibration

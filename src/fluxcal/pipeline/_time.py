@@ -36,11 +36,26 @@ def _offsets(days: np.ndarray) -> np.ndarray:
     return table[inv]
 
 
+def _constant_offset(x: np.ndarray, convert) -> int | None:
+    """The offset ``x - convert(x)`` when it is the same at both ends of ``x`` (no fill value, no leap
+    second in between: the offset only grows with time, so equal ends mean one offset throughout)."""
+    lo, hi = int(x.min()), int(x.max())
+    if lo == np.iinfo(np.int64).min:
+        return None
+    ends = np.array([lo, hi], dtype=np.int64)
+    off = ends - convert(ends)
+    return int(off[0]) if off[0] == off[1] else None
+
+
 def datetime64_to_tt2000(t: np.ndarray) -> np.ndarray:
     """UTC ``datetime64`` (any unit) -> TT2000 int64 nanoseconds (NaT -> the int64 minimum)."""
     ns = np.asarray(t).astype("datetime64[ns]").astype(np.int64)
     if ns.size == 0:
         return ns.copy()
+    if ns.size > 2:  # the usual chunk: one offset (two end points converted, then one pass)
+        off = _constant_offset(ns, lambda e: datetime64_to_tt2000(e.astype("datetime64[ns]")))
+        if off is not None:
+            return ns - off
     nat = ns == np.iinfo(np.int64).min
     safe = np.where(nat, 0, ns)
     out = safe + _offsets(np.floor_divide(safe, _DAY_NS))
@@ -53,6 +68,10 @@ def tt2000_to_datetime64(tt: np.ndarray) -> np.ndarray:
     tt = np.asarray(tt, dtype=np.int64)
     if tt.size == 0:
         return tt.astype("datetime64[ns]")
+    if tt.size > 2:
+        off = _constant_offset(tt, lambda e: tt2000_to_datetime64(e).astype(np.int64))
+        if off is not None:
+            return (tt - off).astype("datetime64[ns]")
     fill = tt == np.iinfo(np.int64).min
     safe = np.where(fill, 0, tt)
     guess = safe - _offsets(np.floor_divide(safe - 946_727_935_816_000_000, _DAY_NS))  # ~J2000 offset

@@ -51,6 +51,7 @@ from fluxcal.pipeline.quality import (
     INVALID_RANGE,
     NAN_MASK,
     OUTSIDE_VALIDITY,
+    RANGE_SWITCH,
     SATURATED,
     TEMPERATURE_BAD,
     TEMPERATURE_LIMITS_C,
@@ -382,13 +383,70 @@ def slerp_kernel(q0: np.ndarray, q1: np.ndarray, f: np.ndarray) -> np.ndarray:
     return out
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _flag_one(i, c, r, temp, kk, set_idx, count_min, count_max, integer, n_ranges, calibrated, t_ref, q, ri, lo_t,
+              hi_t, has_prev, prev_r, has_next, next_r, switch):  # pragma: no cover - compiled
+    """The flags of sample ``i`` (OR-ed into ``q[i]``; ``ri[i]`` the valid range or 0; a non-finite
+    ``kk[i]`` becomes 1): FILL, INVALID_DIGITS, SATURATED at the set's count limits, INVALID_RANGE,
+    UNCALIBRATED_RANGE, TEMPERATURE_BAD, and with ``switch`` RANGE_SWITCH (as
+    :func:`~fluxcal.pipeline.quality.range_switch_flags`: a change, NaN included, to either neighbour;
+    ``prev_r``/``next_r`` are the neighbours across the chunk's ends when ``has_prev``/``has_next``)."""
+    n = c.shape[0]
+    s = set_idx[i]
+    lo, hi = count_min[s], count_max[s]
+    fill = bad = sat = False
+    for j in range(3):
+        x = c[i, j]
+        if np.isnan(x):
+            fill = True
+        elif x < lo or x > hi or (integer[s] and x != math.floor(x)):
+            bad = True
+        elif x == lo or x == hi:
+            sat = True
+    k = kk[i]
+    if not np.isfinite(k):
+        bad = True
+        kk[i] = 1.0
+    qi = q[i]
+    if fill:
+        qi |= FILL
+    if bad:
+        qi |= INVALID_DIGITS
+    if sat:
+        qi |= SATURATED
+    x = r[i]
+    if switch:
+        a = r[i - 1] if i > 0 else (prev_r if has_prev else x)
+        b = r[i + 1] if i < n - 1 else (next_r if has_next else x)
+        if a != x or b != x:  # NaN != NaN: a NaN range counts as a change, as in range_switch_flags
+            qi |= RANGE_SWITCH
+    if np.isfinite(x) and x >= 0.0 and x <= n_ranges[s] - 1 and x == math.floor(x):
+        rr = int(x)
+        ri[i] = rr
+        if not calibrated[s, rr]:
+            qi |= UNCALIBRATED_RANGE
+        if not np.isnan(t_ref[s, rr]):
+            tt = temp[i]
+            if not (tt >= lo_t and tt <= hi_t):  # NaN too
+                qi |= TEMPERATURE_BAD
+    else:
+        ri[i] = 0
+        qi |= INVALID_RANGE
+    q[i] = qi
+
+
 def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
              gain, gslope, tref, ob, obslope, obcnt, mx, oa,
              gcov, obcov, w6, mc6, oa6, quant,
-             nstage, kind, nkeys, t0, key_t, key_q, key_sig, rot0, drot0, sig0,
-             with_sigma, b_m_out, b_o_out, s_m_out, s_o_out):  # pragma: no cover - compiled
+             nstage, kind, nkeys, t0, key_t, key_q, key_sig, rot0, drot0, sig0, noise2,
+             with_sigma, b_m_out, b_o_out, s_m_out, s_o_out, t_m_out, t_o_out,
+             do_flags, r_raw, count_min, count_max, integer, n_ranges, calibrated, lo_t, hi_t,
+             has_prev, prev_r, has_next, next_r):  # pragma: no cover - compiled
     """Fused kernel of the model's chain (see the module docstring): scalar locals, table views and
-    scratch arrays made once per block of samples, nothing allocated per sample."""
+    scratch arrays made once per block of samples, nothing allocated per sample.
+
+    With ``do_flags`` the per-sample flags of :func:`_flag_pass` and the range-switch flags are set
+    here first (``quality`` OR-ed, ``range_index`` and ``rescale`` written), in the same pass."""
     n = counts.shape[0]
     nblk = (n + _BLOCK - 1) // _BLOCK
     for blk in numba.prange(nblk):
@@ -399,6 +457,10 @@ def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
         lo = blk * _BLOCK
         hi = min(n, lo + _BLOCK)
         for i in range(lo, hi):
+            if do_flags:
+                _flag_one(i, counts, r_raw, temp, rescale, set_idx, count_min, count_max, integer, n_ranges,
+                          calibrated, tref, quality, range_index, lo_t, hi_t, has_prev, prev_r, has_next, next_r,
+                          True)
             qi = quality[i]
             if qi & NAN_MASK:
                 for j in range(3):
@@ -406,6 +468,8 @@ def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
                     b_o_out[i, j] = np.nan
                     s_m_out[i, j] = np.nan
                     s_o_out[i, j] = np.nan
+                    t_m_out[i, j] = np.nan
+                    t_o_out[i, j] = np.nan
                 continue
             s = set_idx[i]
             r = range_index[i]
@@ -481,6 +545,9 @@ def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
                 b_o_out[i, 1] = b1
                 b_o_out[i, 2] = b2
             if not with_sigma:
+                for j in range(3):
+                    t_m_out[i, j] = np.nan
+                    t_o_out[i, j] = np.nan
                 continue
             # Σ_u (pairs 00, 11, 22, 01, 02, 12): gain covariance, offset covariance, quantization
             h0, h1, h2 = (g0, g1, g2) if cnt else (1.0, 1.0, 1.0)
@@ -522,10 +589,14 @@ def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
             s_m_out[i, 0] = math.sqrt(cb0)
             s_m_out[i, 1] = math.sqrt(cb1)
             s_m_out[i, 2] = math.sqrt(cb2)
+            nz = noise2[s]  # the total sigma adds the sensor noise in quadrature
+            t_m_out[i, 0] = math.sqrt(cb0 + nz)
+            t_m_out[i, 1] = math.sqrt(cb1 + nz)
+            t_m_out[i, 2] = math.sqrt(cb2 + nz)
             if not has_rot:
-                s_o_out[i, 0] = s_m_out[i, 0]
-                s_o_out[i, 1] = s_m_out[i, 1]
-                s_o_out[i, 2] = s_m_out[i, 2]
+                for j in range(3):
+                    s_o_out[i, j] = s_m_out[i, j]
+                    t_o_out[i, j] = t_m_out[i, j]
                 continue
             for p in range(3):
                 if p == 0:
@@ -545,6 +616,7 @@ def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
                             dd = drs[a, p, 0] * b0 + drs[a, p, 1] * b1 + drs[a, p, 2] * b2
                         v += sa * sa * dd * dd
                 s_o_out[i, p] = math.sqrt(v)
+                t_o_out[i, p] = math.sqrt(v + nz)
 
 
 _correct_serial = numba.njit(cache=True, nogil=True, fastmath=_FASTMATH)(_correct)
@@ -552,8 +624,8 @@ _correct_parallel = numba.njit(parallel=True, cache=True, nogil=True, fastmath=_
 
 
 def correct_kernel(counts: np.ndarray, rescale: np.ndarray, range_index: np.ndarray, temp: np.ndarray,
-                   t_out: np.ndarray, quality: np.ndarray, set_idx: np.ndarray, tables: Tables, with_sigma: bool = True
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                   t_out: np.ndarray, quality: np.ndarray, set_idx: np.ndarray, tables: Tables, with_sigma: bool = True,
+                   total: bool = False) -> tuple[np.ndarray, ...]:
     """Run the fused numba kernel on one chunk.
 
     Parameters
@@ -563,22 +635,62 @@ def correct_kernel(counts: np.ndarray, rescale: np.ndarray, range_index: np.ndar
     range_index, set_idx : (N,) int64 (valid indices)
     t_out : (N,) int64 shifted times, ns since 1970
     quality : (N,) uint16
+    total : bool
+        Also return the total sigmas (the calibration sigma and the sensor's noise level in quadrature).
 
     Returns
     -------
     b_sensor, b_out, sigma_sensor, sigma_out : (N, 3) nT
+        (NaN rows where ``quality`` has a NaN bit; NaN sigmas without ``with_sigma``.)
+    sigma_total_sensor, sigma_total_out : (N, 3) nT, only with ``total``
     """
+    outs = _run_kernel(counts, rescale, range_index, temp, t_out, quality, set_idx, tables, with_sigma,
+                       counts.shape[0] >= PARALLEL_MIN)
+    return outs if total else outs[:4]
+
+
+def _run_kernel(counts: np.ndarray, rescale: np.ndarray, range_index: np.ndarray, temp: np.ndarray,
+                t_out: np.ndarray, quality: np.ndarray, set_idx: np.ndarray, tables: Tables, with_sigma: bool,
+                parallel: bool, flags: tuple[np.ndarray, float | None, float | None] | None = None
+                ) -> tuple[np.ndarray, ...]:
+    """Call the kernel (six (N, 3) outputs).  ``flags = (raw ranges (N,) float64, previous range, next
+    range)``: the kernel also sets the per-sample flags (``quality`` OR-ed in place, ``range_index``
+    (N,) int64 and ``rescale`` written in place); without it ``range_index`` must hold valid ranges."""
     t = tables
     n = counts.shape[0]
     outs = (np.empty((n, 3)), np.empty((n, 3)), *((np.empty((n, 3)), np.empty((n, 3))) if with_sigma else
-                                                  (np.full((n, 3), np.nan), np.full((n, 3), np.nan))))
-    fn = _correct_parallel if n >= PARALLEL_MIN else _correct_serial
+                                                  (np.full((n, 3), np.nan), np.full((n, 3), np.nan))),
+            np.empty((n, 3)), np.empty((n, 3)))
+    r_raw, prev_r, next_r = flags if flags is not None else (_NO_RANGES, None, None)
+    fn = _correct_parallel if parallel else _correct_serial
     fn(counts, rescale, range_index, temp, t_out, quality, set_idx,
        t.gain, t.gain_slope, t.t_ref, t.offset_before, t.offset_before_slope, t.offset_counts, t.matrix,
        t.offset_after, t.gain_cov, t.offset_before_cov, t.w6, t.mc6, t.oa6, t.quantization,
        t.n_stages, t.kind, t.n_keys, t.t0, t.key_t, t.key_q, t.key_sig, t.rot0, t.drot0, t.sig0,
-       bool(with_sigma), *outs)
+       np.ascontiguousarray(t.noise, np.float64) ** 2, bool(with_sigma), *outs,
+       flags is not None, r_raw, t.count_min, t.count_max, t.integer_counts, t.n_ranges, t.calibrated,
+       *TEMPERATURE_LIMITS_C, prev_r is not None, float(prev_r if prev_r is not None else np.nan),
+       next_r is not None, float(next_r if next_r is not None else np.nan))
     return outs
+
+
+_NO_RANGES = np.zeros(0)
+
+
+def warm_kernels(tables: Tables, with_sigma: bool = True, parallel: bool = True) -> None:
+    """Load the compiled kernel :func:`calibrate_arrays` will call (numba's cache; compiled on a miss).
+
+    Runs the fused kernel once on one dummy sample with the argument types of the real calls.  The
+    first call of a numba function in a process costs about 0.4 s (numba's target set-up and the cache
+    load, mostly holding the GIL); :func:`fluxcal.pipeline.apply_file` runs this on a thread while its
+    own thread reads the first chunk (pyarrow's CSV parsing and file reads release the GIL), so the
+    two overlap.  ``parallel``: the multi-threaded kernel (chunks of at least ``PARALLEL_MIN`` samples)
+    or the serial one.
+    """
+    one_i = np.zeros(1, np.int64)
+    q = np.full(1, NAN_MASK, np.uint16)  # the sample is skipped: only the types matter
+    _run_kernel(np.zeros((1, 3)), np.ones(1), one_i, np.zeros(1), one_i, q, one_i, tables, with_sigma, parallel,
+                (np.zeros(1), None, None))
 
 
 def correct_numpy(counts: np.ndarray, rescale: np.ndarray, range_index: np.ndarray, temp: np.ndarray, t_in: np.ndarray,
@@ -616,6 +728,9 @@ def select_sets(sets: Sequence[Any], t_ns: np.ndarray) -> tuple[np.ndarray, np.n
     outside : ndarray, shape (N,), bool
     """
     t = np.asarray(t_ns, np.int64)
+    if t.size and len(sets) and bool(sets[-1].covers(np.array([t.min(), t.max()], np.int64)).all()):
+        # the usual chunk: the highest-priority set covers both ends, so (one interval) all of it
+        return np.full(t.shape, len(sets) - 1, np.int64), np.zeros(t.shape, bool)
     idx = np.full(t.shape, -1, np.int64)
     for k, s in enumerate(sets):
         idx[s.covers(t)] = k
@@ -631,44 +746,24 @@ def select_sets(sets: Sequence[Any], t_ns: np.ndarray) -> tuple[np.ndarray, np.n
 @numba.njit(cache=True, nogil=True)
 def _flag_pass(c, r, temp, kk, set_idx, count_min, count_max, integer, n_ranges, calibrated, t_ref, q, ri,
                lo_t, hi_t):  # pragma: no cover - compiled
-    """One pass of the per-sample flags (counts, rescale, range, temperature); fills ``q`` and ``ri``."""
+    """One pass of the per-sample flags (counts, rescale, range, temperature); fills ``q`` and ``ri``
+    (the numpy engine's pass: RANGE_SWITCH is left to :func:`~fluxcal.pipeline.quality.range_switch_flags`)."""
     for i in range(c.shape[0]):
-        s = set_idx[i]
-        lo, hi = count_min[s], count_max[s]
-        fill = bad = sat = False
-        for j in range(3):
-            x = c[i, j]
-            if np.isnan(x):
-                fill = True
-            elif x < lo or x > hi or (integer[s] and x != math.floor(x)):
-                bad = True
-            elif x == lo or x == hi:
-                sat = True
-        k = kk[i]
-        if not np.isfinite(k):
-            bad = True
-            kk[i] = 1.0
-        qi = q[i]
-        if fill:
-            qi |= FILL
-        if bad:
-            qi |= INVALID_DIGITS
-        if sat:
-            qi |= SATURATED
-        x = r[i]
-        if np.isfinite(x) and x >= 0.0 and x <= n_ranges[s] - 1 and x == math.floor(x):
-            rr = int(x)
-            ri[i] = rr
-            if not calibrated[s, rr]:
-                qi |= UNCALIBRATED_RANGE
-            if not np.isnan(t_ref[s, rr]):
-                tt = temp[i]
-                if not (tt >= lo_t and tt <= hi_t):  # NaN too
-                    qi |= TEMPERATURE_BAD
-        else:
-            ri[i] = 0
-            qi |= INVALID_RANGE
-        q[i] = qi
+        _flag_one(i, c, r, temp, kk, set_idx, count_min, count_max, integer, n_ranges, calibrated, t_ref, q, ri,
+                  lo_t, hi_t, False, 0.0, False, 0.0, False)
+
+
+def _flag_restricted(tables: Tables, set_idx: np.ndarray, t_out: np.ndarray, q: np.ndarray) -> None:
+    """OUTSIDE_VALIDITY where a rotation stage with its own validity does not cover the (shifted) time
+    (not a NaN bit: the chain still runs there)."""
+    for k, sens in enumerate(tables.sensors):
+        for st in sens.rotations:
+            if st.restricted:
+                m = set_idx == k
+                if m.any():
+                    sub = np.zeros(q.shape[0], bool)
+                    sub[m] = st.outside(t_out[m])
+                    q[sub] |= OUTSIDE_VALIDITY
 
 
 def calibrate_arrays(t_ns: np.ndarray, range_index: np.ndarray, digits: np.ndarray, temp: np.ndarray | None = None,
@@ -686,36 +781,34 @@ def calibrate_arrays(t_ns: np.ndarray, range_index: np.ndarray, digits: np.ndarr
     q = np.zeros(n, np.uint16) if quality is None else np.asarray(quality, np.uint16).copy()
     set_idx, outside = select_sets(cals, t_in)
     q[outside] |= OUTSIDE_VALIDITY
-    t_out = t_in + tables.time_shift_ns[set_idx]
+    if n and set_idx[0] == set_idx[-1] and not outside.any() and (set_idx == set_idx[0]).all():
+        t_out = t_in + tables.time_shift_ns[set_idx[0]]  # one set: one shift
+    else:
+        t_out = t_in + tables.time_shift_ns[set_idx]
     kk = np.ones(n) if rescale is None else np.broadcast_to(np.asarray(rescale, np.float64), (n,)).copy()
     temp_arr = np.full(n, np.nan) if temp is None else np.ascontiguousarray(temp, np.float64).reshape(-1)
     ri = np.empty(n, np.int64)
-    _flag_pass(np.ascontiguousarray(c), np.ascontiguousarray(r), temp_arr, kk, set_idx, tables.count_min,
-               tables.count_max, tables.integer_counts, tables.n_ranges, tables.calibrated, tables.t_ref, q, ri,
-               *TEMPERATURE_LIMITS_C)
-    if n:
-        q |= range_switch_flags(r, prev_range, next_range)
-    for k, sens in enumerate(tables.sensors):
-        for st in sens.rotations:
-            if st.restricted:
-                m = set_idx == k
-                if m.any():
-                    sub = np.zeros(n, bool)
-                    sub[m] = st.outside(t_out[m])
-                    q[sub] |= OUTSIDE_VALIDITY
-    dig = np.ascontiguousarray(c)  # rows with a NaN bit are skipped by both engines
-    if engine == "numpy" or tables.numpy_only:
-        bm, bo, sm, so = correct_numpy(dig, kk, ri, temp_arr, t_in, q, set_idx, tables, with_sigma)
-    elif engine == "numba":
-        bm, bo, sm, so = correct_kernel(dig, kk, ri, temp_arr, t_out, q, set_idx, tables, with_sigma)
-    else:
+    if engine not in ("numba", "numpy"):
         from fluxcal.errors import InputError
 
         raise InputError("engine", None, "'numba' or 'numpy'", repr(engine))
-    noise = tables.noise[set_idx][:, None]
+    dig = np.ascontiguousarray(c)  # rows with a NaN bit are skipped by both engines
+    r = np.ascontiguousarray(r)
+    if engine == "numba" and not tables.numpy_only:  # flags and chain in one pass of the fused kernel
+        bm, bo, sm, so, tm, to = _run_kernel(dig, kk, ri, temp_arr, t_out, q, set_idx, tables, with_sigma,
+                                             n >= PARALLEL_MIN, (r, prev_range, next_range))
+        _flag_restricted(tables, set_idx, t_out, q)
+    else:
+        _flag_pass(dig, r, temp_arr, kk, set_idx, tables.count_min, tables.count_max, tables.integer_counts,
+                   tables.n_ranges, tables.calibrated, tables.t_ref, q, ri, *TEMPERATURE_LIMITS_C)
+        if n:
+            q |= range_switch_flags(r, prev_range, next_range)
+        _flag_restricted(tables, set_idx, t_out, q)
+        bm, bo, sm, so = correct_numpy(dig, kk, ri, temp_arr, t_in, q, set_idx, tables, with_sigma)
+        noise = tables.noise[set_idx][:, None]
+        tm, to = np.sqrt(sm * sm + noise * noise), np.sqrt(so * so + noise * noise)
     return {"time_ns": t_out, "b_sensor": bm, "b_sc": bo, "sigma_sensor": sm, "sigma_sc": so,
-            "sigma_total_sensor": np.sqrt(sm * sm + noise * noise), "sigma_total_sc": np.sqrt(so * so + noise * noise),
-            "quality": q, "set_index": set_idx, "range": r}
+            "sigma_total_sensor": tm, "sigma_total_sc": to, "quality": q, "set_index": set_idx, "range": r}
 
 
 def to_dataset(out: dict[str, np.ndarray], tables: Tables) -> Any:

@@ -16,6 +16,7 @@ import os
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -79,6 +80,8 @@ def iter_calibrated(chunks: Iterator[L0Chunk], sets: list[CalibrationSet], with_
     optional ``rescale`` attribute (N,) is the per-sample count factor.
     """
     tables = make_tables(sets, sensor)
+    if engine == "numba" and not tables.numpy_only:
+        _warm_behind(tables, with_sigma)  # the kernels load while the first chunks are read
     for ch, prev_r, next_r in _with_neighbours(chunks):
         q = None
         if digit_min is not None or digit_max is not None:
@@ -88,6 +91,22 @@ def iter_calibrated(chunks: Iterator[L0Chunk], sets: list[CalibrationSet], with_
                                engine, getattr(ch, "rescale", None), sensor, prev_r, next_r)
         out["range"] = ch.range
         yield out
+
+
+def _warm_behind(tables: Any, with_sigma: bool) -> None:
+    """Start :func:`~fluxcal.pipeline.chain.warm_kernels` on a daemon thread (errors there are left to
+    the real call, which raises them; numba's compiler lock makes that call wait for the load)."""
+    import threading
+
+    from fluxcal.pipeline.chain import warm_kernels
+
+    def work() -> None:
+        try:
+            warm_kernels(tables, with_sigma, parallel=True)
+        except Exception:  # the first real call reports it
+            pass
+
+    threading.Thread(target=work, name="fluxcal-warm-kernels", daemon=True).start()
 
 
 def calibrate_l0(l0: str | os.PathLike[str], sets: list[CalibrationSet], chunk_size: int = DEFAULT_CHUNK,
@@ -133,8 +152,7 @@ def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: li
         bar = tqdm(total=estimate_records(l0), unit="rec", unit_scale=True, desc=l0.name, leave=False)
     try:
         with open_writer(out, meta) as w:
-            for part in iter_calibrated(iter_l0(l0, chunk_size), sets, with_sigma, engine):
-                w.write(part)
+            for part in write_behind(w, iter_calibrated(iter_l0(l0, chunk_size), sets, with_sigma, engine)):
                 q = part["quality"]
                 n += len(q)
                 flagged += int(np.count_nonzero(q))
@@ -154,6 +172,62 @@ def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: li
     return RunSummary(str(l0), str(out), n, flagged, counts)
 
 
+def write_behind(writer: Any, parts: Iterator[dict[str, np.ndarray]], depth: int = 2
+                 ) -> Iterator[dict[str, np.ndarray]]:
+    """Write ``parts`` with ``writer`` on a second thread while the caller's thread makes the next ones.
+
+    Yields each part once it is queued for writing (in order; at most ``depth`` parts wait, so
+    memory stays bounded by ``depth + 2`` chunks).  The writer thread calls ``writer.write(part)``,
+    or, for a writer with ``prepare``/``write_prepared`` (the CDF writer), ``write_prepared`` of what
+    ``prepare`` made in the caller's thread (the conversions then run beside the previous chunk's
+    file writes).  File writes and numpy's loops release the GIL, and so does the numba kernel, so
+    writing overlaps reading and calibrating.  The output
+    is byte-identical to writing in the caller's thread.
+
+    Raises
+    ------
+    Exception
+        The first error of the writer thread (e.g. ``OSError`` on a full disk), raised in the
+        caller's thread at the next part or at the end; nothing more is written after it.  An
+        exception in the caller's thread (including ``KeyboardInterrupt``) stops the writer after
+        the parts already queued, before it propagates.
+    """
+    import queue
+    import threading
+
+    q: queue.Queue[dict[str, np.ndarray] | None] = queue.Queue(maxsize=max(1, depth))
+    failed: list[BaseException] = []
+    prepare, write = getattr(writer, "prepare", None), getattr(writer, "write_prepared", None)
+    if prepare is None or write is None:
+        prepare, write = None, writer.write
+
+    def work() -> None:
+        while True:
+            item = q.get()
+            if item is None:
+                return
+            if failed:
+                continue  # drain: the producer must never block on a dead writer
+            try:
+                write(item)
+            except BaseException as exc:  # handed to the caller's thread
+                failed.append(exc)
+
+    th = threading.Thread(target=work, name="fluxcal-write-behind", daemon=True)
+    th.start()
+    try:
+        for part in parts:
+            if failed:
+                break
+            q.put(part if prepare is None else prepare(part))
+            yield part
+    finally:
+        q.put(None)
+        th.join()
+    if failed:
+        raise failed[0]
+
+
 def _calibration_attributes(sets: list[CalibrationSet]) -> dict[str, str]:
     """Extra L1 global attributes from the calibrations' provenance (HG, additive): the store's layering
     (``l1_attributes``, :meth:`fluxcal.store.layers.Layering.attributes`) and any range whose offsets fell
@@ -171,6 +245,9 @@ def _calibration_attributes(sets: list[CalibrationSet]) -> dict[str, str]:
 
 def _task(l0: str, out: str, sets: list[CalibrationSet], chunk_size: int, with_sigma: bool,
           kernel_threads: int | None = 1) -> dict[str, object]:
+    from fluxcal.pipeline._memory import keep_freed_memory
+
+    keep_freed_memory()
     if kernel_threads:  # one file per worker process: no nested numba threads (no oversubscription)
         import numba
 

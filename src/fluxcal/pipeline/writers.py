@@ -387,14 +387,19 @@ class CDFWriter(L1Writer):
         self._max_chunk = 1
 
     def write(self, chunk):
+        self.write_prepared(self.prepare(chunk))
+
+    def prepare(self, chunk: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """The record blocks of one chunk as written (TT2000 times, fill values, the file's types).
+
+        Pure (no state changes): :func:`fluxcal.pipeline.run.write_behind` calls it in the calibrating
+        thread and :meth:`write_prepared` in its writer thread; :meth:`write` does both.
+        """
         t = np.asarray(chunk["time_ns"], np.int64)
         n = int(t.shape[0])
         if n == 0:
-            return
+            return {}
         tt = datetime64_to_tt2000(t.astype("datetime64[ns]"))
-        lo, hi = int(tt.min()), int(tt.max())
-        self._tmin = lo if self._tmin is None else min(self._tmin, lo)
-        self._tmax = hi if self._tmax is None else max(self._tmax, hi)
         r = np.asarray(chunk["range"], np.float64)
         ok = np.isfinite(r) & (np.abs(r) < 127)
         data = {"epoch": tt, "quality": np.asarray(chunk["quality"]),
@@ -403,12 +408,26 @@ class CDFWriter(L1Writer):
         for k in ("b_sensor", "b_sc", "sigma_sensor", "sigma_sc", *TOTAL_SIGMA_KEYS):
             a = _total_sigma(chunk, k, n) if k in TOTAL_SIGMA_KEYS else np.asarray(chunk[k], np.float64)
             data[k] = np.where(np.isfinite(a), a, FILL_F8)
-        first, last = self.n, self.n + n - 1
         for k, _name, dt, nval in self._VARS:
             a = np.ascontiguousarray(data[k], dtype=dt)
             if a.size != n * nval:
                 raise ValueError(f"chunk variable {k!r} has {a.size} values, expected {n * nval}")
-            self._blocks[k].append((first, last, append_block(self._fh, memoryview(a).cast("B"), self.compression)))
+            data[k] = a
+        return data
+
+    def write_prepared(self, data: dict[str, np.ndarray]) -> None:
+        """Append the blocks of :meth:`prepare` (one VVR/CVVR per variable) and index them."""
+        if not data:
+            return
+        tt = data["epoch"]
+        n = int(tt.shape[0])
+        lo, hi = int(tt.min()), int(tt.max())
+        self._tmin = lo if self._tmin is None else min(self._tmin, lo)
+        self._tmax = hi if self._tmax is None else max(self._tmax, hi)
+        first, last = self.n, self.n + n - 1
+        for k, *_ in self._VARS:
+            raw = memoryview(data[k]).cast("B")
+            self._blocks[k].append((first, last, append_block(self._fh, raw, self.compression)))
         self._max_chunk = max(self._max_chunk, n)
         self.n += n
 
