@@ -150,3 +150,37 @@ def test_no_spool_and_one_temporary_file_while_writing(tmp_path) -> None:
     assert [p.name.endswith(".part.cdf") for p in tmp_path.iterdir()] == [True]
     w.close()
     assert [p.name for p in tmp_path.iterdir()] == ["x.cdf"]
+
+
+def test_cli_compress_same_values_smaller_file_and_refusals(tmp_path) -> None:
+    """``fluxcal apply --compress LEVEL``: the same records as uncompressed in a smaller file; a level
+    outside 0-9 or a non-CDF output is refused with exit 2 and one line, and no output is left."""
+    import contextlib
+    import io
+
+    from fluxcal.cli.main import main
+    from fluxcal.simulate.telemetry import simulate_telemetry, true_calibration, write_calibration_files, write_l0_cdf
+
+    files = write_calibration_files(tmp_path, true_calibration())
+    l0 = write_l0_cdf(tmp_path / "l0.cdf", simulate_telemetry(20_000, seed=4))
+    cal = ["--ground", files["ground"], "--offsets", files["offsets"], "--alignment", files["alignment"],
+           "--no-progress"]
+
+    def run(*extra):
+        err = io.StringIO()
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+            code = main([str(a) for a in ("apply", l0, *cal, *extra)])
+        return code, err.getvalue().strip()
+
+    assert run("--out", tmp_path / "plain.cdf")[0] == 0
+    assert run("--out", tmp_path / "gz.cdf", "--compress", "6")[0] == 0
+    assert (tmp_path / "gz.cdf").stat().st_size < 0.9 * (tmp_path / "plain.cdf").stat().st_size
+    a, b = cdflib.CDF(str(tmp_path / "plain.cdf")), cdflib.CDF(str(tmp_path / "gz.cdf"))
+    assert b.varinq("B_sc").Compress == 6
+    for v in ("Epoch", "B_sensor", "B_sc", "B_sc_sigma", "B_sc_sigma_total", "quality", "range", "calibration_set"):
+        np.testing.assert_array_equal(a.varget(v), b.varget(v), err_msg=v)
+    for extra, msg in ((("--out", tmp_path / "x.cdf", "--compress", "12"), "gzip level 0-9"),
+                       (("--out", tmp_path / "x.csv", "--compress", "3"), "a CDF output")):
+        code, err = run(*extra)
+        assert code == 2 and msg in err and len(err.splitlines()) == 1
+        assert not Path(extra[1]).exists()

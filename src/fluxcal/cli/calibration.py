@@ -34,6 +34,21 @@ def _show(args: argparse.Namespace) -> int:
     return 0
 
 
+def compression_level(args: argparse.Namespace, out_format: str | None = None) -> int:
+    """``--compress LEVEL`` (gzip 0-9 of a CDF output's records), refused for a non-CDF output (never
+    silently ignored)."""
+    level = getattr(args, "compress", None)
+    if level is None:
+        return 0
+    if not 0 <= level <= 9:
+        raise InputError("--compress", None, "a gzip level 0-9", repr(level))
+    fmt = out_format or Path(args.out).suffix.lower().lstrip(".")
+    if fmt != "cdf":
+        raise InputError("--compress", None, "a CDF output (.cdf) to compress", f"a .{fmt} output",
+                         "drop --compress, or write a .cdf")
+    return int(level)
+
+
 def apply_with_calibration(args: argparse.Namespace) -> int:
     """``fluxcal apply L1A.cdf --calibration CAL --out L1B.(csv|cdf|nc)`` (contract section 7); a fluxcal L0
     (CSV/CDF, not an IMAP product) with a CAL.json goes to :func:`_apply_model_file` (any instrument)."""
@@ -71,7 +86,8 @@ def apply_with_calibration(args: argparse.Namespace) -> int:
     from fluxcal.cli._progress import wanted
 
     summary = apply_imap_file(l1a, args.out, cal, chunk_size=args.chunk_size, instrument=args.instrument or "imap-mag",
-                              with_sigma=not args.no_uncertainty, progress=wanted(args))
+                              with_sigma=not args.no_uncertainty, progress=wanted(args),
+                              compression=compression_level(args))
     print(json.dumps(summary.to_dict()))
     return 0
 
@@ -102,7 +118,7 @@ def _apply_model_file(args: argparse.Namespace, l0: Path, cal_path: Path) -> int
                          f"the folder {args.out!r}")
     progress = bool(args.progress) if getattr(args, "progress", None) is not None else sys.stderr.isatty()
     summary = apply_file(l0, args.out, [cal], chunk_size=args.chunk_size, with_sigma=not args.no_uncertainty,
-                         progress=progress)
+                         progress=progress, compression=compression_level(args))
     print(json.dumps(summary.to_dict()))
     return 0
 

@@ -80,11 +80,14 @@ def _apply(args: argparse.Namespace) -> int:
         raise InputError(str(l0), None, "an existing L0 file or folder", "no such file")
     if l0.is_dir():
         _folder_outputs(l0, args)
+    from fluxcal.cli.calibration import compression_level
+
+    level = compression_level(args, args.format if l0.is_dir() else None)
     sets = _sets(args)
     if l0.is_dir():
         res = apply_directory(l0, args.out, sets, out_format=args.format, scheduler=args.scheduler,
                               n_workers=args.workers, chunk_size=args.chunk_size,
-                              with_sigma=not args.no_uncertainty, progress=_progress(args))
+                              with_sigma=not args.no_uncertainty, progress=_progress(args), compression=level)
         summary = {"files": len(res), "records": sum(int(r["records"]) for r in res),
                    "flagged": sum(int(r["flagged"]) for r in res), "outputs": [r["output"] for r in res]}
     else:
@@ -92,7 +95,7 @@ def _apply(args: argparse.Namespace) -> int:
             raise InputError("--out", None, "an output file name (.csv, .cdf or .nc) for one L0 file",
                              f"the folder {args.out!r}")
         summary = apply_file(l0, args.out, sets, chunk_size=args.chunk_size, with_sigma=not args.no_uncertainty,
-                             progress=_progress(args)).to_dict()
+                             progress=_progress(args), compression=level).to_dict()
     print(json.dumps(summary))
     return 0
 
@@ -256,6 +259,8 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--out", required=True, help="L1 output: .csv, .cdf or .nc (a folder for a folder L0)")
     p.add_argument("--chunk-size", type=positive_int, default=1 << 18, help="records per chunk (default 262144)")
     p.add_argument("--no-uncertainty", action="store_true", help="skip the per-vector uncertainty (NaN sigmas)")
+    p.add_argument("--compress", type=int, metavar="LEVEL", default=None,
+                   help="gzip level 1-9 of the L1 CDF's record data (default: uncompressed; CDF output only)")
     p.add_argument("--format", choices=("cdf", "csv", "nc"), default="cdf", help="output format in folder mode")
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler address (default: a local cluster)")
     p.add_argument("--workers", type=positive_int, help="local-cluster workers (default: CPU count)")

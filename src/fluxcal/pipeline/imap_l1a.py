@@ -418,7 +418,7 @@ def load_imap_calibration(calibration, instrument: str = "imap-mag"):
 
 def apply_imap_file(l1a: str | os.PathLike[str], out: str | os.PathLike[str], calibration,
                     chunk_size: int = DEFAULT_CHUNK, instrument: str = "imap-mag", with_sigma: bool = True,
-                    progress: bool = False):
+                    progress: bool = False, compression: int = 0):
     """Calibrate one IMAP MAG L1A CDF into an L1 file (``.csv``, ``.cdf`` or ``.nc``), atomically.
 
     Parameters
@@ -467,7 +467,7 @@ def apply_imap_file(l1a: str | os.PathLike[str], out: str | os.PathLike[str], ca
     n = flagged = 0
     bar = tqdm(total=info.records, unit="rec", unit_scale=True, desc=l1a.name, disable=not progress)
     try:
-        with bar, open_writer(out, meta) as w:
+        with bar, open_writer(out, meta, compression) as w:
             from fluxcal.pipeline.run import _with_neighbours
 
             for ch, prev_r, next_r in _with_neighbours(iter_imap_l1a(l1a, chunk_size, inst)):

@@ -119,8 +119,11 @@ def calibrate_l0(l0: str | os.PathLike[str], sets: list[CalibrationSet], chunk_s
 
 def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: list[CalibrationSet],
                chunk_size: int = DEFAULT_CHUNK, with_sigma: bool = True, engine: str = "numba",
-               progress: bool = False) -> RunSummary:
+               progress: bool = False, compression: int = 0) -> RunSummary:
     """Calibrate one L0 file (CSV or CDF) into one L1 file (``.csv``, ``.cdf`` or ``.nc``), atomically.
+
+    Chunks are read and calibrated on this thread and written on a second one
+    (:func:`write_behind`); ``compression`` is the gzip level 0-9 of a CDF output's record data.
 
     Raises
     ------
@@ -151,7 +154,7 @@ def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: li
         # a total (exact for CDF, estimated from the size for CSV) gives the bar its rate and ETA
         bar = tqdm(total=estimate_records(l0), unit="rec", unit_scale=True, desc=l0.name, leave=False)
     try:
-        with open_writer(out, meta) as w:
+        with open_writer(out, meta, compression) as w:
             for part in write_behind(w, iter_calibrated(iter_l0(l0, chunk_size), sets, with_sigma, engine)):
                 q = part["quality"]
                 n += len(q)
@@ -244,7 +247,7 @@ def _calibration_attributes(sets: list[CalibrationSet]) -> dict[str, str]:
 
 
 def _task(l0: str, out: str, sets: list[CalibrationSet], chunk_size: int, with_sigma: bool,
-          kernel_threads: int | None = 1) -> dict[str, object]:
+          kernel_threads: int | None = 1, compression: int = 0) -> dict[str, object]:
     from fluxcal.pipeline._memory import keep_freed_memory
 
     keep_freed_memory()
@@ -262,7 +265,7 @@ def _task(l0: str, out: str, sets: list[CalibrationSet], chunk_size: int, with_s
 
     try:
         with guard.collect() as pending:  # written, not published: the command publishes all files together
-            summary = apply_file(l0, out, sets, chunk_size, with_sigma).to_dict()
+            summary = apply_file(l0, out, sets, chunk_size, with_sigma, compression=compression).to_dict()
         return {"ok": True, **summary, "pending": pending}
     except InputError as exc:
         return {"ok": False, "input": l0, "error": str(exc)}
@@ -298,7 +301,7 @@ def _local_plan(files: list[Path], n_workers: int | None) -> tuple[int, str]:
 def apply_directory(folder: str | os.PathLike[str], out_dir: str | os.PathLike[str], sets: list[CalibrationSet],
                     out_format: str = "cdf", scheduler: str | None = None, n_workers: int | None = None,
                     chunk_size: int = DEFAULT_CHUNK, with_sigma: bool = True, progress: bool = True,
-                    client=None) -> list[dict[str, object]]:
+                    client=None, compression: int = 0) -> list[dict[str, object]]:
     """Calibrate every L0 file of ``folder`` into ``out_dir/<stem>_l1.<out_format>``, on dask.distributed.
 
     Without ``scheduler``/``client`` a ``LocalCluster`` (one single-threaded process per core)
@@ -352,12 +355,12 @@ def apply_directory(folder: str | os.PathLike[str], out_dir: str | os.PathLike[s
             print(f"fluxcal: apply: {len(files)} file(s) calibrated in this process, not on a local dask cluster "
                   f"({why}; --workers N forces one, --scheduler ADDRESS uses a running cluster)", file=sys.stderr)
             for f, o in zip(files, outs):
-                r = _task(str(f), o, sets, chunk_size, with_sigma, kernel_threads=None)
+                r = _task(str(f), o, sets, chunk_size, with_sigma, kernel_threads=None, compression=compression)
                 results[str(r["input"])] = r
                 if bar is not None:
                     bar.update(1)
         else:
-            _run_dask(files, outs, sets, chunk_size, with_sigma, scheduler, nw, client, results, bar)
+            _run_dask(files, outs, sets, chunk_size, with_sigma, scheduler, nw, client, results, bar, compression)
     except BaseException:  # interrupted or failed: the finished files' temporaries go too
         from fluxcal.io import guard
 
@@ -379,7 +382,8 @@ def apply_directory(folder: str | os.PathLike[str], out_dir: str | os.PathLike[s
 
 
 def _run_dask(files: list[Path], outs: list[str], sets: list[CalibrationSet], chunk_size: int, with_sigma: bool,
-              scheduler: str | None, n_workers: int, client, results: dict[str, dict[str, object]], bar) -> None:
+              scheduler: str | None, n_workers: int, client, results: dict[str, dict[str, object]], bar,
+              compression: int = 0) -> None:
     """Run :func:`_task` for every file on dask; a cluster and client made here are closed before returning."""
     import contextlib
 
@@ -399,7 +403,7 @@ def _run_dask(files: list[Path], outs: list[str], sets: list[CalibrationSet], ch
                                                            processes=True, dashboard_address=None))
                 client = stack.enter_context(Client(cluster))
         sets_f = client.scatter(sets, broadcast=True, hash=False)
-        futs = [client.submit(_task, str(f), o, sets_f, chunk_size, with_sigma, pure=False)
+        futs = [client.submit(_task, str(f), o, sets_f, chunk_size, with_sigma, 1, compression, pure=False)
                 for f, o in zip(files, outs)]
         try:
             for fut in as_completed(futs):
