@@ -173,25 +173,31 @@ class CSVWriter(L1Writer):
 
     def write(self, chunk):
         t = np.datetime_as_string(np.asarray(chunk["time_ns"], np.int64).astype("datetime64[ns]"), unit="ns")
-        cols = [np.char.add(t, "Z")]
+        n = len(t)
         bfmt = str(self.meta.get("csv_b_format", "%.6f"))  # (HA2, additive) "repr": exact round trip (IMAP)
+        bspec = "%r" if bfmt == "repr" else bfmt
+        cols: list[list[Any]] = [t.tolist()]
+        specs = ["%sZ"]
         for key in ("b_sensor", "b_sc"):
-            cols += [_fmt(chunk[key][:, j], bfmt) for j in range(3)]
-        cols.append(np.asarray(chunk["quality"]).astype(np.int64).astype(str))
+            cols += [_finite_or_nan(chunk[key][:, j]) for j in range(3)]
+            specs += [bspec] * 3
+        cols.append(np.asarray(chunk["quality"]).astype(np.int64).tolist())
+        specs.append("%d")
         for key in ("sigma_sensor", "sigma_sc"):
-            cols += [_fmt(chunk[key][:, j], "%.4g") for j in range(3)]
+            cols += [_finite_or_nan(chunk[key][:, j]) for j in range(3)]
+            specs += ["%.4g"] * 3
         r = np.asarray(chunk["range"], np.float64)
         ok = np.isfinite(r) & (np.abs(r) < 1e9)  # an absurd range value is written empty, not cast
-        cols.append(np.where(ok, np.where(ok, r, 0.0).astype(np.int64).astype(str), ""))
+        cols.append(np.where(ok, np.where(ok, r, 0.0).astype(np.int64).astype(str), "").tolist())
+        specs.append("%s")
         for key in TOTAL_SIGMA_KEYS:
-            a = _total_sigma(chunk, key, len(t))
-            cols += [_fmt(a[:, j], "%.4g") for j in range(3)]
-        lines = cols[0].astype(object)
-        for c in cols[1:]:
-            lines = lines + "," + c.astype(object)
-        self._fh.write("\n".join(lines.tolist()))
-        self._fh.write("\n")
-        self.n += len(t)
+            a = _total_sigma(chunk, key, n)
+            cols += [_finite_or_nan(a[:, j]) for j in range(3)]
+            specs += ["%.4g"] * 3
+        # one %-format per row (Python's float formatting, as np.char.mod did per value: the same bytes)
+        row = ",".join(specs)
+        self._fh.write("".join([row % values + "\n" for values in zip(*cols)]))
+        self.n += n
 
     def _finish(self):
         self._fh.close()
@@ -208,15 +214,10 @@ def _total_sigma(chunk: Any, key: str, n: int) -> np.ndarray:
     return np.full((n, 3), np.nan) if a is None else np.asarray(a, np.float64)
 
 
-def _fmt(x: np.ndarray, spec: str = "%.6f") -> np.ndarray:
+def _finite_or_nan(x: np.ndarray) -> list[float]:
+    """Python floats of ``x``, every non-finite value NaN (written ``nan``)."""
     x = np.asarray(x, np.float64)
-    if not np.isfinite(x).any():  # e.g. IMAP's *_sc columns: no spacecraft frame
-        return np.full(x.shape, "nan")
-    if spec == "repr":  # the shortest text that reads back to the same float64 (Python's repr)
-        out = np.array([repr(v) for v in np.nan_to_num(x).tolist()], dtype=object).astype(str)
-    else:
-        out = np.char.mod(spec, np.nan_to_num(x))
-    return np.where(np.isfinite(x), out, "nan")
+    return np.where(np.isfinite(x), x, np.nan).tolist()
 
 
 class NetCDFWriter(L1Writer):
