@@ -468,11 +468,11 @@ def apply_imap_file(l1a: str | os.PathLike[str], out: str | os.PathLike[str], ca
     bar = tqdm(total=info.records, unit="rec", unit_scale=True, desc=l1a.name, disable=not progress)
     try:
         with bar, open_writer(out, meta, compression) as w:
-            from fluxcal.pipeline.run import _with_neighbours
+            from fluxcal.pipeline.run import _with_neighbours, write_behind
 
-            for ch, prev_r, next_r in _with_neighbours(iter_imap_l1a(l1a, chunk_size, inst)):
-                part = calibrate_imap(ch, cal, inst, prev_range=prev_r, next_range=next_r, with_sigma=with_sigma)
-                w.write(part)
+            parts = (calibrate_imap(ch, cal, inst, prev_range=prev_r, next_range=next_r, with_sigma=with_sigma)
+                     for ch, prev_r, next_r in _with_neighbours(iter_imap_l1a(l1a, chunk_size, inst)))
+            for part in write_behind(w, parts):  # written on a second thread, as in apply_file
                 q = part["quality"]
                 n += len(q)
                 bar.update(len(q))
