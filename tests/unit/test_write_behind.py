@@ -104,3 +104,20 @@ def test_queue_bounds_memory(l0):
     gate.set()
     consumer.join(10)
     assert len(made) == 8
+
+
+def test_input_sha256_computed_beside_the_run(l0, tmp_path):
+    """The input's SHA-256 (hashed on a thread while the run goes on) is the file's, in CDF and NetCDF."""
+    import hashlib
+
+    import cdflib
+    import h5netcdf
+
+    from fluxcal.pipeline import apply_file
+
+    want = hashlib.sha256(l0.read_bytes()).hexdigest()
+    apply_file(l0, tmp_path / "a.cdf", [true_calibration()], chunk_size=1000)
+    assert cdflib.CDF(str(tmp_path / "a.cdf")).globalattsget()["Input_sha256"] == [want]
+    apply_file(l0, tmp_path / "a.nc", [true_calibration()], chunk_size=1000)
+    with h5netcdf.File(tmp_path / "a.nc", "r") as f:
+        assert f.attrs["Input_sha256"] == want

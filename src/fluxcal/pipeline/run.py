@@ -140,7 +140,7 @@ def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: li
     prov = "; ".join(f"set {i}: {s.provenance.get('label', '')} {s.provenance.get('sources', '')}".strip()
                      for i, s in enumerate(sets))
     meta = {"instrument": sets[0].instrument, "output": str(out), "input": l0.name, "provenance": prov,
-            "input_sha256": file_sha256(l0) if l0.is_file() else "",
+            "input_sha256": _Sha256Behind(l0) if l0.is_file() else "",
             "generation_date": generation_date(l0)}  # from the input: a rerun writes the same bytes
     meta["attributes"] = _calibration_attributes(sets)  # (HG) which stored set supplied what; fallbacks
     counts = dict.fromkeys(BITS, 0)
@@ -173,6 +173,31 @@ def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: li
                 bar.refresh()
             bar.close()
     return RunSummary(str(l0), str(out), n, flagged, counts)
+
+
+class _Sha256Behind:
+    """The SHA-256 of a file, computed on a thread (hashlib releases the GIL) while the run goes on;
+    ``str()`` waits for it (the writers call it when they write the global attributes)."""
+
+    def __init__(self, path: Path) -> None:
+        import threading
+
+        self._hex: str | None = None
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._work, args=(path,), name="fluxcal-sha256", daemon=True)
+        self._thread.start()
+
+    def _work(self, path: Path) -> None:
+        try:
+            self._hex = file_sha256(path)
+        except BaseException as exc:  # raised where the value is used
+            self._error = exc
+
+    def __str__(self) -> str:
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return str(self._hex)
 
 
 def write_behind(writer: Any, parts: Iterator[dict[str, np.ndarray]], depth: int = 2
