@@ -19,3 +19,6 @@ if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   fi
   touch "$stamp"
 fi
+# the pipeline kernel compiled ahead of time (apply then starts without numba; seconds, only when
+# the kernel's source changed; a failure leaves the numba JIT kernel in use and says so)
+.venv/bin/python -m fluxcal.pipeline._aot

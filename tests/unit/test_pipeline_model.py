@@ -289,9 +289,10 @@ def test_kernel_equals_reference_for_random_calibrations(seed, unit, temperature
         np.testing.assert_allclose(x[key], y[key], rtol=1e-9, atol=1e-9, err_msg=key)
 
 
-@pytest.mark.parametrize("n", [2000, 60_000])  # serial and multi-threaded kernels
+@pytest.mark.parametrize("engine", ["numba", "compiled"])
+@pytest.mark.parametrize("n", [2000, 60_000])  # serial and multi-threaded kernels; two blocks of the compiled one
 @pytest.mark.parametrize("neighbours", [(None, None), (0.0, 2.0), (float("nan"), 1.0), (1.0, None)])
-def test_fused_flags_equal_the_flag_pass(n, neighbours):
+def test_fused_flags_equal_the_flag_pass(n, neighbours, engine):
     """The flags the fused kernel sets in its own pass equal the separate flag pass and
     ``range_switch_flags`` of the numpy engine, on samples built to hit every flag: NaN, out-of-limit,
     saturated and non-integer counts, non-finite rescale factors, NaN/negative/too-large/fractional and
@@ -317,7 +318,13 @@ def test_fused_flags_equal_the_flag_pass(n, neighbours):
     k = g.choice([1.0, 0.25, 16.0, np.nan, np.inf], n, p=[0.6, 0.2, 0.16, 0.02, 0.02])
     t = T0 + np.arange(n, dtype=np.int64) * 1_000_000
     prev, nxt = neighbours
-    a = calibrate_arrays(t, rng, c, temp, None, [cal], rescale=k, sensor="S1", prev_range=prev, next_range=nxt)
+    from fluxcal.pipeline.chain import _COMPILED_BLOCK
+
+    if n > _COMPILED_BLOCK:  # a range switch exactly at the compiled kernel's block boundary
+        rng[_COMPILED_BLOCK - 3:_COMPILED_BLOCK] = 1.0
+        rng[_COMPILED_BLOCK:_COMPILED_BLOCK + 3] = 2.0
+    a = calibrate_arrays(t, rng, c, temp, None, [cal], rescale=k, sensor="S1", prev_range=prev, next_range=nxt,
+                         engine=engine)
     b = calibrate_arrays(t, rng, c, temp, None, [cal], rescale=k, sensor="S1", prev_range=prev, next_range=nxt,
                          engine="numpy")
     np.testing.assert_array_equal(a["quality"], b["quality"])
@@ -326,3 +333,35 @@ def test_fused_flags_equal_the_flag_pass(n, neighbours):
         assert ((a["quality"] & quality.BITS[bit]) != 0).any(), bit  # every flag is exercised
     for key in KEYS:
         np.testing.assert_allclose(a[key], b[key], rtol=1e-11, atol=1e-9, err_msg=key)
+
+
+def test_compiled_kernel_equals_the_jit_kernel_and_refuses_stale_builds(tmp_path, monkeypatch):
+    """The ahead-of-time build (``python -m fluxcal.pipeline._aot``, run by the set-up) gives the JIT
+    kernel's numbers to rounding on every feature of the model; a record that does not match the
+    sources makes "auto" fall back to the JIT kernel and "compiled" refuse, saying why."""
+    import json
+
+    from fluxcal.errors import InputError
+    from fluxcal.pipeline import _aot
+    from fluxcal.pipeline.chain import resolve_engine
+
+    ok, why = _aot.status()
+    assert ok, why  # scripts/setup-env.sh builds it
+    sets = [general_calibration(), Calibration("test-fgm", {"S1": general_sensor(series=False)},
+                                               valid_from_ns=T0 + 4 * HOUR)]
+    c, rng, t, temp, k = _stream(70_000, seed=2)
+    a = calibrate_arrays(t, rng, c, temp, None, sets, rescale=k, sensor="S1", engine="compiled")
+    b = calibrate_arrays(t, rng, c, temp, None, sets, rescale=k, sensor="S1", engine="numba")
+    np.testing.assert_array_equal(a["quality"], b["quality"])
+    for key in KEYS:
+        np.testing.assert_allclose(a[key], b[key], rtol=1e-13, atol=1e-12, err_msg=key)
+    rec = json.loads(_aot.RECORD.read_text())
+    stale = tmp_path / "stale.json"
+    stale.write_text(json.dumps({**rec, "source_sha256": "0" * 64}))
+    monkeypatch.setattr(_aot, "RECORD", stale)
+    assert _aot.load() is None and "stale" in _aot.status()[1]
+    assert resolve_engine("auto") == "numba"
+    with pytest.raises(InputError, match="stale"):
+        resolve_engine("compiled")
+    monkeypatch.setattr(_aot, "RECORD", tmp_path / "missing.json")
+    assert _aot.load() is None and "missing" in _aot.status()[1]

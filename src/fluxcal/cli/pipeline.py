@@ -95,7 +95,7 @@ def _apply(args: argparse.Namespace) -> int:
             raise InputError("--out", None, "an output file name (.csv, .cdf or .nc) for one L0 file",
                              f"the folder {args.out!r}")
         summary = apply_file(l0, args.out, sets, chunk_size=args.chunk_size, with_sigma=not args.no_uncertainty,
-                             progress=_progress(args), compression=level).to_dict()
+                             progress=_progress(args), compression=level, engine=args.engine).to_dict()
     print(json.dumps(summary))
     return 0
 
@@ -259,6 +259,9 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--out", required=True, help="L1 output: .csv, .cdf or .nc (a folder for a folder L0)")
     p.add_argument("--chunk-size", type=positive_int, default=1 << 18, help="records per chunk (default 262144)")
     p.add_argument("--no-uncertainty", action="store_true", help="skip the per-vector uncertainty (NaN sigmas)")
+    p.add_argument("--engine", choices=("auto", "compiled", "numba", "numpy"), default="auto",
+                   help="the chain's implementation: the ahead-of-time compiled kernel when current, else numba's "
+                        "JIT kernel (auto, the default); one of them; or the model's numpy reference (slow)")
     p.add_argument("--compress", type=int, metavar="LEVEL", default=None,
                    help="gzip level 1-9 of the L1 CDF's record data (default: uncompressed; CDF output only)")
     p.add_argument("--format", choices=("cdf", "csv", "nc"), default="cdf", help="output format in folder mode")

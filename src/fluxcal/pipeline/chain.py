@@ -35,27 +35,19 @@ instead of the fused kernel (used as the reference in the tests).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import numba
 import numpy as np
 
 from fluxcal.calibration.model import Calibration, SensorCalibration
 from fluxcal.pipeline.quality import (
     BITS,
-    FILL,
-    INVALID_DIGITS,
-    INVALID_RANGE,
     NAN_MASK,
     OUTSIDE_VALIDITY,
-    RANGE_SWITCH,
-    SATURATED,
     TEMPERATURE_BAD,
     TEMPERATURE_LIMITS_C,
-    UNCALIBRATED_RANGE,
     range_switch_flags,
 )
 
@@ -264,105 +256,42 @@ def pair_tables(mx: np.ndarray, mcov: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 
 # --------------------------------------------------------------------------- kernel pieces (compiled)
-_FASTMATH = {"contract", "reassoc", "arcp", "nsz"}  # not 'nnan'/'ninf': the NaN checks must stay
-_BLOCK = 1024
 #: the six entries (00, 11, 22, 01, 02, 12) of a symmetric 3x3 matrix
 _PA = (0, 1, 2, 0, 0, 1)
 _PB = (0, 1, 2, 1, 2, 2)
 #: Chunks of at least this many samples run multi-threaded (thread start-up would dominate below).
 PARALLEL_MIN = 50_000
+#: The engines of :func:`calibrate_arrays`: numba's JIT kernel, the ahead-of-time build of the same
+#: kernel (:mod:`fluxcal.pipeline._aot`; serial), "auto" (the build when current, else the JIT
+#: kernel), and the model's plain-numpy reference.
+ENGINES = ("numba", "compiled", "auto", "numpy")
 
 
-@numba.njit(cache=True, nogil=True, fastmath=_FASTMATH, inline="always")
-def _slerp(q0, q1, f, out):  # pragma: no cover - compiled
-    """Shortest-arc slerp of unit quaternions, half angle ``atan2(|q1 − d q0|, d)`` (accurate when tiny)."""
-    d = q0[0] * q1[0] + q0[1] * q1[1] + q0[2] * q1[2] + q0[3] * q1[3]
-    sgn = 1.0
-    if d < 0.0:
-        d = -d
-        sgn = -1.0
-    pp = 0.0
-    for k in range(4):
-        x = sgn * q1[k] - d * q0[k]
-        pp += x * x
-    om = math.atan2(math.sqrt(pp), d)
-    if om < 1e-12:
-        w0 = 1.0 - f
-        w1 = f
-    else:
-        so = math.sin(om)
-        w0 = math.sin((1.0 - f) * om) / so
-        w1 = math.sin(f * om) / so
-    nrm = 0.0
-    for k in range(4):
-        out[k] = w0 * q0[k] + w1 * sgn * q1[k]
-        nrm += out[k] * out[k]
-    nrm = math.sqrt(nrm)
-    for k in range(4):
-        out[k] /= nrm
+def _jit() -> Any:
+    """The numba-compiled pieces (:mod:`fluxcal.pipeline._kernels`; imports numba on first use)."""
+    from fluxcal.pipeline import _kernels
+
+    return _kernels
 
 
-@numba.njit(cache=True, nogil=True, fastmath=_FASTMATH, inline="always")
-def _quat_matrix(q, m):  # pragma: no cover - compiled
-    x, y, z, w = q[0], q[1], q[2], q[3]
-    m[0, 0] = 1.0 - 2.0 * (y * y + z * z)
-    m[0, 1] = 2.0 * (x * y - z * w)
-    m[0, 2] = 2.0 * (x * z + y * w)
-    m[1, 0] = 2.0 * (x * y + z * w)
-    m[1, 1] = 1.0 - 2.0 * (x * x + z * z)
-    m[1, 2] = 2.0 * (y * z - x * w)
-    m[2, 0] = 2.0 * (x * z - y * w)
-    m[2, 1] = 2.0 * (y * z + x * w)
-    m[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+def resolve_engine(engine: str) -> str:
+    """``engine`` with "auto" decided: "compiled" when the ahead-of-time kernel is present and current,
+    else "numba".  An unknown engine, or "compiled" without a current build, is refused."""
+    if engine not in ENGINES:
+        from fluxcal.errors import InputError
 
+        raise InputError("engine", None, "one of " + ", ".join(ENGINES), repr(engine))
+    if engine in ("auto", "compiled"):
+        from fluxcal.pipeline import _aot
 
-@numba.njit(cache=True, nogil=True, fastmath=_FASTMATH, inline="always")
-def _euler_fill(al, be, ga, transposed, m, dm):  # pragma: no cover - compiled
-    """R(α, β, γ) of eq. (12) = R1(γ) R2(β) R3(α) and its analytic ∂/∂(α, β, γ), into ``m`` (3, 3) and
-    ``dm`` (3, 3, 3) (derivative index first); transposed when ``transposed`` (M = Rᵀ)."""
-    ca, sa = math.cos(al), math.sin(al)
-    cb, sb = math.cos(be), math.sin(be)
-    cg, sg = math.cos(ga), math.sin(ga)
-    r00, r01, r02 = cb * ca, cb * sa, -sb
-    r10, r11, r12 = sg * sb * ca - cg * sa, sg * sb * sa + cg * ca, sg * cb
-    r20, r21, r22 = cg * sb * ca + sg * sa, cg * sb * sa - sg * ca, cg * cb
-    # ∂/∂α
-    a00, a01, a02 = -cb * sa, cb * ca, 0.0
-    a10, a11, a12 = -sg * sb * sa - cg * ca, sg * sb * ca - cg * sa, 0.0
-    a20, a21, a22 = -cg * sb * sa + sg * ca, cg * sb * ca + sg * sa, 0.0
-    # ∂/∂β
-    b00, b01, b02 = -sb * ca, -sb * sa, -cb
-    b10, b11, b12 = sg * cb * ca, sg * cb * sa, -sg * sb
-    b20, b21, b22 = cg * cb * ca, cg * cb * sa, -cg * sb
-    # ∂/∂γ
-    g00, g01, g02 = 0.0, 0.0, 0.0
-    g10, g11, g12 = cg * sb * ca + sg * sa, cg * sb * sa - sg * ca, cg * cb
-    g20, g21, g22 = -sg * sb * ca + cg * sa, -sg * sb * sa - cg * ca, -sg * cb
-    vals = ((r00, r01, r02, r10, r11, r12, r20, r21, r22),
-            (a00, a01, a02, a10, a11, a12, a20, a21, a22),
-            (b00, b01, b02, b10, b11, b12, b20, b21, b22),
-            (g00, g01, g02, g10, g11, g12, g20, g21, g22))
-    for t in range(4):
-        v = vals[t]
-        for p in range(3):
-            for q in range(3):
-                x = v[3 * q + p] if transposed else v[3 * p + q]
-                if t == 0:
-                    m[p, q] = x
-                else:
-                    dm[t - 1, p, q] = x
+        if _aot.load() is not None:
+            return "compiled"
+        if engine == "compiled":
+            from fluxcal.errors import InputError
 
-
-@numba.njit(cache=True, nogil=True, fastmath=_FASTMATH)
-def _euler_batch(angles, transposed, m, dm):  # pragma: no cover - compiled
-    for i in range(angles.shape[0]):
-        _euler_fill(angles[i, 0], angles[i, 1], angles[i, 2], transposed, m[i], dm[i])
-
-
-@numba.njit(cache=True, nogil=True, fastmath=_FASTMATH)
-def _slerp_batch(q0, q1, f, out):  # pragma: no cover - compiled
-    for i in range(f.shape[0]):
-        _slerp(q0[i], q1[i], f[i], out[i])
+            raise InputError("engine", None, "a current compiled kernel", _aot.status()[1])
+        return "numba"
+    return engine
 
 
 def euler_kernel(angles: np.ndarray, transposed: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -370,7 +299,7 @@ def euler_kernel(angles: np.ndarray, transposed: bool = False) -> tuple[np.ndarr
     a = np.ascontiguousarray(np.atleast_2d(angles), np.float64)
     m = np.empty((a.shape[0], 3, 3))
     dm = np.empty((a.shape[0], 3, 3, 3))
-    _euler_batch(a, bool(transposed), m, dm)
+    _jit()._euler_batch(a, bool(transposed), m, dm)
     return m, dm
 
 
@@ -378,249 +307,9 @@ def slerp_kernel(q0: np.ndarray, q1: np.ndarray, f: np.ndarray) -> np.ndarray:
     """The kernel's quaternion slerp, exposed for tests: (N, 4), (N, 4), (N,) -> (N, 4)."""
     f = np.ascontiguousarray(np.atleast_1d(f), np.float64)
     out = np.empty((f.size, 4))
-    _slerp_batch(np.ascontiguousarray(q0, np.float64).reshape(-1, 4), np.ascontiguousarray(q1, np.float64).reshape(
-        -1, 4), f, out)
+    _jit()._slerp_batch(np.ascontiguousarray(q0, np.float64).reshape(-1, 4),
+                        np.ascontiguousarray(q1, np.float64).reshape(-1, 4), f, out)
     return out
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _flag_one(i, c, r, temp, kk, set_idx, count_min, count_max, integer, n_ranges, calibrated, t_ref, q, ri, lo_t,
-              hi_t, has_prev, prev_r, has_next, next_r, switch):  # pragma: no cover - compiled
-    """The flags of sample ``i`` (OR-ed into ``q[i]``; ``ri[i]`` the valid range or 0; a non-finite
-    ``kk[i]`` becomes 1): FILL, INVALID_DIGITS, SATURATED at the set's count limits, INVALID_RANGE,
-    UNCALIBRATED_RANGE, TEMPERATURE_BAD, and with ``switch`` RANGE_SWITCH (as
-    :func:`~fluxcal.pipeline.quality.range_switch_flags`: a change, NaN included, to either neighbour;
-    ``prev_r``/``next_r`` are the neighbours across the chunk's ends when ``has_prev``/``has_next``)."""
-    n = c.shape[0]
-    s = set_idx[i]
-    lo, hi = count_min[s], count_max[s]
-    fill = bad = sat = False
-    for j in range(3):
-        x = c[i, j]
-        if np.isnan(x):
-            fill = True
-        elif x < lo or x > hi or (integer[s] and x != math.floor(x)):
-            bad = True
-        elif x == lo or x == hi:
-            sat = True
-    k = kk[i]
-    if not np.isfinite(k):
-        bad = True
-        kk[i] = 1.0
-    qi = q[i]
-    if fill:
-        qi |= FILL
-    if bad:
-        qi |= INVALID_DIGITS
-    if sat:
-        qi |= SATURATED
-    x = r[i]
-    if switch:
-        a = r[i - 1] if i > 0 else (prev_r if has_prev else x)
-        b = r[i + 1] if i < n - 1 else (next_r if has_next else x)
-        if a != x or b != x:  # NaN != NaN: a NaN range counts as a change, as in range_switch_flags
-            qi |= RANGE_SWITCH
-    if np.isfinite(x) and x >= 0.0 and x <= n_ranges[s] - 1 and x == math.floor(x):
-        rr = int(x)
-        ri[i] = rr
-        if not calibrated[s, rr]:
-            qi |= UNCALIBRATED_RANGE
-        if not np.isnan(t_ref[s, rr]):
-            tt = temp[i]
-            if not (tt >= lo_t and tt <= hi_t):  # NaN too
-                qi |= TEMPERATURE_BAD
-    else:
-        ri[i] = 0
-        qi |= INVALID_RANGE
-    q[i] = qi
-
-
-def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
-             gain, gslope, tref, ob, obslope, obcnt, mx, oa,
-             gcov, obcov, w6, mc6, oa6, quant,
-             nstage, kind, nkeys, t0, key_t, key_q, key_sig, rot0, drot0, sig0, noise2,
-             with_sigma, b_m_out, b_o_out, s_m_out, s_o_out, t_m_out, t_o_out,
-             do_flags, r_raw, count_min, count_max, integer, n_ranges, calibrated, lo_t, hi_t,
-             has_prev, prev_r, has_next, next_r):  # pragma: no cover - compiled
-    """Fused kernel of the model's chain (see the module docstring): scalar locals, table views and
-    scratch arrays made once per block of samples, nothing allocated per sample.
-
-    With ``do_flags`` the per-sample flags of :func:`_flag_pass` and the range-switch flags are set
-    here first (``quality`` OR-ed, ``range_index`` and ``rescale`` written), in the same pass."""
-    n = counts.shape[0]
-    nblk = (n + _BLOCK - 1) // _BLOCK
-    for blk in numba.prange(nblk):
-        rq = np.empty((3, 3))
-        rs = np.empty((3, 3))
-        drs = np.zeros((3, 3, 3))
-        qa = np.empty(4)
-        lo = blk * _BLOCK
-        hi = min(n, lo + _BLOCK)
-        for i in range(lo, hi):
-            if do_flags:
-                _flag_one(i, counts, r_raw, temp, rescale, set_idx, count_min, count_max, integer, n_ranges,
-                          calibrated, tref, quality, range_index, lo_t, hi_t, has_prev, prev_r, has_next, next_r,
-                          True)
-            qi = quality[i]
-            if qi & NAN_MASK:
-                for j in range(3):
-                    b_m_out[i, j] = np.nan
-                    b_o_out[i, j] = np.nan
-                    s_m_out[i, j] = np.nan
-                    s_o_out[i, j] = np.nan
-                    t_m_out[i, j] = np.nan
-                    t_o_out[i, j] = np.nan
-                continue
-            s = set_idx[i]
-            r = range_index[i]
-            k = rescale[i]
-            dt = 0.0
-            tr = tref[s, r]
-            if not np.isnan(tr) and not (qi & TEMPERATURE_BAD):
-                dt = temp[i] - tr
-            cnt = obcnt[s, r]
-            f0 = 1.0 + gslope[s, r, 0] * dt
-            f1 = 1.0 + gslope[s, r, 1] * dt
-            f2 = 1.0 + gslope[s, r, 2] * dt
-            g0, g1, g2 = gain[s, r, 0] * f0, gain[s, r, 1] * f1, gain[s, r, 2] * f2
-            o0 = ob[s, r, 0] + obslope[s, r, 0] * dt
-            o1 = ob[s, r, 1] + obslope[s, r, 1] * dt
-            o2 = ob[s, r, 2] + obslope[s, r, 2] * dt
-            c0, c1, c2 = counts[i, 0] * k, counts[i, 1] * k, counts[i, 2] * k
-            if cnt:
-                w0, w1, w2 = c0 - o0, c1 - o1, c2 - o2
-                u0, u1, u2 = g0 * w0, g1 * w1, g2 * w2
-            else:
-                w0, w1, w2 = c0, c1, c2
-                u0, u1, u2 = g0 * c0 - o0, g1 * c1 - o1, g2 * c2 - o2
-            b0 = mx[s, r, 0, 0] * u0 + mx[s, r, 0, 1] * u1 + mx[s, r, 0, 2] * u2 + oa[s, r, 0]
-            b1 = mx[s, r, 1, 0] * u0 + mx[s, r, 1, 1] * u1 + mx[s, r, 1, 2] * u2 + oa[s, r, 1]
-            b2 = mx[s, r, 2, 0] * u0 + mx[s, r, 2, 1] * u1 + mx[s, r, 2, 2] * u2 + oa[s, r, 2]
-            b_m_out[i, 0] = b0
-            b_m_out[i, 1] = b1
-            b_m_out[i, 2] = b2
-            has_rot = nstage[s] > 0
-            fixed = nkeys[s] == 1
-            r00, r01, r02 = rot0[s, 0, 0], rot0[s, 0, 1], rot0[s, 0, 2]
-            r10, r11, r12 = rot0[s, 1, 0], rot0[s, 1, 1], rot0[s, 1, 2]
-            r20, r21, r22 = rot0[s, 2, 0], rot0[s, 2, 1], rot0[s, 2, 2]
-            sa0, sa1, sa2 = sig0[s, 0], sig0[s, 1], sig0[s, 2]
-            if has_rot and not fixed:
-                nk = nkeys[s]
-                tq = float(t_out[i] - t0[s])
-                last = key_t[s, nk - 1]
-                if tq < 0.0:
-                    tq = 0.0
-                elif tq > last:
-                    tq = last
-                j0 = np.searchsorted(key_t[s, :nk], tq, side="right") - 1
-                if j0 < 0:
-                    j0 = 0
-                elif j0 > nk - 2:
-                    j0 = nk - 2
-                f = (tq - key_t[s, j0]) / (key_t[s, j0 + 1] - key_t[s, j0])
-                _slerp(key_q[s, j0], key_q[s, j0 + 1], f, qa)
-                kd = kind[s]
-                if kd == 0:
-                    _quat_matrix(qa, rs)
-                    sa0 = sa1 = sa2 = 0.0
-                else:
-                    sa0 = key_sig[s, j0, 0] + (key_sig[s, j0 + 1, 0] - key_sig[s, j0, 0]) * f
-                    sa1 = key_sig[s, j0, 1] + (key_sig[s, j0 + 1, 1] - key_sig[s, j0, 1]) * f
-                    sa2 = key_sig[s, j0, 2] + (key_sig[s, j0 + 1, 2] - key_sig[s, j0, 2]) * f
-                    _quat_matrix(qa, rq)
-                    x = -rq[0, 2]
-                    x = 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
-                    _euler_fill(math.atan2(rq[0, 1], rq[0, 0]), math.asin(x), math.atan2(rq[1, 2], rq[2, 2]),
-                                kd == 2, rs, drs)
-                r00, r01, r02 = rs[0, 0], rs[0, 1], rs[0, 2]
-                r10, r11, r12 = rs[1, 0], rs[1, 1], rs[1, 2]
-                r20, r21, r22 = rs[2, 0], rs[2, 1], rs[2, 2]
-            if has_rot:
-                b_o_out[i, 0] = r00 * b0 + r01 * b1 + r02 * b2
-                b_o_out[i, 1] = r10 * b0 + r11 * b1 + r12 * b2
-                b_o_out[i, 2] = r20 * b0 + r21 * b1 + r22 * b2
-            else:
-                b_o_out[i, 0] = b0
-                b_o_out[i, 1] = b1
-                b_o_out[i, 2] = b2
-            if not with_sigma:
-                for j in range(3):
-                    t_m_out[i, j] = np.nan
-                    t_o_out[i, j] = np.nan
-                continue
-            # Σ_u (pairs 00, 11, 22, 01, 02, 12): gain covariance, offset covariance, quantization
-            h0, h1, h2 = (g0, g1, g2) if cnt else (1.0, 1.0, 1.0)
-            v0, v1, v2 = w0 * f0, w1 * f1, w2 * f2
-            qk = quant[s, r] * k
-            qk = qk * qk * (1.0 / 12.0)
-            cu0 = v0 * v0 * gcov[s, r, 0, 0] + h0 * h0 * obcov[s, r, 0, 0] + g0 * g0 * qk
-            cu1 = v1 * v1 * gcov[s, r, 1, 1] + h1 * h1 * obcov[s, r, 1, 1] + g1 * g1 * qk
-            cu2 = v2 * v2 * gcov[s, r, 2, 2] + h2 * h2 * obcov[s, r, 2, 2] + g2 * g2 * qk
-            cu3 = v0 * v1 * gcov[s, r, 0, 1] + h0 * h1 * obcov[s, r, 0, 1]
-            cu4 = v0 * v2 * gcov[s, r, 0, 2] + h0 * h2 * obcov[s, r, 0, 2]
-            cu5 = v1 * v2 * gcov[s, r, 1, 2] + h1 * h2 * obcov[s, r, 1, 2]
-            e0, e1, e2, e3, e4, e5 = u0 * u0, u1 * u1, u2 * u2, u0 * u1, u0 * u2, u1 * u2
-            # Σ_B = Mx Σ_u Mxᵀ + J_M Σ_M J_Mᵀ + Σ_oa on the same pairs (coefficients from pair_tables)
-            cb0 = (oa6[s, r, 0] + w6[s, r, 0, 0] * cu0 + w6[s, r, 0, 1] * cu1 + w6[s, r, 0, 2] * cu2
-                   + w6[s, r, 0, 3] * cu3 + w6[s, r, 0, 4] * cu4 + w6[s, r, 0, 5] * cu5 + mc6[s, r, 0, 0] * e0
-                   + mc6[s, r, 0, 1] * e1 + mc6[s, r, 0, 2] * e2 + mc6[s, r, 0, 3] * e3 + mc6[s, r, 0, 4] * e4
-                   + mc6[s, r, 0, 5] * e5)
-            cb1 = (oa6[s, r, 1] + w6[s, r, 1, 0] * cu0 + w6[s, r, 1, 1] * cu1 + w6[s, r, 1, 2] * cu2
-                   + w6[s, r, 1, 3] * cu3 + w6[s, r, 1, 4] * cu4 + w6[s, r, 1, 5] * cu5 + mc6[s, r, 1, 0] * e0
-                   + mc6[s, r, 1, 1] * e1 + mc6[s, r, 1, 2] * e2 + mc6[s, r, 1, 3] * e3 + mc6[s, r, 1, 4] * e4
-                   + mc6[s, r, 1, 5] * e5)
-            cb2 = (oa6[s, r, 2] + w6[s, r, 2, 0] * cu0 + w6[s, r, 2, 1] * cu1 + w6[s, r, 2, 2] * cu2
-                   + w6[s, r, 2, 3] * cu3 + w6[s, r, 2, 4] * cu4 + w6[s, r, 2, 5] * cu5 + mc6[s, r, 2, 0] * e0
-                   + mc6[s, r, 2, 1] * e1 + mc6[s, r, 2, 2] * e2 + mc6[s, r, 2, 3] * e3 + mc6[s, r, 2, 4] * e4
-                   + mc6[s, r, 2, 5] * e5)
-            cb3 = (oa6[s, r, 3] + w6[s, r, 3, 0] * cu0 + w6[s, r, 3, 1] * cu1 + w6[s, r, 3, 2] * cu2
-                   + w6[s, r, 3, 3] * cu3 + w6[s, r, 3, 4] * cu4 + w6[s, r, 3, 5] * cu5 + mc6[s, r, 3, 0] * e0
-                   + mc6[s, r, 3, 1] * e1 + mc6[s, r, 3, 2] * e2 + mc6[s, r, 3, 3] * e3 + mc6[s, r, 3, 4] * e4
-                   + mc6[s, r, 3, 5] * e5)
-            cb4 = (oa6[s, r, 4] + w6[s, r, 4, 0] * cu0 + w6[s, r, 4, 1] * cu1 + w6[s, r, 4, 2] * cu2
-                   + w6[s, r, 4, 3] * cu3 + w6[s, r, 4, 4] * cu4 + w6[s, r, 4, 5] * cu5 + mc6[s, r, 4, 0] * e0
-                   + mc6[s, r, 4, 1] * e1 + mc6[s, r, 4, 2] * e2 + mc6[s, r, 4, 3] * e3 + mc6[s, r, 4, 4] * e4
-                   + mc6[s, r, 4, 5] * e5)
-            cb5 = (oa6[s, r, 5] + w6[s, r, 5, 0] * cu0 + w6[s, r, 5, 1] * cu1 + w6[s, r, 5, 2] * cu2
-                   + w6[s, r, 5, 3] * cu3 + w6[s, r, 5, 4] * cu4 + w6[s, r, 5, 5] * cu5 + mc6[s, r, 5, 0] * e0
-                   + mc6[s, r, 5, 1] * e1 + mc6[s, r, 5, 2] * e2 + mc6[s, r, 5, 3] * e3 + mc6[s, r, 5, 4] * e4
-                   + mc6[s, r, 5, 5] * e5)
-            s_m_out[i, 0] = math.sqrt(cb0)
-            s_m_out[i, 1] = math.sqrt(cb1)
-            s_m_out[i, 2] = math.sqrt(cb2)
-            nz = noise2[s]  # the total sigma adds the sensor noise in quadrature
-            t_m_out[i, 0] = math.sqrt(cb0 + nz)
-            t_m_out[i, 1] = math.sqrt(cb1 + nz)
-            t_m_out[i, 2] = math.sqrt(cb2 + nz)
-            if not has_rot:
-                for j in range(3):
-                    s_o_out[i, j] = s_m_out[i, j]
-                    t_o_out[i, j] = t_m_out[i, j]
-                continue
-            for p in range(3):
-                if p == 0:
-                    x0, x1, x2 = r00, r01, r02
-                elif p == 1:
-                    x0, x1, x2 = r10, r11, r12
-                else:
-                    x0, x1, x2 = r20, r21, r22
-                v = (x0 * x0 * cb0 + x1 * x1 * cb1 + x2 * x2 * cb2
-                     + 2.0 * (x0 * x1 * cb3 + x0 * x2 * cb4 + x1 * x2 * cb5))
-                for a in range(3):
-                    sa = sa0 if a == 0 else (sa1 if a == 1 else sa2)
-                    if sa != 0.0:
-                        if fixed:
-                            dd = drot0[s, a, p, 0] * b0 + drot0[s, a, p, 1] * b1 + drot0[s, a, p, 2] * b2
-                        else:
-                            dd = drs[a, p, 0] * b0 + drs[a, p, 1] * b1 + drs[a, p, 2] * b2
-                        v += sa * sa * dd * dd
-                s_o_out[i, p] = math.sqrt(v)
-                t_o_out[i, p] = math.sqrt(v + nz)
-
-
-_correct_serial = numba.njit(cache=True, nogil=True, fastmath=_FASTMATH)(_correct)
-_correct_parallel = numba.njit(parallel=True, cache=True, nogil=True, fastmath=_FASTMATH)(_correct)
 
 
 def correct_kernel(counts: np.ndarray, rescale: np.ndarray, range_index: np.ndarray, temp: np.ndarray,
@@ -651,33 +340,52 @@ def correct_kernel(counts: np.ndarray, rescale: np.ndarray, range_index: np.ndar
 
 def _run_kernel(counts: np.ndarray, rescale: np.ndarray, range_index: np.ndarray, temp: np.ndarray,
                 t_out: np.ndarray, quality: np.ndarray, set_idx: np.ndarray, tables: Tables, with_sigma: bool,
-                parallel: bool, flags: tuple[np.ndarray, float | None, float | None] | None = None
-                ) -> tuple[np.ndarray, ...]:
+                parallel: bool, flags: tuple[np.ndarray, float | None, float | None] | None = None,
+                engine: str = "numba") -> tuple[np.ndarray, ...]:
     """Call the kernel (six (N, 3) outputs).  ``flags = (raw ranges (N,) float64, previous range, next
     range)``: the kernel also sets the per-sample flags (``quality`` OR-ed in place, ``range_index``
-    (N,) int64 and ``rescale`` written in place); without it ``range_index`` must hold valid ranges."""
+    (N,) int64 and ``rescale`` written in place); without it ``range_index`` must hold valid ranges.
+    ``engine``: "numba" (the JIT kernel, multi-threaded with ``parallel``) or "compiled" (the
+    ahead-of-time build, serial)."""
     t = tables
     n = counts.shape[0]
     outs = (np.empty((n, 3)), np.empty((n, 3)), *((np.empty((n, 3)), np.empty((n, 3))) if with_sigma else
                                                   (np.full((n, 3), np.nan), np.full((n, 3), np.nan))),
             np.empty((n, 3)), np.empty((n, 3)))
     r_raw, prev_r, next_r = flags if flags is not None else (_NO_RANGES, None, None)
-    fn = _correct_parallel if parallel else _correct_serial
-    fn(counts, rescale, range_index, temp, t_out, quality, set_idx,
-       t.gain, t.gain_slope, t.t_ref, t.offset_before, t.offset_before_slope, t.offset_counts, t.matrix,
-       t.offset_after, t.gain_cov, t.offset_before_cov, t.w6, t.mc6, t.oa6, t.quantization,
-       t.n_stages, t.kind, t.n_keys, t.t0, t.key_t, t.key_q, t.key_sig, t.rot0, t.drot0, t.sig0,
-       np.ascontiguousarray(t.noise, np.float64) ** 2, bool(with_sigma), *outs,
-       flags is not None, r_raw, t.count_min, t.count_max, t.integer_counts, t.n_ranges, t.calibrated,
-       *TEMPERATURE_LIMITS_C, prev_r is not None, float(prev_r if prev_r is not None else np.nan),
-       next_r is not None, float(next_r if next_r is not None else np.nan))
+    tab = (t.gain, t.gain_slope, t.t_ref, t.offset_before, t.offset_before_slope, t.offset_counts, t.matrix,
+           t.offset_after, t.gain_cov, t.offset_before_cov, t.w6, t.mc6, t.oa6, t.quantization,
+           t.n_stages, t.kind, t.n_keys, t.t0, t.key_t, t.key_q, t.key_sig, t.rot0, t.drot0, t.sig0,
+           np.ascontiguousarray(t.noise, np.float64) ** 2, bool(with_sigma))
+    lim = (t.count_min, t.count_max, t.integer_counts, t.n_ranges, t.calibrated, *TEMPERATURE_LIMITS_C)
+    if engine == "compiled":
+        from fluxcal.pipeline import _aot
+
+        fn, step = _aot.load(), _COMPILED_BLOCK  # it holds the GIL: short calls let other threads run between
+    else:
+        k = _jit()
+        fn, step = (k._correct_parallel if parallel else k._correct_serial), max(n, 1)
+    for lo in range(0, max(n, 1), step):
+        hi = min(n, lo + step)
+        sl = slice(lo, hi)
+        p_r = r_raw[lo - 1] if (flags is not None and lo > 0) else prev_r
+        n_r = r_raw[hi] if (flags is not None and hi < n) else next_r
+        fn(counts[sl], rescale[sl], range_index[sl], temp[sl], t_out[sl], quality[sl], set_idx[sl], *tab,
+           *(o[sl] for o in outs), flags is not None, r_raw[sl] if flags is not None else r_raw, *lim,
+           p_r is not None, float(p_r if p_r is not None else np.nan),
+           n_r is not None, float(n_r if n_r is not None else np.nan))
     return outs
+
+
+#: Samples per call of the compiled kernel (about 2-4 ms of work: the write-behind thread gets the GIL
+#: between calls; the JIT kernel releases it and takes the whole chunk at once).
+_COMPILED_BLOCK = 1 << 15
 
 
 _NO_RANGES = np.zeros(0)
 
 
-def warm_kernels(tables: Tables, with_sigma: bool = True, parallel: bool = True) -> None:
+def warm_kernels(tables: Tables, with_sigma: bool = True, parallel: bool = True, engine: str = "numba") -> None:
     """Load the compiled kernel :func:`calibrate_arrays` will call (numba's cache; compiled on a miss).
 
     Runs the fused kernel once on one dummy sample with the argument types of the real calls.  The
@@ -690,7 +398,7 @@ def warm_kernels(tables: Tables, with_sigma: bool = True, parallel: bool = True)
     one_i = np.zeros(1, np.int64)
     q = np.full(1, NAN_MASK, np.uint16)  # the sample is skipped: only the types matter
     _run_kernel(np.zeros((1, 3)), np.ones(1), one_i, np.zeros(1), one_i, q, one_i, tables, with_sigma, parallel,
-                (np.zeros(1), None, None))
+                (np.zeros(1), None, None), engine)
 
 
 def correct_numpy(counts: np.ndarray, rescale: np.ndarray, range_index: np.ndarray, temp: np.ndarray, t_in: np.ndarray,
@@ -743,16 +451,6 @@ def select_sets(sets: Sequence[Any], t_ns: np.ndarray) -> tuple[np.ndarray, np.n
     return idx, outside
 
 
-@numba.njit(cache=True, nogil=True)
-def _flag_pass(c, r, temp, kk, set_idx, count_min, count_max, integer, n_ranges, calibrated, t_ref, q, ri,
-               lo_t, hi_t):  # pragma: no cover - compiled
-    """One pass of the per-sample flags (counts, rescale, range, temperature); fills ``q`` and ``ri``
-    (the numpy engine's pass: RANGE_SWITCH is left to :func:`~fluxcal.pipeline.quality.range_switch_flags`)."""
-    for i in range(c.shape[0]):
-        _flag_one(i, c, r, temp, kk, set_idx, count_min, count_max, integer, n_ranges, calibrated, t_ref, q, ri,
-                  lo_t, hi_t, False, 0.0, False, 0.0, False)
-
-
 def _flag_restricted(tables: Tables, set_idx: np.ndarray, t_out: np.ndarray, q: np.ndarray) -> None:
     """OUTSIDE_VALIDITY where a rotation stage with its own validity does not cover the (shifted) time
     (not a NaN bit: the chain still runs there)."""
@@ -788,18 +486,15 @@ def calibrate_arrays(t_ns: np.ndarray, range_index: np.ndarray, digits: np.ndarr
     kk = np.ones(n) if rescale is None else np.broadcast_to(np.asarray(rescale, np.float64), (n,)).copy()
     temp_arr = np.full(n, np.nan) if temp is None else np.ascontiguousarray(temp, np.float64).reshape(-1)
     ri = np.empty(n, np.int64)
-    if engine not in ("numba", "numpy"):
-        from fluxcal.errors import InputError
-
-        raise InputError("engine", None, "'numba' or 'numpy'", repr(engine))
+    engine = resolve_engine(engine)
     dig = np.ascontiguousarray(c)  # rows with a NaN bit are skipped by both engines
     r = np.ascontiguousarray(r)
-    if engine == "numba" and not tables.numpy_only:  # flags and chain in one pass of the fused kernel
+    if engine != "numpy" and not tables.numpy_only:  # flags and chain in one pass of the fused kernel
         bm, bo, sm, so, tm, to = _run_kernel(dig, kk, ri, temp_arr, t_out, q, set_idx, tables, with_sigma,
-                                             n >= PARALLEL_MIN, (r, prev_range, next_range))
+                                             n >= PARALLEL_MIN, (r, prev_range, next_range), engine)
         _flag_restricted(tables, set_idx, t_out, q)
     else:
-        _flag_pass(dig, r, temp_arr, kk, set_idx, tables.count_min, tables.count_max, tables.integer_counts,
+        _jit()._flag_pass(dig, r, temp_arr, kk, set_idx, tables.count_min, tables.count_max, tables.integer_counts,
                    tables.n_ranges, tables.calibrated, tables.t_ref, q, ri, *TEMPERATURE_LIMITS_C)
         if n:
             q |= range_switch_flags(r, prev_range, next_range)
@@ -894,8 +589,12 @@ def calibrate(t_ns: np.ndarray, range_index: np.ndarray, digits: np.ndarray, tem
         Which sensor of the calibrations (default: the only one).
     prev_range, next_range : float, optional
         Range of the samples before/after this chunk (streaming: range switches across chunks).
-    engine : {"numba", "numpy"}
-        The fused kernel or the model's plain-numpy reference.
+    engine : {"numba", "compiled", "auto", "numpy"}
+        The fused kernel (numba's JIT, multi-threaded for chunks of at least ``PARALLEL_MIN``
+        samples; the default), its ahead-of-time build (:mod:`fluxcal.pipeline._aot`; serial, no
+        numba start-up; ``apply`` uses it through "auto" when it is current), "auto" (the build when
+        current, else the JIT kernel) or the model's plain-numpy reference.  The kernels agree with
+        each other to rounding and with the reference to 1e-11 relative (tested).
 
     Returns
     -------

@@ -23,7 +23,7 @@ import numpy as np
 from fluxcal.errors import InputError
 from fluxcal.io.guard import generation_date
 from fluxcal.pipeline.calibration import CalibrationSet, file_sha256
-from fluxcal.pipeline.chain import calibrate_arrays, make_tables
+from fluxcal.pipeline.chain import calibrate_arrays, make_tables, resolve_engine
 from fluxcal.pipeline.quality import digit_flags
 from fluxcal.pipeline.readers import DEFAULT_CHUNK, L0Chunk, iter_l0
 from fluxcal.pipeline.writers import open_writer
@@ -70,7 +70,7 @@ def _with_neighbours(it: Iterator[L0Chunk]) -> Iterator[tuple[L0Chunk, float | N
 
 
 def iter_calibrated(chunks: Iterator[L0Chunk], sets: list[CalibrationSet], with_sigma: bool = True,
-                    engine: str = "numba", digit_min: float | None = None, digit_max: float | None = None,
+                    engine: str = "auto", digit_min: float | None = None, digit_max: float | None = None,
                     sensor: str | None = None) -> Iterator[dict[str, np.ndarray]]:
     """Calibrate a stream of L0 chunks; yields L1 chunk dictionaries (see :mod:`.writers`).
 
@@ -80,8 +80,9 @@ def iter_calibrated(chunks: Iterator[L0Chunk], sets: list[CalibrationSet], with_
     optional ``rescale`` attribute (N,) is the per-sample count factor.
     """
     tables = make_tables(sets, sensor)
+    engine = resolve_engine(engine)  # "auto": the ahead-of-time kernel when current (no numba start-up)
     if engine == "numba" and not tables.numpy_only:
-        _warm_behind(tables, with_sigma)  # the kernels load while the first chunks are read
+        _warm_behind(tables, with_sigma)  # the JIT kernel loads while the first chunks are read
     for ch, prev_r, next_r in _with_neighbours(chunks):
         q = None
         if digit_min is not None or digit_max is not None:
@@ -110,7 +111,7 @@ def _warm_behind(tables: Any, with_sigma: bool) -> None:
 
 
 def calibrate_l0(l0: str | os.PathLike[str], sets: list[CalibrationSet], chunk_size: int = DEFAULT_CHUNK,
-                 with_sigma: bool = True, engine: str = "numba") -> dict[str, np.ndarray]:
+                 with_sigma: bool = True, engine: str = "auto") -> dict[str, np.ndarray]:
     """Calibrate a whole L0 file in memory (convenience for small files and tests)."""
     parts = list(iter_calibrated(iter_l0(l0, chunk_size), sets, with_sigma, engine))
     keys = ("time_ns", "b_sensor", "b_sc", "sigma_sensor", "sigma_sc", "quality", "range", "set_index")
@@ -118,7 +119,7 @@ def calibrate_l0(l0: str | os.PathLike[str], sets: list[CalibrationSet], chunk_s
 
 
 def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: list[CalibrationSet],
-               chunk_size: int = DEFAULT_CHUNK, with_sigma: bool = True, engine: str = "numba",
+               chunk_size: int = DEFAULT_CHUNK, with_sigma: bool = True, engine: str = "auto",
                progress: bool = False, compression: int = 0) -> RunSummary:
     """Calibrate one L0 file (CSV or CDF) into one L1 file (``.csv``, ``.cdf`` or ``.nc``), atomically.
 

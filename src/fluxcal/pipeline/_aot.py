@@ -1,0 +1,169 @@
+"""Ahead-of-time build of the fused kernel, so that ``fluxcal apply`` starts without numba.
+
+``python -m fluxcal.pipeline._aot`` compiles :func:`fluxcal.pipeline._kernels._correct` (the serial
+variant) with ``numba.pycc`` into the extension module ``fluxcal.pipeline._kernel_aot`` beside this
+file, and writes ``_kernel_aot.json``: the SHA-256 of the kernel's and the chain's source, and the
+Python, numpy and numba versions it was built with.  ``scripts/setup-env.sh`` runs it.
+
+Why: importing numba and the first call of a cached numba function cost about 0.5 s of every
+process (numba's own imports, ``scipy.linalg`` among them, and the load of the machine code), as
+much as reading and writing a 2e6-record file.  The compiled module imports in under a millisecond
+and needs neither numba nor scipy.
+
+:func:`load` returns the compiled kernel only when the record matches the current sources and
+versions exactly; otherwise ``apply``'s ``engine="auto"`` uses the numba JIT kernel (same code, the
+same results to rounding: tested), and :func:`status` says why.  ``numba.pycc`` is deprecated by
+numba; when it goes, the build fails, says so, and everything runs on the JIT kernel.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+import platform
+import sys
+from pathlib import Path
+from typing import Any
+
+__all__ = ["build", "load", "status"]
+
+HERE = Path(__file__).resolve().parent
+MODULE = "_kernel_aot"
+RECORD = HERE / f"{MODULE}.json"
+_loaded: tuple[Any, str] | None = None
+
+
+def _versions() -> dict[str, str]:
+    import numpy
+
+    try:
+        from importlib.metadata import version
+
+        nb = version("numba")
+    except Exception:  # numba not installed: nothing can be built, a build made elsewhere may still load
+        nb = "absent"
+    return {"python": platform.python_version(), "numpy": numpy.__version__, "numba": nb}
+
+
+def source_digest() -> str:
+    """SHA-256 of the kernel's source and of the chain that builds its arguments (their dtypes)."""
+    h = hashlib.sha256()
+    for name in ("_kernels.py", "chain.py"):
+        h.update((HERE / name).read_bytes())
+    return h.hexdigest()
+
+
+def status() -> tuple[bool, str]:
+    """Whether the compiled kernel is present and current, and a sentence saying so (or why not)."""
+    try:
+        rec = json.loads(RECORD.read_text())
+    except (OSError, ValueError):
+        return False, f"no compiled kernel ({RECORD.name} missing: run `python -m fluxcal.pipeline._aot`)"
+    want = {"source_sha256": source_digest(), **_versions()}
+    for k, v in want.items():
+        if rec.get(k) != v and not (k == "numba" and v == "absent"):
+            return False, (f"the compiled kernel is stale ({k} {rec.get(k)!r}, now {v!r}: run "
+                           "`python -m fluxcal.pipeline._aot`)")
+    return True, f"compiled kernel of {rec.get('built', '?')} (numba {rec.get('numba')})"
+
+
+def load() -> Any | None:
+    """The compiled ``correct`` function when it is present and current, else None (once per process)."""
+    global _loaded
+    ok, why = status()
+    if _loaded is not None and _loaded[1] == why:
+        return _loaded[0]
+    fn = None
+    if ok:
+        try:
+            fn = importlib.import_module(f"fluxcal.pipeline.{MODULE}").correct
+        except (ImportError, AttributeError):
+            fn = None
+    _loaded = (fn, why)
+    return fn
+
+
+def _signature() -> Any:
+    """The kernel's argument types, from a one-sample call of the JIT kernel with the chain's own
+    argument construction (so the compiled module takes exactly what ``calibrate_arrays`` passes)."""
+    from numba.core import types
+
+    from fluxcal.pipeline import _kernels
+    from fluxcal.pipeline.chain import make_tables, warm_kernels
+    from fluxcal.simulate.telemetry import true_calibration
+
+    warm_kernels(make_tables([true_calibration()]), True, parallel=False, engine="numba")
+    sigs = _kernels._correct_serial.signatures
+    if len(sigs) != 1:
+        raise RuntimeError(f"expected one signature of the serial kernel, found {len(sigs)}")
+    return types.void(*sigs[0])
+
+
+def build(verbose: bool = True) -> Path:
+    """Compile the kernel into ``_kernel_aot`` beside this module; returns the extension's path."""
+    import datetime as _dt
+    import inspect
+    import tempfile
+    import warnings
+
+    from fluxcal.pipeline import _kernels
+
+    sig = _signature()
+    # the exported function calls the JIT dispatcher, so the kernel is compiled with its own options
+    # (fastmath as in the JIT build: the two agree to the last bits), for this machine's CPU
+    names = list(inspect.signature(_kernels._correct).parameters)
+    ns: dict[str, Any] = {"_correct_serial": _kernels._correct_serial}
+    exec(f"def correct({', '.join(names)}):\n    _correct_serial({', '.join(names)})\n", ns)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # numba.pycc's own deprecation notice: said in the module docstring
+        from numba.pycc import CC
+
+        with tempfile.TemporaryDirectory(prefix="fluxcal-aot-") as tmp:
+            cc = CC(MODULE)
+            cc.output_dir = tmp
+            cc.verbose = False
+            cc.target_cpu = "host"
+            cc.export("correct", sig)(ns["correct"])
+            cc.compile()
+            built = sorted(Path(tmp).glob(f"{MODULE}*"))
+            if len(built) != 1:
+                raise RuntimeError(f"numba.pycc produced {[p.name for p in built]}")
+            for old in HERE.glob(f"{MODULE}*.so"):
+                old.unlink()
+            target = HERE / built[0].name
+            target.write_bytes(built[0].read_bytes())
+    rec = {"source_sha256": source_digest(), **_versions(),
+           "built": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"), "module": target.name}
+    RECORD.write_text(json.dumps(rec, indent=1) + "\n")
+    global _loaded
+    _loaded = None
+    if verbose:
+        print(f"fluxcal: compiled the pipeline kernel into {target} ({target.stat().st_size / 1e6:.1f} MB)")
+    return target
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m fluxcal.pipeline._aot [--check]``: build (or, with --check, report) the compiled kernel."""
+    args = sys.argv[1:] if argv is None else argv
+    if args == ["--check"]:
+        ok, why = status()
+        print(why)
+        return 0 if ok else 1
+    if args:
+        print(__doc__.split("\n")[0] + "\nusage: python -m fluxcal.pipeline._aot [--check]", file=sys.stderr)
+        return 2
+    if status()[0]:
+        print(f"fluxcal: {status()[1]}: up to date")
+        return 0
+    try:
+        build()
+    except Exception as exc:  # the JIT kernel still works: say so, do not fail the set-up
+        print(f"fluxcal: warning: could not compile the pipeline kernel ahead of time ({type(exc).__name__}: "
+              f"{exc}); `apply` uses the numba JIT kernel (about 0.5 s more start-up)", file=sys.stderr)
+        return 0
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
