@@ -2,6 +2,6 @@
 
 import sys
 
-from fluxcal.cli.main import main
+from fluxcal.cli.main import entry
 
-sys.exit(main())
+sys.exit(entry())

@@ -182,7 +182,10 @@ def test_sigint_sigterm_sigkill_during_apply_then_identical_rerun(telemetry, tmp
             expected = {signal.SIGINT: (130, -signal.SIGINT), signal.SIGTERM: (143, -signal.SIGTERM),
                         signal.SIGKILL: (-signal.SIGKILL,)}[sig]
             assert code in expected, (sig, code, err)
-            assert not out.exists(), f"{sig.name} at {frac}: an output was published"
+            if sig == signal.SIGKILL and out.exists():  # killed after its atomic publish: then it is complete
+                assert _sha(out) == _sha(ref), "a SIGKILL left a published output that differs"
+                out.unlink()
+            assert not out.exists(), f"{sig.name} at {frac}: an output was published ({code}, {err!r})"
             if code in (130, 143):
                 assert len([ln for ln in err.splitlines() if ln.strip()]) == 1 and "interrupted" in err, err
                 assert _no_temporaries(tmp_path / "work") == [], "a temporary file survived the interrupt"

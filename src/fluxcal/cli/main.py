@@ -98,16 +98,19 @@ def _one_line_warning(message: Warning | str, category: type[Warning], filename:
 _HELD: list[list[str]] = []
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def main(argv: Sequence[str] | None = None, *, process: bool = False) -> int:
     """Run the ``fluxcal`` command; returns the exit status.
 
     Warnings (ill-conditioned designs, non-convergence) are shown as one stderr line each.
+    ``process``: this is the whole process (:func:`entry`): once the outputs are published, SIGINT and
+    SIGTERM stay ignored until the interpreter has exited, so a late Ctrl-C cannot end a finished run
+    as "killed by SIGINT".
     """
     with warnings.catch_warnings():
         warnings.showwarning = _one_line_warning
         _HELD.append([])
         try:
-            code = _main(argv)
+            code = _main(argv, process)
         except KeyboardInterrupt:  # Ctrl-C while the parser was being built: nothing was started
             print("fluxcal: interrupted (SIGINT); no output was written", file=sys.stderr)
             code = 130
@@ -119,7 +122,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return code
 
 
-def _main(argv: Sequence[str] | None = None) -> int:
+def entry() -> int:
+    """The process entry point (the ``fluxcal`` console script and ``python -m fluxcal``)."""
+    return main(process=True)
+
+
+def _main(argv: Sequence[str] | None = None, process: bool = False) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     func = getattr(args, "func", None)
@@ -161,8 +169,11 @@ def _main(argv: Sequence[str] | None = None) -> int:
               "(set FLUXCAL_DEBUG=1 for the traceback and please report it)", file=sys.stderr)
         return 1
     finally:
-        restore()
+        from fluxcal.io import guard
+
+        if not (process and guard.publishing_state() == "published"):
+            restore()
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    sys.exit(entry())

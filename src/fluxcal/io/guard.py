@@ -114,6 +114,7 @@ class OutputSession:
     # ----------------------------------------------------------------- life cycle
     def __enter__(self) -> OutputSession:
         self._token = _SESSION.set(self)
+        _PUBLISH["state"] = None
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
@@ -135,6 +136,7 @@ class OutputSession:
             _check_existing(target, self)
         blocked = _block_signals()
         published = False
+        _PUBLISH["state"] = "publishing"  # an interrupt delivered to another thread meanwhile must not undo it
         try:
             for tmp, target in self.pending:
                 _rename(tmp, target)
@@ -145,6 +147,7 @@ class OutputSession:
                              f"{exc.strerror or exc}", "free disk space or choose another --out") from None
         finally:
             self.pending.clear()
+            _PUBLISH["state"] = "published" if published else None
             if published:  # the run's work is complete and in place: an interrupt held off meanwhile is moot
                 _discard_pending_interrupts()
             _unblock_signals(blocked)
@@ -321,6 +324,25 @@ def remove_live_temporaries() -> None:
     """Remove every unpublished temporary file of this process (used on SIGINT/SIGTERM)."""
     for t in list(_LIVE):
         _remove(t)
+
+
+#: Whether the current session is putting its outputs in place ("publishing") or has ("published"):
+#: the interrupt handlers of ``fluxcal.cli._safety`` then let the run finish instead of undoing it.
+#: (Blocking SIGINT/SIGTERM in the main thread during the renames is not enough: the kernel may hand a
+#: process-directed signal to any other thread, and Python runs the handler in the main thread later.)
+_PUBLISH: dict[str, str | None] = {"state": None}
+
+
+def publishing_state() -> str | None:
+    """None, "publishing" or "published" (see :data:`_PUBLISH`)."""
+    return _PUBLISH["state"]
+
+
+def block_interrupts_in_this_thread() -> None:
+    """Block SIGINT/SIGTERM in the calling (helper) thread, so that the kernel delivers them to the main
+    thread, whose handlers unwind the run (called at the start of fluxcal's own worker threads)."""
+    if threading.current_thread() is not threading.main_thread():
+        _block_signals()
 
 
 def _fsync_dirs(folders: Iterable[Path]) -> None:

@@ -102,6 +102,9 @@ def _warm_behind(tables: Any, with_sigma: bool) -> None:
     from fluxcal.pipeline.chain import warm_kernels
 
     def work() -> None:
+        from fluxcal.io.guard import block_interrupts_in_this_thread
+
+        block_interrupts_in_this_thread()
         try:
             warm_kernels(tables, with_sigma, parallel=True)
         except Exception:  # the first real call reports it
@@ -156,7 +159,8 @@ def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: li
         bar = tqdm(total=estimate_records(l0), unit="rec", unit_scale=True, desc=l0.name, leave=False)
     try:
         with open_writer(out, meta, compression) as w:
-            for part in write_behind(w, iter_calibrated(iter_l0(l0, chunk_size), sets, with_sigma, engine)):
+            for part in write_behind(w, iter_calibrated(iter_l0(l0, chunk_size), sets, with_sigma, engine),
+                                     owned=True):  # only the quality is read below
                 q = part["quality"]
                 n += len(q)
                 flagged += int(np.count_nonzero(q))
@@ -189,6 +193,9 @@ class _Sha256Behind:
         self._thread.start()
 
     def _work(self, path: Path) -> None:
+        from fluxcal.io.guard import block_interrupts_in_this_thread
+
+        block_interrupts_in_this_thread()  # Ctrl-C goes to the main thread, which unwinds the run
         try:
             self._hex = file_sha256(path)
         except BaseException as exc:  # raised where the value is used
@@ -201,7 +208,7 @@ class _Sha256Behind:
         return str(self._hex)
 
 
-def write_behind(writer: Any, parts: Iterator[dict[str, np.ndarray]], depth: int = 2
+def write_behind(writer: Any, parts: Iterator[dict[str, np.ndarray]], depth: int = 2, owned: bool = False
                  ) -> Iterator[dict[str, np.ndarray]]:
     """Write ``parts`` with ``writer`` on a second thread while the caller's thread makes the next ones.
 
@@ -209,9 +216,10 @@ def write_behind(writer: Any, parts: Iterator[dict[str, np.ndarray]], depth: int
     memory stays bounded by ``depth + 2`` chunks).  The writer thread calls ``writer.write(part)``,
     or, for a writer with ``prepare``/``write_prepared`` (the CDF writer), ``write_prepared`` of what
     ``prepare`` made in the caller's thread (the conversions then run beside the previous chunk's
-    file writes).  File writes and numpy's loops release the GIL, and so does the numba kernel, so
-    writing overlaps reading and calibrating.  The output
-    is byte-identical to writing in the caller's thread.
+    file writes).  File writes and numpy's loops release the GIL, and so does the JIT kernel (the
+    compiled one runs in short blocks), so writing overlaps reading and calibrating.  The output is
+    byte-identical to writing in the caller's thread.  ``owned``: the parts are the caller's own (made
+    for this write), so ``prepare`` may put fill values into their float arrays in place.
 
     Raises
     ------
@@ -231,6 +239,9 @@ def write_behind(writer: Any, parts: Iterator[dict[str, np.ndarray]], depth: int
         prepare, write = None, writer.write
 
     def work() -> None:
+        from fluxcal.io.guard import block_interrupts_in_this_thread
+
+        block_interrupts_in_this_thread()  # Ctrl-C goes to the main thread, which unwinds the run
         while True:
             item = q.get()
             if item is None:
@@ -248,7 +259,7 @@ def write_behind(writer: Any, parts: Iterator[dict[str, np.ndarray]], depth: int
         for part in parts:
             if failed:
                 break
-            q.put(part if prepare is None else prepare(part))
+            q.put(part if prepare is None else prepare(part, owned=owned))
             yield part
     finally:
         q.put(None)

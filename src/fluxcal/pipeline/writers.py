@@ -208,6 +208,18 @@ class CSVWriter(L1Writer):
         super().abort()
 
 
+def _fill_nonfinite(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """``a`` (owned, C-contiguous float64) with FILL_F8 for every non-finite value, in place: the given
+    rows first, then one read-only pass (a sum) to see whether any other non-finite value is left."""
+    if not (a.flags.c_contiguous and a.flags.writeable and a.dtype == np.float64):
+        return np.where(np.isfinite(a), a, FILL_F8)
+    if rows.size:
+        a[rows] = FILL_F8
+    if not np.isfinite(a.sum()):  # others (e.g. all-NaN sigmas without uncertainty, or an overflowed sum)
+        np.copyto(a, FILL_F8, where=~np.isfinite(a))
+    return a
+
+
 def _total_sigma(chunk: Any, key: str, n: int) -> np.ndarray:
     """The chunk's total sigma ``key`` (N, 3), NaN when the chunk has none."""
     a = chunk.get(key) if hasattr(chunk, "get") else None
@@ -390,11 +402,14 @@ class CDFWriter(L1Writer):
     def write(self, chunk):
         self.write_prepared(self.prepare(chunk))
 
-    def prepare(self, chunk: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    def prepare(self, chunk: dict[str, np.ndarray], owned: bool = False) -> dict[str, np.ndarray]:
         """The record blocks of one chunk as written (TT2000 times, fill values, the file's types).
 
-        Pure (no state changes): :func:`fluxcal.pipeline.run.write_behind` calls it in the calibrating
-        thread and :meth:`write_prepared` in its writer thread; :meth:`write` does both.
+        No writer state changes: :func:`fluxcal.pipeline.run.write_behind` calls it in the calibrating
+        thread and :meth:`write_prepared` in its writer thread; :meth:`write` does both.  ``owned``:
+        the chunk's float arrays belong to the caller's pipeline and may be changed, so non-finite
+        values become the fill value in place (the usual chunk has none or a few rows of them; one
+        read-only pass finds out) instead of in a new array.
         """
         t = np.asarray(chunk["time_ns"], np.int64)
         n = int(t.shape[0])
@@ -406,9 +421,14 @@ class CDFWriter(L1Writer):
         data = {"epoch": tt, "quality": np.asarray(chunk["quality"]),
                 "range": np.where(ok, np.where(ok, r, 0.0), FILL_I1).astype(np.int8),
                 "set_index": _set_index(chunk, n)}
+        bad_rows = None
+        if owned and "quality" in chunk:  # the rows the chain leaves NaN
+            from fluxcal.pipeline.quality import NAN_MASK
+
+            bad_rows = np.flatnonzero((np.asarray(chunk["quality"]) & NAN_MASK) != 0)
         for k in ("b_sensor", "b_sc", "sigma_sensor", "sigma_sc", *TOTAL_SIGMA_KEYS):
             a = _total_sigma(chunk, k, n) if k in TOTAL_SIGMA_KEYS else np.asarray(chunk[k], np.float64)
-            data[k] = np.where(np.isfinite(a), a, FILL_F8)
+            data[k] = _fill_nonfinite(a, bad_rows) if bad_rows is not None else np.where(np.isfinite(a), a, FILL_F8)
         for k, _name, dt, nval in self._VARS:
             a = np.ascontiguousarray(data[k], dtype=dt)
             if a.size != n * nval:
