@@ -22,20 +22,27 @@ META = {"instrument": "selene-lmag", "input": "l0.cdf", "provenance": "", "input
         "generation_date": "2024-01-01T00:00:00Z"}
 
 
-def _parts(l0):
-    return iter_calibrated(iter_l0(l0, 700), [true_calibration()])
+def _parts(l0, with_sigma=True):
+    return iter_calibrated(iter_l0(l0, 700), [true_calibration()], with_sigma)
 
 
-def test_same_bytes_as_one_thread(l0, tmp_path):
+@pytest.mark.parametrize("with_sigma", [True, False])
+@pytest.mark.parametrize("owned", [False, True])
+def test_same_bytes_as_one_thread(l0, tmp_path, owned, with_sigma):
+    """Also with ``owned`` parts (the CDF writer then puts the fill value in place: the flagged rows,
+    then the all-NaN sigmas without uncertainty), which must change nothing in the file."""
+    flagged = 0
     for suffix in ("cdf", "csv", "nc"):
         a, b = tmp_path / f"a.{suffix}", tmp_path / f"b.{suffix}"
         with open_writer(a, {**META, "output": "x"}) as w:
-            for p in _parts(l0):
+            for p in _parts(l0, with_sigma):
                 w.write(p)
+                flagged += int((p["quality"] != 0).sum())
         with open_writer(b, {**META, "output": "x"}) as w:
-            seen = sum(len(p["quality"]) for p in write_behind(w, _parts(l0)))
+            seen = sum(len(p["quality"]) for p in write_behind(w, _parts(l0, with_sigma), owned=owned))
         assert seen == 5000
         assert a.read_bytes() == b.read_bytes(), suffix
+    assert flagged > 0  # NaN rows were there to fill
 
 
 class _Failing:
