@@ -208,6 +208,21 @@ class CSVWriter(L1Writer):
         super().abort()
 
 
+def _write_back_early(fh: Any) -> None:
+    """Start writing the blocks written so far to disk now, and drop them from the page cache once
+    written (``posix_fadvise(DONTNEED)``: the kernel starts the write-back without waiting for it).
+
+    The final fsync of :meth:`L1Writer.close` then waits for little, and an archive-sized output does
+    not fill the page cache (nor the kernel's dirty-page limit, which stalls every writer).  On a
+    system without ``posix_fadvise`` nothing happens.
+    """
+    if not hasattr(os, "posix_fadvise"):
+        return
+    fh.flush()
+    with contextlib.suppress(OSError):
+        os.posix_fadvise(fh.fileno(), 0, 0, os.POSIX_FADV_DONTNEED)
+
+
 def _fill_nonfinite(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
     """``a`` (owned, C-contiguous float64) with FILL_F8 for every non-finite value, in place: the given
     rows first, then one read-only pass (a sum) to see whether any other non-finite value is left."""
@@ -451,6 +466,7 @@ class CDFWriter(L1Writer):
             self._blocks[k].append((first, last, append_block(self._fh, raw, self.compression)))
         self._max_chunk = max(self._max_chunk, n)
         self.n += n
+        _write_back_early(self._fh)
 
     def _finish(self):
         import cdflib
