@@ -179,8 +179,9 @@ def _series_alignment(d: Path, l0: Path) -> Path:
 
 
 def _bench_rss(c: dict) -> list[dict]:
-    """Peak RSS of ``apply`` CDF->CDF at 4N records against N."""
-    d, n1 = c["d"], 100_000 if c["quick"] else 500_000
+    """Peak RSS of ``apply`` CDF->CDF at 4N records against N (N = 2e6: past the first few chunks, while
+    the write-behind queue fills, memory is flat)."""
+    d, n1 = c["d"], 500_000 if c["quick"] else 2_000_000
     rss = []
     for n in (n1, 4 * n1):
         l0 = _l0(d, n, "cdf")
