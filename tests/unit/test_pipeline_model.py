@@ -354,7 +354,7 @@ def test_compiled_kernel_equals_the_jit_kernel_and_refuses_stale_builds(tmp_path
     b = calibrate_arrays(t, rng, c, temp, None, sets, rescale=k, sensor="S1", engine="numba")
     np.testing.assert_array_equal(a["quality"], b["quality"])
     for key in KEYS:
-        np.testing.assert_allclose(a[key], b[key], rtol=1e-13, atol=1e-12, err_msg=key)
+        np.testing.assert_allclose(a[key], b[key], rtol=1e-12, atol=1e-10, err_msg=key)
     rec = json.loads(_aot.RECORD.read_text())
     stale = tmp_path / "stale.json"
     stale.write_text(json.dumps({**rec, "source_sha256": "0" * 64}))

@@ -33,6 +33,13 @@ _BLOCK = 1024
 @numba.njit(cache=True, nogil=True, fastmath=_FASTMATH, inline="always")
 def _slerp(q0, q1, f, out):  # pragma: no cover - compiled
     """Shortest-arc slerp of unit quaternions, half angle ``atan2(|q1 − d q0|, d)`` (accurate when tiny)."""
+    sgn, om, so = _slerp_arc(q0, q1)
+    _slerp_at(q0, q1, f, sgn, om, so, out)
+
+
+@numba.njit(cache=True, nogil=True, fastmath=_FASTMATH, inline="always")
+def _slerp_arc(q0, q1):  # pragma: no cover - compiled
+    """The arc of :func:`_slerp` between two keys: the sign taking the short way, the angle, its sine."""
     d = q0[0] * q1[0] + q0[1] * q1[1] + q0[2] * q1[2] + q0[3] * q1[3]
     sgn = 1.0
     if d < 0.0:
@@ -43,11 +50,16 @@ def _slerp(q0, q1, f, out):  # pragma: no cover - compiled
         x = sgn * q1[k] - d * q0[k]
         pp += x * x
     om = math.atan2(math.sqrt(pp), d)
+    return sgn, om, math.sin(om)
+
+
+@numba.njit(cache=True, nogil=True, fastmath=_FASTMATH, inline="always")
+def _slerp_at(q0, q1, f, sgn, om, so, out):  # pragma: no cover - compiled
+    """The point at fraction ``f`` of the arc of :func:`_slerp_arc` (normalised)."""
     if om < 1e-12:
         w0 = 1.0 - f
         w1 = f
     else:
-        so = math.sin(om)
         w0 = math.sin((1.0 - f) * om) / so
         w1 = math.sin(f * om) / so
     nrm = 0.0
@@ -77,9 +89,13 @@ def _quat_matrix(q, m):  # pragma: no cover - compiled
 def _euler_fill(al, be, ga, transposed, m, dm):  # pragma: no cover - compiled
     """R(α, β, γ) of eq. (12) = R1(γ) R2(β) R3(α) and its analytic ∂/∂(α, β, γ), into ``m`` (3, 3) and
     ``dm`` (3, 3, 3) (derivative index first); transposed when ``transposed`` (M = Rᵀ)."""
-    ca, sa = math.cos(al), math.sin(al)
-    cb, sb = math.cos(be), math.sin(be)
-    cg, sg = math.cos(ga), math.sin(ga)
+    _euler_fill_sc(math.cos(al), math.sin(al), math.cos(be), math.sin(be), math.cos(ga), math.sin(ga), transposed,
+                   m, dm)
+
+
+@numba.njit(cache=True, nogil=True, fastmath=_FASTMATH, inline="always")
+def _euler_fill_sc(ca, sa, cb, sb, cg, sg, transposed, m, dm):  # pragma: no cover - compiled
+    """:func:`_euler_fill` from the angles' cosines and sines."""
     r00, r01, r02 = cb * ca, cb * sa, -sb
     r10, r11, r12 = sg * sb * ca - cg * sa, sg * sb * sa + cg * ca, sg * cb
     r20, r21, r22 = cg * sb * ca + sg * sa, cg * sb * sa - sg * ca, cg * cb
@@ -193,6 +209,8 @@ def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
         rs = np.empty((3, 3))
         drs = np.zeros((3, 3, 3))
         qa = np.empty(4)
+        s_prev, jc = -1, 0  # the key interval of the previous sample (rotation series) and its arc
+        arc_sgn, arc_om, arc_so = 1.0, 0.0, 0.0
         lo = blk * _BLOCK
         hi = min(n, lo + _BLOCK)
         for i in range(lo, hi):
@@ -252,13 +270,18 @@ def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
                     tq = 0.0
                 elif tq > last:
                     tq = last
-                j0 = np.searchsorted(key_t[s, :nk], tq, side="right") - 1
-                if j0 < 0:
-                    j0 = 0
-                elif j0 > nk - 2:
-                    j0 = nk - 2
+                if s == s_prev and key_t[s, jc] <= tq and (tq < key_t[s, jc + 1] or jc == nk - 2):
+                    j0 = jc  # the previous sample's key interval (samples come in time order): same arc
+                else:
+                    j0 = np.searchsorted(key_t[s, :nk], tq, side="right") - 1
+                    if j0 < 0:
+                        j0 = 0
+                    elif j0 > nk - 2:
+                        j0 = nk - 2
+                    arc_sgn, arc_om, arc_so = _slerp_arc(key_q[s, j0], key_q[s, j0 + 1])
+                s_prev, jc = s, j0
                 f = (tq - key_t[s, j0]) / (key_t[s, j0 + 1] - key_t[s, j0])
-                _slerp(key_q[s, j0], key_q[s, j0 + 1], f, qa)
+                _slerp_at(key_q[s, j0], key_q[s, j0 + 1], f, arc_sgn, arc_om, arc_so, qa)
                 kd = kind[s]
                 if kd == 0:
                     _quat_matrix(qa, rs)
@@ -268,10 +291,15 @@ def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
                     sa1 = key_sig[s, j0, 1] + (key_sig[s, j0 + 1, 1] - key_sig[s, j0, 1]) * f
                     sa2 = key_sig[s, j0, 2] + (key_sig[s, j0 + 1, 2] - key_sig[s, j0, 2]) * f
                     _quat_matrix(qa, rq)
+                    # the Euler angles of the interpolated rotation (α = atan2(m01, m00), β = asin(-m02),
+                    # γ = atan2(m12, m22)) as their cosines and sines, without the inverse functions
                     x = -rq[0, 2]
                     x = 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
-                    _euler_fill(math.atan2(rq[0, 1], rq[0, 0]), math.asin(x), math.atan2(rq[1, 2], rq[2, 2]),
-                                kd == 2, rs, drs)
+                    h1 = math.sqrt(rq[0, 0] * rq[0, 0] + rq[0, 1] * rq[0, 1])
+                    h2 = math.sqrt(rq[1, 2] * rq[1, 2] + rq[2, 2] * rq[2, 2])
+                    ca, sa_ = (rq[0, 0] / h1, rq[0, 1] / h1) if h1 > 0.0 else (1.0, 0.0)
+                    cg, sg = (rq[2, 2] / h2, rq[1, 2] / h2) if h2 > 0.0 else (1.0, 0.0)
+                    _euler_fill_sc(ca, sa_, math.sqrt(1.0 - x * x), x, cg, sg, kd == 2, rs, drs)
                 r00, r01, r02 = rs[0, 0], rs[0, 1], rs[0, 2]
                 r10, r11, r12 = rs[1, 0], rs[1, 1], rs[1, 2]
                 r20, r21, r22 = rs[2, 0], rs[2, 1], rs[2, 2]

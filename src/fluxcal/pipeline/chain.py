@@ -594,7 +594,7 @@ def calibrate(t_ns: np.ndarray, range_index: np.ndarray, digits: np.ndarray, tem
         samples; the default), its ahead-of-time build (:mod:`fluxcal.pipeline._aot`; serial, no
         numba start-up; ``apply`` uses it through "auto" when it is current), "auto" (the build when
         current, else the JIT kernel) or the model's plain-numpy reference.  The kernels agree with
-        each other to rounding and with the reference to 1e-11 relative (tested).
+        each other to 1e-12 and with the reference to 1e-11 relative (tested).
 
     Returns
     -------
