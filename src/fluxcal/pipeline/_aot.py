@@ -129,18 +129,27 @@ def build(verbose: bool = True) -> Path:
             built = sorted(Path(tmp).glob(f"{MODULE}*"))
             if len(built) != 1:
                 raise RuntimeError(f"numba.pycc produced {[p.name for p in built]}")
-            for old in HERE.glob(f"{MODULE}*.so"):
-                old.unlink()
             target = HERE / built[0].name
-            target.write_bytes(built[0].read_bytes())
+            _replace(target, built[0].read_bytes())  # atomic: a process importing meanwhile sees one or the other
+            for old in HERE.glob(f"{MODULE}*.so"):
+                if old != target:
+                    old.unlink()
     rec = {"source_sha256": source_digest(), **_versions(),
            "built": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"), "module": target.name}
-    RECORD.write_text(json.dumps(rec, indent=1) + "\n")
+    _replace(RECORD, (json.dumps(rec, indent=1) + "\n").encode())  # last: the record vouches for the module
     global _loaded
     _loaded = None
     if verbose:
         print(f"fluxcal: compiled the pipeline kernel into {target} ({target.stat().st_size / 1e6:.1f} MB)")
     return target
+
+
+def _replace(path: Path, data: bytes) -> None:
+    import os
+
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
 
 
 def main(argv: list[str] | None = None) -> int:
