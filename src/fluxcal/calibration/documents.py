@@ -800,6 +800,76 @@ def _euler(tab: Any, src: str, where: str, held: tuple[str, ...] = ()) -> tuple[
     return _ro(dev), _ro(s)
 
 
+def _series_fast(series_raw: list[Any]) -> tuple[AlignmentEvent, ...] | None:
+    """ALIGNMENT.json's ``series`` as :meth:`AlignmentDocument.from_dict` parses it entry by entry, in one lean
+    pass, or None where an entry needs the full checks (anything refused, and values of unusual types: JSON
+    ints, dict subclasses, ``+``/``-`` years), which then name the first problem.
+
+    Accepted here exactly what the full checks accept: objects whose angles (and ``sigma`` entries) are finite
+    floats, angles within :data:`fluxcal.io.bounds.MAX_ANGLE_DEG`, times strings that
+    :func:`parse_time` takes (the same ``np.datetime64`` parse and year test).
+    """
+    isfinite, dt64, limit = math.isfinite, np.datetime64, bounds.MAX_ANGLE_DEG
+    vals: list[float] = []          # 6 per entry: the angles, then |sigma|
+    texts: list[str] = []           # each time string as parsed (stripped, no Z / +00:00)
+    parsed: list[np.datetime64] = []
+    slots: list[int | None] = []    # 3 per entry: index into parsed, or None
+    labels: list[str | None] = []
+    for ev in series_raw:
+        if type(ev) is not dict:
+            return None
+        for k in EULER_KEYS:
+            v = ev.get(k)
+            if type(v) is not float or not isfinite(v) or not abs(v) <= limit:
+                return None
+            vals.append(v)
+        sig = ev.get("sigma")
+        if sig is None:
+            vals += (0.0, 0.0, 0.0)
+        elif type(sig) is dict:
+            for k in EULER_KEYS:
+                v = sig[k] if k in sig else 0.0
+                if type(v) is not float or not isfinite(v):
+                    return None
+                vals.append(abs(v))
+        else:
+            return None
+        for k in ("time", "valid_from", "valid_to"):
+            v = ev.get(k)
+            if v is None:
+                slots.append(None)
+                continue
+            if type(v) is not str:
+                return None
+            t = v.strip()
+            if t.endswith(("Z", "z")):
+                t = t[:-1]
+            if t.endswith("+00:00"):
+                t = t[:-6]
+            if not t[:4].isdigit():
+                return None
+            try:
+                parsed.append(dt64(t, "ns"))
+            except ValueError:
+                return None
+            texts.append(t)
+            slots.append(len(parsed) - 1)
+        lab = ev.get("event")
+        labels.append(None if lab is None else str(lab))
+    ns = np.array(parsed, dtype="datetime64[ns]")
+    if np.any(np.isnat(ns)):
+        return None
+    years = (ns.astype("datetime64[Y]").astype(np.int64) + 1970).tolist()
+    if any(int(t[:4]) != y for t, y in zip(texts, years)):   # check_time_span: numpy wraps other years
+        return None
+    ints = ns.astype(np.int64).tolist()
+    table = np.array(vals, dtype=float).reshape(-1, 6)
+    table.setflags(write=False)   # read-only views, as _ro gives
+    tv = [None if j is None else ints[j] for j in slots]
+    return tuple(AlignmentEvent(lab, tv[3 * i], table[i, :3], table[i, 3:], tv[3 * i + 1], tv[3 * i + 2])
+                 for i, lab in enumerate(labels))
+
+
 @dataclass(frozen=True, eq=False)
 class AlignmentDocument(_Document):
     """ALIGNMENT.json of ``fluxcal inflight fit`` (contract section 4, plus the series and trend extras).
@@ -836,6 +906,12 @@ class AlignmentDocument(_Document):
         (then its deviation is 0); each series entry needs the three angles, and its ``time`` / ``valid_*``
         must be ISO 8601 when present.
         """
+        return cls._parse(data, source, own=False)
+
+    @classmethod
+    def _parse(cls, data: Mapping[str, Any], source: str | None, own: bool) -> AlignmentDocument:
+        """:meth:`from_dict`'s checks; ``own``: ``data`` is a fresh dict nobody else holds (:meth:`from_fit`),
+        kept as ``raw`` without the deep copy that protects a caller's dict."""
         src = source or cls.KIND
         if not isinstance(data, Mapping):
             raise InputError(src, None, "a JSON object", type(data).__name__)
@@ -846,18 +922,20 @@ class AlignmentDocument(_Document):
         if series_raw is not None:
             if not isinstance(series_raw, list) or not series_raw:
                 raise InputError(src, _key("series"), "a non-empty list of events", repr(series_raw)[:60])
-            evs = []
-            for i, ev in enumerate(series_raw):
-                w = f"series[{i}]"
-                if not isinstance(ev, dict):
-                    raise InputError(src, _key(w), "an object", repr(ev)[:60])
-                t = _optional_time(ev, "time", src, w)
-                dev, sig = _euler(ev, src, w)
-                lab = ev.get("event")
-                evs.append(AlignmentEvent(None if lab is None else str(lab), t, dev, sig,
-                                          _optional_time(ev, "valid_from", src, w),
-                                          _optional_time(ev, "valid_to", src, w)))
-            series = tuple(evs)
+            series = _series_fast(series_raw)
+            if series is None:   # something to refuse (or an unusual value): the checks one by one name it
+                evs = []
+                for i, ev in enumerate(series_raw):
+                    w = f"series[{i}]"
+                    if not isinstance(ev, dict):
+                        raise InputError(src, _key(w), "an object", repr(ev)[:60])
+                    t = _optional_time(ev, "time", src, w)
+                    dev, sig = _euler(ev, src, w)
+                    lab = ev.get("event")
+                    evs.append(AlignmentEvent(None if lab is None else str(lab), t, dev, sig,
+                                              _optional_time(ev, "valid_from", src, w),
+                                              _optional_time(ev, "valid_to", src, w)))
+                series = tuple(evs)
         free = d.get("free")
         held: tuple[str, ...] = ()
         if isinstance(free, list) and all(isinstance(f, str) for f in free):
@@ -868,15 +946,27 @@ class AlignmentDocument(_Document):
             dev, sig = _euler(d, src, "", held)
         pos = {k: float(_num(d, k, src, "") or 0.0) for k in POSITION_KEYS if k in d}
         chi = _num(d, "chi2_reduced", src, "", required=False) if d.get("chi2_reduced") is not None else None
-        return cls(dev, sig, pos, chi, series, inst, copy.deepcopy(d), src)
+        return cls(dev, sig, pos, chi, series, inst, d if own else copy.deepcopy(d), src)
 
     @classmethod
     def from_fit(cls, fit: Any, instrument: str, version: str = "", bandwidth_s: float | None = None,
                  source: str = "ALIGNMENT.json") -> AlignmentDocument:
-        """The document of an in-flight alignment fit in memory (:func:`fluxcal.inflight.alignment_document`)."""
+        """The document of an in-flight alignment fit in memory (:func:`fluxcal.inflight.alignment_document`),
+        checked as :meth:`from_dict` checks a file (the fresh dict is kept without a copy)."""
         from fluxcal.inflight import alignment_document
 
-        return cls.from_dict(alignment_document(fit, instrument, version, bandwidth_s=bandwidth_s), source)
+        return cls._parse(alignment_document(fit, instrument, version, bandwidth_s=bandwidth_s), source, own=True)
+
+    def to_json(self, path: str | os.PathLike[str] | None = None) -> str:
+        """JSON text of the document, the bytes of :meth:`_Document.to_json` (indented; NaN and inf become
+        ``null``) by :func:`fluxcal.inflight._jsontext.dumps_indented`; written atomically to ``path`` when given."""
+        from fluxcal.inflight._jsontext import dumps_indented
+        from fluxcal.io.atomic import write_text
+
+        text = dumps_indented(self.raw)
+        if path is not None:
+            write_text(path, text)
+        return text
 
     @property
     def deviation_rad(self) -> NDArray[np.float64]:

@@ -206,6 +206,8 @@ def install_signal_handlers() -> Callable[[], None]:
     fired = {"n": 0}
 
     def handler(signum, frame):
+        if guard.publishing_state() is not None:  # the outputs are being or have been put in place: finish
+            return
         fired["n"] += 1
         code = _INTERRUPTS.get(signum, 130)
         if fired["n"] > 1:
@@ -328,9 +330,12 @@ def _report(args: argparse.Namespace, key: tuple[str, str | None], own: str) -> 
             sys.stdout.write(Path(out).read_text(encoding="utf-8"))
         return
     if out and Path(out).is_file():
-        from fluxcal.io.summary import summarize_file
+        from fluxcal.io.summary import summarize_document, summarize_file
 
-        print(summarize_file(out, kind))
+        # a command may hand over what it wrote (``args.summary_document``: the parsed file's keys the summary
+        # reads) instead of having the file read back
+        doc = getattr(args, "summary_document", None)
+        print(summarize_file(out, kind) if doc is None else summarize_document(doc, kind, str(Path(out))))
 
 
 def show_defaults(parser: argparse.ArgumentParser) -> None:

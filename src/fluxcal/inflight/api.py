@@ -6,10 +6,9 @@ import os
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-import numpy as np
 from numpy.typing import NDArray
 
-from fluxcal.inflight.events import EventSet, build_event_set, read_events
+from fluxcal.inflight.events import EventSet, build_event_set, field_matrix, read_event_columns, small_pages
 from fluxcal.inflight.fit import AlignmentFit, fit_alignment
 from fluxcal.inflight.model import coil_fields, resolve_profile
 from fluxcal.inflight.params import DEFAULT_FREE
@@ -21,7 +20,7 @@ def events_from_columns(columns: Mapping[str, NDArray[Any]], profile: Any = "sel
                         noise_nT: float | None = None, source: str = "events") -> EventSet:
     """Build an :class:`EventSet` from EVENTS.csv-style columns (``utc`` optional)."""
     prof = resolve_profile(profile).require("coils", command="in-flight alignment events")
-    b = np.stack([np.asarray(columns[k], float) for k in ("bx", "by", "bz")], axis=1)
+    b = field_matrix(columns)   # (N, 3); no copy of read_event_columns's
     return build_event_set(columns["event"], columns["coil"], columns["time_s"], columns["current_A"], b,
                            {c: s.max_current_A for c, s in prof.coils.items()}, utc=columns.get("utc"),
                            degree=degree, noise_nT=noise_nT, source=source)
@@ -53,10 +52,12 @@ def fit_events(events: str | os.PathLike[str] | Mapping[str, NDArray[Any]] | Eve
     if isinstance(events, EventSet):
         ev = events
     else:
-        if isinstance(events, Mapping):
-            cols, src = events, "events"
-        else:
-            cols, src = read_events(events, tuple(sorted(prof.coils))), str(events)
-        ev = events_from_columns(cols, prof, degree, noise_nT, src)
+        with small_pages():   # the N-sized columns and temporaries
+            if isinstance(events, Mapping):
+                cols, src = events, "events"
+            else:
+                cols, src = read_event_columns(events, tuple(sorted(prof.coils))), str(events)
+            ev = events_from_columns(cols, prof, degree, noise_nT, src)
+            del cols
     fields = coil_fields(prof, ev.coils)
     return fit_alignment(ev, fields, prof.position_m, prof.attitude_deg, free)

@@ -78,7 +78,7 @@ def legendre_basis(tau: NDArray[np.float64], degree: int) -> NDArray[np.float64]
 
 
 def separate_runs(starts: ArrayLike, time_s: ArrayLike, current_A: ArrayLike, b_nT: ArrayLike,
-                  degree: int = 3, noise_nT: float | None = None, chunk: int = 1 << 16) -> CoilSignals:
+                  degree: int = 3, noise_nT: float | None = None, chunk: int = 1 << 14) -> CoilSignals:
     """Regress each run's readings on its current plus a polynomial background.
 
     Parameters
@@ -143,21 +143,23 @@ def separate_runs(starts: ArrayLike, time_s: ArrayLike, current_A: ArrayLike, b_
             x[2] = tau
         for k in range(1, degree):
             x[k + 2] = ((2 * k + 1) * tau * x[k + 1] - k * x[k]) / (k + 1)
-        sums_b = np.add.reduceat(bb, loc, axis=0)
-        bm = sums_b / lens[:, None]
-        bc = bb - np.repeat(bm, lens, axis=0)
-        for a_ in range(p):
+        # the components as contiguous rows (3, m): numpy's loops then run along the samples, not over 3 values
+        # (each run's sums are of the same numbers in the same order, so the same as along axis 0 of (m, 3))
+        bt = bb.T.copy()
+        bm = np.add.reduceat(bt, loc, axis=1) / lens     # (3, runs)
+        bc = bt - np.repeat(bm, lens, axis=1)
+        for a_ in range(p):   # row 1 is P_0 = 1: a product with it is the other factor exactly, not formed
             for c_ in range(a_, p):
-                v = np.add.reduceat(x[a_] * x[c_], loc)
+                v = np.add.reduceat(x[a_] if c_ == 1 else x[c_] if a_ == 1 else x[a_] * x[c_], loc)
                 xtx[r0:r1, a_, c_] = v
                 xtx[r0:r1, c_, a_] = v
-            xtb[r0:r1, a_] = np.add.reduceat(x[a_, :, None] * bc, loc, axis=0)
+            xtb[r0:r1, a_] = np.add.reduceat(bc if a_ == 1 else x[a_] * bc, loc, axis=1).T
         for a_ in range(3):
             for c_ in range(a_, 3):
-                v = np.add.reduceat(bc[:, a_] * bc[:, c_], loc)
+                v = np.add.reduceat(bc[a_] * bc[c_], loc)
                 btb[r0:r1, a_, c_] = v
                 btb[r0:r1, c_, a_] = v
-        bmean[r0:r1] = bm
+        bmean[r0:r1] = bm.T
         imax[r0:r1] = np.maximum.reduceat(np.abs(ii), loc)
         r0 = r1
     n = (ends - st).astype(np.int64)

@@ -107,6 +107,13 @@ def _iso(t: Any) -> str | None:
     return str(np.datetime_as_string(np.datetime64(t, "ms"), unit="ms")) + "Z"
 
 
+def _isos(t: NDArray[Any]) -> list[str | None]:
+    """:func:`_iso` of each element of a datetime64 array, in one numpy call."""
+    t = np.asarray(t).astype("datetime64[ms]")
+    text = np.datetime_as_string(t, unit="ms").tolist()
+    return [None if bad else x + "Z" for x, bad in zip(text, np.isnat(t).tolist())]
+
+
 def alignment_document(fit: AlignmentFit, instrument: str, version: str, bandwidth_s: float | None = None,
                        trend: bool = True) -> dict[str, Any]:
     """The ALIGNMENT.json document (CONTRACT section 4, plus the telemetry pipeline's extras).
@@ -137,19 +144,22 @@ def alignment_document(fit: AlignmentFit, instrument: str, version: str, bandwid
     doc["converged"] = fit.converged
     doc["n_events"] = ev.n_events
     doc["covariance"] = {"parameters": keys, "matrix": cov.tolist(), "units": "deg and m"}
+    # per event: the values as Python floats/ints first (tolist), the same numbers as float(x) one by one
+    ee_l, es_l, res_l = ee.tolist(), es.tolist(), np.asarray(fit.residuals, dtype=float).tolist()
+    chi_l = np.asarray(fit.event_chi2, dtype=float).tolist()
+    dof_l = [int(x) for x in np.asarray(fit.event_dof).tolist()]
+    time_l, tsec_l, present_l = _isos(ev.utc), np.asarray(ev.time_s, dtype=float).tolist(), ev.present.tolist()
     events = []
     for i, lab in enumerate(ev.labels):
         e: dict[str, Any] = {"event": lab}
-        for k, v in zip(keys, ee[i]):
-            e[k] = float(v)
-        e["sigma"] = {k: float(v) for k, v in zip(keys, es[i])}
-        e["chi2"] = float(fit.event_chi2[i])
-        e["dof"] = int(fit.event_dof[i])
-        e["time"] = _iso(ev.utc[i])
-        e["time_s"] = float(ev.time_s[i])
-        e["coils"] = [c for c, h in zip(ev.coils, ev.present[i]) if h]
-        e["joint_residual_nT_per_A"] = {c: [float(x) for x in fit.residuals[i, j]]
-                                        for j, c in enumerate(ev.coils) if ev.present[i, j]}
+        e.update(zip(keys, ee_l[i]))
+        e["sigma"] = dict(zip(keys, es_l[i]))
+        e["chi2"] = chi_l[i]
+        e["dof"] = dof_l[i]
+        e["time"] = time_l[i]
+        e["time_s"] = tsec_l[i]
+        e["coils"] = [c for c, h in zip(ev.coils, present_l[i]) if h]
+        e["joint_residual_nT_per_A"] = {c: res_l[i][j] for j, c in enumerate(ev.coils) if present_l[i][j]}
         events.append(e)
     doc["events"] = events
     # time series, sorted by time (utc when every event has one, else time_s)
@@ -163,21 +173,26 @@ def alignment_document(fit: AlignmentFit, instrument: str, version: str, bandwid
         uf, ut = validity_intervals(us)
     ang = [k for k in ("alpha_deg", "beta_deg", "gamma_deg") if k in keys]
     ai = [keys.index(k) for k in ang]
+    order_l = order.tolist()
+    ts_l = ts.tolist()
+    if have_utc:
+        def bound(v: NDArray[np.float64]) -> list[str | None]:   # ns (float) -> ISO, null where infinite
+            fin = np.isfinite(v)
+            iso = _isos(np.where(fin, v, 0.0).astype(np.int64).view("datetime64[ns]"))
+            return [x if f else None for x, f in zip(iso, fin.tolist())]
+        uf_l, ut_l = bound(uf), bound(ut)
+    else:
+        uf_l = ut_l = [None] * len(order_l)
+    vf_l = [x if np.isfinite(x) else None for x in vf.tolist()]
+    vt_l = [x if np.isfinite(x) else None for x in vt.tolist()]
+    eul = [(k, keys.index(k) if k in keys else None) for k in ("alpha_deg", "beta_deg", "gamma_deg")]
     series = []
-    for j, i in enumerate(order):
-        row: dict[str, Any] = {"event": ev.labels[i], "time": _iso(ev.utc[i])}
-        if have_utc:
-            row["valid_from"] = None if not np.isfinite(uf[j]) else _iso(np.datetime64(int(uf[j]), "ns"))
-            row["valid_to"] = None if not np.isfinite(ut[j]) else _iso(np.datetime64(int(ut[j]), "ns"))
-        else:
-            row["valid_from"] = None
-            row["valid_to"] = None
-        row["time_s"] = float(ts[j])
-        row["valid_from_s"] = float(vf[j]) if np.isfinite(vf[j]) else None
-        row["valid_to_s"] = float(vt[j]) if np.isfinite(vt[j]) else None
-        for k in ("alpha_deg", "beta_deg", "gamma_deg"):
-            row[k] = float(ee[i, keys.index(k)]) if k in keys else 0.0
-        row["sigma"] = {k: float(es[i, keys.index(k)]) for k in ang}
+    for j, i in enumerate(order_l):
+        row: dict[str, Any] = {"event": ev.labels[i], "time": time_l[i], "valid_from": uf_l[j], "valid_to": ut_l[j],
+                               "time_s": ts_l[j], "valid_from_s": vf_l[j], "valid_to_s": vt_l[j]}
+        for k, m in eul:
+            row[k] = ee_l[i][m] if m is not None else 0.0
+        row["sigma"] = {k: es_l[i][m] for k, m in zip(ang, ai)}
         series.append(row)
     doc["series"] = series
     doc["validity"] = ("each event from the midpoint to the previous event to the midpoint to the next; the first "
@@ -185,12 +200,12 @@ def alignment_document(fit: AlignmentFit, instrument: str, version: str, bandwid
     if trend and ai:
         bw = default_bandwidth(ts) if bandwidth_s is None else float(bandwidth_s)
         tr, trs = smooth_series(ts, ee[order][:, ai], es[order][:, ai], bw)
+        tr_l, trs_l = tr.tolist(), trs.tolist()
         doc["trend"] = {"method": "inverse-variance weighted Gaussian-kernel local-linear smoother",
                         "bandwidth_s": bw, "points": [
-                            {"event": ev.labels[i], "time": _iso(ev.utc[i]), "time_s": float(ts[j]),
-                             **{k: float(tr[j, m]) for m, k in enumerate(ang)},
-                             "sigma": {k: float(trs[j, m]) for m, k in enumerate(ang)}}
-                            for j, i in enumerate(order)]}
+                            {"event": ev.labels[i], "time": time_l[i], "time_s": ts_l[j],
+                             **dict(zip(ang, tr_l[j])), "sigma": dict(zip(ang, trs_l[j]))}
+                            for j, i in enumerate(order_l)]}
     return doc
 
 
