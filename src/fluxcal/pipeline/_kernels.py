@@ -386,8 +386,22 @@ def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
                 t_o_out[i, p] = math.sqrt(v + nz)
 
 
-_correct_serial = numba.njit(cache=True, nogil=True, fastmath=_FASTMATH)(_correct)
-_correct_parallel = numba.njit(parallel=True, cache=True, nogil=True, fastmath=_FASTMATH)(_correct)
+def _named(fn, name: str):
+    """A copy of the Python function ``fn`` under another name.  numba names its cache files after the
+    function and indexes them by signature, not by options: the serial and the parallel build of one
+    function would share (and overwrite) one cache entry, and the parallel dispatcher would then load
+    the serial machine code (half the speed on two cores).  Distinct names give distinct entries."""
+    import types
+
+    g = types.FunctionType(fn.__code__, fn.__globals__, name, fn.__defaults__, fn.__closure__)
+    g.__qualname__ = name
+    g.__doc__ = fn.__doc__
+    return g
+
+
+_correct_serial = numba.njit(cache=True, nogil=True, fastmath=_FASTMATH)(_named(_correct, "_correct_serial"))
+_correct_parallel = numba.njit(parallel=True, cache=True, nogil=True, fastmath=_FASTMATH)(
+    _named(_correct, "_correct_parallel"))
 
 
 @numba.njit(cache=True, nogil=True)
