@@ -365,3 +365,14 @@ def test_compiled_kernel_equals_the_jit_kernel_and_refuses_stale_builds(tmp_path
         resolve_engine("compiled")
     monkeypatch.setattr(_aot, "RECORD", tmp_path / "missing.json")
     assert _aot.load() is None and "missing" in _aot.status()[1]
+
+
+def test_serial_and_parallel_kernels_have_their_own_cache_entries():
+    """numba names cache files after the Python function and indexes them by signature only: the two
+    builds of the kernel must be two functions, or the parallel one may load the serial machine code."""
+    from fluxcal.pipeline import _kernels
+
+    s, p = _kernels._correct_serial, _kernels._correct_parallel
+    assert s.py_func is not p.py_func and s.py_func.__qualname__ != p.py_func.__qualname__
+    assert p.targetoptions.get("parallel") and not s.targetoptions.get("parallel")
+    assert s.py_func.__code__ is p.py_func.__code__  # the same kernel
