@@ -179,9 +179,10 @@ def _series_alignment(d: Path, l0: Path) -> Path:
 
 
 def _bench_rss(c: dict) -> list[dict]:
-    """Peak RSS of ``apply`` CDF->CDF at 4N records against N (N = 2e6: past the first few chunks, while
-    the write-behind queue fills, memory is flat)."""
-    d, n1 = c["d"], 500_000 if c["quick"] else 2_000_000
+    """Peak RSS of ``apply`` CDF->CDF at 4N records against N (N = 4e6, 16 chunks: the heap reaches its
+    working size within the first dozen chunks, while the write-behind queue fills and the allocator
+    settles, and stays there: a 2-GiB L0 peaks at the same ~260 MiB)."""
+    d, n1 = c["d"], 500_000 if c["quick"] else 4_000_000
     rss = []
     for n in (n1, 4 * n1):
         l0 = _l0(d, n, "cdf")
