@@ -407,3 +407,28 @@ def test_from_results_in_memory_equals_files(tmp_path):
     assert cal.sensor().rotations[0].n_keys == 6
     with pytest.raises(InputError, match="fit result"):
         Calibration.from_results(object(), offsets, align, prof)
+
+
+def test_rotation_stage_outside_equals_the_interval_by_interval_test():
+    """``RotationStage.outside`` (a union of the events' validity intervals and one search per sample)
+    equals testing every interval for every sample: overlapping, nested, adjacent, empty and open ones."""
+    from fluxcal.calibration.model import _interval_union
+
+    g = np.random.default_rng(8)
+    for trial in range(30):
+        k = int(g.integers(1, 40))
+        lo = np.sort(g.integers(0, 1000, k)) * HOUR
+        hi = lo + g.integers(-2, 80, k) * HOUR  # some empty (hi <= lo), some overlapping or nested
+        if trial % 5 == 0:
+            hi[-1] = NEVER[1]
+            lo[0] = NEVER[0]
+        t = np.sort(np.concatenate([g.integers(-10, 1100, 500) * HOUR, lo, hi, lo - 1, hi - 1]))
+        brute = np.ones(t.shape, bool)
+        for a, b in zip(lo, hi):
+            brute &= ~((t >= a) & (t < b))
+        st_ = RotationStage(name="s", from_frame="a", to_frame="b", kind="euler-eq12", matrices=None,
+                            angles_rad=np.zeros((k, 3)), times_ns=np.arange(k) * HOUR, valid_from_ns=lo,
+                            valid_to_ns=hi, restricted=True)
+        np.testing.assert_array_equal(st_.outside(t), brute)
+        starts, ends = _interval_union(lo, hi)
+        assert np.all(starts[1:] > ends[:-1])  # disjoint and sorted

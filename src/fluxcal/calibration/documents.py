@@ -72,6 +72,19 @@ SCALAR_KEYS = ("scale_x", "scale_y", "scale_z", "offset_x_nT", "offset_y_nT", "o
 
 
 # --------------------------------------------------------------------------- generic helpers
+def _copy_json(x: Any) -> Any:
+    """A deep copy of JSON-like data (dicts, lists, tuples of them, immutable scalars), several times faster
+    than :func:`copy.deepcopy` on the event series of a long ALIGNMENT.json; any other value is deep-copied."""
+    t = type(x)
+    if t is dict:
+        return {k: _copy_json(v) for k, v in x.items()}
+    if t is list:
+        return [_copy_json(v) for v in x]
+    if t in (str, int, float, bool) or x is None:
+        return x
+    return copy.deepcopy(x)
+
+
 def read_json(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Read a JSON object, or raise the contract's one-line :class:`InputError`.
 
@@ -275,7 +288,7 @@ class _Document:
 
     def to_dict(self) -> dict[str, Any]:
         """The whole JSON object (contract keys and extras), a deep copy."""
-        return copy.deepcopy(self.raw)
+        return _copy_json(self.raw)
 
     def to_json(self, path: str | os.PathLike[str] | None = None) -> str:
         """JSON text of the document (indented; NaN and inf become ``null``), written atomically to ``path``
@@ -474,7 +487,7 @@ class GroundDocument(_Document):
             used_t = tuple(int(u) for u in used)
         else:
             raise InputError(src, _key("average.ranges_used"), "a list of range numbers", repr(used)[:80])
-        return cls(dict(sorted(ranges.items())), _ro(ang), asig, coil, used_t, inst, copy.deepcopy(d), src)
+        return cls(dict(sorted(ranges.items())), _ro(ang), asig, coil, used_t, inst, _copy_json(d), src)
 
     @classmethod
     def from_result(cls, result: Any, source: str = "RESULT.json") -> GroundDocument:
@@ -670,7 +683,7 @@ class OffsetsDocument(_Document):
         if vf is not None and vt is not None and vt <= vf:
             raise InputError(src, "keys 'valid_from'/'valid_to'", "valid_to later than valid_from",
                              f"{d.get('valid_from')!r} .. {d.get('valid_to')!r}")
-        return cls(dict(sorted(ranges.items())), inst, meth, vf, vt, copy.deepcopy(d), src)
+        return cls(dict(sorted(ranges.items())), inst, meth, vf, vt, _copy_json(d), src)
 
     @classmethod
     def from_results(cls, results: Any, profile: Any, calibration: Any, models: Any = None, version: str = "",
@@ -946,7 +959,7 @@ class AlignmentDocument(_Document):
             dev, sig = _euler(d, src, "", held)
         pos = {k: float(_num(d, k, src, "") or 0.0) for k in POSITION_KEYS if k in d}
         chi = _num(d, "chi2_reduced", src, "", required=False) if d.get("chi2_reduced") is not None else None
-        return cls(dev, sig, pos, chi, series, inst, d if own else copy.deepcopy(d), src)
+        return cls(dev, sig, pos, chi, series, inst, d if own else _copy_json(d), src)
 
     @classmethod
     def from_fit(cls, fit: Any, instrument: str, version: str = "", bandwidth_s: float | None = None,
@@ -1087,7 +1100,7 @@ class ScalarDocument(_Document):
         if not isinstance(und, list):
             raise InputError(src, _key("undetermined"), "a list of parameter combinations", repr(und)[:80])
         return cls(_ro(vals), sig, None if cond is None else float(cond), tuple(str(u) for u in und), inst,
-                   copy.deepcopy(d), src)
+                   _copy_json(d), src)
 
     @classmethod
     def from_result(cls, result: Any, data: Any, instrument: str, version: str = "",

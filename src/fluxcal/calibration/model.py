@@ -198,6 +198,24 @@ def _quat_from_matrix(m: NDArray[np.float64]) -> NDArray[np.float64]:
     return q.reshape(*a.shape[:-2], 4)
 
 
+def _interval_union(lo: ArrayLike, hi: ArrayLike) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """The union of the half-open intervals [lo, hi) as sorted disjoint [start, end) (O(K log K), so that
+    a series of thousands of events costs a search per sample, not a pass per event)."""
+    a, b = np.asarray(lo, np.int64).reshape(-1), np.asarray(hi, np.int64).reshape(-1)
+    keep = a < b
+    a, b = a[keep], b[keep]
+    if a.size == 0:
+        return a, b
+    order = np.argsort(a, kind="stable")
+    a, b = a[order], b[order]
+    reach = np.maximum.accumulate(b)  # the furthest end so far
+    new = np.ones(a.size, bool)
+    new[1:] = a[1:] > reach[:-1]  # a gap before this interval: a new piece of the union
+    first = np.flatnonzero(new)
+    last = np.r_[first[1:] - 1, a.size - 1]
+    return a[first], reach[last]
+
+
 def _matrix_from_quat(q: NDArray[np.float64]) -> NDArray[np.float64]:
     x, y, z, w = (q[..., k] for k in range(4))
     m = np.empty((*q.shape[:-1], 3, 3))
@@ -536,10 +554,11 @@ class RotationStage:
         t = np.asarray(t_ns, np.int64).reshape(-1)
         if not self.restricted:
             return np.zeros(t.shape, bool)
-        inside = np.zeros(t.shape, bool)
-        for lo, hi in zip(self.valid_from_ns, self.valid_to_ns):
-            inside |= (t >= lo) & (t < hi)
-        return ~inside
+        starts, ends = _interval_union(self.valid_from_ns, self.valid_to_ns)
+        if starts.size == 0:
+            return np.ones(t.shape, bool)
+        k = np.searchsorted(starts, t, side="right") - 1  # the last union interval starting at or before t
+        return ~((k >= 0) & (t < ends[np.maximum(k, 0)]))
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"name": self.name, "from": self.from_frame, "to": self.to_frame, "kind": self.kind,
