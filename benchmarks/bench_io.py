@@ -206,7 +206,8 @@ def _bench_fit(c: dict) -> list[dict]:
     d, ne = c["d"], 1000 if c["quick"] else 10_000
     ev = d / "EVENTS.csv"
     sim_wall, sim_rss = _run(_fluxcal("simulate", "samc", "--events", str(ne), "--seed", "1", "--out", str(ev)))
-    fit = _fluxcal("inflight", "fit", str(ev), "--out", str(d / "ALIGNMENT.json"), *c["ov"])
+    # its own output name: ALIGNMENT.json is the calibration the apply and folder parts use
+    fit = _fluxcal("inflight", "fit", str(ev), "--out", str(d / "ALIGNMENT_fit.json"), *c["ov"])
     pd_read = [sys.executable, "-c", f"import pandas as pd; pd.read_csv({str(ev)!r}, engine='c')"]
     fx, fl = _alternate([fit, pd_read], reps=2 if c["quick"] else 1)
     ne_small = max(ne // 10, 10)
