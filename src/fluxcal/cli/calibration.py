@@ -87,7 +87,7 @@ def apply_with_calibration(args: argparse.Namespace) -> int:
 
     summary = apply_imap_file(l1a, args.out, cal, chunk_size=args.chunk_size, instrument=args.instrument or "imap-mag",
                               with_sigma=not args.no_uncertainty, progress=wanted(args),
-                              compression=compression_level(args))
+                              compression=compression_level(args), engine=getattr(args, "engine", "auto"))
     print(json.dumps(summary.to_dict()))
     return 0
 
@@ -118,7 +118,8 @@ def _apply_model_file(args: argparse.Namespace, l0: Path, cal_path: Path) -> int
                          f"the folder {args.out!r}")
     progress = bool(args.progress) if getattr(args, "progress", None) is not None else sys.stderr.isatty()
     summary = apply_file(l0, args.out, [cal], chunk_size=args.chunk_size, with_sigma=not args.no_uncertainty,
-                         progress=progress, compression=compression_level(args))
+                         progress=progress, compression=compression_level(args),
+                         engine=getattr(args, "engine", "auto"))
     print(json.dumps(summary.to_dict()))
     return 0
 

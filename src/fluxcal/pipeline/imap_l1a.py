@@ -343,9 +343,10 @@ def calibrate_imap(ch: ImapL1AChunk, cal, inst: ImapInstrument, quality: np.ndar
         The neighbouring ranges across chunk boundaries (for RANGE_SWITCH).
     with_sigma : bool
         Per-vector sigma from the calibration's covariances (for IMAP's file: count quantization only).
-    engine : {"numba", "numpy", "reference"}
-        The pipeline's :func:`~fluxcal.pipeline.chain.calibrate_arrays` (fused kernel or its numpy path),
-        or ``"reference"``: the model's :meth:`SensorCalibration.apply` with the flags computed here.
+    engine : {"numba", "compiled", "auto", "numpy", "reference"}
+        The pipeline's :func:`~fluxcal.pipeline.chain.calibrate_arrays` (its kernels or its numpy path;
+        :func:`apply_imap_file` uses "auto"), or ``"reference"``: the model's
+        :meth:`SensorCalibration.apply` with the flags computed here.
 
     Returns
     -------
@@ -418,7 +419,7 @@ def load_imap_calibration(calibration, instrument: str = "imap-mag"):
 
 def apply_imap_file(l1a: str | os.PathLike[str], out: str | os.PathLike[str], calibration,
                     chunk_size: int = DEFAULT_CHUNK, instrument: str = "imap-mag", with_sigma: bool = True,
-                    progress: bool = False, compression: int = 0):
+                    progress: bool = False, compression: int = 0, engine: str = "auto"):
     """Calibrate one IMAP MAG L1A CDF into an L1 file (``.csv``, ``.cdf`` or ``.nc``), atomically.
 
     Parameters
@@ -470,7 +471,8 @@ def apply_imap_file(l1a: str | os.PathLike[str], out: str | os.PathLike[str], ca
         with bar, open_writer(out, meta, compression) as w:
             from fluxcal.pipeline.run import _with_neighbours, write_behind
 
-            parts = (calibrate_imap(ch, cal, inst, prev_range=prev_r, next_range=next_r, with_sigma=with_sigma)
+            parts = (calibrate_imap(ch, cal, inst, prev_range=prev_r, next_range=next_r, with_sigma=with_sigma,
+                                    engine=engine)
                      for ch, prev_r, next_r in _with_neighbours(iter_imap_l1a(l1a, chunk_size, inst)))
             for part in write_behind(w, parts):  # written on a second thread, as in apply_file
                 q = part["quality"]
