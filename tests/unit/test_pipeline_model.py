@@ -358,6 +358,7 @@ def test_compiled_kernel_equals_the_jit_kernel_and_refuses_stale_builds(tmp_path
     np.testing.assert_array_equal(a["quality"], b["quality"])
     for key in KEYS:
         np.testing.assert_allclose(a[key], b[key], rtol=1e-12, atol=1e-10, err_msg=key)
+    monkeypatch.setenv("FLUXCAL_AOT_BUILD", "0")  # no build on the fly here (tested below)
     rec = json.loads(_aot.RECORD.read_text())
     stale = tmp_path / "stale.json"
     stale.write_text(json.dumps({**rec, "source_sha256": "0" * 64}))
@@ -379,3 +380,33 @@ def test_serial_and_parallel_kernels_have_their_own_cache_entries():
     assert s.py_func is not p.py_func and s.py_func.__qualname__ != p.py_func.__qualname__
     assert p.targetoptions.get("parallel") and not s.targetoptions.get("parallel")
     assert s.py_func.__code__ is p.py_func.__code__  # the same kernel
+
+
+def test_build_on_first_use_is_tried_once_and_a_failure_is_remembered(tmp_path, monkeypatch, capsys):
+    """``engine="auto"`` builds a missing compiled kernel once (a note on stderr); a failed build is
+    recorded for these sources and not tried again; ``FLUXCAL_AOT_BUILD=0`` turns it off."""
+    from fluxcal.pipeline import _aot
+
+    calls = []
+
+    def failing_build(verbose=True):
+        calls.append(1)
+        raise RuntimeError("no linker")
+
+    monkeypatch.setattr(_aot, "RECORD", tmp_path / "missing.json")
+    monkeypatch.setattr(_aot, "build", failing_build)
+    monkeypatch.setattr(_aot, "_loaded", None)
+    monkeypatch.setattr(_aot, "_tried", False)
+    monkeypatch.setenv("FLUXCAL_AOT_BUILD", "0")
+    assert _aot.ensure_built() is False and calls == []
+    monkeypatch.setenv("FLUXCAL_AOT_BUILD", "1")
+    import shutil
+
+    if not (shutil.which("cc") or shutil.which("gcc")):
+        pytest.skip("no C compiler: the build is not attempted at all")
+    assert _aot.ensure_built() is False and calls == [1]
+    err = capsys.readouterr().err
+    assert "compiling the pipeline kernel" in err and "could not compile" in err and "no linker" in err
+    assert (tmp_path / "missing.failed").exists()
+    monkeypatch.setattr(_aot, "_tried", False)  # a new process: the recorded failure is not retried
+    assert _aot.ensure_built() is False and calls == [1]

@@ -11,29 +11,35 @@ much as reading and writing a 2e6-record file.  The compiled module imports in u
 and needs neither numba nor scipy.
 
 :func:`load` returns the compiled kernel only when the record matches the current sources and
-versions exactly; otherwise ``apply``'s ``engine="auto"`` uses the numba JIT kernel (same code, the
-same results to rounding: tested), and :func:`status` says why.  ``numba.pycc`` is deprecated by
+versions exactly; otherwise ``apply``'s ``engine="auto"`` builds it once on the spot
+(:func:`ensure_built`) or, where it cannot, uses the numba JIT kernel (same code, the same results
+to 1e-12: tested), and :func:`status` says why.  ``numba.pycc`` is deprecated by
 numba; when it goes, the build fails, says so, and everything runs on the JIT kernel.
 """
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import hashlib
 import importlib
 import json
+import os
 import platform
 import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["build", "load", "status"]
+__all__ = ["build", "ensure_built", "load", "status"]
 
 HERE = Path(__file__).resolve().parent
 MODULE = "_kernel_aot"
 RECORD = HERE / f"{MODULE}.json"
-_loaded: tuple[Any, str] | None = None
+_loaded: tuple[Any, str, Path] | None = None
+_tried = False
 
 
+@functools.lru_cache(maxsize=1)
 def _versions() -> dict[str, str]:
     import numpy
 
@@ -46,6 +52,7 @@ def _versions() -> dict[str, str]:
     return {"python": platform.python_version(), "numpy": numpy.__version__, "numba": nb}
 
 
+@functools.lru_cache(maxsize=1)
 def source_digest() -> str:
     """SHA-256 of the kernel's source and of the chain that builds its arguments (their dtypes)."""
     h = hashlib.sha256()
@@ -69,19 +76,69 @@ def status() -> tuple[bool, str]:
 
 
 def load() -> Any | None:
-    """The compiled ``correct`` function when it is present and current, else None (once per process)."""
+    """The compiled ``correct`` function when it is present and current, else None (decided once per
+    process and record path)."""
     global _loaded
-    ok, why = status()
-    if _loaded is not None and _loaded[1] == why:
+    if _loaded is not None and _loaded[2] == RECORD:
         return _loaded[0]
+    ok, why = status()
     fn = None
     if ok:
         try:
             fn = importlib.import_module(f"fluxcal.pipeline.{MODULE}").correct
         except (ImportError, AttributeError):
             fn = None
-    _loaded = (fn, why)
+    _loaded = (fn, why, RECORD)
     return fn
+
+
+def ensure_built() -> bool:
+    """Build the compiled kernel now when it is missing or stale and can be built here (numba and a C
+    compiler present, the package folder writable), once per process; True when it is then current.
+
+    ``apply`` calls it (``engine="auto"``), so an installation without ``scripts/setup-env.sh`` gets the
+    compiled kernel on its first run (a one-line note on stderr: the build takes the time numba's own
+    first compilation takes, about 20 s); every later run starts without numba.  A build that fails is
+    recorded (``_kernel_aot.failed``, for these sources and versions) and not tried again; the JIT
+    kernel is used.  ``FLUXCAL_AOT_BUILD=0`` turns the build off.
+    """
+    global _tried, _loaded
+    if load() is not None:
+        return True
+    if _tried or os.environ.get("FLUXCAL_AOT_BUILD", "1") == "0":
+        return False
+    _tried = True
+    import shutil
+
+    key = json.dumps({"source_sha256": source_digest(), **_versions()}, sort_keys=True)
+    failed = RECORD.with_suffix(".failed")
+    try:
+        if failed.read_text() == key:
+            return False
+    except OSError:
+        pass
+    if (not os.access(HERE, os.W_OK) or not (shutil.which("cc") or shutil.which("gcc"))
+            or _versions()["numba"] == "absent"):
+        return False
+    import fcntl
+
+    with open(HERE / f".{MODULE}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # another process building meanwhile: wait for its build
+        _loaded = None
+        if load() is not None:
+            return True
+        print("fluxcal: compiling the pipeline kernel for this machine (once, about 20 s; "
+              "`python -m fluxcal.pipeline._aot` does it ahead)", file=sys.stderr, flush=True)
+        try:
+            build(verbose=False)
+        except Exception as exc:
+            with contextlib.suppress(OSError):
+                _replace(failed, key.encode())
+            print(f"fluxcal: warning: could not compile the pipeline kernel ({type(exc).__name__}: {exc}); "
+                  "the numba JIT kernel is used", file=sys.stderr)
+            return False
+    _loaded = None
+    return load() is not None
 
 
 def _signature() -> Any:

@@ -275,8 +275,9 @@ def _jit() -> Any:
 
 
 def resolve_engine(engine: str) -> str:
-    """``engine`` with "auto" decided: "compiled" when the ahead-of-time kernel is present and current,
-    else "numba".  An unknown engine, or "compiled" without a current build, is refused."""
+    """``engine`` with "auto" decided: "compiled" when the ahead-of-time kernel is present and current
+    (built now, once, when it can be: :func:`fluxcal.pipeline._aot.ensure_built`), else "numba".  An
+    unknown engine, or "compiled" without a current build, is refused."""
     if engine not in ENGINES:
         from fluxcal.errors import InputError
 
@@ -284,7 +285,7 @@ def resolve_engine(engine: str) -> str:
     if engine in ("auto", "compiled"):
         from fluxcal.pipeline import _aot
 
-        if _aot.load() is not None:
+        if _aot.load() is not None or (engine == "auto" and _aot.ensure_built()):
             return "compiled"
         if engine == "compiled":
             from fluxcal.errors import InputError
