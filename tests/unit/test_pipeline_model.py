@@ -320,9 +320,10 @@ def test_fused_flags_equal_the_flag_pass(n, neighbours, engine):
     prev, nxt = neighbours
     from fluxcal.pipeline.chain import _COMPILED_BLOCK
 
-    if n > _COMPILED_BLOCK:  # a range switch exactly at the compiled kernel's block boundary
-        rng[_COMPILED_BLOCK - 3:_COMPILED_BLOCK] = 1.0
-        rng[_COMPILED_BLOCK:_COMPILED_BLOCK + 3] = 2.0
+    for edge in (_COMPILED_BLOCK, n // 2):  # range switches exactly where the compiled kernel splits a chunk
+        if edge < n - 3:  # (blocks when it holds the GIL, one piece per core when it does not)
+            rng[edge - 3:edge] = 1.0
+            rng[edge:edge + 3] = 2.0
     a = calibrate_arrays(t, rng, c, temp, None, [cal], rescale=k, sensor="S1", prev_range=prev, next_range=nxt,
                          engine=engine)
     b = calibrate_arrays(t, rng, c, temp, None, [cal], rescale=k, sensor="S1", prev_range=prev, next_range=nxt,
@@ -410,3 +411,53 @@ def test_build_on_first_use_is_tried_once_and_a_failure_is_remembered(tmp_path, 
     assert (tmp_path / "missing.failed").exists()
     monkeypatch.setattr(_aot, "_tried", False)  # a new process: the recorded failure is not retried
     assert _aot.ensure_built() is False and calls == [1]
+
+
+def test_compiled_kernel_releases_the_gil():
+    """The ahead-of-time build drops the GIL around the native call (recorded at build time), so the
+    write-behind thread and the kernel's other pieces run beside it: a Python thread spinning meanwhile
+    keeps counting through a long call at its own rate (holding the GIL, the call would let it run for
+    at most one switch interval, 5 ms)."""
+    import shutil
+    import threading
+    import time
+
+    from fluxcal.pipeline import _aot
+    from fluxcal.pipeline.chain import make_tables
+
+    if not _aot.status()[0] and not (shutil.which("cc") or shutil.which("gcc")):
+        pytest.skip("no C compiler: no compiled kernel")
+    fn = _aot.load()
+    assert fn is not None and _aot.releases_gil()
+    n = 3_000_000
+    t = make_tables([general_calibration()], "S1")
+    c = np.random.default_rng(3).integers(-1000, 1000, (n, 3)).astype(float)
+    ins = (c, np.ones(n), np.zeros(n, np.int64), np.zeros(n), np.arange(n, dtype=np.int64) + T0,
+           np.zeros(n, np.uint16), np.zeros(n, np.int64))
+    tab = (t.gain, t.gain_slope, t.t_ref, t.offset_before, t.offset_before_slope, t.offset_counts, t.matrix,
+           t.offset_after, t.gain_cov, t.offset_before_cov, t.w6, t.mc6, t.oa6, t.quantization, t.n_stages,
+           t.kind, t.n_keys, t.t0, t.key_t, t.key_q, t.key_sig, t.rot0, t.drot0, t.sig0,
+           np.ascontiguousarray(t.noise) ** 2, True)
+    rest = (False, np.zeros(0), t.count_min, t.count_max, t.integer_counts, t.n_ranges, t.calibrated, -150.0,
+            150.0, False, np.nan, False, np.nan)
+    outs = [np.empty((n, 3)) for _ in range(6)]
+    count, stop = [0], threading.Event()
+
+    def spin():
+        while not stop.is_set():
+            count[0] += 1
+
+    th = threading.Thread(target=spin)
+    th.start()
+    try:
+        c0, t0 = count[0], time.perf_counter()
+        time.sleep(0.1)
+        rate = (count[0] - c0) / (time.perf_counter() - t0)  # spins per second with the GIL free
+        c1, t1 = count[0], time.perf_counter()
+        fn(*ins, *tab, *outs, *rest)
+        during, took = count[0] - c1, time.perf_counter() - t1
+    finally:
+        stop.set()
+        th.join()
+    assert took > 0.03  # long enough to tell
+    assert during > rate * max(0.02, 0.25 * took), (during, rate, took)

@@ -54,9 +54,10 @@ def _versions() -> dict[str, str]:
 
 @functools.lru_cache(maxsize=1)
 def source_digest() -> str:
-    """SHA-256 of the kernel's source and of the chain that builds its arguments (their dtypes)."""
+    """SHA-256 of the kernel's source, of the chain that builds its arguments (their dtypes) and of this
+    build."""
     h = hashlib.sha256()
-    for name in ("_kernels.py", "chain.py"):
+    for name in ("_kernels.py", "chain.py", "_aot.py"):
         h.update((HERE / name).read_bytes())
     return h.hexdigest()
 
@@ -90,6 +91,14 @@ def load() -> Any | None:
             fn = None
     _loaded = (fn, why, RECORD)
     return fn
+
+
+def releases_gil() -> bool:
+    """Whether the current build drops the GIL while it runs (recorded at build time)."""
+    try:
+        return bool(json.loads(RECORD.read_text()).get("releases_gil", False))
+    except (OSError, ValueError):
+        return False
 
 
 def ensure_built() -> bool:
@@ -174,7 +183,21 @@ def build(verbose: bool = True) -> Path:
     exec(f"def correct({', '.join(names)}):\n    _correct_serial({', '.join(names)})\n", ns)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # numba.pycc's own deprecation notice: said in the module docstring
+        import numba.pycc.compiler as pcc
         from numba.pycc import CC
+
+        base = pcc.Flags
+        gil_free = hasattr(base(), "release_gil")
+
+        class _Flags(base):  # type: ignore[misc, valid-type]
+            """numba's compile flags with ``release_gil``: the exported wrapper drops the GIL around
+            the native call, as ``nogil=True`` does for the JIT kernel (the kernel touches no Python
+            object)."""
+
+            def __init__(self, *a: Any, **k: Any) -> None:
+                super().__init__(*a, **k)
+                if gil_free:
+                    self.release_gil = True
 
         with tempfile.TemporaryDirectory(prefix="fluxcal-aot-") as tmp:
             cc = CC(MODULE)
@@ -182,7 +205,11 @@ def build(verbose: bool = True) -> Path:
             cc.verbose = False
             cc.target_cpu = "host"
             cc.export("correct", sig)(ns["correct"])
-            cc.compile()
+            pcc.Flags = _Flags  # numba.pycc builds its flags from this name; put back at once
+            try:
+                cc.compile()
+            finally:
+                pcc.Flags = base
             built = sorted(Path(tmp).glob(f"{MODULE}*"))
             if len(built) != 1:
                 raise RuntimeError(f"numba.pycc produced {[p.name for p in built]}")
@@ -192,7 +219,8 @@ def build(verbose: bool = True) -> Path:
                 if old != target:
                     old.unlink()
     rec = {"source_sha256": source_digest(), **_versions(),
-           "built": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"), "module": target.name}
+           "built": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"), "module": target.name,
+           "releases_gil": gil_free}
     _replace(RECORD, (json.dumps(rec, indent=1) + "\n").encode())  # last: the record vouches for the module
     global _loaded
     _loaded = None

@@ -359,15 +359,21 @@ def _run_kernel(counts: np.ndarray, rescale: np.ndarray, range_index: np.ndarray
            t.n_stages, t.kind, t.n_keys, t.t0, t.key_t, t.key_q, t.key_sig, t.rot0, t.drot0, t.sig0,
            np.ascontiguousarray(t.noise, np.float64) ** 2, bool(with_sigma))
     lim = (t.count_min, t.count_max, t.integer_counts, t.n_ranges, t.calibrated, *TEMPERATURE_LIMITS_C)
+    pieces = 1
     if engine == "compiled":
         from fluxcal.pipeline import _aot
 
-        fn, step = _aot.load(), _COMPILED_BLOCK  # it holds the GIL: short calls let other threads run between
+        fn = _aot.load()
+        if _aot.releases_gil():  # the chunk in one piece per core, run side by side (as prange does)
+            step = max(n, 1)
+            pieces = min(_cores(), max(1, n // (PARALLEL_MIN // 2))) if parallel else 1
+        else:  # it holds the GIL: short calls let the other threads run in between
+            step = _COMPILED_BLOCK
     else:
         k = _jit()
         fn, step = (k._correct_parallel if parallel else k._correct_serial), max(n, 1)
-    for lo in range(0, max(n, 1), step):
-        hi = min(n, lo + step)
+
+    def call(lo: int, hi: int) -> None:
         sl = slice(lo, hi)
         p_r = r_raw[lo - 1] if (flags is not None and lo > 0) else prev_r
         n_r = r_raw[hi] if (flags is not None and hi < n) else next_r
@@ -375,12 +381,46 @@ def _run_kernel(counts: np.ndarray, rescale: np.ndarray, range_index: np.ndarray
            *(o[sl] for o in outs), flags is not None, r_raw[sl] if flags is not None else r_raw, *lim,
            p_r is not None, float(p_r if p_r is not None else np.nan),
            n_r is not None, float(n_r if n_r is not None else np.nan))
+
+    if pieces > 1:
+        edges = [int(e) for e in np.linspace(0, n, pieces + 1)]
+        futures = [_pool().submit(call, edges[j], edges[j + 1]) for j in range(1, pieces)]
+        call(edges[0], edges[1])
+        for f in futures:
+            f.result()  # raises a piece's error here
+    else:
+        for lo in range(0, max(n, 1), step):
+            call(lo, min(n, lo + step))
     return outs
 
 
-#: Samples per call of the compiled kernel (about 2-4 ms of work: the write-behind thread gets the GIL
-#: between calls; the JIT kernel releases it and takes the whole chunk at once).
+#: Samples per call of a compiled kernel that holds the GIL (about 2-4 ms of work: the write-behind
+#: thread runs between calls); a build that drops the GIL takes one piece per core instead.
 _COMPILED_BLOCK = 1 << 15
+_POOL: Any = None
+
+
+def _cores() -> int:
+    import os
+
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def _pool() -> Any:
+    """The threads that run the compiled kernel's other pieces (one fewer than the cores; they block
+    SIGINT/SIGTERM, so an interrupt reaches the main thread)."""
+    global _POOL
+    if _POOL is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        from fluxcal.io.guard import block_interrupts_in_this_thread
+
+        _POOL = ThreadPoolExecutor(max_workers=max(1, _cores() - 1), thread_name_prefix="fluxcal-kernel",
+                                   initializer=block_interrupts_in_this_thread)
+    return _POOL
 
 
 _NO_RANGES = np.zeros(0)
