@@ -80,3 +80,22 @@ class LazyModule:
         import importlib
 
         return getattr(importlib.import_module(self._name), attr)
+
+
+def compression_level(args: argparse.Namespace, out_format: str | None = None) -> int:
+    """``--compress LEVEL`` (gzip 0-9 of a CDF output's records), refused for a non-CDF output (never
+    silently ignored)."""
+    from pathlib import Path
+
+    from fluxcal.errors import InputError
+
+    level = getattr(args, "compress", None)
+    if level is None:
+        return 0
+    if not 0 <= level <= 9:
+        raise InputError("--compress", None, "a gzip level 0-9", repr(level))
+    fmt = out_format or Path(args.out).suffix.lower().lstrip(".")
+    if fmt != "cdf":
+        raise InputError("--compress", None, "a CDF output (.cdf) to compress", f"a .{fmt} output",
+                         "drop --compress, or write a .cdf")
+    return int(level)

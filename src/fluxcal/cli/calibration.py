@@ -17,7 +17,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from fluxcal.cli._util import LazyModule, add_command
+from fluxcal.cli._util import LazyModule, add_command, compression_level
 from fluxcal.errors import InputError
 
 np = LazyModule("numpy")  # imported on first use: --help stays free of numpy
@@ -32,21 +32,6 @@ def _show(args: argparse.Namespace) -> int:
     v = calibration_view(args.file, args.offsets, args.alignment, args.instrument)
     print(json.dumps(v, indent=2) if args.json else format_view(v))
     return 0
-
-
-def compression_level(args: argparse.Namespace, out_format: str | None = None) -> int:
-    """``--compress LEVEL`` (gzip 0-9 of a CDF output's records), refused for a non-CDF output (never
-    silently ignored)."""
-    level = getattr(args, "compress", None)
-    if level is None:
-        return 0
-    if not 0 <= level <= 9:
-        raise InputError("--compress", None, "a gzip level 0-9", repr(level))
-    fmt = out_format or Path(args.out).suffix.lower().lstrip(".")
-    if fmt != "cdf":
-        raise InputError("--compress", None, "a CDF output (.cdf) to compress", f"a .{fmt} output",
-                         "drop --compress, or write a .cdf")
-    return int(level)
 
 
 def apply_with_calibration(args: argparse.Namespace) -> int:

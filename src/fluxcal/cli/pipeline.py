@@ -80,7 +80,7 @@ def _apply(args: argparse.Namespace) -> int:
         raise InputError(str(l0), None, "an existing L0 file or folder", "no such file")
     if l0.is_dir():
         _folder_outputs(l0, args)
-    from fluxcal.cli.calibration import compression_level
+    from fluxcal.cli._util import compression_level
 
     level = compression_level(args, args.format if l0.is_dir() else None)
     sets = _sets(args)

@@ -35,7 +35,7 @@ __all__ = ["build", "ensure_built", "load", "status"]
 HERE = Path(__file__).resolve().parent
 MODULE = "_kernel_aot"
 RECORD = HERE / f"{MODULE}.json"
-_loaded: tuple[Any, str, Path] | None = None
+_loaded: tuple[Any, str, Path, bool] | None = None  # (function, status, record path, releases the GIL)
 _tried = False
 
 
@@ -89,16 +89,21 @@ def load() -> Any | None:
             fn = importlib.import_module(f"fluxcal.pipeline.{MODULE}").correct
         except (ImportError, AttributeError):
             fn = None
-    _loaded = (fn, why, RECORD)
+    gil = False
+    if fn is not None:
+        try:
+            gil = bool(json.loads(RECORD.read_text()).get("releases_gil", False))
+        except (OSError, ValueError):
+            gil = False
+    _loaded = (fn, why, RECORD, gil)
     return fn
 
 
 def releases_gil() -> bool:
-    """Whether the current build drops the GIL while it runs (recorded at build time)."""
-    try:
-        return bool(json.loads(RECORD.read_text()).get("releases_gil", False))
-    except (OSError, ValueError):
-        return False
+    """Whether the current build drops the GIL while it runs (recorded at build time; read with the
+    build by :func:`load`, once per process, not per chunk)."""
+    load()
+    return bool(_loaded is not None and _loaded[3])
 
 
 def ensure_built() -> bool:
