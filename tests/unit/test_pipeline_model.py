@@ -411,6 +411,7 @@ def test_build_on_first_use_is_tried_once_and_a_failure_is_remembered(tmp_path, 
     assert (tmp_path / "missing.failed").exists()
     monkeypatch.setattr(_aot, "_tried", False)  # a new process: the recorded failure is not retried
     assert _aot.ensure_built() is False and calls == [1]
+    assert "failed earlier" in capsys.readouterr().err  # and the fallback is said
 
 
 def test_compiled_kernel_releases_the_gil():

@@ -114,7 +114,8 @@ def ensure_built() -> bool:
     compiled kernel on its first run (a one-line note on stderr: the build takes the time numba's own
     first compilation takes, about 20 s); every later run starts without numba.  A build that fails is
     recorded (``_kernel_aot.failed``, for these sources and versions) and not tried again; the JIT
-    kernel is used.  ``FLUXCAL_AOT_BUILD=0`` turns the build off.
+    kernel is then used, and a one-line note says why (also when no compiler, numba or writable folder
+    is there).  ``FLUXCAL_AOT_BUILD=0`` turns the build (and the note) off.
     """
     global _tried, _loaded
     if load() is not None:
@@ -126,13 +127,21 @@ def ensure_built() -> bool:
 
     key = json.dumps({"source_sha256": source_digest(), **_versions()}, sort_keys=True)
     failed = RECORD.with_suffix(".failed")
+    why = None
     try:
         if failed.read_text() == key:
-            return False
+            why = "its build failed earlier for these sources"
     except OSError:
         pass
-    if (not os.access(HERE, os.W_OK) or not (shutil.which("cc") or shutil.which("gcc"))
-            or _versions()["numba"] == "absent"):
+    if why is None and not os.access(HERE, os.W_OK):
+        why = f"{HERE} is not writable"
+    if why is None and not (shutil.which("cc") or shutil.which("gcc")):
+        why = "no C compiler"
+    if why is None and _versions()["numba"] == "absent":
+        why = "numba is not installed"
+    if why is not None:  # never silent: the run goes on with the JIT kernel (same numbers, slower start)
+        print(f"fluxcal: note: no compiled pipeline kernel ({why}); the numba JIT kernel is used",
+              file=sys.stderr)
         return False
     import fcntl
 
