@@ -1,0 +1,403 @@
+"""DI-flux readings: the model of one absolute observation and its parsers.
+
+A *reading* is one set of DI-flux (declination-inclination fluxgate theodolite) observations:
+the horizontal-circle readings of the azimuth mark, the four declination positions and the
+four inclination positions, each with the fluxgate residual and the variometer ordinates at
+its time.  The layout is that of USGS geomag-algorithms' reading JSON (contract section 9):
+one reading object or a list of them, each with ``measurements`` (``measurement_type``,
+``angle``, ``residual``, ``time``, ``h``, ``e``, ``z``, ``f``), ``azimuth``, ``hemisphere``,
+``pier_correction``, ``scale_value``, ``metadata`` and, when already reduced, ``absolutes``.
+
+Units and conventions
+---------------------
+* ``angle``: theodolite circle reading in degrees, 0 <= angle <= 360, as written by the
+  observer (horizontal circle for marks and declination positions, vertical circle for the
+  inclination positions).
+* ``residual``: the fluxgate reading at the (near-)null position, nT (``null`` reads as 0).
+* ``h``, ``e``, ``z``: variometer ordinates (H magnetic north-ish, E east, Z down), nT;
+  ``f``: the scalar magnetometer's total field, nT, before the pier correction.
+* ``azimuth``: geographic azimuth of the mark, degrees east of north.
+* ``hemisphere``: +1 north, -1 south (the sign of the inclination, I positive downward).
+* ``pier_correction``: nT, added to ``f`` to give the total field at the DI pier.
+* ``time``: ISO 8601, UTC (a time without zone is UTC).
+
+Parsing refuses bad input with the contract's one-line errors
+(:class:`fluxcal.errors.InputError`: file, reading and field, expected, found).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from typing import Any
+
+from fluxcal.errors import InputError
+
+__all__ = [
+    "DECLINATION_TYPES",
+    "INCLINATION_TYPES",
+    "MARK_TYPES",
+    "MEASUREMENT_TYPES",
+    "Absolute",
+    "Measurement",
+    "Reading",
+    "parse_readings",
+    "read_readings",
+    "reading_to_dict",
+]
+
+#: Horizontal-circle readings of the azimuth mark, sensor up and down, before and after the D positions.
+MARK_TYPES = ("FirstMarkUp", "FirstMarkDown", "SecondMarkUp", "SecondMarkDown")
+#: The four declination positions (telescope horizontal, sensor pointing magnetic west or east).
+DECLINATION_TYPES = ("WestDown", "EastDown", "WestUp", "EastUp")
+#: The four inclination positions (telescope in the magnetic meridian).
+INCLINATION_TYPES = ("SouthDown", "NorthUp", "SouthUp", "NorthDown")
+#: Optional scale-value measurement (NorthDown with a known tilt off the null) and USGS's meridian note.
+EXTRA_TYPES = ("NorthDownScale", "Meridian")
+MEASUREMENT_TYPES = MARK_TYPES + DECLINATION_TYPES + INCLINATION_TYPES + EXTRA_TYPES
+
+#: Largest field value accepted (contract: a magnitude beyond 1e6 nT is a corrupt sample).
+MAX_FIELD_NT = 1.0e6
+#: Largest fluxgate residual accepted at a null position, nT (the method needs |residual| << H).
+MAX_RESIDUAL_NT = 5000.0
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One theodolite position of a DI-flux reading.
+
+    Attributes
+    ----------
+    measurement_type : str
+        One of :data:`MEASUREMENT_TYPES`.
+    angle : float, degrees
+        Circle reading, 0..360.
+    residual : float, nT
+        Fluxgate residual at the position (0 for a true null).
+    time : datetime or None
+        UTC time of the position (marks have none).
+    h, e, z, f : float or None, nT
+        Variometer ordinates and scalar field at ``time``.
+    """
+
+    measurement_type: str
+    angle: float
+    residual: float = 0.0
+    time: datetime | None = None
+    h: float | None = None
+    e: float | None = None
+    z: float | None = None
+    f: float | None = None
+
+    @property
+    def has_ordinates(self) -> bool:
+        """True when the time and all of h, e, z, f are given."""
+        return self.time is not None and None not in (self.h, self.e, self.z, self.f)
+
+
+@dataclass(frozen=True)
+class Absolute:
+    """One absolute value and its baseline (contract section 9).
+
+    Attributes
+    ----------
+    element : {"D", "H", "Z"}
+    absolute : float or None
+        D in degrees (east of north), H and Z in nT (Z positive down).
+    baseline : float or None
+        absolute - variometer ordinate (D: degrees, H, Z: nT).
+    sigma : float or None
+        One-sigma uncertainty of ``absolute`` and of ``baseline`` (same units); None when the
+        readings do not determine it.
+    starttime, endtime : datetime or None
+        First and last time of the positions the value comes from.
+    valid : bool
+        The observer's (or reviewer's) flag; True unless the reading says otherwise.
+    """
+
+    element: str
+    absolute: float | None
+    baseline: float | None
+    sigma: float | None = None
+    starttime: datetime | None = None
+    endtime: datetime | None = None
+    valid: bool = True
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One DI-flux reading (one set of mark, declination and inclination positions).
+
+    Attributes
+    ----------
+    measurements : tuple of Measurement
+        In file order.
+    azimuth : float, degrees
+        Geographic azimuth of the mark, east of north.
+    hemisphere : {1, -1}
+        +1 northern, -1 southern hemisphere.
+    pier_correction : float, nT
+        Added to the scalar ``f`` to give F at the DI pier.
+    scale_value : float or None
+        Scale value of the residuals where the reading gives one.
+    metadata : dict
+        Observer, theodolite, station ... as in the file.
+    absolutes : tuple of Absolute
+        The stored absolutes (empty when the file has none).
+    index : int
+        0-based position of the reading in its file (used in error messages as ``reading N``).
+    extra : dict
+        Other keys of the reading object, kept for output.
+    """
+
+    measurements: tuple[Measurement, ...]
+    azimuth: float
+    hemisphere: int = 1
+    pier_correction: float = 0.0
+    scale_value: float | None = None
+    metadata: dict[str, Any] = field(default_factory=dict, compare=False)
+    absolutes: tuple[Absolute, ...] = ()
+    index: int = 0
+    extra: dict[str, Any] = field(default_factory=dict, compare=False)
+
+    def of_type(self, measurement_type: str) -> tuple[Measurement, ...]:
+        """The measurements of one type, in file order."""
+        return tuple(m for m in self.measurements if m.measurement_type == measurement_type)
+
+    @property
+    def time(self) -> datetime | None:
+        """The earliest time of the reading's positions (None when no position has one)."""
+        times = [m.time for m in self.measurements if m.time is not None]
+        return min(times) if times else None
+
+    @property
+    def is_blank(self) -> bool:
+        """True when no declination or inclination position has a time or an ordinate.
+
+        USGS keeps such readings (a form saved without data) with null baselines; they are
+        passed through unreduced.
+        """
+        for m in self.measurements:
+            if m.measurement_type in DECLINATION_TYPES + INCLINATION_TYPES and (
+                    m.time is not None or any(v is not None for v in (m.h, m.e, m.z, m.f))):
+                return False
+        return True
+
+    def absolute(self, element: str) -> Absolute | None:
+        """The stored absolute of ``element`` ("D", "H" or "Z"), or None."""
+        for a in self.absolutes:
+            if a.element == element:
+                return a
+        return None
+
+
+# ------------------------------------------------------------------------------------ parsing
+
+
+def _where(index: int, single: bool, key: str) -> str:
+    return key if single else f"reading {index}, {key}"
+
+
+def _number(value: Any, source: str, where: str, lo: float, hi: float, what: str,
+            nullable: bool = False) -> float | None:
+    if value is None:
+        if nullable:
+            return None
+        raise InputError(source, where, what, "null")
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputError(source, where, what, value if not isinstance(value, (dict, list)) else type(value).__name__)
+    v = float(value)
+    if not math.isfinite(v):
+        raise InputError(source, where, f"a finite {what}", value)
+    if not lo <= v <= hi:
+        raise InputError(source, where, f"{what} within [{lo:g}, {hi:g}]", value)
+    return v
+
+
+def parse_time(value: Any, source: str, where: str) -> datetime | None:
+    """An ISO 8601 time (``Z`` or an offset allowed; naive is UTC) as an aware UTC datetime.
+
+    Raises
+    ------
+    InputError
+        Not a string or not ISO 8601.
+    """
+    if value is None:
+        return None
+    if not isinstance(value, str):
+        raise InputError(source, where, "an ISO 8601 time string or null", value)
+    text = value.strip()
+    try:
+        t = datetime.fromisoformat(text[:-1] + "+00:00" if text.endswith(("Z", "z")) else text)
+    except ValueError:
+        raise InputError(source, where, "an ISO 8601 time such as '2019-07-02T16:20:46Z'", value) from None
+    if t.tzinfo is None:
+        t = t.replace(tzinfo=UTC)
+    return t.astimezone(UTC)
+
+
+def _measurement(obj: Any, source: str, where: str) -> Measurement:
+    if not isinstance(obj, dict):
+        raise InputError(source, where, "a measurement object", type(obj).__name__)
+    mtype = obj.get("measurement_type")
+    if mtype not in MEASUREMENT_TYPES:
+        raise InputError(source, f"{where}.measurement_type", "one of " + ", ".join(MEASUREMENT_TYPES),
+                         "missing" if mtype is None else mtype)
+    angle = _number(obj.get("angle", 0.0), source, f"{where} ({mtype}).angle", 0.0, 360.0,
+                    "a circle reading in degrees")
+    residual = _number(obj.get("residual"), source, f"{where} ({mtype}).residual", -MAX_RESIDUAL_NT,
+                       MAX_RESIDUAL_NT, "a fluxgate residual in nT", nullable=True)
+    time = parse_time(obj.get("time"), source, f"{where} ({mtype}).time")
+    ords = {}
+    for k in ("h", "e", "z", "f"):
+        ords[k] = _number(obj.get(k), source, f"{where} ({mtype}).{k}", -MAX_FIELD_NT, MAX_FIELD_NT,
+                          "a variometer ordinate in nT", nullable=True)
+    if ords["f"] is not None and ords["f"] <= 0.0:
+        raise InputError(source, f"{where} ({mtype}).f", "a positive total field in nT", obj.get("f"))
+    return Measurement(measurement_type=mtype, angle=float(angle), residual=residual or 0.0, time=time, **ords)
+
+
+def _absolute(obj: Any, source: str, where: str) -> Absolute:
+    if not isinstance(obj, dict):
+        raise InputError(source, where, "an absolute object", type(obj).__name__)
+    element = obj.get("element")
+    if element not in ("D", "H", "Z"):
+        raise InputError(source, f"{where}.element", "'D', 'H' or 'Z'", element)
+    bound = 360.0 if element == "D" else MAX_FIELD_NT
+    vals = {k: _number(obj.get(k), source, f"{where} ({element}).{k}", -bound, bound,
+                       "a number", nullable=True) for k in ("absolute", "baseline", "sigma")}
+    valid = obj.get("valid", True)
+    if not isinstance(valid, bool):
+        raise InputError(source, f"{where} ({element}).valid", "true or false", valid)
+    return Absolute(element=element, absolute=vals["absolute"], baseline=vals["baseline"], sigma=vals["sigma"],
+                    starttime=parse_time(obj.get("starttime"), source, f"{where} ({element}).starttime"),
+                    endtime=parse_time(obj.get("endtime"), source, f"{where} ({element}).endtime"), valid=valid)
+
+
+_READING_KEYS = ("measurements", "azimuth", "hemisphere", "pier_correction", "scale_value", "metadata", "absolutes")
+
+
+def _reading(obj: Any, source: str, index: int, single: bool) -> Reading:
+    def w(key: str) -> str:
+        return _where(index, single, key)
+
+    if not isinstance(obj, dict):
+        raise InputError(source, w("value") if single else f"reading {index}", "a reading object",
+                         type(obj).__name__)
+    meta = obj.get("metadata") or {}
+    if not isinstance(meta, dict):
+        raise InputError(source, w("metadata"), "an object", type(meta).__name__)
+    ms = obj.get("measurements")
+    if not isinstance(ms, list):
+        raise InputError(source, w("measurements"), "a list of measurements",
+                         "missing" if ms is None else type(ms).__name__)
+    measurements = tuple(_measurement(m, source, w(f"measurements[{i}]")) for i, m in enumerate(ms))
+    az = obj.get("azimuth", meta.get("mark_azimuth"))
+    azimuth = _number(az, source, w("azimuth"), 0.0, 360.0, "the mark azimuth in degrees (east of north)")
+    hemi = obj.get("hemisphere", 1)
+    if isinstance(hemi, bool) or hemi not in (1, -1):
+        raise InputError(source, w("hemisphere"), "1 (north) or -1 (south)", hemi)
+    pier = obj.get("pier_correction", meta.get("pier_correction", 0.0))
+    pier_correction = _number(0.0 if pier is None else pier, source, w("pier_correction"), -MAX_FIELD_NT,
+                              MAX_FIELD_NT, "a pier correction in nT")
+    scale = _number(obj.get("scale_value"), source, w("scale_value"), -MAX_FIELD_NT, MAX_FIELD_NT,
+                    "a scale value", nullable=True)
+    abs_list = obj.get("absolutes") or []
+    if not isinstance(abs_list, list):
+        raise InputError(source, w("absolutes"), "a list", type(abs_list).__name__)
+    absolutes = tuple(_absolute(a, source, w(f"absolutes[{i}]")) for i, a in enumerate(abs_list))
+    extra = {k: v for k, v in obj.items() if k not in _READING_KEYS}
+    return Reading(measurements=measurements, azimuth=float(azimuth), hemisphere=int(hemi),
+                   pier_correction=float(pier_correction), scale_value=scale, metadata=dict(meta),
+                   absolutes=absolutes, index=index, extra=extra)
+
+
+def parse_readings(doc: Any, source: str) -> tuple[Reading, ...]:
+    """Readings from a parsed JSON document (one reading object or a non-empty list).
+
+    Parameters
+    ----------
+    doc : dict or list
+        The document.
+    source : str
+        The file name used in error messages.
+
+    Returns
+    -------
+    tuple of Reading
+        In file order; ``Reading.index`` is the position in the list (0 for a single object).
+
+    Raises
+    ------
+    InputError
+        A missing or mistyped key, an unknown measurement type, an angle outside 0..360, a
+        non-finite number, a malformed time, an empty list.
+    """
+    if isinstance(doc, dict):
+        return (_reading(doc, source, 0, True),)
+    if not isinstance(doc, list):
+        raise InputError(source, None, "a reading object or a list of readings", type(doc).__name__)
+    if not doc:
+        raise InputError(source, None, "at least one reading", "an empty list")
+    return tuple(_reading(r, source, i, False) for i, r in enumerate(doc))
+
+
+def read_readings(path: str | os.PathLike[str]) -> tuple[Reading, ...]:
+    """Read a USGS-layout reading JSON file (contract section 9).
+
+    Raises
+    ------
+    InputError
+        Unreadable, not JSON, or any problem :func:`parse_readings` refuses.
+    """
+    from fluxcal.io.limits import load_json
+
+    return parse_readings(load_json(path, "reading JSON file"), str(path))
+
+
+# ------------------------------------------------------------------------------------ output
+
+
+def _iso(t: datetime | None) -> str | None:
+    return None if t is None else t.astimezone(UTC).strftime("%Y-%m-%dT%H:%M:%S.%f")[:-3] + "Z"
+
+
+def _measurement_dict(m: Measurement) -> dict[str, Any]:
+    return {"measurement_type": m.measurement_type, "angle": m.angle, "residual": m.residual, "time": _iso(m.time),
+            "h": m.h, "e": m.e, "z": m.z, "f": m.f}
+
+
+def absolute_to_dict(a: Absolute) -> dict[str, Any]:
+    """One absolute in the contract's layout (times ISO 8601 UTC)."""
+    return {"element": a.element, "absolute": a.absolute, "baseline": a.baseline, "sigma": a.sigma,
+            "starttime": _iso(a.starttime), "endtime": _iso(a.endtime), "valid": a.valid}
+
+
+def reading_to_dict(r: Reading, absolutes: Sequence[Absolute] | None = None,
+                    extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """A reading as a JSON object in USGS's layout, with ``absolutes`` replaced when given.
+
+    Parameters
+    ----------
+    r : Reading
+    absolutes : sequence of Absolute, optional
+        The absolutes to write (default: the stored ones).
+    extra : mapping, optional
+        Further keys (fluxcal's own, e.g. ``"reduction"``), written after the standard ones.
+    """
+    out: dict[str, Any] = {
+        "absolutes": [absolute_to_dict(a) for a in (r.absolutes if absolutes is None else absolutes)],
+        "azimuth": r.azimuth,
+        "hemisphere": r.hemisphere,
+        "measurements": [_measurement_dict(m) for m in r.measurements],
+        "metadata": dict(r.metadata),
+        "pier_correction": r.pier_correction,
+        "scale_value": r.scale_value,
+    }
+    out.update(r.extra)
+    if extra:
+        out.update(extra)
+    return out
