@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+from fluxcal.capability import coil_capability
 from fluxcal.experiments import coils as ec
 from fluxcal.report import coils as rc
 
@@ -27,7 +28,7 @@ def test_figures_render():
 
 
 def test_coil_capability_writes_outputs(tmp_path):
-    s = ec.coil_capability(tmp_path, seed=2, max_degree=4)
+    s = coil_capability(tmp_path, seed=2, max_degree=4)
     assert s["fit_back"]["within_3_sigma"]
     for p in s["files"].values():
         assert (tmp_path / p.split("/")[-1]).exists()

@@ -7,7 +7,8 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
-from fluxcal.experiments.inflight import budget_rows, inflight_capability, noise_candidate_rows
+from fluxcal.capability import inflight_capability
+from fluxcal.experiments.inflight import budget_rows, noise_candidate_rows
 from fluxcal.report.inflight import figure_alignment_series, figure_error_vs_events
 
 

@@ -5,14 +5,12 @@ Every function returns a frozen result object (or rows of one); the report draws
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["NOMINAL", "PAPER", "NominalFieldComparison", "TruncationStudy", "coil_capability",
+__all__ = ["NOMINAL", "PAPER", "NominalFieldComparison", "TruncationStudy",
            "nominal_field_comparison", "nominal_field_rows", "run_truncation_study", "truncation_rows"]
 
 #: Printed values of the seed paper (eqs. 8, 9, 19), +2 A, at (11.724, 0, 0) m.
@@ -136,49 +134,3 @@ def run_truncation_study(seed: int = 0, max_degree: int = 8, truth: str = "loops
     sim = simulate_coil_map(truth, seed=seed, noise_nT=noise_nT)
     rows = truncation_study(sim.map, range(1, max_degree + 1), truth=sim.truth)
     return TruncationStudy(tuple(rows), truth, seed, noise_nT)
-
-
-def coil_capability(out_dir: str | os.PathLike[str], seed: int = 0, max_degree: int = 8) -> dict[str, Any]:
-    """Run the coil capability end to end and write its outputs to ``out_dir``.
-
-    Simulates the Fig. 7 map with the Table 9 SAM-C(A) coefficients as truth and fits it at
-    degree 4 (writing ``samc-a-fit.toml`` with sigmas), simulates the map of a physical coil
-    (Biot–Savart loops) for the truncation study (Fig. 8), draws Fig. 9, and writes
-    ``coils-summary.json`` with the eqs. (8)/(9)/(19) comparison.
-
-    Returns
-    -------
-    dict
-        The summary (also written), with the paths of the files written.
-    """
-    from fluxcal import __version__
-    from fluxcal.coils.fit import fit_coil_model
-    from fluxcal.io import write_json
-    from fluxcal.report.coils import figure_field_map, figure_fit_residuals, figure_truncation
-    from fluxcal.simulate.coilmap import simulate_coil_map
-
-    d = Path(out_dir)
-    d.mkdir(parents=True, exist_ok=True)
-    sim = simulate_coil_map("selene-samc-a", seed=seed)
-    sim.write(d / "coilmap-table9")
-    fit = fit_coil_model(sim.map, 4, name="samc-a-fit")
-    fit.model.to_toml(d / "samc-a-fit.toml")
-    q = sim.truth.parameters()
-    z = (fit.estimates - q) / fit.sigma
-    trows = truncation_rows(seed=seed, max_degree=max_degree)
-    files = {}
-    for name, fig in (("coils-fig8-truncation", figure_truncation(trows)),
-                      ("coils-fig8-truncation-vs-truth", figure_truncation(trows, "rms_truth_misfit_percent")),
-                      ("coils-fig9-field-map", figure_field_map()),
-                      ("coils-fit-residuals", figure_fit_residuals(fit.residuals_nT, sim.map, fit.degree,
-                                                                   fit.noise_sigma_nT))):
-        p = d / f"{name}.png"
-        fig.savefig(p, dpi=110, bbox_inches="tight")
-        files[name] = str(p)
-    summary = {"instrument": "selene-lmag", "fluxcal_version": __version__,
-               "nominal_field": nominal_field_rows(),
-               "fit_back": {"degree": 4, "max_abs_z": float(np.abs(z).max()), "within_3_sigma": bool(np.all(
-                   np.abs(z) < 3)), **fit.summary()},
-               "truncation": trows, "files": {**files, "model": str(d / "samc-a-fit.toml")}}
-    write_json(d / "coils-summary.json", summary)
-    return summary

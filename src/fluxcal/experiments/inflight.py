@@ -2,21 +2,19 @@
 
 :func:`budget_comparison` recomputes the condition numbers and eqs. (24)-(27) and tests which
 noise assumption reproduces the printed errors; :func:`background_leakage_rows` measures how a
-natural-field variation leaks into the separated coil signal; :func:`inflight_capability` runs
-the capability end to end (simulated orbit, fit, 1/√N Monte Carlo).
+natural-field variation leaks into the separated coil signal; :func:`error_vs_events_study` is the
+1/√N Monte Carlo of the joint fit (its end-to-end run with figures: :func:`fluxcal.capability.inflight_capability`).
 """
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 __all__ = ["NOISE_CANDIDATES", "PAPER", "BudgetComparison", "background_leakage_rows", "budget_comparison",
-           "budget_rows", "inflight_capability", "noise_candidate_rows"]
+           "budget_rows", "error_vs_events_study", "noise_candidate_rows"]
 
 #: Printed values of section 3.3 of the seed paper.
 PAPER: dict[str, Any] = {
@@ -165,75 +163,50 @@ def noise_candidate_rows() -> list[dict[str, Any]]:
     return rows
 
 
-def inflight_capability(out_dir: str | os.PathLike[str], seed: int = 0) -> dict[str, Any]:
-    """Run the in-flight capability end to end and write its outputs to ``out_dir``.
+def error_vs_events_study(seed: int = 0, n_events: int = 400,
+                          group_sizes: tuple[int, ...] = (1, 2, 4, 8, 16, 25)) -> dict[str, Any]:
+    """The 1/√N Monte Carlo: joint fits of groups of N events against the eqs. (13)-(23) budget.
 
-    Simulates two orbits of SAM-C events every 300 s with a 0.3° peak-to-peak thermal drift
-    of β (0.03 nT sensor noise), writes ``EVENTS.csv`` and ``ALIGNMENT.json``, a 400-event
-    Monte Carlo at the Table 1 noise for the 1/√N figure, the figures, and
-    ``inflight-summary.json`` with the budget tables.
+    Simulates ``n_events`` SAM-C events of the nominal mast at the Table 1 noise (0.1 nT, no drift, no
+    jumps), fits them jointly in consecutive groups of each size N, and compares the rms error of the
+    group estimates (against the groups' mean true angles) with the budget's σ for N events.
+
+    Parameters
+    ----------
+    seed : int
+        Seed of the simulated events.
+    n_events : int
+        Number of events; a multiple of every group size.
+    group_sizes : tuple of int
+        The N of the groups.
 
     Returns
     -------
     dict
-        The summary (also written), with the paths of the files written.
+        ``n`` (the group sizes), ``achieved_deg`` and ``predicted_deg`` ({``alpha_deg``, ``beta_deg``,
+        ``gamma_deg``: a list per N}, degrees, one standard deviation), ``effective_samples`` (samples of
+        one event at 2.6 A that carry its information).
     """
-    from fluxcal import __version__
-    from fluxcal.inflight import (
-        alignment_document,
-        budget_for_profile,
-        coil_fields,
-        events_from_columns,
-        fit_alignment,
-        fit_groups,
-    )
-    from fluxcal.io import write_json
+    from fluxcal.inflight import budget_for_profile, coil_fields, events_from_columns, fit_groups
     from fluxcal.profile import load_profile
-    from fluxcal.report.inflight import figure_alignment_series, figure_error_vs_events
     from fluxcal.simulate.samc import simulate_samc
 
-    d = Path(out_dir)
-    d.mkdir(parents=True, exist_ok=True)
+    if any(n_events % n for n in group_sizes):
+        raise ValueError(f"n_events {n_events} is not a multiple of every group size {group_sizes}")
     prof = load_profile("selene-lmag")
     fields = coil_fields(prof)
-    sim = simulate_samc(47, seed=seed, noise_nT=0.03, spacing_s=300.0, drift_pp_deg=(0.0, 0.3, 0.0),
-                        jump_probability=0.0)
-    sim.write_csv(d / "EVENTS.csv")
-    fit = fit_alignment(events_from_columns(sim.columns, prof), fields, prof.position_m, prof.attitude_deg)
-    doc = alignment_document(fit, prof.name, __version__, bandwidth_s=900.0)
-    from fluxcal.calibration.documents import AlignmentDocument
-
-    AlignmentDocument.from_dict(doc, str(d / "ALIGNMENT.json")).to_json(d / "ALIGNMENT.json")
-    truth = sim.truth.to_dict()
-    files = {}
-    p = d / "inflight-alignment-series.png"
-    figure_alignment_series(doc, truth).savefig(p, dpi=110, bbox_inches="tight")
-    files["series"] = str(p)
-    # 1/sqrt(N): 400 events at 0.1 nT, no drift
-    mc = simulate_samc(400, seed=seed + 1, drift_pp_deg=(0, 0, 0), jump_probability=0.0)
+    mc = simulate_samc(n_events, seed=seed, drift_pp_deg=(0, 0, 0), jump_probability=0.0)
     ev = events_from_columns(mc.columns, prof)
-    tr = mc.truth.angles_deg
-    ns = [1, 2, 4, 8, 16, 25]
-    ach: dict[str, list[float]] = {k: [] for k in ("alpha_deg", "beta_deg", "gamma_deg")}
-    pred: dict[str, list[float]] = {k: [] for k in ach}
+    truth = mc.truth.angles_deg
+    achieved: dict[str, list[float]] = {k: [] for k in ("alpha_deg", "beta_deg", "gamma_deg")}
+    predicted: dict[str, list[float]] = {k: [] for k in achieved}
     n_eff = float(ev.signals.information.mean() / 2.6**2)
-    for n in ns:
-        g = np.arange(400) // n
-        est, _, _ = fit_groups(ev, fields, prof.position_m, g)
-        err = np.degrees(est[:, :3]) - tr.reshape(-1, n, 3).mean(axis=1)
-        b = budget_for_profile(prof, current_A=2.6, noise_nT=0.1, samples=n_eff * n).sigma
-        for i, k in enumerate(ach):
-            ach[k].append(float(np.sqrt(np.mean(err[:, i] ** 2))))
-            pred[k].append(b[k])
-    p = d / "inflight-error-vs-events.png"
-    figure_error_vs_events(ns, ach, pred).savefig(p, dpi=110, bbox_inches="tight")
-    files["error_vs_events"] = str(p)
-    summary = {"instrument": prof.name, "fluxcal_version": __version__, "budget": budget_rows(),
-               "background_leakage": background_leakage_rows(),
-               "noise_candidates": noise_candidate_rows(), "error_vs_events": {"n": ns, "achieved_deg": ach,
-                                                                              "predicted_deg": pred,
-                                                                              "effective_samples": n_eff},
-               "drift_fit": {"joint": doc["sigma"], "chi2_reduced": doc["chi2_reduced"]},
-               "files": {**files, "events": str(d / "EVENTS.csv"), "alignment": str(d / "ALIGNMENT.json")}}
-    write_json(d / "inflight-summary.json", summary)
-    return summary
+    for n in group_sizes:
+        est, _, _ = fit_groups(ev, fields, prof.position_m, np.arange(n_events) // n)
+        err = np.degrees(est[:, :3]) - truth.reshape(-1, n, 3).mean(axis=1)
+        sigma = budget_for_profile(prof, current_A=2.6, noise_nT=0.1, samples=n_eff * n).sigma
+        for i, k in enumerate(achieved):
+            achieved[k].append(float(np.sqrt(np.mean(err[:, i] ** 2))))
+            predicted[k].append(sigma[k])
+    return {"n": list(group_sizes), "achieved_deg": achieved, "predicted_deg": predicted,
+            "effective_samples": n_eff}
