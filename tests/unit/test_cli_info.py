@@ -6,7 +6,8 @@ import json
 
 import pytest
 
-from fluxcal.io.inspect import describe, estimate_records
+from fluxcal.cli._describe import describe
+from fluxcal.io.inspect import estimate_records
 from tests.catalogue._fixtures import inputs
 from tests.catalogue.harness import run_cli
 

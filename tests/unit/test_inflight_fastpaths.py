@@ -21,13 +21,13 @@ from hypothesis import strategies as st
 
 from fluxcal.calibration import documents as docs
 from fluxcal.calibration.documents import AlignmentDocument
+from fluxcal.cli._summary import summarize_file
 from fluxcal.errors import InputError
 from fluxcal.inflight import alignment_document, fit_events
 from fluxcal.inflight import events as ev
 from fluxcal.inflight._jsontext import dumps_indented
 from fluxcal.inflight.api import events_from_columns
 from fluxcal.io.atomic import _jsonable
-from fluxcal.io.summary import summarize_file
 from fluxcal.simulate.samc import simulate_samc
 from tests.catalogue.harness import run_cli
 

@@ -330,7 +330,7 @@ def _report(args: argparse.Namespace, key: tuple[str, str | None], own: str) -> 
             sys.stdout.write(Path(out).read_text(encoding="utf-8"))
         return
     if out and Path(out).is_file():
-        from fluxcal.io.summary import summarize_document, summarize_file
+        from fluxcal.cli._summary import summarize_document, summarize_file
 
         # a command may hand over what it wrote (``args.summary_document``: the parsed file's keys the summary
         # reads) instead of having the file read back

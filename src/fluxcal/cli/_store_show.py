@@ -80,7 +80,7 @@ def set_numbers(docs: Mapping[str, Any]) -> dict[str, Any]:
 
 def set_values(docs: Mapping[str, Any]) -> dict[str, list[str]]:
     """Human summary lines per kind (the fits' own summaries; a general calibration's full layout)."""
-    from fluxcal.io.summary import summarize_document
+    from fluxcal.cli._summary import summarize_document
 
     out: dict[str, list[str]] = {}
     for k, d in docs.items():

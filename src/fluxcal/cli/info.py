@@ -12,7 +12,7 @@ __all__ = ["register"]
 
 
 def _info(args: argparse.Namespace) -> int:
-    from fluxcal.io.inspect import describe, format_description
+    from fluxcal.cli._describe import describe, format_description
 
     d = describe(args.file)
     print(json.dumps(d, indent=2) if args.json else format_description(d))

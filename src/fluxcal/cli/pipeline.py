@@ -171,8 +171,8 @@ def _store_list(args: argparse.Namespace) -> int:
 
 
 def _store_show(args: argparse.Namespace) -> int:
+    from fluxcal.cli._store_show import set_numbers, set_values
     from fluxcal.store import CalibrationStore
-    from fluxcal.store.show import set_numbers, set_values
 
     with CalibrationStore(_store_path(args), create=False) as st:
         doc = st.get(args.id).to_dict()

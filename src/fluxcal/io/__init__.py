@@ -8,7 +8,7 @@ standard library, so the command line starts without importing numpy):
 - :mod:`fluxcal.io.limits` — bounded reading of inputs (regular files, size and nesting limits);
 - :mod:`fluxcal.io.bounds` — physical bounds on calibration values;
 - :mod:`fluxcal.io.tables` — ``Column``, ``read_csv``; :mod:`fluxcal.io.tomlio` — ``load_toml``, ``get_key``;
-- :mod:`fluxcal.io.inspect` — ``fluxcal info``; :mod:`fluxcal.io.summary` — the fits' summaries.
+- :mod:`fluxcal.io.inspect` — the binary formats' magic numbers, an L0 file's record count.
 """
 
 from __future__ import annotations
