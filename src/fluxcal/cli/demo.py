@@ -14,6 +14,9 @@ __all__ = ["register"]
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    from fluxcal._optional import require
+
+    require("matplotlib", "fluxcal demo")  # the demo ends in its report: refuse before the long run, not after it
     from fluxcal.cli._progress import wanted
     from fluxcal.demo import run_demo
 
@@ -34,6 +37,9 @@ def _existing(path: str | None, option: str) -> Path | None:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
+    from fluxcal._optional import require
+
+    require("matplotlib", "fluxcal report")
     from fluxcal.experiments.results import load_user_results
     from fluxcal.report.build import build_report
 

@@ -329,6 +329,10 @@ def _local_plan(files: list[Path], n_workers: int | None) -> tuple[int, str]:
     nw = min(cores, len(files))
     if nw <= 1 or cores <= 2:
         return 0, f"{cores} core(s), {len(files)} file(s)"
+    from fluxcal._optional import available
+
+    if not available("distributed"):  # the core install: no cluster unless asked for (then _run_dask refuses)
+        return 0, "distributed is not installed: pip install 'fluxcal[cluster]'"
     total = sum(f.stat().st_size for f in files)
     if total < LOCAL_CLUSTER_MIN_BYTES * (nw - 1):
         return 0, f"{total / 2**20:.0f} MiB of L0 on {cores} cores"
@@ -424,6 +428,9 @@ def _run_dask(files: list[Path], outs: list[str], sets: list[CalibrationSet], ch
     """Run :func:`_task` for every file on dask; a cluster and client made here are closed before returning."""
     import contextlib
 
+    from fluxcal._optional import require
+
+    require("distributed", "--scheduler" if scheduler else "--workers")
     from distributed import Client, LocalCluster, as_completed
 
     with contextlib.ExitStack() as stack:

@@ -18,8 +18,9 @@ __all__ = ["linearity_figure", "paper_rows", "residual_figure", "table5_conventi
 
 
 def _fig(*args: Any, **kw: Any):
-    import matplotlib
+    from fluxcal._optional import require
 
+    matplotlib = require("matplotlib", "the report's figures")
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure
 

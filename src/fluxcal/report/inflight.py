@@ -15,8 +15,9 @@ __all__ = ["figure_alignment_series", "figure_error_vs_events"]
 
 
 def _figure(**kw: Any) -> Any:
-    import matplotlib
+    from fluxcal._optional import require
 
+    matplotlib = require("matplotlib", "the report's figures")
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure
 

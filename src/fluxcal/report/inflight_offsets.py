@@ -16,8 +16,9 @@ def figure_offset_document(doc: dict[str, Any]) -> Any:
 
     ``doc`` is the OFFSETS.json document (its ``intervals`` list and its one range's offsets).
     """
-    import matplotlib
+    from fluxcal._optional import require
 
+    matplotlib = require("matplotlib", "the report's figures")
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure
 

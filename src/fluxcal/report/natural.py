@@ -23,8 +23,9 @@ __all__ = [
 
 
 def _figure(**kw: Any) -> Any:
-    import matplotlib
+    from fluxcal._optional import require
 
+    matplotlib = require("matplotlib", "the report's figures")
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure
 

@@ -28,8 +28,9 @@ _COLORS = {"x": "tab:blue", "y": "tab:orange", "z": "tab:green"}
 
 
 def _fig(*args: Any, **kw: Any):
-    import matplotlib
+    from fluxcal._optional import require
 
+    matplotlib = require("matplotlib", "the report's figures")
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure
 

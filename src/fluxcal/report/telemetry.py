@@ -22,8 +22,9 @@ _C = ("tab:blue", "tab:orange", "tab:green")
 
 
 def _figure(**kw: Any) -> Any:
-    import matplotlib
+    from fluxcal._optional import require
 
+    matplotlib = require("matplotlib", "the report's figures")
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure
 
