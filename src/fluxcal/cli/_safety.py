@@ -63,6 +63,7 @@ OUTPUTS: dict[tuple[str, str | None], tuple[tuple[str, ...], tuple[str, ...]]] =
     ("simulate", "telemetry"): (("out", "truth"), ("calibration_dir",)),
     ("demo", None): ((), ("out",)),
     ("report", None): ((), ("out",)),
+    ("observatory", "absolutes"): (("out", "ibfv"), ()),
 }
 
 #: Options that are never paths (their values are not checked as inputs).

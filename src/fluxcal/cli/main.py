@@ -31,10 +31,12 @@ GROUPS = {
     "store": "the calibration store (history, import, export)",
     "simulate": "simulators of every experiment, with known truth",
     "calibration": "calibrations of any fluxgate (IMAP MAG CDF, CAL.json, SELENE documents): show",
+    "observatory": "observatory fluxgates: DI-flux absolutes, baselines, adjusted matrices",
 }
 
 #: Modules that register commands; each has ``register(groups, top)``.
-MODULES = ("coil", "ground", "offset", "inflight", "natural", "pipeline", "demo", "info", "calibration")
+MODULES = ("coil", "ground", "offset", "inflight", "natural", "pipeline", "demo", "info", "calibration",
+           "observatory")
 
 #: A value that starts with '-' but is a number or a list of numbers (``-1.5,0,6``, ``-1e-3``, ``-inf``):
 #: argparse must take it as the option's value, not as an unknown option.

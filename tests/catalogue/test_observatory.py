@@ -1,0 +1,103 @@
+"""Bad inputs of the observatory commands (`observatory absolutes`, ...): contract section 9.
+
+OBS-FORMATS and OBS-ADJUSTED add their cases to ``CASES`` below.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from tests.catalogue.harness import BadInput, run_case
+
+DATA = Path(__file__).resolve().parents[1] / "data" / "observatory" / "usgs-bou"
+
+
+def _bou(name: str = "BOU20190702.json") -> list:
+    return json.loads((DATA / name).read_text())
+
+
+def _absolutes(edit: Callable[[list], object], extra: tuple[str, ...] = (), raw: str | None = None):
+    """A BOU20190702 reading file changed by ``edit`` (or ``raw`` text), reduced by ``observatory absolutes``."""
+    def build(tmp: Path):
+        p = tmp / "readings.json"
+        if raw is not None:
+            p.write_text(raw)
+        else:
+            doc = copy.deepcopy(_bou())
+            edit(doc)
+            p.write_text(json.dumps(doc))
+        out = tmp / "abs.json"
+        blv = tmp / "BOU2019.blv"
+        return ["observatory", "absolutes", str(p), "--out", str(out), "--ibfv", str(blv), *extra], [out, blv]
+    return build
+
+
+def _drop(types: tuple[str, ...], reading: int = 0):
+    def edit(doc: list) -> None:
+        doc[reading]["measurements"] = [m for m in doc[reading]["measurements"] if m["measurement_type"] not in types]
+    return edit
+
+
+def _set(reading: int, index: int, **values):
+    def edit(doc: list) -> None:
+        doc[reading]["measurements"][index].update(values)
+    return edit
+
+
+_MARKS = ("FirstMarkUp", "FirstMarkDown", "SecondMarkUp", "SecondMarkDown")
+
+CASES = [
+    BadInput("observatory-absolutes-no-marks", "observatory absolutes", "a DI reading without mark positions",
+             _absolutes(_drop(_MARKS, 1)), ("readings.json", "reading 1", "mark positions")),
+    BadInput("observatory-absolutes-no-down-mark", "observatory absolutes",
+             "a DI reading with mark positions on one face only",
+             _absolutes(_drop(("FirstMarkDown", "SecondMarkDown"), 2)), ("reading 2", "FirstMarkDown")),
+    BadInput("observatory-absolutes-angle-range", "observatory absolutes", "a DI circle reading above 360 degrees",
+             _absolutes(_set(0, 4, angle=369.7)), ("reading 0, measurements[4] (WestDown).angle", "[0, 360]")),
+    BadInput("observatory-absolutes-angle-negative", "observatory absolutes", "a negative DI circle reading",
+             _absolutes(_set(3, 9, angle=-66.4)), ("reading 3, measurements[9] (NorthUp).angle",)),
+    BadInput("observatory-absolutes-missing-ordinate", "observatory absolutes",
+             "a DI position without its variometer ordinate z",
+             _absolutes(_set(1, 6, z=None)), ("reading 1 (WestUp)", "no z")),
+    BadInput("observatory-absolutes-missing-f", "observatory absolutes",
+             "an inclination position without the scalar f",
+             _absolutes(_set(0, 11, f=None)), ("reading 0 (NorthDown)", "no f")),
+    BadInput("observatory-absolutes-missing-position", "observatory absolutes",
+             "a DI reading without one of the four inclination positions",
+             _absolutes(_drop(("SouthUp",), 2)), ("reading 2", "SouthUp position")),
+    BadInput("observatory-absolutes-bad-time", "observatory absolutes", "a malformed DI position time",
+             _absolutes(_set(0, 5, time="2019-07-02T16:22:61")), ("(EastDown).time", "ISO 8601")),
+    BadInput("observatory-absolutes-time-type", "observatory absolutes", "a DI position time that is a number",
+             _absolutes(_set(0, 5, time=1562084520)), ("(EastDown).time", "ISO 8601")),
+    BadInput("observatory-absolutes-nan-ordinate", "observatory absolutes", "a NaN variometer ordinate",
+             _absolutes(_set(0, 7, h=float("nan"))), ("(EastUp).h", "finite")),
+    BadInput("observatory-absolutes-unknown-type", "observatory absolutes", "an unknown DI measurement type",
+             _absolutes(_set(0, 4, measurement_type="WestSideways")), ("measurement_type", "WestSideways")),
+    BadInput("observatory-absolutes-hemisphere", "observatory absolutes", "a hemisphere other than +1 or -1",
+             _absolutes(lambda d: d[0].update(hemisphere=2)), ("reading 0, hemisphere", "1 (north) or -1")),
+    BadInput("observatory-absolutes-azimuth", "observatory absolutes", "a mark azimuth that is not a number",
+             _absolutes(lambda d: d[0].update(azimuth="199 deg")), ("reading 0, azimuth",)),
+    BadInput("observatory-absolutes-residual-large", "observatory absolutes",
+             "a fluxgate residual beyond the null method's range",
+             _absolutes(_set(0, 8, residual=60000.0)), ("(SouthDown).residual",)),
+    BadInput("observatory-absolutes-all-blank", "observatory absolutes",
+             "a reading file whose readings have no times or ordinates",
+             _absolutes(lambda d: [m.update(time=None, h=None, e=None, z=None, f=None)
+                                   for r in d for m in r["measurements"]]), ("only blank readings",)),
+    BadInput("observatory-absolutes-empty-list", "observatory absolutes", "an empty list of readings",
+             _absolutes(lambda d: d.clear()), ("readings.json", "at least one reading")),
+    BadInput("observatory-absolutes-not-json", "observatory absolutes", "a reading file that is not JSON",
+             _absolutes(lambda d: None, raw="{measurements: [}"), ("readings.json", "valid JSON")),
+    BadInput("observatory-absolutes-ibfv-year", "observatory absolutes", "--ibfv-year without readings in it",
+             _absolutes(lambda d: None, extra=("--ibfv-year", "2031")), ("--ibfv-year", "2019")),
+]
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+def test_bad_input(case: BadInput, tmp_path: Path) -> None:
+    run_case(case, tmp_path)
