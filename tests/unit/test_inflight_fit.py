@@ -78,7 +78,14 @@ def test_noise_free_deviation_is_recovered_exactly(free: tuple, deg: tuple, m: t
 
 
 def test_event_fit_agrees_with_scipy_least_squares(mc) -> None:
-    """Exact cross-check of the batched Levenberg-Marquardt against scipy for one event."""
+    """Cross-check of the batched Levenberg-Marquardt against scipy for one event, to the fit's own stopping rule.
+
+    ``_lm`` stops once a step's χ² change ``step' A step`` is below ``1e-14 (1 + χ²)``, i.e. a step under
+    ``s = 1e-7 sqrt(1 + χ²)`` standard errors.  Both optimisers leave the true minimum by about that much, in
+    a direction set by rounding (on an AMD EPYC: 2.3e-7 σ apart for s = 1.8e-7 σ; atol=1e-9 rad failed
+    there), so the two solutions must agree to ``10 s`` in the Mahalanobis norm of the fit's covariance,
+    which bounds every parameter's difference by ``10 s`` of its own σ.
+    """
     _, f = mc
     ev = f.events
     w = np.linalg.cholesky(np.linalg.inv(ev.cov[0]))
@@ -91,7 +98,10 @@ def test_event_fit_agrees_with_scipy_least_squares(mc) -> None:
         return np.einsum("cji,cj->ci", w, ev.s[0] - pred[0]).ravel()
 
     sol = least_squares(resid, np.zeros(5), xtol=1e-15, ftol=1e-15, gtol=1e-15)
-    np.testing.assert_allclose(f.event_estimates[0], sol.x, atol=1e-9)
+    d = f.event_estimates[0] - sol.x
+    stop = np.sqrt(1e-14 * (1.0 + f.event_chi2[0]))           # the stopping rule's step, in σ
+    dist = np.sqrt(d @ np.linalg.solve(f.event_covariances[0], d))
+    assert dist < 10 * stop, (dist, stop, d / np.sqrt(np.diag(f.event_covariances[0])))
     jac = sol.jac
     np.testing.assert_allclose(f.event_covariances[0], np.linalg.inv(jac.T @ jac), rtol=1e-4)
     assert f.event_chi2[0] == pytest.approx(2 * sol.cost, rel=1e-6)
