@@ -30,6 +30,7 @@ def test_the_doc_has_snippets_for_every_part():
         assert name in text, name
 
 
+@pytest.mark.slow
 def test_api_doc_snippets_run(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     ns: dict = {"__name__": "api_doc"}

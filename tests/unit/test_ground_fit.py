@@ -59,6 +59,7 @@ def test_linearity_per_run(paper_campaign):
     assert res.ranges[3].max_nonlinearity < 1e-3    # within the Table 1 spec where noise allows the test
 
 
+@pytest.mark.slow
 def test_monte_carlo_coverage_of_one_sigma():
     """Over 200 seeded campaigns (range-1, paper truth) 68 % of estimates lie within 1 sigma."""
     within_a, within_ang = [], []

@@ -124,6 +124,7 @@ def test_monte_carlo_one_sigma_coverage_with_ar1_residuals(rho, n, method):
     assert 0.65 <= cov <= 0.71
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("rho", "n"), [(0.0, 2000), (0.9, 4000), (0.99, 12000)])
 def test_end_to_end_coverage_with_correlated_noise(rho, n):
     """The whole fit (vector noise 0.1 nT per axis and scalar noise 0.05 nT, both AR(1) with ``rho``),

@@ -69,3 +69,13 @@ def test_adopted_baseline_is_linear_between_observed_days():
     day = s.time[0].timetuple().tm_yday
     same = [i for i, t in enumerate(s.time) if t.date() == s.time[0].date() and s.valid["Z"][i]]
     assert ad["Z"][day - 1] == pytest.approx(np.mean(s.baseline["Z"][same]))
+
+
+def test_report_has_the_observatory_section(tmp_path):
+    pytest.importorskip("matplotlib")
+    res = run_cli(["report", "--out", tmp_path / "rep", "--readings", DATA / "BOU20190702.json"])
+    assert res.code == 0, res.stderr
+    page = (tmp_path / "rep" / "report.html").read_text()
+    assert "Observatory baselines from DI-flux readings (BOU20190702.json)" in page
+    assert "fluxcal against the absolutes stored in the file" in page and "Observed baselines" in page
+    assert (tmp_path / "rep" / "figures" / "observatory_baselines.png").stat().st_size > 10_000

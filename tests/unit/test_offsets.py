@@ -191,6 +191,7 @@ def test_table7_flips_recovered_within_three_sigma_all_ranges():
         assert np.all(fit.correlation_inflation > 5)      # the simulated readings are correlated in blocks
 
 
+@pytest.mark.slow
 def test_sigmas_are_honest_over_seeded_monte_carlo():
     """Pulls of offsets, residual field and slopes have unit spread (t with ~29 dof: 1.036) over
     600 seeded runs of the paper's four-orientation design with correlated block noise."""

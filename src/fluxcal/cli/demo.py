@@ -53,10 +53,11 @@ def _cmd_report(args: argparse.Namespace) -> int:
         if not sep or not label:
             raise InputError("--coil-model", None, "LABEL=MODEL.toml (e.g. A=SAMC-A.toml)", repr(spec))
         models[label] = _existing(path, "--coil-model") or Path(path)
+    readings = _existing(getattr(args, "readings", None), "--readings")
     if not any(files[k] for k in ("ground", "offsets", "alignment", "inflight_offsets", "scalar", "l1")) \
-            and not models:
+            and not models and readings is None:
         raise InputError("fluxcal report", None, "at least one of --ground, --offsets, --coil-model, --alignment, "
-                         "--inflight-offsets, --scalar, --l1", "none")
+                         "--inflight-offsets, --scalar, --l1, --readings", "none")
     if files["ground_campaign"] and not files["ground"]:
         raise InputError("--ground-campaign", None, "--ground RESULT.json beside it", "no --ground")
     if (files["shield_campaign"] or files["sweep"]) and not files["offsets"]:
@@ -73,6 +74,12 @@ def _cmd_report(args: argparse.Namespace) -> int:
     bar.next()
     report = build_report(results, "Calibration results with their uncertainties, checked against the "
                                    "requirements and set beside the seed paper's printed values where it has them.")
+    if readings is not None:  # observatory DI-flux readings: reduced here, drawn by report.observatory
+        from fluxcal.observatory.absolutes import reduce_readings
+        from fluxcal.observatory.readings import read_readings
+        from fluxcal.report.observatory import observatory_section
+
+        observatory_section(report, reduce_readings(read_readings(readings), str(readings)), readings.name)
     bar.next()
     out.mkdir(parents=True, exist_ok=True)
     page = report.write(out)
@@ -146,6 +153,8 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--inflight-offsets", help="OFFSETS.json of `fluxcal offset inflight` (natural-field offsets)")
     p.add_argument("--scalar", dest="scalar_file", metavar="SCALAR", help="SCALAR.json of `fluxcal scalar fit`")
     p.add_argument("--l1", help="an L1 file of `fluxcal apply` (.cdf, .csv or .nc): field, quality flags, sigmas")
+    p.add_argument("--readings", metavar="READINGS.json",
+                   help="observatory DI-flux readings (USGS's reading JSON): baseline table and plot")
     p.add_argument("--title", help="report title")
     p.add_argument("--check", action="store_true", help="render the page in headless Chromium and check it")
     p.add_argument("--pdf", action="store_true", help="also print the report to report.pdf (headless Chromium)")

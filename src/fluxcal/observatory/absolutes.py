@@ -69,6 +69,7 @@ __all__ = [
     "DECLINATION_SIGNS",
     "INCLINATION_TABLE",
     "ReducedReading",
+    "compare_with_stored",
     "reduce_reading",
     "reduce_readings",
 ]
@@ -434,3 +435,33 @@ def reduce_readings(readings: Sequence[Reading], source: str = "readings") -> tu
         for i in idx:
             out[i] = _with_sigma(reduced[i], n, basis)
     return tuple(out)
+
+
+def compare_with_stored(reduced: Sequence[ReducedReading]) -> list[dict[str, object]]:
+    """fluxcal's absolutes and baselines against those stored in the readings (e.g. USGS's own).
+
+    Returns
+    -------
+    list of dict
+        One row per element: ``element``, ``unit``, ``readings`` (how many have both), the largest
+        ``max_abs_diff_absolute`` and ``max_abs_diff_baseline`` (|ours - stored|), and the median and
+        largest reported ``sigma``.  Empty when no reading stores absolutes.
+    """
+    rows: list[dict[str, object]] = []
+    for e, unit in (("D", "deg"), ("H", "nT"), ("Z", "nT")):
+        da, db, sig = [], [], []
+        for rr in reduced:
+            stored = rr.reading.absolute(e)
+            if rr.status != "reduced" or stored is None or stored.absolute is None or stored.baseline is None:
+                continue
+            ours = rr.element(e)
+            da.append(abs(ours.absolute - stored.absolute))  # type: ignore[operator]
+            db.append(abs(ours.baseline - stored.baseline))  # type: ignore[operator]
+            if ours.sigma is not None:
+                sig.append(ours.sigma)
+        if da:
+            rows.append({"element": e, "unit": unit, "readings": len(da), "max_abs_diff_absolute": max(da),
+                         "max_abs_diff_baseline": max(db),
+                         "median_sigma": float(np.median(sig)) if sig else None,
+                         "max_sigma": max(sig) if sig else None})
+    return rows
