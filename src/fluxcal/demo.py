@@ -107,7 +107,7 @@ def step_ground(ctx: _Ctx) -> None:
 
 def step_offsets(ctx: _Ctx) -> None:
     """Shield flips and the cooled-box sensitivity sweep (section 2.2): Table 7, Figs. 5-6."""
-    from fluxcal.calibration.documents import OffsetsDocument
+    from fluxcal.calibration.documents import GroundDocument, OffsetsDocument
     from fluxcal.experiments.offsets import OffsetRefit
     from fluxcal.io import write_json
     from fluxcal.offsets.campaign import (
@@ -130,7 +130,8 @@ def step_offsets(ctx: _Ctx) -> None:
     data, truth = simulate_shield(ctx.profile, seed=ctx.seed + 1, samples_per_block=16 if ctx.quick else 32)
     camp_path = write_shield_campaign(ctx.inputs("shield"), data, truth)
     camp = read_shield_campaign(camp_path)
-    cal = load_calibration(camp.profile, ctx.files["ground"], sorted(set(camp.range.tolist())))
+    ground = GroundDocument.from_json(ctx.files["ground"])
+    cal = load_calibration(camp.profile, ground, sorted(set(camp.range.tolist())))
     fits = fit_shield_campaign(camp, cal)
     out = ctx.cal / "OFFSETS.json"
     OffsetsDocument.from_results(fits, camp.profile, cal, None, version=__version__, source=str(out)).to_json(out)
@@ -139,7 +140,7 @@ def step_offsets(ctx: _Ctx) -> None:
     sweep_data, _ = simulate_sensitivity(ctx.profile, seed=ctx.seed + 2, rotation_deg=0.7)
     sweep_path = write_sweep_campaign(ctx.inputs("sensitivity"), sweep_data)
     sweep = read_sweep_campaign(sweep_path)
-    sweep_cal = load_calibration(sweep.profile, ctx.files["ground"], [sweep.range])
+    sweep_cal = load_calibration(sweep.profile, ground, [sweep.range])
     sweep_res = analyse_sweep(sweep, sweep_cal)
     sens_out = ctx.cal / "SENSITIVITY.json"
     write_json(sens_out, sweep_document(sweep_res, sweep, sweep_cal, version=__version__))

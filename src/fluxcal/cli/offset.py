@@ -49,6 +49,13 @@ def _nonneg(text: str) -> float:
 
 
 
+def _ground(args: argparse.Namespace) -> Any:
+    """``--ground RESULT.json`` as a GroundDocument (None without the option)."""
+    from fluxcal.calibration.documents import GroundDocument
+
+    return GroundDocument.from_json(args.ground) if args.ground is not None else None
+
+
 def _cmd_fit(args: argparse.Namespace) -> int:
     from fluxcal.calibration.documents import OffsetsDocument
     from fluxcal.io.bounds import check_document_files
@@ -61,7 +68,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 
     camp = read_shield_campaign(args.campaign)
     ranges = sorted(set(camp.range.tolist()))
-    cal = load_calibration(camp.profile, args.ground, ranges)
+    cal = load_calibration(camp.profile, _ground(args), ranges)
     check_document_files(ground=args.ground)  # physical bounds on every value
     models = read_sensitivity_models(args.sensitivity) if args.sensitivity else None
     results = fit_shield_campaign(camp, cal, reference_C=args.reference_C, alpha=args.alpha,
@@ -76,7 +83,7 @@ def _cmd_temperature(args: argparse.Namespace) -> int:
     from fluxcal.offsets.campaign import analyse_sweep, load_calibration, read_sweep_campaign, sweep_document
 
     sweep = read_sweep_campaign(args.sweep)
-    cal = load_calibration(sweep.profile, args.ground, [sweep.range])
+    cal = load_calibration(sweep.profile, _ground(args), [sweep.range])
     res = analyse_sweep(sweep, cal, alpha=args.alpha, tolerance_C=args.block_tolerance_C)
     write_json(args.out, sweep_document(res, sweep, cal, version=__version__))
     print(res.message)

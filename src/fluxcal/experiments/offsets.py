@@ -65,6 +65,7 @@ def refit_for_figures(offsets_doc: dict[str, Any], ground: PathLike | None = Non
     tolerance_C : float
         Block tolerance (°C); OFFSETS.json does not record it, ``fluxcal offset fit`` uses 0.5.
     """
+    from fluxcal.calibration.documents import GroundDocument
     from fluxcal.offsets.campaign import (
         analyse_sweep,
         fit_shield_campaign,
@@ -73,6 +74,7 @@ def refit_for_figures(offsets_doc: dict[str, Any], ground: PathLike | None = Non
         read_sweep_campaign,
     )
 
+    ground_doc = GroundDocument.from_json(ground) if ground is not None else None
     fits = sweep = None
     diag = None if sensitivity_doc is None else sensitivity_doc.get("diagnosis")
     ranges = offsets_doc.get("ranges", {})
@@ -83,12 +85,12 @@ def refit_for_figures(offsets_doc: dict[str, Any], ground: PathLike | None = Non
                                 "source": "OFFSETS.json (tolerance_C: the command's default)"}
     if shield_campaign is not None:
         camp = read_shield_campaign(shield_campaign)
-        cal = load_calibration(camp.profile, ground, sorted(set(camp.range.tolist())))
+        cal = load_calibration(camp.profile, ground_doc, sorted(set(camp.range.tolist())))
         fits = fit_shield_campaign(camp, cal, reference_C=settings["reference_C"], alpha=settings["alpha"],
                                    temperature_fit=temperature_fit, tolerance_C=tolerance_C)
     if sweep_campaign is not None:
         sw = read_sweep_campaign(sweep_campaign)
-        cal = load_calibration(sw.profile, ground, [sw.range])
+        cal = load_calibration(sw.profile, ground_doc, [sw.range])
         alpha = float((sensitivity_doc or {}).get("alpha", settings["alpha"]))
         sweep = analyse_sweep(sw, cal, alpha=alpha, tolerance_C=tolerance_C)
         diag = diag or sweep.diagnosis

@@ -16,7 +16,7 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,6 +27,9 @@ from fluxcal.offsets.fit import OffsetFit, axis_dict, fit_offsets
 from fluxcal.offsets.model import AXES, assign_blocks, orientation_array
 from fluxcal.offsets.sensitivity import SensitivityTemperatureResult, sensitivity_vs_temperature
 from fluxcal.profile import InstrumentProfile, load_profile
+
+if TYPE_CHECKING:
+    from fluxcal.calibration.documents import GroundDocument
 
 __all__ = [
     "Calibration",
@@ -144,16 +147,32 @@ def read_shield_campaign(path: str | os.PathLike[str]) -> ShieldCampaign:
                           block=d.get("block"), data_path=data_path)
 
 
-def load_calibration(profile: InstrumentProfile, ground: str | os.PathLike[str] | None = None,
+def load_calibration(profile: InstrumentProfile, ground: GroundDocument | None = None,
                      ranges: list[int] | None = None) -> Calibration:
-    """Sensitivities and Cε from a ground RESULT.json (CONTRACT §1) or from the profile.
+    """Sensitivities and Cε from a ground result (CONTRACT §1) or from the profile.
 
     Cε is built from the ``average`` sensor angles (the paper's practice, and what the
     telemetry chain of CONTRACT §5 uses), and the sensitivities are the ones that go with it
     (:attr:`fluxcal.calibration.documents.GroundRange.sensitivity`: refitted at the average
-    angles when RESULT.json has them), read through :class:`~fluxcal.calibration.documents.GroundDocument`.
+    angles when RESULT.json has them).
+
+    Parameters
+    ----------
+    profile : InstrumentProfile
+        The instrument; its nominal sensitivities and sensor angles when ``ground`` is None, and the
+        bounds the ground result's sensitivities must keep.
+    ground : GroundDocument or None
+        RESULT.json as read by :meth:`fluxcal.calibration.documents.GroundDocument.from_json` (the caller
+        reads it: the document layer sits above the offsets); it must name this instrument, or none.
+    ranges : list of int or None
+        The ranges needed (default: every range of ``ground``); a missing one is an error.
+
+    Raises
+    ------
+    InputError
+        A ground result of another instrument, a needed range missing from it, a sensitivity beyond the
+        profile's bounds, or a profile without sensor angles when ``ground`` is None.
     """
-    from fluxcal.calibration.documents import GroundDocument, check_instrument
     from fluxcal.geometry import c_epsilon_from_angles
 
     if ground is None:
@@ -162,8 +181,10 @@ def load_calibration(profile: InstrumentProfile, ground: str | os.PathLike[str] 
             sensitivity={r: s.sensitivity.copy() for r, s in profile.ranges.items()},
             sensitivity_sigma={r: s.sensitivity_sigma.copy() for r, s in profile.ranges.items()},
             c_eps=c_epsilon_from_angles(profile.sensor_angles_rad), source=f"profile {profile.name}")
-    doc = GroundDocument.from_json(ground)
-    check_instrument(doc, profile.name, fix="use the RESULT.json of this instrument's ground calibration")
+    doc = ground
+    if doc.instrument is not None and doc.instrument != profile.name and Path(doc.instrument).stem != profile.name:
+        raise InputError(doc.source, "key 'instrument'", f"calibrations of {profile.name!r}", repr(doc.instrument),
+                         "use the RESULT.json of this instrument's ground calibration")
     doc.check_bounds(profile)
     sens: dict[int, NDArray[np.float64]] = {}
     sig: dict[int, NDArray[np.float64]] = {}
@@ -385,10 +406,12 @@ def sweep_document(result: SensitivityTemperatureResult, sweep: SweepCampaign, c
 
 def read_sensitivity_models(path: str | os.PathLike[str]) -> dict[int, tuple[float, NDArray[np.float64]]]:
     """Read the temperature model of an ``offset temperature`` JSON: {range: (reference_C, slopes)}."""
-    from fluxcal.calibration.documents import read_json
+    from fluxcal.io.limits import load_json
 
     src = str(path)
-    doc = read_json(path)
+    doc = load_json(path)
+    if not isinstance(doc, dict):
+        raise InputError(src, None, "a JSON object", type(doc).__name__)
     tm = doc.get("temperature_model") if isinstance(doc, dict) else None
     r = doc.get("range") if isinstance(doc, dict) else None
     if not isinstance(tm, dict) or not isinstance(r, int) or isinstance(r, bool):
