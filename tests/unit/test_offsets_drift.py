@@ -28,6 +28,7 @@ def _run(seed: np.random.Generator, drift: float, slope: float, residual_field: 
     return fit, truth
 
 
+@pytest.mark.slow
 def test_drifting_residual_field_monte_carlo():
     """σ 1.5 nT new field at every step, 0.02 nT/°C slopes, 200 runs: offsets within 0.02 nT (rms and
     95 % of runs; block noise 0.05 nT, the twelve Fig. 4 orientations per step), pulls
@@ -50,6 +51,7 @@ def test_drifting_residual_field_monte_carlo():
     assert np.mean(signif) >= 0.95
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("drift", [0.0, 1.5])
 def test_slope_false_alarm_rate_under_both_models(drift):
     """No slope: the 5 % test flags 5 % of axes (200 runs x 3 axes; binomial sd 0.9 %)."""

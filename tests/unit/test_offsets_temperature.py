@@ -32,6 +32,7 @@ def _slope_tests(n_rep, seed, slope=0.0, per_sample_blocks=False, **kw):
     return np.array(flags)
 
 
+@pytest.mark.slow
 def test_false_alarm_rate_is_nominal_with_correlated_readings():
     """No true slope: the 5% test fires at 5% ± MC error (2000 runs x 3 axes, correlated blocks)."""
     flags = _slope_tests(2000, seed=101, samples_per_block=4)
@@ -42,18 +43,21 @@ def test_false_alarm_rate_is_nominal_with_correlated_readings():
     assert np.all(np.abs(flags.mean(axis=0) - 0.05) < 3.5 * per_axis_mc), flags.mean(axis=0)
 
 
+@pytest.mark.slow
 def test_false_alarm_rate_is_nominal_with_independent_readings():
     flags = _slope_tests(1000, seed=202, samples_per_block=4, block_noise_nT=0.0)
     mc = np.sqrt(0.05 * 0.95 / flags.size)
     assert abs(flags.mean() - 0.05) < 3 * mc, flags.mean()
 
 
+@pytest.mark.slow
 def test_treating_correlated_readings_as_independent_would_inflate_false_alarms():
     """The reason for block means: one block per reading (the naive i.i.d. analysis) fires far too often."""
     flags = _slope_tests(40, seed=303, samples_per_block=8, per_sample_blocks=True)
     assert flags.mean() > 0.3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("axis", [0, 1, 2])
 def test_true_slope_of_0_01_nT_per_C_is_detected(axis):
     slope = np.zeros(3)
@@ -92,6 +96,7 @@ def test_diagnosis_separates_gain_from_rotation(kw, diagnosis, pattern):
         assert np.max(np.abs(res.intensity_change)) > 0.0015
 
 
+@pytest.mark.slow
 def test_no_change_false_alarm_rates_of_both_tests():
     """Without any change each test fires at about its nominal 5% (300 seeded sweeps)."""
     fi, fd = [], []

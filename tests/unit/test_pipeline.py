@@ -91,6 +91,7 @@ def test_truth_within_calibration_uncertainty_coverage():
     assert 0.88 < c2 < 0.99, c2
 
 
+@pytest.mark.slow
 def test_sigma_matches_monte_carlo_propagation():
     """First-order propagated sigma equals the spread of outputs over calibrations drawn by the sigmas."""
     cal = calibration()

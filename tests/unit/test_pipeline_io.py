@@ -161,6 +161,7 @@ def test_fuzz_readers_only_clean_errors(tmp_path_factory, blob):
             pass
 
 
+@pytest.mark.slow
 def test_kill_mid_run_then_rerun_completes(tmp_path):
     """A run killed half-way leaves no output; a rerun writes the complete result."""
     sim = simulate_telemetry(60000, seed=3)
@@ -191,6 +192,7 @@ def test_kill_mid_run_then_rerun_completes(tmp_path):
     assert not list(tmp_path.glob(".l1.csv.*.part"))  # stale temporary file removed
 
 
+@pytest.mark.slow
 def test_directory_mode_with_dask(tmp_path, cal):
     src = tmp_path / "l0"
     src.mkdir()
@@ -271,6 +273,7 @@ def test_directory_mode_falls_back_to_one_process_and_says_so(tmp_path, cal, cap
     assert run_mod._local_plan(run_mod.l0_files(src), 2)[0] == 2
 
 
+@pytest.mark.slow
 def test_directory_mode_cli_leaves_no_process_behind(tmp_path):
     """A local cluster started by the CLI is shut down: no worker of it outlives the command."""
     psutil = pytest.importorskip("psutil")

@@ -110,6 +110,7 @@ def _run(argv: list[str], moment: str | None = None, **kw) -> subprocess.Popen:
     return subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, **kw)
 
 
+@pytest.mark.slow
 def test_sigkill_during_inflight_fit_leaves_no_output_and_rerun_is_identical(inputs, tmp_path):
     d = inputs["root"]
     ref = tmp_path / "ref"
@@ -138,6 +139,7 @@ def test_sigkill_during_inflight_fit_leaves_no_output_and_rerun_is_identical(inp
     assert (work / "ALIGNMENT.json").read_bytes() == (ref / "ALIGNMENT.json").read_bytes()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", ["ground fit", "inflight fit", "apply cdf", "coil fit"])
 @pytest.mark.parametrize("moment", ["fsync", "replace"])
 def test_sigkill_inside_the_atomic_write(inputs, tmp_path, command, moment):
