@@ -10,7 +10,11 @@ if [ ! -x .venv/bin/python ]; then
 fi
 extra="${1:-}"
 stamp=".venv/.fluxcal-installed${extra:+-$extra}"
-if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
+# reinstall when the build inputs changed: pyproject.toml, setup.py, or the C kernel's source (pip install -e .
+# compiles fluxcal/pipeline/_ckernel*.so beside it), or when that build is missing while a C compiler is there
+kernel_missing() { ! compgen -G "src/fluxcal/pipeline/_ckernel*.so" >/dev/null && command -v cc >/dev/null; }
+if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ] || [ setup.py -nt "$stamp" ] \
+    || [ src/fluxcal/pipeline/_ckernel.c -nt "$stamp" ] || kernel_missing; then
   .venv/bin/python -m pip install --quiet --upgrade pip
   if [ -n "$extra" ]; then
     .venv/bin/python -m pip install --quiet -e ".[$extra]"
@@ -19,6 +23,3 @@ if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   fi
   touch "$stamp"
 fi
-# the pipeline kernel compiled ahead of time (apply then starts without numba; seconds, only when
-# the kernel's source changed; a failure leaves the numba JIT kernel in use and says so)
-.venv/bin/python -m fluxcal.pipeline._aot

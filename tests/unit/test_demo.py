@@ -22,6 +22,9 @@ TABLES = ["Table 3", "Table 4", "Table 5", "Table 6", "Table 7", "Table 9: Gauss
           "Report provenance", "Input files and their SHA-256 checksums", "Ground fit quality per range",
           "Offset fit quality per range", "Range 0", "Range 3", "Quality flags"]
 
+# the demo's run (the README's quick start 1, quick size) is the slow tier's (scripts/test.sh)
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):

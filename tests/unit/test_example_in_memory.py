@@ -15,10 +15,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "examples" / "calibrate_in_memory.py"
 
 
+@pytest.mark.slow
 def test_example_in_memory_writes_nothing_and_meets_its_accuracy(tmp_path):
     cwd = tmp_path / "cwd"
     cwd.mkdir()

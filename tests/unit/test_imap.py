@@ -246,10 +246,13 @@ def test_kernel_numpy_and_model_reference_agree(tmp_path):
     vec[30, 0] = 600000            # beyond every width: IMAP's value, SATURATED
     p = write_imap_l1a(tmp_path / "l1a.cdf", vec, fl, logical_source="imap_mag_l1a_norm-magi")
     cal, inst = from_imap_cdf(CAL), imap_instrument()
+    from fluxcal.pipeline.chain import compiled_kernel
+
+    engines = ("numba", "numpy", *(("compiled",) if compiled_kernel()[0] is not None else ()))
     outs = {e: next(calibrate_imap(c, cal, inst, engine=e) for c in iter_imap_l1a(p, chunk_size=1000))
-            for e in ("numba", "numpy", "reference")}
+            for e in (*engines, "reference")}
     ref = outs["reference"]
-    for e in ("numba", "numpy"):
+    for e in engines:
         np.testing.assert_array_equal(outs[e]["quality"], ref["quality"])
         np.testing.assert_allclose(outs[e]["b_sensor"], ref["b_sensor"], rtol=1e-13, atol=1e-9, equal_nan=True)
         np.testing.assert_allclose(outs[e]["sigma_sensor"], ref["sigma_sensor"], rtol=1e-9, equal_nan=True)

@@ -51,7 +51,8 @@ def _oracle_python() -> tuple[str | None, str]:
 
 
 ORACLE, WHY = _oracle_python()
-pytestmark = pytest.mark.skipif(ORACLE is None, reason=WHY or "no oracle")
+# the oracle (imap-processing's own code, run in a child process) is the slow tier's (scripts/test.sh)
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(ORACLE is None, reason=WHY or "no oracle")]
 
 
 @pytest.fixture(scope="module")

@@ -289,8 +289,8 @@ def test_kernel_equals_reference_for_random_calibrations(seed, unit, temperature
         np.testing.assert_allclose(x[key], y[key], rtol=1e-9, atol=1e-9, err_msg=key)
 
 
-@pytest.mark.parametrize("engine", ["numba", "auto"])  # auto: the compiled kernel when built (the set-up builds it)
-@pytest.mark.parametrize("n", [2000, 60_000])  # serial and multi-threaded kernels; two blocks of the compiled one
+@pytest.mark.parametrize("engine", ["numba", "compiled"])
+@pytest.mark.parametrize("n", [2000, 60_000])  # serial and multi-threaded kernels (one piece per core)
 @pytest.mark.parametrize("neighbours", [(None, None), (0.0, 2.0), (float("nan"), 1.0), (1.0, None)])
 def test_fused_flags_equal_the_flag_pass(n, neighbours, engine):
     """The flags the fused kernel sets in its own pass equal the separate flag pass and
@@ -318,12 +318,11 @@ def test_fused_flags_equal_the_flag_pass(n, neighbours, engine):
     k = g.choice([1.0, 0.25, 16.0, np.nan, np.inf], n, p=[0.6, 0.2, 0.16, 0.02, 0.02])
     t = T0 + np.arange(n, dtype=np.int64) * 1_000_000
     prev, nxt = neighbours
-    from fluxcal.pipeline.chain import _COMPILED_BLOCK
-
-    for edge in (_COMPILED_BLOCK, n // 2):  # range switches exactly where the compiled kernel splits a chunk
-        if edge < n - 3:  # (blocks when it holds the GIL, one piece per core when it does not)
-            rng[edge - 3:edge] = 1.0
-            rng[edge:edge + 3] = 2.0
+    if engine == "compiled":
+        _compiled_or_skip()
+    edge = n // 2  # range switches exactly where the compiled kernel splits a chunk (one piece per core)
+    rng[edge - 3:edge] = 1.0
+    rng[edge:edge + 3] = 2.0
     a = calibrate_arrays(t, rng, c, temp, None, [cal], rescale=k, sensor="S1", prev_range=prev, next_range=nxt,
                          engine=engine)
     b = calibrate_arrays(t, rng, c, temp, None, [cal], rescale=k, sensor="S1", prev_range=prev, next_range=nxt,
@@ -336,40 +335,110 @@ def test_fused_flags_equal_the_flag_pass(n, neighbours, engine):
         np.testing.assert_allclose(a[key], b[key], rtol=1e-11, atol=1e-9, err_msg=key)
 
 
-def test_compiled_kernel_equals_the_jit_kernel_and_refuses_stale_builds(tmp_path, monkeypatch):
-    """The ahead-of-time build (``python -m fluxcal.pipeline._aot``, run by the set-up) gives the JIT
-    kernel's numbers to rounding on every feature of the model; a record that does not match the
-    sources makes "auto" fall back to the JIT kernel and "compiled" refuse, saying why."""
-    import json
+def _compiled_or_skip():
+    """The C kernel's ``correct``; the test skips only where no C compiler could have built it (the set-up,
+    ``pip install -e .``, builds it wherever there is one)."""
     import shutil
 
-    from fluxcal.errors import InputError
-    from fluxcal.pipeline import _aot
-    from fluxcal.pipeline.chain import resolve_engine
+    from fluxcal.pipeline.chain import compiled_kernel
 
-    ok, why = _aot.status()
-    if not ok and not (shutil.which("cc") or shutil.which("gcc")):
+    fn, why = compiled_kernel()
+    if fn is None and not (shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")):
         pytest.skip(f"no C compiler on this machine to build the compiled kernel ({why})")
-    assert ok, why  # scripts/setup-env.sh builds it
+    assert fn is not None, why  # scripts/setup-env.sh (pip install -e .) builds it
+    return fn
+
+
+def test_compiled_kernel_equals_the_jit_kernel_and_the_reference():
+    """The C kernel (``_ckernel.c``, compiled with the package, strict IEEE arithmetic) gives the numba
+    kernel's numbers to rounding and the model's numpy reference to 1e-11, on every feature of the model
+    (two calibrations by validity, slerped Euler stage with sigmas, counts and nT offsets, temperature,
+    rescale, every flag), in one piece and in one piece per core."""
+    _compiled_or_skip()
     sets = [general_calibration(), Calibration("test-fgm", {"S1": general_sensor(series=False)},
                                                valid_from_ns=T0 + 4 * HOUR)]
-    c, rng, t, temp, k = _stream(70_000, seed=2)
-    a = calibrate_arrays(t, rng, c, temp, None, sets, rescale=k, sensor="S1", engine="compiled")
-    b = calibrate_arrays(t, rng, c, temp, None, sets, rescale=k, sensor="S1", engine="numba")
-    np.testing.assert_array_equal(a["quality"], b["quality"])
-    for key in KEYS:
-        np.testing.assert_allclose(a[key], b[key], rtol=1e-12, atol=1e-10, err_msg=key)
-    monkeypatch.setenv("FLUXCAL_AOT_BUILD", "0")  # no build on the fly here (tested below)
-    rec = json.loads(_aot.RECORD.read_text())
-    stale = tmp_path / "stale.json"
-    stale.write_text(json.dumps({**rec, "source_sha256": "0" * 64}))
-    monkeypatch.setattr(_aot, "RECORD", stale)
-    assert _aot.load() is None and "stale" in _aot.status()[1]
-    assert resolve_engine("auto") == "numba"
+    for n in (3000, 70_000):  # serial, and one piece per core on threads
+        c, rng, t, temp, k = _stream(n, seed=2)
+        a = calibrate_arrays(t, rng, c, temp, None, sets, rescale=k, sensor="S1", engine="compiled")
+        b = calibrate_arrays(t, rng, c, temp, None, sets, rescale=k, sensor="S1", engine="numba")
+        r = calibrate_arrays(t, rng, c, temp, None, sets, rescale=k, sensor="S1", engine="numpy")
+        np.testing.assert_array_equal(a["quality"], b["quality"])
+        np.testing.assert_array_equal(a["quality"], r["quality"])
+        assert set(np.unique(a["set_index"])) == {0, 1}
+        for key in KEYS:
+            np.testing.assert_allclose(a[key], b[key], rtol=1e-12, atol=1e-10, err_msg=key)
+            np.testing.assert_allclose(a[key], r[key], rtol=1e-11, atol=1e-9, err_msg=key)
+
+
+def test_auto_falls_back_to_the_jit_kernel_without_a_current_build(monkeypatch):
+    """"auto" runs the numba kernel where the C kernel is not installed or is of another argument layout
+    (a stale build), and "compiled" then refuses, saying which."""
+    import sys
+
+    from fluxcal.errors import InputError
+    from fluxcal.pipeline import chain
+
+    monkeypatch.setattr(chain, "_COMPILED", None)
+    monkeypatch.setattr(chain, "_KERNEL_ABI", -1)
+    if chain.compiled_kernel()[0] is None and "not installed" in chain.compiled_kernel()[1]:
+        pytest.skip("no compiled kernel installed: the stale case cannot be made")
+    assert chain.compiled_kernel()[0] is None and "stale" in chain.compiled_kernel()[1]
+    assert chain.resolve_engine("auto") == "numba"
     with pytest.raises(InputError, match="stale"):
-        resolve_engine("compiled")
-    monkeypatch.setattr(_aot, "RECORD", tmp_path / "missing.json")
-    assert _aot.load() is None and "missing" in _aot.status()[1]
+        chain.resolve_engine("compiled")
+    monkeypatch.setattr(chain, "_COMPILED", None)
+    monkeypatch.setattr(chain, "_KERNEL_ABI", 1)
+    monkeypatch.setitem(sys.modules, "fluxcal.pipeline._ckernel", None)  # import fails as if absent
+    monkeypatch.delattr(sys.modules["fluxcal.pipeline"], "_ckernel", raising=False)
+    assert chain.resolve_engine("auto") == "numba"
+    with pytest.raises(InputError, match="not installed"):
+        chain.resolve_engine("compiled")
+    monkeypatch.setattr(chain, "_COMPILED", None)
+
+
+def test_compiled_kernel_checks_its_arguments():
+    """Wrong types, shapes or indices into the tables raise before anything is written (no crash, no
+    out-of-bounds read): the C kernel takes no argument on trust."""
+    from fluxcal.pipeline.chain import make_tables
+
+    fn = _compiled_or_skip()
+    n = 5
+    t = make_tables([general_calibration()], "S1")
+
+    def args(**over):
+        a = {"counts": np.zeros((n, 3)), "rescale": np.ones(n), "range_index": np.zeros(n, np.int64),
+             "temp": np.zeros(n), "t_out": np.full(n, T0, np.int64), "quality": np.zeros(n, np.uint16),
+             "set_idx": np.zeros(n, np.int64)}
+        a.update(over)
+        tab = (t.gain, t.gain_slope, t.t_ref, t.offset_before, t.offset_before_slope, t.offset_counts, t.matrix,
+               t.offset_after, t.gain_cov, t.offset_before_cov, t.w6, t.mc6, t.oa6, t.quantization, t.n_stages,
+               t.kind, t.n_keys, t.t0, t.key_t, t.key_q, t.key_sig, t.rot0, t.drot0, t.sig0,
+               np.ascontiguousarray(t.noise) ** 2, True)
+        outs = [np.full((n, 3), -7.0) for _ in range(6)]
+        rest = (False, np.zeros(0), t.count_min, t.count_max, t.integer_counts, t.n_ranges, t.calibrated, -150.0,
+                150.0, False, np.nan, False, np.nan)
+        return (*a.values(), *tab, *outs, *rest), outs
+
+    ok, outs = args()
+    fn(*ok)
+    assert np.isfinite(outs[0]).all() and (outs[0] != -7.0).all()
+    for over, err, msg in ((dict(counts=np.zeros((n, 3), np.float32)), TypeError, "counts must be a 2-d array"),
+                           (dict(quality=np.zeros(n, np.int64)), TypeError, "quality"),
+                           (dict(counts=np.zeros((n, 2))), ValueError, "counts has length 2"),
+                           (dict(temp=np.zeros(n + 1)), ValueError, "temp has length"),
+                           (dict(set_idx=np.array([0, 0, 3, 0, 0])), ValueError, "sample 2 has set index 3"),
+                           (dict(range_index=np.array([0, 0, 0, -1, 0])), ValueError, "sample 3"),
+                           (dict(counts=np.zeros((3, n)).T), TypeError, "C-contiguous")):
+        bad, outs = args(**over)
+        with pytest.raises(err, match=msg):
+            fn(*bad)
+    ro = np.zeros(n, np.uint16)
+    ro.flags.writeable = False
+    bad, _ = args(quality=ro)
+    with pytest.raises(TypeError, match="quality must be a C-contiguous writable"):
+        fn(*bad)
+    with pytest.raises(TypeError, match="52 positional"):
+        fn(*ok[:-1])
 
 
 def test_serial_and_parallel_kernels_have_their_own_cache_entries():
@@ -383,53 +452,32 @@ def test_serial_and_parallel_kernels_have_their_own_cache_entries():
     assert s.py_func.__code__ is p.py_func.__code__  # the same kernel
 
 
-def test_build_on_first_use_is_tried_once_and_a_failure_is_remembered(tmp_path, monkeypatch, capsys):
-    """``engine="auto"`` builds a missing compiled kernel once (a note on stderr); a failed build is
-    recorded for these sources and not tried again; ``FLUXCAL_AOT_BUILD=0`` turns it off."""
-    from fluxcal.pipeline import _aot
+def test_numba_cache_goes_to_the_user_cache_not_the_package():
+    """The JIT kernel's cache entries are written under ``NUMBA_CACHE_DIR`` (fluxcal's user cache folder,
+    or the user's own setting), never into ``__pycache__`` beside the installed source."""
+    import os
+    from pathlib import Path
 
-    calls = []
+    import fluxcal.pipeline as pkg
+    from fluxcal.pipeline import _kernels
 
-    def failing_build(verbose=True):
-        calls.append(1)
-        raise RuntimeError("no linker")
-
-    monkeypatch.setattr(_aot, "RECORD", tmp_path / "missing.json")
-    monkeypatch.setattr(_aot, "build", failing_build)
-    monkeypatch.setattr(_aot, "_loaded", None)
-    monkeypatch.setattr(_aot, "_tried", False)
-    monkeypatch.setenv("FLUXCAL_AOT_BUILD", "0")
-    assert _aot.ensure_built() is False and calls == []
-    monkeypatch.setenv("FLUXCAL_AOT_BUILD", "1")
-    import shutil
-
-    if not (shutil.which("cc") or shutil.which("gcc")):
-        pytest.skip("no C compiler: the build is not attempted at all")
-    assert _aot.ensure_built() is False and calls == [1]
-    err = capsys.readouterr().err
-    assert "compiling the pipeline kernel" in err and "could not compile" in err and "no linker" in err
-    assert (tmp_path / "missing.failed").exists()
-    monkeypatch.setattr(_aot, "_tried", False)  # a new process: the recorded failure is not retried
-    assert _aot.ensure_built() is False and calls == [1]
-    assert "failed earlier" in capsys.readouterr().err  # and the fallback is said
+    root = Path(os.environ["NUMBA_CACHE_DIR"]).resolve()
+    for disp in (_kernels._correct_serial, _kernels._correct_parallel, _kernels._flag_pass):
+        where = Path(disp._cache._cache_path).resolve()
+        assert where.is_relative_to(root), where
+        assert not where.is_relative_to(Path(pkg.__file__).resolve().parent), where
 
 
 def test_compiled_kernel_releases_the_gil():
-    """The ahead-of-time build drops the GIL around the native call (recorded at build time), so the
-    write-behind thread and the kernel's other pieces run beside it: a Python thread spinning meanwhile
-    keeps counting through a long call at its own rate (holding the GIL, the call would let it run for
-    at most one switch interval, 5 ms)."""
-    import shutil
+    """The C kernel drops the GIL while it runs, so the write-behind thread and the kernel's other pieces
+    run beside it: a Python thread spinning meanwhile keeps counting through a long call at its own rate
+    (holding the GIL, the call would let it run for at most one switch interval, 5 ms)."""
     import threading
     import time
 
-    from fluxcal.pipeline import _aot
     from fluxcal.pipeline.chain import make_tables
 
-    if not _aot.status()[0] and not (shutil.which("cc") or shutil.which("gcc")):
-        pytest.skip("no C compiler: no compiled kernel")
-    fn = _aot.load()
-    assert fn is not None and _aot.releases_gil()
+    fn = _compiled_or_skip()
     n = 3_000_000
     t = make_tables([general_calibration()], "S1")
     c = np.random.default_rng(3).integers(-1000, 1000, (n, 3)).astype(float)

@@ -16,6 +16,9 @@ import numpy as np
 from numba import njit
 
 from fluxcal.coils.sh import ntri
+from fluxcal.io.user_cache import configure_numba_cache
+
+configure_numba_cache()  # numba's cache in the user's cache folder, not beside this file in the install
 
 __all__ = ["BLOCK", "evaluate"]
 

@@ -1,9 +1,12 @@
 """The compiled pieces of the telemetry chain (numba): the fused kernel and its inline helpers.
 
 Imported only when a numba-compiled function is needed (``fluxcal.pipeline.chain`` itself imports
-no numba: the import and the first call cost about 0.5 s of every process).  The same source is
-compiled ahead of time into ``fluxcal.pipeline._kernel_aot`` by :mod:`fluxcal.pipeline._aot`
-(``python -m fluxcal.pipeline._aot``), which ``apply`` loads without numba when it is current.
+no numba: the import and the first call cost about 0.5 s of every process).  The same kernel is
+written in C in ``_ckernel.c`` (the extension ``fluxcal.pipeline._ckernel``, compiled when the package
+is built), which ``apply`` uses without numba when it is installed; the two are kept in step (same
+arguments, same operation order) and tested against each other and the numpy reference.
+numba's cache goes to the user's cache folder (:func:`fluxcal.io.user_cache.configure_numba_cache`),
+never beside this file.
 
 Conventions and the math: :mod:`fluxcal.pipeline.chain` (module docstring) and ``docs/pipeline.md``.
 """
@@ -15,6 +18,7 @@ import math
 import numba
 import numpy as np
 
+from fluxcal.io.user_cache import configure_numba_cache
 from fluxcal.pipeline.quality import (
     FILL,
     INVALID_DIGITS,
@@ -25,6 +29,8 @@ from fluxcal.pipeline.quality import (
     TEMPERATURE_BAD,
     UNCALIBRATED_RANGE,
 )
+
+configure_numba_cache()  # before the first cached function below is defined: not into the install
 
 _FASTMATH = {"contract", "reassoc", "arcp", "nsz"}  # not 'nnan'/'ninf': the NaN checks must stay
 _BLOCK = 1024

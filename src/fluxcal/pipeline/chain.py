@@ -261,10 +261,14 @@ _PA = (0, 1, 2, 0, 0, 1)
 _PB = (0, 1, 2, 1, 2, 2)
 #: Chunks of at least this many samples run multi-threaded (thread start-up would dominate below).
 PARALLEL_MIN = 50_000
-#: The engines of :func:`calibrate_arrays`: numba's JIT kernel, the ahead-of-time build of the same
-#: kernel (:mod:`fluxcal.pipeline._aot`; serial), "auto" (the build when current, else the JIT
-#: kernel), and the model's plain-numpy reference.
+#: The engines of :func:`calibrate_arrays`: numba's JIT kernel, the C build of the same kernel
+#: (``fluxcal.pipeline._ckernel``, compiled when the package is built: :func:`compiled_kernel`), "auto"
+#: (the C build when it is installed, else the JIT kernel), and the model's plain-numpy reference.
 ENGINES = ("numba", "compiled", "auto", "numpy")
+#: The argument layout of ``_ckernel.correct`` that :func:`_run_kernel` passes (``KERNEL_ABI`` in
+#: ``_ckernel.c``): a build of another layout is not used.
+_KERNEL_ABI = 1
+_COMPILED: tuple[Any, str] | None = None
 
 
 def _jit() -> Any:
@@ -274,23 +278,52 @@ def _jit() -> Any:
     return _kernels
 
 
+def compiled_kernel() -> tuple[Any, str]:
+    """The C kernel's ``correct`` function and a sentence about it, or ``(None, why not)``.
+
+    The extension ``fluxcal.pipeline._ckernel`` is compiled by the package's build (``setup.py``; a wheel,
+    ``pip install .`` or ``pip install -e .``), never at run time.  It is used only when its argument
+    layout and quality bits are those of this chain (a stale editable build is not: ``pip install -e .``
+    rebuilds it).  Decided once per process; imports neither numba nor scipy.
+    """
+    global _COMPILED
+    if _COMPILED is None:
+        try:
+            from fluxcal.pipeline import _ckernel
+        except ImportError as exc:
+            _COMPILED = (None, f"the compiled kernel is not installed ({exc}; it is built with the package: "
+                               "`pip install .` with a C compiler)")
+        else:
+            abi, bits = getattr(_ckernel, "KERNEL_ABI", None), getattr(_ckernel, "BITS", None)
+            if abi != _KERNEL_ABI or bits != BITS or getattr(_ckernel, "NAN_MASK", None) != NAN_MASK:
+                _COMPILED = (None, f"the installed compiled kernel is stale (layout {abi}, this chain's "
+                                   f"{_KERNEL_ABI}; quality bits {'equal' if bits == BITS else 'differ'}, NaN mask "
+                                   f"{getattr(_ckernel, 'NAN_MASK', None)}, this chain's {NAN_MASK}): "
+                                   "rebuild it with `pip install .` (or `-e .`)")
+            else:
+                import os
+
+                _COMPILED = (_ckernel.correct, f"compiled kernel {os.path.basename(_ckernel.__file__)}")
+    return _COMPILED
+
+
 def resolve_engine(engine: str) -> str:
-    """``engine`` with "auto" decided: "compiled" when the ahead-of-time kernel is present and current
-    (built now, once, when it can be: :func:`fluxcal.pipeline._aot.ensure_built`), else "numba".  An
-    unknown engine, or "compiled" without a current build, is refused."""
+    """``engine`` with "auto" decided: "compiled" when the C kernel is installed and current
+    (:func:`compiled_kernel`), else "numba" (the same kernel by numba's JIT, cached in the user's cache
+    folder; about 0.5 s more start-up).  An unknown engine, or "compiled" without the build, is refused
+    (:class:`~fluxcal.errors.InputError` saying why)."""
     if engine not in ENGINES:
         from fluxcal.errors import InputError
 
         raise InputError("engine", None, "one of " + ", ".join(ENGINES), repr(engine))
     if engine in ("auto", "compiled"):
-        from fluxcal.pipeline import _aot
-
-        if _aot.load() is not None or (engine == "auto" and _aot.ensure_built()):
+        fn, why = compiled_kernel()
+        if fn is not None:
             return "compiled"
         if engine == "compiled":
             from fluxcal.errors import InputError
 
-            raise InputError("engine", None, "a current compiled kernel", _aot.status()[1])
+            raise InputError("engine", None, "an installed compiled kernel", why)
         return "numba"
     return engine
 
@@ -346,8 +379,8 @@ def _run_kernel(counts: np.ndarray, rescale: np.ndarray, range_index: np.ndarray
     """Call the kernel (six (N, 3) outputs).  ``flags = (raw ranges (N,) float64, previous range, next
     range)``: the kernel also sets the per-sample flags (``quality`` OR-ed in place, ``range_index``
     (N,) int64 and ``rescale`` written in place); without it ``range_index`` must hold valid ranges.
-    ``engine``: "numba" (the JIT kernel, multi-threaded with ``parallel``) or "compiled" (the
-    ahead-of-time build, serial)."""
+    ``engine``: "numba" (the JIT kernel, multi-threaded with ``parallel``) or "compiled" (the C
+    kernel; it drops the GIL, so with ``parallel`` the chunk runs as one piece per core on threads)."""
     t = tables
     n = counts.shape[0]
     outs = (np.empty((n, 3)), np.empty((n, 3)), *((np.empty((n, 3)), np.empty((n, 3))) if with_sigma else
@@ -360,15 +393,14 @@ def _run_kernel(counts: np.ndarray, rescale: np.ndarray, range_index: np.ndarray
            np.ascontiguousarray(t.noise, np.float64) ** 2, bool(with_sigma))
     lim = (t.count_min, t.count_max, t.integer_counts, t.n_ranges, t.calibrated, *TEMPERATURE_LIMITS_C)
     pieces = 1
-    if engine == "compiled":
-        from fluxcal.pipeline import _aot
+    if engine == "compiled":  # the chunk in one piece per core, run side by side (as prange does)
+        fn, why = compiled_kernel()
+        if fn is None:
+            from fluxcal.errors import InputError
 
-        fn = _aot.load()
-        if _aot.releases_gil():  # the chunk in one piece per core, run side by side (as prange does)
-            step = max(n, 1)
-            pieces = min(_cores(), max(1, n // (PARALLEL_MIN // 2))) if parallel else 1
-        else:  # it holds the GIL: short calls let the other threads run in between
-            step = _COMPILED_BLOCK
+            raise InputError("engine", None, "an installed compiled kernel", why)
+        step = max(n, 1)
+        pieces = min(_cores(), max(1, n // (PARALLEL_MIN // 2))) if parallel else 1
     else:
         k = _jit()
         fn, step = (k._correct_parallel if parallel else k._correct_serial), max(n, 1)
@@ -394,9 +426,6 @@ def _run_kernel(counts: np.ndarray, rescale: np.ndarray, range_index: np.ndarray
     return outs
 
 
-#: Samples per call of a compiled kernel that holds the GIL (about 2-4 ms of work: the write-behind
-#: thread runs between calls); a build that drops the GIL takes one piece per core instead.
-_COMPILED_BLOCK = 1 << 15
 _POOL: Any = None
 
 
@@ -632,10 +661,10 @@ def calibrate(t_ns: np.ndarray, range_index: np.ndarray, digits: np.ndarray, tem
         Range of the samples before/after this chunk (streaming: range switches across chunks).
     engine : {"numba", "compiled", "auto", "numpy"}
         The fused kernel (numba's JIT, multi-threaded for chunks of at least ``PARALLEL_MIN``
-        samples; the default), its ahead-of-time build (:mod:`fluxcal.pipeline._aot`; serial, no
-        numba start-up; ``apply`` uses it through "auto" when it is current), "auto" (the build when
-        current, else the JIT kernel) or the model's plain-numpy reference.  The kernels agree with
-        each other to 1e-12 and with the reference to 1e-11 relative (tested).
+        samples; the default), its C build (``fluxcal.pipeline._ckernel``, compiled with the package;
+        one piece per core, no numba start-up; ``apply`` uses it through "auto"), "auto" (the C build
+        when installed, else the JIT kernel) or the model's plain-numpy reference.  The kernels agree
+        with each other to 1e-12 and with the reference to 1e-11 relative (tested).
 
     Returns
     -------

@@ -1,0 +1,657 @@
+/*
+ * The fused correction kernel of fluxcal's telemetry chain, in C, compiled when the package is built
+ * (setup.py: setuptools' build_ext, no -ffast-math, -ffp-contract=off).
+ *
+ * One function, ``correct``, with the arguments of fluxcal.pipeline._kernels._correct in the same
+ * order (see fluxcal.pipeline.chain._run_kernel, which builds them) and the same arithmetic, written
+ * in the same operation order as that source, so that it gives the numba kernel's numbers to
+ * rounding (strict IEEE 754 here: no contraction into FMA, no reassociation).  The math, frames and
+ * sign conventions are those of fluxcal.pipeline.chain (module docstring) and docs/pipeline.md:
+ * B_sensor = Mx u + offset_after in the sensor frame, B_out = M(t) B_sensor in the output frame, nT.
+ *
+ * The arguments are checked (buffer formats, shapes, every index into the tables) before the GIL is
+ * dropped; a mismatch raises ValueError or TypeError and writes nothing.  The loop runs without the
+ * GIL, so several calls on disjoint slices run side by side on threads.
+ *
+ * Copyright (c) the fluxcal authors; BSD-3-Clause (see LICENSE).
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <stdint.h>
+#include <string.h>
+
+/* The argument layout: fluxcal.pipeline.chain checks it before it uses this module. */
+#define KERNEL_ABI 1
+
+/* Quality bits: fluxcal.pipeline.quality (checked against it at load time). */
+#define SATURATED (1u << 0)
+#define FILL (1u << 1)
+#define RANGE_SWITCH (1u << 2)
+#define OUTSIDE_VALIDITY (1u << 3)
+#define TEMPERATURE_BAD (1u << 4)
+#define INVALID_DIGITS (1u << 5)
+#define INVALID_RANGE (1u << 6)
+#define UNCALIBRATED_RANGE (1u << 7)
+#define NAN_MASK (FILL | INVALID_DIGITS | INVALID_RANGE | UNCALIBRATED_RANGE) /* the rows left NaN */
+
+#define NARGS 52
+
+typedef struct {
+    Py_buffer view;
+    int held;
+} arg_buf;
+
+/* Take a C-contiguous buffer of ``ndim`` dimensions of the element kind ``kind`` ('d' float64,
+ * 'q' int64, 'H' uint16, '?' bool); ``writable`` asks for a writable one. */
+static int take(PyObject *obj, arg_buf *b, const char *name, char kind, int ndim, int writable)
+{
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(obj, &b->view, flags) != 0) {
+        PyErr_Clear();
+        PyErr_Format(PyExc_TypeError, "correct: %s must be a C-contiguous%s array", name,
+                     writable ? " writable" : "");
+        return -1;
+    }
+    b->held = 1;
+    const char *f = b->view.format ? b->view.format : "B";
+    if (*f == '@' || *f == '=' || *f == '<') {
+        f++;
+    }
+    Py_ssize_t size;
+    int ok;
+    switch (kind) {
+    case 'd': ok = (*f == 'd'); size = 8; break;
+    case 'q': ok = (*f == 'q' || *f == 'l'); size = 8; break;
+    case 'H': ok = (*f == 'H'); size = 2; break;
+    default: ok = (*f == '?'); size = 1; break;
+    }
+    ok = ok && f[1] == '\0' && b->view.itemsize == size;
+    if (!ok || b->view.ndim != ndim) {
+        PyErr_Format(PyExc_TypeError, "correct: %s must be a %d-d array of %s, found format %s with %d dims",
+                     name, ndim, kind == 'd' ? "float64" : kind == 'q' ? "int64" : kind == 'H' ? "uint16" : "bool",
+                     b->view.format ? b->view.format : "B", b->view.ndim);
+        return -1;
+    }
+    return 0;
+}
+
+/* The shape of ``b`` must be ``want`` (``ndim`` entries). */
+static int shape_is(const arg_buf *b, const char *name, int ndim, const Py_ssize_t *want)
+{
+    for (int k = 0; k < ndim; k++) {
+        if (b->view.shape[k] != want[k]) {
+            PyErr_Format(PyExc_ValueError, "correct: %s has length %zd along axis %d, expected %zd", name,
+                         b->view.shape[k], k, want[k]);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+/* ------------------------------------------------------------------------------------------ helpers */
+static void slerp_arc(const double *q0, const double *q1, double *sgn, double *om, double *so)
+{
+    double d = q0[0] * q1[0] + q0[1] * q1[1] + q0[2] * q1[2] + q0[3] * q1[3];
+    double s = 1.0;
+    if (d < 0.0) {
+        d = -d;
+        s = -1.0;
+    }
+    double pp = 0.0;
+    for (int k = 0; k < 4; k++) {
+        double x = s * q1[k] - d * q0[k];
+        pp += x * x;
+    }
+    *sgn = s;
+    *om = atan2(sqrt(pp), d);
+    *so = sin(*om);
+}
+
+static void slerp_at(const double *q0, const double *q1, double f, double sgn, double om, double so, double *out)
+{
+    double w0, w1;
+    if (om < 1e-12) {
+        w0 = 1.0 - f;
+        w1 = f;
+    } else {
+        w0 = sin((1.0 - f) * om) / so;
+        w1 = sin(f * om) / so;
+    }
+    double nrm = 0.0;
+    for (int k = 0; k < 4; k++) {
+        out[k] = w0 * q0[k] + w1 * sgn * q1[k];
+        nrm += out[k] * out[k];
+    }
+    nrm = sqrt(nrm);
+    for (int k = 0; k < 4; k++) {
+        out[k] /= nrm;
+    }
+}
+
+/* m (3, 3) row-major from the unit quaternion q = (x, y, z, w). */
+static void quat_matrix(const double *q, double *m)
+{
+    double x = q[0], y = q[1], z = q[2], w = q[3];
+    m[0] = 1.0 - 2.0 * (y * y + z * z);
+    m[1] = 2.0 * (x * y - z * w);
+    m[2] = 2.0 * (x * z + y * w);
+    m[3] = 2.0 * (x * y + z * w);
+    m[4] = 1.0 - 2.0 * (x * x + z * z);
+    m[5] = 2.0 * (y * z - x * w);
+    m[6] = 2.0 * (x * z - y * w);
+    m[7] = 2.0 * (y * z + x * w);
+    m[8] = 1.0 - 2.0 * (x * x + y * y);
+}
+
+/* R(alpha, beta, gamma) = R1(gamma) R2(beta) R3(alpha) of eq. (12) from the cosines and sines, into m (3, 3),
+ * and its derivatives by (alpha, beta, gamma) into dm (3, 3, 3), derivative index first; transposed (M = R^T)
+ * when ``transposed``. */
+static void euler_fill_sc(double ca, double sa, double cb, double sb, double cg, double sg, int transposed,
+                          double *m, double *dm)
+{
+    double v[4][9] = {
+        {cb * ca, cb * sa, -sb,
+         sg * sb * ca - cg * sa, sg * sb * sa + cg * ca, sg * cb,
+         cg * sb * ca + sg * sa, cg * sb * sa - sg * ca, cg * cb},
+        {-cb * sa, cb * ca, 0.0,
+         -sg * sb * sa - cg * ca, sg * sb * ca - cg * sa, 0.0,
+         -cg * sb * sa + sg * ca, cg * sb * ca + sg * sa, 0.0},
+        {-sb * ca, -sb * sa, -cb,
+         sg * cb * ca, sg * cb * sa, -sg * sb,
+         cg * cb * ca, cg * cb * sa, -cg * sb},
+        {0.0, 0.0, 0.0,
+         cg * sb * ca + sg * sa, cg * sb * sa - sg * ca, cg * cb,
+         -sg * sb * ca + cg * sa, -sg * sb * sa - cg * ca, -sg * cb},
+    };
+    for (int t = 0; t < 4; t++) {
+        for (int p = 0; p < 3; p++) {
+            for (int q = 0; q < 3; q++) {
+                double x = transposed ? v[t][3 * q + p] : v[t][3 * p + q];
+                if (t == 0) {
+                    m[3 * p + q] = x;
+                } else {
+                    dm[9 * (t - 1) + 3 * p + q] = x;
+                }
+            }
+        }
+    }
+}
+
+/* ------------------------------------------------------------------------------------------ kernel */
+typedef struct {
+    /* per sample */
+    const double *counts; double *rescale; int64_t *range_index; const double *temp; const int64_t *t_out;
+    uint16_t *quality; const int64_t *set_idx;
+    /* tables (S, R, ...) */
+    const double *gain, *gslope, *tref, *ob, *obslope; const uint8_t *obcnt;
+    const double *mx, *oa, *gcov, *obcov, *w6, *mc6, *oa6, *quant;
+    /* rotation stage (S, ...) */
+    const int64_t *nstage, *kind, *nkeys, *t0; const double *key_t, *key_q, *key_sig, *rot0, *drot0, *sig0;
+    const double *noise2;
+    int with_sigma;
+    double *b_m, *b_o, *s_m, *s_o, *t_m, *t_o;
+    int do_flags; const double *r_raw; const double *count_min, *count_max; const uint8_t *integer;
+    const int64_t *n_ranges; const uint8_t *calibrated;
+    double lo_t, hi_t; int has_prev; double prev_r; int has_next; double next_r;
+    Py_ssize_t n, S, R, K;
+} kargs;
+
+/* The flags of sample i (as fluxcal.pipeline._kernels._flag_one with switch=True). */
+static void flag_one(const kargs *a, Py_ssize_t i)
+{
+    Py_ssize_t n = a->n;
+    int64_t s = a->set_idx[i];
+    double lo = a->count_min[s], hi = a->count_max[s];
+    int fill = 0, bad = 0, sat = 0;
+    for (int j = 0; j < 3; j++) {
+        double x = a->counts[3 * i + j];
+        if (isnan(x)) {
+            fill = 1;
+        } else if (x < lo || x > hi || (a->integer[s] && x != floor(x))) {
+            bad = 1;
+        } else if (x == lo || x == hi) {
+            sat = 1;
+        }
+    }
+    double k = a->rescale[i];
+    if (!isfinite(k)) {
+        bad = 1;
+        a->rescale[i] = 1.0;
+    }
+    unsigned qi = a->quality[i];
+    if (fill) qi |= FILL;
+    if (bad) qi |= INVALID_DIGITS;
+    if (sat) qi |= SATURATED;
+    double x = a->r_raw[i];
+    double pa = i > 0 ? a->r_raw[i - 1] : (a->has_prev ? a->prev_r : x);
+    double pb = i < n - 1 ? a->r_raw[i + 1] : (a->has_next ? a->next_r : x);
+    if (pa != x || pb != x) { /* NaN != NaN: a NaN range counts as a change */
+        qi |= RANGE_SWITCH;
+    }
+    if (isfinite(x) && x >= 0.0 && x <= (double)(a->n_ranges[s] - 1) && x == floor(x)) {
+        int64_t rr = (int64_t)x;
+        a->range_index[i] = rr;
+        if (!a->calibrated[s * a->R + rr]) {
+            qi |= UNCALIBRATED_RANGE;
+        }
+        if (!isnan(a->tref[s * a->R + rr])) {
+            double tt = a->temp[i];
+            if (!(tt >= a->lo_t && tt <= a->hi_t)) { /* NaN too */
+                qi |= TEMPERATURE_BAD;
+            }
+        }
+    } else {
+        a->range_index[i] = 0;
+        qi |= INVALID_RANGE;
+    }
+    a->quality[i] = (uint16_t)qi;
+}
+
+/* The chain on every sample; returns the first sample with an index outside the tables, or -1. */
+static Py_ssize_t run(const kargs *a)
+{
+    const Py_ssize_t R = a->R, K = a->K;
+    double rq[9], rs[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1}, drs[27], qa[4];
+    memset(drs, 0, sizeof drs);
+    int64_t s_prev = -1, jc = 0; /* the key interval of the previous sample (rotation series) and its arc */
+    double arc_sgn = 1.0, arc_om = 0.0, arc_so = 0.0;
+    for (Py_ssize_t i = 0; i < a->n; i++) {
+        int64_t s = a->set_idx[i];
+        if (s < 0 || s >= a->S) {
+            return i;
+        }
+        if (a->do_flags) {
+            flag_one(a, i);
+        }
+        unsigned qi = a->quality[i];
+        double *bm = a->b_m + 3 * i, *bo = a->b_o + 3 * i, *sm = a->s_m + 3 * i, *so = a->s_o + 3 * i;
+        double *tm = a->t_m + 3 * i, *to = a->t_o + 3 * i;
+        if (qi & NAN_MASK) {
+            for (int j = 0; j < 3; j++) {
+                bm[j] = bo[j] = sm[j] = so[j] = tm[j] = to[j] = NAN;
+            }
+            continue;
+        }
+        int64_t r = a->range_index[i];
+        if (r < 0 || r >= R) {
+            return i;
+        }
+        Py_ssize_t sr = s * R + r;
+        double k = a->rescale[i];
+        double dt = 0.0;
+        double tr = a->tref[sr];
+        if (!isnan(tr) && !(qi & TEMPERATURE_BAD)) {
+            dt = a->temp[i] - tr;
+        }
+        int cnt = a->obcnt[sr];
+        const double *gs = a->gslope + 3 * sr, *gn = a->gain + 3 * sr, *obb = a->ob + 3 * sr;
+        const double *obs = a->obslope + 3 * sr, *m = a->mx + 9 * sr, *oa = a->oa + 3 * sr;
+        double f0 = 1.0 + gs[0] * dt;
+        double f1 = 1.0 + gs[1] * dt;
+        double f2 = 1.0 + gs[2] * dt;
+        double g0 = gn[0] * f0, g1 = gn[1] * f1, g2 = gn[2] * f2;
+        double o0 = obb[0] + obs[0] * dt;
+        double o1 = obb[1] + obs[1] * dt;
+        double o2 = obb[2] + obs[2] * dt;
+        const double *ci = a->counts + 3 * i;
+        double c0 = ci[0] * k, c1 = ci[1] * k, c2 = ci[2] * k;
+        double w0, w1, w2, u0, u1, u2;
+        if (cnt) {
+            w0 = c0 - o0; w1 = c1 - o1; w2 = c2 - o2;
+            u0 = g0 * w0; u1 = g1 * w1; u2 = g2 * w2;
+        } else {
+            w0 = c0; w1 = c1; w2 = c2;
+            u0 = g0 * c0 - o0; u1 = g1 * c1 - o1; u2 = g2 * c2 - o2;
+        }
+        double b0 = m[0] * u0 + m[1] * u1 + m[2] * u2 + oa[0];
+        double b1 = m[3] * u0 + m[4] * u1 + m[5] * u2 + oa[1];
+        double b2 = m[6] * u0 + m[7] * u1 + m[8] * u2 + oa[2];
+        bm[0] = b0;
+        bm[1] = b1;
+        bm[2] = b2;
+        int has_rot = a->nstage[s] > 0;
+        int fixed = a->nkeys[s] == 1;
+        const double *r0 = a->rot0 + 9 * s;
+        double r00 = r0[0], r01 = r0[1], r02 = r0[2];
+        double r10 = r0[3], r11 = r0[4], r12 = r0[5];
+        double r20 = r0[6], r21 = r0[7], r22 = r0[8];
+        double sa0 = a->sig0[3 * s], sa1 = a->sig0[3 * s + 1], sa2 = a->sig0[3 * s + 2];
+        if (has_rot && !fixed) {
+            int64_t nk = a->nkeys[s];
+            const double *kt = a->key_t + s * K;
+            double tq = (double)(int64_t)((uint64_t)a->t_out[i] - (uint64_t)a->t0[s]);
+            double last = kt[nk - 1];
+            if (tq < 0.0) {
+                tq = 0.0;
+            } else if (tq > last) {
+                tq = last;
+            }
+            int64_t j0;
+            if (s == s_prev && kt[jc] <= tq && (tq < kt[jc + 1] || jc == nk - 2)) {
+                j0 = jc; /* the previous sample's key interval (samples come in time order): same arc */
+            } else {
+                int64_t lo = 0, hi = nk; /* searchsorted(side="right"): the keys <= tq */
+                while (lo < hi) {
+                    int64_t mid = lo + (hi - lo) / 2;
+                    if (kt[mid] <= tq) {
+                        lo = mid + 1;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                j0 = lo - 1;
+                if (j0 < 0) {
+                    j0 = 0;
+                } else if (j0 > nk - 2) {
+                    j0 = nk - 2;
+                }
+                slerp_arc(a->key_q + 4 * (s * K + j0), a->key_q + 4 * (s * K + j0 + 1), &arc_sgn, &arc_om, &arc_so);
+            }
+            s_prev = s;
+            jc = j0;
+            double f = (tq - kt[j0]) / (kt[j0 + 1] - kt[j0]);
+            slerp_at(a->key_q + 4 * (s * K + j0), a->key_q + 4 * (s * K + j0 + 1), f, arc_sgn, arc_om, arc_so, qa);
+            int64_t kd = a->kind[s];
+            if (kd == 0) {
+                quat_matrix(qa, rs);
+                sa0 = sa1 = sa2 = 0.0;
+            } else {
+                const double *ks0 = a->key_sig + 3 * (s * K + j0), *ks1 = a->key_sig + 3 * (s * K + j0 + 1);
+                sa0 = ks0[0] + (ks1[0] - ks0[0]) * f;
+                sa1 = ks0[1] + (ks1[1] - ks0[1]) * f;
+                sa2 = ks0[2] + (ks1[2] - ks0[2]) * f;
+                quat_matrix(qa, rq);
+                /* the Euler angles of the interpolated rotation as their cosines and sines */
+                double x = -rq[2];
+                x = x > 1.0 ? 1.0 : (x < -1.0 ? -1.0 : x);
+                double h1 = sqrt(rq[0] * rq[0] + rq[1] * rq[1]);
+                double h2 = sqrt(rq[5] * rq[5] + rq[8] * rq[8]);
+                double ca = 1.0, sa_ = 0.0, cg = 1.0, sg = 0.0;
+                if (h1 > 0.0) {
+                    ca = rq[0] / h1;
+                    sa_ = rq[1] / h1;
+                }
+                if (h2 > 0.0) {
+                    cg = rq[8] / h2;
+                    sg = rq[5] / h2;
+                }
+                euler_fill_sc(ca, sa_, sqrt(1.0 - x * x), x, cg, sg, kd == 2, rs, drs);
+            }
+            r00 = rs[0]; r01 = rs[1]; r02 = rs[2];
+            r10 = rs[3]; r11 = rs[4]; r12 = rs[5];
+            r20 = rs[6]; r21 = rs[7]; r22 = rs[8];
+        }
+        if (has_rot) {
+            bo[0] = r00 * b0 + r01 * b1 + r02 * b2;
+            bo[1] = r10 * b0 + r11 * b1 + r12 * b2;
+            bo[2] = r20 * b0 + r21 * b1 + r22 * b2;
+        } else {
+            bo[0] = b0;
+            bo[1] = b1;
+            bo[2] = b2;
+        }
+        if (!a->with_sigma) {
+            for (int j = 0; j < 3; j++) {
+                tm[j] = NAN;
+                to[j] = NAN;
+            }
+            continue;
+        }
+        /* Sigma_u on the pairs (00, 11, 22, 01, 02, 12): gain covariance, offset covariance, quantization */
+        double h0 = 1.0, h1 = 1.0, h2 = 1.0;
+        if (cnt) {
+            h0 = g0; h1 = g1; h2 = g2;
+        }
+        double v0 = w0 * f0, v1 = w1 * f1, v2 = w2 * f2;
+        double qk = a->quant[sr] * k;
+        qk = qk * qk * (1.0 / 12.0);
+        const double *gc = a->gcov + 9 * sr, *oc = a->obcov + 9 * sr;
+        double cu[6], e[6], cb[6];
+        cu[0] = v0 * v0 * gc[0] + h0 * h0 * oc[0] + g0 * g0 * qk;
+        cu[1] = v1 * v1 * gc[4] + h1 * h1 * oc[4] + g1 * g1 * qk;
+        cu[2] = v2 * v2 * gc[8] + h2 * h2 * oc[8] + g2 * g2 * qk;
+        cu[3] = v0 * v1 * gc[1] + h0 * h1 * oc[1];
+        cu[4] = v0 * v2 * gc[2] + h0 * h2 * oc[2];
+        cu[5] = v1 * v2 * gc[5] + h1 * h2 * oc[5];
+        e[0] = u0 * u0; e[1] = u1 * u1; e[2] = u2 * u2; e[3] = u0 * u1; e[4] = u0 * u2; e[5] = u1 * u2;
+        /* Sigma_B = Mx Sigma_u Mx^T + J_M Sigma_M J_M^T + Sigma_oa on the same pairs (pair_tables) */
+        const double *w6 = a->w6 + 36 * sr, *mc6 = a->mc6 + 36 * sr, *oa6 = a->oa6 + 6 * sr;
+        for (int p = 0; p < 6; p++) {
+            double acc = oa6[p];
+            for (int q = 0; q < 6; q++) {
+                acc = acc + w6[6 * p + q] * cu[q];
+            }
+            for (int q = 0; q < 6; q++) {
+                acc = acc + mc6[6 * p + q] * e[q];
+            }
+            cb[p] = acc;
+        }
+        sm[0] = sqrt(cb[0]);
+        sm[1] = sqrt(cb[1]);
+        sm[2] = sqrt(cb[2]);
+        double nz = a->noise2[s]; /* the total sigma adds the sensor noise in quadrature */
+        tm[0] = sqrt(cb[0] + nz);
+        tm[1] = sqrt(cb[1] + nz);
+        tm[2] = sqrt(cb[2] + nz);
+        if (!has_rot) {
+            for (int j = 0; j < 3; j++) {
+                so[j] = sm[j];
+                to[j] = tm[j];
+            }
+            continue;
+        }
+        const double sas[3] = {sa0, sa1, sa2};
+        for (int p = 0; p < 3; p++) {
+            double x0, x1, x2;
+            if (p == 0) {
+                x0 = r00; x1 = r01; x2 = r02;
+            } else if (p == 1) {
+                x0 = r10; x1 = r11; x2 = r12;
+            } else {
+                x0 = r20; x1 = r21; x2 = r22;
+            }
+            double v = (x0 * x0 * cb[0] + x1 * x1 * cb[1] + x2 * x2 * cb[2]
+                        + 2.0 * (x0 * x1 * cb[3] + x0 * x2 * cb[4] + x1 * x2 * cb[5]));
+            for (int ax = 0; ax < 3; ax++) {
+                double sa = sas[ax];
+                if (sa != 0.0) {
+                    const double *d = fixed ? a->drot0 + 27 * s + 9 * ax + 3 * p : drs + 9 * ax + 3 * p;
+                    double dd = d[0] * b0 + d[1] * b1 + d[2] * b2;
+                    v += sa * sa * dd * dd;
+                }
+            }
+            so[p] = sqrt(v);
+            to[p] = sqrt(v + nz);
+        }
+    }
+    return -1;
+}
+
+/* ------------------------------------------------------------------------------------------ binding */
+static int as_bool(PyObject *o, int *out, const char *name)
+{
+    int v = PyObject_IsTrue(o);
+    if (v < 0) {
+        PyErr_Format(PyExc_TypeError, "correct: %s must be a bool", name);
+        return -1;
+    }
+    *out = v;
+    return 0;
+}
+
+static int as_double(PyObject *o, double *out, const char *name)
+{
+    double v = PyFloat_AsDouble(o);
+    if (v == -1.0 && PyErr_Occurred()) {
+        PyErr_Clear();
+        PyErr_Format(PyExc_TypeError, "correct: %s must be a float", name);
+        return -1;
+    }
+    *out = v;
+    return 0;
+}
+
+/* The positional arguments that are arrays: index, name, element kind, dimensions, written. */
+typedef struct {
+    int index;
+    const char *name;
+    char kind;
+    int ndim;
+    int writable;
+} arg_spec;
+
+static const arg_spec SPECS[] = {
+    {0, "counts", 'd', 2, 0}, {1, "rescale", 'd', 1, 1}, {2, "range_index", 'q', 1, 1}, {3, "temp", 'd', 1, 0},
+    {4, "t_out", 'q', 1, 0}, {5, "quality", 'H', 1, 1}, {6, "set_idx", 'q', 1, 0},
+    {7, "gain", 'd', 3, 0}, {8, "gslope", 'd', 3, 0}, {9, "tref", 'd', 2, 0}, {10, "ob", 'd', 3, 0},
+    {11, "obslope", 'd', 3, 0}, {12, "obcnt", '?', 2, 0}, {13, "mx", 'd', 4, 0}, {14, "oa", 'd', 3, 0},
+    {15, "gcov", 'd', 4, 0}, {16, "obcov", 'd', 4, 0}, {17, "w6", 'd', 4, 0}, {18, "mc6", 'd', 4, 0},
+    {19, "oa6", 'd', 3, 0}, {20, "quant", 'd', 2, 0},
+    {21, "nstage", 'q', 1, 0}, {22, "kind", 'q', 1, 0}, {23, "nkeys", 'q', 1, 0}, {24, "t0", 'q', 1, 0},
+    {25, "key_t", 'd', 2, 0}, {26, "key_q", 'd', 3, 0}, {27, "key_sig", 'd', 3, 0}, {28, "rot0", 'd', 3, 0},
+    {29, "drot0", 'd', 4, 0}, {30, "sig0", 'd', 2, 0}, {31, "noise2", 'd', 1, 0},
+    {33, "b_m_out", 'd', 2, 1}, {34, "b_o_out", 'd', 2, 1}, {35, "s_m_out", 'd', 2, 1},
+    {36, "s_o_out", 'd', 2, 1}, {37, "t_m_out", 'd', 2, 1}, {38, "t_o_out", 'd', 2, 1},
+    {40, "r_raw", 'd', 1, 0}, {41, "count_min", 'd', 1, 0}, {42, "count_max", 'd', 1, 0},
+    {43, "integer", '?', 1, 0}, {44, "n_ranges", 'q', 1, 0}, {45, "calibrated", '?', 2, 0},
+};
+#define NSPECS ((int)(sizeof SPECS / sizeof SPECS[0]))
+
+static const char *name_of(int index)
+{
+    for (int j = 0; j < NSPECS; j++) {
+        if (SPECS[j].index == index) {
+            return SPECS[j].name;
+        }
+    }
+    return "argument";
+}
+
+static PyObject *correct(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)self;
+    if (nargs != NARGS) {
+        PyErr_Format(PyExc_TypeError, "correct: expected %d positional arguments, got %zd", NARGS, nargs);
+        return NULL;
+    }
+    arg_buf bufs[NARGS];
+    memset(bufs, 0, sizeof bufs);
+    PyObject *result = NULL;
+    kargs a;
+    memset(&a, 0, sizeof a);
+    for (int j = 0; j < NSPECS; j++) {
+        const arg_spec *sp = &SPECS[j];
+        if (take(args[sp->index], &bufs[sp->index], sp->name, sp->kind, sp->ndim, sp->writable) != 0) {
+            goto done;
+        }
+    }
+    if (as_bool(args[32], &a.with_sigma, "with_sigma") || as_bool(args[39], &a.do_flags, "do_flags")
+        || as_double(args[46], &a.lo_t, "lo_t") || as_double(args[47], &a.hi_t, "hi_t")
+        || as_bool(args[48], &a.has_prev, "has_prev") || as_double(args[49], &a.prev_r, "prev_r")
+        || as_bool(args[50], &a.has_next, "has_next") || as_double(args[51], &a.next_r, "next_r")) {
+        goto done;
+    }
+#define SHAPE(idx, ...)                                                                                   \
+    do {                                                                                                  \
+        const Py_ssize_t want_[] = {__VA_ARGS__};                                                         \
+        if (shape_is(&bufs[idx], name_of(idx), (int)(sizeof want_ / sizeof want_[0]), want_) != 0) {     \
+            goto done;                                                                                    \
+        }                                                                                                 \
+    } while (0)
+    {
+        Py_ssize_t n = bufs[0].view.shape[0], S = bufs[7].view.shape[0], R = bufs[7].view.shape[1];
+        Py_ssize_t K = bufs[25].view.shape[1];
+        a.n = n; a.S = S; a.R = R; a.K = K;
+        SHAPE(0, n, 3);
+        SHAPE(1, n); SHAPE(2, n); SHAPE(3, n); SHAPE(4, n); SHAPE(5, n); SHAPE(6, n);
+        SHAPE(7, S, R, 3); SHAPE(8, S, R, 3); SHAPE(9, S, R); SHAPE(10, S, R, 3); SHAPE(11, S, R, 3);
+        SHAPE(12, S, R); SHAPE(13, S, R, 3, 3); SHAPE(14, S, R, 3); SHAPE(15, S, R, 3, 3); SHAPE(16, S, R, 3, 3);
+        SHAPE(17, S, R, 6, 6); SHAPE(18, S, R, 6, 6); SHAPE(19, S, R, 6); SHAPE(20, S, R);
+        SHAPE(21, S); SHAPE(22, S); SHAPE(23, S); SHAPE(24, S); SHAPE(25, S, K); SHAPE(26, S, K, 4);
+        SHAPE(27, S, K, 3); SHAPE(28, S, 3, 3); SHAPE(29, S, 3, 3, 3); SHAPE(30, S, 3); SHAPE(31, S);
+        for (int j = 33; j <= 38; j++) {
+            SHAPE(j, n, 3);
+        }
+        if (a.do_flags) {
+            SHAPE(40, n);
+        }
+        SHAPE(41, S); SHAPE(42, S); SHAPE(43, S); SHAPE(44, S); SHAPE(45, S, R);
+    }
+#undef SHAPE
+#define P(idx) (bufs[idx].view.buf)
+    a.counts = P(0); a.rescale = P(1); a.range_index = P(2); a.temp = P(3); a.t_out = P(4); a.quality = P(5);
+    a.set_idx = P(6); a.gain = P(7); a.gslope = P(8); a.tref = P(9); a.ob = P(10); a.obslope = P(11);
+    a.obcnt = P(12); a.mx = P(13); a.oa = P(14); a.gcov = P(15); a.obcov = P(16); a.w6 = P(17); a.mc6 = P(18);
+    a.oa6 = P(19); a.quant = P(20); a.nstage = P(21); a.kind = P(22); a.nkeys = P(23); a.t0 = P(24);
+    a.key_t = P(25); a.key_q = P(26); a.key_sig = P(27); a.rot0 = P(28); a.drot0 = P(29); a.sig0 = P(30);
+    a.noise2 = P(31); a.b_m = P(33); a.b_o = P(34); a.s_m = P(35); a.s_o = P(36); a.t_m = P(37); a.t_o = P(38);
+    a.r_raw = P(40); a.count_min = P(41); a.count_max = P(42); a.integer = P(43); a.n_ranges = P(44);
+    a.calibrated = P(45);
+#undef P
+    for (Py_ssize_t s = 0; s < a.S; s++) { /* every index the loop takes from the tables stays inside them */
+        int64_t nk = a.nkeys[s], nr = a.n_ranges[s], kd = a.kind[s];
+        if (nk < 1 || nk > a.K || nr < 0 || nr > a.R || kd < 0 || kd > 2) {
+            PyErr_Format(PyExc_ValueError, "correct: calibration %zd has n_keys %lld (1..%zd), n_ranges %lld "
+                         "(0..%zd), kind %lld (0..2)", s, (long long)nk, a.K, (long long)nr, a.R, (long long)kd);
+            goto done;
+        }
+    }
+    Py_ssize_t bad;
+    Py_BEGIN_ALLOW_THREADS
+    bad = run(&a);
+    Py_END_ALLOW_THREADS
+    if (bad >= 0) {
+        PyErr_Format(PyExc_ValueError, "correct: sample %zd has set index %lld (0..%zd) or range index %lld "
+                     "(0..%zd) outside the tables", bad, (long long)a.set_idx[bad], a.S - 1,
+                     (long long)a.range_index[bad], a.R - 1);
+        goto done;
+    }
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    for (int j = 0; j < NARGS; j++) {
+        if (bufs[j].held) {
+            PyBuffer_Release(&bufs[j].view);
+        }
+    }
+    return result;
+}
+
+static PyMethodDef methods[] = {
+    {"correct", (PyCFunction)(void (*)(void))correct, METH_FASTCALL,
+     "correct(counts, rescale, ..., next_r): the fused kernel on one chunk, in place (the 52 arguments of "
+     "fluxcal.pipeline._kernels._correct, in its order); drops the GIL while it runs."},
+    {NULL, NULL, 0, NULL},
+};
+
+static int exec_module(PyObject *m)
+{
+    if (PyModule_AddIntConstant(m, "KERNEL_ABI", KERNEL_ABI) < 0) return -1;
+    if (PyModule_AddIntConstant(m, "NAN_MASK", NAN_MASK) < 0) return -1;
+    PyObject *bits = Py_BuildValue("{s:I,s:I,s:I,s:I,s:I,s:I,s:I,s:I}", "SATURATED", SATURATED, "FILL", FILL,
+                                   "RANGE_SWITCH", RANGE_SWITCH, "OUTSIDE_VALIDITY", OUTSIDE_VALIDITY,
+                                   "TEMPERATURE_BAD", TEMPERATURE_BAD, "INVALID_DIGITS", INVALID_DIGITS,
+                                   "INVALID_RANGE", INVALID_RANGE, "UNCALIBRATED_RANGE", UNCALIBRATED_RANGE);
+    if (bits == NULL || PyModule_AddObject(m, "BITS", bits) < 0) {
+        Py_XDECREF(bits);
+        return -1;
+    }
+    return 0;
+}
+
+static PyModuleDef_Slot slots[] = {
+    {Py_mod_exec, exec_module},
+    {0, NULL},
+};
+
+static struct PyModuleDef moduledef = {
+    PyModuleDef_HEAD_INIT, "_ckernel",
+    "The fused correction kernel of fluxcal.pipeline.chain, compiled at build time (see _ckernel.c).",
+    0, methods, slots, NULL, NULL, NULL,
+};
+
+PyMODINIT_FUNC PyInit__ckernel(void)
+{
+    return PyModuleDef_Init(&moduledef);
+}
