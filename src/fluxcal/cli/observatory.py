@@ -77,7 +77,7 @@ def _absolutes(args: argparse.Namespace) -> int:
 
 
 def register(groups: dict[str, Any], top: Any) -> None:
-    """Register ``observatory absolutes``."""
+    """Register ``observatory absolutes`` and ``observatory adjusted fit``."""
     p = add_command(groups["observatory"], "absolutes",
                     "DI-flux readings to absolute D, H, Z and baselines with sigmas (contract section 9)",
                     "fluxcal observatory absolutes BOU20191001.json --out BOU-absolutes.json --ibfv BOU2019.blv",
@@ -95,3 +95,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
                    help="the year of --ibfv (default: the year of the first reading)")
     p.add_argument("--json", action="store_true", help="print the output document (JSON) instead of the summary")
     p.set_defaults(func=_absolutes)
+
+    from fluxcal.cli._observatory_adjusted import register_adjusted
+
+    register_adjusted(groups["observatory"])  # observatory adjusted fit
