@@ -98,6 +98,72 @@ CASES = [
 ]
 
 
+
+# ----------------------------------------------------------------------- observatory adjusted fit (OBS-ADJUSTED)
+
+def _adjusted(edit: Callable[[list], object] | None = None, extra: tuple[str, ...] = (), out: str = "adj.json",
+              name: str = "BOU20191001.json"):
+    """BOU20191001's readings (changed by ``edit``) fitted by ``observatory adjusted fit`` with ``extra`` options."""
+    def build(tmp: Path):
+        p = tmp / "readings.json"
+        doc = _bou(name)
+        if edit is not None:
+            edit(doc)
+        p.write_text(json.dumps(doc))
+        target = tmp / out
+        return ["observatory", "adjusted", "fit", str(p), "--out", str(target), *extra], [target]
+    return build
+
+
+def _strip_absolutes(doc: list) -> None:
+    for r in doc:
+        r["absolutes"] = []
+
+
+def _invalidate(doc: list) -> None:
+    for r in doc:
+        for a in r["absolutes"]:
+            a["valid"] = False
+
+
+CASES += [
+    BadInput("observatory-adjusted-unknown-transform", "observatory adjusted fit", "an unknown --transform",
+             _adjusted(extra=("--transform", "rotation-translation-xy+spline")), ("--transform", "'spline'")),
+    BadInput("observatory-adjusted-memory-negative", "observatory adjusted fit", "a negative --memory",
+             _adjusted(extra=("--memory", "-3")), ("--memory", "positive number of days")),
+    BadInput("observatory-adjusted-memory-count", "observatory adjusted fit",
+             "more --memory values than stages of --transform",
+             _adjusted(extra=("--memory", "100,10,1")), ("--memory", "one per stage")),
+    BadInput("observatory-adjusted-interval-zero", "observatory adjusted fit", "an --update-interval of 0 days",
+             _adjusted(extra=("--update-interval", "0")), ("--update-interval", "positive number of days")),
+    BadInput("observatory-adjusted-bad-start", "observatory adjusted fit", "a --start that is not an ISO 8601 time",
+             _adjusted(extra=("--start", "2019-13-01")), ("--start", "ISO 8601")),
+    BadInput("observatory-adjusted-start-after-end", "observatory adjusted fit", "a --start after the --end",
+             _adjusted(extra=("--start", "2020-01-31", "--end", "2019-11-01")), ("start before the end",)),
+    BadInput("observatory-adjusted-no-absolutes", "observatory adjusted fit",
+             "readings without absolutes (not reduced yet)",
+             _adjusted(_strip_absolutes), ("readings.json", "at least one valid reading", "observatory absolutes")),
+    BadInput("observatory-adjusted-partial-absolutes", "observatory adjusted fit",
+             "a reading with D and H absolutes but no Z",
+             _adjusted(lambda d: d[3].update(absolutes=d[3]["absolutes"][:2])),
+             ("reading 3, absolutes", "none for Z")),
+    BadInput("observatory-adjusted-all-invalid", "observatory adjusted fit", "readings all flagged invalid",
+             _adjusted(_invalidate), ("at least one valid reading", "none of 84")),
+    BadInput("observatory-adjusted-no-matrix", "observatory adjusted fit",
+             "a causal schedule that ends before the first reading",
+             _adjusted(extra=("--start", "2019-01-01", "--end", "2019-02-01")),
+             ("readings.json", "determine at least one matrix", "--acausal")),
+    BadInput("observatory-adjusted-out-suffix", "observatory adjusted fit", "an --out that is not .json",
+             _adjusted(out="adj.txt"), ("--out", ".json")),
+    BadInput("observatory-adjusted-blocks-one", "observatory adjusted fit", "--blocks 1 (a spread needs two)",
+             _adjusted(extra=("--blocks", "1")), ("--blocks", ">= 2")),
+    BadInput("observatory-adjusted-tolerance", "observatory adjusted fit", "a --tolerance-nT of 0",
+             _adjusted(extra=("--tolerance-nT", "0")), ("--tolerance-nT", "positive")),
+    BadInput("observatory-adjusted-absolute-nan", "observatory adjusted fit", "an H absolute that is NaN",
+             _adjusted(lambda d: d[5]["absolutes"][1].update(absolute=float("nan"))),
+             ("reading 5, absolutes[1] (H).absolute", "finite")),
+]
+
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
 def test_bad_input(case: BadInput, tmp_path: Path) -> None:
     run_case(case, tmp_path)
