@@ -16,8 +16,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fluxcal.errors import InputError
+from fluxcal.io.tt2000 import datetime64_to_tt2000, tt2000_to_datetime64
 from fluxcal.pipeline import apply_directory, apply_file, calibrate_l0, iter_l0
-from fluxcal.pipeline._time import datetime64_to_tt2000, tt2000_to_datetime64
 from fluxcal.simulate.telemetry import simulate_telemetry, write_l0_cdf, write_l0_csv
 from tests.strategies_pipeline import calibration, good_rows, write_fixtures, write_l0_csv_rows
 

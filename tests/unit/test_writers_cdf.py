@@ -9,8 +9,8 @@ import cdflib
 import numpy as np
 import pytest
 
+from fluxcal.io.tt2000 import datetime64_to_tt2000
 from fluxcal.pipeline import writers
-from fluxcal.pipeline._time import datetime64_to_tt2000
 from fluxcal.pipeline.writers import CDFWriter, open_writer
 
 T0 = np.datetime64("2008-01-01T00:00:00", "ns").astype(np.int64)

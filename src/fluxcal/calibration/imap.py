@@ -140,7 +140,7 @@ def is_imap_calibration_cdf(path: str | os.PathLike[str]) -> bool:
 
 
 def _tt2000_to_utc_ns(v: Any) -> int | None:
-    from fluxcal.pipeline._time import tt2000_to_datetime64
+    from fluxcal.io.tt2000 import tt2000_to_datetime64
 
     try:
         tt = int(np.asarray(v, dtype=np.int64).ravel()[0])

@@ -85,7 +85,7 @@ def _cdf(p: Path) -> dict[str, Any]:
         for ep in ("Epoch", "epoch", "time"):
             if ep in variables and variables[ep]["records"] > 0:
                 raw = c.varget(ep)
-                from fluxcal.pipeline._time import tt2000_to_datetime64
+                from fluxcal.io.tt2000 import tt2000_to_datetime64
 
                 span = _span(tt2000_to_datetime64(raw))
                 break

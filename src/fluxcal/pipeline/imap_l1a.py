@@ -56,7 +56,7 @@ from typing import Any
 import numpy as np
 
 from fluxcal.errors import InputError
-from fluxcal.pipeline._time import tt2000_to_datetime64
+from fluxcal.io.tt2000 import tt2000_to_datetime64
 from fluxcal.pipeline.readers import DEFAULT_CHUNK, L0Chunk
 
 __all__ = [

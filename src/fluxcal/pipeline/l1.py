@@ -66,7 +66,7 @@ class L1Data:
 def _cdf(path: Path) -> L1Data:
     import cdflib
 
-    from fluxcal.pipeline._time import tt2000_to_datetime64
+    from fluxcal.io.tt2000 import tt2000_to_datetime64
 
     cdf = cdflib.CDF(str(path))
 

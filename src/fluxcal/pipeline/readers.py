@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from fluxcal.errors import InputError
-from fluxcal.pipeline._time import tt2000_to_datetime64
+from fluxcal.io.tt2000 import tt2000_to_datetime64
 
 __all__ = ["L0Chunk", "count_records", "iter_l0", "iter_l0_cdf", "iter_l0_csv", "l0_format"]
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from fluxcal import __version__
 from fluxcal.errors import InputError
-from fluxcal.pipeline._time import datetime64_to_tt2000
+from fluxcal.io.tt2000 import datetime64_to_tt2000
 from fluxcal.pipeline.quality import BITS
 
 __all__ = ["CDFWriter", "CSVWriter", "L1Writer", "NetCDFWriter", "open_writer"]

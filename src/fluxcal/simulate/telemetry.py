@@ -203,7 +203,7 @@ def write_l0_cdf(path: str | os.PathLike[str], sim: TelemetrySim | None = None, 
     simulation's instrument; arrays without an instrument: generic metadata, 32-bit limits)."""
     import cdflib
 
-    from fluxcal.pipeline._time import datetime64_to_tt2000
+    from fluxcal.io.tt2000 import datetime64_to_tt2000
 
     if sim is not None:
         time_ns, range_index, digits, temperature_C = sim.time_ns, sim.range, sim.digits, sim.temperature_C
@@ -502,7 +502,7 @@ class _L0CDFStream:
         self.instrument: str | None = None   # of the blocks written (their calibration's instrument)
 
     def write(self, sim: TelemetrySim) -> None:
-        from fluxcal.pipeline._time import datetime64_to_tt2000
+        from fluxcal.io.tt2000 import datetime64_to_tt2000
         from fluxcal.pipeline.writers import append_block
 
         k = int(sim.time_ns.size)

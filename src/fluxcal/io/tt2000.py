@@ -1,4 +1,5 @@
-"""Fast, exact conversions between UTC ``datetime64[ns]`` and CDF TT2000 (int64 ns).
+"""Fast, exact conversions between UTC ``datetime64[ns]`` and CDF TT2000 (int64 ns), for every CDF
+fluxcal reads or writes (L0, L1, IMAP L1A, IMAP's calibration CDF, ``fluxcal info``).
 
 TT2000 counts SI nanoseconds since J2000 (TT) including leap seconds.  Leap seconds
 only change at UTC midnights, so the offset ``TT2000 - unix_ns`` is constant within a
