@@ -154,6 +154,7 @@ def _one(inputs: AdjustedInputs, stages=INF, **kw):
     return fit.matrices[0]
 
 
+@pytest.mark.slow
 def test_sigma_honest_in_monte_carlo() -> None:
     """Seeded Monte Carlo: the z-scores of the free parameters of the default chain have unit spread (200
     seeds: 3-sigma band of a sample std is +-0.15), the residual sigma is unbiased per axis."""
@@ -319,3 +320,38 @@ def test_document(bou: AdjustedInputs) -> None:
     assert doc["undetermined"][0]["combination"].startswith("rotation about Z")
     assert doc["block_spread"]["blocks"] == 4 and doc["starttime"] == "2020-01-31T00:00:00Z"
     assert doc["endtime"] == "2020-01-31T23:59:00Z"
+
+
+# --------------------------------------------------------------------------- the command
+
+def test_command_reproduces_usgs_one_interval(tmp_path: Path, expected: dict, capsys) -> None:
+    """``fluxcal observatory adjusted fit`` with USGS's inf_one_interval settings writes USGS's matrix into
+    ADJUSTED.json's state keys; ``--json`` prints that document."""
+    from fluxcal.cli.main import main
+
+    out = tmp_path / "ADJUSTED.json"
+    argv = ["observatory", "adjusted", "fit", str(DATA / "BOU20191001.json"), "--out", str(out), "--start",
+            "2019-11-01", "--end", "2020-01-31T23:59:00Z", "--acausal", "--memory", "inf", "--update-interval",
+            "none", "--json"]
+    assert main(argv) == 0
+    doc = json.loads(out.read_text())
+    assert json.loads(capsys.readouterr().out) == doc
+    assert_array_almost_equal(doc["matrix"], expected["inf_one_interval"][0], decimal=3)
+    assert "schedule" not in doc and doc["transform"]["update_interval_days"] is None
+    assert doc["block_spread"]["blocks"] == 4 and doc["readings"]["valid"] == 72
+
+
+def test_command_default_schedule_summary(tmp_path: Path, expected: dict, capsys) -> None:
+    """The default (USGS's) causal weekly chain: the schedule's matrices are USGS's short_causal ones; the
+    summary names the undetermined rotation."""
+    from fluxcal.cli.main import main
+
+    out = tmp_path / "ADJUSTED.json"
+    argv = ["observatory", "adjusted", "fit", str(DATA / "BOU20191001.json"), "--out", str(out), "--start",
+            "2019-11-01", "--end", "2020-01-31T23:59:00", "--blocks", "0"]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "14 matrix(es)" in text and "undetermined: rotation about Z" in text
+    doc = json.loads(out.read_text())
+    assert_array_almost_equal([e["matrix"] for e in doc["schedule"]], expected["short_causal"], decimal=3)
+    assert "block_spread" not in doc

@@ -107,7 +107,8 @@ def _wls(columns: list[np.ndarray], target: np.ndarray, w: np.ndarray, name: str
 
 def _on(axis: int, values: np.ndarray | float, like: np.ndarray) -> np.ndarray:
     """A design column acting on one output axis: ``values`` there, 0 on the other two (shape of ``like``)."""
-    c = np.zeros(np.broadcast_shapes((*np.shape(values), 1), like.shape) if np.ndim(values) else like.shape)
+    # a constant column does not depend on a batch of ordinates: it stays (N, 3) and broadcasts
+    c = np.zeros(np.broadcast_shapes((*np.shape(values), 1), like.shape) if np.ndim(values) else like.shape[-2:])
     c[..., axis] = values
     return c
 
