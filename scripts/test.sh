@@ -16,4 +16,26 @@ fi
 n="${FLUXCAL_TEST_WORKERS:-2}"
 # one BLAS thread per test worker: with 2 workers on 2 cores, threaded BLAS only waits on itself
 export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}" OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}"
-exec .venv/bin/python -m pytest -n "$n" "$@"
+# Two tiers, run one after the other: 1, the fast default (-m "not slow and not browser", about two
+# minutes on 2 cores); 2, the slow one (Monte Carlo rate and coverage checks, the IMAP oracle, the
+# README, demo and example runs, kill-and-rerun, the browser). FLUXCAL_TEST_TIERS=1 runs tier 1 only.
+# pytest's exit 5 (no test selected, e.g. a -k that matches only the other tier) counts as a pass.
+status=0
+summary=""
+for tier in ${FLUXCAL_TEST_TIERS:-1 2}; do
+  case "$tier" in
+    1) expr="not slow and not browser" ;;
+    2) expr="slow or browser" ;;
+    *) echo "FLUXCAL_TEST_TIERS: expected 1 and/or 2, found '$tier'" >&2; exit 2 ;;
+  esac
+  start=$(date +%s)
+  rc=0
+  .venv/bin/python -m pytest -n "$n" -m "$expr" "$@" || rc=$?
+  if [ "$rc" -eq 5 ]; then rc=0; fi
+  line="tier $tier ($expr): $(( $(date +%s) - start )) s wall, exit $rc"
+  echo "$line"
+  summary="$summary$line"$'\n'
+  if [ "$status" -eq 0 ]; then status=$rc; fi
+done
+printf '%s' "$summary"
+exit "$status"
