@@ -237,6 +237,18 @@ def test_bou_undetermined_and_fixed(bou: AdjustedInputs) -> None:
     assert m.covariance_of("M12", "M24") / (m.sigma["M12"] * m.sigma["M24"]) == pytest.approx(1.0, abs=0.01)
 
 
+def test_bou_general_affine_determines_only_the_mean(bou: AdjustedInputs) -> None:
+    """A general affine map (least-squares) from BOU's readings, whose field changes by tens of nT only: every
+    one of the nine 3x3 directions is undetermined (hundreds of nT at F0), each with the translation that keeps
+    the mean reading; the mean reading's adjusted field is determined to about a nT or better."""
+    m = _one(bou, (Stage("least-squares"),))
+    assert len(m.undetermined) == 9
+    assert all(c.name.endswith("with the translation that keeps the mean reading") and c.match > 0.99
+               for c in m.undetermined)
+    assert min(c.sigma_nT for c in m.undetermined) > 100.0
+    assert np.all(m.adjusted_sigma_nT < 1.0) and m.fixed == ()
+
+
 def test_block_spread_near_one_on_white_noise() -> None:
     """Blocks of white-noise readings scatter as their sigma says: the pooled ratio squared averages 1 over
     seeds (30 seeds x 5 parameters x 3 dof: 3-sigma band about +-0.25)."""

@@ -474,8 +474,18 @@ def _modes(matrix: np.ndarray, mean_ordinate: np.ndarray, mean_field: np.ndarray
     return out
 
 
+def _keep_mean_part(v: np.ndarray, scale: np.ndarray, mean_ordinate: np.ndarray) -> float:
+    """|cosine| between a scaled direction and its projection on the directions that leave the mean reading's
+    adjusted field unchanged (a change of the 3x3 part with the translation that compensates it)."""
+    dm = (v / scale).reshape(3, 4)
+    dm[:, 3] = -dm[:, :3] @ mean_ordinate
+    u = dm.ravel() * scale
+    n = np.linalg.norm(u)
+    return abs(float(u @ v)) / n if n > 0 else 0.0
+
+
 def _combinations(cov: np.ndarray, scale: np.ndarray, modes: dict[str, np.ndarray], tolerance_nT: float,
-                  ) -> tuple[Combination, ...]:
+                  mean_ordinate: np.ndarray) -> tuple[Combination, ...]:
     scaled = cov * np.outer(scale, scale)
     vals, vecs = np.linalg.eigh((scaled + scaled.T) / 2)
     named = {k: v * scale / np.linalg.norm(v * scale) for k, v in modes.items() if np.linalg.norm(v * scale) > 0}
@@ -489,11 +499,17 @@ def _combinations(cov: np.ndarray, scale: np.ndarray, modes: dict[str, np.ndarra
             c = abs(float(u @ v))
             if c > cos:
                 best, cos = k, c
-        if cos < 0.9:
-            best = "mixed"
         sign = 1.0 if v[np.argmax(np.abs(v))] >= 0 else -1.0
         order = np.argsort(-np.abs(v))
         loads = {PARAMETER_NAMES[i]: round(float(sign * v[i]), 4) for i in order if abs(v[i]) >= 0.05}
+        if cos < 0.9:
+            elements = [n for n in loads if not n.endswith("4")][:4]
+            keep = _keep_mean_part(v, scale, mean_ordinate)
+            if keep >= 0.9 and elements:
+                best, cos = (f"a combination of {', '.join(elements)} with the translation that keeps the mean "
+                             "reading"), keep
+            else:
+                best = "mixed"
         out.append(Combination(best, round(cos, 4), sig, loads))
     return tuple(out)
 
@@ -551,7 +567,7 @@ def _one_matrix(inputs: AdjustedInputs, transforms: Sequence[Transform], stages:
     aug_mean = np.average(inputs.ordinates, axis=0, weights=last)
     mean_field = np.average(inputs.absolutes, axis=0, weights=last)
     scale = np.array([f0 if (i % 4) < 3 else 1.0 for i in range(12)])
-    combos = _combinations(cov, scale, _modes(matrix, aug_mean, mean_field), tolerance_nT)
+    combos = _combinations(cov, scale, _modes(matrix, aug_mean, mean_field), tolerance_nT, aug_mean)
     at_mean = _affine_design(aug_mean[None, :])
     adj = np.sqrt(np.clip(np.diag(at_mean @ cov @ at_mean.T), 0.0, None))
     return _replace(base, covariance=cov, residual_sigma_nT=np.sqrt(var), fixed=fixed, undetermined=combos,
