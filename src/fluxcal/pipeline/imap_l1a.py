@@ -441,7 +441,7 @@ def apply_imap_file(l1a: str | os.PathLike[str], out: str | os.PathLike[str], ca
     """
     from tqdm import tqdm
 
-    from fluxcal.pipeline.calibration import file_sha256
+    from fluxcal.io.limits import file_sha256
     from fluxcal.pipeline.quality import BITS
     from fluxcal.pipeline.run import RunSummary
     from fluxcal.pipeline.writers import open_writer

@@ -20,9 +20,10 @@ from typing import Any
 
 import numpy as np
 
+from fluxcal.calibration.model import Calibration
 from fluxcal.errors import InputError
 from fluxcal.io.guard import generation_date
-from fluxcal.pipeline.calibration import CalibrationSet, file_sha256
+from fluxcal.io.limits import file_sha256
 from fluxcal.pipeline.chain import calibrate_arrays, make_tables, resolve_engine
 from fluxcal.pipeline.quality import digit_flags
 from fluxcal.pipeline.readers import DEFAULT_CHUNK, L0Chunk, iter_l0
@@ -47,7 +48,7 @@ class RunSummary:
                 "bit_counts": self.bit_counts}
 
 
-def _check_sets(sets: list[CalibrationSet], instrument: str | None) -> None:
+def _check_sets(sets: list[Calibration], instrument: str | None) -> None:
     if not sets:
         raise InputError("calibration", None, "at least one calibration set", "none")
     for s in sets:
@@ -69,12 +70,12 @@ def _with_neighbours(it: Iterator[L0Chunk]) -> Iterator[tuple[L0Chunk, float | N
         yield held, prev_last, None
 
 
-def iter_calibrated(chunks: Iterator[L0Chunk], sets: list[CalibrationSet], with_sigma: bool = True,
+def iter_calibrated(chunks: Iterator[L0Chunk], sets: list[Calibration], with_sigma: bool = True,
                     engine: str = "auto", digit_min: float | None = None, digit_max: float | None = None,
                     sensor: str | None = None) -> Iterator[dict[str, np.ndarray]]:
     """Calibrate a stream of L0 chunks; yields L1 chunk dictionaries (see :mod:`.writers`).
 
-    ``sets``: :class:`~fluxcal.calibration.model.Calibration` or ``CalibrationSet`` objects.  Every
+    ``sets``: :class:`~fluxcal.calibration.model.Calibration` objects.  Every
     flag is set by :func:`~fluxcal.pipeline.chain.calibrate_arrays` from the calibration's own count
     limits; ``digit_min``/``digit_max`` optionally add a stricter check of the raw counts.  A chunk's
     optional ``rescale`` attribute (N,) is the per-sample count factor.
@@ -113,7 +114,7 @@ def _warm_behind(tables: Any, with_sigma: bool) -> None:
     threading.Thread(target=work, name="fluxcal-warm-kernels", daemon=True).start()
 
 
-def calibrate_l0(l0: str | os.PathLike[str], sets: list[CalibrationSet], chunk_size: int = DEFAULT_CHUNK,
+def calibrate_l0(l0: str | os.PathLike[str], sets: list[Calibration], chunk_size: int = DEFAULT_CHUNK,
                  with_sigma: bool = True, engine: str = "auto") -> dict[str, np.ndarray]:
     """Calibrate a whole L0 file in memory (convenience for small files and tests)."""
     parts = list(iter_calibrated(iter_l0(l0, chunk_size), sets, with_sigma, engine))
@@ -121,7 +122,7 @@ def calibrate_l0(l0: str | os.PathLike[str], sets: list[CalibrationSet], chunk_s
     return {k: np.concatenate([p[k] for p in parts]) for k in keys}
 
 
-def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: list[CalibrationSet],
+def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: list[Calibration],
                chunk_size: int = DEFAULT_CHUNK, with_sigma: bool = True, engine: str = "auto",
                progress: bool = False, compression: int = 0) -> RunSummary:
     """Calibrate one L0 file (CSV or CDF) into one L1 file (``.csv``, ``.cdf`` or ``.nc``), atomically.
@@ -268,7 +269,7 @@ def write_behind(writer: Any, parts: Iterator[dict[str, np.ndarray]], depth: int
         raise failed[0]
 
 
-def _calibration_attributes(sets: list[CalibrationSet]) -> dict[str, str]:
+def _calibration_attributes(sets: list[Calibration]) -> dict[str, str]:
     """Extra L1 global attributes from the calibrations' provenance (HG, additive): the store's layering
     (``l1_attributes``, :meth:`fluxcal.store.layers.Layering.attributes`) and any range whose offsets fell
     back to the profile's defaults (``Calibration_offset_fallback_ranges``; absent when there is none)."""
@@ -283,7 +284,7 @@ def _calibration_attributes(sets: list[CalibrationSet]) -> dict[str, str]:
     return att
 
 
-def _task(l0: str, out: str, sets: list[CalibrationSet], chunk_size: int, with_sigma: bool,
+def _task(l0: str, out: str, sets: list[Calibration], chunk_size: int, with_sigma: bool,
           kernel_threads: int | None = 1, compression: int = 0) -> dict[str, object]:
     from fluxcal.pipeline._memory import keep_freed_memory
 
@@ -339,7 +340,7 @@ def _local_plan(files: list[Path], n_workers: int | None) -> tuple[int, str]:
     return nw, ""
 
 
-def apply_directory(folder: str | os.PathLike[str], out_dir: str | os.PathLike[str], sets: list[CalibrationSet],
+def apply_directory(folder: str | os.PathLike[str], out_dir: str | os.PathLike[str], sets: list[Calibration],
                     out_format: str = "cdf", scheduler: str | None = None, n_workers: int | None = None,
                     chunk_size: int = DEFAULT_CHUNK, with_sigma: bool = True, progress: bool = True,
                     client=None, compression: int = 0) -> list[dict[str, object]]:
@@ -422,7 +423,7 @@ def apply_directory(folder: str | os.PathLike[str], out_dir: str | os.PathLike[s
     return ordered
 
 
-def _run_dask(files: list[Path], outs: list[str], sets: list[CalibrationSet], chunk_size: int, with_sigma: bool,
+def _run_dask(files: list[Path], outs: list[str], sets: list[Calibration], chunk_size: int, with_sigma: bool,
               scheduler: str | None, n_workers: int, client, results: dict[str, dict[str, object]], bar,
               compression: int = 0) -> None:
     """Run :func:`_task` for every file on dask; a cluster and client made here are closed before returning."""
