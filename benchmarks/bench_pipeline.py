@@ -44,7 +44,7 @@ def _inputs(n: int, seed: int = 0):
     from fluxcal.simulate.telemetry import true_calibration
 
     g = np.random.default_rng(seed)
-    cal = true_calibration()
+    cal = true_calibration().model
     tables = make_tables([cal])
     digits = g.integers(-30000, 30000, (n, 3)).astype(np.float64)
     rng = g.integers(0, 4, n).astype(np.int64)
@@ -125,7 +125,7 @@ def end_to_end_rows(n: int, folder: Path) -> list[dict]:
 
     sim = simulate_telemetry(n, seed=1)
     l0 = write_l0_cdf(folder / "l0.cdf", sim)
-    cal = true_calibration()
+    cal = true_calibration().model
     apply_file(l0, folder / "warm.cdf", [cal], chunk_size=1 << 18)
     te = _best(lambda: apply_file(l0, folder / "l1.cdf", [cal], chunk_size=1 << 18), 2)
     tr = _best(lambda: [None for _ in iter_l0(l0, 1 << 18)], 2)
@@ -145,7 +145,7 @@ def dask_rows(n_files: int, n: int, folder: Path) -> list[dict]:
     out2.mkdir()
     for i in range(n_files):
         write_l0_cdf(src / f"day{i:02d}.cdf", simulate_telemetry(n, seed=i))
-    cal = true_calibration()
+    cal = true_calibration().model
     files = sorted(src.glob("*.cdf"))
     t0 = time.perf_counter()
     for f in files:

@@ -39,13 +39,12 @@ from fluxcal.inflight import fit_events
 from fluxcal.offsets import Calibration as OffsetsCalibration
 from fluxcal.offsets import ShieldCampaign, fit_shield_campaign
 from fluxcal.pipeline import quality
-from fluxcal.pipeline.calibration import NEVER, Alignment, CalibrationSet
 from fluxcal.pipeline.chain import calibrate, calibrate_arrays
 from fluxcal.profile import COIL_ANGLE_KEYS, SENSOR_ANGLE_KEYS, load_profile
 from fluxcal.simulate.ground import simulate_ground
 from fluxcal.simulate.samc import simulate_samc
 from fluxcal.simulate.shield import simulate_shield
-from fluxcal.simulate.telemetry import digits_from_field
+from fluxcal.simulate.telemetry import NEVER, Alignment, TelemetryTruth, digits_from_field
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
 parser.add_argument("--figure", default=os.environ.get("FLUXCAL_EXAMPLE_FIGURE"),
@@ -137,7 +136,7 @@ events_ns = day0_ns - shift_ns + np.round(samc.truth.time_s * 1e9).astype(np.int
 k = events_ns.size
 true_alignment = Alignment(np.radians(profile.attitude_deg), events_ns, np.radians(samc.truth.angles_deg),
                            np.zeros((k, 3)), np.full(k, NEVER[0]), np.full(k, NEVER[1]), False)
-true_instrument = CalibrationSet(
+true_instrument = TelemetryTruth(
     profile.name, np.array([profile.ranges[r].sensitivity for r in range(nr)]), np.zeros((nr, 3, 3)),
     np.array([profile.ranges[r].offset_nT for r in range(nr)]), np.zeros((nr, 3)), np.full(nr, np.nan),
     np.zeros((nr, 3)), np.zeros((nr, 3)), sensor_angles, np.zeros((6, 6)), true_alignment)

@@ -9,9 +9,9 @@ from typing import Any
 import numpy as np
 from hypothesis import strategies as st
 
-from fluxcal.pipeline.calibration import CalibrationSet, calibration_from_dicts
-from fluxcal.profile import load_profile
-from fluxcal.simulate.telemetry import calibration_dicts, true_calibration
+from fluxcal.calibration import Calibration
+from fluxcal.calibration.selene import from_documents
+from fluxcal.simulate.telemetry import TelemetryTruth, calibration_dicts, true_calibration
 
 AXES = ("x", "y", "z")
 
@@ -41,9 +41,15 @@ def write_fixtures(folder: Path, **kw: Any) -> dict[str, Path]:
     return out
 
 
-def calibration(**kw: Any) -> CalibrationSet:
+def calibration(**kw: Any) -> Calibration:
+    """The model of the fixture documents (what ``load_calibration`` gives for their files)."""
     d = fixture_dicts(**kw)
-    return calibration_from_dicts(d["ground"], d["offsets"], d["alignment"], load_profile("selene-lmag"))
+    return from_documents(d["ground"], d["offsets"], d["alignment"], "selene-lmag")
+
+
+def truth(temperature_model: bool = True) -> TelemetryTruth:
+    """The parameters the fixture documents were written from (the simulator's truth; ``.model`` applies it)."""
+    return true_calibration(temperature_model=temperature_model)
 
 
 def write_l0_csv_rows(path: Path, rows: list[tuple[Any, ...]], header: str = "time,range,mx,my,mz") -> Path:

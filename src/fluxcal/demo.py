@@ -259,11 +259,11 @@ def orbit_field(t_s: np.ndarray, seed: int) -> np.ndarray:
 
 def step_telemetry(ctx: _Ctx) -> None:
     """A day of orbit telemetry: raw digits from the true instrument, calibrated as ``fluxcal apply`` does."""
+    from fluxcal.calibration.selene import load_calibration
     from fluxcal.experiments.telemetry import end_to_end_accuracy
-    from fluxcal.pipeline.calibration import NEVER, Alignment, CalibrationSet, load_calibration
     from fluxcal.pipeline.l1 import read_l1
     from fluxcal.pipeline.run import apply_file
-    from fluxcal.simulate.telemetry import digits_from_field, write_l0_cdf
+    from fluxcal.simulate.telemetry import NEVER, Alignment, TelemetryTruth, digits_from_field, write_l0_cdf
     from fluxcal.store import CalibrationStore
 
     prof = ctx.profile
@@ -292,7 +292,7 @@ def step_telemetry(ctx: _Ctx) -> None:
     k = len(ev_ns)
     truth_align = Alignment(np.radians(prof.attitude_deg), ev_ns, np.radians(samc.angles_deg), np.zeros((k, 3)),
                             np.full(k, NEVER[0]), np.full(k, NEVER[1]), False)
-    truth_cal = CalibrationSet(prof.name, sens, np.zeros((nr, 3, 3)), offs, np.zeros((nr, 3)), np.full(nr, np.nan),
+    truth_cal = TelemetryTruth(prof.name, sens, np.zeros((nr, 3, 3)), offs, np.zeros((nr, 3)), np.full(nr, np.nan),
                                np.zeros((nr, 3)), np.zeros((nr, 3)), angles, np.zeros((6, 6)), truth_align)
     noise_nT = 0.03
     temp = 20.0 * np.sin(2 * np.pi * t_s / 7080.0) - 5.0
@@ -306,9 +306,10 @@ def step_telemetry(ctx: _Ctx) -> None:
     l1 = l1dir / "selene_lmag_l1_day.cdf"
     # the total sigma of the L1 adds the sensor's white noise level: the profile holds Table 1's upper bound
     # (< 0.1 nT); this simulated sensor's noise is known, so the demo states it (as a team would after measuring it)
-    cal_set = load_calibration(ctx.files["ground"], ctx.files["offsets"], ctx.files["alignment"], None,
-                               alignment_source="trend")
-    sets = [replace(cal_set, noise_level_nT=noise_nT)]
+    cal = load_calibration(ctx.files["ground"], ctx.files["offsets"], ctx.files["alignment"], None,
+                           alignment_source="trend")
+    sensor = cal.sensor()
+    sets = [replace(cal, sensors={sensor.name: replace(sensor, noise_level_nT=noise_nT)})]
     apply_file(l0, l1, sets, progress=False)
     ctx.files["l1"] = l1
     ctx.inputs_used["L0 telemetry"] = l0

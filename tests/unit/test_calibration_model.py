@@ -86,10 +86,9 @@ def test_json_round_trip_is_exact(tmp_path):
 
 
 def test_selene_calibration_round_trip():
-    from fluxcal.calibration.selene import from_calibration_set
     from tests.strategies_pipeline import calibration
 
-    cal = from_calibration_set(calibration(alignment_series=True))
+    cal = calibration(alignment_series=True)
     back = Calibration.from_dict(json.loads(cal.to_json()))
     assert back.to_dict() == cal.to_dict()
     s = back.sensor()

@@ -271,7 +271,7 @@ def test_folder_mode_on_dask_publishes_every_file_or_none(telemetry, tmp_path):
     one file is refused (an in-process cluster of threads runs the same code path as worker processes)."""
     from distributed import Client, LocalCluster
 
-    from fluxcal.pipeline.calibration import load_calibration
+    from fluxcal.pipeline import load_calibration
     from fluxcal.pipeline.run import apply_directory
 
     d = telemetry

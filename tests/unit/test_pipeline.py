@@ -16,7 +16,7 @@ from fluxcal.pipeline.quality import range_switch_flags
 from fluxcal.pipeline.readers import L0Chunk
 from fluxcal.pipeline.run import iter_calibrated
 from fluxcal.simulate.telemetry import digits_from_field, simulate_telemetry, write_l0_cdf, write_l0_csv
-from tests.strategies_pipeline import calibration, field_in_range, write_fixtures
+from tests.strategies_pipeline import calibration, field_in_range, truth, write_fixtures
 
 N = 3000
 
@@ -53,7 +53,7 @@ def test_truth_recovered_all_ranges(sim, tmp_path, fmt):
     expect_sw[sw] = expect_sw[sw + 1] = True
     np.testing.assert_array_equal((q & quality.RANGE_SWITCH) != 0, expect_sw)
     ok = q == 0
-    bound = _quant_bound(sim, cal, ok)
+    bound = _quant_bound(sim, sim.calibration, ok)   # the parameters the fixture documents hold
     # CSV stores temperatures with 3 decimals: allow the tiny temperature-model difference
     slack = 1.0 if fmt == "cdf" else 1.02
     assert np.all(np.abs(out["b_sc"][ok] - sim.b_sc[ok]) <= slack * bound + (0 if fmt == "cdf" else 1e-5))
@@ -82,7 +82,7 @@ def test_truth_within_calibration_uncertainty_coverage():
         g = np.random.default_rng(1000 + seed)
         cal = _perturbed(sim.calibration, g)
         q0 = np.zeros(400, np.uint16)
-        out = calibrate(sim.time_ns, sim.range, sim.digits.astype(float), sim.temperature_C, q0, [cal])
+        out = calibrate(sim.time_ns, sim.range, sim.digits.astype(float), sim.temperature_C, q0, [cal.model])
         ok = ~sim.saturated
         z.append(((out["b_sc"] - sim.b_sc) / out["sigma_sc"])[ok])
     z = np.concatenate(z).ravel()
@@ -94,15 +94,15 @@ def test_truth_within_calibration_uncertainty_coverage():
 @pytest.mark.slow
 def test_sigma_matches_monte_carlo_propagation():
     """First-order propagated sigma equals the spread of outputs over calibrations drawn by the sigmas."""
-    cal = calibration()
+    cal = truth()
     t = np.zeros(4, np.int64) + np.arange(4)
     range_index = np.array([0, 1, 2, 3])
     dig = np.array([[20000.0, -15000, 9000], [-30000, 12000, 5000], [25000, 25000, -25000], [10000, -20000, 30000]])
     temp = np.array([-20.0, 0.0, 10.0, 30.0])
     q = np.zeros(4, np.uint16)
-    ref = calibrate(t, range_index, dig, temp, q, [cal])
+    ref = calibrate(t, range_index, dig, temp, q, [cal.model])
     g = np.random.default_rng(3)
-    outs = np.array([calibrate(t, range_index, dig, temp, q, [_perturbed(cal, g)], with_sigma=False)["b_sc"]
+    outs = np.array([calibrate(t, range_index, dig, temp, q, [_perturbed(cal, g).model], with_sigma=False)["b_sc"]
                      for _ in range(600)])
     spread = outs.std(axis=0)
     # remove the quantization term (not a calibration draw) before comparing
@@ -154,11 +154,12 @@ def test_chunking_gives_identical_output(sim, tmp_path):
 def test_round_trip_field_digits_field(case):
     """Property: true field -> digits -> field returns the field within half a digit (through Cε⁻¹, Rᵀ)."""
     b, r = case
-    cal = calibration()
+    cal = truth()
     temp = np.array([5.0])
     dig, sat = digits_from_field(b[None], np.array([r]), temp, cal)
     assert not sat.any()
-    out = calibrate(np.zeros(1, np.int64), np.array([r]), dig.astype(float), temp, np.zeros(1, np.uint16), [cal])
+    out = calibrate(np.zeros(1, np.int64), np.array([r]), dig.astype(float), temp, np.zeros(1, np.uint16),
+                    [cal.model])
     m = euler_rotations(cal.alignment.nominal_rad + cal.alignment.deviation_rad[0]).T @ np.linalg.inv(cal.c_eps)
     a = cal.sensitivity[r] * (1 + cal.sensitivity_rel_slope[r] * (5.0 - cal.temperature_reference_C[r]))
     bound = 0.5 * np.abs(m) @ a + 1e-9 * max(1.0, np.abs(b).max())
@@ -198,8 +199,9 @@ def test_bad_sample_is_flagged_and_kept(digits, range_index, temp, bit, nan):
 
 
 def test_uncalibrated_range_and_no_temperature_model():
-    cal = calibration(temperature_model=False)
-    cal = dataclasses.replace(cal, sensitivity=np.where(np.arange(4)[:, None] == 2, np.nan, cal.sensitivity))
+    cal = truth(temperature_model=False)
+    cal = dataclasses.replace(cal, sensitivity=np.where(np.arange(4)[:, None] == 2, np.nan, cal.sensitivity)).model
+    assert 2 not in cal.sensor().ranges
     out = _one([100, 100, 100], range_index=2, cal=cal)
     assert out["quality"][0] == quality.UNCALIBRATED_RANGE and np.isnan(out["b_sc"]).all()
     out = _one([100, 100, 100], range_index=1, temp=None, cal=cal)  # no model: a missing temperature is fine
@@ -207,12 +209,12 @@ def test_uncalibrated_range_and_no_temperature_model():
 
 
 def test_outside_validity_flagged_with_nearest_set():
-    base = calibration()
+    base = truth()
     t0 = int(np.datetime64("2008-01-01T00:00", "ns").astype(np.int64))
     day = 86_400 * 10 ** 9
-    s1 = dataclasses.replace(base, valid_from_ns=t0, valid_to_ns=t0 + day)
+    s1 = dataclasses.replace(base, valid_from_ns=t0, valid_to_ns=t0 + day).model
     s2 = dataclasses.replace(base, valid_from_ns=t0 + 2 * day, valid_to_ns=t0 + 3 * day,
-                             offset=base.offset + 1.0)
+                             offset=base.offset + 1.0).model
     t = np.array([t0 - 1, t0 + 10, t0 + day + 10, t0 + 2 * day + 5, t0 + 4 * day], np.int64)
     n = t.size
     out = calibrate(t, np.zeros(n), np.full((n, 3), 100.0), np.full(n, 10.0), np.zeros(n, np.uint16), [s1, s2])
@@ -254,29 +256,40 @@ def test_kernel_euler_rotations_match_geometry_and_derivatives():
 
 
 def test_alignment_series_slerp_stays_rotation_and_hits_events():
+    """The model's stage sensor-mirror -> spacecraft of an ALIGNMENT.json series: Rᵀ of the nominal attitude
+    plus each event's deviation at the events, a rotation between them, the nearest event outside them."""
+    from fluxcal.profile import load_profile
+
     cal = calibration(alignment_series=True)
-    al = cal.alignment
-    t = np.linspace(al.times_ns[0] - 3600e9, al.times_ns[-1] + 3600e9, 101).astype(np.int64)
-    ang, _sig = al.angles_at(t)
-    for m in euler_rotations(ang):
-        assert is_rotation(m, 1e-12)
-    at, _ = al.angles_at(al.times_ns)
-    np.testing.assert_allclose(at, al.nominal_rad + al.deviation_rad, atol=1e-12)
+    st = cal.sensor().rotations[0]
+    assert st.kind == "euler-eq12-transposed" and st.n_keys == 2 and st.restricted
+    t = np.linspace(st.times_ns[0] - 3600e9, st.times_ns[-1] + 3600e9, 101).astype(np.int64)
+    m, _dm, _sig = st.interpolate(t)
+    for mk in m:
+        assert is_rotation(mk, 1e-12)
+    at, _, _ = st.interpolate(st.times_ns)
+    nominal = np.radians(load_profile("selene-lmag").attitude_deg)
+    dev = np.radians([[0.0, 0.0, 0.0], [2.0, -1.0, 4.0]])   # the fixture's two events
+    np.testing.assert_allclose(at, np.swapaxes(euler_rotations(nominal + dev), -1, -2), atol=1e-12)
     # before the first / after the last event the nearest event's rotation holds
-    np.testing.assert_allclose(ang[0], at[0], atol=1e-12)
-    np.testing.assert_allclose(ang[-1], at[-1], atol=1e-12)
-    out = al.outside(np.array([al.times_ns[0] - 86400 * 10 ** 9, al.times_ns[0]], np.int64))
+    np.testing.assert_allclose(m[0], at[0], atol=1e-12)
+    np.testing.assert_allclose(m[-1], at[-1], atol=1e-12)
+    out = st.outside(np.array([st.times_ns[0] - 86400 * 10 ** 9, st.times_ns[0]], np.int64))
     np.testing.assert_array_equal(out, [True, False])
 
 
 def test_tables_stack_sets():
     """Two SELENE sets stacked: the model's tables carry A as gain and Cε⁻¹ as the matrix of every range."""
+    from fluxcal.calibration.documents import GroundDocument
+    from tests.strategies_pipeline import fixture_dicts
+
     c = calibration()
+    g = GroundDocument.from_dict(fixture_dicts()["ground"])
     t = make_tables([c, c])
     assert t.gain.shape == (2, 4, 3) and t.matrix.shape == (2, 4, 3, 3) and t.matrix_cov.shape == (2, 4, 9, 9)
-    np.testing.assert_array_equal(t.gain[1], c.sensitivity)
+    np.testing.assert_array_equal(t.gain[1], [g.ranges[r].sensitivity for r in range(4)])
     for r in range(4):
-        np.testing.assert_allclose(t.matrix[0, r] @ c.c_eps, np.eye(3), atol=1e-14)
+        np.testing.assert_allclose(t.matrix[0, r] @ g.c_epsilon, np.eye(3), atol=1e-14)
     assert t.count_min[0] == -32768 and t.count_max[0] == 32767
 
 
@@ -301,7 +314,7 @@ def test_parallel_kernel_path_equals_numpy():
 def test_format_extras_sensitivity_at_average_angles_and_null_validity():
     """RESULT.json's sensitivities refitted at the average angles are preferred (they belong with Cε
     from those angles); null valid_from/valid_to mean open intervals."""
-    from fluxcal.pipeline.calibration import calibration_from_dicts
+    from fluxcal.calibration.selene import from_documents
     from fluxcal.profile import load_profile
     from tests.strategies_pipeline import fixture_dicts
 
@@ -311,10 +324,10 @@ def test_format_extras_sensitivity_at_average_angles_and_null_validity():
     d["offsets"].update(valid_from=None, valid_to=None)
     for ev in d["alignment"]["series"]:
         ev["valid_from"] = ev["valid_to"] = None
-    cal = calibration_from_dicts(d["ground"], d["offsets"], d["alignment"], load_profile("selene-lmag"))
-    np.testing.assert_array_equal(cal.sensitivity[1], [0.01, 0.011, 0.012])
+    cal = from_documents(d["ground"], d["offsets"], d["alignment"], load_profile("selene-lmag"))
+    np.testing.assert_array_equal(cal.sensor().ranges[1].gain, [0.01, 0.011, 0.012])
     assert cal.valid_from_ns < -10 ** 18 and cal.valid_to_ns > 10 ** 18
-    assert not cal.alignment.restricted
+    assert not cal.sensor().rotations[0].restricted
 
 
 @pytest.mark.parametrize("bad", ["inf", "1e400", "99999999999999999999", "-1", "4", "1.5"])
@@ -346,20 +359,25 @@ def test_absurd_range_value_is_flagged_not_cast(tmp_path, bad, suffix):
 
 def test_select_alignment_sources():
     """events: the series as is; trend: smoothed angles at the same events; joint: constant; no times: joint."""
+    from fluxcal.calibration.documents import AlignmentDocument
     from fluxcal.errors import InputError
-    from fluxcal.pipeline.calibration import select_alignment
+
+    def select_alignment(d, source):
+        return AlignmentDocument.from_dict(d).select(source)
 
     ev = [{"event": i, "time": f"2008-01-01T0{i}:00:00Z", "valid_from": None, "valid_to": None,
            "alpha_deg": 0.1 * i, "beta_deg": 0.0, "gamma_deg": 0.0, "sigma": {"alpha_deg": 0.1}} for i in range(3)]
     tr = {"points": [{"event": i, "alpha_deg": 0.05 * i, "beta_deg": 0.0, "gamma_deg": 0.0,
                       "sigma": {"alpha_deg": 0.05}} for i in range(3)]}
     doc = {"alpha_deg": 0.1, "beta_deg": 0.0, "gamma_deg": 0.0, "sigma": {}, "series": ev, "trend": tr}
-    assert select_alignment(doc, "events") is doc
+    a = AlignmentDocument.from_dict(doc)
+    assert a.select("events") is a
     t = select_alignment(doc, "trend")
-    assert [e["alpha_deg"] for e in t["series"]] == [0.0, 0.05, 0.1] and t["series"][1]["time"] == ev[1]["time"]
-    assert "series" not in select_alignment(doc, "joint")
+    assert [e.deviation_deg[0] for e in t.series] == [0.0, 0.05, 0.1] and t.series[1].time_ns == a.series[1].time_ns
+    assert t.series[1].sigma_deg[0] == 0.05
+    assert select_alignment(doc, "joint").series is None
     untimed = {**doc, "series": [{**e, "time": None} for e in ev]}
-    assert "series" not in select_alignment(untimed, "events")
+    assert select_alignment(untimed, "events").series is None
     with pytest.raises(InputError, match="trend"):
         select_alignment({**doc, "trend": {"points": tr["points"][:2]}}, "trend")
     with pytest.raises(InputError, match="alignment-source"):

@@ -48,11 +48,12 @@ def test_near_full_scale_not_flagged_but_adc_limit_is():
 def test_accuracy_budget_range0_10nT_is_about_0p1_nT():
     """Section 4 of the paper: about 0.1 nT accuracy. For a 10 nT field in range 0 the propagated
     per-component sigma is 0.100-0.105 nT, dominated by the 0.1 nT offset uncertainty."""
-    cal = calibration(temperature_model=False)
     from fluxcal.simulate.telemetry import digits_from_field
+    from tests.strategies_pipeline import truth
 
+    cal = truth(temperature_model=False)   # the parameters of calibration(temperature_model=False)'s documents
     b = np.array([[10.0, 0, 0], [0, 10.0, 0], [0, 0, 10.0]])
     d, _ = digits_from_field(b, np.zeros(3, int), np.full(3, 20.0), cal)
     out = calibrate(np.zeros(3, np.int64), np.zeros(3), d.astype(float), np.full(3, 20.0), np.zeros(3, np.uint16),
-                    [cal])
+                    [calibration(temperature_model=False)])
     assert np.all((out["sigma_sc"] > 0.0999) & (out["sigma_sc"] < 0.106))

@@ -243,7 +243,7 @@ def _read_l0(p: Path) -> object:
 
 
 def _read_pipeline_calibration(p: Path) -> object:
-    from fluxcal.pipeline.calibration import load_calibration
+    from fluxcal.pipeline import load_calibration
 
     return load_calibration(p.parent / "RESULT.json", p.parent / "OFFSETS.json", p.parent / "ALIGNMENT.json")
 

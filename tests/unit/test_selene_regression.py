@@ -81,12 +81,11 @@ def demo_inputs(folder: Path, seed: int = SEED, fit: bool = False, at: np.ndarra
     ``fit``: run the fits (else write the documents stored with the reference); ``at``: only these sample
     indices of the day (sorted; default all 2 764 800).
     """
-    from fluxcal.pipeline.calibration import NEVER, Alignment, CalibrationSet
     from fluxcal.profile import SENSOR_ANGLE_KEYS, load_profile
     from fluxcal.simulate.ground import simulate_ground
     from fluxcal.simulate.samc import simulate_samc
     from fluxcal.simulate.shield import simulate_shield, write_shield_campaign
-    from fluxcal.simulate.telemetry import digits_from_field
+    from fluxcal.simulate.telemetry import NEVER, Alignment, TelemetryTruth, digits_from_field
 
     prof = load_profile("selene-lmag")
     folder.mkdir(parents=True, exist_ok=True)
@@ -140,7 +139,7 @@ def demo_inputs(folder: Path, seed: int = SEED, fit: bool = False, at: np.ndarra
     k = len(ev_ns)
     truth_align = Alignment(np.radians(prof.attitude_deg), ev_ns, np.radians(samc.angles_deg), np.zeros((k, 3)),
                             np.full(k, NEVER[0]), np.full(k, NEVER[1]), False)
-    truth_cal = CalibrationSet(prof.name, sens, np.zeros((nr, 3, 3)), offs, np.zeros((nr, 3)), np.full(nr, np.nan),
+    truth_cal = TelemetryTruth(prof.name, sens, np.zeros((nr, 3, 3)), offs, np.zeros((nr, 3)), np.full(nr, np.nan),
                                np.zeros((nr, 3)), np.zeros((nr, 3)), angles, np.zeros((6, 6)), truth_align)
     temp = 20.0 * np.sin(2 * np.pi * t_s / 7080.0) - 5.0
     b_seen = b_sc + g.normal(0.0, 0.03, (n, 3))[at]

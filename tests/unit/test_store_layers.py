@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fluxcal.calibration.selene import from_documents
 from fluxcal.errors import InputError
 from fluxcal.pipeline import calibrate
-from fluxcal.pipeline.calibration import calibration_from_dicts
 from fluxcal.profile import load_profile
 from fluxcal.store import CalibrationStore
 from tests.catalogue.harness import run_cli
@@ -69,7 +69,7 @@ def _merged_set():
     """The hand-merged set: full set with range 0's offsets replaced by the solar-wind ones."""
     d = fixture_dicts()
     d["offsets"]["ranges"]["0"] = NEW_R0
-    return calibration_from_dicts(d["ground"], d["offsets"], d["alignment"], load_profile("selene-lmag"))
+    return from_documents(d["ground"], d["offsets"], d["alignment"], load_profile("selene-lmag"))
 
 
 def test_offsets_only_set_keeps_alignment_and_other_ranges(layered):
@@ -78,7 +78,7 @@ def test_offsets_only_set_keeps_alignment_and_other_ranges(layered):
         lay = st.layers("selene-lmag")
     got = _run(lay.calibrations, t, r, d, temp)
     d0 = fixture_dicts()
-    full = calibration_from_dicts(d0["ground"], d0["offsets"], d0["alignment"], load_profile("selene-lmag"))
+    full = from_documents(d0["ground"], d0["offsets"], d0["alignment"], load_profile("selene-lmag"))
     ref_full = _run([full], t, r, d, temp)
     ref_merged = _run([_merged_set()], t, r, d, temp)
     inside = (t >= _ns(T0)) & (t < _ns(T6))
@@ -91,14 +91,14 @@ def test_offsets_only_set_keeps_alignment_and_other_ranges(layered):
     # calibration without the alignment (the bug: the later set alone lost it)
     rel = np.linalg.norm(got["b_sc"] - got["b_sensor"], axis=1) / np.linalg.norm(got["b_sensor"], axis=1)
     assert np.min(rel[inside]) > 1e-5 and np.max(rel[inside]) > 1e-3
-    no_al = _run([calibration_from_dicts(d0["ground"], d0["offsets"], None, load_profile("selene-lmag"))],
+    no_al = _run([from_documents(d0["ground"], d0["offsets"], None, load_profile("selene-lmag"))],
                  t, r, d, temp)
     rel = np.linalg.norm(got["b_sc"] - no_al["b_sc"], axis=1) / np.linalg.norm(got["b_sensor"], axis=1)
     assert np.min(rel[inside]) > 1e-6 and np.max(rel[inside]) > 1e-3
     # range 0 inside the window takes the new offsets (others unchanged): B_sensor moves by -Cε⁻¹ ΔO
     r0 = inside & (r == 0)
     delta = np.array([7.25, -3.5, 2.0]) - np.array([d0["offsets"]["ranges"]["0"]["offset_nT"][a] for a in "xyz"])
-    shift = -(np.linalg.inv(full.c_eps) @ delta)
+    shift = -(full.sensor().ranges[0].matrix @ delta)   # Mx = Cε⁻¹
     np.testing.assert_allclose(got["b_sensor"][r0] - ref_full["b_sensor"][r0], np.broadcast_to(shift, (r0.sum(), 3)),
                                atol=1e-9)
     others = inside & (r != 0)
@@ -217,13 +217,11 @@ def test_scalar_calibration_import_and_apply(tmp_path):
 
 def test_scalar_composition_matches_model_math():
     """apply_scalar_to_calibration: K Mx u + K(oa - O) against the model's numpy reference, per range."""
-    from fluxcal.calibration.selene import from_calibration_set
     from fluxcal.natural.scalar import PARAMETER_NAMES, apply_scalar_calibration
     from fluxcal.store.layers import apply_scalar_to_calibration
 
     d = fixture_dicts()
-    cal = from_calibration_set(calibration_from_dicts(d["ground"], d["offsets"], d["alignment"],
-                                                      load_profile("selene-lmag")))
+    cal = from_documents(d["ground"], d["offsets"], d["alignment"], load_profile("selene-lmag"))
     p = [SCALAR["parameters"][k] for k in PARAMETER_NAMES]
     cal2 = apply_scalar_to_calibration(cal, p, [SCALAR["sigma"][k] for k in PARAMETER_NAMES])
     rng = np.random.default_rng(11)
@@ -238,12 +236,9 @@ def test_scalar_composition_matches_model_math():
 
 def test_general_calibration_set(tmp_path):
     """A CAL.json set applies whole; a later full set hides it; an offsets-only set on top is refused."""
-    from fluxcal.calibration.selene import from_calibration_set
-
     files = write_fixtures(tmp_path)
     d = fixture_dicts()
-    cs = calibration_from_dicts(d["ground"], d["offsets"], d["alignment"], load_profile("selene-lmag"))
-    cal = from_calibration_set(cs)
+    cs = cal = from_documents(d["ground"], d["offsets"], d["alignment"], load_profile("selene-lmag"))
     calf = tmp_path / "CAL.json"
     cal.to_json(calf)
     db = tmp_path / "s.sqlite"
@@ -261,7 +256,7 @@ def test_general_calibration_set(tmp_path):
     shown = json.loads(show.stdout)
     assert shown["kinds"] == ["calibration"]
     m = shown["numbers"]["calibration"]["sensors"]
-    assert next(iter(m.values()))["ranges"]["0"]["gain"] == pytest.approx(cs.sensitivity[0].tolist())
+    assert next(iter(m.values()))["ranges"]["0"]["gain"] == pytest.approx(cs.sensor().ranges[0].gain.tolist())
     # an offsets-only set on top of a general calibration cannot be merged into it: refused, never silent
     off2 = tmp_path / "O2.json"
     off2.write_text(json.dumps({"instrument": "selene-lmag", "ranges": {"0": NEW_R0}}))

@@ -2,8 +2,8 @@
 
 Layer 2 (exact cross-checks): eq. (3) written out in :mod:`fluxcal.simulate._truth` against
 :func:`fluxcal.geometry.c_epsilon_from_angles`, hand-computed rows, and a check that a wrong Cε in
-the pipeline's ``CalibrationSet`` no longer reaches the simulated digits (so it cannot cancel in
-the round trip).
+the pipeline's geometry (hence in the calibration model the pipeline applies) does not reach the
+simulated digits (so it cannot cancel in the round trip).
 """
 
 from __future__ import annotations
@@ -12,9 +12,8 @@ import numpy as np
 import pytest
 
 from fluxcal.geometry import c_epsilon_from_angles
-from fluxcal.pipeline.calibration import CalibrationSet
 from fluxcal.simulate._truth import c_epsilon_truth
-from fluxcal.simulate.telemetry import digits_from_field, simulate_telemetry, true_calibration
+from fluxcal.simulate.telemetry import TelemetryTruth, digits_from_field, simulate_telemetry, true_calibration
 
 
 def test_eq3_written_out_matches_geometry_for_random_angles() -> None:
@@ -43,10 +42,17 @@ def test_eq3_rows_by_hand(k: int, row: int, expected: tuple[float, float, float]
 def test_wrong_pipeline_c_eps_does_not_reach_the_simulated_digits(monkeypatch: pytest.MonkeyPatch) -> None:
     cal = true_calibration("selene-lmag")
     sim = simulate_telemetry(n=256, seed=4, cal=cal)
-    # a convention error in the pipeline's Cε (transposed rows) ...
-    monkeypatch.setattr(CalibrationSet, "c_eps", property(lambda self: c_epsilon_from_angles(
+    right = cal.model.sensor().ranges[0].matrix
+    # a convention error in the pipeline's Cε (transposed rows), in geometry and on the truth's helper ...
+    import fluxcal.geometry
+
+    wrong = fluxcal.geometry.c_epsilon_from_angles
+    monkeypatch.setattr(fluxcal.geometry, "c_epsilon_from_angles", lambda a: wrong(a).T)
+    monkeypatch.setattr(TelemetryTruth, "c_eps", property(lambda self: c_epsilon_from_angles(
         self.sensor_angles_rad).T))
     assert not np.allclose(cal.c_eps, c_epsilon_truth(cal.sensor_angles_rad))
+    fresh = true_calibration("selene-lmag")   # its model is built with the wrong Cε: the pipeline would see it
+    assert not np.allclose(fresh.model.sensor().ranges[0].matrix, right)
     # ... leaves the forward model untouched: the simulator uses its own eq. (3)
     again = simulate_telemetry(n=256, seed=4, cal=cal)
     np.testing.assert_array_equal(again.digits, sim.digits)

@@ -23,7 +23,7 @@ META = {"instrument": "selene-lmag", "input": "l0.cdf", "provenance": "", "input
 
 
 def _parts(l0, with_sigma=True):
-    return iter_calibrated(iter_l0(l0, 700), [true_calibration()], with_sigma)
+    return iter_calibrated(iter_l0(l0, 700), [true_calibration().model], with_sigma)
 
 
 @pytest.mark.parametrize("with_sigma", [True, False])
@@ -123,8 +123,8 @@ def test_input_sha256_computed_beside_the_run(l0, tmp_path):
     from fluxcal.pipeline import apply_file
 
     want = hashlib.sha256(l0.read_bytes()).hexdigest()
-    apply_file(l0, tmp_path / "a.cdf", [true_calibration()], chunk_size=1000)
+    apply_file(l0, tmp_path / "a.cdf", [true_calibration().model], chunk_size=1000)
     assert cdflib.CDF(str(tmp_path / "a.cdf")).globalattsget()["Input_sha256"] == [want]
-    apply_file(l0, tmp_path / "a.nc", [true_calibration()], chunk_size=1000)
+    apply_file(l0, tmp_path / "a.nc", [true_calibration().model], chunk_size=1000)
     with h5netcdf.File(tmp_path / "a.nc", "r") as f:
         assert f.attrs["Input_sha256"] == want

@@ -19,19 +19,19 @@ first-order propagation through the model gives exactly the pipeline's per-vecto
 
 from __future__ import annotations
 
-import functools
 import os
 from collections.abc import Mapping
 from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
-from fluxcal.calibration.model import Calibration, RangeCalibration, RotationStage, SensorCalibration
+from fluxcal.calibration.model import NEVER, Calibration, RangeCalibration, RotationStage, SensorCalibration, _time_ns
 from fluxcal.errors import InputError
 
-__all__ = ["from_calibration_set", "from_documents", "from_profile", "from_results", "matrix_covariance"]
+__all__ = ["alignment_stage", "from_documents", "from_parameters", "from_profile", "from_results", "load_calibration",
+           "matrix_covariance"]
 
 
 def _profile(profile: Any) -> Any:
@@ -46,14 +46,6 @@ def _sensor_name(profile: Any) -> str:
     if isinstance(names, (tuple, list)) and names:
         return str(names[0])
     return str(profile.name)
-
-
-@functools.lru_cache(maxsize=64)
-def _sensor_name_of(instrument: str) -> str:
-    try:
-        return _sensor_name(_profile(instrument))
-    except InputError:
-        return instrument
 
 
 def _c_eps_and_derivatives(angles: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -86,121 +78,311 @@ def matrix_covariance(sensor_angles_rad: NDArray[np.float64], sensor_angles_cov:
     return ci, 0.5 * (cov + cov.T)
 
 
-def from_calibration_set(cs: Any, sensor: str | None = None, frame: str = "sensor-mirror",
-                         output_frame: str = "spacecraft") -> Calibration:
-    """The model of a :class:`fluxcal.pipeline.calibration.CalibrationSet` (SELENE's parsed documents).
+def from_parameters(instrument: str, sensor: str, sensitivity: ArrayLike, sensitivity_cov: ArrayLike,
+                    offset: ArrayLike, offset_sigma: ArrayLike, temperature_reference_C: ArrayLike,
+                    offset_slope: ArrayLike, sensitivity_rel_slope: ArrayLike, sensor_angles_rad: ArrayLike,
+                    sensor_angles_cov: ArrayLike, rotation: RotationStage | None = None,
+                    valid_from_ns: int = NEVER[0], valid_to_ns: int = NEVER[1],
+                    provenance: Mapping[str, Any] | None = None, adc_bits: int = 16,
+                    noise_level_nT: float = 0.0, frame: str = "sensor-mirror") -> Calibration:
+    """SELENE's chain as the model, from its physical parameters (the one builder of this module).
 
     Parameters
     ----------
-    cs : CalibrationSet
-    sensor : str, optional
-        Sensor name (default: the profile's ``sensor_name``, else the instrument name).
+    instrument, sensor : str
+        Profile name and sensor name.
+    sensitivity : array_like, shape (R, 3), nT/digit
+        ``A`` per range along the sensor's own axes; a range with a non-finite entry is left uncalibrated.
+    sensitivity_cov : array_like, shape (R, 3, 3), (nT/digit)²
+    offset, offset_sigma : array_like, shape (R, 3), nT
+        Zero offsets ``B_offset`` (sensor axes, **subtracted** after the gain: ``A M − B_offset``) at the
+        reference temperature, and their one-sigma.
+    temperature_reference_C : array_like, shape (R,), °C
+        NaN where a range has no temperature model.
+    offset_slope : array_like, shape (R, 3), nT/°C
+    sensitivity_rel_slope : array_like, shape (R, 3), 1/°C
+    sensor_angles_rad : array_like, shape (6,), rad
+        (φx, φy, φz, θx, θy, θz) of Cε (eq. 3); the model's matrix is ``Mx = Cε⁻¹``.
+    sensor_angles_cov : array_like, shape (6, 6), rad²
+    rotation : RotationStage, optional
+        The stage ``frame -> spacecraft`` (for SELENE ``B_sc = R(α, β, γ)ᵀ B_mirror``, kind
+        ``"euler-eq12-transposed"``); None: no spacecraft frame (L1 ``b_sc`` = ``b_sensor``).
+    valid_from_ns, valid_to_ns : int
+        ``[valid_from, valid_to)``, int64 ns since 1970 UTC (open: :data:`NEVER`).
+    provenance : mapping, optional
+        Sources, methods (its ``version`` key, default ``"1"``, is the calibration's version).
+    adc_bits : int
+        ADC width (count limits ``−2^(bits−1) .. 2^(bits−1) − 1``).
+    noise_level_nT : float
+        White noise per component, added in quadrature to the *total* sigma.
+    frame : str
+        Name of the sensor's orthogonal frame (SELENE: the sensor mirror).
+
+    Returns
+    -------
+    Calibration
+        One sensor, one :class:`RangeCalibration` per calibrated range (``gain = A``, ``Mx = Cε⁻¹`` with the
+        (9, 9) covariance of :func:`matrix_covariance`, ``offset_before = B_offset`` in nT, quantization 1 digit).
     """
-    if sensor is None:
-        sensor = getattr(cs, "sensor", "") or _sensor_name_of(str(cs.instrument))
-    mx, mcov = matrix_covariance(cs.sensor_angles_rad, cs.sensor_angles_cov)
+    sens = np.asarray(sensitivity, float)
+    scov = np.asarray(sensitivity_cov, float)
+    off = np.asarray(offset, float)
+    osig = np.asarray(offset_sigma, float)
+    tref_all = np.asarray(temperature_reference_C, float)
+    oslope = np.asarray(offset_slope, float)
+    sslope = np.asarray(sensitivity_rel_slope, float)
+    mx, mcov = matrix_covariance(np.asarray(sensor_angles_rad, float), np.asarray(sensor_angles_cov, float))
+    n_ranges = int(sens.shape[0])
     ranges = {}
-    for r in range(cs.n_ranges):
-        a = np.asarray(cs.sensitivity[r], float)
+    for r in range(n_ranges):
+        a = sens[r]
         if not np.all(np.isfinite(a)):
             continue
-        tref = float(cs.temperature_reference_C[r])
+        tref = float(tref_all[r])
         has_t = np.isfinite(tref)
         ranges[r] = RangeCalibration(
-            matrix=mx, gain=a, offset_before=cs.offset[r], offset_before_unit="nT", offset_after=np.zeros(3),
+            matrix=mx, gain=a, offset_before=off[r], offset_before_unit="nT", offset_after=np.zeros(3),
             temperature_reference_C=tref if has_t else None,
-            gain_slope_per_C=cs.sensitivity_rel_slope[r] if has_t else np.zeros(3),
-            offset_before_slope_per_C=cs.offset_slope[r] if has_t else np.zeros(3),
-            gain_cov=cs.sensitivity_cov[r], offset_before_cov=np.diag(np.asarray(cs.offset_sigma[r], float) ** 2),
+            gain_slope_per_C=sslope[r] if has_t else np.zeros(3),
+            offset_before_slope_per_C=oslope[r] if has_t else np.zeros(3),
+            gain_cov=scov[r], offset_before_cov=np.diag(osig[r] ** 2),
             matrix_cov=mcov, quantization_counts=1.0)
-    al = cs.alignment
-    stages: tuple[RotationStage, ...] = ()
-    if getattr(cs, "has_rotation", True):
-        total = al.nominal_rad[None, :] + al.deviation_rad
-        stages = (RotationStage.euler(total, al.sigma_rad, al.times_ns, transposed=True,
-                                      name=f"{frame} -> {output_frame}", from_frame=frame, to_frame=output_frame,
-                                      valid_from_ns=al.valid_from_ns, valid_to_ns=al.valid_to_ns,
-                                      restricted=al.restricted),)
-    adc = getattr(cs, "adc_bits", 16)
-    s = SensorCalibration(sensor, ranges, n_ranges=cs.n_ranges, adc_bits=adc, integer_counts=True, time_shift_s=0.0,
-                          frame=frame, rotations=stages, noise_level_nT=float(getattr(cs, "noise_level_nT", 0.0)))
-    prov = dict(cs.provenance)
+    stages = () if rotation is None else (rotation,)
+    s = SensorCalibration(sensor, ranges, n_ranges=n_ranges, adc_bits=int(adc_bits), integer_counts=True,
+                          time_shift_s=0.0, frame=frame, rotations=stages, noise_level_nT=float(noise_level_nT))
+    prov = dict(provenance or {})
     prov.setdefault("producer", "fluxcal.calibration.selene")
-    return Calibration(cs.instrument, {sensor: s}, int(cs.valid_from_ns), int(cs.valid_to_ns),
+    return Calibration(instrument, {sensor: s}, int(valid_from_ns), int(valid_to_ns),
                        str(prov.get("version", "1")), prov)
 
 
-# --------------------------------------------------------------------------- documents in memory
-def _as_dict(x: Any, kind: str) -> dict[str, Any] | None:
-    """A contract document as a dict: a dict, a document object (``to_dict``), a fit result, or a path."""
-    if x is None:
-        return None
-    if isinstance(x, Mapping) and (not x or all(isinstance(k, str) for k in x)):
-        return dict(x)
-    if isinstance(x, (str, os.PathLike)):
-        from fluxcal.calibration.documents import read_json
+def alignment_stage(nominal_rad: ArrayLike, deviation_rad: ArrayLike, sigma_rad: ArrayLike,
+                    times_ns: ArrayLike | None = None, valid_from_ns: ArrayLike | None = None,
+                    valid_to_ns: ArrayLike | None = None, restricted: bool = False,
+                    frame: str = "sensor-mirror", output_frame: str = "spacecraft") -> RotationStage:
+    """SELENE's rotation stage ``frame -> output_frame``: ``B_sc = R(α₀ + Δα, β₀ + Δβ, γ₀ + Δγ)ᵀ B_mirror``.
 
-        return read_json(x)
-    to_dict = getattr(x, "to_dict", None)
-    if callable(to_dict):
-        d = to_dict()
-        if isinstance(d, Mapping):
-            return dict(d)
-    raise InputError(f"{kind} result", None, "a fit result, a parsed document, a dict or a path",
+    Parameters
+    ----------
+    nominal_rad : array_like, shape (3,), rad
+        The profile's nominal attitude (α₀, β₀, γ₀) of eq. (12) (``R`` maps spacecraft -> magnetometer).
+    deviation_rad, sigma_rad : array_like, shape (K, 3), rad
+        In-flight deviations (angles add to the nominal) and their one-sigma, one row per key.
+    times_ns : array_like, shape (K,), int64 ns, optional
+        Key times, increasing (slerped between keys; the nearest key holds outside them).
+    valid_from_ns, valid_to_ns : array_like, shape (K,), int64 ns, optional
+        Each key's validity (open: :data:`NEVER`); ``restricted``: flag samples outside all of them.
+    """
+    total = np.asarray(nominal_rad, float)[None, :] + np.atleast_2d(np.asarray(deviation_rad, float))
+    return RotationStage.euler(total, np.atleast_2d(np.asarray(sigma_rad, float)), times_ns, transposed=True,
+                               name=f"{frame} -> {output_frame}", from_frame=frame, to_frame=output_frame,
+                               valid_from_ns=valid_from_ns, valid_to_ns=valid_to_ns, restricted=restricted)
+
+
+# --------------------------------------------------------------------------- documents -> model
+def _document(cls: Any, x: Any, default_source: str) -> Any:
+    """``x`` as a document of class ``cls``: the document itself, a dict (parsed), or a path (read once)."""
+    if isinstance(x, cls):
+        return x
+    if isinstance(x, Mapping):
+        return cls.from_dict(x, default_source)
+    if isinstance(x, (str, os.PathLike)):
+        return cls.from_json(x)
+    raise InputError(default_source, None, f"a fit result, a {cls.KIND} document, its dict or its path",
                      type(x).__name__)
 
 
-def _ground_dict(g: Any) -> dict[str, Any]:
-    return _as_dict(g, "ground")  # GroundResult and GroundDocument both have to_dict()
+def _range_key(key: Any, src: str, nr: int) -> int:
+    try:
+        r = int(key)
+    except (TypeError, ValueError):
+        raise InputError(src, f"key ranges.{key}", f"a range number 0-{nr - 1}", repr(key)) from None
+    if not 0 <= r < nr:
+        raise InputError(src, f"key ranges.{key}", f"a range number 0-{nr - 1}", repr(key))
+    return r
 
 
-def _offsets_dict(o: Any, profile: Any, sensitivity_models: Any = None) -> dict[str, Any]:
-    if isinstance(o, Mapping) and o and all(isinstance(k, (int, np.integer)) for k in o):
-        from fluxcal import __version__
-        from fluxcal.offsets.campaign import offsets_document
+def from_documents(ground: Any, offsets: Any, alignment: Any = None, profile: Any = "selene-lmag",
+                   alignment_source: str = "events", valid_from: int | str | None = None,
+                   valid_to: int | str | None = None, provenance: Mapping[str, Any] | None = None,
+                   sources: Mapping[str, Any] | None = None) -> Calibration:
+    """The model from the contract's RESULT/OFFSETS/ALIGNMENT documents, as ``fluxcal apply`` uses them.
 
-        # dict of RangeOffsets (fluxcal.offsets.campaign.fit_shield_campaign): the document `offset fit` writes
-        return offsets_document(dict(o), profile, SimpleNamespace(source="in memory"), sensitivity_models,
-                                version=__version__)
-    return _as_dict(o, "offsets")
+    Parameters
+    ----------
+    ground : GroundDocument, dict or path
+        Its ``sensitivity`` (at the average angles where given) and ``sensitivity_covariance`` per range,
+        the ``average`` sensor angles and their covariance (Cε).
+    offsets : OffsetsDocument, dict or path
+        Offsets, sigmas and temperature models; a range it does not list takes the profile's nominal offset
+        (recorded in the provenance's ``offset_fallback_ranges``).  Its ``valid_from``/``valid_to`` are the
+        calibration's validity unless ``valid_from``/``valid_to`` are given.
+    alignment : AlignmentDocument, dict, path or None
+        In-flight deviations from the nominal attitude; None: the nominal attitude.
+    profile : InstrumentProfile or name/path
+    alignment_source : {"events", "trend", "joint"}
+        Which alignment of the document is interpolated (:meth:`AlignmentDocument.select`).
+    valid_from, valid_to : int ns or ISO 8601 str, optional
+    provenance : mapping, optional
+        Merged into the provenance (``label``, ``store``, ...).
+    sources : mapping, optional
+        Names of the documents' origins (default ``"in memory"``).
 
-
-def _alignment_dict(a: Any, profile: Any) -> dict[str, Any] | None:
-    if a is None:
-        return None
-    if hasattr(a, "event_estimates") and hasattr(a, "parameters"):  # an AlignmentFit in memory
-        from fluxcal import __version__
-        from fluxcal.inflight.series import alignment_document
-
-        return alignment_document(a, profile.name, __version__)
-    return _as_dict(a, "alignment")
-
-
-def from_documents(ground: Mapping[str, Any], offsets: Mapping[str, Any], alignment: Mapping[str, Any] | None,
-                   profile: Any = "selene-lmag", alignment_source: str = "events",
-                   valid_from: int | str | None = None, valid_to: int | str | None = None,
-                   provenance: dict[str, Any] | None = None) -> Calibration:
-    """The model from the contract's RESULT/OFFSETS/ALIGNMENT contents (dicts), as ``fluxcal apply`` reads them."""
-    from fluxcal.calibration.model import NEVER, _time_ns
-    from fluxcal.pipeline.calibration import calibration_from_dicts, select_alignment
+    Raises
+    ------
+    InputError
+        A malformed document, a range number outside the instrument's, ``valid_to`` not after ``valid_from``,
+        two alignment events at the same time.
+    """
+    from fluxcal.calibration.documents import AlignmentDocument, GroundDocument, OffsetsDocument
 
     prof = _profile(profile)
-    adat = select_alignment(dict(alignment), alignment_source) if alignment is not None else None
-    vf = None if valid_from is None else _time_ns(valid_from, "--valid-from", None, NEVER[0])
-    vt = None if valid_to is None else _time_ns(valid_to, "--valid-to", None, NEVER[1])
-    cs = calibration_from_dicts(dict(ground), dict(offsets), adat, prof,
-                                sources={"ground": "in memory", "offsets": "in memory",
-                                         "alignment": None if alignment is None else "in memory",
-                                         "alignment_source": alignment_source},
-                                valid_from_ns=vf, valid_to_ns=vt, provenance=provenance)
-    return from_calibration_set(cs, _sensor_name(prof))
+    if sources is None:
+        sources = {"ground": "in memory", "offsets": "in memory",
+                   "alignment": None if alignment is None else "in memory", "alignment_source": alignment_source}
+    sources = dict(sources)
+    g = _document(GroundDocument, ground, str(sources.get("ground") or "RESULT.json"))
+    o = _document(OffsetsDocument, offsets, str(sources.get("offsets") or "OFFSETS.json"))
+    a = None if alignment is None else _document(AlignmentDocument, alignment,
+                                                 str(sources.get("alignment") or "ALIGNMENT.json"))
+    if a is not None:
+        a = a.select(alignment_source)
+    vf_arg = None if valid_from is None else _time_ns(valid_from, "--valid-from", None, NEVER[0])
+    vt_arg = None if valid_to is None else _time_ns(valid_to, "--valid-to", None, NEVER[1])
+    nr = max(prof.ranges) + 1 if prof.ranges else 4
+    g.check_ranges(nr)
+    sens = np.full((nr, 3), np.nan)
+    scov = np.zeros((nr, 3, 3))
+    for r, rg in g.ranges.items():
+        sens[r] = rg.sensitivity
+        scov[r] = rg.sensitivity_covariance
+    off = np.zeros((nr, 3))
+    osig = np.zeros((nr, 3))
+    tref = np.full(nr, np.nan)
+    oslope = np.zeros((nr, 3))
+    sslope = np.zeros((nr, 3))
+    for r, spec in prof.ranges.items():
+        off[r], osig[r] = spec.offset_nT, spec.offset_sigma_nT
+    osrc = str(sources.get("offsets") or o.source)
+    for r in o.ranges:
+        _range_key(r, osrc, nr)
+    for r, orng in o.ranges.items():
+        off[r] = orng.offset_nT
+        osig[r] = np.abs(orng.offset_sigma_nT)
+        tm = orng.temperature_model
+        if tm is not None:
+            tref[r] = tm.reference_C
+            oslope[r] = tm.offset_slope_nT_per_C
+            sslope[r] = tm.sensitivity_rel_slope_per_C
+    fallback = sorted(set(prof.ranges) - set(o.ranges))
+    vf = NEVER[0] if vf_arg is None else vf_arg
+    vt = NEVER[1] if vt_arg is None else vt_arg
+    if vf_arg is None and o.valid_from_ns is not None:
+        vf = o.valid_from_ns
+    if vt_arg is None and o.valid_to_ns is not None:
+        vt = o.valid_to_ns
+    if vt <= vf:
+        raise InputError(osrc, "keys 'valid_from'/'valid_to'", "valid_to later than valid_from",
+                         f"{o.raw.get('valid_from')!r} .. {o.raw.get('valid_to')!r}")
+    nominal = np.zeros(3) if prof.attitude_deg is None else np.radians(prof.attitude_deg)
+    stage: RotationStage | None = None
+    if a is None:
+        if prof.attitude_deg is not None:
+            stage = alignment_stage(nominal, np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1, np.int64),
+                                    np.array([NEVER[0]]), np.array([NEVER[1]]))
+    elif not a.is_series:
+        stage = alignment_stage(nominal, np.radians(a.deviation_deg)[None], np.abs(np.radians(a.sigma_deg))[None],
+                                np.zeros(1, np.int64), np.array([NEVER[0]]), np.array([NEVER[1]]))
+    else:
+        ev = a.series
+        t = np.array([e.time_ns for e in ev], np.int64)
+        order = np.argsort(t, kind="stable")
+        ts = t[order]
+        if np.any(np.diff(ts) <= 0):
+            raise InputError(str(sources.get("alignment") or a.source), "key 'series'", "events with distinct times",
+                             "two events at the same time")
+        restricted = any(e.valid_from_ns is not None or e.valid_to_ns is not None for e in ev)
+        stage = alignment_stage(
+            nominal, np.radians([e.deviation_deg for e in ev])[order],
+            np.abs(np.radians([e.sigma_deg for e in ev]))[order], ts,
+            np.array([NEVER[0] if e.valid_from_ns is None else e.valid_from_ns for e in ev], np.int64)[order],
+            np.array([NEVER[1] if e.valid_to_ns is None else e.valid_to_ns for e in ev], np.int64)[order],
+            restricted)
+    prov = {"instrument": prof.name, "sources": sources, "offset_fallback_ranges": fallback,
+            "offset_method": o.method or "sensor flips (ground)",
+            "ground_fluxcal_version": g.raw.get("fluxcal_version")}
+    prov.update(provenance or {})
+    noise = prof.raw.get("noise_level_nT", 0.0) if isinstance(prof.raw, dict) else 0.0
+    noise = float(noise) if isinstance(noise, (int, float)) and not isinstance(noise, bool) else 0.0
+    return from_parameters(prof.name, _sensor_name(prof), sens, scov, off, osig, tref, oslope, sslope,
+                           np.array(g.sensor_angles_rad, dtype=float), np.array(g.sensor_angles_cov, dtype=float),
+                           stage, int(vf), int(vt), prov, int(prof.adc_bits), noise)
+
+
+def load_calibration(ground: Any, offsets: Any, alignment: Any = None, instrument: Any = None,
+                     alignment_source: str = "events") -> Calibration:
+    """The calibration of ``fluxcal apply --ground --offsets [--alignment]``: each document read once,
+    checked by its own class, then built into the model.
+
+    Parameters
+    ----------
+    ground : path, dict or GroundDocument
+        RESULT.json of ``fluxcal ground fit`` (contract section 1).
+    offsets : path, dict or OffsetsDocument
+        OFFSETS.json of ``fluxcal offset fit`` or ``offset inflight`` (sections 2 and 6).
+    alignment : path, dict or AlignmentDocument, optional
+        ALIGNMENT.json of ``fluxcal inflight fit`` (section 4).  Without it: the nominal attitude.
+    instrument : str or path, optional
+        Profile name or file; default the ``instrument`` key of RESULT.json (an unknown one is refused),
+        ``selene-lmag`` for a RESULT.json that names none.
+    alignment_source : {"events", "trend", "joint"}
+        The per-event ``series`` (default), the smoothed ``trend`` at the same events, or the joint estimate.
+
+    Returns
+    -------
+    Calibration
+
+    Raises
+    ------
+    InputError
+        A missing or malformed key, a value outside the profile's physical bounds, a file of another instrument.
+    """
+    from fluxcal.calibration.documents import AlignmentDocument, GroundDocument, OffsetsDocument, check_instrument
+    from fluxcal.profile import load_profile
+
+    def name(x: Any, default: str) -> str:
+        if isinstance(x, (str, os.PathLike)):
+            return str(x)
+        return str(getattr(x, "source", default)) if not isinstance(x, Mapping) else default
+
+    g = _document(GroundDocument, ground, "RESULT.json")
+    if instrument is None:
+        inst = g.instrument
+        # a document that names an unknown instrument is refused (load_profile's one-line error), never
+        # replaced by another; one that names none (another tool's file) is read with the default profile
+        try:
+            profile = load_profile(inst if inst else "selene-lmag")
+        except InputError as exc:
+            raise InputError(name(ground, "RESULT.json"), "key 'instrument'", "the name of a known instrument profile",
+                             repr(inst), "pass --instrument NAME_OR_PROFILE.toml") from exc
+    else:
+        profile = load_profile(instrument)
+    o = _document(OffsetsDocument, offsets, "OFFSETS.json")
+    a = None if alignment is None else _document(AlignmentDocument, alignment, "ALIGNMENT.json")
+    for d, x, default in ((g, ground, "RESULT.json"), (o, offsets, "OFFSETS.json"), (a, alignment, "ALIGNMENT.json")):
+        if d is not None:
+            check_instrument(d, profile.name, name(x, default))
+    sources = {"ground": name(ground, "RESULT.json"), "offsets": name(offsets, "OFFSETS.json"),
+               "alignment": None if a is None else name(alignment, "ALIGNMENT.json"),
+               "alignment_source": alignment_source}
+    return from_documents(g, o, a, profile, alignment_source, sources=sources)
 
 
 def from_results(ground_result: Any, offsets_result: Any, alignment_result: Any = None,
                  profile: Any = "selene-lmag", alignment_source: str = "events",
                  sensitivity_models: Any = None, valid_from: int | str | None = None,
                  valid_to: int | str | None = None) -> Calibration:
-    """SELENE's chain from the fit objects in memory — no file written.
+    """SELENE's chain from the fit objects in memory — no file written or read.
 
     Parameters
     ----------
@@ -221,12 +403,29 @@ def from_results(ground_result: Any, offsets_result: Any, alignment_result: Any 
     Calibration
         The same numbers (and per-vector sigma) as ``fluxcal apply`` with the files these results write.
     """
+    from fluxcal import __version__
+    from fluxcal.calibration.documents import AlignmentDocument, GroundDocument, OffsetsDocument
+
     prof = _profile(profile)
-    g = _ground_dict(ground_result)
-    o = _offsets_dict(offsets_result, prof, sensitivity_models)
-    a = _alignment_dict(alignment_result, prof)
+    if hasattr(ground_result, "ranges") and hasattr(ground_result, "to_dict") and not isinstance(
+            ground_result, GroundDocument):
+        g: Any = GroundDocument.from_result(ground_result, "in memory")   # a GroundResult in memory
+    else:
+        g = _document(GroundDocument, ground_result, "in memory")
+    o: Any = offsets_result
+    if isinstance(o, Mapping) and o and all(isinstance(k, (int, np.integer)) for k in o):
+        # dict of RangeOffsets (fluxcal.offsets.campaign.fit_shield_campaign): the document `offset fit` writes
+        o = OffsetsDocument.from_results(dict(o), prof, SimpleNamespace(source="in memory"), sensitivity_models,
+                                         version=__version__, source="in memory")
+    else:
+        o = _document(OffsetsDocument, o, "in memory")
+    a: Any = alignment_result
+    if a is not None and hasattr(a, "event_estimates") and hasattr(a, "parameters"):  # an AlignmentFit in memory
+        a = AlignmentDocument.from_fit(a, prof.name, __version__, source="in memory")
+    elif a is not None:
+        a = _document(AlignmentDocument, a, "in memory")
     for d, kind in ((g, "ground"), (o, "offsets"), (a, "alignment")):
-        inst = None if d is None else d.get("instrument")
+        inst = None if d is None else d.instrument
         if isinstance(inst, str) and inst != prof.name:
             raise InputError(f"{kind} result", "instrument", f"results of {prof.name!r}", repr(inst))
     return from_documents(g, o, a, prof, alignment_source, valid_from, valid_to,

@@ -27,7 +27,7 @@ def _progress(args: argparse.Namespace) -> bool:
 
 
 def _sets(args: argparse.Namespace) -> list[Any]:
-    from fluxcal.pipeline.calibration import load_calibration
+    from fluxcal.calibration.selene import load_calibration
     from fluxcal.profile import load_profile
 
     if args.store:

@@ -14,8 +14,8 @@ __all__ = ["InputFile", "Provenance", "make_provenance", "sha256_of"]
 
 
 def sha256_of(path: str | os.PathLike[str]) -> str:
-    """SHA-256 of a file's bytes, hexadecimal (:func:`fluxcal.pipeline.calibration.file_sha256`)."""
-    from fluxcal.pipeline.calibration import file_sha256
+    """SHA-256 of a file's bytes, hexadecimal (:func:`fluxcal.io.limits.file_sha256`)."""
+    from fluxcal.io.limits import file_sha256
 
     return file_sha256(path)
 

@@ -8,6 +8,7 @@ or nested deeper than :data:`MAX_DEPTH` is refused before it can exhaust memory 
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import stat
@@ -16,7 +17,8 @@ from typing import Any
 
 from fluxcal.errors import InputError
 
-__all__ = ["MAX_DEPTH", "MAX_DOCUMENT_BYTES", "check_input_path", "load_json", "parse_json", "read_document"]
+__all__ = ["MAX_DEPTH", "MAX_DOCUMENT_BYTES", "check_input_path", "file_sha256", "load_json", "parse_json",
+           "read_document"]
 
 #: Largest JSON/TOML document read, bytes (the biggest the project writes is ~1 MB).
 MAX_DOCUMENT_BYTES = 64 * 1024 * 1024
@@ -133,3 +135,12 @@ def load_json(path: str | os.PathLike[str], what: str = "JSON file") -> Any:
     except UnicodeDecodeError:
         raise InputError(str(path), None, "UTF-8 JSON text", "undecodable bytes") from None
     return parse_json(text, str(path))
+
+
+def file_sha256(path: str | os.PathLike[str]) -> str:
+    """SHA-256 hex digest of a file's bytes, read in 1 MiB blocks (the provenance of inputs)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()

@@ -2,8 +2,8 @@
 
 Public API
 ----------
-load_calibration(ground, offsets, alignment=None, instrument=None) -> CalibrationSet
-  (sets: CalibrationSet or fluxcal.calibration.Calibration, e.g. Calibration.from_results(...) in memory)
+load_calibration(ground, offsets, alignment=None, instrument=None) -> fluxcal.calibration.Calibration
+  (sets: a list of Calibration, e.g. load_calibration(...) or Calibration.from_results(...) in memory)
 apply_file(l0, out, sets, chunk_size=..., with_sigma=True) -> RunSummary   (streaming, atomic)
 apply_directory(folder, out_dir, sets, out_format="cdf", scheduler=None, n_workers=None) -> list
 calibrate(t_ns, range_index, digits, temp, quality, sets) -> xarray.Dataset        (one chunk, in memory, every flag)
@@ -14,16 +14,14 @@ open_writer(path, meta) -> L1Writer                                          (.c
 quality: the bit mask (SATURATED, FILL, RANGE_SWITCH, ...)
 """
 
+from fluxcal.calibration.selene import load_calibration
 from fluxcal.pipeline import quality
-from fluxcal.pipeline.calibration import Alignment, CalibrationSet, load_calibration
 from fluxcal.pipeline.chain import calibrate, calibrate_arrays, correct_numpy, make_tables, to_dataset
 from fluxcal.pipeline.readers import L0Chunk, iter_l0
 from fluxcal.pipeline.run import RunSummary, apply_directory, apply_file, calibrate_l0, iter_calibrated
 from fluxcal.pipeline.writers import open_writer
 
 __all__ = [
-    "Alignment",
-    "CalibrationSet",
     "L0Chunk",
     "RunSummary",
     "apply_directory",

@@ -1,8 +1,7 @@
 """The correction chain: raw counts to calibrated field, expressed through the calibration model.
 
-Every calibration (a :class:`fluxcal.calibration.model.Calibration`, or a SELENE
-:class:`~fluxcal.pipeline.calibration.CalibrationSet`, converted by
-:func:`fluxcal.calibration.selene.from_calibration_set`) is applied with the model's math, per sample
+Every calibration (a :class:`fluxcal.calibration.model.Calibration`, e.g. SELENE's from
+:func:`fluxcal.calibration.selene.load_calibration`) is applied with the model's math, per sample
 ``i`` of range ``r`` with the calibration ``s`` valid at its time and temperature ``T``::
 
     c'   = c · rescale_i
@@ -42,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from fluxcal.calibration.model import Calibration, SensorCalibration
+from fluxcal.errors import InputError
 from fluxcal.pipeline.quality import (
     BITS,
     NAN_MASK,
@@ -51,7 +51,7 @@ from fluxcal.pipeline.quality import (
     range_switch_flags,
 )
 
-__all__ = ["PARALLEL_MIN", "Tables", "as_calibrations", "calibrate", "calibrate_arrays", "correct_kernel",
+__all__ = ["PARALLEL_MIN", "Tables", "calibrate", "calibrate_arrays", "correct_kernel",
            "correct_numpy", "dataset_chunk", "euler_kernel", "make_tables", "select_sets", "slerp_kernel",
            "to_dataset"]
 
@@ -60,8 +60,8 @@ _KIND = {"matrix": 0, "euler-eq12": 1, "euler-eq12-transposed": 2}
 
 
 # --------------------------------------------------------------------------- calibrations -> tables
-def as_calibrations(sets: Sequence[Any]) -> list[Calibration]:
-    """Calibrations of the model from a list of :class:`Calibration` or SELENE ``CalibrationSet``."""
+def _calibrations(sets: Sequence[Calibration | SensorCalibration]) -> list[Calibration]:
+    """The calibrations of ``sets`` (a bare :class:`SensorCalibration` is wrapped; anything else refused)."""
     out = []
     for s in sets:
         if isinstance(s, Calibration):
@@ -69,12 +69,9 @@ def as_calibrations(sets: Sequence[Any]) -> list[Calibration]:
         elif isinstance(s, SensorCalibration):
             out.append(Calibration("unknown", {s.name: s}))
         else:
-            from fluxcal.calibration.selene import from_calibration_set
-
-            out.append(from_calibration_set(s))
+            raise InputError("calibration", None, "a fluxcal.calibration.Calibration (e.g. from load_calibration)",
+                             type(s).__name__)
     if not out:
-        from fluxcal.errors import InputError
-
         raise InputError("calibration", None, "at least one calibration", "none")
     return out
 
@@ -154,10 +151,10 @@ class Tables:
 
 
 def make_tables(sets: Sequence[Any], sensor: str | None = None) -> Tables:
-    """Stack calibrations (model or ``CalibrationSet``) into kernel tables for sensor ``sensor``."""
+    """Stack calibrations (:class:`Calibration`, in increasing priority) into kernel tables for sensor ``sensor``."""
     from fluxcal.calibration.model import _quat_from_matrix
 
-    cals = as_calibrations(sets)
+    cals = _calibrations(sets)
     sens = tuple(c.sensor(sensor) for c in cals)
     ns = len(sens)
     nr = max(s.n_ranges for s in sens)
@@ -651,7 +648,7 @@ def calibrate(t_ns: np.ndarray, range_index: np.ndarray, digits: np.ndarray, tem
     temp : ndarray, shape (N,), °C, or None
     quality : ndarray, shape (N,), uint16, optional
         Flags known beforehand (OR-ed with the flags set here).
-    sets : list of Calibration or CalibrationSet
+    sets : list of Calibration
         In increasing priority (the last covering one wins).
     rescale : ndarray, shape (N,), optional
         Per-sample count factor (e.g. a compression width), default 1.

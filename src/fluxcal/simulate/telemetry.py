@@ -17,22 +17,179 @@ pipeline's output can be compared with the truth.
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from fluxcal import __version__
+from fluxcal.calibration.model import NEVER, Calibration
 from fluxcal.errors import InputError
-from fluxcal.pipeline.calibration import NEVER, Alignment, CalibrationSet
+from fluxcal.geometry import c_epsilon, rotation_angles_batch, rotation_matrices
 from fluxcal.profile import AXES, SENSOR_ANGLE_KEYS, load_profile
 from fluxcal.simulate._truth import c_epsilon_truth, rotation_truth
 
-__all__ = ["TelemetrySim", "calibration_dicts", "digits_from_field", "iter_telemetry", "simulate_telemetry",
-           "true_calibration", "write_calibration_files", "write_l0_cdf", "write_l0_csv", "write_l0_stream"]
+__all__ = ["NEVER", "Alignment", "TelemetrySim", "TelemetryTruth", "calibration_dicts", "digits_from_field",
+           "iter_telemetry", "simulate_telemetry", "true_calibration", "write_calibration_files", "write_l0_cdf",
+           "write_l0_csv", "write_l0_stream"]
+
+
+# --------------------------------------------------------------------------- the truth
+@dataclass(frozen=True)
+class Alignment:
+    """The true attitude: the profile's nominal Euler angles plus deviations, maybe a time series.
+
+    ``R(t) = R(α₀ + Δα(t), β₀ + Δβ(t), γ₀ + Δγ(t))`` of eq. (12) maps the spacecraft frame into the
+    sensor-mirror frame (``b_mirror = R b_sc``); between keys the rotations are slerped (SciPy's
+    :class:`~scipy.spatial.transform.Slerp`, independent of the pipeline's own slerp); before the first
+    and after the last key the nearest key holds.
+
+    Attributes
+    ----------
+    nominal_rad : ndarray, shape (3,), rad
+        The profile's nominal (α₀, β₀, γ₀).
+    times_ns : ndarray, shape (K,), int64 ns since 1970
+        Key times (K = 1: one alignment, its time unused).
+    deviation_rad, sigma_rad : ndarray, shape (K, 3), rad
+    valid_from_ns, valid_to_ns : ndarray, shape (K,), int64
+        Validity of each key (open bounds: :data:`NEVER`).
+    restricted : bool
+        Whether the keys' validity is enforced (samples outside every interval are flagged).
+    """
+
+    nominal_rad: np.ndarray
+    times_ns: np.ndarray
+    deviation_rad: np.ndarray
+    sigma_rad: np.ndarray
+    valid_from_ns: np.ndarray
+    valid_to_ns: np.ndarray
+    restricted: bool = False
+
+    @classmethod
+    def nominal(cls, nominal_rad: np.ndarray) -> Alignment:
+        """The nominal attitude alone, with zero deviation and sigma."""
+        return cls(np.asarray(nominal_rad, float), np.zeros(1, np.int64), np.zeros((1, 3)), np.zeros((1, 3)),
+                   np.array([NEVER[0]]), np.array([NEVER[1]]), False)
+
+    @property
+    def is_constant(self) -> bool:
+        return self.times_ns.size == 1
+
+    def angles_at(self, t_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Total Euler angles (nominal + deviation, rad, shape (N, 3)) of the slerped rotation at ``t_ns``
+        and the deviation sigmas (rad, (N, 3), linear in time between keys)."""
+        t = np.asarray(t_ns, dtype=np.int64)
+        total = self.nominal_rad[None, :] + self.deviation_rad
+        if self.is_constant:
+            return np.broadcast_to(total[0], (t.size, 3)).copy(), np.broadcast_to(self.sigma_rad[0], (t.size, 3)).copy()
+        from scipy.spatial.transform import Rotation, Slerp
+
+        rots = Rotation.from_matrix(rotation_matrices(total))
+        t0 = self.times_ns[0]
+        key = (self.times_ns - t0).astype(np.float64)
+        tq = np.clip((t - t0).astype(np.float64), key[0], key[-1])
+        mats = Slerp(key, rots)(tq).as_matrix()
+        angles = rotation_angles_batch(mats)
+        sig = np.stack([np.interp(tq, key, self.sigma_rad[:, k]) for k in range(3)], axis=-1)
+        return angles, sig
+
+
+@dataclass(frozen=True)
+class TelemetryTruth:
+    """The physical parameters a simulation was made with, and (:attr:`model`) their calibration.
+
+    The simulators' forward model (:func:`digits_from_field`) uses the parameters with its own
+    constructions of R and Cε (:mod:`fluxcal.simulate._truth`); the pipeline gets :attr:`model`, the
+    :class:`~fluxcal.calibration.model.Calibration` the same numbers give
+    (:func:`fluxcal.calibration.selene.from_parameters`), or the contract's files
+    (:func:`write_calibration_files`).
+
+    Attributes
+    ----------
+    instrument : str
+    sensitivity : ndarray, shape (R, 3), nT/digit
+        ``A`` per range (NaN: a range without a calibration).
+    sensitivity_cov : ndarray, shape (R, 3, 3), (nT/digit)²
+    offset, offset_sigma : ndarray, shape (R, 3), nT
+        Zero offsets ``B_offset`` (sensor axes, subtracted: ``A M − B_offset``) at the reference temperature.
+    temperature_reference_C : ndarray, shape (R,), °C
+        NaN: no temperature model.
+    offset_slope : ndarray, shape (R, 3), nT/°C
+    sensitivity_rel_slope : ndarray, shape (R, 3), 1/°C
+    sensor_angles_rad : ndarray, shape (6,), rad
+        (φx, φy, φz, θx, θy, θz) of Cε (eq. 3).
+    sensor_angles_cov : ndarray, shape (6, 6), rad²
+    alignment : Alignment
+    valid_from_ns, valid_to_ns : int
+        Validity (int64 ns since 1970; open: :data:`NEVER`).
+    provenance : dict
+    adc_bits : int
+    noise_level_nT : float
+    has_rotation : bool
+        False: no spacecraft frame (the model has no rotation stage).
+    sensor : str
+        Sensor name (empty: the profile's).
+    """
+
+    instrument: str
+    sensitivity: np.ndarray
+    sensitivity_cov: np.ndarray
+    offset: np.ndarray
+    offset_sigma: np.ndarray
+    temperature_reference_C: np.ndarray
+    offset_slope: np.ndarray
+    sensitivity_rel_slope: np.ndarray
+    sensor_angles_rad: np.ndarray
+    sensor_angles_cov: np.ndarray
+    alignment: Alignment
+    valid_from_ns: int = NEVER[0]
+    valid_to_ns: int = NEVER[1]
+    provenance: dict[str, Any] = field(default_factory=dict)
+    adc_bits: int = 16
+    noise_level_nT: float = 0.0
+    has_rotation: bool = True
+    sensor: str = ""
+
+    @property
+    def n_ranges(self) -> int:
+        return int(self.sensitivity.shape[0])
+
+    @property
+    def c_eps(self) -> np.ndarray:
+        """Cε of eq. (3) by :func:`fluxcal.geometry.c_epsilon` (the pipeline's construction), shape (3, 3)."""
+        a = self.sensor_angles_rad
+        return c_epsilon(a[:3], a[3:])
+
+    def covers(self, t_ns: np.ndarray) -> np.ndarray:
+        """Whether each time lies in ``[valid_from, valid_to)``."""
+        t = np.asarray(t_ns, np.int64)
+        return (t >= self.valid_from_ns) & (t < self.valid_to_ns)
+
+    @functools.cached_property
+    def model(self) -> Calibration:
+        """The truth as the calibration model (what the pipeline should apply to reproduce the true field)."""
+        from fluxcal.calibration.selene import _sensor_name, alignment_stage, from_parameters
+
+        sensor = self.sensor
+        if not sensor:
+            try:
+                sensor = _sensor_name(load_profile(self.instrument))
+            except InputError:
+                sensor = self.instrument
+        al = self.alignment
+        stage = None
+        if self.has_rotation:
+            stage = alignment_stage(al.nominal_rad, al.deviation_rad, al.sigma_rad, al.times_ns, al.valid_from_ns,
+                                    al.valid_to_ns, al.restricted)
+        return from_parameters(self.instrument, sensor, self.sensitivity, self.sensitivity_cov, self.offset,
+                               self.offset_sigma, self.temperature_reference_C, self.offset_slope,
+                               self.sensitivity_rel_slope, self.sensor_angles_rad, self.sensor_angles_cov, stage,
+                               int(self.valid_from_ns), int(self.valid_to_ns), self.provenance, self.adc_bits,
+                               self.noise_level_nT)
 
 
 @dataclass(frozen=True)
@@ -44,7 +201,7 @@ class TelemetrySim:
     time_ns : (N,) int64 UTC ns; range : (N,) int64; digits : (N, 3) int64; temperature_C : (N,)
     b_sc : (N, 3) nT, true spacecraft-frame field; b_mirror : (N, 3) nT, true sensor-mirror field
     saturated : (N,) bool, samples with a component clipped at the ADC limits
-    calibration : CalibrationSet, the truth used
+    calibration : TelemetryTruth, the truth used
     """
 
     time_ns: np.ndarray
@@ -54,11 +211,11 @@ class TelemetrySim:
     b_sc: np.ndarray
     b_mirror: np.ndarray
     saturated: np.ndarray
-    calibration: CalibrationSet
+    calibration: TelemetryTruth
 
 
 def true_calibration(instrument: str = "selene-lmag", alignment_deg: tuple[float, float, float] = (0.05, -0.08, 0.12),
-                     temperature_model: bool = True, rng: np.random.Generator | None = None) -> CalibrationSet:
+                     temperature_model: bool = True, rng: np.random.Generator | None = None) -> TelemetryTruth:
     """A calibration truth from the profile (Tables 3, 6, 7), a small alignment deviation and
     a temperature model (offset slope 0.01 nT/°C, relative sensitivity slope 2e-5 /°C, about the
     profile's sensitivity reference temperature, else its ground-calibration temperature)."""
@@ -80,11 +237,11 @@ def true_calibration(instrument: str = "selene-lmag", alignment_deg: tuple[float
                    np.radians([[0.069, 0.18, 0.10]]), np.array([NEVER[0]]), np.array([NEVER[1]]), False)
     acov = np.diag(np.radians(np.full(6, 0.01)) ** 2)
     scov = np.stack([np.diag(s ** 2) for s in ssig])
-    return CalibrationSet(prof.name, sens, scov, off, osig, tref, oslope, sslope, ang, acov, al,
+    return TelemetryTruth(prof.name, sens, scov, off, osig, tref, oslope, sslope, ang, acov, al,
                           provenance={"label": "simulated truth"})
 
 
-def digits_from_field(b_sc: np.ndarray, range_index: np.ndarray, temp: np.ndarray, cal: CalibrationSet,
+def digits_from_field(b_sc: np.ndarray, range_index: np.ndarray, temp: np.ndarray, cal: TelemetryTruth,
                       t_ns: np.ndarray | None = None, digit_min: int | None = None,
                       digit_max: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Forward model: true spacecraft-frame field -> (digits (N, 3) int64, saturated (N,) bool).
@@ -123,7 +280,7 @@ def _autorange(u_abs_max_digits: np.ndarray, limit: float) -> np.ndarray:
 
 
 def simulate_telemetry(n: int = 4096, seed: int = 0, rate_Hz: float | None = None, start: str = "2008-01-01T00:00:00",
-                       cal: CalibrationSet | None = None, noise_nT: float = 0.0, saturation_spikes: int = 3,
+                       cal: TelemetryTruth | None = None, noise_nT: float = 0.0, saturation_spikes: int = 3,
                        instrument: str = "selene-lmag") -> TelemetrySim:
     """Simulate L0 telemetry whose field sweeps 5 nT -> 50000 nT -> 5 nT (log-scale) so that all
     four ranges are used, with range switches, a one-sample range-selection lag (saturation
@@ -291,7 +448,7 @@ def _l0_cdf_header(cdf: Any, p: Path, tmin: int, tmax: int, data: dict[str, Any]
                       d.get("temperature_C"))
 
 
-def calibration_dicts(cal: CalibrationSet, instrument: str | None = None) -> dict[str, dict[str, Any]]:
+def calibration_dicts(cal: TelemetryTruth, instrument: str | None = None) -> dict[str, dict[str, Any]]:
     """The contract's RESULT.json, OFFSETS.json and ALIGNMENT.json contents for a calibration."""
     from fluxcal.geometry import c_delta, coil_interaxis_angles, sensor_interaxis_angles
     from fluxcal.profile import COIL_ANGLE_KEYS
@@ -341,7 +498,7 @@ def calibration_dicts(cal: CalibrationSet, instrument: str | None = None) -> dic
     return {"ground": ground, "offsets": offsets, "alignment": alignment}
 
 
-def write_calibration_files(folder: str | os.PathLike[str], cal: CalibrationSet,
+def write_calibration_files(folder: str | os.PathLike[str], cal: TelemetryTruth,
                             instrument: str | None = None) -> dict[str, Path]:
     """Write RESULT.json, OFFSETS.json and ALIGNMENT.json of ``cal`` into ``folder`` (validated documents)."""
     from fluxcal.calibration.documents import DOCUMENTS
@@ -357,7 +514,7 @@ def write_calibration_files(folder: str | os.PathLike[str], cal: CalibrationSet,
 
 # --------------------------------------------------------------------------- streaming (bounded memory)
 def iter_telemetry(n: int = 4096, seed: int = 0, rate_Hz: float | None = None, start: str = "2008-01-01T00:00:00",
-                   cal: CalibrationSet | None = None, noise_nT: float = 0.0, saturation_spikes: int = 3,
+                   cal: TelemetryTruth | None = None, noise_nT: float = 0.0, saturation_spikes: int = 3,
                    instrument: str = "selene-lmag", block: int = 1 << 18) -> Iterator[TelemetrySim]:
     """:func:`simulate_telemetry` in consecutive blocks of at most ``block`` samples (bounded memory).
 

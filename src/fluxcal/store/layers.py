@@ -16,9 +16,9 @@ The rule, per sample and per kind (offsets: per range): **the newest set (highes
 whose validity covers the sample and that holds the kind applies**.  The time axis is cut at
 every finite validity bound of every set; in each segment the choice is constant, and adjacent
 segments with the same choice are joined.  Each segment becomes one calibration the pipeline
-already understands (a :class:`~fluxcal.pipeline.calibration.CalibrationSet`, or a model
-:class:`~fluxcal.calibration.model.Calibration` where a scalar calibration or a general
-calibration is involved) with the segment as its validity, so the pipeline's own set selection
+applies (a model :class:`~fluxcal.calibration.model.Calibration`, built by
+:func:`fluxcal.calibration.selene.from_documents` from the segment's documents, or the general
+calibration itself) with the segment as its validity, so the pipeline's own set selection
 (``set_index`` in the L1 = the segment) gives the layered result.
 
 * A range absent from every offsets set valid there gets the profile's nominal offsets (a
@@ -146,7 +146,7 @@ class Layering:
     segments : list of Segment
         The calibrated segments, in time order (their index is the L1 ``set_index``).
     calibrations : list
-        One calibration per segment (``CalibrationSet`` or model ``Calibration``), validity = the segment.
+        One model :class:`~fluxcal.calibration.model.Calibration` per segment, validity = the segment.
     warnings : list of str
         Hidden kinds and fallbacks, one line each.
     labels : dict
@@ -351,7 +351,7 @@ def build_layers(layers: Sequence[Layer], profile: Any, alignment_source: str = 
         No set holds a ground or general calibration anywhere, or a partial set on top of a
         general calibration.
     """
-    from fluxcal.pipeline.calibration import calibration_from_dicts, select_alignment
+    from fluxcal.calibration.selene import from_documents
 
     layers = sorted(layers, key=lambda L: L.id)
     labels = {L.id: L.label for L in layers}
@@ -412,24 +412,21 @@ def build_layers(layers: Sequence[Layer], profile: Any, alignment_source: str = 
                 odat["ranges"][str(r)] = next(v for k, v in src.items() if int(k) == r)
             else:
                 odat["ranges"][str(r)] = _nominal_offsets(profile, r)
-        adat = None
-        if s.alignment is not None:
-            adat = select_alignment(by_id[s.alignment].docs["alignment"], alignment_source,
-                                    f"{store}#{s.alignment}/alignment")
         sources = {"ground": f"{store}#{s.ground}/ground",
                    "offsets": ", ".join(f"{store}#{sid}/offsets" for sid in sorted({v for _, v in s.offsets}))
                    or "profile defaults",
                    "alignment": None if s.alignment is None else f"{store}#{s.alignment}/alignment"}
-        cs = calibration_from_dicts(by_id[s.ground].docs["ground"], odat, adat, profile, sources,
-                                    int(s.valid_from_ns), int(s.valid_to_ns), prov)
-        cs = dataclasses.replace(cs, provenance={**cs.provenance, "offset_fallback_ranges": list(s.fallback_ranges)})
+        adat = None if s.alignment is None else by_id[s.alignment].docs["alignment"]
+        cal = from_documents(by_id[s.ground].docs["ground"], odat, adat, profile, alignment_source,
+                             int(s.valid_from_ns), int(s.valid_to_ns), prov, sources)
+        cal = dataclasses.replace(cal, provenance={**cal.provenance,
+                                                   "offset_fallback_ranges": list(s.fallback_ranges)})
         if s.scalar is not None:
             from fluxcal.calibration.documents import ScalarDocument
-            from fluxcal.calibration.selene import from_calibration_set
 
             sd = ScalarDocument.from_dict(by_id[s.scalar].docs["scalar"], f"{store}#{s.scalar}/scalar")
-            cal = apply_scalar_to_calibration(from_calibration_set(cs), sd.parameters, sd.sigma)
-            cs = dataclasses.replace(cal, provenance={**cal.provenance, "sources": {
+            cal = apply_scalar_to_calibration(cal, sd.parameters, sd.sigma)
+            cal = dataclasses.replace(cal, provenance={**cal.provenance, "sources": {
                 **sources, "scalar": f"{store}#{s.scalar}/scalar"}})
-        cals.append(cs)
+        cals.append(cal)
     return Layering(raw, cals, warnings, labels)

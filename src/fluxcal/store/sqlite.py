@@ -41,9 +41,10 @@ from typing import Any
 
 from fluxcal import __version__
 from fluxcal.calibration.documents import DOCUMENTS, check_instrument, parse_json_text, parse_time
+from fluxcal.calibration.model import NEVER
+from fluxcal.calibration.selene import from_documents
 from fluxcal.errors import InputError
 from fluxcal.io import write_text
-from fluxcal.pipeline.calibration import NEVER, calibration_from_dicts
 from fluxcal.profile import load_profile
 
 __all__ = ["CalibrationStore", "StoredSet"]
@@ -319,9 +320,8 @@ class CalibrationStore:
             raise InputError("--valid-to", None, "a time later than --valid-from", f"{vf} .. {vt}")
         if "ground" in dicts:  # the documents of this set together build a calibration
             offs = od if od.get("ranges") else {"ranges": {str(r): _nominal(profile, r) for r in profile.ranges}}
-            calibration_from_dicts(dicts["ground"], {k: v for k, v in offs.items() if k not in ("valid_from",
-                                                                                                 "valid_to")},
-                                   dicts.get("alignment"), profile, {k: str(v) for k, v in paths.items()})
+            from_documents(dicts["ground"], {k: v for k, v in offs.items() if k not in ("valid_from", "valid_to")},
+                           dicts.get("alignment"), profile, sources={k: str(v) for k, v in paths.items()})
         if set(docs) >= {"ground", "offsets"}:
             meth = method or od.get("method") or "ground sensor flips + ground alignment"
             if "alignment" in docs:
@@ -432,8 +432,8 @@ class CalibrationStore:
     def calibration_set(self, set_id: int) -> Any:
         """A stored set alone, as the pipeline applies it.
 
-        A set with ground and offsets (no scalar calibration): a :class:`CalibrationSet` with the
-        stored validity and provenance (as before layering existed).  Any other set: its layering
+        A set with ground and offsets (no scalar calibration): a :class:`~fluxcal.calibration.model.Calibration`
+        with the stored validity and provenance (as before layering existed).  Any other set: its layering
         alone (:func:`fluxcal.store.layers.build_layers`), which must give one segment (a set
         without a ground or general calibration is refused).
         """
@@ -443,9 +443,9 @@ class CalibrationStore:
         if {"ground", "offsets"} <= set(docs) and "scalar" not in docs:
             prov = {"label": f"{s.name} v{s.version} (store id {s.id})", "store": str(self.path), "store_id": s.id,
                     "method": s.method, "sha256": s.sha256, "created": s.created}
-            return calibration_from_dicts(docs["ground"], docs["offsets"], docs.get("alignment"),
-                                          load_profile(s.instrument), {k: f"{self.path}#{s.id}/{k}" for k in docs},
-                                          lay.valid_from_ns, lay.valid_to_ns, prov)
+            return from_documents(docs["ground"], docs["offsets"], docs.get("alignment"), load_profile(s.instrument),
+                                  "events", lay.valid_from_ns, lay.valid_to_ns, prov,
+                                  {k: f"{self.path}#{s.id}/{k}" for k in docs})
         from fluxcal.store.layers import build_layers
 
         return build_layers([lay], load_profile(s.instrument), store=str(self.path)).calibrations[0]
