@@ -70,6 +70,7 @@ __all__ = [
     "INCLINATION_TABLE",
     "ReducedReading",
     "compare_with_stored",
+    "field_at",
     "reduce_reading",
     "reduce_readings",
 ]
@@ -465,3 +466,25 @@ def compare_with_stored(reduced: Sequence[ReducedReading]) -> list[dict[str, obj
                          "median_sigma": float(np.median(sig)) if sig else None,
                          "max_sigma": max(sig) if sig else None})
     return rows
+
+
+def field_at(rr: ReducedReading, h: float, e: float, z: float) -> dict[str, float]:
+    """The absolute field at variometer ordinates ``h, e, z`` (nT) from the baselines of ``rr``.
+
+    With the contract's baselines (absolute - ordinate): H = h + H_b, D = D_b + atan2(e, h + H_b),
+    Z = z + Z_b; at the reading's own mean ordinates this gives back its absolutes.  It carries a
+    reading's absolutes to another time (e.g. MagPy reports them at the first position's time).
+
+    Returns
+    -------
+    dict
+        ``D``, ``I`` (degrees; D east of north, I positive down), ``H``, ``Z``, ``F`` (nT).
+    """
+    hb, zb, db = (rr.element(k).baseline for k in ("H", "Z", "D"))
+    if hb is None or zb is None or db is None:
+        raise ValueError("a blank reading has no baselines")
+    horizontal = h + hb
+    vertical = z + zb
+    return {"D": _wrap180(db + math.degrees(math.atan2(e, h + hb))),
+            "I": math.degrees(math.atan2(vertical, horizontal)), "H": horizontal, "Z": vertical,
+            "F": math.hypot(horizontal, vertical)}

@@ -222,14 +222,10 @@ def read_ibfv(path: str | os.PathLike[str]) -> dict[str, object]:
     InputError
         A header or line that does not follow the format.
     """
-    from fluxcal.io.limits import read_document
+    from fluxcal.observatory.readings import read_text_lines
 
     src = str(path)
-    try:
-        text = read_document(path, "IBFV baseline file").decode("ascii")
-    except UnicodeDecodeError:
-        raise InputError(src, None, "an ASCII IBFV 2.00 file", "non-ASCII bytes") from None
-    lines = text.splitlines()
+    lines = read_text_lines(path, "an IBFV 2.00 baseline file", "ascii")
     if not lines:
         raise InputError(src, None, "an IBFV 2.00 header line", "an empty file")
     head = lines[0].split()

@@ -32,6 +32,7 @@ import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
+from pathlib import Path
 from typing import Any
 
 from fluxcal.errors import InputError
@@ -45,6 +46,7 @@ __all__ = [
     "Measurement",
     "Reading",
     "parse_readings",
+    "read_magpy_di",
     "read_readings",
     "reading_to_dict",
 ]
@@ -401,3 +403,157 @@ def reading_to_dict(r: Reading, absolutes: Sequence[Absolute] | None = None,
     if extra:
         out.update(extra)
     return out
+
+
+# ------------------------------------------------------------------------------------ MagPy's DI text
+
+
+def read_text_lines(path: str | os.PathLike[str], what: str, encoding: str) -> list[str]:
+    """The lines of a small text file read with the bounded reader (:mod:`fluxcal.io.limits`).
+
+    Raises
+    ------
+    InputError
+        Missing, not a regular file, too large, or not decodable as ``encoding``.
+    """
+    from fluxcal.io.limits import read_document
+
+    try:
+        return read_document(path, what).decode(encoding).splitlines()
+    except UnicodeDecodeError:
+        raise InputError(str(path), None, f"{what} in {encoding.upper()}", "undecodable bytes") from None
+
+
+#: MagPy DI text (``# MagPy Absolutes``): the 16 position lines, two per position, in the order of MagPy's
+#: sheet, as the measurement types of this module.  The order and faces follow from the geometry of
+#: MagPy's own example (the circle readings against the mark): positions 1-4 point magnetic east, west,
+#: east, west with the vertical circle at 90 (sensor down) then 270 (up); positions 5-8 are, by their
+#: vertical-circle readings, NorthUp, SouthDown, NorthDown, SouthUp.  With this mapping MagPy's residual
+#: signs (its default ``residualsign=1``) are USGS's: + for east in declination, the table of
+#: :mod:`fluxcal.observatory.absolutes` in inclination.
+MAGPY_POSITIONS = ("EastDown", "WestDown", "EastUp", "WestUp", "NorthUp", "SouthDown", "NorthDown", "SouthUp")
+#: MagPy's mark line: eight readings, two each of mark up, down, up, down (First, First, Second, Second).
+MAGPY_MARKS = ("FirstMarkUp", "FirstMarkUp", "FirstMarkDown", "FirstMarkDown",
+               "SecondMarkUp", "SecondMarkUp", "SecondMarkDown", "SecondMarkDown")
+
+
+def read_magpy_di(path: str | os.PathLike[str], variometer: Any, pier_correction: float = 0.0) -> Reading:
+    """Read one MagPy DI text file (``# MagPy Absolutes``) with the variometer ordinates at each position.
+
+    Parameters
+    ----------
+    path : path-like
+        The DI file: ``# Abs-...`` header lines (``Abs-AzimuthMark`` degrees, ``Abs-TheoUnit`` deg or
+        gon), ``Miren:`` with eight mark readings, ``Positions:`` with 16 lines
+        ``YYYY-MM-DD_HH:MM:SS horizontal vertical residual`` (two per position, MagPy's order) and an
+        optional 17th, the scale-value reading (SouthUp tilted off its null).
+    variometer : fluxcal.io.geomag.GeomagSeries
+        HEZ variometer with F (e.g. an IAGA-2002 second file): the ordinates are the samples at each
+        position's time (the nearest sample within half the sampling interval).
+    pier_correction : float, nT
+        Added to the variometer file's F (MagPy's ``deltaF``; 0 by default, as MagPy's).
+
+    Returns
+    -------
+    Reading
+        The NorthDownScale pair (the last SouthUp line and the scale line) is added when the file has it.
+
+    Raises
+    ------
+    InputError
+        A malformed line, a wrong number of readings, an angle unit other than deg/gon, a position
+        time the variometer does not cover, a variometer without H, E, Z and F.
+    """
+    import numpy as np
+
+    src = str(path)
+    lines = read_text_lines(path, "MagPy DI text file", "utf-8")
+    if not lines or not lines[0].startswith("# MagPy Absolutes"):
+        raise InputError(src, "line 1", "'# MagPy Absolutes'", lines[0] if lines else "an empty file")
+    head: dict[str, str] = {}
+    section, marks, positions = "", [], []
+    for no, line in enumerate(lines, start=1):
+        if line.startswith("#"):
+            key, sep, value = line[1:].partition(":")
+            if sep:
+                head[key.strip()] = value.strip()
+            continue
+        if line.strip().endswith(":") and " " not in line.strip():
+            section = line.strip()[:-1]
+            continue
+        if not line.strip():
+            continue
+        tok = line.split()
+        if section == "Miren":
+            try:
+                marks.extend((no, float(t)) for t in tok)
+            except ValueError:
+                raise InputError(src, f"line {no}", "mark readings (numbers)", line) from None
+        elif section == "Positions":
+            if len(tok) < 4:
+                raise InputError(src, f"line {no}", "'YYYY-MM-DD_HH:MM:SS horizontal vertical residual'", line)
+            t = parse_time(tok[0].replace("_", "T", 1), src, f"line {no}")
+            try:
+                hc, vc, res = float(tok[1]), float(tok[2]), float(tok[3])
+            except ValueError:
+                raise InputError(src, f"line {no}", "numbers for the horizontal, vertical and residual readings",
+                                 line) from None
+            positions.append((no, t, hc, vc, res))
+    unit = head.get("Abs-TheoUnit", "deg").lower()
+    if unit not in ("deg", "gon"):
+        raise InputError(src, "Abs-TheoUnit", "deg or gon", unit)
+    factor = 0.9 if unit == "gon" else 1.0
+    if len(marks) != 8:
+        raise InputError(src, "Miren", "eight mark readings", f"{len(marks)}")
+    if len(positions) not in (16, 17):
+        raise InputError(src, "Positions", "16 position lines (17 with the scale-value reading)", f"{len(positions)}")
+    try:
+        azimuth = float(head.get("Abs-AzimuthMark", "")) * factor
+    except ValueError:
+        raise InputError(src, "Abs-AzimuthMark", "the mark azimuth in degrees", head.get("Abs-AzimuthMark")) from None
+    need = [e for e in ("H", "E", "Z", "F") if e not in variometer.elements]
+    if need:
+        raise InputError(variometer.source or "variometer", None, "an HEZ variometer series with F",
+                         "no " + ", ".join(need))
+    vt = variometer.time.astype("datetime64[ns]").astype(np.int64)
+    half = 0.5e9 * (variometer.interval_s or 1.0)
+
+    def ordinates(no: int, t: datetime) -> dict[str, float]:
+        ns = int((t.replace(tzinfo=None) - datetime(1970, 1, 1)).total_seconds() * 1e9)
+        i = int(np.clip(np.searchsorted(vt, ns), 1, vt.size - 1)) if vt.size > 1 else 0
+        j = i if vt.size == 1 or abs(vt[i] - ns) <= abs(vt[i - 1] - ns) else i - 1
+        if abs(vt[j] - ns) > half:
+            raise InputError(src, f"line {no}", f"a time the variometer {variometer.source or ''} covers".strip(),
+                             t.strftime("%Y-%m-%dT%H:%M:%SZ"))
+        vals = {k: float(variometer.elements[k][j]) for k in ("H", "E", "Z", "F")}
+        bad = [k for k, v in vals.items() if not math.isfinite(v)]
+        if bad:
+            raise InputError(variometer.source or "variometer", t.strftime("%Y-%m-%dT%H:%M:%SZ"),
+                             "variometer samples at the DI position", "missing " + ", ".join(bad))
+        return {"h": vals["H"], "e": vals["E"], "z": vals["Z"], "f": vals["F"]}
+
+    def angle(no: int, v: float, what: str) -> float:
+        a = v * factor
+        if not 0.0 <= a <= 360.0:
+            raise InputError(src, f"line {no}", f"a {what} circle reading within [0, 360] degrees", v)
+        return a
+
+    ms: list[Measurement] = [Measurement(mt, angle(no, v, "mark")) for mt, (no, v) in zip(MAGPY_MARKS, marks,
+                                                                                          strict=True)]
+    for k, (no, t, hc, vc, res) in enumerate(positions[:16]):
+        mtype = MAGPY_POSITIONS[k // 2]
+        if k < 8:
+            ms.append(Measurement(mtype, angle(no, hc, "horizontal"), res, t, **ordinates(no, t)))
+        else:
+            ms.append(Measurement(mtype, angle(no, vc, "vertical"), res, t, **ordinates(no, t)))
+    if len(positions) == 17:
+        last = next(m for m in reversed(ms) if m.measurement_type == "SouthUp")
+        no, t, hc, vc, res = positions[16]
+        ms.append(Measurement("NorthDownScale", last.angle, last.residual, last.time, last.h, last.e, last.z, last.f))
+        ms.append(Measurement("NorthDownScale", angle(no, vc, "vertical"), res, t, **ordinates(no, t)))
+    meta = {"observer": head.get("Abs-Observer", ""), "theodolite": head.get("Abs-Theodolite", ""),
+            "electronics": head.get("Abs-FGSensor", ""), "pier_name": head.get("Abs-Pillar", ""),
+            "station": variometer.station if isinstance(variometer.station, str) else "",
+            "source": "MagPy DI " + Path(src).name}
+    return Reading(measurements=tuple(ms), azimuth=azimuth, hemisphere=1, pier_correction=float(pier_correction),
+                   metadata=meta)
