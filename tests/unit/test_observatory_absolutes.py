@@ -43,7 +43,7 @@ def test_reproduces_usgs_absolutes_and_baselines(name):
     assert n == (4 if name == "BOU20190702.json" else 80)
 
 
-def _synthetic_session(rng, n_sets, noise_deg, collim_d, collim_i, truth, residual_nT=0.0):
+def _synthetic_session(rng, n_sets, noise_deg, collim_d, collim_i, truth, residual_nT=0.0, hemisphere=1):
     """Readings simulated from known D, I, F and baselines through the position geometry.
 
     Each position's circle reading is the truth plus the set-independent instrument errors
@@ -77,10 +77,10 @@ def _synthetic_session(rng, n_sets, noise_deg, collim_d, collim_i, truth, residu
             i_true = math.degrees(math.atan2(z + zb, math.hypot(h + hb, e)))
             err = collim_i[0] * u + collim_i[1] * k + collim_i[2] * u * k + rng.normal(0, noise_deg)
             rho = math.degrees(math.asin(residual_nT / big_f))
-            angle = ((i_true + err - off) / sg - c * rho) % 360.0
+            angle = ((i_true + err - off) / sg - c * hemisphere * rho) % 360.0
             ms.append(Measurement(name, angle, residual_nT, t, h, e, z, big_f - pier))
-        readings.append(Reading(measurements=tuple(ms), azimuth=az, pier_correction=pier, index=s,
-                                metadata={"observer": "sim", "theodolite": "T1"}))
+        readings.append(Reading(measurements=tuple(ms), azimuth=az, hemisphere=hemisphere, pier_correction=pier,
+                                index=s, metadata={"observer": "sim", "theodolite": "T1"}))
     return readings
 
 
@@ -107,6 +107,25 @@ def test_recovers_truth_without_noise(residual):
         assert rr.element("Z").baseline == pytest.approx(TRUTH["zb"], abs=2e-3)
         assert rr.declination_contrasts[0] == pytest.approx(0.1, abs=1e-6)
         assert rr.inclination_contrasts[2] == pytest.approx(-0.03, abs=1e-6)
+
+
+def test_southern_hemisphere():
+    """I negative (upward field): the positions' angles wrap, the residual term changes sign with the hemisphere."""
+    south = {**TRUTH, "zb": -76930.0}
+    rs = _synthetic_session(np.random.default_rng(3), 2, 0.0, (0.1, -0.05, 0.03), (0.02, 0.01, -0.03), south,
+                            residual_nT=-12.0, hemisphere=-1)
+    for rr in reduce_readings(rs):
+        assert rr.inclination < -50.0
+        assert rr.element("Z").baseline == pytest.approx(south["zb"], abs=2e-3)
+        assert rr.element("D").baseline == pytest.approx(south["db"], abs=1e-6)
+        assert rr.inclination_contrasts[2] == pytest.approx(-0.03, abs=1e-6)
+    # the same readings said to be northern: a constant residual is an offset, it cancels in the mean of the
+    # four positions, but the k contrast (the sensor offset's) moves by twice the residual's angle
+    right = reduce_readings(rs)[0]
+    wrong = reduce_readings([Reading(**{**r.__dict__, "hemisphere": 1}) for r in rs])[0]
+    rho = math.degrees(math.asin(12.0 / right.f))
+    assert abs(wrong.inclination_contrasts[1] - right.inclination_contrasts[1]) == pytest.approx(2 * rho, rel=1e-3)
+    assert wrong.element("Z").baseline == pytest.approx(right.element("Z").baseline, abs=1e-3)
 
 
 def test_sigmas_are_honest_by_monte_carlo():
