@@ -316,6 +316,26 @@ def test_readings_without_absolutes_refused() -> None:
         inputs_from_readings(parse_readings(doc, "r.json"), "r.json")
 
 
+def test_from_fluxcal_absolutes_the_determined_part_agrees(expected: dict) -> None:
+    """End to end: fluxcal's own DI reduction of BOU20191001 (D baselines within 5e-5 deg of USGS's) then the
+    default schedule. The matrices move by up to a few nT along the undetermined rotation, but the adjusted
+    field at each matrix's mean reading agrees with USGS's matrices to 0.01 nT, far inside its sigma."""
+    from dataclasses import replace
+
+    from fluxcal.observatory.absolutes import reduce_readings
+
+    reduced = reduce_readings(read_readings(DATA / "BOU20191001.json"), "BOU20191001.json")
+    readings = [replace(rr.reading, absolutes=rr.absolutes) if rr.status == "reduced" else rr.reading
+                for rr in reduced]
+    fit = fit_adjusted(inputs_from_readings(readings, "fluxcal absolutes"), DEFAULT_STAGES, start_s=START,
+                       end_s=END, update_interval_s=7 * DAY_S)
+    for m, usgs in zip(fit.matrices, expected["short_causal"], strict=True):
+        at = np.append(m.mean_ordinate_nT, 1.0)
+        diff = (m.matrix - np.array(usgs)) @ at
+        assert np.all(np.abs(diff[:3]) < 0.01), diff
+        assert np.all(np.abs(diff[:3]) < 0.1 * m.adjusted_sigma_nT)
+
+
 # --------------------------------------------------------------------------- ADJUSTED.json
 
 def test_document(bou: AdjustedInputs) -> None:
