@@ -363,6 +363,11 @@ class AdjustedFit:
         good = [m for m in self.matrices if m.matrix is not None]
         return good[-1] if good else None
 
+    def to_dict(self, version: str, instrument: str | None = None,
+                spread: BlockSpread | None = None) -> dict[str, Any]:
+        """ADJUSTED.json as a dict (see :func:`fit_to_dict`)."""
+        return fit_to_dict(self, version, instrument, spread)
+
 
 # ------------------------------------------------------------------------------------------ fitting
 
