@@ -258,7 +258,9 @@ def test_block_spread_near_one_on_white_noise() -> None:
 
 def test_block_spread_on_bou(bou: AdjustedInputs) -> None:
     """BOU's 72 valid readings in 4 blocks of 18: the blocks scatter by more than their white-noise sigma
-    (baseline drift over the months; Z most), which the check reports rather than hides."""
+    (baseline drift over the months; Z most), which the check reports rather than hides. Were the sigma honest,
+    a pooled ratio above 2 (a mean chi2/dof above 4 over 3-dof parameters) would have a probability below 1e-2
+    even for a single parameter (chi2_3 > 12: 0.007); the upper bound pins the finding (2.85)."""
     bs = block_spread(bou, INF, 4)
     assert bs.readings_per_block == (18, 18, 18, 18)
     assert set(bs.ratio) == {"M11", "M12", "M14", "M21", "M22", "M24", "M34"}
