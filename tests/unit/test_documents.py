@@ -156,7 +156,8 @@ def test_c_epsilon_is_eq3_of_the_average_angles():
     expect = np.array([[np.cos(t[0]) * np.cos(p[0]), np.cos(t[0]) * np.sin(p[0]), np.sin(t[0])],
                        [np.cos(t[1]) * np.sin(p[1]), np.cos(t[1]) * np.cos(p[1]), np.sin(t[1])],
                        [np.cos(t[2]) * np.sin(p[2]), np.sin(t[2]), np.cos(t[2]) * np.cos(p[2])]])
-    np.testing.assert_allclose(g.c_epsilon, expect, atol=1e-16)
+    # products of two sin/cos values (|entry| <= 1), each within 1 ulp on any numpy loop: 4 eps, not one CPU's 1e-16
+    np.testing.assert_allclose(g.c_epsilon, expect, atol=4 * np.finfo(float).eps)
     np.testing.assert_array_equal(g.sensor_angles_rad, np.radians([0.3, -0.1, 0.2, 0.4, 0.2, -0.3]))
 
 

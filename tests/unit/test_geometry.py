@@ -151,7 +151,10 @@ def test_c_epsilon_batched_matches_per_matrix_and_explicit_rows():
         rows = [[np.cos(t[0]) * np.cos(p[0]), np.cos(t[0]) * np.sin(p[0]), np.sin(t[0])],
                 [np.cos(t[1]) * np.sin(p[1]), np.cos(t[1]) * np.cos(p[1]), np.sin(t[1])],
                 [np.cos(t[2]) * np.sin(p[2]), np.sin(t[2]), np.cos(t[2]) * np.cos(p[2])]]
-        np.testing.assert_allclose(c[i], rows, atol=1e-16)
+        # products of two sin/cos values (|entry| <= 1): numpy may evaluate the batch and these scalars in
+        # different loops (SIMD on AVX-512, libm elsewhere), each within 1 ulp, so they agree to 4 eps, not
+        # to the 1e-16 (half an ulp of 1) that one CPU happened to give
+        np.testing.assert_allclose(c[i], rows, atol=4 * np.finfo(float).eps)
     np.testing.assert_array_equal(g.c_delta(ang[:, :3], ang[:, 3:]), np.swapaxes(c, -1, -2))
 
 
