@@ -11,7 +11,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import ellipe, ellipk
 
 from fluxcal.errors import FluxcalError
 
@@ -39,6 +38,8 @@ def loop_field(points: np.ndarray, center: np.ndarray, normal: np.ndarray, radiu
     -------
     ndarray, shape (..., 3), nT
     """
+    from scipy.special import ellipe, ellipk
+
     p = np.asarray(points, dtype=float)
     nz = np.asarray(normal, dtype=float)
     nz = nz / np.linalg.norm(nz)

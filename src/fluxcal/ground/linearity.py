@@ -24,7 +24,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import stats
 
 __all__ = ["LinearityTest", "linearity_test", "poly_coefficients"]
 
@@ -122,6 +121,8 @@ def linearity_test(nu: NDArray[np.float64], cov: NDArray[np.float64], dof: float
     LinearityTest
         Scalars for a single range, arrays for a batch.
     """
+    from scipy import stats
+
     nu = np.asarray(nu, dtype=float)
     cov = np.asarray(cov, dtype=float)
     ok = np.all(np.isfinite(nu), axis=-1)

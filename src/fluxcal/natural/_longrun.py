@@ -41,7 +41,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
 
 __all__ = ["METHODS", "LongRun", "long_run_covariance"]
 
@@ -124,6 +123,8 @@ def long_run_covariance(a: np.ndarray, e: np.ndarray, method: str = "auto", dof:
     -------
     LongRun
     """
+    from scipy import stats
+
     a = np.asarray(a, dtype=float)
     e = np.asarray(e, dtype=float)
     n, k = a.shape

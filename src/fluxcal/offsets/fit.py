@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import stats
 
 from fluxcal._thresholds import ILL_CONDITIONED_DESIGN
 from fluxcal.errors import IdentifiabilityError, IllConditionedWarning, InputError
@@ -283,6 +282,8 @@ def fit_offsets(readings_nT: ArrayLike, orientations: ArrayLike, temperature_C: 
     InputError
         Too few blocks to estimate the noise.
     """
+    from scipy import stats
+
     y = np.asarray(readings_nT, dtype=float)
     o = np.asarray(orientations, dtype=float)
     t = np.asarray(temperature_C, dtype=float)

@@ -34,7 +34,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import stats
 
 from fluxcal.errors import InputError
 from fluxcal.offsets.model import AXES, block_means
@@ -153,6 +152,8 @@ class SensitivityTemperatureResult:
 
 
 def _ftest(chi2: float, dof: float, dof_noise: float, alpha: float) -> dict[str, Any]:
+    from scipy import stats
+
     stat = chi2 / dof if dof > 0 else 0.0
     p = float(stats.f.sf(stat, dof, dof_noise)) if dof > 0 else 1.0
     return {"statistic": float(stat), "dof": float(dof), "dof_noise": float(dof_noise), "p_value": p,
@@ -202,6 +203,8 @@ def sensitivity_vs_temperature(temperature_C: ArrayLike, applied_nT: ArrayLike, 
         No step at the reference temperature, too few field levels, or an axis that does not
         see the applied field (the setup is not oblique).
     """
+    from scipy import stats
+
     t = np.asarray(temperature_C, dtype=float)
     h = np.asarray(applied_nT, dtype=float)
     m = np.asarray(digits, dtype=float)

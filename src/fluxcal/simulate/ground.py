@@ -20,7 +20,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.signal import lfilter
 
 from fluxcal.ground.campaign import Campaign, make_campaign
 from fluxcal.ground.model import PARAM_NAMES, matrices
@@ -165,6 +164,8 @@ def simulate_ground(profile: str | InstrumentProfile = "selene-lmag", seed: int 
     -------
     SimulatedGroundCampaign
     """
+    from scipy.signal import lfilter
+
     prof = profile if isinstance(profile, InstrumentProfile) else load_profile(profile)
     sec = _ground_section(prof)
     rng = np.random.default_rng(seed)
