@@ -44,6 +44,21 @@ def _truth(sim, free=DEFAULT_FREE) -> np.ndarray:
     return full[:, [ALL_PARAMS.index(p) for p in free]]
 
 
+def _assert_same_minimum(a: np.ndarray, b: np.ndarray, cov: np.ndarray, chi2: float, tol: float = 1e-10) -> None:
+    """``a`` and ``b`` (shape (k,), rad and m) are one least-squares minimum to ``_lm``'s own stopping rule.
+
+    ``_lm`` stops after a step below ``s = sqrt(1e-14 (1 + χ²))`` standard errors in the norm of the
+    covariance ``cov``, or below ``tol`` (rad, m) in every parameter: it may stop that far from the minimum,
+    in a direction that rounding sets, so two runs (another optimiser, another order of the same sums,
+    another CPU) must agree to ``10 s`` in that norm, which bounds each parameter by ``10 s`` of its own σ.
+    """
+    d = np.asarray(a, float) - np.asarray(b, float)
+    sig = np.sqrt(np.diag(cov))
+    stop = max(np.sqrt(1e-14 * (1.0 + chi2)), tol / sig.min())
+    dist = np.sqrt(d @ np.linalg.solve(cov, d))
+    assert dist < 10 * stop, (dist, stop, d / sig)
+
+
 @pytest.fixture(scope="module")
 def mc():
     """400 events at the Table 1 noise (0.1 nT), 2.6 A, no drift: the Monte Carlo of the tests below."""
@@ -78,14 +93,9 @@ def test_noise_free_deviation_is_recovered_exactly(free: tuple, deg: tuple, m: t
 
 
 def test_event_fit_agrees_with_scipy_least_squares(mc) -> None:
-    """Cross-check of the batched Levenberg-Marquardt against scipy for one event, to the fit's own stopping rule.
-
-    ``_lm`` stops once a step's χ² change ``step' A step`` is below ``1e-14 (1 + χ²)``, i.e. a step under
-    ``s = 1e-7 sqrt(1 + χ²)`` standard errors.  Both optimisers leave the true minimum by about that much, in
-    a direction set by rounding (on an AMD EPYC: 2.3e-7 σ apart for s = 1.8e-7 σ; atol=1e-9 rad failed
-    there), so the two solutions must agree to ``10 s`` in the Mahalanobis norm of the fit's covariance,
-    which bounds every parameter's difference by ``10 s`` of its own σ.
-    """
+    """Cross-check of the batched Levenberg-Marquardt against scipy for one event, to the fit's own stopping rule
+    (:func:`_assert_same_minimum`; on an AMD EPYC they are 2.3e-7 σ apart for a stopping step of 1.8e-7 σ,
+    where the former atol=1e-9 rad failed)."""
     _, f = mc
     ev = f.events
     w = np.linalg.cholesky(np.linalg.inv(ev.cov[0]))
@@ -98,10 +108,7 @@ def test_event_fit_agrees_with_scipy_least_squares(mc) -> None:
         return np.einsum("cji,cj->ci", w, ev.s[0] - pred[0]).ravel()
 
     sol = least_squares(resid, np.zeros(5), xtol=1e-15, ftol=1e-15, gtol=1e-15)
-    d = f.event_estimates[0] - sol.x
-    stop = np.sqrt(1e-14 * (1.0 + f.event_chi2[0]))           # the stopping rule's step, in σ
-    dist = np.sqrt(d @ np.linalg.solve(f.event_covariances[0], d))
-    assert dist < 10 * stop, (dist, stop, d / np.sqrt(np.diag(f.event_covariances[0])))
+    _assert_same_minimum(f.event_estimates[0], sol.x, f.event_covariances[0], f.event_chi2[0])
     jac = sol.jac
     np.testing.assert_allclose(f.event_covariances[0], np.linalg.inv(jac.T @ jac), rtol=1e-4)
     assert f.event_chi2[0] == pytest.approx(2 * sol.cost, rel=1e-6)
@@ -284,7 +291,11 @@ def test_simulator_is_seeded_and_jumps_only_after_eclipses() -> None:
 
 
 def test_row_order_of_runs_does_not_matter() -> None:
-    """Runs listed in any order (events reversed, coils interleaved row by row) give the same fit."""
+    """Runs listed in any order (events reversed, coils interleaved row by row) give the same fit.
+
+    The same fit to its stopping rule (:func:`_assert_same_minimum`), not to rtol=1e-10: the separation sums
+    the samples in another order, and a rounding-level change may end the iterations one step apart.
+    """
     sim = simulate_samc(3, seed=14)
     c = sim.columns
     ref = _fit(c)
@@ -293,6 +304,7 @@ def test_row_order_of_runs_does_not_matter() -> None:
     shuffled = {k: v[idx] for k, v in c.items()}
     f = _fit(shuffled)
     order = [f.events.labels.index(lab) for lab in ref.events.labels]
-    np.testing.assert_allclose(f.event_estimates[order], ref.event_estimates, rtol=1e-10, atol=1e-14)
-    np.testing.assert_allclose(f.estimate, ref.estimate, rtol=1e-10, atol=1e-14)
+    for e, r in enumerate(order):
+        _assert_same_minimum(f.event_estimates[r], ref.event_estimates[e], ref.event_covariances[e], ref.event_chi2[e])
+    _assert_same_minimum(f.estimate, ref.estimate, ref.covariance, ref.chi2)
     assert f.events.labels == (2, 1, 0)
