@@ -12,14 +12,21 @@ x86-64 or arm64 machine, and the numba kernel's numbers to rounding.  The build 
 a C compiler the install still succeeds, and ``engine="auto"`` then uses the numba JIT kernel.
 """
 
+import hashlib
 import sys
+from pathlib import Path
 
 from setuptools import Extension, setup
+
+SOURCE = "src/fluxcal/pipeline/_ckernel.c"
 
 if sys.platform == "win32":
     flags = ["/O2", "/fp:precise"]
 else:
     flags = ["-O2", "-fno-fast-math", "-ffp-contract=off"]
+# the module records the SHA-256 of the source it was built from: a checkout whose _ckernel.c changed
+# since its in-place build is seen as stale (fluxcal.pipeline.chain.compiled_kernel) until rebuilt
+digest = hashlib.sha256((Path(__file__).resolve().parent / SOURCE).read_bytes()).hexdigest()
 
-setup(ext_modules=[Extension("fluxcal.pipeline._ckernel", sources=["src/fluxcal/pipeline/_ckernel.c"],
-                             extra_compile_args=flags, optional=True)])
+setup(ext_modules=[Extension("fluxcal.pipeline._ckernel", sources=[SOURCE], extra_compile_args=flags,
+                             define_macros=[("KERNEL_SOURCE_SHA256", f'"{digest}"')], optional=True)])

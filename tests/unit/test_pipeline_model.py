@@ -285,8 +285,13 @@ def test_kernel_equals_reference_for_random_calibrations(seed, unit, temperature
     kk = g.uniform(0.1, 10, n)
     x = calibrate_arrays(t, np.zeros(n), c, temp, None, cal, rescale=kk)
     y = calibrate_arrays(t, np.zeros(n), c, temp, None, cal, rescale=kk, engine="numpy")
+    from fluxcal.pipeline.chain import compiled_kernel
+
+    z = calibrate_arrays(t, np.zeros(n), c, temp, None, cal, rescale=kk, engine="compiled") \
+        if compiled_kernel()[0] is not None else x  # the C kernel where installed (required by the tests below)
     for key in KEYS:
         np.testing.assert_allclose(x[key], y[key], rtol=1e-9, atol=1e-9, err_msg=key)
+        np.testing.assert_allclose(z[key], y[key], rtol=1e-9, atol=1e-9, err_msg=key)
 
 
 @pytest.mark.parametrize("engine", ["numba", "compiled"])
@@ -370,9 +375,9 @@ def test_compiled_kernel_equals_the_jit_kernel_and_the_reference():
             np.testing.assert_allclose(a[key], r[key], rtol=1e-11, atol=1e-9, err_msg=key)
 
 
-def test_auto_falls_back_to_the_jit_kernel_without_a_current_build(monkeypatch):
+def test_auto_falls_back_to_the_jit_kernel_without_a_current_build(monkeypatch, capsys):
     """"auto" runs the numba kernel where the C kernel is not installed or is of another argument layout
-    (a stale build), and "compiled" then refuses, saying which."""
+    (a stale build: said once on stderr), and "compiled" then refuses, saying which."""
     import sys
 
     from fluxcal.errors import InputError
@@ -383,6 +388,7 @@ def test_auto_falls_back_to_the_jit_kernel_without_a_current_build(monkeypatch):
     if chain.compiled_kernel()[0] is None and "not installed" in chain.compiled_kernel()[1]:
         pytest.skip("no compiled kernel installed: the stale case cannot be made")
     assert chain.compiled_kernel()[0] is None and "stale" in chain.compiled_kernel()[1]
+    assert capsys.readouterr().err.count("fluxcal: note: the installed compiled kernel is stale") == 1
     assert chain.resolve_engine("auto") == "numba"
     with pytest.raises(InputError, match="stale"):
         chain.resolve_engine("compiled")
@@ -392,6 +398,37 @@ def test_auto_falls_back_to_the_jit_kernel_without_a_current_build(monkeypatch):
     monkeypatch.delattr(sys.modules["fluxcal.pipeline"], "_ckernel", raising=False)
     assert chain.resolve_engine("auto") == "numba"
     with pytest.raises(InputError, match="not installed"):
+        chain.resolve_engine("compiled")
+    assert capsys.readouterr().err == ""  # no build installed: nothing to say on every run
+    monkeypatch.setattr(chain, "_COMPILED", None)
+
+
+def test_an_in_place_build_older_than_its_source_is_stale(tmp_path, monkeypatch):
+    """The installed build is the one of the C source beside it (``pip install -e .`` rebuilt it after the
+    last change); a build whose recorded SHA-256 is not that of the source beside it is not used, one with
+    no source beside it (a wheel) is."""
+    import hashlib
+    import types
+
+    from fluxcal.errors import InputError
+    from fluxcal.pipeline import chain
+
+    _compiled_or_skip()
+    import fluxcal.pipeline._ckernel as built
+
+    src = Path(built.__file__).with_name("_ckernel.c")
+    if src.exists():  # a source checkout: the build is of this very source
+        assert built.SOURCE_SHA256 == hashlib.sha256(src.read_bytes()).hexdigest(), "rebuild: pip install -e ."
+    (tmp_path / "_ckernel.c").write_bytes(b"int x;\n")
+    fake = types.SimpleNamespace(__file__=str(tmp_path / "_ckernel.so"), SOURCE_SHA256="0" * 64)
+    assert "built from another _ckernel.c" in chain._stale_source(fake)
+    fake.SOURCE_SHA256 = hashlib.sha256(b"int x;\n").hexdigest()
+    assert chain._stale_source(fake) is None
+    assert chain._stale_source(types.SimpleNamespace(__file__=str(tmp_path / "w" / "_ckernel.so"))) is None
+    monkeypatch.setattr(chain, "_COMPILED", None)
+    monkeypatch.setattr(chain, "_stale_source", lambda m: "was built from another _ckernel.c (test)")
+    assert chain.resolve_engine("auto") == "numba"
+    with pytest.raises(InputError, match=r"another _ckernel\.c"):
         chain.resolve_engine("compiled")
     monkeypatch.setattr(chain, "_COMPILED", None)
 

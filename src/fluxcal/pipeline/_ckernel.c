@@ -23,6 +23,10 @@
 
 /* The argument layout: fluxcal.pipeline.chain checks it before it uses this module. */
 #define KERNEL_ABI 1
+/* The SHA-256 of this file as built (setup.py defines it; "" for a build by other means). */
+#ifndef KERNEL_SOURCE_SHA256
+#define KERNEL_SOURCE_SHA256 ""
+#endif
 
 /* Quality bits: fluxcal.pipeline.quality (checked against it at load time). */
 #define SATURATED (1u << 0)
@@ -629,6 +633,7 @@ static int exec_module(PyObject *m)
 {
     if (PyModule_AddIntConstant(m, "KERNEL_ABI", KERNEL_ABI) < 0) return -1;
     if (PyModule_AddIntConstant(m, "NAN_MASK", NAN_MASK) < 0) return -1;
+    if (PyModule_AddStringConstant(m, "SOURCE_SHA256", KERNEL_SOURCE_SHA256) < 0) return -1;
     PyObject *bits = Py_BuildValue("{s:I,s:I,s:I,s:I,s:I,s:I,s:I,s:I}", "SATURATED", SATURATED, "FILL", FILL,
                                    "RANGE_SWITCH", RANGE_SWITCH, "OUTSIDE_VALIDITY", OUTSIDE_VALIDITY,
                                    "TEMPERATURE_BAD", TEMPERATURE_BAD, "INVALID_DIGITS", INVALID_DIGITS,

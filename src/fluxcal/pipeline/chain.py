@@ -280,8 +280,12 @@ def compiled_kernel() -> tuple[Any, str]:
 
     The extension ``fluxcal.pipeline._ckernel`` is compiled by the package's build (``setup.py``; a wheel,
     ``pip install .`` or ``pip install -e .``), never at run time.  It is used only when its argument
-    layout and quality bits are those of this chain (a stale editable build is not: ``pip install -e .``
-    rebuilds it).  Decided once per process; imports neither numba nor scipy.
+    layout and quality bits are those of this chain and, where its C source lies beside it (a source
+    checkout: an editable install), it was built from that source as it is now (a stale in-place build
+    is not used: ``pip install -e .`` rebuilds it).  Decided once per process; imports neither numba
+    nor scipy.  A build that is there but not used is said on stderr (one line, once per process); an
+    install without one (no C compiler when it was installed) runs the JIT kernel without a note: the
+    same numbers, a slower start.
     """
     global _COMPILED
     if _COMPILED is None:
@@ -297,11 +301,34 @@ def compiled_kernel() -> tuple[Any, str]:
                                    f"{_KERNEL_ABI}; quality bits {'equal' if bits == BITS else 'differ'}, NaN mask "
                                    f"{getattr(_ckernel, 'NAN_MASK', None)}, this chain's {NAN_MASK}): "
                                    "rebuild it with `pip install .` (or `-e .`)")
+            elif (src := _stale_source(_ckernel)) is not None:
+                _COMPILED = (None, f"the compiled kernel {src}: rebuild it with `pip install -e .`")
             else:
                 import os
 
                 _COMPILED = (_ckernel.correct, f"compiled kernel {os.path.basename(_ckernel.__file__)}")
+            if _COMPILED[0] is None:  # a build that is there but unusable is a fault of the set-up: said
+                import sys
+
+                print(f"fluxcal: note: {_COMPILED[1]}; engine auto runs the numba JIT kernel", file=sys.stderr)
     return _COMPILED
+
+
+def _stale_source(module: Any) -> str | None:
+    """Why the in-place build ``module`` is older than the ``_ckernel.c`` beside it, or None (current, or no
+    source there: an installed wheel)."""
+    import hashlib
+    import os
+
+    src = os.path.join(os.path.dirname(module.__file__), "_ckernel.c")
+    try:
+        with open(src, "rb") as f:
+            now = hashlib.sha256(f.read()).hexdigest()
+    except OSError:
+        return None
+    built = getattr(module, "SOURCE_SHA256", "")
+    return None if built == now else f"was built from another _ckernel.c (SHA-256 {built[:12] or 'unknown'}, " \
+                                     f"the source beside it {now[:12]})"
 
 
 def resolve_engine(engine: str) -> str:
