@@ -114,8 +114,7 @@ def _instrument(name: str) -> Any:
 def _offset_inflight(args: argparse.Namespace) -> int:
     from fluxcal.calibration.documents import OffsetsDocument
     from fluxcal.io.bounds import check_document_files
-    from fluxcal.natural._data import read_natural
-    from fluxcal.natural.davis_smith import estimate_offsets
+    from fluxcal.natural import estimate_offsets, read_natural
 
     prof = _instrument(args.instrument)
     range_index = args.range if args.range is not None else int(prof.raw.get("default_range", 0))
@@ -142,13 +141,11 @@ def _offset_inflight(args: argparse.Namespace) -> int:
         bar.next()
     doc = OffsetsDocument.from_inflight(res, data, prof.name, range_index, __version__).to_dict()
     tab = doc["ranges"][str(range_index)]
-    o, cov = res.offset_nT, res.covariance
+    o, cov, residual = res.for_apply(c_eps, previous)
     if c_eps is not None:
-        o, cov = c_eps @ o, c_eps @ cov @ c_eps.T
         doc["frame"] = "sensor frame of 'fluxcal apply' (O_sensor = C_eps O_mirror); subtracted from A M"
     if previous is not None:
-        doc["residual_offset_nT"] = dict(zip(_XYZ, o.tolist(), strict=True))
-        o = o + previous
+        doc["residual_offset_nT"] = dict(zip(_XYZ, residual.tolist(), strict=True))
         doc["previous_offsets"] = str(args.previous)
     tab["offset_nT"] = dict(zip(_XYZ, o.tolist(), strict=True))
     tab["offset_sigma_nT"] = dict(zip(_XYZ, np.sqrt(np.diag(cov)).tolist(), strict=True))
@@ -212,8 +209,7 @@ def _scalar_prior(path: str) -> np.ndarray:
 
 def _scalar_fit(args: argparse.Namespace) -> int:
     from fluxcal.calibration.documents import ScalarDocument
-    from fluxcal.natural._data import read_natural
-    from fluxcal.natural.scalar import fit_scalar
+    from fluxcal.natural import fit_scalar, read_natural
 
     hold = _parse_hold(args.hold)
     if not (math.isfinite(args.tolerance_nT) and args.tolerance_nT > 0):

@@ -211,6 +211,46 @@ class OffsetResult:
 
         return covariance_by_name(self.parameter_names, self.covariance, a, b)
 
+    def for_apply(self, c_eps: np.ndarray | None = None,
+                  previous_nT: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The offsets as ``fluxcal apply`` subtracts them, with their covariance.
+
+        Parameters
+        ----------
+        c_eps : ndarray, shape (3, 3), optional
+            Cε of eq. (3) (rows: the sensor axes in the sensor-mirror frame). Given, the input vectors are
+            orthogonal sensor-mirror readings and the offsets are carried into the sensor frame that
+            ``apply`` subtracts them in: ``O_sensor = Cε O_mirror``, ``Σ_sensor = Cε Σ Cεᵀ``. None: the
+            frame of the input vectors.
+        previous_nT : ndarray, shape (3,), optional
+            Offsets already subtracted from the input (in the output frame), nT; the result is then
+            ``previous + residual``. They are taken as exact: the covariance is the residual's.
+
+        Returns
+        -------
+        offset_nT : ndarray, shape (3,)
+            ``previous + residual`` (the residual alone without ``previous_nT``), nT.
+        covariance : ndarray, shape (3, 3)
+            Of ``offset_nT``, nT².
+        residual_nT : ndarray, shape (3,)
+            The fitted offset in the output frame, nT.
+
+        Examples
+        --------
+        >>> r = OffsetResult(np.array([1.0, 0.0, 0.0]), np.diag([0.04, 0.01, 0.01]), np.array([0.2, 0.1, 0.1]),
+        ...                  "belcher", (), (), 1.0, 600.0)
+        >>> swap = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+        >>> o, cov, res = r.for_apply(swap, previous_nT=np.array([0.0, 0.0, 2.0]))
+        >>> o.tolist(), np.diag(cov).tolist(), res.tolist()
+        ([0.0, 1.0, 2.0], [0.01, 0.04, 0.01], [0.0, 1.0, 0.0])
+        """
+        o, cov = np.asarray(self.offset_nT, float), np.asarray(self.covariance, float)
+        if c_eps is not None:
+            c = np.asarray(c_eps, float)
+            o, cov = c @ o, c @ cov @ c.T
+        total = o if previous_nT is None else o + np.asarray(previous_nT, float)
+        return total, cov, o
+
 
 def split_intervals(seconds: np.ndarray, interval_s: float) -> list[np.ndarray]:
     """Index arrays of consecutive, non-overlapping windows of ``interval_s`` seconds.
