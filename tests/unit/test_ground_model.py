@@ -95,8 +95,13 @@ def test_profiled_slopes_equal_the_full_least_squares_with_intercepts():
     x0 = np.concatenate([p_true, np.zeros(27)])
     sol = least_squares(resid, x0, x_scale=np.concatenate([p_true[:3], np.full(12, 1e-3), np.full(27, 10.0)]),
                         xtol=1e-15, ftol=1e-15, gtol=1e-15)
-    np.testing.assert_allclose(p_fast[0][:3], sol.x[:3], rtol=1e-9)
-    np.testing.assert_allclose(p_fast[0][3:], sol.x[3:15], atol=1e-10)
+    # to the solvers' own stopping rules, not to rounding: gauss_newton stops after a scaled step below
+    # xtol = 1e-12 (A relative, angles in rad), scipy at 1e-15, so both lie within about xtol of the one
+    # minimum on any CPU (measured on an AMD EPYC: 7.8e-13 rad, 2e-8 of the angles' sigma of 4e-5 rad,
+    # and 6e-15 relative); allowed: 100 xtol for the angles, 1000 xtol relative for A
+    xtol = 1e-12
+    np.testing.assert_allclose(p_fast[0][:3], sol.x[:3], rtol=1000 * xtol)
+    np.testing.assert_allclose(p_fast[0][3:], sol.x[3:15], atol=100 * xtol)
 
 
 def test_gauss_newton_recovers_exact_slopes_from_the_linear_start():
