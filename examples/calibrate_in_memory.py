@@ -36,8 +36,7 @@ from fluxcal.calibration import Calibration, GroundDocument
 from fluxcal.demo import orbit_field
 from fluxcal.ground import GroundFitter
 from fluxcal.inflight import fit_events
-from fluxcal.offsets import Calibration as OffsetsCalibration
-from fluxcal.offsets import ShieldCampaign, fit_shield_campaign
+from fluxcal.offsets import Sensitivities, ShieldCampaign, fit_shield_campaign
 from fluxcal.pipeline import quality
 from fluxcal.pipeline.chain import calibrate, calibrate_arrays
 from fluxcal.profile import COIL_ANGLE_KEYS, SENSOR_ANGLE_KEYS, load_profile
@@ -81,10 +80,9 @@ shield, shield_truth = simulate_shield(profile, seed=SEED + 1, samples_per_block
 campaign = ShieldCampaign(path=Path("<simulated shield>"), profile=profile, orientations=shield.orientations,
                           orientation=shield.orientation, range=shield.range, temperature_C=shield.temperature_C,
                           digits=shield.digits, block=None, data_path=Path("<simulated shield>"))
-offsets_cal = OffsetsCalibration(sensitivity={r: np.array(g.sensitivity) for r, g in ground_doc.ranges.items()},
-                                 sensitivity_sigma={r: np.array(g.sensitivity_sigma)
-                                                    for r, g in ground_doc.ranges.items()},
-                                 c_eps=np.array(ground_doc.c_epsilon), source="ground fit in memory")
+offsets_cal = Sensitivities(sensitivity={r: np.array(g.sensitivity) for r, g in ground_doc.ranges.items()},
+                            sensitivity_sigma={r: np.array(g.sensitivity_sigma) for r, g in ground_doc.ranges.items()},
+                            c_eps=np.array(ground_doc.c_epsilon), source="ground fit in memory")
 offsets = fit_shield_campaign(campaign, offsets_cal)                      # {range: RangeOffsets}
 for r, fit in offsets.items():
     err = fit.reported.offset_nT - shield_truth.offset_nT[r]

@@ -113,7 +113,7 @@ def step_offsets(ctx: _Ctx) -> None:
     from fluxcal.offsets.campaign import (
         analyse_sweep,
         fit_shield_campaign,
-        load_calibration,
+        load_sensitivities,
         read_shield_campaign,
         read_sweep_campaign,
         sweep_document,
@@ -131,7 +131,7 @@ def step_offsets(ctx: _Ctx) -> None:
     camp_path = write_shield_campaign(ctx.inputs("shield"), data, truth)
     camp = read_shield_campaign(camp_path)
     ground = GroundDocument.from_json(ctx.files["ground"])
-    cal = load_calibration(camp.profile, ground, sorted(set(camp.range.tolist())))
+    cal = load_sensitivities(camp.profile, ground, sorted(set(camp.range.tolist())))
     fits = fit_shield_campaign(camp, cal)
     out = ctx.cal / "OFFSETS.json"
     OffsetsDocument.from_results(fits, camp.profile, cal, None, version=__version__, source=str(out)).to_json(out)
@@ -140,7 +140,7 @@ def step_offsets(ctx: _Ctx) -> None:
     sweep_data, _ = simulate_sensitivity(ctx.profile, seed=ctx.seed + 2, rotation_deg=0.7)
     sweep_path = write_sweep_campaign(ctx.inputs("sensitivity"), sweep_data)
     sweep = read_sweep_campaign(sweep_path)
-    sweep_cal = load_calibration(sweep.profile, ground, [sweep.range])
+    sweep_cal = load_sensitivities(sweep.profile, ground, [sweep.range])
     sweep_res = analyse_sweep(sweep, sweep_cal)
     sens_out = ctx.cal / "SENSITIVITY.json"
     write_json(sens_out, sweep_document(sweep_res, sweep, sweep_cal, version=__version__))

@@ -11,7 +11,7 @@ import pytest
 
 from fluxcal.experiments.offsets import simulated_paper_experiments
 from fluxcal.offsets import fig4_orientations, fit_offsets, sensitivity_vs_temperature
-from fluxcal.offsets.campaign import load_calibration
+from fluxcal.offsets.campaign import load_sensitivities
 from fluxcal.offsets.model import orientation_array
 from fluxcal.paper import paper_tables
 from fluxcal.profile import load_profile
@@ -75,7 +75,7 @@ def test_fig6_numbers_mean_a_movement_not_a_gain_change():
     te = paper_tables()["temperature_experiments"]
     a0 = PROFILE.ranges[0].sensitivity
     data, _ = simulate_sensitivity(PROFILE, rotation_deg=0.7, seed=1)
-    ce = load_calibration(PROFILE).c_eps
+    ce = load_sensitivities(PROFILE).c_eps
     rot = sensitivity_vs_temperature(data.temperature_C, data.applied_nT, data.digits, a0, ce, reference_C=14.7)
     comp = np.max(np.abs(rot.component_change))
     assert comp == pytest.approx(te["max_component_change"], abs=0.004)

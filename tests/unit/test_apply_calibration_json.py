@@ -29,8 +29,7 @@ def calibrations(tmp_path_factory) -> dict[str, Path]:
     """The fits in memory, written both ways, and an L0 day fragment (CSV and CDF) covering all four ranges."""
     from fluxcal.ground import GroundFitter
     from fluxcal.inflight import fit_events
-    from fluxcal.offsets import Calibration as OffsetsCalibration
-    from fluxcal.offsets import ShieldCampaign, fit_shield_campaign
+    from fluxcal.offsets import Sensitivities, ShieldCampaign, fit_shield_campaign
     from fluxcal.profile import COIL_ANGLE_KEYS, SENSOR_ANGLE_KEYS, load_profile
     from fluxcal.simulate.ground import simulate_ground
     from fluxcal.simulate.samc import simulate_samc
@@ -49,9 +48,9 @@ def calibrations(tmp_path_factory) -> dict[str, Path]:
     camp = ShieldCampaign(path=Path("<sim>"), profile=prof, orientations=shield.orientations,
                           orientation=shield.orientation, range=shield.range, temperature_C=shield.temperature_C,
                           digits=shield.digits, block=None, data_path=Path("<sim>"))
-    ocal = OffsetsCalibration({r: np.array(g.sensitivity) for r, g in gdoc.ranges.items()},
-                              {r: np.array(g.sensitivity_sigma) for r, g in gdoc.ranges.items()},
-                              np.array(gdoc.c_epsilon), "in memory")
+    ocal = Sensitivities({r: np.array(g.sensitivity) for r, g in gdoc.ranges.items()},
+                         {r: np.array(g.sensitivity_sigma) for r, g in gdoc.ranges.items()},
+                         np.array(gdoc.c_epsilon), "in memory")
     offsets = fit_shield_campaign(camp, ocal)
     samc = simulate_samc(n_events=6, seed=13, spacing_s=300.0, start_utc="2007-12-31T23:50:00")
     with warnings.catch_warnings():

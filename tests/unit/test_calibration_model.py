@@ -368,7 +368,7 @@ def test_from_results_in_memory_equals_files(tmp_path):
     from fluxcal.io import write_json
     from fluxcal.offsets.campaign import (
         fit_shield_campaign,
-        load_calibration,
+        load_sensitivities,
         offsets_document,
         read_shield_campaign,
     )
@@ -386,7 +386,7 @@ def test_from_results_in_memory_equals_files(tmp_path):
     GroundDocument.from_result(ground, str(gpath)).to_json(gpath)
     data, truth = simulate_shield(prof, seed=4, samples_per_block=8)
     camp = read_shield_campaign(write_shield_campaign(tmp_path / "shield", data, truth))
-    ocal = load_calibration(camp.profile, GroundDocument.from_json(gpath), sorted(set(camp.range.tolist())))
+    ocal = load_sensitivities(camp.profile, GroundDocument.from_json(gpath), sorted(set(camp.range.tolist())))
     offsets = fit_shield_campaign(camp, ocal)
     sim = simulate_samc(n_events=6, seed=5, spacing_s=3600.0, start_utc="2008-01-01T00:00:00")
     sim.write_csv(tmp_path / "EVENTS.csv")

@@ -411,13 +411,13 @@ def test_documents_of_fits_in_memory_round_trip(tmp_path: Path):
     """Offsets and alignment fitted in memory give the documents the CLI writes (no file in between)."""
     from fluxcal import __version__
     from fluxcal.inflight import alignment_document, fit_events
-    from fluxcal.offsets.campaign import fit_shield_campaign, load_calibration, offsets_document, read_shield_campaign
+    from fluxcal.offsets.campaign import fit_shield_campaign, load_sensitivities, offsets_document, read_shield_campaign
     from fluxcal.simulate.samc import simulate_samc
     from fluxcal.simulate.shield import simulate_shield, write_shield_campaign
 
     data, truth = simulate_shield("selene-lmag", ranges=(1,), seed=4)
     camp = read_shield_campaign(write_shield_campaign(tmp_path / "shield", data, truth))
-    cal = load_calibration(camp.profile, None, [1])
+    cal = load_sensitivities(camp.profile, None, [1])
     res = fit_shield_campaign(camp, cal)
     o = OffsetsDocument.from_results(res, camp.profile, cal, version=__version__)
     assert o.to_dict() == json.loads(json.dumps(offsets_document(res, camp.profile, cal, None, version=__version__),

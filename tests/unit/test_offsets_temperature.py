@@ -8,14 +8,14 @@ import pytest
 
 from fluxcal.errors import InputError
 from fluxcal.offsets import fig4_orientations, fit_offsets, sensitivity_vs_temperature
-from fluxcal.offsets.campaign import load_calibration
+from fluxcal.offsets.campaign import load_sensitivities
 from fluxcal.offsets.model import orientation_array
 from fluxcal.profile import load_profile
 from fluxcal.simulate.shield import simulate_sensitivity, simulate_shield
 
 PROFILE = load_profile("selene-lmag")
 A0 = PROFILE.ranges[0].sensitivity
-CEPS = load_calibration(PROFILE).c_eps
+CEPS = load_sensitivities(PROFILE).c_eps
 
 
 def _slope_tests(n_rep, seed, slope=0.0, per_sample_blocks=False, **kw):

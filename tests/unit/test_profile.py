@@ -95,7 +95,7 @@ def test_commands_needing_a_missing_table_refuse(tmp_path, caps, table):
 
 def test_library_entry_points_refuse_a_profile_without_coils(tmp_path):
     from fluxcal.inflight import budget_for_profile, coil_fields
-    from fluxcal.offsets.campaign import load_calibration
+    from fluxcal.offsets.campaign import load_sensitivities
 
     p = _minimal(tmp_path)
     with pytest.raises(InputError, match=r"\[coils\]"):
@@ -103,7 +103,7 @@ def test_library_entry_points_refuse_a_profile_without_coils(tmp_path):
     with pytest.raises(InputError, match=r"\[coils\]"):
         budget_for_profile(p)
     with pytest.raises(InputError, match=r"\[alignment\].*without --ground"):
-        load_calibration(p)            # sensor-flip offsets need Cε: from --ground or the profile
+        load_sensitivities(p)            # sensor-flip offsets need Cε: from --ground or the profile
 
 
 def test_selene_capabilities_and_values_from_the_profile():

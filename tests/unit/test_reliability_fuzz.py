@@ -249,10 +249,12 @@ def _read_pipeline_calibration(p: Path) -> object:
 
 
 def _read_offsets_calibration(p: Path) -> object:
-    from fluxcal.offsets.campaign import load_calibration
+    from fluxcal.calibration.documents import GroundDocument
+    from fluxcal.offsets.campaign import load_sensitivities
     from fluxcal.profile import load_profile
 
-    return load_calibration(load_profile("selene-lmag"), p.parent / "RESULT.json", [0, 1, 2, 3])
+    return load_sensitivities(load_profile("selene-lmag"), GroundDocument.from_json(p.parent / "RESULT.json"),
+                              [0, 1, 2, 3])
 
 
 def _read_coil_model(p: Path) -> object:

@@ -69,7 +69,7 @@ def refit_for_figures(offsets_doc: dict[str, Any], ground: PathLike | None = Non
     from fluxcal.offsets.campaign import (
         analyse_sweep,
         fit_shield_campaign,
-        load_calibration,
+        load_sensitivities,
         read_shield_campaign,
         read_sweep_campaign,
     )
@@ -85,12 +85,12 @@ def refit_for_figures(offsets_doc: dict[str, Any], ground: PathLike | None = Non
                                 "source": "OFFSETS.json (tolerance_C: the command's default)"}
     if shield_campaign is not None:
         camp = read_shield_campaign(shield_campaign)
-        cal = load_calibration(camp.profile, ground_doc, sorted(set(camp.range.tolist())))
+        cal = load_sensitivities(camp.profile, ground_doc, sorted(set(camp.range.tolist())))
         fits = fit_shield_campaign(camp, cal, reference_C=settings["reference_C"], alpha=settings["alpha"],
                                    temperature_fit=temperature_fit, tolerance_C=tolerance_C)
     if sweep_campaign is not None:
         sw = read_sweep_campaign(sweep_campaign)
-        cal = load_calibration(sw.profile, ground_doc, [sw.range])
+        cal = load_sensitivities(sw.profile, ground_doc, [sw.range])
         alpha = float((sensitivity_doc or {}).get("alpha", settings["alpha"]))
         sweep = analyse_sweep(sw, cal, alpha=alpha, tolerance_C=tolerance_C)
         diag = diag or sweep.diagnosis

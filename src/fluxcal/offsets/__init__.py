@@ -9,13 +9,13 @@
 """
 
 from fluxcal.offsets.campaign import (
-    Calibration,
     RangeOffsets,
+    Sensitivities,
     ShieldCampaign,
     SweepCampaign,
     analyse_sweep,
     fit_shield_campaign,
-    load_calibration,
+    load_sensitivities,
     offsets_document,
     read_sensitivity_models,
     read_shield_campaign,
@@ -38,7 +38,7 @@ from fluxcal.offsets.sensitivity import SensitivityTemperatureResult, sensitivit
 
 __all__ = [
     "PARAM_NAMES",
-    "Calibration",
+    "Sensitivities",
     "OffsetFit",
     "RangeOffsets",
     "SensitivityTemperatureResult",
@@ -52,7 +52,7 @@ __all__ = [
     "fit_offsets",
     "fit_shield_campaign",
     "flip_orientations",
-    "load_calibration",
+    "load_sensitivities",
     "null_combinations",
     "offsets_document",
     "param_names",

@@ -32,13 +32,13 @@ if TYPE_CHECKING:
     from fluxcal.calibration.documents import GroundDocument
 
 __all__ = [
-    "Calibration",
+    "Sensitivities",
     "RangeOffsets",
     "ShieldCampaign",
     "SweepCampaign",
     "analyse_sweep",
     "fit_shield_campaign",
-    "load_calibration",
+    "load_sensitivities",
     "offsets_document",
     "read_sensitivity_models",
     "read_shield_campaign",
@@ -51,8 +51,21 @@ ROTATION_TOL = 1e-3
 
 
 @dataclass(frozen=True)
-class Calibration:
-    """Sensitivities (per range) and Cε used to turn digits into sensor-frame nT."""
+class Sensitivities:
+    """Sensitivities (per range) and Cε used to turn digits into sensor-frame nT (``u = A M``, then Cε).
+
+    Only the part of a ground calibration the sensor-flip fit needs (not the pipeline's
+    :class:`fluxcal.calibration.model.Calibration`).
+
+    Attributes
+    ----------
+    sensitivity, sensitivity_sigma : dict of int to ndarray, shape (3,), nT/digit
+        ``A`` per range along the sensor's own axes, and its one-sigma.
+    c_eps : ndarray, shape (3, 3)
+        Cε of eq. (3): rows are the sensor axes' unit vectors in the sensor-mirror frame.
+    source : str
+        Where they come from (a RESULT.json, the profile).
+    """
 
     sensitivity: dict[int, NDArray[np.float64]]
     sensitivity_sigma: dict[int, NDArray[np.float64]]
@@ -147,8 +160,8 @@ def read_shield_campaign(path: str | os.PathLike[str]) -> ShieldCampaign:
                           block=d.get("block"), data_path=data_path)
 
 
-def load_calibration(profile: InstrumentProfile, ground: GroundDocument | None = None,
-                     ranges: list[int] | None = None) -> Calibration:
+def load_sensitivities(profile: InstrumentProfile, ground: GroundDocument | None = None,
+                     ranges: list[int] | None = None) -> Sensitivities:
     """Sensitivities and Cε from a ground result (CONTRACT §1) or from the profile.
 
     Cε is built from the ``average`` sensor angles (the paper's practice, and what the
@@ -177,7 +190,7 @@ def load_calibration(profile: InstrumentProfile, ground: GroundDocument | None =
 
     if ground is None:
         profile.require("alignment", command="offsets without --ground (the nominal Cε)")
-        return Calibration(
+        return Sensitivities(
             sensitivity={r: s.sensitivity.copy() for r, s in profile.ranges.items()},
             sensitivity_sigma={r: s.sensitivity_sigma.copy() for r, s in profile.ranges.items()},
             c_eps=c_epsilon_from_angles(profile.sensor_angles_rad), source=f"profile {profile.name}")
@@ -192,7 +205,7 @@ def load_calibration(profile: InstrumentProfile, ground: GroundDocument | None =
         rt = doc.range(r, "the offset data use it")
         sens[r] = np.array(rt.sensitivity)
         sig[r] = np.array(rt.sensitivity_sigma)
-    return Calibration(sensitivity=sens, sensitivity_sigma=sig, c_eps=np.array(doc.c_epsilon),
+    return Sensitivities(sensitivity=sens, sensitivity_sigma=sig, c_eps=np.array(doc.c_epsilon),
                        source=f"ground {doc.source}")
 
 
@@ -223,7 +236,7 @@ class RangeOffsets:
     temperature_fit: bool
 
 
-def fit_shield_campaign(campaign: ShieldCampaign, calibration: Calibration, *, reference_C: float | None = None,
+def fit_shield_campaign(campaign: ShieldCampaign, calibration: Sensitivities, *, reference_C: float | None = None,
                         alpha: float = 0.05, temperature_fit: bool = True,
                         tolerance_C: float = 0.5, residual_field: str = "auto",
                         model_alpha: float = 0.001) -> dict[int, RangeOffsets]:
@@ -283,7 +296,7 @@ def _convert_sensitivity_slope(s: NDArray[np.float64], from_ref: float, to_ref: 
     return s / (1.0 + s * (to_ref - from_ref))
 
 
-def offsets_document(results: dict[int, RangeOffsets], profile: InstrumentProfile, calibration: Calibration,
+def offsets_document(results: dict[int, RangeOffsets], profile: InstrumentProfile, calibration: Sensitivities,
                      sensitivity_models: dict[int, tuple[float, NDArray[np.float64]]] | None = None,
                      version: str = "") -> dict[str, Any]:
     """OFFSETS.json (CONTRACT §2 plus the temperature model and diagnostics).
@@ -383,7 +396,7 @@ def read_sweep_campaign(path: str | os.PathLike[str]) -> SweepCampaign:
                          digits=np.stack([d["mx"], d["my"], d["mz"]], axis=1), data_path=data_path)
 
 
-def analyse_sweep(sweep: SweepCampaign, calibration: Calibration, alpha: float = 0.05,
+def analyse_sweep(sweep: SweepCampaign, calibration: Sensitivities, alpha: float = 0.05,
                   tolerance_C: float = 0.5) -> SensitivityTemperatureResult:
     """Run :func:`~fluxcal.offsets.sensitivity.sensitivity_vs_temperature` on a parsed sweep."""
     if sweep.range not in calibration.sensitivity:
@@ -395,7 +408,7 @@ def analyse_sweep(sweep: SweepCampaign, calibration: Calibration, alpha: float =
                                       source=str(sweep.data_path))
 
 
-def sweep_document(result: SensitivityTemperatureResult, sweep: SweepCampaign, calibration: Calibration,
+def sweep_document(result: SensitivityTemperatureResult, sweep: SweepCampaign, calibration: Sensitivities,
                    version: str = "") -> dict[str, Any]:
     """The JSON written by ``fluxcal offset temperature``."""
     doc = {"instrument": sweep.profile.name, "fluxcal_version": version, "range": sweep.range,
