@@ -90,8 +90,9 @@ def test_wheel_installed_read_only_used_by_nobody_and_uninstalled_leaves_nothing
             assert "-cp3" in wheel.name and "-linux_" in wheel.name, wheel.name
             import zipfile
 
-            assert any(n.startswith("fluxcal/pipeline/_ckernel") and n.endswith(".so")
-                       for n in zipfile.ZipFile(wheel).namelist())
+            names = zipfile.ZipFile(wheel).namelist()
+            assert any(n.startswith("fluxcal/pipeline/_ckernel") and n.endswith(".so") for n in names)
+            assert "fluxcal/pipeline/_ckernel.pyi" in names and "fluxcal/py.typed" in names  # its types too
         r = _run([sys.executable, "-m", "venv", "--without-pip", str(venv)], env, work)
         assert r.returncode == 0, r.stderr
         vpy = venv / "bin" / "python"
