@@ -115,12 +115,13 @@ def _offset_inflight(args: argparse.Namespace) -> int:
     from fluxcal.calibration.documents import OffsetsDocument
     from fluxcal.io.bounds import check_document_files
     from fluxcal.natural import estimate_offsets, read_natural
+    from fluxcal.profile import load_profile
 
     prof = _instrument(args.instrument)
     range_index = args.range if args.range is not None else int(prof.raw.get("default_range", 0))
     if range_index not in prof.ranges:
         raise InputError("--range", None, f"a range of {prof.name} ({', '.join(map(str, prof.ranges))})", range_index)
-    check_document_files(ground=args.ground, offsets=args.previous)  # physical bounds on every value
+    check_document_files(ground=args.ground, offsets=args.previous, profile=load_profile)  # physical bounds
     for opt, val, lo in (("--interval-s", args.interval_s, 0.0), ("--min-rotation", args.min_rotation, 0.0),
                          ("--max-compressibility", args.max_compressibility, 0.0)):
         if not (math.isfinite(val) and val > lo):

@@ -55,7 +55,7 @@ def _sets(args: argparse.Namespace) -> list[Any]:
         raise InputError(missing, None, "a calibration file (or --store DB)", "none given")
     from fluxcal.io.bounds import check_document_files
 
-    check_document_files(args.ground, args.offsets, args.alignment)  # physical bounds on every value
+    check_document_files(args.ground, args.offsets, args.alignment, profile=load_profile)  # physical bounds
     cs = load_calibration(args.ground, args.offsets, args.alignment, args.instrument,
                           alignment_source=args.alignment_source or "events")
     fb = cs.provenance.get("offset_fallback_ranges") or []

@@ -154,13 +154,13 @@ def _each(tab: Any, source: str, where: str, check: Callable[..., Any], *args: A
 
 
 def _profile_for(doc: dict[str, Any], profile: Any) -> Any:
-    if profile is not None:
+    """The profile whose limits apply to ``doc``: ``profile`` itself, or what the loader ``profile`` gives for
+    the instrument ``doc`` names (None: absolute limits only). The profile layer sits above io, so the
+    loader is the caller's (e.g. :func:`fluxcal.profile.load_profile`)."""
+    if not callable(profile):
         return profile
     try:
-        from fluxcal.profile import load_profile
-
-        name = doc.get("instrument") if isinstance(doc.get("instrument"), str) else "selene-lmag"
-        return load_profile(name)
+        return profile(doc.get("instrument") if isinstance(doc.get("instrument"), str) else "selene-lmag")
     except Exception:  # another instrument's name, or a profile that does not load: absolute limits only
         return None
 
@@ -171,7 +171,9 @@ def check_documents(ground: dict[str, Any] | None = None, offsets: dict[str, Any
     """Apply the physical bounds to the contract's RESULT, OFFSETS and ALIGNMENT documents (parsed JSON).
 
     Only numeric values are checked here (a value of the wrong type is left to the readers' own
-    messages). ``sources`` names the files (keys ``ground``, ``offsets``, ``alignment``).
+    messages). ``sources`` names the files (keys ``ground``, ``offsets``, ``alignment``). ``profile``: the
+    instrument profile whose limits apply, or a loader ``name -> profile`` (``fluxcal.profile.load_profile``:
+    the profile each document names, ``selene-lmag`` when it names none), or None (absolute limits only).
 
     Raises
     ------
