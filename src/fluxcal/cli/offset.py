@@ -61,7 +61,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     from fluxcal.io.bounds import check_document_files
     from fluxcal.offsets.campaign import (
         fit_shield_campaign,
-        load_calibration,
+        load_sensitivities,
         read_sensitivity_models,
         read_shield_campaign,
     )
@@ -69,7 +69,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 
     camp = read_shield_campaign(args.campaign)
     ranges = sorted(set(camp.range.tolist()))
-    cal = load_calibration(camp.profile, _ground(args), ranges)
+    cal = load_sensitivities(camp.profile, _ground(args), ranges)
     check_document_files(ground=args.ground, profile=load_profile)  # physical bounds on every value
     models = read_sensitivity_models(args.sensitivity) if args.sensitivity else None
     results = fit_shield_campaign(camp, cal, reference_C=args.reference_C, alpha=args.alpha,
@@ -81,10 +81,10 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 
 def _cmd_temperature(args: argparse.Namespace) -> int:
     from fluxcal.io import write_json
-    from fluxcal.offsets.campaign import analyse_sweep, load_calibration, read_sweep_campaign, sweep_document
+    from fluxcal.offsets.campaign import analyse_sweep, load_sensitivities, read_sweep_campaign, sweep_document
 
     sweep = read_sweep_campaign(args.sweep)
-    cal = load_calibration(sweep.profile, _ground(args), [sweep.range])
+    cal = load_sensitivities(sweep.profile, _ground(args), [sweep.range])
     res = analyse_sweep(sweep, cal, alpha=args.alpha, tolerance_C=args.block_tolerance_C)
     write_json(args.out, sweep_document(res, sweep, cal, version=__version__))
     print(res.message)
