@@ -1,6 +1,6 @@
 """The fast paths of ``inflight fit`` give exactly what the plain ones give.
 
-- :func:`fluxcal.inflight._jsontext.dumps_indented` is ``json.dumps(_jsonable(x), indent=2) + "\\n"`` byte for byte;
+- :func:`fluxcal.io.jsontext.dumps_indented` is ``json.dumps(_jsonable(x), indent=2) + "\\n"`` byte for byte;
 - :meth:`AlignmentDocument.from_fit` (no deep copy, the series parsed in one pass) equals ``from_dict`` with the
   entry-by-entry checks, and every refusal of those checks is unchanged;
 - :func:`read_event_columns` (label runs, one (N, 3) field array) builds the same :class:`EventSet` as the
@@ -25,9 +25,9 @@ from fluxcal.cli._summary import summarize_file
 from fluxcal.errors import InputError
 from fluxcal.inflight import alignment_document, fit_events
 from fluxcal.inflight import events as ev
-from fluxcal.inflight._jsontext import dumps_indented
 from fluxcal.inflight.api import events_from_columns
 from fluxcal.io.atomic import _jsonable
+from fluxcal.io.jsontext import dumps_indented
 from fluxcal.simulate.samc import simulate_samc
 from tests.catalogue.harness import run_cli
 

@@ -972,8 +972,8 @@ class AlignmentDocument(_Document):
 
     def to_json(self, path: str | os.PathLike[str] | None = None) -> str:
         """JSON text of the document, the bytes of :meth:`_Document.to_json` (indented; NaN and inf become
-        ``null``) by :func:`fluxcal.inflight._jsontext.dumps_indented`; written atomically to ``path`` when given."""
-        from fluxcal.inflight._jsontext import dumps_indented
+        ``null``) by :func:`fluxcal.io.jsontext.dumps_indented`; written atomically to ``path`` when given."""
+        from fluxcal.io.jsontext import dumps_indented
         from fluxcal.io.atomic import write_text
 
         text = dumps_indented(self.raw)

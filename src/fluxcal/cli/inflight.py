@@ -77,7 +77,7 @@ def _fit(args: argparse.Namespace) -> int:
         doc = AlignmentDocument.from_fit(fit, prof.name, __version__, bandwidth_s=bandwidth, source=str(out))
         st.next()
     doc.to_json(out)
-    from fluxcal.inflight._jsontext import dumps_indented
+    from fluxcal.io.jsontext import dumps_indented
 
     # the fit summary's keys as the file holds them (a JSON round trip of the small top level), not read back
     args.summary_document = json.loads(dumps_indented({k: v for k, v in doc.raw.items()
