@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 from datetime import UTC, datetime, timedelta
@@ -122,7 +123,7 @@ def test_southern_hemisphere():
     # the same readings said to be northern: a constant residual is an offset, it cancels in the mean of the
     # four positions, but the k contrast (the sensor offset's) moves by twice the residual's angle
     right = reduce_readings(rs)[0]
-    wrong = reduce_readings([Reading(**{**r.__dict__, "hemisphere": 1}) for r in rs])[0]
+    wrong = reduce_readings([dataclasses.replace(r, hemisphere=1) for r in rs])[0]
     rho = math.degrees(math.asin(12.0 / right.f))
     assert abs(wrong.inclination_contrasts[1] - right.inclination_contrasts[1]) == pytest.approx(2 * rho, rel=1e-3)
     assert wrong.element("Z").baseline == pytest.approx(right.element("Z").baseline, abs=1e-3)

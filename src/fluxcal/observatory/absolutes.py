@@ -52,7 +52,7 @@ from __future__ import annotations
 import math
 from collections import OrderedDict
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -374,7 +374,7 @@ def _session_noise(group: Sequence[ReducedReading]) -> _Noise | None:
 
 def _with_sigma(rr: ReducedReading, noise: _Noise | None, basis: str) -> ReducedReading:
     if noise is None:
-        return ReducedReading(**{**rr.__dict__, "sigma_basis": basis})
+        return replace(rr, sigma_basis=basis)
     var_mark = rr.mark_variance if noise.var_mark is None else noise.var_mark
     sd = math.sqrt(noise.var_d + (var_mark or 0.0) / max(rr.mark_count, 1))
     si = math.sqrt(noise.var_i)
@@ -383,7 +383,7 @@ def _with_sigma(rr: ReducedReading, noise: _Noise | None, basis: str) -> Reduced
            "Z": rr.f * abs(math.cos(ir)) * math.radians(si)}  # type: ignore[operator]
     absolutes = tuple(Absolute(a.element, a.absolute, a.baseline, sig[a.element], a.starttime, a.endtime, a.valid)
                       for a in rr.absolutes)
-    return ReducedReading(**{**rr.__dict__, "absolutes": absolutes, "sigma_inclination": si, "sigma_basis": basis})
+    return replace(rr, absolutes=absolutes, sigma_inclination=si, sigma_basis=basis)
 
 
 def reduce_readings(readings: Sequence[Reading], source: str = "readings") -> tuple[ReducedReading, ...]:
