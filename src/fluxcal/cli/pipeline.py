@@ -66,7 +66,7 @@ def _sets(args: argparse.Namespace) -> list[Any]:
 
 
 def _apply(args: argparse.Namespace) -> int:
-    from fluxcal.pipeline._memory import keep_freed_memory
+    from fluxcal.pipeline import keep_freed_memory
     from fluxcal.pipeline.run import apply_directory, apply_file
 
     keep_freed_memory()  # chunks reuse the memory of the previous ones (no page faults per chunk)

@@ -16,6 +16,7 @@ quality: the bit mask (SATURATED, FILL, RANGE_SWITCH, ...)
 
 from fluxcal.calibration.selene import load_calibration
 from fluxcal.pipeline import quality
+from fluxcal.pipeline._memory import keep_freed_memory
 from fluxcal.pipeline.chain import calibrate, calibrate_arrays, correct_numpy, make_tables, to_dataset
 from fluxcal.pipeline.readers import L0Chunk, iter_l0
 from fluxcal.pipeline.run import RunSummary, apply_directory, apply_file, calibrate_l0, iter_calibrated
@@ -32,6 +33,7 @@ __all__ = [
     "correct_numpy",
     "iter_calibrated",
     "iter_l0",
+    "keep_freed_memory",
     "load_calibration",
     "make_tables",
     "open_writer",
