@@ -260,7 +260,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--chunk-size", type=positive_int, default=1 << 18, help="records per chunk (default 262144)")
     p.add_argument("--no-uncertainty", action="store_true", help="skip the per-vector uncertainty (NaN sigmas)")
     p.add_argument("--engine", choices=("auto", "compiled", "numba", "numpy"), default="auto",
-                   help="the chain's implementation: the ahead-of-time compiled kernel when current, else numba's "
+                   help="the chain's implementation: the C kernel built with the package when installed, else numba's "
                         "JIT kernel (auto, the default); one of them; or the model's numpy reference (slow)")
     p.add_argument("--compress", type=int, metavar="LEVEL", default=None,
                    help="gzip level 1-9 of the L1 CDF's record data (default: uncompressed; CDF output only)")

@@ -81,7 +81,7 @@ def iter_calibrated(chunks: Iterator[L0Chunk], sets: list[Calibration], with_sig
     optional ``rescale`` attribute (N,) is the per-sample count factor.
     """
     tables = make_tables(sets, sensor)
-    engine = resolve_engine(engine)  # "auto": the ahead-of-time kernel when current (no numba start-up)
+    engine = resolve_engine(engine)  # "auto": the C kernel when installed (no numba start-up)
     if engine == "numba" and not tables.numpy_only:
         _warm_behind(tables, with_sigma)  # the JIT kernel loads while the first chunks are read
     for ch, prev_r, next_r in _with_neighbours(chunks):
