@@ -42,7 +42,11 @@ def describe(path: str | os.PathLike[str]) -> dict[str, Any]:
     with open(p, "rb") as fh:
         head = fh.read(16)
     out: dict[str, Any] = {"path": str(p), "bytes": p.stat().st_size}
-    if head[:4] in CDF_MAGIC:
+    from fluxcal.io.geomag import describe_geomag, sniff
+
+    if sniff(p):  # INTERMAGNET IAGA-2002 / ImagCDF, by content (contract section 9)
+        out.update(describe_geomag(p))
+    elif head[:4] in CDF_MAGIC:
         out.update(_cdf(p))
     elif head[:8] == HDF5_MAGIC:
         out.update(_netcdf(p))
@@ -213,7 +217,8 @@ def _store(p: Path) -> dict[str, Any]:
 def format_description(d: dict[str, Any]) -> str:
     """A short human-readable layout of :func:`describe`'s dict."""
     lines = [f"{d['path']}: {d['kind']}, {d['bytes']} bytes"]
-    for key in ("records", "instrument", "fluxcal_version", "valid_from", "valid_to", "sets"):
+    for key in ("records", "station", "elements", "interval_s", "data_type", "missing", "instrument",
+                "fluxcal_version", "valid_from", "valid_to", "sets"):
         if d.get(key) is not None:
             lines.append(f"  {key}: {d[key]}")
     if d.get("time_span"):

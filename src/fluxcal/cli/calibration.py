@@ -50,6 +50,10 @@ def apply_with_calibration(args: argparse.Namespace) -> int:
     if not cal.is_file():
         raise InputError(str(cal), None, "an existing calibration file (IMAP calibration CDF or CAL.json)",
                          "no such file")
+    from fluxcal.io.geomag import sniff
+
+    if l1a.is_file() and sniff(l1a):  # contract section 9: observatory data (IAGA-2002, ImagCDF) + ADJUSTED.json
+        return _apply_observatory(args, l1a, cal)
     if l1a.is_dir():
         raise InputError(str(l1a), None, "one IMAP MAG L1A CDF with --calibration", "a folder")
     if not l1a.is_file():
@@ -74,6 +78,23 @@ def apply_with_calibration(args: argparse.Namespace) -> int:
                               with_sigma=not args.no_uncertainty, progress=wanted(args),
                               compression=compression_level(args), engine=getattr(args, "engine", "auto"))
     print(json.dumps(summary.to_dict()))
+    return 0
+
+
+def _apply_observatory(args: argparse.Namespace, vario: Path, cal: Path) -> int:
+    """``fluxcal apply VARIO.(min|sec|cdf) --calibration ADJUSTED.json --out ADJUSTED.(min|sec|cdf)``: adjusted
+    data through :func:`fluxcal.observatory.apply.apply_adjusted_file` (the telemetry chain's options do not apply)."""
+    from fluxcal import __version__
+    from fluxcal.observatory.apply import apply_adjusted_file
+
+    if getattr(args, "instrument", None):
+        raise InputError("--instrument", None, "no --instrument with observatory data (the file names its station)",
+                         repr(args.instrument))
+    if Path(args.out).is_dir():
+        raise InputError("--out", None, "an output file name (.min, .sec or .cdf) for one observatory file",
+                         f"the folder {args.out!r}")
+    summary = apply_adjusted_file(vario, cal, args.out, __version__, compression=getattr(args, "compress", None))
+    print(json.dumps(summary))
     return 0
 
 

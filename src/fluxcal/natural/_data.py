@@ -1,7 +1,8 @@
-"""Reading natural-field time series: CSV (``time, bx, by, bz[, f]``), CDF or IAGA-2002.
+"""Reading natural-field time series: CSV (``time, bx, by, bz[, f]``), CDF, IAGA-2002 or ImagCDF.
 
-IAGA-2002 text files (INTERMAGNET ``.sec``/``.min``, first line ``Format IAGA-2002``): the vector is
-X, Y, Z or H, E, Z as recorded, the scalar F; 88888/99999 markers drop the row (counted).
+INTERMAGNET files, known by content (IAGA-2002's ``Format`` line, ImagCDF's ``FormatDescription``) and
+read by :mod:`fluxcal.io.geomag`: the vector is X, Y, Z or H, E, Z as recorded, the scalar F (or S);
+a sample missing (99999/88888, ``FILLVAL``) in a used element drops the row (counted).
 
 CDF files are read with :mod:`cdflib` directly.  Variables are found by name:
 
@@ -98,10 +99,12 @@ def read_natural(path: str | os.PathLike[str], need_scalar: bool = False, min_ro
     src = str(p)
     if not p.exists():
         raise InputError(src, None, "an existing CSV or CDF file", "no such file")
-    if p.suffix.lower() == ".cdf":
+    from fluxcal.io.geomag import sniff
+
+    if not (field or scalar) and sniff(p):  # IAGA-2002 or ImagCDF, by content
+        data = _read_geomag(p, need_scalar)
+    elif p.suffix.lower() == ".cdf":
         data = _read_cdf(p, need_scalar, field, scalar, range_index)
-    elif _is_iaga2002(p):
-        data = _read_iaga2002(p, need_scalar)
     else:
         names = ("bx", "by", "bz")
         header = _csv_header(p)
@@ -131,60 +134,35 @@ def read_natural(path: str | os.PathLike[str], need_scalar: bool = False, min_ro
     return data
 
 
-#: IAGA-2002 missing-value markers (88888: not recorded; 99999: missing).
-_IAGA_MISSING = 88887.0
+def _read_geomag(p: Path, need_scalar: bool) -> NaturalData:
+    """INTERMAGNET IAGA-2002 (``.sec``/``.min``) or ImagCDF, read by :func:`fluxcal.io.geomag.read_geomag`.
 
-
-def _is_iaga2002(p: Path) -> bool:
-    """A text file whose first line is the IAGA-2002 ``Format`` header."""
-    try:
-        with open(p, encoding="ascii", errors="replace") as fh:
-            first = fh.readline()
-    except OSError:
-        return False
-    return first.strip().lower().startswith("format") and "iaga-2002" in first.lower()
-
-
-def _read_iaga2002(p: Path, need_scalar: bool) -> NaturalData:
-    """INTERMAGNET IAGA-2002 (``.sec``/``.min``): components X, Y, Z or H, E, Z (any order) and F.
-
-    The vector is (X, Y, Z) or (H, E, Z) as recorded (nT); ``F`` is the scalar.  Rows with a value of
-    88888 or 99999 (IAGA-2002 missing markers) in a used column are dropped and counted.  Declination
-    components (D, in minutes of arc) and ΔF (``G``) are refused.
+    The vector is (X, Y, Z) or (H, E, Z) as recorded (nT); the scalar is F (else S). Samples missing
+    (99999/88888, ``FILLVAL``) in a used element are dropped and counted. D (an angle) and ΔF (G)
+    are not field components: a file with only those is refused.
     """
+    from fluxcal.io.geomag import read_geomag
+
+    s = read_geomag(p)
     src = str(p)
-    with open(p, encoding="ascii", errors="replace") as fh:
-        lines = fh.read().splitlines()
-    try:
-        k = next(i for i, ln in enumerate(lines) if ln.startswith("DATE"))
-    except StopIteration:
-        raise InputError(src, None, "an IAGA-2002 column header line starting with 'DATE'", "none") from None
-    cols = lines[k].replace("|", " ").split()
-    comp = [c[-1].upper() for c in cols[3:]]
     for want in (("X", "Y", "Z"), ("H", "E", "Z")):
-        if all(w in comp for w in want):
-            vec = [3 + comp.index(w) for w in want]
+        if all(w in s.elements for w in want):
             break
     else:
-        raise InputError(src, f"line {k + 1}", "IAGA-2002 components X, Y, Z or H, E, Z",
-                         " ".join(cols[3:]), "convert D (minutes of arc) to E = H sin D first")
-    if need_scalar and "F" not in comp:
-        raise InputError(src, f"line {k + 1}", "an F column (the scalar reference)", " ".join(cols[3:]))
-    fcol = 3 + comp.index("F") if "F" in comp else None
-    rows = [ln.split() for ln in lines[k + 1:] if ln.strip()]
-    if not rows:
-        raise InputError(src, None, "data rows after the header", "none")
-    try:
-        t = np.array([np.datetime64(f"{r[0]}T{r[1]}", "ns") for r in rows])
-        used = vec + ([fcol] if fcol is not None else [])
-        v = np.array([[float(r[c]) for c in used] for r in rows])
-    except (ValueError, IndexError) as exc:
-        raise InputError(src, "a data row", "DATE TIME DOY and numeric components", str(exc)) from None
-    good = np.all(np.abs(v) < _IAGA_MISSING, axis=1)
-    b = v[good, :3]
-    f = v[good, 3] if fcol is not None else None
-    names = tuple(cols[c] for c in vec)
-    return NaturalData(t[good], b, f, src, int((~good).sum()), names)
+        raise InputError(src, "Reported" if s.format == "IAGA-2002" else "ElementsRecorded",
+                         "components X, Y, Z or H, E, Z", "".join(s.layout),
+                         "convert D (an angle) to E = H sin D first")
+    fkey = next((k for k in ("F", "S") if k in s.elements), None)
+    if need_scalar and (fkey is None or (s.scalar_time is not None)):
+        raise InputError(src, "Reported" if s.format == "IAGA-2002" else "ElementsRecorded",
+                         "an F (or S) element on the vector's times (the scalar reference)", "".join(s.layout))
+    b = np.column_stack([s.elements[w] for w in want])
+    f = s.elements[fkey] if (fkey is not None and s.scalar_time is None) else None
+    good = np.isfinite(b).all(axis=1)
+    if f is not None:
+        good &= np.isfinite(f)
+    names = tuple(f"{s.station}{w}" for w in want)
+    return NaturalData(s.time[good], b[good], None if f is None else f[good], src, int((~good).sum()), names)
 
 
 def _csv_header(p: Path) -> set[str]:

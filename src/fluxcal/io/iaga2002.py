@@ -1,0 +1,602 @@
+"""INTERMAGNET's IAGA-2002 exchange format (one-minute and one-second data): reader and writer.
+
+Layout (IAGA-2002, as INTERMAGNET and USGS write it): header lines ``" KEY<pad to column 25>VALUE  |"``
+(``Format``, ``Source of Data``, ``Station Name``, ``IAGA Code``, ``Geodetic Latitude``, ``Geodetic
+Longitude``, ``Elevation``, ``Reported``, ``Sensor Orientation``, ``Digital Sampling``, ``Data Interval
+Type``, ``Data Type`` ...), comment lines ``" # TEXT  |"``, the column line ``DATE TIME DOY`` followed by
+four column names (IAGA code + element code, ``NUL`` for an unused column), then one row per sample:
+``YYYY-MM-DD hh:mm:ss.sss DOY`` and four values with two decimals. Times are UTC, the start of the
+sample period. 99999 (missing) and 88888 (not recorded) mark absent values: they are read as NaN, and
+NaN is written as 99999.00. D and I are in minutes of arc in the file and in degrees in
+:class:`~fluxcal.io.geomag.GeomagSeries`.
+
+The reader parses the data rows with vectorised numpy on the file's bytes (no Python loop per row);
+the writer formats them the same way. A file fluxcal writes is read back and rewritten byte for byte.
+A header that lies about its columns (``Reported`` not the column line's elements, a row with another
+number of fields, a bad date or day of year) is refused with one line naming the file, the line, what
+was expected and what was found.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+
+from fluxcal.errors import InputError
+from fluxcal.io.geomag import ANGLE_ELEMENTS, GeomagSeries
+
+__all__ = ["MISSING", "read_iaga2002", "write_iaga2002"]
+
+#: The value written for a missing sample.
+MISSING = 99999.0
+#: Values at or above this are missing markers (88888 "not recorded", 99999 "missing").
+_MISSING_FROM = 88888.0
+#: Element codes of IAGA-2002 columns.
+_CODES = ("X", "Y", "Z", "F", "H", "D", "E", "I", "G", "S", "NUL")
+#: Header keys every IAGA-2002 file carries, in the order of the format (written when a series lacks them).
+_STANDARD_KEYS = ("Format", "Source of Data", "Station Name", "IAGA Code", "Geodetic Latitude", "Geodetic Longitude",
+                  "Elevation", "Reported", "Sensor Orientation", "Digital Sampling", "Data Interval Type", "Data Type")
+_NS_PER_DAY = 86_400_000_000_000
+_POW10 = 10 ** np.arange(19, dtype=np.int64)
+_POW10F = 10.0 ** np.arange(19)
+#: Rows parsed per block (bounds the temporary arrays of the vectorised parser: ~100 MB at most).
+_BLOCK_ROWS = 1 << 18
+
+
+def _norm(key: str) -> str:
+    return key.replace(" ", "").lower()
+
+
+def _split_header_line(body: str) -> tuple[str, str]:
+    """KEY and VALUE of a header line (the bar already removed)."""
+    if len(body) > 24 and body[23] == " " and body[1:24].strip():
+        return body[:24].strip(), body[24:].strip()
+    text = body.strip()
+    for key in _STANDARD_KEYS:  # a standard key followed by any spacing
+        m = re.match(r"\s+".join(map(re.escape, key.split())) + r"(\s+|$)", text, flags=re.IGNORECASE)
+        if m:
+            return text[:m.end()].strip(), text[m.end():].strip()
+    parts = re.split(r"\s{2,}", text, maxsplit=1)
+    return parts[0], (parts[1] if len(parts) > 1 else "")
+
+
+def read_iaga2002(path: str | os.PathLike[str]) -> GeomagSeries:
+    """Read an IAGA-2002 file.
+
+    Parameters
+    ----------
+    path : path-like
+        The file (``.min``, ``.sec`` or any name: the ``Format`` line decides).
+
+    Returns
+    -------
+    GeomagSeries
+        Times (UTC, datetime64[ns]); the elements of the column line (nT; D, I in degrees; NaN where
+        missing), the header (key as written to value) and comment lines verbatim, the column layout.
+
+    Raises
+    ------
+    InputError
+        No ``Format IAGA-2002`` first line; no ``IAGA Code``; no column line; ``Reported`` (when
+        present, as the format requires) not the column line's elements; a column not named IAGA code + element; a row
+        with another number of fields, a non-numeric value, a bad date or time, a day of year that is
+        not the date's, times not strictly increasing.
+    """
+    p = Path(path)
+    src = str(p)
+    try:
+        raw = p.read_bytes()
+    except FileNotFoundError:
+        raise InputError(src, None, "an existing IAGA-2002 file", "no such file") from None
+    except OSError as exc:
+        raise InputError(src, None, "a readable IAGA-2002 file", str(exc.strerror or exc)) from None
+    if b"\r" in raw:
+        raw = raw.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+    # --- the header block: every line up to and including the column line (DATE TIME DOY ...)
+    header: dict[str, str] = {}
+    comments: list[str] = []
+    pos = 0
+    line_no = 0
+    columns: list[str] | None = None
+    while pos < len(raw):
+        end = raw.find(b"\n", pos)
+        end = len(raw) if end < 0 else end
+        line_no += 1
+        try:
+            text = raw[pos:end].decode("ascii")
+        except UnicodeDecodeError:
+            raise InputError(src, f"line {line_no}", "an ASCII header line", "non-ASCII bytes") from None
+        pos = end + 1
+        body = text.rstrip()
+        if body.endswith("|"):
+            body = body[:-1].rstrip()
+        if line_no == 1:
+            key, value = _split_header_line(body)
+            if _norm(key) != "format" or _norm(value) != "iaga-2002":
+                raise InputError(src, "line 1", "the header line 'Format IAGA-2002'", repr(text.strip()[:60]))
+        stripped = body.strip()
+        if stripped.startswith("DATE"):
+            columns = stripped.split()
+            break
+        if not stripped:
+            continue
+        if stripped.startswith("#"):
+            c = stripped[1:]
+            comments.append(c[1:] if c.startswith(" ") else c)
+            continue
+        key, value = _split_header_line(body)
+        header[key] = value
+    if columns is None:
+        raise InputError(src, None, "a column line 'DATE TIME DOY ...' ending the header", "none")
+    col_line = line_no
+    lower = {_norm(k): k for k in header}
+    if "iagacode" not in lower:
+        raise InputError(src, "header", "an 'IAGA Code' line (the station, which begins each column name)", "none")
+    station = header[lower["iagacode"]].strip().upper()
+    if columns[:3] != ["DATE", "TIME", "DOY"] or len(columns) < 4:
+        raise InputError(src, f"line {col_line}", "a column line 'DATE TIME DOY' followed by the element columns",
+                         repr(" ".join(columns)))
+    names = columns[3:]
+    layout: list[str] = []
+    for name in names:
+        up = name.upper()
+        code = up[len(station):] if station and up.startswith(station) else ""
+        if code not in _CODES:
+            raise InputError(src, f"line {col_line}, column {name!r}",
+                             f"a column named IAGA code {station!r} + element ({', '.join(_CODES)})", repr(name))
+        if code != "NUL" and code in layout:
+            raise InputError(src, f"line {col_line}, column {name!r}", "each element once", f"{code} twice")
+        layout.append(code)
+    reported = header[lower["reported"]].strip().upper() if "reported" in lower else "".join(layout)
+    if reported != "".join(layout):
+        raise InputError(src, f"line {_line_of(raw, 'reported')}, 'Reported'",
+                         f"the elements of the column line ({''.join(layout)})", repr(reported),
+                         "the header must describe the columns the file holds")
+    time, values = _parse_rows(raw, pos, col_line, len(names), src, names)
+    elements: dict[str, np.ndarray] = {}
+    for j, code in enumerate(layout):
+        if code == "NUL":
+            continue
+        v = values[:, j]
+        v[v >= _MISSING_FROM] = np.nan
+        elements[code] = v / 60.0 if code in ANGLE_ELEMENTS else v
+    return GeomagSeries(time=time, elements=elements, header=header, comments=tuple(comments), layout=tuple(layout),
+                        source=src, format="IAGA-2002")
+
+
+def _line_of(raw: bytes, norm_key: str) -> int:
+    """The 1-based line number of a header key (for messages)."""
+    for i, line in enumerate(raw.split(b"\n", 64)[:64]):
+        text = line.decode("ascii", "replace")
+        if _norm(_split_header_line(text.rstrip().rstrip("|").rstrip())[0]) == norm_key:
+            return i + 1
+    return 0
+
+
+def _parse_rows(raw: bytes, start: int, col_line: int, ncols: int, src: str,
+                names: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Times (datetime64[ns]) and values (float64, shape (N, ncols)) of the data rows, vectorised.
+
+    The usual file (every row the format's fixed columns: 70 characters, values ``%10.2f``) is cut
+    into a (rows, 70) byte matrix and read column by column; any other layout (other spacing, other
+    decimals) goes through a whitespace tokenizer, also vectorised, which also words the errors.
+    """
+    data = np.frombuffer(raw, dtype=np.uint8)[start:]
+    if data.size and data[-1] != 10:
+        data = np.concatenate([data, np.array([10], np.uint8)])
+    fixed = _fixed_width(data, ncols)
+    if fixed is not None:
+        time, values = fixed
+        dt = np.diff(time.astype(np.int64))
+        if not (dt <= 0).any():
+            return time, values
+    return _tokenized(data, col_line, ncols, src, names)
+
+
+def _isdig(c: np.ndarray) -> np.ndarray:
+    return (c >= 48) & (c <= 57)
+
+
+def _dig(c: np.ndarray) -> np.ndarray:
+    """Digit values of ASCII bytes; blanks, '-', '.' (all below '0') give 0."""
+    return np.maximum(c, 48) - 48
+
+
+#: The fixed columns of a standard data row before its values ('d': a digit).
+_ROW = np.frombuffer(b"dddd-dd-dd dd:dd:dd.ddd ddd   ", np.uint8)
+
+
+def _fixed_width(data: np.ndarray, ncols: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """The standard layout read as a byte matrix, or None when any row departs from it (then the
+    tokenizer reads the file and names the first bad field).
+
+    Each value field is ``%10.2f``: the decimal point in its eighth column, digits around it, blanks
+    and at most one minus sign (just before the first digit) in the six leading columns.
+    """
+    width = 30 + 10 * ncols
+    if data.size == 0 or data.size % (width + 1):
+        return None
+    n = data.size // (width + 1)
+    m = data.reshape(n, width + 1)
+    if not (m[:, width] == 10).all():
+        return None
+    digit_cols = np.flatnonzero(_ROW == ord("d"))
+    other_cols = np.flatnonzero(_ROW != ord("d"))
+    prefix = m[:, :30]
+    if not ((prefix[:, other_cols] == _ROW[other_cols]).all() and _isdig(prefix[:, digit_cols]).all()):
+        return None
+    times = _times(m[:, 0:10], m[:, 11:23], m[:, 24:27], np.full(n, 3), None)
+    if times is None:
+        return None
+    values = np.empty((n, ncols), dtype=np.float64)
+    w = np.array([1e8, 1e7, 1e6, 1e5, 1e4, 1e3, 1e2, 0.0, 10.0, 1.0])
+    for a in range(0, n, _BLOCK_ROWS):
+        f = np.ascontiguousarray(m[a:a + _BLOCK_ROWS, 30:width]).reshape(-1, 10)
+        if not ((f[:, 7] == 46).all() and _isdig(f[:, 6]).all() and _isdig(f[:, 8]).all() and _isdig(f[:, 9]).all()):
+            return None
+        lead = f[:, :6]
+        if not ((lead == 32) | (lead == 45) | _isdig(lead)).all():
+            return None
+        cls = (lead >= 45).view(np.uint8) + (lead >= 48).view(np.uint8)  # 0 blank, 1 minus, 2 digit
+        minus = cls == 1
+        if not ((cls[:, 1:] >= cls[:, :-1]).all() and (minus.sum(axis=1) <= 1).all()):
+            return None
+        v = (_dig(f).astype(np.float64) @ w) / 100.0  # exact integer mantissa, one rounding: float(text)
+        v[minus.any(axis=1)] *= -1.0
+        values[a:a + _BLOCK_ROWS] = v.reshape(-1, ncols)
+    return times, values
+
+
+def _tokenized(data: np.ndarray, col_line: int, ncols: int, src: str,
+               names: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Any whitespace-separated layout: tokens found by byte classes, one row per non-blank line."""
+    if data.size == 0:
+        raise InputError(src, None, "data rows after the column line", "none")
+    nl = np.flatnonzero(data == 10)
+    space = (data == 32) | (data == 9) | (data == 10)
+    prev = np.concatenate([[True], space[:-1]])
+    nxt = np.concatenate([space[1:], [True]])
+    tok_start = np.flatnonzero(~space & prev)
+    tok_end = np.flatnonzero(~space & nxt) + 1
+    line_of_tok = np.searchsorted(nl, tok_start)
+    per_line = np.bincount(line_of_tok, minlength=nl.size)
+    want = 3 + ncols
+    bad = np.flatnonzero((per_line != want) & (per_line != 0))
+    if bad.size:
+        i = int(bad[0])
+        raise InputError(src, f"line {col_line + 1 + i}",
+                         f"{want} fields (DATE TIME DOY and the {ncols} columns of line {col_line})",
+                         f"{int(per_line[i])} fields", "the header must describe the columns the file holds")
+    rows = np.flatnonzero(per_line)  # blank lines are skipped
+    n = rows.size
+    if n == 0:
+        raise InputError(src, None, "data rows after the column line", "none")
+    starts = tok_start.reshape(n, want)
+    lens = (tok_end - tok_start).reshape(n, want)
+    line_numbers = col_line + 1 + rows
+
+    def text(i: int, k: int) -> str:
+        return bytes(data[starts[i, k]:starts[i, k] + lens[i, k]]).decode("ascii", "replace")
+
+    ok_len = (lens[:, 0] == 10) & (lens[:, 1] == 12) & (lens[:, 2] <= 3)
+    bad = np.flatnonzero(~ok_len)
+    if bad.size:
+        i = int(bad[0])
+        k = 0 if lens[i, 0] != 10 else 1 if lens[i, 1] != 12 else 2
+        what = ("a date YYYY-MM-DD", "a time hh:mm:ss.sss", "a day of year (1-366)")[k]
+        raise InputError(src, f"line {int(line_numbers[i])}, column {('DATE', 'TIME', 'DOY')[k]!r}", what,
+                         repr(text(i, k)))
+    err = (src, line_numbers, text)
+    time = _times(_chars(data, starts[:, 0], 10), _chars(data, starts[:, 1], 12), _chars(data, starts[:, 2], 3),
+                  lens[:, 2], err)
+    values = np.empty((n, ncols), dtype=np.float64)
+    for a in range(0, n, _BLOCK_ROWS):
+        b = min(n, a + _BLOCK_ROWS)
+        values[a:b] = _parse_numbers(data, starts[a:b, 3:], lens[a:b, 3:], line_numbers[a:b], src, names)
+    dt = np.diff(time.astype(np.int64))
+    bad = np.flatnonzero(dt <= 0)
+    if bad.size:
+        i = int(bad[0]) + 1
+        raise InputError(src, f"line {int(line_numbers[i])}, column 'TIME'", "strictly increasing times",
+                         "a repeated time" if dt[i - 1] == 0 else "an earlier time")
+    return time, values
+
+
+def _chars(data: np.ndarray, starts: np.ndarray, width: int) -> np.ndarray:
+    idx = starts[:, None] + np.arange(width)
+    return data[np.minimum(idx, data.size - 1)]
+
+
+def days_from_civil(y: np.ndarray, m: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Days since 1970-01-01 of proleptic Gregorian dates (vectorised; H. Hinnant's algorithm)."""
+    y = y - (m <= 2)
+    era = np.floor_divide(y, 400)
+    yoe = y - era * 400
+    doy = (153 * (m + np.where(m > 2, -3, 9)) + 2) // 5 + d - 1
+    doe = yoe * 365 + yoe // 4 - yoe // 100 + doy
+    return era * 146097 + doe - 719468
+
+
+def civil_from_days(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Year, month, day of days since 1970-01-01 (vectorised inverse of :func:`days_from_civil`)."""
+    z = z + 719468
+    era = np.floor_divide(z, 146097)
+    doe = z - era * 146097
+    yoe = (doe - doe // 1460 + doe // 36524 - doe // 146096) // 365
+    y = yoe + era * 400
+    doy = doe - (365 * yoe + yoe // 4 - yoe // 100)
+    mp = (5 * doy + 2) // 153
+    d = doy - (153 * mp + 2) // 5 + 1
+    m = mp + np.where(mp < 10, 3, -9)
+    return y + (m <= 2), m, d
+
+
+def _times(d: np.ndarray, t: np.ndarray, doy_c: np.ndarray, doy_w: np.ndarray, err) -> np.ndarray | None:
+    """UTC times of the DATE (n, 10), TIME (n, 12) and DOY (n, 3) characters.
+
+    ``err`` is ``(source, line_numbers, text(i, k))`` to raise the one-line error on the first bad
+    field, or None to return None instead (the fixed-width reader then hands over to the tokenizer).
+    The date is checked and converted once per run of equal dates (a month of second data has thirty).
+    """
+    n = d.shape[0]
+    change = np.empty(n, dtype=bool)
+    change[:1] = True
+    np.any(d[1:] != d[:-1], axis=1, out=change[1:])
+    first = np.flatnonzero(change)
+    inv = np.cumsum(change) - 1
+    du = d[first]
+    ok_d = _isdig(du[:, [0, 1, 2, 3, 5, 6, 8, 9]]).all(axis=1) & (du[:, 4] == 45) & (du[:, 7] == 45)
+    D = _dig(du).astype(np.int64)
+    y = D[:, 0] * 1000 + D[:, 1] * 100 + D[:, 2] * 10 + D[:, 3]
+    mo, dd = D[:, 5] * 10 + D[:, 6], D[:, 8] * 10 + D[:, 9]
+    leap = ((y % 4 == 0) & (y % 100 != 0)) | (y % 400 == 0)
+    mdays = np.array([31, 28, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31])[np.clip(mo - 1, 0, 11)] + (leap & (mo == 2))
+    ok_d &= (mo >= 1) & (mo <= 12) & (dd >= 1) & (dd <= mdays) & (y >= 1678) & (y <= 2261)
+    days_u = days_from_civil(y, mo, dd)
+    doy_u = days_u - days_from_civil(y, np.ones_like(y), np.ones_like(y)) + 1
+    parts = _dig(t).astype(np.float64) @ np.array(
+        [[10, 0, 0, 0], [1, 0, 0, 0], [0, 0, 0, 0], [0, 10, 0, 0], [0, 1, 0, 0], [0, 0, 0, 0],
+         [0, 0, 10, 0], [0, 0, 1, 0], [0, 0, 0, 0], [0, 0, 0, 100], [0, 0, 0, 10], [0, 0, 0, 1]], dtype=np.float64)
+    hh, mi, ss, ms = (parts[:, k].astype(np.int64) for k in range(4))
+    ok_t = ((hh < 24) & (mi < 60) & (ss < 60) & _isdig(t[:, [0, 1, 3, 4, 6, 7, 9, 10, 11]]).all(axis=1)
+            & (t[:, 2] == 58) & (t[:, 5] == 58) & (t[:, 8] == 46))
+    mask = np.arange(3) < doy_w[:, None]
+    okc = np.where(mask, _isdig(doy_c), True).all(axis=1) & (doy_w >= 1)
+    pw = np.where(mask, doy_w[:, None] - 1 - np.arange(3), 0)
+    doy = np.where(mask, _dig(doy_c).astype(np.int64) * np.array([1, 10, 100])[pw], 0).sum(axis=1)
+    ok_doy = okc & (doy == doy_u[inv])
+    ok_d = ok_d[inv]
+    if err is None:
+        if not (ok_d.all() and ok_t.all() and ok_doy.all()):
+            return None
+    else:
+        src, line_numbers, text = err
+        for ok, k, what in ((ok_d, 0, "a date YYYY-MM-DD"), (ok_t, 1, "a time hh:mm:ss.sss (UTC, seconds below 60)"),
+                            (ok_doy, 2, None)):
+            bad = np.flatnonzero(~ok)
+            if bad.size:
+                i = int(bad[0])
+                u = inv[i]
+                if what is None:
+                    what = f"the day of year of {y[u]:04d}-{mo[u]:02d}-{dd[u]:02d} ({int(doy_u[u]):03d})"
+                raise InputError(src, f"line {int(line_numbers[i])}, column {('DATE', 'TIME', 'DOY')[k]!r}", what,
+                                 repr(text(i, k)))
+    sod = ((hh * 60 + mi) * 60 + ss) * 1_000_000_000 + ms * 1_000_000
+    return (days_u[inv] * _NS_PER_DAY + sod).astype("datetime64[ns]")
+
+
+def _parse_numbers(data: np.ndarray, starts: np.ndarray, lens: np.ndarray, line_numbers: np.ndarray, src: str,
+                   names: list[str]) -> np.ndarray:
+    """Decimal numbers ``[+-]digits[.digits]`` of the value fields, exactly as ``float()`` reads them.
+
+    The digits make an exact int64 mantissa and the value is mantissa / 10**decimals: one correctly
+    rounded division, the same double that ``float(text)`` gives.
+    """
+    n, k = starts.shape
+    w = int(lens.max()) if lens.size else 1
+    flat_s, flat_l = starts.ravel(), lens.ravel()
+    if w > 20:
+        i = int(np.argmax(flat_l > 20))
+        raise _bad_number(data, flat_s, flat_l, i, k, line_numbers, src, names)
+    c = _chars(data, flat_s, w)
+    col = np.arange(w)
+    inside = col < flat_l[:, None]
+    isdig = (c >= 48) & (c <= 57) & inside
+    isdot = (c == 46) & inside
+    sign = ((c[:, 0] == 45) | (c[:, 0] == 43))
+    neg = c[:, 0] == 45
+    valid = (isdig | isdot | ((col == 0) & sign[:, None]) | ~inside).all(axis=1)
+    ndig = isdig.sum(axis=1)
+    valid &= (isdot.sum(axis=1) <= 1) & (ndig >= 1) & (ndig <= 18)
+    bad = np.flatnonzero(~valid)
+    if bad.size:
+        raise _bad_number(data, flat_s, flat_l, int(bad[0]), k, line_numbers, src, names)
+    right = np.cumsum(isdig[:, ::-1], axis=1)[:, ::-1] - 1  # digits to the right of each digit
+    mant = np.where(isdig, _dig(c).astype(np.int64) * _POW10[np.clip(right, 0, 18)], 0).sum(axis=1)
+    dotpos = np.where(isdot.any(axis=1), np.argmax(isdot, axis=1), w)
+    ndec = (isdig & (col > dotpos[:, None])).sum(axis=1)
+    v = mant / _POW10F[ndec]
+    v = np.where(neg, -v, v)
+    return v.reshape(n, k)
+
+
+def _bad_number(data: np.ndarray, s: np.ndarray, ln: np.ndarray, i: int, k: int, line_numbers: np.ndarray,
+                src: str, names: list[str]) -> InputError:
+    found = bytes(data[s[i]:s[i] + ln[i]]).decode("ascii", "replace")
+    return InputError(src, f"line {int(line_numbers[i // k])}, column {names[i % k]!r}",
+                      "a decimal number such as 20799.04 (99999.00 when missing)", repr(found))
+
+
+# ----------------------------------------------------------------------------------------------- writer
+
+
+def _header_line(key: str, value: str) -> str:
+    return f" {key:<23}{value:<45}|"
+
+
+def _digit_table(count: int, width: int) -> np.ndarray:
+    """(count, width) ASCII digits of 0..count-1, zero-padded."""
+    x = np.arange(count, dtype=np.int64)
+    out = np.empty((count, width), dtype=np.uint8)
+    for j in range(width - 1, -1, -1):
+        out[:, j] = 48 + x % 10
+        x //= 10
+    return out
+
+
+_TABLES: dict[str, np.ndarray] = {}
+
+
+def _tables() -> dict[str, np.ndarray]:
+    """Lookup tables of the writer (built once): the last digits ``d.dd`` of a value in cents (1000 rows)
+    and the integer part above them right-aligned in six columns, unsigned and with its minus sign."""
+    if not _TABLES:
+        low = _digit_table(1000, 3)
+        tail = np.empty((1000, 4), dtype=np.uint8)
+        tail[:, 0], tail[:, 1], tail[:, 2:] = low[:, 0], 46, low[:, 1:]
+        top = _digit_table(1_000_000, 6)
+        lead = np.cumsum(top != 48, axis=1) == 0  # leading zeros: blanks
+        top[lead] = 32
+        neg = top.copy()
+        ndig = 6 - lead.sum(axis=1)
+        rows = np.flatnonzero(ndig < 6)
+        neg[rows, 5 - ndig[rows]] = 45
+        _TABLES.update(tail=tail, top=top, neg=neg)
+    return _TABLES
+
+
+def _format_values(v: np.ndarray) -> np.ndarray:
+    """``%10.2f`` of each value as a (N, 10) byte matrix, vectorised (NaN -> 99999.00).
+
+    The same text as Python's ``f"{x:10.2f}"``: values whose scaled fraction lies near a half (where
+    rounding v*100 and rounding the exact decimal expansion might differ) are formatted by Python.
+    """
+    v = np.where(np.isnan(v), MISSING, v)
+    neg = np.signbit(v)
+    wide = ~np.isfinite(v) | (np.abs(v) >= np.where(neg, 99_999.995, 9_999_999.995))
+    if wide.any():
+        raise InputError("IAGA-2002 output", None, "values that fit the format's 10 columns (-1e5 < v < 1e7)",
+                         repr(float(v[wide][0])))
+    t = np.abs(v) * 100.0
+    a = np.rint(t).astype(np.int64)
+    near = np.abs(t - np.floor(t) - 0.5) < 1e-6
+    for i in np.flatnonzero(near):
+        a[i] = abs(int(f"{v[i]:.2f}".replace(".", "")))
+    tb = _tables()
+    out = np.empty((v.size, 10), dtype=np.uint8)
+    out[:, 6:] = tb["tail"][a % 1000]
+    out[:, :6] = np.where(neg[:, None], tb["neg"][a // 1000], tb["top"][a // 1000])
+    return out
+
+
+_LEVEL_TYPES = {"1": "variation", "2": "provisional", "3": "quasi-definitive", "4": "definitive"}
+
+
+def iaga_header(series: GeomagSeries) -> tuple[dict[str, str], tuple[str, ...]]:
+    """The header lines and comments to write: an IAGA-2002 series' own, or those an ImagCDF's global
+    attributes give (institution, observatory, IAGA code, position, orientation, publication level as
+    data type; its ``Comments`` attribute as comment lines)."""
+    if series.format != "ImagCDF":
+        return dict(series.header), tuple(series.comments)
+    import textwrap
+
+    h = series.header_value
+    step = series.interval_s
+    interval = {60.0: "1-minute", 1.0: "1-second", 3600.0: "1-hour", 86400.0: "1-day"}.get(step or 0.0, "")
+    header = {"Format": "IAGA-2002", "Source of Data": str(h("Institution") or ""),
+              "Station Name": str(h("ObservatoryName") or ""), "IAGA Code": series.station,
+              "Geodetic Latitude": str(h("Latitude") or ""), "Geodetic Longitude": str(h("Longitude") or ""),
+              "Elevation": str(h("Elevation") or ""), "Reported": "",
+              "Sensor Orientation": str(h("VectorSensOrient") or ""),
+              "Digital Sampling": str(h("DigitalSampling") or ""), "Data Interval Type": interval,
+              "Data Type": _LEVEL_TYPES.get(str(h("PublicationLevel") or "").strip(), "")}
+    comments = tuple(textwrap.wrap(str(h("Comments") or ""), 66)) + tuple(series.comments)
+    return header, comments
+
+
+def write_iaga2002(path: str | os.PathLike[str], series: GeomagSeries) -> None:
+    """Write ``series`` as IAGA-2002, atomically (never a partial file).
+
+    Parameters
+    ----------
+    path : path-like
+        The output file.
+    series : GeomagSeries
+        Its header is written in its own order (missing standard keys added, ``Reported`` set to the
+        layout), then its comments, the column line (IAGA code + element code) and one row per
+        sample: UTC time to the millisecond, the day of year, each element with two decimals (D, I
+        converted to minutes of arc), NaN as 99999.00. At most four columns; fewer are padded with
+        ``NUL`` columns.
+
+    Raises
+    ------
+    InputError
+        More than four elements, an element without a code of the format, times before 1678 or
+        after 2261, a value that does not fit ten columns.
+    """
+    from fluxcal.io.atomic import atomic_write
+
+    layout = list(series.layout or series.elements)
+    if len(layout) > 4:
+        raise InputError(str(path), None, "at most four IAGA-2002 columns", f"{len(layout)} ({''.join(layout)})",
+                         "write the other elements to another file")
+    for code in layout:
+        if code not in _CODES:
+            raise InputError(str(path), None, f"element codes among {', '.join(_CODES)}", repr(code))
+    layout += ["NUL"] * (4 - len(layout))
+    station = series.station.upper() or "XXX"
+    header, comments = iaga_header(series)
+    present = {_norm(k): k for k in header}
+    for key in _STANDARD_KEYS:
+        if _norm(key) not in present:
+            header[key] = {"Format": "IAGA-2002", "IAGA Code": station}.get(key, "")
+            present[_norm(key)] = key
+    header[present["reported"]] = "".join(layout)
+    lines = [_header_line(k, str(v)) for k, v in header.items()]
+    lines += [f" # {c:<66}|" for c in comments]
+    names = [station + code for code in layout]
+    lines.append("DATE       TIME         DOY     " + "".join(f"{nm:<10}" for nm in names[:-1]) + f"{names[-1]:<7}|")
+    head = ("\n".join(lines) + "\n").encode("ascii", "replace")
+    n = series.time.shape[0]
+    ns = series.time.astype("datetime64[ns]").astype(np.int64)
+    days = np.floor_divide(ns, _NS_PER_DAY)
+    buf = np.empty((n, 71), dtype=np.uint8)
+    buf[:, 70] = 10
+    if n:
+        d0 = int(days.min())
+        span = np.arange(d0, int(days.max()) + 1)
+        y, mo, d = civil_from_days(span)
+        if y.min() < 1678 or y.max() > 2261:
+            raise InputError(str(path), None, "times between 1678 and 2261", f"year {int(y.min())}..{int(y.max())}")
+        doy = span - days_from_civil(y, np.ones_like(y), np.ones_like(y)) + 1
+        text = np.array([f"{a:04d}-{b:02d}-{c:02d} " for a, b, c in zip(y, mo, d, strict=True)], dtype="S11")
+        day_tab = np.frombuffer(text.tobytes(), np.uint8).reshape(-1, 11)
+        doy_tab = np.frombuffer(np.array([f" {q:03d}   " for q in doy], dtype="S7").tobytes(), np.uint8).reshape(-1, 7)
+        k = days - d0
+        buf[:, 0:11] = day_tab[k]
+        buf[:, 23:30] = doy_tab[k]
+        ms = (ns - days * _NS_PER_DAY) // 1_000_000
+        sod, frac = ms // 1000, ms % 1000
+        hh, rest = sod // 3600, sod % 3600
+        two = _digit_table(60, 2)
+        buf[:, 11:13] = two[hh]
+        buf[:, 13] = 58
+        buf[:, 14:16] = two[rest // 60]
+        buf[:, 16] = 58
+        buf[:, 17:19] = two[rest % 60]
+        buf[:, 19] = 46
+        buf[:, 20:23] = _digit_table(1000, 3)[frac]
+    for j, code in enumerate(layout):
+        if code == "NUL":
+            vals = np.full(n, np.nan)
+        else:
+            vals = np.asarray(series.elements[code], dtype=np.float64)
+            if code in ANGLE_ELEMENTS:
+                vals = vals * 60.0
+        buf[:, 30 + 10 * j:40 + 10 * j] = _format_values(vals)
+    with atomic_write(path, "wb") as fh:
+        fh.write(head)
+        fh.write(buf.tobytes())
