@@ -389,3 +389,18 @@ def test_command_default_schedule_summary(tmp_path: Path, expected: dict, capsys
     doc = json.loads(out.read_text())
     assert_array_almost_equal([e["matrix"] for e in doc["schedule"]], expected["short_causal"], decimal=3)
     assert "block_spread" not in doc
+
+
+def test_info_describes_adjusted_and_usgs_states(tmp_path: Path) -> None:
+    """``fluxcal info`` names ADJUSTED.json (not as a scalar calibration, whose keys it shares) and USGS's states."""
+    from fluxcal.cli._describe import describe
+
+    out = tmp_path / "ADJUSTED.json"
+    fit = fit_adjusted(_sim(0)[0], INF, start_s=0.0, end_s=20 * DAY_S, update_interval_s=10 * DAY_S, acausal=True)
+    out.write_text(json.dumps(fit.to_dict("9.9")))
+    d = describe(out)
+    assert d["kind"] == "observatory adjusted matrices (ADJUSTED.json)"
+    assert d["summary"]["matrices"] == 2 and d["summary"]["transform"] == ["rotation-translation-xy",
+                                                                           "translate-origins"]
+    for name in ("adjbou_state_.json", "adjbou_state_HE_.json"):
+        assert describe(DATA / name)["kind"] == "USGS adjusted-matrix state"

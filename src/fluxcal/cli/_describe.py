@@ -176,6 +176,17 @@ def _json(p: Path) -> dict[str, Any]:
     elif "events" in d or "joint" in d:
         kind = "in-flight alignment (ALIGNMENT.json)"
         summary = {"joint": d.get("joint")}
+    elif d.get("kind") == "observatory-adjusted":
+        kind = "observatory adjusted matrices (ADJUSTED.json)"
+        sched = d.get("schedule") if isinstance(d.get("schedule"), list) else None
+        stages = (d.get("transform") or {}).get("stages") if isinstance(d.get("transform"), dict) else None
+        summary = {"matrices": len(sched) if sched else 1, "starttime": d.get("starttime"),
+                   "endtime": d.get("endtime"), "pier_correction": d.get("pier_correction"),
+                   "transform": [s.get("name") for s in stages if isinstance(s, dict)] if isinstance(stages, list)
+                   else None}
+    elif ("matrix" in d and "pier_correction" in d) or ("PC" in d and "M11" in d):
+        kind = "USGS adjusted-matrix state"
+        summary = {"pier_correction": d.get("pier_correction", d.get("PC"))}
     elif "parameters" in d and "sigma" in d:
         kind = "scalar calibration (SCALAR.json)"
         summary = {"parameters": d.get("parameters"), "condition_number": d.get("condition_number")}
