@@ -13,6 +13,9 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from fluxcal._results import chi2_limit
+from fluxcal.ground.model import lack_of_fit_dof as ground_lack_of_fit_dof
+
 if TYPE_CHECKING:
     from fluxcal.experiments.coils import TruncationStudy
     from fluxcal.experiments.telemetry import EndToEndAccuracy
@@ -68,19 +71,6 @@ class Requirement:
     comparison: str = "<="
 
 
-def chi2_limit(dof: float) -> float:
-    """Upper acceptance of χ²/dof: 1 + 3 √(2/dof), three standard deviations of the reduced χ².
-
-    Examples
-    --------
-    >>> round(chi2_limit(200), 3)
-    1.3
-    >>> round(chi2_limit(12), 3)
-    2.225
-    """
-    return 1.0 + 3.0 * math.sqrt(2.0 / max(float(dof), 1.0))
-
-
 def _le(area: str, name: str, measured: float, limit: float, unit: str, basis: str) -> Requirement:
     ok = math.isfinite(measured) and measured <= limit
     return Requirement(area, name, float(measured), float(limit), unit, PASS if ok else FAIL, basis)
@@ -94,9 +84,10 @@ def _chi2(area: str, what: str, chi2_red: Any, dof: Any) -> list[Requirement]:
 
 
 def lack_of_fit_dof(range_doc: dict[str, Any]) -> int | None:
-    """Degrees of freedom of the ground fit's lack-of-fit χ²: 9 slopes per setup minus 15 parameters."""
+    """Degrees of freedom of a RESULT.json range's lack-of-fit χ² (:attr:`fluxcal.ground.RangeFit.lack_of_fit_dof`
+    of its ``setups``); None without them."""
     setups = range_doc.get("setups")
-    return None if not isinstance(setups, list) or not setups else max(9 * len(setups) - 15, 1)
+    return None if not isinstance(setups, list) or not setups else ground_lack_of_fit_dof(len(setups))
 
 
 def ground_requirements(result: dict[str, Any]) -> list[Requirement]:

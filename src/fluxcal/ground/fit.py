@@ -29,13 +29,14 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from fluxcal._results import chi2_limit
 from fluxcal._thresholds import ILL_CONDITIONED_NORMAL
 from fluxcal.errors import ConvergenceWarning, FluxcalError, IllConditionedWarning
 from fluxcal.geometry import coil_interaxis_angles, sensor_interaxis_angles
 from fluxcal.ground.campaign import Campaign, RangeData
 from fluxcal.ground.identifiability import DesignReport, require_identifiable
 from fluxcal.ground.linearity import LinearityTest, linearity_test, poly_coefficients
-from fluxcal.ground.model import PARAM_NAMES, matrices, slope_jacobian, slope_matrices
+from fluxcal.ground.model import PARAM_NAMES, lack_of_fit_dof, matrices, slope_jacobian, slope_matrices
 from fluxcal.ground.solver import gauss_newton, level_means, line_fits
 from fluxcal.profile import COIL_ANGLE_KEYS, SENSOR_ANGLE_KEYS
 
@@ -169,6 +170,16 @@ class RangeFit:
         from fluxcal._results import covariance_by_name
 
         return covariance_by_name(self.names, self.covariance, a, b)
+
+    @property
+    def lack_of_fit_dof(self) -> int:
+        """Degrees of freedom of :attr:`lack_of_fit_chi2` (9 slopes per setup − 15 parameters)."""
+        return lack_of_fit_dof(len(self.setups))
+
+    @property
+    def lack_of_fit_chi2_limit(self) -> float:
+        """Upper 3σ acceptance of :attr:`lack_of_fit_chi2` (:func:`fluxcal._results.chi2_limit`)."""
+        return chi2_limit(self.lack_of_fit_dof)
 
     @property
     def angle_sigma_max_deg(self) -> float:
@@ -544,7 +555,7 @@ def fit_range(campaign: Campaign, index: int, loss: str = "linear", bootstrap: i
     lin = _linearity(RangeData(rd.index, setup, rd.coil_axis, rd.applied_nT, rd.digits, rd.lines), names, ks, lm,
                      slopes, sig)
     sig_w = np.sqrt(np.maximum(slopes.ss_within / max(n_lev - 2 * n_runs, 1), 1e-30))
-    lof = float(np.sum(slopes.sbb * ((slopes.g - gfit) / sig_w[None, :, None]) ** 2) / max(9 * ns - 15, 1))
+    lof = float(np.sum(slopes.sbb * ((slopes.g - gfit) / sig_w[None, :, None]) ** 2) / lack_of_fit_dof(ns))
     bcov = None
     if bootstrap > 0:
         bcov = _bootstrap(lm, slopes, p, ks, sig, ns, n_lev, dof_axis, w_lev, bootstrap, random_state)

@@ -26,6 +26,7 @@ from fluxcal.geometry import axis_rows, c_delta, c_epsilon
 __all__ = [
     "PARAM_NAMES",
     "angles_from_matrices",
+    "lack_of_fit_dof",
     "matrices",
     "pack",
     "slope_jacobian",
@@ -39,6 +40,16 @@ PARAM_NAMES: tuple[str, ...] = (
     "phi_x", "phi_y", "phi_z", "theta_x", "theta_y", "theta_z",
     "varphi_x", "varphi_y", "varphi_z", "lambda_x", "lambda_y", "lambda_z",
 )
+
+
+def lack_of_fit_dof(n_setups: int) -> int:
+    """Degrees of freedom of the slopes about the model: 9 slopes per setup (3 coil axes × 3 sensor axes)
+    minus the 15 parameters, at least 1.
+
+    >>> lack_of_fit_dof(3)
+    12
+    """
+    return max(9 * int(n_setups) - len(PARAM_NAMES), 1)
 
 
 def pack(a: ArrayLike, phi: ArrayLike, theta: ArrayLike, varphi: ArrayLike, lam: ArrayLike) -> NDArray[np.float64]:

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fluxcal._results import chi2_limit
 from fluxcal._thresholds import ILL_CONDITIONED_ALIGNMENT
 from fluxcal.errors import ConvergenceWarning, IdentifiabilityError, IllConditionedWarning
 from fluxcal.inflight.events import EventSet
@@ -110,6 +111,11 @@ class AlignmentFit:
     def sigma_dict(self) -> dict[str, float]:
         """Joint standard deviations keyed by the contract names."""
         return dict(zip(self.keys(), map(float, self.in_file_units(self.sigma))))
+
+    @property
+    def chi2_limit(self) -> float:
+        """Upper 3σ acceptance of :attr:`chi2_reduced` (:func:`fluxcal._results.chi2_limit` of ``dof``)."""
+        return chi2_limit(self.dof)
 
 
 def _group_sum(x: NDArray[np.float64], group: NDArray[np.int64], n_groups: int) -> NDArray[np.float64]:
