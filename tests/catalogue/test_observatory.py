@@ -164,6 +164,59 @@ CASES += [
              ("reading 5, absolutes[1] (H).absolute", "finite")),
 ]
 
+
+# --------------------------------------------- IAGA-2002 / ImagCDF and apply --calibration ADJUSTED (OBS-FORMATS)
+
+def _apply_adjusted(old: str = "", new: str = "", state: str = "adjbou_state_HE_.json", out: str = "adj.min",
+                    state_text: str | None = None, command: tuple[str, ...] = ("apply",)):
+    """BOU202005vmin.min with ``old`` replaced by ``new`` (once), adjusted with a USGS state (or ``state_text``)."""
+    def build(tmp: Path):
+        text = (DATA / "BOU202005vmin.min").read_text()
+        assert old in text
+        p = tmp / "vario.min"
+        p.write_text(text.replace(old, new, 1))
+        s = tmp / "state.json"
+        s.write_text(state_text if state_text is not None else (DATA / state).read_text())
+        target = tmp / out
+        if command == ("apply",):
+            return ["apply", str(p), "--calibration", str(s), "--out", str(target)], [target]
+        return [*command, str(p), "--out", str(target)], [target]
+    return build
+
+
+CASES += [
+    BadInput("observatory-iaga-reported-lies", "apply", "an IAGA-2002 'Reported' that is not the column line",
+             _apply_adjusted(" Reported               HENULNUL", " Reported               HEZF    "),
+             ("vario.min: line 8, 'Reported'", "(HENULNUL)", "'HEZF'")),
+    BadInput("observatory-iaga-row-fields", "apply", "an IAGA-2002 data row with a column fewer",
+             _apply_adjusted("141     20799.43    -81.22  99999.00  99999.00", "141     20799.43    -81.22  99999.00"),
+             ("vario.min: line 25", "7 fields", "found 6 fields")),
+    BadInput("observatory-iaga-bad-date", "apply", "an IAGA-2002 row dated 30 February",
+             _apply_adjusted("2020-05-20 16:18", "2020-02-30 16:18"), ("line 26, column 'DATE'", "'2020-02-30'")),
+    BadInput("observatory-iaga-bad-doy", "apply", "an IAGA-2002 day of year that is not the date's",
+             _apply_adjusted("2020-05-20 16:18:00.000 141", "2020-05-20 16:18:00.000 142"),
+             ("line 26, column 'DOY'", "(141)", "'142'")),
+    BadInput("observatory-iaga-not-a-number", "apply", "an IAGA-2002 value that is not a number",
+             _apply_adjusted("20799.30", "20799,30"), ("line 26, column 'BOUH'", "decimal number")),
+    BadInput("observatory-iaga-column-name", "apply", "an IAGA-2002 column not named IAGA code + element",
+             _apply_adjusted("BOUE      BOUNUL", "WICE      BOUNUL"), ("line 22, column 'WICE'", "IAGA code 'BOU'")),
+    BadInput("observatory-apply-needs-hez", "apply", "a HEZ adjusted matrix for variometer data without Z",
+             _apply_adjusted(state="adjbou_state_.json"), ("vario.min", "variometer elements H, E, Z")),
+    BadInput("observatory-apply-not-affine", "apply", "an adjusted matrix whose last row is not [0, 0, 0, 1]",
+             _apply_adjusted(state_text=json.dumps({"matrix": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0],
+                                                               [0, 0, 0, 2]], "pier_correction": 0})),
+             ("state.json: key 'matrix'", "last row [0, 0, 0, 1]")),
+    BadInput("observatory-apply-legacy-incomplete", "apply", "a legacy USGS state without M33",
+             _apply_adjusted(state_text=json.dumps({"PC": -22, "M11": -1, "M12": 0, "M13": 0, "M21": 0, "M22": -1,
+                                                    "M23": 0, "M31": 0, "M32": 0})),
+             ("state.json: key 'M33'", "every M11 .. M33")),
+    BadInput("observatory-apply-out-suffix", "apply", "an adjusted-data --out that names no INTERMAGNET format",
+             _apply_adjusted(out="adj.csv"), ("--out", ".min or .sec (IAGA-2002) or .cdf (ImagCDF)")),
+    BadInput("observatory-scalar-fit-no-f", "scalar fit", "IAGA-2002 variometer data without Z for a scalar calibration",
+             _apply_adjusted(command=("scalar", "fit"), out="scalar.json"), ("vario.min", "components X, Y, Z")),
+]
+
+
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
 def test_bad_input(case: BadInput, tmp_path: Path) -> None:
     run_case(case, tmp_path)
