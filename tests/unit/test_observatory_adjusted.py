@@ -404,3 +404,29 @@ def test_info_describes_adjusted_and_usgs_states(tmp_path: Path) -> None:
                                                                            "translate-origins"]
     for name in ("adjbou_state_.json", "adjbou_state_HE_.json"):
         assert describe(DATA / name)["kind"] == "USGS adjusted-matrix state"
+
+
+def test_adjusted_file_from_the_fit_is_usgs_matrix_applied(tmp_path: Path, expected: dict) -> None:
+    """Fit -> ADJUSTED.json -> ``apply`` (observatory.apply) on USGS's BOU variation minutes: the adjusted X, Y, Z
+    are our matrix applied to the ordinates to the file's rounding (0.005 nT), and USGS's inf_one_interval matrix
+    applied to them within that rounding plus the two matrices' difference on these ordinates; F gets the pier
+    correction."""
+    from fluxcal.io.iaga2002 import read_iaga2002
+    from fluxcal.observatory.apply import apply_adjusted_file
+
+    stages, acausal, interval = SCHEDULES["inf_one_interval"]
+    fit = fit_adjusted(inputs_from_readings(read_readings(DATA / "BOU20191001.json"), "BOU20191001.json"), stages,
+                       start_s=START, end_s=END, update_interval_s=interval, acausal=acausal)
+    cal = tmp_path / "ADJUSTED.json"
+    cal.write_text(json.dumps(fit.to_dict("9.9")))
+    vario = DATA.parent / "usgs-bou-2016" / "BOU201601vmin_head.min"
+    out = tmp_path / "adj.min"
+    apply_adjusted_file(vario, cal, out, "9.9")
+    v, a = read_iaga2002(vario), read_iaga2002(out)
+    hez1 = np.vstack([v.elements["H"], v.elements["E"], v.elements["Z"], np.ones(v.time.size)])
+    want = (np.array(expected["inf_one_interval"][0]) @ hez1)[:3]
+    ours = (fit.matrices[0].matrix @ hez1)[:3]
+    got = np.vstack([a.elements[k] for k in ("X", "Y", "Z")])
+    assert np.abs(got - ours).max() <= 0.005 + 1e-9
+    assert np.abs(got - want).max() <= 0.005 + np.abs(ours - want).max() + 1e-9
+    assert_allclose(a.elements["F"], v.elements["F"] - 22.0, atol=0.005 + 1e-9)
