@@ -246,7 +246,7 @@ def test_profile_bounds():
     GroundDocument.from_dict(_ground()).check_bounds(prof)        # 0.0023 vs nominal 0.00229 (range 0)
     d = _ground()
     d["ranges"]["1"]["sensitivity_at_average_angles_nT_per_digit"]["y"] = 0.5   # range 1 nominal 0.0093
-    with pytest.raises(InputError, match=r"ranges\.1\.sensitivity_nT_per_digit.*factor 10"):
+    with pytest.raises(InputError, match=r"ranges\.1\.sensitivity_at_average_angles_nT_per_digit\.y'.*factor 10"):
         GroundDocument.from_dict(d, "RESULT.json").check_bounds(prof)
     o = _offsets()
     o["ranges"]["0"]["offset_nT"]["x"] = 100.0                                     # range 0 spans +-64 nT

@@ -282,9 +282,29 @@ class _Document:
         raise NotImplementedError
 
     @classmethod
-    def from_json(cls, path: str | os.PathLike[str]) -> Any:
-        """Read and validate the file (one-line :class:`InputError` on any problem)."""
-        return cls.from_dict(read_json(path), str(path))
+    def from_json(cls, path: str | os.PathLike[str], profile: Any = None) -> Any:
+        """Read and validate the file (one-line :class:`InputError` on any problem); with a ``profile``, its
+        values are bounded first (:meth:`check_raw_bounds`).  The file is read once."""
+        return cls.from_checked(read_json(path), str(path), profile)
+
+    @classmethod
+    def from_checked(cls, data: Mapping[str, Any], source: str | None = None, profile: Any = None) -> Any:
+        """:meth:`from_dict` after the physical bounds of ``profile`` (None: no bounds, as ``from_dict``)."""
+        if profile is not None:
+            cls.check_raw_bounds(data, source or cls.KIND, profile)
+        return cls.from_dict(data, source)
+
+    @classmethod
+    def check_raw_bounds(cls, data: Mapping[str, Any], source: str, profile: Any) -> None:
+        """Refuse a value beyond the physical bounds (:mod:`fluxcal.io.bounds`) of the instrument ``profile``
+        (None: the instrument-independent limits), on the document's JSON object before it is parsed: only
+        numbers are checked (a value of the wrong type is left to :meth:`from_dict`'s messages).  The
+        document kinds without physical bounds check nothing."""
+        return None
+
+    def check_bounds(self, profile: Any) -> None:
+        """:meth:`check_raw_bounds` on this document's JSON object."""
+        type(self).check_raw_bounds(self.raw, self.source, profile)
 
     def to_dict(self) -> dict[str, Any]:
         """The whole JSON object (contract keys and extras), a deep copy."""
@@ -502,12 +522,30 @@ class GroundDocument(_Document):
                              "it is missing")
         return self.ranges[r]
 
-    def check_bounds(self, profile: Any) -> None:
-        """Refuse sensitivities beyond a factor 10 of the profile's nominal ones (:mod:`fluxcal.io.bounds`)."""
-        for r, g in self.ranges.items():
-            nom = bounds.range_limits(profile, r)["sensitivity_nT_per_digit"]
-            if nom is not None:
-                bounds.check_gains(g.sensitivity, self.source, _key(f"ranges.{r}.sensitivity_nT_per_digit"), nom)
+    @classmethod
+    def check_raw_bounds(cls, data: Mapping[str, Any], source: str, profile: Any) -> None:
+        """Sensitivities (``sensitivity_nT_per_digit`` and ``sensitivity_at_average_angles_nT_per_digit``, per
+        component) within a factor 10 of the profile's nominal ones (absolute limits without one); sensor and
+        coil angles of each range and of the ``average`` within ±10 degrees."""
+        ranges = data.get("ranges")
+        for r, tab in ranges.items() if isinstance(ranges, dict) else ():
+            if not isinstance(tab, dict):
+                continue
+            try:
+                nominal = bounds.range_limits(profile, int(r))["sensitivity_nT_per_digit"]
+            except (TypeError, ValueError):
+                nominal = None
+            for key in ("sensitivity_nT_per_digit", "sensitivity_at_average_angles_nT_per_digit"):
+                got = bounds.xyz_values(tab.get(key))
+                for i, (k, v) in enumerate(zip(*got, strict=True)) if got else ():
+                    nom = None if nominal is None or nominal.size != 3 else [nominal[min(i, 2)]]
+                    bounds.check_gains([v], source, f"key 'ranges.{r}.{key}.{k}'", nom)
+            for key in ("sensor_angles_deg", "coil_angles_deg"):
+                bounds.check_each(tab.get(key), source, f"ranges.{r}.{key}", bounds.check_angles)
+        avg = data.get("average")
+        if isinstance(avg, dict):
+            for key in ("sensor_angles_deg", "coil_angles_deg"):
+                bounds.check_each(avg.get(key), source, f"average.{key}", bounds.check_angles)
 
     def check_ranges(self, n_ranges: int) -> None:
         """Refuse range numbers outside ``0 .. n_ranges-1`` (the instrument's ranges)."""
@@ -762,11 +800,21 @@ class OffsetsDocument(_Document):
         """``valid_to`` as written (ISO 8601), or None."""
         return self.raw.get("valid_to")
 
-    def check_bounds(self, profile: Any) -> None:
-        """Refuse offsets beyond the range's dynamic range of the profile (:mod:`fluxcal.io.bounds`)."""
-        for r, o in self.ranges.items():
-            dyn = bounds.range_limits(profile, r)["dynamic_range_nT"]
-            bounds.check_offsets(o.offset_nT, self.source, _key(f"ranges.{r}.offset_nT"), dyn)
+    @classmethod
+    def check_raw_bounds(cls, data: Mapping[str, Any], source: str, profile: Any) -> None:
+        """Offsets (per component) within the range's dynamic range of the profile (±1e6 nT without one);
+        temperature slopes within ±100 nT/°C."""
+        ranges = data.get("ranges")
+        for r, tab in ranges.items() if isinstance(ranges, dict) else ():
+            if not isinstance(tab, dict):
+                continue
+            try:
+                dyn = bounds.range_limits(profile, int(r))["dynamic_range_nT"]
+            except (TypeError, ValueError):
+                dyn = None
+            bounds.check_each(tab.get("offset_nT"), source, f"ranges.{r}.offset_nT", bounds.check_offsets, dyn)
+            bounds.check_each(tab.get("temperature_slope_nT_per_C"), source,
+                              f"ranges.{r}.temperature_slope_nT_per_C", bounds.check_slopes)
 
     def range(self, r: int, purpose: str = "the range in use") -> OffsetRange:
         """The offsets of range ``r``, or the one-line error naming ``ranges.r.offset_nT``."""
@@ -980,6 +1028,19 @@ class AlignmentDocument(_Document):
         if path is not None:
             write_text(path, text)
         return text
+
+    @classmethod
+    def check_raw_bounds(cls, data: Mapping[str, Any], source: str, profile: Any) -> None:
+        """The joint deviations (α, β, γ) and those of each ``events`` entry within ±10 degrees."""
+        for key in EULER_KEYS:
+            if _is_num(data.get(key)):
+                bounds.check_angles([bounds.finite_or_inf(data[key])], source, f"key '{key}'")
+        events = data.get("events")
+        for i, ev in enumerate(events if isinstance(events, list) else []):
+            if isinstance(ev, dict):
+                for key in EULER_KEYS:
+                    if _is_num(ev.get(key)):
+                        bounds.check_angles([bounds.finite_or_inf(ev[key])], source, f"key 'events.{i}.{key}'")
 
     @property
     def deviation_rad(self) -> NDArray[np.float64]:

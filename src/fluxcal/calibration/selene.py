@@ -72,7 +72,7 @@ def matrix_covariance(sensor_angles_rad: NDArray[np.float64], sensor_angles_cov:
         ``D Σε Dᵀ`` with ``D[:, k] = vec(−Cε⁻¹ ∂Cε/∂ε_k Cε⁻¹)``.
     """
     c, dc = _c_eps_and_derivatives(sensor_angles_rad)
-    ci = np.linalg.inv(c)
+    ci = np.asarray(np.linalg.inv(c), np.float64)
     d = -np.einsum("ij,kjl,lm->kim", ci, dc, ci).reshape(6, 9).T
     cov = d @ np.asarray(sensor_angles_cov, float) @ d.T
     return ci, 0.5 * (cov + cov.T)
@@ -190,6 +190,13 @@ def _document(cls: Any, x: Any, default_source: str) -> Any:
         return cls.from_json(x)
     raise InputError(default_source, None, f"a fit result, a {cls.KIND} document, its dict or its path",
                      type(x).__name__)
+
+
+def _document_data(x: Any, source: str) -> Mapping[str, Any]:
+    """``x`` if it is a JSON object (a dict), else the one-line error naming ``source``."""
+    if not isinstance(x, Mapping):
+        raise InputError(source, None, "a JSON object (a calibration document)", type(x).__name__)
+    return x
 
 
 def _range_key(key: Any, src: str, nr: int) -> int:
@@ -322,7 +329,8 @@ def from_documents(ground: Any, offsets: Any, alignment: Any = None, profile: An
 def load_calibration(ground: Any, offsets: Any, alignment: Any = None, instrument: Any = None,
                      alignment_source: str = "events") -> Calibration:
     """The calibration of ``fluxcal apply --ground --offsets [--alignment]``: each document read once,
-    checked by its own class, then built into the model.
+    bounded and parsed by its own class (``check_raw_bounds`` with the instrument's profile, then
+    ``from_dict``), then built into the model.
 
     Parameters
     ----------
@@ -347,7 +355,13 @@ def load_calibration(ground: Any, offsets: Any, alignment: Any = None, instrumen
     InputError
         A missing or malformed key, a value outside the profile's physical bounds, a file of another instrument.
     """
-    from fluxcal.calibration.documents import AlignmentDocument, GroundDocument, OffsetsDocument, check_instrument
+    from fluxcal.calibration.documents import (
+        AlignmentDocument,
+        GroundDocument,
+        OffsetsDocument,
+        check_instrument,
+        read_json,
+    )
     from fluxcal.profile import load_profile
 
     def name(x: Any, default: str) -> str:
@@ -355,24 +369,37 @@ def load_calibration(ground: Any, offsets: Any, alignment: Any = None, instrumen
             return str(x)
         return str(getattr(x, "source", default)) if not isinstance(x, Mapping) else default
 
-    g = _document(GroundDocument, ground, "RESULT.json")
+    def read(cls: Any, x: Any, source: str) -> Any:
+        """The document, its physical bounds checked first (a path is read once)."""
+        if isinstance(x, cls):
+            x.check_bounds(profile)
+            return x
+        if isinstance(x, (str, os.PathLike)):
+            return cls.from_json(x, profile)
+        return cls.from_checked(_document_data(x, source), source, profile)
+
+    gsrc = name(ground, "RESULT.json")
+    graw = read_json(ground) if isinstance(ground, (str, os.PathLike)) else ground  # the one read of RESULT.json
+    inst = graw.instrument if isinstance(graw, GroundDocument) else _document_data(graw, gsrc).get("instrument")
+    if inst is not None and not isinstance(inst, str):
+        raise InputError(gsrc, "key 'instrument'", "a profile name", repr(inst))
     if instrument is None:
-        inst = g.instrument
         # a document that names an unknown instrument is refused (load_profile's one-line error), never
         # replaced by another; one that names none (another tool's file) is read with the default profile
         try:
             profile = load_profile(inst if inst else "selene-lmag")
         except InputError as exc:
-            raise InputError(name(ground, "RESULT.json"), "key 'instrument'", "the name of a known instrument profile",
-                             repr(inst), "pass --instrument NAME_OR_PROFILE.toml") from exc
+            raise InputError(gsrc, "key 'instrument'", "the name of a known instrument profile", repr(inst),
+                             "pass --instrument NAME_OR_PROFILE.toml") from exc
     else:
         profile = load_profile(instrument)
-    o = _document(OffsetsDocument, offsets, "OFFSETS.json")
-    a = None if alignment is None else _document(AlignmentDocument, alignment, "ALIGNMENT.json")
+    g = read(GroundDocument, graw, gsrc)
+    o = read(OffsetsDocument, offsets, name(offsets, "OFFSETS.json"))
+    a = None if alignment is None else read(AlignmentDocument, alignment, name(alignment, "ALIGNMENT.json"))
     for d, x, default in ((g, ground, "RESULT.json"), (o, offsets, "OFFSETS.json"), (a, alignment, "ALIGNMENT.json")):
         if d is not None:
             check_instrument(d, profile.name, name(x, default))
-    sources = {"ground": name(ground, "RESULT.json"), "offsets": name(offsets, "OFFSETS.json"),
+    sources = {"ground": gsrc, "offsets": name(offsets, "OFFSETS.json"),
                "alignment": None if a is None else name(alignment, "ALIGNMENT.json"),
                "alignment_source": alignment_source}
     return from_documents(g, o, a, profile, alignment_source, sources=sources)
@@ -445,7 +472,7 @@ def from_profile(profile: Any) -> Calibration:
     ang = getattr(prof, "sensor_angles_deg", None) or {}
     if ang and all(k in ang for k in SENSOR_ANGLE_KEYS):
         a = np.radians([ang[k] for k in SENSOR_ANGLE_KEYS])
-        mx = np.linalg.inv(c_epsilon(a[:3], a[3:]))
+        mx = np.asarray(np.linalg.inv(c_epsilon(a[:3], a[3:])), np.float64)
     else:
         mx = np.eye(3)
     ranges = {}

@@ -112,16 +112,16 @@ def _instrument(name: str) -> Any:
 
 
 def _offset_inflight(args: argparse.Namespace) -> int:
-    from fluxcal.calibration.documents import OffsetsDocument
-    from fluxcal.io.bounds import check_document_files
+    from fluxcal.calibration.documents import GroundDocument, OffsetsDocument
     from fluxcal.natural import estimate_offsets, read_natural
-    from fluxcal.profile import load_profile
 
     prof = _instrument(args.instrument)
     range_index = args.range if args.range is not None else int(prof.raw.get("default_range", 0))
     if range_index not in prof.ranges:
         raise InputError("--range", None, f"a range of {prof.name} ({', '.join(map(str, prof.ranges))})", range_index)
-    check_document_files(ground=args.ground, offsets=args.previous, profile=load_profile)  # physical bounds
+    # each document read once, bounded by its class against the instrument's profile, before any work
+    ground = GroundDocument.from_json(args.ground, prof) if args.ground else None
+    prev_doc = OffsetsDocument.from_json(args.previous, prof) if args.previous else None
     for opt, val, lo in (("--interval-s", args.interval_s, 0.0), ("--min-rotation", args.min_rotation, 0.0),
                          ("--max-compressibility", args.max_compressibility, 0.0)):
         if not (math.isfinite(val) and val > lo):
@@ -134,8 +134,8 @@ def _offset_inflight(args: argparse.Namespace) -> int:
         data = read_natural(args.data, need_scalar=False, min_rows=args.min_samples, field=args.field,
                             range_index=range_index)
         bar.next()
-        c_eps = _c_epsilon(args, prof) if args.frame == "sensor" else None
-        previous = _previous_offsets(args.previous, range_index, prof.name) if args.previous else None
+        c_eps = _c_epsilon(ground, prof) if args.frame == "sensor" else None
+        previous = _previous_offsets(prev_doc, range_index, prof.name) if prev_doc is not None else None
         res = estimate_offsets(data.seconds, data.b, args.interval_s, args.method, args.min_rotation,
                                args.max_compressibility, args.min_samples, source=str(args.data),
                                combine=args.combine)
@@ -155,26 +155,23 @@ def _offset_inflight(args: argparse.Namespace) -> int:
     return 0
 
 
-def _c_epsilon(args: argparse.Namespace, prof: Any) -> np.ndarray:
-    """Cε of the ground result's average angles (--ground), else of the profile's."""
-    from fluxcal.calibration.documents import GroundDocument
+def _c_epsilon(ground: Any, prof: Any) -> np.ndarray:
+    """Cε of the ground result's average angles (the GroundDocument of --ground), else of the profile's."""
     from fluxcal.geometry import c_epsilon_from_angles
     from fluxcal.profile import SENSOR_ANGLE_KEYS
 
-    if args.ground:
-        return np.array(GroundDocument.from_json(args.ground).c_epsilon)
+    if ground is not None:
+        return np.array(ground.c_epsilon)
     return c_epsilon_from_angles(np.deg2rad([prof.sensor_angles_deg[k] for k in SENSOR_ANGLE_KEYS]))
 
 
 
 
-def _previous_offsets(path: str, range_index: int, instrument: str | None = None) -> np.ndarray:
-    from fluxcal.calibration.documents import OffsetsDocument
-
-    d = OffsetsDocument.from_json(path)
+def _previous_offsets(d: Any, range_index: int, instrument: str | None = None) -> np.ndarray:
+    """The offsets of ``range_index`` of the OffsetsDocument of --previous (of ``instrument``)."""
     if instrument is not None and d.instrument is not None and d.instrument != instrument:
-        raise InputError(str(path), "key 'instrument'", f"offsets of {instrument!r} (--instrument)", repr(d.instrument),
-                         "use the OFFSETS.json of this instrument")
+        raise InputError(str(d.source), "key 'instrument'", f"offsets of {instrument!r} (--instrument)",
+                         repr(d.instrument), "use the OFFSETS.json of this instrument")
     return np.array(d.range(range_index, "the range in use").offset_nT)
 
 

@@ -49,28 +49,26 @@ def _nonneg(text: str) -> float:
 
 
 
-def _ground(args: argparse.Namespace) -> Any:
-    """``--ground RESULT.json`` as a GroundDocument (None without the option)."""
+def _ground(args: argparse.Namespace, profile: Any) -> Any:
+    """``--ground RESULT.json`` as a GroundDocument, read once and bounded by the instrument's ``profile``
+    (None without the option)."""
     from fluxcal.calibration.documents import GroundDocument
 
-    return GroundDocument.from_json(args.ground) if args.ground is not None else None
+    return GroundDocument.from_json(args.ground, profile) if args.ground is not None else None
 
 
 def _cmd_fit(args: argparse.Namespace) -> int:
     from fluxcal.calibration.documents import OffsetsDocument
-    from fluxcal.io.bounds import check_document_files
     from fluxcal.offsets.campaign import (
         fit_shield_campaign,
         load_sensitivities,
         read_sensitivity_models,
         read_shield_campaign,
     )
-    from fluxcal.profile import load_profile
 
     camp = read_shield_campaign(args.campaign)
     ranges = sorted(set(camp.range.tolist()))
-    cal = load_sensitivities(camp.profile, _ground(args), ranges)
-    check_document_files(ground=args.ground, profile=load_profile)  # physical bounds on every value
+    cal = load_sensitivities(camp.profile, _ground(args, camp.profile), ranges)
     models = read_sensitivity_models(args.sensitivity) if args.sensitivity else None
     results = fit_shield_campaign(camp, cal, reference_C=args.reference_C, alpha=args.alpha,
                                   temperature_fit=not args.no_temperature_fit, tolerance_C=args.block_tolerance_C)
@@ -84,7 +82,7 @@ def _cmd_temperature(args: argparse.Namespace) -> int:
     from fluxcal.offsets.campaign import analyse_sweep, load_sensitivities, read_sweep_campaign, sweep_document
 
     sweep = read_sweep_campaign(args.sweep)
-    cal = load_sensitivities(sweep.profile, _ground(args), [sweep.range])
+    cal = load_sensitivities(sweep.profile, _ground(args, sweep.profile), [sweep.range])
     res = analyse_sweep(sweep, cal, alpha=args.alpha, tolerance_C=args.block_tolerance_C)
     write_json(args.out, sweep_document(res, sweep, cal, version=__version__))
     print(res.message)

@@ -53,9 +53,7 @@ def _sets(args: argparse.Namespace) -> list[Any]:
     if not args.ground or not args.offsets:
         missing = "--ground" if not args.ground else "--offsets"
         raise InputError(missing, None, "a calibration file (or --store DB)", "none given")
-    from fluxcal.io.bounds import check_document_files
-
-    check_document_files(args.ground, args.offsets, args.alignment, profile=load_profile)  # physical bounds
+    # each file read once, bounded by its own document class against the instrument's profile
     cs = load_calibration(args.ground, args.offsets, args.alignment, args.instrument,
                           alignment_source=args.alignment_source or "events")
     fb = cs.provenance.get("offset_fallback_ranges") or []

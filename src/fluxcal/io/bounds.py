@@ -17,7 +17,9 @@ from instrument-independent limits otherwise:
 - **matrices** (e.g. a sensor matrix ``Mx``): finite, with every element within ±:data:`MAX_MATRIX_ELEMENT`
   times the nominal scale and a determinant away from zero.
 
-Every check raises :class:`~fluxcal.errors.InputError` naming the file and the key.
+Every check raises :class:`~fluxcal.errors.InputError` naming the file and the key.  Which keys of
+RESULT, OFFSETS and ALIGNMENT.json are bounded by which rule is each document class's own
+``check_raw_bounds`` (:mod:`fluxcal.calibration.documents`), run where the document is read.
 """
 
 from __future__ import annotations
@@ -30,8 +32,9 @@ import numpy as np
 
 from fluxcal.errors import InputError
 
-__all__ = ["GAIN_FACTOR", "MAX_ANGLE_DEG", "MAX_FIELD_NT", "check_angles", "check_attitude", "check_document_files",
-           "check_documents", "check_gains", "check_matrix", "check_offsets", "check_slopes", "range_limits"]
+__all__ = ["GAIN_FACTOR", "MAX_ANGLE_DEG", "MAX_FIELD_NT", "check_angles", "check_attitude", "check_each",
+           "check_gains", "check_matrix", "check_offsets", "check_slopes", "finite_or_inf", "range_limits",
+           "xyz_values"]
 
 #: Largest field magnitude a corrupt-free sample can have, nT (docs/errors.md: ±10⁶ nT).
 MAX_FIELD_NT = 1.0e6
@@ -135,7 +138,9 @@ def _num(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def _xyz_values(tab: Any) -> tuple[list[str], list[float]] | None:
+def xyz_values(tab: Any) -> tuple[list[str], list[float]] | None:
+    """The numeric entries of a JSON object (``{"x": .., "y": ..}``) or list, as (keys, floats); an integer
+    too large for a float becomes inf (so that the bound refuses it); None for anything else."""
     if isinstance(tab, dict):
         keys = [k for k, v in tab.items() if _num(v)]
         return keys, [float(tab[k]) if abs(tab[k]) < 1e308 or isinstance(tab[k], float) else math.inf for k in keys]
@@ -145,110 +150,18 @@ def _xyz_values(tab: Any) -> tuple[list[str], list[float]] | None:
     return None
 
 
-def _each(tab: Any, source: str, where: str, check: Callable[..., Any], *args: Any) -> None:
-    got = _xyz_values(tab)
+def check_each(tab: Any, source: str, where: str, check: Callable[..., Any], *args: Any) -> None:
+    """``check`` on each numeric entry of ``tab`` (:func:`xyz_values`), the key named ``where.<entry>``."""
+    got = xyz_values(tab)
     if not got:
         return
     for k, v in zip(*got, strict=True):
         check([v], source, f"key '{where}.{k}'", *args)
 
 
-def _profile_for(doc: dict[str, Any], profile: Any) -> Any:
-    """The profile whose limits apply to ``doc``: ``profile`` itself, or what the loader ``profile`` gives for
-    the instrument ``doc`` names (None: absolute limits only). The profile layer sits above io, so the
-    loader is the caller's (e.g. :func:`fluxcal.profile.load_profile`)."""
-    if not callable(profile):
-        return profile
-    try:
-        return profile(doc.get("instrument") if isinstance(doc.get("instrument"), str) else "selene-lmag")
-    except Exception:  # another instrument's name, or a profile that does not load: absolute limits only
-        return None
-
-
-def check_documents(ground: dict[str, Any] | None = None, offsets: dict[str, Any] | None = None,
-                    alignment: dict[str, Any] | None = None, sources: dict[str, str] | None = None,
-                    profile: Any = None) -> None:
-    """Apply the physical bounds to the contract's RESULT, OFFSETS and ALIGNMENT documents (parsed JSON).
-
-    Only numeric values are checked here (a value of the wrong type is left to the readers' own
-    messages). ``sources`` names the files (keys ``ground``, ``offsets``, ``alignment``). ``profile``: the
-    instrument profile whose limits apply, or a loader ``name -> profile`` (``fluxcal.profile.load_profile``:
-    the profile each document names, ``selene-lmag`` when it names none), or None (absolute limits only).
-
-    Raises
-    ------
-    InputError
-        The first value outside its bounds, naming the file and the key.
-    """
-    src = {"ground": "RESULT.json", "offsets": "OFFSETS.json", "alignment": "ALIGNMENT.json", **(sources or {})}
-    if isinstance(ground, dict):
-        prof = _profile_for(ground, profile)
-        for r, tab in (ground.get("ranges") or {}).items() if isinstance(ground.get("ranges"), dict) else ():
-            if not isinstance(tab, dict):
-                continue
-            try:
-                nominal = range_limits(prof, int(r))["sensitivity_nT_per_digit"] if prof is not None else None
-            except (TypeError, ValueError):
-                nominal = None
-            for key in ("sensitivity_nT_per_digit", "sensitivity_at_average_angles_nT_per_digit"):
-                got = _xyz_values(tab.get(key))
-                if got:
-                    for i, (k, v) in enumerate(zip(*got, strict=True)):
-                        nom = None if nominal is None or nominal.size != 3 else [nominal[min(i, 2)]]
-                        check_gains([v], src["ground"], f"key 'ranges.{r}.{key}.{k}'", nom)
-            for key in ("sensor_angles_deg", "coil_angles_deg"):
-                _each(tab.get(key), src["ground"], f"ranges.{r}.{key}", check_angles)
-        avg = ground.get("average")
-        if isinstance(avg, dict):
-            for key in ("sensor_angles_deg", "coil_angles_deg"):
-                _each(avg.get(key), src["ground"], f"average.{key}", check_angles)
-    if isinstance(offsets, dict):
-        prof = _profile_for(offsets, profile)
-        for r, tab in (offsets.get("ranges") or {}).items() if isinstance(offsets.get("ranges"), dict) else ():
-            if not isinstance(tab, dict):
-                continue
-            try:
-                dyn = range_limits(prof, int(r))["dynamic_range_nT"] if prof is not None else None
-            except (TypeError, ValueError):
-                dyn = None
-            _each(tab.get("offset_nT"), src["offsets"], f"ranges.{r}.offset_nT", check_offsets, dyn)
-            _each(tab.get("temperature_slope_nT_per_C"), src["offsets"], f"ranges.{r}.temperature_slope_nT_per_C",
-                  check_slopes)
-    if isinstance(alignment, dict):
-        for key in ("alpha_deg", "beta_deg", "gamma_deg"):
-            if _num(alignment.get(key)):
-                check_angles([_finite_or_inf(alignment[key])], src["alignment"], f"key '{key}'")
-        events = alignment.get("events")
-        for i, ev in enumerate(events if isinstance(events, list) else []):
-            if isinstance(ev, dict):
-                for key in ("alpha_deg", "beta_deg", "gamma_deg"):
-                    if _num(ev.get(key)):
-                        check_angles([_finite_or_inf(ev[key])], src["alignment"], f"key 'events.{i}.{key}'")
-
-
-def _finite_or_inf(v: int | float) -> float:
+def finite_or_inf(v: int | float) -> float:
+    """``float(v)``, or inf for an integer too large for a float (so that a bound refuses it)."""
     try:
         return float(v)
     except OverflowError:
         return math.inf
-
-
-def check_document_files(ground: str | None = None, offsets: str | None = None, alignment: str | None = None,
-                         profile: Any = None) -> None:
-    """:func:`check_documents` on files (each read with :func:`fluxcal.io.limits.load_json`); None skips."""
-    from fluxcal.io.limits import load_json
-
-    docs: dict[str, Any] = {}
-    sources: dict[str, str] = {}
-    for name, path in (("ground", ground), ("offsets", offsets), ("alignment", alignment)):
-        if path is None:
-            continue
-        from pathlib import Path
-
-        if not Path(path).is_file():
-            continue  # the reader says what is wrong with it
-        d = load_json(path)
-        if isinstance(d, dict):
-            docs[name] = d
-            sources[name] = str(path)
-    check_documents(**docs, sources=sources, profile=profile)

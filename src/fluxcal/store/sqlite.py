@@ -247,7 +247,6 @@ class CalibrationStore:
         a pipe, an empty file or a file that is not the expected document is refused) and checked
         against the instrument's profile before anything is written.
         """
-        from fluxcal.io.bounds import check_documents
         from fluxcal.io.limits import read_document
 
         paths = {k: v for k, v in (("ground", ground), ("offsets", offsets), ("alignment", alignment),
@@ -285,10 +284,8 @@ class CalibrationStore:
         for k, d in docs.items():
             check_instrument(d, profile.name, str(paths[k]))
         dicts = {k: d.to_dict() for k, d in docs.items() if k != "calibration"}
-        check_documents(dicts.get("ground"), dicts.get("offsets"), dicts.get("alignment"),
-                        {k: str(v) for k, v in paths.items()}, profile)
-        for k in ("ground", "offsets"):
-            if k in docs and hasattr(docs[k], "check_bounds"):
+        for k in ("ground", "offsets", "alignment"):  # the physical bounds of the instrument, by each class
+            if k in docs:
                 docs[k].check_bounds(profile)
         od = dicts.get("offsets") or {}
         if "offsets" in docs:
