@@ -15,7 +15,7 @@ from fluxcal.errors import FluxcalError, IdentifiabilityError, InputError
 if TYPE_CHECKING:
     from fluxcal.profile import InstrumentProfile, load_profile
 
-__version__ = "0.1.0"
+__version__ = "0.1.0"  # the one place: pyproject.toml reads it (dynamic version); CHANGELOG.md lists it
 
 
 def __getattr__(name: str) -> Any:

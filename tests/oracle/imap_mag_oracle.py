@@ -1,9 +1,9 @@
 """IMAP MAG oracle: L1A CDFs built with imap_processing's own code, and imap_processing's own L1B of them.
 
-Run with the Python of the oracle environment (``scripts/setup-imap-oracle.sh`` creates
-``.venv-imap`` with imap-processing==1.0.40, whose ``xarray<2026`` pin conflicts with fluxcal's)::
+Run with the Python of the test environment (imap-processing==1.0.40 comes with the test extra;
+``bash scripts/setup-env.sh test``)::
 
-    .venv-imap/bin/python tests/oracle/imap_mag_oracle.py OUT_DIR
+    .venv/bin/python tests/oracle/imap_mag_oracle.py OUT_DIR
 
 It builds one day of L1A data for both sensors from MAG "packets" (``MagL0`` objects, MAGo
 primary, MAGi secondary) through imap_processing's own L1A processing, ``mag_l1a.process_packets``:

@@ -1,7 +1,8 @@
 """IMAP MAG: ``fluxcal apply`` against IMAP's own L1B (imap-processing 1.0.40) on the same L1A CDFs.
 
-The oracle runs in its own environment (``scripts/setup-imap-oracle.sh`` -> ``.venv-imap``;
-imap-processing pins ``xarray<2026``, fluxcal pins 2026.9.0): ``tests/oracle/imap_mag_oracle.py``
+imap-processing 1.0.40 is installed beside fluxcal by the test extra (one environment:
+requirements/constraints.txt holds xarray 2025.12.0, which both admit); ``tests/oracle/imap_mag_oracle.py``
+runs in a child process of the same Python (it patches imap_processing's SPICE time conversion) and
 builds MAGo and MAGi L1A CDFs from MAG packets with imap_processing's own L1A processing and CDF
 writer (all four ranges, the extremes of every width, uncompressed and compressed blocks of widths
 4-24, every ADC extreme per range, range switches inside compressed packets (range-data section),
@@ -34,9 +35,9 @@ TOL_NS = 1000
 
 
 def _oracle_python() -> tuple[str | None, str]:
-    exe = os.environ.get("FLUXCAL_IMAP_PYTHON") or str(ROOT / ".venv-imap" / "bin" / "python")
+    exe = os.environ.get("FLUXCAL_IMAP_PYTHON") or sys.executable
     if not Path(exe).is_file():
-        return None, f"the IMAP oracle environment is not installed ({exe}; run scripts/setup-imap-oracle.sh)"
+        return None, f"FLUXCAL_IMAP_PYTHON names no interpreter ({exe})"
     try:
         res = subprocess.run([exe, "-c", "import imap_processing, imap_processing.mag.l1b.mag_l1b as m; "
                                          "print(imap_processing.__version__)"],
@@ -44,7 +45,8 @@ def _oracle_python() -> tuple[str | None, str]:
     except (OSError, subprocess.TimeoutExpired) as exc:
         return None, f"the IMAP oracle environment does not run ({type(exc).__name__})"
     if res.returncode != 0:
-        return None, f"imap-processing is not importable in {exe}"
+        return None, (f"imap-processing is not importable in {exe} "
+                      "(bash scripts/setup-env.sh test installs it with the test extra)")
     if res.stdout.strip() != "1.0.40":
         return None, f"the oracle needs imap-processing 1.0.40, found {res.stdout.strip()!r}"
     return exe, ""

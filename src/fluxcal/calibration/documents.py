@@ -169,7 +169,7 @@ def check_instrument(doc: Any, profile_name: str, source: str | None = None,
     A document without an ``instrument`` key is accepted (a file written by another tool).
     """
     inst = getattr(doc, "instrument", None)
-    src = source or getattr(doc, "source", "document")
+    src = str(source or getattr(doc, "source", None) or "document")
     if inst is None:
         return
     if inst != profile_name and Path(inst).stem != profile_name:
@@ -412,6 +412,7 @@ def _ground_range(r: int, key: str, tab: Any, src: str) -> GroundRange:
     if not isinstance(tab, dict):
         raise InputError(src, _key(w), "an object with the range's results", repr(tab)[:80])
     sens = _vec(tab, "sensitivity_nT_per_digit", AXES, src, w, positive=True)
+    assert sens is not None  # required: _vec refused its absence
     bounds.check_gains(sens, src, _key(f"{w}.sensitivity_nT_per_digit"))
     ssig = _vec(tab, "sensitivity_sigma", AXES, src, w, required=False)
     avg = _vec(tab, "sensitivity_at_average_angles_nT_per_digit", AXES, src, w, positive=True, required=False)
@@ -569,8 +570,8 @@ class GroundDocument(_Document):
         if self.average_sensor_angles_sigma_deg is not None:
             return self.average_sensor_angles_sigma_deg
         used = self.ranges_used or tuple(self.ranges)
-        sig2 = [self.ranges[r].sensor_angles_sigma_deg ** 2 for r in used
-                if r in self.ranges and self.ranges[r].sensor_angles_sigma_deg is not None]
+        sigs = [self.ranges[r].sensor_angles_sigma_deg for r in used if r in self.ranges]
+        sig2 = [s ** 2 for s in sigs if s is not None]
         return _ro(np.sqrt(np.sum(sig2, axis=0)) / len(sig2) if sig2 else np.zeros(6))
 
     @property
@@ -1094,11 +1095,11 @@ class AlignmentDocument(_Document):
         for ev, pt in zip(series, points):
             if not isinstance(pt, dict):
                 raise InputError(self.source, _key("trend.points"), "objects", repr(pt)[:60])
-            e = dict(ev)
+            one = dict(ev)
             for k in (*EULER_KEYS, "sigma"):
                 if k in pt:
-                    e[k] = pt[k]
-            merged.append(e)
+                    one[k] = pt[k]
+            merged.append(one)
         return AlignmentDocument.from_dict({**joint, "series": merged}, self.source)
 
 
@@ -1221,7 +1222,7 @@ class ScalarDocument(_Document):
 
 def iso_ms(t: np.datetime64) -> str:
     """ISO 8601 UTC text of a time, to the millisecond, with ``Z`` (the documents' time format)."""
-    return str(np.datetime_as_string(np.datetime64(t, "ms"), unit="ms")) + "Z"
+    return str(np.datetime_as_string(np.asarray(t).astype("datetime64[ms]"), unit="ms")) + "Z"
 
 
 def span_end(time: np.ndarray) -> np.datetime64:

@@ -231,6 +231,7 @@ def read_imap_calibration_cdf(path: str | os.PathLike[str]) -> ImapCalibrationFi
     dfrom = _tt2000_to_utc_ns(cdf.varget("STARTVALIDITY")) if "STARTVALIDITY" in names else None
     dto = _tt2000_to_utc_ns(cdf.varget("ENDVALIDITY")) if "ENDVALIDITY" in names else None
     match = _NAME.match(Path(src).name)
+    vfrom: int | None
     if match:
         vfrom = _day_ns(match.group(1))
         vto = _day_ns(match.group(2)) + _DAY_NS if match.group(2) else None
@@ -271,7 +272,7 @@ def calibration_from_imap_file(f: ImapCalibrationFile, instrument: str = "imap-m
                                           integer_counts=False, time_shift_s=sc.time_shift_s, frame=frame)
     from fluxcal.calibration.model import NEVER
 
-    prov = {"kind": "IMAP MAG L1B calibration CDF", "source": f.source, "sha256": _sha256(f.source),
+    prov: dict[str, Any] = {"kind": "IMAP MAG L1B calibration CDF", "source": f.source, "sha256": _sha256(f.source),
             "declared_valid_from": _iso(f.declared_from_ns), "declared_valid_to": _iso(f.declared_to_ns),
             "validity_rule": "IMAP's: from the start date in the file name to its end date, else open"
             if _NAME.match(Path(f.source).name) else "the declared STARTVALIDITY/ENDVALIDITY (the file name has "

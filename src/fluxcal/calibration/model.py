@@ -117,7 +117,7 @@ def _opt_cov(value: Any, n: int, name: str, src: str = _SRC) -> NDArray[np.float
     return a
 
 
-def _time_ns(value: Any, src: str, where: str, default: int) -> int:
+def _time_ns(value: Any, src: str, where: str | None, default: int) -> int:
     """``None`` -> default; int ns; or an ISO 8601 UTC string."""
     if value is None:
         return default
@@ -507,7 +507,7 @@ class RotationStage:
 
     @property
     def has_sigma(self) -> bool:
-        return bool(np.any(self.angle_sigma_rad > 0))
+        return self.angle_sigma_rad is not None and bool(np.any(self.angle_sigma_rad > 0))
 
     # ---- evaluation
     def interpolate(self, t_ns: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64] | None,
@@ -525,11 +525,14 @@ class RotationStage:
         """
         t = np.asarray(t_ns, np.int64).reshape(-1)
         n = t.size
+        sk = self.angle_sigma_rad
+        assert sk is not None  # zeros by __post_init__ where none were given
         if self.is_constant:
             m = np.broadcast_to(self.matrices[0], (n, 3, 3))
-            sig = np.broadcast_to(self.angle_sigma_rad[0], (n, 3))
+            sig = np.broadcast_to(sk[0], (n, 3))
             if not self.is_euler:
                 return m.copy(), None, sig.copy()
+            assert self.angles_rad is not None  # every Euler kind has its angles (__post_init__)
             ang = np.broadcast_to(self.angles_rad[0], (n, 3))
         else:
             key = (self.times_ns - self.times_ns[0]).astype(np.float64)
@@ -539,7 +542,7 @@ class RotationStage:
             base = np.swapaxes(self.matrices, -1, -2) if self.transposed else self.matrices
             qk = _quat_from_matrix(base)
             mq = _matrix_from_quat(quaternion_slerp(qk[j], qk[j + 1], f))
-            s0, s1 = self.angle_sigma_rad[j], self.angle_sigma_rad[j + 1]
+            s0, s1 = sk[j], sk[j + 1]
             sig = s0 + (s1 - s0) * f[:, None]
             if not self.is_euler:
                 return mq, None, sig
@@ -554,6 +557,7 @@ class RotationStage:
         t = np.asarray(t_ns, np.int64).reshape(-1)
         if not self.restricted:
             return np.zeros(t.shape, bool)
+        assert self.valid_from_ns is not None and self.valid_to_ns is not None  # NEVER by __post_init__
         starts, ends = _interval_union(self.valid_from_ns, self.valid_to_ns)
         if starts.size == 0:
             return np.ones(t.shape, bool)
@@ -563,7 +567,9 @@ class RotationStage:
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"name": self.name, "from": self.from_frame, "to": self.to_frame, "kind": self.kind,
                              "times": None if self.is_constant else [_iso(int(x), NEVER[0] - 1) for x in self.times_ns]}
+        assert self.angle_sigma_rad is not None and self.valid_from_ns is not None and self.valid_to_ns is not None
         if self.is_euler:
+            assert self.angles_rad is not None  # every Euler kind has its angles (__post_init__)
             d["angles_rad"] = self.angles_rad.tolist()
             d["angle_sigma_rad"] = self.angle_sigma_rad.tolist()
         else:
@@ -723,11 +729,13 @@ class SensorCalibration:
 
     def calibrated(self) -> NDArray[np.bool_]:
         """Boolean per range number ``0..n_ranges-1``."""
-        out = np.zeros(self.n_ranges, bool)
+        assert self.n_ranges is not None  # derived from the ranges by __post_init__
+        out = np.zeros(self.n_ranges, np.bool_)
         out[list(self.ranges)] = True
         return out
 
     def to_dict(self) -> dict[str, Any]:
+        assert self.count_min is not None and self.count_max is not None  # derived by __post_init__
         return {"frame": self.frame, "n_ranges": self.n_ranges, "adc_bits": self.adc_bits,
                 "count_min": self.count_min if math.isfinite(self.count_min) else None,
                 "count_max": self.count_max if math.isfinite(self.count_max) else None,
@@ -804,6 +812,7 @@ class SensorCalibration:
             raise InputError(_SRC, "apply", f"range, times, temperatures and rescale of length {n}",
                              f"{r.shape}, {t.shape}, {temp.shape}, {k.shape}")
         t_out = t + self.time_shift_ns
+        assert self.n_ranges is not None  # derived from the ranges by __post_init__
         with np.errstate(invalid="ignore"):
             valid_r = np.isfinite(r) & (r >= 0) & (r <= self.n_ranges - 1) & (r == np.round(r))
         ri = np.where(valid_r, r, 0).astype(np.int64)

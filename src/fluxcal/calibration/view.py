@@ -134,7 +134,8 @@ def load_any_calibration(path: str, offsets: str | None = None, alignment: str |
         from fluxcal.calibration.selene import from_results
         from fluxcal.profile import load_profile
 
-        inst = instrument or (data.get("instrument") if isinstance(data.get("instrument"), str) else "selene-lmag")
+        named = data.get("instrument")
+        inst = instrument or (named if isinstance(named, str) else "selene-lmag")
         prof = load_profile(inst)
         if offsets:
             off: Any = offsets

@@ -157,7 +157,7 @@ def make_tables(sets: Sequence[Any], sensor: str | None = None) -> Tables:
     cals = _calibrations(sets)
     sens = tuple(c.sensor(sensor) for c in cals)
     ns = len(sens)
-    nr = max(s.n_ranges for s in sens)
+    nr = max(s.n_ranges or 0 for s in sens)  # n_ranges: set (>= 1) by SensorCalibration.__post_init__
     gain = np.ones((ns, nr, 3))
     gslope = np.zeros((ns, nr, 3))
     tref = np.full((ns, nr), np.nan)

@@ -180,7 +180,7 @@ def is_imap_l1a(path: str | os.PathLike[str]) -> bool:
         ls = _logical_source(cdflib.CDF(str(path)), str(path))
     except Exception:
         return False
-    return bool(ls) and ls.lower().startswith("imap_")
+    return ls is not None and ls.lower().startswith("imap_")
 
 
 def imap_l1a_info(path: str | os.PathLike[str]) -> ImapL1AInfo:
@@ -207,6 +207,7 @@ def _layout(path: str | os.PathLike[str]):
                          "an IMAP MAG L1A product: imap_mag_l1a_norm-mago, imap_mag_l1a_norm-magi, "
                          "imap_mag_l1a_burst-mago or imap_mag_l1a_burst-magi",
                          "no such attribute" if ls is None else repr(ls))
+    assert ls is not None  # it matched IMAP_SOURCE
     names = list(cinfo.zVariables) + list(cinfo.rVariables)
     shapes = {}
     for var, dims, what in (("epoch", [], "TT2000 epochs (N,)"), ("vectors", [4], "x, y, z counts and range (N, 4)"),
@@ -312,6 +313,7 @@ def count_flags(ch: ImapL1AChunk, inst: ImapInstrument, count_min: float = -np.i
     from fluxcal.pipeline.quality import FILL, INVALID_DIGITS, SATURATED
 
     d = ch.digits
+    assert ch.rescale is not None  # set by the reader (iter_imap_l1a)
     q = np.zeros(len(ch), np.uint16)
     nan = np.isnan(d)
     with np.errstate(invalid="ignore", over="ignore"):
@@ -361,6 +363,7 @@ def calibrate_imap(ch: ImapL1AChunk, cal, inst: ImapInstrument, quality: np.ndar
                          f"a calibration of {ch.sensor}", f"sensors {sorted(cal.sensors)}")
     sensor = cal.sensors[ch.sensor]
     n = len(ch)
+    assert ch.rescale is not None and ch.epoch_tt2000 is not None  # set by the reader (iter_imap_l1a)
     q = count_flags(ch, inst, sensor.count_min, sensor.count_max, sensor.integer_counts)  # IMAP's count checks
     if quality is not None:
         q |= np.asarray(quality, np.uint16)

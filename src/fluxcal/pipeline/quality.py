@@ -97,7 +97,7 @@ def describe_bits() -> dict[str, str]:
     return dict(MEANINGS)
 
 
-def digit_flags(digits: np.ndarray, digit_min: int = -32768, digit_max: int = 32767) -> np.ndarray:
+def digit_flags(digits: np.ndarray, digit_min: float = -32768, digit_max: float = 32767) -> np.ndarray:
     """Flags of the raw digits: FILL (NaN), INVALID_DIGITS (out of range, non-integer), SATURATED.
 
     Parameters

@@ -22,6 +22,7 @@ import os
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypedDict
 
 import numpy as np
 
@@ -318,7 +319,17 @@ def _open_cdf(path: str | os.PathLike[str]):
     return cdf, info
 
 
-def _cdf_layout(cdf, info, src: str) -> dict[str, object]:
+class _CdfLayout(TypedDict):
+    """Where an L0 CDF keeps its columns: the epoch variable, the digits (None: ``mx, my, mz``), the
+    temperature (None: absent), and the record count."""
+
+    epoch: str
+    digits: str | None
+    temp: str | None
+    nrec: int
+
+
+def _cdf_layout(cdf, info, src: str) -> _CdfLayout:
     names = list(info.zVariables) + list(info.rVariables)
     epoch = next((n for n in ("Epoch", "epoch", "time", "Time") if n in names), None)
     if epoch is None:

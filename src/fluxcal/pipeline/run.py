@@ -16,7 +16,7 @@ import os
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -56,7 +56,10 @@ def _check_sets(sets: list[Calibration], instrument: str | None) -> None:
             raise InputError("calibration", None, f"calibrations of {instrument!r}", repr(s.instrument))
 
 
-def _with_neighbours(it: Iterator[L0Chunk]) -> Iterator[tuple[L0Chunk, float | None, float | None]]:
+_Chunk = TypeVar("_Chunk", bound=L0Chunk)
+
+
+def _with_neighbours(it: Iterator[_Chunk]) -> Iterator[tuple[_Chunk, float | None, float | None]]:
     prev_last = None
     held = None
     for ch in it:
@@ -144,7 +147,7 @@ def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: li
         raise InputError("--out", None, "an output path different from the input", str(out))
     prov = "; ".join(f"set {i}: {s.provenance.get('label', '')} {s.provenance.get('sources', '')}".strip()
                      for i, s in enumerate(sets))
-    meta = {"instrument": sets[0].instrument, "output": str(out), "input": l0.name, "provenance": prov,
+    meta: dict[str, Any] = {"instrument": sets[0].instrument, "output": str(out), "input": l0.name, "provenance": prov,
             "input_sha256": _Sha256Behind(l0) if l0.is_file() else "",
             "generation_date": generation_date(l0)}  # from the input: a rerun writes the same bytes
     meta["attributes"] = _calibration_attributes(sets)  # (HG) which stored set supplied what; fallbacks
@@ -285,14 +288,15 @@ def _calibration_attributes(sets: list[Calibration]) -> dict[str, str]:
 
 
 def _task(l0: str, out: str, sets: list[Calibration], chunk_size: int, with_sigma: bool,
-          kernel_threads: int | None = 1, compression: int = 0) -> dict[str, object]:
+          kernel_threads: int | None = 1, compression: int = 0) -> dict[str, Any]:
     from fluxcal.pipeline._memory import keep_freed_memory
 
     keep_freed_memory()
     if kernel_threads:  # one file per worker process: no nested numba threads (no oversubscription)
         import numba
 
-        numba.set_num_threads(max(1, min(kernel_threads, numba.config.NUMBA_NUM_THREADS)))
+        nmax = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]  # numba.config sets it at import
+        numba.set_num_threads(max(1, min(kernel_threads, nmax)))
         try:  # nor nested pyarrow CSV-parsing threads
             import pyarrow
 
@@ -388,7 +392,7 @@ def apply_directory(folder: str | os.PathLike[str], out_dir: str | os.PathLike[s
         from tqdm import tqdm
 
         bar = tqdm(total=len(files), unit="file", desc="fluxcal apply")
-    results: dict[str, dict[str, object]] = {}
+    results: dict[str, dict[str, Any]] = {}
     try:
         nw, why = (1, "") if (client is not None or scheduler) else _local_plan(files, n_workers)
         if nw == 0:
@@ -424,7 +428,7 @@ def apply_directory(folder: str | os.PathLike[str], out_dir: str | os.PathLike[s
 
 
 def _run_dask(files: list[Path], outs: list[str], sets: list[Calibration], chunk_size: int, with_sigma: bool,
-              scheduler: str | None, n_workers: int, client, results: dict[str, dict[str, object]], bar,
+              scheduler: str | None, n_workers: int, client, results: dict[str, dict[str, Any]], bar,
               compression: int = 0) -> None:
     """Run :func:`_task` for every file on dask; a cluster and client made here are closed before returning."""
     import contextlib

@@ -121,7 +121,7 @@ class L1Writer:
                     chunk = dataset_chunk(chunk)
                 return _raw(self, chunk)
 
-            cls.write = write
+            setattr(cls, "write", write)  # noqa: B010 (mypy: a method assigned on the class)
 
     def _finish(self) -> None:
         pass
@@ -462,7 +462,7 @@ class CDFWriter(L1Writer):
         self._tmax = hi if self._tmax is None else max(self._tmax, hi)
         first, last = self.n, self.n + n - 1
         for k, *_ in self._VARS:
-            raw = memoryview(data[k]).cast("B")
+            raw = data[k].data.cast("B")  # the array's own buffer, as bytes (no copy)
             self._blocks[k].append((first, last, append_block(self._fh, raw, self.compression)))
         self._max_chunk = max(self._max_chunk, n)
         self.n += n
