@@ -5,7 +5,9 @@ the C kernel ``fluxcal.pipeline._ckernel`` into it), installed into a fresh virt
 dependencies come from this test environment's site-packages (a ``.pth`` line, so nothing is
 downloaded), and made read-only.  The user ``nobody`` (uid 65534, no writable home) then runs
 ``fluxcal apply`` on a small L0 file with the default engine (the compiled kernel: no note on stderr,
-no numba) and with ``--engine numba`` (the JIT kernel, whose cache must go to the user's cache folder).
+no numba) and with ``--engine numba`` (the JIT kernel: numba's own cache locators find no writable
+place for such a user and would fail the import; fluxcal's cache must go to a private folder in the
+temporary directory).
 The installed files are listed before and after: nothing may be added or changed.  ``pip uninstall -y
 fluxcal`` must then leave no fluxcal file behind.  Needs root (to switch to ``nobody``).
 """
@@ -111,9 +113,9 @@ def test_wheel_installed_read_only_used_by_nobody_and_uninstalled_leaves_nothing
         out = work / "out"
         out.mkdir()
         os.chown(out, NOBODY, NOBODY)
-        cache = work / "nobody-cache"
-        cache.mkdir()
-        os.chown(cache, NOBODY, NOBODY)
+        tmp = work / "nobody-tmp"  # nobody's TMPDIR (so that its cache is cleaned up with the test)
+        tmp.mkdir()
+        os.chown(tmp, NOBODY, NOBODY)
         for p in (venv, data):  # the install (and the inputs) read-only for everybody
             for dirpath, dirnames, filenames in os.walk(p):
                 for name in dirnames + filenames + [""]:
@@ -121,7 +123,10 @@ def test_wheel_installed_read_only_used_by_nobody_and_uninstalled_leaves_nothing
                     if not q.is_symlink():
                         q.chmod(q.stat().st_mode & ~0o222)
         before = _snapshot(venv)
-        user_env = {**env, "HOME": "/nonexistent", "USER": "nobody"}
+        user_env = {**env, "HOME": "/nonexistent", "USER": "nobody", "TMPDIR": str(tmp)}
+        r = _run([str(vpy), "-c", "pass"], user_env, work, user=True)
+        if r.returncode != 0:
+            pytest.skip(f"the user nobody cannot run this Python ({sys.executable}): {r.stderr.strip()[-200:]}")
 
         # the default engine: the compiled kernel, no numba import, nothing said on stderr
         r = _run([str(script), "apply", str(l0), *cal, "--out", str(out / "a.cdf")], user_env, work, user=True)
@@ -134,12 +139,12 @@ def test_wheel_installed_read_only_used_by_nobody_and_uninstalled_leaves_nothing
         if has_cc:
             assert r.stdout.split() == ["compiled", "False"], r.stdout
 
-        # the JIT kernel: its cache goes to the user's cache folder (XDG_CACHE_HOME), not the install
+        # the JIT kernel: no home to cache in, so a private folder in TMPDIR, not the install
         r = _run([str(script), "apply", str(l0), *cal, "--engine", "numba", "--out", str(out / "b.cdf")],
-                 {**user_env, "XDG_CACHE_HOME": str(cache)}, work, user=True)
+                 user_env, work, user=True)
         assert r.returncode == 0, r.stderr[-3000:]
         assert r.stderr == "", r.stderr
-        assert list((cache / "fluxcal" / "numba").rglob("*.nbi")), "numba cached nothing in the user's cache"
+        assert list((tmp / f"fluxcal-{NOBODY}" / "numba").rglob("*.nbi")), "numba cached nothing for nobody"
 
         import cdflib
 
