@@ -292,6 +292,8 @@ def _tokenized(data: np.ndarray, col_line: int, ncols: int, src: str,
     err = (src, line_numbers, text)
     time = _times(_chars(data, starts[:, 0], 10), _chars(data, starts[:, 1], 12), _chars(data, starts[:, 2], 3),
                   lens[:, 2], err)
+    if time is None:  # pragma: no cover - with ``err`` given, _times raises on a bad field instead
+        raise RuntimeError("IAGA-2002 times unparsed without an error")
     values = np.empty((n, ncols), dtype=np.float64)
     for a in range(0, n, _BLOCK_ROWS):
         b = min(n, a + _BLOCK_ROWS)
