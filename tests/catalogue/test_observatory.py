@@ -212,6 +212,9 @@ CASES += [
              ("state.json: key 'M33'", "every M11 .. M33")),
     BadInput("observatory-apply-out-suffix", "apply", "an adjusted-data --out that names no INTERMAGNET format",
              _apply_adjusted(out="adj.csv"), ("--out", ".min or .sec (IAGA-2002) or .cdf (ImagCDF)")),
+    BadInput("observatory-apply-no-calibration", "apply", "observatory data given telemetry calibrations",
+             _apply_adjusted(command=("apply", "--ground", "RESULT.json", "--offsets", "OFFSETS.json")),
+             ("vario.min", "--calibration ADJUSTED.json", "--ground --offsets")),
     BadInput("observatory-scalar-fit-no-f", "scalar fit", "IAGA-2002 variometer data without Z for a scalar calibration",
              _apply_adjusted(command=("scalar", "fit"), out="scalar.json"), ("vario.min", "components X, Y, Z")),
 ]

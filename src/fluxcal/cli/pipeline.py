@@ -69,6 +69,14 @@ def _apply(args: argparse.Namespace) -> int:
 
     keep_freed_memory()  # chunks reuse the memory of the previous ones (no page faults per chunk)
 
+    from fluxcal.io.geomag import sniff
+
+    kind = sniff(args.l0) if Path(args.l0).is_file() else None
+    if kind and not getattr(args, "calibration", None):  # contract section 9: observatory data take ADJUSTED.json
+        given = [f"--{o}" for o in ("ground", "offsets", "alignment", "store") if getattr(args, o, None)]
+        raise InputError(str(args.l0), None, "--calibration ADJUSTED.json (or USGS's adjusted state) for "
+                         f"{kind} observatory data", " ".join(given) + " (telemetry calibrations)" if given
+                         else "no --calibration", "fluxcal apply VARIO.min --calibration ADJUSTED.json --out ADJ.min")
     if getattr(args, "calibration", None):  # contract section 7: one calibration file (IMAP CDF or CAL.json)
         from fluxcal.cli.calibration import apply_with_calibration
 
