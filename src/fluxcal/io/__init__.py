@@ -9,6 +9,8 @@ standard library, so the command line starts without importing numpy):
 - :mod:`fluxcal.io.bounds` — physical bounds on calibration values;
 - :mod:`fluxcal.io.tables` — ``Column``, ``read_csv``; :mod:`fluxcal.io.tomlio` — ``load_toml``, ``get_key``;
 - :mod:`fluxcal.io.inspect` — the binary formats' magic numbers, an L0 file's record count.
+- :mod:`fluxcal.io.geomag` — ``GeomagSeries``, ``read_geomag``, ``write_geomag``, ``sniff``: INTERMAGNET
+  observatory data, :mod:`fluxcal.io.iaga2002` (IAGA-2002) and :mod:`fluxcal.io.imagcdf` (ImagCDF).
 """
 
 from __future__ import annotations
