@@ -318,3 +318,52 @@ def test_cli_apply_info_and_scalar_fit(tmp_path):
 
     d = read_natural(BOU16 / "BOU201601vmin_head.min", need_scalar=True)
     assert d.field_names == ("BOUH", "BOUE", "BOUZ") and d.f.shape == (30,) and d.dropped == 0
+
+
+# ------------------------------------------------------------------------------------ properties
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_cents = st.integers(min_value=-9_999_999, max_value=8_888_799)  # values in cents below the missing markers
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(cents=st.lists(st.tuples(_cents, _cents, _cents, st.one_of(st.none(), _cents)), min_size=1, max_size=40),
+       start_s=st.integers(min_value=0, max_value=2_000_000_000), step_ms=st.sampled_from([1, 500, 1000, 60000]))
+def test_write_then_read_returns_the_series_and_the_same_bytes(tmp_path, cents, start_s, step_ms):
+    """Any values with two decimals (NaN for a missing F), any start and sampling: written, read back
+    equal, rewritten byte for byte; the tokenizer reads the same as the fixed-column reader."""
+    a = np.array([[c[0], c[1], c[2], np.nan if c[3] is None else c[3]] for c in cents], dtype=np.float64) / 100.0
+    t = (np.datetime64(start_s, "s").astype("datetime64[ns]")
+         + np.arange(len(cents)) * np.timedelta64(step_ms, "ms"))
+    s = GeomagSeries(t, dict(zip("XYZF", a.T, strict=True)), {"Format": "IAGA-2002", "IAGA Code": "ABC"}, (),
+                     ("X", "Y", "Z", "F"))
+    p = tmp_path / "p.sec"
+    p.unlink(missing_ok=True)
+    write_iaga2002(p, s)
+    r = read_iaga2002(p)
+    assert np.array_equal(r.time, t)
+    for j, c in enumerate("XYZF"):
+        np.testing.assert_array_equal(r.elements[c], a[:, j])
+    q = tmp_path / "q.sec"
+    q.unlink(missing_ok=True)
+    write_iaga2002(q, r)
+    assert q.read_bytes() == p.read_bytes()
+    loose = tmp_path / "loose.sec"  # the same rows with one more blank before each value: tokenizer path
+    lines = p.read_text().splitlines()
+    k = next(i for i, ln in enumerate(lines) if ln.startswith("DATE"))
+    loose.write_text("\n".join(lines[:k + 1] + [ln[:30] + " ".join(" " + ln[30 + 10 * i:40 + 10 * i]
+                                                                    for i in range(4)) for ln in lines[k + 1:]]) + "\n")
+    lr = read_iaga2002(loose)
+    for c in "XYZF":
+        np.testing.assert_array_equal(lr.elements[c], r.elements[c])
+
+
+def test_series_as_dataset():
+    s = read_iaga2002(BOU16 / "BOU201601vmin_head.min")
+    ds = s.to_dataset()
+    assert list(ds.data_vars) == ["H", "E", "Z", "F"] and ds["H"].attrs["units"] == "nT"
+    np.testing.assert_array_equal(ds["Z"].values, s.elements["Z"])
+    assert ds.attrs["station"] == "BOU" and ds.attrs["header:Reported"] == "HEZF"
+    assert np.array_equal(ds["time"].values, s.time)

@@ -97,6 +97,29 @@ class GeomagSeries:
         """Missing (NaN) samples per element."""
         return {k: int(np.isnan(v).sum()) for k, v in self.elements.items()}
 
+    def to_dataset(self) -> Any:
+        """The series as an :class:`xarray.Dataset` (the shape of a pipeline stage's input).
+
+        Coordinate ``time`` (UTC, datetime64[ns]); one variable per element with ``units`` nT or degrees
+        (D, I); the scalar elements on their own coordinate ``scalar_time`` when they have other times;
+        attributes: ``format``, ``station``, ``layout`` (comma-joined), the header entries (as strings,
+        prefixed ``header:``) and ``comments`` (newline-joined).
+        """
+        import xarray as xr
+
+        data = {}
+        for code, v in self.elements.items():
+            scalar = self.scalar_time is not None and code in ("F", "S", "G")
+            dim = "scalar_time" if scalar else "time"
+            data[code] = xr.Variable(dim, np.asarray(v, dtype=np.float64),
+                                     {"units": "degrees" if code in ANGLE_ELEMENTS else "nT"})
+        coords = {"time": self.time}
+        if self.scalar_time is not None:
+            coords["scalar_time"] = self.scalar_time
+        attrs = {"format": self.format, "station": self.station, "layout": ",".join(self.layout),
+                 "comments": "\n".join(self.comments), **{f"header:{k}": str(v) for k, v in self.header.items()}}
+        return xr.Dataset(data, coords=coords, attrs=attrs)
+
     def with_elements(self, elements: dict[str, np.ndarray], layout: tuple[str, ...] | None = None,
                       **changes: Any) -> GeomagSeries:
         """A copy with other elements (and layout, header, comments ...); this series is unchanged."""
