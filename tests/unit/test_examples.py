@@ -27,6 +27,7 @@ def test_there_are_examples():
     assert EXAMPLES, "examples/ is empty"
 
 
+@pytest.mark.slow  # each example run end to end (seconds to half a minute), the slow tier's (scripts/test.sh)
 @pytest.mark.parametrize("script", EXAMPLES, ids=lambda p: p.name)
 def test_example_runs(script, tmp_path):
     args, expected = ARGS.get(script.name, ([], []))

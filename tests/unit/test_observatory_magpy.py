@@ -44,6 +44,7 @@ def _ours(examples: Path):
     return reduce_readings(readings, "magpy examples")
 
 
+@pytest.mark.slow  # the MagPy oracle (a second environment), the slow tier's (scripts/test.sh)
 def test_fluxcal_agrees_with_magpy_within_its_sigma(magpy):
     red = _ours(Path(magpy["examples"]))
     assert all(r.sigma_basis == "session: 2 sets, 3 dof" for r in red)
