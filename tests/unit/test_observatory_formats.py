@@ -367,3 +367,41 @@ def test_series_as_dataset():
     np.testing.assert_array_equal(ds["Z"].values, s.elements["Z"])
     assert ds.attrs["station"] == "BOU" and ds.attrs["header:Reported"] == "HEZF"
     assert np.array_equal(ds["time"].values, s.time)
+
+
+def _cdf(path: Path, attrs: dict, variables: dict) -> Path:
+    import cdflib
+
+    from fluxcal.io.tt2000 import datetime64_to_tt2000
+
+    c = cdflib.cdfwrite.CDF(str(path), cdf_spec={"Majority": "Row_major"}, delete=True)
+    c.write_globalattrs({k: {0: v} for k, v in attrs.items()})
+    for name, (dtype, data, vattrs) in variables.items():
+        if dtype == 33:
+            data = datetime64_to_tt2000(data)
+        c.write_var({"Variable": name, "Var_Type": "zVariable", "Data_Type": dtype, "Num_Elements": 1,
+                     "Rec_Vary": True, "Dim_Sizes": []}, vattrs, data)
+    c.close()
+    return path
+
+
+@pytest.mark.parametrize(("attrs", "drop", "message"), [
+    ({"FormatDescription": "INTERMAGNET CDF Format", "ElementsRecorded": "XYZF"}, "GeomagneticFieldF",
+     r"variable 'GeomagneticFieldF': expected the variable of element F \(ElementsRecorded 'XYZF'\), found none"),
+    ({"FormatDescription": "INTERMAGNET CDF Format", "ElementsRecorded": "XYQ"}, None,
+     r"global attribute 'ElementsRecorded': expected distinct element letters"),
+    ({"FormatDescription": "INTERMAGNET CDF Format", "ElementsRecorded": "XYZF"}, "times",
+     r"variable 'GeomagneticFieldX': expected a time variable"),
+])
+def test_an_imagcdf_that_lies_is_refused(tmp_path, attrs, drop, message):
+    t = np.datetime64("2021-01-01", "ns") + np.arange(5) * np.timedelta64(60, "s")
+    v = {"GeomagneticVectorTimes": (33, t, {})}
+    for c in "XYZF":
+        v[f"GeomagneticField{c}"] = (45, np.arange(5.0) + 100, {"FILLVAL": [99999.0, "CDF_DOUBLE"]})
+    if drop == "times":
+        v.pop("GeomagneticVectorTimes")
+    elif drop:
+        v.pop(drop)
+    p = _cdf(tmp_path / "lie.cdf", {"IagaCode": "ABC", **attrs}, v)
+    with pytest.raises(InputError, match=message):
+        read_geomag(p)
