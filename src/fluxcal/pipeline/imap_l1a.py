@@ -57,13 +57,14 @@ import numpy as np
 
 from fluxcal.errors import InputError
 from fluxcal.io.tt2000 import tt2000_to_datetime64
-from fluxcal.pipeline.readers import DEFAULT_CHUNK, L0Chunk
+from fluxcal.pipeline.readers import DEFAULT_CHUNK, InputReader, L0Chunk
 
 __all__ = [
     "IMAP_SOURCE",
     "ImapInstrument",
     "ImapL1AChunk",
     "ImapL1AInfo",
+    "ImapL1AReader",
     "apply_imap_file",
     "calibrate_imap",
     "imap_instrument",
@@ -363,13 +364,14 @@ def calibrate_imap(ch: ImapL1AChunk, cal, inst: ImapInstrument, quality: np.ndar
                          f"a calibration of {ch.sensor}", f"sensors {sorted(cal.sensors)}")
     sensor = cal.sensors[ch.sensor]
     n = len(ch)
-    assert ch.rescale is not None and ch.epoch_tt2000 is not None  # set by the reader (iter_imap_l1a)
-    q = count_flags(ch, inst, sensor.count_min, sensor.count_max, sensor.integer_counts)  # IMAP's count checks
+    reader = ImapL1AReader(inst)
+    q = reader.flags(ch, sensor)  # IMAP's count checks
     if quality is not None:
         q |= np.asarray(quality, np.uint16)
     if engine == "reference":  # the model's plain-numpy apply, flags here (the pipeline's reference)
         from fluxcal.pipeline.quality import NAN_MASK, OUTSIDE_VALIDITY, range_flags, range_switch_flags
 
+        assert ch.rescale is not None  # set by the reader (iter_imap_l1a)
         q |= range_flags(ch.range, sensor.calibrated())
         if n:
             q |= range_switch_flags(ch.range, prev_range, next_range)
@@ -386,13 +388,84 @@ def calibrate_imap(ch: ImapL1AChunk, cal, inst: ImapInstrument, quality: np.ndar
         out = calibrate_arrays(ch.time_ns, ch.range, ch.digits, None, q, [cal], with_sigma=with_sigma,
                                engine=engine, rescale=ch.rescale, sensor=ch.sensor, prev_range=prev_range,
                                next_range=next_range)
-    tt = ch.epoch_tt2000 + np.int64(sensor.time_shift_ns)  # IMAP shifts the TT2000 epoch (its shift_time)
-    b_sc, s_sc = out["b_sc"], out["sigma_sc"]
-    if not sensor.rotations:  # no rotation chain: no spacecraft frame
-        b_sc, s_sc = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
-    s_m = out["sigma_sensor"] if with_sigma else np.full((n, 3), np.nan)
-    return {"time_ns": tt2000_to_datetime64(tt).astype(np.int64), "epoch_tt2000": tt, "b_sensor": out["b_sensor"],
-            "b_sc": b_sc, "sigma_sensor": s_m, "sigma_sc": s_sc, "quality": out["quality"], "range": ch.range}
+    return reader.finish(out, ch, sensor, with_sigma)
+
+
+class ImapL1AReader(InputReader):
+    """IMAP MAG L1A CDFs as an input kind of the one file driver (:func:`fluxcal.pipeline.run.apply_file`).
+
+    The sensor (MAGo/MAGi) is the file's ``Logical_source``'s; chunks are :class:`ImapL1AChunk`
+    (counts with their compression rescale); the count checks of IMAP's L1B are OR-ed in before
+    calibration (:func:`count_flags`); each calibrated chunk gets the shifted TT2000 ``epoch_tt2000``
+    and ``time_ns`` (IMAP shifts the epoch by the sensor's time shift), no spacecraft frame (NaN) for a
+    calibration without a rotation chain, and NaN sigmas without ``with_sigma``.
+
+    Parameters
+    ----------
+    instrument : str or ImapInstrument
+        The profile (ADC width, ranges, compression reference, output metadata).
+    """
+
+    kind = "IMAP MAG L1A"
+
+    def __init__(self, instrument: str | ImapInstrument = "imap-mag") -> None:
+        self.inst = instrument if isinstance(instrument, ImapInstrument) else imap_instrument(instrument)
+        self._info: dict[str, ImapL1AInfo] = {}
+
+    def info(self, path: str | os.PathLike[str]) -> ImapL1AInfo:
+        """:func:`imap_l1a_info` of ``path`` (read once per file)."""
+        key = str(path)
+        if key not in self._info:
+            self._info[key] = imap_l1a_info(path)
+        return self._info[key]
+
+    def records(self, path: Path) -> int | None:
+        return self.info(path).records
+
+    def sensor(self, path: Path, sets: Any) -> str:
+        info = self.info(path)
+        for cal in sets:
+            if info.sensor not in cal.sensors:
+                raise InputError(str(cal.provenance.get("source", "--calibration")), None,
+                                 f"a calibration of {info.sensor} (the sensor of {info.logical_source})",
+                                 f"sensors {sorted(cal.sensors)}")
+        return info.sensor
+
+    def metadata(self, path: Path, sets: Any, meta: dict[str, Any], sensor: Any) -> dict[str, Any]:
+        info = self.info(path)
+        if len(sets) == 1:
+            cal = sets[0]
+            src = Path(str(cal.provenance.get("source", "calibration"))).name
+            prov = (f"calibration {src} (version {cal.version}), sensor {info.sensor}, "
+                    f"time shift {sensor.time_shift_s!r} s; input {info.logical_source}")
+        else:  # layered by a store: each segment's calibration named as the driver names them
+            prov = f"{meta['provenance']}; sensor {info.sensor}; input {info.logical_source}"
+        out = {"instrument": self.inst.name, "output": meta["output"], "input": meta["input"],
+               "input_sha256": meta["input_sha256"], "provenance": prov,
+               "generation_date": meta["generation_date"],  # from the input, as for L0: a rerun, the same bytes
+               **{k: v for k, v in self.inst.output.items() if isinstance(v, str)},
+               "csv_b_format": "repr"}  # B in the CSV to the last bit of the float64 (exact round trip)
+        if meta.get("attributes"):
+            out["attributes"] = meta["attributes"]
+        return out
+
+    def chunks(self, path: Path, chunk_size: int) -> Any:
+        return iter_imap_l1a(path, chunk_size, self.inst)
+
+    def flags(self, chunk: Any, sensor: Any) -> np.ndarray:
+        return count_flags(chunk, self.inst, sensor.count_min, sensor.count_max, sensor.integer_counts)
+
+    def finish(self, out: dict[str, np.ndarray], chunk: Any, sensor: Any, with_sigma: bool) -> dict[str, np.ndarray]:
+        n = len(chunk)
+        assert chunk.epoch_tt2000 is not None  # set by the reader (iter_imap_l1a)
+        tt = chunk.epoch_tt2000 + np.int64(sensor.time_shift_ns)  # IMAP shifts the TT2000 epoch (its shift_time)
+        b_sc, s_sc = out["b_sc"], out["sigma_sc"]
+        if not sensor.rotations:  # no rotation chain: no spacecraft frame
+            b_sc, s_sc = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
+        s_m = out["sigma_sensor"] if with_sigma else np.full((n, 3), np.nan)
+        return {"time_ns": tt2000_to_datetime64(tt).astype(np.int64), "epoch_tt2000": tt,
+                "b_sensor": out["b_sensor"], "b_sc": b_sc, "sigma_sensor": s_m, "sigma_sc": s_sc,
+                "quality": out["quality"], "range": chunk.range}
 
 
 def load_imap_calibration(calibration, instrument: str = "imap-mag"):
@@ -423,7 +496,8 @@ def load_imap_calibration(calibration, instrument: str = "imap-mag"):
 def apply_imap_file(l1a: str | os.PathLike[str], out: str | os.PathLike[str], calibration,
                     chunk_size: int = DEFAULT_CHUNK, instrument: str = "imap-mag", with_sigma: bool = True,
                     progress: bool = False, compression: int = 0, engine: str = "auto"):
-    """Calibrate one IMAP MAG L1A CDF into an L1 file (``.csv``, ``.cdf`` or ``.nc``), atomically.
+    """Calibrate one IMAP MAG L1A CDF into an L1 file (``.csv``, ``.cdf`` or ``.nc``), atomically: the one
+    file driver :func:`fluxcal.pipeline.run.apply_file` with :class:`ImapL1AReader` and this calibration.
 
     Parameters
     ----------
@@ -442,49 +516,13 @@ def apply_imap_file(l1a: str | os.PathLike[str], out: str | os.PathLike[str], ca
     -------
     fluxcal.pipeline.run.RunSummary
     """
-    from tqdm import tqdm
+    from fluxcal.pipeline.run import apply_file
 
-    from fluxcal.io.limits import file_sha256
-    from fluxcal.pipeline.quality import BITS
-    from fluxcal.pipeline.run import RunSummary
-    from fluxcal.pipeline.writers import open_writer
-
-    inst = imap_instrument(instrument)
+    reader = ImapL1AReader(instrument)
     l1a, out = Path(l1a), Path(out)
     if out.resolve() == l1a.resolve():
         raise InputError("--out", None, "an output path different from the input", str(out))
-    info = imap_l1a_info(l1a)
-    cal = load_imap_calibration(calibration, inst.name)
-    sensor = cal.sensors.get(info.sensor)
-    if sensor is None:
-        raise InputError(str(cal.provenance.get("source", "--calibration")), None,
-                         f"a calibration of {info.sensor} (the sensor of {info.logical_source})",
-                         f"sensors {sorted(cal.sensors)}")
-    src = Path(str(cal.provenance.get("source", "calibration"))).name
-    o = inst.output
-    meta = {"instrument": inst.name, "output": str(out), "input": l1a.name, "input_sha256": file_sha256(l1a),
-            "provenance": f"calibration {src} (version {cal.version}), sensor {info.sensor}, "
-                          f"time shift {sensor.time_shift_s!r} s; input {info.logical_source}",
-            **{k: v for k, v in o.items() if isinstance(v, str)},
-            "csv_b_format": "repr"}  # B in the CSV to the last bit of the float64 (exact round trip)
-    counts = dict.fromkeys(BITS, 0)
-    n = flagged = 0
-    bar = tqdm(total=info.records, unit="rec", unit_scale=True, desc=l1a.name, disable=not progress)
-    try:
-        with bar, open_writer(out, meta, compression) as w:
-            from fluxcal.pipeline.run import _with_neighbours, write_behind
-
-            parts = (calibrate_imap(ch, cal, inst, prev_range=prev_r, next_range=next_r, with_sigma=with_sigma,
-                                    engine=engine)
-                     for ch, prev_r, next_r in _with_neighbours(iter_imap_l1a(l1a, chunk_size, inst)))
-            for part in write_behind(w, parts):  # written on a second thread, as in apply_file
-                q = part["quality"]
-                n += len(q)
-                bar.update(len(q))
-                flagged += int(np.count_nonzero(q))
-                for name, bit in BITS.items():
-                    counts[name] += int(np.count_nonzero(q & bit))
-    except OSError as exc:
-        raise InputError(str(out), None, "room to write the output", f"{exc.strerror or exc}",
-                         "free disk space or choose another --out") from None
-    return RunSummary(str(l1a), str(out), n, flagged, counts)
+    reader.info(l1a)  # the file's structure before the calibration's
+    cal = load_imap_calibration(calibration, reader.inst.name)
+    return apply_file(l1a, out, [cal], chunk_size=chunk_size, with_sigma=with_sigma, engine=engine,
+                      progress=progress, compression=compression, reader=reader)

@@ -14,22 +14,35 @@ non-numeric fields) and the pipeline flags them in ``quality``.
 L0 CDF layout (as written by ``fluxcal simulate telemetry``): a TT2000 ``Epoch``; the
 digits either as one ``(N, 3)`` variable ``digits`` (or ``M``) or as three variables
 ``mx, my, mz``; ``range``; optional ``temperature_C``.  A variable's ``FILLVAL`` marks fill.
+
+Input kinds of the one file driver
+----------------------------------
+:func:`fluxcal.pipeline.run.apply_file` (and so ``apply_directory``, the store and ``fluxcal apply``)
+reads every kind of input through an :class:`InputReader`: this module's :class:`L0Reader` for
+fluxcal's L0 CSV/CDF, :class:`fluxcal.pipeline.imap_l1a.ImapL1AReader` for IMAP MAG L1A CDFs
+(:func:`reader_for` picks one from the file).  A new input kind (an observatory or spinner format)
+subclasses :class:`InputReader` and overrides what differs; the driver then gives it the store,
+folder mode, progress, provenance and the never-destroy rules unchanged.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TypedDict
+from typing import TYPE_CHECKING, Any, TypedDict
 
 import numpy as np
 
 from fluxcal.errors import InputError
 from fluxcal.io.tt2000 import tt2000_to_datetime64
 
-__all__ = ["L0Chunk", "count_records", "iter_l0", "iter_l0_cdf", "iter_l0_csv", "l0_format"]
+if TYPE_CHECKING:
+    from fluxcal.calibration.model import Calibration, SensorCalibration
+
+__all__ = ["InputReader", "L0Chunk", "L0Reader", "count_records", "iter_l0", "iter_l0_cdf", "iter_l0_csv",
+           "l0_format", "reader_for"]
 
 DEFAULT_CHUNK = 1 << 18
 
@@ -81,6 +94,70 @@ def iter_l0(path: str | os.PathLike[str], chunk_size: int = DEFAULT_CHUNK) -> It
     fmt = l0_format(path)
     it = iter_l0_cdf(path, chunk_size) if fmt == "cdf" else iter_l0_csv(path, chunk_size)
     yield from _check_order(it, str(path), fmt)
+
+
+class InputReader:
+    """One kind of input file, as the one file driver (:func:`fluxcal.pipeline.run.apply_file`) reads it.
+
+    The driver calls, in order: :meth:`sensor` and :meth:`metadata` once per file (before anything
+    is written), then for each chunk of :meth:`chunks` the pipeline's ``calibrate_arrays`` with the
+    quality bits of :meth:`flags`, and :meth:`finish` on its result before the writer gets it.  The
+    defaults are those of fluxcal's L0 (:class:`L0Reader`); a subclass overrides what its format adds.
+    A chunk is an :class:`L0Chunk` (``time_ns`` UTC ns, ``range``, ``digits`` (N, 3) raw counts,
+    ``temperature_C`` °C or None), optionally with ``rescale`` (N,) (a per-sample count factor).
+    """
+
+    #: Named in messages and in the output's provenance.
+    kind = "fluxcal L0"
+
+    def records(self, path: Path) -> int | None:
+        """The file's record count for a progress bar's total (None: unknown)."""
+        from fluxcal.io.inspect import estimate_records
+
+        return estimate_records(path)
+
+    def sensor(self, path: Path, sets: Sequence[Calibration]) -> str | None:
+        """The sensor of the calibrations that this file's counts come from (None: their only sensor).
+
+        Raises
+        ------
+        InputError
+            A calibration that does not hold the file's sensor.
+        """
+        return None
+
+    def metadata(self, path: Path, sets: Sequence[Calibration], meta: dict[str, Any],
+                 sensor: SensorCalibration) -> dict[str, Any]:
+        """The writer's metadata: ``meta`` is the driver's (instrument, provenance of the calibrations,
+        input name and SHA-256, generation date, store attributes); a format adds or replaces keys."""
+        return meta
+
+    def chunks(self, path: Path, chunk_size: int) -> Iterator[L0Chunk]:
+        """The file's records in order, at most ``chunk_size`` per chunk (structural problems: InputError)."""
+        return iter_l0(path, chunk_size)
+
+    def flags(self, chunk: L0Chunk, sensor: SensorCalibration) -> np.ndarray | None:
+        """Quality bits (N,) uint16 the format knows before calibration (None: the pipeline's own flags only)."""
+        return None
+
+    def finish(self, out: dict[str, np.ndarray], chunk: L0Chunk, sensor: SensorCalibration,
+               with_sigma: bool) -> dict[str, np.ndarray]:
+        """The calibrated chunk (``time_ns``, ``b_sensor``, ``b_sc``, sigmas, ``quality``, ``range``) as the
+        writer gets it; a format may add columns (e.g. its own epoch) or blank what it does not define."""
+        return out
+
+
+class L0Reader(InputReader):
+    """fluxcal's L0 telemetry: CSV or ISTP CDF (the module docstring)."""
+
+
+def reader_for(path: str | os.PathLike[str]) -> InputReader:
+    """The :class:`InputReader` of a file: IMAP MAG L1A (its ``Logical_source``), else fluxcal's L0."""
+    from fluxcal.pipeline.imap_l1a import ImapL1AReader, is_imap_l1a
+
+    if is_imap_l1a(path):
+        return ImapL1AReader()
+    return L0Reader()
 
 
 def _check_order(it: Iterator[L0Chunk], src: str, fmt: str) -> Iterator[L0Chunk]:

@@ -26,7 +26,7 @@ from fluxcal.io.guard import generation_date
 from fluxcal.io.limits import file_sha256
 from fluxcal.pipeline.chain import calibrate_arrays, make_tables, resolve_engine
 from fluxcal.pipeline.quality import digit_flags
-from fluxcal.pipeline.readers import DEFAULT_CHUNK, L0Chunk, iter_l0
+from fluxcal.pipeline.readers import DEFAULT_CHUNK, InputReader, L0Chunk, iter_l0, reader_for
 from fluxcal.pipeline.writers import open_writer
 
 __all__ = ["RunSummary", "apply_directory", "apply_file", "calibrate_l0", "iter_calibrated"]
@@ -75,27 +75,32 @@ def _with_neighbours(it: Iterator[_Chunk]) -> Iterator[tuple[_Chunk, float | Non
 
 def iter_calibrated(chunks: Iterator[L0Chunk], sets: list[Calibration], with_sigma: bool = True,
                     engine: str = "auto", digit_min: float | None = None, digit_max: float | None = None,
-                    sensor: str | None = None) -> Iterator[dict[str, np.ndarray]]:
+                    sensor: str | None = None, reader: InputReader | None = None) -> Iterator[dict[str, np.ndarray]]:
     """Calibrate a stream of L0 chunks; yields L1 chunk dictionaries (see :mod:`.writers`).
 
-    ``sets``: :class:`~fluxcal.calibration.model.Calibration` objects.  Every
+    ``sets``: :class:`~fluxcal.calibration.model.Calibration` objects (their sensor ``sensor``).  Every
     flag is set by :func:`~fluxcal.pipeline.chain.calibrate_arrays` from the calibration's own count
     limits; ``digit_min``/``digit_max`` optionally add a stricter check of the raw counts.  A chunk's
-    optional ``rescale`` attribute (N,) is the per-sample count factor.
+    optional ``rescale`` attribute (N,) is the per-sample count factor.  ``reader``: the input kind's
+    :meth:`~fluxcal.pipeline.readers.InputReader.flags` are OR-ed in before and its
+    :meth:`~fluxcal.pipeline.readers.InputReader.finish` applied after each chunk (with the sensor of the
+    highest-priority calibration).
     """
     tables = make_tables(sets, sensor)
+    last = tables.sensors[-1]
     engine = resolve_engine(engine)  # "auto": the C kernel when installed (no numba start-up)
     if engine == "numba" and not tables.numpy_only:
         _warm_behind(tables, with_sigma)  # the JIT kernel loads while the first chunks are read
     for ch, prev_r, next_r in _with_neighbours(chunks):
-        q = None
+        q = None if reader is None else reader.flags(ch, last)
         if digit_min is not None or digit_max is not None:
-            q = digit_flags(ch.digits, -np.inf if digit_min is None else digit_min,
-                            np.inf if digit_max is None else digit_max)
+            dq = digit_flags(ch.digits, -np.inf if digit_min is None else digit_min,
+                             np.inf if digit_max is None else digit_max)
+            q = dq if q is None else q | dq
         out = calibrate_arrays(ch.time_ns, ch.range, ch.digits, ch.temperature_C, q, sets, tables, with_sigma,
                                engine, getattr(ch, "rescale", None), sensor, prev_r, next_r)
         out["range"] = ch.range
-        yield out
+        yield out if reader is None else reader.finish(out, ch, last, with_sigma)
 
 
 def _warm_behind(tables: Any, with_sigma: bool) -> None:
@@ -127,11 +132,15 @@ def calibrate_l0(l0: str | os.PathLike[str], sets: list[Calibration], chunk_size
 
 def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: list[Calibration],
                chunk_size: int = DEFAULT_CHUNK, with_sigma: bool = True, engine: str = "auto",
-               progress: bool = False, compression: int = 0) -> RunSummary:
-    """Calibrate one L0 file (CSV or CDF) into one L1 file (``.csv``, ``.cdf`` or ``.nc``), atomically.
+               progress: bool = False, compression: int = 0, reader: InputReader | None = None) -> RunSummary:
+    """Calibrate one input file into one L1 file (``.csv``, ``.cdf`` or ``.nc``), atomically: the one file
+    driver of every input kind.
 
-    Chunks are read and calibrated on this thread and written on a second one
-    (:func:`write_behind`); ``compression`` is the gzip level 0-9 of a CDF output's record data.
+    ``reader`` (:class:`~fluxcal.pipeline.readers.InputReader`; default :func:`~fluxcal.pipeline.readers.reader_for`
+    the file: fluxcal's L0 CSV/CDF or an IMAP MAG L1A CDF) says how the file is read, which sensor of the
+    calibrations its counts come from, and what its format adds to the output.  Chunks are read and
+    calibrated on this thread and written on a second one (:func:`write_behind`); ``compression`` is the
+    gzip level 0-9 of a CDF output's record data.
 
     Raises
     ------
@@ -145,26 +154,28 @@ def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: li
     out = Path(out)
     if out.resolve() == l0.resolve():
         raise InputError("--out", None, "an output path different from the input", str(out))
+    reader = reader or reader_for(l0)
+    sensor = reader.sensor(l0, sets)
     prov = "; ".join(f"set {i}: {s.provenance.get('label', '')} {s.provenance.get('sources', '')}".strip()
                      for i, s in enumerate(sets))
     meta: dict[str, Any] = {"instrument": sets[0].instrument, "output": str(out), "input": l0.name, "provenance": prov,
             "input_sha256": _Sha256Behind(l0) if l0.is_file() else "",
             "generation_date": generation_date(l0)}  # from the input: a rerun writes the same bytes
     meta["attributes"] = _calibration_attributes(sets)  # (HG) which stored set supplied what; fallbacks
+    meta = reader.metadata(l0, sets, meta, sets[-1].sensor(sensor))
     counts = dict.fromkeys(BITS, 0)
     n = flagged = 0
     bar = None
     if progress:
         from tqdm import tqdm
 
-        from fluxcal.io.inspect import estimate_records
-
         # a total (exact for CDF, estimated from the size for CSV) gives the bar its rate and ETA
-        bar = tqdm(total=estimate_records(l0), unit="rec", unit_scale=True, desc=l0.name, leave=False)
+        bar = tqdm(total=reader.records(l0), unit="rec", unit_scale=True, desc=l0.name, leave=False)
     try:
         with open_writer(out, meta, compression) as w:
-            for part in write_behind(w, iter_calibrated(iter_l0(l0, chunk_size), sets, with_sigma, engine),
-                                     owned=True):  # only the quality is read below
+            parts = iter_calibrated(reader.chunks(l0, chunk_size), sets, with_sigma, engine, sensor=sensor,
+                                    reader=reader)
+            for part in write_behind(w, parts, owned=True):  # only the quality is read below
                 q = part["quality"]
                 n += len(q)
                 flagged += int(np.count_nonzero(q))
