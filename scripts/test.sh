@@ -5,6 +5,9 @@ set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # (the test extra brings imap-processing, the IMAP MAG oracle, into the same environment)
 bash "$here/scripts/setup-env.sh" test
+# MagPy (geomagpy 2.0.2), the observatory peer, in its own .venv-magpy (it would move the pinned cdflib);
+# never fails: without it the MagPy comparisons are skipped and say why
+bash "$here/scripts/setup-magpy-oracle.sh"
 cd "$here"
 if ! command -v chromium >/dev/null 2>&1 && [ "$(id -u)" = "0" ] && command -v apt-get >/dev/null 2>&1; then
   echo "installing headless Chromium for the report test (Debian package chromium)"

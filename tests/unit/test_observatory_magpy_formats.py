@@ -34,6 +34,7 @@ def magpy(tmp_path_factory):
     return dict(np.load(out))
 
 
+@pytest.mark.slow  # the MagPy oracle (a second environment), the slow tier's (scripts/test.sh)
 @pytest.mark.parametrize(("tag", "fmt", "codes"), [("iaga", "IAGA-2002", "HEZF"), ("imagcdf", "ImagCDF", "HEZS")])
 def test_example_files_read_the_same_as_geomagpy_reads_them(magpy, tag, fmt, codes):
     path = Path(str(magpy["examples"])) / str(magpy[f"{tag}_file"])
