@@ -51,6 +51,9 @@ __all__ = [
     "inverse_derivatives",
     "is_rotation",
     "is_signed_permutation",
+    "matrix_from_quaternion",
+    "quaternion_from_matrix",
+    "quaternion_slerp",
     "rotation",
     "rotation_and_derivatives",
     "rotation_angles",
@@ -366,3 +369,87 @@ def is_signed_permutation(k: ArrayLike) -> bool:
         return False
     return bool(np.all(np.isin(m, (-1.0, 0.0, 1.0))) and np.all(np.abs(m).sum(0) == 1)
                 and np.all(np.abs(m).sum(1) == 1))
+
+
+# --------------------------------------------------------------------------- quaternions (slerp of rotations)
+def quaternion_from_matrix(m: ArrayLike) -> NDArray[np.float64]:
+    """Unit quaternions (x, y, z, w) of rotation matrices (..., 3, 3) (scipy's convention: ``v' = M v``).
+
+    Shepperd's method: the largest of 1 + trace and 1 + 2 m_ii - trace picks the component computed
+    from the diagonal, the other three come from sums/differences of the off-diagonal pairs; the
+    result is normalised (so a slightly non-orthogonal matrix gives the nearest rotation's quaternion
+    to first order).  The sign is arbitrary (q and -q are the same rotation).  Written out so that the
+    pipeline does not import :mod:`scipy.spatial` (0.17 s of every ``apply``); tested against
+    :meth:`scipy.spatial.transform.Rotation.from_matrix`.
+    """
+    a = np.asarray(m, float)
+    flat = a.reshape(-1, 3, 3)
+    q = np.empty((flat.shape[0], 4))
+    tr = flat[:, 0, 0] + flat[:, 1, 1] + flat[:, 2, 2]
+    choice = np.argmax(np.stack([flat[:, 0, 0], flat[:, 1, 1], flat[:, 2, 2], tr], axis=1), axis=1)
+    w_big = choice == 3
+    if w_big.any():
+        f = flat[w_big]
+        q[w_big] = np.stack([f[:, 2, 1] - f[:, 1, 2], f[:, 0, 2] - f[:, 2, 0], f[:, 1, 0] - f[:, 0, 1],
+                             1.0 + tr[w_big]], axis=1)
+    for i in range(3):
+        sel = choice == i
+        if not sel.any():
+            continue
+        j, k = (i + 1) % 3, (i + 2) % 3
+        f = flat[sel]
+        q[sel, i] = 1.0 - tr[sel] + 2.0 * f[:, i, i]
+        q[sel, j] = f[:, j, i] + f[:, i, j]
+        q[sel, k] = f[:, k, i] + f[:, i, k]
+        q[sel, 3] = f[:, k, j] - f[:, j, k]
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    return q.reshape(*a.shape[:-2], 4)
+
+
+def matrix_from_quaternion(q: ArrayLike) -> NDArray[np.float64]:
+    """Rotation matrices (..., 3, 3) of unit quaternions (..., 4) (x, y, z, w; ``v' = M v``): the inverse of
+    :func:`quaternion_from_matrix`."""
+    q = np.asarray(q, float)
+    x, y, z, w = (q[..., k] for k in range(4))
+    m = np.empty((*q.shape[:-1], 3, 3))
+    m[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    m[..., 0, 1] = 2 * (x * y - z * w)
+    m[..., 0, 2] = 2 * (x * z + y * w)
+    m[..., 1, 0] = 2 * (x * y + z * w)
+    m[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    m[..., 1, 2] = 2 * (y * z - x * w)
+    m[..., 2, 0] = 2 * (x * z - y * w)
+    m[..., 2, 1] = 2 * (y * z + x * w)
+    m[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return m
+
+
+def quaternion_slerp(q0: ArrayLike, q1: ArrayLike, f: ArrayLike) -> NDArray[np.float64]:
+    """Spherical linear interpolation of unit quaternions (shortest arc), batched.
+
+    Parameters
+    ----------
+    q0, q1 : array_like, shape (..., 4)
+        Unit quaternions (x, y, z, w).
+    f : array_like, shape (...)
+        Fraction in [0, 1] (0 gives ``q0``).
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+        The half angle is computed as ``atan2(|q1 − d q0|, d)`` (accurate for tiny angles).
+    """
+    a = np.asarray(q0, float)
+    b = np.asarray(q1, float)
+    t = np.asarray(f, float)[..., None]
+    d = np.sum(a * b, axis=-1, keepdims=True)
+    b = np.where(d < 0, -b, b)
+    d = np.abs(d)
+    perp = np.linalg.norm(b - d * a, axis=-1, keepdims=True)
+    om = np.arctan2(perp, d)
+    small = om < 1e-12
+    so = np.where(small, 1.0, np.sin(om))
+    w0 = np.where(small, 1.0 - t, np.sin((1.0 - t) * om) / so)
+    w1 = np.where(small, t, np.sin(t * om) / so)
+    q = w0 * a + w1 * b
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)

@@ -196,7 +196,8 @@ def test_quaternion_of_matrix_matches_scipy():
     the trace largest) and the 180° rotations about each axis; q and -q are the same rotation."""
     from scipy.spatial.transform import Rotation
 
-    from fluxcal.calibration.model import _matrix_from_quat, _quat_from_matrix
+    from fluxcal.geometry import matrix_from_quaternion as _matrix_from_quat
+    from fluxcal.geometry import quaternion_from_matrix as _quat_from_matrix
 
     r = Rotation.random(3000, random_state=7)
     m = np.concatenate([r.as_matrix(), np.diag([1.0, -1, -1])[None], np.diag([-1.0, 1, -1])[None],

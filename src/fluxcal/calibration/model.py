@@ -62,6 +62,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fluxcal.errors import InputError
+from fluxcal.geometry import (
+    matrix_from_quaternion,
+    quaternion_from_matrix,
+    quaternion_slerp,
+    rotation_and_derivatives,
+    rotation_angles_batch,
+)
 
 __all__ = [
     "FORMAT",
@@ -148,56 +155,6 @@ def _cov_list(a: NDArray[np.float64] | None) -> list[list[float]] | None:
     return None if a is None else a.tolist()
 
 
-# --------------------------------------------------------------------------- Euler rotation (eq. 12)
-def _euler(angles: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """R(α, β, γ) of eq. (12) and ∂R/∂(α, β, γ), batched: (..., 3) -> (..., 3, 3), (..., 3, 3, 3)."""
-    from fluxcal.geometry import rotation_and_derivatives
-
-    r, d = rotation_and_derivatives(angles)
-    return np.asarray(r, float), np.asarray(d, float)
-
-
-def _euler_angles(m: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Inverse of eq. (12), batched (|β| < π/2): (..., 3, 3) -> (..., 3) rad."""
-    from fluxcal.geometry import rotation_angles_batch
-
-    return np.asarray(rotation_angles_batch(m), float)
-
-
-def _quat_from_matrix(m: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Unit quaternions (x, y, z, w) of rotation matrices (..., 3, 3) (scipy's convention: ``v' = M v``).
-
-    Shepperd's method: the largest of 1 + trace and 1 + 2 m_ii - trace picks the component computed
-    from the diagonal, the other three come from sums/differences of the off-diagonal pairs; the
-    result is normalised (so a slightly non-orthogonal matrix gives the nearest rotation's quaternion
-    to first order).  The sign is arbitrary (q and -q are the same rotation).  Written out here so the
-    pipeline does not import :mod:`scipy.spatial` (0.17 s of every ``apply``); tested against
-    :meth:`scipy.spatial.transform.Rotation.from_matrix`.
-    """
-    a = np.asarray(m, float)
-    flat = a.reshape(-1, 3, 3)
-    q = np.empty((flat.shape[0], 4))
-    tr = flat[:, 0, 0] + flat[:, 1, 1] + flat[:, 2, 2]
-    choice = np.argmax(np.stack([flat[:, 0, 0], flat[:, 1, 1], flat[:, 2, 2], tr], axis=1), axis=1)
-    w_big = choice == 3
-    if w_big.any():
-        f = flat[w_big]
-        q[w_big] = np.stack([f[:, 2, 1] - f[:, 1, 2], f[:, 0, 2] - f[:, 2, 0], f[:, 1, 0] - f[:, 0, 1],
-                             1.0 + tr[w_big]], axis=1)
-    for i in range(3):
-        sel = choice == i
-        if not sel.any():
-            continue
-        j, k = (i + 1) % 3, (i + 2) % 3
-        f = flat[sel]
-        q[sel, i] = 1.0 - tr[sel] + 2.0 * f[:, i, i]
-        q[sel, j] = f[:, j, i] + f[:, i, j]
-        q[sel, k] = f[:, k, i] + f[:, i, k]
-        q[sel, 3] = f[:, k, j] - f[:, j, k]
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    return q.reshape(*a.shape[:-2], 4)
-
-
 def _interval_union(lo: ArrayLike, hi: ArrayLike) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     """The union of the half-open intervals [lo, hi) as sorted disjoint [start, end) (O(K log K), so that
     a series of thousands of events costs a search per sample, not a pass per event)."""
@@ -214,52 +171,6 @@ def _interval_union(lo: ArrayLike, hi: ArrayLike) -> tuple[NDArray[np.int64], ND
     first = np.flatnonzero(new)
     last = np.r_[first[1:] - 1, a.size - 1]
     return a[first], reach[last]
-
-
-def _matrix_from_quat(q: NDArray[np.float64]) -> NDArray[np.float64]:
-    x, y, z, w = (q[..., k] for k in range(4))
-    m = np.empty((*q.shape[:-1], 3, 3))
-    m[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    m[..., 0, 1] = 2 * (x * y - z * w)
-    m[..., 0, 2] = 2 * (x * z + y * w)
-    m[..., 1, 0] = 2 * (x * y + z * w)
-    m[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    m[..., 1, 2] = 2 * (y * z - x * w)
-    m[..., 2, 0] = 2 * (x * z - y * w)
-    m[..., 2, 1] = 2 * (y * z + x * w)
-    m[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return m
-
-
-def quaternion_slerp(q0: ArrayLike, q1: ArrayLike, f: ArrayLike) -> NDArray[np.float64]:
-    """Spherical linear interpolation of unit quaternions (shortest arc), batched.
-
-    Parameters
-    ----------
-    q0, q1 : array_like, shape (..., 4)
-        Unit quaternions (x, y, z, w).
-    f : array_like, shape (...)
-        Fraction in [0, 1] (0 gives ``q0``).
-
-    Returns
-    -------
-    ndarray, shape (..., 4)
-        The half angle is computed as ``atan2(|q1 − d q0|, d)`` (accurate for tiny angles).
-    """
-    a = np.asarray(q0, float)
-    b = np.asarray(q1, float)
-    t = np.asarray(f, float)[..., None]
-    d = np.sum(a * b, axis=-1, keepdims=True)
-    b = np.where(d < 0, -b, b)
-    d = np.abs(d)
-    perp = np.linalg.norm(b - d * a, axis=-1, keepdims=True)
-    om = np.arctan2(perp, d)
-    small = om < 1e-12
-    so = np.where(small, 1.0, np.sin(om))
-    w0 = np.where(small, 1.0 - t, np.sin((1.0 - t) * om) / so)
-    w1 = np.where(small, t, np.sin(t * om) / so)
-    q = w0 * a + w1 * b
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
 # --------------------------------------------------------------------------- range
@@ -445,7 +356,7 @@ class RotationStage:
         else:
             a = _arr(self.angles_rad, (k, 3), f"rotation {self.name!r} angles_rad")
             s(self, "angles_rad", a)
-            r, _ = _euler(a)
+            r, _ = rotation_and_derivatives(a)
             m = np.swapaxes(r, -1, -2) if self.kind == "euler-eq12-transposed" else r
             m = np.ascontiguousarray(m)
             m.setflags(write=False)
@@ -540,14 +451,14 @@ class RotationStage:
             j = np.clip(np.searchsorted(key, tq, side="right") - 1, 0, key.size - 2)
             f = (tq - key[j]) / (key[j + 1] - key[j])
             base = np.swapaxes(self.matrices, -1, -2) if self.transposed else self.matrices
-            qk = _quat_from_matrix(base)
-            mq = _matrix_from_quat(quaternion_slerp(qk[j], qk[j + 1], f))
+            qk = quaternion_from_matrix(base)
+            mq = matrix_from_quaternion(quaternion_slerp(qk[j], qk[j + 1], f))
             s0, s1 = sk[j], sk[j + 1]
             sig = s0 + (s1 - s0) * f[:, None]
             if not self.is_euler:
                 return mq, None, sig
-            ang = _euler_angles(mq)
-        r, d = _euler(np.asarray(ang))
+            ang = rotation_angles_batch(mq)
+        r, d = rotation_and_derivatives(np.asarray(ang))
         if self.transposed:
             return np.swapaxes(r, -1, -2).copy(), np.swapaxes(d, -1, -2).copy(), np.asarray(sig).copy()
         return r, d, np.asarray(sig).copy()
@@ -557,6 +468,7 @@ class RotationStage:
         t = np.asarray(t_ns, np.int64).reshape(-1)
         if not self.restricted:
             return np.zeros(t.shape, bool)
+        assert self.valid_from_ns is not None and self.valid_to_ns is not None  # NEVER by __post_init__
         assert self.valid_from_ns is not None and self.valid_to_ns is not None  # NEVER by __post_init__
         starts, ends = _interval_union(self.valid_from_ns, self.valid_to_ns)
         if starts.size == 0:
@@ -812,6 +724,7 @@ class SensorCalibration:
             raise InputError(_SRC, "apply", f"range, times, temperatures and rescale of length {n}",
                              f"{r.shape}, {t.shape}, {temp.shape}, {k.shape}")
         t_out = t + self.time_shift_ns
+        assert self.n_ranges is not None  # derived from the ranges by __post_init__
         assert self.n_ranges is not None  # derived from the ranges by __post_init__
         with np.errstate(invalid="ignore"):
             valid_r = np.isfinite(r) & (r >= 0) & (r <= self.n_ranges - 1) & (r == np.round(r))

@@ -152,7 +152,7 @@ class Tables:
 
 def make_tables(sets: Sequence[Any], sensor: str | None = None) -> Tables:
     """Stack calibrations (:class:`Calibration`, in increasing priority) into kernel tables for sensor ``sensor``."""
-    from fluxcal.calibration.model import _quat_from_matrix
+    from fluxcal.geometry import quaternion_from_matrix
 
     cals = _calibrations(sets)
     sens = tuple(c.sensor(sensor) for c in cals)
@@ -207,7 +207,7 @@ def make_tables(sets: Sequence[Any], sensor: str | None = None) -> Tables:
         t0[i] = st.times_ns[0]
         key_t[i, :st.n_keys] = (st.times_ns - st.times_ns[0]).astype(np.float64)
         base = np.swapaxes(st.matrices, -1, -2) if st.transposed else st.matrices
-        key_q[i, :st.n_keys] = _quat_from_matrix(base)
+        key_q[i, :st.n_keys] = quaternion_from_matrix(base)
         key_sig[i, :st.n_keys] = st.angle_sigma_rad
         m, dm, sg = st.interpolate(st.times_ns[:1])
         rot0[i] = m[0]
