@@ -211,13 +211,14 @@ def adjust(series: GeomagSeries, state: AdjustedState) -> tuple[GeomagSeries, di
     Parameters
     ----------
     series : GeomagSeries
-        With elements H, E, Z (H, E for a horizontal state), nT; F optional.
+        With elements H, E, Z (H, E for a horizontal state), nT; F (or S) optional, kept only when on the
+        vector's times.
     state : AdjustedState
 
     Returns
     -------
     GeomagSeries
-        X, Y, Z (or H', E', Z) and F + pier correction, on the same times; the header and comments
+        X, Y, Z (or H', E', Z) and F (S) + pier correction, on the same times; the header and comments
         of ``series`` (updated by :func:`apply_adjusted_file`).
     dict
         ``outside``: samples in no interval of a schedule (missing out); ``sigma_nT``: per output
@@ -263,9 +264,10 @@ def adjust(series: GeomagSeries, state: AdjustedState) -> tuple[GeomagSeries, di
     if state.horizontal and "Z" in series.elements:
         elements["Z"] = np.asarray(series.elements["Z"], dtype=np.float64).copy()
         layout.append("Z")
-    if "F" in series.elements:
-        elements["F"] = np.asarray(series.elements["F"], dtype=np.float64) + f_add
-        layout.append("F")
+    for scalar in ("F", "S"):  # the scalar instrument's total field (ImagCDF may call it S)
+        if scalar in series.elements and series.scalar_time is None:
+            elements[scalar] = np.asarray(series.elements[scalar], dtype=np.float64) + f_add
+            layout.append(scalar)
     if state.horizontal:  # keep the file's own column order (USGS's reverse-polarity product)
         layout = [c for c in series.layout if c in elements or c == "NUL"]
     info: dict[str, Any] = {"outside": int((~covered).sum()), "sigma_nT": None}
