@@ -21,6 +21,7 @@ from hypothesis import strategies as st
 
 from fluxcal.calibration import documents as docs
 from fluxcal.calibration.documents import AlignmentDocument
+from fluxcal.calibration.documents import alignment as alignment_doc
 from fluxcal.cli._summary import summarize_file
 from fluxcal.errors import InputError
 from fluxcal.inflight import alignment_document, fit_events
@@ -95,7 +96,7 @@ def _same_document(a: AlignmentDocument, b: AlignmentDocument) -> None:
 
 
 def _slow(monkeypatch) -> None:
-    monkeypatch.setattr(docs, "_series_fast", lambda series: None)
+    monkeypatch.setattr(alignment_doc, "_series_fast", lambda series: None)
 
 
 def test_from_fit_is_from_dict_and_writes_the_same_bytes(fitted, monkeypatch) -> None:
