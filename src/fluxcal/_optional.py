@@ -81,5 +81,10 @@ def require(name: str, purpose: str) -> ModuleType:
             raise  # the package is there but one of its own dependencies is broken: not ours to rename
         from fluxcal.errors import InputError
 
-        raise InputError(purpose, None, f"{top} (the optional '{extra}' extra)", "it is not installed",
-                         f"pip install 'fluxcal[{extra}]'") from None
+        raise InputError(
+            purpose,
+            None,
+            f"{top} (the optional '{extra}' extra)",
+            "it is not installed",
+            f"pip install 'fluxcal[{extra}]'",
+        ) from None

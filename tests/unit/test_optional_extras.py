@@ -20,14 +20,15 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _fluxcal_without(hidden: list[str], argv: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
-    code = ("import sys\n"
-            f"for name in {hidden!r}:\n"
-            "    sys.modules[name] = None\n"
-            "from fluxcal.cli.main import main\n"
-            f"raise SystemExit(main({[str(a) for a in argv]!r}))\n")
+    code = (
+        "import sys\n"
+        f"for name in {hidden!r}:\n"
+        "    sys.modules[name] = None\n"
+        "from fluxcal.cli.main import main\n"
+        f"raise SystemExit(main({[str(a) for a in argv]!r}))\n"
+    )
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "src"), os.environ.get("PYTHONPATH", "")])}
-    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=cwd,
-                          env=env)
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=cwd, env=env)
 
 
 def _one_error_line(res: subprocess.CompletedProcess[str]) -> str:
@@ -42,16 +43,40 @@ def _one_error_line(res: subprocess.CompletedProcess[str]) -> str:
 def telemetry(tmp_path_factory) -> Path:
     """A small simulated L0 day with its RESULT/OFFSETS/ALIGNMENT documents, two copies in l0/."""
     d = tmp_path_factory.mktemp("extras")
-    res = run_cli(["simulate", "telemetry", "--out", d / "l0" / "a.cdf", "--samples", "2000", "--seed", "5",
-                   "--calibration-dir", d])
+    res = run_cli(
+        [
+            "simulate",
+            "telemetry",
+            "--out",
+            d / "l0" / "a.cdf",
+            "--samples",
+            "2000",
+            "--seed",
+            "5",
+            "--calibration-dir",
+            d,
+        ]
+    )
     assert res.code == 0, res.stderr
     os.link(d / "l0" / "a.cdf", d / "l0" / "b.cdf")
     return d
 
 
 def _apply(d: Path, src: Path, out: Path, *extra: str) -> list[str]:
-    return ["apply", str(src), "--ground", str(d / "RESULT.json"), "--offsets", str(d / "OFFSETS.json"),
-            "--alignment", str(d / "ALIGNMENT.json"), "--out", str(out), "--no-progress", *extra]
+    return [
+        "apply",
+        str(src),
+        "--ground",
+        str(d / "RESULT.json"),
+        "--offsets",
+        str(d / "OFFSETS.json"),
+        "--alignment",
+        str(d / "ALIGNMENT.json"),
+        "--out",
+        str(out),
+        "--no-progress",
+        *extra,
+    ]
 
 
 @pytest.mark.parametrize("command", ["report", "demo"])
@@ -59,16 +84,19 @@ def test_report_and_demo_without_matplotlib_name_the_report_extra(command, tmp_p
     out = tmp_path / "out"
     argv = [command, "--out", str(out)] + (["--l1", str(tmp_path / "x.cdf")] if command == "report" else [])
     line = _one_error_line(_fluxcal_without(["matplotlib"], argv, tmp_path))
-    assert line == (f"fluxcal: error: fluxcal {command}: expected matplotlib (the optional 'report' extra), "
-                    "found it is not installed (pip install 'fluxcal[report]')"), line
+    assert line == (
+        f"fluxcal: error: fluxcal {command}: expected matplotlib (the optional 'report' extra), "
+        "found it is not installed (pip install 'fluxcal[report]')"
+    ), line
     assert not out.exists()
 
 
 def test_core_apply_runs_without_matplotlib_and_distributed(telemetry, tmp_path):
     """One file, and a folder by default (in this process), with neither package importable."""
     d = telemetry
-    one = _fluxcal_without(["matplotlib", "distributed", "dask"],
-                           _apply(d, d / "l0" / "a.cdf", tmp_path / "a_l1.cdf"), tmp_path)
+    one = _fluxcal_without(
+        ["matplotlib", "distributed", "dask"], _apply(d, d / "l0" / "a.cdf", tmp_path / "a_l1.cdf"), tmp_path
+    )
     assert one.returncode == 0, one.stderr[-2000:]
     assert (tmp_path / "a_l1.cdf").stat().st_size > 0
     out = tmp_path / "folder"
@@ -85,8 +113,10 @@ def test_a_cluster_without_distributed_names_the_cluster_extra(telemetry, tmp_pa
     out = tmp_path / "folder"
     out.mkdir()
     line = _one_error_line(_fluxcal_without(["distributed"], _apply(d, d / "l0", out, *option), tmp_path))
-    assert line == (f"fluxcal: error: {option[0]}: expected distributed (the optional 'cluster' extra), "
-                    "found it is not installed (pip install 'fluxcal[cluster]')"), line
+    assert line == (
+        f"fluxcal: error: {option[0]}: expected distributed (the optional 'cluster' extra), "
+        "found it is not installed (pip install 'fluxcal[cluster]')"
+    ), line
     assert list(out.iterdir()) == []
 
 
