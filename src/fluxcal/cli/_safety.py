@@ -60,6 +60,8 @@ OUTPUTS: dict[tuple[str, str | None], tuple[tuple[str, ...], tuple[str, ...]]] =
     ("simulate", "samc"): (("out", "truth"), ()),
     ("simulate", "solarwind"): (("out", "truth"), ()),
     ("simulate", "scalar"): (("out", "truth"), ()),
+    ("simulate", "spinner"): ((), ("out",)),
+    ("spin", "gradiometry"): (("out", "apply_out"), ()),
     ("simulate", "telemetry"): (("out", "truth"), ("calibration_dir",)),
     ("demo", None): ((), ("out",)),
     ("report", None): ((), ("out",)),

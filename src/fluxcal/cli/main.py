@@ -32,11 +32,12 @@ GROUPS = {
     "simulate": "simulators of every experiment, with known truth",
     "calibration": "calibrations of any fluxgate (IMAP MAG CDF, CAL.json, SELENE documents): show",
     "observatory": "observatory fluxgates: DI-flux absolutes, baselines, adjusted matrices",
+    "spin": "spinning spacecraft: calibration from the spin, gradiometry (CONTRACT section 8)",
 }
 
 #: Modules that register commands; each has ``register(groups, top)``.
 MODULES = ("coil", "ground", "offset", "inflight", "natural", "pipeline", "demo", "info", "calibration",
-           "observatory")
+           "observatory", "spin")
 
 #: A value that starts with '-' but is a number or a list of numbers (``-1.5,0,6``, ``-1e-3``, ``-inf``):
 #: argparse must take it as the option's value, not as an unknown option.

@@ -8,6 +8,7 @@
 """
 
 from fluxcal.natural._data import NaturalData, read_natural
+from fluxcal.natural._longrun import LongRun, long_run_covariance
 from fluxcal.natural.davis_smith import (
     METHODS,
     IntervalEstimate,
@@ -35,6 +36,7 @@ __all__ = [
     "NOMINAL",
     "PARAMETER_NAMES",
     "IntervalEstimate",
+    "LongRun",
     "NaturalData",
     "OffsetResult",
     "ScalarCalibration",
@@ -46,6 +48,7 @@ __all__ = [
     "fit_scalar",
     "interval_offset",
     "invert_scalar_calibration",
+    "long_run_covariance",
     "read_natural",
     "scalar_jacobian",
     "scalar_residuals",

@@ -1,0 +1,126 @@
+"""Reading the input of ``fluxcal spin fit`` / ``spin gradiometry`` (CONTRACT §8).
+
+CSV: columns ``time`` (ISO 8601 UTC), ``bx, by, bz`` (nT) and ``spin_phase_deg``; extra columns are
+ignored.  CDF: ``epoch`` (TT2000; or ``time``/``Epoch``), the field ``b`` (N, 3) nT (or ``bx, by, bz``)
+and ``spin_phase_deg``, as ``fluxcal simulate spinner --format cdf`` writes them.  Times must increase
+strictly; every value must be finite.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from fluxcal.errors import InputError
+
+__all__ = ["SpinData", "read_spin_data"]
+
+
+@dataclass(frozen=True)
+class SpinData:
+    """One sensor's series.
+
+    Attributes
+    ----------
+    time : ndarray, shape (N,), datetime64[ns]
+    b : ndarray, shape (N, 3), nT
+        Sensor frame (spinning).
+    phase_deg : ndarray, shape (N,), degrees
+    source : str
+    sensor : str
+        The sensor named in a CDF's global attributes ("" when not named).
+    """
+
+    time: np.ndarray
+    b: np.ndarray
+    phase_deg: np.ndarray
+    source: str
+    sensor: str = ""
+
+
+def read_spin_data(path: str | os.PathLike[str]) -> SpinData:
+    """Read and check a spin-fit input file.
+
+    Raises
+    ------
+    InputError
+        Missing file or column (among them ``spin_phase_deg``), non-finite values, times not strictly
+        increasing.
+    """
+    p = Path(path)
+    src = str(p)
+    if not p.is_file():
+        raise InputError(src, None, "an existing CSV or CDF file", "no such file")
+    if p.suffix.lower() == ".cdf":
+        d = _read_cdf(p)
+        row0 = 0
+        unit = "record"
+    else:
+        from fluxcal.io.tables import Column, read_csv
+
+        tab = read_csv(p, [Column("time", "time"), Column("bx"), Column("by"), Column("bz"),
+                           Column("spin_phase_deg")], min_rows=2)
+        d = SpinData(tab["time"], np.column_stack([tab["bx"], tab["by"], tab["bz"]]), tab["spin_phase_deg"], src)
+        row0 = 2
+        unit = "row"
+    bad = np.flatnonzero(np.diff(d.time.astype("datetime64[ns]").astype(np.int64)) <= 0)
+    if bad.size:
+        i = int(bad[0]) + 1
+        raise InputError(src, f"{unit} {i + row0}, column 'time'", "strictly increasing times",
+                         f"{d.time[i]} after {d.time[i - 1]}")
+    return d
+
+
+def _read_cdf(p: Path) -> SpinData:
+    import cdflib
+
+    src = str(p)
+    try:
+        cdf = cdflib.CDF(str(p))
+        info = cdf.cdf_info()
+        names = list(info.zVariables) + list(info.rVariables)
+        g = cdf.globalattsget()
+    except Exception as exc:  # cdflib raises many kinds on a file that is not a CDF
+        raise InputError(src, None, "a readable CDF file", f"{type(exc).__name__}: {exc}") from None
+    low = {n.lower(): n for n in names}
+
+    def var(*cands: str) -> np.ndarray | None:
+        for c in cands:
+            if c.lower() in low:
+                return np.asarray(cdf.varget(low[c.lower()]))
+        return None
+
+    tt = var("epoch", "time")
+    if tt is None:
+        raise InputError(src, None, "a time variable 'epoch' (TT2000)", f"variables {', '.join(names)}")
+    from fluxcal.io.tt2000 import tt2000_to_datetime64
+
+    t = tt2000_to_datetime64(np.asarray(tt, dtype=np.int64))
+    b = var("b")
+    if b is None:
+        parts = [var(c) for c in ("bx", "by", "bz")]
+        if any(x is None for x in parts):
+            raise InputError(src, None, "a field variable 'b' (N, 3) or 'bx', 'by', 'bz'",
+                             f"variables {', '.join(names)}")
+        b = np.column_stack(parts)
+    ph = var("spin_phase_deg")
+    if ph is None:
+        raise InputError(src, None, "a variable 'spin_phase_deg' (the spin phase, degrees)",
+                         f"variables {', '.join(names)}", "give the spin phase of every sample")
+    b = np.asarray(b, dtype=float).reshape(-1, 3)
+    ph = np.asarray(ph, dtype=float).reshape(-1)
+    if not (b.shape[0] == ph.size == t.size):
+        raise InputError(src, None, "equal numbers of records in epoch, b and spin_phase_deg",
+                         f"{t.size}, {b.shape[0]}, {ph.size}")
+    for name, v in (("b", b), ("spin_phase_deg", ph)):
+        bad = np.flatnonzero(~np.isfinite(v).reshape(v.shape[0], -1).all(axis=1))
+        if bad.size:
+            raise InputError(src, f"record {int(bad[0])}, variable {name!r}", "a finite value", "NaN or infinite")
+    sensor = ""
+    if isinstance(g, dict) and "Sensor" in g:
+        val = g["Sensor"]
+        sensor = str(val[0] if isinstance(val, (list, tuple)) else val)
+    return SpinData(t, b, ph, src, sensor)
