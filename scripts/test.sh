@@ -28,13 +28,14 @@ status=0
 summary=""
 for tier in ${FLUXCAL_TEST_TIERS:-1 2}; do
   case "$tier" in
-    1) expr="not slow and not browser" ;;
-    2) expr="slow or browser" ;;
+    1) expr="not slow and not browser"; dist="load" ;;
+    # by module: the demo's and the IMAP oracle's module fixtures (a minute each) then run once, not per worker
+    2) expr="slow or browser"; dist="loadscope" ;;
     *) echo "FLUXCAL_TEST_TIERS: expected 1 and/or 2, found '$tier'" >&2; exit 2 ;;
   esac
   start=$(date +%s)
   rc=0
-  .venv/bin/python -m pytest -n "$n" -m "$expr" "$@" || rc=$?
+  .venv/bin/python -m pytest -n "$n" --dist "$dist" -m "$expr" "$@" || rc=$?
   if [ "$rc" -eq 5 ]; then rc=0; fi
   line="tier $tier ($expr): $(( $(date +%s) - start )) s wall, exit $rc"
   echo "$line"
