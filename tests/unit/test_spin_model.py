@@ -81,7 +81,7 @@ def test_a_phase_that_goes_backwards_is_refused_with_its_row():
     t, ph = _phase(200, 9.0)
     deg = np.mod(np.rad2deg(ph), 360)
     deg[50] = deg[49] - 5.0
-    with pytest.raises(InputError, match=r"row 52, column 'spin_phase_deg'.*goes backwards"):
+    with pytest.raises(InputError, match=r"line 52, column 'spin_phase_deg'.*goes backwards"):
         unwrap_phase(t, deg)
 
 

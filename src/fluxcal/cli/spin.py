@@ -97,7 +97,8 @@ def _spin_fit(args: argparse.Namespace) -> int:
     with steps(args, ["read DATA", "fit"], "spin fit") as bar:
         d = read_spin_data(args.data)
         bar.next()
-        res = fit_spin(d.time, d.phase_deg, d.b, args.interval_hours, args.oz_interval_s, source=str(args.data))
+        res = fit_spin(d.time, d.phase_deg, d.b, args.interval_hours, args.oz_interval_s, source=str(args.data),
+                       row_offset=d.row_offset, row_label=d.row_label)
         bar.next()
     doc = res.to_dict(args.instrument, __version__)
     write_json(args.out, doc)
@@ -163,7 +164,7 @@ def _gradiometry(args: argparse.Namespace) -> int:
     from fluxcal.spin import unwrap_phase
 
     sec = (o.time - o.time[0]).astype("timedelta64[ns]").astype(np.int64) * 1e-9
-    ph, _ = unwrap_phase(sec, o.phase_deg, str(args.outboard))
+    ph, _ = unwrap_phase(sec, o.phase_deg, str(args.outboard), o.row_offset, o.row_label)
     gap = np.abs(np.mod(i.phase_deg - o.phase_deg + 180.0, 360.0) - 180.0)
     if gap.max() > 1.0:
         j = int(np.argmax(gap))

@@ -32,6 +32,10 @@ class SpinData:
     source : str
     sensor : str
         The sensor named in a CDF's global attributes ("" when not named).
+    row_offset : int
+        The file's number of sample 0 (2: CSV line; 0: CDF record).
+    row_label : str
+        ``"line"`` or ``"record"``.
     """
 
     time: np.ndarray
@@ -39,6 +43,8 @@ class SpinData:
     phase_deg: np.ndarray
     source: str
     sensor: str = ""
+    row_offset: int = 2
+    row_label: str = "line"
 
 
 def read_spin_data(path: str | os.PathLike[str]) -> SpinData:
@@ -56,16 +62,14 @@ def read_spin_data(path: str | os.PathLike[str]) -> SpinData:
         raise InputError(src, None, "an existing CSV or CDF file", "no such file")
     if p.suffix.lower() == ".cdf":
         d = _read_cdf(p)
-        row0 = 0
-        unit = "record"
+        row0, unit = 0, "record"
     else:
         from fluxcal.io.tables import Column, read_csv
 
         tab = read_csv(p, [Column("time", "time"), Column("bx"), Column("by"), Column("bz"),
                            Column("spin_phase_deg")], min_rows=2)
         d = SpinData(tab["time"], np.column_stack([tab["bx"], tab["by"], tab["bz"]]), tab["spin_phase_deg"], src)
-        row0 = 2
-        unit = "row"
+        row0, unit = 2, "line"
     bad = np.flatnonzero(np.diff(d.time.astype("datetime64[ns]").astype(np.int64)) <= 0)
     if bad.size:
         i = int(bad[0]) + 1
@@ -123,4 +127,4 @@ def _read_cdf(p: Path) -> SpinData:
     if isinstance(g, dict) and "Sensor" in g:
         val = g["Sensor"]
         sensor = str(val[0] if isinstance(val, (list, tuple)) else val)
-    return SpinData(t, b, ph, src, sensor)
+    return SpinData(t, b, ph, src, sensor, 0, "record")

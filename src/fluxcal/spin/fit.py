@@ -282,7 +282,8 @@ def _offset_z(seconds: np.ndarray, phase_rad: np.ndarray, m: np.ndarray, values:
 
 
 def fit_spin(time: np.ndarray, phase_deg: np.ndarray, m: np.ndarray, interval_hours: float | None = None,
-             oz_interval_s: float = 600.0, source: str = "DATA") -> SpinFit:
+             oz_interval_s: float = 600.0, source: str = "DATA", row_offset: int = 2,
+             row_label: str = "line") -> SpinFit:
     """Fit the spin calibration of one sensor, per interval.
 
     Parameters
@@ -299,6 +300,8 @@ def fit_spin(time: np.ndarray, phase_deg: np.ndarray, m: np.ndarray, interval_ho
         Interval length of the natural-field fit of ``O_z``, s.
     source : str
         The file, for error messages.
+    row_offset, row_label : int, str
+        How the file counts its samples, for error messages (:func:`fluxcal.spin.model.unwrap_phase`).
 
     Returns
     -------
@@ -311,7 +314,7 @@ def fit_spin(time: np.ndarray, phase_deg: np.ndarray, m: np.ndarray, interval_ho
     """
     t = np.asarray(time).astype("datetime64[ns]")
     sec = (t - t[0]).astype(np.int64).astype(float) * 1e-9
-    ph, _ = unwrap_phase(sec, phase_deg, source)
+    ph, _ = unwrap_phase(sec, phase_deg, source, row_offset, row_label)
     spins = (ph[-1] - ph[0]) / (2 * np.pi)
     if spins < MIN_SPINS:
         raise InputError(source, "column 'spin_phase_deg'", f"at least {MIN_SPINS} whole spins",

@@ -152,7 +152,7 @@ def correct_spin(m: np.ndarray, k: np.ndarray, offset_nT: np.ndarray) -> np.ndar
 
 
 def unwrap_phase(seconds: np.ndarray, phase_deg: np.ndarray, source: str = "DATA",
-                 row_offset: int = 2) -> tuple[np.ndarray, float]:
+                 row_offset: int = 2, row_label: str = "line") -> tuple[np.ndarray, float]:
     """Unwrap a spin phase given modulo 360° (or already unwrapped), across gaps.
 
     Consecutive samples closer than :data:`MAX_STEP_DEG` of spin are unwrapped by the principal
@@ -167,7 +167,9 @@ def unwrap_phase(seconds: np.ndarray, phase_deg: np.ndarray, source: str = "DATA
     source : str
         The file, for error messages.
     row_offset : int
-        Row number of sample 0 in the file (2 for a CSV with a header).
+        Number of sample 0 in the file's own counting (2: the line of a CSV with a header; 0: a CDF record).
+    row_label : str
+        ``"line"`` (CSV) or ``"record"`` (CDF), for error messages.
 
     Returns
     -------
@@ -197,7 +199,7 @@ def unwrap_phase(seconds: np.ndarray, phase_deg: np.ndarray, source: str = "DATA
     bad = np.flatnonzero(short & (d <= 0))
     if bad.size:
         i = int(bad[0])
-        raise InputError(source, f"row {i + 1 + row_offset}, column 'spin_phase_deg'",
+        raise InputError(source, f"{row_label} {i + 1 + row_offset}, column 'spin_phase_deg'",
                          "a spin phase that grows from one sample to the next (a spin about +z, sampled at "
                          "least ~2.4 times per spin)",
                          f"{p[i + 1]:.6g} deg after {p[i]:.6g} deg {dt[i]:.6g} s earlier (it goes backwards)")
