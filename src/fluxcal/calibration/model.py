@@ -50,12 +50,10 @@ tested against it.  ``to_dict``/``to_json`` write fluxcal's calibration file (``
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -143,16 +141,6 @@ def _time_ns(value: Any, src: str, where: str | None, default: int) -> int:
             raise InputError(src, where, "an ISO 8601 UTC time", repr(value))
         return int(t.astype(np.int64))
     raise InputError(src, where, "an ISO 8601 UTC time string, int64 ns or null", repr(value)[:60])
-
-
-def _iso(t_ns: int, open_value: int) -> str | None:
-    if t_ns == open_value:
-        return None
-    return str(np.datetime_as_string(np.datetime64(int(t_ns), "ns"), unit="ns")) + "Z"
-
-
-def _cov_list(a: NDArray[np.float64] | None) -> list[list[float]] | None:
-    return None if a is None else a.tolist()
 
 
 def _interval_union(lo: ArrayLike, hi: ArrayLike) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -245,57 +233,18 @@ class RangeCalibration:
         return self.temperature_reference_C is not None
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready content (plain lists; exact float round trip)."""
-        d: dict[str, Any] = {"gain": self.gain.tolist(), "matrix": self.matrix.tolist(),
-                             "offset_before": self.offset_before.tolist(),
-                             "offset_before_unit": self.offset_before_unit,
-                             "offset_after": self.offset_after.tolist()}
-        if self.has_temperature_model:
-            d["temperature_model"] = {"reference_C": self.temperature_reference_C,
-                                      "gain_slope_per_C": self.gain_slope_per_C.tolist(),
-                                      "offset_before_slope_per_C": self.offset_before_slope_per_C.tolist()}
-        cov = {k: _cov_list(getattr(self, f"{k}_cov")) for k in ("gain", "offset_before", "matrix", "offset_after")}
-        cov = {k: v for k, v in cov.items() if v is not None}
-        if cov:
-            d["covariance"] = cov
-        d["quantization_counts"] = self.quantization_counts
-        return d
+        """JSON-ready content (plain lists; exact float round trip;
+        :func:`fluxcal.calibration.caljson.range_to_dict`)."""
+        from fluxcal.calibration.caljson import range_to_dict
+
+        return range_to_dict(self)
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], src: str = _SRC, where: str = "range") -> RangeCalibration:
-        """Inverse of :meth:`to_dict` (InputError naming the key on bad content)."""
-        if not isinstance(d, Mapping):
-            raise InputError(src, where, "an object", type(d).__name__)
-        if "matrix" not in d:
-            raise InputError(src, f"{where}.matrix", "this key to be present", "it is missing")
-        tm = d.get("temperature_model")
-        cov = d.get("covariance") or {}
-        if not isinstance(cov, Mapping):
-            raise InputError(src, f"{where}.covariance", "an object", type(cov).__name__)
-        if tm is not None and not isinstance(tm, Mapping):
-            raise InputError(src, f"{where}.temperature_model", "an object or null", type(tm).__name__)
-        try:
-            return cls(
-                matrix=_arr(d["matrix"], (3, 3), f"{where}.matrix", src),
-                gain=_arr(d.get("gain", [1.0, 1.0, 1.0]), (3,), f"{where}.gain", src),
-                offset_before=_arr(d.get("offset_before", [0.0] * 3), (3,), f"{where}.offset_before", src),
-                offset_before_unit=str(d.get("offset_before_unit", "nT")),
-                offset_after=_arr(d.get("offset_after", [0.0] * 3), (3,), f"{where}.offset_after", src),
-                temperature_reference_C=None if tm is None else tm.get("reference_C"),
-                gain_slope_per_C=_arr((tm or {}).get("gain_slope_per_C", [0.0] * 3), (3,),
-                                      f"{where}.temperature_model.gain_slope_per_C", src),
-                offset_before_slope_per_C=_arr((tm or {}).get("offset_before_slope_per_C", [0.0] * 3), (3,),
-                                               f"{where}.temperature_model.offset_before_slope_per_C", src),
-                gain_cov=_opt_cov(cov.get("gain"), 3, f"{where}.covariance.gain", src),
-                offset_before_cov=_opt_cov(cov.get("offset_before"), 3, f"{where}.covariance.offset_before", src),
-                matrix_cov=_opt_cov(cov.get("matrix"), 9, f"{where}.covariance.matrix", src),
-                offset_after_cov=_opt_cov(cov.get("offset_after"), 3, f"{where}.covariance.offset_after", src),
-                quantization_counts=d.get("quantization_counts", 0.0),
-            )
-        except InputError as exc:
-            if exc.source == _SRC and src != _SRC:
-                raise InputError(src, f"{where}.{exc.where}", exc.expected, exc.found) from None
-            raise
+        """Inverse of :meth:`to_dict` (:func:`fluxcal.calibration.caljson.range_from_dict`)."""
+        from fluxcal.calibration.caljson import range_from_dict
+
+        return range_from_dict(d, src, where)
 
 
 # --------------------------------------------------------------------------- rotation stage
@@ -477,63 +426,17 @@ class RotationStage:
         return ~((k >= 0) & (t < ends[np.maximum(k, 0)]))
 
     def to_dict(self) -> dict[str, Any]:
-        d: dict[str, Any] = {"name": self.name, "from": self.from_frame, "to": self.to_frame, "kind": self.kind,
-                             "times": None if self.is_constant else [_iso(int(x), NEVER[0] - 1) for x in self.times_ns]}
-        assert self.angle_sigma_rad is not None and self.valid_from_ns is not None and self.valid_to_ns is not None
-        if self.is_euler:
-            assert self.angles_rad is not None  # every Euler kind has its angles (__post_init__)
-            d["angles_rad"] = self.angles_rad.tolist()
-            d["angle_sigma_rad"] = self.angle_sigma_rad.tolist()
-        else:
-            d["matrices"] = self.matrices.tolist()
-        d["valid_from"] = [_iso(int(x), NEVER[0]) for x in self.valid_from_ns]
-        d["valid_to"] = [_iso(int(x), NEVER[1]) for x in self.valid_to_ns]
-        d["restricted"] = self.restricted
-        return d
+        """JSON-ready content (:func:`fluxcal.calibration.caljson.stage_to_dict`)."""
+        from fluxcal.calibration.caljson import stage_to_dict
+
+        return stage_to_dict(self)
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], src: str = _SRC, where: str = "rotation") -> RotationStage:
-        if not isinstance(d, Mapping):
-            raise InputError(src, where, "an object", type(d).__name__)
-        kind = d.get("kind")
-        if kind not in ROTATION_KINDS:
-            raise InputError(src, f"{where}.kind", f"one of {', '.join(ROTATION_KINDS)}", repr(kind))
-        times = d.get("times")
-        if times is not None and not isinstance(times, list):
-            raise InputError(src, f"{where}.times", "a list of ISO 8601 times or null", repr(times)[:60])
-        body = d.get("angles_rad") if kind != "matrix" else d.get("matrices")
-        if not isinstance(body, list) or not body:
-            key = "angles_rad" if kind != "matrix" else "matrices"
-            raise InputError(src, f"{where}.{key}", "a non-empty list", repr(body)[:60])
-        k = len(body)
-        t = np.zeros(k, np.int64) if times is None else np.array(
-            [_time_ns(x, src, f"{where}.times[{i}]", 0) for i, x in enumerate(times)], np.int64)
-        if t.size != k:
-            raise InputError(src, f"{where}.times", f"{k} times (one per key)", str(t.size))
+        """Inverse of :meth:`to_dict` (:func:`fluxcal.calibration.caljson.stage_from_dict`)."""
+        from fluxcal.calibration.caljson import stage_from_dict
 
-        def bounds(key: str, default: int) -> NDArray[np.int64]:
-            v = d.get(key)
-            if v is None:
-                return np.full(k, default, np.int64)
-            if not isinstance(v, list) or len(v) != k:
-                raise InputError(src, f"{where}.{key}", f"a list of {k} times or nulls", repr(v)[:60])
-            return np.array([_time_ns(x, src, f"{where}.{key}[{i}]", default) for i, x in enumerate(v)], np.int64)
-
-        name = str(d.get("name", "rotation"))
-        try:
-            if kind == "matrix":
-                return cls(name, str(d.get("from", "")), str(d.get("to", "")), kind, t,
-                           _arr(body, (k, 3, 3), f"{where}.matrices", src), None, None,
-                           bounds("valid_from", NEVER[0]), bounds("valid_to", NEVER[1]), bool(d.get("restricted")))
-            sig = d.get("angle_sigma_rad")
-            return cls(name, str(d.get("from", "")), str(d.get("to", "")), kind, t, np.zeros((k, 3, 3)),
-                       _arr(body, (k, 3), f"{where}.angles_rad", src),
-                       None if sig is None else _arr(sig, (k, 3), f"{where}.angle_sigma_rad", src),
-                       bounds("valid_from", NEVER[0]), bounds("valid_to", NEVER[1]), bool(d.get("restricted")))
-        except InputError as exc:
-            if exc.source == _SRC and src != _SRC:
-                raise InputError(src, f"{where}: {exc.where}", exc.expected, exc.found) from None
-            raise
+        return stage_from_dict(d, src, where)
 
 
 # --------------------------------------------------------------------------- sensor
@@ -647,42 +550,17 @@ class SensorCalibration:
         return out
 
     def to_dict(self) -> dict[str, Any]:
-        assert self.count_min is not None and self.count_max is not None  # derived by __post_init__
-        return {"frame": self.frame, "n_ranges": self.n_ranges, "adc_bits": self.adc_bits,
-                "count_min": self.count_min if math.isfinite(self.count_min) else None,
-                "count_max": self.count_max if math.isfinite(self.count_max) else None,
-                "integer_counts": self.integer_counts, "time_shift_s": self.time_shift_s,
-                "noise_level_nT": self.noise_level_nT,
-                "ranges": {str(r): rc.to_dict() for r, rc in self.ranges.items()},
-                "rotations": [st.to_dict() for st in self.rotations]}
+        """JSON-ready content (:func:`fluxcal.calibration.caljson.sensor_to_dict`)."""
+        from fluxcal.calibration.caljson import sensor_to_dict
+
+        return sensor_to_dict(self)
 
     @classmethod
     def from_dict(cls, name: str, d: Mapping[str, Any], src: str = _SRC) -> SensorCalibration:
-        w = f"sensors.{name}"
-        if not isinstance(d, Mapping):
-            raise InputError(src, w, "an object", type(d).__name__)
-        ranges_obj = d.get("ranges")
-        if not isinstance(ranges_obj, Mapping):
-            raise InputError(src, f"{w}.ranges", "an object of per-range calibrations", repr(ranges_obj)[:60])
-        ranges = {}
-        for k, v in ranges_obj.items():
-            try:
-                r = int(k)
-            except ValueError:
-                raise InputError(src, f"{w}.ranges.{k}", "an integer range number", repr(k)) from None
-            ranges[r] = RangeCalibration.from_dict(v, src, f"{w}.ranges.{k}")
-        rots = d.get("rotations") or []
-        if not isinstance(rots, list):
-            raise InputError(src, f"{w}.rotations", "a list of rotation stages", repr(rots)[:60])
-        stages = tuple(RotationStage.from_dict(x, src, f"{w}.rotations[{i}]") for i, x in enumerate(rots))
-        try:
-            return cls(name, ranges, d.get("n_ranges"), d.get("adc_bits"), d.get("count_min"), d.get("count_max"),
-                       bool(d.get("integer_counts", True)), d.get("time_shift_s", 0.0), str(d.get("frame", "sensor")),
-                       stages, d.get("noise_level_nT", 0.0))
-        except InputError as exc:
-            if exc.source == _SRC and src != _SRC:
-                raise InputError(src, f"{w}: {exc.where}", exc.expected, exc.found) from None
-            raise
+        """Inverse of :meth:`to_dict` (:func:`fluxcal.calibration.caljson.sensor_from_dict`)."""
+        from fluxcal.calibration.caljson import sensor_from_dict
+
+        return sensor_from_dict(name, d, src)
 
     # ---- the math (plain numpy reference)
     def apply(self, counts: ArrayLike, range_index: ArrayLike, t_ns: ArrayLike | None = None,
@@ -906,59 +784,34 @@ class Calibration:
 
     # ---- serialization
     def to_dict(self) -> dict[str, Any]:
-        """fluxcal's calibration file content (``"format": "fluxcal-calibration"``)."""
-        return {"format": FORMAT, "format_version": FORMAT_VERSION, "instrument": self.instrument,
-                "version": self.version, "valid_from": _iso(self.valid_from_ns, NEVER[0]),
-                "valid_to": _iso(self.valid_to_ns, NEVER[1]),
-                "sensors": {k: v.to_dict() for k, v in self.sensors.items()},
-                "provenance": _jsonable(self.provenance)}
+        """fluxcal's calibration file content (``"format": "fluxcal-calibration"``;
+        :func:`fluxcal.calibration.caljson.calibration_to_dict`)."""
+        from fluxcal.calibration.caljson import calibration_to_dict
+
+        return calibration_to_dict(self)
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], source: str = "CAL.json") -> Calibration:
-        """Inverse of :meth:`to_dict`; InputError(source, key, expected, found) on bad content."""
-        if not isinstance(d, Mapping):
-            raise InputError(source, None, "a JSON object", type(d).__name__)
-        if d.get("format") != FORMAT:
-            raise InputError(source, "key 'format'", f"{FORMAT!r} (a fluxcal calibration file)", repr(d.get("format")))
-        fv = d.get("format_version", 1)
-        if not isinstance(fv, int) or fv > FORMAT_VERSION:
-            raise InputError(source, "key 'format_version'", f"a version <= {FORMAT_VERSION}", repr(fv),
-                             "upgrade fluxcal")
-        inst = d.get("instrument")
-        if not isinstance(inst, str) or not inst:
-            raise InputError(source, "key 'instrument'", "an instrument name", repr(inst))
-        sens = d.get("sensors")
-        if not isinstance(sens, Mapping) or not sens:
-            raise InputError(source, "key 'sensors'", "an object with at least one sensor", repr(sens)[:60])
-        sensors = {str(k): SensorCalibration.from_dict(str(k), v, source) for k, v in sens.items()}
-        prov = d.get("provenance") or {}
-        if not isinstance(prov, Mapping):
-            raise InputError(source, "key 'provenance'", "an object", type(prov).__name__)
-        return cls(inst, sensors, _time_ns(d.get("valid_from"), source, "key 'valid_from'", NEVER[0]),
-                   _time_ns(d.get("valid_to"), source, "key 'valid_to'", NEVER[1]), str(d.get("version", "1")),
-                   dict(prov))
+        """Inverse of :meth:`to_dict`; InputError(source, key, expected, found) on bad content
+        (:func:`fluxcal.calibration.caljson.calibration_from_dict`)."""
+        from fluxcal.calibration.caljson import calibration_from_dict
+
+        return calibration_from_dict(d, source)
 
     def to_json(self, path: str | os.PathLike[str] | None = None) -> str:
-        """JSON text of :meth:`to_dict`; written atomically to ``path`` when given."""
-        text = json.dumps(self.to_dict(), indent=1, allow_nan=False)
-        if path is not None:
-            from fluxcal.io import atomic_write
+        """CAL.json text of :meth:`to_dict`; written atomically to ``path`` when given
+        (:func:`fluxcal.calibration.caljson.calibration_to_json`)."""
+        from fluxcal.calibration.caljson import calibration_to_json
 
-            with atomic_write(path) as fh:
-                fh.write(text + "\n")
-        return text
+        return calibration_to_json(self, path)
 
     @classmethod
     def from_json(cls, path_or_text: str | os.PathLike[str]) -> Calibration:
-        """Read fluxcal's calibration file (a path, or JSON text starting with ``{``)."""
-        from fluxcal.io.limits import load_json, parse_json
+        """Read CAL.json (a path, or JSON text starting with ``{``;
+        :func:`fluxcal.calibration.caljson.calibration_from_json`)."""
+        from fluxcal.calibration.caljson import calibration_from_json
 
-        s = str(path_or_text)
-        if isinstance(path_or_text, str) and s.lstrip().startswith("{"):
-            src, data = "CAL.json", parse_json(s, "CAL.json")
-        else:  # size, nesting and file-kind limits of fluxcal.io.limits
-            src, data = str(Path(s)), load_json(s, "calibration file")
-        return cls.from_dict(data, src)
+        return calibration_from_json(path_or_text)
 
     # ---- producers (defined in their own modules)
     @classmethod
@@ -988,19 +841,3 @@ class Calibration:
         from fluxcal.calibration.imap import from_imap_cdf
 
         return from_imap_cdf(path, instrument)
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, Mapping):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if x is None or isinstance(x, (str, int, float, bool)):
-        return x
-    return str(x)
