@@ -7,9 +7,10 @@ rotations instead: ``R = R1(γ) R2(β) R3(α)`` (passive, z then new y then new 
 of SciPy's intrinsic active ``"ZYX"`` rotation by ``(α, β, γ)``.  ``b_mag = R @ b_sc``.
 
 Likewise the sensor matrix Cε of eq. (3) is written out here element by element from the seed
-paper (:func:`c_epsilon_truth`) rather than taken from :func:`fluxcal.geometry.c_epsilon` (through
-``CalibrationSet.c_eps``), so that a convention error there (a swapped sin/cos, a transposed row
-pattern, an angle order) shows in the telemetry round trip instead of cancelling.  The forward
+paper (:func:`c_epsilon_truth`) rather than taken from :func:`fluxcal.geometry.c_epsilon` (which the
+calibration model the pipeline applies is built with), so that a convention error there (a swapped
+sin/cos, a transposed row pattern, an angle order) shows in the telemetry round trip instead of
+cancelling.  The forward
 model of the simulators is the contract's ``A M = Cε K Cδ B + B_offset`` with the sensor at the
 mirror (K Cδ B is the mirror-frame field ``R B_sc``)::
 
