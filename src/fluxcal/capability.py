@@ -17,6 +17,24 @@ from typing import Any
 
 import numpy as np
 
+from fluxcal import __version__
+from fluxcal.calibration.documents import AlignmentDocument
+from fluxcal.coils.fit import fit_coil_model
+from fluxcal.experiments.coils import nominal_field_rows, truncation_rows
+from fluxcal.experiments.inflight import (
+    background_leakage_rows,
+    budget_rows,
+    error_vs_events_study,
+    noise_candidate_rows,
+)
+from fluxcal.inflight import alignment_document, coil_fields, events_from_columns, fit_alignment
+from fluxcal.io import write_json
+from fluxcal.profile import load_profile
+from fluxcal.report.coils import figure_field_map, figure_fit_residuals, figure_truncation
+from fluxcal.report.inflight import figure_alignment_series, figure_error_vs_events
+from fluxcal.simulate.coilmap import simulate_coil_map
+from fluxcal.simulate.samc import simulate_samc
+
 __all__ = ["coil_capability", "inflight_capability"]
 
 
@@ -48,13 +66,6 @@ def coil_capability(out_dir: str | os.PathLike[str], seed: int = 0, max_degree: 
         The summary (also written): ``fit_back`` holds the largest \\|z\\| = \\|estimate − truth\\| / σ of
         the degree-4 coefficients; ``files`` the paths written.
     """
-    from fluxcal import __version__
-    from fluxcal.coils.fit import fit_coil_model
-    from fluxcal.experiments.coils import nominal_field_rows, truncation_rows
-    from fluxcal.io import write_json
-    from fluxcal.report.coils import figure_field_map, figure_fit_residuals, figure_truncation
-    from fluxcal.simulate.coilmap import simulate_coil_map
-
     d = Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
     sim = simulate_coil_map("selene-samc-a", seed=seed)
@@ -97,20 +108,6 @@ def inflight_capability(out_dir: str | os.PathLike[str], seed: int = 0) -> dict[
     dict
         The summary (also written), with the paths of the files written.
     """
-    from fluxcal import __version__
-    from fluxcal.calibration.documents import AlignmentDocument
-    from fluxcal.experiments.inflight import (
-        background_leakage_rows,
-        budget_rows,
-        error_vs_events_study,
-        noise_candidate_rows,
-    )
-    from fluxcal.inflight import alignment_document, coil_fields, events_from_columns, fit_alignment
-    from fluxcal.io import write_json
-    from fluxcal.profile import load_profile
-    from fluxcal.report.inflight import figure_alignment_series, figure_error_vs_events
-    from fluxcal.simulate.samc import simulate_samc
-
     d = Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
     prof = load_profile("selene-lmag")

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from fluxcal.errors import InputError
+from fluxcal.geometry import c_epsilon_from_angles
 from fluxcal.io.tomlio import get_key, load_toml
 
 __all__ = [
@@ -236,8 +237,6 @@ class InstrumentProfile:
     @property
     def c_epsilon(self) -> np.ndarray:
         """Nominal Cε of eq. (3) from ``[alignment]``, shape (3, 3) (rows: sensor axes in the mirror frame)."""
-        from fluxcal.geometry import c_epsilon_from_angles
-
         return c_epsilon_from_angles(self.sensor_angles_rad)
 
     @property

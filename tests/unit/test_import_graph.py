@@ -4,7 +4,7 @@ reached from another package; presentation never fits or simulates, and nothing 
 Every import of every module under ``src/fluxcal`` is read with :mod:`ast`: ``import`` and
 ``from ... import`` at module level and inside functions, relative imports (``from . import x``,
 ``from ..io import y``) resolved against the importing module, and the string literals given to
-``importlib.import_module``, ``__import__`` and ``fluxcal._lazy.lazy_import`` (an f-string counts by
+``importlib.import_module``, ``__import__`` and ``fluxcal._optional.require`` (an f-string counts by
 its constant prefix, ``f"fluxcal.cli.{name}"`` reaches ``fluxcal.cli``). Imports under
 ``if TYPE_CHECKING:`` are for type hints and never run; they are left out.
 
@@ -74,7 +74,7 @@ FITTERS = {
     "fluxcal.inflight.separate", "fluxcal.inflight.budget", "fluxcal.natural.davis_smith", "fluxcal.natural.scalar",
 }
 
-_DYNAMIC = {"import_module", "__import__", "lazy_import"}
+_DYNAMIC = {"import_module", "__import__", "require"}
 
 
 @dataclass(frozen=True)
@@ -96,7 +96,7 @@ class Import:
     in_function : bool
         Inside a function body (runs when the function is called).
     dynamic : bool
-        A string given to ``importlib.import_module`` or ``lazy_import``.
+        A string given to ``importlib.import_module``, ``__import__`` or ``fluxcal._optional.require``.
     """
 
     path: Path
@@ -227,7 +227,7 @@ def layer_violations(imports: list[Import], root: Path = SRC) -> list[str]:
 def private_violations(imports: list[Import], root: Path = SRC) -> list[str]:
     """(c) A private module (``_name``) of one package imported from another package.
 
-    The leaves ``fluxcal._results``, ``fluxcal._thresholds`` and ``fluxcal._lazy`` are private to the
+    The leaves ``fluxcal._results``, ``fluxcal._thresholds`` and ``fluxcal._optional`` are private to the
     distribution as a whole and shared by every package.
     """
     out = []

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fluxcal._results import covariance_by_name
 from fluxcal._thresholds import ILL_CONDITIONED_COILS
 from fluxcal.coils import sh
 from fluxcal.coils.model import CoilModel
@@ -80,8 +81,6 @@ class CoilFit:
 
     def cov(self, a: str, b: str) -> float:
         """Covariance of two named parameters, nT²."""
-        from fluxcal._results import covariance_by_name
-
         return covariance_by_name(self.parameter_names, self.covariance, a, b)
 
     def summary(self) -> dict:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fluxcal.coils.model import CoilModel
 from fluxcal.errors import FluxcalError
 
 __all__ = ["MU0", "CurrentLoop", "LoopCoil", "loop_field", "samc_loop_coil"]
@@ -121,8 +122,6 @@ def samc_loop_coil(which: str = "A", radius_m: float = 0.45, split_m: float = 0.
     but its coefficients are not Table 9's: they follow from the geometry, with every degree
     present and no truncation.
     """
-    from fluxcal.coils.model import CoilModel
-
     if which not in ("A", "B"):
         raise FluxcalError(f"SAM-C coil must be 'A' or 'B', got {which!r}")
     ref = CoilModel.builtin("selene-samc-a" if which == "A" else "selene-samc-b")

@@ -10,6 +10,10 @@ from typing import Any
 
 import numpy as np
 
+from fluxcal.coils import CoilModel
+from fluxcal.coils.fit import truncation_study
+from fluxcal.simulate.coilmap import simulate_coil_map
+
 __all__ = ["NOMINAL", "PAPER", "NominalFieldComparison", "TruncationStudy",
            "nominal_field_comparison", "nominal_field_rows", "run_truncation_study", "truncation_rows"]
 
@@ -47,8 +51,6 @@ class NominalFieldComparison:
 
 def nominal_field_rows() -> list[dict[str, Any]]:
     """Eqs. (8), (9) and (19) from Table 9 against the printed values (rows of :class:`NominalFieldComparison`)."""
-    from fluxcal.coils import CoilModel
-
     rows: list[dict[str, Any]] = []
     for name, eq in (("selene-samc-a", "8"), ("selene-samc-b", "9")):
         m = CoilModel.builtin(name)
@@ -128,9 +130,6 @@ def truncation_rows(seed: int = 0, max_degree: int = 8, truth: str = "loops-a",
 def run_truncation_study(seed: int = 0, max_degree: int = 8, truth: str = "loops-a",
                          noise_nT: float = 0.05) -> TruncationStudy:
     """Simulate a Fig. 7 map of ``truth`` and fit it at degrees 1..``max_degree`` (Fig. 8)."""
-    from fluxcal.coils.fit import truncation_study
-    from fluxcal.simulate.coilmap import simulate_coil_map
-
     sim = simulate_coil_map(truth, seed=seed, noise_nT=noise_nT)
     rows = truncation_study(sim.map, range(1, max_degree + 1), truth=sim.truth)
     return TruncationStudy(tuple(rows), truth, seed, noise_nT)

@@ -13,6 +13,19 @@ from typing import Any
 
 import numpy as np
 
+from fluxcal.inflight import (
+    ALL_PARAMS,
+    DEFAULT_FREE,
+    PAPER_NOISE_NT,
+    budget_for_profile,
+    coil_fields,
+    events_from_columns,
+    fit_groups,
+    separate_runs,
+)
+from fluxcal.profile import load_profile
+from fluxcal.simulate.samc import samc_waveform, simulate_samc
+
 __all__ = ["NOISE_CANDIDATES", "PAPER", "BudgetComparison", "background_leakage_rows", "budget_comparison",
            "budget_rows", "error_vs_events_study", "noise_candidate_rows"]
 
@@ -60,8 +73,6 @@ class BudgetComparison:
 
 def budget_comparison(noise_nT: float | None = None) -> BudgetComparison:
     """The error budget of the linearized inversion at the nominal attitude with the Table 9 models."""
-    from fluxcal.inflight import PAPER_NOISE_NT
-
     cand = noise_candidate_rows()
     implied = dict(cand[0]["implied_noise_nT"]) if cand else {}
     return BudgetComparison(tuple(budget_rows(noise_nT)),
@@ -94,8 +105,6 @@ def budget_rows(noise_nT: float | None = None) -> list[dict[str, Any]]:
     list of dict
         ``quantity, unit, paper, ours, ratio, agrees`` (within the printed rounding + 1 %) and ``note``.
     """
-    from fluxcal.inflight import ALL_PARAMS, DEFAULT_FREE, PAPER_NOISE_NT, budget_for_profile
-
     s = PAPER_NOISE_NT if noise_nT is None else noise_nT
     rows: list[dict[str, Any]] = []
     for g in (0.0, 45.0):
@@ -128,9 +137,6 @@ def background_leakage_rows(periods_s: tuple[float, ...] = (1.0, 1 / 3, 2.0, 5.0
     of natural variation.  Power at the 1 Hz drive and its odd harmonics passes almost fully;
     variations slower than about 30 s are absorbed by the background polynomial.
     """
-    from fluxcal.inflight import separate_runs
-    from fluxcal.simulate.samc import samc_waveform
-
     t, cur = samc_waveform(current_A)
     rows = []
     for p in periods_s:
@@ -151,8 +157,6 @@ def noise_candidate_rows() -> list[dict[str, Any]]:
         ``assumption, noise_nT, max_rel_deviation, reproduces`` and the implied noise of each
         printed value (``implied_noise_nT``: printed σ over our σ at 1 nT).
     """
-    from fluxcal.inflight import budget_for_profile
-
     unit = budget_for_profile(current_A=2.0, noise_nT=1.0, samples=1).sigma
     implied = {k: v / unit[k] for k, v in PAPER["eq24_25"].items()}
     rows = []
@@ -187,10 +191,6 @@ def error_vs_events_study(seed: int = 0, n_events: int = 400,
         ``gamma_deg``: a list per N}, degrees, one standard deviation), ``effective_samples`` (samples of
         one event at 2.6 A that carry its information).
     """
-    from fluxcal.inflight import budget_for_profile, coil_fields, events_from_columns, fit_groups
-    from fluxcal.profile import load_profile
-    from fluxcal.simulate.samc import simulate_samc
-
     if any(n_events % n for n in group_sizes):
         raise ValueError(f"n_events {n_events} is not a multiple of every group size {group_sizes}")
     prof = load_profile("selene-lmag")

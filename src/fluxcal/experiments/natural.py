@@ -10,6 +10,10 @@ from typing import Any
 
 import numpy as np
 
+from fluxcal.errors import InputError
+from fluxcal.natural.davis_smith import estimate_offsets
+from fluxcal.simulate.solarwind import simulate_solar_wind
+
 __all__ = ["accuracy_table"]
 
 
@@ -30,10 +34,6 @@ def accuracy_table(compressibilities: tuple[float, ...] = (0.0, 0.02, 0.05, 0.1)
         mean_sigma_nT, z_std, within_3sigma, hours_for_0.1nT`` — the last scales the rms error as
         ``1/sqrt(duration)`` to the data volume that gives 0.1 nT (rms over the three axes).
     """
-    from fluxcal.errors import InputError
-    from fluxcal.natural.davis_smith import estimate_offsets
-    from fluxcal.simulate.solarwind import simulate_solar_wind
-
     rows = []
     for method in methods:
         for c in compressibilities:

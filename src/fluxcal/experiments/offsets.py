@@ -12,6 +12,20 @@ import os
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from fluxcal.calibration.documents import GroundDocument
+from fluxcal.offsets.campaign import (
+    analyse_sweep,
+    fit_shield_campaign,
+    load_sensitivities,
+    read_shield_campaign,
+    read_sweep_campaign,
+)
+from fluxcal.offsets.fit import fit_offsets
+from fluxcal.offsets.model import assign_blocks, orientation_array
+from fluxcal.offsets.sensitivity import sensitivity_vs_temperature
+from fluxcal.profile import load_profile
+from fluxcal.simulate.shield import simulate_sensitivity, simulate_shield
+
 if TYPE_CHECKING:
     from fluxcal.offsets.campaign import RangeOffsets
     from fluxcal.offsets.fit import OffsetFit
@@ -65,15 +79,6 @@ def refit_for_figures(offsets_doc: dict[str, Any], ground: PathLike | None = Non
     tolerance_C : float
         Block tolerance (°C); OFFSETS.json does not record it, ``fluxcal offset fit`` uses 0.5.
     """
-    from fluxcal.calibration.documents import GroundDocument
-    from fluxcal.offsets.campaign import (
-        analyse_sweep,
-        fit_shield_campaign,
-        load_sensitivities,
-        read_shield_campaign,
-        read_sweep_campaign,
-    )
-
     ground_doc = GroundDocument.from_json(ground) if ground is not None else None
     fits = sweep = None
     diag = None if sensitivity_doc is None else sensitivity_doc.get("diagnosis")
@@ -104,12 +109,6 @@ def simulated_paper_experiments(seed: int = 0) -> tuple[dict[int, OffsetFit], Se
     sensitivity sweep (-45..32 °C, reference: the profile's 14.7 °C of Fig. 6) with a 0.7-degree
     movement of the sensor, about what the paper's 1.7 % component change implies.
     """
-    from fluxcal.offsets.fit import fit_offsets
-    from fluxcal.offsets.model import assign_blocks, orientation_array
-    from fluxcal.offsets.sensitivity import sensitivity_vs_temperature
-    from fluxcal.profile import load_profile
-    from fluxcal.simulate.shield import simulate_sensitivity, simulate_shield
-
     prof = load_profile("selene-lmag")
     data, truth = simulate_shield(prof, seed=seed)
     fits = {}

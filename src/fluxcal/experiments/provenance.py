@@ -10,13 +10,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from fluxcal import __version__
+from fluxcal.io.limits import file_sha256
+
 __all__ = ["InputFile", "Provenance", "make_provenance", "sha256_of"]
 
 
 def sha256_of(path: str | os.PathLike[str]) -> str:
     """SHA-256 of a file's bytes, hexadecimal (:func:`fluxcal.io.limits.file_sha256`)."""
-    from fluxcal.io.limits import file_sha256
-
     return file_sha256(path)
 
 
@@ -61,8 +62,6 @@ class Provenance:
 def make_provenance(files: Mapping[str, str | os.PathLike[str] | None], seeds: Mapping[str, int] | None = None,
                     settings: Mapping[str, Any] | None = None) -> Provenance:
     """Provenance of a report made now from ``files`` (``role -> path``; None entries are skipped)."""
-    from fluxcal import __version__
-
     inputs = []
     for role, p in files.items():
         if p is None or not Path(p).is_file():

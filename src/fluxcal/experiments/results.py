@@ -16,6 +16,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from fluxcal import __version__
+from fluxcal.calibration.documents import read_json
 from fluxcal.experiments.provenance import Provenance, make_provenance
 from fluxcal.experiments.requirements import Requirement, requirements_of
 
@@ -114,7 +116,6 @@ def with_requirements(res: CalibrationResults) -> CalibrationResults:
 def _doc(path: PathLike | None) -> dict[str, Any] | None:
     if path is None:
         return None
-    from fluxcal.calibration.documents import read_json
 
     return read_json(path)
 
@@ -137,8 +138,6 @@ def load_user_results(*, ground: PathLike | None = None, ground_campaign: PathLi
     InputError
         A file that cannot be read as what its option says.
     """
-    from fluxcal import __version__
-
     gdoc, odoc, adoc = _doc(ground), _doc(offsets), _doc(alignment)
     camp = None
     if ground_campaign is not None:

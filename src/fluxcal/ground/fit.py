@@ -29,7 +29,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from fluxcal._results import chi2_limit
+from fluxcal import __version__
+from fluxcal._results import chi2_limit, covariance_by_name
 from fluxcal._thresholds import ILL_CONDITIONED_NORMAL
 from fluxcal.errors import ConvergenceWarning, FluxcalError, IllConditionedWarning
 from fluxcal.geometry import coil_interaxis_angles, sensor_interaxis_angles
@@ -167,8 +168,6 @@ class RangeFit:
 
     def cov(self, a: str, b: str | None = None) -> float:
         """Covariance element by parameter names (variance when ``b`` is omitted)."""
-        from fluxcal._results import covariance_by_name
-
         return covariance_by_name(self.names, self.covariance, a, b)
 
     @property
@@ -251,8 +250,6 @@ class GroundResult:
 
     def to_dict(self) -> dict:
         """RESULT.json content: the contract's keys plus documented extras."""
-        from fluxcal import __version__
-
         out: dict = {"instrument": self.instrument, "fluxcal_version": __version__, "ranges": {}}
         for r, fit in self.ranges.items():
             p, s = fit.params * UNIT, fit.sigma * UNIT

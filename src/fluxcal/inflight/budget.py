@@ -23,6 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fluxcal.errors import InputError
 from fluxcal.geometry import rotation_and_derivatives
+from fluxcal.inflight.model import coil_fields, resolve_profile
 from fluxcal.inflight.params import ALL_PARAMS, DEFAULT_FREE, PARAM_KEYS
 
 __all__ = [
@@ -220,8 +221,6 @@ def budget_for_profile(profile: object = "selene-lmag", current_A: float = 2.0, 
         A profile without ``[coils]`` or ``[mounting]``, a current above a coil's limit, or a bad
         noise/sample value (a profile without ``noise_level_nT`` needs ``noise_nT``).
     """
-    from fluxcal.inflight.model import coil_fields, resolve_profile
-
     prof = resolve_profile(profile).require("coils", "mounting", command="inflight budget")
     names = tuple(coils) if coils is not None else tuple(sorted(prof.coils))
     for c in names:

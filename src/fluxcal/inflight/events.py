@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fluxcal.errors import InputError
 from fluxcal.inflight.separate import CoilSignals, separate_runs
+from fluxcal.io import Column, read_csv
 
 __all__ = ["EventSet", "build_event_set", "read_events"]
 
@@ -145,8 +146,6 @@ def field_matrix(columns: Any) -> NDArray[np.float64]:
 
 def _read_events_checked(path: str | os.PathLike[str], coils: tuple[str, ...]) -> dict[str, NDArray[Any]]:
     """EVENTS.csv by :func:`fluxcal.io.read_csv` (names the first offending line)."""
-    from fluxcal.io import Column, read_csv
-
     cols = [Column("event", "str"), Column("coil", "str", choices=coils), Column("time_s"),
             Column("current_A"), *(Column(c, lo=-1e6, hi=1e6) for c in ("bx", "by", "bz")),
             Column("utc", "time", required=False)]

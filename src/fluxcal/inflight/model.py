@@ -19,7 +19,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fluxcal.coils import load_coil_model
 from fluxcal.geometry import rotation_and_derivatives
+from fluxcal.profile import InstrumentProfile, load_profile
 
 __all__ = ["CoilFieldFn", "coil_fields", "forward", "resolve_profile"]
 
@@ -28,8 +30,6 @@ CoilFieldFn = Callable[[NDArray[np.float64]], tuple[NDArray[np.float64], NDArray
 
 def resolve_profile(profile: Any) -> Any:
     """An :class:`~fluxcal.profile.InstrumentProfile` from a name, a path or a profile."""
-    from fluxcal.profile import InstrumentProfile, load_profile
-
     return profile if isinstance(profile, InstrumentProfile) else load_profile(profile)
 
 
@@ -48,8 +48,6 @@ def coil_fields(profile: Any, names: Sequence[str] | None = None) -> dict[str, C
         ``fn(points (N, 3) m) -> (B (N, 3) nT/A, G (N, 3, 3) nT/(A m))`` in the coil frame,
         which is the spacecraft frame for the profiles fluxcal ships.
     """
-    from fluxcal.coils import load_coil_model
-
     prof = resolve_profile(profile).require("coils", command="the in-flight coil fields")
     out: dict[str, CoilFieldFn] = {}
     for c in (names if names is not None else sorted(prof.coils)):

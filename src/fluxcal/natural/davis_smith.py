@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fluxcal._results import covariance_by_name
 from fluxcal.errors import InputError
 
 __all__ = [
@@ -207,8 +208,6 @@ class OffsetResult:
 
     def cov(self, a: str, b: str) -> float:
         """Covariance of two parameters by name (``offset_x_nT`` ...), nT²."""
-        from fluxcal._results import covariance_by_name
-
         return covariance_by_name(self.parameter_names, self.covariance, a, b)
 
     def for_apply(self, c_eps: np.ndarray | None = None,

@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from fluxcal._results import covariance_by_name
 from fluxcal._thresholds import ILL_CONDITIONED_DESIGN
 from fluxcal.errors import ConvergenceError, ConvergenceWarning, IllConditionedWarning, InputError
 from fluxcal.natural._longrun import METHODS as _METHODS
@@ -276,8 +277,6 @@ class ScalarCalibration:
 
     def cov(self, a: str, b: str) -> float:
         """Covariance of two parameters by name."""
-        from fluxcal._results import covariance_by_name
-
         return covariance_by_name(self.parameter_names, self.covariance, a, b)
 
     def unit_nT(self) -> np.ndarray:

@@ -22,7 +22,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fluxcal.errors import InputError
+from fluxcal.geometry import c_epsilon_from_angles
 from fluxcal.io import Column, get_key, load_toml, read_csv, resolve_path
+from fluxcal.io.limits import load_json
 from fluxcal.offsets.fit import OffsetFit, axis_dict, fit_offsets
 from fluxcal.offsets.model import AXES, assign_blocks, orientation_array
 from fluxcal.offsets.sensitivity import SensitivityTemperatureResult, sensitivity_vs_temperature
@@ -186,8 +188,6 @@ def load_sensitivities(profile: InstrumentProfile, ground: GroundDocument | None
         A ground result of another instrument, a needed range missing from it, a sensitivity beyond the
         profile's bounds, or a profile without sensor angles when ``ground`` is None.
     """
-    from fluxcal.geometry import c_epsilon_from_angles
-
     if ground is None:
         profile.require("alignment", command="offsets without --ground (the nominal Cε)")
         return Sensitivities(
@@ -419,8 +419,6 @@ def sweep_document(result: SensitivityTemperatureResult, sweep: SweepCampaign, c
 
 def read_sensitivity_models(path: str | os.PathLike[str]) -> dict[int, tuple[float, NDArray[np.float64]]]:
     """Read the temperature model of an ``offset temperature`` JSON: {range: (reference_C, slopes)}."""
-    from fluxcal.io.limits import load_json
-
     src = str(path)
     doc = load_json(path)
     if not isinstance(doc, dict):

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fluxcal._results import covariance_by_name
 from fluxcal._thresholds import ILL_CONDITIONED_DESIGN
 from fluxcal.errors import IdentifiabilityError, IllConditionedWarning, InputError
 from fluxcal.offsets.model import (
@@ -141,8 +142,6 @@ class OffsetFit:
 
     def cov(self, a: str, b: str) -> float:
         """Covariance of parameters ``a`` and ``b`` (by name)."""
-        from fluxcal._results import covariance_by_name
-
         return covariance_by_name(self.names, self.covariance, a, b)
 
     def sigma(self, name: str) -> float:

@@ -14,8 +14,24 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from fluxcal.calibration.documents import sensitivity_keys
+from fluxcal.experiments.requirements import chi2_limit, lack_of_fit_dof
+from fluxcal.paper import CITATION
+from fluxcal.report import coils as rc
+from fluxcal.report import ground as rg
+from fluxcal.report import inflight as ri
+from fluxcal.report import inflight_offsets as rio
+from fluxcal.report import offsets as ro
+from fluxcal.report import telemetry as rt
 from fluxcal.report.html import Badge, Figure, Report, Section, Table, drop_empty_columns
 from fluxcal.report.numbers import number, value_sigma
+from fluxcal.report.tables import (
+    alignment_table,
+    angle_tables,
+    gauss_table,
+    interaxis_table,
+    offset_table,
+    sensitivity_table,
+)
 
 if TYPE_CHECKING:
     from fluxcal.experiments.requirements import Requirement
@@ -58,8 +74,6 @@ def _intro(sec: Section, res: CalibrationResults, key: str) -> None:
 # ----------------------------------------------------------------------------- header
 def provenance_section(report: Report, res: CalibrationResults) -> Section:
     """Date, fluxcal version, input files with SHA-256, seeds and settings."""
-    from fluxcal.paper import CITATION
-
     p = res.provenance
     sec = report.section("Provenance", anchor="provenance")
     rows: list[list[Any]] = [["created (UTC)", p.created_utc], ["fluxcal version", p.fluxcal_version],
@@ -148,9 +162,6 @@ def adopted_calibration_section(report: Report, res: CalibrationResults) -> Sect
 # ----------------------------------------------------------------------------- steps
 def ground_section(report: Report, res: CalibrationResults) -> Section:
     """Tables 3-6 and the fit quality from RESULT.json; Fig. 3 when the campaign is given."""
-    from fluxcal.report import ground as rg
-    from fluxcal.report.tables import angle_tables, interaxis_table, sensitivity_table
-
     g = res.ground
     assert g is not None
     sec = report.section("Ground calibration: sensitivity and alignment (Tables 3-6, Fig. 3)", anchor="ground")
@@ -160,7 +171,6 @@ def ground_section(report: Report, res: CalibrationResults) -> Section:
         sec.table(t)
     sec.table(interaxis_table(g))
     sec.table(sensitivity_table(g))
-    from fluxcal.experiments.requirements import chi2_limit, lack_of_fit_dof
 
     rows = []
     for r, v in sorted(g["ranges"].items()):
@@ -195,9 +205,6 @@ def ground_section(report: Report, res: CalibrationResults) -> Section:
 
 def offsets_section(report: Report, res: CalibrationResults) -> Section:
     """Table 7 and the fit quality from OFFSETS.json; Figs. 5-6 from the refit campaign files, when given."""
-    from fluxcal.report import offsets as ro
-    from fluxcal.report.tables import offset_table
-
     o = res.offsets
     assert o is not None
     sec = report.section("Zero offsets and temperature dependence (Table 7, Figs. 5-6)", anchor="offsets")
@@ -233,9 +240,6 @@ def offsets_section(report: Report, res: CalibrationResults) -> Section:
 
 def coils_section(report: Report, res: CalibrationResults) -> Section:
     """Table 9 per model, eqs. 8/9/19 against the paper, Fig. 8 (truncation), fit residuals, Fig. 9."""
-    from fluxcal.report import coils as rc
-    from fluxcal.report.tables import gauss_table
-
     sec = report.section("SAM-C coil field models (eq. 7, Tables 8-9, Figs. 8-9, eqs. 8, 9, 19)", anchor="coils")
     _intro(sec, res, "coils")
     for coil, model in res.coil_models.items():
@@ -279,9 +283,6 @@ def coils_section(report: Report, res: CalibrationResults) -> Section:
 
 def alignment_section(report: Report, res: CalibrationResults) -> Section:
     """The error budget against eqs. 24-27 (when computed) and the alignment with its time series and residuals."""
-    from fluxcal.report import inflight as ri
-    from fluxcal.report.tables import alignment_table
-
     doc = res.alignment
     assert doc is not None
     sec = report.section("In-flight alignment with SAM-C (eqs. 10-27)", anchor="alignment")
@@ -312,8 +313,6 @@ def alignment_section(report: Report, res: CalibrationResults) -> Section:
 
 def inflight_offsets_section(report: Report, res: CalibrationResults) -> Section:
     """In-flight zero offsets from the natural field (OFFSETS.json of ``fluxcal offset inflight``)."""
-    from fluxcal.report import inflight_offsets as rio
-
     d = res.inflight_offsets
     assert d is not None
     sec = report.section("In-flight zero offsets from the natural field", anchor="inflight-offsets")
@@ -359,8 +358,6 @@ def scalar_section(report: Report, res: CalibrationResults) -> Section:
 
 def telemetry_section(report: Report, res: CalibrationResults) -> Section:
     """The L1 plot (field, quality, sigma) and, with a known truth, the end-to-end accuracy."""
-    from fluxcal.report import telemetry as rt
-
     l1 = res.l1
     assert l1 is not None
     acc = res.accuracy

@@ -11,6 +11,9 @@ from typing import Any
 
 import numpy as np
 
+from fluxcal._optional import require
+from fluxcal.coils import load_coil_model
+
 __all__ = [
     "figure_field_map",
     "figure_fit_residuals",
@@ -22,8 +25,6 @@ NOMINAL = (11.724, 0.0, 0.0)
 
 
 def _figure(**kw: Any) -> Any:
-    from fluxcal._optional import require
-
     matplotlib = require("matplotlib", "the report's figures")
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure
@@ -69,8 +70,6 @@ def figure_field_map(model: Any = "selene-samc-a", half_width_m: float = 1.0, n:
     three columns (Bx, By, Bz), filled contours in nT at the model's current (2 A).
     ``model`` is a :class:`~fluxcal.coils.CoilModel`, a built-in name or a model file.
     """
-    from fluxcal.coils import load_coil_model
-
     m = load_coil_model(model)
     x0 = np.array(centre_m, float)
     u = np.linspace(-half_width_m, half_width_m, n)

@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from fluxcal import geometry as geo
+from fluxcal._optional import require
 from fluxcal.ground.paper import TABLE3_SENSOR_DEG, TABLE4_COIL_DEG, TABLE5_INTERAXIS_DEG, TABLE6_SENSITIVITY
 from fluxcal.profile import COIL_ANGLE_KEYS, SENSOR_ANGLE_KEYS
 
@@ -18,8 +20,6 @@ __all__ = ["linearity_figure", "paper_rows", "residual_figure", "table5_conventi
 
 
 def _fig(*args: Any, **kw: Any):
-    from fluxcal._optional import require
-
     matplotlib = require("matplotlib", "the report's figures")
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure
@@ -133,8 +133,6 @@ def table5_conventions() -> list[dict]:
     rows-vs-columns, the dual basis and the per-range mean do not reproduce the printed (89.61, 89.73,
     89.89) / (89.84, 89.98, 89.97) either.
     """
-    from fluxcal import geometry as geo
-
     def ang(m: np.ndarray) -> list[float]:
         return [float(np.degrees(geo.angle_between(m[a], m[b]))) for a, b in ((0, 1), (1, 2), (2, 0))]
 

@@ -11,12 +11,13 @@ from typing import Any
 
 import numpy as np
 
+from fluxcal._optional import require
+from fluxcal.report.timeaxis import format_utc_axis, utc_times
+
 __all__ = ["figure_alignment_series", "figure_error_vs_events"]
 
 
 def _figure(**kw: Any) -> Any:
-    from fluxcal._optional import require
-
     matplotlib = require("matplotlib", "the report's figures")
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure
@@ -34,8 +35,6 @@ def figure_alignment_series(doc: dict[str, Any], truth: dict[str, Any] | None = 
     truth : dict, optional
         ``{"time_s": [...], "alpha_deg": [...], ...}`` (the simulator's truth).
     """
-    from fluxcal.report.timeaxis import format_utc_axis, utc_times
-
     fig = _figure(figsize=(9, 7), layout="constrained")
     axes = fig.subplots(3, 1, sharex=True)
     ser = doc["series"]
@@ -84,8 +83,6 @@ def figure_alignment_residuals(doc: dict[str, Any]) -> Any:
 
     One panel per coil; the components are the sensor-mirror frame's x, y, z.
     """
-    from fluxcal.report.timeaxis import format_utc_axis, utc_times
-
     ev = [e for e in doc.get("events", []) if "joint_residual_nT_per_A" in e]
     coils = sorted({c for e in ev for c in e["joint_residual_nT_per_A"]})
     fig = _figure(figsize=(9, 2.4 * max(len(coils), 1) + 0.8), layout="constrained")

@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from fluxcal._optional import require
 from fluxcal.report.timeaxis import format_utc_axis
 
 __all__ = ["figure_offset_document"]
@@ -16,8 +17,6 @@ def figure_offset_document(doc: dict[str, Any]) -> Any:
 
     ``doc`` is the OFFSETS.json document (its ``intervals`` list and its one range's offsets).
     """
-    from fluxcal._optional import require
-
     matplotlib = require("matplotlib", "the report's figures")
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure

@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from fluxcal._optional import require
+
 __all__ = [
     "figure_accuracy",
     "figure_offset_intervals",
@@ -23,8 +25,6 @@ __all__ = [
 
 
 def _figure(**kw: Any) -> Any:
-    from fluxcal._optional import require
-
     matplotlib = require("matplotlib", "the report's figures")
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure

@@ -11,6 +11,9 @@ from typing import Any
 
 import numpy as np
 
+from fluxcal._optional import require
+from fluxcal.observatory.absolutes import compare_with_stored
+from fluxcal.observatory.baselines import adopted_daily, baseline_series
 from fluxcal.report.html import Figure, Report, Section, Table
 from fluxcal.report.numbers import value_sigma
 
@@ -18,8 +21,6 @@ __all__ = ["figure_baselines", "observatory_section"]
 
 
 def _figure(**kw: Any) -> Any:
-    from fluxcal._optional import require
-
     matplotlib = require("matplotlib", "the report's figures")
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure as MplFigure
@@ -69,9 +70,6 @@ def figure_baselines(series: Any, adopted: dict[int, dict[str, np.ndarray]] | No
 
 def observatory_section(report: Report, reduced: Sequence[Any], source: str) -> Section:
     """The section of a reading file: the comparison with its stored absolutes, the baseline table and plot."""
-    from fluxcal.observatory.absolutes import compare_with_stored
-    from fluxcal.observatory.baselines import adopted_daily, baseline_series
-
     series = baseline_series(reduced)
     blank = [r.reading.index for r in reduced if r.status == "blank"]
     sec = report.section(f"Observatory baselines from DI-flux readings ({source})", anchor="observatory")

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from fluxcal._optional import require
 from fluxcal.offsets.model import AXES
 from fluxcal.paper import paper_tables
 
@@ -28,8 +29,6 @@ _COLORS = {"x": "tab:blue", "y": "tab:orange", "z": "tab:green"}
 
 
 def _fig(*args: Any, **kw: Any):
-    from fluxcal._optional import require
-
     matplotlib = require("matplotlib", "the report's figures")
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure

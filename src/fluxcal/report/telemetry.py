@@ -10,6 +10,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from fluxcal._optional import require
+from fluxcal.pipeline.quality import BITS
 from fluxcal.report.timeaxis import format_utc_axis
 
 if TYPE_CHECKING:
@@ -22,8 +24,6 @@ _C = ("tab:blue", "tab:orange", "tab:green")
 
 
 def _figure(**kw: Any) -> Any:
-    from fluxcal._optional import require
-
     matplotlib = require("matplotlib", "the report's figures")
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure
@@ -41,8 +41,6 @@ def _legend_outside(ax: Any) -> None:
 
 def figure_l1(l1: L1Data) -> Any:
     """Three panels against UTC: B_sc (good samples), the quality bits set, and the reported σ per component."""
-    from fluxcal.pipeline.quality import BITS
-
     fig = _figure(figsize=(10, 7.5), layout="constrained")
     ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True, height_ratios=(3, 1.4, 2))
     t = l1.time

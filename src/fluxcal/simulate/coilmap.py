@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from fluxcal import __version__
 from fluxcal.coils.loops import LoopCoil, samc_loop_coil
 from fluxcal.coils.model import CoilModel, builtin_coil_models, load_coil_model
 from fluxcal.coils.turntable import CoilMap, rz
@@ -72,7 +73,6 @@ class SimulatedCoilMap:
             info["truth"] = {"kind": "current-loops", "name": self.truth.name, "current_A": self.truth.current_A,
                              "loops": [{"center_m": list(lp.center), "normal": list(lp.normal),
                                         "radius_m": lp.radius_m, "turns": lp.turns} for lp in self.truth.loops]}
-        from fluxcal import __version__
         info["fluxcal_version"] = __version__
         write_json(d / "truth.json", info)
         out["truth_json"] = d / "truth.json"

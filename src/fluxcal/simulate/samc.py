@@ -26,6 +26,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fluxcal.errors import InputError
+from fluxcal.inflight.model import coil_fields, resolve_profile
+from fluxcal.io import atomic_write
+from fluxcal.simulate._truth import rotation_truth
 
 __all__ = ["SamcSimulation", "SamcTruth", "samc_waveform", "simulate_samc", "thermal_response"]
 
@@ -159,8 +162,6 @@ class SamcSimulation:
         simulation) the samples ever exist whole in memory.  ``on_block(n)`` is called after each
         block with its number of samples (a progress bar's update; the total is :attr:`n_samples`).
         """
-        from fluxcal.io import atomic_write
-
         names = ["event", "coil", "time_s", "current_A", "bx", "by", "bz"] + (["utc"] if utc else [])
         with atomic_write(path) as fh:
             csv.writer(fh, lineterminator="\n").writerow(names)
@@ -237,9 +238,6 @@ def simulate_samc(n_events: int = 60, seed: int = 0, profile: Any = "selene-lmag
     -------
     SamcSimulation
     """
-    from fluxcal.inflight.model import coil_fields, resolve_profile
-    from fluxcal.simulate._truth import rotation_truth
-
     prof = resolve_profile(profile).require("coils", "mounting", "samc_waveform", command="simulate samc")
     wf = prof.section("samc_waveform")
     lim = min(s.max_current_A for s in prof.coils.values())

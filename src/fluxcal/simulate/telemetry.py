@@ -27,10 +27,23 @@ from typing import Any
 import numpy as np
 
 from fluxcal import __version__
+from fluxcal.calibration.documents import DOCUMENTS
 from fluxcal.calibration.model import NEVER, Calibration
+from fluxcal.calibration.selene import _sensor_name, alignment_stage, from_parameters
 from fluxcal.errors import InputError
-from fluxcal.geometry import c_epsilon, rotation_angles_batch, rotation_matrices
-from fluxcal.profile import AXES, SENSOR_ANGLE_KEYS, load_profile
+from fluxcal.geometry import (
+    c_delta,
+    c_epsilon,
+    coil_interaxis_angles,
+    rotation_angles_batch,
+    rotation_matrices,
+    sensor_interaxis_angles,
+)
+from fluxcal.io import atomic_write
+from fluxcal.io.guard import check_output, publish, register_temporary, temp_stem
+from fluxcal.io.tt2000 import datetime64_to_tt2000
+from fluxcal.pipeline.writers import append_block, link_blocks
+from fluxcal.profile import AXES, COIL_ANGLE_KEYS, SENSOR_ANGLE_KEYS, OutputMetadata, load_profile
 from fluxcal.simulate._truth import c_epsilon_truth, rotation_truth
 
 __all__ = ["NEVER", "Alignment", "TelemetrySim", "TelemetryTruth", "calibration_dicts", "digits_from_field",
@@ -172,8 +185,6 @@ class TelemetryTruth:
     @functools.cached_property
     def model(self) -> Calibration:
         """The truth as the calibration model (what the pipeline should apply to reproduce the true field)."""
-        from fluxcal.calibration.selene import _sensor_name, alignment_stage, from_parameters
-
         sensor = self.sensor
         if not sensor:
             try:
@@ -334,8 +345,6 @@ def simulate_telemetry(n: int = 4096, seed: int = 0, rate_Hz: float | None = Non
 # --------------------------------------------------------------------------- files
 def write_l0_csv(path: str | os.PathLike[str], sim: TelemetrySim, temperature: bool = True) -> Path:
     """Write the simulated L0 as the contract's CSV (``time, range, mx, my, mz[, temperature_C]``)."""
-    from fluxcal.io import atomic_write
-
     t = np.char.add(np.datetime_as_string(sim.time_ns.astype("datetime64[ns]"), unit="ns"), "Z")
     cols = [t, sim.range.astype(str), *(sim.digits[:, j].astype(str) for j in range(3))]
     header = "time,range,mx,my,mz"
@@ -360,11 +369,9 @@ def write_l0_cdf(path: str | os.PathLike[str], sim: TelemetrySim | None = None, 
     simulation's instrument; arrays without an instrument: generic metadata, 32-bit limits)."""
     import cdflib
 
-    from fluxcal.io.tt2000 import datetime64_to_tt2000
 
     if sim is not None:
         time_ns, range_index, digits, temperature_C = sim.time_ns, sim.range, sim.digits, sim.temperature_C
-    from fluxcal.io.guard import check_output, publish, register_temporary, temp_stem
 
     p = check_output(path)  # fluxcal.io.guard: never an input, a device node, or an unasked overwrite
     tmp = p.with_name(f".{temp_stem(p.name)}.{os.getpid()}.part.cdf")
@@ -400,7 +407,6 @@ def _l0_cdf_header(cdf: Any, p: Path, tmin: int, tmax: int, data: dict[str, Any]
     ``adc_bits``); without an instrument, generic ones."""
     import cdflib
 
-    from fluxcal.profile import OutputMetadata
 
     prof = load_profile(instrument) if instrument is not None else None
     name = prof.name if prof is not None else "unknown"
@@ -450,9 +456,6 @@ def _l0_cdf_header(cdf: Any, p: Path, tmin: int, tmax: int, data: dict[str, Any]
 
 def calibration_dicts(cal: TelemetryTruth, instrument: str | None = None) -> dict[str, dict[str, Any]]:
     """The contract's RESULT.json, OFFSETS.json and ALIGNMENT.json contents for a calibration."""
-    from fluxcal.geometry import c_delta, coil_interaxis_angles, sensor_interaxis_angles
-    from fluxcal.profile import COIL_ANGLE_KEYS
-
     inst = instrument or cal.instrument
     prof = load_profile(inst) if inst == cal.instrument else load_profile(cal.instrument)
     coil = {k: float(prof.coil_angles_deg[k]) for k in COIL_ANGLE_KEYS}
@@ -501,8 +504,6 @@ def calibration_dicts(cal: TelemetryTruth, instrument: str | None = None) -> dic
 def write_calibration_files(folder: str | os.PathLike[str], cal: TelemetryTruth,
                             instrument: str | None = None) -> dict[str, Path]:
     """Write RESULT.json, OFFSETS.json and ALIGNMENT.json of ``cal`` into ``folder`` (validated documents)."""
-    from fluxcal.calibration.documents import DOCUMENTS
-
     f = Path(folder)
     out = {}
     dicts = calibration_dicts(cal, instrument)
@@ -603,8 +604,6 @@ def write_l0_stream(path: str | os.PathLike[str], blocks: Iterable[TelemetrySim]
     dict
         ``samples``, ``ranges`` (sorted, used), ``saturated`` (count).
     """
-    from fluxcal.io import atomic_write
-
     p = Path(path)
     summary: dict[str, Any] = {"samples": 0, "ranges": set(), "saturated": 0}
     with contextlib.ExitStack() as stack:
@@ -642,7 +641,6 @@ class _L0CDFStream:
     def __init__(self, path: Path, temperature: bool) -> None:
         import cdflib
 
-        from fluxcal.io.guard import check_output, register_temporary, temp_stem
 
         self.path = check_output(path)  # fluxcal.io.guard: never an input, a device, an unasked overwrite
         self.tmp = path.with_name(f".{temp_stem(path.name)}.{os.getpid()}.part.cdf")
@@ -659,9 +657,6 @@ class _L0CDFStream:
         self.instrument: str | None = None   # of the blocks written (their calibration's instrument)
 
     def write(self, sim: TelemetrySim) -> None:
-        from fluxcal.io.tt2000 import datetime64_to_tt2000
-        from fluxcal.pipeline.writers import append_block
-
         k = int(sim.time_ns.size)
         self.instrument = sim.calibration.instrument
         tt = datetime64_to_tt2000(np.asarray(sim.time_ns, np.int64).astype("datetime64[ns]"))
@@ -692,7 +687,6 @@ class _L0CDFStream:
                 raise InputError(str(self.path), None, "room to write the output", f"{ev.strerror or ev}",
                                  "free disk space or choose another --out") from None
             return
-        from fluxcal.pipeline.writers import link_blocks
 
         try:
             _l0_cdf_header(self.cdf, self.path, self.tmin or 0, self.tmax or 0, None, self.temperature,
@@ -707,6 +701,5 @@ class _L0CDFStream:
                 self.tmp.unlink()
             raise
         self.cdf.close()
-        from fluxcal.io.guard import publish
 
         publish(self.tmp, self.path)  # now, or with the command's other outputs
