@@ -7,7 +7,11 @@ parameter how often ``|estimate − truth| ≤ 1σ`` and ``≤ 1.96σ`` (nominal
 seeds where the parameter is determined (the rest are counted as undetermined).  The truth of the
 offsets is the effective offset ``O + K⟨D⟩`` (a static spacecraft field is an offset to one sensor).
 
-Run: ``.venv/bin/python benchmarks/spin_coverage.py [--seeds 200] [--out FILE.json]``.
+``--volume`` prints instead the data volume needed for a given sigma: the median one-sigma of
+``O_x``, ``O_y`` and ``O_z`` over 4 seeds per spin period (3, 10, 20 s) and length (0.25-24 h), at a
+compressive fraction of 2 %.
+
+Run: ``.venv/bin/python benchmarks/spin_coverage.py [--seeds 200] [--out FILE.json] [--volume]``.
 """
 
 from __future__ import annotations
@@ -56,12 +60,41 @@ def coverage(rows: list[dict]) -> dict:
     return out
 
 
+#: Lengths (h) and spin periods (s) of the data-volume table.
+VOLUME_HOURS = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 24.0)
+VOLUME_PERIODS = (3.0, 10.0, 20.0)
+
+
+def volume(target_nT: float = 0.05, seeds: int = 4) -> int:
+    """Print the median sigma of the offsets per spin period and length, and the least length reaching it."""
+    print(f"median 1-sigma of the offsets (nT) over {seeds} seeds, compressive fraction 2 %, 1 Hz")
+    print(f"{'period s':>8} {'hours':>6} {'O_x':>8} {'O_y':>8} {'O_z':>8} {'O_z det.':>8}")
+    for p in VOLUME_PERIODS:
+        need: dict[str, float | None] = dict.fromkeys("xyz")
+        for h in VOLUME_HOURS:
+            rows = [run_seed(500 + s, hours=h, spin_period_s=p, compressive_fraction=0.02) for s in range(seeds)]
+            med = {}
+            for n in "xyz":
+                v = np.array([r["sigma"][n] for r in rows], dtype=float)
+                med[n] = float(np.median(v[np.isfinite(v)])) if np.isfinite(v).any() else float("nan")
+                if need[n] is None and med[n] <= target_nT and np.isfinite(v).sum() > seeds // 2:
+                    need[n] = h
+            det = sum(np.isfinite(r["sigma"]["z"]) for r in rows)
+            print(f"{p:8.0f} {h:6.2f} {med['x']:8.4f} {med['y']:8.4f} {med['z']:8.4f} {det:>5}/{seeds}")
+        print(f"  spin period {p:g} s: {target_nT:g} nT reached after "
+              + ", ".join(f"O_{n} {need[n]:g} h" if need[n] is not None else f"O_{n} > 24 h" for n in "xyz"))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=200)
     ap.add_argument("--first", type=int, default=0)
     ap.add_argument("--out", default=None)
+    ap.add_argument("--volume", action="store_true", help="print the data-volume table instead")
     a = ap.parse_args(argv)
+    if a.volume:
+        return volume()
     t0 = time.perf_counter()
     rows = [run_seed(s) for s in range(a.first, a.first + a.seeds)]
     cov = coverage(rows)
