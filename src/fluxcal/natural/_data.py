@@ -161,7 +161,7 @@ def _read_geomag(p: Path, need_scalar: bool) -> NaturalData:
     good = np.isfinite(b).all(axis=1)
     if f is not None:
         good &= np.isfinite(f)
-    names = tuple(f"{s.station}{w}" for w in want)
+    names = tuple((f"GeomagneticField{w}" if s.format == "ImagCDF" else f"{s.station}{w}") for w in want)
     return NaturalData(s.time[good], b[good], None if f is None else f[good], src, int((~good).sum()), names)
 
 
