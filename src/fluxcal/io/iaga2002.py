@@ -394,8 +394,8 @@ def _parse_numbers(data: np.ndarray, starts: np.ndarray, lens: np.ndarray, line_
                    names: list[str]) -> np.ndarray:
     """Decimal numbers ``[+-]digits[.digits]`` of the value fields, exactly as ``float()`` reads them.
 
-    The digits make an exact int64 mantissa and the value is mantissa / 10**decimals: one correctly
-    rounded division, the same double that ``float(text)`` gives.
+    The digits (at most 15) make a mantissa exact in a double and the value is mantissa / 10**decimals:
+    one correctly rounded division, the same double that ``float(text)`` gives.
     """
     n, k = starts.shape
     w = int(lens.max()) if lens.size else 1
@@ -412,7 +412,7 @@ def _parse_numbers(data: np.ndarray, starts: np.ndarray, lens: np.ndarray, line_
     neg = c[:, 0] == 45
     valid = (isdig | isdot | ((col == 0) & sign[:, None]) | ~inside).all(axis=1)
     ndig = isdig.sum(axis=1)
-    valid &= (isdot.sum(axis=1) <= 1) & (ndig >= 1) & (ndig <= 18)
+    valid &= (isdot.sum(axis=1) <= 1) & (ndig >= 1) & (ndig <= 15)  # 15 digits: an exact double mantissa
     bad = np.flatnonzero(~valid)
     if bad.size:
         raise _bad_number(data, flat_s, flat_l, int(bad[0]), k, line_numbers, src, names)
