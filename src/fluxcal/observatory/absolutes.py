@@ -53,6 +53,7 @@ import math
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from datetime import datetime, timedelta
 
 import numpy as np
 
@@ -180,25 +181,38 @@ class ReducedReading:
 # --------------------------------------------------------------------------- one reading
 
 
-def _mean_position(ms: Sequence[Measurement], source: str, where: str, mtype: str, need_f: bool) -> Measurement:
+@dataclass(frozen=True)
+class _Position:
+    """A validated position: the measurements of one type averaged, every ordinate present (nT, UTC)."""
+
+    measurement_type: str
+    angle: float
+    residual: float
+    time: datetime
+    h: float
+    e: float
+    z: float
+    f: float  # NaN for a declination position without f
+
+
+def _mean_position(ms: Sequence[Measurement], source: str, where: str, mtype: str, need_f: bool) -> _Position:
     """The average of the measurements of one type (USGS: several of a type are averaged)."""
     if not ms:
         raise InputError(source, where, f"a {mtype} position", "none")
+    times: list[datetime] = []
+    vals: list[tuple[float, float, float, float]] = []
     for m in ms:
         missing = [k for k in ("time", "h", "e", "z") + (("f",) if need_f else ()) if getattr(m, k) is None]
-        if missing:
+        if missing or m.time is None or m.h is None or m.e is None or m.z is None:
             raise InputError(source, f"{where} ({mtype})", "the time and the variometer ordinates h, e, z"
                              + (", f" if need_f else "") + " of the position", "no " + ", ".join(missing))
-    if len(ms) == 1:
-        return ms[0]
-    times = [m.time for m in ms]
-    t0 = min(times)  # type: ignore[type-var]
-    mean_t = t0 + sum(((t - t0) for t in times), t0 - t0) / len(ms)  # type: ignore[operator]
-    return Measurement(measurement_type=mtype, angle=_circular_mean([m.angle for m in ms]),
-                       residual=float(np.mean([m.residual for m in ms])), time=mean_t,
-                       h=float(np.mean([m.h for m in ms])), e=float(np.mean([m.e for m in ms])),  # type: ignore[misc]
-                       z=float(np.mean([m.z for m in ms])),  # type: ignore[misc]
-                       f=None if not need_f else float(np.mean([m.f for m in ms])))  # type: ignore[misc]
+        times.append(m.time)
+        vals.append((m.h, m.e, m.z, math.nan if m.f is None else m.f))
+    t0 = min(times)
+    mean_t = t0 + sum((t - t0 for t in times), timedelta(0)) / len(times)
+    h, e, z, f = (float(np.mean(c)) for c in zip(*vals, strict=True))
+    return _Position(mtype, _circular_mean([m.angle for m in ms]), float(np.mean([m.residual for m in ms])),
+                     mean_t, h, e, z, f)
 
 
 def _asin_deg(residual: float, field: float, source: str, where: str) -> float:
@@ -233,14 +247,14 @@ def _scale_value(r: Reading, inclination: float, f: float, source: str, where: s
     if len(ms) < 2:
         return r.scale_value
     m1, m2 = ms[0], ms[-1]
-    if None in (m1.h, m1.z, m2.h, m2.z):
+    if m1.h is None or m1.z is None or m2.h is None or m2.z is None:
         raise InputError(source, f"{where} (NorthDownScale)", "the variometer ordinates h and z", "null")
     d_res = m2.residual - m1.residual
     if d_res == 0.0:
         raise InputError(source, f"{where} (NorthDownScale)", "two residuals that differ", "equal residuals")
     ir = math.radians(inclination)
-    change = f * math.sin(math.radians(m2.angle - m1.angle)) + (-math.sin(ir) * (m2.h - m1.h)  # type: ignore[operator]
-                                                                + math.cos(ir) * (m2.z - m1.z))  # type: ignore[operator]
+    change = (f * math.sin(math.radians(m2.angle - m1.angle))
+              - math.sin(ir) * (m2.h - m1.h) + math.cos(ir) * (m2.z - m1.z))
     return abs(change / d_res)
 
 
@@ -289,17 +303,17 @@ def reduce_reading(r: Reading, source: str = "readings", single: bool = False) -
     # -- positions
     dpos = [_mean_position(r.of_type(t), source, where, t, need_f=False) for t in DECLINATION_TYPES]
     ipos = [_mean_position(r.of_type(t), source, where, t, need_f=True) for t in INCLINATION_TYPES]
-    f_mean = float(np.mean([m.f for m in ipos])) + r.pier_correction  # type: ignore[misc]
+    f_mean = float(np.mean([m.f for m in ipos])) + r.pier_correction
     if f_mean <= 0.0:
         raise InputError(source, f"{where}, pier_correction", "a total field f + pier_correction above 0",
                          f_mean)
-    h_i = float(np.mean([m.h for m in ipos]))  # type: ignore[misc]
-    e_i = float(np.mean([m.e for m in ipos]))  # type: ignore[misc]
-    z_i = float(np.mean([m.z for m in ipos]))  # type: ignore[misc]
+    h_i = float(np.mean([m.h for m in ipos]))
+    e_i = float(np.mean([m.e for m in ipos]))
+    z_i = float(np.mean([m.z for m in ipos]))
     raw_i = []
     for m in ipos:
         s, off, c, _, _ = INCLINATION_TABLE[m.measurement_type]
-        fi = m.f + r.pier_correction  # type: ignore[operator]
+        fi = m.f + r.pier_correction
         rho = _asin_deg(m.residual, fi, source, f"{where} ({m.measurement_type}).residual")
         raw_i.append(_wrap180(off + s * (m.angle + c * r.hemisphere * rho)))
     hb = zb = 0.0
@@ -307,7 +321,7 @@ def reduce_reading(r: Reading, source: str = "readings", single: bool = False) -
     red_i = list(raw_i)
     for _ in range(3):  # reduce to the mean ordinates with the baselines of the previous pass
         ref = math.degrees(math.atan2(z_i + zb, math.hypot(h_i + hb, e_i)))
-        red_i = [x - (math.degrees(math.atan2(m.z + zb, math.hypot(m.h + hb, m.e))) - ref)  # type: ignore[operator]
+        red_i = [x - (math.degrees(math.atan2(m.z + zb, math.hypot(m.h + hb, m.e))) - ref)
                  for x, m in zip(raw_i, ipos, strict=True)]
         incl = _circular_mean(red_i)
         h_abs = f_mean * math.cos(math.radians(incl))
@@ -319,14 +333,14 @@ def reduce_reading(r: Reading, source: str = "readings", single: bool = False) -
     bvals = []
     for m in dpos:
         k, u = DECLINATION_SIGNS[m.measurement_type]
-        hh = math.hypot(m.h + hb, m.e)  # type: ignore[operator]
+        hh = math.hypot(m.h + hb, m.e)
         rho = _asin_deg(m.residual, hh, source, f"{where} ({m.measurement_type}).residual")
         direction = m.angle + (180.0 if u > 0 else 0.0) + k * rho
         d_i = _wrap180(r.azimuth + direction - 90.0 * k - mark)
-        bvals.append(_wrap180(d_i - math.degrees(math.atan2(m.e, m.h + hb))))  # type: ignore[operator]
+        bvals.append(_wrap180(d_i - math.degrees(math.atan2(m.e, m.h + hb))))
     d_base = _wrap180(_circular_mean(bvals))
-    h_d = float(np.mean([m.h for m in dpos]))  # type: ignore[misc]
-    e_d = float(np.mean([m.e for m in dpos]))  # type: ignore[misc]
+    h_d = float(np.mean([m.h for m in dpos]))
+    e_d = float(np.mean([m.e for m in dpos]))
     d_abs = _wrap180(d_base + math.degrees(math.atan2(e_d, h_d + hb)))
     dk = [DECLINATION_SIGNS[m.measurement_type] for m in dpos]
     ik = [INCLINATION_TABLE[m.measurement_type][3:] for m in ipos]
@@ -335,9 +349,9 @@ def reduce_reading(r: Reading, source: str = "readings", single: bool = False) -
     d_times = [m.time for m in dpos]
     i_times = [m.time for m in ipos]
     absolutes = (
-        Absolute("D", d_abs, d_base, None, min(d_times), max(d_times), stored.get("D", True)),  # type: ignore[type-var]
-        Absolute("H", h_abs, hb, None, min(i_times), max(i_times), stored.get("H", True)),  # type: ignore[type-var]
-        Absolute("Z", z_abs, zb, None, min(i_times), max(i_times), stored.get("Z", True)),  # type: ignore[type-var]
+        Absolute("D", d_abs, d_base, None, min(d_times), max(d_times), stored.get("D", True)),
+        Absolute("H", h_abs, hb, None, min(i_times), max(i_times), stored.get("H", True)),
+        Absolute("Z", z_abs, zb, None, min(i_times), max(i_times), stored.get("Z", True)),
     )
     return ReducedReading(
         reading=r, status="reduced", absolutes=absolutes, inclination=incl, f=f_mean,
@@ -378,9 +392,11 @@ def _with_sigma(rr: ReducedReading, noise: _Noise | None, basis: str) -> Reduced
     var_mark = rr.mark_variance if noise.var_mark is None else noise.var_mark
     sd = math.sqrt(noise.var_d + (var_mark or 0.0) / max(rr.mark_count, 1))
     si = math.sqrt(noise.var_i)
-    ir = math.radians(rr.inclination)  # type: ignore[arg-type]
-    sig = {"D": sd, "H": rr.f * abs(math.sin(ir)) * math.radians(si),  # type: ignore[operator]
-           "Z": rr.f * abs(math.cos(ir)) * math.radians(si)}  # type: ignore[operator]
+    if rr.inclination is None or rr.f is None:
+        return replace(rr, sigma_basis=basis)
+    ir = math.radians(rr.inclination)
+    sig = {"D": sd, "H": rr.f * abs(math.sin(ir)) * math.radians(si),
+           "Z": rr.f * abs(math.cos(ir)) * math.radians(si)}
     absolutes = tuple(Absolute(a.element, a.absolute, a.baseline, sig[a.element], a.starttime, a.endtime, a.valid)
                       for a in rr.absolutes)
     return replace(rr, absolutes=absolutes, sigma_inclination=si, sigma_basis=basis)
@@ -453,11 +469,12 @@ def compare_with_stored(reduced: Sequence[ReducedReading]) -> list[dict[str, obj
         da, db, sig = [], [], []
         for rr in reduced:
             stored = rr.reading.absolute(e)
-            if rr.status != "reduced" or stored is None or stored.absolute is None or stored.baseline is None:
-                continue
             ours = rr.element(e)
-            da.append(abs(ours.absolute - stored.absolute))  # type: ignore[operator]
-            db.append(abs(ours.baseline - stored.baseline))  # type: ignore[operator]
+            if (rr.status != "reduced" or stored is None or stored.absolute is None or stored.baseline is None
+                    or ours.absolute is None or ours.baseline is None):
+                continue
+            da.append(abs(ours.absolute - stored.absolute))
+            db.append(abs(ours.baseline - stored.baseline))
             if ours.sigma is not None:
                 sig.append(ours.sigma)
         if da:

@@ -108,7 +108,8 @@ def baseline_series(reduced: Sequence[ReducedReading]) -> BaselineSeries:
     valid = {e: np.array([r.element(e).valid for r in rs], bool) for e in ELEMENTS}
     stations = [str(r.reading.metadata.get("station") or "") for r in rs]
     station = next((s for s in stations if s), "XXX").upper()[:3]
-    return BaselineSeries(time=tuple(r.reading.time for r in rs), baseline=base, sigma=sig, valid=valid,
+    times = tuple(t for t in (r.reading.time for r in rs) if t is not None)  # a reduced reading has times
+    return BaselineSeries(time=times, baseline=base, sigma=sig, valid=valid,
                           index=np.array([r.reading.index for r in rs]), station=station,
                           mean_h=float(np.mean([r.element("H").absolute for r in rs])),
                           mean_f=float(np.mean([r.f for r in rs])))

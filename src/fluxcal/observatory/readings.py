@@ -219,6 +219,14 @@ def _number(value: Any, source: str, where: str, lo: float, hi: float, what: str
     return v
 
 
+def _required(value: Any, source: str, where: str, lo: float, hi: float, what: str) -> float:
+    """A number that must be given (``null`` refused), within [lo, hi]."""
+    v = _number(value, source, where, lo, hi, what)
+    if v is None:  # _number refuses null unless nullable; kept for the type
+        raise InputError(source, where, what, "null")
+    return v
+
+
 def parse_time(value: Any, source: str, where: str) -> datetime | None:
     """An ISO 8601 time (``Z`` or an offset allowed; naive is UTC) as an aware UTC datetime.
 
@@ -248,8 +256,8 @@ def _measurement(obj: Any, source: str, where: str) -> Measurement:
     if mtype not in MEASUREMENT_TYPES:
         raise InputError(source, f"{where}.measurement_type", "one of " + ", ".join(MEASUREMENT_TYPES),
                          "missing" if mtype is None else mtype)
-    angle = _number(obj.get("angle", 0.0), source, f"{where} ({mtype}).angle", 0.0, 360.0,
-                    "a circle reading in degrees")
+    angle = _required(obj.get("angle", 0.0), source, f"{where} ({mtype}).angle", 0.0, 360.0,
+                      "a circle reading in degrees")
     residual = _number(obj.get("residual"), source, f"{where} ({mtype}).residual", -MAX_RESIDUAL_NT,
                        MAX_RESIDUAL_NT, "a fluxgate residual in nT", nullable=True)
     time = parse_time(obj.get("time"), source, f"{where} ({mtype}).time")
@@ -298,13 +306,13 @@ def _reading(obj: Any, source: str, index: int, single: bool) -> Reading:
                          "missing" if ms is None else type(ms).__name__)
     measurements = tuple(_measurement(m, source, w(f"measurements[{i}]")) for i, m in enumerate(ms))
     az = obj.get("azimuth", meta.get("mark_azimuth"))
-    azimuth = _number(az, source, w("azimuth"), 0.0, 360.0, "the mark azimuth in degrees (east of north)")
+    azimuth = _required(az, source, w("azimuth"), 0.0, 360.0, "the mark azimuth in degrees (east of north)")
     hemi = obj.get("hemisphere", 1)
     if isinstance(hemi, bool) or hemi not in (1, -1):
         raise InputError(source, w("hemisphere"), "1 (north) or -1 (south)", hemi)
     pier = obj.get("pier_correction", meta.get("pier_correction", 0.0))
-    pier_correction = _number(0.0 if pier is None else pier, source, w("pier_correction"), -MAX_FIELD_NT,
-                              MAX_FIELD_NT, "a pier correction in nT")
+    pier_correction = _required(0.0 if pier is None else pier, source, w("pier_correction"), -MAX_FIELD_NT,
+                                MAX_FIELD_NT, "a pier correction in nT")
     scale = _number(obj.get("scale_value"), source, w("scale_value"), -MAX_FIELD_NT, MAX_FIELD_NT,
                     "a scale value", nullable=True)
     abs_list = obj.get("absolutes") or []
@@ -471,7 +479,9 @@ def read_magpy_di(path: str | os.PathLike[str], variometer: Any, pier_correction
     if not lines or not lines[0].startswith("# MagPy Absolutes"):
         raise InputError(src, "line 1", "'# MagPy Absolutes'", lines[0] if lines else "an empty file")
     head: dict[str, str] = {}
-    section, marks, positions = "", [], []
+    section = ""
+    marks: list[tuple[int, float]] = []
+    positions: list[tuple[int, datetime, float, float, float]] = []
     for no, line in enumerate(lines, start=1):
         if line.startswith("#"):
             key, sep, value = line[1:].partition(":")
@@ -493,6 +503,8 @@ def read_magpy_di(path: str | os.PathLike[str], variometer: Any, pier_correction
             if len(tok) < 4:
                 raise InputError(src, f"line {no}", "'YYYY-MM-DD_HH:MM:SS horizontal vertical residual'", line)
             t = parse_time(tok[0].replace("_", "T", 1), src, f"line {no}")
+            if t is None:  # a string always parses to a time or is refused; kept for the type
+                raise InputError(src, f"line {no}", "a position time", tok[0])
             try:
                 hc, vc, res = float(tok[1]), float(tok[2]), float(tok[3])
             except ValueError:

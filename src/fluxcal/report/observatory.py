@@ -51,11 +51,12 @@ def figure_baselines(series: Any, adopted: dict[int, dict[str, np.ndarray]] | No
         if (~ok).any():
             ax.plot([x for x, v in zip(t, ok, strict=True) if not v], b[~ok], "o", ms=4, mfc="none", color="#999",
                     label="observed, marked not valid")
+        first_year = min(adopted) if adopted else None
         for year, vals in (adopted or {}).items():
             days = [datetime(year, 1, 1, 12, tzinfo=UTC).replace(tzinfo=None) + timedelta(days=i)
                     for i in range(vals[e].size)]
             ax.plot(days, vals[e] * scale, "-", color="#c0504d", lw=0.9,
-                    label="adopted (IBFV section two)" if year == min(adopted or {0: 0}) else None)
+                    label="adopted (IBFV section two)" if year == first_year else None)
         ax.set_ylabel(f"{e} baseline ({unit})")
         ax.grid(alpha=0.3)
     lo, hi = min(t), max(t)
