@@ -47,7 +47,12 @@ def test_named_two_setup_combination_is_an_exact_symmetry():
     """The null direction of setups 1+2 is a common rotation about x: the data do not change at all."""
     ks = np.stack([K["1"], K["2"]])
     rep = analyze_design(ks)
-    assert rep.combinations == ["theta_y − theta_z − varphi_x + varphi_y"]
+    # named up to its overall sign: the four coefficients are equal in size, and which of them
+    # format_combination scales to +1 (its largest) is decided by rounding (another OpenBLAS kernel,
+    # OPENBLAS_CORETYPE=Prescott, gives the negated name)
+    assert len(rep.combinations) == 1
+    assert rep.combinations[0] in ("theta_y − theta_z − varphi_x + varphi_y",
+                                   "−theta_y + theta_z + varphi_x − varphi_y")
     rng = np.random.default_rng(2)
     p = np.concatenate([[0.009, 0.0093, 0.0091], rng.normal(0, 0.005, 12)])
     from fluxcal.ground.model import angles_from_matrices, matrices
