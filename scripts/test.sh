@@ -20,9 +20,9 @@ fi
 n="${FLUXCAL_TEST_WORKERS:-2}"
 # one BLAS thread per test worker: with 2 workers on 2 cores, threaded BLAS only waits on itself
 export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}" OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}"
-# Two tiers, run one after the other: 1, the fast default (-m "not slow and not browser", about two
-# minutes on 2 cores); 2, the slow one (Monte Carlo rate and coverage checks, the IMAP oracle, the
-# README, demo and example runs, kill-and-rerun, the browser). FLUXCAL_TEST_TIERS=1 runs tier 1 only.
+# Two tiers, run one after the other: 1, the fast default (-m "not slow and not browser"; its tests sum
+# to about 4.5 core-minutes, under 3 minutes on 2 free cores); 2, the slow one (Monte Carlo rate and
+# coverage checks, the IMAP and MagPy oracles, the README, demo and example runs, kill-and-rerun, the browser). FLUXCAL_TEST_TIERS=1 runs tier 1 only.
 # pytest's exit 5 (no test selected, e.g. a -k that matches only the other tier) counts as a pass.
 status=0
 summary=""
