@@ -79,3 +79,16 @@ def test_report_has_the_observatory_section(tmp_path):
     assert "Observatory baselines from DI-flux readings (BOU20190702.json)" in page
     assert "fluxcal against the absolutes stored in the file" in page and "Observed baselines" in page
     assert (tmp_path / "rep" / "figures" / "observatory_baselines.png").stat().st_size > 10_000
+
+
+def test_info_names_readings_absolutes_and_ibfv(tmp_path):
+    out, blv = tmp_path / "abs.json", tmp_path / "BOU2019.blv"
+    assert run_cli(["observatory", "absolutes", DATA / "BOU20190702.json", "--out", out, "--ibfv", blv]).code == 0
+    res = run_cli(["info", DATA / "BOU20190702.json", "--json"])
+    d = json.loads(res.stdout)
+    assert d["kind"] == "observatory DI-flux readings (READINGS.json)" and d["summary"]["readings"] == 4
+    d = json.loads(run_cli(["info", out, "--json"]).stdout)
+    assert d["kind"].startswith("observatory absolutes") and d["summary"]["reduced_by_fluxcal"] == 4
+    d = json.loads(run_cli(["info", blv, "--json"]).stdout)
+    assert d["kind"] == "INTERMAGNET baseline file (IBFV 2.00)" and d["summary"]["year"] == 2019
+    assert d["summary"]["observed"] == 4 and d["summary"]["adopted_days"] == 365

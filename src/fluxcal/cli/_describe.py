@@ -56,6 +56,8 @@ def describe(path: str | os.PathLike[str]) -> dict[str, Any]:
         out.update(_json(p))
     elif p.suffix.lower() == ".toml":
         out.update(_toml(p))
+    elif p.suffix.lower() == ".blv":
+        out.update(_ibfv(p))
     elif p.suffix.lower() in (".csv", ".txt"):
         out.update(_csv(p))
     else:
@@ -163,6 +165,9 @@ def _json(p: Path) -> dict[str, Any]:
     from fluxcal.io.limits import load_json
 
     d = load_json(p)
+    readings = d if isinstance(d, list) else [d]
+    if readings and all(isinstance(r, dict) and isinstance(r.get("measurements"), list) for r in readings):
+        return _readings(readings)
     if not isinstance(d, dict):
         return {"kind": "JSON", "type": type(d).__name__}
     keys = list(d)
@@ -198,6 +203,32 @@ def _json(p: Path) -> dict[str, Any]:
         summary = {}
     return {"kind": kind, "instrument": d.get("instrument"), "fluxcal_version": d.get("fluxcal_version"),
             "valid_from": d.get("valid_from"), "valid_to": d.get("valid_to"), "keys": keys, "summary": summary}
+
+
+def _readings(readings: list[dict[str, Any]]) -> dict[str, Any]:
+    """DI-flux readings (USGS's layout; contract section 9), as given or as ``observatory absolutes`` wrote them."""
+    times = sorted(str(m["time"]) for r in readings for m in r["measurements"]
+                   if isinstance(m, dict) and isinstance(m.get("time"), str))
+    reduced = [r for r in readings if isinstance(r.get("reduction"), dict)]
+    kind = ("observatory absolutes (ABSOLUTES.json, DI-flux readings reduced by fluxcal)" if reduced
+            else "observatory DI-flux readings (READINGS.json)")
+    stations = sorted({str((r.get("metadata") or {}).get("station")) for r in readings
+                       if isinstance(r.get("metadata"), dict) and (r.get("metadata") or {}).get("station")})
+    summary = {"readings": len(readings), "stations": stations,
+               "with_absolutes": sum(1 for r in readings if isinstance(r.get("absolutes"), list) and r["absolutes"]),
+               "reduced_by_fluxcal": sum(1 for r in reduced if r["reduction"].get("status") == "reduced")}
+    version = next((r["reduction"].get("fluxcal_version") for r in reduced), None)
+    return {"kind": kind, "fluxcal_version": version, "time_span": [times[0], times[-1]] if times else None,
+            "records": len(readings), "summary": summary}
+
+
+def _ibfv(p: Path) -> dict[str, Any]:
+    from fluxcal.observatory.baselines import read_ibfv
+
+    d = read_ibfv(p)
+    return {"kind": "INTERMAGNET baseline file (IBFV 2.00)", "records": int(d["observed"].shape[0]),
+            "summary": {"components": d["components"], "station": d["station"], "year": d["year"],
+                        "observed": int(d["observed"].shape[0]), "adopted_days": int(d["adopted"].shape[0])}}
 
 
 def _toml(p: Path) -> dict[str, Any]:
