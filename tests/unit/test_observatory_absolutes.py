@@ -177,3 +177,28 @@ def test_bad_readings_are_refused_with_one_line():
         m.update(time=None, h=None, e=None, z=None, f=None)
     with pytest.raises(InputError, match="only blank readings"):
         reduce_readings(parse_readings(blank, "x.json"), "x.json")
+
+
+def test_sigmas_against_the_real_scatter_of_baselines_within_sessions():
+    """BOU20191001: an independent check on real data.  The sigmas come from the scatter of the
+    instrument-error contrasts; the baselines of the sets of one session scatter by the noise of the
+    mean (and any drift within the session).  Their spread about the session mean, over the sigma
+    (times sqrt(n / (n - 1))), must have rms about 1: 59 degrees of freedom (+-0.1) and sigmas from
+    9 dof (a t-like inflation up to 1.13) allow [0.5, 1.5].  Found: D 0.77, H 0.98, Z 1.00 (D's
+    sigma is conservative: a drift of the sensor offset within a session moves the contrasts, not
+    the mean)."""
+    red = [r for r in reduce_readings(read_readings(DATA / "BOU20191001.json")) if r.status == "reduced"]
+    sessions: dict[str, list] = {}
+    for r in red:
+        sessions.setdefault(r.session, []).append(r)
+    for e in "DHZ":
+        z = []
+        for group in sessions.values():
+            if len(group) < 3:
+                continue
+            b = np.array([g.element(e).baseline for g in group])
+            s = np.array([g.element(e).sigma for g in group])
+            z.extend((b - b.mean()) / s * math.sqrt(len(group) / (len(group) - 1)))
+        assert len(z) > 70
+        rms = float(np.sqrt(np.mean(np.square(z))))
+        assert 0.5 < rms < 1.5, (e, rms)
