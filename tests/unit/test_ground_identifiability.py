@@ -47,12 +47,11 @@ def test_named_two_setup_combination_is_an_exact_symmetry():
     """The null direction of setups 1+2 is a common rotation about x: the data do not change at all."""
     ks = np.stack([K["1"], K["2"]])
     rep = analyze_design(ks)
-    # named up to its overall sign: the four coefficients are equal in size, and which of them
-    # format_combination scales to +1 (its largest) is decided by rounding (another OpenBLAS kernel,
-    # OPENBLAS_CORETYPE=Prescott, gives the negated name)
+    # the four coefficients are equal in size: format_combination scales the first of the tied
+    # ones to +1, so the name holds whatever sign or tie-break the SVD of this BLAS returns
+    # (OPENBLAS_CORETYPE=Prescott gives the negated vector)
     assert len(rep.combinations) == 1
-    assert rep.combinations[0] in ("theta_y − theta_z − varphi_x + varphi_y",
-                                   "−theta_y + theta_z + varphi_x − varphi_y")
+    assert rep.combinations[0] == "theta_y − theta_z − varphi_x + varphi_y"
     rng = np.random.default_rng(2)
     p = np.concatenate([[0.009, 0.0093, 0.0091], rng.normal(0, 0.005, 12)])
     from fluxcal.ground.model import angles_from_matrices, matrices
@@ -99,3 +98,13 @@ def test_format_combination():
     v[PARAM_NAMES.index("phi_x")] = 2.0
     v[PARAM_NAMES.index("lambda_y")] = -1.0
     assert format_combination(v) == "phi_x − 0.50·lambda_y"
+    assert format_combination(-v) == "phi_x − 0.50·lambda_y"
+
+
+def test_format_combination_ties_are_broken_by_name_order_not_rounding():
+    """Equal coefficients up to rounding: the first in name order is scaled to +1, either sign of the vector."""
+    v = np.zeros(15)
+    i, j = PARAM_NAMES.index("theta_y"), PARAM_NAMES.index("varphi_x")
+    v[i], v[j] = 0.5, -0.5 * (1 + 3e-16)            # |v_j| larger by one ulp: still a tie
+    for s in (1.0, -1.0):
+        assert format_combination(s * v) == "theta_y − varphi_x"

@@ -60,9 +60,15 @@ class DesignReport:
 
 
 def format_combination(vec: NDArray[np.float64], names: tuple[str, ...] = PARAM_NAMES, tol: float = 0.02) -> str:
-    """``"phi_x + varphi_y − 0.5·lambda_z"`` for a direction (largest |coefficient| scaled to 1)."""
+    """``"phi_x + varphi_y − 0.5·lambda_z"`` for a direction (largest |coefficient| scaled to 1).
+
+    Coefficients within a relative 1e-6 of the largest count as tied, and the first of them (in
+    ``names`` order) is scaled to +1: the name of a direction then does not depend on rounding
+    (an SVD on another BLAS may return ``-v`` or break an exact tie the other way).
+    """
     v = np.asarray(vec, dtype=float)
-    k = int(np.argmax(np.abs(v)))
+    a = np.abs(v)
+    k = int(np.flatnonzero(a >= a.max() * (1.0 - 1e-6))[0])
     v = v / v[k]
     terms = []
     for c, n in zip(v, names):
