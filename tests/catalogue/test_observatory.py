@@ -215,7 +215,8 @@ CASES += [
     BadInput("observatory-apply-no-calibration", "apply", "observatory data given telemetry calibrations",
              _apply_adjusted(command=("apply", "--ground", "RESULT.json", "--offsets", "OFFSETS.json")),
              ("vario.min", "--calibration ADJUSTED.json", "--ground --offsets")),
-    BadInput("observatory-scalar-fit-no-f", "scalar fit", "IAGA-2002 variometer data without Z for a scalar calibration",
+    BadInput("observatory-scalar-fit-no-f", "scalar fit",
+             "IAGA-2002 variometer data without Z for a scalar calibration",
              _apply_adjusted(command=("scalar", "fit"), out="scalar.json"), ("vario.min", "components X, Y, Z")),
 ]
 
