@@ -30,6 +30,7 @@ interval holds fewer than :data:`MIN_BINS` bins.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -246,7 +247,7 @@ def fit_spin_interval(time: np.ndarray, seconds: np.ndarray, phase_rad: np.ndarr
                 notes.append(f"{', '.join(names)}: the spin-plane field (rms {rms:.3g} nT) gives a sigma of "
                              f"{float(np.nanmax(sd)):.3g} (more than {MAX_SIGMA_K:g})")
         methods.append(how)
-        values["z"], sigmas["z"], note = _offset_z(seconds, phase_rad, m, values, oz_interval_s)
+        values["z"], sigmas["z"], note = _offset_z(seconds, phase_rad, m, values, sigmas, oz_interval_s)
         if note:
             notes.append(note)
         else:
@@ -262,7 +263,7 @@ def fit_spin_interval(time: np.ndarray, seconds: np.ndarray, phase_rad: np.ndarr
 
 
 def _offset_z(seconds: np.ndarray, phase_rad: np.ndarray, m: np.ndarray, values: dict[str, float],
-              interval_s: float) -> tuple[float, float, str]:
+              sigmas: dict[str, float], interval_s: float) -> tuple[float, float, str]:
     """``O_z`` by the natural field on the corrected, despun data, or NaN with the reason."""
     from fluxcal.natural.davis_smith import estimate_offsets
 
@@ -278,7 +279,56 @@ def _offset_z(seconds: np.ndarray, phase_rad: np.ndarray, m: np.ndarray, values:
         return float("nan"), float("nan"), f"z: the natural field does not fix it ({exc.found})"
     if res.status != "ok":
         return float("nan"), float("nan"), f"z: the natural field does not fix it ({res.message})"
-    return float(res.offset_nT[2]), float(res.sigma_nT[2]), ""
+    # the natural-field intervals are consecutive windows of a wind whose correlation time may exceed them:
+    # their scatter then underestimates the error of their mean; inflate by the AR(1) factor (1 + ρ)/(1 − ρ)
+    # of the sequence of interval estimates (ρ its lag-1 autocorrelation, clipped to [0, 0.9])
+    z = np.array([res.intervals[i].offset_nT[2] for i in res.used])
+    rho = 0.0
+    if z.size >= 4:
+        dz = z - z.mean()
+        rho = float(np.clip(np.sum(dz[1:] * dz[:-1]) / max(float(np.sum(dz * dz)), 1e-300), 0.0, 0.9))
+    var = float(res.sigma_nT[2]) ** 2 * (1 + rho) / (1 - rho)
+    var += _propagated_oz_variance(seconds, phase_rad, m, k, values, sigmas, b, res)
+    return float(res.offset_nT[2]), float(np.sqrt(var)), ""
+
+
+def _propagated_oz_variance(seconds: np.ndarray, phase_rad: np.ndarray, m: np.ndarray, k: np.ndarray,
+                            values: dict[str, float], sigmas: dict[str, float], b: np.ndarray, res: Any) -> float:
+    """Variance of ``O_z`` from the uncertainties of ``O_x, O_y`` and the ``k`` it was corrected with.
+
+    A gain or pick-up error makes ``|B|`` depend on the field's direction, which the natural-field fit
+    reads as an offset.  Linearised: per interval the Belcher condition moves by
+    ``δO = lstsq(û − ⟨û⟩, û·δB − ⟨û·δB⟩)`` for a change ``δB`` of the corrected, despun field, and the
+    combined ``O_z`` (the unweighted mean of the intervals used) by the mean of these; ``δB`` per
+    parameter from ``s = K⁻¹ (m − O)``: ``∂s/∂k = −K⁻¹ (∂K/∂k) s``, ``∂s/∂O_j = −K⁻¹ e_j``.
+    """
+    from fluxcal.natural import split_intervals
+
+    kinv = np.linalg.inv(k)
+    s = kinv @ (m - np.array([values["x"], values["y"], 0.0])).T                   # (3, N)
+    pos = {"k_yx": (1, 0), "k_yy": (1, 1), "k_zx": (2, 0), "k_zy": (2, 1)}
+    derivs = {}
+    for n, (r, c) in pos.items():
+        if np.isfinite(sigmas[n]):
+            dk = np.zeros((3, 3))
+            dk[r, c] = 1.0
+            derivs[n] = despin((-kinv @ dk @ s).T, phase_rad)
+    for j, n in enumerate(("x", "y")):
+        if np.isfinite(sigmas[n]):
+            derivs[n] = despin(np.tile(-kinv[:, j], (m.shape[0], 1)), phase_rad)
+    if not derivs:
+        return 0.0
+    parts = split_intervals(seconds, res.interval_s)
+    g = dict.fromkeys(derivs, 0.0)
+    for i in res.used:
+        idx = parts[i]
+        d = b[idx] - res.intervals[i].offset_nT
+        u = d / np.linalg.norm(d, axis=1, keepdims=True)
+        du = u - u.mean(axis=0)
+        for n, db in derivs.items():
+            dm = np.sum(u * db[idx], axis=1)
+            g[n] += float(np.linalg.lstsq(du, dm - dm.mean(), rcond=None)[0][2]) / len(res.used)
+    return float(sum((g[n] * sigmas[n]) ** 2 for n in g))
 
 
 def fit_spin(time: np.ndarray, phase_deg: np.ndarray, m: np.ndarray, interval_hours: float | None = None,
