@@ -74,6 +74,8 @@ def require(name: str, purpose: str) -> ModuleType:
     top = _top(name)
     extra = EXTRAS[top]
     try:
+        if not available(top):  # checked first: a submodule imported before would be returned from sys.modules
+            raise ModuleNotFoundError(f"No module named {top!r}", name=top)
         return importlib.import_module(name)
     except ImportError as exc:
         missing = getattr(exc, "name", None)
