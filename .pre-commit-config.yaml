@@ -270,6 +270,9 @@ repos:
             tests/unit/test_writers_cdf\.py
           )$
       # mypy over the files of [tool.mypy] in pyproject.toml (the test environment's mypy and packages)
+      # (no numpydoc validation hook: `numpydoc lint` 1.11 finds 4934 issues over src/fluxcal, 2140 of them
+      # besides See Also, Examples and extended summaries: 628 without Returns, 597 undocumented parameters,
+      # 426 functions without a docstring, private helpers included; it is left for its own issue)
       - id: mypy
         name: mypy
         entry: .venv/bin/mypy
