@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import least_squares
 
+from fluxcal import __version__
 from fluxcal.errors import IdentifiabilityError, IllConditionedWarning
 from fluxcal.inflight import (
     ALL_PARAMS,
@@ -217,7 +218,7 @@ def test_thermal_response_is_normalized_and_periodic() -> None:
 def test_alignment_document_series_and_validity() -> None:
     sim = simulate_samc(6, seed=4)
     f = _fit(sim)
-    doc = alignment_document(f, PROF.name, "0.1.0")
+    doc = alignment_document(f, PROF.name, __version__)
     for k in ("alpha_deg", "beta_deg", "gamma_deg", "dx_m", "dz_m", "sigma", "chi2_reduced", "events",
               "instrument", "fluxcal_version", "covariance", "series", "trend"):
         assert k in doc
