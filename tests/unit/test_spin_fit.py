@@ -80,3 +80,13 @@ def test_fewer_than_a_few_spins_is_refused():
     ph = 360.0 * np.arange(n) / 10.0
     with pytest.raises(InputError, match="at least 5 whole spins"):
         fit_spin(_times(n), np.mod(ph, 360), np.ones((n, 3)), source="short.csv")
+
+
+def test_a_short_last_interval_determines_nothing_and_says_why():
+    sim = simulate_spinner(hours=1.05, spin_period_s=15, seed=8, heater_moment=0.0)
+    fit = fit_spin(sim.time, sim.phase_deg, sim.m["outboard"], interval_hours=1.0)
+    last = fit.intervals[-1]
+    assert last.undetermined == NAMES and last.determined == ()
+    assert "bins are needed" in last.notes[0]
+    doc = last.to_dict()
+    assert all(v is None for v in (doc["offset_nT"] | doc["matrix"]).values())

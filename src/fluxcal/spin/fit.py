@@ -44,8 +44,9 @@ __all__ = ["K_NAMES", "MAX_SIGMA_K", "MIN_BINS", "NAMES", "SpinFit", "SpinInterv
 #: Names of the offsets and the matrix elements (CONTRACT §8).
 NAMES = ("x", "y", "z", "k_yx", "k_yy", "k_zx", "k_zy")
 K_NAMES = ("k_yx", "k_yy", "k_zx", "k_zy")
-#: Fewest bins of whole spins an interval needs for any estimate.
-MIN_BINS = 8
+#: Fewest bins of whole spins an interval needs for any estimate (below 32 the long-run covariance cannot test
+#: the residuals for correlation, and a white sigma would be a confident number without evidence).
+MIN_BINS = 32
 #: Largest one-sigma of a complex gain (dimensionless) reported as determined.
 MAX_SIGMA_K = 0.05
 
