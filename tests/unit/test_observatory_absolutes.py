@@ -21,6 +21,16 @@ DATA = Path(__file__).resolve().parents[1] / "data" / "observatory" / "usgs-bou"
 USGS_TOL = 1.5e-1
 
 
+def _check_contract_d_baseline(rr):
+    """Contract section 9, computed here independently: D baseline = D - atan2(e, h) at the mean
+    variometer ordinates of the four declination positions."""
+    ms = [m for m in rr.reading.measurements if m.measurement_type in DECLINATION_SIGNS]
+    h, e = np.mean([m.h for m in ms]), np.mean([m.e for m in ms])
+    d = rr.element("D")
+    expected = (d.absolute - math.degrees(math.atan2(e, h)) + 180.0) % 360.0 - 180.0
+    assert d.baseline == pytest.approx(expected, abs=1e-9)
+
+
 @pytest.mark.parametrize("name", ["BOU20190702.json", "BOU20191001.json"])
 def test_reproduces_usgs_absolutes_and_baselines(name):
     """USGS's stored absolutes (geomag-algorithms, etc/residual) against ours, every reduced reading.
@@ -39,8 +49,13 @@ def test_reproduces_usgs_absolutes_and_baselines(name):
         for e, tol in (("D", 1e-4), ("H", 1e-3), ("Z", 1e-3)):
             ours, theirs = rr.element(e), rr.reading.absolute(e)
             assert abs(ours.absolute - theirs.absolute) < min(tol, USGS_TOL)
-            assert abs(ours.baseline - theirs.baseline) < min(tol, USGS_TOL)
+            # USGS stores D's baseline against the baseline-corrected h axis (baseline_usgs here)
+            mine = ours.baseline_usgs if e == "D" else ours.baseline
+            assert abs(mine - theirs.baseline) < min(tol, USGS_TOL)
+            # the contract's D baseline (section 9) is within USGS's own tolerance of theirs too
+            assert abs(ours.baseline - theirs.baseline) < USGS_TOL
             assert ours.sigma is not None and ours.sigma > 0
+        _check_contract_d_baseline(rr)
     assert n == (4 if name == "BOU20190702.json" else 80)
 
 
@@ -103,7 +118,9 @@ def test_recovers_truth_without_noise(residual):
     for rr in reduce_readings(rs):
         # the baselines of a noise-free set: to the nonlinearity of the small-angle model of the
         # instrument errors (1e-6 deg for 0.1 deg errors)
-        assert rr.element("D").baseline == pytest.approx(TRUTH["db"], abs=1e-6)
+        # the simulation's db is USGS's convention (D = db + atan2(e, h + hb))
+        assert rr.element("D").baseline_usgs == pytest.approx(TRUTH["db"], abs=1e-6)
+        _check_contract_d_baseline(rr)
         assert rr.element("H").baseline == pytest.approx(_true_h_baseline(rr), abs=2e-3)
         assert rr.element("Z").baseline == pytest.approx(TRUTH["zb"], abs=2e-3)
         assert rr.declination_contrasts[0] == pytest.approx(0.1, abs=1e-6)
@@ -118,7 +135,8 @@ def test_southern_hemisphere():
     for rr in reduce_readings(rs):
         assert rr.inclination < -50.0
         assert rr.element("Z").baseline == pytest.approx(south["zb"], abs=2e-3)
-        assert rr.element("D").baseline == pytest.approx(south["db"], abs=1e-6)
+        assert rr.element("D").baseline_usgs == pytest.approx(south["db"], abs=1e-6)
+        _check_contract_d_baseline(rr)
         assert rr.inclination_contrasts[2] == pytest.approx(-0.03, abs=1e-6)
     # the same readings said to be northern: a constant residual is an offset, it cancels in the mean of the
     # four positions, but the k contrast (the sensor offset's) moves by twice the residual's angle
@@ -147,7 +165,7 @@ def test_sigmas_are_honest_by_monte_carlo():
             assert rr.sigma_basis.startswith("session: 4 sets, 9 dof")
             for e, true in (("D", TRUTH["db"]), ("H", _true_h_baseline(rr)), ("Z", TRUTH["zb"])):
                 a = rr.element(e)
-                sq[e].append((a.baseline - true) ** 2)
+                sq[e].append(((a.baseline_usgs if e == "D" else a.baseline) - true) ** 2)
                 var[e].append(a.sigma ** 2)
     for e in "DHZ":
         ratio = float(np.mean(sq[e]) / np.mean(var[e]))

@@ -28,7 +28,10 @@ def test_absolutes_command_writes_readings_with_absolutes_and_ibfv(tmp_path):
     usgs = read_readings(DATA / "BOU20191001.json")
     a, u = again[0].absolute("H"), usgs[0].absolute("H")
     assert a.baseline == pytest.approx(u.baseline, abs=1e-3) and a.sigma > 0
-    assert set(doc[0]["absolutes"][0]) == {"element", "absolute", "baseline", "sigma", "starttime", "endtime", "valid"}
+    contract_keys = {"element", "absolute", "baseline", "sigma", "starttime", "endtime", "valid"}
+    assert doc[0]["absolutes"][0]["element"] == "D"
+    assert set(doc[0]["absolutes"][0]) == contract_keys | {"baseline_usgs"}  # D: USGS's convention beside
+    assert set(doc[0]["absolutes"][1]) == contract_keys
     assert doc[41]["reduction"]["status"] == "blank" and doc[41]["absolutes"][1]["baseline"] is None
     # IBFV 2.00: fixed line lengths, the observed baselines of 2019 (D in minutes), adopted days
     lines = blv.read_text().splitlines()

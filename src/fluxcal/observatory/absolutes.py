@@ -12,9 +12,10 @@ practice reduce it; written here from the geometry):
   circle reading of the position, on the down face, plus ``k * asin(residual / H)``, minus
   ``90 k``, is the circle reading of magnetic north at that time; with the mark it gives the
   declination ``D_i = azimuth + north_reading - mark_reading`` (degrees east of north).  Each
-  ``D_i`` is reduced to the variometer's frame, ``b_i = D_i - atan2(e_i, h_i + H_b)``, and the
-  D baseline is their mean.  The absolute D is the baseline plus ``atan2(e, h + H_b)`` at the
-  mean ordinates of the four positions.
+  ``D_i`` is reduced to the variometer's frame, ``b_i = D_i - atan2(e_i, h_i + H_b)`` (the e
+  ordinate against the baseline-corrected h axis, as USGS reduces it), and their mean is USGS's D
+  baseline.  The absolute D is that mean plus ``atan2(e, h + H_b)`` at the mean ordinates of the
+  four positions.
 * **Inclination.**  With the telescope in the magnetic meridian, pointing north (k = +1) or
   south (k = -1), sensor up or down, the vertical-circle reading gives the position estimate
   ``I_i = offset + s * (angle + c * hemisphere * asin(residual / F))`` with (s, offset, c) =
@@ -24,8 +25,9 @@ practice reduce it; written here from the geometry):
   mean) and I is their mean.  F is the mean scalar ``f`` of the four positions plus the pier
   correction; ``H = F cos I``, ``Z = F sin I`` (nT, Z positive down).
 * **Baselines** (contract section 9): ``H_b = H - h``, ``Z_b = Z - z`` at the mean ordinates of
-  the inclination positions; D's ordinate is ``atan2(e, h + H_b)`` (USGS's convention: the e
-  ordinate measured against the baseline-corrected h axis).
+  the inclination positions, ``D_b = D - atan2(e, h)`` at the mean ordinates of the declination
+  positions.  USGS's files store for D ``D - atan2(e, h + H_b)`` instead (``baseline_usgs``, also
+  written; about 5e-4 degrees apart at Boulder); :func:`compare_with_stored` compares like with like.
 
 Uncertainty
 -----------
@@ -342,6 +344,7 @@ def reduce_reading(r: Reading, source: str = "readings", single: bool = False) -
     h_d = float(np.mean([m.h for m in dpos]))
     e_d = float(np.mean([m.e for m in dpos]))
     d_abs = _wrap180(d_base + math.degrees(math.atan2(e_d, h_d + hb)))
+    d_base_contract = _wrap180(d_abs - math.degrees(math.atan2(e_d, h_d)))
     dk = [DECLINATION_SIGNS[m.measurement_type] for m in dpos]
     ik = [INCLINATION_TABLE[m.measurement_type][3:] for m in ipos]
     d_con = _contrasts([d_base + _wrap180(b - d_base) for b in bvals], [u for _, u in dk], [k for k, _ in dk])
@@ -349,7 +352,8 @@ def reduce_reading(r: Reading, source: str = "readings", single: bool = False) -
     d_times = [m.time for m in dpos]
     i_times = [m.time for m in ipos]
     absolutes = (
-        Absolute("D", d_abs, d_base, None, min(d_times), max(d_times), stored.get("D", True)),
+        Absolute("D", d_abs, d_base_contract, None, min(d_times), max(d_times), stored.get("D", True),
+                 baseline_usgs=d_base),
         Absolute("H", h_abs, hb, None, min(i_times), max(i_times), stored.get("H", True)),
         Absolute("Z", z_abs, zb, None, min(i_times), max(i_times), stored.get("Z", True)),
     )
@@ -397,8 +401,7 @@ def _with_sigma(rr: ReducedReading, noise: _Noise | None, basis: str) -> Reduced
     ir = math.radians(rr.inclination)
     sig = {"D": sd, "H": rr.f * abs(math.sin(ir)) * math.radians(si),
            "Z": rr.f * abs(math.cos(ir)) * math.radians(si)}
-    absolutes = tuple(Absolute(a.element, a.absolute, a.baseline, sig[a.element], a.starttime, a.endtime, a.valid)
-                      for a in rr.absolutes)
+    absolutes = tuple(replace(a, sigma=sig[a.element]) for a in rr.absolutes)
     return replace(rr, absolutes=absolutes, sigma_inclination=si, sigma_basis=basis)
 
 
@@ -463,6 +466,10 @@ def compare_with_stored(reduced: Sequence[ReducedReading]) -> list[dict[str, obj
         One row per element: ``element``, ``unit``, ``readings`` (how many have both), the largest
         ``max_abs_diff_absolute`` and ``max_abs_diff_baseline`` (|ours - stored|), and the median and
         largest reported ``sigma``.  Empty when no reading stores absolutes.
+
+    Like is compared with like: a stored D baseline without ``baseline_usgs`` beside it (USGS's own
+    files) is in USGS's convention and is compared with ours in that convention (``baseline_usgs``);
+    a file of fluxcal's (both given) is compared in the contract's.
     """
     rows: list[dict[str, object]] = []
     for e, unit in (("D", "deg"), ("H", "nT"), ("Z", "nT")):
@@ -474,7 +481,10 @@ def compare_with_stored(reduced: Sequence[ReducedReading]) -> list[dict[str, obj
                     or ours.absolute is None or ours.baseline is None):
                 continue
             da.append(abs(ours.absolute - stored.absolute))
-            db.append(abs(ours.baseline - stored.baseline))
+            mine = ours.baseline
+            if stored.baseline_usgs is None and ours.baseline_usgs is not None:
+                mine = ours.baseline_usgs
+            db.append(abs(mine - stored.baseline))
             if ours.sigma is not None:
                 sig.append(ours.sigma)
         if da:
@@ -488,8 +498,9 @@ def compare_with_stored(reduced: Sequence[ReducedReading]) -> list[dict[str, obj
 def field_at(rr: ReducedReading, h: float, e: float, z: float) -> dict[str, float]:
     """The absolute field at variometer ordinates ``h, e, z`` (nT) from the baselines of ``rr``.
 
-    With the contract's baselines (absolute - ordinate): H = h + H_b, D = D_b + atan2(e, h + H_b),
-    Z = z + Z_b; at the reading's own mean ordinates this gives back its absolutes.  It carries a
+    With the contract's baselines (absolute - ordinate): H = h + H_b, D = D_b + atan2(e, h),
+    Z = z + Z_b (or, with USGS's D baseline where known, D = D_b,usgs + atan2(e, h + H_b)); at the
+    reading's own mean ordinates this gives back its absolutes.  It carries a
     reading's absolutes to another time (e.g. MagPy reports them at the first position's time).
 
     Returns
@@ -502,6 +513,8 @@ def field_at(rr: ReducedReading, h: float, e: float, z: float) -> dict[str, floa
         raise ValueError("a blank reading has no baselines")
     horizontal = h + hb
     vertical = z + zb
-    return {"D": _wrap180(db + math.degrees(math.atan2(e, h + hb))),
+    d_usgs = rr.element("D").baseline_usgs
+    d = db + math.degrees(math.atan2(e, h)) if d_usgs is None else d_usgs + math.degrees(math.atan2(e, h + hb))
+    return {"D": _wrap180(d),
             "I": math.degrees(math.atan2(vertical, horizontal)), "H": horizontal, "Z": vertical,
             "F": math.hypot(horizontal, vertical)}

@@ -201,7 +201,10 @@ def inputs_from_readings(readings: Sequence[Reading], source: str = "READINGS") 
         if h.absolute == 0.0:
             changes.append(_posix(h.endtime))
             continue
-        d_ord = math.radians(d.absolute - d.baseline)
+        # USGS's reconstruction takes its own D baseline (D - atan2(e, h + H_b)): fluxcal's files
+        # carry it as baseline_usgs beside the contract's, USGS's files as baseline
+        d_base = d.baseline if d.baseline_usgs is None else d.baseline_usgs
+        d_ord = math.radians(d.absolute - d_base)
         e_ord = h.absolute * d_ord
         h_var = h.absolute - h.baseline
         if h_var * h_var < e_ord * e_ord:
@@ -210,7 +213,7 @@ def inputs_from_readings(readings: Sequence[Reading], source: str = "READINGS") 
                              h.baseline)
         rows.append((_posix(h.endtime), math.sqrt(h_var * h_var - e_ord * e_ord), e_ord, z.absolute - z.baseline,
                      h.absolute * math.cos(math.radians(d.absolute)), h.absolute * math.sin(math.radians(d.absolute)),
-                     z.absolute, h.baseline, d.baseline, z.baseline, r.pier_correction, r.index))
+                     z.absolute, h.baseline, d_base, z.baseline, r.pier_correction, r.index))
     if not rows:
         raise InputError(source, None, "at least one valid reading with D, H and Z absolutes",
                          f"none of {len(readings)} reading(s)", "reduce the readings with 'fluxcal observatory "

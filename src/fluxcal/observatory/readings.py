@@ -110,7 +110,8 @@ class Absolute:
     absolute : float or None
         D in degrees (east of north), H and Z in nT (Z positive down).
     baseline : float or None
-        absolute - variometer ordinate (D: degrees, H, Z: nT).
+        absolute - variometer ordinate (contract section 9): ``H - h``, ``Z - z`` (nT) and, for D,
+        ``D - atan2(e, h)`` (degrees).
     sigma : float or None
         One-sigma uncertainty of ``absolute`` and of ``baseline`` (same units); None when the
         readings do not determine it.
@@ -118,6 +119,12 @@ class Absolute:
         First and last time of the positions the value comes from.
     valid : bool
         The observer's (or reviewer's) flag; True unless the reading says otherwise.
+    baseline_usgs : float or None
+        D only: the baseline in USGS geomag-algorithms' convention, ``D - atan2(e, h + H_b)``
+        (degrees; the e ordinate against the baseline-corrected h axis), as USGS's reading files
+        store it in ``baseline``.  It differs from ``baseline`` by ``atan2(e, h + H_b) -
+        atan2(e, h)`` (about 5e-4 degrees at Boulder).  None where not known (H, Z, or a file
+        that does not give it: JSON key ``baseline_usgs``).
     """
 
     element: str
@@ -127,6 +134,7 @@ class Absolute:
     starttime: datetime | None = None
     endtime: datetime | None = None
     valid: bool = True
+    baseline_usgs: float | None = None
 
 
 @dataclass(frozen=True)
@@ -278,13 +286,14 @@ def _absolute(obj: Any, source: str, where: str) -> Absolute:
         raise InputError(source, f"{where}.element", "'D', 'H' or 'Z'", element)
     bound = 360.0 if element == "D" else MAX_FIELD_NT
     vals = {k: _number(obj.get(k), source, f"{where} ({element}).{k}", -bound, bound,
-                       "a number", nullable=True) for k in ("absolute", "baseline", "sigma")}
+                       "a number", nullable=True) for k in ("absolute", "baseline", "sigma", "baseline_usgs")}
     valid = obj.get("valid", True)
     if not isinstance(valid, bool):
         raise InputError(source, f"{where} ({element}).valid", "true or false", valid)
     return Absolute(element=element, absolute=vals["absolute"], baseline=vals["baseline"], sigma=vals["sigma"],
                     starttime=parse_time(obj.get("starttime"), source, f"{where} ({element}).starttime"),
-                    endtime=parse_time(obj.get("endtime"), source, f"{where} ({element}).endtime"), valid=valid)
+                    endtime=parse_time(obj.get("endtime"), source, f"{where} ({element}).endtime"), valid=valid,
+                    baseline_usgs=vals["baseline_usgs"])
 
 
 _READING_KEYS = ("measurements", "azimuth", "hemisphere", "pier_correction", "scale_value", "metadata", "absolutes")
@@ -381,9 +390,12 @@ def _measurement_dict(m: Measurement) -> dict[str, Any]:
 
 
 def absolute_to_dict(a: Absolute) -> dict[str, Any]:
-    """One absolute in the contract's layout (times ISO 8601 UTC)."""
-    return {"element": a.element, "absolute": a.absolute, "baseline": a.baseline, "sigma": a.sigma,
-            "starttime": _iso(a.starttime), "endtime": _iso(a.endtime), "valid": a.valid}
+    """One absolute in the contract's layout (times ISO 8601 UTC), plus ``baseline_usgs`` where known."""
+    d: dict[str, Any] = {"element": a.element, "absolute": a.absolute, "baseline": a.baseline, "sigma": a.sigma,
+                         "starttime": _iso(a.starttime), "endtime": _iso(a.endtime), "valid": a.valid}
+    if a.baseline_usgs is not None:
+        d["baseline_usgs"] = a.baseline_usgs
+    return d
 
 
 def reading_to_dict(r: Reading, absolutes: Sequence[Absolute] | None = None,
