@@ -78,7 +78,10 @@ def range_to_dict(rc: RangeCalibration) -> dict[str, Any]:
         d["temperature_model"] = {"reference_C": rc.temperature_reference_C,
                                   "gain_slope_per_C": rc.gain_slope_per_C.tolist(),
                                   "offset_before_slope_per_C": rc.offset_before_slope_per_C.tolist()}
-    cov = {k: _cov_list(getattr(rc, f"{k}_cov")) for k in ("gain", "offset_before", "matrix", "offset_after")}
+        if rc.has_matrix_slope:
+            d["temperature_model"]["matrix_slope_per_C"] = rc.matrix_slope_per_C.tolist()
+    cov = {k: _cov_list(getattr(rc, f"{k}_cov"))
+           for k in ("gain", "offset_before", "matrix", "offset_after", "matrix_slope")}
     cov = {k: v for k, v in cov.items() if v is not None}
     if cov:
         d["covariance"] = cov
@@ -115,6 +118,9 @@ def range_from_dict(d: Mapping[str, Any], src: str = _SRC, where: str = "range")
             matrix_cov=_opt_cov(cov.get("matrix"), 9, f"{where}.covariance.matrix", src),
             offset_after_cov=_opt_cov(cov.get("offset_after"), 3, f"{where}.covariance.offset_after", src),
             quantization_counts=d.get("quantization_counts", 0.0),
+            matrix_slope_per_C=_arr((tm or {}).get("matrix_slope_per_C", [[0.0] * 3] * 3), (3, 3),
+                                    f"{where}.temperature_model.matrix_slope_per_C", src),
+            matrix_slope_cov=_opt_cov(cov.get("matrix_slope"), 9, f"{where}.covariance.matrix_slope", src),
         )
     except InputError as exc:
         if exc.source == _SRC and src != _SRC:

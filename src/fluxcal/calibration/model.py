@@ -12,6 +12,7 @@ Math (per sample ``i`` of sensor ``s`` in range ``r``; counts ``c`` (3,) need no
     o_b  = offset_before + offset_before_slope ΔT      nT, or counts when offset_before_unit == "counts"
     u    = g ⊙ c' − o_b          (unit "nT")           nT on the sensor's own, non-orthogonal axes
     u    = g ⊙ (c' − o_b)        (unit "counts")
+    Mx   = matrix + matrix_slope ΔT                    per element (zero slope without a matrix term)
     B_0  = Mx u + offset_after                         the sensor's orthogonal frame (``frame``), nT
     B_k  = M_k(t) B_(k−1)                              stage k of the rotation chain (k = 1..K)
     t_out = t_in + round(time_shift_s · 1e9) ns
@@ -32,7 +33,8 @@ Uncertainty (first order; every covariance optional, zero when absent)::
     Σ_u  = diag(w) Σ_gain diag(w) · (1 + gain_slope ΔT)² + Σ_ob' + diag((g · rescale · q)² / 12)
            w = c' (unit nT) or c' − o_b (unit counts);  Σ_ob' = Σ_ob (nT) or diag(g) Σ_ob diag(g) (counts)
            q = quantization_counts (the count step of the ADC: 1 digit for SELENE, 0 to leave it out)
-    Σ_0  = Mx Σ_u Mxᵀ + J_M Σ_M J_Mᵀ + Σ_offset_after,     J_M[p, 3p + j] = u_j   (Σ_M: row-major Mx elements)
+    Σ_0  = Mx Σ_u Mxᵀ + J_M (Σ_M + ΔT² Σ_M') J_Mᵀ + Σ_offset_after,  J_M[p, 3p + j] = u_j
+           (Σ_M, Σ_M': row-major elements of matrix and matrix_slope, taken independent)
     Σ_k  = M_k Σ_(k−1) M_kᵀ + Σ_a σ_a² (∂M_k/∂a B_(k−1)) (∂M_k/∂a B_(k−1))ᵀ
 
 The reported sigmas are the square roots of the diagonals (nT).  The *total* sigma adds the
@@ -191,6 +193,13 @@ class RangeCalibration:
     quantization_counts : float
         ADC step in counts whose uniform-rounding variance ``(g · rescale · step)² / 12`` enters Σ_u
         (1 for SELENE's digits; 0 to leave quantization out).
+    matrix_slope_per_C : ndarray, shape (3, 3), (unit of matrix)/°C
+        Per-element temperature slope of ``matrix``: ``Mx(T) = matrix + matrix_slope_per_C (T − T_ref)``
+        (needs ``temperature_reference_C``; e.g. IMAP MAG's ground tables,
+        :mod:`fluxcal.calibration.imap_igep`).  A calibration with a non-zero slope is applied by the
+        plain-numpy reference (the fused kernel has no matrix term).
+    matrix_slope_cov : ndarray (9, 9) or None
+        Covariance of the row-major elements of ``matrix_slope_per_C``, ((unit of matrix)/°C)².
     """
 
     matrix: NDArray[np.float64]
@@ -206,6 +215,8 @@ class RangeCalibration:
     matrix_cov: NDArray[np.float64] | None = None
     offset_after_cov: NDArray[np.float64] | None = None
     quantization_counts: float = 0.0
+    matrix_slope_per_C: NDArray[np.float64] = field(default_factory=lambda: np.zeros((3, 3)))
+    matrix_slope_cov: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         s = object.__setattr__
@@ -221,8 +232,14 @@ class RangeCalibration:
             if isinstance(t, bool) or not isinstance(t, (int, float, np.floating)) or not math.isfinite(float(t)):
                 raise InputError(_SRC, "temperature_reference_C", "a finite temperature in °C or None", repr(t))
             s(self, "temperature_reference_C", float(t))
-        for k, n in (("gain_cov", 3), ("offset_before_cov", 3), ("matrix_cov", 9), ("offset_after_cov", 3)):
+        for k, n in (("gain_cov", 3), ("offset_before_cov", 3), ("matrix_cov", 9), ("offset_after_cov", 3),
+                     ("matrix_slope_cov", 9)):
             s(self, k, _opt_cov(getattr(self, k), n, k))
+        s(self, "matrix_slope_per_C", _arr(self.matrix_slope_per_C, (3, 3), "matrix_slope_per_C"))
+        if self.temperature_reference_C is None and (np.any(self.matrix_slope_per_C != 0)
+                                                     or self.matrix_slope_cov is not None):
+            raise InputError(_SRC, "matrix_slope_per_C", "a temperature_reference_C with a matrix slope",
+                             "a matrix slope without a temperature reference")
         q = self.quantization_counts
         if isinstance(q, bool) or not isinstance(q, (int, float, np.floating)) or not (float(q) >= 0):
             raise InputError(_SRC, "quantization_counts", "a count step >= 0", repr(q))
@@ -231,6 +248,15 @@ class RangeCalibration:
     @property
     def has_temperature_model(self) -> bool:
         return self.temperature_reference_C is not None
+
+    @property
+    def has_matrix_slope(self) -> bool:
+        """True when the matrix depends on temperature (a non-zero slope or a slope covariance)."""
+        return bool(np.any(self.matrix_slope_per_C != 0)) or self.matrix_slope_cov is not None
+
+    def matrix_at(self, dt: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``Mx(T)`` for temperature differences ``dt = T − T_ref`` (°C, shape (N,)) -> (N, 3, 3)."""
+        return self.matrix[None] + self.matrix_slope_per_C[None] * np.asarray(dt, np.float64)[:, None, None]
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready content (plain lists; exact float round trip;
@@ -634,6 +660,9 @@ class SensorCalibration:
                 w = cp
                 u = g * cp - ob
             bm[m] = u @ rc.matrix.T + rc.offset_after
+            if rc.has_matrix_slope:  # Mx(T) u = matrix u + ΔT (slope u): at ΔT = 0 exactly the matrix's
+                mxt = rc.matrix_at(dt)
+                bm[m] += dt[:, None] * (u @ rc.matrix_slope_per_C.T)
             if with_sigma:
                 nm = u.shape[0]
                 cu = np.zeros((nm, 3, 3))
@@ -648,12 +677,15 @@ class SensorCalibration:
                 if rc.quantization_counts > 0:
                     qv = (g * k[m, None] * rc.quantization_counts) ** 2 / 12.0
                     cu += qv[:, :, None] * np.eye(3)
-                cb = rc.matrix @ cu @ rc.matrix.T
-                if rc.matrix_cov is not None:
+                cb = mxt @ cu @ np.swapaxes(mxt, 1, 2) if rc.has_matrix_slope else rc.matrix @ cu @ rc.matrix.T
+                if rc.matrix_cov is not None or rc.matrix_slope_cov is not None:
                     jm = np.zeros((nm, 3, 9))
                     for p in range(3):
                         jm[:, p, 3 * p:3 * p + 3] = u
-                    cb = cb + jm @ rc.matrix_cov @ np.swapaxes(jm, 1, 2)
+                    if rc.matrix_cov is not None:
+                        cb = cb + jm @ rc.matrix_cov @ np.swapaxes(jm, 1, 2)
+                    if rc.matrix_slope_cov is not None:
+                        cb = cb + (dt * dt)[:, None, None] * (jm @ rc.matrix_slope_cov @ np.swapaxes(jm, 1, 2))
                 if rc.offset_after_cov is not None:
                     cb = cb + rc.offset_after_cov
                 cov[m] = cb
@@ -706,7 +738,10 @@ class SensorCalibration:
                 dt = np.where(good, tt - rc.temperature_reference_C, 0.0)
             g = rc.gain[None] * (1.0 + rc.gain_slope_per_C[None] * dt[:, None])
             ob = rc.offset_before[None] + rc.offset_before_slope_per_C[None] * dt[:, None]
-            u = np.linalg.solve(rc.matrix, (b[m] - rc.offset_after).T).T
+            if rc.has_matrix_slope:
+                u = np.linalg.solve(rc.matrix_at(dt), (b[m] - rc.offset_after)[:, :, None])[:, :, 0]
+            else:
+                u = np.linalg.solve(rc.matrix, (b[m] - rc.offset_after).T).T
             cp = u / g + ob if rc.offset_before_unit == "counts" else (u + ob) / g
             out[m] = cp / k[m, None]
         return out

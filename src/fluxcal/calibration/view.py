@@ -45,8 +45,9 @@ def _range_view(rc) -> dict[str, Any]:
         "offset_after": {"convention": "added after the matrix", "unit": "nT", "value": _vec(rc.offset_after)},
         "temperature": None if not rc.has_temperature_model else {
             "reference_C": rc.temperature_reference_C, "gain_rel_slope_per_C": _vec(rc.gain_slope_per_C),
-            "offset_before_slope_per_C": _vec(rc.offset_before_slope_per_C)},
-        "covariances": [k for k in ("gain", "offset_before", "matrix", "offset_after")
+            "offset_before_slope_per_C": _vec(rc.offset_before_slope_per_C),
+            **({"matrix_slope_per_C": _mat(rc.matrix_slope_per_C)} if rc.has_matrix_slope else {})},
+        "covariances": [k for k in ("gain", "offset_before", "matrix", "offset_after", "matrix_slope")
                         if getattr(rc, f"{k}_cov") is not None],
         "quantization_counts": rc.quantization_counts,
     }

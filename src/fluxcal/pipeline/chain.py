@@ -106,7 +106,7 @@ class Tables:
     key_q : (S, K, 4)              key quaternions (x, y, z, w) of M (kind 0) or R (kinds 1, 2)
     key_sig : (S, K, 3)            angle sigmas, rad
     rot0 : (S, 3, 3), drot0 : (S, 3, 3, 3), sig0 : (S, 3)    the fixed stage (one key)
-    numpy_only : bool              a chain the kernel does not take (more than one stage)
+    numpy_only : bool              a chain the kernel does not take (more than one stage, a matrix slope)
     w6, mc6 : (S, R, 6, 6)         Σ_B[pq] = Σ_k w6[pq, k] Σ_u[k] + mc6[pq, k] (u uᵀ)[k] over the six entries
                                    (00, 11, 22, 01, 02, 12) of the symmetric matrices (see :func:`pair_tables`)
     oa6 : (S, R, 6)                offset_after_cov on the same six entries
@@ -185,7 +185,8 @@ def make_tables(sets: Sequence[Any], sensor: str | None = None) -> Tables:
                 if v is not None:
                     dst[i, r] = v
             quant[i, r] = rc.quantization_counts
-    numpy_only = any(len(s.rotations) > 1 for s in sens)
+    # the kernel has neither a rotation chain nor a temperature-dependent matrix: the numpy reference applies those
+    numpy_only = any(len(s.rotations) > 1 or any(rc.has_matrix_slope for rc in s.ranges.values()) for s in sens)
     kmax = max([s.rotations[0].n_keys for s in sens if len(s.rotations) == 1] or [1])
     nst = np.array([min(len(s.rotations), 1) for s in sens], np.int64)
     kind = np.zeros(ns, np.int64)
