@@ -190,7 +190,7 @@ def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: li
         if bar is not None:
             if bar.total is not None and bar.n != bar.total:
                 bar.total = bar.n  # the CSV estimate, corrected
-                bar.refresh()
+            bar.refresh()  # the final count drawn, also for a run shorter than tqdm's redraw interval
             bar.close()
     return RunSummary(str(l0), str(out), n, flagged, counts)
 
