@@ -66,14 +66,17 @@ def calibrations_from_spin(spin: Mapping[str, Any] | str | os.PathLike[str], sen
         A document without the keys of CONTRACT §8, or with non-numeric values.
     """
     src = "SPIN.json"
-    if not isinstance(spin, Mapping):
+    doc: Mapping[str, Any]
+    if isinstance(spin, Mapping):
+        doc = spin
+    else:
         src = str(spin)
         try:
-            spin = json.loads(Path(spin).read_text(encoding="utf-8"))
+            doc = json.loads(Path(spin).read_text(encoding="utf-8"))
         except (OSError, ValueError) as exc:
             raise InputError(src, None, "a readable SPIN.json", f"{type(exc).__name__}: {exc}") from None
     out = []
-    for i, iv in enumerate(spin.get("intervals") or []):
+    for i, iv in enumerate(doc.get("intervals") or []):
         where = f"intervals[{i}]"
         try:
             k = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
@@ -91,6 +94,7 @@ def calibrations_from_spin(spin: Mapping[str, Any] | str | os.PathLike[str], sen
                 if ok:
                     osig[j] = _num(iv["offset_sigma_nT"][c], 0.0)[0]
             start, end = str(iv["start"]), str(iv["end"])
+            t0 = int(np.datetime64(start.rstrip("Zz"), "ns").astype(np.int64))  # UTC ns since 1970
         except (KeyError, TypeError, ValueError) as exc:
             raise InputError(src, where, "the keys of CONTRACT section 8 with numbers or null",
                              f"{type(exc).__name__}: {exc}") from None
@@ -105,10 +109,10 @@ def calibrations_from_spin(spin: Mapping[str, Any] | str | os.PathLike[str], sen
                               offset_before_cov=np.diag(osig ** 2), matrix_cov=mcov)
         sc = SensorCalibration(name=sensor, ranges={0: rc}, adc_bits=None, integer_counts=False, frame="sensor")
         t1 = np.datetime64(end.rstrip("Zz"), "ns").astype(np.int64) + 1
-        cal = Calibration(instrument or str(spin.get("instrument", "spinner")), {sensor: sc},
-                          valid_from_ns=start, valid_to_ns=int(t1), version=version,
+        cal = Calibration(instrument or str(doc.get("instrument", "spinner")), {sensor: sc},
+                          valid_from_ns=t0, valid_to_ns=int(t1), version=version,
                           provenance={"kind": "spin", "source": src, "interval": i,
-                                      "method": spin.get("method"), "determined": list(iv.get("determined", [])),
+                                      "method": doc.get("method"), "determined": list(iv.get("determined", [])),
                                       "undetermined": list(iv.get("undetermined", [])),
                                       "model": "s = K^-1 (m - O) in the spinning sensor frame; not despun"})
         out.append(cal)
