@@ -49,7 +49,7 @@ from __future__ import annotations
 import os
 import re
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -60,6 +60,7 @@ from fluxcal.io.tt2000 import tt2000_to_datetime64
 from fluxcal.pipeline.readers import DEFAULT_CHUNK, InputReader, L0Chunk
 
 __all__ = [
+    "IMAP_PASSTHROUGH",
     "IMAP_SOURCE",
     "ImapInstrument",
     "ImapL1AChunk",
@@ -72,8 +73,11 @@ __all__ = [
     "is_imap_l1a",
     "iter_imap_l1a",
     "load_imap_calibration",
+    "shift_vectors_per_second",
 ]
 
+#: global attributes of the L1A that IMAP's ``mag_l1b`` copies to its L1B (``vectors_per_second`` time-shifted)
+IMAP_PASSTHROUGH = ("is_mago", "is_active", "all_vectors_primary", "vectors_per_second", "missing_sequences")
 #: the Logical_source values fluxcal reads
 IMAP_SOURCE = re.compile(r"^imap_mag_l1a_(norm|burst)-(mago|magi)$")
 _SENSOR = {"mago": "MAGo", "magi": "MAGi"}
@@ -82,13 +86,16 @@ _INT64_MIN = np.iinfo(np.int64).min
 
 @dataclass(frozen=True)
 class ImapL1AInfo:
-    """What an IMAP MAG L1A CDF is: ``logical_source``, ``mode`` (norm/burst), ``sensor`` (MAGo/MAGi), ``records``."""
+    """What an IMAP MAG L1A CDF is: ``logical_source``, ``mode`` (norm/burst), ``sensor`` (MAGo/MAGi), ``records``;
+    ``imap_attributes``: the global attributes IMAP's L1B carries over to its output (:data:`IMAP_PASSTHROUGH`),
+    as cdflib reads them (lists of entries), those the file has."""
 
     source: str
     logical_source: str
     mode: str
     sensor: str
     records: int
+    imap_attributes: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -111,12 +118,15 @@ class ImapL1AChunk(L0Chunk):
         The epoch as stored (TT2000 ns).
     sensor : str
         ``"MAGo"`` or ``"MAGi"``.
+    flags : ndarray, shape (N, 2), float64
+        ``compression_flags`` as stored (IMAP's L1B copies them to its output).
     """
 
     rescale: np.ndarray | None = None
     width: np.ndarray | None = None
     epoch_tt2000: np.ndarray | None = None
     sensor: str = ""
+    flags: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -232,7 +242,25 @@ def _layout(path: str | os.PathLike[str]):
     n = shapes["epoch"]
     if n <= 0:
         raise InputError(src, "variable 'epoch'", "at least 1 record", "0")
-    return ImapL1AInfo(src, ls, m.group(1), _SENSOR[m.group(2)], n), cdf
+    try:
+        g = cdf.globalattsget() or {}
+    except Exception:
+        g = {}
+    keep = {k: list(g[k]) if isinstance(g[k], list | tuple) else [g[k]] for k in IMAP_PASSTHROUGH if k in g}
+    return ImapL1AInfo(src, ls, m.group(1), _SENSOR[m.group(2)], n, keep), cdf
+
+
+def shift_vectors_per_second(value: str, shift_ns: int) -> str:
+    """IMAP's ``vectors_per_second`` attribute (``"tt2000:rate,tt2000:rate"``) with every time + ``shift_ns``,
+    as its L1B writes it (``timeshift_vectors_per_second``); text that is not of that form is kept as is."""
+    out = []
+    for part in str(value).split(","):
+        t, sep, rate = part.partition(":")
+        try:
+            out.append(f"{int(t) + int(shift_ns)}:{rate}" if sep else part)
+        except ValueError:
+            return str(value)
+    return ",".join(out)
 
 
 #: a ``vectors`` FILLVAL is applied only beyond the 32-bit counts of IMAP's decoders (see :func:`_fill`)
@@ -296,7 +324,7 @@ def iter_imap_l1a(path: str | os.PathLike[str], chunk_size: int = DEFAULT_CHUNK,
         wi = np.where(np.isfinite(width), width, -1).astype(np.int64)
         yield ImapL1AChunk(start=start, time_ns=tt2000_to_datetime64(tt).astype(np.int64), range=vec[:, 3].copy(),
                            digits=np.ascontiguousarray(vec[:, :3]), temperature_C=None, rescale=rescale, width=wi,
-                           epoch_tt2000=tt, sensor=info.sensor)
+                           epoch_tt2000=tt, sensor=info.sensor, flags=fl)
 
 
 def count_flags(ch: ImapL1AChunk, inst: ImapInstrument, count_min: float = -np.inf,
@@ -447,6 +475,13 @@ class ImapL1AReader(InputReader):
                "csv_b_format": "repr"}  # B in the CSV to the last bit of the float64 (exact round trip)
         if meta.get("attributes"):
             out["attributes"] = meta["attributes"]
+        # IMAP's own L1B layout beside fluxcal's variables (the CDF writer): what mag_l1c reads
+        attrs = dict(info.imap_attributes)
+        if "vectors_per_second" in attrs:
+            attrs["vectors_per_second"] = [shift_vectors_per_second(v, sensor.time_shift_ns)
+                                           for v in attrs["vectors_per_second"]]
+        out["imap_l1b"] = {"logical_source": info.logical_source.replace("_l1a_", "_l1b_", 1),
+                           "sensor": info.sensor, "mode": info.mode, "attributes": attrs}
         return out
 
     def chunks(self, path: Path, chunk_size: int) -> Any:
@@ -465,7 +500,7 @@ class ImapL1AReader(InputReader):
         s_m = out["sigma_sensor"] if with_sigma else np.full((n, 3), np.nan)
         return {"time_ns": tt2000_to_datetime64(tt).astype(np.int64), "epoch_tt2000": tt,
                 "b_sensor": out["b_sensor"], "b_sc": b_sc, "sigma_sensor": s_m, "sigma_sc": s_sc,
-                "quality": out["quality"], "range": chunk.range}
+                "quality": out["quality"], "range": chunk.range, "compression_flags": chunk.flags}
 
 
 def load_imap_calibration(calibration, instrument: str = "imap-mag"):

@@ -384,9 +384,25 @@ class CDFWriter(L1Writer):
     compression : int
         gzip level 0-9 of the record data (0: none, the default).  A block that does not
         shrink is stored uncompressed, as cdflib does.
+
+    IMAP MAG input (``meta["imap_l1b"]``, set by :class:`fluxcal.pipeline.imap_l1a.ImapL1AReader`) adds
+    IMAP's own L1B layout beside fluxcal's variables, so that imap_processing's ``mag_l1c`` (and
+    ``mag_l1d``/``mag_l2``) take the file: ``Logical_source`` ``imap_mag_l1b_{norm,burst}-{mago,magi}``
+    (fluxcal's ``Logical_source`` is replaced; its other attributes stay), the L1A's ``is_mago``,
+    ``is_active``, ``all_vectors_primary``, ``missing_sequences`` and ``vectors_per_second`` (its times +
+    the time shift), and the variables ``epoch`` (CDF_TIME_TT2000, the shifted epoch, = ``Epoch``),
+    ``vectors`` (N, 4) CDF_DOUBLE = B_sensor x, y, z (nT, URFO/URFI) and the range (IMAP's FILLVAL
+    9.223372036854776e18 where fluxcal's B is fill), ``compression_flags`` (N, 2) CDF_INT1 as in the
+    L1A (−128 where a flag is not an int8), and IMAP's non-record support ``direction`` (4),
+    ``compression`` (2), ``direction_label``, ``compression_label``.
     """
 
     suffix = ".part.cdf"
+    #: the extra record variables of IMAP's L1B layout (same tuple form as ``_VARS``)
+    _IMAP_VARS = (("imap_epoch", "epoch", "<i8", 1), ("imap_vectors", "vectors", "<f8", 4),
+                  ("imap_compression_flags", "compression_flags", "<i1", 2))
+    #: IMAP's ``vectors`` FILLVAL (its attribute manager's 2^63 − 1 cast to float64)
+    IMAP_FILL_F8 = 9.223372036854775807e18
     #: (chunk key, CDF name, little-endian dtype, values per record)
     _VARS = (("epoch", "Epoch", "<i8", 1), ("b_sensor", "B_sensor", "<f8", 3), ("b_sc", "B_sc", "<f8", 3),
              ("sigma_sensor", "B_sensor_sigma", "<f8", 3), ("sigma_sc", "B_sc_sigma", "<f8", 3),
@@ -409,7 +425,9 @@ class CDFWriter(L1Writer):
             raise RuntimeError("the streaming CDF writer writes little-endian (IBMPC) CDFs only")
         self._fh = open(self.tmp, "r+b")
         self._fh.seek(0, 2)
-        self._blocks: dict[str, list[tuple[int, int, int]]] = {k: [] for k, *_ in self._VARS}
+        self._imap = (self.meta or {}).get("imap_l1b") or None
+        self._vars = self._VARS + (self._IMAP_VARS if self._imap else ())
+        self._blocks: dict[str, list[tuple[int, int, int]]] = {k: [] for k, *_ in self._vars}
         self._tmin: int | None = None
         self._tmax: int | None = None
         self._max_chunk = 1
@@ -441,10 +459,20 @@ class CDFWriter(L1Writer):
             from fluxcal.pipeline.quality import NAN_MASK
 
             bad_rows = np.flatnonzero((np.asarray(chunk["quality"]) & NAN_MASK) != 0)
+        if self._imap:  # before the fill values of fluxcal's variables (an owned chunk is filled in place)
+            vec = np.column_stack([np.asarray(chunk["b_sensor"], np.float64).reshape(n, 3), r])
+            data["imap_epoch"] = tt.copy()
+            finite = np.asarray(np.isfinite(vec).all(axis=1))
+            data["imap_vectors"] = np.where(finite[:, None], vec, self.IMAP_FILL_F8)
+            fl = chunk.get("compression_flags") if hasattr(chunk, "get") else None
+            fl = np.zeros((n, 2)) if fl is None else np.asarray(fl, np.float64).reshape(n, 2)
+            with np.errstate(invalid="ignore"):
+                ok8 = np.isfinite(fl) & (fl == np.round(fl)) & (fl >= -127) & (fl <= 127)
+            data["imap_compression_flags"] = np.where(ok8, np.where(ok8, fl, 0), FILL_I1).astype(np.int8)
         for k in ("b_sensor", "b_sc", "sigma_sensor", "sigma_sc", *TOTAL_SIGMA_KEYS):
             a = _total_sigma(chunk, k, n) if k in TOTAL_SIGMA_KEYS else np.asarray(chunk[k], np.float64)
             data[k] = _fill_nonfinite(a, bad_rows) if bad_rows is not None else np.where(np.isfinite(a), a, FILL_F8)
-        for k, _name, dt, nval in self._VARS:
+        for k, _name, dt, nval in self._vars:
             a = np.ascontiguousarray(data[k], dtype=dt)
             if a.size != n * nval:
                 raise ValueError(f"chunk variable {k!r} has {a.size} values, expected {n * nval}")
@@ -461,7 +489,7 @@ class CDFWriter(L1Writer):
         self._tmin = lo if self._tmin is None else min(self._tmin, lo)
         self._tmax = hi if self._tmax is None else max(self._tmax, hi)
         first, last = self.n, self.n + n - 1
-        for k, *_ in self._VARS:
+        for k, *_ in self._vars:
             raw = data[k].data.cast("B")  # the array's own buffer, as bytes (no copy)
             self._blocks[k].append((first, last, append_block(self._fh, raw, self.compression)))
         self._max_chunk = max(self._max_chunk, n)
@@ -475,7 +503,10 @@ class CDFWriter(L1Writer):
         C = cdflib.cdfwrite.CDF
         cdf = self._cdf
         try:
-            cdf.write_globalattrs(_global_attrs(self.meta, as_lists=True))
+            ga = _global_attrs(self.meta, as_lists=True)
+            if self._imap:
+                ga.update(_imap_global_attrs(self._imap))
+            cdf.write_globalattrs(ga)
             cdf.write_var(_spec("component", C.CDF_INT4, dims=[3], rec_vary=False),
                           {"FIELDNAM": "component", "CATDESC": "vector component index (0 = x, 1 = y, 2 = z)",
                            "VAR_TYPE": "support_data", "UNITS": " ", "LABLAXIS": "component", "FORMAT": "I1",
@@ -506,8 +537,10 @@ class CDFWriter(L1Writer):
             cdf.write_var({**_spec("quality", C.CDF_UINT2), **data_spec}, _quality_attrs())
             cdf.write_var({**_spec("range", C.CDF_INT1), **data_spec}, _range_attrs(self.meta))
             cdf.write_var({**_spec("calibration_set", C.CDF_INT2), **data_spec}, _set_index_attrs())
+            if self._imap:
+                _write_imap_vars(cdf, data_spec, ext)
             with open(self.tmp, "r+b") as f:
-                for k, name, *_ in self._VARS:
+                for k, name, *_ in self._vars:
                     link_blocks(cdf, f, name, self._blocks[k])
         finally:
             cdf.close()
@@ -516,6 +549,60 @@ class CDFWriter(L1Writer):
         with contextlib.suppress(Exception):
             self._fh.close()
         super().abort()
+
+
+def _imap_global_attrs(imap: dict[str, Any]) -> dict[str, Any]:
+    """IMAP's L1B global attributes over fluxcal's (cdflib's entry form)."""
+    mode, sensor = str(imap.get("mode", "norm")), str(imap.get("sensor", "MAGo"))
+    rate = "normal" if mode == "norm" else "burst"
+    g: dict[str, Any] = {"Logical_source": {0: str(imap["logical_source"])},
+                         "Data_type": {0: f"L1B_{mode}-{sensor.lower()}>Level 1B {sensor} {rate} rate"}}
+    for k, vals in (imap.get("attributes") or {}).items():
+        g[str(k)] = {i: _attr_entry(v) for i, v in enumerate(vals)}
+    return g
+
+
+def _attr_entry(v: Any) -> Any:
+    """One global-attribute entry in cdflib's typed form (a text, or [value, CDF type] for numbers)."""
+    if isinstance(v, str):
+        return v
+    a = np.asarray(v)
+    if a.dtype.kind in "iub":
+        return [a.astype(np.int64), "CDF_INT8"]
+    return [a.astype(np.float64), "CDF_DOUBLE"]
+
+
+def _write_imap_vars(cdf: Any, data_spec: dict[str, Any], ext: np.ndarray) -> None:
+    """The variable descriptors of IMAP's L1B layout (:class:`CDFWriter`); record data linked by the caller."""
+    import cdflib
+
+    C = cdflib.cdfwrite.CDF
+    ep = _epoch_attrs(ext)
+    ep.update({"FIELDNAM": "epoch", "LABLAXIS": "epoch", "DICT_KEY": "time>epoch",
+               "CATDESC": "sample time, TT2000 (IMAP's L1B name; equal to Epoch)"})
+    cdf.write_var({**_spec("epoch", C.CDF_TIME_TT2000), **data_spec}, ep)
+    fill = CDFWriter.IMAP_FILL_F8
+    cdf.write_var({**_spec("vectors", C.CDF_DOUBLE, dims=[4]), **data_spec},
+                  {"FIELDNAM": "Magnetic Field", "CATDESC": "B x, y, z (nT, URFO/URFI) and range: IMAP's L1B vectors",
+                   "VAR_TYPE": "data", "DEPEND_0": "epoch", "DEPEND_1": "direction", "LABL_PTR_1": "direction_label",
+                   "UNITS": " ", "FORMAT": "F12.5", "DISPLAY_TYPE": "time_series",
+                   "FILLVAL": [np.float64(fill), "CDF_DOUBLE"], "VALIDMIN": [np.float64(-fill), "CDF_DOUBLE"],
+                   "VALIDMAX": [np.float64(fill), "CDF_DOUBLE"]})
+    cdf.write_var({**_spec("compression_flags", C.CDF_INT1, dims=[2]), **data_spec},
+                  {"FIELDNAM": "compression_flags", "CATDESC": "compressed flag and compression width, as in the L1A",
+                   "VAR_TYPE": "support_data", "DEPEND_0": "epoch", "DEPEND_1": "compression",
+                   "LABL_PTR_1": "compression_label", "UNITS": " ", "FORMAT": "I4", "DISPLAY_TYPE": "no_plot",
+                   "FILLVAL": [np.int8(FILL_I1), "CDF_INT1"], "VALIDMIN": [np.int8(-127), "CDF_INT1"],
+                   "VALIDMAX": [np.int8(127), "CDF_INT1"]})
+    for name, n, what in (("direction", 4, "x, y, z, range"), ("compression", 2, "compressed flag, width")):
+        cdf.write_var(_spec(name, C.CDF_INT8, dims=[n], rec_vary=False),
+                      {"FIELDNAM": name, "CATDESC": f"index of the {name} axis ({what})", "VAR_TYPE": "support_data",
+                       "UNITS": " ", "FORMAT": "I3", "FILLVAL": [np.int64(-9223372036854775808), "CDF_INT8"],
+                       "VALIDMIN": [np.int64(0), "CDF_INT8"], "VALIDMAX": [np.int64(n - 1), "CDF_INT8"]},
+                      np.arange(n, dtype=np.int64))
+        cdf.write_var(_spec(f"{name}_label", C.CDF_CHAR, num_elements=1, dims=[n], rec_vary=False),
+                      {"FIELDNAM": f"{name} labels", "CATDESC": f"labels of the {name} axis", "VAR_TYPE": "metadata",
+                       "FORMAT": "A1"}, np.array([str(i) for i in range(n)]))
 
 
 def _spec(name: str, dtype: int, dims: list[int] | None = None, num_elements: int = 1,

@@ -1,0 +1,234 @@
+"""IMAP MAG past L1B: the L1D and L2 application steps of imap-processing 1.0.40, in fluxcal (issue 22 item 4).
+
+Read from ``imap_processing/mag/l1d/mag_l1d_data.py`` and ``mag/l2/mag_l2_data.py`` (1.0.40), the oracle
+of ``tests/unit/test_imap_l1cd_oracle.py``.  Every function here works on IMAP's L1B/L1C field
+vectors, nT, in the frame named per function; IMAP's SPICE frame rotations (sensor -> SRF -> DSRF,
+GSE, RTN) are not applied here (the oracle patches them to identity, as IMAP's own tests do).
+
+L1D (per sensor ``s`` = 0 MAGo / 1 MAGi, range ``r``)::
+
+    B1 = M_s[:, :, r] B + O[s, r]          matrices URFTOORFO/URFTOORFI (3, 3, 4), offsets (2, 4, 3), nT
+    B2 = B1 − f (o_x, o_y, 0)_k            spin-average offsets (SRF x, y) of the interval k holding t, f the
+                                           spin_average_application_factor
+    B3 = B_o − κ (B_i(t_o) − B_o)          gradiometry (DSRF), B_i linearly interpolated to MAGo's epochs
+
+IMAP applies its gradiometer factor *transposed*: ``np.apply_along_axis(np.dot, 1, d, K)`` is
+``d K = (Kᵀ d)ᵀ``, so IMAP's L1D is ``B_o − Kᵀ d``.  fluxcal's :func:`apply_gradiometry` applies
+``K d`` (the factor as a matrix acting on the difference vector, the convention of
+:mod:`fluxcal.spin` and contract section 8); ``imap_compat=True`` reproduces IMAP's ``Kᵀ d``.  The
+two agree only for a symmetric (e.g. diagonal or scalar) K.
+
+L2 (per vector ``n``, from an offsets CDF with ``offsets`` (N, 3) nT and ``timedeltas`` (N,) s)::
+
+    B' = B + offsets[n]
+    t' = t + timedeltas[n] · 1e9           TT2000 ns
+
+IMAP computes ``t'`` in float64 (``epoch + timedelta * 1e9``), whose spacing at TT2000 ~ 8e17 ns is
+128 ns: its L2 times are rounded to 128 ns.  fluxcal adds ``round(timedelta · 1e9)`` ns in int64
+(exact to the nanosecond); ``imap_compat=True`` reproduces IMAP's float64 sum (rounded back to int64).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fluxcal.errors import InputError
+
+__all__ = [
+    "IMAP_FILLVAL",
+    "apply_gradiometry",
+    "apply_l1d_calibration",
+    "apply_l2_offsets",
+    "apply_spin_offsets",
+    "interpolate_linear",
+]
+
+#: IMAP MAG's FILLVAL of its L1D/L2 vectors (``imap_processing.mag.constants.FILLVAL``)
+IMAP_FILLVAL = -1e31
+_SRC = "imap-l2"
+
+
+def _vectors(v: ArrayLike, k: int, name: str) -> NDArray[np.float64]:
+    a = np.asarray(v, np.float64)
+    if a.ndim != 2 or a.shape[1] != k:
+        raise InputError(_SRC, name, f"shape (N, {k})", str(a.shape))
+    return a
+
+
+def apply_l1d_calibration(vectors: ArrayLike, matrices: ArrayLike | None, offsets: ArrayLike,
+                          sensor: str) -> NDArray[np.float64]:
+    """IMAP's L1D first step: ``M[:, :, r] B + O[s, r]`` per vector (``_calibrate_and_offset_vectors``).
+
+    Parameters
+    ----------
+    vectors : array_like, shape (N, 4)
+        L1B/L1C ``vectors``: B x, y, z (nT, URFO/URFI) and the range 0-3.
+    matrices : array_like, shape (3, 3, 4), or None
+        The L1D/L2 calibration matrices of the sensor (URFTOORFO/URFTOORFI: unit reference frame ->
+        the sensor's ORF); None: identity.
+    offsets : array_like, shape (2, 4, 3), nT
+        Per sensor (0 MAGo, 1 MAGi), range and axis, added after the matrix (ORF).
+    sensor : {"MAGo", "MAGi"}
+
+    Returns
+    -------
+    ndarray, shape (N, 3), nT, ORF
+    """
+    v = _vectors(vectors, 4, "vectors")
+    o = np.asarray(offsets, np.float64)
+    if o.shape != (2, 4, 3):
+        raise InputError(_SRC, "offsets", "shape (2, 4, 3): sensor, range, axis", str(o.shape))
+    if sensor not in ("MAGo", "MAGi"):
+        raise InputError(_SRC, "sensor", "MAGo or MAGi", repr(sensor))
+    r = v[:, 3]
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(r) & (r == np.round(r)) & (r >= 0) & (r <= 3)
+    if not ok.all():
+        k = int(np.flatnonzero(~ok)[0])
+        raise InputError(_SRC, f"vectors row {k}, range", "an integer 0-3", repr(float(r[k])))
+    ri = r.astype(np.int64)
+    b = v[:, :3]
+    if matrices is not None:
+        m = np.asarray(matrices, np.float64)
+        if m.shape != (3, 3, 4):
+            raise InputError(_SRC, "matrices", "shape (3, 3, 4)", str(m.shape))
+        b = np.einsum("nij,nj->ni", np.moveaxis(m, 2, 0)[ri], b)
+    return b + o[int(sensor == "MAGi"), ri]
+
+
+def apply_spin_offsets(epoch: ArrayLike, vectors: ArrayLike, offset_epoch: ArrayLike, x_offset: ArrayLike,
+                       y_offset: ArrayLike, factor: float) -> NDArray[np.float64]:
+    """Subtract spin-average offsets from the spin-plane components (SRF x, y), as IMAP's ``apply_spin_offsets``.
+
+    Interval ``k`` (k = 0 .. K−2) is ``[offset_epoch[k], offset_epoch[k+1])``, the first opened down to
+    ``epoch[0]``, the last (k = K−2) closed up to ``epoch[-1]``; it gets ``factor · (x_offset[k], y_offset[k])``.
+    As in IMAP: the last offset (k = K−1) starts no interval of its own; with fewer than two offsets no
+    vector is corrected; x, y of a vector in no interval, or whose x is IMAP's FILLVAL, are FILLVAL; z is
+    passed through.
+
+    Parameters
+    ----------
+    epoch : array_like, shape (N,), int64 TT2000 ns (increasing)
+    vectors : array_like, shape (N, 3), nT, SRF
+    offset_epoch : array_like, shape (K,), TT2000 ns
+    x_offset, y_offset : array_like, shape (K,), nT
+    factor : float
+        ``spin_average_application_factor``.
+    """
+    t = np.asarray(epoch, np.int64).reshape(-1)
+    v = _vectors(vectors, 3, "vectors")
+    te = np.asarray(offset_epoch, np.int64).reshape(-1)
+    ox, oy = np.asarray(x_offset, np.float64).reshape(-1), np.asarray(y_offset, np.float64).reshape(-1)
+    if v.shape[0] != t.size or ox.shape != te.shape or oy.shape != te.shape:
+        raise InputError(_SRC, "spin offsets", "epoch (N,), vectors (N, 3), offsets (K,) each",
+                         f"{t.shape}, {v.shape}, {te.shape}, {ox.shape}, {oy.shape}")
+    out = np.full(v.shape, IMAP_FILLVAL)
+    out[:, 2] = v[:, 2]
+    k_n = te.size
+    if k_n < 2 or t.size == 0:
+        return out
+    lo = te[:-1].copy()
+    hi = te[1:].copy()
+    lo[0] = t[0]
+    hi[-1] = t[-1] + 1
+    # IMAP's loop: a later interval overwrites an earlier one where they overlap; take the last that holds t
+    k = np.full(t.size, -1, np.int64)
+    for j in range(k_n - 1):
+        k[(t >= lo[j]) & (t < hi[j])] = j
+    m = (k >= 0) & (v[:, 0] != IMAP_FILLVAL)
+    out[m, 0] = v[m, 0] - ox[k[m]] * factor
+    out[m, 1] = v[m, 1] - oy[k[m]] * factor
+    return out
+
+
+def interpolate_linear(t_in: ArrayLike, v_in: ArrayLike, t_out: ArrayLike, exact_time: bool = True
+                       ) -> NDArray[np.float64]:
+    """Piecewise-linear interpolation of ``v_in`` (N, 3) at ``t_out``, extrapolated by the end segments.
+
+    ``exact_time``: the weights from int64 differences of the TT2000 ns (exact); False: from the times as
+    float64, as IMAP's ``make_interp_spline(k=1)`` on int64 epochs (spacing 128 ns near 8e17 ns).
+    """
+    ti = np.asarray(t_in, np.int64).reshape(-1)
+    to = np.asarray(t_out, np.int64).reshape(-1)
+    v = _vectors(v_in, 3, "vectors")
+    if ti.size < 2 or v.shape[0] != ti.size or np.any(np.diff(ti) <= 0):
+        raise InputError(_SRC, "MAGi epoch", "at least 2 strictly increasing times, one per vector",
+                         f"{ti.size} times for {v.shape[0]} vectors")
+    j = np.clip(np.searchsorted(ti, to, side="right") - 1, 0, ti.size - 2)
+    if exact_time:
+        w = (to - ti[j]).astype(np.float64) / (ti[j + 1] - ti[j]).astype(np.float64)
+    else:
+        tf, tof = ti.astype(np.float64), to.astype(np.float64)
+        w = (tof - tf[j]) / (tf[j + 1] - tf[j])
+    return v[j] * (1.0 - w)[:, None] + v[j + 1] * w[:, None]
+
+
+def apply_gradiometry(mago_epoch: ArrayLike, mago: ArrayLike, magi_epoch: ArrayLike, magi: ArrayLike,
+                      kappa: ArrayLike, imap_compat: bool = False) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Gradiometry: ``B_o − κ (B_i(t_o) − B_o)`` on MAGo's epochs (DSRF), MAGi interpolated linearly.
+
+    Parameters
+    ----------
+    mago_epoch, magi_epoch : array_like, int64 TT2000 ns
+    mago, magi : array_like, shape (N, 3) / (M, 3), nT, the same frame (IMAP: DSRF)
+    kappa : array_like, scalar or (3, 3)
+        The spacecraft-field factor: fluxcal applies ``K d`` (matrix times the difference vector).
+    imap_compat : bool
+        Reproduce imap-processing 1.0.40: ``Kᵀ d`` (its ``np.dot(d, K)`` row-vector product) and the
+        interpolation weights from float64 times (:func:`interpolate_linear`).
+
+    Returns
+    -------
+    corrected : ndarray (N, 3), nT
+    difference : ndarray (N, 3), nT
+        ``B_i(t_o) − B_o`` (IMAP's ``gradiometer_offsets``).
+    """
+    bo = _vectors(mago, 3, "MAGo vectors")
+    to = np.asarray(mago_epoch, np.int64).reshape(-1)
+    if to.size != bo.shape[0]:
+        raise InputError(_SRC, "MAGo epoch", f"{bo.shape[0]} times, one per vector", str(to.size))
+    k = np.asarray(kappa, np.float64)
+    if k.ndim == 0:
+        k = k * np.eye(3)
+    if k.shape != (3, 3):
+        raise InputError(_SRC, "kappa", "a scalar or a 3x3 matrix", str(k.shape))
+    d = interpolate_linear(magi_epoch, magi, to, exact_time=not imap_compat) - bo
+    corr = d @ k if imap_compat else d @ k.T
+    return bo - corr, d
+
+
+def apply_l2_offsets(epoch: ArrayLike, vectors: ArrayLike, offsets: ArrayLike, timedeltas_s: ArrayLike,
+                     imap_compat: bool = False) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """IMAP's L2 offsets: ``B + offsets[n]``, ``t + timedeltas[n]`` per vector.
+
+    Parameters
+    ----------
+    epoch : array_like, shape (N,), int64 TT2000 ns
+    vectors : array_like, shape (N, 3), nT (the frame of the input: ORF/SRF before IMAP's rotations)
+    offsets : array_like, shape (N, 3), nT
+    timedeltas_s : array_like, shape (N,), s (positive: later)
+    imap_compat : bool
+        The time as IMAP computes it, in float64 (``epoch + timedelta · 1e9``, 128 ns steps), rounded to
+        int64; default: ``epoch + round(timedelta · 1e9)`` exactly in int64.
+
+    Returns
+    -------
+    epoch : ndarray (N,), int64 TT2000 ns
+    vectors : ndarray (N, 3), nT
+    """
+    t = np.asarray(epoch, np.int64).reshape(-1)
+    v = _vectors(vectors, 3, "vectors")
+    o = _vectors(offsets, 3, "offsets")
+    td = np.asarray(timedeltas_s, np.float64).reshape(-1)
+    if not (t.size == v.shape[0] == o.shape[0] == td.size):
+        raise InputError(_SRC, "offsets", "the same number of epochs, vectors, offsets and timedeltas",
+                         f"{t.size}, {v.shape[0]}, {o.shape[0]}, {td.size}")
+    if not np.isfinite(td).all():
+        k = int(np.flatnonzero(~np.isfinite(td))[0])
+        raise InputError(_SRC, f"timedeltas row {k}", "a finite time delta in s", repr(float(td[k])))
+    if imap_compat:
+        t2 = np.round(t + td * 1e9).astype(np.int64)
+    else:
+        t2 = t + np.round(td * 1e9).astype(np.int64)
+    return t2, v + o

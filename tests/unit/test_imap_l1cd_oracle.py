@@ -1,0 +1,149 @@
+"""IMAP MAG past L1B against imap-processing 1.0.40 (issue 22 item 4).
+
+* ``mag_l1c`` (IMAP's own L1C) on fluxcal's L1B CDF of the oracle's L1A (MAGo and MAGi, the shipped
+  calibration and a modified one) and on imap-processing's own L1B of the same L1A: the L1C
+  ``epoch``, ``compression_flags`` and ``generated_flag`` equal, ``vectors`` to 1e-9 nT.
+* IMAP's L1D and L2 application functions (``tests/oracle/imap_l1cd_oracle.py``: L2 matrices and
+  offsets per sensor and range, spin-average offsets, gradiometry with a full 3x3 factor, L2
+  per-vector offsets and time deltas) against :mod:`fluxcal.calibration.imap_l2` on the same inputs, to
+  1e-9 nT; IMAP's transposed gradiometer factor and float64 L2 times only with ``imap_compat=True``.
+
+Frames: no rotation is involved (IMAP's functions take vectors in the frame they are given).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fluxcal.calibration.imap_l2 import (
+    IMAP_FILLVAL,
+    apply_gradiometry,
+    apply_l1d_calibration,
+    apply_l2_offsets,
+    apply_spin_offsets,
+)
+from tests.catalogue.harness import run_cli
+from tests.unit.test_imap_oracle import ORACLE, WHY
+
+ROOT = Path(__file__).resolve().parents[2]
+L1B_ORACLE = ROOT / "tests" / "oracle" / "imap_mag_oracle.py"
+L1CD_ORACLE = ROOT / "tests" / "oracle" / "imap_l1cd_oracle.py"
+TOL_NT = 1e-9
+DAY = "2024-06-15"
+L1C_CASES = ("mago-shipped", "magi-shipped", "mago-modified", "magi-modified")
+
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(ORACLE is None, reason=WHY or "no oracle")]
+
+
+@pytest.fixture(scope="module")
+def oracle(tmp_path_factory) -> tuple[Path, Path, dict]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
+    l1b = tmp_path_factory.mktemp("imap-l1b-oracle")
+    res = subprocess.run([ORACLE, "-W", "ignore", str(L1B_ORACLE), str(l1b)], capture_output=True, text=True,
+                         timeout=600, env=env)
+    assert res.returncode == 0, res.stderr[-4000:]
+    work = tmp_path_factory.mktemp("imap-l1cd")
+    job: dict = {"day": DAY, "l1c": [], "functions": {"mago": str(l1b / "mago-shipped" / "l1b.cdf"),
+                                                      "magi": str(l1b / "magi-shipped" / "l1b.cdf"), "seed": 22}}
+    for case in L1C_CASES:
+        d = l1b / case
+        cal = next(p for p in d.glob("imap_mag_l1b-calibration_*.cdf"))
+        out = work / f"fluxcal-{case}.cdf"
+        run = run_cli(["apply", d / "l1a.cdf", "--calibration", cal, "--out", out])
+        assert run.code == 0, run.stderr
+        job["l1c"] += [{"name": f"imap-{case}", "inputs": [str(d / "l1b.cdf")]},
+                       {"name": f"fluxcal-{case}", "inputs": [str(out)]}]
+    (work / "job.json").write_text(json.dumps(job))
+    res = subprocess.run([ORACLE, "-W", "ignore", str(L1CD_ORACLE), str(work / "out"), str(work / "job.json")],
+                         capture_output=True, text=True, timeout=600, env=env)
+    assert res.returncode == 0, res.stderr[-4000:]
+    return l1b, work, json.loads((work / "out" / "manifest.json").read_text())
+
+
+@pytest.mark.parametrize("case", L1C_CASES)
+def test_imap_mag_l1c_takes_fluxcal_l1b(oracle, case):
+    _, work, manifest = oracle
+    assert manifest["imap_processing"] == "1.0.40"
+    a = dict(np.load(work / "out" / f"l1c-fluxcal-{case}.npz"))
+    b = dict(np.load(work / "out" / f"l1c-imap-{case}.npz"))
+    assert a["epoch"].size == b["epoch"].size > 1000
+    np.testing.assert_array_equal(a["epoch"], b["epoch"])
+    np.testing.assert_array_equal(a["compression_flags"], b["compression_flags"])
+    np.testing.assert_array_equal(a["generated_flag"], b["generated_flag"])
+    np.testing.assert_array_equal(a["vectors"][:, 3], b["vectors"][:, 3])
+    assert np.abs(a["vectors"][:, :3] - b["vectors"][:, :3]).max() <= TOL_NT
+
+
+def test_fluxcal_l1b_has_imap_layout_beside_its_own(oracle):
+    import cdflib
+
+    l1b, work, _ = oracle
+    f = cdflib.CDF(str(work / "fluxcal-mago-shipped.cdf"))
+    i = cdflib.CDF(str(l1b / "mago-shipped" / "l1b.cdf"))
+    g, gi = f.globalattsget(), i.globalattsget()
+    assert g["Logical_source"] == ["imap_mag_l1b_norm-mago"] == gi["Logical_source"]
+    for k in ("is_mago", "is_active", "all_vectors_primary", "vectors_per_second", "missing_sequences"):
+        assert [str(x) for x in g[k]] == [str(x) for x in gi[k]], k
+    v = f.varget("vectors")
+    np.testing.assert_array_equal(v[:, :3], f.varget("B_sensor"))
+    np.testing.assert_array_equal(v[:, 3], f.varget("range"))
+    np.testing.assert_array_equal(f.varget("epoch"), f.varget("Epoch"))
+    np.testing.assert_array_equal(f.varget("epoch"), i.varget("epoch"))
+    np.testing.assert_array_equal(f.varget("compression_flags"), i.varget("compression_flags"))
+    assert np.abs(v - i.varget("vectors")).max() <= TOL_NT
+
+
+@pytest.fixture(scope="module")
+def fn(oracle):
+    return dict(np.load(oracle[1] / "out" / "functions.npz"))
+
+
+def test_l1d_matrices_and_offsets(fn):
+    lo = apply_l1d_calibration(fn["mago_vectors"], fn["m_o"], fn["offsets"], "MAGo")
+    li = apply_l1d_calibration(fn["magi_vectors"], fn["m_i"], fn["offsets"], "MAGi")
+    assert np.abs(lo - fn["l1d_o"]).max() <= TOL_NT and np.abs(li - fn["l1d_i"]).max() <= TOL_NT
+    assert set(np.unique(fn["mago_vectors"][:, 3])) == {0.0, 1.0, 2.0, 3.0}
+
+
+def test_l1d_spin_offsets(fn):
+    for s in ("o", "i"):
+        got = apply_spin_offsets(fn[f"mag{s}_epoch"], fn[f"l1d_{s}"], fn["sp_epoch"], fn["sp_x"], fn["sp_y"],
+                                 float(fn["factor"]))
+        ref = fn[f"spin_{s}"]
+        np.testing.assert_array_equal(got == IMAP_FILLVAL, ref == IMAP_FILLVAL)
+        assert np.abs(got - ref).max() <= TOL_NT
+        assert np.any(got[:, :2] != fn[f"l1d_{s}"][:, :2])
+
+
+def test_l1d_gradiometry_transposed_only_in_compat(fn):
+    k = fn["kappa"]
+    assert np.abs(k - k.T).max() > 1e-3  # a factor for which the transposition matters
+    g, d = apply_gradiometry(fn["mago_epoch"], fn["l1d_o"], fn["magi_epoch"], fn["l1d_i"], k, imap_compat=True)
+    assert np.abs(d - fn["grad_diff"]).max() <= TOL_NT
+    assert np.abs(g - fn["grad_out"]).max() <= TOL_NT
+    # fluxcal's convention B_o - K d: IMAP's own code given K^T; the default differs from IMAP's by (K - K^T) d
+    g_t, _ = apply_gradiometry(fn["mago_epoch"], fn["l1d_o"], fn["magi_epoch"], fn["l1d_i"], k.T, imap_compat=True)
+    np.testing.assert_allclose(g_t, fn["l1d_o"] - fn["grad_diff"] @ k.T, rtol=0, atol=TOL_NT)
+    g0, d0 = apply_gradiometry(fn["mago_epoch"], fn["l1d_o"], fn["magi_epoch"], fn["l1d_i"], k)
+    np.testing.assert_allclose(g0, fn["l1d_o"] - d0 @ k.T, rtol=0, atol=TOL_NT)
+    assert np.abs(g0 - fn["grad_out"]).max() > 1.0
+
+
+def test_l2_offsets_and_time_deltas(fn):
+    t_ref, v_ref = fn["l2_t"], fn["l2_vec"]
+    assert t_ref.dtype == np.float64  # IMAP's L2 time is a float64 sum
+    t, v = apply_l2_offsets(fn["mago_epoch"], fn["l1d_o"], fn["l2_off"], fn["l2_td"], imap_compat=True)
+    assert np.abs(v - v_ref).max() <= TOL_NT
+    np.testing.assert_array_equal(t, np.round(t_ref).astype(np.int64))
+    t_exact, v2 = apply_l2_offsets(fn["mago_epoch"], fn["l1d_o"], fn["l2_off"], fn["l2_td"])
+    np.testing.assert_array_equal(v2, v)
+    np.testing.assert_array_equal(t_exact, fn["mago_epoch"] + np.round(fn["l2_td"] * 1e9).astype(np.int64))
+    # float64 at ~7.7e17 ns has 128 ns steps (the epoch cast, then the sum): IMAP is off the exact sum by <= 128 ns
+    off = np.abs(t - t_exact)
+    assert 0 < off.max() <= 128
