@@ -151,6 +151,8 @@ def _offset_inflight(args: argparse.Namespace) -> int:
     tab["offset_nT"] = dict(zip(_XYZ, o.tolist(), strict=True))
     tab["offset_sigma_nT"] = dict(zip(_XYZ, np.sqrt(np.diag(cov)).tolist(), strict=True))
     tab["offset_covariance_nT2"] = cov.tolist()
+    # drift/step tests, the time-resolved product and the aligned-compression corrections (extra keys)
+    doc.update(res.evidence(data.time[0], c_eps, previous))
     OffsetsDocument.from_dict(doc, str(args.out)).to_json(args.out)
     return 0
 

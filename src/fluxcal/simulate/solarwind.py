@@ -9,9 +9,19 @@ The true field is ``B_true(t) = F(t) b̂(t)``:
 * ``F(t) = F₀ (1 + c ξ(t))`` — ``c = compressibility`` is the relative rms of the magnitude,
   ``ξ`` another unit-variance process of the same spectrum (``c = 0``: purely Alfvénic);
 
-and the reading is ``B_meas = B_true + O + n`` with white Gaussian noise ``n`` (rms
+and the reading is ``B_meas = B_true + O(t) + n`` with white Gaussian noise ``n`` (rms
 ``noise_nT`` per component).  The offset is added, so ``B_true = B_meas − O``: the convention of
 :mod:`fluxcal.natural.davis_smith`.
+
+Two departures from that model, both off by default:
+
+* ``compression="aligned"``: the compressive part is a vector along the mean field,
+  ``B_true = F₀ b̂ + F₀ c ξ b₀`` (slow-mode-like), instead of a change of the magnitude along the
+  instantaneous direction; the direction of ``B_true`` then tilts with ``ξ`` towards ``b₀``, which is
+  what biases the variance-of-magnitude methods along ``b₀``;
+* a time-dependent offset ``O(t) = O + drift·(t − t_mid) + step·[t ≥ t_step]``: a linear drift in nT/s
+  (zero at the middle of the record, so ``O`` stays the record's mean offset for a drift alone) and a
+  step of ``step_nT`` at ``step_at_s``; ``SolarWind.offset_series`` holds ``O(t)``.
 """
 
 from __future__ import annotations
@@ -37,9 +47,11 @@ class SolarWind:
     b_meas : ndarray, shape (N, 3), nT
     b_true : ndarray, shape (N, 3), nT
     offset_nT : ndarray, shape (3,)
-        The true offset (``B_meas = B_true + O``).
+        The true offset (``B_meas = B_true + O``); with a drift or a step, ``O`` of the formula above.
     params : dict
         The simulation settings.
+    offset_series : ndarray, shape (N, 3), nT, optional
+        ``O(t)`` per sample (None: constant ``offset_nT``).
     """
 
     seconds: np.ndarray
@@ -48,6 +60,7 @@ class SolarWind:
     b_true: np.ndarray
     offset_nT: np.ndarray
     params: dict
+    offset_series: np.ndarray | None = None
 
     def to_csv(self, path: str | os.PathLike[str]) -> None:
         """Write ``time, bx, by, bz`` (the contract's §6 input), atomically."""
@@ -102,7 +115,10 @@ def simulate_solar_wind(duration_s: float = 6 * 3600.0, rate_Hz: float = 1.0, fi
                         offset_nT: tuple[float, float, float] | np.ndarray = (0.8, -0.5, 1.2),
                         rotation: float = 0.6, compressibility: float = 0.02, noise_nT: float = 0.05,
                         correlation_time_s: float = 300.0, mean_direction: np.ndarray | None = None,
-                        start: str = "2008-01-01T00:00:00", seed: int = 0) -> SolarWind:
+                        start: str = "2008-01-01T00:00:00", seed: int = 0, compression: str = "magnitude",
+                        drift_nT_per_s: tuple[float, float, float] | np.ndarray | None = None,
+                        step_nT: tuple[float, float, float] | np.ndarray | None = None,
+                        step_at_s: float | None = None) -> SolarWind:
     """Simulate solar-wind field data with a known zero offset.
 
     Parameters
@@ -129,11 +145,22 @@ def simulate_solar_wind(duration_s: float = 6 * 3600.0, rate_Hz: float = 1.0, fi
         ISO 8601 time of the first sample.
     seed : int
         Random seed.
+    compression : {"magnitude", "aligned"}
+        ``magnitude``: ``F = F₀(1 + c ξ)`` along the instantaneous direction; ``aligned``: the
+        compressive part ``F₀ c ξ b₀`` along the mean field.
+    drift_nT_per_s : array_like, shape (3,), optional
+        Linear offset drift, nT/s, zero at the middle of the record.
+    step_nT : array_like, shape (3,), optional
+        Offset step, nT, from ``step_at_s`` (default the middle of the record) on.
+    step_at_s : float, optional
+        Time of the step, s since the first sample.
 
     Returns
     -------
     SolarWind
     """
+    if compression not in ("magnitude", "aligned"):
+        raise ValueError(f"compression must be 'magnitude' or 'aligned', not {compression!r}")
     rng = np.random.default_rng(seed)
     dt = 1.0 / rate_Hz
     n = round(duration_s * rate_Hz)
@@ -145,13 +172,29 @@ def simulate_solar_wind(duration_s: float = 6 * 3600.0, rate_Hz: float = 1.0, fi
     w = correlated_noise(rng, n, dt, correlation_time_s, k=4)
     d = b0 + rotation * w[:, :3]
     bhat = d / np.linalg.norm(d, axis=1, keepdims=True)
-    mag = field_nT * (1.0 + compressibility * w[:, 3])
-    b_true = bhat * mag[:, None]
+    if compression == "aligned":
+        b_true = field_nT * (bhat + compressibility * w[:, 3:4] * b0)
+    else:
+        b_true = bhat * (field_nT * (1.0 + compressibility * w[:, 3]))[:, None]
     off = np.asarray(offset_nT, dtype=float)
-    b_meas = b_true + off + noise_nT * rng.standard_normal((n, 3))
     sec = np.arange(n) * dt
+    series = None
+    if drift_nT_per_s is not None or step_nT is not None:
+        series = np.broadcast_to(off, (n, 3)).copy()
+        if drift_nT_per_s is not None:
+            series += np.outer(sec - 0.5 * (n - 1) * dt, np.asarray(drift_nT_per_s, dtype=float))
+        if step_nT is not None:
+            t_step = 0.5 * n * dt if step_at_s is None else float(step_at_s)
+            series[sec >= t_step] += np.asarray(step_nT, dtype=float)
+    b_meas = b_true + (off if series is None else series) + noise_nT * rng.standard_normal((n, 3))
     time = np.datetime64(start, "ns") + (sec * 1e9).astype("timedelta64[ns]")
     params = dict(duration_s=duration_s, rate_Hz=rate_Hz, field_nT=field_nT, offset_nT=off.tolist(),
                   rotation=rotation, compressibility=compressibility, noise_nT=noise_nT,
-                  correlation_time_s=correlation_time_s, mean_direction=b0.tolist(), seed=seed)
-    return SolarWind(sec, time, b_meas, b_true, off, params)
+                  correlation_time_s=correlation_time_s, mean_direction=b0.tolist(), seed=seed,
+                  compression=compression)
+    if drift_nT_per_s is not None:
+        params["drift_nT_per_s"] = np.asarray(drift_nT_per_s, dtype=float).tolist()
+    if step_nT is not None:
+        params["step_nT"] = np.asarray(step_nT, dtype=float).tolist()
+        params["step_at_s"] = 0.5 * n * dt if step_at_s is None else float(step_at_s)
+    return SolarWind(sec, time, b_meas, b_true, off, params, series)
