@@ -16,6 +16,9 @@ Run in a child process of the test environment (``tests/unit/test_imap_l1cd_orac
   ``MagL1d.calculate_gradiometry_offsets`` + ``apply_gradiometry_offsets`` (a full 3x3 factor),
   ``MagL2.apply_offsets`` and ``MagL2.shift_timestamps``; inputs and outputs in ``functions.npz``.
   No frame rotation is involved (the functions take vectors in the frame they are given).
+* ``l2_roundtrip`` (``{"offsets_cdf": ..., "input_npz": ...}``): IMAP's ``MagL2`` (its ``__post_init__`` adds the
+  offsets and time deltas) on the vectors and epochs of ``input_npz`` with an offsets CDF written by fluxcal,
+  read by imap_processing's ``load_cdf``; result in ``l2-roundtrip.npz``.
 """
 
 from __future__ import annotations
@@ -99,6 +102,25 @@ def run_functions(out: Path, mago_path: str, magi_path: str, seed: int) -> dict:
     return {"mago": int(to.size), "magi": int(ti.size), "l2_t_dtype": str(np.asarray(l2_t).dtype)}
 
 
+def run_l2_roundtrip(out: Path, offsets_cdf: str, input_npz: str) -> dict:
+    """IMAP's L2 (``MagL2``: offsets and time deltas of an offsets CDF) on the given vectors, no frame rotation."""
+    from imap_processing.cdf.utils import load_cdf
+    from imap_processing.mag.constants import DataMode
+    from imap_processing.mag.l2.mag_l2_data import MagL2
+
+    off = load_cdf(Path(offsets_cdf))
+    data = np.load(input_npz)
+    if not np.array_equal(np.asarray(off["epoch"].values, np.int64), data["epoch"]):
+        raise ValueError("offsets file and data have different epochs")  # as mag_l2 requires
+    l2 = MagL2(vectors=data["vectors"].copy(), epoch=data["epoch"].copy(), range=np.zeros(data["epoch"].size),
+               global_attributes={}, quality_flags=off["quality_flag"].data,
+               quality_bitmask=off["quality_bitmask"].data,
+               data_mode=DataMode.NORM, offsets=off["offsets"].data, timedelta=off["timedeltas"].data)
+    np.savez(out / "l2-roundtrip.npz", vectors=np.asarray(l2.vectors, np.float64), epoch=np.asarray(l2.epoch),
+             quality_flags=np.asarray(l2.quality_flags), magnitude=np.asarray(l2.magnitude))
+    return {"records": int(data["epoch"].size)}
+
+
 def main(out_dir: str, job_path: str) -> int:
     import imap_processing
 
@@ -113,6 +135,9 @@ def main(out_dir: str, job_path: str) -> int:
     f = job.get("functions")
     if f:
         manifest["functions"] = run_functions(out, f["mago"], f["magi"], int(f["seed"]))
+    r = job.get("l2_roundtrip")
+    if r:
+        manifest["l2_roundtrip"] = run_l2_roundtrip(out, r["offsets_cdf"], r["input_npz"])
     (out / "manifest.json").write_text(json.dumps(manifest))
     print(json.dumps(manifest))
     return 0

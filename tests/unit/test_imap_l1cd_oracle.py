@@ -41,6 +41,29 @@ L1C_CASES = ("mago-shipped", "magi-shipped", "mago-modified", "magi-modified")
 pytestmark = [pytest.mark.slow, pytest.mark.skipif(ORACLE is None, reason=WHY or "no oracle")]
 
 
+def _spin_roundtrip_input(work: Path) -> dict:
+    """fluxcal determines (simulate spinner, spin fit per hour) and writes IMAP's L2 offsets CDF for the data."""
+    import pandas as pd
+
+    from fluxcal.calibration.imap_l2 import spin_l2_offsets, write_l2_offsets_cdf
+    from fluxcal.io.tt2000 import datetime64_to_tt2000
+
+    sim = work / "spinner"
+    assert run_cli(["simulate", "spinner", "--out", sim, "--seed", "3", "--hours", "2", "--no-progress"]).code == 0
+    run = run_cli(["spin", "fit", sim / "outboard.csv", "--out", sim / "SPIN.json", "--interval-hours", "1",
+                   "--no-progress"])
+    assert run.code == 0, run.stderr
+    df = pd.read_csv(sim / "outboard.csv")
+    t = pd.to_datetime(df["time"], format="ISO8601", utc=True).dt.tz_localize(None).astype("datetime64[ns]")
+    tt = datetime64_to_tt2000(t.to_numpy())
+    m = df[["bx", "by", "bz"]].to_numpy()
+    r = spin_l2_offsets(sim / "SPIN.json", tt, m)
+    write_l2_offsets_cdf(sim / "offsets.cdf", tt, r["offsets"], r["timedeltas"], r["quality_flag"],
+                         r["quality_bitmask"])
+    np.savez(sim / "input.npz", epoch=tt, vectors=m)
+    return {"offsets_cdf": str(sim / "offsets.cdf"), "input_npz": str(sim / "input.npz")}
+
+
 @pytest.fixture(scope="module")
 def oracle(tmp_path_factory) -> tuple[Path, Path, dict]:
     env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
@@ -59,6 +82,7 @@ def oracle(tmp_path_factory) -> tuple[Path, Path, dict]:
         assert run.code == 0, run.stderr
         job["l1c"] += [{"name": f"imap-{case}", "inputs": [str(d / "l1b.cdf")]},
                        {"name": f"fluxcal-{case}", "inputs": [str(out)]}]
+    job["l2_roundtrip"] = _spin_roundtrip_input(work)
     (work / "job.json").write_text(json.dumps(job))
     res = subprocess.run([ORACLE, "-W", "ignore", str(L1CD_ORACLE), str(work / "out"), str(work / "job.json")],
                          capture_output=True, text=True, timeout=600, env=env)
@@ -147,3 +171,26 @@ def test_l2_offsets_and_time_deltas(fn):
     # float64 at ~7.7e17 ns has 128 ns steps (the epoch cast, then the sum): IMAP is off the exact sum by <= 128 ns
     off = np.abs(t - t_exact)
     assert 0 < off.max() <= 128
+
+
+def test_spin_calibration_roundtrip_through_imap_l2(oracle):
+    """fluxcal determines (spin fit), writes IMAP's L2 offsets CDF; IMAP's MagL2 applies it = fluxcal's own L2."""
+    from fluxcal.calibration.spin import calibrations_from_spin
+    from fluxcal.io.tt2000 import tt2000_to_datetime64
+
+    work = oracle[1]
+    sim = work / "spinner"
+    spin = json.loads((sim / "SPIN.json").read_text())
+    assert len(spin["intervals"]) == 2 and any("k_yy" in iv["determined"] for iv in spin["intervals"])
+    data = np.load(sim / "input.npz")
+    imap = np.load(work / "out" / "l2-roundtrip.npz")
+    t = tt2000_to_datetime64(data["epoch"]).astype(np.int64)
+    own = np.full(data["vectors"].shape, np.nan)
+    for cal in calibrations_from_spin(spin):
+        k = cal.covers(t) & np.isnan(own[:, 0])
+        own[k] = cal.apply(data["vectors"][k], np.zeros(int(k.sum())), t[k], with_sigma=False)["b_sensor"]
+    assert np.isfinite(own).all() and np.all(imap["quality_flags"] == 0)
+    assert np.abs(own - data["vectors"]).max() > 1.0  # fluxcal's numbers do something
+    assert np.abs(imap["vectors"] - own).max() <= TOL_NT
+    # zero time deltas; IMAP's float64 epoch is the input's to its 128 ns steps
+    assert np.abs(np.round(imap["epoch"]).astype(np.int64) - data["epoch"]).max() <= 128

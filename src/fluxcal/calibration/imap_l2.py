@@ -30,6 +30,11 @@ IMAP computes ``t'`` in float64 (``epoch + timedelta * 1e9``), whose spacing at 
 
 from __future__ import annotations
 
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -42,6 +47,8 @@ __all__ = [
     "apply_l2_offsets",
     "apply_spin_offsets",
     "interpolate_linear",
+    "spin_l2_offsets",
+    "write_l2_offsets_cdf",
 ]
 
 #: IMAP MAG's FILLVAL of its L1D/L2 vectors (``imap_processing.mag.constants.FILLVAL``)
@@ -232,3 +239,95 @@ def apply_l2_offsets(epoch: ArrayLike, vectors: ArrayLike, offsets: ArrayLike, t
     else:
         t2 = t + np.round(td * 1e9).astype(np.int64)
     return t2, v + o
+
+
+def spin_l2_offsets(spin: Mapping[str, Any] | str | os.PathLike[str], epoch_tt2000: ArrayLike,
+                    vectors: ArrayLike) -> dict[str, NDArray[Any]]:
+    """fluxcal's spin calibration (SPIN.json) as IMAP's L2 per-vector offsets for one data file.
+
+    fluxcal's correction of a vector ``m`` (nT, the spinning sensor frame) in interval ``j`` is
+    ``s = K_j⁻¹ (m − O_j)`` (:func:`fluxcal.calibration.spin.calibrations_from_spin`); IMAP's L2 adds a
+    per-vector offset after one matrix per day, so with its L2 matrix the identity the offsets are
+    ``s − m``: ``−O_j`` where only offsets are determined (``K = I``), ``(K_j⁻¹ − I) m − K_j⁻¹ O_j`` with
+    the matrix terms.  Time deltas are 0 (a spin calibration has no timing term).
+
+    Parameters
+    ----------
+    spin : mapping or path-like
+        The SPIN.json document (``fluxcal spin fit``).
+    epoch_tt2000 : array_like, shape (N,), int64 TT2000 ns
+    vectors : array_like, shape (N, 3), nT
+
+    Returns
+    -------
+    dict
+        ``offsets`` (N, 3) nT, ``timedeltas`` (N,) s, ``quality_flag`` (N,) int8 (1: the vector is in no
+        interval of the SPIN.json, offset 0), ``quality_bitmask`` (N,) uint8 (0), ``corrected`` (N, 3):
+        fluxcal's own L2, ``m + offsets``.
+    """
+    from fluxcal.calibration.spin import calibrations_from_spin
+    from fluxcal.io.tt2000 import tt2000_to_datetime64
+
+    tt = np.asarray(epoch_tt2000, np.int64).reshape(-1)
+    m = _vectors(vectors, 3, "vectors")
+    if m.shape[0] != tt.size:
+        raise InputError(_SRC, "vectors", f"{tt.size} vectors, one per epoch", str(m.shape[0]))
+    t = tt2000_to_datetime64(tt).astype(np.int64)
+    s = np.array(m, copy=True)
+    done = np.zeros(tt.size, bool)
+    for cal in calibrations_from_spin(spin):
+        k = cal.covers(t) & ~done
+        if k.any():
+            s[k] = cal.apply(m[k], np.zeros(int(k.sum())), t[k], with_sigma=False)["b_sensor"]
+            done |= k
+    off = s - m
+    return {"offsets": off, "timedeltas": np.zeros(tt.size), "quality_flag": (~done).astype(np.int8),
+            "quality_bitmask": np.zeros(tt.size, np.uint8), "corrected": m + off}
+
+
+def write_l2_offsets_cdf(path: str | os.PathLike[str], epoch_tt2000: ArrayLike, offsets: ArrayLike,
+                         timedeltas_s: ArrayLike, quality_flag: ArrayLike | None = None,
+                         quality_bitmask: ArrayLike | None = None, source: str = "fluxcal") -> Path:
+    """Write IMAP MAG's L2 offsets CDF (what imap-processing's ``mag_l2`` reads), atomically.
+
+    Variables: ``epoch`` (CDF_TIME_TT2000, must equal the L1B/L1C file's), ``offsets`` (N, 3) CDF_DOUBLE nT
+    (added to the vectors), ``timedeltas`` (N,) CDF_DOUBLE s (added to the epochs), ``quality_flag`` (N,)
+    CDF_INT1, ``quality_bitmask`` (N,) CDF_UINT1; global ``Logical_source`` ``imap_mag_l2-offsets``.
+    """
+    import cdflib
+
+    tt = np.asarray(epoch_tt2000, np.int64).reshape(-1)
+    n = tt.size
+    o = _vectors(offsets, 3, "offsets")
+    td = np.asarray(timedeltas_s, np.float64).reshape(-1)
+    qf = np.zeros(n, np.int8) if quality_flag is None else np.asarray(quality_flag, np.int8).reshape(-1)
+    qb = np.zeros(n, np.uint8) if quality_bitmask is None else np.asarray(quality_bitmask, np.uint8).reshape(-1)
+    if not (o.shape[0] == td.size == qf.size == qb.size == n):
+        raise InputError(_SRC, "offsets", f"{n} offsets, timedeltas and flags, one per epoch",
+                         f"{o.shape[0]}, {td.size}, {qf.size}, {qb.size}")
+    out = Path(path)
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.part.cdf")
+    tmp.unlink(missing_ok=True)
+    C = cdflib.cdfwrite.CDF
+    spec = {"Var_Type": "zVariable", "Num_Elements": 1, "Rec_Vary": True, "Compress": 0, "Sparse": "no_sparse"}
+    try:
+        f = cdflib.cdfwrite.CDF(str(tmp), cdf_spec={"Majority": "Row_major"}, delete=True)
+        try:
+            f.write_globalattrs({"Logical_source": {0: "imap_mag_l2-offsets"}, "Generated_by": {0: source},
+                                 "TEXT": {0: "per-vector offsets (nT, added) and time deltas (s, added) of IMAP "
+                                             "MAG L2, written by fluxcal"}})
+            for name, dtype, dims, data, units in (
+                    ("epoch", C.CDF_TIME_TT2000, [], tt, "ns"), ("offsets", C.CDF_DOUBLE, [3], o, "nT"),
+                    ("timedeltas", C.CDF_DOUBLE, [], td, "s"), ("quality_flag", C.CDF_INT1, [], qf, " "),
+                    ("quality_bitmask", C.CDF_UINT1, [], qb, " ")):
+                attrs = {"FIELDNAM": name, "UNITS": units, "VAR_TYPE": "support_data" if name == "epoch" else "data"}
+                if name != "epoch":
+                    attrs["DEPEND_0"] = "epoch"
+                f.write_var({**spec, "Variable": name, "Data_Type": dtype, "Dim_Sizes": dims}, attrs, data)
+        finally:
+            f.close()
+        os.replace(tmp, out)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return out
