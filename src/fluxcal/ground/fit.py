@@ -36,7 +36,7 @@ from fluxcal.errors import ConvergenceWarning, FluxcalError, IllConditionedWarni
 from fluxcal.geometry import coil_interaxis_angles, sensor_interaxis_angles
 from fluxcal.ground.campaign import Campaign, RangeData
 from fluxcal.ground.identifiability import DesignReport, require_identifiable
-from fluxcal.ground.linearity import LinearityTest, linearity_test, poly_coefficients
+from fluxcal.ground.linearity import ROUNDING_VARIANCE, LinearityTest, correlated_poly_fits, first_rows, linearity_test
 from fluxcal.ground.model import PARAM_NAMES, lack_of_fit_dof, matrices, slope_jacobian, slope_matrices
 from fluxcal.ground.solver import gauss_newton, level_means, line_fits
 from fluxcal.profile import COIL_ANGLE_KEYS, SENSOR_ANGLE_KEYS
@@ -71,9 +71,11 @@ class Linearity:
         Its one-sigma uncertainty (from the axis's level noise); a value below about twice this is
         not a detected non-linearity.
     poly_coefficients_rel : tuple of float
-        ``(q, k) / |g|`` of :func:`fluxcal.ground.linearity.poly_coefficients` (empty: too few levels).
+        ``(q, k) / |g|`` (:func:`fluxcal.ground.linearity.correlated_poly_fits`; empty: too few levels).
     poly_covariance_rel : tuple of tuple of float
-        Their covariance, with the level noise about the polynomial pooled over the runs of the axis.
+        Their covariance (generalized least squares), with the level noise about the polynomial pooled
+        over the runs of the axis and the level errors' correlation in time estimated over the range
+        (:func:`fluxcal.ground.linearity.correlated_poly_fits`).
     poly_noise_dof : float
         Degrees of freedom of that pooled noise.
     """
@@ -412,26 +414,21 @@ def _linearity(rd: RangeData, names: tuple[str, ...], ks: NDArray[np.float64], l
             nl = float(np.max(np.abs(res)) / full) if full > 0 else float("inf")
             pn, ps = _poly_nonlinearity(lm.b[lsel], lm.y[lsel, i], float(sigma[i]))
             out.append(Linearity(sname, "xyz"[j], "xyz"[i], r, nl, pn, ps))
-            runs.append((len(out) - 1, lm.b[lsel], lm.y[lsel, i], i))
-    # the calibrated test: noise of a level mean about the polynomial itself, pooled per loaded axis
-    # (the straight-line fit's noise would contain the non-linearity being tested)
-    rss, dof = np.zeros(3), np.zeros(3)
-    fits = []
-    for k, b, y, i in runs:
-        nlev = np.unique(b).size
-        deg = 3 if nlev >= 5 else 2
-        if nlev < deg + 2:
-            continue
-        x = (b / np.max(np.abs(b)))[:, None] ** np.arange(deg + 1)
-        res = y - x @ np.linalg.lstsq(x, y, rcond=None)[0]
-        rss[i] += float(res @ res)
-        dof[i] += b.size - deg - 1
-        fits.append((k, b, y, i, deg))
-    for k, b, y, i, deg in fits:
-        s_i = np.sqrt(rss[i] / dof[i])
-        nu, cv = poly_coefficients(b, y, s_i, deg)
-        out[k] = replace(out[k], poly_coefficients_rel=tuple(nu.tolist()),
-                         poly_covariance_rel=tuple(tuple(row) for row in cv.tolist()), poly_noise_dof=float(dof[i]))
+            runs.append((len(out) - 1, lm.b[lsel], lm.y[lsel, i], i, lsel))
+    # the calibrated test: noise of a level mean about the polynomial itself, pooled per loaded axis (the
+    # straight-line fit's noise would contain the non-linearity being tested), with the level errors'
+    # correlation in time estimated (an ambient disturbance that outlives a level drifts along the run);
+    # the levels' acquisition order is their first sample's row
+    first = first_rows(lm.sample_level, lm.n.size)
+    nu, cv, dof, _corr = correlated_poly_fits([b for _k, b, _y, _i, _s in runs], [y for _k, _b, y, _i, _s in runs],
+                                              [first[lsel] for _k, _b, _y, _i, lsel in runs],
+                                              [i for _k, _b, _y, i, _s in runs], correlated=True,
+                                              quantum=ROUNDING_VARIANCE)
+    for (k, _b, _y, _i, _s), nu_k, cv_k, dof_k in zip(runs, nu, cv, dof):
+        if nu_k.size:
+            out[k] = replace(out[k], poly_coefficients_rel=tuple(nu_k.tolist()),
+                             poly_covariance_rel=tuple(tuple(row) for row in cv_k.tolist()),
+                             poly_noise_dof=float(dof_k))
     return tuple(out)
 
 
