@@ -268,6 +268,38 @@ def test_block_spread_on_bou(bou: AdjustedInputs) -> None:
     assert max(bs.ratio, key=bs.ratio.get) == "M34"
 
 
+def test_sigmas_inflated_where_the_blocks_scatter_more(bou: AdjustedInputs) -> None:
+    """ADJUSTED.json's sigmas survive the real scatter: on BOU (pooled ratio 2.85, above the 5 % threshold
+    sqrt(chi2_3(0.95)/3) = 1.61) every sigma, the covariance and the adjusted field's sigma are multiplied by the
+    pooled ratio, and the document says so; without the check they stay white and say that."""
+    fit = fit_adjusted(bou, INF, start_s=START, end_s=END, update_interval_s=None, acausal=True)
+    white = fit_to_dict(fit, "9.9")
+    assert white["sigma_method"] == "white (not checked)" and "sigma_inflation" not in white
+    bs = block_spread(bou, INF, 4)
+    doc = fit_to_dict(fit, "9.9", None, bs)
+    assert doc["block_spread"]["threshold_ratio"] == pytest.approx(math.sqrt(7.814727903 / 3), rel=1e-6)
+    assert doc["sigma_method"] == "block-spread" and doc["sigma_inflation"] == pytest.approx(bs.pooled_ratio)
+    f = bs.pooled_ratio
+    assert_allclose(np.array(doc["covariance"]), np.array(white["covariance"]) * f ** 2, rtol=1e-12)
+    for k, v in white["sigma"].items():
+        assert doc["sigma"][k] == pytest.approx(v * f, rel=1e-12)
+    for k, v in white["adjusted_sigma_nT"].items():
+        assert doc["adjusted_sigma_nT"][k] == pytest.approx(v * f, rel=1e-12)
+
+
+def test_sigmas_not_inflated_on_white_noise() -> None:
+    """White-noise readings: the inflation fires at about its nominal 5 % (30 seeds: at most 5 by the
+    binomial 99.8 % bound), and never by much."""
+    fired = []
+    for seed in range(30):
+        inputs, _ = _sim(seed, n=48)
+        fit = fit_adjusted(inputs, INF, start_s=0.0, end_s=1.0, update_interval_s=None, acausal=True)
+        doc = fit_to_dict(fit, "9.9", None, block_spread(inputs, INF, 4))
+        fired.append(doc.get("sigma_inflation", 1.0))
+    assert sum(f > 1.0 for f in fired) <= 5
+    assert max(fired) < 2.5
+
+
 # --------------------------------------------------------------------------- schedules, segments, refusals
 
 def test_causal_schedule_starts_without_readings() -> None:

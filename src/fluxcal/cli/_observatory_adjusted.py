@@ -179,8 +179,11 @@ def summary(doc: dict[str, Any], out: str) -> str:
         lines.append(f"  undetermined: {c['combination']} (1-sigma {c['sigma_nT']:.3g} nT at the field magnitude)")
     bs = doc.get("block_spread")
     if bs:
-        lines.append(f"  block spread over {bs['blocks']} blocks: scatter / reported sigma {bs['pooled_ratio']:.2f} "
-                     "(pooled; 1 = honest)")
+        lines.append(f"  block spread over {bs['blocks']} blocks: scatter / white-noise sigma {bs['pooled_ratio']:.2f} "
+                     f"(pooled; chance exceeds {bs['threshold_ratio']:.2f} in 5 %)")
+        if doc.get("sigma_inflation"):
+            lines.append(f"  sigmas above multiplied by {doc['sigma_inflation']:.2f} (sigma_method block-spread): the "
+                         "readings scatter between blocks by more than white noise explains")
     if doc.get("status") != "ok":
         lines.append(f"  status: {doc['status']}")
     return "\n".join(lines)

@@ -831,7 +831,52 @@ def fit_to_dict(fit: AdjustedFit, version: str, instrument: str | None = None,
     }
     if len(fit.matrices) > 1:
         doc["schedule"] = [_matrix_dict(m) for m in fit.matrices]
+    doc["sigma_method"] = "white (not checked)"
     if spread is not None:
+        factor, threshold = sigma_inflation(spread)
         doc["block_spread"] = {"blocks": spread.blocks, "readings_per_block": list(spread.readings_per_block),
-                               "ratio": spread.ratio, "pooled_ratio": spread.pooled_ratio}
+                               "ratio": spread.ratio, "pooled_ratio": spread.pooled_ratio,
+                               "threshold_ratio": threshold}
+        doc["sigma_method"] = "white"
+        if factor > 1.0:
+            doc["sigma_method"] = "block-spread"
+            doc["sigma_inflation"] = factor
+            for entry in [doc, *doc.get("schedule", [])]:
+                _inflate(entry, factor)
     return doc
+
+
+def sigma_inflation(spread: BlockSpread, level: float = 0.95) -> tuple[float, float]:
+    """The factor the white-noise sigmas are multiplied by when the block spread says they are too small.
+
+    The pooled ratio squared is a mean of chi^2/dof over the free parameters, each with ``blocks - 1``
+    degrees of freedom; the parameters of one matrix are strongly correlated (|r| up to 0.99998 on BOU),
+    so the pooled statistic is taken to have only ``blocks - 1`` independent degrees of freedom (the
+    conservative choice: it raises the threshold).  Above the ``level`` quantile of chi^2/dof the sigmas
+    are scaled by the pooled ratio (the scatter the blocks show), else left as they are.
+
+    Returns
+    -------
+    factor : float
+        1.0, or the pooled ratio when it exceeds the threshold.
+    threshold : float
+        The pooled ratio a white-noise fit exceeds with probability ``1 - level``.
+    """
+    from scipy.stats import chi2
+
+    dof = spread.blocks - 1
+    threshold = math.sqrt(float(chi2.ppf(level, dof)) / dof)
+    ratio = spread.pooled_ratio
+    return (ratio if math.isfinite(ratio) and ratio > threshold else 1.0), threshold
+
+
+def _inflate(entry: dict[str, Any], factor: float) -> None:
+    """Scale one matrix entry's sigmas by ``factor`` (its covariance by ``factor**2``) in place."""
+    if entry.get("covariance") is not None:
+        entry["covariance"] = (np.asarray(entry["covariance"]) * factor ** 2).tolist()
+    if entry.get("sigma"):
+        entry["sigma"] = {k: v * factor for k, v in entry["sigma"].items()}
+    if entry.get("adjusted_sigma_nT"):
+        entry["adjusted_sigma_nT"] = {k: v * factor for k, v in entry["adjusted_sigma_nT"].items()}
+    for c in entry.get("undetermined") or []:
+        c["sigma_nT"] = c["sigma_nT"] * factor
