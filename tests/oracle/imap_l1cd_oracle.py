@@ -19,6 +19,10 @@ Run in a child process of the test environment (``tests/unit/test_imap_l1cd_orac
 * ``l2_roundtrip`` (``{"offsets_cdf": ..., "input_npz": ...}``): IMAP's ``MagL2`` (its ``__post_init__`` adds the
   offsets and time deltas) on the vectors and epochs of ``input_npz`` with an offsets CDF written by fluxcal,
   read by imap_processing's ``load_cdf``; result in ``l2-roundtrip.npz``.
+* ``l1d_roundtrip`` (a list of ``{"name", "calibration_cdf", "input_npz", "day" (optional)}``): an L1D
+  calibration CDF written by fluxcal, read by IMAP's ``MagAncillaryCombiner`` + ``MagL1dConfiguration``,
+  applied by IMAP's L1D matrices/offsets and gradiometry functions to both sensors' vectors; result in
+  ``l1d-roundtrip-NAME.npz``.
 """
 
 from __future__ import annotations
@@ -121,6 +125,41 @@ def run_l2_roundtrip(out: Path, offsets_cdf: str, input_npz: str) -> dict:
     return {"records": int(data["epoch"].size)}
 
 
+def run_l1d_roundtrip(out: Path, calibration_cdf: str, input_npz: str, day: np.datetime64, name: str) -> dict:
+    """IMAP's L1D steps with an L1D calibration CDF written by fluxcal, read by IMAP's own ``MagAncillaryCombiner``
+    and ``MagL1dConfiguration``: matrices + offsets per sensor and range, then gradiometry."""
+    import os
+    import shutil
+
+    import imap_data_access
+    import xarray as xr
+    from imap_processing.ancillary.ancillary_dataset_combiner import MagAncillaryCombiner
+    from imap_processing.mag.l1d.mag_l1d_data import MagL1d, MagL1dConfiguration
+
+    data_dir = out / f"imap-data-{name}"
+    anc = data_dir / "imap" / "ancillary" / "mag"
+    anc.mkdir(parents=True, exist_ok=True)
+    os.environ["IMAP_DATA_DIR"] = str(data_dir)
+    imap_data_access.config["DATA_DIR"] = data_dir
+    fname = Path(calibration_cdf).name
+    shutil.copyfile(calibration_cdf, anc / fname)
+    combined = MagAncillaryCombiner([Path(fname)], day + 3).combined_dataset
+    cfg = MagL1dConfiguration(combined, day)
+    d = np.load(input_npz)
+    me = SimpleNamespace(vectors=d["mago_vectors"], range=d["mago_range"], magi_vectors=d["magi_vectors"],
+                         magi_range=d["magi_range"],
+                         apply_calibration_offset_single_vector=MagL1d.apply_calibration_offset_single_vector)
+    bo, bi = MagL1d._calibrate_and_offset_vectors(me, cfg.mago_calibration, cfg.magi_calibration,
+                                                  cfg.calibration_offsets)
+    grad = MagL1d.calculate_gradiometry_offsets(bo, d["mago_epoch"], bi, d["magi_epoch"])
+    corrected = MagL1d.apply_gradiometry_offsets(grad, bo, np.asarray(cfg.gradiometer_factor))
+    np.savez(out / f"l1d-roundtrip-{name}.npz", mago=bo, magi=bi, corrected=corrected,
+             gradiometer_factor=np.asarray(cfg.gradiometer_factor), offsets=np.asarray(cfg.calibration_offsets))
+    shutil.rmtree(data_dir, ignore_errors=True)
+    assert isinstance(cfg.mago_calibration, xr.DataArray | np.ndarray)
+    return {"records": int(d["mago_epoch"].size)}
+
+
 def main(out_dir: str, job_path: str) -> int:
     import imap_processing
 
@@ -138,6 +177,9 @@ def main(out_dir: str, job_path: str) -> int:
     r = job.get("l2_roundtrip")
     if r:
         manifest["l2_roundtrip"] = run_l2_roundtrip(out, r["offsets_cdf"], r["input_npz"])
+    manifest["l1d_roundtrip"] = [run_l1d_roundtrip(out, r["calibration_cdf"], r["input_npz"],
+                                                   np.datetime64(r.get("day", job["day"])), r["name"])
+                                 for r in job.get("l1d_roundtrip", [])]
     (out / "manifest.json").write_text(json.dumps(manifest))
     print(json.dumps(manifest))
     return 0

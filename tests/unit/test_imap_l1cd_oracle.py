@@ -36,6 +36,7 @@ L1B_ORACLE = ROOT / "tests" / "oracle" / "imap_mag_oracle.py"
 L1CD_ORACLE = ROOT / "tests" / "oracle" / "imap_l1cd_oracle.py"
 TOL_NT = 1e-9
 DAY = "2024-06-15"
+SIM_DAY = "2026-01-01"  # the day of fluxcal's simulated spinner
 L1C_CASES = ("mago-shipped", "magi-shipped", "mago-modified", "magi-modified")
 
 pytestmark = [pytest.mark.slow, pytest.mark.skipif(ORACLE is None, reason=WHY or "no oracle")]
@@ -64,6 +65,41 @@ def _spin_roundtrip_input(work: Path) -> dict:
     return {"offsets_cdf": str(sim / "offsets.cdf"), "input_npz": str(sim / "input.npz")}
 
 
+#: a non-symmetric 3x3 spacecraft-field factor (for which IMAP's transposition matters)
+KAPPA_FULL = np.array([[0.5, 0.1, -0.05], [0.02, 0.45, 0.08], [-0.1, 0.03, 0.6]])
+
+
+def _l1d_roundtrip_input(work: Path) -> list[dict]:
+    """fluxcal determines both sensors' spin calibrations and kappa, and writes IMAP's L1D calibration CDF."""
+    import pandas as pd
+
+    from fluxcal.calibration.imap_l2 import spin_l1d_calibration, write_l1d_calibration_cdf
+    from fluxcal.io.tt2000 import datetime64_to_tt2000
+
+    sim = work / "spinner"
+    d = {}
+    for s, f in (("mago", "outboard"), ("magi", "inboard")):
+        assert run_cli(["spin", "fit", sim / f"{f}.csv", "--out", sim / f"SPIN-{s}.json", "--no-progress"]).code == 0
+        df = pd.read_csv(sim / f"{f}.csv")
+        t = pd.to_datetime(df["time"], format="ISO8601", utc=True).dt.tz_localize(None).astype("datetime64[ns]")
+        d[f"{s}_epoch"] = datetime64_to_tt2000(t.to_numpy())
+        d[f"{s}_vectors"] = df[["bx", "by", "bz"]].to_numpy()
+        d[f"{s}_range"] = np.zeros(len(df))
+    np.savez(sim / "l1d-input.npz", **d)
+    run = run_cli(["spin", "gradiometry", sim / "outboard.csv", sim / "inboard.csv", "--kind", "scalar",
+                   "--spin-outboard", sim / "SPIN-mago.json", "--spin-inboard", sim / "SPIN-magi.json",
+                   "--out", sim / "GRAD.json", "--no-progress"])
+    assert run.code == 0, run.stderr
+    jobs = []
+    for name, kappa in (("fit", json.loads((sim / "GRAD.json").read_text())["kappa"]), ("full", KAPPA_FULL)):
+        v = spin_l1d_calibration(sim / "SPIN-mago.json", sim / "SPIN-magi.json", kappa)
+        (sim / name).mkdir()
+        p = write_l1d_calibration_cdf(sim / name / "imap_mag_l1d-calibration_20260101_v001.cdf", v)
+        jobs.append({"name": name, "calibration_cdf": str(p), "input_npz": str(sim / "l1d-input.npz"), "day": SIM_DAY,
+                     "kappa": np.asarray(kappa, float).tolist()})
+    return jobs
+
+
 @pytest.fixture(scope="module")
 def oracle(tmp_path_factory) -> tuple[Path, Path, dict]:
     env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
@@ -83,6 +119,7 @@ def oracle(tmp_path_factory) -> tuple[Path, Path, dict]:
         job["l1c"] += [{"name": f"imap-{case}", "inputs": [str(d / "l1b.cdf")]},
                        {"name": f"fluxcal-{case}", "inputs": [str(out)]}]
     job["l2_roundtrip"] = _spin_roundtrip_input(work)
+    job["l1d_roundtrip"] = _l1d_roundtrip_input(work)
     (work / "job.json").write_text(json.dumps(job))
     res = subprocess.run([ORACLE, "-W", "ignore", str(L1CD_ORACLE), str(work / "out"), str(work / "job.json")],
                          capture_output=True, text=True, timeout=600, env=env)
@@ -194,3 +231,30 @@ def test_spin_calibration_roundtrip_through_imap_l2(oracle):
     assert np.abs(imap["vectors"] - own).max() <= TOL_NT
     # zero time deltas; IMAP's float64 epoch is the input's to its 128 ns steps
     assert np.abs(np.round(imap["epoch"]).astype(np.int64) - data["epoch"]).max() <= 128
+
+
+@pytest.mark.parametrize("name", ["fit", "full"])
+def test_spin_calibration_roundtrip_through_imap_l1d(oracle, name):
+    """fluxcal determines (spin fit of both sensors, kappa), writes IMAP's L1D calibration CDF; IMAP reads it with
+    its own MagAncillaryCombiner/MagL1dConfiguration and applies it = fluxcal's own corrections."""
+    from fluxcal.calibration.spin import calibrations_from_spin
+    from fluxcal.io.tt2000 import tt2000_to_datetime64
+
+    work = oracle[1]
+    sim = work / "spinner"
+    job = next(j for j in json.loads((work / "job.json").read_text())["l1d_roundtrip"] if j["name"] == name)
+    d = np.load(sim / "l1d-input.npz")
+    imap = np.load(work / "out" / f"l1d-roundtrip-{name}.npz")
+    own = {}
+    for s in ("mago", "magi"):
+        (cal,) = calibrations_from_spin(sim / f"SPIN-{s}.json")
+        t = tt2000_to_datetime64(d[f"{s}_epoch"]).astype(np.int64)
+        assert cal.covers(t).all()
+        own[s] = cal.apply(d[f"{s}_vectors"], np.zeros(t.size), t, with_sigma=False)["b_sensor"]
+        assert np.abs(own[s] - d[f"{s}_vectors"]).max() > 1.0
+        assert np.abs(imap[s] - own[s]).max() <= TOL_NT
+    kappa = np.asarray(job["kappa"])
+    g, _ = apply_gradiometry(d["mago_epoch"], own["mago"], d["magi_epoch"], own["magi"], kappa)
+    assert np.abs(g - own["mago"]).max() > 0.1
+    assert np.abs(imap["corrected"] - g).max() <= TOL_NT
+    np.testing.assert_array_equal(imap["gradiometer_factor"], (kappa * np.eye(3) if kappa.ndim == 0 else kappa).T)

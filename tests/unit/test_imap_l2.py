@@ -11,6 +11,8 @@ from fluxcal.calibration.imap_l2 import (
     apply_l1d_calibration,
     apply_l2_offsets,
     apply_spin_offsets,
+    spin_l1d_calibration,
+    write_l1d_calibration_cdf,
     write_l2_offsets_cdf,
 )
 from fluxcal.errors import InputError
@@ -75,3 +77,35 @@ def test_offsets_cdf(tmp_path):
     with pytest.raises(InputError, match="one per epoch"):
         write_l2_offsets_cdf(tmp_path / "bad.cdf", t, o[:4], np.zeros(5))
     assert not (tmp_path / "bad.cdf").exists()
+
+
+def _spin_doc(o, k_yy=None):
+    iv = {"start": "2026-01-01T00:00:00Z", "end": "2026-01-02T00:00:00Z", "offset_nT": dict(zip("xyz", o)),
+          "offset_sigma_nT": dict.fromkeys("xyz", 0.1),
+          "matrix": {"k_yx": None, "k_yy": k_yy, "k_zx": None, "k_zy": None},
+          "matrix_sigma": {"k_yx": None, "k_yy": 0.01, "k_zx": None, "k_zy": None},
+          "determined": [], "undetermined": []}
+    return {"instrument": "imap-mag", "intervals": [iv]}
+
+
+def test_l1d_calibration_values_and_cdf(tmp_path):
+    import cdflib
+
+    k = np.array([[0.5, 0.1, 0.0], [0.0, 0.4, 0.0], [0.0, 0.0, 0.3]])
+    v = spin_l1d_calibration(_spin_doc([1.0, 2.0, 3.0]), _spin_doc([-1.0, 0.5, 0.0], k_yy=1.25), k)
+    np.testing.assert_allclose(v["offsets"][0], np.tile([-1.0, -2.0, -3.0], (4, 1)))
+    np.testing.assert_allclose(v["URFTOORFI"][:, :, 2], np.diag([1.0, 0.8, 1.0]))
+    np.testing.assert_allclose(v["offsets"][1, 3], [1.0, -0.4, 0.0])  # -K^-1 O
+    np.testing.assert_array_equal(v["gradiometer_factor"], k.T)
+    p = write_l1d_calibration_cdf(tmp_path / "imap_mag_l1d-calibration_20260101_v001.cdf", v)
+    f = cdflib.CDF(str(p))
+    np.testing.assert_array_equal(f.varget("offsets"), v["offsets"])
+    assert int(f.varget("number_of_spins")) == 240
+    bad = dict(v)
+    bad["offsets"] = np.zeros((2, 3, 3))
+    with pytest.raises(InputError, match="shape"):
+        write_l1d_calibration_cdf(tmp_path / "bad.cdf", bad)
+    two = _spin_doc([0.0, 0.0, 0.0])
+    two["intervals"] = two["intervals"] * 2
+    with pytest.raises(InputError, match="one interval"):
+        spin_l1d_calibration(two, two)

@@ -47,7 +47,9 @@ __all__ = [
     "apply_l2_offsets",
     "apply_spin_offsets",
     "interpolate_linear",
+    "spin_l1d_calibration",
     "spin_l2_offsets",
+    "write_l1d_calibration_cdf",
     "write_l2_offsets_cdf",
 ]
 
@@ -324,6 +326,91 @@ def write_l2_offsets_cdf(path: str | os.PathLike[str], epoch_tt2000: ArrayLike, 
                 if name != "epoch":
                     attrs["DEPEND_0"] = "epoch"
                 f.write_var({**spec, "Variable": name, "Data_Type": dtype, "Dim_Sizes": dims}, attrs, data)
+        finally:
+            f.close()
+        os.replace(tmp, out)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return out
+
+
+def spin_l1d_calibration(spin_mago: Mapping[str, Any] | str | os.PathLike[str],
+                         spin_magi: Mapping[str, Any] | str | os.PathLike[str], kappa: ArrayLike = 0.0,
+                         spin_average_application_factor: float = 0.0, number_of_spins: int = 240,
+                         quality_flag_threshold: float = float("inf")) -> dict[str, NDArray[Any]]:
+    """fluxcal's spin calibrations of MAGo and MAGi (one interval each) and κ as IMAP's L1D calibration values.
+
+    Per sensor ``s = K⁻¹ (m − O) = K⁻¹ m − K⁻¹ O`` becomes IMAP's L1D ``M B + O_imap`` with
+    ``URFTOORF* = K⁻¹`` and ``offsets = −K⁻¹ O`` for every range 0-3 (a spin fit does not separate ranges:
+    fit each range's data apart to give them their own).  IMAP applies its gradiometer factor transposed
+    (``Kᵀ d``), so ``gradiometer_factor = κᵀ``: IMAP's code then subtracts fluxcal's ``κ d``.
+    ``spin_average_application_factor`` 0 (default) leaves IMAP's own spin-average offsets out (fluxcal's
+    offsets are already in ``offsets``).
+
+    Returns
+    -------
+    dict
+        ``URFTOORFO``, ``URFTOORFI`` (3, 3, 4); ``offsets`` (2, 4, 3) nT; ``gradiometer_factor`` (3, 3);
+        ``number_of_spins``, ``quality_flag_threshold``, ``spin_average_application_factor`` (0-d).
+    """
+    from fluxcal.calibration.spin import calibrations_from_spin
+
+    mats, offs = [], []
+    for name, sp in (("MAGo", spin_mago), ("MAGi", spin_magi)):
+        cals = calibrations_from_spin(sp)
+        if len(cals) != 1:
+            raise InputError(str(sp) if not isinstance(sp, Mapping) else f"SPIN.json of {name}", "intervals",
+                             "one interval (IMAP's L1D calibration is one set per day; use the L2 offsets for more)",
+                             f"{len(cals)} intervals")
+        rc = next(iter(cals[0].sensors.values())).ranges[0]
+        kinv = rc.matrix
+        mats.append(np.repeat(kinv[:, :, None], 4, axis=2))
+        offs.append(np.repeat((-(kinv @ rc.offset_before))[None], 4, axis=0))
+    k = np.asarray(kappa, np.float64)
+    k = k * np.eye(3) if k.ndim == 0 else k
+    if k.shape != (3, 3):
+        raise InputError(_SRC, "kappa", "a scalar or a 3x3 matrix", str(k.shape))
+    return {"URFTOORFO": mats[0], "URFTOORFI": mats[1], "offsets": np.array(offs), "gradiometer_factor": k.T.copy(),
+            "number_of_spins": np.array(int(number_of_spins)),
+            "quality_flag_threshold": np.array(float(quality_flag_threshold)),
+            "spin_average_application_factor": np.array(float(spin_average_application_factor))}
+
+
+def write_l1d_calibration_cdf(path: str | os.PathLike[str], values: Mapping[str, ArrayLike]) -> Path:
+    """Write IMAP MAG's L1D calibration CDF (what imap-processing's ``MagAncillaryCombiner`` and
+    ``MagL1dConfiguration`` read), atomically: the non-record variables of :func:`spin_l1d_calibration`.
+
+    Name the file as IMAP's ancillary rule wants it (``imap_mag_l1d-calibration_YYYYMMDD[_YYYYMMDD]_vNNN.cdf``:
+    valid from the first date to the second, or open-ended).
+    """
+    import cdflib
+
+    need = {"URFTOORFO": (3, 3, 4), "URFTOORFI": (3, 3, 4), "offsets": (2, 4, 3), "gradiometer_factor": (3, 3),
+            "number_of_spins": (), "quality_flag_threshold": (), "spin_average_application_factor": ()}
+    arrs = {}
+    for k, shape in need.items():
+        if k not in values:
+            raise InputError(_SRC, k, "this L1D calibration value", "it is missing")
+        a = np.asarray(values[k])
+        if a.shape != shape:
+            raise InputError(_SRC, k, f"shape {shape}", str(a.shape))
+        arrs[k] = a
+    out = Path(path)
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.part.cdf")
+    tmp.unlink(missing_ok=True)
+    C = cdflib.cdfwrite.CDF
+    try:
+        f = cdflib.cdfwrite.CDF(str(tmp), cdf_spec={"Majority": "Row_major"}, delete=True)
+        try:
+            f.write_globalattrs({"Logical_source": {0: "imap_mag_l1d-calibration"}, "Generated_by": {0: "fluxcal"}})
+            for k, a in arrs.items():
+                integer = k == "number_of_spins"
+                f.write_var({"Variable": k, "Var_Type": "zVariable", "Num_Elements": 1, "Rec_Vary": False,
+                             "Data_Type": C.CDF_INT8 if integer else C.CDF_DOUBLE, "Dim_Sizes": list(a.shape),
+                             "Compress": 0, "Sparse": "no_sparse"},
+                            {"FIELDNAM": k, "VAR_TYPE": "support_data"},
+                            a.astype(np.int64 if integer else np.float64))
         finally:
             f.close()
         os.replace(tmp, out)
