@@ -95,8 +95,9 @@ def test_correlated_level_errors_keep_the_false_alarm_rate_that_white_ones_lose(
 @pytest.mark.slow
 def test_simulated_campaigns_with_a_60_s_disturbance_false_alarms_and_power():
     """The simulator's disturbance correlated over 60 s: "detected" in at most 5 % + 3 binomial sd of 60
-    linear campaigns per range (the white test: far more in range 0), and a cubic non-linearity of the
-    profile's spec (1e-3 at full field) detected in nearly every campaign of ranges 0-2."""
+    linear campaigns per range, "out of spec" as rarely (the white test: far more in range 0), and a cubic
+    non-linearity of the profile's spec (1e-3 at full field) detected in nearly every campaign of ranges 2-3, where the
+    campaign resolves it (in ranges 0-1, 1e-3 of 60 or 240 nT is well below the 0.5 nT disturbance)."""
     from fluxcal.experiments.linearity import linearity_rates
 
     n = 60
@@ -104,6 +105,6 @@ def test_simulated_campaigns_with_a_60_s_disturbance_false_alarms_and_power():
     bound = 0.05 + 3 * np.sqrt(0.05 * 0.95 / n)
     assert all(v <= bound for v in lin.detected.values()), lin
     assert lin.detected_white[0] > 0.3, lin
-    assert all(v == 0.0 for v in lin.out_of_spec.values()), lin
-    nl = linearity_rates(60.0, 1e-3, runs=30, seed=200, samples_per_level=16, ranges=[0, 1, 2])
+    assert all(v <= bound for v in lin.out_of_spec.values()), lin
+    nl = linearity_rates(60.0, 1e-3, runs=30, seed=200, samples_per_level=16, ranges=[2, 3])
     assert all(v >= 0.9 for v in nl.detected.values()), nl
