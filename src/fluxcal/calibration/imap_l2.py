@@ -307,31 +307,23 @@ def write_l2_offsets_cdf(path: str | os.PathLike[str], epoch_tt2000: ArrayLike, 
     if not (o.shape[0] == td.size == qf.size == qb.size == n):
         raise InputError(_SRC, "offsets", f"{n} offsets, timedeltas and flags, one per epoch",
                          f"{o.shape[0]}, {td.size}, {qf.size}, {qb.size}")
-    out = Path(path)
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.part.cdf")
-    tmp.unlink(missing_ok=True)
     C = cdflib.cdfwrite.CDF
     spec = {"Var_Type": "zVariable", "Num_Elements": 1, "Rec_Vary": True, "Compress": 0, "Sparse": "no_sparse"}
-    try:
-        f = cdflib.cdfwrite.CDF(str(tmp), cdf_spec={"Majority": "Row_major"}, delete=True)
-        try:
-            f.write_globalattrs({"Logical_source": {0: "imap_mag_l2-offsets"}, "Generated_by": {0: source},
-                                 "TEXT": {0: "per-vector offsets (nT, added) and time deltas (s, added) of IMAP "
-                                             "MAG L2, written by fluxcal"}})
-            for name, dtype, dims, data, units in (
-                    ("epoch", C.CDF_TIME_TT2000, [], tt, "ns"), ("offsets", C.CDF_DOUBLE, [3], o, "nT"),
-                    ("timedeltas", C.CDF_DOUBLE, [], td, "s"), ("quality_flag", C.CDF_INT1, [], qf, " "),
-                    ("quality_bitmask", C.CDF_UINT1, [], qb, " ")):
-                attrs = {"FIELDNAM": name, "UNITS": units, "VAR_TYPE": "support_data" if name == "epoch" else "data"}
-                if name != "epoch":
-                    attrs["DEPEND_0"] = "epoch"
-                f.write_var({**spec, "Variable": name, "Data_Type": dtype, "Dim_Sizes": dims}, attrs, data)
-        finally:
-            f.close()
-        os.replace(tmp, out)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+
+    def fill(f: Any) -> None:
+        f.write_globalattrs({"Logical_source": {0: "imap_mag_l2-offsets"}, "Generated_by": {0: source},
+                             "TEXT": {0: "per-vector offsets (nT, added) and time deltas (s, added) of IMAP "
+                                         "MAG L2, written by fluxcal"}})
+        for name, dtype, dims, data, units in (
+                ("epoch", C.CDF_TIME_TT2000, [], tt, "ns"), ("offsets", C.CDF_DOUBLE, [3], o, "nT"),
+                ("timedeltas", C.CDF_DOUBLE, [], td, "s"), ("quality_flag", C.CDF_INT1, [], qf, " "),
+                ("quality_bitmask", C.CDF_UINT1, [], qb, " ")):
+            attrs = {"FIELDNAM": name, "UNITS": units, "VAR_TYPE": "support_data" if name == "epoch" else "data"}
+            if name != "epoch":
+                attrs["DEPEND_0"] = "epoch"
+            f.write_var({**spec, "Variable": name, "Data_Type": dtype, "Dim_Sizes": dims}, attrs, data)
+
+    out = _write_cdf_atomic(path, fill)
     return out
 
 
@@ -396,21 +388,32 @@ def write_l1d_calibration_cdf(path: str | os.PathLike[str], values: Mapping[str,
         if a.shape != shape:
             raise InputError(_SRC, k, f"shape {shape}", str(a.shape))
         arrs[k] = a
+    C = cdflib.cdfwrite.CDF
+
+    def fill(f: Any) -> None:
+        f.write_globalattrs({"Logical_source": {0: "imap_mag_l1d-calibration"}, "Generated_by": {0: "fluxcal"}})
+        for k, a in arrs.items():
+            integer = k == "number_of_spins"
+            f.write_var({"Variable": k, "Var_Type": "zVariable", "Num_Elements": 1, "Rec_Vary": False,
+                         "Data_Type": C.CDF_INT8 if integer else C.CDF_DOUBLE, "Dim_Sizes": list(a.shape),
+                         "Compress": 0, "Sparse": "no_sparse"},
+                        {"FIELDNAM": k, "VAR_TYPE": "support_data"}, a.astype(np.int64 if integer else np.float64))
+
+    out = _write_cdf_atomic(path, fill)
+    return out
+
+
+def _write_cdf_atomic(path: str | os.PathLike[str], fill: Any) -> Path:
+    """Create a CDF beside ``path``, let ``fill(cdf)`` write it, and rename it into place (nothing left on error)."""
+    import cdflib
+
     out = Path(path)
     tmp = out.with_name(f".{out.name}.{os.getpid()}.part.cdf")
     tmp.unlink(missing_ok=True)
-    C = cdflib.cdfwrite.CDF
     try:
         f = cdflib.cdfwrite.CDF(str(tmp), cdf_spec={"Majority": "Row_major"}, delete=True)
         try:
-            f.write_globalattrs({"Logical_source": {0: "imap_mag_l1d-calibration"}, "Generated_by": {0: "fluxcal"}})
-            for k, a in arrs.items():
-                integer = k == "number_of_spins"
-                f.write_var({"Variable": k, "Var_Type": "zVariable", "Num_Elements": 1, "Rec_Vary": False,
-                             "Data_Type": C.CDF_INT8 if integer else C.CDF_DOUBLE, "Dim_Sizes": list(a.shape),
-                             "Compress": 0, "Sparse": "no_sparse"},
-                            {"FIELDNAM": k, "VAR_TYPE": "support_data"},
-                            a.astype(np.int64 if integer else np.float64))
+            fill(f)
         finally:
             f.close()
         os.replace(tmp, out)
