@@ -257,6 +257,32 @@ def orbit_field(t_s: np.ndarray, seed: int) -> np.ndarray:
     return b
 
 
+def _write_telemetry_truth(path: Path, t_ns: np.ndarray, b_sc: np.ndarray, b_seen: np.ndarray, align: Any,
+                           noise_nT: float) -> None:
+    """The telemetry day's truth beside its inputs (``truth.npz``, written atomically).
+
+    Arrays: ``time_ns`` (int64, ns since 1970 UTC, the L0's sample times); ``b_sc_nT`` and
+    ``b_sensor_nT`` (N, 3), the true field in the spacecraft frame and in the orthogonal
+    sensor-mirror frame (the spacecraft field rotated by the true, drifting mast alignment; the
+    L1's ``b_sensor`` frame), without sensor noise; ``b_sc_seen_nT`` and ``b_sensor_seen_nT``, the
+    same plus the simulated white sensor noise (the field the sensor measured: an exact
+    calibration returns it up to the 16-bit quantization); ``noise_nT``, that noise's one sigma.
+    Fields are float32 (resolution about 1e-6 nT at 10 nT).  ``L1 − seen`` is the calibration-only
+    error, ``L1 − truth`` the total one.
+    """
+    from fluxcal.io.atomic import atomic_write
+    from fluxcal.simulate._truth import rotation_truth
+
+    ang, _ = align.angles_at(t_ns)
+    rot = rotation_truth(ang)                                       # (N, 3, 3): spacecraft -> sensor mirror
+    with atomic_write(path, "wb") as fh:
+        np.savez_compressed(fh, time_ns=np.asarray(t_ns, np.int64), b_sc_nT=b_sc.astype(np.float32),
+                            b_sensor_nT=np.einsum("nij,nj->ni", rot, b_sc).astype(np.float32),
+                            b_sc_seen_nT=b_seen.astype(np.float32),
+                            b_sensor_seen_nT=np.einsum("nij,nj->ni", rot, b_seen).astype(np.float32),
+                            noise_nT=np.float64(noise_nT))
+
+
 def step_telemetry(ctx: _Ctx) -> None:
     """A day of orbit telemetry: raw digits from the true instrument, calibrated as ``fluxcal apply`` does."""
     from fluxcal.calibration.selene import load_calibration
@@ -299,6 +325,7 @@ def step_telemetry(ctx: _Ctx) -> None:
     # white sensor noise (isotropic, so it may be added in the spacecraft frame)
     b_seen = b_sc + g.normal(0.0, noise_nT, b_sc.shape)
     digits, sat = digits_from_field(b_seen, range_index, temp, truth_cal, t_ns, prof.digit_min, prof.digit_max)
+    _write_telemetry_truth(ctx.inputs("telemetry") / "truth.npz", t_ns, b_sc, b_seen, truth_align, noise_nT)
     l0 = ctx.inputs("telemetry") / "selene_lmag_l0_day.cdf"
     write_l0_cdf(l0, time_ns=t_ns, range_index=range_index, digits=digits, temperature_C=temp, instrument=prof.name)
     l1dir = ctx.out / "l1"
@@ -318,7 +345,7 @@ def step_telemetry(ctx: _Ctx) -> None:
         st.import_files(ctx.files["ground"], ctx.files["offsets"], ctx.files["alignment"])
     ctx.files["store"] = store
     data = read_l1(l1)
-    acc = end_to_end_accuracy(data, b_sc, rate_Hz=rate)
+    acc = end_to_end_accuracy(data, b_sc, rate_Hz=rate, seen_sc=b_seen)
     ctx.parts.update(l1=data, accuracy=acc)
     ctx.notes["telemetry"] = (
         f"{n:,} raw samples ({duration / 3600:.0f} h at {rate:g} Hz) simulated from a known lunar-orbit field "
@@ -331,6 +358,8 @@ def step_telemetry(ctx: _Ctx) -> None:
     ctx.summary["end_to_end_rms_nT"] = acc.rms_nT.tolist()
     ctx.summary["end_to_end_systematic_rms_nT"] = acc.systematic_rms_nT.tolist()
     ctx.summary["mean_reported_sigma_nT"] = acc.mean_reported_sigma_nT.tolist()
+    ctx.summary["pull_std_total"] = acc.pull_std_total.tolist()
+    ctx.summary["pull_std_calibration"] = acc.pull_std_calibration.tolist()
     ctx.summary["telemetry_samples"] = acc.samples
     ctx.summary["telemetry_flagged"] = data.flag_counts()
     ctx.summary["saturated_samples_simulated"] = int(sat.sum())

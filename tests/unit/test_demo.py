@@ -58,6 +58,34 @@ def test_demo_end_to_end_accuracy_is_computed_and_meets_the_goal(demo):
     assert s["sensitivity_diagnosis"] == "rotation"
 
 
+def test_demo_writes_the_telemetry_truth_and_checks_each_sigma_against_its_own_error(demo):
+    """inputs/telemetry/truth.npz: the true field (both frames) and the field plus the sensor noise; from the
+    file alone the total and the calibration-only pulls are the summary's, and they differ as they must: the
+    calibration-only σ against the total error (sensor noise included) is far too small."""
+    from fluxcal.pipeline.l1 import read_l1
+
+    tr = np.load(demo.files["l1"].parent.parent / "inputs" / "telemetry" / "truth.npz")
+    l1 = read_l1(demo.files["l1"])
+    assert np.array_equal(tr["time_ns"], l1.time.astype("datetime64[ns]").astype(np.int64))
+    g = l1.good
+    # the sensor-mirror truth is the spacecraft truth rotated: same magnitude (float32 storage, ~1e-6 nT)
+    np.testing.assert_allclose(np.linalg.norm(tr["b_sensor_nT"], axis=1), np.linalg.norm(tr["b_sc_nT"], axis=1),
+                               atol=1e-4)
+    noise = (tr["b_sc_seen_nT"] - tr["b_sc_nT"]).astype(float)
+    assert abs(noise.std() / float(tr["noise_nT"]) - 1) < 0.01
+    total = np.std((l1.b_sc[g] - tr["b_sc_nT"][g]) / l1.sigma_total_sc[g], axis=0)
+    cal = np.std((l1.b_sc[g] - tr["b_sc_seen_nT"][g]) / l1.sigma_sc[g], axis=0)
+    s = demo.summary
+    np.testing.assert_allclose(total, s["pull_std_total"], rtol=1e-4)
+    np.testing.assert_allclose(cal, s["pull_std_calibration"], rtol=1e-4)
+    assert np.all((total > 0.8) & (total < 1.2)), total
+    assert np.all(cal < 1.2), cal                                      # the calibration σ does not understate
+    wrong = np.std((l1.b_sc[g] - tr["b_sc_nT"][g]) / l1.sigma_sc[g], axis=0)
+    assert np.all(wrong > 1.5), wrong                                  # sensor noise is not in σ_calibration
+    html = demo.report.read_text() if demo.report.suffix == ".html" else ""
+    assert not html or "std of (L1 − truth − sensor noise) / σ_calibration" in html
+
+
 def test_report_holds_every_table_and_figure(demo):
     html = demo.report.read_text()
     for t in TABLES:

@@ -6,7 +6,7 @@ The demo simulates raw digits from a known spacecraft-frame field, calibrates th
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -39,6 +39,14 @@ class EndToEndAccuracy:
         Number of samples.
     sigma_kind : str
         Which sigma ``mean_reported_sigma_nT`` is.
+    pull_std_total : ndarray, shape (3,)
+        Standard deviation of ``(L1 − truth) / σ_total`` over the good samples: near 1 when the total
+        sigma (calibration and sensor noise) is honest; NaN when the L1 carries no total sigma.
+    pull_std_calibration : ndarray, shape (3,)
+        Standard deviation of ``(L1 − seen) / σ_calibration``, ``seen`` the true field plus the
+        simulated sensor noise (what an exact calibration would return, up to quantization): the
+        calibration-only error against the calibration-only sigma, near 1 when that sigma is honest;
+        NaN when no ``seen_sc`` was given.
     """
 
     truth_sc: np.ndarray
@@ -49,10 +57,12 @@ class EndToEndAccuracy:
     good: int
     samples: int
     sigma_kind: str = "calibration only: excludes the sensor noise"
+    pull_std_total: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    pull_std_calibration: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
 
 
-def end_to_end_accuracy(l1: L1Data, truth_sc: np.ndarray, rate_Hz: float, average_s: float = 60.0
-                        ) -> EndToEndAccuracy:
+def end_to_end_accuracy(l1: L1Data, truth_sc: np.ndarray, rate_Hz: float, average_s: float = 60.0,
+                        seen_sc: np.ndarray | None = None) -> EndToEndAccuracy:
     """Compare an L1 file's spacecraft-frame field with the truth, sample by sample.
 
     Parameters
@@ -65,6 +75,9 @@ def end_to_end_accuracy(l1: L1Data, truth_sc: np.ndarray, rate_Hz: float, averag
         Sampling rate (sets the number of samples in an averaging block).
     average_s : float
         Block length for the systematic error (s).
+    seen_sc : ndarray, shape (N, 3), nT, optional
+        The true field plus the simulated sensor noise, spacecraft frame (for the calibration-only
+        sigma check).
     """
     truth = np.asarray(truth_sc, float)
     good = l1.good
@@ -80,4 +93,10 @@ def end_to_end_accuracy(l1: L1Data, truth_sc: np.ndarray, rate_Hz: float, averag
     else:
         sig = np.nanmean(l1.sigma_sc[good], axis=0)
         kind = "calibration only: excludes the sensor noise"
-    return EndToEndAccuracy(truth, rms, sys_rms, sig, average_s, int(good.sum()), int(good.size), kind)
+    pull_total = (np.std(err / np.asarray(total)[good], axis=0) if total is not None else np.full(3, np.nan))
+    if seen_sc is not None:
+        pull_cal = np.std((l1.b_sc[good] - np.asarray(seen_sc, float)[good]) / l1.sigma_sc[good], axis=0)
+    else:
+        pull_cal = np.full(3, np.nan)
+    return EndToEndAccuracy(truth, rms, sys_rms, sig, average_s, int(good.sum()), int(good.size), kind,
+                            pull_total, pull_cal)
