@@ -74,7 +74,73 @@ def _inboard_phase_off():
     return _edit(rows, 50, 4, f"{(p + 30.0) % 360:.5f}")
 
 
+def _spin_json(tmp: Path, intervals=None) -> Path:
+    """A SPIN.json of one interval over the first 10 minutes of :func:`_rows` (or the intervals given)."""
+    import json
+
+    iv = {"start": _rows()[0].split(",")[0], "end": "2000-01-01T00:10:00Z", "n_samples": 600, "n_spins": 60,
+          "spin_period_s": 10.0, "offset_nT": {"x": 1.0, "y": -1.0, "z": None},
+          "offset_sigma_nT": {"x": 0.05, "y": 0.05, "z": None},
+          "matrix": {"k_yx": 0.01, "k_yy": 1.02, "k_zx": 0.0, "k_zy": 0.0},
+          "matrix_sigma": {"k_yx": 0.01, "k_yy": 0.01, "k_zx": 0.01, "k_zy": 0.01},
+          "determined": ["x", "y", "k_yx", "k_yy", "k_zx", "k_zy"], "undetermined": ["z"], "sigma_method": "test"}
+    iv["end"] = iv["start"][:14] + "10:00Z"
+    p = tmp / "SPIN.json"
+    p.write_text(json.dumps({"instrument": "spinner", "fluxcal_version": "test", "method": "test",
+                             "intervals": [iv] if intervals is None else intervals}))
+    return p
+
+
+def _apply_spin_on_l0(tmp: Path):
+    from tests.catalogue._fixtures import inputs
+
+    f = inputs(tmp)
+    out = tmp / "L1.csv"
+    return ["apply", str(f["l0"]), "--calibration", str(_spin_json(tmp)), "--out", str(out)], [out]
+
+
+def _apply_ground_on_spinner(tmp: Path):
+    from tests.catalogue._fixtures import inputs
+
+    f = inputs(tmp)
+    data = _write(tmp, "spin.csv", _rows())
+    out = tmp / "L1.csv"
+    return ["apply", str(data), "--ground", str(f["ground"]), "--offsets", str(f["offsets"]), "--out", str(out)], [out]
+
+
+def _store_spin_no_intervals(tmp: Path):
+    db = tmp / "s.sqlite"
+    return ["store", "import", "--db", str(db), "--spin", str(_spin_json(tmp, []))], [db]
+
+
+def _store_spin_with_ground(tmp: Path):
+    from tests.catalogue._fixtures import inputs
+
+    f = inputs(tmp)
+    db = tmp / "s.sqlite"
+    return ["store", "import", "--db", str(db), "--spin", str(_spin_json(tmp)), "--ground", str(f["ground"])], [db]
+
+
+def _store_telemetry_on_spinner(tmp: Path):
+    from tests.catalogue._fixtures import inputs
+
+    f = inputs(tmp)  # its cal.sqlite holds SELENE's telemetry sets only
+    data = _write(tmp, "spin.csv", _rows())
+    out = tmp / "L1.csv"
+    return ["apply", str(data), "--store", str(f["db"]), "--instrument", "selene-lmag", "--out", str(out)], [out]
+
+
 CASES = [
+    BadInput("apply-spin-on-telemetry", "apply", "a SPIN.json applied to another instrument's L0 telemetry",
+             _apply_spin_on_l0, ("SPIN.json", "spinner data only")),
+    BadInput("apply-telemetry-on-spinner", "apply", "a ground calibration (RESULT/OFFSETS.json) applied to spinner "
+             "data", _apply_ground_on_spinner, ("spin.csv", "spin calibration (SPIN.json)")),
+    BadInput("store-import-spin-no-intervals", "store import", "store import --spin naming a SPIN.json without "
+             "intervals", _store_spin_no_intervals, ("SPIN.json", "intervals")),
+    BadInput("store-import-spin-with-ground", "store import", "store import --spin together with --ground",
+             _store_spin_with_ground, ("--spin", "alone")),
+    BadInput("apply-store-no-spin-set", "apply", "apply --store on spinner data with a store holding no spin "
+             "calibration", _store_telemetry_on_spinner, ("spin calibrations (SPIN.json)", "selene-lmag")),
     BadInput("spin-no-phase", "spin fit", "spin-fit DATA without a spin_phase_deg column",
              _fit(_no_phase, "time,bx,by,bz"), ("spin.csv", "spin_phase_deg")),
     BadInput("spin-phase-nan", "spin fit", "a spin phase that is NaN",

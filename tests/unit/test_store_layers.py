@@ -19,6 +19,7 @@ from fluxcal.errors import InputError
 from fluxcal.pipeline import calibrate
 from fluxcal.profile import load_profile
 from fluxcal.store import CalibrationStore
+from fluxcal.store.sqlite import SCHEMA_VERSION
 from tests.catalogue.harness import run_cli
 from tests.strategies_pipeline import fixture_dicts, good_rows, write_fixtures, write_l0_csv_rows
 
@@ -320,7 +321,8 @@ def test_version_1_store_read_and_upgraded(tmp_path, layered):
     schema = [r[0] for r in src.execute("SELECT sql FROM sqlite_master WHERE sql IS NOT NULL "
                                         "AND name NOT LIKE 'sqlite_%'")]
     for stmt in schema:
-        con.execute(stmt.replace("'scalar', 'calibration'", "").replace("'alignment', )", "'alignment')"))
+        con.execute(stmt.replace(", 'scalar', 'calibration', 'spin'", "").replace("'scalar', 'calibration'", "")
+                    .replace("'alignment', )", "'alignment')"))
     for table in ("calibration_set", "document"):
         rows = src.execute(f"SELECT * FROM {table} WHERE {'id' if table == 'calibration_set' else 'set_id'} = 1")
         for row in rows:
@@ -338,7 +340,7 @@ def test_version_1_store_read_and_upgraded(tmp_path, layered):
         st.import_files(scalar=sc)
         assert [sorted(s.sha256) for s in st.list()] == [["alignment", "ground", "offsets"], ["scalar"]]
     con = sqlite3.connect(db)
-    assert con.execute("PRAGMA user_version").fetchone()[0] == 2
+    assert con.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION
     assert con.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
     con.close()
 

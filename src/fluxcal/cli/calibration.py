@@ -58,6 +58,10 @@ def apply_with_calibration(args: argparse.Namespace) -> int:
         raise InputError(str(l1a), None, "one IMAP MAG L1A CDF with --calibration", "a folder")
     if not l1a.is_file():
         raise InputError(str(l1a), None, "an existing IMAP MAG L1A CDF", "no such file")
+    from fluxcal.spin.reader import is_spin_json
+
+    if is_spin_json(cal):  # contract section 8: a SPIN.json on spinner data (the driver refuses other data)
+        return _apply_spin_file(args, l1a, cal)
     from fluxcal.pipeline.imap_l1a import is_imap_l1a
 
     try:
@@ -94,6 +98,39 @@ def _apply_observatory(args: argparse.Namespace, vario: Path, cal: Path) -> int:
         raise InputError("--out", None, "an output file name (.min, .sec or .cdf) for one observatory file",
                          f"the folder {args.out!r}")
     summary = apply_adjusted_file(vario, cal, args.out, __version__, compression=getattr(args, "compress", None))
+    print(json.dumps(summary))
+    return 0
+
+
+def _apply_spin_file(args: argparse.Namespace, data: Path, spin: Path) -> int:
+    """``fluxcal apply DATA.(csv|cdf) --calibration SPIN.json --out L1.(csv|cdf|nc)``: spinner data corrected by
+    each interval of the SPIN.json (``*_sensor`` spinning frame, ``*_sc`` despun; :mod:`fluxcal.spin.reader`)
+    through :func:`fluxcal.pipeline.run.apply_file`."""
+    import sys
+
+    from fluxcal.calibration.spin import calibrations_from_spin
+    from fluxcal.pipeline.run import apply_file
+
+    sets = calibrations_from_spin(spin, instrument=getattr(args, "instrument", None) or None)
+    if Path(args.out).is_dir():
+        raise InputError("--out", None, "an output file name (.csv, .cdf or .nc) for one data file",
+                         f"the folder {args.out!r}")
+    progress = bool(args.progress) if getattr(args, "progress", None) is not None else sys.stderr.isatty()
+    summary = apply_file(data, args.out, sets, chunk_size=args.chunk_size, with_sigma=not args.no_uncertainty,
+                         progress=progress, compression=compression_level(args),
+                         engine=getattr(args, "engine", "auto"))
+    return _print_spin_summary(summary.to_dict())
+
+
+def _print_spin_summary(summary: dict[str, Any]) -> int:
+    """The JSON summary on stdout; records outside every interval's validity said on stderr."""
+    import sys
+
+    out = int(summary["bit_counts"].get("OUTSIDE_VALIDITY", 0))
+    if out:
+        print(f"fluxcal: warning: {out} of {summary['records']} record(s) of {Path(summary['input']).name} lie "
+              "outside every SPIN.json interval: corrected with the nearest interval and flagged OUTSIDE_VALIDITY "
+              "in quality", file=sys.stderr)
     print(json.dumps(summary))
     return 0
 

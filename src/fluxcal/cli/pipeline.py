@@ -44,7 +44,7 @@ def _sets(args: argparse.Namespace) -> list[Any]:
                     raise InputError("--instrument", None, f"the instrument to select ({', '.join(have) or 'none'} "
                                      "stored)", "none given")
                 inst = have[0]
-            lay = st.layers(inst, alignment_source=args.alignment_source or "events")
+            lay = st.layers(inst, alignment_source=args.alignment_source or "events", spin=_spinner_input(args.l0))
         for line in lay.report_lines():  # which set supplied each kind (stderr: stdout stays the JSON summary)
             print(f"fluxcal: apply: {line}", file=sys.stderr)
         for w in lay.warnings:
@@ -61,6 +61,19 @@ def _sets(args: argparse.Namespace) -> list[Any]:
         print(f"fluxcal: warning: {args.offsets} holds no offsets of range(s) {', '.join(map(str, fb))}: the "
               f"profile's nominal offsets are used there", file=sys.stderr)
     return [cs]
+
+
+def _spinner_input(l0: str) -> bool | None:
+    """True for spinner data (a file, or a folder's first input file), False for other data, None: unknown."""
+    from fluxcal.spin.reader import is_spin_data
+
+    p = Path(l0)
+    if p.is_dir():
+        from fluxcal.pipeline.run import l0_files
+
+        files = l0_files(p)
+        p = files[0] if files else p
+    return is_spin_data(p) if p.is_file() else None
 
 
 def _apply(args: argparse.Namespace) -> int:
@@ -102,6 +115,10 @@ def _apply(args: argparse.Namespace) -> int:
                              f"the folder {args.out!r}")
         summary = apply_file(l0, args.out, sets, chunk_size=args.chunk_size, with_sigma=not args.no_uncertainty,
                              progress=_progress(args), compression=level, engine=args.engine).to_dict()
+        if _spinner_input(args.l0):  # records outside every SPIN.json interval said on stderr
+            from fluxcal.cli.calibration import _print_spin_summary
+
+            return _print_spin_summary(summary)
     print(json.dumps(summary))
     return 0
 
@@ -139,16 +156,16 @@ def _store_path(args: argparse.Namespace) -> str:
 def _store_import(args: argparse.Namespace) -> int:
     from fluxcal.store import CalibrationStore
 
-    kinds = {k: getattr(args, k, None) for k in ("ground", "offsets", "alignment", "scalar", "calibration")}
+    kinds = {k: getattr(args, k, None) for k in ("ground", "offsets", "alignment", "scalar", "calibration", "spin")}
     if not any(kinds.values()):
         raise InputError("store import", None, "at least one of --ground, --offsets, --alignment, --scalar, "
-                         "--calibration", "none given")
+                         "--calibration, --spin", "none given")
     path = Path(_store_path(args))
     existed = path.exists()
     try:
         with CalibrationStore(path) as st:  # every document is read once and checked (bounds included) first
             s = st.import_files(kinds["ground"], kinds["offsets"], kinds["alignment"], scalar=kinds["scalar"],
-                                calibration=kinds["calibration"], name=args.name,
+                                calibration=kinds["calibration"], spin=kinds["spin"], name=args.name,
                                 valid_from=args.valid_from, valid_to=args.valid_to, method=args.method,
                                 note=args.note, instrument=args.instrument)
     except BaseException:
@@ -296,9 +313,12 @@ def register(groups: dict[str, Any], top: Any) -> None:
                                     "B' = C(eps) S (B - O), before the rotation to the spacecraft frame")
     p.add_argument("--calibration", metavar="CAL", help="a general calibration (contract section 7): fluxcal's "
                    "CAL.json or IMAP MAG's L1B calibration CDF (alone in its set)")
+    p.add_argument("--spin", metavar="SPIN.json", help="a spin calibration of `fluxcal spin fit` (contract section "
+                   "8; alone in its set): each interval valid over its own span, applied by `apply --store` to "
+                   "spinner data")
     p.add_argument("--name", help="set name (versions count per name)")
     p.add_argument("--valid-from", help="ISO 8601 UTC (default: OFFSETS.json valid_from, else the general "
-                                        "calibration's, else open)")
+                                        "calibration's, else a SPIN.json's first interval start, else open)")
     p.add_argument("--valid-to", help="ISO 8601 UTC, exclusive (default: OFFSETS.json valid_to, else the general "
                                       "calibration's, else open)")
     p.add_argument("--method", help="provenance: how the calibration was made")

@@ -109,6 +109,8 @@ class InputReader:
 
     #: Named in messages and in the output's provenance.
     kind = "fluxcal L0"
+    #: Spinner data, calibrated by SPIN.json intervals only (the driver refuses either kind on the other).
+    spin = False
 
     def records(self, path: Path) -> int | None:
         """The file's record count for a progress bar's total (None: unknown)."""
@@ -152,11 +154,15 @@ class L0Reader(InputReader):
 
 
 def reader_for(path: str | os.PathLike[str]) -> InputReader:
-    """The :class:`InputReader` of a file: IMAP MAG L1A (its ``Logical_source``), else fluxcal's L0."""
+    """The :class:`InputReader` of a file: IMAP MAG L1A (its ``Logical_source``), spinner data (a
+    ``spin_phase_deg`` column: :class:`fluxcal.spin.reader.SpinReader`), else fluxcal's L0."""
     from fluxcal.pipeline.imap_l1a import ImapL1AReader, is_imap_l1a
+    from fluxcal.spin.reader import SpinReader, is_spin_data
 
     if is_imap_l1a(path):
         return ImapL1AReader()
+    if is_spin_data(path):
+        return SpinReader()
     return L0Reader()
 
 

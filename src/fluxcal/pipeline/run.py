@@ -56,6 +56,21 @@ def _check_sets(sets: list[Calibration], instrument: str | None) -> None:
             raise InputError("calibration", None, f"calibrations of {instrument!r}", repr(s.instrument))
 
 
+def _check_spin_kind(reader: InputReader, sets: list[Calibration], path: Path) -> None:
+    """A SPIN.json (its intervals: provenance kind ``spin``) only on spinner data, and nothing else on them."""
+    for s in sets:
+        if (s.provenance.get("kind") == "spin") != reader.spin:
+            srcs = s.provenance.get("sources")
+            first = next(iter(srcs.values()), None) if isinstance(srcs, dict) and srcs else None
+            src = str(s.provenance.get("source") or first or s.provenance.get("label") or "calibration")
+            if reader.spin:
+                raise InputError(src, None, f"a spin calibration (SPIN.json) for the spinner data {path.name}",
+                                 f"a calibration of {s.instrument!r}")
+            raise InputError(src, None, f"a calibration for {reader.kind} {path.name}",
+                             f"a spin calibration (SPIN.json, {s.instrument!r}) that applies to spinner data only "
+                             "(time, bx, by, bz, spin_phase_deg)")
+
+
 _Chunk = TypeVar("_Chunk", bound=L0Chunk)
 
 
@@ -155,6 +170,7 @@ def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: li
     if out.resolve() == l0.resolve():
         raise InputError("--out", None, "an output path different from the input", str(out))
     reader = reader or reader_for(l0)
+    _check_spin_kind(reader, sets, l0)
     sensor = reader.sensor(l0, sets)
     prov = "; ".join(f"set {i}: {s.provenance.get('label', '')} {s.provenance.get('sources', '')}".strip()
                      for i, s in enumerate(sets))

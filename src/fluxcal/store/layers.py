@@ -54,8 +54,8 @@ import numpy as np
 
 from fluxcal.errors import InputError
 
-__all__ = ["Layer", "Layering", "Segment", "apply_scalar_to_calibration", "build_layers", "format_time",
-           "scalar_matrix"]
+__all__ = ["Layer", "Layering", "Segment", "apply_scalar_to_calibration", "build_layers", "build_spin_layers",
+           "format_time", "scalar_matrix"]
 
 NEVER = (int(np.iinfo(np.int64).min), int(np.iinfo(np.int64).max))
 #: The document kinds (everything but the general calibration).
@@ -107,18 +107,23 @@ class Segment:
     scalar: int | None = None
     calibration: int | None = None
     fallback_ranges: tuple[int, ...] = ()
+    #: (store id, interval index) of the SPIN.json interval applied (spin layering only).
+    spin: tuple[int, int] | None = None
 
     @property
     def key(self) -> tuple[Any, ...]:
-        return (self.ground, self.offsets, self.alignment, self.scalar, self.calibration, self.fallback_ranges)
+        return (self.ground, self.offsets, self.alignment, self.scalar, self.calibration, self.fallback_ranges,
+                self.spin)
 
     @property
     def calibrated(self) -> bool:
-        return self.ground is not None or self.calibration is not None
+        return self.ground is not None or self.calibration is not None or self.spin is not None
 
     def describe(self) -> str:
         """One line: ``[from, to): ground #1, offsets r0 #2 r1-r3 #1, alignment #1``."""
         span = f"[{format_time(self.valid_from_ns, 'open')}, {format_time(self.valid_to_ns, 'open')})"
+        if self.spin is not None:
+            return f"{span}: spin #{self.spin[0]} interval {self.spin[1]}"
         if self.calibration is not None:
             return f"{span}: general calibration #{self.calibration}"
         if self.ground is None:
@@ -160,8 +165,10 @@ class Layering:
 
     def used(self) -> dict[str, list[int]]:
         """The store ids used for each kind (over all segments), ascending."""
-        out: dict[str, set[int]] = {k: set() for k in (*DOCUMENT_KINDS, "calibration")}
+        out: dict[str, set[int]] = {k: set() for k in (*DOCUMENT_KINDS, "calibration", "spin")}
         for s in self.segments:
+            if s.spin is not None:
+                out["spin"].add(s.spin[0])
             for k in ("ground", "alignment", "scalar", "calibration"):
                 v = getattr(s, k)
                 if v is not None:
@@ -197,7 +204,7 @@ class Layering:
             return ", ".join(f"#{i} ({self.labels.get(i, '?')})" for i in ids)
 
         lines = ["calibration sets used: " + "; ".join(f"{k} {names(ids)}" for k, ids in used.items() if ids)]
-        if not used["alignment"] and not used["calibration"]:
+        if not used["alignment"] and not used["calibration"] and not used["spin"]:
             lines.append("alignment: none stored, the profile's nominal attitude")
         lines += [f"segment {i} {s.describe()}" for i, s in enumerate(self.segments)]
         return lines
@@ -429,4 +436,67 @@ def build_layers(layers: Sequence[Layer], profile: Any, alignment_source: str = 
             cal = dataclasses.replace(cal, provenance={**cal.provenance, "sources": {
                 **sources, "scalar": f"{store}#{s.scalar}/scalar"}})
         cals.append(cal)
+    return Layering(raw, cals, warnings, labels)
+
+
+# --------------------------------------------------------------------------- spin calibrations
+def build_spin_layers(layers: Sequence[Layer], store: str = "store") -> Layering:
+    """Layer stored spin calibrations (SPIN.json, contract section 8) by kind, as every other kind.
+
+    Each set's ``docs["spin"]`` is the list of its intervals' calibrations
+    (:func:`fluxcal.calibration.spin.calibrations_from_spin`), each valid over its interval ``[start,
+    end + 1 ns)`` clipped to the set's validity.  Per sample, the newest set (highest id) with an
+    interval covering it applies that interval; the time axis is cut at every interval bound, adjacent
+    pieces of one interval are joined.  A sample that no interval covers takes the nearest segment and is
+    flagged ``OUTSIDE_VALIDITY`` by the pipeline (its calibrations' validities do not cover it).
+
+    Parameters
+    ----------
+    layers : sequence of Layer
+        Sets of one instrument, each holding the kind ``spin``.
+    store : str
+        Names the store in sources and messages.
+
+    Returns
+    -------
+    Layering
+        One calibration per segment (validity = the segment), ``Segment.spin`` = (store id, interval).
+    """
+    layers = sorted(layers, key=lambda L: L.id)
+    labels = {L.id: L.label for L in layers}
+    pieces = []  # (id, interval index, lo, hi, calibration)
+    for L in layers:
+        for i, c in enumerate(L.docs["spin"]):
+            lo, hi = max(int(c.valid_from_ns), L.valid_from_ns), min(int(c.valid_to_ns), L.valid_to_ns)
+            if hi > lo:
+                pieces.append((L.id, i, lo, hi, c))
+    edges = sorted({b for p in pieces for b in (p[2], p[3])})
+    raw: list[Segment] = []
+    cal_of: dict[tuple[int, int], Any] = {}
+    hidden: dict[tuple[int, int, int, int], list[int]] = {}
+    for lo, hi in itertools.pairwise(edges):
+        cover = [p for p in pieces if p[2] <= lo and p[3] >= hi]
+        if not cover:
+            continue
+        top = cover[-1]  # pieces are in id order; one set's intervals do not overlap
+        cal_of[(top[0], top[1])] = top[4]
+        for p in cover[:-1]:
+            span = hidden.setdefault((top[0], top[1], p[0], p[1]), [lo, hi])
+            span[0], span[1] = min(span[0], lo), max(span[1], hi)
+        seg = Segment(lo, hi, spin=(top[0], top[1]))
+        if raw and raw[-1].valid_to_ns == lo and raw[-1].key == seg.key:
+            raw[-1] = dataclasses.replace(raw[-1], valid_to_ns=hi)
+        else:
+            raw.append(seg)
+    if not raw:
+        raise InputError(store, None, "a spin calibration with an interval inside its set's validity", "none")
+    warnings = [f"store set {a} ({labels[a]}) interval {ia} hides set {b} ({labels[b]}) interval {ib} over "
+                f"[{format_time(lo)}, {format_time(hi)})" for (a, ia, b, ib), (lo, hi) in sorted(hidden.items())]
+    cals = []
+    for k, s in enumerate(raw):
+        assert s.spin is not None
+        c = cal_of[s.spin]
+        prov = {**c.provenance, "label": f"segment {k} of {store}: {s.describe()}", "store": store,
+                "layering": {"spin": s.spin[0], "interval": s.spin[1]}}
+        cals.append(dataclasses.replace(c.with_validity(s.valid_from_ns, s.valid_to_ns), provenance=prov))
     return Layering(raw, cals, warnings, labels)

@@ -1,6 +1,6 @@
 """The calibration store: versioned calibration sets with validity intervals and provenance, in SQLite.
 
-Schema (``PRAGMA user_version = 2``; a version-1 store is read as it is and upgraded in place,
+Schema (``PRAGMA user_version = 3``; a version-1 or -2 store is read as it is and upgraded in place,
 in one transaction, by its next import)::
 
     calibration_set(id INTEGER PRIMARY KEY AUTOINCREMENT,
@@ -10,9 +10,10 @@ in one transaction, by its next import)::
                     valid_from_ns INTEGER NULL, valid_to_ns INTEGER NULL,
                     method TEXT, software_version TEXT, created TEXT, note TEXT)
     document(set_id INTEGER REFERENCES calibration_set(id) ON DELETE CASCADE,
-             kind TEXT CHECK (kind IN ('ground', 'offsets', 'alignment', 'scalar', 'calibration')),
+             kind TEXT CHECK (kind IN ('ground', 'offsets', 'alignment', 'scalar', 'calibration', 'spin')),
              content TEXT,            -- the contract JSON, byte for byte as imported (calibration:
-                                      -- fluxcal's CAL.json; an IMAP calibration CDF is stored converted)
+                                      -- fluxcal's CAL.json; an IMAP calibration CDF is stored converted;
+                                      -- spin: SPIN.json of `fluxcal spin fit`)
              source TEXT, sha256 TEXT,
              PRIMARY KEY (set_id, kind))
 
@@ -22,8 +23,10 @@ so readers (pipeline runs) proceed while a writer imports.
 
 A set holds any non-empty subset of the kinds (ground RESULT.json, offsets OFFSETS.json for some
 ranges, alignment ALIGNMENT.json, scalar SCALAR.json, or a general calibration of contract
-section 7).  Calibrations layer by kind: for each sample and each kind (offsets: per range) the
-newest valid set holding it applies (:mod:`fluxcal.store.layers`).
+section 7), or a spin calibration (SPIN.json, contract section 8: alone in its set, the set's validity
+the span of its intervals, each interval valid over its own span).  Calibrations layer by kind: for
+each sample and each kind (offsets: per range) the newest valid set holding it applies
+(:mod:`fluxcal.store.layers`; spin sets among themselves, :func:`~fluxcal.store.layers.build_spin_layers`).
 """
 
 from __future__ import annotations
@@ -39,6 +42,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from fluxcal import __version__
 from fluxcal.calibration.documents import DOCUMENTS, check_instrument, parse_json_text, parse_time
 from fluxcal.calibration.model import NEVER
@@ -49,14 +54,14 @@ from fluxcal.profile import load_profile
 
 __all__ = ["CalibrationStore", "StoredSet"]
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 #: Store schema versions this code reads (older ones are upgraded by the next import).
-READABLE_VERSIONS = (1, 2)
+READABLE_VERSIONS = (1, 2, 3)
 #: Seconds to wait for another process's lock on the store before refusing (exit 2).
 LOCK_TIMEOUT_S = 10.0
-KINDS = ("ground", "offsets", "alignment", "scalar", "calibration")
+KINDS = ("ground", "offsets", "alignment", "scalar", "calibration", "spin")
 FILE_NAMES = {"ground": "RESULT.json", "offsets": "OFFSETS.json", "alignment": "ALIGNMENT.json",
-              "scalar": "SCALAR.json", "calibration": "CAL.json"}
+              "scalar": "SCALAR.json", "calibration": "CAL.json", "spin": "SPIN.json"}
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS calibration_set (
@@ -75,7 +80,7 @@ CREATE TABLE IF NOT EXISTS calibration_set (
 );
 CREATE TABLE IF NOT EXISTS document (
     set_id INTEGER NOT NULL REFERENCES calibration_set(id) ON DELETE CASCADE,
-    kind TEXT NOT NULL CHECK (kind IN ('ground', 'offsets', 'alignment', 'scalar', 'calibration')),
+    kind TEXT NOT NULL CHECK (kind IN ('ground', 'offsets', 'alignment', 'scalar', 'calibration', 'spin')),
     content TEXT NOT NULL,
     source TEXT,
     sha256 TEXT NOT NULL,
@@ -211,7 +216,8 @@ class CalibrationStore:
             return self._db.execute(sql, args).fetchall()
 
     def _upgrade(self) -> None:
-        """Version 1 -> 2: the document table accepts the kinds scalar and calibration (one transaction)."""
+        """Version 1 or 2 -> 3: the document table accepts the kinds scalar, calibration (2) and spin (3), in one
+        transaction."""
         if self._version >= SCHEMA_VERSION:
             return
         with self._tx() as db:
@@ -227,7 +233,8 @@ class CalibrationStore:
     # ------------------------------------------------------------------ writing
     def import_files(self, ground: str | os.PathLike[str] | None = None, offsets: str | os.PathLike[str] | None = None,
                      alignment: str | os.PathLike[str] | None = None, *, scalar: str | os.PathLike[str] | None = None,
-                     calibration: str | os.PathLike[str] | None = None, name: str | None = None,
+                     calibration: str | os.PathLike[str] | None = None, spin: str | os.PathLike[str] | None = None,
+                     name: str | None = None,
                      valid_from: str | None = None, valid_to: str | None = None, method: str | None = None,
                      note: str | None = None, instrument: str | None = None,
                      _hook: Any = None) -> StoredSet:
@@ -240,8 +247,12 @@ class CalibrationStore:
         calibration : path, optional
             A general calibration (contract section 7): fluxcal's CAL.json, or IMAP MAG's L1B
             calibration CDF (stored converted to CAL.json).  Not combined with the documents.
+        spin : path, optional
+            A SPIN.json of ``fluxcal spin fit`` (contract section 8), alone in its set; its instrument is the
+            document's (or ``instrument``), not a telemetry profile.
         valid_from, valid_to : str, optional
-            ISO 8601 UTC; default those of OFFSETS.json, else those of the general calibration, else open.
+            ISO 8601 UTC; default those of OFFSETS.json, else those of the general calibration, else (SPIN.json)
+            the first interval's start and the last one's end (+1 ns), else open.
 
         Any non-empty subset is accepted.  Each file is read once (a regular file of bounded size:
         a pipe, an empty file or a file that is not the expected document is refused) and checked
@@ -249,11 +260,18 @@ class CalibrationStore:
         """
         from fluxcal.io.limits import read_document
 
+        if spin is not None:
+            others = [k for k, v in (("ground", ground), ("offsets", offsets), ("alignment", alignment),
+                                     ("scalar", scalar), ("calibration", calibration)) if v is not None]
+            if others:
+                raise InputError("--spin", None, "a SPIN.json alone in its set", f"also --{' --'.join(others)}",
+                                 "import the documents as a set of their own")
+            return self._import_spin(spin, name, valid_from, valid_to, method, note, instrument, _hook)
         paths = {k: v for k, v in (("ground", ground), ("offsets", offsets), ("alignment", alignment),
                                    ("scalar", scalar), ("calibration", calibration)) if v is not None}
         if not paths:
             raise InputError("store import", None, "at least one of --ground, --offsets, --alignment, --scalar, "
-                             "--calibration", "none given")
+                             "--calibration, --spin", "none given")
         if "calibration" in paths and len(paths) > 1:
             raise InputError("--calibration", None, "a general calibration alone in its set (it is complete)",
                              f"also --{' --'.join(k for k in paths if k != 'calibration')}",
@@ -332,6 +350,48 @@ class CalibrationStore:
             meth = " + ".join(f"{k}" + (f" ({od['method']})" if k == "offsets" and od.get("method") else "")
                               for k in docs) + " only"
         name = name or f"{profile.name}-calibration"
+        return self._insert(name, profile.name, vf, vt, vf_ns, vt_ns, meth, note, texts, paths, _hook)
+
+    def _import_spin(self, path: str | os.PathLike[str], name: str | None, valid_from: str | None,
+                     valid_to: str | None, method: str | None, note: str | None, instrument: str | None,
+                     _hook: Any) -> StoredSet:
+        """Store a SPIN.json (checked by :func:`fluxcal.calibration.spin.calibrations_from_spin`) as a set."""
+        from fluxcal.calibration.spin import calibrations_from_spin
+        from fluxcal.io.limits import check_input_path, read_document
+
+        src = str(path)
+        check_input_path(Path(path), "--spin", folder_ok=False)
+        data = read_document(path, "SPIN.json document")
+        if not data.strip():
+            raise InputError(src, None, "a SPIN.json document", "an empty file")
+        try:
+            text = data.decode("utf-8")
+        except UnicodeDecodeError:
+            raise InputError(src, None, "a UTF-8 SPIN.json", "bytes that are not UTF-8") from None
+        doc = parse_json_text(text, src)
+        if not isinstance(doc, dict):
+            raise InputError(src, None, "a SPIN.json object", type(doc).__name__)
+        cals = calibrations_from_spin(doc, instrument=instrument)
+        cals[0].provenance["source"] = src
+        inst = cals[0].instrument
+        if not inst:
+            raise InputError(src, "key 'instrument'", "the instrument's name", "it is empty", "pass --instrument")
+        lo = min(c.valid_from_ns for c in cals)
+        hi = max(c.valid_to_ns for c in cals)
+        vf = valid_from if valid_from is not None else _iso_ns_exact(lo)
+        vt = valid_to if valid_to is not None else _iso_ns_exact(hi)
+        vf_ns = parse_time(vf, "--valid-from", None)
+        vt_ns = parse_time(vt, "--valid-to", None)
+        if vt_ns <= vf_ns:
+            raise InputError("--valid-to", None, "a time later than --valid-from", f"{vf} .. {vt}")
+        meth = method or f"spin calibration (SPIN.json, {len(cals)} interval(s)): {doc.get('method') or 'spin fit'}"
+        return self._insert(name or f"{inst}-spin", inst, vf, vt, vf_ns, vt_ns, meth, note, {"spin": text},
+                            {"spin": path}, _hook)
+
+    def _insert(self, name: str, instrument: str, vf: str | None, vt: str | None, vf_ns: int | None,
+                vt_ns: int | None, meth: str, note: str | None, texts: dict[str, str],
+                paths: dict[str, Any], _hook: Any) -> StoredSet:
+        """Write one set and its documents in one transaction (a new version of ``name``)."""
         created = _dt.datetime.now(_dt.UTC).isoformat(timespec="microseconds").replace("+00:00", "Z")
         self._upgrade()
         with self._tx() as db:
@@ -340,7 +400,7 @@ class CalibrationStore:
             cur = db.execute(
                 "INSERT INTO calibration_set (name, version, instrument, valid_from, valid_to, valid_from_ns, "
                 "valid_to_ns, method, software_version, created, note) VALUES (?,?,?,?,?,?,?,?,?,?,?)",
-                (name, ver, profile.name, vf, vt, vf_ns, vt_ns, meth, __version__, created, note))
+                (name, ver, instrument, vf, vt, vf_ns, vt_ns, meth, __version__, created, note))
             sid = int(cur.lastrowid)
             if _hook is not None:
                 _hook()  # for the crash test: a kill lands inside the transaction
@@ -418,6 +478,12 @@ class CalibrationStore:
             d = parse_json_text(v, src)
             if k == "calibration":
                 docs[k] = Calibration.from_dict(d, src)
+            elif k == "spin":
+                from fluxcal.calibration.spin import calibrations_from_spin
+
+                docs[k] = calibrations_from_spin(d, version=str(s.version), instrument=s.instrument)
+                for c in docs[k]:
+                    c.provenance.update(source=src, label=f"{s.name} v{s.version} (store id {s.id})")
             else:
                 docs[k] = DOCUMENTS[k].from_dict(d, src).to_dict()
         if not docs:
@@ -448,8 +514,11 @@ class CalibrationStore:
         return build_layers([lay], load_profile(s.instrument), store=str(self.path)).calibrations[0]
 
     def layers(self, instrument: str, t_from_ns: int | None = None, t_to_ns: int | None = None,
-               alignment_source: str = "events") -> Any:
+               alignment_source: str = "events", spin: bool | None = None) -> Any:
         """The sets of ``instrument`` valid in ``[t_from, t_to)`` layered by kind.
+
+        ``spin``: True takes the sets holding a SPIN.json only (for spinner data), False the others only
+        (telemetry), None (default) the spin sets when every candidate set is one, else the others.
 
         Returns
         -------
@@ -470,7 +539,21 @@ class CalibrationStore:
             raise InputError(str(self.path), None, f"calibration sets of {instrument!r} for that time",
                              f"none (instruments stored: {have})", "import one with `fluxcal store import`")
         lays = [self.layer(r[0]) for r in rows]
-        lay = build_layers(lays, load_profile(instrument), alignment_source, store=str(self.path))
+        spins = [L for L in lays if "spin" in L.docs]
+        if spin is None:
+            spin = len(spins) == len(lays)
+        lays = spins if spin else [L for L in lays if "spin" not in L.docs]
+        if not lays:
+            what = "spin calibrations (SPIN.json)" if spin else "telemetry calibration sets"
+            raise InputError(str(self.path), None, f"{what} of {instrument!r} for that time",
+                             "none (only " + ("telemetry sets" if spin else "spin sets") + ")",
+                             "import one with `fluxcal store import" + (" --spin SPIN.json`" if spin else "`"))
+        if spin:
+            from fluxcal.store.layers import build_spin_layers
+
+            lay = build_spin_layers(lays, store=str(self.path))
+        else:
+            lay = build_layers(lays, load_profile(instrument), alignment_source, store=str(self.path))
         att = lay.attributes(str(self.path))
         for c in lay.calibrations:  # the L1 writer takes its global attributes from here
             c.provenance["l1_attributes"] = att
@@ -493,6 +576,11 @@ def _iso_ns(ns: int) -> str:
     from fluxcal.store.layers import format_time
 
     return format_time(ns)
+
+
+def _iso_ns_exact(ns: int) -> str:
+    """ISO 8601 UTC of int64 ns to the nanosecond (a SPIN.json interval's bounds)."""
+    return str(np.datetime_as_string(np.datetime64(int(ns), "ns"), unit="ns")) + "Z"
 
 
 def _read_calibration(path: str | os.PathLike[str], instrument: str | None) -> tuple[str, Any]:
