@@ -169,3 +169,18 @@ def test_offsets_json_carries_the_evidence(tmp_path):
     assert d["aligned_compression"]["corrected"] is True
     for k in ("offset_nT", "offset_sigma_nT"):       # the contract's keys stay
         assert set(d["ranges"]["0"][k]) == {"x", "y", "z"}
+
+
+@pytest.mark.slow
+def test_aligned_compression_coverage_monte_carlo():
+    """100 seeds of aligned compression (c = 0.05; uncorrected: 50 % coverage, pull std 1.2): ±1σ
+    coverage within 0.58–0.78 of 300 component-trials (68 % ± 3.5 binomial sigma).  The 6 h analysed
+    are the first quarter of a 24 h simulation: the simulator scales each record's fluctuations to unit
+    variance exactly, which over a whole record makes the interval errors slightly anti-correlated."""
+    z = []
+    for s in range(100):
+        sw = simulate_solar_wind(duration_s=4 * 21600.0, seed=1000 + s, compression="aligned", compressibility=0.05)
+        r = estimate_offsets(sw.seconds[:21600], sw.b_meas[:21600])
+        z.append((r.offset_nT - sw.offset_nT) / r.sigma_nT)
+    cover = np.mean(np.abs(np.array(z)) < 1)
+    assert 0.58 < cover < 0.78
