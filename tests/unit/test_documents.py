@@ -254,6 +254,55 @@ def test_profile_bounds():
         OffsetsDocument.from_dict(o).check_bounds(prof)
 
 
+def test_ground_bounds_applied_while_parsing(monkeypatch):
+    """With a profile, RESULT.json is bounded as each value is parsed (one pass, no walk of the raw dict
+    first); a value outside the bounds is refused naming its component, as the walk over a parsed document
+    (``check_bounds``) names it."""
+    from fluxcal.profile import load_profile
+
+    prof = load_profile("selene-lmag")
+
+    def no_second_walk(*_a: Any) -> None:
+        raise AssertionError("check_raw_bounds walked the raw dict")
+
+    d = _ground()
+    d["ranges"]["1"]["sensitivity_at_average_angles_nT_per_digit"]["y"] = 0.5   # range 1 nominal 0.0093
+    d["average"]["coil_angles_deg"]["lambda_y"] = 11.0
+    with monkeypatch.context() as m:
+        m.setattr(GroundDocument, "check_raw_bounds", classmethod(no_second_walk))
+        g = GroundDocument.from_checked(_ground(), "RESULT.json", prof)
+        with pytest.raises(InputError, match=r"ranges\.1\.sensitivity_at_average_angles_nT_per_digit\.y'.*factor 10"):
+            GroundDocument.from_checked(d, "RESULT.json", prof)
+        d["ranges"]["1"]["sensitivity_at_average_angles_nT_per_digit"]["y"] = 0.0094
+        with pytest.raises(InputError, match=r"average\.coil_angles_deg\.lambda_y'.*10 degrees"):
+            GroundDocument.from_checked(d, "RESULT.json", prof)
+    with pytest.raises(InputError, match=r"average\.coil_angles_deg\.lambda_y'.*10 degrees"):
+        GroundDocument.from_dict(d, "RESULT.json").check_bounds(prof)   # the same rule on a parsed document
+    assert g.to_dict() == GroundDocument.from_dict(_ground()).to_dict()
+    # without a profile, the instrument-independent limits only: 0.5 nT/digit passes, 1e7 does not
+    d["average"]["coil_angles_deg"]["lambda_y"] = 0.0
+    d["ranges"]["1"]["sensitivity_at_average_angles_nT_per_digit"]["y"] = 0.5
+    GroundDocument.from_dict(d)
+    d["ranges"]["1"]["sensitivity_at_average_angles_nT_per_digit"]["y"] = 1e7
+    with pytest.raises(InputError, match=r"ranges\.1\.sensitivity_at_average_angles_nT_per_digit'.*1e\+06"):
+        GroundDocument.from_dict(d)
+
+
+def test_model_keeps_the_documents_sensitivity():
+    """The model's range holds the document's parsed sensitivity array itself (no copy between them), and it
+    cannot be written through either."""
+    from fluxcal.calibration.selene import from_documents
+
+    g = GroundDocument.from_dict(_ground(), "RESULT.json")
+    cal = from_documents(g, _offsets())
+    sensor = cal.sensor(None)
+    for r, rg in g.ranges.items():
+        assert sensor.ranges[r].gain is rg.sensitivity
+        np.testing.assert_array_equal(sensor.ranges[r].gain_cov, rg.sensitivity_covariance)
+    with pytest.raises(ValueError, match="read-only"):
+        sensor.ranges[0].gain[0] = 1.0
+
+
 def test_check_instrument():
     g = GroundDocument.from_dict(_ground(), "RESULT.json")
     check_instrument(g, "selene-lmag")

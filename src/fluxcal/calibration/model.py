@@ -98,10 +98,17 @@ _SRC = "calibration"
 
 # --------------------------------------------------------------------------- validation helpers
 def _arr(value: Any, shape: tuple[int, ...], name: str, src: str = _SRC, finite: bool = True) -> NDArray[np.float64]:
-    try:
-        a = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError(src, name, f"a numeric array of shape {shape}", repr(value)[:60]) from None
+    """``value`` as a read-only float64 array of ``shape``: a copy, except for a float64 array that is already
+    read-only and owns its memory (e.g. a document's parsed values), which is kept as it is (nobody holds a
+    writeable view of it)."""
+    if (isinstance(value, np.ndarray) and value.dtype == np.float64 and not value.flags.writeable
+            and value.base is None):
+        a = value
+    else:
+        try:
+            a = np.array(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InputError(src, name, f"a numeric array of shape {shape}", repr(value)[:60]) from None
     if a.shape != shape:
         raise InputError(src, name, f"shape {shape}", str(a.shape))
     if finite and not np.all(np.isfinite(a)):

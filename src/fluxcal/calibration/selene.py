@@ -126,18 +126,29 @@ def from_parameters(instrument: str, sensor: str, sensitivity: ArrayLike, sensit
     """
     sens = np.asarray(sensitivity, float)
     scov = np.asarray(sensitivity_cov, float)
+    mx, mcov = matrix_covariance(np.asarray(sensor_angles_rad, float), np.asarray(sensor_angles_cov, float))
+    n_ranges = int(sens.shape[0])
+    rows = {r: (sens[r], scov[r]) for r in range(n_ranges) if np.all(np.isfinite(sens[r]))}
+    ranges = _ranges(rows, mx, mcov, offset, offset_sigma, temperature_reference_C, offset_slope,
+                     sensitivity_rel_slope)
+    return _calibration(instrument, sensor, ranges, n_ranges, rotation, valid_from_ns, valid_to_ns, provenance,
+                        adc_bits, noise_level_nT, frame)
+
+
+def _ranges(sensitivity: Mapping[int, tuple[NDArray[np.float64], NDArray[np.float64]]], mx: NDArray[np.float64],
+            mcov: NDArray[np.float64], offset: ArrayLike, offset_sigma: ArrayLike,
+            temperature_reference_C: ArrayLike, offset_slope: ArrayLike, sensitivity_rel_slope: ArrayLike
+            ) -> dict[int, RangeCalibration]:
+    """The model's ranges: ``sensitivity`` maps each calibrated range to its ``A`` (shape (3,), nT/digit) and
+    covariance ((3, 3), (nT/digit)²), taken as they are (a document's read-only arrays are not copied again:
+    :func:`fluxcal.calibration.model._arr`); the other arguments as :func:`from_parameters`' (rows by range)."""
     off = np.asarray(offset, float)
     osig = np.asarray(offset_sigma, float)
     tref_all = np.asarray(temperature_reference_C, float)
     oslope = np.asarray(offset_slope, float)
     sslope = np.asarray(sensitivity_rel_slope, float)
-    mx, mcov = matrix_covariance(np.asarray(sensor_angles_rad, float), np.asarray(sensor_angles_cov, float))
-    n_ranges = int(sens.shape[0])
     ranges = {}
-    for r in range(n_ranges):
-        a = sens[r]
-        if not np.all(np.isfinite(a)):
-            continue
+    for r, (a, a_cov) in sensitivity.items():
         tref = float(tref_all[r])
         has_t = np.isfinite(tref)
         ranges[r] = RangeCalibration(
@@ -145,8 +156,16 @@ def from_parameters(instrument: str, sensor: str, sensitivity: ArrayLike, sensit
             temperature_reference_C=tref if has_t else None,
             gain_slope_per_C=sslope[r] if has_t else np.zeros(3),
             offset_before_slope_per_C=oslope[r] if has_t else np.zeros(3),
-            gain_cov=scov[r], offset_before_cov=np.diag(osig[r] ** 2),
+            gain_cov=a_cov, offset_before_cov=np.diag(osig[r] ** 2),
             matrix_cov=mcov, quantization_counts=1.0)
+    return ranges
+
+
+def _calibration(instrument: str, sensor: str, ranges: dict[int, RangeCalibration], n_ranges: int,
+                 rotation: RotationStage | None, valid_from_ns: int, valid_to_ns: int,
+                 provenance: Mapping[str, Any] | None, adc_bits: int, noise_level_nT: float,
+                 frame: str) -> Calibration:
+    """One sensor's ranges and rotation stage as the model (arguments as :func:`from_parameters`')."""
     stages = () if rotation is None else (rotation,)
     s = SensorCalibration(sensor, ranges, n_ranges=n_ranges, adc_bits=int(adc_bits), integer_counts=True,
                           time_shift_s=0.0, frame=frame, rotations=stages, noise_level_nT=float(noise_level_nT))
@@ -258,11 +277,6 @@ def from_documents(ground: Any, offsets: Any, alignment: Any = None, profile: An
     vt_arg = None if valid_to is None else _time_ns(valid_to, "--valid-to", None, NEVER[1])
     nr = max(prof.ranges) + 1 if prof.ranges else 4
     g.check_ranges(nr)
-    sens = np.full((nr, 3), np.nan)
-    scov = np.zeros((nr, 3, 3))
-    for r, rg in g.ranges.items():
-        sens[r] = rg.sensitivity
-        scov[r] = rg.sensitivity_covariance
     off = np.zeros((nr, 3))
     osig = np.zeros((nr, 3))
     tref = np.full(nr, np.nan)
@@ -321,16 +335,20 @@ def from_documents(ground: Any, offsets: Any, alignment: Any = None, profile: An
     prov.update(provenance or {})
     noise = prof.raw.get("noise_level_nT", 0.0) if isinstance(prof.raw, dict) else 0.0
     noise = float(noise) if isinstance(noise, (int, float)) and not isinstance(noise, bool) else 0.0
-    return from_parameters(prof.name, _sensor_name(prof), sens, scov, off, osig, tref, oslope, sslope,
-                           np.array(g.sensor_angles_rad, dtype=float), np.array(g.sensor_angles_cov, dtype=float),
-                           stage, int(vf), int(vt), prov, int(prof.adc_bits), noise)
+    # each range's A is the document's own parsed array, kept by the model's range (not copied again)
+    mx, mcov = matrix_covariance(np.array(g.sensor_angles_rad, dtype=float), np.array(g.sensor_angles_cov, dtype=float))
+    ranges = _ranges({r: (rg.sensitivity, rg.sensitivity_covariance) for r, rg in g.ranges.items()}, mx, mcov,
+                     off, osig, tref, oslope, sslope)
+    return _calibration(prof.name, _sensor_name(prof), ranges, nr, stage, int(vf), int(vt), prov,
+                        int(prof.adc_bits), noise, "sensor-mirror")
 
 
 def load_calibration(ground: Any, offsets: Any, alignment: Any = None, instrument: Any = None,
                      alignment_source: str = "events") -> Calibration:
     """The calibration of ``fluxcal apply --ground --offsets [--alignment]``: each document read once,
-    bounded and parsed by its own class (``check_raw_bounds`` with the instrument's profile, then
-    ``from_dict``), then built into the model.
+    bounded and parsed by its own class against the instrument's profile (``from_checked``: RESULT.json's
+    bounds applied as each value is parsed, in one pass), then built into the model, whose ranges keep the
+    document's parsed sensitivity arrays.
 
     Parameters
     ----------

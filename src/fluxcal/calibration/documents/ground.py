@@ -116,16 +116,50 @@ class GroundRange:
         return cov
 
 
-def _ground_range(r: int, key: str, tab: Any, src: str) -> GroundRange:
+_SENSITIVITY_KEYS = ("sensitivity_nT_per_digit", "sensitivity_at_average_angles_nT_per_digit")
+_ANGLE_KEYS = ("sensor_angles_deg", "coil_angles_deg")
+
+
+def _bound_range(key: Any, tab: Any, src: str, profile: Any) -> None:
+    """The profile's bounds on one range's raw JSON values (the rules of :meth:`GroundDocument.check_raw_bounds`):
+    each sensitivity component within a factor 10 of the profile's nominal (absolute limits without one), the
+    range's sensor and coil angles within ±10 degrees.  Only numbers are checked (types are the parser's)."""
+    if not isinstance(tab, dict):
+        return
+    try:
+        nominal = bounds.range_limits(profile, int(key))["sensitivity_nT_per_digit"]
+    except (TypeError, ValueError):
+        nominal = None
+    for name in _SENSITIVITY_KEYS:
+        got = bounds.xyz_values(tab.get(name))
+        for i, (k, v) in enumerate(zip(*got, strict=True)) if got else ():
+            nom = None if nominal is None or nominal.size != 3 else [nominal[min(i, 2)]]
+            bounds.check_gains([v], src, f"key 'ranges.{key}.{name}.{k}'", nom)
+    for name in _ANGLE_KEYS:
+        bounds.check_each(tab.get(name), src, f"ranges.{key}.{name}", bounds.check_angles)
+
+
+def _bound_average(avg: Any, src: str) -> None:
+    """The bounds on the raw ``average`` object: its sensor and coil angles within ±10 degrees."""
+    if isinstance(avg, dict):
+        for name in _ANGLE_KEYS:
+            bounds.check_each(avg.get(name), src, f"average.{name}", bounds.check_angles)
+
+
+def _ground_range(r: int, key: str, tab: Any, src: str, profile: Any = None) -> GroundRange:
+    """One range parsed; with a ``profile`` its values are bounded here, as they are parsed (one pass)."""
     w = f"ranges.{key}"
     if not isinstance(tab, dict):
         raise InputError(src, _key(w), "an object with the range's results", repr(tab)[:80])
+    if profile is not None:
+        _bound_range(key, tab, src, profile)
     sens = _vec(tab, "sensitivity_nT_per_digit", AXES, src, w, positive=True)
     assert sens is not None  # required: _vec refused its absence
-    bounds.check_gains(sens, src, _key(f"{w}.sensitivity_nT_per_digit"))
+    if profile is None:  # the instrument-independent limits (with a profile: its nominal, checked above)
+        bounds.check_gains(sens, src, _key(f"{w}.sensitivity_nT_per_digit"))
     ssig = _vec(tab, "sensitivity_sigma", AXES, src, w, required=False)
     avg = _vec(tab, "sensitivity_at_average_angles_nT_per_digit", AXES, src, w, positive=True, required=False)
-    if avg is not None:
+    if avg is not None and profile is None:
         bounds.check_gains(avg, src, _key(f"{w}.sensitivity_at_average_angles_nT_per_digit"))
     asig = _vec(tab, "sensitivity_at_average_angles_sigma", AXES, src, w, required=False) if avg is not None else None
     ang = _vec(tab, "sensor_angles_deg", SENSOR_ANGLE_KEYS, src, w, required=False)
@@ -190,11 +224,15 @@ class GroundDocument(_Document):
     source: str = "RESULT.json"
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], source: str | None = None) -> GroundDocument:
-        """Validate and parse a RESULT.json object.
+    def from_dict(cls, data: Mapping[str, Any], source: str | None = None, profile: Any = None) -> GroundDocument:
+        """Validate and parse a RESULT.json object, in one pass.
 
         Required: ``ranges`` (each with a positive ``sensitivity_nT_per_digit``) and
-        ``average.sensor_angles_deg``; every other contract key is checked when present.
+        ``average.sensor_angles_deg``; every other contract key is checked when present.  With a ``profile``
+        (:class:`fluxcal.profile.InstrumentProfile`), the instrument's physical bounds
+        (:meth:`check_raw_bounds`' rules) are applied to each range and to ``average`` where they are parsed;
+        without one, the instrument-independent limits.  The parsed arrays are read-only and owned by the
+        document (the model keeps them as they are: :class:`fluxcal.calibration.model.RangeCalibration`).
         """
         src = source or cls.KIND
         if not isinstance(data, Mapping):
@@ -204,7 +242,9 @@ class GroundDocument(_Document):
         ranges: dict[int, GroundRange] = {}
         for key, tab in _ranges_table(d, src, "results").items():
             r = _range_index(key, src)
-            ranges[r] = _ground_range(r, key, tab, src)
+            ranges[r] = _ground_range(r, key, tab, src, profile)
+        if profile is not None:
+            _bound_average(d.get("average"), src)
         avg = _obj(d, "average", src, "", "an object with sensor_angles_deg")
         ang = _vec(avg, "sensor_angles_deg", SENSOR_ANGLE_KEYS, src, "average")
         bounds.check_angles(ang, src, _key("average.sensor_angles_deg"))
@@ -218,6 +258,11 @@ class GroundDocument(_Document):
         else:
             raise InputError(src, _key("average.ranges_used"), "a list of range numbers", repr(used)[:80])
         return cls(dict(sorted(ranges.items())), _ro(ang), asig, coil, used_t, inst, _copy_json(d), src)
+
+    @classmethod
+    def from_checked(cls, data: Mapping[str, Any], source: str | None = None, profile: Any = None) -> GroundDocument:
+        """:meth:`from_dict` with the bounds of ``profile`` applied as each value is parsed (no second walk)."""
+        return cls.from_dict(data, source, profile)
 
     @classmethod
     def from_result(cls, result: Any, source: str = "RESULT.json") -> GroundDocument:
@@ -236,26 +281,13 @@ class GroundDocument(_Document):
     def check_raw_bounds(cls, data: Mapping[str, Any], source: str, profile: Any) -> None:
         """Sensitivities (``sensitivity_nT_per_digit`` and ``sensitivity_at_average_angles_nT_per_digit``, per
         component) within a factor 10 of the profile's nominal ones (absolute limits without one); sensor and
-        coil angles of each range and of the ``average`` within ±10 degrees."""
+        coil angles of each range and of the ``average`` within ±10 degrees.  The same rules as
+        :meth:`from_dict` with a profile applies while parsing; this walk serves a document already parsed
+        (:meth:`check_bounds`)."""
         ranges = data.get("ranges")
         for r, tab in ranges.items() if isinstance(ranges, dict) else ():
-            if not isinstance(tab, dict):
-                continue
-            try:
-                nominal = bounds.range_limits(profile, int(r))["sensitivity_nT_per_digit"]
-            except (TypeError, ValueError):
-                nominal = None
-            for key in ("sensitivity_nT_per_digit", "sensitivity_at_average_angles_nT_per_digit"):
-                got = bounds.xyz_values(tab.get(key))
-                for i, (k, v) in enumerate(zip(*got, strict=True)) if got else ():
-                    nom = None if nominal is None or nominal.size != 3 else [nominal[min(i, 2)]]
-                    bounds.check_gains([v], source, f"key 'ranges.{r}.{key}.{k}'", nom)
-            for key in ("sensor_angles_deg", "coil_angles_deg"):
-                bounds.check_each(tab.get(key), source, f"ranges.{r}.{key}", bounds.check_angles)
-        avg = data.get("average")
-        if isinstance(avg, dict):
-            for key in ("sensor_angles_deg", "coil_angles_deg"):
-                bounds.check_each(avg.get(key), source, f"average.{key}", bounds.check_angles)
+            _bound_range(r, tab, source, profile)
+        _bound_average(data.get("average"), source)
 
     def check_ranges(self, n_ranges: int) -> None:
         """Refuse range numbers outside ``0 .. n_ranges-1`` (the instrument's ranges)."""
