@@ -171,3 +171,26 @@ def test_a_spin_json_on_telemetry_and_telemetry_calibrations_on_spinner_data_are
     res = run_cli(["apply", str(spinner / "sim" / "outboard.csv"), "--store", str(db), "--out", str(out),
                    "--instrument", "selene-lmag"])
     assert res.code == 2 and "spin calibrations (SPIN.json)" in res.stderr and not out.exists()
+    assert run_cli(["store", "import", "--db", str(db), "--spin", str(spinner / "SPIN.json")]).code == 0
+    res = run_cli(["apply", str(spinner / "sim" / "outboard.csv"), "--store", str(db), "--out", str(out),
+                   "--instrument", "spinner", "--no-progress"])
+    assert res.code == 0 and "spin #2 interval 1" in res.stderr, res.stderr
+    res = run_cli(["apply", str(tel / "l0.csv"), "--store", str(db), "--out", str(tmp_path / "t.csv"),
+                   "--instrument", "selene-lmag", "--no-progress"])
+    assert res.code == 0 and "ground #1" in res.stderr, res.stderr  # the telemetry still takes its own set
+
+
+def test_spinner_cdf_data_through_apply_equal_the_spin_correction(tmp_path):
+    assert run_cli(["simulate", "spinner", "--out", str(tmp_path / "c"), "--seed", "4", "--hours", "0.5",
+                    "--format", "cdf"]).code == 0
+    data = tmp_path / "c" / "outboard.cdf"
+    iv = [{**INTERVALS[0], "end": "2026-01-01T00:30:00Z"}]
+    spin = tmp_path / "SPIN.json"
+    spin.write_text(json.dumps(_spin_doc(iv)))
+    out = tmp_path / "L1.csv"
+    res = run_cli(["apply", str(data), "--calibration", str(spin), "--out", str(out), "--no-progress"])
+    assert res.code == 0, res.stderr
+    _, s, b, covered = _expected(data, iv)
+    df = pd.read_csv(out)
+    assert covered.all() and (df["quality"] == 0).all()
+    assert np.abs(_cols(df, "sensor") - s).max() <= 1e-9 and np.abs(_cols(df, "sc") - b).max() <= 1e-9

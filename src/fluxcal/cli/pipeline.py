@@ -35,16 +35,17 @@ def _sets(args: argparse.Namespace) -> list[Any]:
 
         if args.ground or args.offsets or args.alignment:
             raise InputError("--store", None, "either --store or --ground/--offsets files", "both")
+        spin = _spinner_input(args.l0)
         with CalibrationStore(args.store, create=False) as st:
-            if args.instrument:
-                inst = load_profile(args.instrument).name
+            if args.instrument:  # a SPIN.json names its instrument freely (not a telemetry profile)
+                inst = args.instrument if spin else load_profile(args.instrument).name
             else:  # the store's only instrument; never a silent default
                 have = sorted({s.instrument for s in st.list()})
                 if len(have) != 1:
                     raise InputError("--instrument", None, f"the instrument to select ({', '.join(have) or 'none'} "
                                      "stored)", "none given")
                 inst = have[0]
-            lay = st.layers(inst, alignment_source=args.alignment_source or "events", spin=_spinner_input(args.l0))
+            lay = st.layers(inst, alignment_source=args.alignment_source or "events", spin=spin)
         for line in lay.report_lines():  # which set supplied each kind (stderr: stdout stays the JSON summary)
             print(f"fluxcal: apply: {line}", file=sys.stderr)
         for w in lay.warnings:
@@ -65,7 +66,7 @@ def _sets(args: argparse.Namespace) -> list[Any]:
 
 def _spinner_input(l0: str) -> bool | None:
     """True for spinner data (a file, or a folder's first input file), False for other data, None: unknown."""
-    from fluxcal.spin.reader import is_spin_data
+    from fluxcal.pipeline.spin_reader import is_spin_data
 
     p = Path(l0)
     if p.is_dir():
