@@ -271,7 +271,7 @@ def _write_telemetry_truth(path: Path, t_ns: np.ndarray, b_sc: np.ndarray, b_see
     error, ``L1 − truth`` the total one.
     """
     from fluxcal.io.atomic import atomic_write
-    from fluxcal.simulate._truth import rotation_truth
+    from fluxcal.simulate import rotation_truth
 
     ang, _ = align.angles_at(t_ns)
     rot = rotation_truth(ang)                                       # (N, 3, 3): spacecraft -> sensor mirror

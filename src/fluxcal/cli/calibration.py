@@ -58,7 +58,7 @@ def apply_with_calibration(args: argparse.Namespace) -> int:
         raise InputError(str(l1a), None, "one IMAP MAG L1A CDF with --calibration", "a folder")
     if not l1a.is_file():
         raise InputError(str(l1a), None, "an existing IMAP MAG L1A CDF", "no such file")
-    from fluxcal.spin.reader import is_spin_json
+    from fluxcal.pipeline.spin_reader import is_spin_json
 
     if is_spin_json(cal):  # contract section 8: a SPIN.json on spinner data (the driver refuses other data)
         return _apply_spin_file(args, l1a, cal)
@@ -104,7 +104,7 @@ def _apply_observatory(args: argparse.Namespace, vario: Path, cal: Path) -> int:
 
 def _apply_spin_file(args: argparse.Namespace, data: Path, spin: Path) -> int:
     """``fluxcal apply DATA.(csv|cdf) --calibration SPIN.json --out L1.(csv|cdf|nc)``: spinner data corrected by
-    each interval of the SPIN.json (``*_sensor`` spinning frame, ``*_sc`` despun; :mod:`fluxcal.spin.reader`)
+    each interval of the SPIN.json (``*_sensor`` spinning frame, ``*_sc`` despun; :mod:`fluxcal.pipeline.spin_reader`)
     through :func:`fluxcal.pipeline.run.apply_file`."""
     import sys
 

@@ -155,9 +155,9 @@ class L0Reader(InputReader):
 
 def reader_for(path: str | os.PathLike[str]) -> InputReader:
     """The :class:`InputReader` of a file: IMAP MAG L1A (its ``Logical_source``), spinner data (a
-    ``spin_phase_deg`` column: :class:`fluxcal.spin.reader.SpinReader`), else fluxcal's L0."""
+    ``spin_phase_deg`` column: :class:`fluxcal.pipeline.spin_reader.SpinReader`), else fluxcal's L0."""
     from fluxcal.pipeline.imap_l1a import ImapL1AReader, is_imap_l1a
-    from fluxcal.spin.reader import SpinReader, is_spin_data
+    from fluxcal.pipeline.spin_reader import SpinReader, is_spin_data
 
     if is_imap_l1a(path):
         return ImapL1AReader()

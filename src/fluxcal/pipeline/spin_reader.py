@@ -1,4 +1,6 @@
-"""Spinner data (CONTRACT §8) as an input kind of the one file driver (``fluxcal apply``).
+"""Spinner data (CONTRACT §8) as an input kind of the one file driver (``fluxcal apply``), beside IMAP
+L1A's reader (:mod:`fluxcal.pipeline.imap_l1a`): a reader of the driver sits in the pipeline, above the
+spin science it calls.
 
 A spinner file is the input of ``fluxcal spin fit``: ``time`` (UTC), ``bx, by, bz`` (nT, the
 sensor's calibrated but not spin-corrected output ``m``, in the spinning sensor frame whose z axis
