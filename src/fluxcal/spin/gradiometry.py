@@ -88,7 +88,8 @@ class Gradiometry:
                 return None
             return a.tolist() if a.ndim else float(a)
 
-        return {"convention": "B = B_o - kappa (B_i - B_o) (IMAP L1D; kappa @ column vector, not transposed)",
+        return {"convention": "B = B_o - kappa (B_i - B_o), kappa applied to the column vector (IMAP L1D's "
+                              "form; imap-processing 1.0.40 applies kappa transposed: docs/imap.md)",
                 "kind": self.kind, "kappa": lst(self.kappa), "kappa_sigma": lst(self.sigma),
                 "kappa_covariance": lst(self.covariance), "determined": self.determined,
                 "undetermined": [] if self.determined else ["kappa"], "sigma_method": self.sigma_method,
