@@ -17,6 +17,7 @@ from scipy.optimize import least_squares
 from fluxcal.natural._longrun import long_run_covariance
 from fluxcal.natural.scalar import (
     NOMINAL,
+    SHORT_METHOD,
     _unit,
     fit_scalar,
     invert_scalar_calibration,
@@ -141,8 +142,8 @@ def test_end_to_end_coverage_with_correlated_noise(rho, n):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             res = fit_scalar(d.r, d.f)
-        if rho:
-            assert res.sigma_method == "hac-ar1"
+        if rho:   # at rho = 0.99 a few records count as too short (upper bound of rho): conservative sigma
+            assert res.sigma_method in ("hac-ar1", SHORT_METHOD)
         z.append((res.parameters - np.array(DEFAULT_TRUTH)) / res.sigma)
     z = np.array(z)
     assert 0.65 <= np.mean(np.abs(z) < 1) <= 0.71

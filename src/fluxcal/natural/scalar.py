@@ -20,7 +20,8 @@ so ``angle(e_x, e_y) = 90° − ε_xy`` and ``angle(e_x, e_z) = 90° − ε_xz``
 reference sees only ``|B|``, so the three rotations of the frame are not determinable and are not
 parameters (the lower-triangular ``E`` fixes them).
 
-The fit minimises ``Σ (|B_k(p)| − F_k)²`` by Gauss–Newton with the analytic Jacobian::
+The fit minimises ``Σ (|B_k(p)| − F_k)²`` by Levenberg–Marquardt on column-scaled parameters
+(:mod:`fluxcal.natural._lm`) with the analytic Jacobian::
 
     ∂|B|/∂p = b̂ · ∂B/∂p,   ∂B/∂s_i = C[:, i] (r_i − O_i),   ∂B/∂O_i = −s_i C[:, i],
     ∂B/∂ε = −C (∂E/∂ε) B
@@ -28,7 +29,7 @@ The fit minimises ``Σ (|B_k(p)| − F_k)²`` by Gauss–Newton with the analyti
 Identifiability: the Jacobian is expressed in "nT-equivalent" units (scales and angles
 multiplied by the mean intensity ``F̄``, offsets in nT) and decomposed by SVD.  A right
 singular vector whose 1σ (in nT, with the reported sigma method) exceeds ``tolerance_nT`` is an
-*undetermined combination*: it is named and held exactly at the prior — Gauss–Newton runs over
+*undetermined combination*: it is named and held exactly at the prior — the solver runs over
 the determined subspace only, and the decision is repeated at the estimate until it no longer
 changes.  With every combination determined this is the plain least-squares minimum.  Held
 parameters are fixed at their prior values.  The covariance is the sandwich
@@ -49,7 +50,8 @@ import numpy as np
 
 from fluxcal._results import covariance_by_name
 from fluxcal._thresholds import ILL_CONDITIONED_DESIGN
-from fluxcal.errors import ConvergenceError, ConvergenceWarning, IllConditionedWarning, InputError
+from fluxcal.errors import ConvergenceError, ConvergenceWarning, FluxcalWarning, IllConditionedWarning, InputError
+from fluxcal.natural._lm import levenberg_marquardt
 from fluxcal.natural._longrun import METHODS as _METHODS
 from fluxcal.natural._longrun import LongRun, long_run_covariance
 
@@ -219,7 +221,9 @@ class ScalarCalibration:
     undetermined_sigma_nT : ndarray, shape (F − k,)
         Their 1σ if they were freed (full model), nT-equivalent.
     sigma_method : str
-        ``white``, ``hac-ar1``, ``newey-west`` or ``batch-spread`` (:mod:`fluxcal.natural._longrun`).
+        ``white``, ``hac-ar1``, ``newey-west`` or ``batch-spread`` (:mod:`fluxcal.natural._longrun`), or
+        ``short-record-ar1-bound`` (:func:`_long_run`: too few effective samples to estimate the
+        residuals' correlation; the sigmas are conservative bounds and ``sigma_warning`` says so).
     sigma_method_detail : str
     residual_autocorrelation : float
         Lag-1 autocorrelation of the residuals.
@@ -230,13 +234,21 @@ class ScalarCalibration:
     f_mean_nT : float
         Mean intensity, the nT-equivalent scale for scales and angles.
     iterations : int
-    status : {"ok", "undetermined", "not_converged"}
+    status : {"ok", "undetermined", "drift", "step", "not_converged"}
         ``undetermined`` comes with an :class:`~fluxcal.errors.IllConditionedWarning` naming the
         condition number when it exceeds :data:`COND_WARN`, ``not_converged`` with a
         :class:`~fluxcal.errors.ConvergenceWarning`.
     message : str
     tolerance_nT : float
     parameter_names : tuple of str
+    drift_test : dict
+        The trend/step test on per-block estimates of the determined combinations
+        (:func:`_drift_test`); a drift or step found sets ``status`` to ``drift`` or ``step`` when it
+        would be ``ok`` (an ``undetermined`` status stays; ``drift_test["status"]`` and the message
+        say it).
+    sigma_warning : str
+        Empty, or why the sigmas are conservative bounds (a record too short to estimate the
+        residuals' correlation: ``sigma_method`` :data:`SHORT_METHOD`).
     """
 
     parameters: np.ndarray
@@ -270,6 +282,8 @@ class ScalarCalibration:
     residual_autocorrelation: float = float("nan")
     tolerance_nT: float = 0.5
     parameter_names: tuple[str, ...] = PARAMETER_NAMES
+    sigma_warning: str = ""
+    drift_test: dict[str, Any] = field(default_factory=dict)
 
     def value(self, name: str) -> float:
         """Estimate of one parameter by name."""
@@ -315,6 +329,8 @@ class ScalarCalibration:
                                                               self.undetermined_sigma_nT.tolist(), strict=True)],
             "sigma_method": self.sigma_method,
             "sigma_method_detail": self.sigma_method_detail,
+            "sigma_warning": self.sigma_warning,
+            "drift_test": self.drift_test,
             "residual_autocorrelation_lag1": self.residual_autocorrelation,
             "tolerance_nT": self.tolerance_nT,
             "combination_units": f"nT-equivalent: offsets in nT, scales and angles (rad) times mean F "
@@ -370,6 +386,87 @@ def _sign(v: np.ndarray) -> np.ndarray:
 NUMERICAL_RANK_RTOL = 1e-12
 
 
+#: Effective samples per free parameter, counted with the upper confidence bound of the residuals'
+#: lag-1 correlation, below which the record is too short to estimate that correlation: the
+#: conservative sigma (:func:`_long_run`) is reported, with a warning.
+SHORT_NEFF_PER_PARAMETER = 4.0
+#: One-sided normal quantile of the upper confidence bound of the lag-1 correlation (95 %).
+RHO_UPPER_Z = 1.645
+#: ``sigma_method`` of the conservative short-record sigma.
+SHORT_METHOD = "short-record-ar1-bound"
+
+
+def _rho_upper(rho: float, n: int, k: int) -> float:
+    """Upper 95 % confidence bound of the residuals' lag-1 correlation (dimensionless).
+
+    The sample value is biased low by ``(1 + 4ρ)/N`` for an AR(1) process (Marriott & Pope 1954) and
+    by about ``k/N`` more for residuals of ``k`` fitted parameters; its spread is
+    ``sqrt((1 − ρ²)/N)``.  Capped at ``1 − 1/N`` (the whole record one effective sample).
+    """
+    r = float(np.clip(rho, -1.0, 1.0)) if np.isfinite(rho) else 0.0
+    bias = (1.0 + 4.0 * max(r, 0.0) + k) / n
+    spread = np.sqrt(max(1.0 - r * r, 1.0 / n) / n)
+    return float(min(max(r, 0.0) + bias + RHO_UPPER_Z * spread, 1.0 - 1.0 / n))
+
+
+def _long_run(a: np.ndarray, e: np.ndarray, method: str, dof: int, loadings: np.ndarray | None = None
+              ) -> LongRun:
+    """:func:`~fluxcal.natural._longrun.long_run_covariance`, tested for a record too short for it.
+
+    With ``method="auto"``, at every length: ``ρ_u`` (:func:`_rho_upper` of the noise model's ``ρ``,
+    :func:`fluxcal.natural._longrun._vector_share` with ``loadings``) and the effective sample
+    size ``N (1 − ρ_u)/(1 + ρ_u)``; below :data:`SHORT_NEFF_PER_PARAMETER` per column of ``a`` (or
+    below the 32 samples the long-run methods need, when a Ljung–Box test rejects white residuals at
+    1 %) the correlation cannot be estimated from the record, and the score covariance is the
+    AR(1) one at ``ρ_u`` (with the vector share ``φ``): ``S = σ² Aᵀ R(ρ_u) A`` with
+    ``σ² = eᵀe / max(N − tr(H R), 1)`` (the residuals
+    lack the fitted part ``H``), scaled up where needed so that no direction's variance is below the
+    chosen method's.
+    """
+    lr = long_run_covariance(a, e, method, dof, loadings)
+    n, k = a.shape
+    if method != "auto" or n <= k:
+        return lr
+    from scipy.signal import lfilter
+
+    from fluxcal.natural._longrun import _vector_share
+
+    # the noise's own lag-1 correlation: with turning loadings the residual's is lower (it decorrelates
+    # with the field direction), so the bound is on the noise model's rho
+    w = None if loadings is None else np.asarray(loadings, dtype=float)
+    phi, rho = (0.0, lr.rho1) if w is None else _vector_share(e, w, lr.rho1)
+    rho_u = _rho_upper(max(rho, lr.rho1), n, k)
+    n_eff = n * (1.0 - rho_u) / (1.0 + rho_u)
+    short = n_eff < SHORT_NEFF_PER_PARAMETER * k or (n < 32 and lr.ljung_box_p <= 0.01)
+    if not short:
+        return lr
+
+    def filt(x: np.ndarray) -> np.ndarray:
+        fwd = lfilter([1.0], [1.0, -rho_u], x, axis=0)
+        bwd = lfilter([1.0], [1.0, -rho_u], x[::-1], axis=0)[::-1]
+        return x.T @ (fwd + bwd - x)
+
+    m = (1.0 - phi) * filt(a)                        # Aᵀ R(ρ_u) A, R the residual model's correlation
+    if w is not None and phi > 0:
+        wn = float(np.mean(np.sum(w ** 2, axis=1)))
+        for i in range(w.shape[1]):
+            m = m + phi / wn * filt(a * w[:, i:i + 1])
+    m = 0.5 * (m + m.T)
+    tr_hr = float(np.trace(np.linalg.solve(a.T @ a, m)))
+    var = float(e @ e) / max(n - tr_hr, 1.0)
+    s = var * m
+    # never below the chosen method's in any direction: scaled by the largest generalised eigenvalue above 1
+    try:
+        grow = float(np.max(np.real(np.linalg.eigvals(np.linalg.solve(s, lr.s)))))
+    except np.linalg.LinAlgError:  # pragma: no cover - s is positive definite for a full-rank design
+        return lr
+    s = s * max(grow, 1.0)
+    return LongRun(s, SHORT_METHOD,
+                   f"record too short to estimate the residuals' correlation (lag-1 {lr.rho1:.3f}, upper 95 % bound "
+                   f"{rho_u:.3f}: {n_eff:.1f} effective samples for {k} combinations): conservative AR(1) sandwich "
+                   f"at the upper bound", lr.rho1, lr.ljung_box_p, 0, float("nan"))
+
+
 def _sandwich(a: np.ndarray, e: np.ndarray, method: str, dof: int, loadings: np.ndarray | None = None
               ) -> tuple[np.ndarray, LongRun]:
     """Covariance ``(AᵀA)⁻¹ S (AᵀA)⁻¹`` of the coefficients of the columns of ``a`` (full column rank).
@@ -377,7 +474,7 @@ def _sandwich(a: np.ndarray, e: np.ndarray, method: str, dof: int, loadings: np.
     Computed through ``A = Q R`` (``S(A) = Rᵀ S(Q) R``), never through the normal equations.
     """
     q, rr = np.linalg.qr(a)
-    lr = long_run_covariance(q, e, method, dof, loadings)
+    lr = _long_run(q, e, method, dof, loadings)
     rinv = np.linalg.solve(rr, np.eye(rr.shape[0]))
     return rinv @ lr.s @ rinv.T, lr
 
@@ -391,7 +488,7 @@ def _direction_sigmas(jx: np.ndarray, e: np.ndarray, method: str, dof: int, load
     """
     u, s, vt = np.linalg.svd(jx, full_matrices=False)
     ok = s > s[0] * NUMERICAL_RANK_RTOL if s[0] > 0 else np.zeros(s.shape, dtype=bool)
-    lr = long_run_covariance(u[:, ok], e, method, dof, loadings)       # A = U S: (AᵀA)⁻¹ S(A) (AᵀA)⁻¹ = S⁻¹ S(U) S⁻¹
+    lr = _long_run(u[:, ok], e, method, dof, loadings)       # A = U S: (AᵀA)⁻¹ S(A) (AᵀA)⁻¹ = S⁻¹ S(U) S⁻¹
     cov_svd = np.zeros((s.size, s.size))
     cov_svd[np.ix_(ok, ok)] = lr.s / s[ok][:, None] / s[ok][None, :]
     idx = np.flatnonzero(~ok)
@@ -399,56 +496,103 @@ def _direction_sigmas(jx: np.ndarray, e: np.ndarray, method: str, dof: int, load
     return s, vt, np.sqrt(np.diag(cov_svd)), cov_svd, lr
 
 
+#: Consecutive blocks of the drift/step test (:func:`_drift_test`) and its family-wise level.
+DRIFT_BLOCKS = 8
+DRIFT_ALPHA = 0.05
+
+
+def _drift_test(jx: np.ndarray, res: np.ndarray, dvec: np.ndarray, names: tuple[str, ...]) -> dict[str, Any]:
+    """Trend and step test on per-block estimates of the determined combinations.
+
+    The record (time order) is cut into :data:`DRIFT_BLOCKS` consecutive blocks; in each block the
+    determined combinations are re-estimated by one linearised step from the global estimate
+    (``δ_b = argmin ||e_b − J_b Vᵀ δ||``, nT-equivalent).  Per combination: the least-squares slope of
+    ``δ_b`` against the block centre (``slope_nT_per_record``: the change over the whole record) and
+    the largest two-sample difference over the ``K − 1`` places a step can take, both with Student-t
+    statistics on the blocks' own scatter (``K − 2`` degrees of freedom; the reported sigma is not
+    trusted for this).  Bonferroni over the two tests, the step places and the combinations keeps the
+    family-wise false-alarm rate at most :data:`DRIFT_ALPHA`.
+
+    Returns
+    -------
+    dict
+        ``tested`` (bool), ``status`` (``ok``, ``drift``, ``step`` or ``not_tested``), ``alpha``,
+        ``blocks``, ``p_value`` (the smallest adjusted one) and ``combinations`` (per combination its
+        name, slope and sigma, step size, sigma and place as the first sample after it, adjusted p).
+    """
+    from scipy import stats
+
+    n = res.size
+    k = dvec.shape[0]
+    kb = DRIFT_BLOCKS
+    out: dict[str, Any] = {"tested": False, "status": "not_tested", "alpha": DRIFT_ALPHA, "blocks": kb,
+                           "p_value": float("nan"), "combinations": []}
+    if k == 0 or n < kb * max(4 * k, 8):
+        out["reason"] = f"needs {kb} blocks of at least {max(4 * k, 8)} samples and a determined combination"
+        return out
+    parts = np.array_split(np.arange(n), kb)
+    a = jx @ dvec.T
+    est = np.empty((kb, k))
+    for i, idx in enumerate(parts):
+        sol, _, rank, _ = np.linalg.lstsq(a[idx], res[idx], rcond=None)
+        if rank < k:
+            out["reason"] = f"block {i + 1} of {kb} does not determine every combination"
+            return out
+        est[i] = sol
+    t = np.array([float(np.mean(idx)) for idx in parts]) / max(n - 1, 1)
+    dof = kb - 2
+    tests = 2 * (kb - 1) * k          # one trend and K - 1 step places per combination
+    combos, best = [], (1.0, "ok")
+    for j in range(k):
+        y = est[:, j]
+        tc = t - t.mean()
+        slope = float(tc @ (y - y.mean()) / (tc @ tc))
+        fit = y.mean() + slope * tc
+        s2 = float(np.sum((y - fit) ** 2)) / dof
+        slope_sig = float(np.sqrt(s2 / (tc @ tc)))
+        p_trend = float(2 * stats.t.sf(abs(slope) / slope_sig, dof)) if slope_sig > 0 else 0.0
+        step = (0.0, float("inf"), 1, 1.0)
+        for m in range(1, kb):
+            d = float(y[m:].mean() - y[:m].mean())
+            within = float(np.sum((y[:m] - y[:m].mean()) ** 2) + np.sum((y[m:] - y[m:].mean()) ** 2)) / dof
+            sd = float(np.sqrt(within * (1.0 / m + 1.0 / (kb - m))))
+            p = float(2 * stats.t.sf(abs(d) / sd, dof)) if sd > 0 else 0.0
+            if p < step[3]:
+                step = (d, sd, m, p)
+        p_trend_adj = min(1.0, p_trend * tests)
+        p_step_adj = min(1.0, step[3] * tests)
+        combos.append({"name": names[j], "slope_nT_per_record": slope, "slope_sigma_nT": slope_sig,
+                       "trend_p_adjusted": p_trend_adj, "step_nT": step[0], "step_sigma_nT": step[1],
+                       "step_after_block": step[2], "step_first_sample": int(parts[step[2]][0]),
+                       "step_p_adjusted": p_step_adj})
+        for p, kind in ((p_trend_adj, "drift"), (p_step_adj, "step")):
+            if p < best[0]:
+                best = (p, kind)
+    out.update(tested=True, p_value=best[0], combinations=combos,
+               status=best[1] if best[0] < DRIFT_ALPHA else "ok")
+    return out
+
+
 def _subspace_fit(p0: np.ndarray, r: np.ndarray, f: np.ndarray, free_idx: list[int], unit: np.ndarray,
                   basis: np.ndarray, max_iterations: int) -> tuple[np.ndarray, np.ndarray, int, bool]:
-    """Gauss–Newton (with step halving) over ``x = x_prior + basis c`` only (nT-equivalent units).
+    """Levenberg–Marquardt (:func:`fluxcal.natural._lm.levenberg_marquardt`: column-scaled, analytic
+    Jacobian) over ``x = x_prior + basis c`` only (nT-equivalent units).
 
     The parameters never leave that subspace: ``(I − basis basisᵀ)(x − x_prior) = 0`` exactly, up
-    to rounding.  Returns ``p, residuals, iterations, converged``.
+    to rounding.  Trials outside the angles' domain are rejected steps.  Returns
+    ``p, residuals, iterations, converged``.
     """
-    c = np.zeros(basis.shape[1])
-
     def params(cc: np.ndarray) -> np.ndarray:
         q = p0.copy()
         q[free_idx] = p0[free_idx] + (basis @ cc) / unit
         return q
 
-    p = p0.copy()
-    res = scalar_residuals(p, r, f)
     if basis.shape[1] == 0:
-        return p, res, 0, True
-    cost = float(res @ res)
-    it = 0
-    while it < max_iterations:
-        it += 1
-        jb = (scalar_jacobian(p, r)[:, free_idx] / unit) @ basis
-        u, s, vt = np.linalg.svd(jb, full_matrices=False)
-        keep = s > s[0] * NUMERICAL_RANK_RTOL
-        ur = u[:, keep].T @ res
-        dc = -(vt[keep].T @ (ur / s[keep]))
-        predicted = float(ur @ ur)
-        if predicted <= 1e-24 * max(cost, 1e-300) * res.size:
-            return p, res, it, True
-        lam = 1.0
-        while True:
-            trial_c = c + lam * dc
-            try:
-                trial = params(trial_c)
-                rt = scalar_residuals(trial, r, f)
-            except InputError:
-                rt = None
-            if rt is not None and np.all(np.isfinite(rt)) and float(rt @ rt) <= cost * (1 + 1e-13):
-                break
-            lam *= 0.5
-            if lam < 1e-10:
-                return p, res, it, True   # no step lowers the misfit: at the minimum to machine precision
-        new = float(rt @ rt)
-        c, p, res = trial_c, trial, rt
-        done = abs(cost - new) <= 1e-15 * max(cost, 1e-300) or float(np.max(np.abs(lam * dc))) < 1e-12
-        cost = new
-        if done:
-            return p, res, it, True
-    return p, res, it, False
+        return p0.copy(), scalar_residuals(p0, r, f), 0, True
+    out = levenberg_marquardt(lambda cc: scalar_residuals(params(cc), r, f),
+                              lambda cc: (scalar_jacobian(params(cc), r)[:, free_idx] / unit) @ basis,
+                              np.zeros(basis.shape[1]), max_iterations=max_iterations)
+    return params(out.x), out.fun, out.iterations, out.converged
 
 
 def fit_scalar(r: np.ndarray, f: np.ndarray, hold: dict[str, float | None] | None = None,
@@ -461,7 +605,7 @@ def fit_scalar(r: np.ndarray, f: np.ndarray, hold: dict[str, float | None] | Non
     is at most ``tolerance_nT``.  The fit then minimises the misfit over the determined subspace
     only — the undetermined combinations stay exactly at the prior — and repeats the decision at
     the new estimate until it no longer changes.  With every combination determined this is the
-    ordinary least-squares minimum (Gauss–Newton on the SVD of the Jacobian, no truncation).
+    ordinary least-squares minimum (Levenberg–Marquardt on the column-scaled Jacobian, no truncation).
 
     Parameters
     ----------
@@ -556,7 +700,8 @@ def fit_scalar(r: np.ndarray, f: np.ndarray, hold: dict[str, float | None] | Non
         jb = jx @ basis
         _, _, wt = np.linalg.svd(jb, full_matrices=False)
         dvec = _sign((basis @ wt.T).T)
-        cov_d, lr_d = _sandwich(jx @ dvec.T, res, lr.method, dof, -jfull[:, 3:6])
+        cov_d, lr_d = _sandwich(jx @ dvec.T, res, "auto" if lr.method == SHORT_METHOD else lr.method, dof,
+                                -jfull[:, 3:6])
         dsig_det = np.sqrt(np.maximum(np.diag(cov_d), 0.0))
         dval = dvec @ x_move
     else:
@@ -588,9 +733,27 @@ def fit_scalar(r: np.ndarray, f: np.ndarray, hold: dict[str, float | None] | Non
         warnings.warn(IllConditionedWarning(
             f"{source}: the scalar calibration design is ill-conditioned (condition number {cond:.3g} of the "
             f"column-normalised Jacobian); {msg}"), stacklevel=2)
+    drift = _drift_test(jx, res, dvec, dnames)
+    if drift["status"] in ("drift", "step"):
+        worst = min(drift["combinations"], key=lambda c: min(c["trend_p_adjusted"], c["step_p_adjusted"]))
+        evidence = (f"slope {worst['slope_nT_per_record']:.3g} +- {worst['slope_sigma_nT']:.2g} nT-equivalent over "
+                    f"the record" if drift["status"] == "drift" else
+                    f"step {worst['step_nT']:.3g} +- {worst['step_sigma_nT']:.2g} nT-equivalent from sample "
+                    f"{worst['step_first_sample']}")
+        msg = (f"{msg}; {drift['status']} found in {worst['name']} across {drift['blocks']} blocks ({evidence}, "
+               f"adjusted p = {drift['p_value']:.2g}): the estimate is a mean over a changing calibration")
+        if status == "ok":
+            status = drift["status"]        # "undetermined" stays: drift_test["status"] says it beside
+    sigma_warning = ""
+    if SHORT_METHOD in (lr.method, lr_d.method):
+        detail = lr_d.detail if lr_d.method == SHORT_METHOD else lr.detail
+        sigma_warning = (f"the sigmas are conservative bounds, not estimates: {detail}; use a longer record for "
+                         f"an estimated sigma")
+        msg = f"{msg}; {sigma_warning}"
+        warnings.warn(FluxcalWarning(f"{source}: scalar calibration: {sigma_warning}"), stacklevel=2)
     if not converged:
         status = "not_converged"
-        msg = (f"Gauss-Newton stopped at the iteration limit ({max_iterations}) before its tolerance; "
+        msg = (f"Levenberg-Marquardt stopped at the iteration limit ({max_iterations}) before its tolerance; "
                f"the estimates may be inaccurate; {msg}")
         warnings.warn(ConvergenceWarning(f"{source}: scalar calibration: {msg}"), stacklevel=2)
     return ScalarCalibration(
@@ -601,4 +764,5 @@ def fit_scalar(r: np.ndarray, f: np.ndarray, hold: dict[str, float | None] | Non
         residuals=res, n=n, f_mean_nT=fmean, iterations=it_total, status=status, message=msg,
         determined_vectors=dvec, determined_value_nT=dval, determined_sigma_nT=dsig_det, determined_names=dnames,
         undetermined_vectors=uvec, undetermined_sigma_nT=usig, sigma_method=lr_d.method,
-        sigma_method_detail=lr_d.detail, residual_autocorrelation=lr_d.rho1, tolerance_nT=float(tolerance_nT))
+        sigma_method_detail=lr_d.detail, residual_autocorrelation=lr_d.rho1, tolerance_nT=float(tolerance_nT),
+        sigma_warning=sigma_warning, drift_test=drift)
