@@ -4,9 +4,13 @@
    selection, combination) on 24 h of 1 Hz simulated solar wind (86,400 samples; quick: 6 h).
    Baseline, same run: ``scipy.optimize.minimize`` (Nelder–Mead) of ``var|B − O|`` on every
    interval, the textbook way of writing the same estimator without the Gauss–Newton step.
-2. ``scalar fit``: ``fit_scalar`` (analytic Jacobian, SVD Gauss–Newton, batch-means covariance)
+2. ``scalar fit``: ``fit_scalar`` (analytic Jacobian, column-scaled Levenberg–Marquardt, long-run covariance)
    on 20,000 simulated samples (quick: 5,000).  Baseline: ``scipy.optimize.least_squares`` with a
    finite-difference Jacobian from the same start, covariance from its final Jacobian.
+
+3. ``scalar fit`` with all nine free (``tolerance_nT=1e9``) on the real Conrad WIC 10 s means in
+   ``tests/data`` (34,558 samples; quick: every 4th).  Baseline: ``scipy.optimize.least_squares``
+   (``trf``, ``x_scale="jac"``, the same analytic Jacobian); the note compares the two minima.
 
 ``ratio`` = baseline_seconds / seconds (the speed-up).
 """
@@ -22,7 +26,7 @@ def run(quick: bool = False) -> list[dict]:
     from scipy.optimize import least_squares, minimize
 
     from fluxcal.natural.davis_smith import estimate_offsets, split_intervals
-    from fluxcal.natural.scalar import NOMINAL, fit_scalar, scalar_residuals
+    from fluxcal.natural.scalar import NOMINAL, fit_scalar, scalar_jacobian, scalar_residuals
     from fluxcal.simulate.scalar import simulate_scalar
     from fluxcal.simulate.solarwind import simulate_solar_wind
 
@@ -61,7 +65,34 @@ def run(quick: bool = False) -> list[dict]:
                  "baseline": "scipy least_squares, finite-difference Jacobian", "baseline_seconds": bsec,
                  "ratio": bsec / ours,
                  "note": f"max |ours - baseline| / sigma = {np.max(np.abs(fit.parameters - sol.x) / fit.sigma):.2g}"})
+    rows.append(_all_free_real(quick, fit_scalar, scalar_residuals, scalar_jacobian, np.array(NOMINAL), least_squares))
     return rows
+
+
+def _all_free_real(quick: bool, fit_scalar, scalar_residuals, scalar_jacobian, p0, least_squares) -> dict:
+    """Row 3: every parameter free on a real observatory record, against scipy's trust-region solver."""
+    import warnings
+    from pathlib import Path
+
+    z = np.load(Path(__file__).resolve().parent.parent / "tests" / "data" / "conrad_wic_2024-05-09_12_10s_means.npz")
+    a = (z["base_nT"][None, :] + z["deviation_nT"].astype(float))[:: 4 if quick else 1]
+    r, f = a[:, :3], a[:, 3]
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fit = fit_scalar(r, f, tolerance_nT=1e9)
+    ours = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sol = least_squares(lambda p: scalar_residuals(p, r, f), p0, jac=lambda p: scalar_jacobian(p, r), method="trf",
+                        x_scale="jac")
+    bsec = time.perf_counter() - t0
+    c_ours, c_base = float(fit.residuals @ fit.residuals), float(sol.fun @ sol.fun)
+    return {"name": f"scalar fit, all nine free, real Conrad 10 s means ({f.size} samples)", "seconds": ours,
+            "baseline": "scipy least_squares trf, x_scale=jac, analytic Jacobian", "baseline_seconds": bsec,
+            "ratio": bsec / ours,
+            "note": f"cost {c_ours:.6g} vs {c_base:.6g} nT^2 (relative {(c_ours - c_base) / c_base:.1e}); "
+                    f"max |ours - baseline| / sigma = {np.max(np.abs(fit.parameters - sol.x) / fit.sigma):.2g}; "
+                    f"ours includes the covariance and the drift test"}
 
 
 if __name__ == "__main__":  # pragma: no cover
