@@ -140,3 +140,24 @@ def test_short_strongly_correlated_record_coverage():
         z.append((res.parameters - np.array(DEFAULT_TRUTH)) / res.sigma)
     assert np.mean(np.abs(np.array(z)) < 1) >= 0.64
     assert methods.count(SHORT_METHOD) >= 150
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("drift_nT", "low", "high"), [(0.0, 0.0, 0.07), (0.3, 0.90, 1.0)])
+def test_drift_test_finds_a_slow_offset_drift_and_keeps_its_false_alarm_rate(drift_nT, low, high):
+    """offset_x drifting linearly by ``drift_nT`` over 2000 samples (vector noise 0.1 nT), 200 seeds:
+    the block trend/step test flags it (status drift or step) in >= 90 % of runs, and without a drift in
+    <= 7 % (nominal 5 %).  Measured: 100 % (199 drift, 1 step) with 0.3 nT, 85.5 % with 0.2 nT, 4.0 % without."""
+    from fluxcal.simulate.scalar import simulate_scalar
+
+    flagged = 0
+    for seed in range(200):
+        d = simulate_scalar(2000, seed=7000 + seed, rate_Hz=1.0)
+        r = d.r.copy()
+        r[:, 0] += drift_nT * np.linspace(0.0, 1.0, r.shape[0])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = fit_scalar(r, d.f)
+        assert res.drift_test["tested"]
+        flagged += res.status in ("drift", "step")
+    assert low <= flagged / 200 <= high
