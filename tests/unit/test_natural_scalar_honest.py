@@ -126,7 +126,7 @@ def test_monte_carlo_one_sigma_coverage_with_ar1_residuals(rho, n, method):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("rho", "n"), [(0.0, 2000), (0.9, 4000), (0.99, 12000)])
+@pytest.mark.parametrize(("rho", "n"), [(0.0, 2000), (0.9, 4000), (0.99, 20000)])
 def test_end_to_end_coverage_with_correlated_noise(rho, n):
     """The whole fit (vector noise 0.1 nT per axis and scalar noise 0.05 nT, both AR(1) with ``rho``),
     120 seeded runs, all nine parameters: ±1σ covers 68 ± 3 %, pull std 0.9-1.1.
@@ -136,16 +136,21 @@ def test_end_to_end_coverage_with_correlated_noise(rho, n):
     plain AR(1) sandwich gave 61.9 %, pull std 1.13 at ρ = 0.9 (N = 10,000): the residual's lag-1
     autocorrelation is ρ times the direction's own (0.85 for 0.9), so ρ and the long-run variance
     came out ~20 % low."""
-    z = []
+    z, methods = [], []
     for seed in range(120):
         d = simulate_scalar(n, seed=900 + seed, rate_Hz=1.0, noise_rho=rho)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             res = fit_scalar(d.r, d.f)
-        if rho:   # at rho = 0.99 a few records count as too short (upper bound of rho): conservative sigma
-            assert res.sigma_method in ("hac-ar1", SHORT_METHOD)
+        if rho:   # the HAC sandwich, or for a few records at rho = 0.99 the conservative short-record bound
+            # (the upper confidence bound of rho leaves too few effective samples: at N = 12,000 half the
+            # records took it and covered 73.5 %; at N = 20,000, 8 of 120, coverage 67.7 %, pull std 0.99)
+            methods.append(res.sigma_method)
         z.append((res.parameters - np.array(DEFAULT_TRUTH)) / res.sigma)
     z = np.array(z)
+    if rho:
+        assert set(methods) <= {"hac-ar1", SHORT_METHOD}
+        assert methods.count("hac-ar1") >= 0.9 * len(methods)    # the bound stays the exception here
     assert 0.65 <= np.mean(np.abs(z) < 1) <= 0.71
     assert 0.9 < z.std() < 1.1
     assert abs(z.mean()) < 0.1
