@@ -20,12 +20,15 @@ Rows (``ratio`` = baseline_seconds / seconds, > 1 means fluxcal is faster):
 from __future__ import annotations
 
 import datetime as dt
+import sys
 import tempfile
-import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _timing import best_of as _best
 
 RE_KM = 6371.2
 CHUNK = 200_000
@@ -53,13 +56,6 @@ def _points(count: int, seed: int = 1) -> np.ndarray:
     return v * rng.uniform(2.5, 15.0, size=(count, 1))
 
 
-def _best(fn: Callable[[], object], repeat: int) -> float:
-    best = np.inf
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return best
 
 
 def _chunked(fn: Callable[[slice], object], count: int) -> Callable[[], None]:

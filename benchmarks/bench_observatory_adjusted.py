@@ -15,20 +15,16 @@ parse, validation, the readings' model) — what any fit must pay before it star
 
 from __future__ import annotations
 
-import time
+import sys
 from datetime import UTC, datetime
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _timing import best_of as _best
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "observatory" / "usgs-bou" / "BOU20191001.json"
 
 
-def _best(fn, repeat: int = 3) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def run(quick: bool = False) -> list[dict]:

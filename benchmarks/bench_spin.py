@@ -11,18 +11,12 @@ scalar κ) against reading the two files with pandas.
 
 from __future__ import annotations
 
+import sys
 import tempfile
-import time
 from pathlib import Path
 
-
-def _best(fn, repeat: int = 3) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _timing import best_of as _best
 
 
 def run(quick: bool = False) -> list[dict]:
