@@ -22,9 +22,9 @@ END = "<!-- catalogue:end -->"
 
 
 def collect():
-    from tests.catalogue.harness import BadInput
+    from tests.catalogue.harness import Accepted, BadInput
 
-    cases: list[tuple[str, BadInput]] = []
+    cases: list[tuple[str, BadInput | Accepted]] = []
     for path in sorted((ROOT / "tests" / "catalogue").glob("test_*.py")):
         mod = importlib.import_module(f"tests.catalogue.{path.stem}")
         for case in getattr(mod, "CASES", []):
@@ -35,7 +35,8 @@ def collect():
 def table() -> str:
     from tests.catalogue.harness import run_case
 
-    lines = ["| # | area | command | bad input | message |", "|---|---|---|---|---|"]
+    head = "| # | area | command | input | message (or, for a valid input, what its output was checked for) |"
+    lines = [head, "|---|---|---|---|---|"]
     for i, (area, case) in enumerate(collect(), 1):
         with tempfile.TemporaryDirectory() as d:
             try:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from fluxcal.cli.main import main
 
-__all__ = ["BadInput", "CliRun", "run_case", "run_cli"]
+__all__ = ["Accepted", "BadInput", "CliRun", "run_case", "run_cli"]
 
 
 @dataclass(frozen=True)
@@ -48,6 +48,34 @@ class BadInput:
 
 
 @dataclass(frozen=True)
+class Accepted:
+    """One hostile-looking input that is *valid* and must be accepted with the right numbers.
+
+    Since issue 21 the catalogue also holds the reverse failure: a valid input refused (a leap
+    second, an ISO time with an offset) or accepted with wrong values.  Such a case must exit 0,
+    write every named output, and ``check`` must verify the *numbers* of the output, not only
+    the exit status.
+
+    Attributes
+    ----------
+    id, command, description : str
+        As for :class:`BadInput`.
+    build : callable
+        ``build(tmp_path) -> (argv, outputs)``: the outputs that must exist after the run.
+    check : callable
+        ``check(tmp_path, run) -> str``: asserts on the output's values (raises
+        ``AssertionError`` when wrong) and returns a one-line summary of what it verified,
+        for the documentation table (e.g. ``"8 leap-second epochs kept, increasing"``).
+    """
+
+    id: str
+    command: str
+    description: str
+    build: Callable[[Path], tuple[list[str], list[Path]]]
+    check: Callable[[Path, CliRun], str]
+
+
+@dataclass(frozen=True)
 class CliRun:
     """The outcome of one in-process CLI run."""
 
@@ -67,12 +95,15 @@ def run_cli(argv: list[str]) -> CliRun:
     return CliRun(code, out.getvalue(), err.getvalue())
 
 
-def run_case(case: BadInput, tmp_path: Path) -> str:
+def run_case(case: BadInput | Accepted, tmp_path: Path) -> str:
     """Run one case and check the contract: exit 2, one line, no traceback, no output, no new file,
-    every input unchanged (sha256), done within :data:`LIMIT_S` seconds.
+    every input unchanged (sha256), done within :data:`LIMIT_S` seconds.  An :class:`Accepted`
+    case must instead exit 0, write its outputs, leave no temporary and pass its ``check``.
 
-    Returns the message, for the documentation table.
+    Returns the message (or ``"exit 0: "`` and the check's summary), for the documentation table.
     """
+    if isinstance(case, Accepted):
+        return _run_accepted(case, tmp_path)
     argv, outputs = case.build(tmp_path)
     before = set(tmp_path.rglob("*"))
     sums = _checksums(before)
@@ -96,6 +127,27 @@ def run_case(case: BadInput, tmp_path: Path) -> str:
     assert not changed, f"{case.id}: the failed run changed its inputs {changed}"
     assert seconds < LIMIT_S, f"{case.id}: took {seconds:.0f} s"
     return msg
+
+
+def _run_accepted(case: Accepted, tmp_path: Path) -> str:
+    argv, outputs = case.build(tmp_path)
+    before = set(tmp_path.rglob("*"))
+    sums = _checksums(before)
+    t0 = time.monotonic()
+    res = run_cli(argv)
+    seconds = time.monotonic() - t0
+    assert res.code == 0, f"{case.id}: exit {res.code}, stderr {res.stderr!r}"
+    assert "Traceback" not in res.stderr
+    for p in outputs:
+        assert Path(p).exists(), f"{case.id}: output {p} was not written"
+    leftovers = [p for p in set(tmp_path.rglob("*")) - before if p.name.endswith(".part") or ".part." in p.name]
+    assert not leftovers, f"{case.id}: temporary files left: {leftovers}"
+    changed = [p for p, h in sums.items() if p.exists() and _checksums({p}).get(p) != h and p not in outputs]
+    assert not changed, f"{case.id}: the run changed its inputs {changed}"
+    assert seconds < LIMIT_S, f"{case.id}: took {seconds:.0f} s"
+    summary = case.check(tmp_path, res)
+    assert isinstance(summary, str) and summary, f"{case.id}: check returned no summary"
+    return f"exit 0: {summary}"
 
 
 #: Every case must be refused within this many seconds.
