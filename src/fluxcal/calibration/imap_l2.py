@@ -289,12 +289,15 @@ def spin_l2_offsets(spin: Mapping[str, Any] | str | os.PathLike[str], epoch_tt20
 
 def write_l2_offsets_cdf(path: str | os.PathLike[str], epoch_tt2000: ArrayLike, offsets: ArrayLike,
                          timedeltas_s: ArrayLike, quality_flag: ArrayLike | None = None,
-                         quality_bitmask: ArrayLike | None = None, source: str = "fluxcal") -> Path:
+                         quality_bitmask: ArrayLike | None = None, source: str = "fluxcal",
+                         generation_date: str | None = None) -> Path:
     """Write IMAP MAG's L2 offsets CDF (what imap-processing's ``mag_l2`` reads), atomically.
 
     Variables: ``epoch`` (CDF_TIME_TT2000, must equal the L1B/L1C file's), ``offsets`` (N, 3) CDF_DOUBLE nT
     (added to the vectors), ``timedeltas`` (N,) CDF_DOUBLE s (added to the epochs), ``quality_flag`` (N,)
     CDF_INT1, ``quality_bitmask`` (N,) CDF_UINT1; global ``Logical_source`` ``imap_mag_l2-offsets``.
+    ``Generation_date`` (:func:`_date_attrs`): ``generation_date`` or ``$SOURCE_DATE_EPOCH``, never the
+    clock (without either the file has no date, and reruns write the same bytes).
     """
     import cdflib
 
@@ -310,10 +313,12 @@ def write_l2_offsets_cdf(path: str | os.PathLike[str], epoch_tt2000: ArrayLike, 
     C = cdflib.cdfwrite.CDF
     spec = {"Var_Type": "zVariable", "Num_Elements": 1, "Rec_Vary": True, "Compress": 0, "Sparse": "no_sparse"}
 
+    dates = _date_attrs(generation_date)
+
     def fill(f: Any) -> None:
         f.write_globalattrs({"Logical_source": {0: "imap_mag_l2-offsets"}, "Generated_by": {0: source},
                              "TEXT": {0: "per-vector offsets (nT, added) and time deltas (s, added) of IMAP "
-                                         "MAG L2, written by fluxcal"}})
+                                         "MAG L2, written by fluxcal"}, **dates})
         for name, dtype, dims, data, units in (
                 ("epoch", C.CDF_TIME_TT2000, [], tt, "ns"), ("offsets", C.CDF_DOUBLE, [3], o, "nT"),
                 ("timedeltas", C.CDF_DOUBLE, [], td, "s"), ("quality_flag", C.CDF_INT1, [], qf, " "),
@@ -369,9 +374,11 @@ def spin_l1d_calibration(spin_mago: Mapping[str, Any] | str | os.PathLike[str],
             "spin_average_application_factor": np.array(float(spin_average_application_factor))}
 
 
-def write_l1d_calibration_cdf(path: str | os.PathLike[str], values: Mapping[str, ArrayLike]) -> Path:
+def write_l1d_calibration_cdf(path: str | os.PathLike[str], values: Mapping[str, ArrayLike],
+                              generation_date: str | None = None) -> Path:
     """Write IMAP MAG's L1D calibration CDF (what imap-processing's ``MagAncillaryCombiner`` and
     ``MagL1dConfiguration`` read), atomically: the non-record variables of :func:`spin_l1d_calibration`.
+    ``Generation_date`` as in :func:`write_l2_offsets_cdf` (never the clock).
 
     Name the file as IMAP's ancillary rule wants it (``imap_mag_l1d-calibration_YYYYMMDD[_YYYYMMDD]_vNNN.cdf``:
     valid from the first date to the second, or open-ended).
@@ -389,9 +396,11 @@ def write_l1d_calibration_cdf(path: str | os.PathLike[str], values: Mapping[str,
             raise InputError(_SRC, k, f"shape {shape}", str(a.shape))
         arrs[k] = a
     C = cdflib.cdfwrite.CDF
+    dates = _date_attrs(generation_date)
 
     def fill(f: Any) -> None:
-        f.write_globalattrs({"Logical_source": {0: "imap_mag_l1d-calibration"}, "Generated_by": {0: "fluxcal"}})
+        f.write_globalattrs({"Logical_source": {0: "imap_mag_l1d-calibration"}, "Generated_by": {0: "fluxcal"},
+                             **dates})
         for k, a in arrs.items():
             integer = k == "number_of_spins"
             f.write_var({"Variable": k, "Var_Type": "zVariable", "Num_Elements": 1, "Rec_Vary": False,
@@ -401,6 +410,20 @@ def write_l1d_calibration_cdf(path: str | os.PathLike[str], values: Mapping[str,
 
     out = _write_cdf_atomic(path, fill)
     return out
+
+
+def _date_attrs(generation_date: str | None) -> dict[str, dict[int, str]]:
+    """The ``Generation_date`` global attribute (cdflib's entry form): ``generation_date`` when given, else
+    ``$SOURCE_DATE_EPOCH`` as ``YYYY-MM-DDThh:mm:ssZ``, else none; never the clock (a malformed
+    ``$SOURCE_DATE_EPOCH`` raises :class:`InputError` before the file is created)."""
+    from fluxcal.io.dates import format_utc, source_date_epoch
+
+    if generation_date is None:
+        epoch = source_date_epoch()
+        if epoch is None:
+            return {}
+        generation_date = format_utc(epoch)
+    return {"Generation_date": {0: str(generation_date)}}
 
 
 def _write_cdf_atomic(path: str | os.PathLike[str], fill: Any) -> Path:

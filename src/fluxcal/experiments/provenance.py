@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import datetime as _dt
 import os
 import platform
 from collections.abc import Mapping
@@ -38,7 +37,9 @@ class Provenance:
     Attributes
     ----------
     created_utc : str
-        ISO 8601 UTC time the report was made.
+        ISO 8601 UTC date of the report, ``YYYY-MM-DDThh:mm:ssZ``: ``$SOURCE_DATE_EPOCH`` when set, else
+        the newest modification time of its inputs (:func:`fluxcal.io.dates.reproducible_date`), never
+        the clock.
     fluxcal_version : str
         Version of the package that made it.
     python : str
@@ -61,17 +62,29 @@ class Provenance:
 
 def make_provenance(files: Mapping[str, str | os.PathLike[str] | None], seeds: Mapping[str, int] | None = None,
                     settings: Mapping[str, Any] | None = None) -> Provenance:
-    """Provenance of a report made now from ``files`` (``role -> path``; None entries are skipped)."""
+    """Provenance of a report of ``files`` (``role -> path``; None entries are skipped).
+
+    The paths are kept absolute (resolved); the report writes them relative to its own folder
+    (:meth:`fluxcal.report.html.Report.write`).
+
+    Raises
+    ------
+    InputError
+        A malformed ``$SOURCE_DATE_EPOCH``.
+    """
     inputs = []
     for role, p in files.items():
         if p is None or not Path(p).is_file():
             continue
-        inputs.append(InputFile(role, str(p), sha256_of(p), Path(p).stat().st_size))
+        inputs.append(InputFile(role, str(Path(p).resolve()), sha256_of(p), Path(p).stat().st_size))
         data = _data_file(Path(p))
         if data is not None:
             inputs.append(InputFile(f"{role} data", str(data), sha256_of(data), data.stat().st_size))
-    now = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
-    return Provenance(now, __version__, platform.python_version(), tuple(inputs), dict(seeds or {}),
+    from fluxcal.io.dates import reproducible_date
+
+    # never the clock: $SOURCE_DATE_EPOCH, else the newest input's time, so a rerun writes the same report
+    created = reproducible_date(*(f.path for f in inputs))
+    return Provenance(created, __version__, platform.python_version(), tuple(inputs), dict(seeds or {}),
                       dict(settings or {}))
 
 

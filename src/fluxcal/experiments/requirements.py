@@ -154,14 +154,16 @@ def alignment_requirements(alignment: dict[str, Any]) -> list[Requirement]:
 
 
 def l1_requirements(l1: L1Data) -> list[Requirement]:
-    """Mean reported σ of the good samples against the 0.1 nT goal (an L1 file)."""
+    """Mean reported calibration-only σ (``B_sc_sigma``, spacecraft frame) of the good samples against the
+    0.1 nT goal (an L1 file); the report's end-to-end table shows it beside the total σ."""
     import numpy as np
 
     good = l1.good
     if not good.any():
         return [Requirement("telemetry", "good samples (quality = 0)", 0.0, 1.0, "samples", FAIL, "", ">=")]
-    sig = float(np.nanmax(np.nanmean(l1.sigma_sc[good], axis=0)))
-    return [_le("telemetry", "mean reported σ of the good samples (largest component)", sig, FIELD_GOAL_NT, "nT",
+    sig = float(np.nanmax(np.nanmean(l1.sigma_sc[good], axis=0)))  # the calibration-only sigma, B_sc_sigma
+    return [_le("telemetry", "mean reported calibration-only σ (B_sc_sigma) of the good samples, largest component",
+                sig, FIELD_GOAL_NT, "nT",
                 "0.1 nT field accuracy (abstract)")]
 
 

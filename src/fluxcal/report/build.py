@@ -9,6 +9,7 @@ numbers come from the result objects of :mod:`fluxcal.experiments` and the contr
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -38,7 +39,7 @@ if TYPE_CHECKING:
     from fluxcal.experiments.results import CalibrationResults
 
 __all__ = ["HEADERS", "adopted_calibration_section", "alignment_section", "build_report", "coils_section",
-           "ground_section", "inflight_offsets_section", "offsets_section", "overview_section",
+           "ground_section", "inflight_offsets_section", "mean_reported_sigmas", "offsets_section", "overview_section",
            "provenance_section", "rows_table", "scalar_section", "telemetry_section"]
 
 #: Column headers for the keys of the row dicts of :mod:`fluxcal.experiments` and :mod:`fluxcal.report`.
@@ -87,7 +88,8 @@ def provenance_section(report: Report, res: CalibrationResults) -> Section:
     sec.table(Table("Report provenance", ["item", "value"], rows))
     if p.inputs:
         sec.table(Table("Input files and their SHA-256 checksums", ["role", "file", "bytes", "SHA-256"],
-                        [[f.role, f.path, f.size_bytes, f.sha256] for f in p.inputs]))
+                        [[f.role, Path(f.path), f.size_bytes, f.sha256] for f in p.inputs],
+                        note="Paths are relative to the folder of this report."))
     sec.text(f"Seed paper: {CITATION}.", "note")
     return sec
 
@@ -106,6 +108,18 @@ def overview_section(report: Report, requirements: tuple[Requirement, ...]) -> S
     sec.table(Table("Requirements", ["step", "requirement", "measured", "limit", "status", "basis of the limit"],
                     rows))
     return sec
+
+
+def _nominal_offset(instrument: str, range_index: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """The profile's nominal zero offset of a range and its σ (nT, sensor-mirror frame), or None."""
+    from fluxcal.errors import InputError
+    from fluxcal.profile import load_profile
+
+    try:
+        spec = load_profile(instrument).ranges.get(range_index)
+    except InputError:
+        return None
+    return None if spec is None else (spec.offset_nT, spec.offset_sigma_nT)
 
 
 def adopted_calibration_section(report: Report, res: CalibrationResults) -> Section | None:
@@ -136,6 +150,14 @@ def adopted_calibration_section(report: Report, res: CalibrationResults) -> Sect
                              *[value_sigma(sl[a], ov.get("temperature_slope_sigma", {}).get(a)) for a in "xyz"]])
         ref = (o or {}).get("reference_C")
         note = f"Offsets refer to {ref:g} °C." if isinstance(ref, (int, float)) and ov else ""
+        if not ov:  # no measured offset: apply takes the profile's nominal one, and the table says so
+            nominal = _nominal_offset(res.instrument, int(r))
+            where = "OFFSETS.json has no offset for this range" if o is not None else "no OFFSETS.json was given"
+            if nominal is not None:
+                rows.append(["zero offset (nT), the profile's nominal value",
+                             *[value_sigma(float(v), float(e)) for v, e in zip(*nominal, strict=True)]])
+            note += (f" {where}: `fluxcal apply` uses the nominal offset of the instrument profile "
+                     f"{res.instrument} (not a measurement).")
         if gv and not gv.get("used_in_average", True):
             note += " This range's angles are not in the average (their σ exceeds the selection limit)."
         sec.table(Table(f"Range {r}", ["quantity", "x", "y", "z"], rows, note=note.strip()))
@@ -356,6 +378,18 @@ def scalar_section(report: Report, res: CalibrationResults) -> Section:
     return sec
 
 
+def mean_reported_sigmas(l1: Any) -> tuple[np.ndarray, np.ndarray | None]:
+    """Mean reported one-sigma of the good samples, spacecraft frame, nT, shape (3,) each.
+
+    Returns the calibration-only σ (``B_sc_sigma``; the pass/fail overview's quantity) and the total
+    σ (``B_sc_sigma_total``: calibration and sensor noise; None when the L1 carries none).
+    """
+    good = l1.good
+    cal = np.nanmean(np.asarray(l1.sigma_sc)[good], axis=0)
+    tot = getattr(l1, "sigma_total_sc", None)
+    return cal, (None if tot is None else np.nanmean(np.asarray(tot)[good], axis=0))
+
+
 def telemetry_section(report: Report, res: CalibrationResults) -> Section:
     """The L1 plot (field, quality, sigma) and, with a known truth, the end-to-end accuracy."""
     l1 = res.l1
@@ -371,13 +405,21 @@ def telemetry_section(report: Report, res: CalibrationResults) -> Section:
     _fig(sec, "l1_overview", "The calibrated L1 file: field (spacecraft frame), quality flags and reported σ "
          "against UTC", rt.figure_l1(l1))
     if acc is not None:
+        cal_sigma, total_sigma = mean_reported_sigmas(l1)
+        header = ["component", "rms error (all)", f"systematic rms ({acc.average_s:g}-s means)",
+                  "mean reported σ, calibration only (B_sc_sigma)"]
+        cols = [cal_sigma]
+        if total_sigma is not None:
+            header.append("mean reported σ, total: calibration and sensor noise (B_sc_sigma_total)")
+            cols.append(total_sigma)
         sec.table(Table("End-to-end accuracy of the calibrated field in the spacecraft frame, quality = 0 samples "
-                        "(nT)", ["component", "rms error (all)", f"systematic rms ({acc.average_s:g}-s means)",
-                                 f"mean reported σ ({getattr(acc, 'sigma_kind', 'calibration only')})", "goal"],
-                        [[c, float(acc.rms_nT[i]), float(acc.systematic_rms_nT[i]),
-                          float(acc.mean_reported_sigma_nT[i]), 0.1] for i, c in enumerate("xyz")], fmt="{:.4f}",
+                        "(nT)", [*header, "goal"],
+                        [[c, float(acc.rms_nT[i]), float(acc.systematic_rms_nT[i]), *[float(v[i]) for v in cols],
+                          0.1] for i, c in enumerate("xyz")], fmt="{:.4f}",
                         note=f"{acc.good:,} good samples of {acc.samples:,}; flagged: {flags}. Computed from the "
-                             "output file against the simulation's truth, not typed in."))
+                             "output file against the simulation's truth, not typed in. The pass/fail overview's "
+                             "mean reported σ is the largest calibration-only one; the rms error is to be set "
+                             "beside the total one."))
         pulls = [("std of (L1 − truth) / σ_total", getattr(acc, "pull_std_total", None),
                   "total error (calibration and sensor noise) against the total σ"),
                  ("std of (L1 − truth − sensor noise) / σ_calibration", getattr(acc, "pull_std_calibration", None),

@@ -11,9 +11,10 @@ from __future__ import annotations
 import base64
 import html
 import io
+import os
 import re
 from dataclasses import dataclass, field
-from pathlib import Path
+from pathlib import Path, PurePath
 from typing import Any
 
 from fluxcal.io.atomic import atomic_write, write_text
@@ -35,7 +36,8 @@ class Table:
 
     Numbers are formatted with ``fmt`` when given, else to four significant digits in
     ``× 10ⁿ`` form outside 0.001-1e5 (:func:`~fluxcal.report.numbers.number`); a negative zero
-    prints without its sign.
+    prints without its sign.  A path cell (:class:`pathlib.PurePath`) prints relative to the folder
+    the page is written to (:meth:`Report.write`), so every path of a report is relative to it.
     """
 
     caption: str
@@ -44,12 +46,15 @@ class Table:
     fmt: str | None = None
     note: str = ""
 
-    def cell(self, v: Any) -> str:
-        """One cell as HTML: booleans as yes/no, None as a dash, numbers with ``fmt``, dicts as k = v."""
+    def cell(self, v: Any, base: str | os.PathLike[str] | None = None) -> str:
+        """One cell as HTML: booleans as yes/no, None as a dash, numbers with ``fmt``, dicts as k = v,
+        paths relative to ``base`` (the page's folder; None: as given)."""
         import numpy as np
 
         if v is None:
             return "—"
+        if isinstance(v, PurePath):
+            return html.escape(_relative(v, base))
         if isinstance(v, Badge):
             return f'<span class="badge {html.escape(v.kind)}">{html.escape(v.text)}</span>'
         if isinstance(v, (bool, np.bool_)):
@@ -62,10 +67,10 @@ class Table:
             text = _strip_zeros(number(float(v))) if self.fmt is None else self.fmt.format(float(v))
             return text[1:] if _NEG_ZERO.fullmatch(text) else text
         if isinstance(v, dict):
-            return "; ".join(f"{html.escape(str(k))} = {self.cell(x)}" for k, x in v.items())
+            return "; ".join(f"{_prose(str(k))} = {self.cell(x, base)}" for k, x in v.items())
         if isinstance(v, (list, tuple)):
-            return ", ".join(self.cell(x) for x in v)
-        return html.escape(str(v))
+            return ", ".join(self.cell(x, base) for x in v)
+        return _prose(str(v))
 
 
 @dataclass
@@ -183,6 +188,26 @@ def _num_cell(v: Any) -> bool:
     return rest == "" or rest.startswith("× 10") or (len(rest) <= 5 and " " not in rest)
 
 
+def _relative(p: PurePath, base: str | os.PathLike[str] | None) -> str:
+    """``p`` relative to the folder ``base`` (both resolved; POSIX separators), or as given without one."""
+    if base is None:
+        return p.as_posix()
+    return Path(os.path.relpath(Path(p).resolve(), Path(base).resolve())).as_posix()
+
+
+_CODE = re.compile(r"`([^`\n]+)`")
+
+
+def _prose(text: str) -> str:
+    """Escaped text with ``name`` spans as <code>: Markdown backticks never reach the page."""
+    return _CODE.sub(r"<code>\1</code>", html.escape(text)).replace("`", "")
+
+
+def _plain(text: str) -> str:
+    """Escaped text without backticks (for attributes and the title, where no markup goes)."""
+    return html.escape(text.replace("`", ""))
+
+
 def _slug(s: str) -> str:
     return re.sub(r"[^a-z0-9]+", "-", s.lower()).strip("-") or "section"
 
@@ -209,44 +234,44 @@ class Report:
     def tables(self) -> list[Table]:
         return [it for s in self.sections for it in s.items if isinstance(it, Table)]
 
-    def to_html(self) -> str:
-        """The whole page as one string."""
+    def to_html(self, base: str | os.PathLike[str] | None = None) -> str:
+        """The whole page as one string (path cells relative to the folder ``base``, the page's own)."""
         out = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
-               f"<title>{html.escape(self.title)}</title>",
+               f"<title>{_plain(self.title)}</title>",
                '<meta name="viewport" content="width=device-width, initial-scale=1">',
                f"<style>{_CSS}</style><script>{_JS}</script></head><body>",
-               f"<h1>{html.escape(self.title)}</h1>"]
+               f"<h1>{_prose(self.title)}</h1>"]
         if self.intro:
-            out.append(f"<p>{html.escape(self.intro)}</p>")
-        out.append("<nav>" + "".join(f'<a href="#{s.anchor or _slug(s.title)}">{html.escape(s.title)}</a>'
+            out.append(f"<p>{_prose(self.intro)}</p>")
+        out.append("<nav>" + "".join(f'<a href="#{s.anchor or _slug(s.title)}">{_plain(s.title)}</a>'
                                      for s in self.sections) + "</nav>")
         for s in self.sections:
-            out.append(f'<section id="{s.anchor or _slug(s.title)}"><h2>{html.escape(s.title)}</h2>')
+            out.append(f'<section id="{s.anchor or _slug(s.title)}"><h2>{_prose(s.title)}</h2>')
             for it in s.items:
                 if isinstance(it, tuple):
                     cls = f' class="{it[2]}"' if len(it) > 2 else ""
-                    out.append(f"<p{cls}>{html.escape(it[1])}</p>")
+                    out.append(f"<p{cls}>{_prose(it[1])}</p>")
                 elif isinstance(it, Table):
-                    out.append(self._table(it))
+                    out.append(self._table(it, base))
                 elif isinstance(it, Figure):
                     b64 = base64.b64encode(it.png).decode("ascii")
-                    out.append(f'<figure id="fig-{html.escape(it.name)}"><img alt="{html.escape(it.caption)}" '
-                               f'src="data:image/png;base64,{b64}"><figcaption>{html.escape(it.caption)}'
+                    out.append(f'<figure id="fig-{html.escape(it.name)}"><img alt="{_plain(it.caption)}" '
+                               f'src="data:image/png;base64,{b64}"><figcaption>{_prose(it.caption)}'
                                "</figcaption></figure>")
             out.append("</section>")
         out.append("</body></html>")
         return "\n".join(out)
 
     @staticmethod
-    def _table(t: Table) -> str:
-        rows = ["<table>", f"<caption>{html.escape(t.caption)}</caption>",
-                "<thead><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in t.header) + "</tr></thead><tbody>"]
+    def _table(t: Table, base: str | os.PathLike[str] | None = None) -> str:
+        rows = ["<table>", f"<caption>{_prose(t.caption)}</caption>",
+                "<thead><tr>" + "".join(f"<th>{_prose(h)}</th>" for h in t.header) + "</tr></thead><tbody>"]
         for r in t.rows:
-            rows.append("<tr>" + "".join(f'<td class="num">{t.cell(v)}</td>' if j and _num_cell(v) else
-                                         f"<td>{t.cell(v)}</td>" for j, v in enumerate(r)) + "</tr>")
+            rows.append("<tr>" + "".join(f'<td class="num">{t.cell(v, base)}</td>' if j and _num_cell(v) else
+                                         f"<td>{t.cell(v, base)}</td>" for j, v in enumerate(r)) + "</tr>")
         rows.append("</tbody></table>")
         if t.note:
-            rows.append(f'<p class="note">{html.escape(t.note)}</p>')
+            rows.append(f'<p class="note">{_prose(t.note)}</p>')
         return "".join(rows)
 
     def write(self, out_dir: str | Path, name: str = "report.html") -> Path:
@@ -258,7 +283,7 @@ class Report:
             with atomic_write(figdir / f"{f.name}.png", "wb") as fh:
                 fh.write(f.png)
         page = d / name
-        write_text(page, self.to_html())
+        write_text(page, self.to_html(base=d))
         return page
 
 
