@@ -36,13 +36,13 @@ from typing import TYPE_CHECKING, Any, TypedDict
 import numpy as np
 
 from fluxcal.errors import InputError
-from fluxcal.io.tt2000 import tt2000_to_datetime64
+from fluxcal.io.tt2000 import TimeError, tt2000_to_datetime64
 
 if TYPE_CHECKING:
     from fluxcal.calibration.model import Calibration, SensorCalibration
 
 __all__ = ["InputReader", "L0Chunk", "L0Reader", "count_records", "iter_l0", "iter_l0_cdf", "iter_l0_csv",
-           "l0_format", "reader_for"]
+           "l0_format", "reader_for", "with_epoch"]
 
 DEFAULT_CHUNK = 1 << 18
 
@@ -56,12 +56,17 @@ class L0Chunk:
     start : int
         Index of the first record in the file.
     time_ns : ndarray, shape (N,), int64
-        UTC ns since 1970.
+        UTC ns since 1970 (86 400 s a day: a sample inside a leap second has its day's last ns,
+        :mod:`fluxcal.io.tt2000`).
     range : ndarray, shape (N,), float64
         Range numbers as read (NaN where empty or non-numeric).
     digits : ndarray, shape (N, 3), float64
         Raw readings (NaN for fill, empty or non-numeric fields).
     temperature_C : ndarray, shape (N,), float64, or None
+    epoch_tt2000 : ndarray, shape (N,), int64, or None
+        The exact time as TT2000 ns (leap seconds counted): a CDF's epoch as stored, or a CSV chunk's
+        times when one of them is a leap second (23:59:60); None: ``time_ns`` is exact.  The order
+        check and the CDF writers use it; the calibration's time shift is added to it as to ``time_ns``.
     """
 
     start: int
@@ -69,6 +74,7 @@ class L0Chunk:
     range: np.ndarray
     digits: np.ndarray
     temperature_C: np.ndarray | None
+    epoch_tt2000: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.time_ns.shape[0])
@@ -145,8 +151,22 @@ class InputReader:
     def finish(self, out: dict[str, np.ndarray], chunk: L0Chunk, sensor: SensorCalibration,
                with_sigma: bool) -> dict[str, np.ndarray]:
         """The calibrated chunk (``time_ns``, ``b_sensor``, ``b_sc``, sigmas, ``quality``, ``range``) as the
-        writer gets it; a format may add columns (e.g. its own epoch) or blank what it does not define."""
-        return out
+        writer gets it; a format may add columns (e.g. its own epoch) or blank what it does not define.
+
+        The default passes the chunk's exact ``epoch_tt2000`` on, shifted as ``time_ns`` was (by the
+        calibration's time shift, in SI ns), so the writers keep leap seconds exact.
+        """
+        return with_epoch(out, chunk)
+
+
+def with_epoch(out: dict[str, np.ndarray], chunk: L0Chunk) -> dict[str, np.ndarray]:
+    """``out`` with ``epoch_tt2000``: the chunk's TT2000 plus the shift ``out["time_ns"] - chunk.time_ns``
+    (the calibration's time shift per sample); ``out`` unchanged when the chunk has no TT2000."""
+    tt = getattr(chunk, "epoch_tt2000", None)
+    if tt is not None and "epoch_tt2000" not in out:
+        out["epoch_tt2000"] = np.asarray(tt, np.int64) + (np.asarray(out["time_ns"], np.int64)
+                                                          - np.asarray(chunk.time_ns, np.int64))
+    return out
 
 
 class L0Reader(InputReader):
@@ -166,10 +186,35 @@ def reader_for(path: str | os.PathLike[str]) -> InputReader:
     return L0Reader()
 
 
+def _order_key(ch: L0Chunk, last_tt: int | None) -> np.ndarray:
+    """The times the order is checked on: TT2000 when the chunk has it (a leap second is a later time
+    than 23:59:59), else UTC ns -- converted to TT2000 when the previous chunk's key was TT2000."""
+    if ch.epoch_tt2000 is not None:
+        return np.asarray(ch.epoch_tt2000, np.int64)
+    if last_tt is None:
+        return ch.time_ns
+    from fluxcal.io.tt2000 import datetime64_to_tt2000
+
+    try:
+        return datetime64_to_tt2000(ch.time_ns.astype("datetime64[ns]"))
+    except TimeError:  # before 1708, after a chunk of TT2000 times (from 1972 on): earlier than all of them
+        return np.where(ch.time_ns < 0, np.iinfo(np.int64).min + 1, ch.time_ns)
+
+
 def _check_order(it: Iterator[L0Chunk], src: str, fmt: str) -> Iterator[L0Chunk]:
+    from fluxcal.io.tt2000 import datetime64_to_tt2000, tt2000_to_iso
+
     last = None
+    last_is_tt = False
     for ch in it:
-        t = ch.time_ns
+        if ch.epoch_tt2000 is not None and last is not None and not last_is_tt:
+            try:
+                last = int(datetime64_to_tt2000(np.array([last], "datetime64[ns]"))[0])
+            except TimeError:  # before 1708: earlier than any TT2000
+                last = np.iinfo(np.int64).min + 1
+            last_is_tt = True
+        t = _order_key(ch, last if last_is_tt else None)
+        is_tt = ch.epoch_tt2000 is not None or last_is_tt
         if t.size:
             ext = t if last is None else np.concatenate([[last], t])
             d = np.diff(ext)
@@ -180,15 +225,31 @@ def _check_order(it: Iterator[L0Chunk], src: str, fmt: str) -> Iterator[L0Chunk]
                 where = f"line {rec + 2}, column 'time'" if fmt == "csv" else f"record {rec}, variable 'Epoch'"
                 kind = "a duplicate time" if d[bad[0]] == 0 else "a time earlier than the previous record"
                 prev = ext[bad[0]]
-                raise InputError(src, where, "strictly increasing times", f"{kind} "
-                                 f"({np.datetime64(int(t[k]), 'ns')} after {np.datetime64(int(prev), 'ns')})",
+                pair = np.array([t[k], prev], np.int64)
+                a, b = (tt2000_to_iso(pair) if is_tt else np.datetime_as_string(pair.astype("datetime64[ns]")))
+                raise InputError(src, where, "strictly increasing times", f"{kind} ({a} after {b})",
                                  "sort the records and remove duplicates")
             last = int(t[-1])
+            last_is_tt = is_tt
         yield ch
 
 
 # --------------------------------------------------------------------------- CSV
 _CSV_COLS = ("time", "range", "mx", "my", "mz")
+#: UTC ns of 1678-01-01 and 2262-01-01 (the years fluxcal's times hold, :mod:`fluxcal.io.tt2000`).
+_NS_LO, _NS_HI = -9_214_560_000_000_000_000, 9_214_646_400_000_000_000
+
+
+def _csv_block(chunk_size: int) -> int:
+    """Bytes of CSV text per pyarrow block: about 4 bytes per record of a chunk, 64 KiB to 1 MiB.
+
+    Bounded memory: pyarrow's streaming reader reads up to 32 blocks ahead of its consumer (its
+    background read-ahead queue), so the block size bounds the read-ahead: at most 32 MiB of text
+    at the default chunk, whatever the file's length (16 MiB blocks held 762 MiB of a 1.1-GB file),
+    and at most a few chunks' worth at small chunks.  1 MiB blocks parse no slower than 16 MiB ones
+    (2e6 records: 0.43 s vs 0.59 s, use_threads on 2 cores).
+    """
+    return int(min(max(4 * chunk_size, 1 << 16), 1 << 20))
 
 
 def iter_l0_csv(path: str | os.PathLike[str], chunk_size: int = DEFAULT_CHUNK) -> Iterator[L0Chunk]:
@@ -257,8 +318,7 @@ def _iter_csv_arrow(path, names: list[str], has_t: bool, chunk_size: int,
     zoned = t0.endswith(("Z", "z")) or (len(t0) > 19 and t0[-6] in "+-" and t0[-3] == ":")
     types = {c: pa.float64() for c in cols}
     types["time"] = pa.timestamp("ns", tz="UTC") if zoned else pa.timestamp("ns")
-    ropt = pcsv.ReadOptions(column_names=names, skip_rows=1, use_threads=True,
-                            block_size=int(min(max(chunk_size * 64, 1 << 20), 64 << 20)))
+    ropt = pcsv.ReadOptions(column_names=names, skip_rows=1, use_threads=True, block_size=_csv_block(chunk_size))
     copt = pcsv.ConvertOptions(column_types=types, include_columns=cols, strings_can_be_null=False,
                                quoted_strings_can_be_null=False)
     try:
@@ -283,6 +343,8 @@ def _iter_csv_arrow(path, names: list[str], has_t: bool, chunk_size: int,
             if tcol.null_count:
                 raise _Fallback
             arr = {"time": tcol.to_numpy().view(np.int64)}
+            if not (_NS_LO <= int(arr["time"].min()) and int(arr["time"].max()) < _NS_HI):
+                raise _Fallback  # a year outside 1678-2261: the exact path names its line
             for c in cols[1:]:
                 arr[c] = batch.column(c).to_numpy(zero_copy_only=False).astype(np.float64, copy=False)
             pend.append(arr)
@@ -324,11 +386,11 @@ def _iter_csv_exact(path: str | os.PathLike[str], has_t: bool, chunk_size: int) 
         for df in reader:
             df.columns = [c.strip() for c in df.columns]
             n = len(df)
-            t = _parse_csv_times(df["time"].to_numpy(dtype=object), src, start)
+            t, tt = _parse_csv_times(df["time"].to_numpy(dtype=object), src, start)
             range_index = _to_float(df["range"])
             dig = np.stack([_to_float(df[c]) for c in ("mx", "my", "mz")], axis=1)
             temp = _to_float(df["temperature_C"]) if has_t else None
-            yield L0Chunk(start, t, range_index, dig, temp)
+            yield L0Chunk(start, t, range_index, dig, temp, tt)
             start += n
         if start == 0:
             raise InputError(src, None, "at least 1 data row", "0")
@@ -344,22 +406,29 @@ def _to_float(col) -> np.ndarray:
     return pd.to_numeric(col.str.strip(), errors="coerce").to_numpy(dtype=np.float64, na_value=np.nan)
 
 
-def _parse_csv_times(raw: np.ndarray, src: str, start: int) -> np.ndarray:
+def _parse_csv_times(raw: np.ndarray, src: str, start: int) -> tuple[np.ndarray, np.ndarray | None]:
+    """UTC ns of the chunk's ISO times, and their TT2000 when one is a leap second (else None).
+
+    pandas parses the usual chunk; a chunk it refuses (a leap second 23:59:60, a year outside
+    1678-2261, a malformed time or offset) is parsed by :func:`fluxcal.io.tt2000.parse_iso_array`, which
+    converts offsets, takes a leap second on a day that ends with one and names the first bad line.
+    """
     import pandas as pd
+
+    from fluxcal.io.tt2000 import _DAY_HI, _DAY_LO, _DAY_NS, TimeError, parse_iso_array
 
     try:
         t = pd.to_datetime(raw, format="ISO8601", utc=True)
-        ns = t.as_unit("ns").asi8 if hasattr(t, "as_unit") else t.asi8
-        bad = np.flatnonzero(ns == np.iinfo(np.int64).min)
-        if not bad.size:
-            return np.asarray(ns, np.int64)
-        i = int(bad[0])
+        ns = np.asarray(t.as_unit("ns").asi8 if hasattr(t, "as_unit") else t.asi8, np.int64)
+        if ns.size and not ((ns >= _DAY_LO * _DAY_NS) & (ns < _DAY_HI * _DAY_NS)).all():
+            raise ValueError("outside 1678-2261")
+        return ns, None
     except (ValueError, TypeError, OverflowError):
-        t = pd.to_datetime(raw, format="ISO8601", utc=True, errors="coerce")
-        bad = np.flatnonzero(pd.isna(t))
-        i = int(bad[0]) if bad.size else 0
-    raise InputError(src, f"line {start + i + 2}, column 'time'",
-                     "an ISO 8601 UTC time such as 2008-01-01T00:00:00Z", repr(str(raw[i])))
+        pass
+    try:
+        return parse_iso_array(raw)
+    except TimeError as exc:
+        raise InputError(src, f"line {start + exc.index + 2}, column 'time'", exc.expected, exc.shown) from None
 
 
 # --------------------------------------------------------------------------- CDF
@@ -499,8 +568,12 @@ def iter_l0_cdf(path: str | os.PathLike[str], chunk_size: int = DEFAULT_CHUNK) -
         if fill_t.any():
             k = int(np.flatnonzero(fill_t)[0])
             raise InputError(src, f"record {start + k}, variable {lay['epoch']!r}", "a valid time", "the fill value")
-        t = tt2000_to_datetime64(tt).astype(np.int64)
-        yield L0Chunk(start, t, range_index, dig, temp)
+        try:
+            t = tt2000_to_datetime64(tt).astype(np.int64)
+        except TimeError as exc:  # before any arithmetic: no year wraps
+            raise InputError(src, f"record {start + exc.index}, variable {lay['epoch']!r}", exc.expected,
+                             exc.shown) from None
+        yield L0Chunk(start, t, range_index, dig, temp, tt)
 
 
 _CDF_DTYPES = {1: "i1", 2: "i2", 4: "i4", 8: "i8", 11: "u1", 12: "u2", 14: "u4", 21: "f4", 22: "f8", 31: "f8",
