@@ -418,8 +418,8 @@ def telemetry_section(report: Report, res: CalibrationResults) -> Section:
                           0.1] for i, c in enumerate("xyz")], fmt="{:.4f}",
                         note=f"{acc.good:,} good samples of {acc.samples:,}; flagged: {flags}. Computed from the "
                              "output file against the simulation's truth, not typed in. The pass/fail overview's "
-                             "mean reported σ is the largest calibration-only one; the rms error is to be set "
-                             "beside the total one."))
+                             "mean reported σ is the largest calibration-only one; the rms error, which includes "
+                             "the sensor noise, compares with the total one."))
         pulls = [("std of (L1 − truth) / σ_total", getattr(acc, "pull_std_total", None),
                   "total error (calibration and sensor noise) against the total σ"),
                  ("std of (L1 − truth − sensor noise) / σ_calibration", getattr(acc, "pull_std_calibration", None),
