@@ -268,13 +268,16 @@ def spin_l2_offsets(spin: Mapping[str, Any] | str | os.PathLike[str], epoch_tt20
         fluxcal's own L2, ``m + offsets``.
     """
     from fluxcal.calibration.spin import calibrations_from_spin
-    from fluxcal.io.tt2000 import tt2000_to_datetime64
+    from fluxcal.io.tt2000 import TimeError, tt2000_to_datetime64
 
     tt = np.asarray(epoch_tt2000, np.int64).reshape(-1)
     m = _vectors(vectors, 3, "vectors")
     if m.shape[0] != tt.size:
         raise InputError(_SRC, "vectors", f"{tt.size} vectors, one per epoch", str(m.shape[0]))
-    t = tt2000_to_datetime64(tt).astype(np.int64)
+    try:  # before any arithmetic: an epoch past 2261 would wrap in UTC ns
+        t = tt2000_to_datetime64(tt).astype(np.int64)
+    except TimeError as exc:
+        raise InputError(_SRC, f"epoch, record {exc.index}", exc.expected, exc.shown) from None
     s = np.array(m, copy=True)
     done = np.zeros(tt.size, bool)
     for cal in calibrations_from_spin(spin):

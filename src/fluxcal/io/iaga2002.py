@@ -363,7 +363,13 @@ def _times(d: np.ndarray, t: np.ndarray, doy_c: np.ndarray, doy_w: np.ndarray, e
         [[10, 0, 0, 0], [1, 0, 0, 0], [0, 0, 0, 0], [0, 10, 0, 0], [0, 1, 0, 0], [0, 0, 0, 0],
          [0, 0, 10, 0], [0, 0, 1, 0], [0, 0, 0, 0], [0, 0, 0, 100], [0, 0, 0, 10], [0, 0, 0, 1]], dtype=np.float64)
     hh, mi, ss, ms = (parts[:, k].astype(np.int64) for k in range(4))
-    ok_t = ((hh < 24) & (mi < 60) & (ss < 60) & _isdig(t[:, [0, 1, 3, 4, 6, 7, 9, 10, 11]]).all(axis=1)
+    leap = (ss == 60) & (hh == 23) & (mi == 59)  # 23:59:60.sss: valid on a day that ends with a leap second
+    if leap.any():
+        from fluxcal.io.tt2000 import day_ends_with_leap_second
+
+        rows = np.flatnonzero(leap)
+        leap[rows] = [day_ends_with_leap_second(int(days_u[inv[r]])) for r in rows.tolist()]
+    ok_t = ((hh < 24) & (mi < 60) & ((ss < 60) | leap) & _isdig(t[:, [0, 1, 3, 4, 6, 7, 9, 10, 11]]).all(axis=1)
             & (t[:, 2] == 58) & (t[:, 5] == 58) & (t[:, 8] == 46))
     mask = np.arange(3) < doy_w[:, None]
     okc = np.where(mask, _isdig(doy_c), True).all(axis=1) & (doy_w >= 1)
@@ -376,8 +382,8 @@ def _times(d: np.ndarray, t: np.ndarray, doy_c: np.ndarray, doy_w: np.ndarray, e
             return None
     else:
         src, line_numbers, text = err
-        for ok, k, what in ((ok_d, 0, "a date YYYY-MM-DD"), (ok_t, 1, "a time hh:mm:ss.sss (UTC, seconds below 60)"),
-                            (ok_doy, 2, None)):
+        t_what = "a time hh:mm:ss.sss (UTC, seconds below 60; 60 only in 23:59:60 of a day ending with a leap second)"
+        for ok, k, what in ((ok_d, 0, "a date YYYY-MM-DD"), (ok_t, 1, t_what), (ok_doy, 2, None)):
             bad = np.flatnonzero(~ok)
             if bad.size:
                 i = int(bad[0])
@@ -386,7 +392,8 @@ def _times(d: np.ndarray, t: np.ndarray, doy_c: np.ndarray, doy_w: np.ndarray, e
                     what = f"the day of year of {y[u]:04d}-{mo[u]:02d}-{dd[u]:02d} ({int(doy_u[u]):03d})"
                 raise InputError(src, f"line {int(line_numbers[i])}, column {('DATE', 'TIME', 'DOY')[k]!r}", what,
                                  repr(text(i, k)))
-    sod = ((hh * 60 + mi) * 60 + ss) * 1_000_000_000 + ms * 1_000_000
+    # a leap second's sample gets its day's last ns (UTC ns have no 23:59:60; fluxcal.io.tt2000)
+    sod = np.minimum(((hh * 60 + mi) * 60 + ss) * 1_000_000_000 + ms * 1_000_000, _NS_PER_DAY - 1)
     return (days_u[inv] * _NS_PER_DAY + sod).astype("datetime64[ns]")
 
 
@@ -591,6 +598,13 @@ def write_iaga2002(path: str | os.PathLike[str], series: GeomagSeries) -> None:
         buf[:, 17:19] = two[rest % 60]
         buf[:, 19] = 46
         buf[:, 20:23] = _digit_table(1000, 3)[frac]
+        last = np.flatnonzero(ns - days * _NS_PER_DAY == _NS_PER_DAY - 1)  # a leap second's sample (as read)
+        if last.size:
+            from fluxcal.io.tt2000 import day_ends_with_leap_second
+
+            for r in last.tolist():
+                if day_ends_with_leap_second(int(days[r])):
+                    buf[r, 11:23] = np.frombuffer(b"23:59:60.000", np.uint8)
     for j, code in enumerate(layout):
         if code == "NUL":
             vals = np.full(n, np.nan)

@@ -65,7 +65,7 @@ def read_imagcdf(path: str | os.PathLike[str]) -> GeomagSeries:
     """
     import cdflib
 
-    from fluxcal.io.tt2000 import tt2000_to_datetime64
+    from fluxcal.io.tt2000 import TimeError, tt2000_to_datetime64
 
     p = Path(path)
     src = str(p)
@@ -107,7 +107,10 @@ def read_imagcdf(path: str | os.PathLike[str]) -> GeomagSeries:
             vi = cdf.varinq(tname)
             if vi.Data_Type_Description != "CDF_TIME_TT2000":
                 raise InputError(src, f"variable {tname!r}", "CDF_TIME_TT2000 times", vi.Data_Type_Description)
-            t = tt2000_to_datetime64(var(tname).astype(np.int64).ravel())
+            try:  # before any arithmetic: no year wraps
+                t = tt2000_to_datetime64(var(tname).astype(np.int64).ravel())
+            except TimeError as exc:
+                raise InputError(src, f"variable {tname!r}, record {exc.index}", exc.expected, exc.shown) from None
             dt = np.diff(t.astype(np.int64))
             if (dt <= 0).any() or np.isnat(t).any():
                 i = int(np.flatnonzero((dt <= 0) | np.isnat(t[1:]))[0]) + 1
@@ -213,7 +216,7 @@ def write_imagcdf(path: str | os.PathLike[str], series: GeomagSeries, compressio
     import cdflib
 
     from fluxcal.io import guard
-    from fluxcal.io.tt2000 import datetime64_to_tt2000
+    from fluxcal.io.tt2000 import TimeError, datetime64_to_tt2000
 
     target = guard.check_output(path)
     codes = [c for c in (series.layout or tuple(series.elements)) if c != "NUL"]
@@ -238,8 +241,11 @@ def write_imagcdf(path: str | os.PathLike[str], series: GeomagSeries, compressio
             g = imagcdf_header(series)
             cdf.write_globalattrs({k: {0: _attr(v)} for k, v in g.items() if str(v).strip()})
             comp = {"Compress": int(compression)} if compression else {}
-            vec_t = datetime64_to_tt2000(series.time)
-            sca_t = vec_t if series.scalar_time is None else datetime64_to_tt2000(series.scalar_time)
+            try:  # a time before 1708 has no TT2000: refused, never wrapped
+                vec_t = datetime64_to_tt2000(series.time)
+                sca_t = vec_t if series.scalar_time is None else datetime64_to_tt2000(series.scalar_time)
+            except TimeError as exc:
+                raise InputError(str(target), f"record {exc.index}", exc.expected, exc.shown) from None
             has_vec = any(c not in _SCALAR for c in codes)
             has_sca = any(c in _SCALAR for c in codes)
             for tname, tt, want in (("GeomagneticVectorTimes", vec_t, has_vec), ("GeomagneticScalarTimes", sca_t,

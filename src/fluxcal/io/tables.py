@@ -247,40 +247,40 @@ def _convert(src: str, col: Column, raw: list[str]) -> np.ndarray:
 
 
 def parse_times(raw: list[str] | np.ndarray, src: str = "<input>", name: str = "time") -> np.ndarray:
-    """Parse ISO 8601 UTC strings (optional trailing ``Z``) into ``datetime64[ns]``.
+    """Parse ISO 8601 times into UTC ``datetime64[ns]`` (the grammar of :func:`fluxcal.io.tt2000.parse_iso`).
+
+    ``Z`` or no offset is UTC; an offset (``-05:00``) is converted; a leap second (``23:59:60Z`` on a
+    day that ends with one) is accepted and given its day's last nanosecond (UTC ns have no 23:59:60).
 
     Raises
     ------
     InputError
-        A string that is not an ISO 8601 time, naming its line (1 = header).
+        A string that is not an ISO 8601 time, a malformed offset, a second 60 that is no leap second
+        or a UTC year outside 1678-2261, naming its line (1 = header).
     """
-    cleaned = [s[:-1] if s.endswith(("Z", "z")) else s for s in raw]
-    expected = "an ISO 8601 UTC time such as 2008-01-01T00:00:00Z"
+    from fluxcal.io.tt2000 import TimeError, parse_iso_array
+
+    items = [str(s) for s in raw]
+    cleaned = [s[:-1] if s.endswith(("Z", "z")) else s for s in items]
+    # the usual column: YYYY-MM-DD..., no offset, no second 60 -> numpy's vectorized parse
+    plain = all(len(s) >= 10 and s[4] == "-" and s[7] == "-" and s[:4].isdigit() and "+" not in s
+                and "-" not in s[10:] and ":60" not in s for s in cleaned)
+    if plain:
+        try:
+            out = np.array(cleaned, dtype="datetime64[ns]")
+        except ValueError:
+            out = None
+        if out is not None and out.size:
+            years = np.asarray(cleaned, dtype="U4").astype(np.int64)
+            if not np.isnat(out).any() and (years == out.astype("datetime64[Y]").astype(np.int64) + 1970).all():
+                return out  # numpy wraps years outside 1678-2261 silently: the years must survive
+        elif out is not None:
+            return out
     try:
-        out = np.array(cleaned, dtype="datetime64[ns]")
-    except ValueError:
-        for i, s in enumerate(cleaned):
-            try:
-                np.datetime64(s, "ns")
-            except ValueError:
-                raise InputError(src, f"line {i + 2}, column {name!r}", expected, repr(raw[i])) from None
-        raise
-    if out.size:
-        # numpy also accepts '' and 'NaT' (NaT), a bare integer (a year, or an overflowing count) and
-        # wraps years outside 1678-2261 silently: require YYYY-MM-DD and the year to survive the parse
-        text = np.asarray(cleaned, dtype=str)
-        bad = np.isnat(out) | (np.char.str_len(text) < 10) | (np.char.find(text, "-") != 4)
-        if not bad.any():
-            years = text.astype("U4")
-            digits = np.char.isdigit(years)
-            bad |= ~digits
-            if digits.all():
-                bad |= years.astype(np.int64) != out.astype("datetime64[Y]").astype(np.int64) + 1970
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            raise InputError(src, f"line {i + 2}, column {name!r}", expected + " between 1678 and 2261",
-                             repr(raw[i]))
-    return out
+        ns, _ = parse_iso_array(items)
+    except TimeError as exc:
+        raise InputError(src, f"line {exc.index + 2}, column {name!r}", exc.expected, repr(items[exc.index])) from None
+    return ns.astype("datetime64[ns]")
 
 
 def check_time_span(text: str, t: np.datetime64, src: str, where: str | None, shown: object | None = None) -> None:
@@ -294,11 +294,12 @@ def check_time_span(text: str, t: np.datetime64, src: str, where: str | None, sh
     InputError
         The year of ``text`` differs from the year of ``t``, or ``t`` is NaT.
     """
-    s = text.strip()
-    ok = not np.isnat(t)
-    if ok:
-        year = s[1:5] if s[:1] in "+-" else s[:4]
-        ok = year.isdigit() and s[:1] != "-" and int(year) == int(t.astype("datetime64[Y]").astype(np.int64)) + 1970
-    if not ok:
+    from fluxcal.io.tt2000 import TimeError, parse_iso
+
+    try:  # the exact parse (offsets converted, a leap second accepted) decides; numpy's ``t`` must agree
+        ns, _ = parse_iso(text)
+    except TimeError as exc:
+        raise InputError(src, where, exc.expected, repr(shown if shown is not None else text)) from None
+    if np.isnat(t) or abs(int(t.astype("datetime64[ns]").astype(np.int64)) - ns) >= 1_000_000_000:
         raise InputError(src, where, "an ISO 8601 UTC time between 1678 and 2261 (the span of datetime64[ns])",
                          repr(shown if shown is not None else text))

@@ -199,10 +199,12 @@ def _covariance(v: Any, src: str, where: str) -> np.ndarray | None:
 def _time(v: Any, src: str, where: str) -> int | None:
     if v is None:
         return None
-    try:
-        return int(np.datetime64(str(v).rstrip("Z"), "ns").astype(np.int64))
-    except ValueError:
-        raise InputError(src, where, "an ISO 8601 UTC time", repr(v)) from None
+    from fluxcal.io.tt2000 import TimeError, parse_iso
+
+    try:  # offsets converted, a leap second its day's last ns, years outside 1678-2261 refused
+        return parse_iso(str(v))[0]
+    except TimeError as exc:
+        raise InputError(src, where, exc.expected, repr(v)) from None
 
 
 def adjust(series: GeomagSeries, state: AdjustedState) -> tuple[GeomagSeries, dict[str, Any]]:

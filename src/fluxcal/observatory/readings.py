@@ -31,7 +31,7 @@ import math
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from datetime import UTC, datetime
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
@@ -247,14 +247,13 @@ def parse_time(value: Any, source: str, where: str) -> datetime | None:
         return None
     if not isinstance(value, str):
         raise InputError(source, where, "an ISO 8601 time string or null", value)
-    text = value.strip()
-    try:
-        t = datetime.fromisoformat(text[:-1] + "+00:00" if text.endswith(("Z", "z")) else text)
-    except ValueError:
-        raise InputError(source, where, "an ISO 8601 time such as '2019-07-02T16:20:46Z'", value) from None
-    if t.tzinfo is None:
-        t = t.replace(tzinfo=UTC)
-    return t.astimezone(UTC)
+    from fluxcal.io.tt2000 import TimeError, parse_iso
+
+    try:  # offsets converted; a leap second 23:59:60 its day's last microsecond; years 1678-2261
+        ns, _ = parse_iso(value)
+    except TimeError as exc:
+        raise InputError(source, where, exc.expected, value) from None
+    return datetime(1970, 1, 1, tzinfo=UTC) + timedelta(microseconds=ns // 1000)
 
 
 def _measurement(obj: Any, source: str, where: str) -> Measurement:

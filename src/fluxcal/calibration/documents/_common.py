@@ -84,24 +84,18 @@ def parse_json_text(text: str, source: str) -> dict[str, Any]:
 
 
 def parse_time(value: Any, src: str, where: str | None) -> int:
-    """ISO 8601 UTC string (trailing ``Z`` or ``+00:00`` allowed) -> int64 ns since 1970."""
+    """ISO 8601 time string -> int64 UTC ns since 1970 (:func:`fluxcal.io.tt2000.parse_iso`: ``Z`` or no
+    offset is UTC, an offset such as ``-05:00`` is converted, a leap second ``23:59:60Z`` is its day's
+    last nanosecond; a UTC year outside 1678-2261 refused, never wrapped)."""
+    from fluxcal.io.tt2000 import TimeError, parse_iso
+
     if not isinstance(value, str):
         raise InputError(src, where, "an ISO 8601 UTC time string", repr(value))
-    s = value.strip()
-    if s.endswith(("Z", "z")):
-        s = s[:-1]
-    if s.endswith("+00:00"):
-        s = s[:-6]
     try:
-        t = np.datetime64(s, "ns")
-    except ValueError:
-        raise InputError(src, where, "an ISO 8601 UTC time such as 2008-01-01T00:00:00Z", repr(value)) from None
-    if np.isnat(t):
-        raise InputError(src, where, "an ISO 8601 UTC time", repr(value))
-    from fluxcal.io.tables import check_time_span
-
-    check_time_span(s, t, src, where, value)  # numpy wraps years outside 1678-2261 silently
-    return int(t.astype(np.int64))
+        ns, _ = parse_iso(value)
+    except TimeError as exc:
+        raise InputError(src, where, exc.expected, repr(value)) from None
+    return ns
 
 
 def sensitivity_keys(range_table: Any) -> tuple[str, str]:
