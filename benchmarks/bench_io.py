@@ -4,8 +4,9 @@ the 10,000-event in-flight fit, the simulators' memory, dask folder mode against
 Every figure is a ratio to a floor or peer measured in the same run, on the same machine, each
 command a fresh process (``python -m fluxcal ...``), run alternately with its floor, min of 3:
 
-* ``apply`` CDF→CDF and CSV→CDF / ``benchmarks/io_floor.py`` (read the same L0 whole with
-  cdflib / pandas, write the same seven L1 variables once each with cdflib, no calibration);
+* ``apply`` CDF→CDF and CSV→CDF / ``benchmarks/io_floor.py --durable`` (read the same L0 whole with
+  cdflib / pandas, write the same ten L1 variables once each with cdflib, no calibration, fsync and
+  rename into place as ``apply`` does);
 * peak RSS of ``apply`` CDF→CDF at 4N records / at N (``ru_maxrss`` of the child, ``os.wait4``):
   1 means memory independent of file length;
 * ``fluxcal --help`` / ``python -c "import numpy"`` (min of 10);
@@ -130,16 +131,17 @@ def run(quick: bool = False) -> list[dict]:
 
 
 def _bench_apply(c: dict) -> list[dict]:
-    """``apply`` CDF->CDF and CSV->CDF against the I/O floor, alternately, min of 3."""
+    """``apply`` CDF->CDF and CSV->CDF against the durable I/O floor (its output fsynced and renamed into
+    place, as ``apply`` publishes), alternately, min of 3 (``readme_table.py``: both floors, every size)."""
     rows, d = [], c["d"]
-    floor = [sys.executable, str(HERE / "io_floor.py")]
+    floor = [sys.executable, str(HERE / "io_floor.py"), "--durable"]
     for fmt, n in (("cdf", 200_000 if c["quick"] else 2_000_000), ("csv", 100_000 if c["quick"] else 1_000_000)):
         l0 = _l0(d, n, fmt)
         out = d / f"l1_{fmt}.cdf"
         fx, fl = _alternate([_fluxcal("apply", str(l0), *c["cal"], "--out", str(out), *c["ov"]),
                              [*floor, str(l0), str(d / "floor.cdf")]], reps=2 if c["quick"] else 3)
         rows.append({"name": f"apply {fmt.upper()}->CDF, {n:.0e} records", "seconds": fx,
-                     "baseline": "I/O floor (io_floor.py)", "baseline_seconds": fl, "ratio": fx / fl,
+                     "baseline": "durable I/O floor (io_floor.py --durable)", "baseline_seconds": fl, "ratio": fx / fl,
                      "note": "ratio = fluxcal / floor (target <= 1.3)"})
         if fmt == "cdf":  # the same file with a time-varying alignment (slerped series) against the constant one
             series = _series_alignment(d, l0)

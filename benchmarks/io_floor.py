@@ -1,21 +1,34 @@
-"""The I/O floor of ``fluxcal apply``: read the same L0 whole and write the same L1 variables once each.
+"""The I/O floor of ``fluxcal apply``: read the same input whole and write the same output variables once each.
 
 Usage::
 
-    .venv/bin/python benchmarks/io_floor.py L0.(cdf|csv) OUT.cdf
+    .venv/bin/python benchmarks/io_floor.py [--durable] INPUT.(cdf|csv) OUT.(cdf|nc)
 
-No calibration: the L0 file is read in one go (cdflib ``varget`` of every variable, or
-``pandas.read_csv`` with typed columns and vectorised ISO time parsing), the L1 arrays of
-the right shapes and types are made from it with one cheap operation each (the record-varying
-variables of fluxcal's L1 CDF, :data:`L1_VARIABLES`: ``Epoch``, the (N, 3) doubles ``B_sensor``,
-``B_sc`` and their four sigmas, ``quality`` UINT2, ``range`` INT1, ``calibration_set`` INT2), and
-each is written with one cdflib ``write_var`` call, with no attributes.  It imports numpy, pandas
-(CSV only) and cdflib, nothing of fluxcal.  ``benchmarks/bench_io.py`` runs it alternately
-with ``fluxcal apply`` on the same file and reports the ratio.
+No calibration: the input is read in one go (cdflib ``varget`` of every variable, or
+``pandas.read_csv`` with typed columns and vectorised ISO time parsing), the output arrays of
+the right shapes and types are made from it with one cheap operation each, and each is written
+with one call, with no attributes:
+
+* an L0 CDF or CSV -> the record-varying variables of fluxcal's L1 CDF, :data:`L1_VARIABLES`
+  (``Epoch``, the (N, 3) doubles ``B_sensor``, ``B_sc`` and their four sigmas, ``quality`` UINT2,
+  ``range`` INT1, ``calibration_set`` INT2), one cdflib ``write_var`` each;
+* an IMAP MAG L1A CDF (``epoch``, ``vectors`` (N, 4), ``compression_flags``) -> the same plus IMAP's
+  L1B variables, :data:`IMAP_VARIABLES`;
+* ``OUT.nc`` -> the variables of fluxcal's NetCDF writer (:data:`NC_VARIABLES`, h5netcdf, chunks of
+  8192 records as fluxcal's), one slice assignment each.
+
+``--durable``: the output is written to a temporary file beside ``OUT``, fsynced, renamed into place
+and its folder fsynced, as ``fluxcal apply`` publishes every output (``fluxcal.io.atomic``/``guard``);
+without it the output stays in the page cache (the page-cache floor, the lower of the two).
+
+It imports numpy, pandas (CSV only), cdflib and h5netcdf (NetCDF only), nothing of fluxcal.
+``benchmarks/readme_table.py`` and ``benchmarks/bench_io.py`` run it alternately with
+``fluxcal apply`` on the same file and report the ratios.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -23,20 +36,32 @@ import numpy as np
 
 #: The record-varying variables of fluxcal's L1 CDF: (chunk key, CDF name, dtype, values per record).
 #: A copy of ``fluxcal.pipeline.writers.CDFWriter._VARS`` (``tests/unit/test_benchmarks.py`` checks
-#: they agree): the floor must not import fluxcal's pipeline, whose import (numba) is fluxcal's cost.
+#: they agree): the floor must not import fluxcal's pipeline, whose import is fluxcal's cost.
 L1_VARIABLES = (("epoch", "Epoch", "<i8", 1), ("b_sensor", "B_sensor", "<f8", 3), ("b_sc", "B_sc", "<f8", 3),
                 ("sigma_sensor", "B_sensor_sigma", "<f8", 3), ("sigma_sc", "B_sc_sigma", "<f8", 3),
                 ("quality", "quality", "<u2", 1), ("range", "range", "<i1", 1),
                 ("sigma_total_sensor", "B_sensor_sigma_total", "<f8", 3),
                 ("sigma_total_sc", "B_sc_sigma_total", "<f8", 3), ("set_index", "calibration_set", "<i2", 1))
+#: IMAP's L1B variables that fluxcal's CDF writer adds for IMAP MAG L1A input (a copy of
+#: ``CDFWriter._IMAP_VARS``, checked by the same test).
+IMAP_VARIABLES = (("imap_epoch", "epoch", "<i8", 1), ("imap_vectors", "vectors", "<f8", 4),
+                  ("imap_compression_flags", "compression_flags", "<i1", 2))
+#: The record-varying variables of fluxcal's NetCDF writer: (name, dtype, values per record).
+NC_VARIABLES = (("time", "<i8", 1), ("b_sensor", "<f8", 3), ("b_sc", "<f8", 3), ("sigma_sensor", "<f8", 3),
+                ("sigma_sc", "<f8", 3), ("sigma_total_sensor", "<f8", 3), ("sigma_total_sc", "<f8", 3),
+                ("quality", "<u2", 1), ("range", "<i1", 1), ("calibration_set", "<i2", 1))
 
 
 def read_l0(path: Path) -> dict[str, np.ndarray]:
-    """The L0 columns: ``tt2000`` (int64), ``digits`` (N, 3), ``range``."""
+    """The input's columns: ``tt2000`` (int64), ``digits`` (N, 3), ``range`` (and IMAP's ``flags`` (N, 2))."""
     if path.suffix.lower() == ".cdf":
         import cdflib
 
         cdf = cdflib.CDF(str(path))
+        if "vectors" in cdf.cdf_info().zVariables:  # IMAP MAG L1A
+            v = np.asarray(cdf.varget("vectors"))
+            return {"tt2000": np.asarray(cdf.varget("epoch"), np.int64), "digits": v[:, :3], "range": v[:, 3],
+                    "flags": np.asarray(cdf.varget("compression_flags"))}
         return {"tt2000": np.asarray(cdf.varget("Epoch"), np.int64), "digits": np.asarray(cdf.varget("digits")),
                 "range": np.asarray(cdf.varget("range")), "temperature_C": np.asarray(cdf.varget("temperature_C"))}
     import pandas as pd
@@ -48,39 +73,83 @@ def read_l0(path: Path) -> dict[str, np.ndarray]:
             "temperature_C": df["temperature_C"].to_numpy()}
 
 
-def write_l1(path: Path, l0: dict[str, np.ndarray]) -> None:
-    """Every record-varying variable of fluxcal's L1 CDF (the writer's own list), one ``write_var`` each."""
+def write_l1(path: Path, l0: dict[str, np.ndarray], durable: bool = False) -> None:
+    """Every record-varying variable fluxcal writes for this input, one call each (``.cdf`` or ``.nc``).
+
+    ``durable``: through a temporary file that is fsynced, renamed to ``path`` and its folder fsynced.
+    """
+    tmp = path.with_name(f".{path.name}.floor{path.suffix}") if durable else path
+    tmp.unlink(missing_ok=True)
+    (_write_nc if path.suffix.lower() == ".nc" else _write_cdf)(tmp, l0)
+    if durable:
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+        fd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _values(l0: dict[str, np.ndarray], k: int, dt: str, nval: int) -> np.ndarray:
+    """The ``k``-th output variable: times, one cheap operation on the counts (like a calibration's
+    output), the range, or zeros."""
+    n = l0["digits"].shape[0]
+    if dt == "<i8":
+        return l0["tt2000"]
+    if dt == "<f8":
+        d = l0["digits"].astype(np.float64) * (0.1 + k)
+        return np.concatenate([d, l0["range"][:, None].astype(np.float64)], axis=1) if nval == 4 else d
+    if dt == "<i1" and nval == 1:
+        return np.nan_to_num(l0["range"]).astype(np.int8)
+    if dt == "<i1":
+        return np.asarray(l0["flags"], np.int8)
+    return np.zeros((n, nval) if nval > 1 else n, np.dtype(dt))
+
+
+def _write_cdf(path: Path, l0: dict[str, np.ndarray]) -> None:
     import cdflib
 
-    variables = L1_VARIABLES
+    variables = L1_VARIABLES + (IMAP_VARIABLES if "flags" in l0 else ())
     C = cdflib.cdfwrite.CDF
     types = {"<i8": C.CDF_TIME_TT2000, "<f8": C.CDF_DOUBLE, "<u2": C.CDF_UINT2, "<i1": C.CDF_INT1, "<i2": C.CDF_INT2,
              "<i4": C.CDF_INT4, "<u1": C.CDF_UINT1, "<u4": C.CDF_UINT4, "<f4": C.CDF_FLOAT}
-    d = l0["digits"].astype(np.float64)
-    n = d.shape[0]
     cdf = C(str(path), cdf_spec={"Majority": "Row_major", "Compressed": False}, delete=True)
     try:
         for k, (_key, name, dt, nval) in enumerate(variables):
-            if dt == "<i8":
-                data = l0["tt2000"]
-            elif dt == "<f8":
-                data = d * (0.1 + k)           # one cheap operation per variable, like a calibration's output
-            elif name == "range":
-                data = np.nan_to_num(l0["range"]).astype(np.int8)
-            else:
-                data = np.zeros((n, nval) if nval > 1 else n, np.dtype(dt))
             cdf.write_var({"Variable": name, "Var_Type": "zVariable", "Data_Type": types[dt], "Num_Elements": 1,
-                           "Rec_Vary": True, "Dim_Sizes": [nval] if nval > 1 else [], "Compress": 0}, None, data)
+                           "Rec_Vary": True, "Dim_Sizes": [nval] if nval > 1 else [], "Compress": 0}, None,
+                          _values(l0, k, dt, nval))
     finally:
         cdf.close()
 
 
+def _write_nc(path: Path, l0: dict[str, np.ndarray]) -> None:
+    import h5netcdf
+
+    n = l0["digits"].shape[0]
+    with h5netcdf.File(path, "w") as f:
+        f.dimensions = {"time": None, "component": 3}
+        for name, dt, nval in NC_VARIABLES:
+            dims, chunks = (("time", "component"), (8192, 3)) if nval == 3 else (("time",), (8192,))
+            f.create_variable(name, dims, np.dtype(dt), chunks=chunks)
+        f.resize_dimension("time", n)
+        for k, (name, dt, nval) in enumerate(NC_VARIABLES):
+            f.variables[name][...] = _values(l0, k, dt, nval)
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = sys.argv[1:] if argv is None else argv
+    args = list(sys.argv[1:] if argv is None else argv)
+    durable = "--durable" in args
+    args = [a for a in args if a != "--durable"]
     if len(args) != 2:
         print(__doc__, file=sys.stderr)
         return 2
-    write_l1(Path(args[1]), read_l0(Path(args[0])))
+    write_l1(Path(args[1]), read_l0(Path(args[0])), durable=durable)
     return 0
 
 

@@ -60,3 +60,57 @@ def test_l0_builders_match_the_simulator(tmp_path):
         assert sum(len(ch) for ch in iter_l0(path)) == 2500
     n = _load("pipeline_memory").build_l0(tmp_path / "mem.cdf", 29 * 2000)
     assert sum(len(ch) for ch in iter_l0(tmp_path / "mem.cdf")) == n == 2000
+
+
+def test_floor_writes_imap_and_netcdf_variables_of_the_writers(tmp_path):
+    """The IMAP L1B extras and the NetCDF writer's record variables, as fluxcal's writers write them."""
+    import h5netcdf
+
+    from fluxcal.pipeline.writers import CDFWriter, open_writer
+
+    floor = _load("io_floor")
+    assert floor.IMAP_VARIABLES == CDFWriter._IMAP_VARS
+    n = 10
+    chunk = {"time_ns": np.arange(n, dtype=np.int64) + 1_500_000_000_000_000_000, "quality": np.zeros(n, np.uint16),
+             "range": np.zeros(n), **{k: np.zeros((n, 3)) for k in ("b_sensor", "b_sc", "sigma_sensor", "sigma_sc")}}
+    with open_writer(tmp_path / "w.nc") as w:
+        w.write(chunk)
+    with h5netcdf.File(tmp_path / "w.nc", "r") as f:
+        record = {k: (v.dtype.str.replace("|", "<"), v.shape[1] if v.ndim > 1 else 1)
+                  for k, v in f.variables.items() if v.dimensions[:1] == ("time",)}
+    assert record == {name: (dt, nval) for name, dt, nval in floor.NC_VARIABLES}
+
+
+def test_durable_floor_publishes_like_apply(tmp_path):
+    """``--durable`` leaves the output in place and no temporary file; the NetCDF and IMAP floors write
+    every variable at the input's length."""
+    import h5netcdf
+
+    floor, table = _load("io_floor"), _load("readme_table")
+    l0 = table.write_l0(tmp_path / "l0.cdf", 70_000)  # two blocks of the builder
+    for out in (tmp_path / "f.cdf", tmp_path / "f.nc"):
+        assert floor.main(["--durable", str(l0), str(out)]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.cdf", "f.nc", "l0.cdf"]
+    with h5netcdf.File(tmp_path / "f.nc", "r") as f:
+        assert {k: f.variables[k].shape[0] for k, *_ in floor.NC_VARIABLES} == dict.fromkeys(
+            (k for k, *_ in floor.NC_VARIABLES), 70_000)
+    l1a, _cal = table.write_imap(tmp_path, 5000)
+    assert floor.main(["--durable", str(l1a), str(tmp_path / "b.cdf")]) == 0
+    cdf = cdflib.CDF(str(tmp_path / "b.cdf"))
+    assert cdf.varget("vectors").shape == (5000, 4) and cdf.varget("compression_flags").shape == (5000, 2)
+
+
+def test_table_inputs_are_read_by_the_pipeline(tmp_path):
+    """The README table's inputs: every record of the CSV/CDF builder, and an IMAP L1A the pipeline reads."""
+    from fluxcal.pipeline import iter_l0
+    from fluxcal.pipeline.imap_l1a import iter_imap_l1a
+
+    table = _load("readme_table")
+    for fmt in ("csv", "cdf"):
+        path = table.write_l0(tmp_path / f"l0.{fmt}", 66_000)
+        t = np.concatenate([ch.time_ns for ch in iter_l0(path)])
+        assert t.size == 66_000 and np.all(np.diff(t) == 31_250_000)
+    l1a, _ = table.write_imap(tmp_path, 30_000)  # blocks of 4096: block 3 compressed
+    chunks = list(iter_imap_l1a(l1a))
+    assert sum(len(ch) for ch in chunks) == 30_000
+    assert np.any(np.concatenate([ch.rescale for ch in chunks]) == 2.0 ** (16 - 18))

@@ -1,0 +1,236 @@
+"""Regenerate the README's benchmark table: ``fluxcal apply`` against its two I/O floors at every size.
+
+Usage::
+
+    .venv/bin/python benchmarks/readme_table.py [--sizes 1e3,2e4,2e5,2e6] [--reps 3] [--json OUT.json]
+                                                [--kinds cdf,csv,nc,imap] [--no-alignment]
+
+For each input kind and size, three commands run as fresh processes, alternately, after one untimed
+warm-up round, and the minimum wall of ``--reps`` rounds is kept (the least disturbed run):
+
+* ``fluxcal apply`` (the default options: uncompressed CDF, sigmas, progress off);
+* the durable floor, ``benchmarks/io_floor.py --durable``: read the same input whole, write the same
+  output variables once each, fsync the file, rename it into place and fsync the folder, as ``apply``
+  publishes its output;
+* the page-cache floor, ``benchmarks/io_floor.py``: the same without the fsync (the output may still
+  be in the page cache when it exits).
+
+Kinds: ``cdf`` (L0 CDF -> L1 CDF), ``csv`` (L0 CSV -> L1 CDF), ``nc`` (L0 CDF -> L1 NetCDF), ``imap``
+(IMAP MAG L1A -> L1B CDF, with an IMAP L1B calibration CDF; sizes up to 2e6).  Each row is printed as
+soon as it is measured, with the 1-minute load average before and after it (``os.getloadavg``) and
+the peak RSS of ``apply`` (GNU time's ``%M``, the largest over the timed runs).  Then, unless
+``--no-alignment``: ``apply`` CDF->CDF at the largest size up to 2e6 with an alignment series of 24 and
+of 1,000 slerped events against the same with a constant alignment.
+
+Inputs are simulated telemetry (all four ranges, switches, saturation) tiled in time at 32 Hz, written
+block by block (bounded memory at any size); they live in a temporary folder that is removed at the
+end.  Walls depend on the machine and its load; the ratios are taken side by side in one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(ROOT / "src"))
+
+import bench_io  # noqa: E402  (the child-process runner and the alignment series builder)
+
+KINDS = {"cdf": ("cdf", "cdf", "L0 CDF → L1 CDF"), "csv": ("csv", "cdf", "L0 CSV → L1 CDF"),
+         "nc": ("cdf", "nc", "L0 CDF → L1 NetCDF"), "imap": ("imap", "cdf", "IMAP MAG L1A → L1B CDF")}
+IMAP_MAX = 2_000_000
+PIECE = 1 << 16
+
+
+def write_l0(path: Path, n: int) -> Path:
+    """``n`` records of simulated L0 (CSV or CDF by suffix), written block by block."""
+    from fluxcal.simulate.telemetry import TelemetrySim, simulate_telemetry, write_l0_stream
+
+    piece = simulate_telemetry(PIECE, seed=5)
+    step = np.int64(31_250_000)
+
+    def blocks():
+        for lo in range(0, n, PIECE):
+            m = min(PIECE, n - lo)
+            t = piece.time_ns[0] + (np.arange(m, dtype=np.int64) + lo) * step
+            z = np.zeros((m, 3))
+            yield TelemetrySim(t, piece.range[:m], piece.digits[:m], piece.temperature_C[:m], z, z,
+                               np.zeros(m, bool), piece.calibration)
+
+    write_l0_stream(path, blocks())
+    return path
+
+
+def _imap_fixtures():
+    spec = importlib.util.spec_from_file_location("imap_fixtures", ROOT / "tests" / "imap_fixtures.py")
+    mod = importlib.util.module_from_spec(spec)
+    assert spec.loader is not None
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def write_imap(folder: Path, n: int) -> tuple[Path, Path]:
+    """An IMAP MAG L1A CDF of ``n`` MAGo vectors (8 Hz from 2024-06-15; counts walking within 16 bits,
+    ranges 0-3 in blocks, every 7th block compressed at width 18) and the L1B calibration CDF that comes
+    with imap-processing (fluxcal's copy of it)."""
+    from fluxcal.calibration.imap import builtin_calibration_path
+
+    rng = np.random.default_rng(3)
+    counts = np.clip(np.cumsum(rng.integers(-40, 41, size=(n, 3)), axis=0), -32000, 32000)
+    block = np.arange(n) // 4096
+    vectors = np.concatenate([counts, (block % 4)[:, None]], axis=1).astype(np.int64)
+    flags = np.zeros((n, 2), np.int8)
+    flags[block % 7 == 3] = (1, 18)
+    return _imap_fixtures().write_imap_l1a(folder / f"imap_l1a_{n}.cdf", vectors, flags), builtin_calibration_path()
+
+
+def _load() -> float:
+    return os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+
+
+def _alternate(cmds: list[list[str]], reps: int) -> tuple[list[float], list[float]]:
+    """Min wall and max peak RSS (MiB) of each command over ``reps`` alternating rounds after a warm-up."""
+    for c in cmds:
+        bench_io._run(c)
+    wall, rss = [float("inf")] * len(cmds), [0.0] * len(cmds)
+    for _ in range(reps):
+        for i, c in enumerate(cmds):
+            w, r = bench_io._run(c)
+            wall[i], rss[i] = min(wall[i], w), max(rss[i], r)
+    return wall, rss
+
+
+def _apply_cmd(inp: Path, out: Path, cal: list[str]) -> list[str]:
+    return [sys.executable, "-m", "fluxcal", "apply", str(inp), *cal, "--out", str(out), "--no-progress",
+            "--overwrite"]
+
+
+def _row(kind: str, n: int, apply_s: float, durable_s: float, cache_s: float, rss: float, load: tuple) -> dict:
+    return {"kind": kind, "what": KINDS[kind][2], "records": n, "apply_s": apply_s, "durable_floor_s": durable_s,
+            "cache_floor_s": cache_s, "ratio_durable": apply_s / durable_s, "ratio_cache": apply_s / cache_s,
+            "apply_peak_rss_mib": rss, "load": load}
+
+
+def _md(r: dict) -> str:
+    if "kind" in r:
+        return (f"| {r['what']}, {r['records']:.0e} records | {r['apply_s']:.3f} s | {r['durable_floor_s']:.3f} s "
+                f"| {r['cache_floor_s']:.3f} s | **{r['ratio_durable']:.2f}** | {r['ratio_cache']:.2f} "
+                f"| {r['apply_peak_rss_mib']:.0f} MiB | {r['load'][0]:.1f}–{r['load'][1]:.1f} |")
+    return (f"| {r['what']} | {r['seconds']:.3f} s | {r['baseline']} {r['baseline_seconds']:.3f} s "
+            f"| | **{r['ratio']:.2f}** | | | {r['load'][0]:.1f}–{r['load'][1]:.1f} |")
+
+
+def run(sizes: list[int], kinds: list[str], reps: int, alignment: bool) -> list[dict]:
+    from fluxcal.simulate.telemetry import true_calibration, write_calibration_files
+
+    rows: list[dict] = []
+    floor = [sys.executable, str(HERE / "io_floor.py")]
+    print("| input → output, size | apply | durable floor | page-cache floor | apply / durable | "
+          "apply / page-cache | apply peak RSS | load |")
+    print("|---|---|---|---|---|---|---|---|", flush=True)
+    with tempfile.TemporaryDirectory(prefix="fluxcal-readme-table-") as tmp:
+        d = Path(tmp)
+        files = write_calibration_files(d, true_calibration())
+        tel_cal = ["--ground", str(files["ground"]), "--offsets", str(files["offsets"]), "--alignment",
+                   str(files["alignment"])]
+        for n in sizes:
+            inputs: dict[str, tuple[Path, list[str]]] = {}
+            for kind in kinds:
+                src, outfmt, _ = KINDS[kind]
+                if src == "imap":
+                    if n > IMAP_MAX:
+                        continue
+                    l1a, ical = write_imap(d, n)
+                    inputs[kind] = (l1a, ["--calibration", str(ical)])
+                else:
+                    p = d / f"l0_{n}.{src}"
+                    if not p.exists():
+                        write_l0(p, n)
+                    inputs[kind] = (p, tel_cal)
+                inp, cal = inputs[kind]
+                out = d / f"out_{kind}.{outfmt}"
+                l0 = _load()
+                (fx, fd, fc), (rx, _, _) = _alternate(
+                    [_apply_cmd(inp, out, cal), [*floor, "--durable", str(inp), str(d / f"floor.{outfmt}")],
+                     [*floor, str(inp), str(d / f"floor_cache.{outfmt}")]], reps)
+                rows.append(_row(kind, n, fx, fd, fc, rx, (l0, _load())))
+                print(_md(rows[-1]), flush=True)
+                for p in (out, d / f"floor.{outfmt}", d / f"floor_cache.{outfmt}"):
+                    p.unlink(missing_ok=True)
+            if alignment and "cdf" in inputs and n == max(s for s in sizes if s <= 2_000_000):
+                rows += _alignment_rows(d, inputs["cdf"][0], files, n, reps)
+            for p, _ in inputs.values():
+                p.unlink(missing_ok=True)
+    return rows
+
+
+def _alignment_rows(d: Path, l0: Path, files: dict, n: int, reps: int) -> list[dict]:
+    """``apply`` with an alignment series (24 and 1,000 slerped events) / with the constant alignment."""
+    rows = []
+    series24 = bench_io._series_alignment(d, l0)
+    series1000 = _series(d, series24, 1000)
+    base = ["--ground", str(files["ground"]), "--offsets", str(files["offsets"])]
+    const = _apply_cmd(l0, d / "const.cdf", [*base, "--alignment", str(files["alignment"])])
+    for events, path in ((24, series24), (1000, series1000)):
+        l0ad = _load()
+        (fs, fc), _ = _alternate([_apply_cmd(l0, d / "series.cdf", [*base, "--alignment", str(path)]), const], reps)
+        rows.append({"what": f"time-varying alignment ({events} slerped events), L0 CDF → L1 CDF, {n:.0e} records",
+                     "seconds": fs, "baseline": "constant alignment", "baseline_seconds": fc, "ratio": fs / fc,
+                     "load": (l0ad, _load())})
+        print(_md(rows[-1]), flush=True)
+    return rows
+
+
+def _series(d: Path, series24: Path, events: int) -> Path:
+    """The 24-event series resampled to ``events`` events over the same span (angles interpolated, plus a
+    0.05° wobble so that consecutive rotations differ)."""
+    doc = json.loads(series24.read_text())
+    s = doc["series"]
+    t = np.array([np.datetime64(e["time"].rstrip("Z"), "ns").astype(np.int64) for e in s], np.float64)
+    tt = np.linspace(t[0], t[-1], events)
+    out = []
+    for k, ti in enumerate(tt):
+        e = {"event": f"r{k}", "time": f"{np.datetime_as_string(np.datetime64(int(ti), 'ns'), unit='ms')}Z",
+             "sigma": s[0]["sigma"]}
+        for a in ("alpha_deg", "beta_deg", "gamma_deg"):
+            e[a] = float(np.interp(ti, t, [x[a] for x in s]) + 0.05 * np.sin(0.37 * k))
+        out.append(e)
+    doc["series"] = out
+    path = d / f"ALIGNMENT_series{events}.json"
+    path.write_text(json.dumps(doc, indent=1))
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sizes", default="1e3,2e4,2e5,2e6", help="records, comma-separated (default 1e3,2e4,2e5,2e6)")
+    ap.add_argument("--kinds", default="cdf,csv,nc,imap", help="input kinds: cdf, csv, nc, imap")
+    ap.add_argument("--reps", type=int, default=3, help="timed rounds (min kept), after one warm-up round")
+    ap.add_argument("--no-alignment", action="store_true", help="skip the time-varying alignment rows")
+    ap.add_argument("--json", default=None, help="also write the rows as JSON")
+    a = ap.parse_args(argv)
+    sizes = [int(float(x)) for x in a.sizes.split(",")]
+    kinds = [k for k in a.kinds.split(",") if k]
+    bad = [k for k in kinds if k not in KINDS]
+    if bad:
+        ap.error(f"unknown kind {bad[0]!r} (expected one of {', '.join(KINDS)})")
+    print(f"load before: {_load():.2f}; {os.cpu_count()} CPUs; python {sys.version.split()[0]}", flush=True)
+    rows = run(sizes, kinds, a.reps, not a.no_alignment)
+    print(f"load after: {_load():.2f}", flush=True)
+    if a.json:
+        Path(a.json).write_text(json.dumps(rows, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
