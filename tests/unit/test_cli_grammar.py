@@ -119,13 +119,48 @@ def test_help_shows_every_default(cmd):
     """Every option with a default value (not None, not a flag) says it in --help."""
     parser = dict((" ".join(c), p) for c, p in COMMANDS)[" ".join(cmd)]
     text = parser.format_help()
-    assert "--overwrite" in text and "missing parent folders are created" in text
+    if " ".join(cmd) in WRITE_NOTHING:  # --overwrite is refused there, and --help says so
+        assert "--overwrite" not in text.split("example:")[0] and "--overwrite is refused" in text
+    elif " ".join(cmd) == "store import":
+        assert "--overwrite" not in text.split("example:")[0] and "never replaces" in text
+    else:
+        assert "--overwrite" in text and "missing parent folders are created" in text
     for action in parser._actions:
         if not action.option_strings or action.default in (None, argparse.SUPPRESS) \
                 or isinstance(action.default, bool) or action.help == argparse.SUPPRESS:
             continue
         shown = parser._get_formatter()._get_help_string(action) % {"default": action.default}
         assert action.help and "default" in shown.lower(), f"{cmd} {action.option_strings}: no default shown"
+
+
+#: The commands that write no file: they refuse --overwrite (one line, exit 2) instead of ignoring it.
+WRITE_NOTHING = {"info", "calibration show", "store list", "store show", "inflight budget"}
+
+
+def test_the_commands_that_write_nothing_are_the_ones_without_outputs():
+    from fluxcal.cli._safety import OUTPUTS
+
+    written = {" ".join(k for k in key if k) for key in OUTPUTS}
+    assert not WRITE_NOTHING & written
+    helps = {" ".join(c) for c, p in COMMANDS if "--overwrite is refused" in (p.epilog or "")}
+    assert helps == WRITE_NOTHING
+
+
+@pytest.mark.parametrize("argv, why", [
+    (["info", "x.json", "--overwrite"], "writes no file"),
+    (["store", "list", "--overwrite"], "writes no file"),
+    (["store", "show", "1", "--overwrite"], "writes no file"),
+    (["calibration", "show", "CAL.json", "--overwrite"], "writes no file"),
+    (["inflight", "budget", "--overwrite"], "writes no file"),
+    (["store", "import", "--ground", "R.json", "--overwrite"], "never replaces one"),
+    (["coil", "field", "selene-samc-a", "--at", "1,0,0", "--overwrite"], "an output to replace"),
+    (["coil", "truncation", "map.toml", "--overwrite"], "an output to replace"),
+])
+def test_overwrite_where_nothing_is_written_is_refused(argv, why, tmp_path):
+    res = run_cli(argv)
+    lines = res.stderr.strip().splitlines()
+    assert res.code == 2 and len(lines) == 1 and why in lines[0] and "--overwrite" in lines[0], res.stderr
+    assert res.stdout == ""
 
 
 def _typical_run_block() -> str:
@@ -165,20 +200,25 @@ FITS = {
 }
 
 
-@pytest.mark.parametrize("fit", list(FITS))
-def test_every_fit_prints_a_summary_and_json_prints_the_document(fit, tmp_path):
-    import json
-
+def run_fit(fit: str, tmp_path: Path) -> tuple[list[str], object]:
+    """Run one of :data:`FITS` on the catalogue's fixtures in ``tmp_path``: ``(argv, CliRun)``, exit 0 checked."""
     from tests.catalogue._fixtures import inputs
 
     f = inputs(tmp_path)
     argv = [a.format(**{k: str(v) for k, v in f.items()}) for a in FITS[fit]]
     res = run_cli(argv)
     assert res.code == 0, res.stderr
+    return argv, res
+
+
+@pytest.mark.parametrize("fit", list(FITS))
+def test_every_fit_prints_a_summary_and_json_prints_the_document(fit, tmp_path):
+    import json
+
+    argv, res = run_fit(fit, tmp_path)
     head, *rest = res.stdout.splitlines()
     assert head.endswith(f": {fit}") and rest, res.stdout
-    if fit not in ("offset temperature",):
-        assert "±" in res.stdout, res.stdout  # key numbers with their sigma
+    assert "±" in res.stdout, res.stdout  # key numbers with their sigma (offset temperature too)
     if fit in ("offset inflight", "inflight fit"):
         res = run_cli([*argv, "--overwrite", "--json"])
         assert res.code == 0, res.stderr

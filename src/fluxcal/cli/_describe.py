@@ -1,9 +1,12 @@
 """``fluxcal info``: describe any file fluxcal reads or writes: what it is, its size, span, variables and key values.
 
 :func:`describe` returns a JSON-ready dict; :func:`format_description` lays it out for a terminal.
-Kinds recognised: L0/L1 ISTP CDF, NetCDF (HDF5), CSV tables (L0 telemetry, L1, events, solar-wind,
-scalar data), calibration JSON documents (RESULT, OFFSETS, ALIGNMENT, SCALAR, general calibration),
-TOML documents (campaigns, coil models, profiles) and the SQLite calibration store.
+Kinds recognised: L0/L1 ISTP CDF, IMAP MAG L1A/L1B/L1C/L1D/L2 and calibration CDFs (by
+``Logical_source``), NetCDF (HDF5), IAGA-2002 and ImagCDF, CSV tables (L0 telemetry, L1, the ground,
+shield, sweep and coil-map readings, events, solar-wind, scalar and spinner data), calibration JSON
+documents (RESULT, OFFSETS, ALIGNMENT, SCALAR, SPIN, GRAD, general calibration, observatory), the
+simulators' truth files, TOML documents (campaigns, maps, sweeps, coil models, profiles), the HTML
+report and the SQLite calibration store.
 """
 
 from __future__ import annotations
@@ -60,8 +63,12 @@ def describe(path: str | os.PathLike[str]) -> dict[str, Any]:
         out.update(_ibfv(p))
     elif p.suffix.lower() in (".csv", ".txt"):
         out.update(_csv(p))
+    elif head[:4] == b"PK\x03\x04" and p.suffix.lower() == ".npz":
+        out.update(_npz(p))
+    elif p.suffix.lower() in (".html", ".htm") or head.lstrip().lower().startswith((b"<!doctype html", b"<html")):
+        out.update(_html(p))
     else:
-        raise InputError(str(p), None, "a CDF, NetCDF, CSV, JSON, TOML or SQLite store file",
+        raise InputError(str(p), None, "a CDF, NetCDF, CSV, JSON, TOML, HTML report, IAGA-2002 or SQLite store file",
                          f"an unknown kind (first bytes {head[:8]!r})")
     return out
 
@@ -99,12 +106,38 @@ def _cdf(p: Path) -> dict[str, Any]:
         raise
     except Exception as exc:
         raise InputError(str(p), None, "a readable CDF", f"{type(exc).__name__}: {exc}") from None
-    level = "L1" if "b_sc" in {k.lower() for k in variables} or "B_sc" in variables else (
-        "L0" if "digits" in variables else "CDF")
     attrs = {k: (v[0] if isinstance(v, list) and len(v) == 1 else v) for k, v in g.items()}
     records = max((v["records"] for v in variables.values()), default=0)
-    return {"kind": f"{level} CDF", "records": records, "time_span": span, "variables": variables,
-            "global_attributes": {k: str(v) for k, v in attrs.items()}}
+    return {"kind": _cdf_kind(str(attrs.get("Logical_source") or ""), set(variables)), "records": records,
+            "time_span": span, "variables": variables, "global_attributes": {k: str(v) for k, v in attrs.items()}}
+
+
+#: IMAP MAG products by the start of their ``Logical_source`` (longest first).
+_IMAP_SOURCES = (("imap_mag_l1b-calibration", "IMAP MAG L1B calibration CDF"),
+                 ("imap_mag_l1d-calibration", "IMAP MAG L1D calibration CDF"),
+                 ("imap_mag_l2-offsets", "IMAP MAG L2 offsets CDF"),
+                 ("imap_calibration", "IMAP MAG L1B calibration CDF"),
+                 ("imap_mag_l1a", "IMAP MAG L1A CDF (raw vectors)"), ("imap_mag_l1b", "IMAP MAG L1B CDF"),
+                 ("imap_mag_l1c", "IMAP MAG L1C CDF"), ("imap_mag_l1d", "IMAP MAG L1D CDF"),
+                 ("imap_mag_l2", "IMAP MAG L2 CDF"))
+
+
+def _cdf_kind(source: str, names: set[str]) -> str:
+    """The kind of a CDF from its ``Logical_source`` and variables (never the bare word "CDF")."""
+    src = source.lower()
+    for start, kind in _IMAP_SOURCES:
+        if src.startswith(start):
+            return kind
+    if {"MFOTOURFO", "MFITOURFI"} & names:
+        return "IMAP MAG L1B calibration CDF"
+    lower = {n.lower() for n in names}
+    if "b_sc" in lower:
+        return "L1 CDF (calibrated field)"
+    if "digits" in lower:
+        return "L0 CDF (raw digits)"
+    if "spin_phase_deg" in lower or src.startswith("fluxcal_spin"):
+        return "spinner field data CDF (spin fit)"
+    return f"CDF of no fluxcal kind (Logical_source {source!r})" if source else "CDF of no fluxcal kind"
 
 
 def _netcdf(p: Path) -> dict[str, Any]:
@@ -134,18 +167,7 @@ def _csv(p: Path) -> dict[str, Any]:
         header = [h.strip() for h in fh.readline().split(",")]
         n = sum(1 for line in fh if line.strip())
     cols = set(header)
-    if {"mx", "my", "mz"} <= cols:
-        kind = "L0 CSV (raw digits)"
-    elif {"bx_sc", "bx_sensor"} <= cols:
-        kind = "L1 CSV"
-    elif {"event", "coil", "current_A"} <= cols:
-        kind = "SAM-C events CSV"
-    elif {"bx", "by", "bz", "f"} <= cols:
-        kind = "vector and scalar data CSV"
-    elif {"bx", "by", "bz"} <= cols:
-        kind = "field data CSV"
-    else:
-        kind = "CSV"
+    kind = _csv_kind(cols)
     out: dict[str, Any] = {"kind": kind, "columns": header, "records": n}
     if len(set(header)) != len(header):
         out["warnings"] = ["duplicated column names: fluxcal refuses this file"]
@@ -161,6 +183,32 @@ def _csv(p: Path) -> dict[str, Any]:
     return out
 
 
+#: CSV kinds by the columns they must hold (first match wins: the more specific first).
+_CSV_KINDS = (
+    ({"setup", "coil_axis", "applied_nT", "mx", "my", "mz"}, "ground coil-facility readings CSV (data of ground fit)"),
+    ({"orientation", "temperature_C", "mx", "my", "mz"}, "shield flip readings CSV (data of offset fit)"),
+    ({"temperature_C", "applied_nT", "mx", "my", "mz"}, "sensitivity sweep readings CSV (data of offset temperature)"),
+    ({"time", "mx", "my", "mz"}, "L0 CSV (raw digits)"),
+    ({"magnetometer", "turntable_deg", "current_A", "bx", "by", "bz"}, "coil turntable map CSV (data of coil fit)"),
+    ({"bx_sc", "bx_sensor", "quality"}, "L1 CSV (calibrated field)"),
+    ({"bx_sc", "bx_sensor"}, "simulated true field CSV (--truth of simulate telemetry)"),
+    ({"bx_sc", "by_sc", "bz_sc"}, "spacecraft-frame field CSV"),
+    ({"event", "coil", "current_A"}, "SAM-C events CSV"),
+    ({"bx", "by", "bz", "spin_phase_deg"}, "spinner field data CSV (data of spin fit)"),
+    ({"bx", "by", "bz", "f"}, "vector and scalar data CSV"),
+    ({"bx", "by", "bz"}, "field data CSV"),
+)
+
+
+def _csv_kind(cols: set[str]) -> str:
+    for need, kind in _CSV_KINDS:
+        if need <= cols:
+            return kind
+    if {"mx", "my", "mz"} <= cols:
+        return "raw digits CSV without a time column (no fluxcal kind)"
+    return "CSV of no fluxcal kind"
+
+
 def _json(p: Path) -> dict[str, Any]:
     from fluxcal.io.limits import load_json
 
@@ -171,7 +219,10 @@ def _json(p: Path) -> dict[str, Any]:
     if not isinstance(d, dict):
         return {"kind": "JSON", "type": type(d).__name__}
     keys = list(d)
-    if "ranges" in d and isinstance(d["ranges"], dict) and any(
+    special = _json_special(d)
+    if special is not None:
+        kind, summary = special
+    elif "ranges" in d and isinstance(d["ranges"], dict) and any(
             isinstance(v, dict) and "offset_nT" in v for v in d["ranges"].values()):
         kind = "zero offsets (OFFSETS.json)"
         summary = {r: v.get("offset_nT") for r, v in d["ranges"].items() if isinstance(v, dict)}
@@ -203,6 +254,84 @@ def _json(p: Path) -> dict[str, Any]:
         summary = {}
     return {"kind": kind, "instrument": d.get("instrument"), "fluxcal_version": d.get("fluxcal_version"),
             "valid_from": d.get("valid_from"), "valid_to": d.get("valid_to"), "keys": keys, "summary": summary}
+
+
+def _json_special(d: dict[str, Any]) -> tuple[str, dict[str, Any]] | None:
+    """The JSON kinds told apart by keys of their own (simulators' truths, the outputs of the commands that
+    are not calibrations), before the calibration documents' broader tests; None for the others."""
+    k = set(d)
+    ranges = d.get("ranges") if isinstance(d.get("ranges"), dict) else {}
+    first = next(iter(ranges.values()), None) if ranges else None
+    if isinstance(first, dict) and "parameters" in first and {"residual_nT", "settings"} & k:
+        return ("simulated ground campaign truth (truth.json of simulate ground)",
+                {"ranges": sorted(ranges), "residual_nT": d.get("residual_nT")})
+    if {"rotation_deg", "change_below_C", "gain_change"} <= k:
+        return ("simulated sensitivity sweep truth (truth.json of simulate sensitivity)",
+                {"rotation_deg": d.get("rotation_deg"), "gain_change": d.get("gain_change")})
+    if {"reference_C", "block_noise_nT", "ranges"} <= k:
+        return ("simulated shield truth (truth.json of simulate shield)",
+                {r: (v or {}).get("offset_nT") for r, v in ranges.items() if isinstance(v, dict)})
+    if "intervals" in k and isinstance(d.get("intervals"), list) and {"oz_interval_s", "model"} & k:
+        return "spin calibration (SPIN.json)", {"intervals": len(d["intervals"]), "method": d.get("method")}
+    if {"kappa", "kappa_sigma", "outboard", "inboard"} <= k:
+        return "gradiometry (GRAD.json)", {"kind": d.get("kind"), "kappa": d.get("kappa"),
+                                           "kappa_sigma": d.get("kappa_sigma"), "determined": d.get("determined")}
+    if {"kappa", "sensors", "static_moment_Am2"} <= k:
+        return "simulated spinner truth (truth.json of simulate spinner)", {"kappa": d.get("kappa")}
+    if {"diagnosis", "temperature_model"} <= k:
+        return ("sensitivity against temperature (output of offset temperature)",
+                {"range": d.get("range"), "diagnosis": d.get("diagnosis")})
+    if {"B_nT", "gradient_nT_per_m", "position_m"} <= k:
+        return "coil field at a point (output of coil field)", {"B_nT": d.get("B_nT"), "model": d.get("model")}
+    if {"rows", "map"} <= k:
+        return "coil truncation study (output of coil truncation)", {"rows": len(d.get("rows") or [])}
+    if {"degree", "n_parameters", "rms_residual_nT"} <= k:
+        return "coil fit summary (--summary of coil fit)", {"degree": d.get("degree"),
+                                                             "rms_residual_nT": d.get("rms_residual_nT")}
+    if {"seed", "offsets_nT", "truth"} <= k:
+        return "simulated coil map truth (truth.json of simulate coilmap)", {"offsets_nT": d.get("offsets_nT")}
+    if {"config", "truth"} <= k:
+        return "simulated SAM-C truth (truth JSON of simulate samc)", {}
+    if {"event", "alpha_deg", "beta_deg", "gamma_deg"} <= k and isinstance(d.get("event"), list):
+        return "simulated SAM-C truth per event (the demo's samc/truth.json)", {"events": len(d["event"])}
+    if {"offset_nT", "params"} <= k:
+        return "simulated solar-wind truth (truth of simulate solarwind)", {"offset_nT": d.get("offset_nT")}
+    if {"parameters", "params"} <= k and "sigma" not in k:
+        return "simulated scalar truth (truth of simulate scalar)", {"parameters": d.get("parameters")}
+    if {"end_to_end_rms_nT", "telemetry_samples"} <= k:
+        return "demo summary (summary.json of fluxcal demo)", {"end_to_end_rms_nT": d.get("end_to_end_rms_nT")}
+    return None
+
+
+def _npz(p: Path) -> dict[str, Any]:
+    """A NumPy archive: the demo's telemetry truth (``truth.npz``), or another archive named by its arrays."""
+    import numpy as np
+
+    try:
+        with np.load(p, allow_pickle=False) as z:
+            arrays = {k: list(z[k].shape) for k in z.files}
+            t = z["time_ns"] if "time_ns" in z.files else None
+            span = _span(np.asarray(t, np.int64).astype("datetime64[ns]")) if t is not None and t.size else None
+    except Exception as exc:
+        raise InputError(str(p), None, "a readable NumPy archive (.npz)", f"{type(exc).__name__}: {exc}") from None
+    truth = {"time_ns", "b_sc_nT", "b_sensor_nT"} <= set(arrays)
+    return {"kind": "simulated telemetry truth (the demo's truth.npz)" if truth else "NumPy archive (.npz)",
+            "records": arrays.get("time_ns", [None])[0] if truth else None, "time_span": span,
+            "variables": {k: {"shape": v} for k, v in arrays.items()}}
+
+
+def _html(p: Path) -> dict[str, Any]:
+    """A report of ``fluxcal report`` / ``fluxcal demo``: its title and how many figures and tables it holds."""
+    import re
+
+    text = p.read_text(encoding="utf-8", errors="replace")
+    title = re.search(r"<title>(.*?)</title>", text, re.S | re.I)
+    figures = len(re.findall(r"<img\b", text, re.I))
+    tables = len(re.findall(r"<table\b", text, re.I))
+    ours = "fluxcal" in text[:20000].lower()
+    kind = "calibration report (report.html of fluxcal report/demo)" if ours else "HTML page (not a fluxcal report)"
+    return {"kind": kind, "summary": {"title": " ".join(title.group(1).split()) if title else None,
+                                      "figures": figures, "tables": tables}}
 
 
 def _readings(readings: list[dict[str, Any]]) -> dict[str, Any]:
@@ -237,8 +366,16 @@ def _toml(p: Path) -> dict[str, Any]:
     d = load_toml(p)
     if "coefficients" in d or "g" in d or ("reference_radius_m" in d and "data" not in d):
         kind = "coil model TOML"
+    elif "data" in d and "setups" in d:
+        kind = "ground campaign TOML (ground fit)"
+    elif "data" in d and "orientations" in d:
+        kind = "shield flip campaign TOML (offset fit)"
+    elif "data" in d and ("coil_axis" in d or "setup" in d):
+        kind = "sensitivity sweep TOML (offset temperature)"
+    elif "data" in d and ("magnetometers" in d or "reference_radius_m" in d):
+        kind = "coil turntable map TOML (coil fit)"
     elif "data" in d:
-        kind = "campaign / map TOML"
+        kind = "campaign TOML (instrument and data)"
     elif "ranges" in d and "name" in d:
         kind = "instrument profile TOML"
     else:

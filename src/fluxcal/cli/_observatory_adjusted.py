@@ -10,7 +10,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from fluxcal.cli._util import LazyModule, add_command
+from fluxcal.cli._util import LazyModule, add_command, finite_float
 from fluxcal.errors import InputError
 
 np = LazyModule("numpy")  # imported on first use: --help stays free of numpy
@@ -60,7 +60,7 @@ def register_adjusted(observatory: Any) -> None:
                    help="first matrix time, ISO 8601 UTC (default: 00:00 of the first valid reading's day)")
     p.add_argument("--end", default=None, metavar="TIME",
                    help="end of the schedule, ISO 8601 UTC (default: the last valid reading)")
-    p.add_argument("--tolerance-nT", type=float, default=1.0,
+    p.add_argument("--tolerance-nT", type=finite_float, default=1.0,
                    help="a combination whose 1-sigma (nT of field at the mean field magnitude) exceeds this is "
                         "reported undetermined (default 1.0)")
     p.add_argument("--blocks", type=int, default=4,

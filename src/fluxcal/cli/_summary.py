@@ -11,21 +11,78 @@ import os
 from pathlib import Path
 from typing import Any
 
-__all__ = ["summarize_document", "summarize_file"]
+__all__ = ["format_pm", "summarize_document", "summarize_file"]
 
 _XYZ = ("x", "y", "z")
 
 
+def _num(x: Any) -> float | None:
+    if isinstance(x, bool):
+        return None
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return None
+
+
+def format_pm(value: Any, sigma: Any, unit: str = "") -> str:
+    """``value ± sigma`` at the precision of the sigma: two significant digits of the sigma, the value
+    rounded to the same decimal (the one rule of every human summary of fluxcal).
+
+    Parameters
+    ----------
+    value : float
+        The estimate, in ``unit``.
+    sigma : float or None
+        Its 1-sigma, in the same unit. None, NaN or negative: the value alone, to 6 significant digits
+        (a sigma that is not determined is not invented); 0: ``± 0`` (a held or exact value).
+    unit : str
+        Appended after a space (``"nT"``), or nothing.
+
+    Returns
+    -------
+    str
+        Fixed-point digits while the value's magnitude is between 1e-3 and 1e6 (``223.0350 ± 0.0033``,
+        ``1.00110000 ± 0.00000016``, ``-12300 ± 1200``); outside it, one power of ten shared by both
+        (``(3.200 ± 0.041)e-12``).
+
+    Examples
+    --------
+    >>> format_pm(223.035, 0.0033, "nT")
+    '223.0350 ± 0.0033 nT'
+    >>> format_pm(1.0011, 1.6e-07)
+    '1.00110000 ± 0.00000016'
+    """
+    tail = f" {unit}" if unit else ""
+    v, sg = _num(value), _num(sigma)
+    if v is None:
+        return f"{value}{tail}"
+    if not math.isfinite(v):
+        return f"{v}{tail}"
+    if sg is None or not math.isfinite(sg) or sg < 0:
+        return f"{v:.6g}{tail}"
+    if sg == 0:
+        return f"{v:.6g} ± 0{tail}"
+    s2 = float(f"{sg:.2g}")                      # two significant digits (0.00996 -> 0.01: then 0.010)
+    e = math.floor(math.log10(s2))               # decimal exponent of the sigma's first digit
+    ev = math.floor(math.log10(abs(v))) if v != 0 else e
+    if -3 <= max(ev, e) < 6:                     # fixed point
+        dec = max(0, 1 - e)
+        q = 10.0 ** (e - 1)                       # the last kept digit
+        vr, sr = round(v / q) * q + 0.0, round(s2 / q) * q  # (+ 0.0: no '-0')
+        return f"{vr:.{dec}f} ± {sr:.{dec}f}{tail}"
+    x = max(ev, e)                               # the shared power of ten
+    dec = x - e + 1
+    m, ms = v / 10.0 ** x, s2 / 10.0 ** x
+    return f"({m:.{dec}f} ± {ms:.{dec}f})e{x:+03d}{tail}"
+
+
 def _pm(v: Any, s: Any, fmt: str = ".4g") -> str:
-    try:
-        v = float(v)
-    except (TypeError, ValueError):
-        return str(v)
-    try:
-        s = float(s)
-    except (TypeError, ValueError):
-        return f"{v:{fmt}}"
-    return f"{v:{fmt}} ± {s:.2g}" if math.isfinite(s) else f"{v:{fmt}}"
+    """``format_pm`` where a sigma is given; a number without one (a statistic) in ``fmt``."""
+    if _num(s) is not None:
+        return format_pm(v, s)
+    x = _num(v)
+    return f"{x:{fmt}}" if x is not None else str(v)
 
 
 def _vec(tab: Any, sig: Any, unit: str = "") -> str:
@@ -84,9 +141,21 @@ def summarize_document(doc: Any, kind: str, path: str = "") -> str:
                          f"Birge ratio {_pm(doc.get('birge_ratio'), None, '.3g')}; valid [{doc.get('valid_from')}, "
                          f"{doc.get('valid_to')})")
     elif kind == "offset temperature":
-        lines.append(f"  diagnosis: {doc.get('diagnosis')}")
-        lines.append(f"  relative sensitivity slope: {doc.get('sensitivity_rel_slope_per_C')} /C "
-                     f"(significant: {doc.get('sensitivity_slope_significant')})")
+        lines.append(f"  range {doc.get('range')}, reference {_pm(doc.get('reference_C'), None, '.4g')} C: "
+                     f"diagnosis {doc.get('diagnosis')}")
+        slope, sig = doc.get("sensitivity_rel_slope_per_C"), doc.get("sensitivity_rel_slope_sigma")
+        signif = doc.get("sensitivity_slope_significant") if isinstance(doc.get("sensitivity_slope_significant"),
+                                                                         dict) else {}
+        if isinstance(slope, dict):
+            sig = sig if isinstance(sig, dict) else {}
+            cells = [f"{k} {_pm(v, sig.get(k))}{' (significant)' if signif.get(k) else ''}" for k, v in slope.items()]
+            lines.append(f"  relative sensitivity slope: {', '.join(cells)} /C")
+        for name, key, unit in (("intensity", "intensity_change_max_percent", "%"),
+                                ("direction", "direction_change_max_deg", "deg")):
+            test = doc.get(f"{name}_test") if isinstance(doc.get(f"{name}_test"), dict) else {}
+            if doc.get(key) is not None:
+                lines.append(f"  {name} change up to {_pm(doc.get(key), None, '.3g')} {unit} "
+                             f"(p = {_pm(test.get('p_value'), None, '.2g')})")
     elif kind == "inflight fit":
         sig = doc.get("sigma") or {}
         angles = ", ".join(f"{k} {_pm(doc.get(k), sig.get(k))}" for k in ("alpha_deg", "beta_deg", "gamma_deg"))

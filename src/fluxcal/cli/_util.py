@@ -5,13 +5,17 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-__all__ = ["HelpFormatter", "LazyModule", "OUTPUT_RULES", "add_command", "parse_floats", "positive_int"]
+__all__ = ["DeprecatedAlias", "HelpFormatter", "LazyModule", "NO_OUTPUT_RULES", "OUTPUT_RULES", "add_command",
+           "finite_float", "parse_floats", "positive_int"]
 
 
 #: The output rules, printed at the end of every command's ``--help``.
 OUTPUT_RULES = ("outputs: missing parent folders are created; an existing output file is refused unless "
                 "--overwrite is given,\n  and an input of the command is never overwritten; all outputs are "
                 "written together at the end, or none.")
+
+#: The end of ``--help`` of a command that writes no file (it reads and prints): no ``--overwrite`` there.
+NO_OUTPUT_RULES = "outputs: this command writes no file (it prints to stdout); --overwrite is refused here."
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
@@ -27,17 +31,80 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
 
 
 def add_command(group: Any, name: str, help: str, example: str, description: str | None = None,
-                ) -> argparse.ArgumentParser:
+                writes: bool | str = True) -> argparse.ArgumentParser:
     """Add a sub-command whose ``--help`` shows every default and ends with a worked example and the output rules.
 
-    Every command gets ``--overwrite`` (see :mod:`fluxcal.io.guard`).
+    ``writes``: True (the default) for a command that writes files (see :mod:`fluxcal.io.guard`): it gets
+    ``--overwrite``. False for one that only reads and prints, or a sentence saying why ``--overwrite``
+    cannot apply (``store import`` adds a version, it replaces nothing): ``--overwrite`` is then refused
+    in one line (exit 2) instead of being silently ignored.
     """
-    p = group.add_parser(
-        name, help=help, description=description or help,
-        epilog=f"example:\n  {example}\n\n{OUTPUT_RULES}", formatter_class=HelpFormatter)
-    p.add_argument("--overwrite", action="store_true",
-                   help="replace existing output files (never an input of this command)")
+    rules = OUTPUT_RULES if writes is True else (NO_OUTPUT_RULES if writes is False else f"outputs: {writes}.")
+    p = group.add_parser(name, help=help, description=description or help,
+                         epilog=f"example:\n  {example}\n\n{rules}", formatter_class=HelpFormatter)
+    if writes is True:
+        p.add_argument("--overwrite", action="store_true",
+                       help="replace existing output files (never an input of this command)")
+    else:
+        reason = "writes no file, so there is nothing to overwrite" if writes is False else writes
+        p.add_argument("--overwrite", action=_NothingToOverwrite, nargs=0, const=reason, help=argparse.SUPPRESS)
     return p
+
+
+class _NothingToOverwrite(argparse.Action):
+    """``--overwrite`` on a command that writes no file: a usage error naming why (not silently ignored)."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:
+        parser.error(f"--overwrite: '{parser.prog}' {self.const}; drop --overwrite")
+
+
+class DeprecatedAlias(argparse.Action):
+    """A hidden old spelling of an option (``store import --db`` for ``--store``): it still works, stores
+    into the new option's ``dest``, and warns once (one ``FluxcalWarning`` line on stderr, which the
+    command line shows when the command succeeds) naming the spelling to use.
+
+    Give ``new="--store"`` to :meth:`argparse.ArgumentParser.add_argument` with ``action=DeprecatedAlias``.
+    """
+
+    def __init__(self, option_strings: list[str], dest: str, new: str, **kwargs: Any) -> None:
+        kwargs.setdefault("help", argparse.SUPPRESS)
+        super().__init__(option_strings, dest, **kwargs)
+        self.new = new
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:
+        import warnings
+
+        from fluxcal.errors import FluxcalWarning
+
+        setattr(namespace, self.dest, values)
+        warnings.warn(f"{option_string} is deprecated and will be removed: use {self.new} (same meaning)",
+                      FluxcalWarning, stacklevel=2)
+
+
+def finite_float(text: str) -> float:
+    """argparse type of every float option: a finite number (NaN and ±inf refused in one line, exit 2).
+
+    Parameters
+    ----------
+    text : str
+        The option's value as typed (``"0.05"``, ``"-1e-3"``).
+
+    Returns
+    -------
+    float
+        The value. Each command checks its own domain (positive, within bounds) after this.
+    """
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, found {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"expected a finite number, found {text!r}")
+    return v
 
 
 def parse_floats(text: str, n: int, option: str) -> list[float]:

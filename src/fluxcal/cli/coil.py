@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from fluxcal.cli._util import add_command, parse_floats
+from fluxcal.cli._util import add_command, finite_float, parse_floats
 from fluxcal.errors import InputError
 
 __all__ = ["register"]
@@ -136,7 +136,8 @@ def register(groups: dict[str, Any], top: Any) -> None:
                     "fluxcal coil field selene-samc-a --at 11.724,0,0 --current 2.6")
     p.add_argument("model", help="built-in model (selene-samc-a, selene-samc-b) or a model TOML file")
     p.add_argument("--at", required=True, metavar="X,Y,Z", help="point in coil coordinates, metres")
-    p.add_argument("--current", type=float, default=None, help="coil current in A (default: the model's current_A)")
+    p.add_argument("--current", type=finite_float, default=None,
+                   help="coil current in A (default: the model's current_A)")
     p.add_argument("--out", help="also write the JSON to this file (atomically)")
     p.add_argument("--instrument", default="selene-lmag", help="instrument label written to the output")
     p.set_defaults(func=_field)
@@ -146,7 +147,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("map", help="MAP.toml (data, reference_radius_m, [magnetometers])")
     p.add_argument("--degree", type=int, required=True, help="truncation degree N of eq. (7)")
     p.add_argument("--out", required=True, help="model TOML to write, with coefficients_sigma")
-    p.add_argument("--noise-nT", type=float, default=None,
+    p.add_argument("--noise-nT", type=finite_float, default=None,
                    help="known noise per component (1 sigma); default: estimated from the residuals")
     p.add_argument("--name", help="model name written to the file (default: the file stem)")
     p.add_argument("--summary", help="also write a JSON summary with the full covariance")
@@ -172,10 +173,10 @@ def register(groups: dict[str, Any], top: Any) -> None:
     # as a hidden alias of --model so that existing scripts run
     p.add_argument("--truth", dest="truth", help=argparse.SUPPRESS)
     p.add_argument("--instrument", default="selene-lmag", help="profile with the [map_experiment] section")
-    p.add_argument("--current", type=float, default=2.0, help="current magnitude, A (the map uses +I and -I)")
-    p.add_argument("--noise-nT", type=float, default=0.05, help="sensor noise per component, nT (1 sigma)")
-    p.add_argument("--offset-sigma-nT", type=float, default=3.0, help="spread of magnetometer offsets, nT")
-    p.add_argument("--ambient-drift-nT", type=float, default=1.0, help="ambient drift between angles, nT")
+    p.add_argument("--current", type=finite_float, default=2.0, help="current magnitude, A (the map uses +I and -I)")
+    p.add_argument("--noise-nT", type=finite_float, default=0.05, help="sensor noise per component, nT (1 sigma)")
+    p.add_argument("--offset-sigma-nT", type=finite_float, default=3.0, help="spread of magnetometer offsets, nT")
+    p.add_argument("--ambient-drift-nT", type=finite_float, default=1.0, help="ambient drift between angles, nT")
     p.add_argument("--samples", type=int, default=1, help="samples per angle, current and magnetometer")
     p.add_argument("--seed", type=int, default=0, help="random seed")
     p.set_defaults(func=_simulate)

@@ -6,7 +6,7 @@ import argparse
 import sys
 from typing import Any
 
-from fluxcal.cli._util import add_command
+from fluxcal.cli._util import add_command, finite_float
 from fluxcal.errors import InputError
 
 __all__ = ["register"]
@@ -41,8 +41,17 @@ def _fit(args: argparse.Namespace) -> int:
     if args.out is not None:
         GroundDocument.from_result(result, str(args.out)).to_json(args.out)
     if args.print:
-        sys.stdout.write(result.format_tables())
+        from fluxcal.cli._summary import format_pm
+
+        sys.stdout.write(result.format_tables(_sensor_name(campaign), format_pm))
     return 0
+
+
+def _sensor_name(campaign: Any) -> str:
+    """The sensor's name for Table 5: the profile's one sensor (``sensors``), else the instrument's name."""
+    prof = campaign.profile
+    sensors = list(getattr(prof, "sensors", None) or [])
+    return str(sensors[0]) if len(sensors) == 1 else str(prof.name)
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -84,7 +93,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
                    help="huber: down-weight outlying field levels (default linear)")
     p.add_argument("--bootstrap", type=int, default=0, help="residual-bootstrap resamples (default 0)")
     p.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
-    p.add_argument("--max-angle-sigma-deg", type=float, default=None,
+    p.add_argument("--max-angle-sigma-deg", type=finite_float, default=None,
                    help="a range enters the average when all its angle sigmas are at most this "
                         "(default the profile's, 0.1 deg)")
     p.set_defaults(func=_fit)
@@ -97,7 +106,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
     s.add_argument("--ranges", help="comma-separated ranges (default all)")
     s.add_argument("--setups", help="comma-separated eq. 6 setups to use (default 1,2,3)")
     s.add_argument("--samples-per-level", type=int, default=64, help="samples at each field level (default 64)")
-    s.add_argument("--noise-nT", type=float, default=0.02, help="white sensor noise, nT (default 0.02)")
-    s.add_argument("--disturbance-nT", type=float, default=0.5,
+    s.add_argument("--noise-nT", type=finite_float, default=0.02, help="white sensor noise, nT (default 0.02)")
+    s.add_argument("--disturbance-nT", type=finite_float, default=0.5,
                    help="rms of the slowly varying ambient field, nT (default 0.5; peaks about 2 nT)")
     s.set_defaults(func=_simulate)

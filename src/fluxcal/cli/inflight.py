@@ -130,7 +130,8 @@ def register(groups: dict[str, Any], top: Any) -> None:
     g = groups["inflight"]
     p = add_command(g, "budget", "linearized error budget of the SAM-C alignment (eqs. 13-27): condition number, "
                     "singular values, standard errors",
-                    "fluxcal inflight budget --current 2.6 --noise-nT 0.0707 --samples 288 --free a,b,g,x,z")
+                    "fluxcal inflight budget --current 2.6 --noise-nT 0.0707 --samples 288 --free a,b,g,x,z",
+                    writes=False)
     p.add_argument("--instrument", default="selene-lmag", help="profile name or path (default selene-lmag)")
     p.add_argument("--current", default="2.0", help="coil current, A (default 2.0)")
     p.add_argument("--noise-nT", dest="noise_nT", default=None,

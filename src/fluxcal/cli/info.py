@@ -22,7 +22,7 @@ def _info(args: argparse.Namespace) -> int:
 def register(groups: dict[str, Any], top: Any) -> None:
     """Register ``info``."""
     p = add_command(top, "info", "describe a file fluxcal reads or writes (L0/L1 CDF, NetCDF, CSV, JSON, TOML, store)",
-                    "fluxcal info l1/day_l1.cdf")
+                    "fluxcal info l1/day_l1.cdf", writes=False)
     p.add_argument("file", metavar="FILE", help="the file to describe")
     p.add_argument("--json", action="store_true", help="print the description as JSON")
     p.set_defaults(func=_info)

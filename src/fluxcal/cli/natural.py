@@ -9,7 +9,7 @@ from typing import Any
 
 from fluxcal import __version__
 from fluxcal.cli._progress import add_progress_options
-from fluxcal.cli._util import LazyModule, add_command, parse_floats
+from fluxcal.cli._util import LazyModule, add_command, finite_float, parse_floats
 from fluxcal.errors import InputError
 
 np = LazyModule("numpy")  # imported on first use: --help stays free of numpy
@@ -26,7 +26,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
                     "fluxcal offset inflight solarwind.csv --interval-s 600 --out offsets-inflight.json")
     p.add_argument("data", metavar="DATA", help="CSV (time, bx, by, bz in nT) or an L1 CDF")
     p.add_argument("--out", required=True, metavar="OFFSETS.json")
-    p.add_argument("--interval-s", type=float, default=600.0, metavar="T",
+    p.add_argument("--interval-s", type=finite_float, default=600.0, metavar="T",
                    help="interval length in seconds (default 600)")
     p.add_argument("--range", type=int, default=None, help="range the offsets are for (default: the profile's)")
     p.add_argument("--instrument", default="selene-lmag", help="profile name or path (default selene-lmag)")
@@ -35,9 +35,9 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--combine", default="mean", choices=("mean", "weighted"),
                    help="combination of the intervals: mean (default; sample covariance of the mean, honest "
                         "in Monte Carlo) or weighted (inverse-covariance, Birge-inflated; z spread about 1.2)")
-    p.add_argument("--min-rotation", type=float, default=0.1,
+    p.add_argument("--min-rotation", type=finite_float, default=0.1,
                    help="least sqrt(smallest eigenvalue of cov B)/<|B|> of an interval (default 0.1)")
-    p.add_argument("--max-compressibility", type=float, default=0.05,
+    p.add_argument("--max-compressibility", type=finite_float, default=0.05,
                    help="largest std|B-O|/<|B-O|> of an interval after its fit (default 0.05)")
     p.add_argument("--min-samples", type=int, default=32, help="least samples per interval (default 32)")
     p.add_argument("--field", default=None, help="CDF: the field variable (or three, comma-separated)")
@@ -65,7 +65,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--prior", default=None, metavar="SCALAR.json",
                    help="prior (and starting) values from an earlier SCALAR.json's 'parameters' "
                         "(default nominal); held and undetermined parameters stay at them")
-    p.add_argument("--tolerance-nT", type=float, default=0.5,
+    p.add_argument("--tolerance-nT", type=finite_float, default=0.5,
                    help="a combination with 1-sigma above this (nT-equivalent) is undetermined (default 0.5)")
     p.add_argument("--covariance", default="batch", choices=("batch", "white"),
                    help="batch (default): the sigma method chosen by the residuals' autocorrelation (white, "
@@ -81,14 +81,14 @@ def register(groups: dict[str, Any], top: Any) -> None:
                     "fluxcal simulate solarwind --duration-s 21600 --offset 0.8,-0.5,1.2 --out solarwind.csv")
     p.add_argument("--out", required=True, metavar="DATA.csv")
     p.add_argument("--truth", default=None, metavar="TRUTH.json", help="also write the true offsets here")
-    p.add_argument("--duration-s", type=float, default=21600.0)
-    p.add_argument("--rate-Hz", type=float, default=1.0)
-    p.add_argument("--field-nT", type=float, default=5.0)
+    p.add_argument("--duration-s", type=finite_float, default=21600.0)
+    p.add_argument("--rate-Hz", type=finite_float, default=1.0)
+    p.add_argument("--field-nT", type=finite_float, default=5.0)
     p.add_argument("--offset", default="0.8,-0.5,1.2", metavar="X,Y,Z", help="true offsets, nT")
-    p.add_argument("--rotation", type=float, default=0.6, help="angular amplitude of the fluctuations")
-    p.add_argument("--compressibility", type=float, default=0.02, help="relative rms of |B|")
-    p.add_argument("--noise-nT", type=float, default=0.05)
-    p.add_argument("--correlation-time-s", type=float, default=300.0)
+    p.add_argument("--rotation", type=finite_float, default=0.6, help="angular amplitude of the fluctuations")
+    p.add_argument("--compressibility", type=finite_float, default=0.02, help="relative rms of |B|")
+    p.add_argument("--noise-nT", type=finite_float, default=0.05)
+    p.add_argument("--correlation-time-s", type=finite_float, default=300.0)
     p.add_argument("--seed", type=int, default=0)
     add_progress_options(p)
     p.set_defaults(func=_simulate_solarwind)
@@ -99,8 +99,8 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--out", required=True, metavar="DATA.csv")
     p.add_argument("--truth", default=None, metavar="TRUTH.json")
     p.add_argument("--samples", type=int, default=2000)
-    p.add_argument("--noise-nT", type=float, default=0.1)
-    p.add_argument("--scalar-noise-nT", type=float, default=0.05)
+    p.add_argument("--noise-nT", type=finite_float, default=0.1)
+    p.add_argument("--scalar-noise-nT", type=finite_float, default=0.05)
     p.add_argument("--seed", type=int, default=0)
     add_progress_options(p)
     p.set_defaults(func=_simulate_scalar)

@@ -7,12 +7,11 @@
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 from typing import Any
 
 from fluxcal import __version__
-from fluxcal.cli._util import add_command, parse_floats, positive_int
+from fluxcal.cli._util import add_command, finite_float, parse_floats, positive_int
 from fluxcal.errors import InputError
 
 __all__ = ["register"]
@@ -28,18 +27,8 @@ def _alpha(text: str) -> float:
     return v
 
 
-def _finite(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, found {text!r}") from None
-    if not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"expected a finite number, found {text!r}")
-    return v
-
-
 def _nonneg(text: str) -> float:
-    v = _finite(text)
+    v = finite_float(text)
     if v < 0:
         raise argparse.ArgumentTypeError(f"expected a number >= 0, found {text!r}")
     return v
@@ -167,7 +156,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
                                     "default: the instrument profile")
     p.add_argument("--sensitivity", help="JSON of 'fluxcal offset temperature' whose temperature model is merged")
     p.add_argument("--out", required=True, help="OFFSETS.json to write")
-    p.add_argument("--reference-C", type=_finite, default=None,
+    p.add_argument("--reference-C", type=finite_float, default=None,
                    help="temperature of the reported offsets (default: the profile's ground-calibration "
                         "temperature, 20 C for selene-lmag)")
     p.add_argument("--alpha", type=_alpha, default=0.05, help="false-alarm rate of the slope test (default 0.05)")
@@ -202,7 +191,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--residual", default="0.8,-0.4,1.2", help="shield residual field x,y,z nT (shield frame)")
     p.add_argument("--noise-nT", type=_nonneg, default=0.05, help="white noise per reading")
     p.add_argument("--block-noise-nT", type=_nonneg, default=0.05, help="noise shared by one block")
-    p.add_argument("--reference-C", type=_finite, default=20.0)
+    p.add_argument("--reference-C", type=finite_float, default=20.0)
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=_cmd_sim_shield)
 
@@ -213,10 +202,11 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--range", type=int, default=0)
     p.add_argument("--samples", type=positive_int, default=64)
     p.add_argument("--noise-nT", type=_nonneg, default=0.1)
-    p.add_argument("--rotation-deg", type=_finite, default=0.0, help="sensor turn once below --change-below-C")
-    p.add_argument("--gain-change", type=_finite, default=0.0, help="relative step of A once below --change-below-C")
+    p.add_argument("--rotation-deg", type=finite_float, default=0.0, help="sensor turn once below --change-below-C")
+    p.add_argument("--gain-change", type=finite_float, default=0.0,
+                   help="relative step of A once below --change-below-C")
     p.add_argument("--gain-axis", choices=("all", "x", "y", "z"), default="all")
-    p.add_argument("--gain-slope-per-C", type=_finite, default=0.0, help="A(T) = A (1 + s (T - 14.7))")
-    p.add_argument("--change-below-C", type=_finite, default=0.0)
+    p.add_argument("--gain-slope-per-C", type=finite_float, default=0.0, help="A(T) = A (1 + s (T - 14.7))")
+    p.add_argument("--change-below-C", type=finite_float, default=0.0)
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=_cmd_sim_sensitivity)

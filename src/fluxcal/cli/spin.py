@@ -9,7 +9,7 @@ from typing import Any
 
 from fluxcal import __version__
 from fluxcal.cli._progress import add_progress_options
-from fluxcal.cli._util import LazyModule, add_command
+from fluxcal.cli._util import LazyModule, add_command, finite_float
 from fluxcal.errors import InputError
 
 np = LazyModule("numpy")  # imported on first use: --help stays free of numpy
@@ -26,9 +26,9 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("data", metavar="DATA", help="CSV (time, bx, by, bz in nT, spin_phase_deg) or a CDF "
                    "(epoch, b, spin_phase_deg)")
     p.add_argument("--out", required=True, metavar="SPIN.json")
-    p.add_argument("--interval-hours", type=float, default=None, metavar="H",
+    p.add_argument("--interval-hours", type=finite_float, default=None, metavar="H",
                    help="fit per interval of H hours (default: the whole file)")
-    p.add_argument("--oz-interval-s", type=float, default=600.0, metavar="T",
+    p.add_argument("--oz-interval-s", type=finite_float, default=600.0, metavar="T",
                    help="interval of the natural-field fit of O_z, s")
     p.add_argument("--instrument", default="spinner", help="instrument name written into SPIN.json")
     p.add_argument("--json", action="store_true", help="print SPIN.json instead of the short summary")
@@ -61,19 +61,19 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--out", required=True, metavar="DIR",
                    help="folder: outboard.csv, inboard.csv (or .cdf) and truth.json")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--hours", type=float, default=2.0)
-    p.add_argument("--rate-Hz", type=float, default=1.0)
-    p.add_argument("--spin-period-s", type=float, default=15.0)
-    p.add_argument("--spin-drift", type=float, default=0.01,
+    p.add_argument("--hours", type=finite_float, default=2.0)
+    p.add_argument("--rate-Hz", type=finite_float, default=1.0)
+    p.add_argument("--spin-period-s", type=finite_float, default=15.0)
+    p.add_argument("--spin-drift", type=finite_float, default=0.01,
                    help="relative change of the spin period over the run")
-    p.add_argument("--compressive-fraction", type=float, default=0.02, help="relative rms of |B|")
-    p.add_argument("--field-nT", type=float, default=5.0)
-    p.add_argument("--noise-nT", type=float, default=0.02)
+    p.add_argument("--compressive-fraction", type=finite_float, default=0.02, help="relative rms of |B|")
+    p.add_argument("--field-nT", type=finite_float, default=5.0)
+    p.add_argument("--noise-nT", type=finite_float, default=0.02)
     p.add_argument("--gaps", type=int, default=2, help="number of random data gaps")
-    p.add_argument("--jitter", type=float, default=0.2, help="sampling-time jitter, in samples")
-    p.add_argument("--heater-moment", type=float, default=0.03,
+    p.add_argument("--jitter", type=finite_float, default=0.2, help="sampling-time jitter, in samples")
+    p.add_argument("--heater-moment", type=finite_float, default=0.03,
                    help="switched spacecraft dipole moment, A m^2 (0: a static spacecraft field only)")
-    p.add_argument("--static-moment", type=float, default=0.05, help="static spacecraft dipole moment, A m^2")
+    p.add_argument("--static-moment", type=finite_float, default=0.05, help="static spacecraft dipole moment, A m^2")
     p.add_argument("--format", default="csv", choices=("csv", "cdf"))
     add_progress_options(p)
     p.set_defaults(func=_simulate_spinner)

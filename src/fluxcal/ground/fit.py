@@ -24,6 +24,7 @@ own uncertainties.  Inter-axis angles (Table 5) follow from the average Cε and 
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -320,45 +321,61 @@ class GroundResult:
         out["interaxis_sigma_deg"] = self.interaxis_sigma_deg
         return out
 
-    def format_tables(self) -> str:
-        """A printout laid out like the paper's Tables 3-6 (ours, with one-sigma values)."""
-        lines = []
+    def format_tables(self, sensor: str = "Sensor", cell: Callable[[float, float], str] | None = None) -> str:
+        """A printout laid out like the paper's Tables 3-6 (ours, with one-sigma values).
 
-        def row(label: str, vals: NDArray[np.float64], sig: NDArray[np.float64] | None, fmt: str) -> str:
-            cells = [f"{v:{fmt}}" + ("" if s is None else (f"±{s:.3f}" if s >= 0.0005 else f"±{s:.0e}"))
-                     for v, s in zip(vals, sig if sig is not None else [None] * len(vals))]
-            return f"{label:<26}" + "".join(f"{c:>16}" for c in cells)
+        Parameters
+        ----------
+        sensor : str
+            The sensor's name for Table 5's row (the instrument profile's, e.g. ``MGF-S`` for SELENE).
+        cell : callable, optional
+            ``cell(value, sigma) -> str`` of every table entry (the command line passes its one
+            value-at-the-precision-of-its-sigma formatter); default ``value±sigma`` to two significant
+            digits of the sigma.
+
+        Returns
+        -------
+        str
+            Each table's columns right-aligned to their widest entry (angles in deg, sensitivities in nT/digit).
+        """
+        fmt = cell or _sig_fmt
+        lines: list[str] = []
+
+        def table(head: list[str], rows: list[tuple[str, list[str]]]) -> None:
+            w0 = max([len(r[0]) for r in rows] + [0]) + 2
+            widths = [max(len(h), *(len(r[1][i]) for r in rows)) + 2 for i, h in enumerate(head)]
+            lines.append(" " * w0 + "".join(f"{h:>{w}}" for h, w in zip(head, widths, strict=True)))
+            for label, cells in rows:
+                lines.append(f"{label:<{w0}}" + "".join(f"{c:>{w}}" for c, w in zip(cells, widths, strict=True)))
+
+        def cells(vals: NDArray[np.float64], sig: NDArray[np.float64]) -> list[str]:
+            return [fmt(float(v), float(s)) for v, s in zip(vals, sig, strict=True)]
 
         for title, sl, keys in (("Table 3. Sensor-mirror angles (deg)", slice(3, 9), SENSOR_ANGLE_KEYS),
                                 ("Table 4. Coil-mirror angles (deg)", slice(9, 15), COIL_ANGLE_KEYS)):
             lines.append(title)
-            lines.append(f"{'':<26}" + "".join(f"{k:>16}" for k in keys))
-            for r, fit in self.ranges.items():
-                mark = "" if r in self.ranges_used else " (not used)"
-                lines.append(row(f"range-{r}{mark}", fit.params[sl] * _DEG, fit.sigma[sl] * _DEG, ".3f"))
+            rows = [(f"range-{r}" + ("" if r in self.ranges_used else " (not used)"),
+                     cells(fit.params[sl] * _DEG, fit.sigma[sl] * _DEG)) for r, fit in self.ranges.items()]
             a = slice(sl.start - 3, sl.stop - 3)
-            used = ",".join(map(str, self.ranges_used))
-            lines.append(row(f"Average of range-{used}", self.average[a] * _DEG, self.average_sigma[a] * _DEG,
-                             ".3f"))
+            rows.append((f"Average of range-{','.join(map(str, self.ranges_used))}",
+                         cells(self.average[a] * _DEG, self.average_sigma[a] * _DEG)))
+            table(list(keys), rows)
             lines.append("")
         lines.append("Table 5. Angle between the axes (deg)")
-        lines.append(f"{'':<26}" + "".join(f"{k.upper():>16}" for k in ("xy", "yz", "zx")))
-        for part, label in (("sensor", "MGF-S"), ("coil", "Coil")):
-            vals = np.array([self.interaxis_deg[part][k] for k in ("xy", "yz", "zx")])
-            sig = np.array([self.interaxis_sigma_deg[part][k] for k in ("xy", "yz", "zx")])
-            lines.append(row(label, vals, sig, ".2f"))
+        pairs = ("xy", "yz", "zx")
+        table([k.upper() for k in pairs],
+              [(label, cells(np.array([self.interaxis_deg[part][k] for k in pairs]),
+                             np.array([self.interaxis_sigma_deg[part][k] for k in pairs])))
+               for part, label in (("sensor", sensor), ("coil", "Coil"))])
         lines.append("")
         lines.append("Table 6. Sensitivity (nT/digit): joint fit | at the average angles")
-        lines.append(f"{'':<26}" + "".join(f"{k:>26}" for k in ("AX", "AY", "AZ")))
+        rows = []
         for r, fit in self.ranges.items():
-            cells = []
-            for i in range(3):
-                v, s = fit.params[i], fit.sigma[i]
-                cells.append(f"{_sig_fmt(v, s)}")
-            lines.append(f"{f'range-{r}':<26}" + "".join(f"{c:>26}" for c in cells))
+            rows.append((f"range-{r}", cells(fit.params[:3], fit.sigma[:3])))
             if r in self.sensitivity_at_average:
-                v, s = self.sensitivity_at_average[r]
-                lines.append(f"{'  at average angles':<26}" + "".join(f"{_sig_fmt(a, b):>26}" for a, b in zip(v, s)))
+                v, sg = self.sensitivity_at_average[r]
+                rows.append(("  at average angles", cells(np.asarray(v), np.asarray(sg))))
+        table(["AX", "AY", "AZ"], rows)
         lines.append("")
         lines.append(f"Linearity: min |r| and max nonlinearity (spec < {self.linearity_spec:g})")
         for r, fit in self.ranges.items():
@@ -372,7 +389,9 @@ class GroundResult:
 
 
 def _sig_fmt(v: float, s: float) -> str:
-    dec = max(0, int(-np.floor(np.log10(s))) + 1) if s > 0 and np.isfinite(s) else 6
+    if not (s > 0 and np.isfinite(s)):
+        return f"{v:.6g}"
+    dec = max(0, int(-np.floor(np.log10(float(f"{s:.2g}")))) + 1)
     return f"{v:.{dec}f}±{s:.{dec}f}"
 
 
