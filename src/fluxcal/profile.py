@@ -43,6 +43,7 @@ __all__ = [
     "RangeSpec",
     "builtin_profiles",
     "load_profile",
+    "profile_reference",
 ]
 
 AXES = ("x", "y", "z")
@@ -298,17 +299,44 @@ class InstrumentProfile:
         return spec.model
 
 
+def profile_reference(instrument: str | os.PathLike[str], folder: str | os.PathLike[str]) -> str:
+    """How a file written into ``folder`` names the profile ``instrument``, as TOML string content.
+
+    A built-in name as it is; a profile file (a path, relative to the working folder or absolute) by
+    its path relative to ``folder``, which the campaign readers resolve against the campaign file.
+    """
+    s = str(instrument)
+    p = Path(s)
+    if s in builtin_profiles() or not s.endswith(".toml") or not p.is_file():
+        return s
+    return Path(os.path.relpath(p.resolve(), Path(folder).resolve())).as_posix()
+
+
 def builtin_profiles() -> list[str]:
     """Names of the profiles shipped with fluxcal."""
     files = resources.files("fluxcal.profiles")
     return sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml"))
 
 
-def _vec3(tab: dict[str, Any], key: str, src: str, where: str) -> np.ndarray:
+def _vec3(tab: dict[str, Any], key: str, src: str, where: str, sign: str = "finite") -> np.ndarray:
+    """A 3-vector key; ``sign``: ``finite`` (any finite), ``nonnegative`` (sigmas) or ``positive`` (gains)."""
     v = get_key(tab, key, src, list, where=f"{where}.{key}")
     if len(v) != 3 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
-        raise InputError(src, f"key {where}.{key!r}", "a list of 3 numbers", repr(v))
-    return np.asarray(v, dtype=float)
+        raise InputError(src, f"key '{where}.{key}'", "a list of 3 numbers", repr(v))
+    a = np.asarray(v, dtype=float)
+    ok = {"finite": np.isfinite(a), "nonnegative": np.isfinite(a) & (a >= 0), "positive": np.isfinite(a) & (a > 0)}
+    if not ok[sign].all():
+        raise InputError(src, f"key '{where}.{key}'", f"3 {sign} numbers" if sign != "finite" else "3 finite numbers",
+                         repr(v))
+    return a
+
+
+def _number(tab: dict[str, Any], key: str, src: str, where: str, positive: bool = True) -> float:
+    """A finite number key (``positive``: > 0), refused in one line otherwise (NaN, inf, a string, a sign)."""
+    v = float(get_key(tab, key, src, float, where=where))
+    if not np.isfinite(v) or (positive and not v > 0):
+        raise InputError(src, f"key {where!r}", "a positive finite number" if positive else "a finite number", repr(v))
+    return v
 
 
 def load_profile(name_or_path: str | os.PathLike[str]) -> InstrumentProfile:
@@ -334,8 +362,10 @@ def load_profile(name_or_path: str | os.PathLike[str]) -> InstrumentProfile:
         data = load_toml(p)
         src = str(p)
     name = get_key(data, "name", src, str)
+    if not name.strip() or name != name.strip() or any(c in name for c in "/\\\n\t"):
+        raise InputError(src, "key 'name'", "an instrument name (no blanks around it, no slashes)", repr(name))
     bits = get_key(data, "adc_bits", src, int)
-    rate = float(get_key(data, "sampling_rate_Hz", src, float))
+    rate = _number(data, "sampling_rate_Hz", src, "sampling_rate_Hz")
     ranges_tab = get_key(data, "ranges", src, dict)
     ranges: dict[int, RangeSpec] = {}
     for k, tab in ranges_tab.items():
@@ -344,14 +374,18 @@ def load_profile(name_or_path: str | os.PathLike[str]) -> InstrumentProfile:
         except ValueError:
             raise InputError(src, f"table 'ranges.{k}'", "an integer range number", repr(k)) from None
         w = f"ranges.{k}"
+        if not isinstance(tab, dict):
+            raise InputError(src, f"key 'ranges.{k}'", "a table [ranges.N]", type(tab).__name__)
+        if idx < 0:
+            raise InputError(src, f"table 'ranges.{k}'", "a range number >= 0", repr(k))
         ranges[idx] = RangeSpec(
             index=idx,
-            dynamic_range_nT=float(get_key(tab, "dynamic_range_nT", src, float, where=f"{w}.dynamic_range_nT")),
-            resolution_nT=float(get_key(tab, "resolution_nT", src, float, where=f"{w}.resolution_nT")),
-            sensitivity=_vec3(tab, "sensitivity_nT_per_digit", src, w),
-            sensitivity_sigma=_vec3(tab, "sensitivity_sigma", src, w),
+            dynamic_range_nT=_number(tab, "dynamic_range_nT", src, f"{w}.dynamic_range_nT"),
+            resolution_nT=_number(tab, "resolution_nT", src, f"{w}.resolution_nT"),
+            sensitivity=_vec3(tab, "sensitivity_nT_per_digit", src, w, "positive"),
+            sensitivity_sigma=_vec3(tab, "sensitivity_sigma", src, w, "nonnegative"),
             offset_nT=_vec3(tab, "offset_nT", src, w),
-            offset_sigma_nT=_vec3(tab, "offset_sigma_nT", src, w),
+            offset_sigma_nT=_vec3(tab, "offset_sigma_nT", src, w, "nonnegative"),
         )
     sens = coil = None
     if "alignment" in data:
@@ -361,7 +395,10 @@ def load_profile(name_or_path: str | os.PathLike[str]) -> InstrumentProfile:
         for keys, tab, w in ((SENSOR_ANGLE_KEYS, sens, "alignment.sensor_angles_deg"),
                              (COIL_ANGLE_KEYS, coil, "alignment.coil_angles_deg")):
             for key in keys:
-                get_key(tab, key, src, float, where=f"{w}.{key}")
+                ang = float(get_key(tab, key, src, float, where=f"{w}.{key}"))
+                if not (np.isfinite(ang) and abs(ang) < 90.0):
+                    raise InputError(src, f"key '{w}.{key}'", "a finite angle in degrees between -90 and 90",
+                                     repr(ang))
     position = attitude = None
     if "mounting" in data:
         mount = get_key(data, "mounting", src, dict)
@@ -380,11 +417,16 @@ def load_profile(name_or_path: str | os.PathLike[str]) -> InstrumentProfile:
         raise InputError(src, "key 'adc_bits'", "an ADC width in bits between 2 and 64", repr(bits))
     if not ranges:
         raise InputError(src, "table 'ranges'", "at least one [ranges.N] table", "none")
+    if "noise_level_nT" in data:
+        _number(data, "noise_level_nT", src, "noise_level_nT")
+    if "default_range" in data:
+        dr = get_key(data, "default_range", src, int)
+        if dr not in ranges:
+            raise InputError(src, "key 'default_range'", f"one of the profile's ranges {sorted(ranges)}", repr(dr))
     coils: dict[str, CoilSpec] = {}
     for cname, ctab in get_key(data, "coils", src, dict).items() if "coils" in data else ():
         coils[cname] = CoilSpec(cname, str(get_key(ctab, "model", src, str, where=f"coils.{cname}.model")),
-                                float(get_key(ctab, "max_current_A", src, float,
-                                              where=f"coils.{cname}.max_current_A")))
+                                _number(ctab, "max_current_A", src, f"coils.{cname}.max_current_A"))
     return InstrumentProfile(
         name=name, adc_bits=bits, sampling_rate_Hz=rate, ranges=dict(sorted(ranges.items())),
         sensor_angles_deg=None if sens is None else {k: float(sens[k]) for k in SENSOR_ANGLE_KEYS},

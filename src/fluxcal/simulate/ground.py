@@ -15,24 +15,47 @@ and Table 7 offsets.
 
 from __future__ import annotations
 
+import json
 import os
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from fluxcal.errors import FluxcalWarning, InputError
 from fluxcal.ground.campaign import Campaign, make_campaign
 from fluxcal.ground.model import PARAM_NAMES, matrices
-from fluxcal.ground.paper import EQ6_SETUPS, TABLE2_APPLIED_NT, TABLE3_SENSOR_DEG, TABLE4_COIL_DEG
+from fluxcal.ground.paper import EQ6_SETUPS, TABLE3_SENSOR_DEG, TABLE4_COIL_DEG
 from fluxcal.io import write_json, write_text
-from fluxcal.profile import InstrumentProfile, load_profile
+from fluxcal.profile import InstrumentProfile, load_profile, profile_reference
 
-__all__ = ["SimulatedGroundCampaign", "paper_truth", "simulate_ground"]
+__all__ = ["PAPER_INSTRUMENT", "SimulatedGroundCampaign", "ground_design", "paper_truth", "simulate_ground"]
+
+
+#: The instrument whose per-range angles are the seed paper's Tables 3-4 (its default truth).
+PAPER_INSTRUMENT = "selene-lmag"
 
 
 def paper_truth(profile: InstrumentProfile) -> dict[int, np.ndarray]:
-    """The default truth: parameter vectors (nT/digit, rad; order of :data:`PARAM_NAMES`) per range."""
+    """The default truth: parameter vectors (nT/digit, rad; order of :data:`PARAM_NAMES`) per range.
+
+    SELENE LMAG (:data:`PAPER_INSTRUMENT`): the paper's Tables 3-4 rows for ranges 1-3 and their
+    averages for the others.  Any other instrument: its profile's nominal ``[alignment]`` angles for
+    every range (a profile without them is refused: the simulator never gives one instrument another's
+    angles) and its Table-6-like sensitivities.
+
+    Raises
+    ------
+    InputError
+        A profile other than SELENE's without an ``[alignment]`` table.
+    """
     out = {}
+    if profile.name != PAPER_INSTRUMENT:
+        profile.require("alignment", command="simulate ground (the true sensor and coil angles)")
+        for r, spec in profile.ranges.items():
+            out[r] = np.concatenate([spec.sensitivity, profile.sensor_angles_rad, profile.coil_angles_rad])
+        return out
     for r, spec in profile.ranges.items():
         key = r if r in (1, 2, 3) else "avg"
         sens = np.radians(TABLE3_SENSOR_DEG[key])
@@ -43,6 +66,114 @@ def paper_truth(profile: InstrumentProfile) -> dict[int, np.ndarray]:
 
 def _ground_section(profile: InstrumentProfile) -> dict:
     return profile.section("ground")
+
+
+def _finite_number(value: object, src: str, where: str, what: str) -> float:
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(float(value)) \
+        and float(value) >= 0
+    if not ok:
+        raise InputError(src, f"key {where!r}", what, repr(value))
+    return float(value)
+
+
+def ground_design(profile: InstrumentProfile, ranges: list[int], setups: dict[str, object] | None = None,
+                  levels: dict[int, list[float]] | None = None, residual_nT: float | None = None,
+                  coil_accuracy_nT: float | None = None
+                  ) -> tuple[dict[str, np.ndarray], dict[int, list[float]], float, float, list[str]]:
+    """The campaign design of ``profile``: what was given, else its ``[ground]`` table, never invented.
+
+    The applied field levels are the instrument's own test fields: they must come from ``levels`` or
+    the profile's ``[ground] applied_field_nT`` (one list per simulated range, finite, non-negative,
+    at least one non-zero; a profile's none beyond the range's ``dynamic_range_nT``), or the simulation
+    is refused.
+    The generic parts of the design fall back to documented defaults, each named in the returned list
+    (and by the caller on the terminal and in ``truth.json``): the setups of eq. 6 (K1-K3), a facility
+    residual of 2.5 nT and a coil accuracy of 0.05 nT.
+
+    Returns
+    -------
+    setups : dict of str to ndarray (3, 3)
+        K of each setup (coil-mirror -> sensor-mirror frame).
+    levels : dict of int to list of float, nT
+    residual_nT, coil_accuracy_nT : float, nT
+    defaults_used : list of str
+        One sentence per default taken (empty when the profile defines everything).
+
+    Raises
+    ------
+    InputError
+        No applied field levels for a simulated range, or a malformed ``[ground]`` key.
+    """
+    sec = _ground_section(profile)
+    src = profile.source or profile.name
+    used: list[str] = []
+    if setups is None and sec.get("setups"):
+        setups = sec["setups"]
+        if not isinstance(setups, dict):
+            raise InputError(src, "key 'ground.setups'", "a table of 3x3 matrices, one per setup", repr(setups))
+    if setups is None:
+        setups = EQ6_SETUPS
+        used.append("the setups K1-K3 of the seed paper's eq. 6 (the profile has no [ground] setups)")
+    ks: dict[str, np.ndarray] = {}
+    for k, v in setups.items():
+        try:
+            a = np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            a = np.empty(0)
+        if a.shape != (3, 3) or not np.isfinite(a).all():
+            raise InputError(src, f"key 'ground.setups.{k}'", "a 3x3 matrix of finite numbers", repr(v))
+        ks[str(k)] = a
+    if levels is not None:
+        lev_src: dict[int, object] = {int(k): v for k, v in levels.items()}
+        where = "levels"
+    else:
+        tab = sec.get("applied_field_nT")
+        if not isinstance(tab, dict) or not tab:
+            raise InputError(src, "key 'ground.applied_field_nT'",
+                             "the instrument's applied field levels (nT) per range, e.g. "
+                             "applied_field_nT = { 0 = [0, 10, 20] }", "it is missing",
+                             "add it to the profile's [ground] table: the simulator does not invent another "
+                             "instrument's test fields")
+        try:
+            lev_src = {int(k): v for k, v in tab.items()}
+        except ValueError:
+            raise InputError(src, "key 'ground.applied_field_nT'", "range numbers as keys",
+                             repr(sorted(tab))) from None
+        where = "ground.applied_field_nT"
+    lev: dict[int, list[float]] = {}
+    for r in ranges:
+        if r not in profile.ranges:
+            raise InputError(src, "ranges", f"ranges of the profile {sorted(profile.ranges)}", repr(r))
+        v = lev_src.get(r)
+        if v is None:
+            raise InputError(src, f"key '{where}.{r}'", f"the applied field levels (nT) of range {r}",
+                             "it is missing", "add them to the profile's [ground] table (no other instrument's "
+                             "levels are used)")
+        if not isinstance(v, list) or not v:
+            raise InputError(src, f"key '{where}.{r}'", "a list of field magnitudes in nT", repr(v))
+        vals = [_finite_number(x, src, f"{where}.{r}", "finite non-negative field magnitudes in nT") for x in v]
+        top = profile.ranges[r].dynamic_range_nT  # given levels may exceed it (a saturation study), a profile's not
+        if max(vals) == 0 or (levels is None and max(vals) > top):
+            raise InputError(src, f"key '{where}.{r}'",
+                             f"at least one non-zero level and none beyond the range's +/-{top:g} nT", repr(v))
+        lev[r] = vals
+    if residual_nT is not None:
+        res_max = float(residual_nT)
+    elif "facility_residual_nT" in sec:
+        res_max = _finite_number(sec["facility_residual_nT"], src, "ground.facility_residual_nT",
+                                 "a finite non-negative field in nT")
+    else:
+        res_max = 2.5
+        used.append("a facility residual field of up to 2.5 nT (the profile has no [ground] facility_residual_nT)")
+    if coil_accuracy_nT is not None:
+        acc = float(coil_accuracy_nT)
+    elif "coil_accuracy_nT" in sec:
+        acc = _finite_number(sec["coil_accuracy_nT"], src, "ground.coil_accuracy_nT",
+                             "a finite non-negative field in nT")
+    else:
+        acc = 0.05
+        used.append("a coil accuracy of 0.05 nT per level (the profile has no [ground] coil_accuracy_nT)")
+    return ks, lev, res_max, acc, used
 
 
 @dataclass(frozen=True)
@@ -94,7 +225,9 @@ class SimulatedGroundCampaign:
         """Write CAMPAIGN.toml, alignment.csv and truth.json (atomically) into ``folder``; returns the campaign path."""
         d = Path(folder)
         d.mkdir(parents=True, exist_ok=True)
-        lines = [f'instrument = "{self.profile.name}"', f'data = "{data_name}"', "", "[setups]"]
+        lines = [f"# simulated; default used: {d}" for d in self.settings.get("defaults_used", [])]
+        inst = profile_reference(self.profile.source or self.profile.name, d)  # a profile file: relative to d
+        lines += [f"instrument = {json.dumps(inst)}", f'data = "{data_name}"', "", "[setups]"]
         for name, k in self.setups.items():
             rows = ", ".join("[" + ", ".join(f"{v:.12g}" for v in row) + "]" for row in np.asarray(k))
             lines.append(f'"{name}" = [{rows}]')
@@ -124,8 +257,9 @@ def simulate_ground(profile: str | InstrumentProfile = "selene-lmag", seed: int 
     Parameters
     ----------
     profile : str or InstrumentProfile
-        The instrument (its ``[ground]`` section gives default setups, levels, coil accuracy and
-        residual field).
+        The instrument: its ``[ground]`` table gives the applied field levels (required: no other
+        instrument's are used), the setups, coil accuracy and residual field (documented defaults,
+        each said, :func:`ground_design`); the true angles are :func:`paper_truth`'s.
     seed : int or None
         Seed of the numpy Generator.
     ranges : list of int, optional
@@ -133,8 +267,8 @@ def simulate_ground(profile: str | InstrumentProfile = "selene-lmag", seed: int 
     setups : dict of str to 3x3, optional
         K of each setup (default eq. 6, K1-K3).
     levels : dict of int to list of float, optional
-        Non-negative field magnitudes per range, nT (default Table 2); each non-zero one is also
-        applied with the opposite sign.
+        Non-negative field magnitudes per range, nT (default the profile's ``[ground] applied_field_nT``;
+        SELENE's is Table 2); each non-zero one is also applied with the opposite sign.
     samples_per_level : int
         Samples at each level (32 Hz).
     noise_nT : float
@@ -167,16 +301,13 @@ def simulate_ground(profile: str | InstrumentProfile = "selene-lmag", seed: int 
     from scipy.signal import lfilter
 
     prof = profile if isinstance(profile, InstrumentProfile) else load_profile(profile)
-    sec = _ground_section(prof)
     rng = np.random.default_rng(seed)
     rlist = sorted(prof.ranges) if ranges is None else [int(r) for r in ranges]
-    ksrc = setups if setups is not None else (sec.get("setups") or EQ6_SETUPS)
-    ks = {str(k): np.asarray(v, dtype=float) for k, v in ksrc.items()}
-    lev_src = levels if levels is not None else {int(k): v for k, v in (sec.get("applied_field_nT") or {}).items()}
-    if not lev_src:
-        lev_src = TABLE2_APPLIED_NT
-    res_max = float(sec.get("facility_residual_nT", 2.5)) if residual_nT is None else float(residual_nT)
-    acc = float(sec.get("coil_accuracy_nT", 0.05)) if coil_accuracy_nT is None else float(coil_accuracy_nT)
+    ks, lev_src, res_max, acc, defaults_used = ground_design(prof, rlist, setups, levels, residual_nT,
+                                                             coil_accuracy_nT)
+    if defaults_used:  # said on the terminal (a FluxcalWarning line) and written in truth.json's settings
+        warnings.warn(f"simulate ground: the profile {prof.name!r} does not define every part of the campaign "
+                      f"design; used {'; '.join(defaults_used)}", FluxcalWarning, stacklevel=2)
     tru = paper_truth(prof) if truth is None else {int(k): np.asarray(v, dtype=float) for k, v in truth.items()}
     offs = ({r: prof.ranges[r].offset_nT for r in prof.ranges} if offsets_nT is None
             else {int(k): np.asarray(v, dtype=float) for k, v in offsets_nT.items()})
@@ -239,7 +370,8 @@ def simulate_ground(profile: str | InstrumentProfile = "selene-lmag", seed: int 
                 "disturbance_nT": disturbance_nT, "disturbance_tau_s": disturbance_tau_s, "settle_s": settle_s,
                 "nonlinearity": nonlinearity,
                 "residual_max_nT": res_max, "coil_accuracy_nT": acc,
-                "levels_nT": {str(r): [float(v) for v in lev_src[r]] for r in rlist}}
+                "levels_nT": {str(r): [float(v) for v in lev_src[r]] for r in rlist},
+                "defaults_used": list(defaults_used)}
     return SimulatedGroundCampaign(profile=prof, setups=ks, table=table, truth={r: tru[r] for r in rlist},
                                    offsets_nT={r: np.asarray(offs[r], dtype=float) for r in rlist},
                                    residual_nT=resid, settings=settings)

@@ -12,6 +12,7 @@ repeated readings are correlated, as in a real shield; readings are quantized to
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -25,7 +26,7 @@ from fluxcal.errors import InputError
 from fluxcal.geometry import c_delta
 from fluxcal.io import write_json, write_text
 from fluxcal.offsets.model import flip_orientations
-from fluxcal.profile import InstrumentProfile, load_profile
+from fluxcal.profile import InstrumentProfile, load_profile, profile_reference
 
 __all__ = [
     "DEFAULT_OFFSET_TEMPERATURES_C",
@@ -220,7 +221,8 @@ def write_shield_campaign(folder: str | os.PathLike[str], data: ShieldData, trut
     """Write ``campaign.toml``, ``offset.csv`` (and ``truth.json``) into ``folder``; returns the TOML path."""
     d = Path(folder)
     d.mkdir(parents=True, exist_ok=True)
-    lines = [f'instrument = "{instrument or data.instrument}"', 'data = "offset.csv"', "", "[orientations]",
+    inst = json.dumps(profile_reference(instrument or data.instrument, d))  # a profile file: relative to d
+    lines = [f"instrument = {inst}", 'data = "offset.csv"', "", "[orientations]",
              "# shield frame -> sensor-mirror frame (Fig. 4 flips)"]
     lines += [f'"{k}" = {_matrix_toml(v)}' for k, v in data.orientations.items()]
     write_text(d / "campaign.toml", "\n".join(lines) + "\n")
@@ -361,7 +363,8 @@ def write_sweep_campaign(folder: str | os.PathLike[str], data: SweepData, truth:
     """Write ``sweep.toml``, ``sweep.csv`` (and ``truth.json``) into ``folder``; returns the TOML path."""
     d = Path(folder)
     d.mkdir(parents=True, exist_ok=True)
-    lines = [f'instrument = "{instrument or data.instrument}"', 'data = "sweep.csv"', f"range = {data.range}",
+    inst = json.dumps(profile_reference(instrument or data.instrument, d))  # a profile file: relative to d
+    lines = [f"instrument = {inst}", 'data = "sweep.csv"', f"range = {data.range}",
              f'coil_axis = "{data.coil_axis}"', f"reference_C = {data.reference_C}",
              "# coil-mirror frame -> sensor-mirror frame (one oblique setup)",
              f"setup = {_matrix_toml(data.setup)}"]
