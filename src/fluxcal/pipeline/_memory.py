@@ -11,8 +11,6 @@ returned to the system between chunks.
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
 import sys
 
 __all__ = ["keep_freed_memory"]
@@ -37,10 +35,16 @@ def keep_freed_memory() -> bool:
     _done = False
     if not sys.platform.startswith("linux"):
         return False
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):  # musl and others: no mallopt
+    import ctypes  # here: only apply needs it (no ctypes.util: its find_library runs ldconfig in a subprocess)
+
+    mallopt = None
+    for lib in (None, "libc.so.6"):  # the process's own symbols (libc is linked in), else glibc by name
+        try:
+            mallopt = ctypes.CDLL(lib).mallopt
+            break
+        except (OSError, AttributeError):  # musl and others: no mallopt
+            continue
+    if mallopt is None:
         return False
     mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
     mallopt.restype = ctypes.c_int
