@@ -157,22 +157,17 @@ def ground_design(profile: InstrumentProfile, ranges: list[int], setups: dict[st
             raise InputError(src, f"key '{where}.{r}'",
                              f"at least one non-zero level and none beyond the range's +/-{top:g} nT", repr(v))
         lev[r] = vals
-    if residual_nT is not None:
-        res_max = float(residual_nT)
-    elif "facility_residual_nT" in sec:
-        res_max = _finite_number(sec["facility_residual_nT"], src, "ground.facility_residual_nT",
-                                 "a finite non-negative field in nT")
-    else:
-        res_max = 2.5
-        used.append("a facility residual field of up to 2.5 nT (the profile has no [ground] facility_residual_nT)")
-    if coil_accuracy_nT is not None:
-        acc = float(coil_accuracy_nT)
-    elif "coil_accuracy_nT" in sec:
-        acc = _finite_number(sec["coil_accuracy_nT"], src, "ground.coil_accuracy_nT",
-                             "a finite non-negative field in nT")
-    else:
-        acc = 0.05
-        used.append("a coil accuracy of 0.05 nT per level (the profile has no [ground] coil_accuracy_nT)")
+    values = []
+    for given, key, default, what in ((residual_nT, "facility_residual_nT", 2.5, "a facility residual field of up to"),
+                                      (coil_accuracy_nT, "coil_accuracy_nT", 0.05, "a coil accuracy per level of")):
+        if given is not None:
+            values.append(float(given))
+        elif key in sec:
+            values.append(_finite_number(sec[key], src, f"ground.{key}", "a finite non-negative field in nT"))
+        else:
+            values.append(default)
+            used.append(f"{what} {default:g} nT (the profile has no [ground] {key})")
+    res_max, acc = values
     return ks, lev, res_max, acc, used
 
 
