@@ -10,8 +10,9 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import io
+import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -38,6 +39,8 @@ class BadInput:
         not exist after the failed run.
     expect : tuple of str
         Substrings the one-line message must contain (e.g. the file name and the field).
+    env : dict of str to str
+        Environment variables set for the run only (e.g. ``SOURCE_DATE_EPOCH``), restored after it.
     """
 
     id: str
@@ -45,6 +48,7 @@ class BadInput:
     description: str
     build: Callable[[Path], tuple[list[str], list[Path]]]
     expect: tuple[str, ...] = field(default=())
+    env: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -66,6 +70,8 @@ class Accepted:
         ``check(tmp_path, run) -> str``: asserts on the output's values (raises
         ``AssertionError`` when wrong) and returns a one-line summary of what it verified,
         for the documentation table (e.g. ``"8 leap-second epochs kept, increasing"``).
+    env : dict of str to str
+        As for :class:`BadInput`.
     """
 
     id: str
@@ -73,6 +79,7 @@ class Accepted:
     description: str
     build: Callable[[Path], tuple[list[str], list[Path]]]
     check: Callable[[Path, CliRun], str]
+    env: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -95,6 +102,21 @@ def run_cli(argv: list[str]) -> CliRun:
     return CliRun(code, out.getvalue(), err.getvalue())
 
 
+@contextlib.contextmanager
+def _environment(env: dict[str, str]) -> Iterator[None]:
+    """Set ``env`` for one run and restore every variable as it was (unset ones removed again)."""
+    saved = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 def run_case(case: BadInput | Accepted, tmp_path: Path) -> str:
     """Run one case and check the contract: exit 2, one line, no traceback, no output, no new file,
     every input unchanged (sha256), done within :data:`LIMIT_S` seconds.  An :class:`Accepted`
@@ -108,7 +130,8 @@ def run_case(case: BadInput | Accepted, tmp_path: Path) -> str:
     before = set(tmp_path.rglob("*"))
     sums = _checksums(before)
     t0 = time.monotonic()
-    res = run_cli(argv)
+    with _environment(case.env):
+        res = run_cli(argv)
     seconds = time.monotonic() - t0
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert res.code == 2, f"{case.id}: exit {res.code}, stderr {res.stderr!r}"
@@ -134,7 +157,8 @@ def _run_accepted(case: Accepted, tmp_path: Path) -> str:
     before = set(tmp_path.rglob("*"))
     sums = _checksums(before)
     t0 = time.monotonic()
-    res = run_cli(argv)
+    with _environment(case.env):
+        res = run_cli(argv)
     seconds = time.monotonic() - t0
     assert res.code == 0, f"{case.id}: exit {res.code}, stderr {res.stderr!r}"
     assert "Traceback" not in res.stderr
