@@ -164,29 +164,34 @@ def test_overwrite_where_nothing_is_written_is_refused(argv, why, tmp_path):
 
 
 def _typical_run_block() -> str:
-    head = README.split("A typical run on real files:", 1)[1]
+    head = README.split("A typical run on real files", 1)[1]
     return re.search(r"```bash\n(.*?)```", head, re.S).group(1)
 
 
 @pytest.mark.slow
-def test_readme_typical_run_in_a_fresh_folder(tmp_path):
-    """The README's "typical run" block, executed by bash exactly as written, on simulated inputs."""
+def test_readme_typical_run_on_the_demos_inputs(tmp_path):
+    """The README's "typical run" block, executed by bash exactly as written, in the ``inputs`` folder that
+    ``fluxcal demo`` wrote (the README names the demo's own file names: shield/campaign.toml, telemetry/)."""
     bindir = Path(sys.executable).parent
     env = {**os.environ, "PATH": f"{bindir}{os.pathsep}{os.environ.get('PATH', '')}", "PYTHONPATH": str(ROOT / "src")}
-    prep = [  # the inputs the block expects, simulated (the block itself names no simulator)
-        "fluxcal simulate ground --out campaign --samples-per-level 8",
-        "fluxcal simulate shield --out shield --samples 4 --temperatures 10,20",
-        "mv shield/campaign.toml shield/CAMPAIGN.toml",
-        "fluxcal simulate samc --out samc/EVENTS.csv --events 6",
-        "fluxcal simulate telemetry --out l0/day.cdf --samples 2000 --calibration-dir sim-truth",
-    ]
+    pytest.importorskip("matplotlib")
+    demo = subprocess.run(["fluxcal", "demo", "--quick", "--out", "demo", "--no-progress"], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=600)
+    assert demo.returncode == 0, demo.stderr[-3000:]
+    inputs = tmp_path / "demo" / "inputs"
     block = _typical_run_block()
-    script = "set -euo pipefail\n" + "\n".join(prep) + "\n" + block
-    res = subprocess.run(["bash", "-c", script], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert "--db" not in block  # one name of the store everywhere: --store
+    res = subprocess.run(["bash", "-c", "set -euo pipefail\n" + block], cwd=inputs, env=env, capture_output=True,
+                         text=True, timeout=600)
     assert res.returncode == 0, res.stderr[-3000:]
     for p in ("cal/RESULT.json", "cal/OFFSETS.json", "cal/ALIGNMENT.json", "cal/calibrations.sqlite",
-              "l1/day_l1.cdf", "report/report.html"):
-        assert (tmp_path / p).is_file(), p
+              "l1/selene_lmag_l0_day_l1.cdf", "report/report.html"):
+        assert (inputs / p).is_file(), p
+    assert "Table 6" in res.stdout and "MGF-S" in res.stdout  # ground fit --print, the profile's sensor
+    import json
+
+    summary = next(json.loads(ln) for ln in res.stdout.splitlines() if ln.startswith('{"files"'))  # apply's JSON
+    assert summary["files"] == 1 and summary["records"] > 0
 
 
 FITS = {

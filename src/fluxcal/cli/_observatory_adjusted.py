@@ -158,7 +158,9 @@ def _adjusted_fit(args: argparse.Namespace) -> int:
 
 
 def summary(doc: dict[str, Any], out: str) -> str:
-    """The short summary of an ADJUSTED.json document."""
+    """The short summary of an ADJUSTED.json document (values at their sigma's precision, cli._summary.format_pm)."""
+    from fluxcal.cli._summary import format_pm
+
     m = doc["matrix"]
     sig = doc.get("sigma") or {}
     rot = math.degrees(math.atan2(m[1][0], m[0][0]))
@@ -168,9 +170,8 @@ def summary(doc: dict[str, Any], out: str) -> str:
     lines = [f"{out}: observatory adjusted fit, {n_sched} matrix(es), {stages}, "
              f"{'acausal' if doc['transform']['acausal'] else 'causal'}",
              f"  newest matrix {doc['starttime']} .. {doc['endtime']}: rotation about Z {rot:.4f} deg, "
-             f"translation X {m[0][3]:.2f} ± {sig.get('M14', float('nan')):.2g}, Y {m[1][3]:.2f} ± "
-             f"{sig.get('M24', float('nan')):.2g}, Z {m[2][3]:.2f} ± {sig.get('M34', float('nan')):.2g} nT; "
-             f"pier correction {doc['pier_correction']:.2f} nT"]
+             f"translation X {format_pm(m[0][3], sig.get('M14'))}, Y {format_pm(m[1][3], sig.get('M24'))}, "
+             f"Z {format_pm(m[2][3], sig.get('M34'))} nT; pier correction {doc['pier_correction']:.2f} nT"]
     res, adj = doc.get("residual_sigma_nT"), doc.get("adjusted_sigma_nT")
     if res and adj:
         lines.append("  residual sigma " + ", ".join(f"{k} {v:.2f}" for k, v in res.items()) + " nT; adjusted "

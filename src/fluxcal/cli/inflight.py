@@ -82,10 +82,7 @@ def _fit(args: argparse.Namespace) -> int:
     # the fit summary's keys as the file holds them (a JSON round trip of the small top level), not read back
     args.summary_document = json.loads(dumps_indented({k: v for k, v in doc.raw.items()
                                                        if k not in ("events", "series", "trend")}))
-    print(f"{out}: {fit.events.n_events} event(s), chi2_reduced {fit.chi2_reduced:.3g}, "
-          + ", ".join(f"{k} {v:.4g} ± {s:.2g}" for (k, v), s in zip(fit.estimate_dict().items(),
-                                                                   fit.sigma_dict().values())))
-    return 0
+    return 0  # the summary (cli._summary, from summary_document) or --json's document is printed once published
 
 
 def _check_out(out: Path) -> None:

@@ -107,9 +107,11 @@ def _spin_fit(args: argparse.Namespace) -> int:
 
         print(json.dumps(doc, indent=1))
     else:
+        from fluxcal.cli._summary import format_pm
+
         print(f"spin fit: {len(doc['intervals'])} interval(s) -> {args.out}")
         for iv in res.intervals:
-            vals = ", ".join(f"{n} = {iv.values[n]:.4g} ± {iv.sigmas[n]:.2g}" for n in iv.determined)
+            vals = ", ".join(f"{n} = {format_pm(iv.values[n], iv.sigmas[n])}" for n in iv.determined)
             print(f"  {iv.n_spins} spins, period {iv.spin_period_s:.4g} s: {vals}"
                   + (f"; undetermined: {', '.join(iv.undetermined)}" if iv.undetermined else ""))
     return 0
@@ -195,10 +197,12 @@ def _gradiometry(args: argparse.Namespace) -> int:
 
         print(json.dumps(doc, indent=1))
     elif g.determined:
-        k = g.kappa if g.kind == "scalar" else np.diag(g.kappa)
-        s = g.sigma if g.kind == "scalar" else np.diag(g.sigma)
-        print(f"spin gradiometry: kappa ({g.kind}{', diagonal' if g.kind == 'matrix' else ''}) = "
-              f"{np.array2string(np.asarray(k), precision=4)} ± {np.array2string(np.asarray(s), precision=2)} "
+        from fluxcal.cli._summary import format_pm
+
+        k = np.atleast_1d(g.kappa if g.kind == "scalar" else np.diag(g.kappa))
+        s = np.atleast_1d(g.sigma if g.kind == "scalar" else np.diag(g.sigma))
+        vals = ", ".join(format_pm(float(a), float(b)) for a, b in zip(k.ravel(), s.ravel(), strict=True))
+        print(f"spin gradiometry: kappa ({g.kind}{', diagonal' if g.kind == 'matrix' else ''}) = {vals} "
               f"-> {args.out}")
     else:
         print(f"spin gradiometry: kappa undetermined ({g.note}) -> {args.out}")
