@@ -138,17 +138,12 @@ def _time_ns(value: Any, src: str, where: str | None, default: int) -> int:
     if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
         return int(value)
     if isinstance(value, str):
-        s = value.strip()
-        for suffix in ("Z", "z", "+00:00"):
-            if s.endswith(suffix):
-                s = s[: -len(suffix)]
-        try:
-            t = np.datetime64(s, "ns")
-        except ValueError:
-            raise InputError(src, where, "an ISO 8601 UTC time such as 2008-01-01T00:00:00Z", repr(value)) from None
-        if np.isnat(t):
-            raise InputError(src, where, "an ISO 8601 UTC time", repr(value))
-        return int(t.astype(np.int64))
+        from fluxcal.io.tt2000 import TimeError, parse_iso
+
+        try:  # offsets converted, a leap second its day's last ns, years outside 1678-2261 refused
+            return parse_iso(value)[0]
+        except TimeError as exc:
+            raise InputError(src, where, exc.expected, repr(value)) from None
     raise InputError(src, where, "an ISO 8601 UTC time string, int64 ns or null", repr(value)[:60])
 
 

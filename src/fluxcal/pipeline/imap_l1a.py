@@ -56,7 +56,7 @@ from typing import Any
 import numpy as np
 
 from fluxcal.errors import InputError
-from fluxcal.io.tt2000 import tt2000_to_datetime64
+from fluxcal.io.tt2000 import TimeError, tt2000_to_datetime64
 from fluxcal.pipeline.readers import DEFAULT_CHUNK, InputReader, L0Chunk
 
 __all__ = [
@@ -313,6 +313,10 @@ def iter_imap_l1a(path: str | os.PathLike[str], chunk_size: int = DEFAULT_CHUNK,
         if bad_t.any():
             k = int(np.flatnonzero(bad_t)[0])
             raise InputError(src, f"record {start + k}, variable 'epoch'", "a valid time", "the fill value")
+        try:  # before any arithmetic: an epoch past 2261 would wrap (to 1706) in UTC ns
+            utc_ns = tt2000_to_datetime64(tt).astype(np.int64)
+        except TimeError as exc:
+            raise InputError(src, f"record {start + exc.index}, variable 'epoch'", exc.expected, exc.shown) from None
         vec = vec_raw.astype(np.float64)
         if vfill is not None:
             vec[vec_raw == vfill] = np.nan
@@ -322,7 +326,7 @@ def iter_imap_l1a(path: str | os.PathLike[str], chunk_size: int = DEFAULT_CHUNK,
         with np.errstate(invalid="ignore", over="ignore"):
             rescale = np.where(compressed, np.float_power(2.0, inst.compression_reference_bits - width), 1.0)
         wi = np.where(np.isfinite(width), width, -1).astype(np.int64)
-        yield ImapL1AChunk(start=start, time_ns=tt2000_to_datetime64(tt).astype(np.int64), range=vec[:, 3].copy(),
+        yield ImapL1AChunk(start=start, time_ns=utc_ns, range=vec[:, 3].copy(),
                            digits=np.ascontiguousarray(vec[:, :3]), temperature_C=None, rescale=rescale, width=wi,
                            epoch_tt2000=tt, sensor=info.sensor, flags=fl)
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from fluxcal import __version__
 from fluxcal.errors import InputError
-from fluxcal.io.tt2000 import datetime64_to_tt2000
+from fluxcal.io.tt2000 import TimeError, datetime64_to_tt2000, tt2000_to_iso
 from fluxcal.pipeline.quality import BITS
 
 __all__ = ["CDFWriter", "CSVWriter", "L1Writer", "NetCDFWriter", "open_writer"]
@@ -163,6 +163,30 @@ class L1Writer:
             self.abort()
 
 
+def _epoch(chunk: dict[str, np.ndarray], path: Path) -> np.ndarray:
+    """The chunk's TT2000 epochs: its exact ``epoch_tt2000`` (a CDF input's, leap seconds kept) when it
+    has one, else its UTC ``time_ns`` converted (a time before 1708, which TT2000 cannot hold, refused)."""
+    tt = chunk.get("epoch_tt2000") if hasattr(chunk, "get") else None
+    if tt is not None:
+        return np.asarray(tt, np.int64)
+    try:
+        return datetime64_to_tt2000(np.asarray(chunk["time_ns"], np.int64).astype("datetime64[ns]"))
+    except TimeError as exc:
+        raise InputError(str(path), "variable 'Epoch'", exc.expected, exc.shown) from None
+
+
+def _iso_times(chunk: dict[str, np.ndarray], path: Path) -> np.ndarray:
+    """ISO 8601 UTC text (ns digits, no ``Z``) of the chunk's times: from its exact ``epoch_tt2000`` when it
+    has one (a leap second written ``23:59:60.…``), else from ``time_ns``."""
+    tt = chunk.get("epoch_tt2000") if hasattr(chunk, "get") else None
+    if tt is None:
+        return np.datetime_as_string(np.asarray(chunk["time_ns"], np.int64).astype("datetime64[ns]"), unit="ns")
+    try:
+        return tt2000_to_iso(np.asarray(tt, np.int64), unit="ns")
+    except TimeError as exc:
+        raise InputError(str(path), "column 'time'", exc.expected, exc.shown) from None
+
+
 class CSVWriter(L1Writer):
     """CSV with the contract's columns (``time, bx_sensor, ..., quality``) plus sigmas and range."""
 
@@ -172,7 +196,7 @@ class CSVWriter(L1Writer):
         self._fh.write(",".join(CSV_COLUMNS) + "\n")
 
     def write(self, chunk):
-        t = np.datetime_as_string(np.asarray(chunk["time_ns"], np.int64).astype("datetime64[ns]"), unit="ns")
+        t = _iso_times(chunk, self.path)
         n = len(t)
         bfmt = str(self.meta.get("csv_b_format", "%.6f"))  # (HA2, additive) "repr": exact round trip (IMAP)
         bspec = "%r" if bfmt == "repr" else bfmt
@@ -448,7 +472,7 @@ class CDFWriter(L1Writer):
         n = int(t.shape[0])
         if n == 0:
             return {}
-        tt = datetime64_to_tt2000(t.astype("datetime64[ns]"))
+        tt = _epoch(chunk, self.path)
         r = np.asarray(chunk["range"], np.float64)
         ok = np.isfinite(r) & (np.abs(r) < 127)
         data = {"epoch": tt, "quality": np.asarray(chunk["quality"]),
