@@ -164,6 +164,8 @@ def preflight(args: argparse.Namespace, session: guard.OutputSession) -> None:
         guard.prepare_folder(text, _option(dest))
     if command_key(args) == ("demo", None) and folders:
         _demo_folder(Path(folders[0][1]), session)
+    if command_key(args) == ("apply", None) and folders:  # an L0 folder: its outputs beside it, never inside
+        guard.check_out_folder(args.l0, folders[0][1])
 
 
 def _demo_folder(out: Path, session: guard.OutputSession) -> None:
@@ -196,7 +198,7 @@ def _hard_exit(code: int) -> None:
         with contextlib.suppress(Exception):
             s.rollback()
     with contextlib.suppress(Exception):
-        sys.stderr.write("fluxcal: interrupted; no output was written\n")
+        sys.stderr.write(f"fluxcal: interrupted; {guard.interrupt_note()}\n")
         sys.stderr.flush()
     os._exit(code)
 
@@ -211,12 +213,17 @@ def install_signal_handlers() -> Callable[[], None]:
     def handler(signum, frame):
         if guard.publishing_state() is not None:  # the outputs are being or have been put in place: finish
             return
-        fired["n"] += 1
         code = _INTERRUPTS.get(signum, 130)
         if fired["n"] > 1:
             _hard_exit(code)
         timer = threading.Timer(GRACE_S, _hard_exit, args=(code,))
         timer.daemon = True
+        held = guard.defer_interrupt(signum)  # a start-up that must not be cut in half (a dask cluster)
+        if held == "deferred":
+            return  # raised again when it is complete, so that the run closes what it started
+        if held == "again":
+            _hard_exit(code)
+        fired["n"] += 1
         timer.start()
         raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
 

@@ -126,8 +126,28 @@ def main(argv: Sequence[str] | None = None, *, process: bool = False) -> int:
 
 
 def entry() -> int:
-    """The process entry point (the ``fluxcal`` console script and ``python -m fluxcal``)."""
-    return main(process=True)
+    """The process entry point (the ``fluxcal`` console script and ``python -m fluxcal``).
+
+    A closed stdout pipe (``fluxcal info X | head -1``) ends the process quietly with status 141
+    (128 + SIGPIPE, what a shell reports for a tool ended by the closed pipe), never as bad input.
+    """
+    code = main(process=True)
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        _quiet_stdout()
+        return code or 141
+    return code
+
+
+def _quiet_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's final flush of a closed pipe says nothing."""
+    try:
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, sys.stdout.fileno())
+        os.close(fd)
+    except (OSError, ValueError, AttributeError):  # no real stdout file descriptor (captured in a test)
+        pass
 
 
 def _main(argv: Sequence[str] | None = None, process: bool = False) -> int:
@@ -154,11 +174,18 @@ def _main(argv: Sequence[str] | None = None, process: bool = False) -> int:
         return code
     except _safety.Failed as exc:
         return exc.code
+    except BrokenPipeError:  # the reader of stdout went away (`fluxcal info X | head -1`): end quietly
+        _quiet_stdout()
+        return 141
     except FluxcalError as exc:
+        for line in getattr(exc, "lines", ()):  # a partial failure (a folder run): one line per refused input
+            print(f"fluxcal: error: {' '.join(str(line).split())}", file=sys.stderr)
         print(f"fluxcal: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:
-        print(f"fluxcal: interrupted ({_safety.signal_name(exc)}); no output was written", file=sys.stderr)
+        from fluxcal.io.guard import interrupt_note
+
+        print(f"fluxcal: interrupted ({_safety.signal_name(exc)}); {interrupt_note()}", file=sys.stderr)
         return _safety.interrupt_status(exc)
     except Exception as exc:
         msg = _safety.bad_input_message(exc, args)

@@ -38,8 +38,9 @@ from pathlib import Path
 from fluxcal.errors import InputError
 from fluxcal.io.limits import file_kind
 
-__all__ = ["OutputSession", "check_output", "current_session", "generation_date", "live_temporaries", "note_input",
-           "prepare_folder", "publish", "temp_stem"]
+__all__ = ["OutputSession", "abort_hook", "building_folder", "check_out_folder", "check_output", "current_session",
+           "defer_interrupt", "generation_date", "interrupt_note", "interrupts_deferred", "live_temporaries",
+           "note_input", "prepare_folder", "publish", "publish_folder", "published_outputs", "temp_stem"]
 
 _SESSION: contextvars.ContextVar[OutputSession | None] = contextvars.ContextVar("fluxcal_output_session",
                                                                                    default=None)
@@ -113,13 +114,17 @@ class OutputSession:
 
     # ----------------------------------------------------------------- life cycle
     def __enter__(self) -> OutputSession:
+        if _SESSION.get() is None:  # a command's outermost session: what it publishes is counted afresh
+            _PUBLISHED.clear()
         self._token = _SESSION.set(self)
         _PUBLISH["state"] = None
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
         try:
-            if exc_type is None:
+            if exc_type is None or getattr(exc, "keep_outputs", False):
+                # a partial failure (``keep_outputs``: e.g. a folder run with some inputs refused) publishes
+                # the complete outputs of the others, then the error goes on to the command's exit status
                 self.commit()
             else:
                 self.rollback()
@@ -133,7 +138,14 @@ class OutputSession:
         if not self.pending:
             return
         for _tmp, target in self.pending:  # last look: nothing appeared meanwhile that must not be replaced
-            _check_existing(target, self)
+            try:
+                _check_existing(target, self)
+            except InputError:  # e.g. a concurrent run wrote the same output first: this run loses whole
+                self.rollback()  # its complete temporaries go too, none is left behind
+                raise InputError(str(target), None, "an output that no other process writes at the same time",
+                                 f"{str(target)!r} written by another process while this run was making it",
+                                 "nothing of this run was published; rerun with --overwrite to replace it, or "
+                                 "choose another output name") from None
         blocked = _block_signals()
         published = False
         _PUBLISH["state"] = "publishing"  # an interrupt delivered to another thread meanwhile must not undo it
@@ -268,6 +280,78 @@ def prepare_folder(folder: str | os.PathLike[str], option: str = "--out") -> Pat
     return p
 
 
+def check_out_folder(folder: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> None:
+    """Refuse an output folder that is the L0 folder or lies inside it (a rerun would read the outputs as L0).
+
+    Raises
+    ------
+    InputError
+        ``--out`` resolves to ``folder`` or to a folder below it (links followed).
+    """
+    src, dst = Path(folder).resolve(), Path(out_dir).resolve()
+    if dst == src or src in dst.parents:
+        where = "the L0 folder itself" if dst == src else f"a folder inside the L0 folder {str(folder)!r}"
+        raise InputError("--out", None, "an output folder outside the L0 folder", f"{str(out_dir)!r}, {where}",
+                         "its *_l1 outputs would be read as L0 files by the next run: choose a folder beside it")
+
+
+def building_folder(final: str | os.PathLike[str]) -> Path:
+    """A new hidden folder beside ``final`` (``.NAME.<pid>.<random>.part``) in which a whole output folder is
+    built, registered as a temporary (removed, with its content, when the run is cut short); its parents are
+    created (in a session: removed again when the command fails).  Published by :func:`publish_folder`."""
+    import tempfile
+
+    p = Path(final)
+    parent = p.parent if str(p.parent) else Path(".")
+    s = _SESSION.get()
+    if s is not None:
+        s.make_parents(parent)
+    elif not parent.is_dir():
+        raise InputError(str(p), None, "an output folder whose parent exists", f"no folder {str(parent)!r}")
+    try:
+        tmp = tempfile.mkdtemp(prefix=f".{temp_stem(p.name)}.{os.getpid()}.", suffix=".part", dir=parent)
+    except OSError as exc:
+        raise InputError(str(p), None, "a writable output folder", f"{exc.strerror or exc}",
+                         "choose another --out") from None
+    register_temporary(tmp)
+    return Path(tmp)
+
+
+def publish_folder(build: str | os.PathLike[str], final: str | os.PathLike[str]) -> None:
+    """Put the folder ``build`` (:func:`building_folder`) in place as ``final``, whole, with SIGINT/SIGTERM held.
+
+    A missing or empty ``final`` is replaced by one rename.  An existing ``final`` (an earlier output, or any
+    folder the command may write into) is renamed aside, ``build`` renamed into place, and the entries of the
+    old folder that the new one does not have are moved into it (nothing of the user's is lost) before the old
+    folder is removed: a reader sees the old folder or the new one, never a half-written one.
+    """
+    import shutil
+
+    b, f = Path(build), Path(final)
+    blocked = _block_signals()
+    _PUBLISH["state"] = "publishing"
+    try:
+        if f.is_dir() and not f.is_symlink() and any(f.iterdir()):
+            old = Path(f"{b}.old")
+            os.rename(f, old)
+            os.rename(b, f)
+            for e in old.iterdir():
+                if not os.path.lexists(f / e.name):
+                    os.rename(e, f / e.name)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.rename(b, f)
+        forget_temporary(str(b))
+        _fsync_dirs({f.parent if str(f.parent) else Path(".")})
+        _PUBLISHED.append(str(f))
+    except OSError as exc:
+        raise InputError(str(f), None, "room to publish the output folder", f"{exc.strerror or exc}",
+                         "free disk space or choose another --out") from None
+    finally:
+        _PUBLISH["state"] = None
+        _unblock_signals(blocked)
+
+
 def register_temporary(tmp: str | os.PathLike[str]) -> None:
     """Note a temporary output file (removed by the signal handlers if the run is cut short)."""
     _LIVE.add(str(tmp))
@@ -297,6 +381,78 @@ def publish(tmp: str | os.PathLike[str], target: str | os.PathLike[str]) -> None
 def _rename(tmp: str, target: Path) -> None:
     os.replace(tmp, target)
     forget_temporary(tmp)
+    _PUBLISHED.append(str(target))
+
+
+#: The outputs this command has put in place so far (their final paths, in order).
+_PUBLISHED: list[str] = []
+
+
+def published_outputs() -> list[str]:
+    """The outputs of the current command that are in place now (published and not removed since)."""
+    return [p for p in dict.fromkeys(_PUBLISHED) if os.path.lexists(p)]
+
+
+def interrupt_note() -> str:
+    """What an interrupted command leaves, for its last stderr line: ``"no output was written"`` when none of
+    its outputs is in place, else how many are and which (a command that publishes as it goes, or whose
+    interrupt came after the outputs were put in place)."""
+    done = published_outputs()
+    if not done:
+        return "no output was written"
+    names = ", ".join(done[:3]) + (f" and {len(done) - 3} more" if len(done) > 3 else "")
+    return f"{len(done)} complete output(s) had been published before it ({names}); nothing else was written"
+
+
+#: Interrupts held while a start-up that must not be cut in half runs (:func:`interrupts_deferred`).
+_DEFER: dict[str, int | None] = {"depth": 0, "signal": None}
+#: Functions run by :func:`remove_live_temporaries` (temporaries of helper processes, see :func:`abort_hook`).
+_ABORT_HOOKS: list = []
+
+
+@contextlib.contextmanager
+def interrupts_deferred() -> Iterator[None]:
+    """Hold a SIGINT/SIGTERM that arrives inside the block until the block ends, then deliver it.
+
+    For start-ups that leave a mess when cut in half (a dask cluster whose processes are half started
+    prints tracebacks at exit): the block completes, then the signal is raised again (main thread) and
+    the run unwinds normally, closing what was started.  A second signal inside the block ends the
+    process at once (the handlers of ``fluxcal.cli._safety``).  Without those handlers (library use)
+    signals are not affected.
+    """
+    _DEFER["depth"] = int(_DEFER["depth"] or 0) + 1
+    try:
+        yield
+    finally:
+        _DEFER["depth"] = int(_DEFER["depth"] or 1) - 1
+        held = _DEFER["signal"] if _DEFER["depth"] == 0 else None
+        if held is not None:
+            _DEFER["signal"] = None
+            if threading.current_thread() is threading.main_thread():
+                signal.raise_signal(int(held))
+
+
+def defer_interrupt(signum: int) -> str | None:
+    """Called by an interrupt handler: ``"deferred"`` (held until :func:`interrupts_deferred` ends),
+    ``"again"`` (a second signal while one is held) or None (no deferral active: handle it now)."""
+    if not _DEFER["depth"]:
+        return None
+    if _DEFER["signal"] is None:
+        _DEFER["signal"] = signum
+        return "deferred"
+    return "again"
+
+
+@contextlib.contextmanager
+def abort_hook(fn) -> Iterator[None]:
+    """Within the block, :func:`remove_live_temporaries` (an interrupt that cannot unwind) also calls ``fn()``
+    (e.g. removing the temporary files of worker processes)."""
+    _ABORT_HOOKS.append(fn)
+    try:
+        yield
+    finally:
+        with contextlib.suppress(ValueError):
+            _ABORT_HOOKS.remove(fn)
 
 
 def _remove(tmp: str) -> None:
@@ -321,9 +477,13 @@ def _remove_stale(target: Path) -> None:
 
 
 def remove_live_temporaries() -> None:
-    """Remove every unpublished temporary file of this process (used on SIGINT/SIGTERM)."""
+    """Remove every unpublished temporary file of this process, and run the :func:`abort_hook` functions
+    (used on SIGINT/SIGTERM when the run cannot unwind)."""
     for t in list(_LIVE):
         _remove(t)
+    for fn in list(_ABORT_HOOKS):
+        with contextlib.suppress(Exception):
+            fn()
 
 
 #: Whether the current session is putting its outputs in place ("publishing") or has ("published"):

@@ -289,6 +289,12 @@ def compiled_kernel() -> tuple[Any, str]:
     same numbers, a slower start.
     """
     global _COMPILED
+    if _COMPILED is None and (bad := _unsound_build()) is not None:
+        import sys  # a truncated or damaged build would crash the process (SIGBUS) when loaded: never loaded
+
+        _COMPILED = (None, bad)
+        print(f"fluxcal: warning: {bad}; engine auto runs the numba JIT kernel (rebuild it with `pip install .`)",
+              file=sys.stderr)
     if _COMPILED is None:
         try:
             from fluxcal.pipeline import _ckernel
@@ -313,6 +319,13 @@ def compiled_kernel() -> tuple[Any, str]:
 
                 print(f"fluxcal: note: {_COMPILED[1]}; engine auto runs the numba JIT kernel", file=sys.stderr)
     return _COMPILED
+
+
+def _unsound_build() -> str | None:
+    """Why the compiled kernel's file must not be loaded (:mod:`fluxcal.pipeline._kernel_file`), or None."""
+    from fluxcal.pipeline._kernel_file import unsound_build
+
+    return unsound_build()
 
 
 def _stale_source(module: Any) -> str | None:

@@ -12,6 +12,7 @@ with a tqdm progress bar.
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -22,14 +23,14 @@ import numpy as np
 
 from fluxcal.calibration.model import Calibration
 from fluxcal.errors import InputError
-from fluxcal.io.guard import generation_date
+from fluxcal.io.guard import check_out_folder, generation_date
 from fluxcal.io.limits import file_sha256
 from fluxcal.pipeline.chain import calibrate_arrays, make_tables, resolve_engine
 from fluxcal.pipeline.quality import digit_flags
 from fluxcal.pipeline.readers import DEFAULT_CHUNK, InputReader, L0Chunk, iter_l0, reader_for
 from fluxcal.pipeline.writers import open_writer
 
-__all__ = ["RunSummary", "apply_directory", "apply_file", "calibrate_l0", "iter_calibrated"]
+__all__ = ["FolderRefused", "RunSummary", "apply_directory", "apply_file", "calibrate_l0", "iter_calibrated"]
 
 
 @dataclass(frozen=True)
@@ -368,6 +369,30 @@ def _local_plan(files: list[Path], n_workers: int | None) -> tuple[int, str]:
     total = sum(f.stat().st_size for f in files)
     if total < LOCAL_CLUSTER_MIN_BYTES * (nw - 1):
         return 0, f"{total / 2**20:.0f} MiB of L0 on {cores} cores"
+    except (ValueError, OSError, EOFError, KeyError, IndexError, TypeError, OverflowError) as exc:
+        # what a damaged file raises from the readers' libraries: this file is refused, the others go on
+        text = " ".join(str(exc).split())[:300]
+        return {"ok": False, "input": l0,
+                "error": str(InputError(l0, None, "an L0 file fluxcal can read", f"{type(exc).__name__}: {text}"))}
+
+
+class FolderRefused(InputError):
+    """Some L0 files of a folder were refused; the outputs of the others are complete and published.
+
+    ``keep_outputs``: the command's output session publishes what was written before the error ends the
+    command with exit status 2 (:class:`fluxcal.io.guard.OutputSession`). ``lines``: one message per refused
+    file, in file order (the command prints each as one ``fluxcal: error:`` line above its own).
+    """
+
+    keep_outputs = True
+
+    def __init__(self, folder: str, lines: list[str], total: int, written: list[str]) -> None:
+        self.lines = list(lines)
+        self.written = list(written)
+        super().__init__(folder, None, "every L0 file sound",
+                         f"{len(lines)} of {total} files refused (each named above); the other {len(written)} "
+                         f"output(s) are complete and written",
+                         "fix the refused files and apply each alone, or rerun the folder with --overwrite")
     return nw, ""
 
 
@@ -402,8 +427,10 @@ def apply_directory(folder: str | os.PathLike[str], out_dir: str | os.PathLike[s
     Raises
     ------
     InputError
-        No L0 files, or one or more files refused (the message names the first; the others'
-        outputs are complete).
+        No L0 files, or an output folder that is the L0 folder or inside it (nothing is written).
+    FolderRefused
+        One or more files refused (:attr:`FolderRefused.lines`: one message each); the other files'
+        outputs are complete and published (outside a command's session: at once).
     """
     files = l0_files(folder)
     if not files:
@@ -440,24 +467,32 @@ def apply_directory(folder: str | os.PathLike[str], out_dir: str | os.PathLike[s
         guard.adopt([p for r in results.values() for p in r.pop("pending", [])], publish_now=False)
         raise
     finally:
+    check_out_folder(folder, out_dir)
         if bar is not None:
             bar.close()
     ordered = [results[str(f)] for f in files]
     bad = [r for r in ordered if not r["ok"]]
     from fluxcal.io import guard
 
-    # every file's output together, or none (fluxcal.io.guard): the workers wrote complete temporary files
-    guard.adopt([p for r in ordered for p in r.pop("pending", [])], publish_now=not bad)
+    # the sound files' outputs together (fluxcal.io.guard: the workers wrote complete temporary files), also
+    # when other files were refused: those are named, one line each, and the run ends with FolderRefused
+    guard.adopt([p for r in ordered for p in r.pop("pending", [])], publish_now=True)
     if bad:
-        raise InputError(str(folder), None, "every L0 file sound",
-                         f"{len(bad)} of {len(files)} refused, first: {bad[0]['error']}")
+        raise FolderRefused(str(folder), [str(r["error"]) for r in bad], len(files),
+                            [str(r["output"]) for r in ordered if r["ok"]])
     return ordered
 
 
 def _run_dask(files: list[Path], outs: list[str], sets: list[Calibration], chunk_size: int, with_sigma: bool,
               scheduler: str | None, n_workers: int, client, results: dict[str, dict[str, Any]], bar,
               compression: int = 0) -> None:
-    """Run :func:`_task` for every file on dask; a cluster and client made here are closed before returning."""
+    """Run :func:`_task` for every file on dask; a cluster and client made here are closed before returning.
+
+    A local cluster is started with interrupts held (:func:`fluxcal.io.guard.interrupts_deferred`: a
+    cluster cut in half prints tracebacks at exit) and its log lines below ERROR silenced.  When the
+    run fails or is interrupted, the temporary files that its worker processes had open are removed
+    once the cluster is closed (workers of a remote ``scheduler`` are not this process's to clean).
+    """
     import contextlib
 
     from fluxcal._optional import require
@@ -475,9 +510,14 @@ def _run_dask(files: list[Path], outs: list[str], sets: list[Calibration], chunk
                                      f"{scheduler!r} ({type(exc).__name__})") from None
                 stack.enter_context(client)
             else:
-                cluster = stack.enter_context(LocalCluster(n_workers=n_workers, threads_per_worker=1,
-                                                           processes=True, dashboard_address=None))
-                client = stack.enter_context(Client(cluster))
+                log.setLevel(logging.ERROR)
+                with guard.interrupts_deferred():
+                    cluster = stack.enter_context(LocalCluster(n_workers=n_workers, threads_per_worker=1,
+                                                               processes=True, dashboard_address=None))
+                    client = stack.enter_context(Client(cluster))
+                    pids.extend(int(v) for v in client.run(os.getpid).values())
+                    # an interrupt that cannot unwind: the workers are killed and their temporaries removed
+                    stack.enter_context(guard.abort_hook(lambda: _remove_worker_temporaries(outs, pids, kill=True)))
         sets_f = client.scatter(sets, broadcast=True, hash=False)
         futs = [client.submit(_task, str(f), o, sets_f, chunk_size, with_sigma, 1, compression, pure=False)
                 for f, o in zip(files, outs)]
@@ -490,3 +530,50 @@ def _run_dask(files: list[Path], outs: list[str], sets: list[Calibration], chunk
         except BaseException:
             client.cancel(futs)
             raise
+    import logging
+    from fluxcal.io import guard
+    # worker processes read it when they import distributed; this process's loggers are set below
+    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "error")
+    log = logging.getLogger("distributed")
+    pids: list[int] = []
+        stack.callback(log.setLevel, log.level)
+            stack.close()  # the client and the cluster: its workers end
+            _remove_worker_temporaries(outs, pids)
+
+
+def _remove_worker_temporaries(outs: list[str], pids: list[int], kill: bool = False, wait_s: float = 5.0) -> None:
+    """Remove the temporary files (``.NAME.<pid>.*.part*``, :class:`~fluxcal.pipeline.writers.L1Writer`) that
+    the worker processes ``pids`` left beside ``outs``, once those processes have ended (waited for up to
+    ``wait_s`` seconds; ``kill``: ended with SIGKILL first, for an interrupt that cannot wait).  Another run's
+    temporaries of the same outputs (other process ids) are never touched."""
+    import glob
+    import signal
+    import time
+
+    from fluxcal.io.guard import temp_stem
+
+    if not pids:
+        return
+    if kill:
+        for pid in pids:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+    deadline = time.monotonic() + wait_s
+    alive = set(pids)
+    while alive and time.monotonic() < deadline:
+        for pid in list(alive):
+            try:
+                os.kill(pid, 0)
+            except ProcessLookupError:
+                alive.discard(pid)
+            except PermissionError:
+                alive.discard(pid)  # not ours: nothing of it to remove
+        if alive:
+            time.sleep(0.05)
+    for o in outs:
+        target = Path(o)
+        stem = glob.escape(temp_stem(target.name))
+        for pid in set(pids) - alive:
+            for tmp in target.parent.glob(f".{stem}.{pid}.*.part*"):
+                with contextlib.suppress(OSError):
+                    tmp.unlink()

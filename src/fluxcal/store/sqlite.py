@@ -112,6 +112,12 @@ class StoredSet:
         return dict(self.__dict__)
 
 
+def _writable(path: Path) -> bool:
+    """Whether this process may write the store file and create its ``-wal``/``-shm`` files beside it."""
+    parent = path.parent if str(path.parent) else Path(".")
+    return os.access(path, os.W_OK) and os.access(parent, os.W_OK | os.X_OK)
+
+
 class CalibrationStore:
     """A calibration store in one SQLite file (created on first use).
 
@@ -121,10 +127,15 @@ class CalibrationStore:
         The database file.
     create : bool
         Create the file if missing (otherwise a missing file is an :class:`InputError`).
+
+    A store opened only to be read (``create=False``) that this process cannot write (a read-only file,
+    folder or mount) is opened read-only and immutable (SQLite's ``mode=ro&immutable=1``: no lock, no
+    ``-wal``/``-shm`` file created beside it); :attr:`readonly` says so, and writing to it is refused.
     """
 
     def __init__(self, path: str | os.PathLike[str], create: bool = True) -> None:
         self.path = Path(path)
+        self.readonly = False
         if not create and not self.path.is_file():
             raise InputError(str(self.path), None, "an existing calibration store", "no such file",
                              "create one with `fluxcal store import`")
@@ -139,7 +150,14 @@ class CalibrationStore:
         had = {p for p in sidecars if p.exists()}
         self._db = None
         try:
-            self._db = sqlite3.connect(str(self.path), timeout=LOCK_TIMEOUT_S, isolation_level=None)
+            self.readonly = not create and not _writable(self.path)
+            if self.readonly:  # a read-only mount or file: nothing may be created beside it, no lock taken
+                from urllib.parse import quote
+
+                uri = f"file:{quote(str(self.path.resolve()))}?mode=ro&immutable=1"
+                self._db = sqlite3.connect(uri, uri=True, timeout=LOCK_TIMEOUT_S, isolation_level=None)
+            else:
+                self._db = sqlite3.connect(str(self.path), timeout=LOCK_TIMEOUT_S, isolation_level=None)
             ver = self._db.execute("PRAGMA user_version").fetchone()[0]
             tables = self._db.execute("SELECT count(*) FROM sqlite_master").fetchone()[0]
             if ver == 0 and (tables or not create):  # never add our tables to someone else's database
@@ -147,8 +165,9 @@ class CalibrationStore:
                                  f"an SQLite database without the store's schema ({tables} other objects)",
                                  "name the store that `fluxcal store import` created")
             self._db.execute("PRAGMA foreign_keys = ON")
-            self._db.execute("PRAGMA journal_mode = WAL")
-            self._db.execute("PRAGMA synchronous = FULL")
+            if not self.readonly:
+                self._db.execute("PRAGMA journal_mode = WAL")
+                self._db.execute("PRAGMA synchronous = FULL")
             if ver == 0:
                 with self._tx():
                     for stmt in _SCHEMA.split(";"):
@@ -176,6 +195,15 @@ class CalibrationStore:
     def close(self) -> None:
         self._db.close()
 
+    def relocate_sources(self, old: str | os.PathLike[str], new: str | os.PathLike[str]) -> int:
+        """Rename the folder ``old`` to ``new`` in the documents' recorded source paths (a store built in one
+        folder and published under another name, as the demo does); returns how many were changed."""
+        a, b = str(old), str(new)
+        with self._tx() as db:
+            cur = db.execute("UPDATE document SET source = ? || substr(source, ?) WHERE substr(source, 1, ?) = ?",
+                             (b, len(a) + 1, len(a), a))
+        return int(cur.rowcount)
+
     def __enter__(self) -> CalibrationStore:
         return self
 
@@ -184,6 +212,9 @@ class CalibrationStore:
 
     @contextmanager
     def _tx(self) -> Iterator[sqlite3.Connection]:
+        if self.readonly:
+            raise InputError(str(self.path), None, "a calibration store fluxcal can write",
+                             "a read-only file, folder or mount", "copy the store somewhere writable")
         with self._errors():
             self._db.execute("BEGIN IMMEDIATE")
         try:
