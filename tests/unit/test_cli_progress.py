@@ -163,3 +163,42 @@ def test_apply_imap_bar_counts_the_l1a_records(tmp_path: Path) -> None:
     _assert_complete_bar(err, tqdm.format_sizeof(5))  # unit_scale: "5.00/5.00"
     _, err = _run([*argv, "--overwrite"], False)
     _no_bar(err)
+
+
+#: Every command that runs a fit, a simulation or a reduction that can take more than a few seconds; the
+#: rest (coil field, inflight budget, store list/show/export/import, calibration show, info) answer at once.
+LONG = {"coil fit", "coil truncation", "ground fit", "offset fit", "offset temperature", "offset inflight",
+        "inflight fit", "scalar fit", "simulate coilmap", "simulate ground", "simulate shield",
+        "simulate sensitivity", "simulate samc", "simulate solarwind", "simulate scalar", "simulate telemetry",
+        "simulate spinner", "observatory absolutes", "observatory adjusted fit", "spin fit", "spin gradiometry",
+        "apply", "demo", "report"}
+
+
+def test_every_long_step_has_progress():
+    from tests.unit.test_cli_help import COMMANDS
+
+    have = {" ".join(c) for c, p in COMMANDS if any("--progress" in a.option_strings for a in p._actions)}
+    assert have == LONG
+
+
+@pytest.mark.parametrize("name, argv, steps", [
+    ("ground fit", ["ground", "fit", "{campaign}", "--out", "{root}/R2.json"], "3"),
+    ("offset fit", ["offset", "fit", "{shield}", "--out", "{root}/O2.json"], "3"),
+    ("offset temperature", ["offset", "temperature", "{sweep}", "--out", "{root}/S2.json"], "3"),
+    ("coil fit", ["coil", "fit", "{map}", "--degree", "2", "--out", "{root}/m2.toml"], "2"),
+    ("coil truncation", ["coil", "truncation", "{map}", "--max-degree", "3"], "3"),
+    ("simulate ground", ["simulate", "ground", "--out", "{root}/g2", "--samples-per-level", "4", "--ranges", "0"],
+     "2"),
+    ("simulate shield", ["simulate", "shield", "--out", "{root}/sh2", "--ranges", "0", "--samples", "2",
+                         "--temperatures", "10,20"], "2"),
+    ("simulate sensitivity", ["simulate", "sensitivity", "--out", "{root}/sw2", "--samples", "4"], "2"),
+    ("simulate coilmap", ["simulate", "coilmap", "--out", "{root}/cm2"], "2"),
+])
+def test_the_new_bars_reach_their_total(name, argv, steps, tmp_path):
+    from tests.catalogue._fixtures import inputs
+
+    f = {k: str(v) for k, v in inputs(tmp_path).items()}
+    full = [a.format(**f) for a in argv]
+    _, err = _run(full, True)
+    _assert_complete_bar(err, steps)
+    assert name in err

@@ -10,6 +10,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from fluxcal.cli._progress import add_progress_options
 from fluxcal.cli._util import LazyModule, add_command, finite_float
 from fluxcal.errors import InputError
 
@@ -69,6 +70,7 @@ def register_adjusted(observatory: Any) -> None:
     p.add_argument("--instrument", default=None,
                    help="the variometer/observatory written into ADJUSTED.json (default: the readings' station)")
     p.add_argument("--json", action="store_true", help="print the output document (JSON) instead of the summary")
+    add_progress_options(p)
     p.set_defaults(func=_adjusted_fit)
 
 
@@ -136,8 +138,12 @@ def _adjusted_fit(args: argparse.Namespace) -> int:
         _days(args.update_interval, "--update-interval", False) * DAY_S
     start = _time(args.start, "--start") if args.start else None
     end = _time(args.end, "--end") if args.end else None
+    from fluxcal.cli._progress import steps
+
+    bar = steps(args, ["read READINGS", "fit the schedule", "block spread", "write"], "observatory adjusted fit")
     readings = read_readings(args.readings)
     inputs = inputs_from_readings(readings, str(args.readings))
+    bar.next()
     if start is None:
         first = datetime.fromtimestamp(float(inputs.times_s.min()), UTC)
         start = datetime(first.year, first.month, first.day, tzinfo=UTC).timestamp()
@@ -147,9 +153,13 @@ def _adjusted_fit(args: argparse.Namespace) -> int:
             end = start + (interval or DAY_S)
     fit = fit_adjusted(inputs, stages, start_s=start, end_s=end, update_interval_s=interval, acausal=args.acausal,
                        tolerance_nT=args.tolerance_nT)
+    bar.next()
     spread = block_spread(inputs, stages, args.blocks) if args.blocks else None
+    bar.next()
     doc = fit_to_dict(fit, __version__, args.instrument, spread)
     write_json(args.out, doc)
+    bar.next()
+    bar.close()
     if args.json:
         sys.stdout.write(json.dumps(doc, indent=2) + "\n")
     else:

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from fluxcal.cli._progress import add_progress_options, steps, track
 from fluxcal.cli._util import add_command, finite_float, parse_floats
 from fluxcal.errors import InputError
 
@@ -75,8 +76,11 @@ def _fit(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.suffix.lower() != ".toml":
         raise InputError("--out", None, "a model file name ending in .toml", repr(args.out))
-    cmap = _load_map(args.map)
-    fit = fit_coil_model(cmap, args.degree, noise_nT=args.noise_nT, name=args.name or out.stem)
+    with steps(args, ["read MAP", "fit"], "coil fit") as bar:
+        cmap = _load_map(args.map)
+        bar.next()
+        fit = fit_coil_model(cmap, args.degree, noise_nT=args.noise_nT, name=args.name or out.stem)
+        bar.next()
     if args.summary:
         write_json(args.summary, {**fit.summary(), **_meta(args.instrument), "map": str(args.map),
                                   "parameter_names": fit.parameter_names, "estimates_nT": fit.estimates,
@@ -98,7 +102,8 @@ def _truncation(args: argparse.Namespace) -> int:
     if bad or not mags:
         raise InputError("--magnetometers", None, f"magnetometers of {args.map} ({', '.join(cmap.positions)})",
                          repr(args.magnetometers))
-    rows = truncation_study(cmap, range(1, args.max_degree + 1), mags)
+    rows = [row for n in track(args, range(1, args.max_degree + 1), args.max_degree, "coil truncation", "degree")
+            for row in truncation_study(cmap, [n], mags)]  # one fit per degree: the bar counts degrees
     doc = {**_meta(args.instrument), "map": str(args.map), "rows": rows}
     if args.out:
         write_json(args.out, doc)
@@ -122,10 +127,13 @@ def _simulate(args: argparse.Namespace) -> int:
 
     truth = resolve_truth(args.truth)
     _check_limit(args.current, getattr(truth, "max_current_A", None), getattr(truth, "name", str(args.truth)))
-    sim = simulate_coil_map(args.truth, profile=args.instrument, currents=(args.current, -args.current),
-                            noise_nT=args.noise_nT, offset_sigma_nT=args.offset_sigma_nT,
-                            ambient_drift_nT=args.ambient_drift_nT, samples=args.samples, seed=args.seed)
-    files = sim.write(args.out)
+    with steps(args, ["simulate", "write"], "simulate coilmap") as bar:
+        sim = simulate_coil_map(args.truth, profile=args.instrument, currents=(args.current, -args.current),
+                                noise_nT=args.noise_nT, offset_sigma_nT=args.offset_sigma_nT,
+                                ambient_drift_nT=args.ambient_drift_nT, samples=args.samples, seed=args.seed)
+        bar.next()
+        files = sim.write(args.out)
+        bar.next()
     print("wrote " + ", ".join(str(p) for p in files.values()))
     return 0
 
@@ -152,6 +160,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--name", help="model name written to the file (default: the file stem)")
     p.add_argument("--summary", help="also write a JSON summary with the full covariance")
     p.add_argument("--instrument", default="selene-lmag", help="instrument label written to the outputs")
+    add_progress_options(p)
     p.set_defaults(func=_fit)
 
     p = add_command(groups["coil"], "truncation", "misfit of intensity against truncation degree (Fig. 8)",
@@ -161,6 +170,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--magnetometers", default="1,2,3,4", help="magnetometers to report (default 1,2,3,4)")
     p.add_argument("--out", help="JSON file to write")
     p.add_argument("--instrument", default="selene-lmag", help="instrument label written to the output")
+    add_progress_options(p)
     p.set_defaults(func=_truncation)
 
     p = add_command(groups["simulate"], "coilmap", "simulate the SAM-C turntable map of Fig. 7 (with known truth)",
@@ -179,4 +189,5 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--ambient-drift-nT", type=finite_float, default=1.0, help="ambient drift between angles, nT")
     p.add_argument("--samples", type=int, default=1, help="samples per angle, current and magnetometer")
     p.add_argument("--seed", type=int, default=0, help="random seed")
+    add_progress_options(p)
     p.set_defaults(func=_simulate)

@@ -6,6 +6,7 @@ import argparse
 import sys
 from typing import Any
 
+from fluxcal.cli._progress import add_progress_options
 from fluxcal.cli._util import add_command, finite_float
 from fluxcal.errors import InputError
 
@@ -34,12 +35,19 @@ def _fit(args: argparse.Namespace) -> int:
         raise InputError("--max-angle-sigma-deg", None, "a positive angle in degrees", str(args.max_angle_sigma_deg))
     if args.out is None and not args.print:
         raise InputError("--out", None, "an output path (or --print to print the tables only)", "neither given")
-    campaign = load_campaign(args.campaign)
-    fitter = GroundFitter(max_angle_sigma_deg=args.max_angle_sigma_deg, loss=args.loss, bootstrap=args.bootstrap,
-                          random_state=args.seed, ranges=_ranges(args.ranges, "--ranges"))
-    result = fitter.fit(campaign)
-    if args.out is not None:
-        GroundDocument.from_result(result, str(args.out)).to_json(args.out)
+    from fluxcal.cli._progress import steps
+
+    with steps(args, ["read CAMPAIGN", "fit" + (f" (and {args.bootstrap} bootstrap resamples)" if args.bootstrap
+                                                else ""), "write"], "ground fit") as bar:
+        campaign = load_campaign(args.campaign)
+        bar.next()
+        fitter = GroundFitter(max_angle_sigma_deg=args.max_angle_sigma_deg, loss=args.loss, bootstrap=args.bootstrap,
+                              random_state=args.seed, ranges=_ranges(args.ranges, "--ranges"))
+        result = fitter.fit(campaign)
+        bar.next()
+        if args.out is not None:
+            GroundDocument.from_result(result, str(args.out)).to_json(args.out)
+        bar.next()
     if args.print:
         from fluxcal.cli._summary import format_pm
 
@@ -73,10 +81,15 @@ def _simulate(args: argparse.Namespace) -> int:
     for opt, v in (("--noise-nT", args.noise_nT), ("--disturbance-nT", args.disturbance_nT)):
         if not v >= 0:
             raise InputError(opt, None, "a non-negative value in nT", str(v))
-    sim = simulate_ground(args.instrument, seed=args.seed, ranges=_ranges(args.ranges, "--ranges"), setups=setups,
-                          samples_per_level=args.samples_per_level, noise_nT=args.noise_nT,
-                          disturbance_nT=args.disturbance_nT)
-    path = sim.write(args.out)
+    from fluxcal.cli._progress import steps
+
+    with steps(args, ["simulate", "write"], "simulate ground") as bar:
+        sim = simulate_ground(args.instrument, seed=args.seed, ranges=_ranges(args.ranges, "--ranges"),
+                              setups=setups, samples_per_level=args.samples_per_level, noise_nT=args.noise_nT,
+                              disturbance_nT=args.disturbance_nT)
+        bar.next()
+        path = sim.write(args.out)
+        bar.next()
     print(f"wrote {path}, {path.parent / 'alignment.csv'} and {path.parent / 'truth.json'}")
     return 0
 
@@ -96,6 +109,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--max-angle-sigma-deg", type=finite_float, default=None,
                    help="a range enters the average when all its angle sigmas are at most this "
                         "(default the profile's, 0.1 deg)")
+    add_progress_options(p)
     p.set_defaults(func=_fit)
 
     s = add_command(groups["simulate"], "ground", "simulate a coil-facility ground campaign with known truth",
@@ -109,4 +123,5 @@ def register(groups: dict[str, Any], top: Any) -> None:
     s.add_argument("--noise-nT", type=finite_float, default=0.02, help="white sensor noise, nT (default 0.02)")
     s.add_argument("--disturbance-nT", type=finite_float, default=0.5,
                    help="rms of the slowly varying ambient field, nT (default 0.5; peaks about 2 nT)")
+    add_progress_options(s)
     s.set_defaults(func=_simulate)

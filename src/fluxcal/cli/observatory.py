@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from fluxcal.cli._progress import add_progress_options
 from fluxcal.cli._util import LazyModule, add_command
 from fluxcal.errors import InputError
 
@@ -56,19 +57,25 @@ def _absolutes(args: argparse.Namespace) -> int:
         raise InputError("--out", None, "an ABSOLUTES file name ending in .json", repr(args.out))
     if args.ibfv_year is not None and not args.ibfv:
         raise InputError("--ibfv-year", None, "--ibfv FILE.blv to write the year into", "no --ibfv")
-    readings = read_readings(args.readings)
-    reduced = reduce_readings(readings, str(args.readings))
-    ibfv_text = None
-    if args.ibfv:
-        series = baseline_series(reduced)
-        year = args.ibfv_year if args.ibfv_year is not None else series.time[0].year
-        ibfv_text = format_ibfv(series, year)
-    doc = absolutes_document(reduced)
-    write_json(args.out, doc)
-    if ibfv_text is not None:
-        from fluxcal.io.atomic import write_text
+    from fluxcal.cli._progress import steps
 
-        write_text(args.ibfv, ibfv_text)
+    with steps(args, ["read READINGS", "reduce", "write"], "observatory absolutes") as bar:
+        readings = read_readings(args.readings)
+        bar.next()
+        reduced = reduce_readings(readings, str(args.readings))
+        ibfv_text = None
+        if args.ibfv:
+            series = baseline_series(reduced)
+            year = args.ibfv_year if args.ibfv_year is not None else series.time[0].year
+            ibfv_text = format_ibfv(series, year)
+        doc = absolutes_document(reduced)
+        bar.next()
+        write_json(args.out, doc)
+        if ibfv_text is not None:
+            from fluxcal.io.atomic import write_text
+
+            write_text(args.ibfv, ibfv_text)
+        bar.next()
     if args.json:
         sys.stdout.write(json.dumps(doc, indent=2) + "\n")
     else:
@@ -94,6 +101,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--ibfv-year", type=int, default=None, metavar="YEAR",
                    help="the year of --ibfv (default: the year of the first reading)")
     p.add_argument("--json", action="store_true", help="print the output document (JSON) instead of the summary")
+    add_progress_options(p)
     p.set_defaults(func=_absolutes)
 
     from fluxcal.cli._observatory_adjusted import register_adjusted

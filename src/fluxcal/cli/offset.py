@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from fluxcal import __version__
+from fluxcal.cli._progress import add_progress_options, steps
 from fluxcal.cli._util import add_command, finite_float, parse_floats, positive_int
 from fluxcal.errors import InputError
 
@@ -55,14 +56,18 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         read_shield_campaign,
     )
 
-    camp = read_shield_campaign(args.campaign)
-    ranges = sorted(set(camp.range.tolist()))
-    cal = load_sensitivities(camp.profile, _ground(args, camp.profile), ranges)
-    models = read_sensitivity_models(args.sensitivity) if args.sensitivity else None
-    results = fit_shield_campaign(camp, cal, reference_C=args.reference_C, alpha=args.alpha,
-                                  temperature_fit=not args.no_temperature_fit, tolerance_C=args.block_tolerance_C)
-    OffsetsDocument.from_results(results, camp.profile, cal, models, version=__version__,
-                                 source=str(args.out)).to_json(args.out)
+    with steps(args, ["read CAMPAIGN", "fit the ranges", "write"], "offset fit") as bar:
+        camp = read_shield_campaign(args.campaign)
+        ranges = sorted(set(camp.range.tolist()))
+        cal = load_sensitivities(camp.profile, _ground(args, camp.profile), ranges)
+        models = read_sensitivity_models(args.sensitivity) if args.sensitivity else None
+        bar.next()
+        results = fit_shield_campaign(camp, cal, reference_C=args.reference_C, alpha=args.alpha,
+                                      temperature_fit=not args.no_temperature_fit, tolerance_C=args.block_tolerance_C)
+        bar.next()
+        OffsetsDocument.from_results(results, camp.profile, cal, models, version=__version__,
+                                     source=str(args.out)).to_json(args.out)
+        bar.next()
     return 0
 
 
@@ -70,12 +75,15 @@ def _cmd_temperature(args: argparse.Namespace) -> int:
     from fluxcal.io import write_json
     from fluxcal.offsets.campaign import analyse_sweep, load_sensitivities, read_sweep_campaign, sweep_document
 
-    sweep = read_sweep_campaign(args.sweep)
-    cal = load_sensitivities(sweep.profile, _ground(args, sweep.profile), [sweep.range])
-    res = analyse_sweep(sweep, cal, alpha=args.alpha, tolerance_C=args.block_tolerance_C)
-    write_json(args.out, sweep_document(res, sweep, cal, version=__version__))
-    print(res.message)
-    return 0
+    with steps(args, ["read SWEEP", "analyse", "write"], "offset temperature") as bar:
+        sweep = read_sweep_campaign(args.sweep)
+        cal = load_sensitivities(sweep.profile, _ground(args, sweep.profile), [sweep.range])
+        bar.next()
+        res = analyse_sweep(sweep, cal, alpha=args.alpha, tolerance_C=args.block_tolerance_C)
+        bar.next()
+        write_json(args.out, sweep_document(res, sweep, cal, version=__version__))
+        bar.next()
+    return 0  # the summary (diagnosis, slopes with sigma) is printed from the document once it is published
 
 
 def _ranges(text: str) -> list[int]:
@@ -110,14 +118,17 @@ def _cmd_sim_shield(args: argparse.Namespace) -> int:
             raise InputError("--ranges", None, f"ranges of {prof.name} ({sorted(prof.ranges)})", r)
     ors = flip_orientations() if args.orientations == "all" else fig4_orientations(args.orientations)
     temps = parse_floats(args.temperatures, len(args.temperatures.split(",")), "--temperatures")
-    data, truth = simulate_shield(
-        prof, ranges=ranges, orientations=ors, temperatures_C=temps, samples_per_block=args.samples,
-        slopes_nT_per_C=parse_floats(args.slope, 3, "--slope"),
-        residual_field_nT=parse_floats(args.residual, 3, "--residual"),
-        offsets_nT=parse_floats(args.offsets, 3, "--offsets") if args.offsets else None,
-        noise_nT=args.noise_nT, block_noise_nT=args.block_noise_nT, reference_C=args.reference_C, seed=args.seed)
-    out = _out_folder(args.out)
-    toml = write_shield_campaign(out, data, truth, instrument=args.instrument)
+    with steps(args, ["simulate", "write"], "simulate shield") as bar:
+        data, truth = simulate_shield(
+            prof, ranges=ranges, orientations=ors, temperatures_C=temps, samples_per_block=args.samples,
+            slopes_nT_per_C=parse_floats(args.slope, 3, "--slope"),
+            residual_field_nT=parse_floats(args.residual, 3, "--residual"),
+            offsets_nT=parse_floats(args.offsets, 3, "--offsets") if args.offsets else None,
+            noise_nT=args.noise_nT, block_noise_nT=args.block_noise_nT, reference_C=args.reference_C, seed=args.seed)
+        bar.next()
+        out = _out_folder(args.out)
+        toml = write_shield_campaign(out, data, truth, instrument=args.instrument)
+        bar.next()
     print(toml)
     return 0
 
@@ -136,12 +147,16 @@ def _cmd_sim_sensitivity(args: argparse.Namespace) -> int:
         gain[:] = args.gain_change
     else:
         gain["xyz".index(args.gain_axis)] = args.gain_change
-    data, truth = simulate_sensitivity(
-        prof, range_=args.range, samples_per_block=args.samples, noise_nT=args.noise_nT,
-        rotation_deg=args.rotation_deg, change_below_C=args.change_below_C, gain_change=gain,
-        gain_slope_per_C=args.gain_slope_per_C, seed=args.seed)
-    out = _out_folder(args.out)
-    print(write_sweep_campaign(out, data, truth, instrument=args.instrument))
+    with steps(args, ["simulate", "write"], "simulate sensitivity") as bar:
+        data, truth = simulate_sensitivity(
+            prof, range_=args.range, samples_per_block=args.samples, noise_nT=args.noise_nT,
+            rotation_deg=args.rotation_deg, change_below_C=args.change_below_C, gain_change=gain,
+            gain_slope_per_C=args.gain_slope_per_C, seed=args.seed)
+        bar.next()
+        out = _out_folder(args.out)
+        path = write_sweep_campaign(out, data, truth, instrument=args.instrument)
+        bar.next()
+    print(path)
     return 0
 
 
@@ -164,6 +179,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
                    help="a temperature jump larger than this starts a new block (default 0.5)")
     p.add_argument("--no-temperature-fit", action="store_true",
                    help="fit constant offsets (slopes written as 0 with sigma 0, not significant)")
+    add_progress_options(p)
     p.set_defaults(func=_cmd_fit)
 
     p = add_command(groups["offset"], "temperature",
@@ -175,6 +191,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--alpha", type=_alpha, default=0.05, help="false-alarm rate of each test (default 0.05)")
     p.add_argument("--block-tolerance-C", type=_nonneg, default=0.5,
                    help="readings within this many degrees form one temperature step (default 0.5)")
+    add_progress_options(p)
     p.set_defaults(func=_cmd_temperature)
 
     p = add_command(groups["simulate"], "shield", "simulate the shield flip experiment (Fig. 4, Table 7)",
@@ -193,6 +210,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--block-noise-nT", type=_nonneg, default=0.05, help="noise shared by one block")
     p.add_argument("--reference-C", type=finite_float, default=20.0)
     p.add_argument("--seed", type=int, default=0)
+    add_progress_options(p)
     p.set_defaults(func=_cmd_sim_shield)
 
     p = add_command(groups["simulate"], "sensitivity", "simulate the cooled-box sensitivity sweep (Fig. 6)",
@@ -209,4 +227,5 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--gain-slope-per-C", type=finite_float, default=0.0, help="A(T) = A (1 + s (T - 14.7))")
     p.add_argument("--change-below-C", type=finite_float, default=0.0)
     p.add_argument("--seed", type=int, default=0)
+    add_progress_options(p)
     p.set_defaults(func=_cmd_sim_sensitivity)
