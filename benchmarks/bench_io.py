@@ -106,7 +106,8 @@ def _l0(folder: Path, n: int, fmt: str) -> Path:
     temp = np.tile(piece.temperature_C, reps)[:n]
     path = folder / f"l0_{n}.{fmt}"
     if fmt == "cdf":
-        write_l0_cdf(path, time_ns=t, range_index=rng, digits=digits.astype(np.int32), temperature_C=temp)
+        write_l0_cdf(path, time_ns=t, range_index=rng, digits=digits.astype(np.int32), temperature_C=temp,
+                     instrument="selene-lmag")
     else:
         zeros = np.zeros((n, 3))
         write_l0_stream(path, [TelemetrySim(t, rng, digits, temp, zeros, zeros, np.zeros(n, bool), piece.calibration)])

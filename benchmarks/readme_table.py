@@ -3,7 +3,7 @@
 Usage::
 
     .venv/bin/python benchmarks/readme_table.py [--sizes 1e3,2e4,2e5,2e6] [--reps 3] [--json OUT.json]
-                                                [--kinds cdf,csv,nc,imap] [--no-alignment]
+                                                [--kinds cdf,csv,nc,imap] [--no-alignment] [--rss-sizes 2e7]
 
 For each input kind and size, three commands run as fresh processes, alternately, after one untimed
 warm-up round, and the minimum wall of ``--reps`` rounds is kept (the least disturbed run):
@@ -20,7 +20,9 @@ Kinds: ``cdf`` (L0 CDF -> L1 CDF), ``csv`` (L0 CSV -> L1 CDF), ``nc`` (L0 CDF ->
 soon as it is measured, with the 1-minute load average before and after it (``os.getloadavg``) and
 the peak RSS of ``apply`` (GNU time's ``%M``, the largest over the timed runs).  Then, unless
 ``--no-alignment``: ``apply`` CDF->CDF at the largest size up to 2e6 with an alignment series of 24 and
-of 1,000 slerped events against the same with a constant alignment.
+of 1,000 slerped events against the same with a constant alignment.  ``--rss-sizes``: sizes at which
+``apply`` runs once per kind (no floor, no ratio: a 2e7-record file takes minutes) for its peak RSS
+and wall, beside the peak RSS of the table's sizes.
 
 Inputs are simulated telemetry (all four ranges, switches, saturation) tiled in time at 32 Hz, written
 block by block (bounded memory at any size); they live in a temporary folder that is removed at the
@@ -211,12 +213,49 @@ def _series(d: Path, series24: Path, events: int) -> Path:
     return path
 
 
+def rss_rows(sizes: list[int], kinds: list[str]) -> list[dict]:
+    """Peak RSS and wall of one ``apply`` per kind at each size (IMAP: up to 2e6)."""
+    from fluxcal.simulate.telemetry import true_calibration, write_calibration_files
+
+    rows: list[dict] = []
+    with tempfile.TemporaryDirectory(prefix="fluxcal-readme-rss-") as tmp:
+        d = Path(tmp)
+        files = write_calibration_files(d, true_calibration())
+        tel_cal = ["--ground", str(files["ground"]), "--offsets", str(files["offsets"]), "--alignment",
+                   str(files["alignment"])]
+        for n in sizes:
+            for kind in kinds:
+                src, outfmt, what = KINDS[kind]
+                if src == "imap":
+                    if n > IMAP_MAX:
+                        continue
+                    inp, ical = write_imap(d, n)
+                    cal = ["--calibration", str(ical)]
+                else:
+                    inp, cal = d / f"l0_{n}.{src}", tel_cal
+                    if not inp.exists():
+                        write_l0(inp, n)
+                l0 = _load()
+                wall, rss = bench_io._run(_apply_cmd(inp, d / f"out.{outfmt}", cal))
+                rows.append({"what": what, "records": n, "apply_s": wall, "apply_peak_rss_mib": rss,
+                             "load": (l0, _load())})
+                print(f"| {what}, {n:.0e} records, one run | {wall:.2f} s | peak RSS **{rss:.0f} MiB** "
+                      f"| load {l0:.1f}–{_load():.1f} |", flush=True)
+                (d / f"out.{outfmt}").unlink(missing_ok=True)
+                if src == "imap":
+                    inp.unlink()
+            for p in d.glob(f"l0_{n}.*"):
+                p.unlink()
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", default="1e3,2e4,2e5,2e6", help="records, comma-separated (default 1e3,2e4,2e5,2e6)")
     ap.add_argument("--kinds", default="cdf,csv,nc,imap", help="input kinds: cdf, csv, nc, imap")
     ap.add_argument("--reps", type=int, default=3, help="timed rounds (min kept), after one warm-up round")
     ap.add_argument("--no-alignment", action="store_true", help="skip the time-varying alignment rows")
+    ap.add_argument("--rss-sizes", default="", help="sizes run once per kind for the peak RSS only (e.g. 2e7)")
     ap.add_argument("--json", default=None, help="also write the rows as JSON")
     a = ap.parse_args(argv)
     sizes = [int(float(x)) for x in a.sizes.split(",")]
@@ -226,6 +265,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"unknown kind {bad[0]!r} (expected one of {', '.join(KINDS)})")
     print(f"load before: {_load():.2f}; {os.cpu_count()} CPUs; python {sys.version.split()[0]}", flush=True)
     rows = run(sizes, kinds, a.reps, not a.no_alignment)
+    rows += rss_rows([int(float(x)) for x in a.rss_sizes.split(",") if x], kinds)
     print(f"load after: {_load():.2f}", flush=True)
     if a.json:
         Path(a.json).write_text(json.dumps(rows, indent=1))
