@@ -160,12 +160,12 @@ def preflight(args: argparse.Namespace, session: guard.OutputSession) -> None:
                              "name the file, e.g. --out results/RESULT.json")
         target = guard.check_output(text, _option(dest) if dest != "out" else None, opening=False)
         session.planned.append(target)
+    if command_key(args) == ("apply", None) and folders:  # an L0 folder: its outputs beside it, never inside
+        guard.check_out_folder(args.l0, folders[0][1])
     for dest, text in folders:
         guard.prepare_folder(text, _option(dest))
     if command_key(args) == ("demo", None) and folders:
         _demo_folder(Path(folders[0][1]), session)
-    if command_key(args) == ("apply", None) and folders:  # an L0 folder: its outputs beside it, never inside
-        guard.check_out_folder(args.l0, folders[0][1])
 
 
 def _demo_folder(out: Path, session: guard.OutputSession) -> None:
@@ -214,16 +214,16 @@ def install_signal_handlers() -> Callable[[], None]:
         if guard.publishing_state() is not None:  # the outputs are being or have been put in place: finish
             return
         code = _INTERRUPTS.get(signum, 130)
-        if fired["n"] > 1:
-            _hard_exit(code)
-        timer = threading.Timer(GRACE_S, _hard_exit, args=(code,))
-        timer.daemon = True
         held = guard.defer_interrupt(signum)  # a start-up that must not be cut in half (a dask cluster)
         if held == "deferred":
             return  # raised again when it is complete, so that the run closes what it started
         if held == "again":
             _hard_exit(code)
         fired["n"] += 1
+        if fired["n"] > 1:
+            _hard_exit(code)
+        timer = threading.Timer(GRACE_S, _hard_exit, args=(code,))
+        timer.daemon = True
         timer.start()
         raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
 

@@ -339,6 +339,30 @@ def _task(l0: str, out: str, sets: list[Calibration], chunk_size: int, with_sigm
         return {"ok": True, **summary, "pending": pending}
     except InputError as exc:
         return {"ok": False, "input": l0, "error": str(exc)}
+    except (ValueError, OSError, EOFError, KeyError, IndexError, TypeError, OverflowError) as exc:
+        # what a damaged file raises from the readers' libraries: this file is refused, the others go on
+        text = " ".join(str(exc).split())[:300]
+        return {"ok": False, "input": l0,
+                "error": str(InputError(l0, None, "an L0 file fluxcal can read", f"{type(exc).__name__}: {text}"))}
+
+
+class FolderRefused(InputError):
+    """Some L0 files of a folder were refused; the outputs of the others are complete and published.
+
+    ``keep_outputs``: the command's output session publishes what was written before the error ends the
+    command with exit status 2 (:class:`fluxcal.io.guard.OutputSession`). ``lines``: one message per refused
+    file, in file order (the command prints each as one ``fluxcal: error:`` line above its own).
+    """
+
+    keep_outputs = True
+
+    def __init__(self, folder: str, lines: list[str], total: int, written: list[str]) -> None:
+        self.lines = list(lines)
+        self.written = list(written)
+        super().__init__(folder, None, "every L0 file sound",
+                         f"{len(lines)} of {total} files refused (each named above); the other {len(written)} "
+                         f"output(s) are complete and written",
+                         "fix the refused files and apply each alone, or rerun the folder with --overwrite")
 
 
 def l0_files(folder: str | os.PathLike[str]) -> list[Path]:
@@ -369,30 +393,6 @@ def _local_plan(files: list[Path], n_workers: int | None) -> tuple[int, str]:
     total = sum(f.stat().st_size for f in files)
     if total < LOCAL_CLUSTER_MIN_BYTES * (nw - 1):
         return 0, f"{total / 2**20:.0f} MiB of L0 on {cores} cores"
-    except (ValueError, OSError, EOFError, KeyError, IndexError, TypeError, OverflowError) as exc:
-        # what a damaged file raises from the readers' libraries: this file is refused, the others go on
-        text = " ".join(str(exc).split())[:300]
-        return {"ok": False, "input": l0,
-                "error": str(InputError(l0, None, "an L0 file fluxcal can read", f"{type(exc).__name__}: {text}"))}
-
-
-class FolderRefused(InputError):
-    """Some L0 files of a folder were refused; the outputs of the others are complete and published.
-
-    ``keep_outputs``: the command's output session publishes what was written before the error ends the
-    command with exit status 2 (:class:`fluxcal.io.guard.OutputSession`). ``lines``: one message per refused
-    file, in file order (the command prints each as one ``fluxcal: error:`` line above its own).
-    """
-
-    keep_outputs = True
-
-    def __init__(self, folder: str, lines: list[str], total: int, written: list[str]) -> None:
-        self.lines = list(lines)
-        self.written = list(written)
-        super().__init__(folder, None, "every L0 file sound",
-                         f"{len(lines)} of {total} files refused (each named above); the other {len(written)} "
-                         f"output(s) are complete and written",
-                         "fix the refused files and apply each alone, or rerun the folder with --overwrite")
     return nw, ""
 
 
@@ -435,6 +435,7 @@ def apply_directory(folder: str | os.PathLike[str], out_dir: str | os.PathLike[s
     files = l0_files(folder)
     if not files:
         raise InputError(str(folder), None, "a folder with L0 files (*.csv, *.cdf)", "none")
+    check_out_folder(folder, out_dir)
     out_dir = Path(out_dir)
     if not out_dir.is_dir():
         raise InputError(str(out_dir), None, "an existing output folder", "no such folder", "create it first")
@@ -467,7 +468,6 @@ def apply_directory(folder: str | os.PathLike[str], out_dir: str | os.PathLike[s
         guard.adopt([p for r in results.values() for p in r.pop("pending", [])], publish_now=False)
         raise
     finally:
-    check_out_folder(folder, out_dir)
         if bar is not None:
             bar.close()
     ordered = [results[str(f)] for f in files]
@@ -494,13 +494,20 @@ def _run_dask(files: list[Path], outs: list[str], sets: list[Calibration], chunk
     once the cluster is closed (workers of a remote ``scheduler`` are not this process's to clean).
     """
     import contextlib
+    import logging
 
     from fluxcal._optional import require
+    from fluxcal.io import guard
 
     require("distributed", "--scheduler" if scheduler else "--workers")
+    # worker processes read it when they import distributed; this process's loggers are set below
+    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "error")
     from distributed import Client, LocalCluster, as_completed
 
+    log = logging.getLogger("distributed")
+    pids: list[int] = []
     with contextlib.ExitStack() as stack:
+        stack.callback(log.setLevel, log.level)
         if client is None:
             if scheduler:
                 try:
@@ -529,16 +536,9 @@ def _run_dask(files: list[Path], outs: list[str], sets: list[Calibration], chunk
                     bar.update(1)
         except BaseException:
             client.cancel(futs)
-            raise
-    import logging
-    from fluxcal.io import guard
-    # worker processes read it when they import distributed; this process's loggers are set below
-    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "error")
-    log = logging.getLogger("distributed")
-    pids: list[int] = []
-        stack.callback(log.setLevel, log.level)
             stack.close()  # the client and the cluster: its workers end
             _remove_worker_temporaries(outs, pids)
+            raise
 
 
 def _remove_worker_temporaries(outs: list[str], pids: list[int], kill: bool = False, wait_s: float = 5.0) -> None:
