@@ -28,6 +28,8 @@ import re
 
 import numpy as np
 
+from fluxcal.errors import FluxcalError
+
 __all__ = ["TT2000_YEAR_MIN", "YEAR_MAX", "YEAR_MIN", "TimeError", "datetime64_to_tt2000", "day_ends_with_leap_second",
            "describe_tt2000",
            "leap_second_days", "parse_iso", "parse_iso_array", "tt2000_to_datetime64", "tt2000_to_iso"]
@@ -46,8 +48,10 @@ _TT_DAY_LO = _dt.date(TT2000_YEAR_MIN, 1, 1).toordinal() - _EPOCH_ORD
 _OFF_GUESS = -946_727_935_816_000_000  # TT2000 - UTC ns near J2000 (within a minute for all years)
 
 
-class TimeError(ValueError):
-    """A time that fluxcal cannot represent exactly.
+class TimeError(FluxcalError):
+    """A time that fluxcal cannot represent exactly (a :class:`~fluxcal.errors.FluxcalError`, so a reader
+    that does not name its file still ends in one line and exit 2; the readers re-raise it as an
+    :class:`~fluxcal.errors.InputError` naming the file, record and value).
 
     Attributes
     ----------
