@@ -4,12 +4,13 @@ fields, a malformed ``SOURCE_DATE_EPOCH``, and the valid inputs around them.
 Refusals (:class:`BadInput`): a profile with a missing key, a key of the wrong type, NaN or infinite
 numbers, non-positive gains or rates, negative sigmas, impossible angles — read by ``simulate ground``,
 ``simulate shield``, ``simulate telemetry``, ``ground fit`` (a campaign naming the profile file) and
-``apply --instrument``; ``simulate ground`` with a profile that does not define the applied fields or the
-angles it needs (never another instrument's); ``SOURCE_DATE_EPOCH`` that is not whole seconds from 0 to
-2261-12-31T23:59:59Z, for ``apply`` (SELENE CSV to CDF/NetCDF/CSV, IMAP L1A) and ``report``.  Accepted
-cases (:class:`Accepted`): the limits of ``SOURCE_DATE_EPOCH`` give exactly their dates and the same field
-values, a profile with only the required test fields simulates with its own levels and says every
-default, and the report's date and paths come from its inputs.
+``apply --instrument``; ``simulate ground``/``shield``/``samc``/``coilmap`` with a profile that does not
+define the test fields, angles, waveform or turntable they need (never another instrument's);
+``SOURCE_DATE_EPOCH`` that is not whole seconds from 0 to 2261-12-31T23:59:59Z, for ``apply`` (SELENE
+CSV to CDF/NetCDF/CSV, IMAP L1A) and ``report``.  Accepted cases (:class:`Accepted`): the limits of
+``SOURCE_DATE_EPOCH`` give exactly their dates and the same field values, a profile with only the
+required test fields simulates with its own levels and says every default, and the report's date and
+paths come from its inputs.
 """
 
 from __future__ import annotations
@@ -187,7 +188,46 @@ PROFILE_CASES = [
 
 
 # ----------------------------------------------------------------------------- simulators
+SELENE = ROOT / "src" / "fluxcal" / "profiles" / "selene-lmag.toml"
+
+
+def _selene_like(t: Path, edit: Callable[[str], str]) -> Path:
+    """SELENE's profile under another name, edited (a new instrument built from a copy)."""
+    text = edit(SELENE.read_text(encoding="utf-8").replace('name = "selene-lmag"', 'name = "copy-lmag"', 1))
+    p = t / "copy.toml"
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def _sim_samc(edit: Callable[[str], str]) -> Callable[[Path], tuple[list[str], list[Path]]]:
+    def build(t: Path) -> tuple[list[str], list[Path]]:
+        p = _selene_like(t, edit)
+        return (["simulate", "samc", "--instrument", str(p), "--out", str(t / "EVENTS.csv"), "--events", "2"],
+                [t / "EVENTS.csv"])
+    return build
+
+
+def _sim_coilmap(edit: Callable[[str], str]) -> Callable[[Path], tuple[list[str], list[Path]]]:
+    def build(t: Path) -> tuple[list[str], list[Path]]:
+        p = _selene_like(t, edit)
+        return ["simulate", "coilmap", "--instrument", str(p), "--out", str(t / "map")], [t / "map"]
+    return build
+
+
 SIM_CASES = [
+    BadInput("report21-simulate-samc-no-waveform-frequency", "simulate samc",
+             "simulate samc with a profile whose coil waveform has no frequency (SELENE's 1 Hz never assumed)",
+             _sim_samc(_sub("frequency_Hz = 1.0\n", "")), ("copy.toml", "'samc_waveform.frequency_Hz'", "missing")),
+    BadInput("report21-simulate-samc-waveform-decay-zero", "simulate samc",
+             "simulate samc with a coil waveform decaying in 0 s",
+             _sim_samc(_sub("decay_s = 8.0", "decay_s = 0.0")), ("copy.toml", "'samc_waveform.decay_s'", "0.0")),
+    BadInput("report21-simulate-coilmap-no-turntable", "simulate coilmap",
+             "simulate coilmap with a profile whose map experiment has no turntable angles",
+             _sim_coilmap(_sub("turntable_deg = { start = 0.0, stop = 330.0, step = 30.0 }\n", "")),
+             ("copy.toml", "'map_experiment.turntable_deg'", "missing")),
+    BadInput("report21-simulate-coilmap-turntable-step-negative", "simulate coilmap",
+             "simulate coilmap with a turntable step of -30 degrees",
+             _sim_coilmap(_sub("step = 30.0", "step = -30.0")), ("copy.toml", "'map_experiment.turntable_deg'")),
     BadInput("report21-simulate-ground-no-applied-fields", "simulate ground",
              "simulate ground with a profile that defines no applied fields (no SELENE levels are borrowed)",
              _sim_ground(_sub(LEVELS + "\n", "")), ("p.toml", "'ground.applied_field_nT'", "missing")),

@@ -138,11 +138,20 @@ def simulate_coil_map(truth: str | os.PathLike[str] | CoilModel | LoopCoil = "se
         raise InputError(prof.source or prof.name, "table 'map_experiment.magnetometers'",
                          "magnetometer positions", "none")
     pos = {str(k): np.asarray(v, dtype=float) for k, v in positions.items()}
-    if angles_deg is None:
-        t = sec.get("turntable_deg", {"start": 0.0, "stop": 330.0, "step": 30.0})
+    if angles_deg is None:  # the profile's turntable steps, never another instrument's
+        t = sec.get("turntable_deg")
+        ok = isinstance(t, dict) and all(isinstance(t.get(k), (int, float)) and not isinstance(t.get(k), bool)
+                                         and np.isfinite(float(t[k])) for k in ("start", "stop", "step"))
+        if not ok or not float(t["step"]) > 0 or float(t["stop"]) < float(t["start"]):
+            raise InputError(prof.source or prof.name, "key 'map_experiment.turntable_deg'",
+                             "the turntable angles { start, stop, step } in degrees (step > 0, stop >= start)",
+                             "it is missing" if t is None else repr(t))
         angles_deg = np.arange(t["start"], t["stop"] + 0.5 * t["step"], t["step"])
     angles = np.asarray(angles_deg, dtype=float)
-    cur = np.asarray(sec.get("current_A", [2.0, -2.0]) if currents is None else currents, dtype=float)
+    if currents is None and "current_A" not in sec:
+        raise InputError(prof.source or prof.name, "key 'map_experiment.current_A'",
+                         "the coil currents of the map experiment (A), or currents given", "it is missing")
+    cur = np.asarray(sec["current_A"] if currents is None else currents, dtype=float)
     if "reference_radius_m" not in sec:
         raise InputError(prof.source or prof.name, "key 'map_experiment.reference_radius_m'",
                          "the reference radius of the coil-map experiment", "it is missing")

@@ -177,6 +177,17 @@ class SamcSimulation:
                     on_block(len(cols[0]))
 
 
+def _waveform_key(prof: Any, wf: dict, key: str) -> float:
+    """``[samc_waveform] key`` of the profile: a positive finite number, refused when missing (no default)."""
+    v = wf.get(key)
+    ok = isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(float(v)) and float(v) > 0
+    if not ok:
+        raise InputError(prof.source or prof.name, f"key 'samc_waveform.{key}'",
+                         "a positive number (the instrument's own coil waveform: none is assumed)",
+                         "it is missing" if v is None else repr(v))
+    return float(v)
+
+
 def simulate_samc(n_events: int = 60, seed: int = 0, profile: Any = "selene-lmag", current_A: float | None = None,
                   noise_nT: float | None = None, spacing_s: float = 600.0, orbit_period_s: float = 7080.0,
                   eclipse_fraction: float = 0.35, thermal_tau_s: float = 900.0,
@@ -256,8 +267,8 @@ def simulate_samc(n_events: int = 60, seed: int = 0, profile: Any = "selene-lmag
     sigma = float(prof.noise_level_nT if noise_nT is None else noise_nT)
     q = float(prof.ranges[min(prof.ranges)].resolution_nT) if quantization_nT is None else float(quantization_nT)
     rng = np.random.default_rng(seed)
-    tw, iw = samc_waveform(amp, prof.sampling_rate_Hz, float(wf.get("frequency_Hz", 1.0)),
-                           float(wf.get("flat_s", 10.0)), float(wf.get("decay_s", 8.0)))
+    shape = [_waveform_key(prof, wf, k) for k in ("frequency_Hz", "flat_s", "decay_s")]  # the profile's, never SELENE's
+    tw, iw = samc_waveform(amp, prof.sampling_rate_Hz, *shape)
     run_len = tw[-1] + 1.0 / prof.sampling_rate_Hz
     nc = len(coils)
     t0 = np.arange(n_events) * float(spacing_s)
