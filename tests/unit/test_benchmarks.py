@@ -114,3 +114,14 @@ def test_table_inputs_are_read_by_the_pipeline(tmp_path):
     chunks = list(iter_imap_l1a(l1a))
     assert sum(len(ch) for ch in chunks) == 30_000
     assert np.any(np.concatenate([ch.rescale for ch in chunks]) == 2.0 ** (16 - 18))
+
+
+def test_scaling_benchmark_runs_on_a_short_record(tmp_path):
+    """bench_scaling's rows still match the spin and scalar APIs (a renamed keyword would only show as a
+    failed area in benchmarks/run.py); no timing is asserted, only the rows' shape and sample counts."""
+    scaling = _load("bench_scaling")
+    spin = scaling.spin_row(0.1, tmp_path, repeat=1)
+    scalar = scaling.scalar_row(0.1, repeat=1)
+    assert "samples" in spin["name"] and spin["seconds"] > 0 and spin["baseline_seconds"] > 0
+    assert "(360 samples)" in scalar["name"] and scalar["ratio"] > 0
+    assert list(tmp_path.iterdir()) == []
