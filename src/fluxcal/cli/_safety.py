@@ -143,6 +143,10 @@ def preflight(args: argparse.Namespace, session: guard.OutputSession) -> None:
         A non-regular or oversized input, or an output the rules refuse.
     """
     files, folders = _outputs(args)
+    if getattr(args, "overwrite", False) is True and not files and not folders:  # never silently ignored
+        named = [_option(d) for d in OUTPUTS.get(command_key(args), (("out",), ()))[0]]
+        raise InputError("--overwrite", None, f"an output to replace ({' or '.join(named) or '--out'} names none "
+                         "here)", "no output named", "drop --overwrite, or name the output")
     out_dests = {d for d, _ in files} | {d for d, _ in folders}
     for dest, text in _input_values(args, out_dests):
         p = Path(text)
@@ -254,7 +258,7 @@ def hold_interrupts() -> None:
 
 # --------------------------------------------------------------------------- exceptions
 def _source(args: argparse.Namespace) -> str:
-    for dest in ("campaign", "l0", "events", "data", "map", "sweep", "model", "file", "db"):
+    for dest in ("campaign", "l0", "events", "data", "map", "sweep", "model", "file", "store"):
         v = getattr(args, dest, None)
         if v:
             return str(v)
@@ -272,7 +276,7 @@ def bad_input_message(exc: BaseException, args: argparse.Namespace) -> str | Non
     text = " ".join(str(exc).split())[:300]
     name = type(exc).__name__
     if isinstance(exc, sqlite3.Error):
-        db = getattr(args, "db", None) or src
+        db = getattr(args, "store", None) or src
         return str(InputError(str(db), None, "an intact calibration store that no other process holds locked",
                               f"{name}: {text}", "wait for the other process, or restore the store from a backup"))
     if isinstance(exc, np.linalg.LinAlgError):
