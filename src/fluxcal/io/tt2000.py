@@ -115,8 +115,13 @@ def leap_second_days(first_year: int = 1972, last_year: int = 2030) -> list[str]
     return out
 
 
-_TT_LO = _TT_DAY_LO * _DAY_NS + _day_offset(_TT_DAY_LO)  # TT2000 at 1708-01-01T00:00:00 UTC
-_TT_HI = _DAY_HI * _DAY_NS + _day_offset(_DAY_HI)        # TT2000 at 2262-01-01T00:00:00 UTC
+@functools.cache
+def _tt_span() -> tuple[int, int]:
+    """TT2000 at 1708-01-01T00:00:00 and at 2262-01-01T00:00:00 UTC (on first use: cdflib's import is
+    ~0.1 s, which ``import fluxcal`` and a CSV-only run must not pay)."""
+    return _TT_DAY_LO * _DAY_NS + _day_offset(_TT_DAY_LO), _DAY_HI * _DAY_NS + _day_offset(_DAY_HI)
+
+
 _NS_TT_LO = _TT_DAY_LO * _DAY_NS
 
 
@@ -133,7 +138,8 @@ def describe_tt2000(value: int) -> str:
 
 def _check_tt(tt: np.ndarray) -> None:
     """Refuse TT2000 values outside 1708-2261 (the int64 fill value excepted: callers handle it)."""
-    bad = ((tt < _TT_LO) | (tt >= _TT_HI)) & (tt != _INT64_MIN)
+    lo, hi = _tt_span()
+    bad = ((tt < lo) | (tt >= hi)) & (tt != _INT64_MIN)
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
         raise TimeError(f"a TT2000 time between {TT2000_YEAR_MIN} and {YEAR_MAX}", describe_tt2000(int(tt[k])), k)
