@@ -393,13 +393,22 @@ def _store(p: Path) -> dict[str, Any]:
                                                   "method")} for s in sets]}
 
 
+def _text(v: Any) -> str:
+    """A value of a description for the terminal: lists and mappings as compact JSON (never a Python repr)."""
+    if isinstance(v, (dict, list, tuple)):
+        import json
+
+        return json.dumps(v, separators=(", ", ": "), default=str)
+    return str(v)
+
+
 def format_description(d: dict[str, Any]) -> str:
     """A short human-readable layout of :func:`describe`'s dict."""
     lines = [f"{d['path']}: {d['kind']}, {d['bytes']} bytes"]
     for key in ("records", "station", "elements", "interval_s", "data_type", "missing", "instrument",
                 "fluxcal_version", "valid_from", "valid_to", "sets"):
         if d.get(key) is not None:
-            lines.append(f"  {key}: {d[key]}")
+            lines.append(f"  {key}: {_text(d[key])}")
     if d.get("time_span"):
         lines.append(f"  time span: {d['time_span'][0]} .. {d['time_span'][1]}")
     if d.get("columns"):
@@ -413,7 +422,7 @@ def format_description(d: dict[str, Any]) -> str:
     if d.get("keys"):
         lines.append(f"  keys: {', '.join(map(str, d['keys']))}")
     for k, v in (d.get("summary") or {}).items():
-        lines.append(f"  {k}: {v}")
+        lines.append(f"  {k}: {_text(v)}")
     for s in d.get("history") or []:
         lines.append(f"  set {s['id']}: {s['name']} v{s['version']} {s['instrument']} "
                      f"[{s['valid_from'] or '-'}, {s['valid_to'] or '-'}) {s['method'] or ''}".rstrip())
