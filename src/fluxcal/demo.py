@@ -381,7 +381,11 @@ def run_demo(out: str | Path, seed: int = 2007, quick: bool = False, progress: b
     Parameters
     ----------
     out : path
-        Output folder (created).
+        Output folder, published whole or not at all: the demo is built in a hidden folder beside it
+        (:func:`fluxcal.io.guard.building_folder`, the working directory while it runs, so that the
+        documents name their files relative to the demo folder) and renamed into place at the end
+        (:func:`fluxcal.io.guard.publish_folder`); a failed or interrupted demo removes it and leaves
+        ``out`` as it was.
     seed : int
         Seed of every simulation (step k uses ``seed + k``-derived seeds).
     quick : bool
@@ -389,6 +393,50 @@ def run_demo(out: str | Path, seed: int = 2007, quick: bool = False, progress: b
     progress : bool
         Show a progress bar of the steps on stderr.
     """
+    import os
+    import shutil
+
+    from fluxcal.io import guard
+
+    t0 = time.perf_counter()
+    final = Path(out)
+    prof = load_profile(instrument)
+    build = guard.building_folder(final)
+    cwd = os.getcwd()
+    try:
+        os.chdir(build)
+        page, ctx = _build(Path("."), seed, quick, progress, prof, t0)
+        os.chdir(cwd)
+        _relocate(build, final)
+        guard.publish_folder(build, final)
+    except BaseException:
+        os.chdir(cwd)
+        shutil.rmtree(build, ignore_errors=True)
+        guard.forget_temporary(str(build))
+        raise
+    return DemoResult(final / page, ctx.summary, {k: final / v for k, v in ctx.files.items()},
+                      time.perf_counter() - t0)
+
+
+def _relocate(build: Path, final: Path) -> None:
+    """Outputs that name the build folder by its absolute path (the report's provenance, the store's document
+    sources) name ``final`` instead."""
+    from fluxcal.store import CalibrationStore
+
+    old, new = str(build.resolve()), str(final.resolve())
+    for db in build.rglob("*.sqlite"):
+        with CalibrationStore(db, create=False) as st:
+            st.relocate_sources(old, new)
+    for p in build.rglob("*"):
+        if p.suffix.lower() == ".html" and p.is_file():  # (the documents name their files relative to it)
+            text = p.read_text(encoding="utf-8")
+            if old in text:
+                p.write_text(text.replace(old, new), encoding="utf-8")
+
+
+def _build(d: Path, seed: int, quick: bool, progress: bool, prof: InstrumentProfile, t0: float
+           ) -> tuple[Path, _Ctx]:
+    """Every step of the demo into the folder ``d``; returns the report page and the context."""
     from tqdm import tqdm
 
     from fluxcal.experiments.provenance import make_provenance
@@ -396,10 +444,6 @@ def run_demo(out: str | Path, seed: int = 2007, quick: bool = False, progress: b
     from fluxcal.io import write_json
     from fluxcal.report.build import build_report
 
-    t0 = time.perf_counter()
-    d = Path(out)
-    d.mkdir(parents=True, exist_ok=True)
-    prof = load_profile(instrument)
     ctx = _Ctx(d, seed, quick, prof)
     bar = tqdm(STEPS, desc="fluxcal demo", unit="step", disable=not progress)
     for name, fn in bar:
@@ -418,5 +462,4 @@ def run_demo(out: str | Path, seed: int = 2007, quick: bool = False, progress: b
                             "the seed paper's values; each is set beside the paper's printed value where one "
                             "exists.")
     write_json(d / "summary.json", ctx.summary)
-    page = rep.write(d)
-    return DemoResult(page, ctx.summary, ctx.files, time.perf_counter() - t0)
+    return rep.write(d), ctx
