@@ -108,8 +108,10 @@ def test_offsets_only_set_keeps_alignment_and_other_ranges(layered):
         "ground #1; offsets ranges 0,1,2,3 #1; alignment #1",
         "ground #1; offsets ranges 1,2,3 #1, range 0 #2; alignment #1",
         "ground #1; offsets ranges 0,1,2,3 #1; alignment #1"]
-    assert len(lay.warnings) == 1 and "store set 2 (sw v1) hides the offsets of range 0 of set 1 (full v1)" in \
-        lay.warnings[0] and "2008-01-01T00:00:00Z, 2008-01-01T06:00:00Z" in lay.warnings[0]
+    # an offsets-only set is an intended update: a note, not a warning (issue 21 item 5)
+    assert lay.warnings == []
+    assert len(lay.notes) == 1 and "store set 2 (sw v1) updates the offsets of range 0 of set 1 (full v1)" in \
+        lay.notes[0] and "2008-01-01T00:00:00Z, 2008-01-01T06:00:00Z" in lay.notes[0]
 
 
 def test_apply_store_names_both_sets_and_warns(layered, tmp_path):
@@ -136,7 +138,8 @@ def test_apply_store_names_both_sets_and_warns(layered, tmp_path):
     bs = np.stack([a[f"b{c}_sensor"] for c in "xyz"], axis=1)
     bo = np.stack([a[f"b{c}_sc"] for c in "xyz"], axis=1)
     assert np.all(np.linalg.norm(bo - bs, axis=1) > 1e-4 * np.linalg.norm(bs, axis=1))  # the alignment applies
-    assert "hides the offsets of range 0 of set 1 (full v1)" in r1.stderr and "fluxcal: warning:" in r1.stderr
+    assert "fluxcal: note: store set 2 (sw v1) updates the offsets of range 0 of set 1 (full v1)" in r1.stderr
+    assert "fluxcal: warning:" not in r1.stderr
     assert "offsets #1 (full v1), #2 (sw v1)" in r1.stderr
     r3 = run_cli(["apply", l0, "--store", layered["db"], "--out", tmp_path / "a.nc"])
     assert r3.code == 0, r3.stderr
@@ -145,7 +148,8 @@ def test_apply_store_names_both_sets_and_warns(layered, tmp_path):
         idx = np.unique(ds["calibration_set"].values)
     assert att["Calibration_set_offsets"] == "1 (full v1), 2 (sw v1)"
     assert att["Calibration_set_ground"] == "1 (full v1)" and att["Calibration_set_alignment"] == "1 (full v1)"
-    assert "range 0 #2" in att["Calibration_segments"] and "hides" in att["Calibration_warnings"]
+    assert "range 0 #2" in att["Calibration_segments"] and att["Calibration_warnings"] == "none"
+    assert "updates the offsets of range 0" in att["Calibration_notes"]
     assert idx.tolist() == [1]  # every sample in segment 1 of Calibration_segments
     assert "sw v1" in att["Calibration_provenance"] or "#2/offsets" in att["Calibration_provenance"]
 

@@ -118,19 +118,13 @@ def _apply_spin_file(args: argparse.Namespace, data: Path, spin: Path) -> int:
     progress = bool(args.progress) if getattr(args, "progress", None) is not None else sys.stderr.isatty()
     summary = apply_file(data, args.out, sets, chunk_size=args.chunk_size, with_sigma=not args.no_uncertainty,
                          progress=progress, compression=compression_level(args),
-                         engine=getattr(args, "engine", "auto"))
+                         engine=getattr(args, "engine", "auto"), instrument=getattr(args, "instrument", None))
     return _print_spin_summary(summary.to_dict())
 
 
 def _print_spin_summary(summary: dict[str, Any]) -> int:
-    """The JSON summary on stdout; records outside every interval's validity said on stderr."""
-    import sys
-
-    out = int(summary["bit_counts"].get("OUTSIDE_VALIDITY", 0))
-    if out:
-        print(f"fluxcal: warning: {out} of {summary['records']} record(s) of {Path(summary['input']).name} lie "
-              "outside every SPIN.json interval: corrected with the nearest interval and flagged OUTSIDE_VALIDITY "
-              "in quality", file=sys.stderr)
+    """The JSON summary on stdout (the records outside every interval's validity are said by the driver,
+    :func:`fluxcal.pipeline.run.apply_file`, with their spans)."""
     print(json.dumps(summary))
     return 0
 
@@ -146,6 +140,9 @@ def _apply_model_file(args: argparse.Namespace, l0: Path, cal_path: Path) -> int
     from fluxcal.pipeline.run import apply_file
 
     cal = Calibration.from_json(cal_path)
+    import dataclasses
+
+    cal = dataclasses.replace(cal, provenance={**cal.provenance, "file": str(cal_path)})  # named in messages
     if args.instrument:
         from fluxcal.profile import load_profile
 
@@ -162,7 +159,7 @@ def _apply_model_file(args: argparse.Namespace, l0: Path, cal_path: Path) -> int
     progress = bool(args.progress) if getattr(args, "progress", None) is not None else sys.stderr.isatty()
     summary = apply_file(l0, args.out, [cal], chunk_size=args.chunk_size, with_sigma=not args.no_uncertainty,
                          progress=progress, compression=compression_level(args),
-                         engine=getattr(args, "engine", "auto"))
+                         engine=getattr(args, "engine", "auto"), instrument=args.instrument or None)
     print(json.dumps(summary.to_dict()))
     return 0
 

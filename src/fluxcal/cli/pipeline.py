@@ -26,7 +26,10 @@ def _progress(args: argparse.Namespace) -> bool:
     return sys.stderr.isatty()
 
 
-def _sets(args: argparse.Namespace) -> list[Any]:
+def _sets(args: argparse.Namespace) -> tuple[list[Any], list[str]]:
+    """The calibrations of ``apply`` (store or files) and the stderr lines that say what they fall back on
+    (printed once the run has succeeded; :func:`fluxcal.pipeline.run.apply_file` checks them against the data
+    and records the same in the output)."""
     from fluxcal.calibration.selene import load_calibration
     from fluxcal.profile import load_profile
 
@@ -39,29 +42,54 @@ def _sets(args: argparse.Namespace) -> list[Any]:
         with CalibrationStore(args.store, create=False) as st:
             if args.instrument:  # a SPIN.json names its instrument freely (not a telemetry profile)
                 inst = args.instrument if spin else load_profile(args.instrument).name
-            else:  # the store's only instrument; never a silent default
+            else:  # the store's only instrument, or the one the data name; never a silent default
                 have = sorted({s.instrument for s in st.list()})
-                if len(have) != 1:
+                named = _data_instrument(args.l0)
+                mine = [h for h in have if named is not None and _same_instrument(h, named)]
+                if len(have) != 1 and len(mine) != 1:
                     raise InputError("--instrument", None, f"the instrument to select ({', '.join(have) or 'none'} "
                                      "stored)", "none given")
-                inst = have[0]
+                inst = mine[0] if mine else have[0]
             lay = st.layers(inst, alignment_source=args.alignment_source or "events", spin=spin)
-        for line in lay.report_lines():  # which set supplied each kind (stderr: stdout stays the JSON summary)
-            print(f"fluxcal: apply: {line}", file=sys.stderr)
-        for w in lay.warnings:
-            print(f"fluxcal: warning: {w}", file=sys.stderr)
-        return lay.calibrations
+        said = [f"fluxcal: apply: {line}" for line in lay.report_lines()]  # which set supplied each kind
+        said += [f"fluxcal: warning: {w}" for w in lay.warnings]
+        said += [f"fluxcal: note: {w}" for w in lay.notes]
+        return lay.calibrations, said
     if not args.ground or not args.offsets:
         missing = "--ground" if not args.ground else "--offsets"
         raise InputError(missing, None, "a calibration file (or --store DB)", "none given")
     # each file read once, bounded by its own document class against the instrument's profile
     cs = load_calibration(args.ground, args.offsets, args.alignment, args.instrument,
                           alignment_source=args.alignment_source or "events")
-    fb = cs.provenance.get("offset_fallback_ranges") or []
-    if fb:  # never silent: also recorded in the L1 (Calibration_offset_fallback_ranges)
-        print(f"fluxcal: warning: {args.offsets} holds no offsets of range(s) {', '.join(map(str, fb))}: the "
-              f"profile's nominal offsets are used there", file=sys.stderr)
-    return [cs]
+    from fluxcal.pipeline.match import said_before
+
+    warned, noted = said_before([cs])  # never silent: also recorded in the L1 (Calibration_warnings, _notes)
+    return [cs], [f"fluxcal: warning: {w}" for w in warned] + [f"fluxcal: note: {w}" for w in noted]
+
+
+def _data_instrument(l0: str) -> str | None:
+    """The instrument an input file (or a folder's first file) names itself (:mod:`fluxcal.pipeline.match`)."""
+    from fluxcal.pipeline.match import data_identity
+    from fluxcal.pipeline.readers import reader_for
+
+    p = Path(l0)
+    if p.is_dir():
+        from fluxcal.pipeline.run import l0_files
+
+        files = l0_files(p)
+        p = files[0] if files else p
+    if not p.is_file():
+        return None
+    try:
+        return data_identity(reader_for(p), p).instrument
+    except InputError:  # an unreadable file: its reader names the problem
+        return None
+
+
+def _same_instrument(a: str, b: str) -> bool:
+    from fluxcal.pipeline.match import same_instrument
+
+    return same_instrument(a, b)
 
 
 def _spinner_input(l0: str) -> bool | None:
@@ -103,11 +131,12 @@ def _apply(args: argparse.Namespace) -> int:
     from fluxcal.cli._util import compression_level
 
     level = compression_level(args, args.format if l0.is_dir() else None)
-    sets = _sets(args)
+    sets, said = _sets(args)
     if l0.is_dir():
         res = apply_directory(l0, args.out, sets, out_format=args.format, scheduler=args.scheduler,
                               n_workers=args.workers, chunk_size=args.chunk_size,
-                              with_sigma=not args.no_uncertainty, progress=_progress(args), compression=level)
+                              with_sigma=not args.no_uncertainty, progress=_progress(args), compression=level,
+                              instrument=args.instrument)
         summary = {"files": len(res), "records": sum(int(r["records"]) for r in res),
                    "flagged": sum(int(r["flagged"]) for r in res), "outputs": [r["output"] for r in res]}
     else:
@@ -115,11 +144,10 @@ def _apply(args: argparse.Namespace) -> int:
             raise InputError("--out", None, "an output file name (.csv, .cdf or .nc) for one L0 file",
                              f"the folder {args.out!r}")
         summary = apply_file(l0, args.out, sets, chunk_size=args.chunk_size, with_sigma=not args.no_uncertainty,
-                             progress=_progress(args), compression=level, engine=args.engine).to_dict()
-        if _spinner_input(args.l0):  # records outside every SPIN.json interval said on stderr
-            from fluxcal.cli.calibration import _print_spin_summary
-
-            return _print_spin_summary(summary)
+                             progress=_progress(args), compression=level, engine=args.engine,
+                             instrument=args.instrument).to_dict()
+    for line in said:  # what the calibrations fall back on, once the run succeeded (also in the output)
+        print(line, file=sys.stderr)
     print(json.dumps(summary))
     return 0
 
@@ -169,13 +197,29 @@ def _store_import(args: argparse.Namespace) -> int:
                                 calibration=kinds["calibration"], spin=kinds["spin"], name=args.name,
                                 valid_from=args.valid_from, valid_to=args.valid_to, method=args.method,
                                 note=args.note, instrument=args.instrument)
+            said = _import_said(st, s)
     except BaseException:
         if not existed:  # a refused first import leaves no empty store behind
             for suffix in ("", "-wal", "-shm"):
                 Path(str(path) + suffix).unlink(missing_ok=True)
         raise
+    for line in said:
+        print(line, file=sys.stderr)
     print(json.dumps(s.to_dict()))
     return 0
+
+
+def _import_said(st: Any, s: Any) -> list[str]:
+    """What the new set ``s`` does to the sets already stored, as ``apply --store`` will layer them: an update
+    of parts (offsets-only, ...) a ``note:``, a full set hiding another's documents a ``warning:``."""
+    try:
+        lay = st.layers(s.instrument)
+    except InputError:  # no layering yet (e.g. offsets before any ground set): nothing is hidden
+        return []
+    mine = f"store set {s.id} "
+    return ([f"fluxcal: warning: {w}" for w in lay.warnings if w.startswith(mine)]
+            + [f"fluxcal: note: {w}" for w in lay.notes if w.startswith(mine)])
+
 
 
 def _store_list(args: argparse.Namespace) -> int:
@@ -279,7 +323,11 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--store", metavar="DB", help="take the calibrations valid at each sample from this store")
     p.add_argument("--calibration", metavar="CAL", help="one calibration file: IMAP MAG's L1B calibration CDF "
                    "(for an IMAP MAG L1A CDF) or fluxcal's CAL.json (instead of --ground/--offsets/--alignment)")
-    p.add_argument("--instrument", help="instrument profile (default: the calibration files' instrument)")
+    p.add_argument("--instrument", help="the data's instrument (a profile name or file; a SPIN.json's name): "
+                   "every calibration must be of it, as it must be of the instrument the input names itself "
+                   "(an L0 CDF's or IMAP L1A's Logical_source); needed for a calibration that names no instrument, "
+                   "and to select one of several in --store (default: the instrument the input names, else the "
+                   "calibrations' own, said as a note)")
     p.add_argument("--out", required=True, help="L1 output: .csv, .cdf or .nc (a folder for a folder L0)")
     p.add_argument("--chunk-size", type=positive_int, default=1 << 18, help="records per chunk (default 262144)")
     p.add_argument("--no-uncertainty", action="store_true", help="skip the per-vector uncertainty (NaN sigmas)")

@@ -563,5 +563,9 @@ def apply_imap_file(l1a: str | os.PathLike[str], out: str | os.PathLike[str], ca
         raise InputError("--out", None, "an output path different from the input", str(out))
     reader.info(l1a)  # the file's structure before the calibration's
     cal = load_imap_calibration(calibration, reader.inst.name)
+    if isinstance(calibration, str | os.PathLike):  # the file named in messages (fluxcal.pipeline.match)
+        import dataclasses
+
+        cal = dataclasses.replace(cal, provenance={**cal.provenance, "file": str(calibration)})
     return apply_file(l1a, out, [cal], chunk_size=chunk_size, with_sigma=with_sigma, engine=engine,
                       progress=progress, compression=compression, reader=reader)

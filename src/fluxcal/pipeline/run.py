@@ -148,9 +148,20 @@ def calibrate_l0(l0: str | os.PathLike[str], sets: list[Calibration], chunk_size
 
 def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: list[Calibration],
                chunk_size: int = DEFAULT_CHUNK, with_sigma: bool = True, engine: str = "auto",
-               progress: bool = False, compression: int = 0, reader: InputReader | None = None) -> RunSummary:
+               progress: bool = False, compression: int = 0, reader: InputReader | None = None,
+               instrument: str | None = None) -> RunSummary:
     """Calibrate one input file into one L1 file (``.csv``, ``.cdf`` or ``.nc``), atomically: the one file
     driver of every input kind.
+
+    Every calibration is first checked against the data (:func:`fluxcal.pipeline.match.check_calibrations`:
+    the instrument the file names, or ``instrument`` — ``--instrument`` — where it names none; refused in one
+    line otherwise).  What the run falls back on is said: the calibrations' own fallbacks and hidden sets
+    (from their provenance), the records outside every calibration's validity and those in uncalibrated
+    ranges (:class:`fluxcal.pipeline.fallbacks.RunLog`), each as one ``fluxcal: warning:`` line on stderr
+    once the output is written and in the output's ``Calibration_warnings`` (CDF and NetCDF global
+    attributes); what was assumed (an instrument taken from the calibration, the nominal attitude) as
+    ``fluxcal: note:`` lines and ``Calibration_notes``.
+
 
     ``reader`` (:class:`~fluxcal.pipeline.readers.InputReader`; default :func:`~fluxcal.pipeline.readers.reader_for`
     the file: fluxcal's L0 CSV/CDF or an IMAP MAG L1A CDF) says how the file is read, which sensor of the
@@ -172,6 +183,10 @@ def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: li
         raise InputError("--out", None, "an output path different from the input", str(out))
     reader = reader or reader_for(l0)
     _check_spin_kind(reader, sets, l0)
+    from fluxcal.pipeline.fallbacks import RunLog
+    from fluxcal.pipeline.match import check_calibrations, said_before
+
+    notes = check_calibrations(reader, l0, sets, instrument)  # the calibration must belong to the data
     sensor = reader.sensor(l0, sets)
     prov = "; ".join(f"set {i}: {s.provenance.get('label', '')} {s.provenance.get('sources', '')}".strip()
                      for i, s in enumerate(sets))
@@ -180,6 +195,11 @@ def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: li
             "generation_date": generation_date(l0)}  # from the input: a rerun writes the same bytes
     meta["attributes"] = _calibration_attributes(sets)  # (HG) which stored set supplied what; fallbacks
     meta = reader.metadata(l0, sets, meta, sets[-1].sensor(sensor))
+    warned, noted = said_before(sets)  # (the command that made the sets has said these)
+    meta["attributes"] = att = dict(meta.get("attributes") or {})  # completed after the run (RunLog)
+    att["Calibration_warnings"] = " | ".join(warned) or "none"
+    att["Calibration_notes"] = " | ".join(noted + notes) or "none"
+    log = RunLog()
     counts = dict.fromkeys(BITS, 0)
     n = flagged = 0
     bar = None
@@ -198,8 +218,12 @@ def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: li
                 flagged += int(np.count_nonzero(q))
                 for name, bit in BITS.items():
                     counts[name] += int(np.count_nonzero(q & bit))
+                log.add(part)
                 if bar is not None:
                     bar.update(len(q))
+            run_warnings = log.warnings(l0.name, "every SPIN.json interval" if reader.spin else "every calibration")
+            if run_warnings:  # the writer's global attributes are written when it closes (CDF) or updated then
+                w.meta.setdefault("attributes", {})["Calibration_warnings"] = " | ".join(warned + run_warnings)
     except OSError as exc:  # disk full, folder removed, ...: the writer has removed its temporary file
         raise InputError(str(out), None, "room to write the output", f"{exc.strerror or exc}",
                          "free disk space or choose another --out") from None
@@ -209,7 +233,14 @@ def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: li
                 bar.total = bar.n  # the CSV estimate, corrected
             bar.refresh()  # the final count drawn, also for a run shorter than tqdm's redraw interval
             bar.close()
+    import sys
+
+    for line in notes:  # once the output is written (a refused run prints its one error line only)
+        print(f"fluxcal: note: {line}", file=sys.stderr)
+    for line in run_warnings:
+        print(f"fluxcal: warning: {line}", file=sys.stderr)
     return RunSummary(str(l0), str(out), n, flagged, counts)
+
 
 
 class _Sha256Behind:
@@ -316,7 +347,7 @@ def _calibration_attributes(sets: list[Calibration]) -> dict[str, str]:
 
 
 def _task(l0: str, out: str, sets: list[Calibration], chunk_size: int, with_sigma: bool,
-          kernel_threads: int | None = 1, compression: int = 0) -> dict[str, Any]:
+          kernel_threads: int | None = 1, compression: int = 0, instrument: str | None = None) -> dict[str, Any]:
     from fluxcal.pipeline._memory import keep_freed_memory
 
     keep_freed_memory()
@@ -335,7 +366,8 @@ def _task(l0: str, out: str, sets: list[Calibration], chunk_size: int, with_sigm
 
     try:
         with guard.collect() as pending:  # written, not published: the command publishes all files together
-            summary = apply_file(l0, out, sets, chunk_size, with_sigma, compression=compression).to_dict()
+            summary = apply_file(l0, out, sets, chunk_size, with_sigma, compression=compression,
+                                 instrument=instrument).to_dict()
         return {"ok": True, **summary, "pending": pending}
     except InputError as exc:
         return {"ok": False, "input": l0, "error": str(exc)}
@@ -399,7 +431,7 @@ def _local_plan(files: list[Path], n_workers: int | None) -> tuple[int, str]:
 def apply_directory(folder: str | os.PathLike[str], out_dir: str | os.PathLike[str], sets: list[Calibration],
                     out_format: str = "cdf", scheduler: str | None = None, n_workers: int | None = None,
                     chunk_size: int = DEFAULT_CHUNK, with_sigma: bool = True, progress: bool = True,
-                    client=None, compression: int = 0) -> list[dict[str, object]]:
+                    client=None, compression: int = 0, instrument: str | None = None) -> list[dict[str, object]]:
     """Calibrate every L0 file of ``folder`` into ``out_dir/<stem>_l1.<out_format>``, on dask.distributed.
 
     Without ``scheduler``/``client`` a ``LocalCluster`` (one single-threaded process per core)
@@ -418,6 +450,8 @@ def apply_directory(folder: str | os.PathLike[str], out_dir: str | os.PathLike[s
         Workers of the local cluster (default: decided as above; 1 = this process).
     client : distributed.Client, optional
         An existing client (then ``scheduler``/``n_workers`` are ignored; it is not closed).
+    instrument : str, optional
+        ``--instrument``: the data's instrument where the files name none (:func:`apply_file`).
 
     Returns
     -------
@@ -456,12 +490,14 @@ def apply_directory(folder: str | os.PathLike[str], out_dir: str | os.PathLike[s
             print(f"fluxcal: apply: {len(files)} file(s) calibrated in this process, not on a local dask cluster "
                   f"({why}; --workers N forces one, --scheduler ADDRESS uses a running cluster)", file=sys.stderr)
             for f, o in zip(files, outs):
-                r = _task(str(f), o, sets, chunk_size, with_sigma, kernel_threads=None, compression=compression)
+                r = _task(str(f), o, sets, chunk_size, with_sigma, kernel_threads=None, compression=compression,
+                          instrument=instrument)
                 results[str(r["input"])] = r
                 if bar is not None:
                     bar.update(1)
         else:
-            _run_dask(files, outs, sets, chunk_size, with_sigma, scheduler, nw, client, results, bar, compression)
+            _run_dask(files, outs, sets, chunk_size, with_sigma, scheduler, nw, client, results, bar, compression,
+                      instrument)
     except BaseException:  # interrupted or failed: the finished files' temporaries go too
         from fluxcal.io import guard
 
@@ -485,7 +521,7 @@ def apply_directory(folder: str | os.PathLike[str], out_dir: str | os.PathLike[s
 
 def _run_dask(files: list[Path], outs: list[str], sets: list[Calibration], chunk_size: int, with_sigma: bool,
               scheduler: str | None, n_workers: int, client, results: dict[str, dict[str, Any]], bar,
-              compression: int = 0) -> None:
+              compression: int = 0, instrument: str | None = None) -> None:
     """Run :func:`_task` for every file on dask; a cluster and client made here are closed before returning.
 
     A local cluster is started with interrupts held (:func:`fluxcal.io.guard.interrupts_deferred`: a
@@ -526,7 +562,8 @@ def _run_dask(files: list[Path], outs: list[str], sets: list[Calibration], chunk
                     # an interrupt that cannot unwind: the workers are killed and their temporaries removed
                     stack.enter_context(guard.abort_hook(lambda: _remove_worker_temporaries(outs, pids, kill=True)))
         sets_f = client.scatter(sets, broadcast=True, hash=False)
-        futs = [client.submit(_task, str(f), o, sets_f, chunk_size, with_sigma, 1, compression, pure=False)
+        futs = [client.submit(_task, str(f), o, sets_f, chunk_size, with_sigma, 1, compression, instrument,
+                              pure=False)
                 for f, o in zip(files, outs)]
         try:
             for fut in as_completed(futs):

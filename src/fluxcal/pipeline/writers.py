@@ -342,6 +342,8 @@ class NetCDFWriter(L1Writer):
         self.n = hi
 
     def _finish(self):
+        # the global attributes again: the driver completes Calibration_warnings once the records are through
+        self._f.attrs.update(_global_attrs(self.meta, as_lists=False))
         self._f.close()
 
     def abort(self):

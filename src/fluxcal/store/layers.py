@@ -30,8 +30,10 @@ calibration itself) with the segment as its validity, so the pipeline's own set 
   must include a ground calibration there); a newer set holding only offsets, an alignment or a
   scalar calibration on top of a general calibration is refused (it cannot be merged into an
   arbitrary chain).
-* Where a newer set hides a kind (or a range's offsets) of an older valid set, a warning names
-  both sets and the time span.
+* Where a newer set hides a kind (or a range's offsets) of an older valid set, a line names both
+  sets and the time span: a *note* where the newer set is an update of parts (it holds neither a
+  ground nor a general calibration: e.g. an offsets-only import superseding older offsets, the
+  intended use), a *warning* where a full set hides another's documents.
 
 Scalar calibration (SCALAR.json, contract section 6; :mod:`fluxcal.natural.scalar`): it corrects
 the orthogonal sensor-frame field ``B_s`` (the L1 ``*_sensor`` components, the frame the scalar fit
@@ -156,12 +158,16 @@ class Layering:
         Hidden kinds and fallbacks, one line each.
     labels : dict
         Store id -> ``"name vN"``.
+    notes : list of str
+        Information, one line each: parts superseded by an intended update (a set holding neither a
+        ground nor a general calibration), the nominal attitude used where no alignment is stored.
     """
 
     segments: list[Segment]
     calibrations: list[Any]
     warnings: list[str] = field(default_factory=list)
     labels: dict[int, str] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
 
     def used(self) -> dict[str, list[int]]:
         """The store ids used for each kind (over all segments), ascending."""
@@ -195,6 +201,7 @@ class Layering:
         att["Calibration_segments"] = " | ".join(f"{i}: {s.describe()}" for i, s in enumerate(self.segments))
         att["Calibration_offset_fallback_ranges"] = ", ".join(map(str, self.fallback_ranges())) or "none"
         att["Calibration_warnings"] = " | ".join(self.warnings) or "none"
+        att["Calibration_notes"] = " | ".join(self.notes) or "none"
         return att
 
     def report_lines(self) -> list[str]:
@@ -387,10 +394,21 @@ def build_layers(layers: Sequence[Layer], profile: Any, alignment_source: str = 
         raise InputError(store, None, f"a set of {profile.name!r} holding a ground calibration (RESULT.json) or a "
                          "general calibration", "only sets with offsets/alignment/scalar documents",
                          "import a RESULT.json with `fluxcal store import --ground`")
-    warnings = []
-    for (hider, what, old), (lo, hi) in sorted(hidden.items()):
-        warnings.append(f"store set {hider} ({labels[hider]}) hides the {what} of set {old} ({labels[old]}) "
-                        f"over [{format_time(lo)}, {format_time(hi)})")
+    warnings: list[str] = []
+    notes: list[str] = []
+    full = {L.id for L in layers if "ground" in L.docs or "calibration" in L.docs}
+    for (hider, what, old), (lo, hi) in _grouped(hidden):
+        span = f"over [{format_time(lo)}, {format_time(hi)})"
+        if hider in full:  # a full set over another's documents: said as a warning
+            warnings.append(f"store set {hider} ({labels[hider]}) hides the {what} of set {old} ({labels[old]}) "
+                            f"{span}")
+        else:  # an update of parts (offsets-only, alignment-only, scalar): the intended use, information
+            notes.append(f"store set {hider} ({labels[hider]}) updates the {what} of set {old} ({labels[old]}) "
+                         f"{span}")
+    bare = [i for i, s in enumerate(raw) if s.ground is not None and s.alignment is None]
+    if bare:
+        notes.append(f"no stored set holds an alignment (ALIGNMENT.json) in segment{'s' if len(bare) > 1 else ''} "
+                     f"{', '.join(map(str, bare))}: B_sc uses the profile's nominal attitude there")
     for s in raw:
         if s.fallback_ranges:
             warnings.append(f"no stored set holds offsets of {_ranges_text(list(s.fallback_ranges))} over "
@@ -436,7 +454,26 @@ def build_layers(layers: Sequence[Layer], profile: Any, alignment_source: str = 
             cal = dataclasses.replace(cal, provenance={**cal.provenance, "sources": {
                 **sources, "scalar": f"{store}#{s.scalar}/scalar"}})
         cals.append(cal)
-    return Layering(raw, cals, warnings, labels)
+    return Layering(raw, cals, warnings, labels, notes)
+
+
+def _grouped(hidden: Mapping[tuple[int, str, int], list[int]]) -> list[tuple[tuple[int, str, int], list[int]]]:
+    """The hidden parts with the ranges' offsets of one (newer set, older set, span) said once: "offsets of
+    ranges 0,1,2,3" for four lines "offsets of range r"."""
+    by: dict[tuple[int, int, int, int], list[str]] = {}
+    for (hider, what, old), (lo, hi) in sorted(hidden.items()):
+        by.setdefault((hider, old, lo, hi), []).append(what)
+    out = []
+    for (hider, old, lo, hi), whats in by.items():
+        rs = sorted(int(w.rsplit(" ", 1)[1]) for w in whats if w.startswith("offsets of range "))
+        order = ("ground", "alignment", "scalar")
+        rest = sorted((w for w in whats if not w.startswith("offsets of range ")),
+                      key=lambda w: order.index(w) if w in order else len(order))
+        if rs:
+            rest.append("offsets of " + _ranges_text(rs))
+        text = rest[0] if len(rest) == 1 else ", ".join(rest[:-1]) + " and " + rest[-1]
+        out.append(((hider, text, old), [lo, hi]))
+    return sorted(out, key=lambda item: (item[0][0], item[0][2], item[1][0]))
 
 
 # --------------------------------------------------------------------------- spin calibrations
