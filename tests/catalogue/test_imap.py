@@ -63,7 +63,8 @@ def _selene_cal_json(t: Path) -> Path:
     from fluxcal.calibration.model import Calibration, RangeCalibration, SensorCalibration
 
     p = t / "CAL.json"
-    Calibration("selene-lmag", {"MGF-S": SensorCalibration("MGF-S", {0: RangeCalibration(np.eye(3))})}).to_json(p)
+    rc = RangeCalibration(np.eye(3), gain=[0.00229, 0.00232, 0.00228])  # SELENE's range-0 sensitivities
+    Calibration("selene-lmag", {"MGF-S": SensorCalibration("MGF-S", {0: rc})}).to_json(p)
     return p
 
 

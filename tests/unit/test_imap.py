@@ -290,7 +290,7 @@ def _one(tmp_path, vectors, flags, epoch=None, cal=CAL):
     ([-1, -1, -1, 1], [0, 0], 0, False),  # -1 is a count, not a fill value
     ([5, 5, 5, 1], [1, 0], Q.SATURATED, False),  # compressed width 0: IMAP's 2^16 rescale
     ([5, 5, 5, 1], [2, 8], 0, False),  # any non-zero compression flag is "compressed"
-    ([5, 5, 5, 1], [1, 30], 0, False),  # widths beyond 20: 2^(16 - 30)
+    ([5, 5, 5, 1], [1, 20], 0, False),  # the widest width IMAP's decoder writes: 2^(16 - 20)
     ([1, 2, 3, 4], [0, 0], Q.INVALID_RANGE, True),
     ([9223372036854775807, 0, 0, 0], [0, 0], Q.FILL, True),
 ])

@@ -207,12 +207,17 @@ def sensor_from_dict(name: str, d: Mapping[str, Any], src: str = _SRC) -> Sensor
     ranges_obj = d.get("ranges")
     if not isinstance(ranges_obj, Mapping):
         raise InputError(src, f"{w}.ranges", "an object of per-range calibrations", repr(ranges_obj)[:60])
-    ranges = {}
+    ranges: dict[int, RangeCalibration] = {}
+    keys: dict[int, str] = {}
     for k, v in ranges_obj.items():
         try:
             r = int(k)
         except ValueError:
             raise InputError(src, f"{w}.ranges.{k}", "an integer range number", repr(k)) from None
+        if r in keys:  # "1" and "01" (or " 1") are the same range: never keep one of them silently
+            raise InputError(src, f"{w}.ranges", f"one key per range number (range {r})",
+                             f"both {keys[r]!r} and {k!r}", "keep one of them")
+        keys[r] = str(k)
         ranges[r] = range_from_dict(v, src, f"{w}.ranges.{k}")
     rots = d.get("rotations") or []
     if not isinstance(rots, list):
@@ -237,8 +242,14 @@ def calibration_to_dict(cal: Calibration) -> dict[str, Any]:
             "provenance": _jsonable(cal.provenance)}
 
 
-def calibration_from_dict(d: Mapping[str, Any], source: str = "CAL.json") -> Calibration:
-    """Inverse of :meth:`to_dict`; InputError(source, key, expected, found) on bad content."""
+def calibration_from_dict(d: Mapping[str, Any], source: str = "CAL.json", profile: Any = None) -> Calibration:
+    """Inverse of :meth:`to_dict`; InputError(source, key, expected, found) on bad content.
+
+    Every range is bounded by the model's instrument-independent limits (:class:`RangeCalibration`) and,
+    against ``profile`` (default: the built-in profile named by ``instrument``, when there is one), by
+    :meth:`Calibration.check_bounds` — the same checks wherever a CAL.json is read (``store import``,
+    ``apply``, ``calibration show``).
+    """
     if not isinstance(d, Mapping):
         raise InputError(source, None, "a JSON object", type(d).__name__)
     if d.get("format") != FORMAT:
@@ -257,9 +268,17 @@ def calibration_from_dict(d: Mapping[str, Any], source: str = "CAL.json") -> Cal
     prov = d.get("provenance") or {}
     if not isinstance(prov, Mapping):
         raise InputError(source, "key 'provenance'", "an object", type(prov).__name__)
-    return Calibration(inst, sensors, _time_ns(d.get("valid_from"), source, "key 'valid_from'", NEVER[0]),
-                       _time_ns(d.get("valid_to"), source, "key 'valid_to'", NEVER[1]), str(d.get("version", "1")),
-                       dict(prov))
+    cal = Calibration(inst, sensors, _time_ns(d.get("valid_from"), source, "key 'valid_from'", NEVER[0]),
+                      _time_ns(d.get("valid_to"), source, "key 'valid_to'", NEVER[1]), str(d.get("version", "1")),
+                      dict(prov))
+    if profile is None:
+        from fluxcal.profile import builtin_profiles, load_profile
+
+        if inst in builtin_profiles():
+            profile = load_profile(inst)
+    if profile is not None:
+        cal.check_bounds(profile, source)
+    return cal
 
 
 def calibration_to_json(cal: Calibration, path: str | os.PathLike[str] | None = None) -> str:

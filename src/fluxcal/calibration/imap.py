@@ -252,20 +252,32 @@ def calibration_from_imap_file(f: ImapCalibrationFile, instrument: str = "imap-m
     :data:`COUNT_LIMIT`; IMAP's decoders accumulate compressed differences in int32 without clipping, so
     a count may lie beyond its block's width) and non-integers (``integer_counts`` False); the
     ADC-limit flag depends on each block's compression width (:func:`fluxcal.pipeline.imap_l1a.count_flags`).
+
+    Bounds (:mod:`fluxcal.io.bounds`): each range's matrix has per-axis sensitivities (column norms) within a
+    factor ``GAIN_FACTOR`` (10) of the ``imap-mag`` profile's nominal gain of that range, elements within that
+    factor of the largest nominal, a condition number at most ``MAX_CONDITION`` (100); else an
+    :class:`~fluxcal.errors.InputError` naming the file, the variable and the range.
     """
     from fluxcal.calibration.model import Calibration, RangeCalibration, SensorCalibration
+    from fluxcal.io import bounds
+    from fluxcal.profile import load_profile
 
+    nominal = load_profile("imap-mag")  # the nominal IMAP gains bound any IMAP calibration CDF
     sensors = {}
     for name, sc in f.sensors.items():
         ranges = {}
         for r in range(sc.matrices.shape[0]):
             if not sc.calibrated[r]:
                 continue
+            mname = SENSORS[name][0]
+            where = f"variable {mname!r}, range {r}"
             try:
                 ranges[r] = RangeCalibration(matrix=sc.matrices[r], quantization_counts=1.0)
             except InputError as exc:
-                mname = SENSORS[name][0]
-                raise InputError(f.source, f"variable {mname!r}, range {r}", exc.expected, exc.found) from None
+                raise InputError(f.source, where, exc.expected, exc.found, exc.fix) from None
+            lim = bounds.range_limits(nominal, r)
+            bounds.check_sensitivity_matrix(sc.matrices[r], f.source, where + " (nT per count)",
+                                            lim["sensitivity_nT_per_digit"])
         frame = "URFO" if name == "MAGo" else "URFI"
         sensors[name] = SensorCalibration(name, ranges, n_ranges=N_RANGES, adc_bits=16,
                                           count_min=-COUNT_LIMIT, count_max=COUNT_LIMIT,

@@ -246,6 +246,70 @@ class RangeCalibration:
         if isinstance(q, bool) or not isinstance(q, (int, float, np.floating)) or not (float(q) >= 0):
             raise InputError(_SRC, "quantization_counts", "a count step >= 0", repr(q))
         s(self, "quantization_counts", float(q))
+        self._check_physical()
+
+    @property
+    def sensitivity_matrix(self) -> NDArray[np.float64]:
+        """``E = matrix diag(gain)`` (3, 3), nT/count: counts of axis j (column j) to the orthogonal frame."""
+        return self.matrix * self.gain[None, :]
+
+    def _offset_nT(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
+        """An ``offset_before`` (or its slope) in nT: counts times the gain for the unit "counts"."""
+        return v * self.gain if self.offset_before_unit == "counts" else v
+
+    def _check_physical(self) -> None:
+        """The instrument-independent bounds of :mod:`fluxcal.io.bounds` (no profile needed): gains positive in
+        [MIN_GAIN, MAX_GAIN] nT/count; the matrix's condition number at most MAX_CONDITION_ANY and the
+        per-axis sensitivities of ``E`` in [MIN_GAIN, MAX_GAIN]; offsets (in nT) within ±MAX_FIELD_NT;
+        ``temperature_model.reference_C`` within TEMPERATURE_SPAN_C; gain slopes within ±0.01 /°C, offset
+        slopes within ±100 nT/°C, matrix slopes within ±0.01 /°C of the largest matrix element."""
+        from fluxcal.io import bounds
+
+        bounds.check_gains(self.gain, _SRC, "gain")
+        bounds.check_condition(self.matrix, _SRC, "matrix", bounds.MAX_CONDITION_ANY)
+        bounds.check_sensitivity_matrix(self.sensitivity_matrix, _SRC, "matrix")
+        unit = " (counts times the gain)" if self.offset_before_unit == "counts" else ""
+        bounds.check_offsets(self._offset_nT(self.offset_before), _SRC, "offset_before" + unit)
+        bounds.check_offsets(self.offset_after, _SRC, "offset_after")
+        if self.temperature_reference_C is not None:
+            bounds.check_temperature(self.temperature_reference_C, _SRC, "temperature_model.reference_C")
+        bounds.check_slopes(self.gain_slope_per_C, _SRC, "temperature_model.gain_slope_per_C", relative=True)
+        bounds.check_slopes(self._offset_nT(self.offset_before_slope_per_C), _SRC,
+                            "temperature_model.offset_before_slope_per_C" + unit)
+        bounds.check_slopes(self.matrix_slope_per_C / float(np.max(np.abs(self.matrix))), _SRC,
+                            "temperature_model.matrix_slope_per_C (relative to the largest matrix element)",
+                            relative=True)
+
+    def check_nominal(self, sensitivity: ArrayLike | None, dynamic_range_nT: float | None, source: str,
+                      where: str) -> None:
+        """Refuse values beyond the bounds of a profile's range (:mod:`fluxcal.io.bounds`).
+
+        Parameters
+        ----------
+        sensitivity : array_like, shape (3,), nT/count, or None
+            The range's nominal sensitivity: each column norm of ``E = matrix diag(gain)`` within a factor
+            :data:`~fluxcal.io.bounds.GAIN_FACTOR` of it, every element of ``E`` at most that factor times the
+            largest nominal, ``E``'s condition number at most :data:`~fluxcal.io.bounds.MAX_CONDITION`.
+        dynamic_range_nT : float or None
+            ``offset_before`` (in nT) and ``offset_after`` within ± this.
+        source, where : str
+            The file and the key prefix of this range (e.g. ``"sensors.MAGo.ranges.1"``) in the messages.
+
+        Raises
+        ------
+        InputError
+            Naming ``source``, the key and the bound.
+        """
+        from fluxcal.io import bounds
+
+        if sensitivity is not None:
+            bounds.check_sensitivity_matrix(self.sensitivity_matrix, source,
+                                            f"{where}.matrix x {where}.gain (nT per count)", sensitivity)
+        if dynamic_range_nT is not None:
+            unit = " (counts times the gain)" if self.offset_before_unit == "counts" else ""
+            bounds.check_offsets(self._offset_nT(self.offset_before), source, f"{where}.offset_before{unit}",
+                                 dynamic_range_nT)
+            bounds.check_offsets(self.offset_after, source, f"{where}.offset_after", dynamic_range_nT)
 
     @property
     def has_temperature_model(self) -> bool:
@@ -791,6 +855,28 @@ class Calibration:
         s(self, "valid_to_ns", vt)
         s(self, "version", str(self.version))
         s(self, "provenance", dict(self.provenance or {}))
+
+    def check_bounds(self, profile: Any, source: str | None = None) -> None:
+        """Refuse a calibration beyond the bounds of the instrument ``profile`` (:mod:`fluxcal.io.bounds`).
+
+        Each sensor's range ``r`` that the profile describes (``[ranges.r]``: ``sensitivity_nT_per_digit``,
+        ``dynamic_range_nT``) is checked by :meth:`RangeCalibration.check_nominal`; a range the profile has
+        no numbers for keeps the instrument-independent bounds every :class:`RangeCalibration` has.
+
+        Parameters
+        ----------
+        profile : fluxcal.profile.InstrumentProfile
+        source : str, optional
+            The file named in the messages (default ``provenance["source"]``).
+        """
+        from fluxcal.io import bounds
+
+        src = str(source or self.provenance.get("source") or "calibration")
+        for name, sc in self.sensors.items():
+            for r, rc in sc.ranges.items():
+                lim = bounds.range_limits(profile, r)
+                rc.check_nominal(lim["sensitivity_nT_per_digit"], lim["dynamic_range_nT"], src,
+                                 f"sensors.{name}.ranges.{r}")
 
     # ---- access
     def sensor(self, name: str | None = None) -> SensorCalibration:

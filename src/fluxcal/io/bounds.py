@@ -15,7 +15,19 @@ from instrument-independent limits otherwise:
 - **temperature slopes** (nT/°C): within ±:data:`MAX_SLOPE_NT_PER_C`; relative gain slopes within
   ±:data:`MAX_GAIN_SLOPE_PER_C` per °C;
 - **matrices** (e.g. a sensor matrix ``Mx``): finite, with every element within ±:data:`MAX_MATRIX_ELEMENT`
-  times the nominal scale and a determinant away from zero.
+  times the nominal scale and a determinant away from zero;
+- **general calibrations** (CAL.json, IMAP's calibration CDF, SPIN.json, :mod:`fluxcal.calibration.model`):
+  the count-to-nT matrix ``E = Mx diag(gain)`` of a range has per-axis sensitivities (its column norms)
+  within a factor :data:`GAIN_FACTOR` of the profile's nominal and a condition number at most
+  :data:`MAX_CONDITION` (= ``GAIN_FACTOR²``: one axis direction at most that many times more sensitive than
+  another); without a profile the sensitivities lie in [:data:`MIN_GAIN`, :data:`MAX_GAIN`] and the
+  matrix's condition number is at most :data:`MAX_CONDITION_ANY` (beyond it the matrix is numerically
+  singular);
+- **temperatures** (a temperature model's ``reference_C``): within :data:`TEMPERATURE_SPAN_C`
+  (−150..+150 °C, the span a spacecraft or ground instrument can operate in);
+- **scalar-calibration scales** (SCALAR.json, dimensionless factors on an already calibrated field):
+  within :data:`SCALE_LIMITS` (0.9..1.1: a calibrated fluxgate's scale error is far below 10 %; a
+  factor of 1000 or 0.001 is a unit mix-up, not a scale).
 
 Every check raises :class:`~fluxcal.errors.InputError` naming the file and the key.  Which keys of
 RESULT, OFFSETS and ALIGNMENT.json are bounded by which rule is each document class's own
@@ -32,9 +44,10 @@ import numpy as np
 
 from fluxcal.errors import InputError
 
-__all__ = ["GAIN_FACTOR", "MAX_ANGLE_DEG", "MAX_FIELD_NT", "check_angles", "check_attitude", "check_each",
-           "check_gains", "check_matrix", "check_offsets", "check_slopes", "finite_or_inf", "range_limits",
-           "xyz_values"]
+__all__ = ["GAIN_FACTOR", "MAX_ANGLE_DEG", "MAX_CONDITION", "MAX_CONDITION_ANY", "MAX_FIELD_NT", "SCALE_LIMITS",
+           "TEMPERATURE_SPAN_C", "check_angles", "check_attitude", "check_condition", "check_each", "check_gains",
+           "check_matrix", "check_offsets", "check_scales", "check_sensitivity_matrix", "check_slopes",
+           "check_temperature", "finite_or_inf", "range_limits", "xyz_values"]
 
 #: Largest field magnitude a corrupt-free sample can have, nT (docs/errors.md: ±10⁶ nT).
 MAX_FIELD_NT = 1.0e6
@@ -47,6 +60,14 @@ MAX_ANGLE_DEG = 10.0
 MAX_SLOPE_NT_PER_C = 100.0
 MAX_GAIN_SLOPE_PER_C = 0.01
 MAX_MATRIX_ELEMENT = 1.0e3
+#: Largest condition number of a range's count-to-nT matrix against a profile (GAIN_FACTOR squared).
+MAX_CONDITION = GAIN_FACTOR ** 2
+#: Largest condition number of any calibration matrix (without a profile): beyond it, numerically singular.
+MAX_CONDITION_ANY = 1.0e6
+#: Physical span of temperatures (°C) of an operating instrument (a temperature model's reference).
+TEMPERATURE_SPAN_C = (-150.0, 150.0)
+#: Scalar-calibration scale factors (dimensionless) on an already calibrated field.
+SCALE_LIMITS = (0.9, 1.1)
 
 
 def _values(values: Any) -> np.ndarray:
@@ -67,7 +88,7 @@ def range_limits(profile: Any, range_index: int) -> dict[str, Any]:
     if isinstance(ranges, dict):
         spec = ranges.get(range_index, ranges.get(str(range_index)))
     dyn = getattr(spec, "dynamic_range_nT", None) if spec is not None else None
-    sens = getattr(spec, "sensitivity_nT_per_digit", None) if spec is not None else None
+    sens = getattr(spec, "sensitivity_nT_per_digit", getattr(spec, "sensitivity", None)) if spec is not None else None
     if isinstance(spec, dict):
         dyn, sens = spec.get("dynamic_range_nT"), spec.get("sensitivity_nT_per_digit")
     return {"dynamic_range_nT": None if dyn is None else float(dyn),
@@ -132,6 +153,63 @@ def check_matrix(values: Any, source: str, where: str, scale: float = 1.0) -> np
     if not math.isfinite(det) or abs(det) < 1e-6:
         raise InputError(source, where, "a non-singular matrix", f"determinant {det:.3g}")
     return m
+
+
+def check_temperature(value: Any, source: str, where: str) -> float:
+    """A temperature (°C, e.g. a temperature model's ``reference_C``): finite and within
+    :data:`TEMPERATURE_SPAN_C`."""
+    v = _values(value)
+    lo, hi = TEMPERATURE_SPAN_C
+    _first_bad(source, where, v, np.isfinite(v) & (v >= lo) & (v <= hi),
+               f"a temperature within {lo:g}..{hi:g} degrees C")
+    return float(v[0])
+
+
+def check_scales(values: Any, source: str, where: str) -> np.ndarray:
+    """Scalar-calibration scale factors (dimensionless): finite and within :data:`SCALE_LIMITS`."""
+    v = _values(values)
+    lo, hi = SCALE_LIMITS
+    _first_bad(source, where, v, np.isfinite(v) & (v >= lo) & (v <= hi),
+               f"a scale factor within {lo:g}..{hi:g} (on an already calibrated field)")
+    return v
+
+
+def check_condition(matrix: Any, source: str, where: str, limit: float = MAX_CONDITION) -> float:
+    """A 3×3 matrix whose condition number (2-norm, largest over smallest singular value) is at most
+    ``limit``; returns it."""
+    m = np.asarray(matrix, dtype=np.float64)
+    sv = np.linalg.svd(m, compute_uv=False) if np.all(np.isfinite(m)) else np.array([np.inf, 0.0])
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
+    if not cond <= limit:
+        raise InputError(source, where, f"a matrix with condition number at most {limit:g}",
+                         f"condition number {cond:.3g}", "the file is corrupt or of another instrument")
+    return cond
+
+
+def check_sensitivity_matrix(e: Any, source: str, where: str, nominal: Sequence[float] | np.ndarray | None = None,
+                             factor: float = GAIN_FACTOR) -> np.ndarray:
+    """The count-to-nT matrix ``E`` (3×3, nT/count; column j maps axis j's counts) of one range.
+
+    Its per-axis sensitivities, the column norms, must lie within ``factor`` of ``nominal`` (nT/count, shape
+    (3,)), or in [:data:`MIN_GAIN`, :data:`MAX_GAIN`] without one; with a nominal, every element is at most
+    ``factor`` times the largest nominal and the condition number at most :data:`MAX_CONDITION`.
+    Returns the column norms.
+    """
+    m = np.asarray(e, dtype=np.float64)
+    with np.errstate(over="ignore", invalid="ignore"):
+        norms = np.sqrt(np.sum(m * m, axis=0))
+    if nominal is None:
+        _first_bad(source, where, norms, np.isfinite(norms) & (norms >= MIN_GAIN) & (norms <= MAX_GAIN),
+                   f"per-axis sensitivities (column norms) in [{MIN_GAIN:g}, {MAX_GAIN:g}] nT/count")
+        return norms
+    nom = np.broadcast_to(np.abs(_values(nominal)), (3,))
+    lo, hi = float(nom.min() / factor), float(nom.max() * factor)
+    _first_bad(source, where, norms, np.isfinite(norms) & (norms > nom / factor) & (norms < nom * factor),
+               f"per-axis sensitivities (column norms) within a factor {factor:g} of the profile's nominal "
+               f"({lo:.3g}..{hi:.3g} nT/count)")
+    _first_bad(source, where, m, np.abs(m) <= hi, f"matrix elements within ±{hi:.3g} nT/count")
+    check_condition(m, source, where, MAX_CONDITION)
+    return norms
 
 
 def _num(v: Any) -> bool:

@@ -18,6 +18,7 @@ samples, which are dropped and counted; a NaN in a CSV file is an error.
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -202,11 +203,65 @@ def _check(d: NaturalData, min_rows: int, need_scalar: bool) -> None:
     if need_scalar:
         if d.f is None:  # pragma: no cover - guarded by the readers
             raise InputError(d.source, None, "a scalar column 'f'", "none")
-        bad = np.flatnonzero(~np.isfinite(d.f) | (d.f <= 0) | (d.f > MAX_FIELD_NT))
-        if bad.size:
-            i = int(bad[0])
-            raise InputError(d.source, _row(d, i, "f"),
-                             f"a finite, positive scalar intensity up to {MAX_FIELD_NT:g} nT", repr(float(d.f[i])))
+        _check_f(d, ~np.isfinite(d.f) | (d.f <= 0))
+        check_scalar_unit(d)  # the unit (F against |B|) before the per-sample limit: F in pT is the clearer cause
+        _check_f(d, d.f > MAX_FIELD_NT)
+
+
+def _check_f(d: NaturalData, bad: np.ndarray) -> None:
+    """Refuse the first scalar sample marked ``bad``, naming its row."""
+    idx = np.flatnonzero(bad)
+    if idx.size:
+        i = int(idx[0])
+        raise InputError(d.source, _row(d, i, "f"), f"a finite, positive scalar intensity up to {MAX_FIELD_NT:g} nT",
+                         repr(float(d.f[i])))
+
+
+#: The scalar reference's median over the vector magnitude's median must lie within these factors: a
+#: calibrated vector's scale error is far below 2x (SCALAR.json's scales are bounded to 0.9..1.1), while a
+#: reference in another unit is off by 1e-3 (µT), 1e3 (pT), 1e-5 (gauss), 1e-9 (tesla) or 1e-2 (mG).
+SCALAR_RATIO_LIMITS = (0.5, 2.0)
+#: Unit mix-ups of a scalar reference F read as nT: the factor F(nT) is multiplied by, and the unit.
+_UNITS = ((1e-9, "T"), (1e-5, "G (gauss)"), (1e-3, "µT"), (1e-2, "mG"), (1e3, "pT"))
+
+
+def check_scalar_unit(d: NaturalData) -> float:
+    """Refuse a scalar reference in another unit than the vector's (nT): its magnitude against the vector's.
+
+    Parameters
+    ----------
+    d : NaturalData
+        With ``f`` (N,) and ``b`` (N, 3), both meant in nT.
+
+    Returns
+    -------
+    float
+        ``median(F) / median(|B|)``.
+
+    Raises
+    ------
+    InputError
+        The ratio outside :data:`SCALAR_RATIO_LIMITS`, naming the file, the ratio and the likely unit of F
+        (e.g. F in µT gives a ratio of about 0.001: a scalar fit would write scales of 0.001).
+    """
+    if d.f is None or d.f.size == 0:
+        return float("nan")
+    bmag = float(np.median(np.sqrt(np.sum(d.b * d.b, axis=1))))
+    fmed = float(np.median(d.f))
+    ratio = fmed / bmag if bmag > 0 else float("inf")
+    lo, hi = SCALAR_RATIO_LIMITS
+    if lo <= ratio <= hi:
+        return ratio
+    if math.isfinite(ratio) and ratio > 0:
+        factor, unit = min(_UNITS, key=lambda u: abs(math.log10(ratio) - math.log10(u[0])))
+        hint = (f"F looks like it is in {unit} (x{factor:g}), the vector in nT: convert F to nT"
+                if abs(math.log10(ratio / factor)) < 0.5 else "F and the vector are not the same field in nT")
+    else:
+        hint = "the vector is zero: F and the vector are not the same field in nT"
+    col = "f" if not d.source.lower().endswith(".cdf") else "the scalar variable"
+    raise InputError(d.source, f"column {col!r} against the vector" if col == "f" else f"{col} against the vector",
+                     f"a scalar reference F in nT, median F / median |B| within {lo:g}..{hi:g}",
+                     f"ratio {ratio:.3g} (median F {fmed:.6g}, median |B| {bmag:.6g})", hint)
 
 
 def _row(d: NaturalData, i: int, col: str) -> str:

@@ -333,7 +333,7 @@ class CalibrationStore:
         for k, d in docs.items():
             check_instrument(d, profile.name, str(paths[k]))
         dicts = {k: d.to_dict() for k, d in docs.items() if k != "calibration"}
-        for k in ("ground", "offsets", "alignment"):  # the physical bounds of the instrument, by each class
+        for k in ("ground", "offsets", "alignment", "scalar"):  # the physical bounds of the instrument, by each class
             if k in docs:
                 docs[k].check_bounds(profile)
         od = dicts.get("offsets") or {}

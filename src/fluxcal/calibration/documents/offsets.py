@@ -94,6 +94,7 @@ def _offset_range(r: int, key: str, tab: Any, src: str) -> OffsetRange:
         if not isinstance(t, dict):
             raise InputError(src, _key(tw), "an object with reference_C", repr(t)[:80])
         ref = _num(t, "reference_C", src, tw)
+        bounds.check_temperature(ref, src, _key(f"{tw}.reference_C"))
         os_ = _vec(t, "offset_slope_nT_per_C", AXES, src, tw, required=False)
         ss = _vec(t, "sensitivity_rel_slope_per_C", AXES, src, tw, required=False)
         if os_ is not None:

@@ -24,6 +24,7 @@ from fluxcal.calibration.documents._common import (
     span_end,
 )
 from fluxcal.errors import InputError
+from fluxcal.io import bounds
 
 
 # --------------------------------------------------------------------------- SCALAR.json
@@ -56,7 +57,8 @@ class ScalarDocument(_Document):
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], source: str | None = None) -> ScalarDocument:
-        """Validate and parse a SCALAR.json object (the nine ``parameters`` required, scales positive)."""
+        """Validate and parse a SCALAR.json object (the nine ``parameters`` required, scales positive and
+        every parameter within the bounds of :meth:`_check_parameters`)."""
         src = source or cls.KIND
         if not isinstance(data, Mapping):
             raise InputError(src, None, "a JSON object", type(data).__name__)
@@ -66,6 +68,7 @@ class ScalarDocument(_Document):
         vals = [_num(tab, k, src, "parameters") for k in SCALAR_KEYS]
         if not all(v is not None and v > 0 for v in vals[:3]):
             raise InputError(src, _key("parameters.scale_*"), "positive scales", vals[:3])
+        cls._check_parameters(vals, src, None)
         sig = None
         s = d.get("sigma")
         if s is not None:
@@ -86,6 +89,33 @@ class ScalarDocument(_Document):
             raise InputError(src, _key("undetermined"), "a list of parameter combinations", repr(und)[:80])
         return cls(_ro(vals), sig, None if cond is None else float(cond), tuple(str(u) for u in und), inst,
                    _copy_json(d), src)
+
+    @classmethod
+    def _check_parameters(cls, vals: list[float | None], src: str, dynamic_range_nT: float | None) -> None:
+        """The physical bounds of the nine parameters (:mod:`fluxcal.io.bounds`): scales within
+        ``SCALE_LIMITS`` (0.9..1.1), offsets within ±``dynamic_range_nT`` (the profile's widest range;
+        ±``MAX_FIELD_NT`` without one), non-orthogonality angles within ±``MAX_ANGLE_DEG``."""
+        for k, v in zip(SCALAR_KEYS, vals, strict=True):
+            where = _key(f"parameters.{k}")
+            if k.startswith("scale_"):
+                bounds.check_scales([v], src, where)
+            elif k.startswith("offset_"):
+                bounds.check_offsets([v], src, where, dynamic_range_nT)
+            else:
+                bounds.check_angles([v], src, where)
+
+    @classmethod
+    def check_raw_bounds(cls, data: Mapping[str, Any], source: str, profile: Any) -> None:
+        """:meth:`from_dict`'s bounds with the offsets within the widest range of ``profile`` (the scalar
+        calibration applies to every range); only numbers are checked."""
+        tab = data.get("parameters") if isinstance(data, Mapping) else None
+        if not isinstance(tab, Mapping):
+            return
+        ranges = getattr(profile, "ranges", None) or {}
+        dyn = max((bounds.range_limits(profile, r)["dynamic_range_nT"] or 0.0 for r in ranges), default=0.0)
+        vals = [float(tab[k]) if _is_num(tab.get(k)) else 1.0 if k.startswith("scale_") else 0.0
+                for k in SCALAR_KEYS]
+        cls._check_parameters(vals, source, dyn or None)
 
     @classmethod
     def from_result(cls, result: Any, data: Any, instrument: str, version: str = "",
