@@ -22,6 +22,7 @@ import pytest
 from fluxcal.calibration.imap import builtin_calibration_path
 from fluxcal.pipeline.quality import OUTSIDE_VALIDITY
 from tests.catalogue.harness import Accepted, BadInput, CliRun, run_case, run_cli
+from tests.catalogue.test_inflight import _events
 from tests.imap_fixtures import write_imap_l1a
 from tests.strategies_pipeline import write_fixtures
 
@@ -382,6 +383,91 @@ def _check_iaga_leap(tmp: Path, run: CliRun) -> str:
             "leap second")
 
 
+def _events_in(hours: float | None, edit_row: int | None = None, text: str = ""):
+    """EVENTS.csv of ``inflight fit`` with every ``utc`` written at the offset ``hours`` (None: as simulated,
+    in Z), or row ``edit_row``'s replaced by ``text``."""
+    def edit(rows):
+        if hours is not None:
+            tz = dt.timezone(dt.timedelta(hours=hours))
+            for r in rows:
+                t = dt.datetime.fromisoformat(r["utc"].replace("Z", "+00:00"))
+                r["utc"] = t.astimezone(tz).isoformat(timespec="milliseconds")
+        if edit_row is not None:
+            rows[edit_row]["utc"] = text
+        return rows
+
+    def build(tmp: Path):
+        ev = _events(tmp, edit)
+        out = tmp / "ALIGNMENT.json"
+        return ["inflight", "fit", str(ev), "--out", str(out)], [out]
+    return build
+
+
+def _check_events_offset(tmp: Path, run: CliRun) -> str:
+    ref = tmp / "ref"
+    ref.mkdir()
+    argv, outs = _events_in(None)(ref)
+    res = run_cli(argv)
+    assert res.code == 0, res.stderr
+    got, want = json.loads((tmp / "ALIGNMENT.json").read_text()), json.loads(outs[0].read_text())
+    assert [e["time"] for e in got["series"]] == [e["time"] for e in want["series"]]
+    assert all(e["time"].endswith("Z") for e in got["series"])
+    assert got == want
+    return f"ALIGNMENT.json equal to that of the Z times ({len(got['series'])} events, times in Z)"
+
+
+def _copy_cdf(src: Path, dst: Path, var: str, data: np.ndarray) -> Path:
+    """``src`` rewritten as ``dst`` with variable ``var``'s records replaced by ``data`` (attributes kept)."""
+    f = cdflib.CDF(str(src))
+    C = cdflib.cdfwrite.CDF
+    out = C(str(dst), cdf_spec={"Majority": "Row_major", "Compressed": False, "rDim_sizes": []})
+    out.write_globalattrs({k: dict(enumerate(v if isinstance(v, list) else [v]))
+                           for k, v in f.globalattsget().items()})
+    for name in f.cdf_info().zVariables:
+        vi = f.varinq(name)
+        out.write_var({"Variable": name, "Var_Type": "zVariable", "Data_Type": vi.Data_Type, "Num_Elements": 1,
+                       "Rec_Vary": vi.Rec_Vary, "Dim_Sizes": list(vi.Dim_Sizes), "Compress": 0,
+                       "Sparse": "no_sparse"}, f.varattsget(name), np.asarray(data) if name == var else f.varget(name))
+    out.close()
+    return dst
+
+
+def _imagcdf(times_of, out: str):
+    """BOU202005vmin.min as ImagCDF (61 records) with its GeomagneticVectorTimes replaced, adjusted."""
+    def build(tmp: Path):
+        s = tmp / "state.json"
+        s.write_text((OBS / "adjbou_state_HE_.json").read_text())
+        src = tmp / "src"
+        src.mkdir()
+        (src / "v.min").write_text((OBS / "BOU202005vmin.min").read_text())
+        res = run_cli(["apply", str(src / "v.min"), "--calibration", str(s), "--out", str(src / "v.cdf")])
+        assert res.code == 0, res.stderr
+        v = _copy_cdf(src / "v.cdf", tmp / "vario.cdf", "GeomagneticVectorTimes", times_of())
+        return ["apply", str(v), "--calibration", str(s), "--out", str(tmp / out)], [tmp / out]
+    return build
+
+
+def _imag_leap_tt() -> np.ndarray:
+    return _tt(2016, 12, 31, 23, 59, 30) + np.arange(61, dtype=np.int64) * 1_000_000_000  # 1 Hz, 23:59:60 the 31st
+
+
+def _imag_late_tt() -> np.ndarray:
+    tt = _imag_leap_tt()
+    tt[40:] = _T2270 + np.arange(21, dtype=np.int64) * 1_000_000_000
+    return tt
+
+
+def _check_imagcdf_leap(tmp: Path, run: CliRun) -> str:
+    e = _cdf_epoch(tmp / "adj.cdf", "GeomagneticVectorTimes")
+    assert (e == _imag_leap_tt()).all()
+    ref = tmp / "ref.cdf"
+    res = run_cli(["apply", str(tmp / "src" / "v.cdf"), "--calibration", str(tmp / "state.json"), "--out", str(ref)])
+    assert res.code == 0, res.stderr
+    for name in ("GeomagneticFieldH", "GeomagneticFieldE"):
+        assert np.array_equal(_cdf_b(tmp / "adj.cdf", name), _cdf_b(ref, name)), name
+    return "61 epochs at 1 Hz equal to the input's (2016-12-31T23:59:60 the 31st), H and E as of the same rows in 2020"
+
+
 # --------------------------------------------------------------------------- bad inputs
 def _csv_bad(edit_row: int, text: str, out: str = "l1.cdf"):
     """The leap-second CSV with row ``edit_row`` replaced by ``text`` (the file's line ``edit_row + 2``)."""
@@ -478,6 +564,9 @@ CASES = [
     Accepted("time-iaga-sec-leap", "apply",
              "IAGA-2002 second data with a row at 2016-12-31 23:59:60.000, adjusted to IAGA-2002",
              _iaga(_IAGA_LEAP), _check_iaga_leap),
+    Accepted("time-imagcdf-leap-to-imagcdf", "apply",
+             "ImagCDF second data across the 2016-12-31 leap second (a record at 23:59:60), adjusted to ImagCDF",
+             _imagcdf(_imag_leap_tt, "adj.cdf"), _check_imagcdf_leap),
     # accepted: ISO times with offsets converted
     Accepted("time-l0-csv-offset-new-year", "apply",
              "an L0 CSV from 2007-12-31T19:00:20-05:00 (2008-01-01T00:00:20Z: once refused as outside 1678-2261)",
@@ -494,7 +583,18 @@ CASES = [
     Accepted("time-observatory-readings-local-offset", "observatory absolutes",
              "DI readings whose times are written in the observatory's local time (-06:00)",
              _readings_offset, _check_readings_offset),
+    Accepted("time-events-csv-utc-offset-jst", "inflight fit",
+             "an EVENTS.csv whose utc column is written in +09:00 (JST; 2008-01-01T09:00:00.000+09:00)",
+             _events_in(9.0), _check_events_offset),
+    Accepted("time-events-csv-utc-offset-negative", "inflight fit",
+             "an EVENTS.csv whose utc column is written in -03:30 (the previous day's evening)",
+             _events_in(-3.5), _check_events_offset),
     # refused: a second 60 that is no leap second
+    BadInput("time-events-csv-utc-second-60", "inflight fit",
+             "an EVENTS.csv utc of 2008-01-01T00:00:60Z (a second 60 on a day without a leap second)",
+             _events_in(None, 4, "2008-01-01T00:00:60Z"), ("EVENTS.csv", "line 6", "'utc'", "leap second")),
+    BadInput("time-events-csv-utc-year-2300", "inflight fit", "an EVENTS.csv utc in the year 2300",
+             _events_in(None, 4, "2300-01-01T00:00:00Z"), ("EVENTS.csv", "line 6", "between 1678 and 2261")),
     BadInput("time-l0-csv-second-60-no-leap-day", "apply",
              "an L0 CSV time 23:59:60Z on 2008-12-30 (a day without a leap second)",
              _csv_bad(40, "2008-12-30T23:59:60.25Z"), ("l0.csv", "line 42", "'time'", "leap second")),
@@ -534,6 +634,10 @@ CASES = [
              _imap_bad(20, _T2270), ("l1a.cdf", "record 20", "'epoch'", "2270")),
     BadInput("time-imap-l1a-epoch-2262-csv", "apply", "an IMAP L1A with epochs in March 2262, to a CSV",
              _imap_bad(0, _T2262, "l1b.csv"), ("record 0", "between 1708 and 2261", "2262-03-01")),
+    BadInput("time-imagcdf-epoch-2270", "apply",
+             "ImagCDF GeomagneticVectorTimes passing into 2270 (past 2261: refused, never wrapped)",
+             _imagcdf(_imag_late_tt, "adj.sec"),
+             ("vario.cdf", "'GeomagneticVectorTimes', record 40", "between 1708 and 2261", "2270")),
     BadInput("time-store-valid-from-offset-past-2261", "store import",
              "a --valid-from of 2261-12-31T22:00:00-03:00 (2262 in UTC)",
              _store_import("2261-12-31T22:00:00-03:00"), ("--valid-from", "between 1678 and 2261")),

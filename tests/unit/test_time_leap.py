@@ -259,3 +259,12 @@ def test_writers_keep_the_leap_second(tmp_path):
     times = [ln.split(",", 1)[0] for ln in (tmp_path / "l1.csv").read_text().splitlines()[1:]]
     assert times == [f"{cdflib.cdfepoch.encode_tt2000(int(v))}Z" for v in tt]
     assert sum(":60." in t for t in times) == 32
+
+
+def test_leap_second_stand_in_round_trip():
+    """The last ns of a leap-second day (what a leap second's sample becomes in UTC ns) goes back to
+    23:59:60.000000000, one ns after 23:59:59.999999999 of TT2000; on other days it stays that ns."""
+    leap = np.array(["2016-12-31T23:59:59.999999999", "2016-12-30T23:59:59.999999999"], "datetime64[ns]")
+    tt = datetime64_to_tt2000(leap)
+    assert tt[0] == _tt(2016, 12, 31, 23, 59, 60) and tt[1] == _tt(2016, 12, 30, 23, 59, 59, 999, 999, 999)
+    assert tt2000_to_iso(tt).tolist() == ["2016-12-31T23:59:60.000000000", "2016-12-30T23:59:59.999999999"]

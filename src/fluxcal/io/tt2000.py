@@ -232,12 +232,16 @@ def tt2000_to_iso(tt: np.ndarray, unit: str = "ns") -> np.ndarray:
 def datetime64_to_tt2000(t: np.ndarray) -> np.ndarray:
     """UTC ``datetime64`` (any unit) -> TT2000 int64 nanoseconds (NaT -> the int64 minimum).
 
+    The last nanosecond of a day that ends with a leap second stands for that leap second (it is what
+    :func:`tt2000_to_datetime64` gives for a sample inside it, and what the text readers give for
+    ``23:59:60``) and becomes the TT2000 of ``23:59:60.000000000``: one nanosecond later, still in order.
+
     Raises
     ------
     TimeError
         A time before 1708 (TT2000 cannot hold it), before any arithmetic.
     """
-    ns = np.asarray(t).astype("datetime64[ns]").astype(np.int64)
+    ns = np.asarray(t).astype("datetime64[ns]", copy=False).view(np.int64)  # read only, never written
     if ns.size == 0:
         return ns.copy()
     nat = ns == _INT64_MIN
@@ -247,16 +251,22 @@ def datetime64_to_tt2000(t: np.ndarray) -> np.ndarray:
         shown = str(np.datetime_as_string(ns.reshape(-1)[k].astype("datetime64[ns]"))) + "Z"
         raise TimeError(f"a time from {TT2000_YEAR_MIN} on (the span of CDF TT2000)", shown, k)
     safe = np.where(nat, 0, ns) if nat.any() else ns
+    out = None
     if safe.size > 2:  # the usual chunk: one offset (the offset only grows with time: equal ends, one offset)
         ends = np.floor_divide(np.array([safe.min(), safe.max()], dtype=np.int64), _DAY_NS)
         off = _offsets(ends)
         if off[0] == off[1]:
             out = safe + off[0]
-            if nat.any():
-                out[nat] = _INT64_MIN
-            return out
-    out = safe + _offsets(np.floor_divide(safe, _DAY_NS))
-    out[nat] = _INT64_MIN
+    if out is None:
+        out = safe + _offsets(np.floor_divide(safe, _DAY_NS))
+    last = np.flatnonzero(np.remainder(safe.reshape(-1), _DAY_NS) == _DAY_NS - 1)
+    if last.size:  # a leap second's stand-in -> 23:59:60.000000000
+        flat = out.reshape(-1)
+        for r in last.tolist():
+            if not nat.reshape(-1)[r] and _ends_leap(int(safe.reshape(-1)[r] // _DAY_NS)):
+                flat[r] += 1
+    if nat.any():
+        out[nat] = _INT64_MIN
     return out
 
 
