@@ -148,3 +148,28 @@ def test_record_estimates_for_the_progress_bar(files):
     assert estimate_records(files["l0_cdf"]) == 300  # exact from the CDF header
     est = estimate_records(files["l0"])
     assert est is not None and abs(est - 200) <= 20  # CSV: from the size and the first lines
+
+
+def test_calibration_show_reads_a_store_as_apply_would_use_it(files, tmp_path):
+    """``calibration show STORE``: the layered calibration of the store's instrument equals the view of the
+    same documents given as files; ``--set ID`` shows one set (a spin set: one calibration per interval)."""
+    a = run_cli(["calibration", "show", files["db"], "--json"])
+    b = run_cli(["calibration", "show", files["ground"], "--offsets", files["offsets"], "--alignment",
+                 files["alignment"], "--json"])
+    assert a.code == 0 and b.code == 0, (a.stderr, b.stderr)
+    (seg,) = json.loads(a.stdout)["segments"]
+    ref = json.loads(b.stdout)
+    for name, sensor in ref["sensors"].items():
+        for r, rg in sensor["ranges"].items():
+            if rg is None:
+                continue
+            got = seg["sensors"][name]["ranges"][r]
+            assert got["gain"] == rg["gain"] and got["matrix"] == rg["matrix"], r
+    db = tmp_path / "spin.sqlite"
+    assert run_cli(["store", "import", "--store", db, "--spin", files["spin"]]).code == 0
+    res = run_cli(["calibration", "show", db, "--set", "1", "--json"])
+    assert res.code == 0, res.stderr
+    n = len(json.loads(Path(files["spin"]).read_text())["intervals"])
+    assert len(json.loads(res.stdout)["segments"]) == n
+    text = run_cli(["calibration", "show", db, "--set", "1"]).stdout
+    assert text.startswith("calibration: store set 1 (")
