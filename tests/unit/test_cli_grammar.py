@@ -228,3 +228,50 @@ def test_every_fit_prints_a_summary_and_json_prints_the_document(fit, tmp_path):
         res = run_cli([*argv, "--overwrite", "--json"])
         assert res.code == 0, res.stderr
         assert json.loads(res.stdout) == json.loads(Path(argv[-1]).read_text())
+
+
+#: Commands that print a document (the fits: their summary, or the document with --json; the others: a JSON
+#: document always). Every one of them takes --json; the simulators and demo/report print file names only.
+DOCUMENT_COMMANDS = {"coil field", "coil fit", "coil truncation", "ground fit", "offset fit", "offset temperature",
+                     "offset inflight", "inflight budget", "inflight fit", "scalar fit", "store import", "store list",
+                     "store show", "store export", "simulate telemetry", "calibration show", "observatory absolutes",
+                     "observatory adjusted fit", "spin fit", "spin gradiometry", "apply", "info"}
+
+
+def test_json_wherever_a_document_is_the_output():
+    have = {" ".join(c) for c, p in COMMANDS if any("--json" in a.option_strings for a in p._actions)}
+    assert have == DOCUMENT_COMMANDS
+
+
+@pytest.mark.parametrize("argv", [
+    ["inflight", "budget", "--current", "2.6", "--samples", "288"],
+    ["coil", "field", "selene-samc-a", "--at", "1.5,0,6"],
+])
+def test_json_on_a_json_only_command_prints_the_same_document(argv):
+    import json
+
+    a, b = run_cli(argv), run_cli([*argv, "--json"])
+    assert a.code == 0 and b.code == 0, (a.stderr, b.stderr)
+    assert json.loads(a.stdout) == json.loads(b.stdout)
+
+
+@pytest.mark.parametrize("old", ["--db", "--store"])
+def test_store_is_the_one_name_and_db_still_works_with_a_warning(old, tmp_path):
+    """``--store`` names the store in every command; ``--db`` (the old spelling of the store commands) still
+    works, hidden from --help, and says once on stderr that it is deprecated."""
+    import json
+
+    from tests.catalogue._fixtures import inputs
+
+    f = inputs(tmp_path)
+    db = tmp_path / "new.sqlite"
+    res = run_cli(["store", "import", old, db, "--ground", f["ground"], "--offsets", f["offsets"]])
+    assert res.code == 0, res.stderr
+    assert json.loads(res.stdout)["id"] == 1
+    warned = [ln for ln in res.stderr.splitlines() if "deprecated" in ln]
+    assert len(warned) == (1 if old == "--db" else 0) and (not warned or "use --store" in warned[0])
+    res = run_cli(["store", "show", "1", old, db, "--json"])
+    assert res.code == 0 and json.loads(res.stdout)["kinds"] == ["ground", "offsets"], res.stderr
+    for sub in ("import", "list", "show", "export"):
+        text = dict((" ".join(c), p) for c, p in COMMANDS)[f"store {sub}"].format_help()
+        assert "--store" in text and "--db" not in text

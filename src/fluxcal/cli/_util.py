@@ -6,6 +6,7 @@ import argparse
 from typing import Any
 
 __all__ = ["DeprecatedAlias", "HelpFormatter", "LazyModule", "NO_OUTPUT_RULES", "OUTPUT_RULES", "add_command",
+           "add_json_option",
            "finite_float", "parse_floats", "positive_int"]
 
 
@@ -105,6 +106,13 @@ def finite_float(text: str) -> float:
     if not math.isfinite(v):
         raise argparse.ArgumentTypeError(f"expected a finite number, found {text!r}")
     return v
+
+
+def add_json_option(p: argparse.ArgumentParser) -> None:
+    """``--json`` on a command whose only output is a JSON document: accepted there as everywhere a document is
+    printed (one grammar), where it changes nothing (the document is the output either way)."""
+    p.add_argument("--json", action="store_true",
+                   help="print the output document as JSON (what this command prints in any case)")
 
 
 def parse_floats(text: str, n: int, option: str) -> list[float]:

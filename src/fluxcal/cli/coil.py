@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from fluxcal.cli._progress import add_progress_options, steps, track
-from fluxcal.cli._util import add_command, finite_float, parse_floats
+from fluxcal.cli._util import add_command, add_json_option, finite_float, parse_floats
 from fluxcal.errors import InputError
 
 __all__ = ["register"]
@@ -148,6 +148,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
                    help="coil current in A (default: the model's current_A)")
     p.add_argument("--out", help="also write the JSON to this file (atomically)")
     p.add_argument("--instrument", default="selene-lmag", help="instrument label written to the output")
+    add_json_option(p)
     p.set_defaults(func=_field)
 
     p = add_command(groups["coil"], "fit", "fit Gauss coefficients to a turntable map (CONTRACT §3)",
@@ -170,6 +171,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--magnetometers", default="1,2,3,4", help="magnetometers to report (default 1,2,3,4)")
     p.add_argument("--out", help="JSON file to write")
     p.add_argument("--instrument", default="selene-lmag", help="instrument label written to the output")
+    add_json_option(p)
     add_progress_options(p)
     p.set_defaults(func=_truncation)
 

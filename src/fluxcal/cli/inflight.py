@@ -11,7 +11,7 @@ from typing import Any
 
 from fluxcal import __version__
 from fluxcal.cli._progress import add_progress_options, steps
-from fluxcal.cli._util import add_command, parse_floats
+from fluxcal.cli._util import add_command, add_json_option, parse_floats
 from fluxcal.errors import InputError
 
 __all__ = ["register"]
@@ -138,6 +138,7 @@ def register(groups: dict[str, Any], top: Any) -> None:
                    help="number of repeated measurement pairs N (default 1; the paper's set: 288)")
     p.add_argument("--free", default=None, help="free parameters among a,b,g,x,y,z (default a,b,g,x,z)")
     p.add_argument("--attitude", default=None, help="nominal alpha,beta,gamma in degrees (default the profile's)")
+    add_json_option(p)
     p.set_defaults(func=_budget)
 
     p = add_command(g, "fit", "fit the magnetometer alignment to SAM-C events (EVENTS.csv) -> ALIGNMENT.json",
