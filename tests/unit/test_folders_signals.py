@@ -359,9 +359,10 @@ def _store(tmp_path: Path) -> Path:
     f = write_fixtures(tmp_path)
     db = tmp_path / "ro" / "cal.sqlite"
     db.parent.mkdir()
-    r = run_cli(["store", "import", "--store", db, "--ground", f["ground"], "--offsets", f["offsets"],
-                 "--alignment", f["alignment"]])
-    assert r.code == 0, r.stderr
+    from fluxcal.store import CalibrationStore
+
+    with CalibrationStore(db) as st:
+        st.import_files(f["ground"], f["offsets"], f["alignment"])
     return db
 
 
