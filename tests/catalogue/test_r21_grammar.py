@@ -129,6 +129,18 @@ def _db_missing(tmp: Path) -> Build:
     return ["store", "show", "1", "--db", str(tmp / "missing.sqlite")], [tmp / "missing.sqlite"]
 
 
+def _both_spellings(first: str) -> Callable[[Path], Build]:
+    def build(tmp: Path) -> Build:
+        f = inputs(tmp)
+        other = tmp / "other.sqlite"
+        pair = [["--store", str(f["db"])], ["--db", str(other)]]
+        if first == "--db":
+            pair.reverse()
+        return ["store", "list", *pair[0], *pair[1]], [other]
+
+    return build
+
+
 def _store_bad_set(tmp: Path) -> Build:
     f = inputs(tmp)
     return ["calibration", "show", str(f["db"]), "--set", "99"], []
@@ -155,6 +167,12 @@ CASES += [
     BadInput("grammar21-db-alias-missing-store", "store show",
              "store show --db naming a store that does not exist (the deprecated alias errs like --store)",
              _db_missing, ("missing.sqlite",)),
+    BadInput("grammar21-store-and-db-differ", "store list",
+             "store list --store A --db B: the new and the deprecated spelling name two different stores",
+             _both_spellings("--store"), ("--store", "--db", "two values")),
+    BadInput("grammar21-db-and-store-differ", "store list",
+             "store list --db B --store A: the deprecated spelling first, then --store with another store",
+             _both_spellings("--db"), ("--store", "--db", "two values")),
     BadInput("grammar21-calibration-show-store-no-such-set", "calibration show",
              "calibration show STORE --set 99: the store holds no set 99", _store_bad_set, ("99",)),
     BadInput("grammar21-calibration-show-set-on-a-file", "calibration show",

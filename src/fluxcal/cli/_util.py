@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-__all__ = ["DeprecatedAlias", "HelpFormatter", "LazyModule", "NO_OUTPUT_RULES", "OUTPUT_RULES", "add_command",
-           "add_json_option",
+__all__ = ["DeprecatedAlias", "HelpFormatter", "LazyModule", "NO_OUTPUT_RULES", "NewSpelling", "OUTPUT_RULES",
+           "add_command", "add_json_option",
            "finite_float", "parse_floats", "positive_int"]
 
 
@@ -65,7 +65,8 @@ class DeprecatedAlias(argparse.Action):
     into the new option's ``dest``, and warns once (one ``FluxcalWarning`` line on stderr, which the
     command line shows when the command succeeds) naming the spelling to use.
 
-    Give ``new="--store"`` to :meth:`argparse.ArgumentParser.add_argument` with ``action=DeprecatedAlias``.
+    Give ``new="--store"`` to :meth:`argparse.ArgumentParser.add_argument` with ``action=DeprecatedAlias``, and
+    ``action=NewSpelling`` to the new option: the two spellings naming different values is a usage error.
     """
 
     def __init__(self, option_strings: list[str], dest: str, new: str, **kwargs: Any) -> None:
@@ -79,9 +80,28 @@ class DeprecatedAlias(argparse.Action):
 
         from fluxcal.errors import FluxcalWarning
 
-        setattr(namespace, self.dest, values)
+        _one_value(parser, namespace, self.dest, values, option_string or "", self.new)
         warnings.warn(f"{option_string} is deprecated and will be removed: use {self.new} (same meaning)",
                       FluxcalWarning, stacklevel=2)
+
+
+class NewSpelling(argparse.Action):
+    """The option that a :class:`DeprecatedAlias` spells the old way (``--store``): stores its value, and
+    refuses a different value already given through the other spelling."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:
+        _one_value(parser, namespace, self.dest, values, option_string or "", None)
+
+
+def _one_value(parser: argparse.ArgumentParser, namespace: argparse.Namespace, dest: str, value: Any,
+               spelling: str, new: str | None) -> None:
+    given = getattr(namespace, f"_spelled_{dest}", None)
+    if given is not None and given[0] != spelling and given[1] != value:
+        parser.error(f"{given[0]} {given[1]} and {spelling} {value} name the same option with two values; "
+                     f"give one of them{f' (use {new})' if new else ''}")
+    setattr(namespace, f"_spelled_{dest}", (spelling, value))
+    setattr(namespace, dest, value)
 
 
 def finite_float(text: str) -> float:
