@@ -9,7 +9,8 @@
   its ``FILLVAL`` marks fill;
 * ``compression_flags`` (N, 2): compressed (any non-zero value, as IMAP's ``rescale_vector``) and the
   compression width in bits (its ``FILLVAL`` of 0 is a valid value and is *not* applied); every width
-  gives ``2^(16 − width)``, width 0 included.
+  the decoder writes (0-20 bits) gives ``2^(16 − width)``, width 0 included; any other width of a
+  compressed vector refuses the file.
 
 Any numeric CDF type of ``vectors``/``compression_flags`` is read (a dataset built by hand and written
 by ``write_cdf`` gets its types from the numpy dtypes); ``epoch`` may also be CDF_INT8 (TT2000 ns).
@@ -322,6 +323,7 @@ def iter_imap_l1a(path: str | os.PathLike[str], chunk_size: int = DEFAULT_CHUNK,
             vec[vec_raw == vfill] = np.nan
         fl = flags.astype(np.float64)
         compressed = fl[:, 0] != 0  # IMAP's rescale_vector: `if compression_flags[0]` (NaN is truthy)
+        _check_widths(fl[:, 1], compressed, src, start)
         width = np.where(compressed, fl[:, 1], float(inst.adc_bits))
         with np.errstate(invalid="ignore", over="ignore"):
             rescale = np.where(compressed, np.float_power(2.0, inst.compression_reference_bits - width), 1.0)
@@ -329,6 +331,25 @@ def iter_imap_l1a(path: str | os.PathLike[str], chunk_size: int = DEFAULT_CHUNK,
         yield ImapL1AChunk(start=start, time_ns=utc_ns, range=vec[:, 3].copy(),
                            digits=np.ascontiguousarray(vec[:, :3]), temperature_C=None, rescale=rescale, width=wi,
                            epoch_tt2000=tt, sensor=info.sensor, flags=fl)
+
+
+#: The compression widths (bits) IMAP's L1A decoder writes: 0-20 (imap-processing 1.0.40, ``mag_l1a_data``:
+#: "value between 0-20 indicating the width of the compressed data").
+MAX_COMPRESSION_WIDTH = 20
+
+
+def _check_widths(width: np.ndarray, compressed: np.ndarray, src: str, start: int) -> None:
+    """Refuse a compressed vector whose width no decoder writes (not an integer 0..MAX_COMPRESSION_WIDTH):
+    its ``2^(16 − width)`` would scale the field by 2^-9 (width 25) down to exactly 0 (width 1e6).  A NaN
+    width stays a per-vector INVALID_DIGITS (:func:`count_flags`)."""
+    with np.errstate(invalid="ignore"):
+        bad = compressed & np.isfinite(width) & ((width != np.round(width)) | (width < 0)
+                                                 | (width > MAX_COMPRESSION_WIDTH))
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise InputError(src, f"record {start + k}, variable 'compression_flags' (width)",
+                         f"a compression width of 0-{MAX_COMPRESSION_WIDTH} bits (the widths IMAP's L1A decoder "
+                         "writes)", repr(float(width[k])), "the file is corrupt or not IMAP MAG L1A")
 
 
 def count_flags(ch: ImapL1AChunk, inst: ImapInstrument, count_min: float = -np.inf,
