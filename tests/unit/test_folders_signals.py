@@ -308,12 +308,17 @@ def test_a_truncated_elf_is_recognised(tmp_path):
     assert elf_problem(tmp_path / "text.so") is None  # not judged: the import says what it is
 
 
-def test_a_truncated_kernel_falls_back_to_the_jit_kernel(cal, tmp_path):
-    """The kernel found at import is a copy cut at 20,000 bytes (loading it ends the process with SIGBUS):
-    `apply` warns in one line, runs the numba kernel and writes exactly what --engine numba writes."""
+@pytest.mark.parametrize("damage", ["cut", "garbage"])
+def test_a_truncated_kernel_falls_back_to_the_jit_kernel(damage, cal, tmp_path):
+    """The kernel found at import is a copy cut at 20,000 bytes (loading it ends the process with SIGBUS), or
+    seeded random bytes of the build's length (the loader refuses it): `apply` warns in one line, runs the
+    numba kernel and writes exactly what --engine numba writes."""
     data = _kernel().read_bytes()
     cut = tmp_path / "_ckernel_cut.so"
-    cut.write_bytes(data[:20_000])
+    if damage == "cut":
+        cut.write_bytes(data[:20_000])
+    else:
+        cut.write_bytes(np.random.default_rng(4).integers(0, 256, len(data), dtype=np.uint8).tobytes())
     l0 = _good(tmp_path / "l0", "cdf", 0, 3000)
     script = (
         "import importlib.util, sys\n"
@@ -331,7 +336,8 @@ def test_a_truncated_kernel_falls_back_to_the_jit_kernel(cal, tmp_path):
                         "--no-progress"], env=env, capture_output=True, text=True, timeout=WAIT_S)
     assert r.returncode == 0, (r.returncode, r.stderr)
     warn = [ln for ln in r.stderr.splitlines() if "compiled kernel" in ln]
-    assert len(warn) == 1 and warn[0].startswith("fluxcal: warning:") and "truncated" in warn[0], r.stderr
+    said = "truncated" if damage == "cut" else "does not load"
+    assert len(warn) == 1 and warn[0].startswith("fluxcal: warning:") and said in warn[0], r.stderr
     ref = run_cli(["apply", l0, *cal, "--out", tmp_path / "b.cdf", "--no-progress", "--engine", "numba"])
     assert ref.code == 0, ref.stderr
     a, b = _l1(tmp_path / "a.cdf"), _l1(tmp_path / "b.cdf")

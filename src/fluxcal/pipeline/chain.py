@@ -301,6 +301,14 @@ def compiled_kernel() -> tuple[Any, str]:
         except ImportError as exc:
             _COMPILED = (None, f"the compiled kernel is not installed ({exc}; it is built with the package: "
                                "`pip install .` with a C compiler)")
+            from fluxcal.pipeline._kernel_file import kernel_path
+
+            if kernel_path() is not None:  # a file is there but does not load (damaged, another platform's)
+                import sys
+
+                print(f"fluxcal: warning: the compiled kernel {kernel_path()} does not load "
+                      f"({' '.join(str(exc).split())}); engine auto runs the numba JIT kernel (rebuild it with "
+                      "`pip install .`)", file=sys.stderr)
         else:
             abi, bits = getattr(_ckernel, "KERNEL_ABI", None), getattr(_ckernel, "BITS", None)
             if abi != _KERNEL_ABI or bits != BITS or getattr(_ckernel, "NAN_MASK", None) != NAN_MASK:
