@@ -7,7 +7,9 @@ the time shift and the chain of frame rotations; validity and version:
 * IMAP MAG's L1B calibration CDF (``MFOTOURFO``/``MFITOURFI``, ``OTS``/``ITS``);
 * fluxcal's calibration file (``CAL.json``, :meth:`fluxcal.calibration.model.Calibration.to_json`);
 * SELENE's documents: ``RESULT.json`` [``--offsets OFFSETS.json``] [``--alignment ALIGNMENT.json``]
-  (without ``--offsets`` the profile's nominal offsets are shown, as ``apply`` would use them).
+  (without ``--offsets`` the profile's nominal offsets are shown, as ``apply`` would use them);
+* a calibration store: per time segment, the calibration ``apply --store`` builds from its sets
+  (``--set ID``: one stored set alone).
 """
 
 from __future__ import annotations
@@ -28,9 +30,59 @@ __all__ = ["apply_with_calibration", "register"]
 
 def _show(args: argparse.Namespace) -> int:
     from fluxcal.calibration.view import calibration_view, format_view
+    from fluxcal.io.inspect import SQLITE_MAGIC
 
+    p = Path(args.file)
+    try:
+        with open(p, "rb") as fh:
+            is_store = fh.read(16) == SQLITE_MAGIC
+    except OSError:
+        is_store = False  # calibration_view names what is wrong with the file
+    if is_store:
+        return _show_store(args, p)
+    if args.set is not None:
+        raise InputError("--set", None, "a calibration store (SQLite) as FILE to choose a set from",
+                         f"{p.name}, a single calibration file", "drop --set")
     v = calibration_view(args.file, args.offsets, args.alignment, args.instrument)
     print(json.dumps(v, indent=2) if args.json else format_view(v))
+    return 0
+
+
+def _show_store(args: argparse.Namespace, path: Path) -> int:
+    """``calibration show STORE.sqlite``: what ``apply --store`` would apply, per time segment (the layering of
+    the instrument's sets), or one set alone with ``--set ID``, in the one layout of every calibration."""
+    from fluxcal.calibration.view import format_view, model_view
+    from fluxcal.store import CalibrationStore
+
+    for opt in ("offsets", "alignment"):
+        if getattr(args, opt, None):
+            raise InputError(f"--{opt}", None, "no extra documents with a store (its sets hold them)", "given")
+    with CalibrationStore(path, create=False) as st:
+        if args.set is not None:
+            s = st.get(args.set)
+            docs = st.layer(args.set).docs
+            cals = list(docs["spin"]) if "spin" in docs else [st.calibration_set(args.set)]  # spin: one per interval
+            labels = [f"store set {s.id} ({s.name} v{s.version}, {s.instrument})"
+                      + (f", interval {i + 1} of {len(cals)}" if len(cals) > 1 else "") for i in range(len(cals))]
+        else:
+            have = sorted({s.instrument for s in st.list()})
+            if args.instrument:
+                inst = args.instrument
+            elif len(have) == 1:
+                inst = have[0]
+            else:
+                raise InputError("--instrument", None, f"the instrument to show ({', '.join(have) or 'none'} stored)",
+                                 "none given", "give --instrument NAME or --set ID")
+            lay = st.layers(inst)
+            cals = list(lay.calibrations)
+            labels = [f"store {path.name}, segment {i + 1} of {len(cals)}: {seg.describe()}"
+                      for i, seg in enumerate(lay.segments)] if len(lay.segments) == len(cals) else \
+                [f"store {path.name}, segment {i + 1} of {len(cals)}" for i in range(len(cals))]
+    views = [model_view(c, label) for c, label in zip(cals, labels, strict=True)]
+    if args.json:
+        print(json.dumps({"store": str(path), "segments": views}, indent=2))
+    else:
+        print("\n\n".join(format_view(v) for v in views))
     return 0
 
 
@@ -170,11 +222,17 @@ def register(groups: dict[str, Any], top: Any) -> None:
                     "fluxcal calibration show imap_mag_l1b-calibration_20240229_v002.cdf",
                     description="Print a calibration per sensor and range: count scaling, gain, matrix, offset "
                                 "with its convention, temperature terms, time shift, frame rotations, validity "
-                                "and version. FILE: IMAP MAG's L1B calibration CDF, fluxcal's CAL.json, or "
-                                "RESULT.json (with --offsets OFFSETS.json and --alignment ALIGNMENT.json).")
+                                "and version. FILE: IMAP MAG's L1B calibration CDF, fluxcal's CAL.json, "
+                                "RESULT.json (with --offsets OFFSETS.json and --alignment ALIGNMENT.json), or a "
+                                "calibration store (what apply --store applies, per time segment; --set ID: one "
+                                "set).",
+                    writes=False)
     p.add_argument("file", metavar="FILE", help="calibration file")
     p.add_argument("--offsets", help="OFFSETS.json (with RESULT.json)")
     p.add_argument("--alignment", help="ALIGNMENT.json (with RESULT.json)")
-    p.add_argument("--instrument", help="instrument profile (with RESULT.json; default its 'instrument')")
+    p.add_argument("--instrument", help="instrument profile (with RESULT.json; default its 'instrument'), or the "
+                   "instrument whose sets of a store to show (default: the store's only one)")
+    p.add_argument("--set", type=int, default=None, metavar="ID",
+                   help="with a store: show this set alone (default: every time segment that apply --store uses)")
     p.add_argument("--json", action="store_true", help="JSON instead of text")
     p.set_defaults(func=_show)

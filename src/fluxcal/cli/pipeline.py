@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from fluxcal.cli._progress import add_progress_options
-from fluxcal.cli._util import add_command, positive_int
+from fluxcal.cli._util import add_command, add_json_option, finite_float, positive_int
 from fluxcal.errors import InputError
 
 __all__ = ["register"]
@@ -179,7 +179,15 @@ def _folder_outputs(l0: Path, args: argparse.Namespace) -> None:
 
 
 def _store_path(args: argparse.Namespace) -> str:
-    return args.db or os.environ.get(DEFAULT_STORE_ENV) or "calibrations.sqlite"
+    return args.store or os.environ.get(DEFAULT_STORE_ENV) or "calibrations.sqlite"
+
+
+def _store_option(p: argparse.ArgumentParser, text: str) -> None:
+    """``--store DB`` (the one name of the store in every command); ``--db`` stays a hidden deprecated alias."""
+    from fluxcal.cli._util import DeprecatedAlias, NewSpelling
+
+    p.add_argument("--store", metavar="DB", action=NewSpelling, help=text)
+    p.add_argument("--db", dest="store", action=DeprecatedAlias, new="--store")
 
 
 def _store_import(args: argparse.Namespace) -> int:
@@ -219,7 +227,6 @@ def _import_said(st: Any, s: Any) -> list[str]:
     mine = f"store set {s.id} "
     return ([f"fluxcal: warning: {w}" for w in lay.warnings if w.startswith(mine)]
             + [f"fluxcal: note: {w}" for w in lay.notes if w.startswith(mine)])
-
 
 
 def _store_list(args: argparse.Namespace) -> int:
@@ -276,6 +283,8 @@ def _simulate(args: argparse.Namespace) -> int:
         raise InputError("--out", None, "an L0 name ending in .csv or .cdf", repr(str(out)))
     if not out.parent.is_dir() and str(out.parent):
         raise InputError("--out", None, "an output path in an existing folder", repr(str(out)))
+    if args.noise_nT < 0:
+        raise InputError("--noise-nT", None, "a noise level >= 0 nT", repr(args.noise_nT))
     cal_dir = Path(args.calibration_dir) if args.calibration_dir else (out.parent if str(out.parent) else Path("."))
     if not cal_dir.is_dir():
         raise InputError("--calibration-dir", None, "an existing folder", repr(str(cal_dir)))
@@ -341,20 +350,22 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--workers", type=positive_int, help="local-cluster workers (default: CPU count)")
     p.add_argument("--progress", dest="progress", action="store_true", default=None, help="show a progress bar")
     p.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
+    add_json_option(p)
     p.set_defaults(func=_apply)
 
     g = groups["store"]
     db_help = f"the store (default ${DEFAULT_STORE_ENV} or ./calibrations.sqlite)"
     p = add_command(g, "import", "store a calibration set (any subset of RESULT/OFFSETS/ALIGNMENT/SCALAR.json, or "
                     "one general calibration) as a new version",
-                    "fluxcal store import --db cal.sqlite --ground RESULT.json --offsets OFFSETS.json "
+                    "fluxcal store import --store cal.sqlite --ground RESULT.json --offsets OFFSETS.json "
                     "--valid-from 2008-01-01T00:00:00Z",
                     description="Store a calibration set: any non-empty subset of the kinds ground, offsets (any "
                                 "ranges), alignment, scalar, or one general calibration. `apply --store` layers "
                                 "the sets by kind: for each sample and kind (offsets: per range) the newest valid "
                                 "set holding it applies, e.g. `store import --offsets OFFSETS_SW.json --valid-from "
-                                "T0 --valid-to T1` replaces only those ranges' offsets in [T0, T1).")
-    p.add_argument("--db", help=db_help)
+                                "T0 --valid-to T1` replaces only those ranges' offsets in [T0, T1).",
+                    writes="adds a new version to the store and never replaces one")
+    _store_option(p, db_help)
     p.add_argument("--ground", help="RESULT.json of `fluxcal ground fit` (sensitivities, sensor angles)")
     p.add_argument("--offsets", help="OFFSETS.json of `offset fit` / `offset inflight` (the ranges it holds)")
     p.add_argument("--alignment", help="ALIGNMENT.json of `fluxcal inflight fit`")
@@ -373,23 +384,26 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--method", help="provenance: how the calibration was made")
     p.add_argument("--note")
     p.add_argument("--instrument")
+    add_json_option(p)
     p.set_defaults(func=_store_import)
-    p = add_command(g, "list", "the history of calibration sets", "fluxcal store list --db cal.sqlite")
-    p.add_argument("--db", help=db_help)
+    p = add_command(g, "list", "the history of calibration sets", "fluxcal store list --store cal.sqlite", writes=False)
+    _store_option(p, db_help)
     p.add_argument("--instrument")
     p.add_argument("--json", action="store_true", help="JSON instead of a table")
     p.set_defaults(func=_store_list)
     p = add_command(g, "show", "one set with its provenance and its values ('values': the key numbers with sigmas)",
-                    "fluxcal store show 3 --db cal.sqlite")
+                    "fluxcal store show 3 --store cal.sqlite", writes=False)
     p.add_argument("id", type=int)
-    p.add_argument("--db", help=db_help)
+    _store_option(p, db_help)
     p.add_argument("--documents", action="store_true", help="also print the stored documents in full")
+    add_json_option(p)
     p.set_defaults(func=_store_show)
     p = add_command(g, "export", "write a set back as the contract's JSON files",
-                    "fluxcal store export 3 --db cal.sqlite --out exported/")
+                    "fluxcal store export 3 --store cal.sqlite --out exported/")
     p.add_argument("id", type=int)
-    p.add_argument("--db", help=db_help)
+    _store_option(p, db_help)
     p.add_argument("--out", required=True, help="existing folder")
+    add_json_option(p)
     p.set_defaults(func=_store_export)
 
     p = add_command(groups["simulate"], "telemetry",
@@ -398,11 +412,12 @@ def register(groups: dict[str, Any], top: Any) -> None:
     p.add_argument("--out", required=True, help="L0 file: .csv or .cdf")
     p.add_argument("--samples", type=positive_int, default=8192)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--noise-nT", type=float, default=0.0)
+    p.add_argument("--noise-nT", type=finite_float, default=0.0, help="white noise per component, nT (>= 0)")
     p.add_argument("--start", default="2008-01-01T00:00:00Z")
     p.add_argument("--instrument", default="selene-lmag")
     p.add_argument("--calibration-dir", help="where to write the true RESULT/OFFSETS/ALIGNMENT.json "
                                              "(default: beside --out)")
     p.add_argument("--truth", help="also write the true field as CSV")
+    add_json_option(p)
     add_progress_options(p)
     p.set_defaults(func=_simulate)
