@@ -304,7 +304,8 @@ class RangeCalibration:
 
         if sensitivity is not None:
             bounds.check_sensitivity_matrix(self.sensitivity_matrix, source,
-                                            f"{where}.matrix x {where}.gain (nT per count)", sensitivity)
+                                            f"{where}.matrix x {where}.gain (nT per count)",
+                                            np.asarray(sensitivity, np.float64))
         if dynamic_range_nT is not None:
             unit = " (counts times the gain)" if self.offset_before_unit == "counts" else ""
             bounds.check_offsets(self._offset_nT(self.offset_before), source, f"{where}.offset_before{unit}",

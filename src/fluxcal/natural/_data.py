@@ -211,7 +211,7 @@ def _check(d: NaturalData, min_rows: int, need_scalar: bool) -> None:
 def _check_f(d: NaturalData, bad: np.ndarray) -> None:
     """Refuse the first scalar sample marked ``bad``, naming its row."""
     idx = np.flatnonzero(bad)
-    if idx.size:
+    if idx.size and d.f is not None:
         i = int(idx[0])
         raise InputError(d.source, _row(d, i, "f"), f"a finite, positive scalar intensity up to {MAX_FIELD_NT:g} nT",
                          repr(float(d.f[i])))

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -91,7 +91,7 @@ class ScalarDocument(_Document):
                    _copy_json(d), src)
 
     @classmethod
-    def _check_parameters(cls, vals: list[float | None], src: str, dynamic_range_nT: float | None) -> None:
+    def _check_parameters(cls, vals: Sequence[float | None], src: str, dynamic_range_nT: float | None) -> None:
         """The physical bounds of the nine parameters (:mod:`fluxcal.io.bounds`): scales within
         ``SCALE_LIMITS`` (0.9..1.1), offsets within ±``dynamic_range_nT`` (the profile's widest range;
         ±``MAX_FIELD_NT`` without one), non-orthogonality angles within ±``MAX_ANGLE_DEG``."""
