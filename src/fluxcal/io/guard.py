@@ -570,26 +570,15 @@ def no_session() -> Iterator[None]:
 
 
 def generation_date(*inputs: str | os.PathLike[str]) -> str:
-    """A ``Generation_date`` that a rerun reproduces: derived from the inputs, not from the clock.
+    """A ``Generation_date`` that a rerun reproduces: :func:`fluxcal.io.dates.reproducible_date`.
 
-    ``$SOURCE_DATE_EPOCH`` (seconds) when set (the reproducible-builds convention), else the newest
-    modification time of the input files, as ``YYYY-MM-DDThh:mm:ssZ``. Reruns on the same inputs
-    therefore write byte-identical files.
+    ``$SOURCE_DATE_EPOCH`` when set (a malformed one is refused), else the newest modification time
+    of the input files, as ``YYYY-MM-DDThh:mm:ssZ``; never the clock, so reruns on the same inputs
+    write byte-identical files.
     """
-    import datetime as _dt
+    from fluxcal.io.dates import reproducible_date
 
-    epoch = os.environ.get("SOURCE_DATE_EPOCH")
-    seconds = None
-    if epoch and epoch.strip().isdigit():
-        seconds = int(epoch)
-    else:
-        times = []
-        for p in inputs:
-            with contextlib.suppress(OSError):
-                times.append(int(os.stat(p).st_mtime))
-        seconds = max(times) if times else 0
-    seconds = min(max(seconds, 0), 253402300799)
-    return _dt.datetime.fromtimestamp(seconds, _dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    return reproducible_date(*inputs)
 
 
 #: Room kept free beyond a write's own bytes (HDF5 allocates whole chunks and writes metadata on close).

@@ -13,7 +13,6 @@ deviation), ``quality`` (uint16 bit mask, :mod:`fluxcal.pipeline.quality`), ``ra
 from __future__ import annotations
 
 import contextlib
-import datetime as _dt
 import os
 import tempfile
 from pathlib import Path
@@ -720,7 +719,11 @@ def _instrument_metadata(inst: str) -> dict[str, str]:
 
 def _global_attrs(meta: dict[str, Any], as_lists: bool) -> dict[str, Any]:
     inst = str(meta.get("instrument", "unknown"))
-    now = str(meta.get("generation_date") or _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"))
+    if not meta.get("generation_date"):  # never the clock: $SOURCE_DATE_EPOCH, else 1970-01-01T00:00:00Z
+        from fluxcal.io.dates import reproducible_date
+
+        meta = {**meta, "generation_date": reproducible_date()}
+    now = str(meta["generation_date"])
     om = {**_instrument_metadata(inst), **{k: str(v) for k, v in meta.items() if isinstance(v, str)}}
     g = {
         "Project": "ISTP>International Solar-Terrestrial Physics",
