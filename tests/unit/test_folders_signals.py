@@ -430,3 +430,30 @@ def _read_only_store_run(tmp_path: Path, cal: list[str]) -> None:
     assert ref.code == 0, ref.stderr
     a, b = _l1(out / "a.cdf"), _l1(tmp_path / "b.cdf")
     np.testing.assert_array_equal(a["b_sc"], b["b_sc"])
+
+
+def test_the_warnings_of_the_written_outputs_are_shown(cal, tmp_path, monkeypatch):
+    """A folder run with one refused file publishes the others: the warnings raised while they were made are
+    shown (one line each, before the error lines), as they are for a run where every file is sound."""
+    import warnings
+
+    from fluxcal.errors import FluxcalWarning
+    from fluxcal.pipeline import run
+
+    original = run.apply_file
+
+    def warning_apply(l0, *a, **kw):
+        warnings.warn(f"test warning for {Path(l0).name}", FluxcalWarning, stacklevel=2)
+        return original(l0, *a, **kw)
+
+    monkeypatch.setattr(run, "apply_file", warning_apply)
+    src = tmp_path / "l0"
+    _good(src, "csv", 0)
+    _bad(src, "csv", 0)
+    res = run_cli(["apply", src, *cal, "--out", tmp_path / "out", "--no-progress"])
+    assert res.code == 2
+    lines = res.stderr.splitlines()
+    shown = [i for i, ln in enumerate(lines) if ln == "fluxcal: warning: FluxcalWarning: test warning for good0.csv"]
+    errors = [i for i, ln in enumerate(lines) if ln.startswith("fluxcal: error:")]
+    assert len(shown) == 1 and len(errors) == 2 and shown[0] < errors[0], res.stderr
+    assert (tmp_path / "out" / "good0_l1.cdf").is_file()

@@ -178,6 +178,10 @@ def _main(argv: Sequence[str] | None = None, process: bool = False) -> int:
         _quiet_stdout()
         return 141
     except FluxcalError as exc:
+        if getattr(exc, "keep_outputs", False) and _HELD:  # the outputs written are published: their warnings too
+            for line in _HELD[-1]:
+                print(line, file=sys.stderr)
+            _HELD[-1].clear()
         for line in getattr(exc, "lines", ()):  # a partial failure (a folder run): one line per refused input
             print(f"fluxcal: error: {' '.join(str(line).split())}", file=sys.stderr)
         print(f"fluxcal: error: {exc}", file=sys.stderr)
