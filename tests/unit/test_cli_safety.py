@@ -266,9 +266,10 @@ def test_full_disk_for_every_output_format(tmp_path, kind):
     assert _tree(tmp_path) == before
 
 
-def test_folder_mode_on_dask_publishes_every_file_or_none(telemetry, tmp_path):
-    """The dask workers write complete temporary files; the command publishes all of them, or none when
-    one file is refused (an in-process cluster of threads runs the same code path as worker processes)."""
+def test_folder_mode_on_dask_publishes_every_sound_file(telemetry, tmp_path):
+    """The dask workers write complete temporary files; the command publishes those of the sound files, also
+    when another file is refused (issue 21: the refused one is named, FolderRefused; an in-process cluster of
+    threads runs the same code path as worker processes)."""
     from distributed import Client, LocalCluster
 
     from fluxcal.pipeline import load_calibration
@@ -284,13 +285,16 @@ def test_folder_mode_on_dask_publishes_every_file_or_none(telemetry, tmp_path):
     out.mkdir()
     with LocalCluster(n_workers=2, processes=False, threads_per_worker=1, dashboard_address=None) as cluster, \
             Client(cluster) as client:
-        with pytest.raises(InputError, match="1 of 2 refused"), guard.OutputSession():
+        with pytest.raises(InputError, match="1 of 2 files refused") as info, guard.OutputSession():
             apply_directory(src, out, sets, client=client, progress=False)
-        assert sorted(out.iterdir()) == [], "a file was published although another was refused"
+        assert len(info.value.lines) == 1 and "b.csv" in info.value.lines[0]
+        assert sorted(p.name for p in out.iterdir()) == ["a_l1.cdf"], "the sound file's output was not published"
+        first = _sha(out / "a_l1.cdf")
         (src / "b.csv").unlink()
         os.link(d / "l0" / "day.cdf", src / "b.cdf")
-        with guard.OutputSession():
+        with guard.OutputSession(overwrite=True):
             res = apply_directory(src, out, sets, client=client, progress=False)
+        assert _sha(out / "a_l1.cdf") == first  # the rerun writes the same bytes
     assert [r["ok"] for r in res] == [True, True] and all("pending" not in r for r in res)
     assert sorted(p.name for p in out.iterdir()) == ["a_l1.cdf", "b_l1.cdf"]
     assert _sha(out / "a_l1.cdf") != "" and _no_temporaries(out) == []
