@@ -136,6 +136,12 @@ def _dup(other: str) -> Callable[[dict[str, Any]], Any]:
     return edit
 
 
+def _stage(angle_rad: float) -> dict[str, Any]:
+    return {"name": "URFO -> sc", "from": "URFO", "to": "spacecraft", "kind": "euler-eq12", "times": None,
+            "angles_rad": [[angle_rad, 0.0, 0.0]], "angle_sigma_rad": [[0.0, 0.0, 0.0]], "valid_from": [None],
+            "valid_to": [None], "restricted": False}
+
+
 def _singular(d: dict[str, Any]) -> None:
     m = d["sensors"]["MAGo"]["ranges"]["1"]["matrix"]
     m[2] = list(m[1])
@@ -345,6 +351,17 @@ CASES: list[BadInput | Accepted] = [
              "CAL.json with range keys \"1\" and \"01\" given to apply", _dup("01"), ("'1'", "'01'")),
     cal_case("bounds-cal-duplicate-range-space-show", "show", "CAL.json with range keys \"1\" and \" 1\"",
              _dup(" 1"), ("'1'", "' 1'")),
+    # CAL.json sensor, rotation and sigma values
+    cal_case("bounds-cal-time-shift-1e300-import", "import", "CAL.json time_shift_s of 1e300 s",
+             lambda d: _set(d, ("sensors", "MAGo", "time_shift_s"), 1e300), ("sensors.MAGo", "time_shift_s")),
+    cal_case("bounds-cal-noise-1e300-show", "show", "CAL.json noise_level_nT of 1e300",
+             lambda d: _set(d, ("sensors", "MAGi", "noise_level_nT"), 1e300), ("sensors.MAGi", "noise_level_nT")),
+    cal_case("bounds-cal-rotation-angle-1e300-apply", "apply", "CAL.json rotation angle of 1e300 rad",
+             lambda d: _set(d, ("sensors", "MAGo", "rotations"), [_stage(1e300)]),
+             ("sensors.MAGo.rotations[0]", "angles_rad")),
+    cal_case("bounds-cal-covariance-1e300-import", "import", "CAL.json offset_after sigma of 1e150 nT",
+             lambda d: _set(d, (*R1, "covariance"), {"offset_after": [1e150, 1.0, 1.0]}),
+             (f"{K}.covariance.offset_after",)),
     # IMAP calibration CDF
     BadInput("bounds-imapcdf-x1e27-import", "store import", "IMAP calibration CDF with the range-1 matrix x1e27",
              lambda t: _import(t, "--calibration", _imap_cdf(t, 1, 1e27)), ("v009.cdf", "'MFOTOURFO', range 1")),

@@ -291,3 +291,34 @@ def test_scalar_reference_in_another_unit_is_detected(factor, unit):
             check_scalar_unit(d)
         assert f"in {unit}" in str(e.value) and f"ratio {factor:.3g}" in str(e.value)
         assert str(e.value).startswith("scalar.csv")
+
+
+# ----------------------------------------------------------------------------- sensor, rotation and sigma bounds
+def _stage(angle_rad: float) -> dict[str, Any]:
+    return {"name": "URFO -> sc", "from": "URFO", "to": "spacecraft", "kind": "euler-eq12", "times": None,
+            "angles_rad": [[angle_rad, 0.0, 0.0]], "angle_sigma_rad": [[0.0, 0.0, 0.0]], "valid_from": [None],
+            "valid_to": [None], "restricted": False}
+
+
+@pytest.mark.parametrize("key, inside, outside", [("time_shift_s", -86400.0, 86401.0),
+                                                  ("noise_level_nT", 1e6, 1.01e6)])
+def test_caljson_sensor_values(imap_cal, key, inside, outside):
+    assert _load(_edit(imap_cal, f"sensors.MAGo.{key}", inside)) is not None
+    with pytest.raises(InputError, match=rf"CAL\.json: sensors\.MAGo.*{key}"):
+        _load(_edit(imap_cal, f"sensors.MAGo.{key}", outside))
+
+
+def test_caljson_rotation_angles_within_a_turn(imap_cal):
+    assert _load(_edit(imap_cal, "sensors.MAGo.rotations", [_stage(np.radians(359.9))])) is not None
+    for bad in (np.radians(361.0), 1e300):
+        with pytest.raises(InputError, match=r"sensors\.MAGo\.rotations\[0\].*angles_rad"):
+            _load(_edit(imap_cal, "sensors.MAGo.rotations", [_stage(bad)]))
+
+
+def test_caljson_sigmas_no_larger_than_the_values_bound(imap_cal):
+    ok = _edit(imap_cal, f"{R1}.covariance", {"offset_after": [1e6, 1.0, 1.0]})
+    assert _load(ok).sensors["MAGo"].ranges[1].offset_after_cov[0, 0] == 1e12
+    with pytest.raises(InputError, match=r"ranges\.1\.covariance\.offset_after"):
+        _load(_edit(imap_cal, f"{R1}.covariance", {"offset_after": [1e150, 1.0, 1.0]}))
+    with pytest.raises(InputError, match=r"ranges\.1\.covariance\.gain"):
+        _load(_edit(imap_cal, f"{R1}.covariance", {"gain": [11.0, 0.0, 0.0]}))

@@ -92,6 +92,8 @@ OFFSET_UNITS = ("nT", "counts")
 ROTATION_KINDS = ("matrix", "euler-eq12", "euler-eq12-transposed")
 #: A temperature outside these limits (°C) is implausible: no temperature correction, TEMPERATURE_BAD.
 TEMPERATURE_LIMITS_C = (-150.0, 150.0)
+#: Largest sensor time shift (s): a clock offset of a day at most (IMAP's OTS/ITS are milliseconds).
+MAX_TIME_SHIFT_S = 86400.0
 
 _SRC = "calibration"
 
@@ -279,6 +281,19 @@ class RangeCalibration:
         bounds.check_slopes(self.matrix_slope_per_C / float(np.max(np.abs(self.matrix))), _SRC,
                             "temperature_model.matrix_slope_per_C (relative to the largest matrix element)",
                             relative=True)
+        # one-sigma values: no larger than the bound of the value itself (a sigma of 1e150 nT is no estimate)
+        g_lim = bounds.GAIN_FACTOR * float(np.max(self.gain))
+        m_lim = bounds.GAIN_FACTOR * float(np.max(np.abs(self.matrix)))
+        for key, cov, lim in (("gain", self.gain_cov, g_lim), ("matrix", self.matrix_cov, m_lim),
+                              ("offset_before", self.offset_before_cov,
+                               bounds.MAX_FIELD_NT / (float(np.max(self.gain)) if unit else 1.0)),
+                              ("offset_after", self.offset_after_cov, bounds.MAX_FIELD_NT),
+                              ("matrix_slope", self.matrix_slope_cov, m_lim)):
+            if cov is not None:
+                sig = np.sqrt(np.diag(cov))
+                if not np.all(sig <= lim):
+                    raise InputError(_SRC, f"covariance.{key}", f"one-sigma values within {lim:.3g}",
+                                     f"{float(np.max(sig)):.3g}", "the file is corrupt")
 
     def check_nominal(self, sensitivity: ArrayLike | None, dynamic_range_nT: float | None, source: str,
                       where: str) -> None:
@@ -397,6 +412,9 @@ class RotationStage:
             sig = np.zeros((k, 3))
         else:
             a = _arr(self.angles_rad, (k, 3), f"rotation {self.name!r} angles_rad")
+            from fluxcal.io import bounds
+
+            bounds.check_attitude(np.degrees(a), _SRC, f"rotation {self.name!r} angles_rad (in degrees)")
             s(self, "angles_rad", a)
             r, _ = rotation_and_derivatives(a)
             m = np.swapaxes(r, -1, -2) if self.kind == "euler-eq12-transposed" else r
@@ -614,6 +632,9 @@ class SensorCalibration:
         ts = self.time_shift_s
         if isinstance(ts, bool) or not isinstance(ts, (int, float, np.floating)) or not math.isfinite(float(ts)):
             raise InputError(_SRC, f"sensor {self.name!r} time_shift_s", "a finite number of seconds", repr(ts))
+        if abs(float(ts)) > MAX_TIME_SHIFT_S:
+            raise InputError(_SRC, f"sensor {self.name!r} time_shift_s",
+                             f"a time shift within ±{MAX_TIME_SHIFT_S:g} s (a clock offset, not a date)", repr(ts))
         s(self, "time_shift_s", float(ts))
         rot = tuple(self.rotations)
         for st in rot:
@@ -623,6 +644,11 @@ class SensorCalibration:
         nl = self.noise_level_nT
         if isinstance(nl, bool) or not isinstance(nl, (int, float, np.floating)) or not float(nl) >= 0:
             raise InputError(_SRC, f"sensor {self.name!r} noise_level_nT", "a noise level >= 0 nT", repr(nl))
+        from fluxcal.io import bounds
+
+        if float(nl) > bounds.MAX_FIELD_NT:
+            raise InputError(_SRC, f"sensor {self.name!r} noise_level_nT",
+                             f"a noise level within {bounds.MAX_FIELD_NT:g} nT", repr(nl))
         s(self, "noise_level_nT", float(nl))
 
     @property
