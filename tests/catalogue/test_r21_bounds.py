@@ -291,6 +291,42 @@ def _check_reference_150(t: Path, run: CliRun) -> str:
     return f"reference_C 150 (the span's edge) accepted; no L1A temperature, bx_sensor {got[0, 0]:.4f} nT"
 
 
+def _accept_scalar_1_1(t: Path) -> tuple[list[str], list[Path]]:
+    f = inputs(t)
+    d = json.loads(json.dumps(SCALAR))
+    d["parameters"]["scale_x"] = 1.1
+    p = t / "SCALAR.json"
+    p.write_text(json.dumps(d))
+    ref = t / "ref.csv"
+    assert run_cli(["apply", str(f["l0"]), "--store", str(f["db"]), "--out", str(ref)]).code == 0
+    res = run_cli(["store", "import", "--db", str(f["db"]), "--scalar", str(p)])
+    assert res.code == 0, res.stderr
+    o = t / "l1.csv"
+    return ["apply", str(f["l0"]), "--store", str(f["db"]), "--out", str(o)], [o]
+
+
+def _check_scalar_1_1(t: Path, run: CliRun) -> str:
+    def col(name: str) -> np.ndarray:
+        rows = list(csv.DictReader((t / name).read_text().splitlines()))
+        return np.array([float(r["bx_sensor"]) for r in rows])
+
+    ref, got = col("ref.csv"), col("l1.csv")
+    # the CSV writes 6 decimals: each value rounded by <= 0.5e-6 nT, so |got - 1.1 ref| <= 0.5e-6 + 1.1 * 0.5e-6
+    np.testing.assert_allclose(got, 1.1 * ref, rtol=0, atol=1.05e-6 + 1e-12)
+    return f"SCALAR.json scale_x 1.1 (the bound's edge): bx_sensor x1.1 ({ref[0]:.4f} -> {got[0]:.4f} nT)"
+
+
+def _accept_imapcdf_x9_5(t: Path) -> tuple[list[str], list[Path]]:
+    return _apply(t, _l1a(t), _imap_cdf(t, 1, 9.5))
+
+
+def _check_imapcdf_x9_5(t: Path, run: CliRun) -> str:
+    want = (9.5 * _raw()["MAGo"][:, :, 1] @ VEC[:, :3].T).T
+    got = np.array([_b_sensor(r) for r in _l1b_rows(t)])
+    np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6)
+    return f"IMAP CDF range-1 matrix x9.5 (inside factor 10): bx_sensor {got[0, 0]:.4f} nT = 9.5 M c"
+
+
 # ----------------------------------------------------------------------------- the cases
 CASES: list[BadInput | Accepted] = [
     # CAL.json gains
@@ -423,6 +459,12 @@ CASES: list[BadInput | Accepted] = [
     Accepted("bounds-accept-reference-150", "apply --calibration",
              "CAL.json temperature_model.reference_C of 150 degrees C (the span's edge)",
              _accept_reference_150, _check_reference_150),
+    Accepted("bounds-accept-scalar-scale-1.1", "apply --store",
+             "SCALAR.json scale_x of 1.1 in the store (the bound's edge) applied", _accept_scalar_1_1,
+             _check_scalar_1_1),
+    Accepted("bounds-accept-imapcdf-x9.5", "apply --calibration",
+             "IMAP calibration CDF with the range-1 matrix x9.5 (inside the factor 10)", _accept_imapcdf_x9_5,
+             _check_imapcdf_x9_5),
 ]
 
 
