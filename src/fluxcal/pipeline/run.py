@@ -371,8 +371,10 @@ def _task(l0: str, out: str, sets: list[Calibration], chunk_size: int, with_sigm
         return {"ok": True, **summary, "pending": pending}
     except InputError as exc:
         return {"ok": False, "input": l0, "error": str(exc)}
-    except (ValueError, OSError, EOFError, KeyError, IndexError, TypeError, OverflowError) as exc:
-        # what a damaged file raises from the readers' libraries: this file is refused, the others go on
+    except (ValueError, OSError, EOFError, OverflowError, FloatingPointError, ZeroDivisionError, RecursionError,
+            np.linalg.LinAlgError) as exc:
+        # what a damaged file raises from the readers' libraries (the classes the command reports as bad input,
+        # fluxcal.cli._safety.bad_input_message): this file is refused, the others go on; a bug is not caught
         text = " ".join(str(exc).split())[:300]
         return {"ok": False, "input": l0,
                 "error": str(InputError(l0, None, "an L0 file fluxcal can read", f"{type(exc).__name__}: {text}"))}
