@@ -457,3 +457,24 @@ def test_the_warnings_of_the_written_outputs_are_shown(cal, tmp_path, monkeypatc
     errors = [i for i, ln in enumerate(lines) if ln.startswith("fluxcal: error:")]
     assert len(shown) == 1 and len(errors) == 2 and shown[0] < errors[0], res.stderr
     assert (tmp_path / "out" / "good0_l1.cdf").is_file()
+
+
+def test_a_closed_pipe_keeps_the_outputs_written(cal, tmp_path, monkeypatch):
+    """`fluxcal apply ... | head -0`: the summary cannot be printed, but the L1 is complete: it is published
+    (outputs are regular files, never the pipe), and the command ends quietly with 141."""
+    import io
+
+    from fluxcal.cli.main import main
+
+    class ClosedPipe(io.StringIO):
+        def write(self, text):
+            raise BrokenPipeError(32, "Broken pipe")
+
+    l0 = _good(tmp_path / "l0", "csv", 0)
+    err = io.StringIO()
+    monkeypatch.setattr(sys, "stdout", ClosedPipe())
+    monkeypatch.setattr(sys, "stderr", err)
+    code = main(["apply", str(l0), *cal, "--out", str(tmp_path / "l1.cdf"), "--no-progress"])
+    assert code == 141 and "error" not in err.getvalue(), err.getvalue()
+    assert _l1(tmp_path / "l1.cdf")["b_sc"].shape == (500, 3)
+    assert not _temporaries(tmp_path)

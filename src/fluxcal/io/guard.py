@@ -122,9 +122,10 @@ class OutputSession:
 
     def __exit__(self, exc_type, exc, tb) -> None:
         try:
-            if exc_type is None or getattr(exc, "keep_outputs", False):
+            if exc_type is None or getattr(exc, "keep_outputs", False) or isinstance(exc, BrokenPipeError):
                 # a partial failure (``keep_outputs``: e.g. a folder run with some inputs refused) publishes
-                # the complete outputs of the others, then the error goes on to the command's exit status
+                # the complete outputs of the others, then the error goes on to the command's exit status; so
+                # does a closed stdout pipe (outputs are regular files, never pipes: only the printout is lost)
                 self.commit()
             else:
                 self.rollback()
