@@ -191,6 +191,10 @@ def test_real_record_block_spread_matches_reported_block_sigma():
         full = fit_scalar(b, f)
         assert full.sigma_method == "batch-spread" and len(full.determined_names) == 1
         v0 = full.determined_vectors[0]
+        # the fit's own check: weighted by the sigma each block alone reports, the 8 blocks scatter
+        # within 0.7-1.5 of it (measured 1.36, unweighted 1.21)
+        bc = full.block_check
+        assert bc["verdict"] == "rank" and 0.7 <= bc["combinations"][0]["ratio_weighted"] <= 1.5
         for k in (4, 8, 24):
             vals, sigs = [], []
             for idx in np.array_split(np.arange(f.size), k):
@@ -232,3 +236,49 @@ def test_iaga2002_files_are_read_with_missing_markers_dropped(tmp_path):
     q.write_text(head.replace("WICE", "WICD") + "\n".join(rows) + "\n")
     with pytest.raises(InputError, match="H, E, Z"):
         read_natural(q, need_scalar=True)
+
+
+def test_block_check_matches_separate_block_fits_on_a_real_record():
+    """Conrad example4, every 120th second: the fit's ``block_check`` (one linearised step per block, the
+    sigma each block alone would report) agrees with 8 separate fits of the same blocks; both rank
+    (measured 1.44 and 1.37 weighted)."""
+    z = np.loadtxt(DATA / "conrad_wic_2024-05-09_12_every120s.csv", delimiter=",", skiprows=1,
+                   usecols=(1, 2, 3, 4))
+    b, f = z[:, :3], z[:, 3]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        full = fit_scalar(b, f)
+        bc = full.block_check
+        c = bc["combinations"][0]
+        assert bc["tested"] and bc["verdict"] == "rank" and full.to_dict()["block_check"] == bc
+        v0 = full.determined_vectors[0]
+        vals, sigs = [], []
+        for idx in np.array_split(np.arange(f.size), bc["blocks"]):
+            res = fit_scalar(b[idx], f[idx])
+            vals.append(np.sign(res.determined_vectors[0] @ v0) * res.determined_value_nT[0])
+            sigs.append(res.determined_sigma_nT[0])
+    vals, w = np.array(vals), 1 / np.square(sigs)
+    q = float(np.sum(w * (vals - np.sum(w * vals) / np.sum(w)) ** 2))
+    separate = np.sqrt(q / (len(vals) - 1))
+    assert 0.7 <= separate <= 1.5
+    assert abs(c["ratio_weighted"] - separate) < 0.25 * separate   # one linearised step vs full block fits
+    assert abs(c["ratio_unweighted"] - np.std(vals, ddof=1) / np.sqrt(np.mean(np.square(sigs)))) < 0.25
+
+
+def test_block_check_says_when_block_sigmas_do_not_rank():
+    """A shared wander that no block can see in its own residuals (F shifted by a fresh 0.05 nT per block)
+    and quiet and noisy blocks: weighted by their sigmas the blocks scatter far more than 1.5x, and the fit's
+    ``block_check`` says ``do_not_rank`` with the wander ``tau`` it measured (of the order of 0.05 nT)."""
+    rng = np.random.default_rng(11)
+    d = simulate_scalar(8000, seed=12, rate_Hz=1.0)
+    f = d.f.copy()
+    for i, idx in enumerate(np.array_split(np.arange(f.size), 8)):
+        f[idx] += 0.05 * rng.standard_normal() + (0.2 if i % 2 else 0.0) * rng.standard_normal(idx.size)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = fit_scalar(d.r, f)
+    bc = res.block_check
+    assert bc["verdict"] == "do_not_rank" and "quadrature" in bc["reason"]
+    worst = max(bc["combinations"], key=lambda c: c["ratio_weighted"])
+    assert worst["ratio_weighted"] > 1.5 and worst["q_p_value"] < 0.01
+    assert 0.01 < worst["tau_nT"] < 0.5

@@ -161,3 +161,45 @@ def test_drift_test_finds_a_slow_offset_drift_and_keeps_its_false_alarm_rate(dri
         assert res.drift_test["tested"]
         flagged += res.status in ("drift", "step")
     assert low <= flagged / 200 <= high
+
+
+def test_all_free_fit_without_a_minimum_names_its_valley():
+    """900 s means of the storm's onset, everything free: the misfit has no minimum within the iteration
+    limit (scipy's neither: 1.083 nT² at its 2,000-evaluation limit).  The fit says ``valley``, names the combination
+    and measures it in sigmas; running on moves the estimate along that very combination and lowers the
+    misfit, which is what makes it a valley rather than a slow solver."""
+    from fluxcal.errors import ConvergenceWarning
+    from fluxcal.natural.scalar import STAT_CHI2_TOL, VALLEY_SIGMA_NT, _unit
+
+    r, f = _record("conrad_wic_2024-05-10T17_900s.cdf")
+    with pytest.warns(ConvergenceWarning, match="flat valley"):
+        res = fit_scalar(r, f, tolerance_nT=1e9, max_iterations=60)
+    v = res.valley
+    assert res.status == "valley" and v["combination"] in res.message
+    assert v["sigma_nT"] > VALLEY_SIGMA_NT and v["remaining_chi2"] > STAT_CHI2_TOL
+    assert res.to_dict()["valley"] == v
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        more = fit_scalar(r, f, tolerance_nT=1e9, max_iterations=120)
+    assert float(more.residuals @ more.residuals) < float(res.residuals @ res.residuals)
+    move = (more.parameters - res.parameters) * _unit(res.f_mean_nT)
+    vec = np.array([v["vector"][k] for k in res.free])
+    assert abs(vec @ move) > 0.8 * np.linalg.norm(move)      # the continuation runs along the named valley
+
+
+def test_iteration_limit_on_a_determined_problem_is_not_a_valley():
+    """Cut short on a well-determined simulated record: ``not_converged`` with the remaining step in sigmas,
+    not ``valley``; two iterations leave a remaining step far below 0.1 sigma: converged statistically."""
+    from fluxcal.errors import ConvergenceWarning
+    from fluxcal.natural.scalar import STAT_CHI2_TOL
+    from fluxcal.simulate.scalar import simulate_scalar
+
+    d = simulate_scalar(400, seed=4)
+    with pytest.warns(ConvergenceWarning, match="iteration limit"):
+        one = fit_scalar(d.r, d.f, max_iterations=1)
+    assert one.status == "not_converged" and one.valley["remaining_chi2"] > STAT_CHI2_TOL
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ConvergenceWarning)
+        two = fit_scalar(d.r, d.f, max_iterations=2)
+    assert two.status == "ok" and two.valley["statistically_converged"]
+    assert "converged statistically" in two.message

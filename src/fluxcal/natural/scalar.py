@@ -234,10 +234,12 @@ class ScalarCalibration:
     f_mean_nT : float
         Mean intensity, the nT-equivalent scale for scales and angles.
     iterations : int
-    status : {"ok", "undetermined", "drift", "step", "not_converged"}
+    status : {"ok", "undetermined", "drift", "step", "not_converged", "valley"}
         ``undetermined`` comes with an :class:`~fluxcal.errors.IllConditionedWarning` naming the
-        condition number when it exceeds :data:`COND_WARN`, ``not_converged`` with a
-        :class:`~fluxcal.errors.ConvergenceWarning`.
+        condition number when it exceeds :data:`COND_WARN`.  At the iteration limit with the remaining step
+        above :data:`STAT_CHI2_TOL` in χ²: ``valley`` when that step runs mostly along a combination whose
+        1σ exceeds :data:`VALLEY_SIGMA_NT` (a flat valley), else ``not_converged``; both with a
+        :class:`~fluxcal.errors.ConvergenceWarning` and ``valley`` filled.
     message : str
     tolerance_nT : float
     parameter_names : tuple of str
@@ -246,6 +248,13 @@ class ScalarCalibration:
         (:func:`_drift_test`); a drift or step found sets ``status`` to ``drift`` or ``step`` when it
         would be ``ok`` (an ``undetermined`` status stays; ``drift_test["status"]`` and the message
         say it).
+    valley : dict
+        Empty when the solver converged; else :func:`_valley` at the estimate: the combination along which
+        the misfit still falls, its 1σ, how far the fit moved along it and how far the local model's
+        minimum lies, in sigmas.
+    block_check : dict
+        Whether the sigma a block alone would report ranks the blocks (:func:`_block_check`): weighted and
+        unweighted block ratios, the between-block scatter the block sigmas miss, a verdict and its reason.
     sigma_warning : str
         Empty, or why the sigmas are conservative bounds (a record too short to estimate the
         residuals' correlation: ``sigma_method`` :data:`SHORT_METHOD`).
@@ -284,6 +293,8 @@ class ScalarCalibration:
     parameter_names: tuple[str, ...] = PARAMETER_NAMES
     sigma_warning: str = ""
     drift_test: dict[str, Any] = field(default_factory=dict)
+    valley: dict[str, Any] = field(default_factory=dict)
+    block_check: dict[str, Any] = field(default_factory=dict)
 
     def value(self, name: str) -> float:
         """Estimate of one parameter by name."""
@@ -331,6 +342,8 @@ class ScalarCalibration:
             "sigma_method_detail": self.sigma_method_detail,
             "sigma_warning": self.sigma_warning,
             "drift_test": self.drift_test,
+            "valley": self.valley,
+            "block_check": self.block_check,
             "residual_autocorrelation_lag1": self.residual_autocorrelation,
             "tolerance_nT": self.tolerance_nT,
             "combination_units": f"nT-equivalent: offsets in nT, scales and angles (rad) times mean F "
@@ -496,9 +509,142 @@ def _direction_sigmas(jx: np.ndarray, e: np.ndarray, method: str, dof: int, load
     return s, vt, np.sqrt(np.diag(cov_svd)), cov_svd, lr
 
 
+#: Remaining Gauss–Newton step, as a χ² in the reported sigma method's covariance, below which a fit stopped at
+#: its iteration limit is converged statistically (the step is below 0.1σ jointly in every direction).
+STAT_CHI2_TOL = 0.01
+#: 1σ (nT-equivalent) above which the combination carrying an unconverged fit's remaining step is a flat
+#: valley (``status`` ``valley``): the default ``tolerance_nT`` of :func:`fit_scalar`, which holds it at the prior.
+VALLEY_SIGMA_NT = 0.5
+
+
+def _valley(jx: np.ndarray, res: np.ndarray, s: np.ndarray, vt: np.ndarray, dsig: np.ndarray, lr: LongRun,
+            x_move: np.ndarray, names: list[str], fmean: float) -> dict[str, Any]:
+    """Where an unconverged fit stands: the remaining Gauss–Newton step measured in sigmas.
+
+    With ``J = U diag(s) Vᵀ`` (nT-equivalent, at the estimate) the undamped step is ``δ = −V diag(1/s) Uᵀ e``;
+    along singular direction ``i`` it is ``t_i = −(Uᵀe)_i / sqrt(S_ii)`` of that direction's 1σ (``S`` the
+    long-run score covariance of ``U`` with the reported method), and the decrease it promises is
+    ``χ² = (Uᵀe)ᵀ S⁻¹ (Uᵀe)`` in that covariance (``(Uᵀe)ᵀ(Uᵀe)/σ²`` with the white one).  The *valley* is
+    the direction that carries the largest ``|t_i|``: the misfit still falls along it.
+
+    Returns
+    -------
+    dict
+        ``combination`` (name), ``vector`` (unit, over the free parameters, nT-equivalent), ``sigma_nT``
+        (its 1σ), ``moved_sigma`` (the fit's move from the prior along it, in its 1σ), ``remaining_step_sigma``
+        (``t_i``), ``remaining_chi2`` (honest χ² of the whole remaining step), ``remaining_chi2_white`` and
+        ``statistically_converged`` (``remaining_chi2 <= STAT_CHI2_TOL``).
+    """
+    ok = s > s[0] * NUMERICAL_RANK_RTOL if s[0] > 0 else np.zeros(s.shape, dtype=bool)
+    ur = (vt[ok] @ (jx.T @ res)) / s[ok]                   # Uᵀ e without forming U
+    var = float(res @ res) / max(res.size - int(ok.sum()), 1)
+    t = -ur / np.sqrt(np.maximum(np.diag(lr.s), 1e-300))
+    try:
+        chi2 = float(ur @ np.linalg.solve(lr.s, ur))
+    except np.linalg.LinAlgError:  # pragma: no cover - lr.s is positive definite for a full-rank design
+        chi2 = float(t @ t)
+    i = int(np.argmax(np.abs(t)))
+    v = vt[ok][i]
+    sign = 1.0 if v[int(np.argmax(np.abs(v)))] > 0 else -1.0
+    v = sign * v
+    return {"combination": _name_combination(v, names, fmean),
+            "vector": {k: float(c) for k, c in zip(names, v.tolist(), strict=True)},
+            "sigma_nT": float(dsig[ok][i]), "moved_sigma": float(v @ x_move / dsig[ok][i]),
+            "remaining_step_sigma": float(sign * t[i]), "remaining_chi2": chi2,
+            "remaining_chi2_white": float(ur @ ur) / var, "sigma_method": lr.method,
+            "statistically_converged": bool(chi2 <= STAT_CHI2_TOL)}
+
+
 #: Consecutive blocks of the drift/step test (:func:`_drift_test`) and its family-wise level.
 DRIFT_BLOCKS = 8
 DRIFT_ALPHA = 0.05
+
+
+def _block_estimates(a: np.ndarray, res: np.ndarray, parts: list[np.ndarray]) -> np.ndarray | str:
+    """Per block, the linearised step ``argmin ||e_b − A_b δ||`` (shape (K, k)), or why a block cannot give it."""
+    est = np.empty((len(parts), a.shape[1]))
+    for i, idx in enumerate(parts):
+        sol, _, rank, _ = np.linalg.lstsq(a[idx], res[idx], rcond=None)
+        if rank < a.shape[1]:
+            return f"block {i + 1} of {len(parts)} does not determine every combination"
+        est[i] = sol
+    return est
+
+
+#: Blocks of the sigma-ranking check (:func:`_block_check`) and the range of its weighted ratio called honest.
+RANK_BLOCKS = 8
+RANK_RANGE = (0.7, 1.5)
+
+
+def _block_check(jx: np.ndarray, res: np.ndarray, dvec: np.ndarray, names: tuple[str, ...], method: str,
+                 loadings: np.ndarray) -> dict[str, Any]:
+    """Do the per-block sigmas rank the blocks?  The record cut into :data:`RANK_BLOCKS` consecutive blocks.
+
+    In each block the determined combinations are re-estimated (one linearised step, nT-equivalent) and
+    given the sigma a fit of that block alone would report (the method chosen on every direction of the
+    block's Jacobian, as :func:`fit_scalar` does, then the sandwich on the determined combinations).
+    Per combination: the *unweighted* ratio ``std(δ_b) / rms(σ_b)`` and the *weighted* one
+    ``sqrt(Q / (K − 1))`` with ``Q = Σ ((δ_b − δ̄_w)/σ_b)²`` about the inverse-variance mean (1 for sigmas
+    that rank the blocks), the p-value of ``Q`` against χ²(K − 1), and the between-block scatter the
+    sigmas miss, ``τ`` (DerSimonian–Laird: ``(Q − (K − 1)) / (Σw − Σw²/Σw)``, zero when ``Q < K − 1``),
+    which a block's sigma lacks in quadrature.  The verdict is ``rank`` when every weighted ratio lies in
+    :data:`RANK_RANGE`, else ``do_not_rank`` with the reason.
+
+    Returns
+    -------
+    dict
+        ``tested``, ``blocks``, ``verdict`` (``rank``, ``do_not_rank`` or ``not_tested``), ``reason`` and
+        ``combinations`` (per combination ``name``, ``ratio_unweighted``, ``ratio_weighted``, ``q_p_value``,
+        ``tau_nT``, ``block_sigma_nT`` (min, max)).
+    """
+    from scipy import stats
+
+    n, k, kb = res.size, dvec.shape[0], RANK_BLOCKS
+    out: dict[str, Any] = {"tested": False, "blocks": kb, "verdict": "not_tested", "range": list(RANK_RANGE),
+                           "combinations": []}
+    if k == 0 or n < kb * max(8 * k, 32):
+        out["reason"] = f"needs {kb} blocks of at least {max(8 * k, 32)} samples and a determined combination"
+        return out
+    parts = np.array_split(np.arange(n), kb)
+    a = jx @ dvec.T
+    est = _block_estimates(a, res, parts)
+    if isinstance(est, str):
+        out["reason"] = est
+        return out
+    sig = np.empty((kb, k))
+    for i, idx in enumerate(parts):
+        e_b = res[idx] - a[idx] @ est[i]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")      # the method as a fit of the block chooses it: on every direction
+            lr_b = _direction_sigmas(jx[idx], e_b, method, max(idx.size - jx.shape[1], 1), loadings[idx])[4]
+            cov_b, _ = _sandwich(a[idx], e_b, "auto" if lr_b.method == SHORT_METHOD else lr_b.method,
+                                 max(idx.size - jx.shape[1], 1), loadings[idx])
+        sig[i] = np.sqrt(np.maximum(np.diag(cov_b), 1e-300))
+    combos, bad = [], []
+    for j in range(k):
+        y, s_b = est[:, j], sig[:, j]
+        w = 1.0 / s_b ** 2
+        q = float(np.sum(w * (y - np.sum(w * y) / np.sum(w)) ** 2))
+        tau2 = max(0.0, (q - (kb - 1)) / float(np.sum(w) - np.sum(w ** 2) / np.sum(w)))
+        c = {"name": names[j], "ratio_unweighted": float(np.std(y, ddof=1) / np.sqrt(np.mean(s_b ** 2))),
+             "ratio_weighted": float(np.sqrt(q / (kb - 1))), "q_p_value": float(stats.chi2.sf(q, kb - 1)),
+             "tau_nT": float(np.sqrt(tau2)), "block_sigma_nT": [float(s_b.min()), float(s_b.max())]}
+        combos.append(c)
+        if not RANK_RANGE[0] <= c["ratio_weighted"] <= RANK_RANGE[1]:
+            bad.append(c)
+    out.update(tested=True, combinations=combos, verdict="do_not_rank" if bad else "rank")
+    if bad:
+        c = bad[0]
+        out["reason"] = (
+            f"{c['name']}: weighted by their own sigmas the {kb} block estimates scatter {c['ratio_weighted']:.2f}x "
+            f"(unweighted {c['ratio_unweighted']:.2f}x): "
+            + (f"the blocks share a wander of {c['tau_nT']:.2g} nT-equivalent that no block's own residuals can "
+               f"show (long-memory or heteroscedastic residuals); add it in quadrature to a block's sigma or "
+               f"weight blocks equally" if c["ratio_weighted"] > RANK_RANGE[1] else
+               "the block sigmas are larger than the blocks' scatter: they are conservative"))
+    else:
+        out["reason"] = f"weighted block ratios within {RANK_RANGE[0]}-{RANK_RANGE[1]}"
+    return out
 
 
 def _drift_test(jx: np.ndarray, res: np.ndarray, dvec: np.ndarray, names: tuple[str, ...]) -> dict[str, Any]:
@@ -531,14 +677,10 @@ def _drift_test(jx: np.ndarray, res: np.ndarray, dvec: np.ndarray, names: tuple[
         out["reason"] = f"needs {kb} blocks of at least {max(4 * k, 8)} samples and a determined combination"
         return out
     parts = np.array_split(np.arange(n), kb)
-    a = jx @ dvec.T
-    est = np.empty((kb, k))
-    for i, idx in enumerate(parts):
-        sol, _, rank, _ = np.linalg.lstsq(a[idx], res[idx], rcond=None)
-        if rank < k:
-            out["reason"] = f"block {i + 1} of {kb} does not determine every combination"
-            return out
-        est[i] = sol
+    est = _block_estimates(jx @ dvec.T, res, parts)
+    if isinstance(est, str):
+        out["reason"] = est
+        return out
     t = np.array([float(np.mean(idx)) for idx in parts]) / max(n - 1, 1)
     dof = kb - 2
     tests = 2 * (kb - 1) * k          # one trend and K - 1 step places per combination
@@ -734,6 +876,7 @@ def fit_scalar(r: np.ndarray, f: np.ndarray, hold: dict[str, float | None] | Non
             f"{source}: the scalar calibration design is ill-conditioned (condition number {cond:.3g} of the "
             f"column-normalised Jacobian); {msg}"), stacklevel=2)
     drift = _drift_test(jx, res, dvec, dnames)
+    block_check = _block_check(jx, res, dvec, dnames, method, -jfull[:, 3:6])
     if drift["status"] in ("drift", "step"):
         worst = min(drift["combinations"], key=lambda c: min(c["trend_p_adjusted"], c["step_p_adjusted"]))
         evidence = (f"slope {worst['slope_nT_per_record']:.3g} +- {worst['slope_sigma_nT']:.2g} nT-equivalent over "
@@ -751,11 +894,30 @@ def fit_scalar(r: np.ndarray, f: np.ndarray, hold: dict[str, float | None] | Non
                          f"an estimated sigma")
         msg = f"{msg}; {sigma_warning}"
         warnings.warn(FluxcalWarning(f"{source}: scalar calibration: {sigma_warning}"), stacklevel=2)
+    valley: dict[str, Any] = {}
     if not converged:
-        status = "not_converged"
-        msg = (f"Levenberg-Marquardt stopped at the iteration limit ({max_iterations}) before its tolerance; "
-               f"the estimates may be inaccurate; {msg}")
-        warnings.warn(ConvergenceWarning(f"{source}: scalar calibration: {msg}"), stacklevel=2)
+        valley = _valley(jx, res, s, vt, dsig, lr, x_move, names, fmean)
+        where = (f"the remaining Gauss-Newton step is {np.sqrt(valley['remaining_chi2']):.2g} sigma (chi2 "
+                 f"{valley['remaining_chi2']:.2g} with sigma method {valley['sigma_method']}, "
+                 f"{valley['remaining_chi2_white']:.3g} with the white one)")
+        if valley["statistically_converged"]:
+            msg = (f"Levenberg-Marquardt stopped at the iteration limit ({max_iterations}) but is converged "
+                   f"statistically: {where}; {msg}")
+        elif valley["sigma_nT"] <= VALLEY_SIGMA_NT:
+            status = "not_converged"
+            msg = (f"Levenberg-Marquardt stopped at the iteration limit ({max_iterations}) before its tolerance: "
+                   f"{where}, mostly along {valley['combination']} (1 sigma {valley['sigma_nT']:.3g} "
+                   f"nT-equivalent); the estimates may be inaccurate; {msg}")
+            warnings.warn(ConvergenceWarning(f"{source}: scalar calibration: {msg}"), stacklevel=2)
+        else:
+            status = "valley"
+            msg = (f"no minimum reached in {max_iterations} iterations: the misfit keeps falling along a flat "
+                   f"valley, {valley['combination']} (1 sigma {valley['sigma_nT']:.3g} nT-equivalent); the fit "
+                   f"moved {valley['moved_sigma']:.3g} sigma along it from the prior and {where}, "
+                   f"{valley['remaining_step_sigma']:.2g} sigma of it along the valley; the estimate is a point "
+                   f"on the valley, not its minimum: hold parameters (--hold) or keep the default --tolerance-nT, "
+                   f"which holds such combinations at the prior; {msg}")
+            warnings.warn(ConvergenceWarning(f"{source}: scalar calibration: {msg}"), stacklevel=2)
     return ScalarCalibration(
         parameters=p, covariance=cov, sigma=sigma, free=tuple(names), prior=p0, condition_number=cond,
         singular_values=s, combination_sigma_nT=dsig, combinations=combos, undetermined=und,
@@ -765,4 +927,4 @@ def fit_scalar(r: np.ndarray, f: np.ndarray, hold: dict[str, float | None] | Non
         determined_vectors=dvec, determined_value_nT=dval, determined_sigma_nT=dsig_det, determined_names=dnames,
         undetermined_vectors=uvec, undetermined_sigma_nT=usig, sigma_method=lr_d.method,
         sigma_method_detail=lr_d.detail, residual_autocorrelation=lr_d.rho1, tolerance_nT=float(tolerance_nT),
-        sigma_warning=sigma_warning, drift_test=drift)
+        sigma_warning=sigma_warning, drift_test=drift, valley=valley, block_check=block_check)
