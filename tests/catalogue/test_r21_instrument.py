@@ -46,6 +46,16 @@ def _base() -> Path:
                     {"kind": "test"}).to_json(d / f"{s.lower()}.json")
     sel = load_calibration(d / "RESULT.json", d / "OFFSETS.json", d / "ALIGNMENT.json")
     Calibration("selene-lmag", dict(sel.sensors), version="1", provenance={"kind": "test"}).to_json(d / "selene.json")
+    res = run_cli(["simulate", "spinner", "--out", str(d / "spin"), "--seed", "5", "--hours", "0.1", "--rate-Hz", "1"])
+    assert res.code == 0, res.stderr
+    doc = {"fluxcal_version": "test", "method": "test", "intervals": [
+        {"start": "2000-01-01T00:00:00Z", "end": "2100-01-01T00:00:00Z", "n_samples": 10, "n_spins": 1,
+         "spin_period_s": 15.0, "offset_nT": {"x": 1.5, "y": -2.0, "z": 0.25},
+         "offset_sigma_nT": {"x": 0.1, "y": 0.1, "z": 0.1},
+         "matrix": {"k_yx": 0.01, "k_yy": 1.02, "k_zx": -0.005, "k_zy": 0.0},
+         "matrix_sigma": {"k_yx": 0.001, "k_yy": 0.001, "k_zx": 0.001, "k_zy": 0.001},
+         "determined": [], "undetermined": [], "sigma_method": "test"}]}
+    (d / "SPIN_anon.json").write_text(json.dumps(doc))  # no "instrument" key
     _CACHE["base"] = d
     return d
 
@@ -289,6 +299,27 @@ def _mago_on_unlabelled_cdf(t):
     return _apply(t, _relabel_cdf(t, None), "--calibration", f["mago.json"])
 
 
+def _spin_anon(t, *extra):
+    b = _base()
+    data = t / "outboard.csv"
+    shutil.copy(b / "spin" / "outboard.csv", data)
+    f = _copy(t, "SPIN_anon.json")
+    return _apply(t, data, "--calibration", f["SPIN_anon.json"], *extra, out="l1.csv")
+
+
+def _check_spin_named(t: Path, run: CliRun) -> str:
+    from fluxcal.spin import read_spin_data
+
+    d = read_spin_data(t / "outboard.csv")
+    k = np.array([[1.0, 0.0, 0.0], [0.01, 1.02, 0.0], [-0.005, 0.0, 1.0]])
+    want = (np.linalg.inv(k) @ (np.asarray(d.b, float) - np.array([1.5, -2.0, 0.25])).T).T
+    _, _, q, bs = _field(t / "l1.csv")
+    np.testing.assert_allclose(bs, want, rtol=0, atol=1e-9)
+    assert np.all(q == 0)
+    assert "outboard.csv names no instrument: calibrated as 'boom-probe' (--instrument)" in run.stderr, run.stderr
+    return f"s = K^-1 (m - O) for {len(q)} records to 1e-9 nT; the named instrument said as a note"
+
+
 BAD = [
     BadInput("instr-mago-cal-json-on-selene-l0-csv", "apply",
              "a one-sensor IMAP MAG (MAGo) CAL.json applied to SELENE L0 CSV (which names no instrument): IMAP "
@@ -349,6 +380,9 @@ BAD = [
     BadInput("instr-store-mago-on-csv-named-selene", "apply",
              "a store holding only a MAGo CAL.json, --instrument selene-lmag for the L0 CSV", _store_mago_on_named_csv,
              ("cal.sqlite", "'selene-lmag'")),
+    BadInput("instr-spin-json-without-instrument-on-spinner-csv", "apply",
+             "a SPIN.json without the key 'instrument' applied to spinner data without --instrument",
+             _spin_anon, ("SPIN_anon.json", "names its instrument", "--instrument")),
     BadInput("instr-mago-cal-json-on-unlabelled-l0-cdf", "apply",
              "a MAGo CAL.json applied to an L0 CDF without Logical_source (names no instrument)",
              _mago_on_unlabelled_cdf, ("mago.json", "'imap-mag'", "names no instrument")),
@@ -583,6 +617,9 @@ def _check_case(t: Path, run: CliRun) -> str:
 
 
 ACCEPTED = [
+    Accepted("instr-ok-spin-json-without-instrument-named-by-option", "apply",
+             "a SPIN.json without 'instrument' on spinner data with --instrument boom-probe",
+             lambda t: _spin_anon(t, "--instrument", "boom-probe"), _check_spin_named),
     Accepted("instr-ok-selene-l0-cdf-with-its-files", "apply",
              "SELENE L0 CDF (Logical_source selene_lmag_l0) with its own RESULT/OFFSETS/ALIGNMENT.json",
              _ok_selene_cdf_files, _check_ok_cdf_files),

@@ -84,7 +84,7 @@ class RunLog:
                 self.uncalibrated[int(v)] = self.uncalibrated.get(int(v), 0) + int(c)
         self.records += n
 
-    def warnings(self, name: str, every: str = "every calibration") -> list[str]:
+    def warnings(self, name: str, every: str = "the validity of every calibration") -> list[str]:
         """One line per fallback that happened (``name``: the input file; ``every``: what the records lie
         outside of, e.g. ``"every SPIN.json interval"``)."""
         lines = []
@@ -92,7 +92,7 @@ class RunLog:
             shown = "; ".join(f"[{_iso(a)}, {_iso(b)}] ({c} record{'s' if c != 1 else ''})"
                               for a, b, c in self.spans[:MAX_SPANS])
             more = f" and {len(self.spans) - MAX_SPANS} more span(s)" if len(self.spans) > MAX_SPANS else ""
-            lines.append(f"{self.outside} of {self.records} record(s) of {name} lie outside the validity of {every}: "
+            lines.append(f"{self.outside} of {self.records} record(s) of {name} lie outside {every}: "
                          f"{shown}{more}; calibrated with the nearest calibration in time and flagged "
                          "OUTSIDE_VALIDITY")
         if self.uncalibrated:

@@ -221,7 +221,8 @@ def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: li
                 log.add(part)
                 if bar is not None:
                     bar.update(len(q))
-            run_warnings = log.warnings(l0.name, "every SPIN.json interval" if reader.spin else "every calibration")
+            run_warnings = log.warnings(l0.name, "every SPIN.json interval" if reader.spin
+                                        else "the validity of every calibration")
             if run_warnings:  # the writer's global attributes are written when it closes (CDF) or updated then
                 w.meta.setdefault("attributes", {})["Calibration_warnings"] = " | ".join(warned + run_warnings)
     except OSError as exc:  # disk full, folder removed, ...: the writer has removed its temporary file

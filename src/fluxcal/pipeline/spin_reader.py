@@ -130,7 +130,7 @@ class SpinReader(InputReader):
         for lo in range(0, t.size, max(1, int(chunk_size))):
             hi = min(lo + int(chunk_size), t.size)
             yield SpinChunk(lo, np.ascontiguousarray(t[lo:hi]), np.zeros(hi - lo), np.ascontiguousarray(b[lo:hi]),
-                            None, np.ascontiguousarray(ph[lo:hi]))
+                            None, phase_deg=np.ascontiguousarray(ph[lo:hi]))  # by name: L0Chunk grows fields
 
     def finish(self, out: dict[str, np.ndarray], chunk: L0Chunk, sensor: Any,
                with_sigma: bool) -> dict[str, np.ndarray]:
