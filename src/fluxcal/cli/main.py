@@ -8,6 +8,7 @@ or field, what was expected and what was found), 1 on an internal error.  Set
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
 import os
 import re
@@ -57,6 +58,20 @@ class _OneLineParser(argparse.ArgumentParser):
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see '{self.prog} --help')\n")
+
+    def _get_formatter(self) -> argparse.HelpFormatter:
+        # argparse makes a formatter for every add_argument (its metavar check), and each one asks the
+        # terminal for its size (environment and ioctl): ~390 times while the parser is built, a quarter of
+        # build_parser's time.  The width is the same as argparse's own (columns - 2), asked once per COLUMNS.
+        return self.formatter_class(prog=self.prog, width=_help_width(os.environ.get("COLUMNS")))
+
+
+@functools.lru_cache(maxsize=8)
+def _help_width(columns: str | None) -> int:
+    """argparse's help width: the terminal's columns (``COLUMNS`` first) less 2."""
+    import shutil
+
+    return shutil.get_terminal_size().columns - 2
 
 
 def build_parser() -> argparse.ArgumentParser:
