@@ -275,12 +275,28 @@ def _write_telemetry_truth(path: Path, t_ns: np.ndarray, b_sc: np.ndarray, b_see
 
     ang, _ = align.angles_at(t_ns)
     rot = rotation_truth(ang)                                       # (N, 3, 3): spacecraft -> sensor mirror
+    arrays = {"time_ns": np.asarray(t_ns, np.int64), "b_sc_nT": b_sc.astype(np.float32),
+              "b_sensor_nT": np.einsum("nij,nj->ni", rot, b_sc).astype(np.float32),
+              "b_sc_seen_nT": b_seen.astype(np.float32),
+              "b_sensor_seen_nT": np.einsum("nij,nj->ni", rot, b_seen).astype(np.float32),
+              "noise_nT": np.float64(noise_nT)}
     with atomic_write(path, "wb") as fh:
-        np.savez_compressed(fh, time_ns=np.asarray(t_ns, np.int64), b_sc_nT=b_sc.astype(np.float32),
-                            b_sensor_nT=np.einsum("nij,nj->ni", rot, b_sc).astype(np.float32),
-                            b_sc_seen_nT=b_seen.astype(np.float32),
-                            b_sensor_seen_nT=np.einsum("nij,nj->ni", rot, b_seen).astype(np.float32),
-                            noise_nT=np.float64(noise_nT))
+        _savez_fast(fh, arrays)
+
+
+def _savez_fast(fh: Any, arrays: dict[str, np.ndarray]) -> None:
+    """``numpy.savez_compressed``'s file (an .npz that ``numpy.load`` reads) at deflate level 1, not 6.
+
+    On the demo's day (2.8 M samples, 157 MB of arrays) level 6 took 4x as long for the same size
+    (89 vs 88 MiB; the float32 fields hardly compress at any level); plain ``savez`` is faster still
+    but 148 MiB.
+    """
+    import zipfile
+
+    with zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+        for name, a in arrays.items():
+            with zf.open(f"{name}.npy", "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(a), allow_pickle=False)
 
 
 def step_telemetry(ctx: _Ctx) -> None:
