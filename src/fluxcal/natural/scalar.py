@@ -409,28 +409,38 @@ RHO_UPPER_Z = 1.645
 SHORT_METHOD = "short-record-ar1-bound"
 
 
-def _rho_upper(rho: float, n: int, k: int) -> float:
-    """Upper 95 % confidence bound of the residuals' lag-1 correlation (dimensionless).
+#: Relative uncertainty of the AR(1) sigma that the lag-1 correlation's own spread causes,
+#: ``1 / sqrt(N (1 − ρ²))`` (from ``d ln sqrt((1 + ρ)/(1 − ρ)) / dρ = 1/(1 − ρ²)`` and ``sd(ρ̂) = sqrt((1 − ρ²)/N)``),
+#: above which the record is too short to estimate the correlation.
+SHORT_SIGMA_REL = 0.2
+
+
+def _rho_upper(rho: float, n: int, k: int, z: float = RHO_UPPER_Z) -> float:
+    """Upper confidence bound of the residuals' lag-1 correlation (dimensionless; ``z = 1.645``: 95 %).
 
     The sample value is biased low by ``(1 + 4ρ)/N`` for an AR(1) process (Marriott & Pope 1954) and
     by about ``k/N`` more for residuals of ``k`` fitted parameters; its spread is
-    ``sqrt((1 − ρ²)/N)``.  Capped at ``1 − 1/N`` (the whole record one effective sample).
+    ``sqrt((1 − ρ²)/N)``.  Capped at ``1 − 1/N`` (the whole record one effective sample).  ``z = 0``
+    gives the bias-corrected estimate.
     """
     r = float(np.clip(rho, -1.0, 1.0)) if np.isfinite(rho) else 0.0
     bias = (1.0 + 4.0 * max(r, 0.0) + k) / n
     spread = np.sqrt(max(1.0 - r * r, 1.0 / n) / n)
-    return float(min(max(r, 0.0) + bias + RHO_UPPER_Z * spread, 1.0 - 1.0 / n))
+    return float(min(max(r, 0.0) + bias + z * spread, 1.0 - 1.0 / n))
 
 
 def _long_run(a: np.ndarray, e: np.ndarray, method: str, dof: int, loadings: np.ndarray | None = None
               ) -> LongRun:
     """:func:`~fluxcal.natural._longrun.long_run_covariance`, tested for a record too short for it.
 
-    With ``method="auto"``, at every length: ``ρ_u`` (:func:`_rho_upper` of the noise model's ``ρ``,
-    :func:`fluxcal.natural._longrun._vector_share` with ``loadings``) and the effective sample
-    size ``N (1 − ρ_u)/(1 + ρ_u)``; below :data:`SHORT_NEFF_PER_PARAMETER` per column of ``a`` (or
-    below the 32 samples the long-run methods need, when a Ljung–Box test rejects white residuals at
-    1 %) the correlation cannot be estimated from the record, and the score covariance is the
+    With ``method="auto"``, at every length, from the noise model's ``ρ``
+    (:func:`fluxcal.natural._longrun._vector_share` with ``loadings``) bias-corrected to ``ρ_c``
+    (:func:`_rho_upper` with ``z = 0``): the effective sample size ``N (1 − ρ_c)/(1 + ρ_c)`` and the AR(1)
+    sigma's own relative uncertainty ``1/sqrt(N (1 − ρ_c²))``; with fewer than
+    :data:`SHORT_NEFF_PER_PARAMETER` effective samples per column of ``a``, an uncertainty above
+    :data:`SHORT_SIGMA_REL` for residuals found correlated (or below the 32 samples the long-run methods
+    need, when a Ljung–Box test rejects white residuals at 1 %) the correlation cannot be estimated from
+    the record, and the score covariance is the
     AR(1) one at ``ρ_u`` (with the vector share ``φ``): ``S = σ² Aᵀ R(ρ_u) A`` with
     ``σ² = eᵀe / max(N − tr(H R), 1)`` (the residuals
     lack the fitted part ``H``), scaled up where needed so that no direction's variance is below the
@@ -449,8 +459,11 @@ def _long_run(a: np.ndarray, e: np.ndarray, method: str, dof: int, loadings: np.
     w = None if loadings is None else np.asarray(loadings, dtype=float)
     phi, rho = (0.0, lr.rho1) if w is None else _vector_share(e, w, lr.rho1)
     rho_u = _rho_upper(max(rho, lr.rho1), n, k)
-    n_eff = n * (1.0 - rho_u) / (1.0 + rho_u)
-    short = n_eff < SHORT_NEFF_PER_PARAMETER * k or (n < 32 and lr.ljung_box_p <= 0.01)
+    rho_c = _rho_upper(max(rho, lr.rho1), n, k, z=0.0)
+    n_eff = n * (1.0 - rho_c) / (1.0 + rho_c)
+    rel = 1.0 / np.sqrt(n * (1.0 - rho_c * rho_c))
+    short = (n_eff < SHORT_NEFF_PER_PARAMETER * k or (rel > SHORT_SIGMA_REL and lr.method != "white")
+             or (n < 32 and lr.ljung_box_p <= 0.01))
     if not short:
         return lr
 
@@ -476,7 +489,8 @@ def _long_run(a: np.ndarray, e: np.ndarray, method: str, dof: int, loadings: np.
     s = s * max(grow, 1.0)
     return LongRun(s, SHORT_METHOD,
                    f"record too short to estimate the residuals' correlation (lag-1 {lr.rho1:.3f}, upper 95 % bound "
-                   f"{rho_u:.3f}: {n_eff:.1f} effective samples for {k} combinations): conservative AR(1) sandwich "
+                   f"{rho_u:.3f}; bias-corrected {rho_c:.3f}: {n_eff:.1f} effective samples for {k} combinations, the "
+                   f"AR(1) sigma uncertain by {100 * rel:.0f} %): conservative AR(1) sandwich "
                    f"at the upper bound", lr.rho1, lr.ljung_box_p, 0, float("nan"))
 
 
