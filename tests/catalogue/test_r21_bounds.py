@@ -205,7 +205,7 @@ def width_case(cid: str, description: str, width: float) -> BadInput:
         return _apply(t, _l1a(t, flags), builtin_calibration_path())
 
     return BadInput(cid, "apply --calibration", description, build,
-                    ("l1a.cdf", "record 1", "compression_flags", "0-20"))
+                    ("l1a.cdf", "record 1", "compression_flags", "0-24"))
 
 
 def _scalar_csv(t: Path, factor: float) -> Path:

@@ -2,7 +2,7 @@
 at load (the document's own class) as at ``store import``.
 
 The bounds are those of :mod:`fluxcal.io.bounds` (factor 10 of the profile's nominal sensitivity, the range's
-dynamic range, −150..150 °C, scales 0.9..1.1, compression widths 0-20, a scalar reference in nT).
+dynamic range, −150..150 °C, scales 0.9..1.1, compression widths 0-24, a scalar reference in nT).
 """
 
 from __future__ import annotations
@@ -258,7 +258,7 @@ def test_spin_json_bounds_at_load_and_store_import(tmp_path, over, ok):
 
 
 # ----------------------------------------------------------------------------- IMAP L1A compression widths
-@pytest.mark.parametrize("width, ok", [(0, True), (12, True), (20, True), (21, False), (25, False), (64, False),
+@pytest.mark.parametrize("width, ok", [(0, True), (12, True), (20, True), (24, True), (25, False), (64, False),
                                        (200, False), (1e6, False), (12.5, False), (-1, False)])
 def test_imap_l1a_compression_widths(tmp_path, width, ok):
     from fluxcal.pipeline.imap_l1a import iter_imap_l1a
@@ -270,7 +270,7 @@ def test_imap_l1a_compression_widths(tmp_path, width, ok):
         ch = next(iter(iter_imap_l1a(p)))
         assert ch.rescale[1] == 2.0 ** (16 - width)
     else:
-        with pytest.raises(InputError, match=r"l1a\.cdf: record 1, variable 'compression_flags'.*0-20"):
+        with pytest.raises(InputError, match=r"l1a\.cdf: record 1, variable 'compression_flags'.*0-24"):
             list(iter_imap_l1a(p))
 
 

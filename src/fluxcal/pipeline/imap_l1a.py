@@ -9,7 +9,7 @@
   its ``FILLVAL`` marks fill;
 * ``compression_flags`` (N, 2): compressed (any non-zero value, as IMAP's ``rescale_vector``) and the
   compression width in bits (its ``FILLVAL`` of 0 is a valid value and is *not* applied); every width
-  the decoder writes (0-20 bits) gives ``2^(16 − width)``, width 0 included; any other width of a
+  the decoder writes (0-24 bits) gives ``2^(16 − width)``, width 0 included; any other width of a
   compressed vector refuses the file.
 
 Any numeric CDF type of ``vectors``/``compression_flags`` is read (a dataset built by hand and written
@@ -333,9 +333,10 @@ def iter_imap_l1a(path: str | os.PathLike[str], chunk_size: int = DEFAULT_CHUNK,
                            epoch_tt2000=tt, sensor=info.sensor, flags=fl)
 
 
-#: The compression widths (bits) IMAP's L1A decoder writes: 0-20 (imap-processing 1.0.40, ``mag_l1a_data``:
-#: "value between 0-20 indicating the width of the compressed data").
-MAX_COMPRESSION_WIDTH = 20
+#: The widest compression width (bits) accepted: IMAP MAG packets decoded by imap-processing 1.0.40 carry widths
+#: up to 24 (tests/oracle/imap_mag_oracle.py; its ``mag_l1a_data`` documents 0-20); a width of 25 or more no
+#: IMAP MAG block has (it would scale the field by 2^-9 or less).
+MAX_COMPRESSION_WIDTH = 24
 
 
 def _check_widths(width: np.ndarray, compressed: np.ndarray, src: str, start: int) -> None:
