@@ -122,23 +122,31 @@ def test_short_correlated_record_gets_a_conservative_sigma_and_a_warning():
     assert np.all(res.sigma >= white.sigma)
 
 
-@pytest.mark.slow
-def test_short_strongly_correlated_record_coverage():
-    """AR(1) noise with rho = 0.98 on 192 samples (the Swarm A case: lag-1 0.986), 200 seeds, all nine
-    parameters: the reported sigma covers at least 68 % - 4 %.  Measured: 67.7 % (pull std 1.49; the
-    hac-ar1 sigma alone covered 52 %, pull std 2.03)."""
-    from fluxcal.natural.scalar import SHORT_METHOD
+def _ar1_pulls(n: int, rho: float, seed0: int, runs: int = 200) -> tuple[np.ndarray, list[str]]:
+    """(estimate − truth)/sigma of the nine parameters over ``runs`` seeded simulations with AR(1) noise
+    (shape (runs, 9)) and each run's ``sigma_method``."""
     from fluxcal.simulate.scalar import DEFAULT_TRUTH, simulate_scalar
 
     z, methods = [], []
-    for seed in range(200):
-        d = simulate_scalar(192, seed=5000 + seed, rate_Hz=1.0, noise_rho=0.98)
+    for seed in range(runs):
+        d = simulate_scalar(n, seed=seed0 + seed, rate_Hz=1.0, noise_rho=rho)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             res = fit_scalar(d.r, d.f)
         methods.append(res.sigma_method)
         z.append((res.parameters - np.array(DEFAULT_TRUTH)) / res.sigma)
-    assert np.mean(np.abs(np.array(z)) < 1) >= 0.64
+    return np.array(z), methods
+
+
+@pytest.mark.slow
+def test_short_strongly_correlated_record_coverage():
+    """AR(1) noise with rho = 0.98 on 192 samples (the Swarm A case: lag-1 0.986), 200 seeds, all nine
+    parameters: the reported sigma covers at least 68 % - 4 %.  Measured: 70.5 %, pull std 1.74, 174 bounds
+    (the rule before this session's: 70.6 %, 178; the hac-ar1 sigma alone covered 52 %, pull std 2.03)."""
+    from fluxcal.natural.scalar import SHORT_METHOD
+
+    z, methods = _ar1_pulls(192, 0.98, 5000)
+    assert np.mean(np.abs(z) < 1) >= 0.64
     assert methods.count(SHORT_METHOD) >= 150
 
 
@@ -203,3 +211,17 @@ def test_iteration_limit_on_a_determined_problem_is_not_a_valley():
         two = fit_scalar(d.r, d.f, max_iterations=2)
     assert two.status == "ok" and two.valley["statistically_converged"]
     assert "converged statistically" in two.message
+
+
+@pytest.mark.slow
+def test_long_correlated_record_keeps_the_estimated_sigma():
+    """AR(1) noise with rho = 0.99 on 12,000 samples, 200 seeds, all nine parameters: the HAC sandwich is the
+    rule and the conservative bound the minority (with the upper bound deciding, half the records took it and
+    covered 73.5 %); never under-covering.  Measured: bound in 61 of 200, coverage 72.0 %, pull std 0.94 —
+    still too eager (docs/real-data.md, "Short records"), which is why the upper limits are loose."""
+    from fluxcal.natural.scalar import SHORT_METHOD
+
+    z, methods = _ar1_pulls(12000, 0.99, 900)
+    assert methods.count(SHORT_METHOD) <= 80
+    assert 0.64 <= np.mean(np.abs(z) < 1) <= 0.76
+    assert 0.85 < z.std() < 1.1
