@@ -42,3 +42,19 @@ def test_issue_13_catalogue_covers_every_category():
                      "json-deep", "toml-deep", "json-huge", "date-", "duplicate-column-", "absurd-",
                      "degenerate-", "store-locked", "together-", "grammar-"):
         assert category in ids, f"no case of {category!r}"
+
+
+def test_issue_21_catalogue_grows_by_150_in_its_families():
+    """Issue 21 grew the catalogue by at least 150 distinct cases (541 before), in the modules of its families
+    (instrument match, bounds, time, folders, grammar, report), and valid inputs are checked by their numbers."""
+    from tests.catalogue.harness import Accepted
+
+    cases = _cases()
+    assert len({(c.command, c.description) for _, c in cases}) >= 541 + 150
+    new = [(m, c) for m, c in cases if m.startswith("test_r21_")]
+    assert len(new) >= 150, f"only {len(new)} issue-21 cases"
+    families = {m for m, _ in new}
+    for family in ("test_r21_instrument", "test_r21_bounds", "test_r21_time", "test_r21_folders",
+                   "test_r21_grammar", "test_r21_report"):
+        assert family in families, f"no case in {family}"
+    assert any(isinstance(c, Accepted) for _, c in new), "no valid input checked by its numbers"

@@ -162,7 +162,6 @@ def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: li
     attributes); what was assumed (an instrument taken from the calibration, the nominal attitude) as
     ``fluxcal: note:`` lines and ``Calibration_notes``.
 
-
     ``reader`` (:class:`~fluxcal.pipeline.readers.InputReader`; default :func:`~fluxcal.pipeline.readers.reader_for`
     the file: fluxcal's L0 CSV/CDF or an IMAP MAG L1A CDF) says how the file is read, which sensor of the
     calibrations its counts come from, and what its format adds to the output.  Chunks are read and
@@ -241,7 +240,6 @@ def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: li
     for line in run_warnings:
         print(f"fluxcal: warning: {line}", file=sys.stderr)
     return RunSummary(str(l0), str(out), n, flagged, counts)
-
 
 
 class _Sha256Behind:
