@@ -66,7 +66,7 @@ def _inputs(folder: Path) -> tuple[Path, list[str]]:
     sim = simulate_telemetry(3000, seed=4)
     l0 = folder / "l0.cdf"
     write_l0_cdf(l0, time_ns=sim.time_ns, range_index=sim.range, digits=sim.digits.astype(np.int32),
-                 temperature_C=sim.temperature_C)
+                 temperature_C=sim.temperature_C, instrument="selene-lmag")  # names itself: nothing to note
     files = write_calibration_files(folder, true_calibration())
     return l0, ["--ground", str(files["ground"]), "--offsets", str(files["offsets"]), "--alignment",
                 str(files["alignment"]), "--no-progress"]
