@@ -108,13 +108,33 @@ def _int(text: str) -> int | float:
     return int(text) if len(text.lstrip("-")) <= _MAX_INT_DIGITS else float(text)
 
 
+class _DuplicateKey(Exception):
+    """A JSON object names one key twice (which value is meant? the standard parser keeps the last)."""
+
+
+def _unique_pairs(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise _DuplicateKey(key)
+        out[key] = value
+    return out
+
+
 def parse_json(text: str, source: str) -> Any:
-    """Parse JSON text with the nesting and integer limits; errors name ``source``."""
+    """Parse JSON text with the nesting and integer limits; errors name ``source``.
+
+    An object that names one key twice is refused (the standard parser silently keeps the last
+    value, so a calibration document with two ``"gain"`` entries would apply one unseen).
+    """
     depth = nesting_depth(text)
     if depth > MAX_DEPTH:
         raise InputError(source, None, f"JSON nested at most {MAX_DEPTH} deep", f"{depth} levels")
     try:
-        return json.loads(text, parse_int=_int)
+        return json.loads(text, parse_int=_int, object_pairs_hook=_unique_pairs)
+    except _DuplicateKey as exc:
+        raise InputError(source, f"key {str(exc.args[0])!r}", "each key once in its object",
+                         "it twice (which value is meant?)") from None
     except json.JSONDecodeError as exc:
         raise InputError(source, f"line {exc.lineno}", "valid JSON", exc.msg) from None
     except (RecursionError, ValueError, OverflowError) as exc:
