@@ -188,6 +188,12 @@ def _spin_doc() -> dict[str, Any]:
     return {"instrument": "spinner", "method": "test", "intervals": [iv]}
 
 
+def _spin_text(t: Path, edit: Callable[[str], str]) -> Path:
+    p = t / "SPIN.json"
+    p.write_text(edit(json.dumps(_spin_doc())))
+    return p
+
+
 def spin_case(cid: str, description: str, group: str, key: str, value: Any) -> BadInput:
     def build(t: Path) -> tuple[list[str], list[Path]]:
         d = _spin_doc()
@@ -453,6 +459,11 @@ CASES: list[BadInput | Accepted] = [
     spin_case("bounds-spin-offset-1e300", "SPIN.json offset_nT.y of 1e300", "offset_nT", "y", 1e300),
     spin_case("bounds-spin-offset-nan-string", "SPIN.json offset_nT.x given as the string \"NaN\"",
               "offset_nT", "x", "NaN"),
+    BadInput("bounds-spin-same-key-twice-import", "store import --spin",
+             "SPIN.json whose interval names \"offset_nT\" twice (1e300 nT first, the fitted offsets last)",
+             lambda t: _import(t, "--spin", _spin_text(t, lambda s: s.replace(
+                 '"offset_nT": ', '"offset_nT": {"x": 1e300, "y": 0, "z": 0}, "offset_nT": ', 1))),
+             ("SPIN.json", "key 'offset_nT'", "twice")),
     # IMAP L1A compression widths
     width_case("bounds-width-25", "IMAP L1A compressed vector of width 25 (the field x 2^-9)", 25),
     width_case("bounds-width-64", "IMAP L1A compressed vector of width 64", 64),

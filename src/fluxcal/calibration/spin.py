@@ -15,10 +15,8 @@ propagation of the ``k`` sigmas through the inverse, ``d(K⁻¹) = −K⁻¹ dK 
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -94,10 +92,13 @@ def calibrations_from_spin(spin: Mapping[str, Any] | str | os.PathLike[str], sen
         doc = spin
     else:
         src = str(spin)
-        try:
-            doc = json.loads(Path(spin).read_text(encoding="utf-8"))
-        except (OSError, ValueError) as exc:
-            raise InputError(src, None, "a readable SPIN.json", f"{type(exc).__name__}: {exc}") from None
+        from fluxcal.io.limits import load_json
+
+        # the limits of every JSON document: size, nesting, a key named twice (the last would win unseen)
+        loaded = load_json(src, "SPIN.json")
+        if not isinstance(loaded, Mapping):
+            raise InputError(src, None, "a SPIN.json object with 'intervals'", type(loaded).__name__)
+        doc = loaded
     out = []
     for i, iv in enumerate(doc.get("intervals") or []):
         where = f"intervals[{i}]"
