@@ -126,13 +126,7 @@ def run_case(case: BadInput | Accepted, tmp_path: Path) -> str:
     """
     if isinstance(case, Accepted):
         return _run_accepted(case, tmp_path)
-    argv, outputs = case.build(tmp_path)
-    before = set(tmp_path.rglob("*"))
-    sums = _checksums(before)
-    t0 = time.monotonic()
-    with _environment(case.env):
-        res = run_cli(argv)
-    seconds = time.monotonic() - t0
+    outputs, before, sums, res, seconds = _run_built(case, tmp_path)
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert res.code == 2, f"{case.id}: exit {res.code}, stderr {res.stderr!r}"
     assert len(lines) == 1, f"{case.id}: expected one line on stderr, got {lines!r}"
@@ -152,14 +146,21 @@ def run_case(case: BadInput | Accepted, tmp_path: Path) -> str:
     return msg
 
 
-def _run_accepted(case: Accepted, tmp_path: Path) -> str:
+def _run_built(case: BadInput | Accepted, tmp_path: Path
+               ) -> tuple[list[Path], set[Path], dict[Path, str], CliRun, float]:
+    """Build the case's inputs, snapshot the folder and its checksums, run the command in the case's
+    environment; return the outputs, the snapshot, the checksums, the run and its wall time (s)."""
     argv, outputs = case.build(tmp_path)
     before = set(tmp_path.rglob("*"))
     sums = _checksums(before)
     t0 = time.monotonic()
     with _environment(case.env):
         res = run_cli(argv)
-    seconds = time.monotonic() - t0
+    return outputs, before, sums, res, time.monotonic() - t0
+
+
+def _run_accepted(case: Accepted, tmp_path: Path) -> str:
+    outputs, before, sums, res, seconds = _run_built(case, tmp_path)
     assert res.code == 0, f"{case.id}: exit {res.code}, stderr {res.stderr!r}"
     assert "Traceback" not in res.stderr
     for p in outputs:
