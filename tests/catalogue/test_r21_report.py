@@ -379,7 +379,7 @@ def _check_report(t: Path, run: CliRun) -> str:
     assert len(paths) == 2 and all(not p.startswith("/") for p in paths), paths
     assert all((t / "rep" / p).resolve() == (_base() / Path(p).name).resolve() for p in paths)
     assert "`" not in html
-    return f"created 2023-11-14T22:13:20Z (the epoch); input paths relative to the report ({paths[0]})"
+    return "created 2023-11-14T22:13:20Z (the epoch); input paths relative to the report (../../<tmp>/RESULT.json)"
 
 
 def _sim_ground_ok(t: Path) -> tuple[list[str], list[Path]]:
@@ -414,7 +414,7 @@ def _check_mtime(t: Path) -> str:
     want = dt.datetime.fromtimestamp(int((t / "l0.csv").stat().st_mtime), dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
     assert got == want, (got, want)
     np.testing.assert_array_equal(b, _reference_l1())
-    return f"Generation_date {got} = the L0 file's modification time; B_sc identical"
+    return "Generation_date = the L0 file's modification time; B_sc identical"
 
 
 CASES = [*PROFILE_CASES, *SIM_CASES, *DATE_CASES, *ACCEPTED]
