@@ -538,7 +538,7 @@ def _run_dask(files: list[Path], outs: list[str], sets: list[Calibration], chunk
 
     require("distributed", "--scheduler" if scheduler else "--workers")
     # worker processes read it when they import distributed; this process's loggers are set below
-    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "error")
+    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "critical")
     from distributed import Client, LocalCluster, as_completed
 
     log = logging.getLogger("distributed")
@@ -554,7 +554,7 @@ def _run_dask(files: list[Path], outs: list[str], sets: list[Calibration], chunk
                                      f"{scheduler!r} ({type(exc).__name__})") from None
                 stack.enter_context(client)
             else:
-                log.setLevel(logging.ERROR)
+                log.setLevel(logging.CRITICAL)  # an interrupted start logs teardown ERRORs
                 with guard.interrupts_deferred():
                     cluster = stack.enter_context(LocalCluster(n_workers=n_workers, threads_per_worker=1,
                                                                processes=True, dashboard_address=None))
