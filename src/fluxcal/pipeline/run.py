@@ -541,10 +541,22 @@ def _run_dask(files: list[Path], outs: list[str], sets: list[Calibration], chunk
     os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "critical")
     from distributed import Client, LocalCluster, as_completed
 
-    log = logging.getLogger("distributed")
+    # distributed's own loggers, and asyncio's (a scheduler task cut by the cluster's close is logged as
+    # "Task exception was never retrieved" when it is collected, possibly at exit): quiet for a local
+    # cluster, and left quiet after a failed or interrupted run, whose teardown may log after this returns
+    logs = [logging.getLogger("distributed"), logging.getLogger("asyncio")]
+    levels = [lg.level for lg in logs]
     pids: list[int] = []
+    ok = False
+    sets_f = None
+
+    def _restore() -> None:
+        if ok:
+            for lg, level in zip(logs, levels):
+                lg.setLevel(level)
+
     with contextlib.ExitStack() as stack:
-        stack.callback(log.setLevel, log.level)
+        stack.callback(_restore)
         if client is None:
             if scheduler:
                 try:
@@ -554,7 +566,8 @@ def _run_dask(files: list[Path], outs: list[str], sets: list[Calibration], chunk
                                      f"{scheduler!r} ({type(exc).__name__})") from None
                 stack.enter_context(client)
             else:
-                log.setLevel(logging.CRITICAL)  # an interrupted start logs teardown ERRORs
+                for lg in logs:
+                    lg.setLevel(logging.CRITICAL)  # an interrupted start logs teardown ERRORs
                 with guard.interrupts_deferred():
                     cluster = stack.enter_context(LocalCluster(n_workers=n_workers, threads_per_worker=1,
                                                                processes=True, dashboard_address=None))
@@ -562,7 +575,10 @@ def _run_dask(files: list[Path], outs: list[str], sets: list[Calibration], chunk
                     pids.extend(int(v) for v in client.run(os.getpid).values())
                     # an interrupt that cannot unwind: the workers are killed and their temporaries removed
                     stack.enter_context(guard.abort_hook(lambda: _remove_worker_temporaries(outs, pids, kill=True)))
-        sets_f = client.scatter(sets, broadcast=True, hash=False)
+                    # the broadcast too: a scatter cut in half leaves a scheduler task failing on a gone worker
+                    sets_f = client.scatter(sets, broadcast=True, hash=False)
+        if sets_f is None:
+            sets_f = client.scatter(sets, broadcast=True, hash=False)
         futs = [client.submit(_task, str(f), o, sets_f, chunk_size, with_sigma, 1, compression, instrument,
                               pure=False)
                 for f, o in zip(files, outs)]
@@ -572,6 +588,7 @@ def _run_dask(files: list[Path], outs: list[str], sets: list[Calibration], chunk
                 results[str(r["input"])] = r
                 if bar is not None:
                     bar.update(1)
+            ok = True
         except BaseException:
             client.cancel(futs)
             stack.close()  # the client and the cluster: its workers end
