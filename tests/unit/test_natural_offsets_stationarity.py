@@ -20,7 +20,7 @@ from fluxcal.natural.davis_smith import (
     estimate_offsets,
     stationarity_test,
 )
-from fluxcal.simulate.solarwind import simulate_solar_wind
+from fluxcal.simulate.solarwind import correlated_noise, simulate_solar_wind
 
 DAY = 86400.0
 
@@ -51,6 +51,44 @@ def test_simulator_aligned_compression_is_along_the_mean_field():
 def test_simulator_refuses_an_unknown_compression():
     with pytest.raises(ValueError, match="compression"):
         simulate_solar_wind(duration_s=100, compression="sideways")
+
+
+def _variance_of_the_mean(n, tau_s, period=1 << 21):
+    """Variance of the mean of ``n`` consecutive 1-s samples of the unit-variance process of spectrum
+    ``1/(1 + (f τ)^{5/3})``, summed over the bins of a period far longer than the record (``|D_k|²``:
+    the window's transfer at bin k), independently of :func:`correlated_noise`'s synthesis."""
+    f = np.fft.fftfreq(period, 1.0)
+    s = 1.0 / (1.0 + (np.abs(f) * tau_s) ** (5.0 / 3.0))
+    s /= s.sum()
+    z = np.exp(2j * np.pi * np.arange(1, period) / period)
+    d2 = np.abs((1.0 - z ** n) / (n * (1.0 - z))) ** 2
+    return float(s[0] + np.sum(s[1:] * d2))
+
+
+def test_correlated_noise_normalisations():
+    """``record``: every process exactly zero mean and unit variance over its record; ``expected``: unit
+    variance on average over processes, and the record's mean scatters as a stationary process's does
+    (without the zero-frequency term it would carry about half that variance here, a period of 2n)."""
+    n, tau = 2000, 100.0
+    x = correlated_noise(np.random.default_rng(5), n, 1.0, tau, k=400)
+    np.testing.assert_allclose(x.mean(axis=0), 0.0, atol=1e-12)
+    np.testing.assert_allclose(x.std(axis=0), 1.0, atol=1e-12)
+    y = correlated_noise(np.random.default_rng(5), n, 1.0, tau, k=400, normalise="expected")
+    assert abs(np.mean(y ** 2) - 1.0) < 0.05
+    assert y.std(axis=0).std() > 0.05                    # the records' own variances differ
+    # 400 record means: their variance within 25 % (3.5 sigma of a variance from 400 samples)
+    ratio = np.mean(y.mean(axis=0) ** 2) / _variance_of_the_mean(n, tau)
+    assert 0.75 < ratio < 1.25, ratio
+    with pytest.raises(ValueError, match="normalise"):
+        correlated_noise(np.random.default_rng(5), 10, 1.0, tau, normalise="exact")
+
+
+def test_simulator_normalise_option_is_passed_and_recorded():
+    a = simulate_solar_wind(duration_s=2000, seed=7)
+    b = simulate_solar_wind(duration_s=2000, seed=7, normalise="expected")
+    assert "normalise" not in a.params and b.params["normalise"] == "expected"
+    assert not np.allclose(a.b_true, b.b_true)
+    np.testing.assert_allclose(np.linalg.norm(b.b_true, axis=1).mean(), 5.0, rtol=0.05)
 
 
 def test_stationarity_exact_on_noise_free_sequences():
@@ -173,14 +211,18 @@ def test_offsets_json_carries_the_evidence(tmp_path):
 
 @pytest.mark.slow
 def test_aligned_compression_coverage_monte_carlo():
-    """100 seeds of aligned compression (c = 0.05; uncorrected: 50 % coverage, pull std 1.2): ±1σ
-    coverage within 0.58–0.78 of 300 component-trials (68 % ± 3.5 binomial sigma).  The 6 h analysed
-    are the first quarter of a 24 h simulation: the simulator scales each record's fluctuations to unit
-    variance exactly, which over a whole record makes the interval errors slightly anti-correlated."""
+    """200 seeds of aligned compression (c = 0.05; uncorrected: 58 % coverage, pull std 1.2) over whole 6 h
+    records of independently drawn fluctuations (``normalise="expected"``): ±1σ coverage of the 600
+    component-trials within 0.68 ± 0.067 (3.5 binomial sigma), pull std within 0.85-1.15.  With the
+    default ``normalise="record"`` the compressive process has exactly zero mean over each record, so
+    the part of the interval errors that comes from its interval means cancels in the record's mean and
+    the sigma over-covers (76/72/80 %): a property of that simulation, not of the data."""
     z = []
-    for s in range(100):
-        sw = simulate_solar_wind(duration_s=4 * 21600.0, seed=1000 + s, compression="aligned", compressibility=0.05)
-        r = estimate_offsets(sw.seconds[:21600], sw.b_meas[:21600])
+    for s in range(200):
+        sw = simulate_solar_wind(seed=1000 + s, compression="aligned", compressibility=0.05, normalise="expected")
+        r = estimate_offsets(sw.seconds, sw.b_meas)
         z.append((r.offset_nT - sw.offset_nT) / r.sigma_nT)
-    cover = np.mean(np.abs(np.array(z)) < 1)
-    assert 0.58 < cover < 0.78
+    z = np.array(z)
+    cover = np.mean(np.abs(z) < 1)
+    assert abs(cover - 0.68) < 3.5 * np.sqrt(0.68 * 0.32 / z.size), cover
+    assert np.all((z.std(axis=0) > 0.85) & (z.std(axis=0) < 1.15)), z.std(axis=0)

@@ -81,7 +81,8 @@ def write_vector_csv(path: str | os.PathLike[str], time: np.ndarray, b: np.ndarr
                 fh.write(f"{t}Z,{row[0]:.6f},{row[1]:.6f},{row[2]:.6f},{fv:.6f}\n")
 
 
-def correlated_noise(rng: np.random.Generator, n: int, dt_s: float, tau_s: float, k: int = 1) -> np.ndarray:
+def correlated_noise(rng: np.random.Generator, n: int, dt_s: float, tau_s: float, k: int = 1,
+                     normalise: str = "record") -> np.ndarray:
     """``k`` independent unit-variance Gaussian processes with spectrum ``1/(1 + (f τ)^{5/3})``.
 
     Parameters
@@ -95,19 +96,37 @@ def correlated_noise(rng: np.random.Generator, n: int, dt_s: float, tau_s: float
         Correlation time (inverse spectral break), s.
     k : int
         Number of processes.
+    normalise : {"record", "expected"}
+        ``record`` (default): each process is shifted and scaled to exactly zero mean and unit
+        variance over the ``n`` samples drawn, so every record has the same sample variance;
+        ``expected``: scaled by the process's expected standard deviation only (a stationary
+        Gaussian process of unit variance, whose sample mean and variance over the record vary from
+        record to record, as a real record's do).
 
     Returns
     -------
     ndarray, shape (n, k)
     """
+    if normalise not in ("record", "expected"):
+        raise ValueError(f"normalise must be 'record' or 'expected', not {normalise!r}")
     m = 1 << int(np.ceil(np.log2(max(2 * n, 8))))
     f = np.fft.rfftfreq(m, dt_s)
     amp = 1.0 / np.sqrt(1.0 + (f * tau_s) ** (5.0 / 3.0))
-    amp[0] = 0.0
+    # "record": no zero-frequency term (the mean is removed below anyway); "expected": the zero-frequency
+    # term at the spectrum's value there, with the variance of one bin (irfft keeps only Re X_0, hence √2),
+    # else the record's mean would lack the variance of the slowest fluctuations (a period of m ≈ 2-3 n
+    # samples without its constant term: about a third of the record mean's variance at m = 3n)
+    amp[0] = np.sqrt(2.0) if normalise == "expected" else 0.0
     spec = (rng.standard_normal((k, f.size)) + 1j * rng.standard_normal((k, f.size))) * amp
     x = np.fft.irfft(spec, n=m, axis=-1)[:, :n]
-    x = x - x.mean(axis=1, keepdims=True)
-    x /= x.std(axis=1, keepdims=True)
+    if normalise == "expected":
+        # irfft: x_j = (1/m) [Re X_0 + Σ_{0<i<m/2} 2 Re(X_i e^{2πi ij/m}) + Re X_{m/2} (−1)^j] with
+        # X_i = (a + ib) amp_i, a, b standard normal: the terms' variances are amp_0²/m², 4 amp_i²/m² and
+        # amp_{m/2}²/m², the same at every j
+        x /= np.sqrt((amp[0] ** 2 + 4.0 * np.sum(amp[1:-1] ** 2) + amp[-1] ** 2) / m ** 2)
+    else:
+        x = x - x.mean(axis=1, keepdims=True)
+        x /= x.std(axis=1, keepdims=True)
     return x.T
 
 
@@ -118,7 +137,7 @@ def simulate_solar_wind(duration_s: float = 6 * 3600.0, rate_Hz: float = 1.0, fi
                         start: str = "2008-01-01T00:00:00", seed: int = 0, compression: str = "magnitude",
                         drift_nT_per_s: tuple[float, float, float] | np.ndarray | None = None,
                         step_nT: tuple[float, float, float] | np.ndarray | None = None,
-                        step_at_s: float | None = None) -> SolarWind:
+                        step_at_s: float | None = None, normalise: str = "record") -> SolarWind:
     """Simulate solar-wind field data with a known zero offset.
 
     Parameters
@@ -154,6 +173,11 @@ def simulate_solar_wind(duration_s: float = 6 * 3600.0, rate_Hz: float = 1.0, fi
         Offset step, nT, from ``step_at_s`` (default the middle of the record) on.
     step_at_s : float, optional
         Time of the step, s since the first sample.
+    normalise : {"record", "expected"}
+        How the fluctuation processes ``w`` and ``ξ`` are scaled (:func:`correlated_noise`):
+        ``record`` (default) to exactly zero mean and unit variance over this record, ``expected``
+        by their expected variance only (their sample variance over the record then varies from
+        record to record, as in real data).
 
     Returns
     -------
@@ -169,7 +193,7 @@ def simulate_solar_wind(duration_s: float = 6 * 3600.0, rate_Hz: float = 1.0, fi
     else:
         v = np.asarray(mean_direction, dtype=float)
     b0 = v / np.linalg.norm(v)
-    w = correlated_noise(rng, n, dt, correlation_time_s, k=4)
+    w = correlated_noise(rng, n, dt, correlation_time_s, k=4, normalise=normalise)
     d = b0 + rotation * w[:, :3]
     bhat = d / np.linalg.norm(d, axis=1, keepdims=True)
     if compression == "aligned":
@@ -192,6 +216,8 @@ def simulate_solar_wind(duration_s: float = 6 * 3600.0, rate_Hz: float = 1.0, fi
                   rotation=rotation, compressibility=compressibility, noise_nT=noise_nT,
                   correlation_time_s=correlation_time_s, mean_direction=b0.tolist(), seed=seed,
                   compression=compression)
+    if normalise != "record":
+        params["normalise"] = normalise
     if drift_nT_per_s is not None:
         params["drift_nT_per_s"] = np.asarray(drift_nT_per_s, dtype=float).tolist()
     if step_nT is not None:
