@@ -13,6 +13,12 @@ against the smallest squared singular value), a rejected one
 (a larger misfit, a non-finite misfit or a trial outside the model's domain, which ``fun`` signals by
 raising :class:`~fluxcal.errors.InputError`) multiplies it by a growing factor.
 
+Each iteration passes once over the (N, k) Jacobian and never forms an (N, k) SVD: a Householder QR of
+``[J | r]`` (tall and skinny, by blocks: :func:`fluxcal.natural._tsqr.tsqr_r`) gives ``J = Q K`` and
+``Qᵀ r``; the SVD of the small ``K D⁻¹ = U_K S Vᵀ`` gives ``s``, ``V`` and ``Uᵀ r = U_Kᵀ Qᵀ r`` (the
+numbers of the SVD of ``J D⁻¹``, which LAPACK also computes through a QR; never the normal equations,
+whose condition is squared), and the column norms and ``Jᵀ r = Kᵀ Qᵀ r`` come from ``K``.
+
 Convergence, any of:
 
 * ``ftol``: an accepted step lowered the misfit by at most ``ftol`` of it, and predicted no more;
@@ -30,8 +36,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from fluxcal.errors import InputError
+from fluxcal.natural._tsqr import tsqr_r
 
-__all__ = ["LMResult", "levenberg_marquardt"]
+__all__ = ["LMResult", "factor_jacobian", "levenberg_marquardt"]
 
 
 @dataclass(frozen=True)
@@ -60,6 +67,29 @@ class LMResult:
     reason: str
 
 
+def factor_jacobian(j: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``K`` and ``Qᵀ r`` with ``J = Q K`` (``Q`` orthonormal columns): the QR of ``[J | r]``
+    (:func:`~fluxcal.natural._tsqr.tsqr_r`).
+
+    Parameters
+    ----------
+    j : ndarray, shape (N, k)
+    r : ndarray, shape (N,)
+
+    Returns
+    -------
+    K : ndarray, shape (p, k), p = min(N, k + 1)
+    qtr : ndarray, shape (p,)
+    """
+    rr = tsqr_r(np.column_stack([j, r]))
+    return rr[:, :-1], rr[:, -1]
+
+
+def _sumsq(r: np.ndarray) -> float:
+    """``rᵀ r`` elementwise (a BLAS dot of N ~ 1e5 runs threaded, which costs more than it gains)."""
+    return float(np.sum(r * r))
+
+
 def _try(fun: Callable[[np.ndarray], np.ndarray], x: np.ndarray) -> np.ndarray | None:
     try:
         r = fun(x)
@@ -68,23 +98,29 @@ def _try(fun: Callable[[np.ndarray], np.ndarray], x: np.ndarray) -> np.ndarray |
     return r if np.all(np.isfinite(r)) else None
 
 
-def levenberg_marquardt(fun: Callable[[np.ndarray], np.ndarray], jac: Callable[[np.ndarray], np.ndarray],
+def levenberg_marquardt(fun: Callable[[np.ndarray], np.ndarray], jac: Callable[[np.ndarray], np.ndarray] | None,
                         x0: np.ndarray, max_iterations: int = 200, ftol: float = 1e-14, gtol: float = 1e-12,
-                        xtol: float = 1e-14) -> LMResult:
+                        xtol: float = 1e-14,
+                        factor: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
+                        ) -> LMResult:
     """Minimise ``||fun(x)||²`` from ``x0`` (see the module docstring).
 
     Parameters
     ----------
     fun : callable
         ``x`` (k,) → residuals (N,); may raise :class:`~fluxcal.errors.InputError` outside its domain.
-    jac : callable
-        ``x`` (k,) → Jacobian ``∂fun/∂x`` (N, k).
+    jac : callable or None
+        ``x`` (k,) → Jacobian ``∂fun/∂x`` (N, k); factored by :func:`factor_jacobian`.  Unused (may be
+        None) with ``factor``.
     x0 : ndarray, shape (k,)
         Start; ``fun(x0)`` must be finite.
     max_iterations : int
         Jacobian evaluations at most.
     ftol, gtol, xtol : float
         Relative tolerances (dimensionless).
+    factor : callable, optional
+        ``x, r`` → ``(K, Qᵀ r)`` with ``∂fun/∂x = Q K`` (``Q`` with orthonormal columns, ``K`` shape (p, k)):
+        the Jacobian already factored (e.g. :func:`factor_jacobian` of a Jacobian computed elsewhere).
 
     Returns
     -------
@@ -93,27 +129,34 @@ def levenberg_marquardt(fun: Callable[[np.ndarray], np.ndarray], jac: Callable[[
     x = np.array(x0, dtype=float)
     r = fun(x)
     nfev = 1
-    cost = float(r @ r)
+    cost = _sumsq(r)
     if x.size == 0:
         return LMResult(x, r, 0, nfev, True, "no free parameter")
     d = np.zeros(x.size)
     lam = 0.0
     nu = 2.0
+    if factor is None:
+        if jac is None:
+            raise TypeError("levenberg_marquardt needs jac or factor")
+        jac_fn = jac
+
+        def factor(xx: np.ndarray, rr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            return factor_jacobian(jac_fn(xx), rr)
     for it in range(1, max_iterations + 1):
-        j = jac(x)
-        cn = np.linalg.norm(j, axis=0)
+        kk, qtr = factor(x, r)
+        cn = np.linalg.norm(kk, axis=0)         # the column norms of J (Q has orthonormal columns)
         d = np.maximum(d, cn)
         d[d == 0] = 1.0
         rn = float(np.sqrt(cost))
         if rn == 0.0:
             return LMResult(x, r, it, nfev, True, "zero residual")
-        cos = np.abs(j.T @ r) / np.where(cn > 0, cn, 1.0) / rn
+        cos = np.abs(kk.T @ qtr) / np.where(cn > 0, cn, 1.0) / rn          # Jᵀ r = Kᵀ Qᵀ r
         if float(np.max(cos)) <= gtol:
             return LMResult(x, r, it, nfev, True, f"scaled gradient {float(np.max(cos)):.2g} <= gtol")
-        u, s, vt = np.linalg.svd(j / d, full_matrices=False)
+        uk, s, vt = np.linalg.svd(kk / d, full_matrices=False)
         keep = s > s[0] * 1e-14 if s[0] > 0 else np.zeros(s.shape, dtype=bool)
-        u, s, vt = u[:, keep], s[keep], vt[keep]
-        ur = u.T @ r
+        s, vt = s[keep], vt[keep]
+        ur = uk[:, keep].T @ qtr                # Uᵀ r of J D⁻¹ = (Q U_K) S Vᵀ
         while True:
             fac = s / (s * s + lam)
             dz = -(vt.T @ (fac * ur))
@@ -123,7 +166,7 @@ def levenberg_marquardt(fun: Callable[[np.ndarray], np.ndarray], jac: Callable[[
             trial = x + dx
             rt = _try(fun, trial)
             nfev += 1
-            new = float(rt @ rt) if rt is not None else np.inf
+            new = _sumsq(rt) if rt is not None else np.inf
             rho = (cost - new) / pred if pred > 0 else -1.0
             if rt is not None and new < cost and rho > 0:
                 small_x = float(np.linalg.norm(dz)) <= xtol * (float(np.linalg.norm(d * x)) + xtol)

@@ -42,7 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["METHODS", "LongRun", "long_run_covariance"]
+__all__ = ["METHODS", "LongRun", "ar1_gram", "long_run_covariance"]
 
 #: Names accepted by :func:`long_run_covariance` (``auto`` chooses among the other three).
 METHODS = ("auto", "white", "hac-ar1", "newey-west", "batch-spread")
@@ -70,6 +70,9 @@ class LongRun:
         Newey–West bandwidth (0 when not computed).
     variance_ratio : float
         Batch-sum scatter over the ``hac-ar1`` prediction (NaN when not computed).
+    vector_share : tuple of float or None
+        ``(φ, ρ)`` of :func:`_vector_share` when the ``hac-ar1`` sandwich was computed with loadings
+        (also for ``batch-spread``, which compares against it), else None.
     """
 
     s: np.ndarray
@@ -79,6 +82,7 @@ class LongRun:
     ljung_box_p: float
     bandwidth: int
     variance_ratio: float
+    vector_share: tuple[float, float] | None = None
 
 
 def _acf(e: np.ndarray, lags: int) -> np.ndarray:
@@ -86,7 +90,29 @@ def _acf(e: np.ndarray, lags: int) -> np.ndarray:
     d = float(x @ x)
     if d <= 0:
         return np.zeros(lags)
-    return np.array([float(x[:-k] @ x[k:]) / d for k in range(1, lags + 1)])
+    # elementwise products, not BLAS dots: threaded BLAS on a 1-D product of N ~ 1e5 costs more than it gains
+    return np.array([float(np.sum(x[:-k] * x[k:])) / d for k in range(1, lags + 1)])
+
+
+def ar1_gram(x: np.ndarray, rho: float) -> np.ndarray:
+    """``Σ_t Σ_s ρ^|t−s| x_t x_sᵀ`` (shape (k, k)) for ``x`` (N, k) in time order, ``|ρ| < 1``.
+
+    With ``F`` the causal AR(1) filter ``(F x)_t = Σ_{s≤t} ρ^(t−s) x_s`` it is ``M + Mᵀ − xᵀx`` with
+    ``M = xᵀ F x`` (the anti-causal half is the transpose of the causal one).  ``F x`` by doubling: after
+    the step with lag ``L`` (``c = ρ^L``: ``y_t += c y_(t−L)``) ``y_t`` holds the terms ``s > t − 2L``;
+    it stops when the rest is below ``1e-17`` of ``max|x|`` (``|ρ|^L ≤ 1e-17 (1 − |ρ|)``) or covers the
+    record: at most ``log₂ N`` elementwise passes, no import of :mod:`scipy.signal` (seconds).
+    """
+    x = np.asarray(x, dtype=float)
+    y = x.copy()
+    n = y.shape[0]
+    tail = 1e-17 * max(1.0 - abs(float(rho)), 1e-300)
+    lag, c = 1, float(rho)
+    while lag < n and abs(c) > tail:
+        y[lag:] += c * y[:-lag]
+        lag, c = 2 * lag, c * c
+    m = x.T @ y
+    return m + m.T - x.T @ x
 
 
 def _bartlett(u: np.ndarray, lag: int) -> np.ndarray:
@@ -123,7 +149,7 @@ def long_run_covariance(a: np.ndarray, e: np.ndarray, method: str = "auto", dof:
     -------
     LongRun
     """
-    from scipy import stats
+    from scipy import special  # chi2's tail without importing scipy.stats (seconds)
 
     a = np.asarray(a, dtype=float)
     e = np.asarray(e, dtype=float)
@@ -134,7 +160,7 @@ def long_run_covariance(a: np.ndarray, e: np.ndarray, method: str = "auto", dof:
     acf = _acf(e, nlag)
     rho1 = float(acf[0])
     q = n * (n + 2) * float(np.sum(acf ** 2 / (n - np.arange(1, nlag + 1))))
-    p_lb = float(stats.chi2.sf(q, nlag))
+    p_lb = float(special.chdtrc(nlag, q))
     if method == "white" or (method == "auto" and p_lb > 0.01) or n < 32:
         return LongRun(s_white, "white", f"white residuals: sigma^2 (J^T J), Ljung-Box p = {p_lb:.2g} over "
                        f"{nlag} lags", rho1, p_lb, 0, float("nan"))
@@ -142,9 +168,9 @@ def long_run_covariance(a: np.ndarray, e: np.ndarray, method: str = "auto", dof:
     if method == "newey-west":
         s_nw, lag, nw_detail = _newey_west(g, rho1)
         return LongRun(s_nw, "newey-west", nw_detail, rho1, p_lb, lag, float("nan"))
-    s_ar, ar_detail = _ar1_sandwich(a, e, rho1, loadings)
+    s_ar, ar_detail, share = _ar1_sandwich(a, e, rho1, loadings)
     if method == "hac-ar1" or (method == "auto" and n < 10 * N_BATCHES):
-        return LongRun(s_ar, "hac-ar1", ar_detail, rho1, p_lb, 0, float("nan"))
+        return LongRun(s_ar, "hac-ar1", ar_detail, rho1, p_lb, 0, float("nan"), share)
     gb = np.array([blk.sum(axis=0) for blk in np.array_split(g, N_BATCHES)])
     cb = gb.T @ gb / (N_BATCHES - 1)
     try:
@@ -153,11 +179,13 @@ def long_run_covariance(a: np.ndarray, e: np.ndarray, method: str = "auto", dof:
         ratio = float("inf")
     threshold = max(2.0, 1.0 + 4.0 * np.sqrt(2.0 / ((N_BATCHES - 1) * k)))
     if method == "auto" and not ratio > threshold:
-        return LongRun(s_ar, "hac-ar1", ar_detail + f"; batch-sum variance ratio {ratio:.2f}", rho1, p_lb, 0, ratio)
+        return LongRun(s_ar, "hac-ar1", ar_detail + f"; batch-sum variance ratio {ratio:.2f}", rho1, p_lb, 0, ratio,
+                       share)
     s_bs = N_BATCHES ** 2 * cb
     return LongRun(s_bs, "batch-spread",
                    f"long-memory residuals (batch sums scatter {ratio:.1f} x the AR(1) prediction): the "
-                   f"uncertainty of one of {N_BATCHES} consecutive batches, not averaged down", rho1, p_lb, 0, ratio)
+                   f"uncertainty of one of {N_BATCHES} consecutive batches, not averaged down", rho1, p_lb, 0, ratio,
+                   share)
 
 
 def _acf_fft(e: np.ndarray, lags: int) -> np.ndarray:
@@ -213,7 +241,7 @@ def _vector_share(e: np.ndarray, w: np.ndarray, rho1: float) -> tuple[float, flo
 
 
 def _ar1_sandwich(a: np.ndarray, e: np.ndarray, rho1: float, loadings: np.ndarray | None = None
-                  ) -> tuple[np.ndarray, str]:
+                  ) -> tuple[np.ndarray, str, tuple[float, float] | None]:
     """``S = Σ_t Σ_s a_t a_sᵀ σ² ρ^|t−s|``: the exact score covariance for AR(1) residuals.
 
     ``Σ_s ρ^|t−s| a_s`` is a forward plus a backward exponential filter of the design (O(N k)).
@@ -225,17 +253,15 @@ def _ar1_sandwich(a: np.ndarray, e: np.ndarray, rho1: float, loadings: np.ndarra
     underestimated the long-run variance by ~20 % on the rotating-field simulator, ρ = 0.9.)
     (An AR(1)-plus-white model, ``ρ = γ(2)/γ(1)``, was tried: no better in the end-to-end Monte
     Carlo, and it made more real-data blocks look short-memory.)
-    """
-    from scipy.signal import lfilter
 
+    Returns ``S``, its one-sentence description and ``(φ, ρ)`` (None without loadings).
+    """
     var = float(np.mean((e - e.mean()) ** 2))
     phi, rho = (0.0, float(np.clip(rho1, -0.995, 0.9995))) if loadings is None else \
         _vector_share(e, np.asarray(loadings, dtype=float), rho1)
 
     def filt(x: np.ndarray) -> np.ndarray:
-        fwd = lfilter([1.0], [1.0, -rho], x, axis=0)
-        bwd = lfilter([1.0], [1.0, -rho], x[::-1], axis=0)[::-1]
-        return x.T @ (fwd + bwd - x)
+        return ar1_gram(x, rho)
 
     n, k = a.shape
     s = (1.0 - phi) * var * filt(a)
@@ -257,7 +283,7 @@ def _ar1_sandwich(a: np.ndarray, e: np.ndarray, rho1: float, loadings: np.ndarra
         "vector noise, whose loadings turn with the field"
     return s, (f"HAC sandwich with the residuals' AR(1) autocovariance sigma^2 rho^|lag| (rho = {rho:.4f}, "
                f"from the data; {n_eff:.0f} effectively independent samples{split}), exact for the time-varying "
-               f"design")
+               f"design"), None if loadings is None else (phi, rho)
 
 
 def _newey_west(g: np.ndarray, rho1: float) -> tuple[np.ndarray, int, str]:

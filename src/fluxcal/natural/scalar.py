@@ -54,6 +54,7 @@ from fluxcal.errors import ConvergenceError, ConvergenceWarning, FluxcalWarning,
 from fluxcal.natural._lm import levenberg_marquardt
 from fluxcal.natural._longrun import METHODS as _METHODS
 from fluxcal.natural._longrun import LongRun, long_run_covariance
+from fluxcal.natural._tsqr import thin_qr, thin_svd, tsqr_r
 
 __all__ = [
     "NOMINAL",
@@ -151,34 +152,110 @@ def invert_scalar_calibration(params: np.ndarray, b: np.ndarray) -> np.ndarray:
 COND_WARN = ILL_CONDITIONED_DESIGN
 
 
+def _lincomb(coef: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """``Σ_j coef_j rows_j`` over the non-zero ``coef_j`` (``rows`` shape (3, N)); a zero term adds nothing."""
+    out: np.ndarray | None = None
+    for cj, xj in zip(coef.tolist(), rows, strict=True):
+        if cj == 0.0:
+            continue
+        out = cj * xj if out is None else out + cj * xj
+    return np.zeros(rows.shape[1]) if out is None else out
+
+
+def _field_t(q: np.ndarray, rt: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Calibrated field, component-major: ``B`` (3, N), ``|B|`` (N,) and ``C`` (3, 3).
+
+    ``q`` the internal parameters (angles in radians), ``rt`` the readings transposed, shape (3, N),
+    C-contiguous.  ``B_i = Σ_j (C S)_ij r_j − (C S O)_i``, elementwise over the three component rows
+    (``C`` is lower triangular: its zeros are skipped; a (N, 3) @ (3, 3) product is memory-bound and
+    runs threaded BLAS for no gain).
+    """
+    e, _ = axis_matrix(*q[_ANGLE])
+    c = np.linalg.inv(e)
+    m = c * q[0:3]
+    off = m @ q[3:6]
+    b = np.empty(rt.shape)
+    for i in range(3):
+        b[i] = _lincomb(m[i], rt)
+        if off[i] != 0.0:
+            b[i] -= off[i]
+    bn = np.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
+    return b, bn, c
+
+
+def _jacobian_t(q: np.ndarray, rt: np.ndarray, b: np.ndarray, bn: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """``∂|B|/∂p`` component-major, shape (9, N), public units, from :func:`_field_t`'s outputs."""
+    _, de = axis_matrix(*q[_ANGLE])
+    inv = 1.0 / bn
+    jt = np.empty((9, b.shape[1]))
+    proj = [_lincomb(c[:, j], b) * inv for j in range(3)]            # (b̂ᵀ C)_j
+    for j in range(3):
+        np.multiply(proj[j], rt[j] - q[3 + j] if q[3 + j] != 0.0 else rt[j], out=jt[j])
+        np.multiply(proj[j], -q[j], out=jt[3 + j])
+    # ∂|B|/∂ε_k = −b̂ᵀ C (∂E/∂ε_k) B = −Σ_i (b̂ᵀ C)_i ((∂E/∂ε_k) B)_i, in degrees
+    for k in range(3):
+        acc: np.ndarray | None = None
+        for i in range(3):
+            row = de[k][i] * (-np.pi / 180.0)
+            if not np.any(row):
+                continue
+            term = proj[i] * _lincomb(row, b)
+            acc = term if acc is None else acc + term
+        jt[6 + k] = 0.0 if acc is None else acc
+    return jt
+
+
 def scalar_residuals(params: np.ndarray, r: np.ndarray, f: np.ndarray) -> np.ndarray:
     """``|B(p)| − F``, shape (N,), nT."""
-    return np.linalg.norm(apply_scalar_calibration(params, r), axis=-1) - np.asarray(f, dtype=float)
+    rt = np.ascontiguousarray(np.asarray(r, dtype=float).T)
+    return _field_t(_internal(params), rt)[1] - np.asarray(f, dtype=float)
 
 
 def scalar_jacobian(params: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Analytic Jacobian ``∂|B|/∂p``, shape (N, 9), in the public units (per unit scale,
-    per nT of offset, per degree of angle).
+    per nT of offset, per degree of angle)::
+
+        ∂|B|/∂s_i = (b̂ᵀC)_i (r_i − O_i),   ∂|B|/∂O_i = −(b̂ᵀC)_i s_i,   ∂|B|/∂ε = −b̂ᵀ C (∂E/∂ε) B
 
     Parameters
     ----------
     params : array_like, shape (9,)
     r : ndarray, shape (N, 3), nT
+
+    Returns
+    -------
+    ndarray, shape (N, 9)
+        A transposed view of a component-major array (Fortran order).
     """
     q = _internal(params)
-    e, de = axis_matrix(*q[_ANGLE])
-    c = np.linalg.inv(e)
-    r = np.asarray(r, dtype=float)
-    d = r - q[3:6]
-    b = (d * q[0:3]) @ c.T
-    bhat = b / np.linalg.norm(b, axis=1, keepdims=True)
-    proj = bhat @ c                         # b̂ᵀ C, shape (N, 3): its column i times ∂B_i-term
-    jac = np.empty((r.shape[0], 9))
-    jac[:, 0:3] = proj * d
-    jac[:, 3:6] = -proj * q[0:3]
-    for k in range(3):
-        jac[:, 6 + k] = -np.einsum("ni,ij,nj->n", proj, de[k], b) * (np.pi / 180.0)
-    return jac
+    rt = np.ascontiguousarray(np.asarray(r, dtype=float).T)
+    return _jacobian_t(q, rt, *_field_t(q, rt)).T
+
+
+class _ScalarModel:
+    """Residuals and Jacobian of one record, the readings held component-major; the Jacobian reuses the
+    field of the last residual evaluation when it is asked at the same parameters (the accepted trial)."""
+
+    def __init__(self, r: np.ndarray, f: np.ndarray) -> None:
+        self.rt = np.ascontiguousarray(np.asarray(r, dtype=float).T)
+        self.f = np.asarray(f, dtype=float)
+        self._last: tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
+
+    def residuals(self, params: np.ndarray) -> np.ndarray:
+        """``|B| − F``, shape (N,), nT; raises :class:`~fluxcal.errors.InputError` outside the angles' domain."""
+        q = _internal(params)
+        fld = _field_t(q, self.rt)
+        self._last = (q, fld)
+        return fld[1] - self.f
+
+    def jacobian_t(self, params: np.ndarray) -> np.ndarray:
+        """``∂|B|/∂p`` transposed, shape (9, N), public units."""
+        q = _internal(params)
+        if self._last is not None and np.array_equal(self._last[0], q):
+            fld = self._last[1]
+        else:
+            fld = _field_t(q, self.rt)
+        return _jacobian_t(q, self.rt, *fld)
 
 
 @dataclass(frozen=True)
@@ -450,14 +527,15 @@ def _long_run(a: np.ndarray, e: np.ndarray, method: str, dof: int, loadings: np.
     n, k = a.shape
     if method != "auto" or n <= k:
         return lr
-    from scipy.signal import lfilter
-
-    from fluxcal.natural._longrun import _vector_share
+    from fluxcal.natural._longrun import _vector_share, ar1_gram
 
     # the noise's own lag-1 correlation: with turning loadings the residual's is lower (it decorrelates
     # with the field direction), so the bound is on the noise model's rho
     w = None if loadings is None else np.asarray(loadings, dtype=float)
-    phi, rho = (0.0, lr.rho1) if w is None else _vector_share(e, w, lr.rho1)
+    if w is None:
+        phi, rho = 0.0, lr.rho1
+    else:       # the hac-ar1 sandwich's own split when it was computed (the same e, w and lag-1 value)
+        phi, rho = lr.vector_share if lr.vector_share is not None else _vector_share(e, w, lr.rho1)
     rho_u = _rho_upper(max(rho, lr.rho1), n, k)
     rho_c = _rho_upper(max(rho, lr.rho1), n, k, z=0.0)
     n_eff = n * (1.0 - rho_c) / (1.0 + rho_c)
@@ -468,9 +546,7 @@ def _long_run(a: np.ndarray, e: np.ndarray, method: str, dof: int, loadings: np.
         return lr
 
     def filt(x: np.ndarray) -> np.ndarray:
-        fwd = lfilter([1.0], [1.0, -rho_u], x, axis=0)
-        bwd = lfilter([1.0], [1.0, -rho_u], x[::-1], axis=0)[::-1]
-        return x.T @ (fwd + bwd - x)
+        return ar1_gram(x, rho_u)
 
     m = (1.0 - phi) * filt(a)                        # Aᵀ R(ρ_u) A, R the residual model's correlation
     if w is not None and phi > 0:
@@ -500,7 +576,7 @@ def _sandwich(a: np.ndarray, e: np.ndarray, method: str, dof: int, loadings: np.
 
     Computed through ``A = Q R`` (``S(A) = Rᵀ S(Q) R``), never through the normal equations.
     """
-    q, rr = np.linalg.qr(a)
+    q, rr = thin_qr(a)
     lr = _long_run(q, e, method, dof, loadings)
     rinv = np.linalg.solve(rr, np.eye(rr.shape[0]))
     return rinv @ lr.s @ rinv.T, lr
@@ -513,7 +589,7 @@ def _direction_sigmas(jx: np.ndarray, e: np.ndarray, method: str, dof: int, load
     Returns ``s, vt, sigma, cov_svd, longrun``; directions with a numerically zero singular value
     get a sigma of 1e20 nT-equivalent (unknown).
     """
-    u, s, vt = np.linalg.svd(jx, full_matrices=False)
+    u, s, vt = thin_svd(jx)
     ok = s > s[0] * NUMERICAL_RANK_RTOL if s[0] > 0 else np.zeros(s.shape, dtype=bool)
     lr = _long_run(u[:, ok], e, method, dof, loadings)       # A = U S: (AᵀA)⁻¹ S(A) (AᵀA)⁻¹ = S⁻¹ S(U) S⁻¹
     cov_svd = np.zeros((s.size, s.size))
@@ -578,10 +654,12 @@ def _block_estimates(a: np.ndarray, res: np.ndarray, parts: list[np.ndarray]) ->
     """Per block, the linearised step ``argmin ||e_b − A_b δ||`` (shape (K, k)), or why a block cannot give it."""
     est = np.empty((len(parts), a.shape[1]))
     for i, idx in enumerate(parts):
-        sol, _, rank, _ = np.linalg.lstsq(a[idx], res[idx], rcond=None)
-        if rank < a.shape[1]:
+        # least squares through the QR of [A_b | e_b]: R₁ δ = Qᵀe, with lstsq's rank rule (rcond = ε max(N_b, k))
+        rr = tsqr_r(np.column_stack([a[idx], res[idx]]))
+        uk, sk, vtk = np.linalg.svd(rr[:, :-1], full_matrices=False)
+        if sk.size < a.shape[1] or not sk[-1] > np.finfo(float).eps * max(idx.size, a.shape[1]) * sk[0]:
             return f"block {i + 1} of {len(parts)} does not determine every combination"
-        est[i] = sol
+        est[i] = vtk.T @ ((uk.T @ rr[:, -1]) / sk)
     return est
 
 
@@ -611,7 +689,7 @@ def _block_check(jx: np.ndarray, res: np.ndarray, dvec: np.ndarray, names: tuple
         ``combinations`` (per combination ``name``, ``ratio_unweighted``, ``ratio_weighted``, ``q_p_value``,
         ``tau_nT``, ``block_sigma_nT`` (min, max)).
     """
-    from scipy import stats
+    from scipy import special  # the t and chi2 tails of scipy.stats, without importing scipy.stats
 
     n, k, kb = res.size, dvec.shape[0], RANK_BLOCKS
     out: dict[str, Any] = {"tested": False, "blocks": kb, "verdict": "not_tested", "range": list(RANK_RANGE),
@@ -641,7 +719,7 @@ def _block_check(jx: np.ndarray, res: np.ndarray, dvec: np.ndarray, names: tuple
         q = float(np.sum(w * (y - np.sum(w * y) / np.sum(w)) ** 2))
         tau2 = max(0.0, (q - (kb - 1)) / float(np.sum(w) - np.sum(w ** 2) / np.sum(w)))
         c = {"name": names[j], "ratio_unweighted": float(np.std(y, ddof=1) / np.sqrt(np.mean(s_b ** 2))),
-             "ratio_weighted": float(np.sqrt(q / (kb - 1))), "q_p_value": float(stats.chi2.sf(q, kb - 1)),
+             "ratio_weighted": float(np.sqrt(q / (kb - 1))), "q_p_value": float(special.chdtrc(kb - 1, q)),
              "tau_nT": float(np.sqrt(tau2)), "block_sigma_nT": [float(s_b.min()), float(s_b.max())]}
         combos.append(c)
         if not RANK_RANGE[0] <= c["ratio_weighted"] <= RANK_RANGE[1]:
@@ -680,7 +758,7 @@ def _drift_test(jx: np.ndarray, res: np.ndarray, dvec: np.ndarray, names: tuple[
         ``blocks``, ``p_value`` (the smallest adjusted one) and ``combinations`` (per combination its
         name, slope and sigma, step size, sigma and place as the first sample after it, adjusted p).
     """
-    from scipy import stats
+    from scipy import special  # the t and chi2 tails of scipy.stats, without importing scipy.stats
 
     n = res.size
     k = dvec.shape[0]
@@ -706,13 +784,13 @@ def _drift_test(jx: np.ndarray, res: np.ndarray, dvec: np.ndarray, names: tuple[
         fit = y.mean() + slope * tc
         s2 = float(np.sum((y - fit) ** 2)) / dof
         slope_sig = float(np.sqrt(s2 / (tc @ tc)))
-        p_trend = float(2 * stats.t.sf(abs(slope) / slope_sig, dof)) if slope_sig > 0 else 0.0
+        p_trend = float(2 * special.stdtr(dof, -abs(slope) / slope_sig)) if slope_sig > 0 else 0.0
         step = (0.0, float("inf"), 1, 1.0)
         for m in range(1, kb):
             d = float(y[m:].mean() - y[:m].mean())
             within = float(np.sum((y[:m] - y[:m].mean()) ** 2) + np.sum((y[m:] - y[m:].mean()) ** 2)) / dof
             sd = float(np.sqrt(within * (1.0 / m + 1.0 / (kb - m))))
-            p = float(2 * stats.t.sf(abs(d) / sd, dof)) if sd > 0 else 0.0
+            p = float(2 * special.stdtr(dof, -abs(d) / sd)) if sd > 0 else 0.0
             if p < step[3]:
                 step = (d, sd, m, p)
         p_trend_adj = min(1.0, p_trend * tests)
@@ -745,9 +823,19 @@ def _subspace_fit(p0: np.ndarray, r: np.ndarray, f: np.ndarray, free_idx: list[i
 
     if basis.shape[1] == 0:
         return p0.copy(), scalar_residuals(p0, r, f), 0, True
-    out = levenberg_marquardt(lambda cc: scalar_residuals(params(cc), r, f),
-                              lambda cc: (scalar_jacobian(params(cc), r)[:, free_idx] / unit) @ basis,
-                              np.zeros(basis.shape[1]), max_iterations=max_iterations)
+    model = _ScalarModel(r, f)
+    nf = len(free_idx)
+
+    def factor(cc: np.ndarray, res: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # [J_free | r] = Q R (one pass over N rows); the subspace Jacobian (J_free / unit) basis = Q (R₁ / unit) basis
+        a = np.empty((nf + 1, res.size))
+        a[:nf] = model.jacobian_t(params(cc))[free_idx]
+        a[nf] = res
+        rr = tsqr_r(a.T)
+        return (rr[:, :nf] / unit) @ basis, rr[:, nf]
+
+    out = levenberg_marquardt(lambda cc: model.residuals(params(cc)), None, np.zeros(basis.shape[1]),
+                              max_iterations=max_iterations, factor=factor)
     return params(out.x), out.fun, out.iterations, out.converged
 
 
@@ -826,7 +914,7 @@ def fit_scalar(r: np.ndarray, f: np.ndarray, hold: dict[str, float | None] | Non
     # first decision at the prior, with the residuals of the linearised full step (the noise, not the misfit)
     jfull = scalar_jacobian(p0, r)
     jx = jfull[:, free_idx] / unit
-    u0, s0, _ = np.linalg.svd(jx, full_matrices=False)
+    u0, s0, _ = thin_svd(jx)
     ok0 = s0 > s0[0] * NUMERICAL_RANK_RTOL
     e_lin = res0 - u0[:, ok0] @ (u0[:, ok0].T @ res0)
     # the vector noise reaches |B| - F through -d|B|/dO = b^T C S (the calibrated field direction)
@@ -854,7 +942,7 @@ def fit_scalar(r: np.ndarray, f: np.ndarray, hold: dict[str, float | None] | Non
     # determined combinations: the fit's own subspace, rotated to its singular directions at the estimate
     if k:
         jb = jx @ basis
-        _, _, wt = np.linalg.svd(jb, full_matrices=False)
+        _, _, wt = np.linalg.svd(tsqr_r(jb), full_matrices=False)     # the right singular vectors of jb
         dvec = _sign((basis @ wt.T).T)
         cov_d, lr_d = _sandwich(jx @ dvec.T, res, "auto" if lr.method == SHORT_METHOD else lr.method, dof,
                                 -jfull[:, 3:6])
@@ -865,7 +953,7 @@ def fit_scalar(r: np.ndarray, f: np.ndarray, hold: dict[str, float | None] | Non
     # undetermined: the orthogonal complement, best-determined first, with its full-model 1σ
     q_full = np.linalg.svd(np.eye(nf) - basis @ basis.T)[0][:, : nf - k] if k < nf else np.zeros((nf, 0))
     if nf - k:
-        _, _, wu = np.linalg.svd(jx @ q_full, full_matrices=False)
+        _, _, wu = np.linalg.svd(tsqr_r(jx @ q_full), full_matrices=False)
         uvec = _sign((q_full @ wu.T).T)
         cov_full_x = vt.T @ cov_svd @ vt
         usig = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", uvec, cov_full_x, uvec), 0.0))
@@ -876,7 +964,7 @@ def fit_scalar(r: np.ndarray, f: np.ndarray, hold: dict[str, float | None] | Non
     cov[np.ix_(free_idx, free_idx)] = cov_x / unit[:, None] / unit[None, :]
     sigma = np.sqrt(np.maximum(np.diag(cov), 0.0))
     jn = jx / np.linalg.norm(jx, axis=0)
-    sn = np.linalg.svd(jn, compute_uv=False)
+    sn = np.linalg.svd(tsqr_r(jn), compute_uv=False)
     cond = float(sn[0] / sn[-1]) if sn[-1] > 0 else float("inf")
     combos = tuple(_name_combination(v, names, fmean) for v in vt)
     dnames = tuple(_name_combination(v, names, fmean) for v in dvec)
