@@ -20,6 +20,8 @@ a command that needs a missing one refuses through :meth:`InstrumentProfile.requ
 
 from __future__ import annotations
 
+import copy
+import functools
 import os
 from dataclasses import dataclass, field
 from importlib import resources
@@ -314,8 +316,14 @@ def profile_reference(instrument: str | os.PathLike[str], folder: str | os.PathL
 
 def builtin_profiles() -> list[str]:
     """Names of the profiles shipped with fluxcal."""
+    return list(_builtin_names())
+
+
+@functools.lru_cache(maxsize=1)
+def _builtin_names() -> tuple[str, ...]:
+    """The package's profile files, listed once per process (they are package data, fixed while it runs)."""
     files = resources.files("fluxcal.profiles")
-    return sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml"))
+    return tuple(sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml")))
 
 
 def _vec3(tab: dict[str, Any], key: str, src: str, where: str, sign: str = "finite") -> np.ndarray:
@@ -349,18 +357,28 @@ def load_profile(name_or_path: str | os.PathLike[str]) -> InstrumentProfile:
         malformed key.
     """
     s = str(name_or_path)
-    if s in builtin_profiles():
-        res = resources.files("fluxcal.profiles").joinpath(f"{s}.toml")
-        with resources.as_file(res) as p:
-            data = load_toml(p)
-        src = s
-    else:
-        p = Path(s)
-        if not p.suffix == ".toml" and not p.exists():
-            raise InputError("instrument", None, f"a built-in profile ({', '.join(builtin_profiles())}) "
-                             "or a path to a profile TOML file", repr(s))
+    if s in _builtin_names():
+        # parsed and checked once per process (a run asks for its instrument's profile several times); each
+        # caller gets its own copy, so that no caller's change reaches another
+        return copy.deepcopy(_builtin_profile(s))
+    p = Path(s)
+    if not p.suffix == ".toml" and not p.exists():
+        raise InputError("instrument", None, f"a built-in profile ({', '.join(builtin_profiles())}) "
+                         "or a path to a profile TOML file", repr(s))
+    return _profile_from(load_toml(p), str(p))
+
+
+@functools.cache
+def _builtin_profile(name: str) -> InstrumentProfile:
+    """The built-in profile ``name``, parsed and checked (shared: :func:`load_profile` hands out copies)."""
+    res = resources.files("fluxcal.profiles").joinpath(f"{name}.toml")
+    with resources.as_file(res) as p:
         data = load_toml(p)
-        src = str(p)
+    return _profile_from(data, name)
+
+
+def _profile_from(data: dict[str, Any], src: str) -> InstrumentProfile:
+    """The profile of the parsed TOML ``data`` (from ``src``: a built-in name or a path), checked key by key."""
     name = get_key(data, "name", src, str)
     if not name.strip() or name != name.strip() or any(c in name for c in "/\\\n\t"):
         raise InputError(src, "key 'name'", "an instrument name (no blanks around it, no slashes)", repr(name))

@@ -40,6 +40,26 @@ GROUPS = {
 MODULES = ("coil", "ground", "offset", "inflight", "natural", "pipeline", "demo", "info", "calibration",
            "observatory", "spin")
 
+#: The module that registers each command (``"apply"``, ``"store import"``): a run builds the parser of
+#: its own command's module only (:func:`build_parser` with ``argv``), not the ~400 options of every
+#: command (``tests/unit/test_cli_lazy_parser.py`` checks this table against what the modules register).
+COMMANDS = {
+    "apply": "pipeline", "store import": "pipeline", "store list": "pipeline", "store show": "pipeline",
+    "store export": "pipeline", "simulate telemetry": "pipeline",
+    "calibration show": "calibration",
+    "coil field": "coil", "coil fit": "coil", "coil truncation": "coil", "simulate coilmap": "coil",
+    "demo": "demo", "report": "demo",
+    "ground fit": "ground", "simulate ground": "ground",
+    "inflight budget": "inflight", "inflight fit": "inflight", "simulate samc": "inflight",
+    "info": "info",
+    "offset inflight": "natural", "scalar fit": "natural", "simulate scalar": "natural",
+    "simulate solarwind": "natural",
+    "observatory absolutes": "observatory", "observatory adjusted": "observatory",
+    "offset fit": "offset", "offset temperature": "offset", "simulate sensitivity": "offset",
+    "simulate shield": "offset",
+    "simulate spinner": "spin", "spin fit": "spin", "spin gradiometry": "spin",
+}
+
 #: A value that starts with '-' but is a number or a list of numbers (``-1.5,0,6``, ``-1e-3``, ``-inf``):
 #: argparse must take it as the option's value, not as an unknown option.
 _NEGATIVE_VALUES = re.compile(r"^-(?:\d|\.\d|inf|nan)[\w.,:;+\- ]*$", re.IGNORECASE)
@@ -74,8 +94,29 @@ def _help_width(columns: str | None) -> int:
     return shutil.get_terminal_size().columns - 2
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Build the full argument parser."""
+def command_modules(argv: Sequence[str] | None) -> tuple[str, ...]:
+    """The modules whose commands the parser for ``argv`` needs: the one module that registers the command
+    ``argv`` names (:data:`COMMANDS`), or every module (:data:`MODULES`) when ``argv`` is None, names no
+    command (``--help``, ``--version``, nothing), a group without its sub-command (the group's help lists
+    them all) or a command that does not exist (argparse's error lists the valid choices)."""
+    if not argv or argv[0].startswith("-"):
+        return MODULES
+    key = argv[0]
+    if key in GROUPS:
+        if len(argv) < 2 or argv[1].startswith("-"):
+            return MODULES
+        key = f"{key} {argv[1]}"
+    mod = COMMANDS.get(key)
+    return MODULES if mod is None else (mod,)
+
+
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """Build the argument parser: every command's, or (``argv`` given) the one that parses ``argv``.
+
+    With ``argv``, only the module that registers its command (:func:`command_modules`) adds its
+    commands: parsing ``argv`` gives the same namespace, help, usage errors and exit status as the full
+    parser (a few ms instead of the ~400 options of every command, the fixed cost of every run).
+    """
     parser = _OneLineParser(
         prog="fluxcal",
         description="Calibrate spacecraft vector fluxgate magnetometers end to end.",
@@ -83,18 +124,33 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"fluxcal {__version__}")
     top = parser.add_subparsers(dest="command", metavar="COMMAND")
-    groups = {}
-    for name, text in GROUPS.items():
-        gp = top.add_parser(name, help=text, description=text)
-        groups[name] = gp.add_subparsers(dest="subcommand", metavar="SUBCOMMAND")
-        gp.set_defaults(func=None, _group_parser=gp)
-    for mod in MODULES:
+    modules = MODULES if argv is None else command_modules(argv)
+    groups = _Groups(top)
+    if modules == MODULES:
+        for name in GROUPS:  # every group, in this order (the help lists them so)
+            groups[name]
+    for mod in modules:  # a single command's module: only the groups it registers into are made
         importlib.import_module(f"fluxcal.cli.{mod}").register(groups, top)
     from fluxcal.cli._safety import add_fit_options, show_defaults
 
     add_fit_options(groups)
     show_defaults(parser)
     return parser
+
+
+class _Groups(dict):
+    """The command groups' sub-command actions (``groups["store"]``), each group's parser made on first use."""
+
+    def __init__(self, top: argparse._SubParsersAction) -> None:
+        super().__init__()
+        self._top = top
+
+    def __missing__(self, name: str) -> argparse._SubParsersAction:
+        text = GROUPS[name]
+        gp = self._top.add_parser(name, help=text, description=text)
+        sub = self[name] = gp.add_subparsers(dest="subcommand", metavar="SUBCOMMAND")
+        gp.set_defaults(func=None, _group_parser=gp)
+        return sub
 
 
 def _one_line_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
@@ -166,7 +222,8 @@ def _quiet_stdout() -> None:
 
 
 def _main(argv: Sequence[str] | None = None, process: bool = False) -> int:
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(argv)  # the parser of this command only
     args = parser.parse_args(argv)
     func = getattr(args, "func", None)
     if func is None:

@@ -350,17 +350,8 @@ def _task(l0: str, out: str, sets: list[Calibration], chunk_size: int, with_sigm
     from fluxcal.pipeline._memory import keep_freed_memory
 
     keep_freed_memory()
-    if kernel_threads:  # one file per worker process: no nested numba threads (no oversubscription)
-        import numba
-
-        nmax = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]  # numba.config sets it at import
-        numba.set_num_threads(max(1, min(kernel_threads, nmax)))
-        try:  # nor nested pyarrow CSV-parsing threads
-            import pyarrow
-
-            pyarrow.set_cpu_count(kernel_threads)
-        except ImportError:
-            pass
+    if kernel_threads:  # one file per worker process: no nested kernel threads (no oversubscription)
+        _limit_threads(kernel_threads, l0)
     from fluxcal.io import guard
 
     try:
@@ -377,6 +368,27 @@ def _task(l0: str, out: str, sets: list[Calibration], chunk_size: int, with_sigm
         text = " ".join(str(exc).split())[:300]
         return {"ok": False, "input": l0,
                 "error": str(InputError(l0, None, "an L0 file fluxcal can read", f"{type(exc).__name__}: {text}"))}
+
+
+def _limit_threads(n: int, l0: str) -> None:
+    """At most ``n`` threads for numba's kernel and pyarrow's CSV parsing in this (worker) process, each set
+    only where it will run: numba only when its JIT kernel is the engine (the compiled kernel, the default
+    where it is installed, needs no numba, whose import costs a worker ~0.3 s), pyarrow only for a CSV
+    input or when it is loaded already."""
+    import sys
+
+    if resolve_engine("auto") == "numba":
+        import numba
+
+        nmax = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]  # numba.config sets it at import
+        numba.set_num_threads(max(1, min(n, nmax)))
+    if l0.lower().endswith(".csv") or "pyarrow" in sys.modules:
+        try:
+            import pyarrow
+
+            pyarrow.set_cpu_count(n)
+        except ImportError:
+            pass
 
 
 class FolderRefused(InputError):
