@@ -8,7 +8,10 @@ at run time.
 
 Strict IEEE 754 arithmetic: no ``-ffast-math``, and ``-ffp-contract=off`` (GCC and Clang would otherwise
 fuse multiply-adds into FMA where the target has them), so the kernel gives the same numbers on every
-x86-64 or arm64 machine, and the numba kernel's numbers to rounding.  The build is ``optional``: without
+x86-64 or arm64 machine, and the numba kernel's numbers to rounding.  ``-fno-math-errno`` changes no
+value (``sqrt`` of a negative number is still NaN; only C's ``errno``, which the kernel never reads, is
+left unset): without it GCC 12 called libm's ``sqrt`` for each of the kernel's 13 square roots instead of
+the one-instruction ``sqrtsd`` (9 % of the kernel's time on the constant-alignment path).  The build is ``optional``: without
 a C compiler the install still succeeds, and ``engine="auto"`` then uses the numba JIT kernel.
 """
 
@@ -23,7 +26,7 @@ SOURCE = "src/fluxcal/pipeline/_ckernel.c"
 if sys.platform == "win32":
     flags = ["/O2", "/fp:precise"]
 else:
-    flags = ["-O2", "-fno-fast-math", "-ffp-contract=off"]
+    flags = ["-O2", "-fno-fast-math", "-ffp-contract=off", "-fno-math-errno"]
 # the module records the SHA-256 of the source it was built from: a checkout whose _ckernel.c changed
 # since its in-place build is seen as stale (fluxcal.pipeline.chain.compiled_kernel) until rebuilt
 digest = hashlib.sha256((Path(__file__).resolve().parent / SOURCE).read_bytes()).hexdigest()

@@ -94,7 +94,43 @@ static int shape_is(const arg_buf *b, const char *name, int ndim, const Py_ssize
 }
 
 /* ------------------------------------------------------------------------------------------ helpers */
-static void slerp_arc(const double *q0, const double *q1, double *sgn, double *om, double *so)
+/* The arc of one key interval, set up once per interval: the slerp between the unit quaternions q0 and q1
+ * (shortest arc, half angle om = atan2(|s q1 - d q0|, d), d = |q0 . q1|, s its sign) written as
+ *     q(f) = cos(f om) q0 + sin(f om) u,      u = (s q1 - d q0) / |s q1 - d q0|   (unit, orthogonal to q0),
+ * which is sin((1 - f) om)/sin(om) q0 + sin(f om)/sin(om) s q1 (the slerp's weights) rewritten, and its
+ * rotation matrix, quadratic in q, as
+ *     M(f) = H(q0, q0) + cos(f om) sin(f om) 2 H(q0, u) + sin^2(f om) (H(u, u) - H(q0, q0))
+ * with H the symmetric bilinear form of the quaternion's rotation matrix (H(q, q) = M(q) for a unit q),
+ * using cos^2 = 1 - sin^2.  Per sample: one sine and one cosine (on an arc up to ARC_POLY rad, an
+ * alignment's usual steps, by their Taylor series: 5 terms each, the first omitted term under 1e-22 of the
+ * value; no libm call), 9 entries of two products each; no normalisation (|q(f)| = 1 by construction).  An arc under 1e-12 rad keeps the normalised linear
+ * weights (1 - f, f) of the reference (``lin``). */
+#define ARC_POLY 0.03125 /* arcs up to this half angle (rad) take sin and cos from their Taylor series */
+
+typedef struct {
+    int lin;            /* om < 1e-12: q(f) = normalise((1 - f) q0 + f s q1) */
+    int poly;           /* om <= ARC_POLY: sin and cos by their series (to rounding there: next terms < 1e-22) */
+    double sgn, om;     /* the sign taking the short way, the half angle (rad) */
+    double ma[9], mb[9], mc[9]; /* M(f) = ma + cos sin mb + sin^2 mc (row-major) */
+} arc_t;
+
+/* H(p, q), row-major into m: the polarisation of the homogeneous quadratic form of the rotation matrix of a
+ * unit quaternion (x, y, z, w), M = [[1 - 2(y^2 + z^2), 2(xy - zw), 2(xz + yw)], ...] (v' = M v). */
+static void quat_bilinear(const double *p, const double *q, double *m)
+{
+    double px = p[0], py = p[1], pz = p[2], pw = p[3], qx = q[0], qy = q[1], qz = q[2], qw = q[3];
+    m[0] = px * qx - py * qy - pz * qz + pw * qw;
+    m[1] = (px * qy + py * qx) - (pz * qw + pw * qz);
+    m[2] = (px * qz + pz * qx) + (py * qw + pw * qy);
+    m[3] = (px * qy + py * qx) + (pz * qw + pw * qz);
+    m[4] = -px * qx + py * qy - pz * qz + pw * qw;
+    m[5] = (py * qz + pz * qy) - (px * qw + pw * qx);
+    m[6] = (px * qz + pz * qx) - (py * qw + pw * qy);
+    m[7] = (py * qz + pz * qy) + (px * qw + pw * qx);
+    m[8] = -px * qx - py * qy + pz * qz + pw * qw;
+}
+
+static void arc_setup(const double *q0, const double *q1, arc_t *arc)
 {
     double d = q0[0] * q1[0] + q0[1] * q1[1] + q0[2] * q1[2] + q0[3] * q1[3];
     double s = 1.0;
@@ -102,83 +138,68 @@ static void slerp_arc(const double *q0, const double *q1, double *sgn, double *o
         d = -d;
         s = -1.0;
     }
-    double pp = 0.0;
+    double u[4], pp = 0.0;
     for (int k = 0; k < 4; k++) {
-        double x = s * q1[k] - d * q0[k];
-        pp += x * x;
+        u[k] = s * q1[k] - d * q0[k];
+        pp += u[k] * u[k];
     }
-    *sgn = s;
-    *om = atan2(sqrt(pp), d);
-    *so = sin(*om);
-}
-
-static void slerp_at(const double *q0, const double *q1, double f, double sgn, double om, double so, double *out)
-{
-    double w0, w1;
-    if (om < 1e-12) {
-        w0 = 1.0 - f;
-        w1 = f;
-    } else {
-        w0 = sin((1.0 - f) * om) / so;
-        w1 = sin(f * om) / so;
+    double perp = sqrt(pp);
+    arc->sgn = s;
+    arc->om = atan2(perp, d);
+    arc->lin = arc->om < 1e-12;
+    arc->poly = arc->om <= ARC_POLY;
+    if (arc->lin) {
+        return;
     }
-    double nrm = 0.0;
     for (int k = 0; k < 4; k++) {
-        out[k] = w0 * q0[k] + w1 * sgn * q1[k];
-        nrm += out[k] * out[k];
+        u[k] /= perp;
     }
-    nrm = sqrt(nrm);
-    for (int k = 0; k < 4; k++) {
-        out[k] /= nrm;
+    double huu[9];
+    quat_bilinear(q0, q0, arc->ma);
+    quat_bilinear(q0, u, arc->mb);
+    quat_bilinear(u, u, huu);
+    for (int k = 0; k < 9; k++) {
+        arc->mb[k] = 2.0 * arc->mb[k];
+        arc->mc[k] = huu[k] - arc->ma[k];
     }
 }
 
-/* m (3, 3) row-major from the unit quaternion q = (x, y, z, w). */
-static void quat_matrix(const double *q, double *m)
+/* M at fraction f of the arc, row-major into m. */
+static void arc_matrix(const arc_t *arc, const double *q0, const double *q1, double f, double *m)
 {
-    double x = q[0], y = q[1], z = q[2], w = q[3];
-    m[0] = 1.0 - 2.0 * (y * y + z * z);
-    m[1] = 2.0 * (x * y - z * w);
-    m[2] = 2.0 * (x * z + y * w);
-    m[3] = 2.0 * (x * y + z * w);
-    m[4] = 1.0 - 2.0 * (x * x + z * z);
-    m[5] = 2.0 * (y * z - x * w);
-    m[6] = 2.0 * (x * z - y * w);
-    m[7] = 2.0 * (y * z + x * w);
-    m[8] = 1.0 - 2.0 * (x * x + y * y);
-}
-
-/* R(alpha, beta, gamma) = R1(gamma) R2(beta) R3(alpha) of eq. (12) from the cosines and sines, into m (3, 3),
- * and its derivatives by (alpha, beta, gamma) into dm (3, 3, 3), derivative index first; transposed (M = R^T)
- * when ``transposed``. */
-static void euler_fill_sc(double ca, double sa, double cb, double sb, double cg, double sg, int transposed,
-                          double *m, double *dm)
-{
-    double v[4][9] = {
-        {cb * ca, cb * sa, -sb,
-         sg * sb * ca - cg * sa, sg * sb * sa + cg * ca, sg * cb,
-         cg * sb * ca + sg * sa, cg * sb * sa - sg * ca, cg * cb},
-        {-cb * sa, cb * ca, 0.0,
-         -sg * sb * sa - cg * ca, sg * sb * ca - cg * sa, 0.0,
-         -cg * sb * sa + sg * ca, cg * sb * ca + sg * sa, 0.0},
-        {-sb * ca, -sb * sa, -cb,
-         sg * cb * ca, sg * cb * sa, -sg * sb,
-         cg * cb * ca, cg * cb * sa, -cg * sb},
-        {0.0, 0.0, 0.0,
-         cg * sb * ca + sg * sa, cg * sb * sa - sg * ca, cg * cb,
-         -sg * sb * ca + cg * sa, -sg * sb * sa - cg * ca, -sg * cb},
-    };
-    for (int t = 0; t < 4; t++) {
-        for (int p = 0; p < 3; p++) {
-            for (int q = 0; q < 3; q++) {
-                double x = transposed ? v[t][3 * q + p] : v[t][3 * p + q];
-                if (t == 0) {
-                    m[3 * p + q] = x;
-                } else {
-                    dm[9 * (t - 1) + 3 * p + q] = x;
-                }
-            }
+    if (arc->lin) {
+        double q[4], nrm = 0.0;
+        for (int k = 0; k < 4; k++) {
+            q[k] = (1.0 - f) * q0[k] + f * arc->sgn * q1[k];
+            nrm += q[k] * q[k];
         }
+        nrm = sqrt(nrm);
+        for (int k = 0; k < 4; k++) {
+            q[k] /= nrm;
+        }
+        m[0] = 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]);
+        m[1] = 2.0 * (q[0] * q[1] - q[2] * q[3]);
+        m[2] = 2.0 * (q[0] * q[2] + q[1] * q[3]);
+        m[3] = 2.0 * (q[0] * q[1] + q[2] * q[3]);
+        m[4] = 1.0 - 2.0 * (q[0] * q[0] + q[2] * q[2]);
+        m[5] = 2.0 * (q[1] * q[2] - q[0] * q[3]);
+        m[6] = 2.0 * (q[0] * q[2] - q[1] * q[3]);
+        m[7] = 2.0 * (q[1] * q[2] + q[0] * q[3]);
+        m[8] = 1.0 - 2.0 * (q[0] * q[0] + q[1] * q[1]);
+        return;
+    }
+    double x = f * arc->om, sn, cs;
+    if (arc->poly) {
+        double x2 = x * x;
+        sn = x + x * x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0 + x2 * (1.0 / 362880.0))));
+        cs = 1.0 + x2 * (-0.5 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40320.0 + x2 * (-1.0 / 3628800.0)))));
+    } else {
+        sn = sin(x);
+        cs = cos(x);
+    }
+    double a = cs * sn, b = sn * sn;
+    for (int k = 0; k < 9; k++) {
+        m[k] = arc->ma[k] + a * arc->mb[k] + b * arc->mc[k];
     }
 }
 
@@ -256,10 +277,10 @@ static void flag_one(const kargs *a, Py_ssize_t i)
 static Py_ssize_t run(const kargs *a)
 {
     const Py_ssize_t R = a->R, K = a->K;
-    double rq[9], rs[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1}, drs[27], qa[4];
-    memset(drs, 0, sizeof drs);
+    double rq[9], rs[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
     int64_t s_prev = -1, jc = 0; /* the key interval of the previous sample (rotation series) and its arc */
-    double arc_sgn = 1.0, arc_om = 0.0, arc_so = 0.0;
+    arc_t arc;
+    memset(&arc, 0, sizeof arc);
     for (Py_ssize_t i = 0; i < a->n; i++) {
         int64_t s = a->set_idx[i];
         if (s < 0 || s >= a->S) {
@@ -316,11 +337,13 @@ static Py_ssize_t run(const kargs *a)
         bm[2] = b2;
         int has_rot = a->nstage[s] > 0;
         int fixed = a->nkeys[s] == 1;
+        int64_t kd = a->kind[s];
         const double *r0 = a->rot0 + 9 * s;
         double r00 = r0[0], r01 = r0[1], r02 = r0[2];
         double r10 = r0[3], r11 = r0[4], r12 = r0[5];
         double r20 = r0[6], r21 = r0[7], r22 = r0[8];
         double sa0 = a->sig0[3 * s], sa1 = a->sig0[3 * s + 1], sa2 = a->sig0[3 * s + 2];
+        double ca = 1.0, sn = 0.0; /* cos, sin of the interpolated rotation's alpha (Euler kinds) */
         if (has_rot && !fixed) {
             int64_t nk = a->nkeys[s];
             const double *kt = a->key_t + s * K;
@@ -350,51 +373,51 @@ static Py_ssize_t run(const kargs *a)
                 } else if (j0 > nk - 2) {
                     j0 = nk - 2;
                 }
-                slerp_arc(a->key_q + 4 * (s * K + j0), a->key_q + 4 * (s * K + j0 + 1), &arc_sgn, &arc_om, &arc_so);
+                arc_setup(a->key_q + 4 * (s * K + j0), a->key_q + 4 * (s * K + j0 + 1), &arc);
             }
             s_prev = s;
             jc = j0;
             double f = (tq - kt[j0]) / (kt[j0 + 1] - kt[j0]);
-            slerp_at(a->key_q + 4 * (s * K + j0), a->key_q + 4 * (s * K + j0 + 1), f, arc_sgn, arc_om, arc_so, qa);
-            int64_t kd = a->kind[s];
+            /* the keys are quaternions of M (kind 0) or of R (Euler kinds; M = R^T for kind 2) */
+            arc_matrix(&arc, a->key_q + 4 * (s * K + j0), a->key_q + 4 * (s * K + j0 + 1), f, rq);
+            if (kd == 2) {
+                rs[0] = rq[0]; rs[1] = rq[3]; rs[2] = rq[6];
+                rs[3] = rq[1]; rs[4] = rq[4]; rs[5] = rq[7];
+                rs[6] = rq[2]; rs[7] = rq[5]; rs[8] = rq[8];
+            } else {
+                memcpy(rs, rq, sizeof rs);
+            }
             if (kd == 0) {
-                quat_matrix(qa, rs);
                 sa0 = sa1 = sa2 = 0.0;
             } else {
                 const double *ks0 = a->key_sig + 3 * (s * K + j0), *ks1 = a->key_sig + 3 * (s * K + j0 + 1);
                 sa0 = ks0[0] + (ks1[0] - ks0[0]) * f;
                 sa1 = ks0[1] + (ks1[1] - ks0[1]) * f;
                 sa2 = ks0[2] + (ks1[2] - ks0[2]) * f;
-                quat_matrix(qa, rq);
-                /* the Euler angles of the interpolated rotation as their cosines and sines */
-                double x = -rq[2];
-                x = x > 1.0 ? 1.0 : (x < -1.0 ? -1.0 : x);
-                double h1 = sqrt(rq[0] * rq[0] + rq[1] * rq[1]);
-                double h2 = sqrt(rq[5] * rq[5] + rq[8] * rq[8]);
-                double ca = 1.0, sa_ = 0.0, cg = 1.0, sg = 0.0;
-                if (h1 > 0.0) {
-                    ca = rq[0] / h1;
-                    sa_ = rq[1] / h1;
+                /* the interpolated R's alpha = atan2(R01, R00) as its cosine and sine */
+                double h = sqrt(rq[0] * rq[0] + rq[1] * rq[1]);
+                if (h > 0.0) {
+                    ca = rq[0] / h;
+                    sn = rq[1] / h;
                 }
-                if (h2 > 0.0) {
-                    cg = rq[8] / h2;
-                    sg = rq[5] / h2;
-                }
-                euler_fill_sc(ca, sa_, sqrt(1.0 - x * x), x, cg, sg, kd == 2, rs, drs);
             }
             r00 = rs[0]; r01 = rs[1]; r02 = rs[2];
             r10 = rs[3]; r11 = rs[4]; r12 = rs[5];
             r20 = rs[6]; r21 = rs[7]; r22 = rs[8];
         }
+        double e0, e1, e2; /* B_out */
         if (has_rot) {
-            bo[0] = r00 * b0 + r01 * b1 + r02 * b2;
-            bo[1] = r10 * b0 + r11 * b1 + r12 * b2;
-            bo[2] = r20 * b0 + r21 * b1 + r22 * b2;
+            e0 = r00 * b0 + r01 * b1 + r02 * b2;
+            e1 = r10 * b0 + r11 * b1 + r12 * b2;
+            e2 = r20 * b0 + r21 * b1 + r22 * b2;
         } else {
-            bo[0] = b0;
-            bo[1] = b1;
-            bo[2] = b2;
+            e0 = b0;
+            e1 = b1;
+            e2 = b2;
         }
+        bo[0] = e0;
+        bo[1] = e1;
+        bo[2] = e2;
         if (!a->with_sigma) {
             for (int j = 0; j < 3; j++) {
                 tm[j] = NAN;
@@ -445,6 +468,46 @@ static Py_ssize_t run(const kargs *a)
             }
             continue;
         }
+        /* dv[ax] = (dM/da_ax) B_sensor, the angle derivatives of B_out.  Fixed stage: from the table's
+         * derivative matrices.  Series (Euler kinds): from M itself, with R = R1(gamma) R2(beta) R3(alpha)
+         * of eq. (12): dR/dalpha = R A, dR/dgamma = G R, dR/dbeta = R R3^T B R3 (A, G, B the constant
+         * generators; docs/pipeline.md), so that only cos and sin of alpha are needed:
+         *   kind 1 (M = R):   dv_a = M (b1, -b0, 0), dv_b = M (-ca b2, -sa b2, ca b0 + sa b1), dv_g = (0, e2, -e1)
+         *   kind 2 (M = R^T): dv_a = (-e1, e0, 0), dv_b = (ca e2, sa e2, -(ca e0 + sa e1)), dv_g = M (0, -b2, b1)
+         * with e = B_out = M B_sensor. */
+        double dv[3][3];
+        if (fixed) {
+            const double *d = a->drot0 + 27 * s;
+            for (int ax = 0; ax < 3; ax++) {
+                for (int p = 0; p < 3; p++) {
+                    const double *dp = d + 9 * ax + 3 * p;
+                    dv[ax][p] = dp[0] * b0 + dp[1] * b1 + dp[2] * b2;
+                }
+            }
+        } else if (kd == 1) {
+            double y0 = -ca * b2, y1 = -sn * b2, y2 = ca * b0 + sn * b1;
+            dv[0][0] = r00 * b1 - r01 * b0;
+            dv[0][1] = r10 * b1 - r11 * b0;
+            dv[0][2] = r20 * b1 - r21 * b0;
+            dv[1][0] = r00 * y0 + r01 * y1 + r02 * y2;
+            dv[1][1] = r10 * y0 + r11 * y1 + r12 * y2;
+            dv[1][2] = r20 * y0 + r21 * y1 + r22 * y2;
+            dv[2][0] = 0.0;
+            dv[2][1] = e2;
+            dv[2][2] = -e1;
+        } else if (kd == 2) {
+            dv[0][0] = -e1;
+            dv[0][1] = e0;
+            dv[0][2] = 0.0;
+            dv[1][0] = ca * e2;
+            dv[1][1] = sn * e2;
+            dv[1][2] = -(ca * e0 + sn * e1);
+            dv[2][0] = r02 * b1 - r01 * b2;
+            dv[2][1] = r12 * b1 - r11 * b2;
+            dv[2][2] = r22 * b1 - r21 * b2;
+        } else {
+            memset(dv, 0, sizeof dv); /* a matrix series: no angle sigmas (sa = 0) */
+        }
         const double sas[3] = {sa0, sa1, sa2};
         for (int p = 0; p < 3; p++) {
             double x0, x1, x2;
@@ -460,8 +523,7 @@ static Py_ssize_t run(const kargs *a)
             for (int ax = 0; ax < 3; ax++) {
                 double sa = sas[ax];
                 if (sa != 0.0) {
-                    const double *d = fixed ? a->drot0 + 27 * s + 9 * ax + 3 * p : drs + 9 * ax + 3 * p;
-                    double dd = d[0] * b0 + d[1] * b1 + d[2] * b2;
+                    double dd = dv[ax][p];
                     v += sa * sa * dd * dd;
                 }
             }

@@ -91,6 +91,83 @@ def _quat_matrix(q, m):  # pragma: no cover - compiled
     m[2, 2] = 1.0 - 2.0 * (x * x + y * y)
 
 
+#: Arcs up to this half angle (rad) take sin and cos from their Taylor series (as ``ARC_POLY`` of _ckernel.c).
+_ARC_POLY = 0.03125
+
+
+@numba.njit(cache=True, nogil=True, fastmath=_FASTMATH, inline="always")
+def _quat_bilinear(p, q, m):  # pragma: no cover - compiled
+    """``H(p, q)`` into ``m`` (9,), row-major: the polarisation of the homogeneous quadratic form of
+    :func:`_quat_matrix` (``H(q, q)`` is its matrix for a unit ``q``)."""
+    px, py, pz, pw, qx, qy, qz, qw = p[0], p[1], p[2], p[3], q[0], q[1], q[2], q[3]
+    m[0] = px * qx - py * qy - pz * qz + pw * qw
+    m[1] = (px * qy + py * qx) - (pz * qw + pw * qz)
+    m[2] = (px * qz + pz * qx) + (py * qw + pw * qy)
+    m[3] = (px * qy + py * qx) + (pz * qw + pw * qz)
+    m[4] = -px * qx + py * qy - pz * qz + pw * qw
+    m[5] = (py * qz + pz * qy) - (px * qw + pw * qx)
+    m[6] = (px * qz + pz * qx) - (py * qw + pw * qy)
+    m[7] = (py * qz + pz * qy) + (px * qw + pw * qx)
+    m[8] = -px * qx - py * qy + pz * qz + pw * qw
+
+
+@numba.njit(cache=True, nogil=True, fastmath=_FASTMATH, inline="always")
+def _arc_setup(q0, q1, u, huu, ma, mb, mc):  # pragma: no cover - compiled
+    """The arc of one key interval, once per interval (as ``arc_setup`` of _ckernel.c): the slerp of
+    :func:`_slerp` written as ``q(f) = cos(f ω) q0 + sin(f ω) u`` (``u`` the unit part of the short-way
+    ``q1`` orthogonal to ``q0``), whose rotation matrix is ``M(f) = ma + cos sin · mb + sin² · mc``
+    (``ma = H(q0, q0)``, ``mb = 2 H(q0, u)``, ``mc = H(u, u) − H(q0, q0)``; ``u``, ``huu`` scratch (4,), (9,)).
+    Returns ``(lin, poly, sgn, om)``: ``lin`` for an arc under 1e-12 rad (the normalised linear weights),
+    ``poly`` for one up to ``_ARC_POLY`` rad (sin and cos by their series)."""
+    d = q0[0] * q1[0] + q0[1] * q1[1] + q0[2] * q1[2] + q0[3] * q1[3]
+    sgn = 1.0
+    if d < 0.0:
+        d = -d
+        sgn = -1.0
+    pp = 0.0
+    for k in range(4):
+        u[k] = sgn * q1[k] - d * q0[k]
+        pp += u[k] * u[k]
+    perp = math.sqrt(pp)
+    om = math.atan2(perp, d)
+    lin = om < 1e-12
+    if not lin:
+        for k in range(4):
+            u[k] /= perp
+        _quat_bilinear(q0, q0, ma)
+        _quat_bilinear(q0, u, mb)
+        _quat_bilinear(u, u, huu)
+        for k in range(9):
+            mb[k] = 2.0 * mb[k]
+            mc[k] = huu[k] - ma[k]
+    return lin, om <= _ARC_POLY, sgn, om
+
+
+@numba.njit(cache=True, nogil=True, fastmath=_FASTMATH, inline="always")
+def _arc_matrix(lin, poly, sgn, om, ma, mb, mc, q0, q1, f, qa, m):  # pragma: no cover - compiled
+    """The rotation matrix at fraction ``f`` of the arc of :func:`_arc_setup`, into ``m`` (3, 3)
+    (``qa`` (4,) scratch for an arc under 1e-12 rad)."""
+    if lin:
+        _slerp_at(q0, q1, f, sgn, om, 1.0, qa)
+        _quat_matrix(qa, m)
+        return
+    x = f * om
+    if poly:
+        x2 = x * x
+        sn = x + x * x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0 + x2 * (1.0 / 362880.0))))
+        cs = 1.0 + x2 * (-0.5 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40320.0
+                                                                       + x2 * (-1.0 / 3628800.0)))))
+    else:
+        sn = math.sin(x)
+        cs = math.cos(x)
+    a = cs * sn
+    b = sn * sn
+    for p in range(3):
+        for q in range(3):
+            k = 3 * p + q
+            m[p, q] = ma[k] + a * mb[k] + b * mc[k]
+
+
 @numba.njit(cache=True, nogil=True, fastmath=_FASTMATH, inline="always")
 def _euler_fill(al, be, ga, transposed, m, dm):  # pragma: no cover - compiled
     """R(α, β, γ) of eq. (12) = R1(γ) R2(β) R3(α) and its analytic ∂/∂(α, β, γ), into ``m`` (3, 3) and
@@ -212,11 +289,15 @@ def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
     nblk = (n + _BLOCK - 1) // _BLOCK
     for blk in numba.prange(nblk):
         rq = np.empty((3, 3))
-        rs = np.empty((3, 3))
-        drs = np.zeros((3, 3, 3))
         qa = np.empty(4)
+        ua = np.empty(4)
+        huu = np.empty(9)
+        ma = np.empty(9)
+        mb = np.empty(9)
+        mc = np.empty(9)
+        dv = np.zeros((3, 3))
         s_prev, jc = -1, 0  # the key interval of the previous sample (rotation series) and its arc
-        arc_sgn, arc_om, arc_so = 1.0, 0.0, 0.0
+        arc_lin, arc_poly, arc_sgn, arc_om = True, False, 1.0, 0.0
         lo = blk * _BLOCK
         hi = min(n, lo + _BLOCK)
         for i in range(lo, hi):
@@ -264,10 +345,12 @@ def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
             b_m_out[i, 2] = b2
             has_rot = nstage[s] > 0
             fixed = nkeys[s] == 1
+            kd = kind[s]
             r00, r01, r02 = rot0[s, 0, 0], rot0[s, 0, 1], rot0[s, 0, 2]
             r10, r11, r12 = rot0[s, 1, 0], rot0[s, 1, 1], rot0[s, 1, 2]
             r20, r21, r22 = rot0[s, 2, 0], rot0[s, 2, 1], rot0[s, 2, 2]
             sa0, sa1, sa2 = sig0[s, 0], sig0[s, 1], sig0[s, 2]
+            ca, sn = 1.0, 0.0  # cos, sin of the interpolated rotation's α (Euler kinds)
             if has_rot and not fixed:
                 nk = nkeys[s]
                 tq = float(t_out[i] - t0[s])
@@ -284,39 +367,39 @@ def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
                         j0 = 0
                     elif j0 > nk - 2:
                         j0 = nk - 2
-                    arc_sgn, arc_om, arc_so = _slerp_arc(key_q[s, j0], key_q[s, j0 + 1])
+                    arc_lin, arc_poly, arc_sgn, arc_om = _arc_setup(key_q[s, j0], key_q[s, j0 + 1], ua, huu, ma, mb,
+                                                                    mc)
                 s_prev, jc = s, j0
                 f = (tq - key_t[s, j0]) / (key_t[s, j0 + 1] - key_t[s, j0])
-                _slerp_at(key_q[s, j0], key_q[s, j0 + 1], f, arc_sgn, arc_om, arc_so, qa)
-                kd = kind[s]
+                # the keys are quaternions of M (kind 0) or of R (Euler kinds; M = Rᵀ for kind 2)
+                _arc_matrix(arc_lin, arc_poly, arc_sgn, arc_om, ma, mb, mc, key_q[s, j0], key_q[s, j0 + 1], f, qa, rq)
                 if kd == 0:
-                    _quat_matrix(qa, rs)
                     sa0 = sa1 = sa2 = 0.0
                 else:
                     sa0 = key_sig[s, j0, 0] + (key_sig[s, j0 + 1, 0] - key_sig[s, j0, 0]) * f
                     sa1 = key_sig[s, j0, 1] + (key_sig[s, j0 + 1, 1] - key_sig[s, j0, 1]) * f
                     sa2 = key_sig[s, j0, 2] + (key_sig[s, j0 + 1, 2] - key_sig[s, j0, 2]) * f
-                    _quat_matrix(qa, rq)
-                    # the Euler angles of the interpolated rotation (α = atan2(m01, m00), β = asin(-m02),
-                    # γ = atan2(m12, m22)) as their cosines and sines, without the inverse functions
-                    x = -rq[0, 2]
-                    x = 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
-                    h1 = math.sqrt(rq[0, 0] * rq[0, 0] + rq[0, 1] * rq[0, 1])
-                    h2 = math.sqrt(rq[1, 2] * rq[1, 2] + rq[2, 2] * rq[2, 2])
-                    ca, sa_ = (rq[0, 0] / h1, rq[0, 1] / h1) if h1 > 0.0 else (1.0, 0.0)
-                    cg, sg = (rq[2, 2] / h2, rq[1, 2] / h2) if h2 > 0.0 else (1.0, 0.0)
-                    _euler_fill_sc(ca, sa_, math.sqrt(1.0 - x * x), x, cg, sg, kd == 2, rs, drs)
-                r00, r01, r02 = rs[0, 0], rs[0, 1], rs[0, 2]
-                r10, r11, r12 = rs[1, 0], rs[1, 1], rs[1, 2]
-                r20, r21, r22 = rs[2, 0], rs[2, 1], rs[2, 2]
+                    # the interpolated R's α = atan2(R01, R00) as its cosine and sine
+                    hh = math.sqrt(rq[0, 0] * rq[0, 0] + rq[0, 1] * rq[0, 1])
+                    if hh > 0.0:
+                        ca, sn = rq[0, 0] / hh, rq[0, 1] / hh
+                if kd == 2:
+                    r00, r01, r02 = rq[0, 0], rq[1, 0], rq[2, 0]
+                    r10, r11, r12 = rq[0, 1], rq[1, 1], rq[2, 1]
+                    r20, r21, r22 = rq[0, 2], rq[1, 2], rq[2, 2]
+                else:
+                    r00, r01, r02 = rq[0, 0], rq[0, 1], rq[0, 2]
+                    r10, r11, r12 = rq[1, 0], rq[1, 1], rq[1, 2]
+                    r20, r21, r22 = rq[2, 0], rq[2, 1], rq[2, 2]
             if has_rot:
-                b_o_out[i, 0] = r00 * b0 + r01 * b1 + r02 * b2
-                b_o_out[i, 1] = r10 * b0 + r11 * b1 + r12 * b2
-                b_o_out[i, 2] = r20 * b0 + r21 * b1 + r22 * b2
+                bo0 = r00 * b0 + r01 * b1 + r02 * b2
+                bo1 = r10 * b0 + r11 * b1 + r12 * b2
+                bo2 = r20 * b0 + r21 * b1 + r22 * b2
             else:
-                b_o_out[i, 0] = b0
-                b_o_out[i, 1] = b1
-                b_o_out[i, 2] = b2
+                bo0, bo1, bo2 = b0, b1, b2
+            b_o_out[i, 0] = bo0
+            b_o_out[i, 1] = bo1
+            b_o_out[i, 2] = bo2
             if not with_sigma:
                 for j in range(3):
                     t_m_out[i, j] = np.nan
@@ -371,6 +454,40 @@ def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
                     s_o_out[i, j] = s_m_out[i, j]
                     t_o_out[i, j] = t_m_out[i, j]
                 continue
+            # dv[a] = (∂M/∂a) B_sensor, the angle derivatives of B_out (as _ckernel.c): a fixed stage's from the
+            # table's derivative matrices; a series' (Euler kinds) from M itself, with R = R1(γ) R2(β) R3(α) of
+            # eq. (12): ∂R/∂α = R A, ∂R/∂γ = G R, ∂R/∂β = R R3ᵀ B R3 (A, G, B the constant generators), so only
+            # cos α and sin α are needed (bo = B_out = M B_sensor):
+            #   kind 1 (M = R):  dv_α = M (b1, −b0, 0), dv_β = M (−cα b2, −sα b2, cα b0 + sα b1),
+            #                    dv_γ = (0, bo2, −bo1)
+            #   kind 2 (M = Rᵀ): dv_α = (−bo1, bo0, 0), dv_β = (cα bo2, sα bo2, −(cα bo0 + sα bo1)),
+            #                    dv_γ = M (0, −b2, b1)
+            if fixed:
+                for a in range(3):
+                    for p in range(3):
+                        dv[a, p] = drot0[s, a, p, 0] * b0 + drot0[s, a, p, 1] * b1 + drot0[s, a, p, 2] * b2
+            elif kd == 1:
+                y0, y1, y2 = -ca * b2, -sn * b2, ca * b0 + sn * b1
+                dv[0, 0] = r00 * b1 - r01 * b0
+                dv[0, 1] = r10 * b1 - r11 * b0
+                dv[0, 2] = r20 * b1 - r21 * b0
+                dv[1, 0] = r00 * y0 + r01 * y1 + r02 * y2
+                dv[1, 1] = r10 * y0 + r11 * y1 + r12 * y2
+                dv[1, 2] = r20 * y0 + r21 * y1 + r22 * y2
+                dv[2, 0] = 0.0
+                dv[2, 1] = bo2
+                dv[2, 2] = -bo1
+            elif kd == 2:
+                dv[0, 0] = -bo1
+                dv[0, 1] = bo0
+                dv[0, 2] = 0.0
+                dv[1, 0] = ca * bo2
+                dv[1, 1] = sn * bo2
+                dv[1, 2] = -(ca * bo0 + sn * bo1)
+                dv[2, 0] = r02 * b1 - r01 * b2
+                dv[2, 1] = r12 * b1 - r11 * b2
+                dv[2, 2] = r22 * b1 - r21 * b2
+            # (a matrix series has no angle sigmas: sa = 0, dv unused)
             for p in range(3):
                 if p == 0:
                     x0, x1, x2 = r00, r01, r02
@@ -383,10 +500,7 @@ def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
                 for a in range(3):
                     sa = sa0 if a == 0 else (sa1 if a == 1 else sa2)
                     if sa != 0.0:
-                        if fixed:
-                            dd = drot0[s, a, p, 0] * b0 + drot0[s, a, p, 1] * b1 + drot0[s, a, p, 2] * b2
-                        else:
-                            dd = drs[a, p, 0] * b0 + drs[a, p, 1] * b1 + drs[a, p, 2] * b2
+                        dd = dv[a, p]
                         v += sa * sa * dd * dd
                 s_o_out[i, p] = math.sqrt(v)
                 t_o_out[i, p] = math.sqrt(v + nz)
