@@ -2,7 +2,7 @@
 
 Usage::
 
-    .venv/bin/python benchmarks/io_floor.py [--durable] INPUT.(cdf|csv) OUT.(cdf|nc)
+    .venv/bin/python benchmarks/io_floor.py [--durable] [--compress LEVEL] INPUT.(cdf|csv) OUT.(cdf|nc)
 
 No calibration: the input is read in one go (cdflib ``varget`` of every variable, or
 ``pandas.read_csv`` with typed columns and vectorised ISO time parsing), the output arrays of
@@ -10,10 +10,13 @@ the right shapes and types are made from it with one cheap operation each, and e
 with one call, with no attributes:
 
 * an L0 CDF or CSV -> the record-varying variables of fluxcal's L1 CDF, :data:`L1_VARIABLES`
-  (``Epoch``, the (N, 3) doubles ``B_sensor``, ``B_sc`` and their four sigmas, ``quality`` UINT2,
-  ``range`` INT1, ``calibration_set`` INT2), one cdflib ``write_var`` each;
-* an IMAP MAG L1A CDF (``epoch``, ``vectors`` (N, 4), ``compression_flags``) -> the same plus IMAP's
-  L1B variables, :data:`IMAP_VARIABLES`;
+  (``Epoch``, the (N, 3) doubles ``B_sensor``, ``B_sc``, their four float32 sigmas, ``quality`` UINT2,
+  ``range`` INT1, ``calibration_set`` INT2), one cdflib ``write_var`` each, gzip level
+  :data:`DEFAULT_COMPRESSION` as ``apply`` writes by default (``--compress LEVEL`` for another, 0 none);
+* an IMAP MAG L1A CDF (``epoch``, ``vectors`` (N, 4), ``compression_flags``) -> the same without the
+  spacecraft-frame block (:data:`SC_KEYS`: IMAP has no spacecraft frame, fluxcal leaves it out) plus
+  IMAP's L1B variables, :data:`IMAP_VARIABLES`, but ``epoch`` not written a second time (fluxcal's
+  ``epoch`` shares ``Epoch``'s blocks, :data:`SHARED`);
 * ``OUT.nc`` -> the variables of fluxcal's NetCDF writer (:data:`NC_VARIABLES`, h5netcdf, chunks of
   8192 records as fluxcal's), one slice assignment each.
 
@@ -36,12 +39,19 @@ import numpy as np
 
 #: The record-varying variables of fluxcal's L1 CDF: (chunk key, CDF name, dtype, values per record).
 #: A copy of ``fluxcal.pipeline.writers.CDFWriter._VARS`` (``tests/unit/test_benchmarks.py`` checks
-#: they agree): the floor must not import fluxcal's pipeline, whose import is fluxcal's cost.
+#: they agree, and the three constants below): the floor must not import fluxcal's pipeline, whose
+#: import is fluxcal's cost.
 L1_VARIABLES = (("epoch", "Epoch", "<i8", 1), ("b_sensor", "B_sensor", "<f8", 3), ("b_sc", "B_sc", "<f8", 3),
-                ("sigma_sensor", "B_sensor_sigma", "<f8", 3), ("sigma_sc", "B_sc_sigma", "<f8", 3),
+                ("sigma_sensor", "B_sensor_sigma", "<f4", 3), ("sigma_sc", "B_sc_sigma", "<f4", 3),
                 ("quality", "quality", "<u2", 1), ("range", "range", "<i1", 1),
-                ("sigma_total_sensor", "B_sensor_sigma_total", "<f8", 3),
-                ("sigma_total_sc", "B_sc_sigma_total", "<f8", 3), ("set_index", "calibration_set", "<i2", 1))
+                ("sigma_total_sensor", "B_sensor_sigma_total", "<f4", 3),
+                ("sigma_total_sc", "B_sc_sigma_total", "<f4", 3), ("set_index", "calibration_set", "<i2", 1))
+#: ``apply``'s default gzip level of an L1 CDF (``fluxcal.pipeline.writers.DEFAULT_COMPRESSION``)
+DEFAULT_COMPRESSION = 1
+#: the spacecraft-frame block, not in an IMAP L1B (``fluxcal.pipeline.writers.SC_KEYS``)
+SC_KEYS = ("b_sc", "sigma_sc", "sigma_total_sc")
+#: variables whose blocks are another's in fluxcal's file (``CDFWriter._SHARED``): not written again
+SHARED = (("imap_epoch", "epoch"),)
 #: IMAP's L1B variables that fluxcal's CDF writer adds for IMAP MAG L1A input (a copy of
 #: ``CDFWriter._IMAP_VARS``, checked by the same test).
 IMAP_VARIABLES = (("imap_epoch", "epoch", "<i8", 1), ("imap_vectors", "vectors", "<f8", 4),
@@ -73,14 +83,19 @@ def read_l0(path: Path) -> dict[str, np.ndarray]:
             "temperature_C": df["temperature_C"].to_numpy()}
 
 
-def write_l1(path: Path, l0: dict[str, np.ndarray], durable: bool = False) -> None:
+def write_l1(path: Path, l0: dict[str, np.ndarray], durable: bool = False,
+             compression: int = DEFAULT_COMPRESSION) -> None:
     """Every record-varying variable fluxcal writes for this input, one call each (``.cdf`` or ``.nc``).
 
     ``durable``: through a temporary file that is fsynced, renamed to ``path`` and its folder fsynced.
+    ``compression``: the CDF's gzip level (fluxcal's default; 0 none; NetCDF: not compressed, as fluxcal's).
     """
     tmp = path.with_name(f".{path.name}.floor{path.suffix}") if durable else path
     tmp.unlink(missing_ok=True)
-    (_write_nc if path.suffix.lower() == ".nc" else _write_cdf)(tmp, l0)
+    if path.suffix.lower() == ".nc":
+        _write_nc(tmp, l0)
+    else:
+        _write_cdf(tmp, l0, compression)
     if durable:
         fd = os.open(tmp, os.O_RDONLY)
         try:
@@ -104,6 +119,9 @@ def _values(l0: dict[str, np.ndarray], k: int, dt: str, nval: int) -> np.ndarray
     if dt == "<f8":
         d = l0["digits"].astype(np.float64) * (0.1 + k)
         return np.concatenate([d, l0["range"][:, None].astype(np.float64)], axis=1) if nval == 4 else d
+    if dt == "<f4":  # a sigma: one value per range and component (as a calibration's, constant in a range)
+        r = np.nan_to_num(l0["range"]).astype(np.float32)
+        return (0.01 * (1.0 + r[:, None]) * np.float32(0.1 + k) * np.ones(3, np.float32)).astype(np.float32)
     if dt == "<i1" and nval == 1:
         return np.nan_to_num(l0["range"]).astype(np.int8)
     if dt == "<i1":
@@ -111,10 +129,13 @@ def _values(l0: dict[str, np.ndarray], k: int, dt: str, nval: int) -> np.ndarray
     return np.zeros((n, nval) if nval > 1 else n, np.dtype(dt))
 
 
-def _write_cdf(path: Path, l0: dict[str, np.ndarray]) -> None:
+def _write_cdf(path: Path, l0: dict[str, np.ndarray], compression: int = DEFAULT_COMPRESSION) -> None:
     import cdflib
 
-    variables = L1_VARIABLES + (IMAP_VARIABLES if "flags" in l0 else ())
+    imap = "flags" in l0
+    shared = {k for k, _ in SHARED}
+    variables = tuple(v for v in L1_VARIABLES if not (imap and v[0] in SC_KEYS)) + (
+        tuple(v for v in IMAP_VARIABLES if v[0] not in shared) if imap else ())
     C = cdflib.cdfwrite.CDF
     types = {"<i8": C.CDF_TIME_TT2000, "<f8": C.CDF_DOUBLE, "<u2": C.CDF_UINT2, "<i1": C.CDF_INT1, "<i2": C.CDF_INT2,
              "<i4": C.CDF_INT4, "<u1": C.CDF_UINT1, "<u4": C.CDF_UINT4, "<f4": C.CDF_FLOAT}
@@ -122,8 +143,8 @@ def _write_cdf(path: Path, l0: dict[str, np.ndarray]) -> None:
     try:
         for k, (_key, name, dt, nval) in enumerate(variables):
             cdf.write_var({"Variable": name, "Var_Type": "zVariable", "Data_Type": types[dt], "Num_Elements": 1,
-                           "Rec_Vary": True, "Dim_Sizes": [nval] if nval > 1 else [], "Compress": 0}, None,
-                          _values(l0, k, dt, nval))
+                           "Rec_Vary": True, "Dim_Sizes": [nval] if nval > 1 else [], "Compress": compression},
+                          None, _values(l0, k, dt, nval))
     finally:
         cdf.close()
 
@@ -146,10 +167,19 @@ def main(argv: list[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     durable = "--durable" in args
     args = [a for a in args if a != "--durable"]
+    level = DEFAULT_COMPRESSION
+    if "--compress" in args:
+        i = args.index("--compress")
+        try:
+            level = int(args[i + 1])
+        except (IndexError, ValueError):
+            print(__doc__, file=sys.stderr)
+            return 2
+        del args[i:i + 2]
     if len(args) != 2:
         print(__doc__, file=sys.stderr)
         return 2
-    write_l1(Path(args[1]), read_l0(Path(args[0])), durable=durable)
+    write_l1(Path(args[1]), read_l0(Path(args[0])), durable=durable, compression=level)
     return 0
 
 

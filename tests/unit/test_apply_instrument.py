@@ -128,6 +128,8 @@ def test_a_matching_calibration_gives_the_chain_s_own_numbers(data, kind, source
     for var, key in (("B_sensor", "b_sensor"), ("B_sc", "b_sc"), ("B_sc_sigma", "sigma_sc")):
         got = c.varget(var)
         want = np.where(np.isfinite(ref[key]), ref[key], -1e31)
+        if var.endswith("sigma"):  # the CDF stores sigmas as float32 (CDF_FLOAT): the same cast
+            want = want.astype(np.float32)
         np.testing.assert_array_equal(got, want)
     np.testing.assert_array_equal(c.varget("quality"), ref["quality"])
 

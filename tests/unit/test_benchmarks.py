@@ -29,9 +29,38 @@ def _load(name: str):
 
 
 def test_floor_writes_the_writers_variables():
+    """The floor's copies of the writer's variables (their float32 sigmas), default gzip level, the
+    spacecraft-frame block an IMAP L1B leaves out and the blocks written once (IMAP's epoch)."""
+    from fluxcal.pipeline import writers
     from fluxcal.pipeline.writers import CDFWriter
 
-    assert _load("io_floor").L1_VARIABLES == CDFWriter._VARS
+    floor = _load("io_floor")
+    assert floor.L1_VARIABLES == CDFWriter._VARS
+    assert floor.DEFAULT_COMPRESSION == writers.DEFAULT_COMPRESSION
+    assert floor.SC_KEYS == writers.SC_KEYS and floor.SHARED == CDFWriter._SHARED
+
+
+def test_floor_writes_what_apply_writes_by_default(tmp_path):
+    """The floor's L1 CDF has apply's record variables with their CDF types and gzip level (an IMAP L1A:
+    apply's L1B without the spacecraft frame, epoch written once); ``--compress 0`` writes none."""
+    from fluxcal.cli.main import main
+
+    floor, table = _load("io_floor"), _load("readme_table")
+
+    def record_vars(path):
+        x = cdflib.CDF(str(path))
+        return {v: (x.varinq(v).Data_Type_Description, x.varinq(v).Compress) for v in x.cdf_info().zVariables
+                if x.varinq(v).Rec_Vary}
+
+    l1a, cal = table.write_imap(tmp_path, 3000)
+    assert main(["apply", str(l1a), "--calibration", str(cal), "--out", str(tmp_path / "a.cdf"),
+                 "--no-progress"]) == 0
+    assert floor.main([str(l1a), str(tmp_path / "f.cdf")]) == 0
+    got, want = record_vars(tmp_path / "f.cdf"), record_vars(tmp_path / "a.cdf")
+    assert want.pop("epoch") == want["Epoch"]  # fluxcal's epoch: Epoch's blocks, not written again
+    assert got == want
+    assert floor.main(["--compress", "0", str(l1a), str(tmp_path / "f0.cdf")]) == 0
+    assert {c for _t, c in record_vars(tmp_path / "f0.cdf").values()} == {0}
 
 
 def test_floor_imports_nothing_of_fluxcal(tmp_path):

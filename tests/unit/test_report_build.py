@@ -128,9 +128,11 @@ def test_l1_reader_reads_back_what_the_writers_wrote(tmp_path, suffix):
     tol = 1e-6 if suffix == ".csv" else 0.0
     np.testing.assert_allclose(d.b_sc, c["b_sc"], atol=tol, equal_nan=True)
     np.testing.assert_allclose(d.b_sensor, c["b_sensor"], atol=tol)
-    np.testing.assert_allclose(d.sigma_sc, c["sigma_sc"], rtol=1e-3 if suffix == ".csv" else 0.0)
+    # sigmas: the CSV's 4 digits; the CDF's float32 (half an ulp); NetCDF's float64 exactly
+    srtol = {".csv": 1e-3, ".cdf": np.finfo(np.float32).eps / 2}.get(suffix, 0.0)
+    np.testing.assert_allclose(d.sigma_sc, c["sigma_sc"], rtol=srtol)
     for key in ("sigma_total_sensor", "sigma_total_sc"):  # the total sigma (calibration and sensor noise)
-        np.testing.assert_allclose(getattr(d, key), c[key], rtol=1e-3 if suffix == ".csv" else 0.0)
+        np.testing.assert_allclose(getattr(d, key), c[key], rtol=srtol)
     np.testing.assert_array_equal(d.quality, c["quality"])
     np.testing.assert_array_equal(d.range_index, c["range"])
     assert d.flag_counts() == {"SATURATED": int(np.count_nonzero(c["quality"]))}

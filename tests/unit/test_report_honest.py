@@ -104,8 +104,10 @@ def test_the_pass_fail_sigma_is_the_calibration_only_one_and_says_so(tmp_path):
     l1 = read_l1(path)
     good = chunk["quality"] == 0
     c, t = mean_reported_sigmas(l1)
-    np.testing.assert_allclose(c, cal[good].mean(axis=0), rtol=1e-12)
-    np.testing.assert_allclose(t, np.hypot(cal, 0.03)[good].mean(axis=0), rtol=1e-12)
+    # the L1 CDF stores sigmas as float32: each within half an ulp, so their mean too (plus float64 sums)
+    rtol = np.finfo(np.float32).eps / 2 + 1e-12
+    np.testing.assert_allclose(c, cal[good].mean(axis=0), rtol=rtol)
+    np.testing.assert_allclose(t, np.hypot(cal, 0.03)[good].mean(axis=0), rtol=rtol)
     assert np.all(t > c + 0.01)                               # the two sigmas differ: each must be named
     (req,) = l1_requirements(l1)
     assert "calibration-only" in req.name and "B_sc_sigma" in req.name

@@ -1,5 +1,6 @@
 """The streaming CDF writer: each chunk written once, the same variables and attributes as one cdflib call
-per variable, optional gzip compression, atomic."""
+per variable, gzip compression by default (level DEFAULT_COMPRESSION; 0 uncompressed), sigmas stored as
+float32, no spacecraft-frame block where there is no spacecraft frame, atomic."""
 
 from __future__ import annotations
 
@@ -41,6 +42,8 @@ def _expected(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
     for k, name in (("b_sensor", "B_sensor"), ("b_sc", "B_sc"), ("sigma_sensor", "B_sensor_sigma"),
                     ("sigma_sc", "B_sc_sigma")):
         out[name] = np.where(np.isfinite(whole[k]), whole[k], writers.FILL_F8)
+        if k.startswith("sigma"):  # stored as float32 (CDF_FLOAT): the storage precision, 6e-8 relative
+            out[name] = out[name].astype(np.float32)
     return out
 
 
@@ -86,7 +89,7 @@ def test_streamed_file_equals_one_call_per_variable(tmp_path, sizes) -> None:
     for n in sizes:
         parts.append(_chunk(g, lo, n))
         lo += n
-    with CDFWriter(tmp_path / "s.cdf", {}) as w:
+    with CDFWriter(tmp_path / "s.cdf", {}, compression=0) as w:  # uncompressed: the fast block reader below
         for p in parts:
             w.write(p)
     x = cdflib.CDF(str(tmp_path / "s.cdf"))
@@ -172,15 +175,137 @@ def test_cli_compress_same_values_smaller_file_and_refusals(tmp_path) -> None:
             code = main([str(a) for a in ("apply", l0, *cal, *extra)])
         return code, err.getvalue().strip()
 
-    assert run("--out", tmp_path / "plain.cdf")[0] == 0
+    assert run("--out", tmp_path / "plain.cdf", "--compress", "0")[0] == 0
+    assert run("--out", tmp_path / "default.cdf")[0] == 0
     assert run("--out", tmp_path / "gz.cdf", "--compress", "6")[0] == 0
-    assert (tmp_path / "gz.cdf").stat().st_size < 0.9 * (tmp_path / "plain.cdf").stat().st_size
-    a, b = cdflib.CDF(str(tmp_path / "plain.cdf")), cdflib.CDF(str(tmp_path / "gz.cdf"))
-    assert b.varinq("B_sc").Compress == 6
-    for v in ("Epoch", "B_sensor", "B_sc", "B_sc_sigma", "B_sc_sigma_total", "quality", "range", "calibration_set"):
-        np.testing.assert_array_equal(a.varget(v), b.varget(v), err_msg=v)
+    for name in ("default.cdf", "gz.cdf"):
+        assert (tmp_path / name).stat().st_size < 0.9 * (tmp_path / "plain.cdf").stat().st_size
+    a = cdflib.CDF(str(tmp_path / "plain.cdf"))
+    assert a.varinq("B_sc").Compress == 0
+    for name, level in (("default.cdf", writers.DEFAULT_COMPRESSION), ("gz.cdf", 6)):
+        b = cdflib.CDF(str(tmp_path / name))
+        assert b.varinq("B_sc").Compress == level
+        for v in ("Epoch", "B_sensor", "B_sc", "B_sc_sigma", "B_sc_sigma_total", "quality", "range",
+                  "calibration_set"):
+            np.testing.assert_array_equal(a.varget(v), b.varget(v), err_msg=v)
     for extra, msg in ((("--out", tmp_path / "x.cdf", "--compress", "12"), "gzip level 0-9"),
                        (("--out", tmp_path / "x.csv", "--compress", "3"), "a CDF output")):
         code, err = run(*extra)
         assert code == 2 and msg in err and len(err.splitlines()) == 1
         assert not Path(extra[1]).exists()
+
+
+def test_default_is_compressed_and_level_0_is_not(tmp_path) -> None:
+    """No level given: every record block deflated at DEFAULT_COMPRESSION (each chunk a CVVR where it
+    shrinks); ``compression=0``: plain VVRs; the same records either way."""
+    g = np.random.default_rng(6)
+    parts = [_chunk(g, 0, 3000, smooth=True), _chunk(g, 3000, 2000, smooth=True)]
+    for name, kw in (("d.cdf", {}), ("p.cdf", {"compression": 0})):
+        with open_writer(tmp_path / name, {}, **kw) as w:
+            for p in parts:
+                w.write(p)
+    d, p = cdflib.CDF(str(tmp_path / "d.cdf")), cdflib.CDF(str(tmp_path / "p.cdf"))
+    assert writers.DEFAULT_COMPRESSION >= 1
+    assert d.varinq("B_sensor").Compress == writers.DEFAULT_COMPRESSION and p.varinq("B_sensor").Compress == 0
+    _assert_same_content(tmp_path / "d.cdf", tmp_path / "p.cdf")
+    assert (tmp_path / "d.cdf").stat().st_size < 0.5 * (tmp_path / "p.cdf").stat().st_size
+
+
+def test_compressed_bytes_are_reproducible(tmp_path) -> None:
+    """The deflated blocks carry no time stamp: the same chunks give the same file, byte for byte (gzip's
+    default header holds the clock time; the L1 of a rerun must not differ)."""
+    import time
+
+    g = np.random.default_rng(7)
+    parts = [_chunk(g, 0, 1500, smooth=True), _chunk(g, 1500, 900)]
+    meta = {"generation_date": "2020-01-01T00:00:00Z"}
+    for name in ("a.cdf", "b.cdf"):
+        with open_writer(tmp_path / name, meta, compression=6) as w:
+            for p in parts:
+                w.write(p)
+        time.sleep(1.1)  # a gzip header with the clock's mtime would differ
+    assert (tmp_path / "a.cdf").read_bytes() == (tmp_path / "b.cdf").read_bytes()
+    raw = np.arange(4096, dtype=np.float64).tobytes()
+    import gzip
+
+    assert gzip.decompress(writers.deflate_block(raw, 1)) == raw
+
+
+def test_sigmas_float32_and_out_of_range_sigmas_are_fill(tmp_path) -> None:
+    """Sigmas are CDF_FLOAT with float32 attributes; a sigma beyond float32's range (or non-finite) is the
+    fill value, never inf; the fields stay CDF_DOUBLE to the last bit; read_l1 gives NaN for the fill."""
+    from fluxcal.pipeline.l1 import read_l1
+
+    g = np.random.default_rng(8)
+    c = _chunk(g, 0, 50)
+    c["sigma_sensor"][1] = [1e300, -np.inf, np.nan]
+    with CDFWriter(tmp_path / "s.cdf", {}) as w:
+        w.write(c)
+    x = cdflib.CDF(str(tmp_path / "s.cdf"))
+    assert x.varinq("B_sensor_sigma").Data_Type_Description == "CDF_FLOAT"
+    assert x.varinq("B_sensor").Data_Type_Description == "CDF_DOUBLE"
+    s = np.asarray(x.varget("B_sensor_sigma"))
+    assert s.dtype == np.float32 and np.all(s[1] == np.float32(writers.FILL_F8))
+    fill = x.varattsget("B_sensor_sigma")["FILLVAL"]
+    assert np.asarray(fill).dtype == np.float32 and np.float32(np.ravel(fill)[0]) == np.float32(writers.FILL_F8)
+    np.testing.assert_array_equal(x.varget("B_sensor"), c["b_sensor"])
+    d = read_l1(tmp_path / "s.cdf")
+    assert np.all(np.isnan(d.sigma_sensor[1]))
+    np.testing.assert_array_equal(d.sigma_sensor[2:], c["sigma_sensor"][2:].astype(np.float32))
+    # float32 rounding only: within half an ulp of float32 of the float64 sigma
+    np.testing.assert_allclose(d.sigma_sensor[2:], c["sigma_sensor"][2:], rtol=np.finfo(np.float32).eps / 2, atol=0)
+
+
+def test_no_spacecraft_frame_leaves_out_the_sc_block(tmp_path) -> None:
+    """``meta["spacecraft_frame"]`` False: no B_sc, B_sc_sigma, B_sc_sigma_total (nor their labels) in the
+    CDF, the rest as with a spacecraft frame; read_l1 gives NaN for the spacecraft frame; a CSV keeps the
+    contract's columns."""
+    from fluxcal.pipeline.l1 import read_l1
+
+    g = np.random.default_rng(9)
+    parts = [_chunk(g, 0, 700), _chunk(g, 700, 300)]
+    for p in parts:
+        p["sigma_total_sensor"] = p["sigma_sensor"] * 2
+        p["sigma_total_sc"] = p["sigma_sc"] * 2
+    for name, meta in (("sc.cdf", {}), ("nosc.cdf", {"spacecraft_frame": False}), ("nosc.csv",
+                                                                                  {"spacecraft_frame": False})):
+        with open_writer(tmp_path / name, meta) as w:
+            for p in parts:
+                w.write(p)
+    a, b = cdflib.CDF(str(tmp_path / "sc.cdf")), cdflib.CDF(str(tmp_path / "nosc.cdf"))
+    gone = {"B_sc", "B_sc_sigma", "B_sc_sigma_total", "B_sc_labl", "B_sc_sigma_labl", "B_sc_sigma_total_labl"}
+    assert set(a.cdf_info().zVariables) - set(b.cdf_info().zVariables) == gone
+    assert not set(b.cdf_info().zVariables) - set(a.cdf_info().zVariables)
+    for v in b.cdf_info().zVariables:
+        np.testing.assert_array_equal(np.asarray(a.varget(v)), np.asarray(b.varget(v)), err_msg=v)
+    d, ref = read_l1(tmp_path / "nosc.cdf"), read_l1(tmp_path / "sc.cdf")
+    assert d.b_sc.shape == (1000, 3) and np.all(np.isnan(d.b_sc)) and np.all(np.isnan(d.sigma_sc))
+    assert d.sigma_total_sc is not None and np.all(np.isnan(d.sigma_total_sc))
+    np.testing.assert_array_equal(d.b_sensor, ref.b_sensor)
+    np.testing.assert_array_equal(d.sigma_total_sensor, ref.sigma_total_sensor)
+    head = (tmp_path / "nosc.csv").read_text().splitlines()[0].split(",")
+    assert head == list(writers.CSV_COLUMNS)
+
+
+def test_imap_epoch_shares_the_epoch_blocks(tmp_path) -> None:
+    """IMAP's ``epoch`` (= Epoch) is indexed onto Epoch's data blocks: written once, read back equal."""
+    g = np.random.default_rng(10)
+    meta = {"imap_l1b": {"logical_source": "imap_mag_l1b_norm-mago", "sensor": "MAGo", "mode": "norm"},
+            "spacecraft_frame": False}
+    parts = [_chunk(g, 0, 4000), _chunk(g, 4000, 123)]
+    for p in parts:
+        p["compression_flags"] = np.zeros((len(p["time_ns"]), 2))
+    sizes = {}
+    for level in (0, 1):
+        out = tmp_path / f"i{level}.cdf"
+        with open_writer(out, meta, compression=level) as w:
+            for p in parts:
+                w.write(p)
+        x = cdflib.CDF(str(out))
+        np.testing.assert_array_equal(x.varget("epoch"), x.varget("Epoch"))
+        assert np.asarray(x.varget("vectors")).shape == (4123, 4)
+        assert "B_sc" not in x.cdf_info().zVariables
+        sizes[level] = out.stat().st_size
+    # uncompressed: 8 (Epoch) + 24 (B_sensor) + 2 x 12 (float32 sigmas) + 5 (quality, range, set) + 32 + 2
+    # (IMAP's vectors, compression_flags) bytes per record, plus headers: epoch adds nothing
+    assert 95 * 4123 < sizes[0] < 95 * 4123 + 40_000

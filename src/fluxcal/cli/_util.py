@@ -178,18 +178,23 @@ class LazyModule:
 
 
 def compression_level(args: argparse.Namespace, out_format: str | None = None) -> int:
-    """``--compress LEVEL`` (gzip 0-9 of a CDF output's records), refused for a non-CDF output (never
-    silently ignored)."""
+    """``--compress LEVEL`` (gzip 0-9 of a CDF output's records; 0 uncompressed), refused for a non-CDF
+    output (never silently ignored); without it a CDF output's default level
+    (:data:`fluxcal.pipeline.writers.DEFAULT_COMPRESSION`) and 0 for other formats."""
     from pathlib import Path
 
     from fluxcal.errors import InputError
 
     level = getattr(args, "compress", None)
+    fmt = out_format or Path(args.out).suffix.lower().lstrip(".")
     if level is None:
-        return 0
+        if fmt != "cdf":
+            return 0
+        from fluxcal.pipeline.writers import DEFAULT_COMPRESSION
+
+        return DEFAULT_COMPRESSION
     if not 0 <= level <= 9:
         raise InputError("--compress", None, "a gzip level 0-9", repr(level))
-    fmt = out_format or Path(args.out).suffix.lower().lstrip(".")
     if fmt != "cdf":
         raise InputError("--compress", None, "a CDF output (.cdf) to compress", f"a .{fmt} output",
                          "drop --compress, or write a .cdf")

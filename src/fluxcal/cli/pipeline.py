@@ -344,7 +344,8 @@ def register(groups: dict[str, Any], top: Any) -> None:
                    help="the chain's implementation: the C kernel built with the package when installed, else numba's "
                         "JIT kernel (auto, the default); one of them; or the model's numpy reference (slow)")
     p.add_argument("--compress", type=int, metavar="LEVEL", default=None,
-                   help="gzip level 1-9 of the L1 CDF's record data (default: uncompressed; CDF output only)")
+                   help="gzip level of the L1 CDF's record data, each chunk deflated while the next is "
+                        "calibrated: 1 (the default, chosen by measurement) to 9, 0 uncompressed (CDF output only)")
     p.add_argument("--format", choices=("cdf", "csv", "nc"), default="cdf", help="output format in folder mode")
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler address (default: a local cluster)")
     p.add_argument("--workers", type=positive_int, help="local-cluster workers (default: CPU count)")

@@ -498,7 +498,9 @@ class ImapL1AReader(InputReader):
                "input_sha256": meta["input_sha256"], "provenance": prov,
                "generation_date": meta["generation_date"],  # from the input, as for L0: a rerun, the same bytes
                **{k: v for k, v in self.inst.output.items() if isinstance(v, str)},
-               "csv_b_format": "repr"}  # B in the CSV to the last bit of the float64 (exact round trip)
+               "csv_b_format": "repr",  # B in the CSV to the last bit of the float64 (exact round trip)
+               # no rotation chain: B_sc is NaN (finish), so the CDF leaves the spacecraft-frame block out
+               "spacecraft_frame": bool(sensor.rotations)}
         if meta.get("attributes"):
             out["attributes"] = meta["attributes"]
         # IMAP's own L1B layout beside fluxcal's variables (the CDF writer): what mag_l1c reads

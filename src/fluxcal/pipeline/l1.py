@@ -27,9 +27,11 @@ class L1Data:
     time : ndarray, shape (N,), datetime64[ns]
         Sample times, UTC.
     b_sensor, b_sc : ndarray, shape (N, 3), nT
-        Calibrated field in the orthogonal sensor-mirror frame and in the spacecraft frame.
+        Calibrated field in the orthogonal sensor-mirror frame and in the spacecraft frame (NaN where the
+        calibration has no spacecraft frame: a CDF without ``B_sc``).
     sigma_sensor, sigma_sc : ndarray, shape (N, 3), nT
-        One-standard-deviation uncertainty per component (NaN where not computed).
+        One-standard-deviation uncertainty per component (NaN where not computed; a CDF stores them as
+        float32, read back as float64).
     quality : ndarray, shape (N,), int64
         Quality bit mask (0 = good; bits of :data:`fluxcal.pipeline.quality.BITS`).
     range_index : ndarray, shape (N,), int64
@@ -71,16 +73,22 @@ def _cdf(path: Path) -> L1Data:
     cdf = cdflib.CDF(str(path))
 
     def vec(name: str) -> np.ndarray:
+        if name.startswith("B_sc") and name not in names:  # no spacecraft frame (e.g. IMAP MAG): NaN
+            return np.full((n, 3), np.nan)
         a = np.asarray(cdf.varget(name), float).reshape(-1, 3)
         fill = cdf.varattsget(name).get("FILLVAL", -1e31)
         a[a == float(np.ravel(fill)[0])] = np.nan
         return a
 
     try:
-        t = tt2000_to_datetime64(np.asarray(cdf.varget("Epoch"), np.int64))
-        range_index = np.asarray(cdf.varget("range"), np.int64)
         names = set(cdf.cdf_info().zVariables)
-        total = [vec(v) if v in names else None for v in ("B_sensor_sigma_total", "B_sc_sigma_total")]
+        t = tt2000_to_datetime64(np.asarray(cdf.varget("Epoch"), np.int64))
+        n = t.shape[0]
+        range_index = np.asarray(cdf.varget("range"), np.int64)
+        # the total sigma when the file carries it (the spacecraft frame's NaN where the file has no B_sc)
+        has_total = "B_sensor_sigma_total" in names
+        total = [vec(v) if has_total and (v in names or "B_sc" not in names) else None
+                 for v in ("B_sensor_sigma_total", "B_sc_sigma_total")]
         out = L1Data(t, vec("B_sensor"), vec("B_sc"), vec("B_sensor_sigma"), vec("B_sc_sigma"),
                      np.asarray(cdf.varget("quality"), np.int64), np.where(range_index < 0, -1, range_index), str(path),
                      *total)

@@ -7,7 +7,9 @@ files of dead processes and writes the complete result.
 
 L1 content per record: ``time``, ``b_sensor`` (3, nT, orthogonal sensor-mirror frame),
 ``b_sc`` (3, nT, spacecraft frame), ``sigma_sensor``/``sigma_sc`` (3, nT, one standard
-deviation), ``quality`` (uint16 bit mask, :mod:`fluxcal.pipeline.quality`), ``range``.
+deviation), ``quality`` (uint16 bit mask, :mod:`fluxcal.pipeline.quality`), ``range``.  The CDF
+writer stores the sigmas as float32, leaves the spacecraft-frame block out where there is no
+spacecraft frame and deflates each chunk at :data:`DEFAULT_COMPRESSION` unless told otherwise.
 """
 
 from __future__ import annotations
@@ -36,6 +38,16 @@ CSV_COLUMNS = ("time", "bx_sensor", "by_sensor", "bz_sensor", "bx_sc", "by_sc", 
 #: optional chunk keys (the total sigma); a chunk without them writes NaN
 TOTAL_SIGMA_KEYS = ("sigma_total_sensor", "sigma_total_sc")
 FILL_F8 = -1.0e31
+#: The gzip level of an L1 CDF's record data when none is given (``--compress``; 0: uncompressed).  Level 1,
+#: chosen by measurement (docs/pipeline.md, "Output size and compression"): on an IMAP L1A -> L1B of 1e6
+#: vectors levels 2-9 shrink the file by at most 2 % more, at 1.1x (level 2) to 13x (level 9) its deflate time.
+DEFAULT_COMPRESSION = 1
+#: The chunk keys of the spacecraft-frame block, left out of a CDF whose calibration has no spacecraft
+#: frame (``meta["spacecraft_frame"]`` False: e.g. IMAP MAG without a rotation chain)
+SC_KEYS = ("b_sc", "sigma_sc", "sigma_total_sc")
+#: The chunk keys of the one-sigma blocks, stored as CDF_FLOAT (float32: a relative precision of 6e-8, far
+#: below any sigma's own uncertainty)
+SIGMA_KEYS = ("sigma_sensor", "sigma_sc", "sigma_total_sensor", "sigma_total_sc")
 FILL_U2 = 65535
 FILL_I1 = -128
 VALID_NT = 1.0e5
@@ -258,6 +270,16 @@ def _fill_nonfinite(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
     return a
 
 
+def _sigma_f4(a: np.ndarray) -> np.ndarray:
+    """A sigma block as stored: float32 (little-endian), FILL_F8 (as float32) for every value that is not
+    finite or beyond float32's range (one cast and one read-only pass, a sum, when there is none)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        out = np.array(a, dtype="<f4")  # a copy: the caller's array is not changed
+    if not np.isfinite(out.sum(dtype=np.float64)):
+        np.copyto(out, np.float32(FILL_F8), where=~np.isfinite(out))
+    return out
+
+
 def _total_sigma(chunk: Any, key: str, n: int) -> np.ndarray:
     """The chunk's total sigma ``key`` (N, 3), NaN when the chunk has none."""
     a = chunk.get(key) if hasattr(chunk, "get") else None
@@ -360,9 +382,7 @@ def append_block(fh: Any, raw: memoryview | bytes, compression: int = 0) -> int:
 
     off = fh.tell()
     if compression:
-        from cdflib._gzip_wrapper import gzip_deflate
-
-        c = gzip_deflate(bytes(raw), compression)
+        c = deflate_block(raw, compression)
         if len(c) < len(raw):
             fh.write(struct.pack(">qiiq", 24 + len(c), 13, 0, len(c)))  # CVVR: size, type, rfuA, cSize
             fh.write(c)
@@ -370,6 +390,17 @@ def append_block(fh: Any, raw: memoryview | bytes, compression: int = 0) -> int:
     fh.write(struct.pack(">qi", 12 + len(raw), 7))  # VVR: size, type
     fh.write(raw)
     return off
+
+
+def deflate_block(raw: memoryview | bytes, level: int) -> bytes:
+    """``raw`` deflated at gzip ``level`` in a gzip container (what a CDF CVVR holds; cdflib and the CDF
+    library inflate it).  zlib releases the GIL while it deflates, so the writer thread of
+    :func:`fluxcal.pipeline.run.write_behind` deflates one chunk while the calibrating thread makes the next;
+    the gzip header is constant (no time stamp, no name), so the same data give the same bytes."""
+    import zlib
+
+    co = zlib.compressobj(level, zlib.DEFLATED, 31)  # wbits 31: the gzip container (mtime 0)
+    return co.compress(raw) + co.flush()
 
 
 def link_blocks(cdf: Any, f: Any, name: str, blocks: list[tuple[int, int, int]]) -> None:
@@ -406,16 +437,24 @@ class CDFWriter(L1Writer):
     Parameters
     ----------
     path, meta : see :class:`L1Writer`
-    compression : int
-        gzip level 0-9 of the record data (0: none, the default).  A block that does not
-        shrink is stored uncompressed, as cdflib does.
+    compression : int, optional
+        gzip level 0-9 of the record data (0: none; default :data:`DEFAULT_COMPRESSION`), each chunk's
+        blocks deflated by :meth:`write_prepared` (the writer thread of
+        :func:`fluxcal.pipeline.run.write_behind`).  A block that does not shrink is stored
+        uncompressed, as cdflib does.
+
+    The one-sigma blocks (``B_sensor_sigma``, ``B_sc_sigma`` and their ``_total``) are CDF_FLOAT
+    (float32: relative precision 6e-8); the fields and times keep their full precision.  With
+    ``meta["spacecraft_frame"]`` False (a calibration without a rotation chain: no spacecraft frame, the
+    B_sc block would be all fill) ``B_sc``, ``B_sc_sigma`` and ``B_sc_sigma_total`` are left out.
 
     IMAP MAG input (``meta["imap_l1b"]``, set by :class:`fluxcal.pipeline.imap_l1a.ImapL1AReader`) adds
     IMAP's own L1B layout beside fluxcal's variables, so that imap_processing's ``mag_l1c`` (and
     ``mag_l1d``/``mag_l2``) take the file: ``Logical_source`` ``imap_mag_l1b_{norm,burst}-{mago,magi}``
     (fluxcal's ``Logical_source`` is replaced; its other attributes stay), the L1A's ``is_mago``,
     ``is_active``, ``all_vectors_primary``, ``missing_sequences`` and ``vectors_per_second`` (its times +
-    the time shift), and the variables ``epoch`` (CDF_TIME_TT2000, the shifted epoch, = ``Epoch``),
+    the time shift), and the variables ``epoch`` (CDF_TIME_TT2000, the shifted epoch, = ``Epoch``: its
+    index points at Epoch's data blocks, stored once),
     ``vectors`` (N, 4) CDF_DOUBLE = B_sensor x, y, z (nT, URFO/URFI) and the range (IMAP's FILLVAL
     9.223372036854776e18 where fluxcal's B is fill), ``compression_flags`` (N, 2) CDF_INT1 as in the
     L1A (−128 where a flag is not an int8), and IMAP's non-record support ``direction`` (4),
@@ -430,13 +469,18 @@ class CDFWriter(L1Writer):
     IMAP_FILL_F8 = 9.223372036854775807e18
     #: (chunk key, CDF name, little-endian dtype, values per record)
     _VARS = (("epoch", "Epoch", "<i8", 1), ("b_sensor", "B_sensor", "<f8", 3), ("b_sc", "B_sc", "<f8", 3),
-             ("sigma_sensor", "B_sensor_sigma", "<f8", 3), ("sigma_sc", "B_sc_sigma", "<f8", 3),
+             ("sigma_sensor", "B_sensor_sigma", "<f4", 3), ("sigma_sc", "B_sc_sigma", "<f4", 3),
              ("quality", "quality", "<u2", 1), ("range", "range", "<i1", 1),
-             ("sigma_total_sensor", "B_sensor_sigma_total", "<f8", 3),
-             ("sigma_total_sc", "B_sc_sigma_total", "<f8", 3),
+             ("sigma_total_sensor", "B_sensor_sigma_total", "<f4", 3),
+             ("sigma_total_sc", "B_sc_sigma_total", "<f4", 3),
              ("set_index", "calibration_set", "<i2", 1))  # (HG) the calibration segment of each record
+    #: record variables whose blocks are another's (IMAP's ``epoch`` holds the same TT2000 values as
+    #: ``Epoch``): their index points at that variable's blocks, nothing more is written
+    _SHARED: tuple[tuple[str, str], ...] = (("imap_epoch", "epoch"),)
 
-    def __init__(self, path, meta=None, compression: int = 0) -> None:
+    def __init__(self, path, meta=None, compression: int | None = None) -> None:
+        if compression is None:
+            compression = DEFAULT_COMPRESSION
         if not isinstance(compression, int) or not 0 <= compression <= 9:
             raise InputError("--compress", None, "a gzip level 0-9", repr(compression))
         super().__init__(path, meta)
@@ -451,7 +495,10 @@ class CDFWriter(L1Writer):
         self._fh = open(self.tmp, "r+b")
         self._fh.seek(0, 2)
         self._imap = (self.meta or {}).get("imap_l1b") or None
-        self._vars = self._VARS + (self._IMAP_VARS if self._imap else ())
+        #: False: no spacecraft frame (the calibration has no rotation chain): no B_sc block in the file
+        self.spacecraft_frame = bool((self.meta or {}).get("spacecraft_frame", True))
+        self._vars = tuple(v for v in self._VARS if self.spacecraft_frame or v[0] not in SC_KEYS) + (
+            self._IMAP_VARS if self._imap else ())
         self._blocks: dict[str, list[tuple[int, int, int]]] = {k: [] for k, *_ in self._vars}
         self._tmin: int | None = None
         self._tmax: int | None = None
@@ -486,7 +533,7 @@ class CDFWriter(L1Writer):
             bad_rows = np.flatnonzero((np.asarray(chunk["quality"]) & NAN_MASK) != 0)
         if self._imap:  # before the fill values of fluxcal's variables (an owned chunk is filled in place)
             vec = np.column_stack([np.asarray(chunk["b_sensor"], np.float64).reshape(n, 3), r])
-            data["imap_epoch"] = tt.copy()
+            data["imap_epoch"] = tt  # written once: its blocks are Epoch's (_SHARED)
             finite = np.asarray(np.isfinite(vec).all(axis=1))
             data["imap_vectors"] = np.where(finite[:, None], vec, self.IMAP_FILL_F8)
             fl = chunk.get("compression_flags") if hasattr(chunk, "get") else None
@@ -495,7 +542,12 @@ class CDFWriter(L1Writer):
                 ok8 = np.isfinite(fl) & (fl == np.round(fl)) & (fl >= -127) & (fl <= 127)
             data["imap_compression_flags"] = np.where(ok8, np.where(ok8, fl, 0), FILL_I1).astype(np.int8)
         for k in ("b_sensor", "b_sc", "sigma_sensor", "sigma_sc", *TOTAL_SIGMA_KEYS):
+            if k in SC_KEYS and not self.spacecraft_frame:
+                continue
             a = _total_sigma(chunk, k, n) if k in TOTAL_SIGMA_KEYS else np.asarray(chunk[k], np.float64)
+            if k in SIGMA_KEYS:
+                data[k] = _sigma_f4(a)
+                continue
             data[k] = _fill_nonfinite(a, bad_rows) if bad_rows is not None else np.where(np.isfinite(a), a, FILL_F8)
         for k, _name, dt, nval in self._vars:
             a = np.ascontiguousarray(data[k], dtype=dt)
@@ -514,7 +566,11 @@ class CDFWriter(L1Writer):
         self._tmin = lo if self._tmin is None else min(self._tmin, lo)
         self._tmax = hi if self._tmax is None else max(self._tmax, hi)
         first, last = self.n, self.n + n - 1
+        shared = dict(self._SHARED)
         for k, *_ in self._vars:
+            if k in shared:  # the blocks of another variable (written just before)
+                self._blocks[k].append(self._blocks[shared[k]][-1])
+                continue
             raw = data[k].data.cast("B")  # the array's own buffer, as bytes (no copy)
             self._blocks[k].append((first, last, append_block(self._fh, raw, self.compression)))
         self._max_chunk = max(self._max_chunk, n)
@@ -550,8 +606,11 @@ class CDFWriter(L1Writer):
                     ("sigma_sc", "B_sc_sigma", "spacecraft frame", "SC"),
                     ("sigma_total_sensor", "B_sensor_sigma_total", sframe, "SENSOR_MIRROR"),
                     ("sigma_total_sc", "B_sc_sigma_total", "spacecraft frame", "SC")):
-                cdf.write_var({**_spec(label, C.CDF_DOUBLE, dims=[3]), **data_spec},
-                              _vector_attrs(label, frame, coord, sigma=k.startswith("sigma")))
+                if k in SC_KEYS and not self.spacecraft_frame:
+                    continue
+                sigma = k.startswith("sigma")
+                cdf.write_var({**_spec(label, C.CDF_FLOAT if sigma else C.CDF_DOUBLE, dims=[3]), **data_spec},
+                              _vector_attrs(label, frame, coord, sigma=sigma))
                 lab = np.array([f"{c}_{'sensor' if coord != 'SC' else 'sc'}" for c in ("Bx", "By", "Bz")])
                 if k.startswith("sigma"):
                     lab = np.char.add("sigma_total_" if "total" in k else "sigma_", lab)
@@ -649,12 +708,14 @@ def _epoch_attrs(ep: np.ndarray) -> dict[str, Any]:
 
 
 def _vector_attrs(label: str, frame: str, coord: str, sigma: bool) -> dict[str, Any]:
+    """ISTP attributes of a field (CDF_DOUBLE) or sigma (CDF_FLOAT, ``sigma``) block."""
     what = "1-sigma uncertainty of the calibrated field" if sigma else "calibrated magnetic field"
+    t, f = ("CDF_FLOAT", np.float32) if sigma else ("CDF_DOUBLE", np.float64)
     return {"FIELDNAM": label, "CATDESC": f"{what}, {frame}", "VAR_TYPE": "support_data" if sigma else "data",
             "DEPEND_0": "Epoch", "DEPEND_1": "component", "LABL_PTR_1": f"{label}_labl", "UNITS": "nT",
             "SI_conversion": "1.0E-9>T",
-            "FILLVAL": [FILL_F8, "CDF_DOUBLE"], "VALIDMIN": [0.0 if sigma else -VALID_NT, "CDF_DOUBLE"],
-            "VALIDMAX": [VALID_NT, "CDF_DOUBLE"], "FORMAT": "E14.6", "DISPLAY_TYPE": "time_series",
+            "FILLVAL": [f(FILL_F8), t], "VALIDMIN": [f(0.0 if sigma else -VALID_NT), t],
+            "VALIDMAX": [f(VALID_NT), t], "FORMAT": "E14.6", "DISPLAY_TYPE": "time_series",
             "SCALETYP": "linear", "COORDINATE_SYSTEM": coord, "FRAME": frame,
             "REPRESENTATION_1": "Cartesian", "TENSOR_ORDER": [1, "CDF_INT4"],
             **({} if sigma else {"DELTA_PLUS_VAR": f"{label}_sigma", "DELTA_MINUS_VAR": f"{label}_sigma"})}
@@ -755,10 +816,12 @@ def _global_attrs(meta: dict[str, Any], as_lists: bool) -> dict[str, Any]:
     return g
 
 
-def open_writer(path: str | os.PathLike[str], meta: dict[str, Any] | None = None, compression: int = 0) -> L1Writer:
+def open_writer(path: str | os.PathLike[str], meta: dict[str, Any] | None = None,
+                compression: int | None = None) -> L1Writer:
     """The writer for ``path`` by its suffix: ``.csv``, ``.cdf`` or ``.nc``/``.nc4``/``.netcdf``.
 
-    ``compression``: gzip level 0-9 of a CDF's record data (0, the default: none; ignored for other formats).
+    ``compression``: gzip level 0-9 of a CDF's record data (0: none; None: :data:`DEFAULT_COMPRESSION`;
+    ignored for other formats).
     """
     suf = Path(path).suffix.lower()
     if suf == ".csv":

@@ -1,0 +1,231 @@
+"""IMAP MAG L1A -> L1B: ``fluxcal apply`` against imap-processing's own ``mag_l1b`` on the same L1A (issue 25).
+
+Usage::
+
+    .venv/bin/python benchmarks/bench_imap.py [--sizes 1e5,1e6] [--reps 3] [--levels]
+    .venv/bin/python benchmarks/run.py --only imap
+
+The L1A is written by imap-processing itself (its attribute manager and ``write_cdf``, as its
+``mag_l1a`` writes one): ``n`` MAGo normal-rate vectors at 8 Hz from 2024-06-15, counts walking within
+16 bits, ranges 0-3 in blocks of 4096, every 7th block compressed at width 18 (the vectors of
+``readme_table.write_imap``), and the L1B calibration CDF shipped with imap-processing 1.0.40.  Both
+commands are fresh processes doing the same work: import, read the L1A, calibrate every vector, write
+the L1B CDF.
+
+* imap-processing: ``load_cdf`` of the L1A, ``MagAncillaryCombiner`` of the calibration (what
+  ``mag_l1b`` does without one), ``mag_l1b``, ``write_cdf`` (its default: gzip level 6 per variable);
+* fluxcal: ``python -m fluxcal apply L1A --calibration CAL --out L1B.cdf`` with its defaults (the L1B
+  layout beside fluxcal's variables, each chunk deflated at ``DEFAULT_COMPRESSION`` on the writer thread,
+  fsynced and renamed into place).
+
+The two alternate, one untimed round first, min of ``--reps`` (>= 3) rounds; the output sizes of both
+and the load (1-minute average) before and after each size are printed.  ``--levels``: fluxcal's wall
+and output size at ``--compress 0..9`` on the largest size (the measurement behind the default level).
+Bytecode caching is on for the children.  Needs imap-processing (the test extra).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import os
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+#: TT2000 ns of 2024-06-15T00:00:00 UTC, the L1A's first vector
+DAY_TT2000 = 771681669184000000
+DAY = "2024-06-15"
+
+
+def _bench_io():
+    spec = importlib.util.spec_from_file_location("bench_io", HERE / "bench_io.py")
+    mod = importlib.util.module_from_spec(spec)
+    assert spec.loader is not None
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _imap_data_dir(work: Path) -> None:
+    """imap-processing's data folder (its ``write_cdf`` and ancillary combiner use it) set to ``work``."""
+    os.environ["IMAP_DATA_DIR"] = str(work)
+    import imap_data_access
+
+    imap_data_access.config["DATA_DIR"] = work
+
+
+def l1a_arrays(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``epoch`` (TT2000, 8 Hz), ``vectors`` (n, 4) int64 counts and range, ``compression_flags`` (n, 2)."""
+    rng = np.random.default_rng(3)
+    counts = np.clip(np.cumsum(rng.integers(-40, 41, size=(n, 3)), axis=0), -32000, 32000)
+    block = np.arange(n) // 4096
+    vectors = np.concatenate([counts, (block % 4)[:, None]], axis=1).astype(np.int64)
+    flags = np.zeros((n, 2), np.int8)
+    flags[block % 7 == 3] = (1, 18)
+    return DAY_TT2000 + np.arange(n, dtype=np.int64) * 125_000_000, vectors, flags
+
+
+def write_imap_l1a(path: Path, n: int) -> Path:
+    """An IMAP MAG L1A CDF of ``n`` MAGo vectors written by imap-processing (the dataset of its
+    ``mag_l1a.generate_dataset``, its attribute manager, its ``write_cdf``)."""
+    import warnings
+
+    work = path.parent / f".{path.name}.imap-data"
+    _imap_data_dir(work)
+    import xarray as xr
+    from imap_processing.cdf.imap_cdf_manager import ImapCdfAttributes
+    from imap_processing.cdf.utils import write_cdf
+
+    epoch, vectors, flags = l1a_arrays(n)
+    am = ImapCdfAttributes()
+    am.add_instrument_global_attrs("mag")
+    am.add_instrument_variable_attrs("mag", "l1a")
+    am.add_global_attribute("Generation_date", "2024-06-16T00:00:00")
+    ga = am.get_global_attributes("imap_mag_l1a_norm-mago")
+    ga.update(is_mago="True", is_active="True", all_vectors_primary=True, vectors_per_second=f"{epoch[0]}:8",
+              missing_sequences="None")
+
+    def var(name: str, values, dims, attrs_name: str, schema: bool = False):
+        return xr.DataArray(values, name=name, dims=dims,
+                            attrs=am.get_variable_attributes(attrs_name, check_schema=schema))
+
+    comp = var("compression", np.arange(2), ["compression"], "compression_attrs")
+    dire = var("direction", np.arange(4), ["direction"], "direction_attrs")
+    ds = xr.Dataset(coords={"epoch": var("epoch", epoch, ["epoch"], "epoch"), "direction": dire,
+                            "compression": comp}, attrs=ga)
+    ds["direction_label"] = var("direction_label", dire.values.astype(str), ["direction_label"], "direction_label")
+    ds["compression_label"] = var("compression_label", comp.values.astype(str), ["compression_label"],
+                                  "compression_label")
+    ds["vectors"] = var("vectors", vectors, ["epoch", "direction"], "vector_attrs", True)
+    ds["compression_flags"] = var("compression_flags", flags, ["epoch", "compression"], "compression_flags_attrs",
+                                  True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        written = write_cdf(ds)
+    path.unlink(missing_ok=True)
+    shutil.move(str(written), path)
+    shutil.rmtree(work, ignore_errors=True)
+    return path
+
+
+def calibration_path() -> Path:
+    """The L1B calibration CDF that comes with imap-processing (fluxcal's copy of it)."""
+    from fluxcal.calibration.imap import builtin_calibration_path
+
+    return Path(builtin_calibration_path())
+
+
+def imap_l1b(l1a: Path, cal: Path, out: Path) -> None:
+    """imap-processing's L1B of ``l1a``: ``load_cdf``, the ancillary combiner, ``mag_l1b``, ``write_cdf``."""
+    import warnings
+
+    work = out.parent / f".{out.name}.imap-data"
+    _imap_data_dir(work)
+    from imap_processing.ancillary.ancillary_dataset_combiner import MagAncillaryCombiner
+    from imap_processing.cdf.utils import load_cdf, write_cdf
+    from imap_processing.mag.l1b.mag_l1b import mag_l1b
+
+    anc = work / "imap" / "ancillary" / "mag"  # where imap-processing's combiner looks
+    anc.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(cal, anc / cal.name)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = load_cdf(l1a)
+        day = np.datetime64(DAY)
+        combined = MagAncillaryCombiner([Path(cal.name)], day + 3).combined_dataset
+        written = write_cdf(mag_l1b(ds, day, combined))
+    out.unlink(missing_ok=True)
+    shutil.move(str(written), out)
+    shutil.rmtree(work, ignore_errors=True)
+
+
+def _commands(l1a: Path, cal: Path, d: Path, level: int | None = None) -> tuple[list[str], list[str]]:
+    lv = [] if level is None else ["--compress", str(level)]
+    fx = [sys.executable, "-m", "fluxcal", "apply", str(l1a), "--calibration", str(cal), "--out",
+          str(d / "fluxcal_l1b.cdf"), "--no-progress", "--overwrite", *lv]
+    im = [sys.executable, str(Path(__file__).resolve()), "--imap-run", str(l1a), str(cal), str(d / "imap_l1b.cdf")]
+    return fx, im
+
+
+def _load() -> float:
+    return os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+
+
+def compare(n: int, d: Path, reps: int = 3) -> dict:
+    """fluxcal and imap-processing on one L1A of ``n`` vectors: min walls, output sizes, load."""
+    bench_io = _bench_io()
+    l1a, cal = write_imap_l1a(d / f"l1a_{n}.cdf", n), calibration_path()
+    fx, im = _commands(l1a, cal, d)
+    load0 = _load()
+    fx_s, im_s = bench_io._alternate([fx, im], reps=reps)
+    sizes = {"fluxcal": (d / "fluxcal_l1b.cdf").stat().st_size, "imap": (d / "imap_l1b.cdf").stat().st_size}
+    return {"records": n, "fluxcal_s": fx_s, "imap_s": im_s, "speedup": im_s / fx_s, "fluxcal_bytes": sizes["fluxcal"],
+            "imap_bytes": sizes["imap"], "l1a_bytes": l1a.stat().st_size, "load": (load0, _load())}
+
+
+def levels(n: int, d: Path, reps: int = 3) -> list[dict]:
+    """fluxcal's wall (min of ``reps``, the levels alternating) and L1B size at ``--compress 0..9``."""
+    bench_io = _bench_io()
+    l1a, cal = write_imap_l1a(d / f"l1a_{n}.cdf", n), calibration_path()
+    cmds = []
+    for level in range(10):
+        fx, _ = _commands(l1a, cal, d, level)
+        fx[fx.index("--out") + 1] = str(d / f"fluxcal_l{level}.cdf")
+        cmds.append(fx)
+    load0 = _load()
+    walls = bench_io._alternate(cmds, reps=reps)
+    return [{"level": lv, "seconds": w, "bytes": (d / f"fluxcal_l{lv}.cdf").stat().st_size, "load": (load0, _load())}
+            for lv, w in enumerate(walls)]
+
+
+def run(quick: bool = False) -> list[dict]:
+    """``benchmarks/run.py`` rows: one per size (quick: 2e4 vectors, 2 rounds; else 1e5 and 1e6, 3 rounds)."""
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="fluxcal-bench-imap-") as tmp:
+        for n in ((20_000,) if quick else (100_000, 1_000_000)):
+            r = compare(n, Path(tmp), reps=2 if quick else 3)
+            rows.append({"name": f"IMAP L1A->L1B CDF, {n:.0e} vectors", "seconds": r["fluxcal_s"],
+                         "baseline": "imap-processing mag_l1b (load_cdf, mag_l1b, write_cdf)",
+                         "baseline_seconds": r["imap_s"], "ratio": r["fluxcal_s"] / r["imap_s"],
+                         "note": f"ratio = fluxcal / imap-processing ({r['speedup']:.1f}x faster; target >= 10x); "
+                                 f"L1B {r['fluxcal_bytes'] / 1e6:.1f} MB vs {r['imap_bytes'] / 1e6:.1f} MB; "
+                                 f"load {r['load'][0]:.1f}-{r['load'][1]:.1f}"})
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sizes", default="1e5,1e6", help="vector counts, comma-separated (default 1e5,1e6)")
+    ap.add_argument("--reps", type=int, default=3, help="timed rounds, min taken (default 3)")
+    ap.add_argument("--levels", action="store_true", help="also fluxcal at --compress 0..9 on the largest size")
+    ap.add_argument("--imap-run", nargs=3, metavar=("L1A", "CAL", "OUT"), help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.imap_run:  # the child process of the imap-processing side
+        imap_l1b(*(Path(p) for p in args.imap_run))
+        return 0
+    sizes = [int(float(s)) for s in args.sizes.split(",")]
+    with tempfile.TemporaryDirectory(prefix="fluxcal-bench-imap-") as tmp:
+        d = Path(tmp)
+        print("| vectors | fluxcal apply (s) | imap-processing mag_l1b (s) | fluxcal faster | fluxcal L1B (MB) "
+              "| IMAP L1B (MB) | L1A (MB) | load |")
+        print("|---:|---:|---:|---:|---:|---:|---:|---|")
+        for n in sizes:
+            r = compare(n, d, args.reps)
+            print(f"| {n:.0e} | {r['fluxcal_s']:.2f} | {r['imap_s']:.2f} | {r['speedup']:.1f}x | "
+                  f"{r['fluxcal_bytes'] / 1e6:.1f} | {r['imap_bytes'] / 1e6:.1f} | {r['l1a_bytes'] / 1e6:.1f} | "
+                  f"{r['load'][0]:.1f}-{r['load'][1]:.1f} |", flush=True)
+        if args.levels:
+            print("\n| --compress | fluxcal apply (s) | L1B (MB) | B/vector | load |\n|---:|---:|---:|---:|---|")
+            for r in levels(max(sizes), d, args.reps):
+                print(f"| {r['level']} | {r['seconds']:.2f} | {r['bytes'] / 1e6:.2f} | {r['bytes'] / max(sizes):.1f} "
+                      f"| {r['load'][0]:.1f}-{r['load'][1]:.1f} |", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
