@@ -211,12 +211,14 @@ def test_offsets_json_carries_the_evidence(tmp_path):
 
 @pytest.mark.slow
 def test_aligned_compression_coverage_monte_carlo():
-    """200 seeds of aligned compression (c = 0.05; uncorrected: 58 % coverage, pull std 1.2) over whole 6 h
-    records of independently drawn fluctuations (``normalise="expected"``): ±1σ coverage of the 600
-    component-trials within 0.68 ± 0.067 (3.5 binomial sigma), pull std within 0.85-1.15.  With the
-    default ``normalise="record"`` the compressive process has exactly zero mean over each record, so
-    the part of the interval errors that comes from its interval means cancels in the record's mean and
-    the sigma over-covers (76/72/80 %): a property of that simulation, not of the data."""
+    """200 seeds of aligned compression (c = 0.05; uncorrected: 51-54 % coverage, pull std 1.33-1.36) over
+    whole 6 h records of independently drawn fluctuations (``normalise="expected"``): ±1σ coverage of the
+    600 component-trials within 0.68 ± 0.067 (3.5 binomial sigma), pull std within 0.85-1.15 (measured
+    68/68/74 %, 0.97/1.00/0.97).  With the default ``normalise="record"`` the compressive process has
+    exactly zero mean over each record, so the part of the interval errors that comes from its interval
+    means (an interval's mean compressive vector looks like an offset: half the error variance along
+    b₀) cancels in the record's mean and the sigma over-covers (76/72/80 %): a property of that
+    simulation, not of the data."""
     z = []
     for s in range(200):
         sw = simulate_solar_wind(seed=1000 + s, compression="aligned", compressibility=0.05, normalise="expected")
