@@ -18,20 +18,24 @@ the L1B CDF.
   layout beside fluxcal's variables, each chunk deflated at ``DEFAULT_COMPRESSION`` on the writer thread,
   fsynced and renamed into place).
 
-The two alternate, one untimed round first, min of ``--reps`` (>= 3) rounds; the output sizes of both
-and the load (1-minute average) before and after each size are printed.  ``--levels``: fluxcal's wall
-and output size at ``--compress 0..9`` on the largest size (the measurement behind the default level).
-Bytecode caching is on for the children.  Needs imap-processing (the test extra).
+The two alternate, one untimed round first, min of ``--reps`` (>= 3) rounds of the wall time and of the
+CPU time (user + system, GNU time's ``%U + %S``; on a loaded machine the wall of a two-thread process
+says less than its CPU); the output sizes of both and the load (1-minute average) before and after
+each size are printed.  ``--levels``: fluxcal's wall, CPU and output size at ``--compress 0..9`` on the
+largest size (the measurement behind the default level).  The L1A is made in a child process too, so
+this process stays small.  Bytecode caching is on for the children.  Needs imap-processing (the test
+extra).
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import os
 import shutil
+import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -43,12 +47,41 @@ DAY_TT2000 = 771681669184000000
 DAY = "2024-06-15"
 
 
-def _bench_io():
-    spec = importlib.util.spec_from_file_location("bench_io", HERE / "bench_io.py")
-    mod = importlib.util.module_from_spec(spec)
-    assert spec.loader is not None
-    spec.loader.exec_module(mod)
-    return mod
+def _env() -> dict[str, str]:
+    return {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
+def _run(cmd: list[str]) -> tuple[float, float, float]:
+    """Wall seconds, CPU seconds (user + system) and peak RSS (MiB) of one child process (GNU time's
+    ``%U %S %M`` where ``/usr/bin/time`` exists; else the wall and ``os.wait4``'s CPU, no RSS)."""
+    timer = Path("/usr/bin/time")
+    with tempfile.NamedTemporaryFile("r", suffix=".time") as fh:
+        full = [str(timer), "-f", "%U %S %M", "-o", fh.name, *cmd] if timer.exists() else cmd
+        t0 = time.perf_counter()
+        p = subprocess.Popen(full, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        err = p.stderr.read().decode() if p.stderr else ""
+        _pid, status, ru = os.wait4(p.pid, 0)
+        wall = time.perf_counter() - t0
+        p.returncode = os.waitstatus_to_exitcode(status)
+        if p.returncode != 0:
+            raise RuntimeError(f"{' '.join(cmd[:5])} ... failed ({p.returncode}): {err[-400:]}")
+        if timer.exists():
+            u, s_, m = fh.read().split()[-3:]
+            return wall, float(u) + float(s_), float(m) / 1024
+    return wall, ru.ru_utime + ru.ru_stime, float("nan")
+
+
+def _alternate(cmds: list[list[str]], reps: int) -> tuple[list[float], list[float], list[float]]:
+    """Min wall, min CPU and max peak RSS of each command over ``reps`` alternating rounds, after one
+    untimed round (bytecode written, files in the page cache)."""
+    for c in cmds:
+        _run(c)
+    wall, cpu, rss = ([float("inf")] * len(cmds), [float("inf")] * len(cmds), [0.0] * len(cmds))
+    for _ in range(reps):
+        for i, c in enumerate(cmds):
+            w, u, r = _run(c)
+            wall[i], cpu[i], rss[i] = min(wall[i], w), min(cpu[i], u), max(rss[i], r)
+    return wall, cpu, rss
 
 
 def _imap_data_dir(work: Path) -> None:
@@ -156,31 +189,39 @@ def _load() -> float:
     return os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
 
 
+def _l1a(d: Path, n: int) -> Path:
+    """The L1A of ``n`` vectors in ``d``, made once by a child process (:func:`write_imap_l1a`)."""
+    path = d / f"l1a_{n}.cdf"
+    if not path.exists():
+        subprocess.run([sys.executable, str(Path(__file__).resolve()), "--make-l1a", str(n), str(path)], check=True,
+                       env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return path
+
+
 def compare(n: int, d: Path, reps: int = 3) -> dict:
-    """fluxcal and imap-processing on one L1A of ``n`` vectors: min walls, output sizes, load."""
-    bench_io = _bench_io()
-    l1a, cal = write_imap_l1a(d / f"l1a_{n}.cdf", n), calibration_path()
+    """fluxcal and imap-processing on one L1A of ``n`` vectors: min walls and CPU, peak RSS, sizes, load."""
+    l1a, cal = _l1a(d, n), calibration_path()
     fx, im = _commands(l1a, cal, d)
     load0 = _load()
-    fx_s, im_s = bench_io._alternate([fx, im], reps=reps)
-    sizes = {"fluxcal": (d / "fluxcal_l1b.cdf").stat().st_size, "imap": (d / "imap_l1b.cdf").stat().st_size}
-    return {"records": n, "fluxcal_s": fx_s, "imap_s": im_s, "speedup": im_s / fx_s, "fluxcal_bytes": sizes["fluxcal"],
-            "imap_bytes": sizes["imap"], "l1a_bytes": l1a.stat().st_size, "load": (load0, _load())}
+    (fx_s, im_s), (fx_c, im_c), (fx_m, im_m) = _alternate([fx, im], reps=reps)
+    return {"records": n, "fluxcal_s": fx_s, "imap_s": im_s, "speedup": im_s / fx_s, "fluxcal_cpu_s": fx_c,
+            "imap_cpu_s": im_c, "cpu_speedup": im_c / fx_c, "fluxcal_rss_mib": fx_m, "imap_rss_mib": im_m,
+            "fluxcal_bytes": (d / "fluxcal_l1b.cdf").stat().st_size, "imap_bytes": (d / "imap_l1b.cdf").stat().st_size,
+            "l1a_bytes": l1a.stat().st_size, "load": (load0, _load())}
 
 
 def levels(n: int, d: Path, reps: int = 3) -> list[dict]:
-    """fluxcal's wall (min of ``reps``, the levels alternating) and L1B size at ``--compress 0..9``."""
-    bench_io = _bench_io()
-    l1a, cal = write_imap_l1a(d / f"l1a_{n}.cdf", n), calibration_path()
+    """fluxcal's wall and CPU (min of ``reps``, the levels alternating) and L1B size at ``--compress 0..9``."""
+    l1a, cal = _l1a(d, n), calibration_path()
     cmds = []
     for level in range(10):
         fx, _ = _commands(l1a, cal, d, level)
         fx[fx.index("--out") + 1] = str(d / f"fluxcal_l{level}.cdf")
         cmds.append(fx)
     load0 = _load()
-    walls = bench_io._alternate(cmds, reps=reps)
-    return [{"level": lv, "seconds": w, "bytes": (d / f"fluxcal_l{lv}.cdf").stat().st_size, "load": (load0, _load())}
-            for lv, w in enumerate(walls)]
+    walls, cpus, _rss = _alternate(cmds, reps=reps)
+    return [{"level": lv, "seconds": w, "cpu_s": c, "bytes": (d / f"fluxcal_l{lv}.cdf").stat().st_size,
+             "load": (load0, _load())} for lv, (w, c) in enumerate(zip(walls, cpus))]
 
 
 def run(quick: bool = False) -> list[dict]:
@@ -192,9 +233,9 @@ def run(quick: bool = False) -> list[dict]:
             rows.append({"name": f"IMAP L1A->L1B CDF, {n:.0e} vectors", "seconds": r["fluxcal_s"],
                          "baseline": "imap-processing mag_l1b (load_cdf, mag_l1b, write_cdf)",
                          "baseline_seconds": r["imap_s"], "ratio": r["fluxcal_s"] / r["imap_s"],
-                         "note": f"ratio = fluxcal / imap-processing ({r['speedup']:.1f}x faster; target >= 10x); "
-                                 f"L1B {r['fluxcal_bytes'] / 1e6:.1f} MB vs {r['imap_bytes'] / 1e6:.1f} MB; "
-                                 f"load {r['load'][0]:.1f}-{r['load'][1]:.1f}"})
+                         "note": f"ratio = fluxcal / imap-processing wall ({r['speedup']:.1f}x faster, CPU "
+                                 f"{r['cpu_speedup']:.1f}x; target >= 10x); L1B {r['fluxcal_bytes'] / 1e6:.1f} MB vs "
+                                 f"{r['imap_bytes'] / 1e6:.1f} MB; load {r['load'][0]:.1f}-{r['load'][1]:.1f}"})
     return rows
 
 
@@ -204,26 +245,33 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reps", type=int, default=3, help="timed rounds, min taken (default 3)")
     ap.add_argument("--levels", action="store_true", help="also fluxcal at --compress 0..9 on the largest size")
     ap.add_argument("--imap-run", nargs=3, metavar=("L1A", "CAL", "OUT"), help=argparse.SUPPRESS)
+    ap.add_argument("--make-l1a", nargs=2, metavar=("N", "OUT"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.imap_run:  # the child process of the imap-processing side
         imap_l1b(*(Path(p) for p in args.imap_run))
         return 0
+    if args.make_l1a:
+        write_imap_l1a(Path(args.make_l1a[1]), int(args.make_l1a[0]))
+        return 0
     sizes = [int(float(s)) for s in args.sizes.split(",")]
     with tempfile.TemporaryDirectory(prefix="fluxcal-bench-imap-") as tmp:
         d = Path(tmp)
-        print("| vectors | fluxcal apply (s) | imap-processing mag_l1b (s) | fluxcal faster | fluxcal L1B (MB) "
-              "| IMAP L1B (MB) | L1A (MB) | load |")
-        print("|---:|---:|---:|---:|---:|---:|---:|---|")
+        print("| vectors | fluxcal wall (s) | IMAP wall (s) | faster (wall) | fluxcal CPU (s) | IMAP CPU (s) "
+              "| faster (CPU) | fluxcal L1B (MB) | IMAP L1B (MB) | L1A (MB) | peak RSS fluxcal / IMAP (MiB) | load |")
+        print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
         for n in sizes:
             r = compare(n, d, args.reps)
             print(f"| {n:.0e} | {r['fluxcal_s']:.2f} | {r['imap_s']:.2f} | {r['speedup']:.1f}x | "
-                  f"{r['fluxcal_bytes'] / 1e6:.1f} | {r['imap_bytes'] / 1e6:.1f} | {r['l1a_bytes'] / 1e6:.1f} | "
-                  f"{r['load'][0]:.1f}-{r['load'][1]:.1f} |", flush=True)
+                  f"{r['fluxcal_cpu_s']:.2f} | {r['imap_cpu_s']:.2f} | {r['cpu_speedup']:.1f}x | "
+                  f"{r['fluxcal_bytes'] / 1e6:.2f} | {r['imap_bytes'] / 1e6:.2f} | {r['l1a_bytes'] / 1e6:.2f} | "
+                  f"{r['fluxcal_rss_mib']:.0f} / {r['imap_rss_mib']:.0f} | {r['load'][0]:.1f}-{r['load'][1]:.1f} |",
+                  flush=True)
         if args.levels:
-            print("\n| --compress | fluxcal apply (s) | L1B (MB) | B/vector | load |\n|---:|---:|---:|---:|---|")
+            print("\n| --compress | fluxcal wall (s) | fluxcal CPU (s) | L1B (MB) | B/vector | load |\n"
+                  "|---:|---:|---:|---:|---:|---|")
             for r in levels(max(sizes), d, args.reps):
-                print(f"| {r['level']} | {r['seconds']:.2f} | {r['bytes'] / 1e6:.2f} | {r['bytes'] / max(sizes):.1f} "
-                      f"| {r['load'][0]:.1f}-{r['load'][1]:.1f} |", flush=True)
+                print(f"| {r['level']} | {r['seconds']:.2f} | {r['cpu_s']:.2f} | {r['bytes'] / 1e6:.2f} | "
+                      f"{r['bytes'] / max(sizes):.1f} | {r['load'][0]:.1f}-{r['load'][1]:.1f} |", flush=True)
     return 0
 
 

@@ -154,3 +154,25 @@ def test_scaling_benchmark_runs_on_a_short_record(tmp_path):
     assert "samples" in spin["name"] and spin["seconds"] > 0 and spin["baseline_seconds"] > 0
     assert "(360 samples)" in scalar["name"] and scalar["ratio"] > 0
     assert list(tmp_path.iterdir()) == []
+
+
+def test_imap_benchmark_compares_the_same_work(tmp_path):
+    """bench_imap's two sides on one small L1A written by imap-processing: its mag_l1b and fluxcal's
+    apply (the default L1B CDF) give the same vectors and epochs, so the timed commands do the same work;
+    fluxcal's default file is compressed and has no spacecraft-frame block (IMAP has none)."""
+    import pytest
+
+    pytest.importorskip("imap_processing")
+    from fluxcal.cli.main import main
+
+    bench = _load("bench_imap")
+    l1a = bench.write_imap_l1a(tmp_path / "l1a.cdf", 3000)
+    cal = bench.calibration_path()
+    bench.imap_l1b(l1a, cal, tmp_path / "imap.cdf")
+    assert main(["apply", str(l1a), "--calibration", str(cal), "--out", str(tmp_path / "fx.cdf"), "--no-progress"]) == 0
+    a, b = cdflib.CDF(str(tmp_path / "imap.cdf")), cdflib.CDF(str(tmp_path / "fx.cdf"))
+    np.testing.assert_array_equal(a.varget("epoch"), b.varget("epoch"))
+    va, vb = np.asarray(a.varget("vectors")), np.asarray(b.varget("vectors"))
+    assert va.shape == vb.shape == (3000, 4) and np.abs(va - vb).max() <= 1.5e-11 * np.abs(va).max()
+    assert "B_sc" not in b.cdf_info().zVariables and b.varinq("B_sensor").Compress >= 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fx.cdf", "imap.cdf", "l1a.cdf"]
