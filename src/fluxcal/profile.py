@@ -24,7 +24,6 @@ import copy
 import functools
 import os
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -322,8 +321,19 @@ def builtin_profiles() -> list[str]:
 @functools.lru_cache(maxsize=1)
 def _builtin_names() -> tuple[str, ...]:
     """The package's profile files, listed once per process (they are package data, fixed while it runs)."""
-    files = resources.files("fluxcal.profiles")
+    files = _PROFILES if _PROFILES.is_dir() else _package_profiles()
     return tuple(sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml")))
+
+
+#: The folder of the built-in profiles (a plain folder in every install but a zipped one).
+_PROFILES = Path(__file__).with_name("profiles")
+
+
+def _package_profiles() -> Any:
+    """The built-in profiles through :mod:`importlib.resources` (a package inside an archive)."""
+    from importlib import resources
+
+    return resources.files("fluxcal.profiles")
 
 
 def _vec3(tab: dict[str, Any], key: str, src: str, where: str, sign: str = "finite") -> np.ndarray:
@@ -371,10 +381,12 @@ def load_profile(name_or_path: str | os.PathLike[str]) -> InstrumentProfile:
 @functools.cache
 def _builtin_profile(name: str) -> InstrumentProfile:
     """The built-in profile ``name``, parsed and checked (shared: :func:`load_profile` hands out copies)."""
-    res = resources.files("fluxcal.profiles").joinpath(f"{name}.toml")
-    with resources.as_file(res) as p:
-        data = load_toml(p)
-    return _profile_from(data, name)
+    if _PROFILES.is_dir():
+        return _profile_from(load_toml(_PROFILES / f"{name}.toml"), name)
+    from importlib import resources
+
+    with resources.as_file(_package_profiles().joinpath(f"{name}.toml")) as p:
+        return _profile_from(load_toml(p), name)
 
 
 def _profile_from(data: dict[str, Any], src: str) -> InstrumentProfile:
