@@ -74,16 +74,20 @@ def scalar_row(hours: float, repeat: int = 3) -> dict:
     p0 = np.array(NOMINAL, float)
     load0 = _load()
 
+    iterations = []
+
     def fit() -> None:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            fit_scalar(d.r, d.f)
+            iterations.append(fit_scalar(d.r, d.f).iterations)
 
     ours = _best(fit, repeat)
     floor = _best(lambda: (scalar_residuals(p0, d.r, d.f), scalar_jacobian(p0, d.r)), repeat)
     return {"name": f"scalar fit, all free, {hours:g} h at 1 Hz ({n} samples)", "seconds": ours,
             "baseline": "one residual + Jacobian evaluation", "baseline_seconds": floor, "ratio": ours / floor,
-            "per_sample_us": 1e6 * ours / n, "note": f"load {load0:.1f}-{_load():.1f}"}
+            "per_sample_us": 1e6 * ours / n,
+            "note": f"{iterations[-1]} iterations (covariance, drift test and block check included); "
+                    f"load {load0:.1f}-{_load():.1f}"}
 
 
 def run(quick: bool = False, hours: tuple[float, ...] | None = None) -> list[dict]:

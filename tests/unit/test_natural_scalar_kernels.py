@@ -45,7 +45,7 @@ def test_tsqr_factors_agree_with_numpy_on_ill_conditioned_matrices(n):
 @pytest.mark.parametrize("rho", [-0.6, 0.0, 0.35, 0.9, 0.999])
 def test_ar1_gram_equals_the_double_sum(rho):
     rng = np.random.default_rng(5)
-    x = rng.standard_normal((300, 3)) + [0.0, 2.0, -1.0]
+    x = rng.standard_normal((300, 3)) + np.array([0.0, 2.0, -1.0])
     t = np.arange(300)
     w = float(rho) ** np.abs(t[:, None] - t[None, :])
     ref = x.T @ w @ x
