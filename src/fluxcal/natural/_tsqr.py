@@ -44,9 +44,9 @@ def tsqr_r(a: np.ndarray, block: int = BLOCK) -> np.ndarray:
     a = np.asarray(a, dtype=float)
     k = a.shape[1]
     while (m := _blocks(a.shape[0], k, block)) > 0:
-        rs = np.linalg.qr(a[:m].reshape(-1, block, k), mode="r")
+        rs = np.asarray(np.linalg.qr(a[:m].reshape(-1, block, k), mode="r"))      # mode "r": an array
         a = np.concatenate([rs.reshape(-1, k), a[m:]])
-    return np.linalg.qr(a, mode="r")
+    return np.asarray(np.linalg.qr(a, mode="r"))
 
 
 def thin_qr(a: np.ndarray, block: int = BLOCK) -> tuple[np.ndarray, np.ndarray]:
