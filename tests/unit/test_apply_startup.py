@@ -70,3 +70,27 @@ def test_a_worker_with_the_jit_kernel_limits_numbas_threads():
     assert _worker_modules("chain.resolve_engine = lambda engine: 'numba'\n"
                            "import fluxcal.pipeline.run as run\nrun.resolve_engine = chain.resolve_engine\n") \
         == ["numba"]
+
+
+def test_the_iaga2002_writers_table_is_as_large_as_the_values_need():
+    """The digit table of the IAGA-2002 writer grows with the values written (10^4 integer parts for a field
+    in nT, not 10^6 on every run); the text is ``f"{x:10.2f}"`` before and after it grows."""
+    import numpy as np
+
+    from fluxcal.io import iaga2002
+
+    def text(v):
+        return np.array([list(f"{(99999.0 if np.isnan(x) else x):10.2f}".encode()) for x in v], dtype=np.uint8)
+
+    rng = np.random.default_rng(25)
+    field = np.concatenate([rng.uniform(-60000.0, 60000.0, 2000), [0.0, -0.0, 0.005, -0.005, 1.005, np.nan]])
+    wide = np.concatenate([rng.uniform(-99999.99, 9999999.99, 2000), [9999999.99, -99999.99, 123456.785]])
+    iaga2002._TABLES.clear()
+    try:
+        assert np.array_equal(iaga2002._format_values(field), text(field))
+        assert len(iaga2002._TABLES["top"]) == 10_000
+        assert np.array_equal(iaga2002._format_values(wide), text(wide))
+        assert len(iaga2002._TABLES["top"]) == 1_000_000
+        assert np.array_equal(iaga2002._format_values(field), text(field))  # the larger table serves both
+    finally:
+        iaga2002._TABLES.clear()

@@ -19,6 +19,7 @@ was expected and what was found.
 
 from __future__ import annotations
 
+import math
 import os
 import re
 from pathlib import Path
@@ -459,20 +460,23 @@ def _digit_table(count: int, width: int) -> np.ndarray:
 _TABLES: dict[str, np.ndarray] = {}
 
 
-def _tables() -> dict[str, np.ndarray]:
-    """Lookup tables of the writer (built once): the last digits ``d.dd`` of a value in cents (1000 rows)
-    and the integer part above them right-aligned in six columns, unsigned and with its minus sign."""
-    if not _TABLES:
+def _tables(rows: int = 1_000_000) -> dict[str, np.ndarray]:
+    """Lookup tables of the writer: the last digits ``d.dd`` of a value in cents (1000 rows) and the integer
+    part above them right-aligned in six columns, unsigned and with its minus sign, for at least ``rows``
+    integer parts (0 .. rows-1).  Built once per process at the next power of ten (a geomagnetic field in nT
+    needs 10^4 of the 10^6 rows: the full table would cost every run ~50 ms); rebuilt larger when needed."""
+    if not _TABLES or len(_TABLES["top"]) < rows:
+        size = 10 ** max(1, min(6, math.ceil(math.log10(max(rows, 2)))))
         low = _digit_table(1000, 3)
         tail = np.empty((1000, 4), dtype=np.uint8)
         tail[:, 0], tail[:, 1], tail[:, 2:] = low[:, 0], 46, low[:, 1:]
-        top = _digit_table(1_000_000, 6)
+        top = _digit_table(size, 6)
         lead = np.cumsum(top != 48, axis=1) == 0  # leading zeros: blanks
         top[lead] = 32
         neg = top.copy()
         ndig = 6 - lead.sum(axis=1)
-        rows = np.flatnonzero(ndig < 6)
-        neg[rows, 5 - ndig[rows]] = 45
+        signed = np.flatnonzero(ndig < 6)
+        neg[signed, 5 - ndig[signed]] = 45
         _TABLES.update(tail=tail, top=top, neg=neg)
     return _TABLES
 
@@ -494,10 +498,11 @@ def _format_values(v: np.ndarray) -> np.ndarray:
     near = np.abs(t - np.floor(t) - 0.5) < 1e-6
     for i in np.flatnonzero(near):
         a[i] = abs(int(f"{v[i]:.2f}".replace(".", "")))
-    tb = _tables()
+    hi = a // 1000
+    tb = _tables(int(hi.max()) + 1 if hi.size else 1)
     out = np.empty((v.size, 10), dtype=np.uint8)
     out[:, 6:] = tb["tail"][a % 1000]
-    out[:, :6] = np.where(neg[:, None], tb["neg"][a // 1000], tb["top"][a // 1000])
+    out[:, :6] = np.where(neg[:, None], tb["neg"][hi], tb["top"][hi])
     return out
 
 
