@@ -444,16 +444,22 @@ static Py_ssize_t run(const kargs *a)
         e[0] = u0 * u0; e[1] = u1 * u1; e[2] = u2 * u2; e[3] = u0 * u1; e[4] = u0 * u2; e[5] = u1 * u2;
         /* Sigma_B = Mx Sigma_u Mx^T + J_M Sigma_M J_M^T + Sigma_oa on the same pairs (pair_tables) */
         const double *w6 = a->w6 + 36 * sr, *mc6 = a->mc6 + 36 * sr, *oa6 = a->oa6 + 6 * sr;
-        for (int p = 0; p < 6; p++) {
-            double acc = oa6[p];
-            for (int q = 0; q < 6; q++) {
-                acc = acc + w6[6 * p + q] * cu[q];
-            }
-            for (int q = 0; q < 6; q++) {
-                acc = acc + mc6[6 * p + q] * e[q];
-            }
-            cb[p] = acc;
-        }
+        /* each cb[p] summed in the numba kernel's order (oa6, then w6 . cu, then mc6 . e), the six sums side by
+         * side in registers: six chains of 12 dependent additions instead of one of 72 (strict IEEE 754 keeps
+         * each sum's order; only the independent sums are interleaved) */
+        double a0 = oa6[0], a1 = oa6[1], a2 = oa6[2], a3 = oa6[3], a4 = oa6[4], a5 = oa6[5];
+#define PAIR_STEP(tab, q, c)                                                                              \
+        do {                                                                                              \
+            double c_ = (c);                                                                              \
+            a0 = a0 + (tab)[q] * c_; a1 = a1 + (tab)[6 + (q)] * c_; a2 = a2 + (tab)[12 + (q)] * c_;       \
+            a3 = a3 + (tab)[18 + (q)] * c_; a4 = a4 + (tab)[24 + (q)] * c_; a5 = a5 + (tab)[30 + (q)] * c_; \
+        } while (0)
+        PAIR_STEP(w6, 0, cu[0]); PAIR_STEP(w6, 1, cu[1]); PAIR_STEP(w6, 2, cu[2]);
+        PAIR_STEP(w6, 3, cu[3]); PAIR_STEP(w6, 4, cu[4]); PAIR_STEP(w6, 5, cu[5]);
+        PAIR_STEP(mc6, 0, e[0]); PAIR_STEP(mc6, 1, e[1]); PAIR_STEP(mc6, 2, e[2]);
+        PAIR_STEP(mc6, 3, e[3]); PAIR_STEP(mc6, 4, e[4]); PAIR_STEP(mc6, 5, e[5]);
+#undef PAIR_STEP
+        cb[0] = a0; cb[1] = a1; cb[2] = a2; cb[3] = a3; cb[4] = a4; cb[5] = a5;
         sm[0] = sqrt(cb[0]);
         sm[1] = sqrt(cb[1]);
         sm[2] = sqrt(cb[2]);

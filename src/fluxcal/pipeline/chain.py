@@ -110,6 +110,10 @@ class Tables:
     w6, mc6 : (S, R, 6, 6)         Σ_B[pq] = Σ_k w6[pq, k] Σ_u[k] + mc6[pq, k] (u uᵀ)[k] over the six entries
                                    (00, 11, 22, 01, 02, 12) of the symmetric matrices (see :func:`pair_tables`)
     oa6 : (S, R, 6)                offset_after_cov on the same six entries
+    restricted_spans : tuple of (S) tuples of (starts, ends)
+                                   per calibration, for each rotation stage with its own validity
+                                   (``restricted``), the union of its keys' validity intervals as sorted
+                                   disjoint [start, end) int64 ns (what ``RotationStage.outside`` searches)
     """
 
     calibrations: tuple[Calibration, ...]
@@ -148,6 +152,7 @@ class Tables:
     w6: np.ndarray
     mc6: np.ndarray
     oa6: np.ndarray
+    restricted_spans: tuple[tuple[tuple[np.ndarray, np.ndarray], ...], ...] = ()
 
 
 def make_tables(sets: Sequence[Any], sensor: str | None = None) -> Tables:
@@ -222,7 +227,16 @@ def make_tables(sets: Sequence[Any], sensor: str | None = None) -> Tables:
         np.array([s.count_max for s in sens]), np.array([s.integer_counts for s in sens], np.bool_),
         np.array([s.time_shift_ns for s in sens], np.int64), np.array([s.noise_level_nT for s in sens]),
         nst, kind, nkeys, t0, key_t, key_q, key_sig, rot0, drot0, sig0, numpy_only, w6, mc6,
-        np.ascontiguousarray(oacov[..., list(_PA), list(_PB)]))
+        np.ascontiguousarray(oacov[..., list(_PA), list(_PB)]),
+        tuple(tuple(_validity_union(st) for st in s.rotations if st.restricted) for s in sens))
+
+
+def _validity_union(st: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The union of a rotation stage's key validity intervals, sorted disjoint [start, end) int64 ns."""
+    from fluxcal.calibration.model import _interval_union
+
+    assert st.valid_from_ns is not None and st.valid_to_ns is not None  # NEVER by RotationStage.__post_init__
+    return _interval_union(st.valid_from_ns, st.valid_to_ns)
 
 
 def pair_tables(mx: np.ndarray, mcov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -394,8 +408,8 @@ def slerp_kernel(q0: np.ndarray, q1: np.ndarray, f: np.ndarray) -> np.ndarray:
 
 def correct_kernel(counts: np.ndarray, rescale: np.ndarray, range_index: np.ndarray, temp: np.ndarray,
                    t_out: np.ndarray, quality: np.ndarray, set_idx: np.ndarray, tables: Tables, with_sigma: bool = True,
-                   total: bool = False) -> tuple[np.ndarray, ...]:
-    """Run the fused numba kernel on one chunk.
+                   total: bool = False, engine: str = "numba") -> tuple[np.ndarray, ...]:
+    """Run the fused kernel on one chunk (the numba kernel, or with ``engine="compiled"`` the C kernel).
 
     Parameters
     ----------
@@ -406,6 +420,9 @@ def correct_kernel(counts: np.ndarray, rescale: np.ndarray, range_index: np.ndar
     quality : (N,) uint16
     total : bool
         Also return the total sigmas (the calibration sigma and the sensor's noise level in quadrature).
+    engine : {"numba", "compiled"}
+        The JIT kernel or the C kernel (the same numbers to rounding); "compiled" without the build raises
+        :class:`~fluxcal.errors.InputError`.
 
     Returns
     -------
@@ -414,7 +431,7 @@ def correct_kernel(counts: np.ndarray, rescale: np.ndarray, range_index: np.ndar
     sigma_total_sensor, sigma_total_out : (N, 3) nT, only with ``total``
     """
     outs = _run_kernel(counts, rescale, range_index, temp, t_out, quality, set_idx, tables, with_sigma,
-                       counts.shape[0] >= PARALLEL_MIN)
+                       counts.shape[0] >= PARALLEL_MIN, engine=engine)
     return outs if total else outs[:4]
 
 
@@ -569,10 +586,23 @@ def select_sets(sets: Sequence[Any], t_ns: np.ndarray) -> tuple[np.ndarray, np.n
 
 def _flag_restricted(tables: Tables, set_idx: np.ndarray, t_out: np.ndarray, q: np.ndarray) -> None:
     """OUTSIDE_VALIDITY where a rotation stage with its own validity does not cover the (shifted) time
-    (not a NaN bit: the chain still runs there)."""
+    (not a NaN bit: the chain still runs there).
+
+    A stage one of whose validity intervals (``tables.restricted_spans``) holds the chunk's whole time span
+    flags nothing and costs two passes (min, max), not a mask, a gather and a search per sample (3 ms of
+    a 262,144-sample chunk's 37 ms: a series of events with validities is ``restricted``)."""
+    span: tuple[int, int] | None = None
     for k, sens in enumerate(tables.sensors):
+        unions = iter(tables.restricted_spans[k]) if len(tables.restricted_spans) > k else iter(())
         for st in sens.rotations:
             if st.restricted:
+                union = next(unions, None)
+                if union is not None and union[0].size and t_out.size:
+                    if span is None:
+                        span = (int(t_out.min()), int(t_out.max()))
+                    j = int(np.searchsorted(union[0], span[0], side="right")) - 1
+                    if j >= 0 and span[1] < int(union[1][j]):
+                        continue  # [min, max] inside one [start, end): no sample of this set is outside
                 m = set_idx == k
                 if m.any():
                     sub = np.zeros(q.shape[0], bool)
