@@ -11,7 +11,7 @@ scores.  Three estimates of ``S``, chosen by the autocorrelation of the residual
 ``hac-ar1``
     The sandwich with the residuals' own AR(1) autocovariance ``σ² ρ^|lag|`` (``ρ`` their lag-1
     autocorrelation, ``σ²`` their variance), ``S = σ² Σ_t Σ_s a_t a_sᵀ ρ^|t−s|``, computed exactly for
-    the time-varying design by a forward and a backward exponential filter, and scaled by
+    the time-varying design by a forward and a backward exponential filter (:func:`ar1_gram`), and scaled by
     ``N / (N − tr(H Σ)/σ²)`` (``H`` the hat matrix, ``Σ`` the model's residual covariance: the
     residuals lack the fitted part; ≈ ``n_eff / (n_eff − k)`` with ``n_eff = N (1 − ρ)/(1 + ρ)`` for a
     slowly varying design).  With ``loadings`` (scalar calibration: the vector noise reaches
@@ -244,7 +244,8 @@ def _ar1_sandwich(a: np.ndarray, e: np.ndarray, rho1: float, loadings: np.ndarra
                   ) -> tuple[np.ndarray, str, tuple[float, float] | None]:
     """``S = Σ_t Σ_s a_t a_sᵀ σ² ρ^|t−s|``: the exact score covariance for AR(1) residuals.
 
-    ``Σ_s ρ^|t−s| a_s`` is a forward plus a backward exponential filter of the design (O(N k)).
+    ``Σ_s ρ^|t−s| a_s`` is a forward plus a backward exponential filter of the design (:func:`ar1_gram`,
+    at most log₂ N elementwise passes).
     With ``loadings`` ``w`` (N, m) the residual is ``w_t · n_t + n'_t``: the vector part's score
     covariance is ``σ_v² Σ_t Σ_s a_t a_sᵀ ρ^|t−s| (w_t · w_s)``, i.e. the same filter applied to the
     design times each loading column, summed; the variance share ``φ`` and ``ρ`` come from
