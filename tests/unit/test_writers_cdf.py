@@ -309,3 +309,22 @@ def test_imap_epoch_shares_the_epoch_blocks(tmp_path) -> None:
     # uncompressed: 8 (Epoch) + 24 (B_sensor) + 2 x 12 (float32 sigmas) + 5 (quality, range, set) + 32 + 2
     # (IMAP's vectors, compression_flags) bytes per record, plus headers: epoch adds nothing
     assert 95 * 4123 < sizes[0] < 95 * 4123 + 40_000
+
+
+def test_parallel_deflate_gives_the_bytes_of_one_thread(tmp_path, monkeypatch) -> None:
+    """The chunk's large blocks deflated on the writer's thread pool: the file is byte-identical to the
+    one written with every block deflated in turn (one core: no pool)."""
+    g = np.random.default_rng(11)
+    parts = [_chunk(g, 0, 9000), _chunk(g, 9000, 5000, smooth=True)]
+    meta = {"generation_date": "2020-01-01T00:00:00Z"}
+    monkeypatch.setattr(writers.os, "cpu_count", lambda: 4)  # a pool whatever this machine has
+    with open_writer(tmp_path / "pool.cdf", meta) as w:
+        for p in parts:
+            assert len(w._deflate_in_parallel({k: memoryview(np.zeros(20000)).cast("B") for k in "ab"})) == 2
+            w.write(p)
+    monkeypatch.setattr(writers.os, "cpu_count", lambda: 1)
+    with open_writer(tmp_path / "one.cdf", meta) as w:
+        for p in parts:
+            w.write(p)
+        assert w._pool is None
+    assert (tmp_path / "pool.cdf").read_bytes() == (tmp_path / "one.cdf").read_bytes()

@@ -373,16 +373,17 @@ class NetCDFWriter(L1Writer):
         super().abort()
 
 
-def append_block(fh: Any, raw: memoryview | bytes, compression: int = 0) -> int:
+def append_block(fh: Any, raw: memoryview | bytes, compression: int = 0, deflated: bytes | None = None) -> int:
     """Append one CDF v3 VVR holding ``raw`` (or a gzip CVVR when ``compression`` > 0 and it is smaller).
 
-    ``fh`` is the CDF file open for writing at its end; returns the block's offset (for :func:`link_blocks`).
+    ``fh`` is the CDF file open for writing at its end; ``deflated``: :func:`deflate_block` of ``raw`` at
+    ``compression`` when the caller made it already; returns the block's offset (for :func:`link_blocks`).
     """
     import struct
 
     off = fh.tell()
     if compression:
-        c = deflate_block(raw, compression)
+        c = deflated if deflated is not None else deflate_block(raw, compression)
         if len(c) < len(raw):
             fh.write(struct.pack(">qiiq", 24 + len(c), 13, 0, len(c)))  # CVVR: size, type, rfuA, cSize
             fh.write(c)
@@ -503,6 +504,7 @@ class CDFWriter(L1Writer):
         self._tmin: int | None = None
         self._tmax: int | None = None
         self._max_chunk = 1
+        self._pool: Any = None  # the deflating threads (_deflate_in_parallel), made at the first chunk
 
     def write(self, chunk):
         self.write_prepared(self.prepare(chunk))
@@ -567,19 +569,49 @@ class CDFWriter(L1Writer):
         self._tmax = hi if self._tmax is None else max(self._tmax, hi)
         first, last = self.n, self.n + n - 1
         shared = dict(self._SHARED)
+        raws = {k: data[k].data.cast("B") for k, *_ in self._vars if k not in shared}  # the arrays' own bytes
+        done = self._deflate_in_parallel(raws)
         for k, *_ in self._vars:
             if k in shared:  # the blocks of another variable (written just before)
                 self._blocks[k].append(self._blocks[shared[k]][-1])
                 continue
-            raw = data[k].data.cast("B")  # the array's own buffer, as bytes (no copy)
-            self._blocks[k].append((first, last, append_block(self._fh, raw, self.compression)))
+            deflated = done[k].result() if k in done else None
+            self._blocks[k].append((first, last, append_block(self._fh, raws[k], self.compression, deflated)))
         self._max_chunk = max(self._max_chunk, n)
         self.n += n
         _write_back_early(self._fh)
 
+    #: blocks smaller than this are deflated where they are written (a thread's hand-over costs more)
+    PARALLEL_MIN_BYTES = 1 << 16
+
+    def _deflate_in_parallel(self, raws: dict[str, memoryview]) -> dict[str, Any]:
+        """Futures of the chunk's large blocks deflated at once on a small thread pool (zlib releases the
+        GIL: on more than one core the blocks of one chunk deflate side by side while the calibrating
+        thread makes the next chunk); ``{}`` without compression or on one core.  The bytes are those
+        of deflating each block in turn."""
+        if not self.compression or (os.cpu_count() or 1) < 2:
+            return {}
+        big = {k: r for k, r in raws.items() if r.nbytes >= self.PARALLEL_MIN_BYTES}
+        if len(big) < 2:
+            return {}
+        if self._pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(max_workers=min(4, os.cpu_count() or 1),
+                                            thread_name_prefix="fluxcal-deflate")
+        pool = self._pool
+        order = sorted(big, key=lambda k: -big[k].nbytes)  # the largest first: the pool ends together
+        return {k: pool.submit(deflate_block, big[k], self.compression) for k in order}
+
+    def _stop_pool(self) -> None:
+        pool, self._pool = getattr(self, "_pool", None), None
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+
     def _finish(self):
         import cdflib
 
+        self._stop_pool()
         self._fh.close()
         C = cdflib.cdfwrite.CDF
         cdf = self._cdf
@@ -630,6 +662,8 @@ class CDFWriter(L1Writer):
             cdf.close()
 
     def abort(self):
+        with contextlib.suppress(Exception):
+            self._stop_pool()
         with contextlib.suppress(Exception):
             self._fh.close()
         super().abort()
