@@ -188,10 +188,16 @@ def long_run_covariance(a: np.ndarray, e: np.ndarray, method: str = "auto", dof:
                    share)
 
 
+def _fft_length(n: int, lags: int) -> int:
+    """Power of two ``≥ n + lags``: zero-padded that far, the circular correlation of ``n`` samples equals the
+    linear one at lags ``0 … lags`` (no wrapped term reaches a sample)."""
+    return 1 << int(np.ceil(np.log2(n + max(int(lags), 0) + 1)))
+
+
 def _acf_fft(e: np.ndarray, lags: int) -> np.ndarray:
     """Autocorrelation of ``e`` at lags ``0 … lags`` (biased estimator, FFT)."""
     x = e - e.mean()
-    m = 1 << int(np.ceil(np.log2(2 * x.size)))
+    m = _fft_length(x.size, lags)
     f = np.fft.rfft(x, m)
     ac = np.fft.irfft(f * np.conj(f), m)[: lags + 1]
     return ac / ac[0] if ac[0] > 0 else np.zeros(lags + 1)
@@ -199,7 +205,7 @@ def _acf_fft(e: np.ndarray, lags: int) -> np.ndarray:
 
 def _loading_correlation(w: np.ndarray, lags: int) -> np.ndarray:
     """``d(l) = Σ_t w_t · w_{t+l} / Σ_t |w_t|²`` for ``l = 0 … lags`` (FFT, summed over components)."""
-    m = 1 << int(np.ceil(np.log2(2 * w.shape[0])))
+    m = _fft_length(w.shape[0], lags)
     f = np.fft.rfft(w, m, axis=0)
     ac = np.fft.irfft(np.sum(f * np.conj(f), axis=1), m)[: lags + 1]
     return ac / ac[0] if ac[0] > 0 else np.ones(lags + 1)
