@@ -144,13 +144,9 @@ def _arc_setup(q0, q1, u, huu, ma, mb, mc):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, fastmath=_FASTMATH, inline="always")
-def _arc_matrix(lin, poly, sgn, om, ma, mb, mc, q0, q1, f, qa, m):  # pragma: no cover - compiled
-    """The rotation matrix at fraction ``f`` of the arc of :func:`_arc_setup`, into ``m`` (3, 3)
-    (``qa`` (4,) scratch for an arc under 1e-12 rad)."""
-    if lin:
-        _slerp_at(q0, q1, f, sgn, om, 1.0, qa)
-        _quat_matrix(qa, m)
-        return
+def _arc_matrix(poly, om, ma, mb, mc, f, m):  # pragma: no cover - compiled
+    """The rotation matrix at fraction ``f`` of an arc of :func:`_arc_setup` of at least 1e-12 rad, into
+    ``m`` (3, 3) (a shorter one: :func:`_slerp_at` with ``so = 1``, then :func:`_quat_matrix`)."""
     x = f * om
     if poly:
         x2 = x * x
@@ -372,7 +368,11 @@ def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
                 s_prev, jc = s, j0
                 f = (tq - key_t[s, j0]) / (key_t[s, j0 + 1] - key_t[s, j0])
                 # the keys are quaternions of M (kind 0) or of R (Euler kinds; M = Rᵀ for kind 2)
-                _arc_matrix(arc_lin, arc_poly, arc_sgn, arc_om, ma, mb, mc, key_q[s, j0], key_q[s, j0 + 1], f, qa, rq)
+                if arc_lin:
+                    _slerp_at(key_q[s, j0], key_q[s, j0 + 1], f, arc_sgn, arc_om, 1.0, qa)
+                    _quat_matrix(qa, rq)
+                else:
+                    _arc_matrix(arc_poly, arc_om, ma, mb, mc, f, rq)
                 if kd == 0:
                     sa0 = sa1 = sa2 = 0.0
                 else:
