@@ -64,6 +64,10 @@ def test_component_major_residuals_and_jacobian_match_the_textbook_formulas():
     b = (dd * q[:3]) @ c.T
     nb = np.linalg.norm(b, axis=1)
     np.testing.assert_allclose(scalar_residuals(p, d.r, d.f), nb - d.f, rtol=0, atol=1e-9)
+    # one reading, and a (2, 250, 3) stack, as apply_scalar_calibration takes them
+    np.testing.assert_allclose(scalar_residuals(p, d.r[7], d.f[7]), nb[7] - d.f[7], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(scalar_residuals(p, d.r.reshape(2, 250, 3), d.f.reshape(2, 250)),
+                               (nb - d.f).reshape(2, 250), rtol=0, atol=1e-9)
     bhat = b / nb[:, None]
     proj = bhat @ c
     ref = np.column_stack([proj * dd, -proj * q[:3]]

@@ -206,9 +206,10 @@ def _jacobian_t(q: np.ndarray, rt: np.ndarray, b: np.ndarray, bn: np.ndarray, c:
 
 
 def scalar_residuals(params: np.ndarray, r: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """``|B(p)| − F``, shape (N,), nT."""
-    rt = np.ascontiguousarray(np.asarray(r, dtype=float).T)
-    return _field_t(_internal(params), rt)[1] - np.asarray(f, dtype=float)
+    """``|B(p)| − F``, shape (N,), nT (``r`` shape (N, 3); any (..., 3) gives shape (...))."""
+    r = np.asarray(r, dtype=float)
+    rt = np.ascontiguousarray(r.reshape(-1, 3).T)
+    return _field_t(_internal(params), rt)[1].reshape(r.shape[:-1]) - np.asarray(f, dtype=float)
 
 
 def scalar_jacobian(params: np.ndarray, r: np.ndarray) -> np.ndarray:
