@@ -111,6 +111,7 @@ typedef struct {
     int lin;            /* om < 1e-12: q(f) = normalise((1 - f) q0 + f s q1) */
     int poly;           /* om <= ARC_POLY: sin and cos by their series (to rounding there: next terms < 1e-22) */
     double sgn, om;     /* the sign taking the short way, the half angle (rad) */
+    double inv_dt;      /* 1 / the interval's length (ns): f = (t - t_j) inv_dt */
     double ma[9], mb[9], mc[9]; /* M(f) = ma + cos sin mb + sin^2 mc (row-major) */
 } arc_t;
 
@@ -343,7 +344,8 @@ static Py_ssize_t run(const kargs *a)
         double r10 = r0[3], r11 = r0[4], r12 = r0[5];
         double r20 = r0[6], r21 = r0[7], r22 = r0[8];
         double sa0 = a->sig0[3 * s], sa1 = a->sig0[3 * s + 1], sa2 = a->sig0[3 * s + 2];
-        double ca = 1.0, sn = 0.0; /* cos, sin of the interpolated rotation's alpha (Euler kinds) */
+        /* cos, sin of the interpolated rotation's alpha times cos(beta) (Euler kinds), and 1 / cos^2(beta) */
+        double ca = 1.0, sn = 0.0, hb = 1.0;
         if (has_rot && !fixed) {
             int64_t nk = a->nkeys[s];
             const double *kt = a->key_t + s * K;
@@ -374,10 +376,11 @@ static Py_ssize_t run(const kargs *a)
                     j0 = nk - 2;
                 }
                 arc_setup(a->key_q + 4 * (s * K + j0), a->key_q + 4 * (s * K + j0 + 1), &arc);
+                arc.inv_dt = 1.0 / (kt[j0 + 1] - kt[j0]);
             }
             s_prev = s;
             jc = j0;
-            double f = (tq - kt[j0]) / (kt[j0 + 1] - kt[j0]);
+            double f = (tq - kt[j0]) * arc.inv_dt;
             /* the keys are quaternions of M (kind 0) or of R (Euler kinds; M = R^T for kind 2) */
             arc_matrix(&arc, a->key_q + 4 * (s * K + j0), a->key_q + 4 * (s * K + j0 + 1), f, rq);
             if (kd == 2) {
@@ -394,11 +397,14 @@ static Py_ssize_t run(const kargs *a)
                 sa0 = ks0[0] + (ks1[0] - ks0[0]) * f;
                 sa1 = ks0[1] + (ks1[1] - ks0[1]) * f;
                 sa2 = ks0[2] + (ks1[2] - ks0[2]) * f;
-                /* the interpolated R's alpha = atan2(R01, R00) as its cosine and sine */
-                double h = sqrt(rq[0] * rq[0] + rq[1] * rq[1]);
-                if (h > 0.0) {
-                    ca = rq[0] / h;
-                    sn = rq[1] / h;
+                /* the interpolated R's alpha = atan2(R01, R00): (R00, R01) = cos(beta) (cos alpha, sin alpha), kept
+                 * unnormalised (no square root, no division per component): dv_b below is cos(beta) times its
+                 * value, and its term is weighted by 1 / cos^2(beta) = 1 / (R00^2 + R01^2) */
+                double h2 = rq[0] * rq[0] + rq[1] * rq[1];
+                if (h2 > 0.0) {
+                    ca = rq[0];
+                    sn = rq[1];
+                    hb = 1.0 / h2;
                 }
             }
             r00 = rs[0]; r01 = rs[1]; r02 = rs[2];
@@ -477,7 +483,8 @@ static Py_ssize_t run(const kargs *a)
         /* dv[ax] = (dM/da_ax) B_sensor, the angle derivatives of B_out.  Fixed stage: from the table's
          * derivative matrices.  Series (Euler kinds): from M itself, with R = R1(gamma) R2(beta) R3(alpha)
          * of eq. (12): dR/dalpha = R A, dR/dgamma = G R, dR/dbeta = R R3^T B R3 (A, G, B the constant
-         * generators; docs/pipeline.md), so that only cos and sin of alpha are needed:
+         * generators; docs/pipeline.md), so that only cos and sin of alpha are needed (here both times cos beta,
+         * dv_b with them, its variance over cos^2 beta):
          *   kind 1 (M = R):   dv_a = M (b1, -b0, 0), dv_b = M (-ca b2, -sa b2, ca b0 + sa b1), dv_g = (0, e2, -e1)
          *   kind 2 (M = R^T): dv_a = (-e1, e0, 0), dv_b = (ca e2, sa e2, -(ca e0 + sa e1)), dv_g = M (0, -b2, b1)
          * with e = B_out = M B_sensor. */
@@ -514,7 +521,7 @@ static Py_ssize_t run(const kargs *a)
         } else {
             memset(dv, 0, sizeof dv); /* a matrix series: no angle sigmas (sa = 0) */
         }
-        const double sas[3] = {sa0, sa1, sa2};
+        const double s2[3] = {sa0 * sa0, sa1 * sa1 * hb, sa2 * sa2}; /* the angles' variances (beta's over cos^2) */
         for (int p = 0; p < 3; p++) {
             double x0, x1, x2;
             if (p == 0) {
@@ -527,10 +534,10 @@ static Py_ssize_t run(const kargs *a)
             double v = (x0 * x0 * cb[0] + x1 * x1 * cb[1] + x2 * x2 * cb[2]
                         + 2.0 * (x0 * x1 * cb[3] + x0 * x2 * cb[4] + x1 * x2 * cb[5]));
             for (int ax = 0; ax < 3; ax++) {
-                double sa = sas[ax];
-                if (sa != 0.0) {
+                double w = s2[ax];
+                if (w != 0.0) {
                     double dd = dv[ax][p];
-                    v += sa * sa * dd * dd;
+                    v += w * dd * dd;
                 }
             }
             so[p] = sqrt(v);

@@ -293,7 +293,7 @@ def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
         mc = np.empty(9)
         dv = np.zeros((3, 3))
         s_prev, jc = -1, 0  # the key interval of the previous sample (rotation series) and its arc
-        arc_lin, arc_poly, arc_sgn, arc_om = True, False, 1.0, 0.0
+        arc_lin, arc_poly, arc_sgn, arc_om, arc_inv_dt = True, False, 1.0, 0.0, 1.0
         lo = blk * _BLOCK
         hi = min(n, lo + _BLOCK)
         for i in range(lo, hi):
@@ -346,7 +346,7 @@ def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
             r10, r11, r12 = rot0[s, 1, 0], rot0[s, 1, 1], rot0[s, 1, 2]
             r20, r21, r22 = rot0[s, 2, 0], rot0[s, 2, 1], rot0[s, 2, 2]
             sa0, sa1, sa2 = sig0[s, 0], sig0[s, 1], sig0[s, 2]
-            ca, sn = 1.0, 0.0  # cos, sin of the interpolated rotation's α (Euler kinds)
+            ca, sn, hb = 1.0, 0.0, 1.0  # cos, sin of the interpolated α times cos β (Euler kinds); 1 / cos² β
             if has_rot and not fixed:
                 nk = nkeys[s]
                 tq = float(t_out[i] - t0[s])
@@ -365,8 +365,9 @@ def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
                         j0 = nk - 2
                     arc_lin, arc_poly, arc_sgn, arc_om = _arc_setup(key_q[s, j0], key_q[s, j0 + 1], ua, huu, ma, mb,
                                                                     mc)
+                    arc_inv_dt = 1.0 / (key_t[s, j0 + 1] - key_t[s, j0])
                 s_prev, jc = s, j0
-                f = (tq - key_t[s, j0]) / (key_t[s, j0 + 1] - key_t[s, j0])
+                f = (tq - key_t[s, j0]) * arc_inv_dt
                 # the keys are quaternions of M (kind 0) or of R (Euler kinds; M = Rᵀ for kind 2)
                 if arc_lin:
                     _slerp_at(key_q[s, j0], key_q[s, j0 + 1], f, arc_sgn, arc_om, 1.0, qa)
@@ -379,10 +380,11 @@ def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
                     sa0 = key_sig[s, j0, 0] + (key_sig[s, j0 + 1, 0] - key_sig[s, j0, 0]) * f
                     sa1 = key_sig[s, j0, 1] + (key_sig[s, j0 + 1, 1] - key_sig[s, j0, 1]) * f
                     sa2 = key_sig[s, j0, 2] + (key_sig[s, j0 + 1, 2] - key_sig[s, j0, 2]) * f
-                    # the interpolated R's α = atan2(R01, R00) as its cosine and sine
-                    hh = math.sqrt(rq[0, 0] * rq[0, 0] + rq[0, 1] * rq[0, 1])
+                    # the interpolated R's α = atan2(R01, R00): (R00, R01) = cos β (cos α, sin α), kept unnormalised
+                    # (dv_β below is cos β times its value, its term weighted by 1 / cos² β = 1 / (R00² + R01²))
+                    hh = rq[0, 0] * rq[0, 0] + rq[0, 1] * rq[0, 1]
                     if hh > 0.0:
-                        ca, sn = rq[0, 0] / hh, rq[0, 1] / hh
+                        ca, sn, hb = rq[0, 0], rq[0, 1], 1.0 / hh
                 if kd == 2:
                     r00, r01, r02 = rq[0, 0], rq[1, 0], rq[2, 0]
                     r10, r11, r12 = rq[0, 1], rq[1, 1], rq[2, 1]
@@ -457,7 +459,8 @@ def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
             # dv[a] = (∂M/∂a) B_sensor, the angle derivatives of B_out (as _ckernel.c): a fixed stage's from the
             # table's derivative matrices; a series' (Euler kinds) from M itself, with R = R1(γ) R2(β) R3(α) of
             # eq. (12): ∂R/∂α = R A, ∂R/∂γ = G R, ∂R/∂β = R R3ᵀ B R3 (A, G, B the constant generators), so only
-            # cos α and sin α are needed (bo = B_out = M B_sensor):
+            # cos α and sin α are needed, here both times cos β (dv_β with them; its variance over cos² β)
+            # (bo = B_out = M B_sensor):
             #   kind 1 (M = R):  dv_α = M (b1, −b0, 0), dv_β = M (−cα b2, −sα b2, cα b0 + sα b1),
             #                    dv_γ = (0, bo2, −bo1)
             #   kind 2 (M = Rᵀ): dv_α = (−bo1, bo0, 0), dv_β = (cα bo2, sα bo2, −(cα bo0 + sα bo1)),
@@ -498,10 +501,10 @@ def _correct(counts, rescale, range_index, temp, t_out, quality, set_idx,
                 v = (x0 * x0 * cb0 + x1 * x1 * cb1 + x2 * x2 * cb2
                      + 2.0 * (x0 * x1 * cb3 + x0 * x2 * cb4 + x1 * x2 * cb5))
                 for a in range(3):
-                    sa = sa0 if a == 0 else (sa1 if a == 1 else sa2)
-                    if sa != 0.0:
+                    w = sa0 * sa0 if a == 0 else (sa1 * sa1 * hb if a == 1 else sa2 * sa2)  # β's over cos² β
+                    if w != 0.0:
                         dd = dv[a, p]
-                        v += sa * sa * dd * dd
+                        v += w * dd * dd
                 s_o_out[i, p] = math.sqrt(v)
                 t_o_out[i, p] = math.sqrt(v + nz)
 
