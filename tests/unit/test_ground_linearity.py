@@ -75,8 +75,8 @@ def test_reml_finds_a_strong_level_correlation_and_none_in_white_errors():
 
 def test_correlated_level_errors_keep_the_false_alarm_rate_that_white_ones_lose():
     """Level errors with a lag-1 correlation 0.9 over 9 runs of 7 levels: the white test calls a linear
-    sensor non-linear far more often than 5 %, the correlated one stays near 5 % (400 seeded ranges;
-    binomial sd 1.1 %)."""
+    sensor non-linear far more often than 5 %, the least favourable bound stays below 5 % (400 seeded
+    ranges; binomial sd 1.1 %)."""
     from fluxcal.ground.linearity import correlated_poly_fits
 
     rng = np.random.default_rng(2024)
@@ -86,10 +86,100 @@ def test_correlated_level_errors_keep_the_false_alarm_rate_that_white_ones_lose(
         b, y, o = _ar1_runs(rng, 9, 0.95, 0.9)
         grp = [k % 3 for k in range(9)]
         for corr in (False, True):
-            nu, cov, dof, _c = correlated_poly_fits(b, y, o, grp, correlated=corr)
+            nu, cov, dof, _c = correlated_poly_fits(b, y, o, grp, correlated=corr, method="bound")
             hits[corr] += bool(linearity_test(np.array(nu), np.array(cov), float(dof.min())).detected)
     assert hits[False] / n > 0.2, hits
     assert hits[True] / n < 0.05 + 3 * np.sqrt(0.05 * 0.95 / n), hits
+
+
+def _range3_like(rng, share=0.5, rho=0.6, runs=9):
+    """Five levels a run (one residual for a cubic), three noise groups, readings of ~1e4 digits."""
+    b, y, o = _ar1_runs(rng, runs, share, rho, levels=(0, 1, 2))
+    return b, [1e4 * yy for yy in y], o, [k % 3 for k in range(runs)]
+
+
+def test_the_bootstrap_is_seeded_by_the_data_and_reproducible():
+    from fluxcal.ground.linearity import correlated_poly_fits
+
+    rng = np.random.default_rng(3)
+    b, y, o = _ar1_runs(rng, 9, 0.5, 0.6)
+    grp = [k % 3 for k in range(9)]
+    one = correlated_poly_fits(b, y, o, grp, n_boot=99)
+    two = correlated_poly_fits(b, y, o, grp, n_boot=99)
+    assert one[3] == two[3] and one[3].method == "bootstrap" and one[3].n_boot == 99
+    np.testing.assert_array_equal(np.array(one[1]), np.array(two[1]))
+    y2 = [yy.copy() for yy in y]
+    y2[0][0] += 1e-6                                        # other data: another seed, another critical value
+    assert correlated_poly_fits(b, y2, o, grp, n_boot=99)[3].critical != one[3].critical
+    assert correlated_poly_fits(b, y2, o, grp, n_boot=99, seed=5)[3].critical == \
+        correlated_poly_fits(b, y, o, grp, n_boot=99, seed=5)[3].critical != one[3].critical
+
+
+def test_the_scaled_covariance_makes_the_f_test_the_bootstrap_test():
+    """linearity_test on the returned covariance detects exactly when W (at the unscaled covariance)
+    exceeds the bootstrap critical value: the scale uses the test's own m and dof."""
+    from fluxcal.ground.linearity import correlated_poly_fits
+
+    rng = np.random.default_rng(8)
+    seen = set()
+    for k in range(24):
+        b, y, o = _ar1_runs(rng, 9, 0.9, 0.8)
+        y = [yy + (0.4 * k / 24) * (bb / bb.max()) ** 2 for yy, bb in zip(y, b)]   # from linear to clearly not
+        nu, cov, dof, corr = correlated_poly_fits(b, y, o, [j % 3 for j in range(9)], n_boot=39)
+        t = linearity_test(np.array(nu), np.array(cov), float(dof.min()))
+        w_raw = sum(float(n @ np.linalg.solve(c, n)) for n, c in zip(nu, cov)) * corr.scale
+        assert abs(w_raw - corr.critical) > 1e-9 * corr.critical
+        assert t.detected == (w_raw > corr.critical), (k, w_raw, corr)
+        assert (t.p_value < 0.05) == t.detected
+        seen.add(bool(t.detected))
+    assert seen == {False, True}
+
+
+def test_large_readings_lose_no_precision_and_a_flat_likelihood_picks_white_errors():
+    """The REML likelihood of level means of ~1e4 digits is that of the same errors about zero (the
+    quadratic form is taken on the residual contrasts, not as yᵀMy with its cancellation), and with
+    one residual per run (five levels, one design) it is flat in (c, ρ): white errors are chosen."""
+    from fluxcal.ground.linearity import correlated_poly_fits
+
+    rng = np.random.default_rng(4)
+    b, y, o = _ar1_runs(rng, 9, 0.9, 0.9)
+    grp = [k % 3 for k in range(9)]
+    base = correlated_poly_fits(b, [yy - 50.0 - 1000.0 * bb / bb.max() for yy, bb in zip(y, b)], o, grp, seed=1,
+                                n_boot=39)[3]
+    big = correlated_poly_fits(b, [1e5 + 3e4 * bb / bb.max() + yy for yy, bb in zip(y, b)], o, grp, seed=1,
+                               n_boot=39)[3]
+    assert abs(big.loglik_gain - base.loglik_gain) < 1e-6 * max(1.0, base.loglik_gain), (base, big)
+    assert (big.share_reml, big.rho_reml) == (base.share_reml, base.rho_reml)
+    assert big.critical == pytest.approx(base.critical, rel=1e-9)
+    b3, y3, o3, g3 = _range3_like(rng)
+    flat = correlated_poly_fits(b3, y3, o3, g3, n_boot=39)[3]
+    assert flat.loglik_gain == 0.0 and flat.share_reml == 0.0 and flat.rho_reml == 0.0, flat
+
+
+def test_bad_settings_are_refused():
+    from fluxcal.ground.linearity import correlated_poly_fits
+
+    b, y, o = _ar1_runs(np.random.default_rng(1), 3, 0.0, 0.0)
+    for kw in ({"method": "reml"}, {"n_boot": 10}, {"alpha": 1.5}):
+        with pytest.raises(ValueError, match=next(iter(kw))):
+            correlated_poly_fits(b, y, o, [0, 1, 2], **kw)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("share,rho", [(0.0, 0.0), (0.5, 0.6), (0.95, 0.9)])
+def test_the_bootstrap_test_holds_its_5_percent_from_white_to_strongly_correlated_errors(share, rho):
+    """Exact AR(1)-plus-white level errors, 9 runs of 7 levels in 3 groups, 200 seeded ranges each:
+    "detected" in 2-8 % (5 % +- 2 binomial sd) with the bootstrap, where the bound is conservative
+    (1-2.5 %) and the white test reaches 44 % at (0.95, 0.9).  Measured: 3.5 / 3.5 / 5.5 %."""
+    from fluxcal.ground.linearity import correlated_poly_fits
+
+    rng = np.random.default_rng(5)
+    n, hits = 200, 0
+    for _ in range(n):
+        b, y, o = _ar1_runs(rng, 9, share, rho)
+        nu, cov, dof, _c = correlated_poly_fits(b, y, o, [k % 3 for k in range(9)], n_boot=99)
+        hits += bool(linearity_test(np.array(nu), np.array(cov), float(dof.min())).detected)
+    assert 0.02 <= hits / n <= 0.08, hits
 
 
 @pytest.mark.slow

@@ -4,10 +4,12 @@ Perfectly linear (and, for the power, cubically non-linear) campaigns from
 :func:`fluxcal.simulate.ground.simulate_ground`, with the disturbance's correlation time set per
 case; each range is tested by :func:`fluxcal.ground.linearity.linearity_test` on the level means of
 the loaded axis, once with white level errors (the test before issue 24) and once with the errors'
-correlation in time estimated (:func:`fluxcal.ground.linearity.correlated_poly_fits`).  Only the
-linearity part of the ground fit runs, so a few hundred campaigns take minutes.
+correlation in time estimated (:func:`fluxcal.ground.linearity.correlated_poly_fits`), referred
+either to the least favourable point of its confidence set or (the ground fit's) to a parametric
+bootstrap under the fitted null.  Only the linearity part of the ground fit runs, so a few hundred
+campaigns take minutes.
 
-Run ``python -m fluxcal.experiments.linearity [--runs 200]`` for the table.
+Run ``python -m fluxcal.experiments.linearity [--runs 200] [--n-boot 199]`` for the table.
 """
 
 from __future__ import annotations
@@ -17,36 +19,27 @@ from dataclasses import dataclass
 import numpy as np
 
 from fluxcal.ground.campaign import RangeData
-from fluxcal.ground.linearity import ROUNDING_VARIANCE, LinearityTest, correlated_poly_fits, first_rows, linearity_test
+from fluxcal.ground.linearity import (
+    N_BOOT,
+    ROUNDING_VARIANCE,
+    LinearityTest,
+    correlated_poly_fits,
+    first_rows,
+    linearity_test,
+)
 from fluxcal.ground.solver import level_means
 from fluxcal.simulate.ground import simulate_ground
 
-__all__ = ["LinearityRate", "range_linearity", "linearity_rates"]
+__all__ = ["METHODS", "LinearityRate", "range_linearity", "linearity_rates"]
 
 
-def range_linearity(rd: RangeData, ks: np.ndarray, correlated: bool = True, spec: float = 1e-3,
-                    alpha: float = 0.05, quantum: float | None = None) -> LinearityTest | None:
-    """The linearity test of one range from its samples (as the ground fit runs it).
+#: The methods compared: white level errors (before issue 24), the least favourable bound of the
+#: correlation's confidence set, and the parametric bootstrap under the fitted null (the ground fit's).
+METHODS = ("white", "bound", "bootstrap")
 
-    Parameters
-    ----------
-    rd : RangeData
-        The range's samples, in acquisition order.
-    ks : ndarray, shape (S, 3, 3)
-        K of each setup (coil-mirror to sensor-mirror frame); the loaded axis of the run of coil
-        axis ``j`` is ``argmax |K[:, j]|``.
-    correlated : bool
-        Estimate the level errors' correlation in time (True) or assume them white (False).
-    spec, alpha : float
-    quantum : float, optional
-        Floor of the level-mean variance, digits² (default :data:`~fluxcal.ground.linearity.ROUNDING_VARIANCE`
-        with ``correlated``, 0 without: the test before issue 24).
 
-    Returns
-    -------
-    LinearityTest or None
-        None when no run has enough levels.
-    """
+def _range_runs(rd: RangeData, ks: np.ndarray) -> tuple[list, list, list, list[int]]:
+    """Level means of the loaded axis per run (setup, coil axis), their acquisition order and noise group."""
     lm = level_means(rd.setup, rd.coil_axis, rd.applied_nT, rd.digits)
     first = first_rows(lm.sample_level, lm.n.size)
     b_runs, y_runs, o_runs, grp = [], [], [], []
@@ -58,8 +51,45 @@ def range_linearity(rd: RangeData, ks: np.ndarray, correlated: bool = True, spec
             y_runs.append(lm.y[sel, i])
             o_runs.append(first[sel])
             grp.append(i)
+    return b_runs, y_runs, o_runs, grp
+
+
+def range_linearity(rd: RangeData, ks: np.ndarray, method: str = "bootstrap", spec: float = 1e-3,
+                    alpha: float = 0.05, quantum: float | None = None,
+                    n_boot: int = N_BOOT) -> LinearityTest | None:
+    """The linearity test of one range from its samples (as the ground fit runs it).
+
+    Parameters
+    ----------
+    rd : RangeData
+        The range's samples, in acquisition order.
+    ks : ndarray, shape (S, 3, 3)
+        K of each setup (coil-mirror to sensor-mirror frame); the loaded axis of the run of coil
+        axis ``j`` is ``argmax |K[:, j]|``.
+    method : {"bootstrap", "bound", "white"}
+        How the level errors' correlation in time enters (:func:`~fluxcal.ground.linearity.correlated_poly_fits`):
+        the parametric bootstrap under the fitted null (the ground fit's), the least favourable
+        member of the correlation's confidence set, or none (white errors: the test before issue 24).
+    spec, alpha : float
+    quantum : float, optional
+        Floor of the level-mean variance, digits² (default :data:`~fluxcal.ground.linearity.ROUNDING_VARIANCE`,
+        0 for ``"white"``: the test before issue 24).
+    n_boot : int
+        Bootstrap replicates.
+
+    Returns
+    -------
+    LinearityTest or None
+        None when no run has enough levels.
+    """
+    if method not in METHODS:
+        raise ValueError(f"The 'method' parameter of range_linearity must be one of {METHODS}. Got {method!r} instead.")
+    b_runs, y_runs, o_runs, grp = _range_runs(rd, ks)
+    correlated = method != "white"
     q = (ROUNDING_VARIANCE if correlated else 0.0) if quantum is None else float(quantum)
-    nu, cov, dof, _corr = correlated_poly_fits(b_runs, y_runs, o_runs, grp, correlated=correlated, quantum=q)
+    nu, cov, dof, _corr = correlated_poly_fits(b_runs, y_runs, o_runs, grp, correlated=correlated, quantum=q,
+                                               method="bound" if method == "bound" else "bootstrap", alpha=alpha,
+                                               n_boot=n_boot)
     use = [k for k in range(len(nu)) if nu[k].size]
     if not use or len({nu[k].size for k in use}) != 1:
         return None
@@ -70,7 +100,7 @@ def range_linearity(rd: RangeData, ks: np.ndarray, correlated: bool = True, spec
 
 @dataclass(frozen=True)
 class LinearityRate:
-    """Rates over the campaigns of one case (correlation time, non-linearity), per range.
+    """Rates over the campaigns of one case (correlation time, non-linearity), per method and range.
 
     Attributes
     ----------
@@ -80,24 +110,26 @@ class LinearityRate:
         Simulated relative cubic non-linearity at full applied field (0: linear sensor).
     runs : int
         Campaigns simulated.
-    detected_white, detected : dict of int to float
-        Fraction with "non-linearity detected", white level errors / correlation estimated.
-    out_of_spec_white, out_of_spec : dict of int to float
+    detected : dict of str to dict of int to float
+        Per method (:data:`METHODS`), per range: fraction with "non-linearity detected".
+    out_of_spec : dict of str to dict of int to float
         Fraction called "out of spec".
+    seconds : dict of str to float
+        CPU seconds of the tests of each method over all campaigns and ranges.
     """
 
     tau_s: float
     nonlinearity: float
     runs: int
-    detected_white: dict[int, float]
-    detected: dict[int, float]
-    out_of_spec_white: dict[int, float]
-    out_of_spec: dict[int, float]
+    detected: dict[str, dict[int, float]]
+    out_of_spec: dict[str, dict[int, float]]
+    seconds: dict[str, float]
 
 
 def linearity_rates(tau_s: float, nonlinearity: float = 0.0, runs: int = 200, seed: int = 0,
                     samples_per_level: int = 16, ranges: list[int] | None = None,
-                    profile: str = "selene-lmag", **simulate: object) -> LinearityRate:
+                    profile: str = "selene-lmag", methods: tuple[str, ...] = METHODS, n_boot: int = N_BOOT,
+                    **simulate: object) -> LinearityRate:
     """Seeded Monte Carlo of the detection and out-of-spec rates of one case.
 
     Parameters
@@ -112,6 +144,11 @@ def linearity_rates(tau_s: float, nonlinearity: float = 0.0, runs: int = 200, se
         Samples per level (32 Hz; small keeps the study fast; the settling gap of 5 s is kept).
     ranges : list of int, optional
         Default all ranges of the profile.
+    methods : tuple of str
+        Subset of :data:`METHODS`, all tested on the same campaigns.
+    n_boot : int
+        Bootstrap replicates (the test's size does not depend on it when ``(n_boot + 1) alpha`` is an
+        integer; fewer cost less power than time).
     **simulate
         Further settings of :func:`~fluxcal.simulate.ground.simulate_ground` (e.g. ``noise_nT``).
 
@@ -119,21 +156,28 @@ def linearity_rates(tau_s: float, nonlinearity: float = 0.0, runs: int = 200, se
     -------
     LinearityRate
     """
-    cnt: dict[str, dict[int, int]] = {k: {} for k in ("dw", "d", "ow", "o")}
+    import time
+
+    det: dict[str, dict[int, int]] = {m: {} for m in methods}
+    oos: dict[str, dict[int, int]] = {m: {} for m in methods}
+    sec = dict.fromkeys(methods, 0.0)
     for s in range(seed, seed + runs):
         camp = simulate_ground(profile, seed=s, ranges=ranges, samples_per_level=samples_per_level,
                                disturbance_tau_s=tau_s, nonlinearity=nonlinearity,
                                **simulate).campaign()  # type: ignore[arg-type]
         for r, rd in camp.ranges.items():
-            for corr, kd, ko in ((False, "dw", "ow"), (True, "d", "o")):
-                t = range_linearity(rd, camp.ks, correlated=corr)
-                cnt[kd][r] = cnt[kd].get(r, 0) + int(t is not None and t.detected)
-                cnt[ko][r] = cnt[ko].get(r, 0) + int(t is not None and t.out_of_spec)
+            for m in methods:
+                t0 = time.process_time()
+                t = range_linearity(rd, camp.ks, method=m, n_boot=n_boot)
+                sec[m] += time.process_time() - t0
+                det[m][r] = det[m].get(r, 0) + int(t is not None and t.detected)
+                oos[m][r] = oos[m].get(r, 0) + int(t is not None and t.out_of_spec)
 
-    def rate(k: str) -> dict[int, float]:
-        return {r: v / runs for r, v in sorted(cnt[k].items())}
+    def rate(cnt: dict[int, int]) -> dict[int, float]:
+        return {r: v / runs for r, v in sorted(cnt.items())}
 
-    return LinearityRate(tau_s, nonlinearity, runs, rate("dw"), rate("d"), rate("ow"), rate("o"))
+    return LinearityRate(tau_s, nonlinearity, runs, {m: rate(det[m]) for m in methods},
+                         {m: rate(oos[m]) for m in methods}, sec)
 
 
 def _main() -> None:
@@ -141,17 +185,27 @@ def _main() -> None:
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--samples-per-level", type=int, default=16)
-    ap.add_argument("--nonlinearity", type=float, nargs="*", default=[0.0, 1e-3])
+    ap.add_argument("--nonlinearity", type=float, nargs="*", default=[0.0, 1e-3, 1e-2])
     ap.add_argument("--tau", type=float, nargs="*", default=[1.0, 10.0, 60.0])
+    ap.add_argument("--ranges", type=int, nargs="*", default=None)
+    ap.add_argument("--methods", nargs="*", default=list(METHODS), choices=METHODS)
+    ap.add_argument("--n-boot", type=int, default=N_BOOT)
     a = ap.parse_args()
-    print("tau_s  nonlin   range  detected(white)  detected(correlated)  out-of-spec(white)  out-of-spec(correlated)")
+    ms = tuple(a.methods)
+    print("tau_s  nonlin  range  " + "  ".join(f"detected({m})" for m in ms) + "  "
+          + "  ".join(f"out-of-spec({m})" for m in ms), flush=True)
     for nl in a.nonlinearity:
         for tau in a.tau:
-            res = linearity_rates(tau, nl, runs=a.runs, samples_per_level=a.samples_per_level)
-            for r in res.detected:
-                print(f"{tau:5g}  {nl:6.0e}  {r:5d}  {res.detected_white[r]:15.3f}  {res.detected[r]:20.3f}  "
-                      f"{res.out_of_spec_white[r]:18.3f}  {res.out_of_spec[r]:23.3f}", flush=True)
+            res = linearity_rates(tau, nl, runs=a.runs, seed=a.seed, samples_per_level=a.samples_per_level,
+                                  ranges=a.ranges, methods=ms, n_boot=a.n_boot)
+            for r in res.detected[ms[0]]:
+                cells = [f"{res.detected[m][r]:{len(m) + 10}.3f}" for m in ms]
+                cells += [f"{res.out_of_spec[m][r]:{len(m) + 13}.3f}" for m in ms]
+                print(f"{tau:5g}  {nl:6.0e}  {r:5d}  " + "  ".join(cells), flush=True)
+            print("# CPU s per range test: " + ", ".join(
+                f"{m} {res.seconds[m] / (res.runs * len(res.detected[m])):.3f}" for m in ms), flush=True)
 
 
 if __name__ == "__main__":

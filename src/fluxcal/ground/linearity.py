@@ -9,13 +9,16 @@ of freedom).  An ambient disturbance that outlives a level makes the level error
 correlated in time, and the level order 0, +b1, −b1, +b2, ... turns its drift into a quadratic term:
 :func:`correlated_poly_fits` (used by the ground fit) therefore fits by generalized least squares
 with an AR(1)-plus-white model of the level errors in acquisition order, its two parameters
-estimated by REML over the range and taken at the least favourable value of their confidence set;
-white errors give back the ordinary fit.
+estimated by REML over the range; the coefficients are taken at the least favourable value of their
+confidence set, and their covariance is scaled so that the test below has its nominal level, by a
+parametric bootstrap of the range under the fitted null; white errors give back the ordinary fit.
 
 * **Detection** (:func:`linearity_test`): the Wald statistic ``W = Σ_runs νᵀ Cov(ν)⁻¹ ν`` over all
-  runs of a range; ``W / m ~ F(m, dof)`` for a perfectly linear sensor (``m`` coefficients in all),
-  so "non-linearity detected" (``p < alpha``) has false-alarm rate ``alpha`` (Monte Carlo in
-  tests/unit/test_ground_fit.py).
+  runs of a range; ``W / m ~ F(m, dof)`` for a perfectly linear sensor (``m`` coefficients in all)
+  with white level errors, so "non-linearity detected" (``p < alpha``) has false-alarm rate
+  ``alpha`` (Monte Carlo in tests/unit/test_ground_fit.py); with the correlation estimated, the
+  bootstrap's scale of the covariance puts the same F critical value at the bootstrap's
+  ``1 − alpha`` quantile (Monte Carlo in tests/unit/test_ground_linearity.py).
 * **Out of spec** only when the non-linearity is detected (``p < alpha``) *and* some coefficient
   exceeds the spec with significance: its one-sided lower bound ``|ν| − t σ_ν`` is above ``spec``,
   with ``t`` the Student quantile for ``dof`` Bonferroni-adjusted over the ``m`` coefficients (so a
@@ -25,12 +28,13 @@ white errors give back the ordinary fit.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ROUNDING_VARIANCE", "LevelCorrelation", "LinearityTest", "correlated_poly_fits", "first_rows",
+__all__ = ["N_BOOT", "ROUNDING_VARIANCE", "LevelCorrelation", "LinearityTest", "correlated_poly_fits", "first_rows",
            "linearity_test", "poly_coefficients"]
 
 
@@ -164,15 +168,25 @@ class LevelCorrelation:
     Attributes
     ----------
     share : float
-        ``c`` used by the test: the correlated fraction of the level-mean variance (0: white), the
-        least favourable member of the confidence set.
+        ``c`` at which the coefficients are reported: the least favourable member of the REML
+        confidence set (0 for white errors).
     rho : float
-        ``ρ`` used by the test, the correlation of that part between consecutive levels.
+        ``ρ`` at that point, the correlation of the AR(1) part between consecutive levels.
     loglik_gain : float
         REML log-likelihood of the maximum minus that of white level errors (≥ 0; about
         ``χ²₂ / 2`` for white errors).
     share_reml, rho_reml : float
         The REML estimate of ``(c, ρ)``.
+    method : str
+        ``"white"``, ``"bootstrap"`` or ``"bound"`` (:func:`correlated_poly_fits`).
+    scale : float
+        Factor applied to the GLS covariance of the coefficients so that the F reference of
+        :func:`linearity_test` has its nominal level ``alpha`` (``"bootstrap"``; 1 otherwise).
+    critical : float
+        Bootstrap critical value of the joint Wald statistic ``W`` (sum over runs, before the
+        scaling; the larger ``1 − alpha`` quantile of the two nulls; NaN unless ``"bootstrap"``).
+    n_boot : int
+        Bootstrap replicates (0 unless ``"bootstrap"``).
     """
 
     share: float = 0.0
@@ -180,6 +194,10 @@ class LevelCorrelation:
     loglik_gain: float = 0.0
     share_reml: float = 0.0
     rho_reml: float = 0.0
+    method: str = "white"
+    scale: float = 1.0
+    critical: float = float("nan")
+    n_boot: int = 0
 
 
 #: Variance of the rounding error of an integer reading that the noise does not dither, digits²: the
@@ -210,9 +228,64 @@ _SHARE_GRID = np.linspace(0.0, 1.0, 21)
 _RHO_GRID = np.concatenate([np.linspace(0.0, 0.9, 19), [0.925, 0.95, 0.97, 0.98, 0.99]])
 
 
+#: Bootstrap replicates of the linearity test's reference distribution (:func:`correlated_poly_fits`):
+#: ``(N_BOOT + 1) * 0.05`` is an integer, so the Monte Carlo test has its 5 % level.
+N_BOOT = 199
+
+
+@dataclass(frozen=True)
+class _Design:
+    """What one run's levels and order give at every grid point of ``(c, ρ)``: no data in it."""
+
+    deg: int
+    lag: NDArray[np.float64]       # (L, L) distance in acquisition order
+    ld: NDArray[np.float64]        # (G,) log det R + log det XᵀR⁻¹X (REML)
+    hat: NDArray[np.float64]       # (G, p, L): the GLS estimator (XᵀR⁻¹X)⁻¹ XᵀR⁻¹
+    root: NDArray[np.float64]      # (G, L − p, L): rootᵀ root = R⁻¹ − R⁻¹X(XᵀR⁻¹X)⁻¹XᵀR⁻¹, so eᵀR⁻¹e = |root y|²
+    ainv: NDArray[np.float64]      # (G, p, p)
+    wald: NDArray[np.float64]      # (G, d-1, d-1): inverse of ainv's non-linear block
+    white: NDArray[np.float64]     # (G, d-1, L): |white y|² = (hat y)_nlᵀ wald (hat y)_nl, the Wald form times σ²
+
+
+def _design(b: NDArray[np.float64], order: NDArray[np.float64], shares: NDArray[np.float64],
+            rhos: NDArray[np.float64]) -> _Design:
+    deg = 3 if np.unique(b).size >= 5 else 2
+    x = (b / np.max(np.abs(b)))[:, None] ** np.arange(deg + 1)
+    rank = np.argsort(np.argsort(order, kind="stable"), kind="stable").astype(float)
+    lag = np.abs(rank[:, None] - rank[None, :])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        corr = np.where(lag == 0, 1.0, rhos[:, None, None] ** lag)       # 0**0 = 1
+    rmat = (1.0 - shares)[:, None, None] * np.eye(b.size) + shares[:, None, None] * corr
+    rinv = np.linalg.inv(rmat)                                          # (G, L, L)
+    rx = rinv @ x                                                       # (G, L, p)
+    ainv = np.linalg.inv(x.T[None] @ rx)                                # (G, p, p)
+    hat = ainv @ rx.transpose(0, 2, 1)                                  # (G, p, L)
+    resid = rinv - rx @ hat
+    ld = np.linalg.slogdet(rmat)[1] - np.linalg.slogdet(ainv)[1]
+    val, vec = np.linalg.eigh(resid)                                    # ascending: the p null directions first
+    root = (vec[:, :, deg + 1:] * np.sqrt(np.maximum(val[:, None, deg + 1:], 0.0))).transpose(0, 2, 1)
+    wald = np.linalg.inv(ainv[:, 2:, 2:])
+    white = np.linalg.cholesky(wald).transpose(0, 2, 1) @ hat[:, 2:, :]
+    return _Design(deg, lag, ld, hat, root, ainv, wald, white)
+
+
+def _seed(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray[np.float64]],
+          order_runs: list[NDArray[np.float64]], group: list[int]) -> int:
+    """A seed from the inputs themselves: the same data give the same bootstrap, bit for bit."""
+    h = hashlib.sha256()
+    for arrs in (b_runs, y_runs, order_runs):
+        for a in arrs:
+            h.update(np.ascontiguousarray(np.asarray(a, dtype=float)).tobytes())
+            h.update(b"|")
+    h.update(np.asarray(group, dtype=np.int64).tobytes())
+    return int.from_bytes(h.digest()[:8], "little")
+
+
 def correlated_poly_fits(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray[np.float64]],
                          order_runs: list[NDArray[np.float64]], group: list[int], correlated: bool = True,
-                         quantum: float = 0.0, confidence: float = 0.95
+                         quantum: float = 0.0, confidence: float = 0.95, method: str = "bootstrap",
+                         alpha: float = 0.05, n_boot: int = N_BOOT, seed: int | None = None,
+                         null_confidence: float = 0.25,
                          ) -> tuple[list[NDArray[np.float64]], list[NDArray[np.float64]], NDArray[np.float64],
                                     LevelCorrelation]:
     """Relative non-linear coefficients of many runs with level errors correlated in time (GLS, REML).
@@ -221,12 +294,40 @@ def correlated_poly_fits(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray
     with fewer than five levels) by generalized least squares under the error model of
     :class:`LevelCorrelation`, whose ``(c, ρ)`` are shared by all runs and estimated by restricted
     maximum likelihood on a grid; ``σ²`` is pooled per ``group`` (the loaded sensor axis).  With
-    ``correlated=False`` (or ``c = 0``) this is ordinary least squares with the pooled white
-    noise, i.e. :func:`poly_coefficients` with the residual scatter about the polynomials.
+    ``correlated=False`` this is ordinary least squares with the pooled white noise, i.e.
+    :func:`poly_coefficients` with the residual scatter about the polynomials.
 
     Why: a disturbance correlated over several levels drifts along the run, and the level
     sequence 0, +b1, −b1, +b2, ... puts ``|b|`` in time order, so a drift looks like a quadratic
-    term and the white scatter about the polynomial understates its uncertainty.
+    term and the white scatter about the polynomial understates its uncertainty.  With ``(c, ρ)``
+    estimated from a few residuals per run, the joint Wald statistic ``W`` of the range is no longer
+    ``m F(m, dof)``; how it is referred to its level is ``method``:
+
+    * ``"bootstrap"`` (default): the statistic of ``"bound"`` (``W`` at the least favourable member of
+      the confidence set), referred to a parametric bootstrap under the fitted null instead of the
+      F distribution, for which it is conservative.  ``n_boot`` sets of level errors are drawn
+      from the AR(1)-plus-white model (``σ²`` of each group at its REML value there, at least
+      ``quantum``), with the range's own levels, acquisition order and groups; each is refitted
+      exactly as the data (REML on the grid, its confidence set, the smallest ``W`` in it, the
+      ``quantum`` floor).  ``W`` depends on the level errors only (the GLS fit is equivariant in
+      ``c + g u`` and ``g`` cancels from ``νᵀ Cov(ν)⁻¹ ν``), so the null needs no other
+      parameter.  It is drawn at two points, the REML estimate and the most correlated point
+      (largest mean correlation between a run's levels) of the smaller confidence set of level
+      ``null_confidence``, and the larger of their ``1 − alpha`` quantiles is the critical value:
+      from a few residuals per run REML underestimates a strong correlation, and the statistic's
+      quantile grows with it (at the REML estimate alone the false-alarm rate was 9.5 % for
+      ``c = 0.95, ρ = 0.9``; with both, 3.5-5.5 % from white to that, 200 seeded ranges each).
+      Where the likelihood cannot tell the correlation at all (one residual per run), the two
+      points are white errors and the strongest correlation of the grid.  The covariance returned
+      is the GLS covariance at the least favourable point times ``scale = W_crit / (m
+      F⁻¹_{1−alpha}(m, dof))``: :func:`linearity_test` on it detects exactly when ``W`` exceeds
+      the critical value (its p-value is exact at ``alpha``, an approximation elsewhere), and its
+      coefficient bounds carry the same scale (usually below 1: the bound's covariance is
+      pessimistic).  The draws are seeded from a hash of the inputs (``seed`` overrides), so a fit
+      is reproducible bit for bit; the two nulls use the same draws.
+    * ``"bound"``: the least favourable member of the REML likelihood-ratio confidence set of level
+      ``confidence`` (the smallest ``W``; Berger & Boos 1994): valid for any ``(c, ρ)`` in the set,
+      but conservative with the F reference (the method before the bootstrap, kept for comparison).
 
     Parameters
     ----------
@@ -240,7 +341,7 @@ def correlated_poly_fits(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray
     group : list of int
         Noise group of each run (the loaded sensor axis).
     correlated : bool
-        Estimate ``(c, ρ)`` (True) or assume white level errors (False).
+        Estimate ``(c, ρ)`` (True) or assume white level errors (False; ``method`` is then unused).
     quantum : float
         Floor of the level-mean variance, digits² (``1/12`` for integer readings: the rounding
         error of a level whose samples the noise hardly dithers).  Such errors are discrete, not
@@ -248,10 +349,17 @@ def correlated_poly_fits(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray
         estimate falls too often far below the true variance; the floor stops that (it only acts
         where the estimate is below one rounding variance).
     confidence : float
-        Level of the REML likelihood-ratio confidence set of ``(c, ρ)``; the coefficients and
-        covariance returned are those of the set's member with the smallest joint Wald statistic
-        (the least favourable correlation the data allow), so the test's false-alarm rate holds
-        although ``(c, ρ)`` are estimated from few residuals.
+        Level of the REML confidence set of ``(c, ρ)`` over which the least favourable point is taken.
+    method : {"bootstrap", "bound"}
+    alpha : float
+        Level of the test the bootstrap calibrates (use the same in :func:`linearity_test`).
+    n_boot : int
+        Bootstrap replicates (≥ 19; with ``(n_boot + 1) alpha`` an integer a Monte Carlo test has its
+        level for any ``n_boot``: more cost time and buy little power).
+    seed : int, optional
+        Seed of the bootstrap; default a hash of ``b_runs``, ``y_runs``, ``order_runs`` and ``group``.
+    null_confidence : float
+        Level of the confidence set whose most correlated point is the bootstrap's second null.
 
     Returns
     -------
@@ -259,78 +367,200 @@ def correlated_poly_fits(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray
         ``(q, k) / |g|`` per run (``(q,) / |g|`` for a quadratic; empty for a run with fewer than
         ``d + 2`` levels).
     cov : list of ndarray, shape (d − 1, d − 1)
+        Their covariance (times :attr:`LevelCorrelation.scale`).
     dof : ndarray, shape (R,)
         Degrees of freedom of each run's pooled noise (its group's levels minus coefficients).
     corr : LevelCorrelation
+
+    Raises
+    ------
+    ValueError
+        ``method`` not one of the two, ``n_boot`` below 19 or ``alpha`` outside (0, 1).
+
+    Notes
+    -----
+    Cost: the grid's matrices depend on the design only and are computed once per distinct run
+    design; a bootstrap replicate costs one ``(G (L − 1)) × L`` product per run (``G`` = 504 grid
+    points): with the default 199 replicates and two nulls about 0.3 s of CPU for a range of 9
+    runs of 7 levels (1.3 s for 999).
     """
+    from scipy import stats
+
+    if method not in ("bootstrap", "bound"):
+        raise ValueError(f"The 'method' parameter of correlated_poly_fits must be 'bootstrap' or 'bound'. "
+                         f"Got {method!r} instead.")
+    if not 0.0 < alpha < 1.0:
+        raise ValueError(f"The 'alpha' parameter of correlated_poly_fits must be in (0, 1). Got {alpha!r} instead.")
+    if int(n_boot) < 19:
+        raise ValueError(f"The 'n_boot' parameter of correlated_poly_fits must be at least 19 (for a 5 % test). "
+                         f"Got {n_boot!r} instead.")
     shares, rhos = (np.meshgrid(_SHARE_GRID, _RHO_GRID, indexing="ij") if correlated
                     else (np.zeros((1, 1)), np.zeros((1, 1))))
     shares, rhos = shares.ravel(), rhos.ravel()
     ng = shares.size
-    keep, parts = [], []
+    cache: dict[bytes, _Design] = {}
+    keep: list[int] = []
+    parts: list[tuple[int, int, NDArray[np.float64], _Design, NDArray[np.float64]]] = []
     for r, (b, y, o) in enumerate(zip(b_runs, y_runs, order_runs)):
-        b, y = np.asarray(b, float), np.asarray(y, float)
+        b, y, o = np.asarray(b, float), np.asarray(y, float), np.asarray(o, float)
         nlev = np.unique(b).size
         deg = 3 if nlev >= 5 else 2
         if nlev < deg + 2:
             continue
-        x = (b / np.max(np.abs(b)))[:, None] ** np.arange(deg + 1)
-        rank = np.argsort(np.argsort(np.asarray(o, float), kind="stable"), kind="stable").astype(float)
-        lag = np.abs(rank[:, None] - rank[None, :])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            corr = np.where(lag == 0, 1.0, rhos[:, None, None] ** lag)       # 0**0 = 1
-        rmat = (1.0 - shares)[:, None, None] * np.eye(b.size) + shares[:, None, None] * corr
-        rinv = np.linalg.inv(rmat)                                          # (G, L, L)
-        rx = rinv @ x                                                       # (G, L, p)
-        a = x.T[None] @ rx                                                  # (G, p, p)
-        ainv = np.linalg.inv(a)
-        beta = (ainv @ (rx.transpose(0, 2, 1) @ y)[..., None])[..., 0]      # (G, p)
-        e = y[None, :] - beta @ x.T
-        q = np.sum(e * (rinv @ e[..., None])[..., 0], axis=-1)
-        ld = np.linalg.slogdet(rmat)[1] + np.linalg.slogdet(a)[1]
+        rank = np.argsort(np.argsort(o, kind="stable"), kind="stable")
+        key = b.tobytes() + rank.astype(np.int64).tobytes()
+        if key not in cache:
+            cache[key] = _design(b, o, shares, rhos)
+        d = cache[key]
+        q = np.sum((d.root @ y) ** 2, axis=-1)        # eᵀR⁻¹e without the cancellation of yᵀ M y (y ~ 1e4 digits)
         keep.append(r)
-        parts.append((group[r], b.size - deg - 1, q, ld, beta, ainv))
+        parts.append((group[r], b.size - deg - 1, q, d, y))
     nrun = len(b_runs)
     nu_out = [np.empty(0) for _ in range(nrun)]
     cov_out = [np.empty((0, 0)) for _ in range(nrun)]
     dof_out = np.zeros(nrun)
     if not parts:
-        return nu_out, cov_out, dof_out, LevelCorrelation()
+        return nu_out, cov_out, dof_out, LevelCorrelation(method="bootstrap" if correlated else "white")
     groups = sorted({p[0] for p in parts})
     qg = {k: np.zeros(ng) for k in groups}
     dg = dict.fromkeys(groups, 0)
     ld_sum = np.zeros(ng)
-    for k, d, q, ld, _beta, _ai in parts:
+    for k, dd, q, d, _y in parts:
         qg[k] += q
-        dg[k] += d
-        ld_sum += ld
+        dg[k] += dd
+        ld_sum += d.ld
     ll = -0.5 * ld_sum
     for k in groups:
         ll -= 0.5 * dg[k] * np.log(np.maximum(qg[k] / max(dg[k], 1), 1e-300))
-    top = int(np.argmax(ll))
+    top = int(_reml_top(ll[:, None])[0])
     white = int(np.flatnonzero(shares == 0.0)[0])
-    # every grid point the data do not reject (REML likelihood ratio, 2 parameters), then the one that makes
-    # the joint Wald statistic smallest: the test holds for any correlation in the confidence set
-    # (Berger & Boos 1994), since a point estimate of (c, rho) from a few residuals is too often too small
-    plaus = ll >= ll[top] - 0.5 * _chi2_2(confidence) if correlated else np.ones(ng, bool)
     wald = np.zeros(ng)
     per_run = []
-    for k, _d, _q, _ld, beta, ainv in parts:
+    for k, _dd, _q, d, y in parts:
         s2 = np.maximum(qg[k] / max(dg[k], 1), quantum)                     # (G,)
+        beta = d.hat @ y                                                    # (G, p)
         g = np.abs(beta[:, 1])
         g = np.where(g > 0, g, np.inf)
         nu = beta[:, 2:] / g[:, None]
-        cov = ainv[:, 2:, 2:] * (s2 / g ** 2)[:, None, None]
+        cov = d.ainv[:, 2:, 2:] * (s2 / g ** 2)[:, None, None]
         wald += np.einsum("gi,gi->g", nu, np.linalg.solve(cov, nu[..., None])[..., 0])
         per_run.append((nu, cov, dg[k]))
-    best = int(np.flatnonzero(plaus)[np.argmin(wald[plaus])])
-    for r, (nu, cov, d) in zip(keep, per_run):
+    scale, critical, used, nb, best = 1.0, float("nan"), "white", 0, top
+    if correlated:
+        # every grid point the data do not reject (REML likelihood ratio, 2 parameters), then the one that
+        # makes the joint Wald statistic smallest: the test holds for any correlation in the confidence set
+        plaus = ll >= ll[top] - 0.5 * _chi2_2(confidence)
+        best = int(np.flatnonzero(plaus)[np.argmin(wald[plaus])])
+        used = method
+    if correlated and method == "bootstrap":
+        nb = int(n_boot)
+        sd = _seed(b_runs, y_runs, order_runs, group) if seed is None else int(seed)
+        # the nulls: the REML estimate, and the most correlated point of the smaller set `null_confidence` (REML
+        # underestimates a strong correlation from a few residuals, and the statistic's quantile grows with it)
+        inner = np.flatnonzero(ll >= ll[top] - 0.5 * _chi2_2(null_confidence))
+        lag0 = parts[0][3].lag
+        strength = shares * np.array([np.mean(rr ** lag0[lag0 > 0]) for rr in rhos])
+        kq = min(int(np.ceil((nb + 1) * (1.0 - alpha))) - 1, nb - 1)
+        ones = np.ones(nb)
+        for pt in dict.fromkeys([top, int(inner[np.argmax(strength[inner])])]):
+            s2_null = {k: ones * max(float(qg[k][pt]) / max(dg[k], 1), quantum) for k in groups}
+            w_boot, _t, _s = _bootstrap_wald(parts, dg, ld_sum, ones * shares[pt], ones * rhos[pt], s2_null, quantum,
+                                             np.random.default_rng(sd), drop=0.5 * _chi2_2(confidence))
+            critical = float(np.nanmax([critical, np.sort(w_boot)[kq]]))
+        m = sum(d.deg - 1 for _k, _dd, _q, d, _y in parts)
+        dof_test = max(float(min(dg[k] for k in groups)), 1.0)
+        scale = critical / (m * float(stats.f.isf(alpha, m, dof_test)))
+    for r, (nu, cov, dd) in zip(keep, per_run):
         nu_out[r] = nu[best]
-        cov_out[r] = cov[best]
-        dof_out[r] = d
+        cov_out[r] = cov[best] * scale
+        dof_out[r] = dd
     return nu_out, cov_out, dof_out, LevelCorrelation(float(shares[best]), float(rhos[best]),
                                                       float(ll[top] - ll[white]), float(shares[top]),
-                                                      float(rhos[top]))
+                                                      float(rhos[top]), used, float(scale), critical, nb)
+
+
+def _reml_top(ll: NDArray[np.float64]) -> NDArray[np.int64]:
+    """The REML maximum over the grid (axis 0) of each column, the first grid point among ties.
+
+    Ties are not rare: with one residual per run (five levels, a cubic) and one design for all runs
+    the REML likelihood does not depend on ``(c, ρ)`` at all, and the maximum of a flat function
+    would be decided by rounding.  The grid runs from white errors (``c = 0``) up, so a flat or
+    nearly flat likelihood (within 1e-9 of its maximum) picks the simplest model.
+    """
+    top = np.max(ll, axis=0)
+    return np.argmax(ll >= top - 1e-9 * np.maximum(1.0, np.abs(top)), axis=0)
+
+
+def _bootstrap_wald(parts: list[tuple[int, int, NDArray[np.float64], _Design, NDArray[np.float64]]],
+                    dg: dict[int, int], ld_sum: NDArray[np.float64], share: NDArray[np.float64],
+                    rho: NDArray[np.float64], s2_null: dict[int, NDArray[np.float64]], quantum: float,
+                    rng: np.random.Generator, drop: float | None = None, chunk: int = 128,
+                    ) -> tuple[NDArray[np.float64], NDArray[np.int64], dict[int, NDArray[np.float64]]]:
+    """Joint Wald statistics of null ranges, each drawn at its own ``(c, ρ, σ²)`` and refitted by REML.
+
+    Parameters
+    ----------
+    share, rho : ndarray, shape (B,)
+        The null's correlated share and consecutive-level correlation, per replicate.
+    s2_null : dict of int to ndarray, shape (B,)
+        Level-mean variance of each noise group, per replicate, digits².
+    drop : float, optional
+        None: ``W`` at each replicate's REML maximum; a number: the smallest ``W`` over the grid
+        points whose REML log-likelihood is within ``drop`` of the maximum (the ``"bound"`` statistic).
+
+    Returns
+    -------
+    w : ndarray, shape (B,)
+    top : ndarray of int, shape (B,)
+        Each replicate's REML maximum on the grid.
+    s2_top : dict of int to ndarray, shape (B,)
+        Each replicate's REML level variance per group there (not floored).
+    """
+    n_boot = share.size
+    out = np.empty(n_boot)
+    tops = np.empty(n_boot, dtype=np.int64)
+    s2_tops = {k: np.empty(n_boot) for k in dg}
+    ng = ld_sum.size
+    pairs, inv = np.unique(np.stack([share, rho]), axis=1, return_inverse=True)
+    chols: dict[int, NDArray[np.float64]] = {}
+    for start in range(0, n_boot, chunk):
+        sl = slice(start, min(start + chunk, n_boot))
+        nb = sl.stop - sl.start
+        cols = np.arange(nb)
+        qtot = {k: np.zeros((ng, nb)) for k in dg}
+        draws = []
+        for k, _dd, _q, d, _y in parts:
+            if id(d) not in chols:
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    corr = np.where(d.lag == 0, 1.0, pairs[1][:, None, None] ** d.lag)
+                chols[id(d)] = np.linalg.cholesky((1.0 - pairs[0])[:, None, None] * np.eye(d.lag.shape[0])
+                                                  + pairs[0][:, None, None] * corr)       # (P, L, L)
+            z = rng.standard_normal((nb, d.lag.shape[0]))
+            yb = (np.sqrt(s2_null[k][sl])[:, None] * np.einsum("bij,bj->bi", chols[id(d)][inv[sl]], z)).T   # (L, B)
+            lsz, nr, nm = yb.shape[0], d.root.shape[1], d.white.shape[1]
+            both = (np.concatenate([d.root, d.white], axis=1).reshape(ng * (nr + nm), lsz) @ yb) ** 2
+            both = both.reshape(ng, nr + nm, nb)
+            qtot[k] += np.sum(both[:, :nr], axis=1)
+            draws.append((k, d, yb, np.sum(both[:, nr:], axis=1)))
+        ll = -0.5 * ld_sum[:, None]
+        for k in dg:
+            ll = ll - 0.5 * dg[k] * np.log(np.maximum(qtot[k] / max(dg[k], 1), 1e-300))
+        top = _reml_top(ll)                                                 # (B,)
+        tops[sl] = top
+        for k in dg:
+            s2_tops[k][sl] = qtot[k][top, cols] / max(dg[k], 1)
+        if drop is None:
+            s2 = {k: np.maximum(s2_tops[k][sl], quantum) for k in dg}
+            w = np.zeros(nb)
+            for k, _d, _yb, wk in draws:
+                w += wk[top, cols] / s2[k]
+        else:
+            wg = np.zeros((ng, nb))
+            for k, _d, _yb, wk in draws:
+                wg += wk / np.maximum(qtot[k] / max(dg[k], 1), quantum)
+            w = np.min(np.where(ll >= np.max(ll, axis=0) - drop, wg, np.inf), axis=0)
+        out[sl] = w
+    return out, tops, s2_tops
 
 
 def _chi2_2(confidence: float) -> float:
