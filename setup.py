@@ -10,9 +10,10 @@ Strict IEEE 754 arithmetic: no ``-ffast-math``, and ``-ffp-contract=off`` (GCC a
 fuse multiply-adds into FMA where the target has them), so the kernel gives the same numbers on every
 x86-64 or arm64 machine, and the numba kernel's numbers to rounding.  ``-fno-math-errno`` changes no
 value (``sqrt`` of a negative number is still NaN; only C's ``errno``, which the kernel never reads, is
-left unset): without it GCC 12 called libm's ``sqrt`` for each of the kernel's 13 square roots instead of
-the one-instruction ``sqrtsd`` (9 % of the kernel's time on the constant-alignment path).  The build is ``optional``: without
-a C compiler the install still succeeds, and ``engine="auto"`` then uses the numba JIT kernel.
+left unset): without it GCC 12 called libm's ``sqrt`` for each of the kernel's 13 square roots instead
+of the one-instruction ``sqrtsd`` (9 % of the kernel's time with a constant alignment).  The build is
+``optional``: without a C compiler the install still succeeds, and ``engine="auto"`` then uses the
+numba JIT kernel.
 """
 
 import hashlib
