@@ -238,6 +238,10 @@ def test_an_interrupt_while_the_cluster_starts_prints_one_line(delay_s, big_fold
     if code == 0:  # (a machine so fast that the run was over: then it is complete)
         assert sorted(x.name for x in out.iterdir()) == ["f0_l1.cdf", "f1_l1.cdf"]
         return
+    if code == -signal.SIGTERM:  # (a machine so loaded that the signal came before Python had started fluxcal:
+        # the default action ended it before it could write anything)
+        assert err == "" and not (out.exists() and any(out.iterdir())) and not _temporaries(out), err
+        return
     assert code == 143 and lines == ["fluxcal: interrupted (SIGTERM); no output was written"], err
     assert not _temporaries(out)
 
