@@ -21,6 +21,7 @@ temporary folder; :func:`demo_sigma_table` aggregates runs.  Run
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -283,6 +284,10 @@ def demo_sigma_table(runs: list[DemoSigmaRun]) -> DemoSigmaTable:
 _FIELDS = ("block_range", "block_start_s", "z", "z_sample", "sigma_nT", "within_run_std", "white_nT")
 
 
+def _cpu(t: Any) -> float:
+    return float(t.user + t.system + t.children_user + t.children_system)
+
+
 def _one(args: tuple[int, bool]) -> DemoSigmaRun:
     return demo_sigma_run(*args)
 
@@ -290,7 +295,7 @@ def _one(args: tuple[int, bool]) -> DemoSigmaRun:
 def _main() -> None:
     import argparse
     import json
-    import time
+    import os
     from pathlib import Path
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -308,7 +313,7 @@ def _main() -> None:
             if d["quick"] == quick:
                 done[d["seed"]] = DemoSigmaRun(d["seed"], d["quick"], *(np.asarray(d[k]) for k in _FIELDS))
     todo = [(s, quick) for s in range(a.seed0, a.seed0 + a.seeds) if s not in done]
-    t0 = time.process_time()
+    t0 = os.times()
 
     def keep(run: DemoSigmaRun) -> None:
         done[run.seed] = run
@@ -329,7 +334,8 @@ def _main() -> None:
             keep(_one(args))
     runs = [done[s] for s in range(a.seed0, a.seed0 + a.seeds)]
     print(f"# {'quick' if quick else 'full'} demo, seeds {a.seed0}-{a.seed0 + a.seeds - 1}; "
-          f"CPU {time.process_time() - t0:.0f} s in this process", flush=True)
+          f"CPU {_cpu(os.times()) - _cpu(t0):.0f} s for the {len(todo)} new runs (this process and its workers)",
+          flush=True)
     print("\n".join(demo_sigma_table(runs).lines()))
 
 

@@ -423,12 +423,14 @@ def telemetry_section(report: Report, res: CalibrationResults) -> Section:
         pulls = [("std of (L1 − truth) / σ_total", getattr(acc, "pull_std_total", None),
                   "total error (calibration and sensor noise) against the total σ"),
                  ("std of (L1 − truth − sensor noise) / σ_calibration", getattr(acc, "pull_std_calibration", None),
-                  "calibration-only error (the simulated sensor noise removed) against the calibration-only σ")]
+                  "calibration-only error (the simulated sensor noise removed) against the calibration-only σ; "
+                  "the day shares one draw of the calibration errors, so its spread over the day is no coverage "
+                  "test (over demo seeds: python -m fluxcal.experiments.demo_sigma)")]
         rows = [[name, *[float(v[i]) for i in range(3)], meaning] for name, v, meaning in pulls
                 if v is not None and np.all(np.isfinite(v))]
         if rows:
-            sec.table(Table("Sigma checks: standardized errors of the good samples, spacecraft frame (near 1: the "
-                            "σ is honest)", ["check", "x", "y", "z", "what it checks"], rows, fmt="{:.3f}",
+            sec.table(Table("Sigma checks: standardized errors of the good samples, spacecraft frame (total: near 1 "
+                            "when the σ is honest)", ["check", "x", "y", "z", "what it checks"], rows, fmt="{:.3f}",
                             note="The truth and the simulated sensor noise are written beside the inputs "
                                  "(inputs/telemetry/truth.npz)."))
         _fig(sec, "telemetry_day", "Calibrated field (spacecraft frame) against the truth, and its error",
