@@ -12,7 +12,8 @@ with one call, with no attributes:
 * an L0 CDF or CSV -> the record-varying variables of fluxcal's L1 CDF, :data:`L1_VARIABLES`
   (``Epoch``, the (N, 3) doubles ``B_sensor``, ``B_sc``, their four float32 sigmas, ``quality`` UINT2,
   ``range`` INT1, ``calibration_set`` INT2), one cdflib ``write_var`` each, gzip level
-  :data:`DEFAULT_COMPRESSION` as ``apply`` writes by default (``--compress LEVEL`` for another, 0 none);
+  :data:`DEFAULT_COMPRESSION` as ``apply`` writes by default (``--compress LEVEL`` for another, 0 none),
+  deflated by the same library as ``apply``'s writer (ISA-L at levels 1-3 when installed);
 * an IMAP MAG L1A CDF (``epoch``, ``vectors`` (N, 4), ``compression_flags``) -> the same without the
   spacecraft-frame block (:data:`SC_KEYS`: IMAP has no spacecraft frame, fluxcal leaves it out) plus
   IMAP's L1B variables, :data:`IMAP_VARIABLES`, but ``epoch`` not written a second time (fluxcal's
@@ -129,7 +130,32 @@ def _values(l0: dict[str, np.ndarray], k: int, dt: str, nval: int) -> np.ndarray
     return np.zeros((n, nval) if nval > 1 else n, np.dtype(dt))
 
 
+def _isal_gzip(data: bytes, level: int) -> bytes:
+    """gzip ``data`` with ISA-L at ``level`` (1-3), as fluxcal's CDF writer deflates its default level."""
+    from isal import isal_zlib
+
+    co = isal_zlib.compressobj(level, isal_zlib.DEFLATED, 31)
+    return co.compress(data) + co.flush()
+
+
 def _write_cdf(path: Path, l0: dict[str, np.ndarray], compression: int = DEFAULT_COMPRESSION) -> None:
+    import cdflib
+
+    own = cdflib.cdfwrite.gzip_deflate  # cdflib's deflater: libdeflate or the gzip module
+    if compression in (1, 2, 3):  # the deflater fluxcal's writer uses at these levels, when installed
+        try:
+            import isal  # noqa: F401
+        except ImportError:
+            pass
+        else:
+            cdflib.cdfwrite.gzip_deflate = _isal_gzip  # for this file only (restored below)
+    try:
+        _write_cdf_vars(path, l0, compression)
+    finally:
+        cdflib.cdfwrite.gzip_deflate = own
+
+
+def _write_cdf_vars(path: Path, l0: dict[str, np.ndarray], compression: int) -> None:
     import cdflib
 
     imap = "flags" in l0

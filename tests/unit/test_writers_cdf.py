@@ -328,3 +328,20 @@ def test_parallel_deflate_gives_the_bytes_of_one_thread(tmp_path, monkeypatch) -
             w.write(p)
         assert w._pool is None
     assert (tmp_path / "pool.cdf").read_bytes() == (tmp_path / "one.cdf").read_bytes()
+
+
+def test_deflate_block_uses_isal_at_its_levels_and_inflates_with_zlib():
+    """Levels 1-3 deflate with ISA-L (the default level's cost), the others with zlib; every block is a
+    gzip stream with a constant header that the standard library inflates to the same bytes."""
+    import gzip
+    import zlib
+
+    from fluxcal.pipeline.writers import ISAL_LEVELS, _deflater, deflate_block
+
+    isal_zlib = pytest.importorskip("isal.isal_zlib")
+    raw = (np.random.default_rng(3).integers(-20000, 20000, (50_000, 3)) * 0.0301).tobytes()
+    for level in range(1, 10):
+        assert _deflater(level) is (isal_zlib if level in ISAL_LEVELS else zlib)
+        c = deflate_block(raw, level)
+        assert c[:10] == deflate_block(raw, level)[:10] and c[4:8] == b"\0\0\0\0"  # no time stamp
+        assert gzip.decompress(c) == raw and len(c) < len(raw)

@@ -393,14 +393,37 @@ def append_block(fh: Any, raw: memoryview | bytes, compression: int = 0, deflate
     return off
 
 
-def deflate_block(raw: memoryview | bytes, level: int) -> bytes:
-    """``raw`` deflated at gzip ``level`` in a gzip container (what a CDF CVVR holds; cdflib and the CDF
-    library inflate it).  zlib releases the GIL while it deflates, so the writer thread of
-    :func:`fluxcal.pipeline.run.write_behind` deflates one chunk while the calibrating thread makes the next;
-    the gzip header is constant (no time stamp, no name), so the same data give the same bytes."""
+#: gzip levels deflated by ISA-L (``isal.isal_zlib``, its levels 1-3) when it is installed; higher levels by
+#: zlib.  On L1 blocks ISA-L's level 1 deflates 5-8x faster than zlib's level 1 at a ratio within 0.03-0.1 of
+#: it (docs/pipeline.md, "Output size and compression")
+ISAL_LEVELS = (1, 2, 3)
+
+
+def _deflater(level: int) -> Any:
+    """The zlib-compatible module that deflates gzip ``level``: ``isal.isal_zlib`` for :data:`ISAL_LEVELS`
+    when it imports, else the standard ``zlib``."""
+    if level in ISAL_LEVELS:
+        try:
+            from isal import isal_zlib
+        except ImportError:  # (an installation without the isal wheel: zlib's deflate, another byte stream)
+            pass
+        else:
+            return isal_zlib
     import zlib
 
-    co = zlib.compressobj(level, zlib.DEFLATED, 31)  # wbits 31: the gzip container (mtime 0)
+    return zlib
+
+
+def deflate_block(raw: memoryview | bytes, level: int) -> bytes:
+    """``raw`` deflated at gzip ``level`` in a gzip container (what a CDF CVVR holds; cdflib and the CDF
+    library inflate it with zlib: the format is the same whichever deflater made it).
+
+    Levels 1-3 use ISA-L when installed (:func:`_deflater`), the others zlib.  Both release the GIL while
+    they deflate, so the writer thread of :func:`fluxcal.pipeline.run.write_behind` deflates one chunk while
+    the calibrating thread makes the next; the gzip header is constant (no time stamp, no name), so the same
+    data give the same bytes with the same deflater."""
+    z = _deflater(level)
+    co = z.compressobj(level, z.DEFLATED, 31)  # wbits 31: the gzip container (mtime 0)
     return co.compress(raw) + co.flush()
 
 
