@@ -223,7 +223,15 @@ def _scalar_fit(args: argparse.Namespace) -> int:
         res = fit_scalar(data.b, data.f, hold=hold, prior=prior, tolerance_nT=args.tolerance_nT,
                          covariance=args.covariance, source=str(args.data))
         bar.next()
-    ScalarDocument.from_result(res, data, args.instrument, __version__, str(args.out)).to_json(args.out)
+    try:
+        doc = ScalarDocument.from_result(res, data, args.instrument, __version__, str(args.out))
+    except InputError as exc:  # the fit's own result outside a calibration's bounds: said as such
+        walked = " along a valley the data do not close (status valley)" if res.status == "valley" else ""
+        raise InputError(args.data, exc.where, f"a fit whose result is a calibration ({exc.expected})",
+                         f"{exc.found} after the fit{walked}",
+                         "the data do not determine the parameters freed: keep the default --tolerance-nT, or "
+                         "--hold some of them") from None
+    doc.to_json(args.out)
     return 0
 
 
