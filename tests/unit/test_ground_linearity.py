@@ -184,17 +184,21 @@ def test_the_bootstrap_test_holds_its_5_percent_from_white_to_strongly_correlate
 
 @pytest.mark.slow
 def test_simulated_campaigns_with_a_60_s_disturbance_false_alarms_and_power():
-    """The simulator's disturbance correlated over 60 s: "detected" in at most 5 % + 3 binomial sd of 60
-    linear campaigns per range, "out of spec" as rarely (the white test: far more in range 0), and a cubic
-    non-linearity of the profile's spec (1e-3 at full field) detected in nearly every campaign of ranges 2-3, where the
-    campaign resolves it (in ranges 0-1, 1e-3 of 60 or 240 nT is well below the 0.5 nT disturbance)."""
+    """The simulator's disturbance correlated over 60 s, 200 linear campaigns (the seeds of the table in
+    docs/paper-reproduction.md): the bootstrap test says "detected" in 4 / 3 / 4 / 2 % per range
+    (5 % +- 2 binomial sd: 1.9-8.1 %) and "out of spec" in at most 5 %, where the white test fires
+    in 15-70 %; a cubic non-linearity of the profile's spec (1e-3 at full field) detected in nearly
+    every campaign of ranges 2-3, where the campaign resolves it (in ranges 0-1, 1e-3 of 60 or 240 nT
+    is well below the 0.5 nT disturbance)."""
     from fluxcal.experiments.linearity import linearity_rates
 
-    n = 60
-    lin = linearity_rates(60.0, 0.0, runs=n, seed=100, samples_per_level=16)
-    bound = 0.05 + 3 * np.sqrt(0.05 * 0.95 / n)
-    assert all(v <= bound for v in lin.detected.values()), lin
-    assert lin.detected_white[0] > 0.3, lin
-    assert all(v <= bound for v in lin.out_of_spec.values()), lin
-    nl = linearity_rates(60.0, 1e-3, runs=30, seed=200, samples_per_level=16, ranges=[2, 3])
-    assert all(v >= 0.9 for v in nl.detected.values()), nl
+    n = 200
+    lin = linearity_rates(60.0, 0.0, runs=n, seed=0, samples_per_level=16, methods=("white", "bootstrap"),
+                          n_boot=99)
+    lo, hi = 0.05 - 2 * np.sqrt(0.05 * 0.95 / n), 0.05 + 2 * np.sqrt(0.05 * 0.95 / n)
+    assert all(lo <= v <= hi for v in lin.detected["bootstrap"].values()), lin
+    assert all(v <= 0.05 for v in lin.out_of_spec["bootstrap"].values()), lin
+    assert lin.detected["white"][0] > 0.3, lin
+    nl = linearity_rates(60.0, 1e-3, runs=30, seed=200, samples_per_level=16, ranges=[2, 3], methods=("bootstrap",),
+                         n_boot=99)
+    assert all(v >= 0.9 for v in nl.detected["bootstrap"].values()), nl
