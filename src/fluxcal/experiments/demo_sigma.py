@@ -249,12 +249,12 @@ class DemoSigmaTable:
                            f"{self.mean[i, a]:7.2f}  {self.coverage[i, a]:8.2f}  {self.rms_sample[i, a]:13.2f}  "
                            f"{self.coverage_sample[i, a]:15.2f}  {self.sigma_nT[i, a]:14.4f}")
         out.append("within-run std of (L1 - seen)/B_sc_sigma over the runs (the report's row): "
-                   "axis  median  10%  90%  min  max  fraction >= " + f"{quote:.2f}")
+                   "axis  median  10%  90%  min  max  fraction >= " + f"{quote:.2f} (rounded to 2 decimals)")
         w = self.within_run_std
         for a, ax in enumerate("xyz"):
             p = np.percentile(w[:, a], [50, 10, 90])
             out.append(f"  {ax}  {p[0]:.2f}  {p[1]:.2f}  {p[2]:.2f}  {w[:, a].min():.2f}  {w[:, a].max():.2f}  "
-                       f"{np.mean(w[:, a] >= quote):.2f}")
+                       f"{np.mean(np.round(w[:, a], 2) >= quote):.2f}")
         out.append("white part of L1 - seen within 60-s blocks (nT): "
                    + " ".join(f"{v:.4f}" for v in self.white_nT))
         return out
