@@ -106,6 +106,15 @@ def _real_cdf(tmp: Path, *extra: str):
     return ["scalar", "fit", str(src), "--out", str(out), *extra], [out]
 
 
+def _real_cdf_copy(tmp: Path, *extra: str):
+    """``_real_cdf`` on a copy in the case's folder (the message names the data file: no repository path)."""
+    import shutil
+
+    argv, outs = _real_cdf(tmp, *extra)
+    argv[2] = str(shutil.copy(argv[2], tmp / Path(argv[2]).name))
+    return argv, outs
+
+
 CASES = [
     BadInput("inflight-missing-bz", "offset inflight", "in-flight offset data without a bz column",
              _inflight(lambda: [",".join(r.split(",")[:3]) for r in _sw_rows()], header="time,bx,by"),
@@ -152,10 +161,10 @@ CASES = [
              "--previous OFFSETS.json without the range in use",
              lambda tmp: _with_previous(tmp), ("prev.json", "ranges.0.offset_nT")),
     BadInput("scalar-cdf-unknown-scalar", "scalar fit", "--scalar names a variable the CDF does not have",
-             lambda tmp: _real_cdf(tmp, "--scalar", "F_nowhere"), ("--scalar", "F_nowhere")),
+             lambda tmp: _real_cdf_copy(tmp, "--scalar", "F_nowhere"), ("--scalar", "F_nowhere")),
     BadInput("scalar-valley-out-of-bounds", "scalar fit",
              "all nine free on a real 900 s record (--tolerance-nT 1e9): the fit walks a valley to scale_y 1.16",
-             lambda tmp: _real_cdf(tmp, "--tolerance-nT", "1e9"),
+             lambda tmp: _real_cdf_copy(tmp, "--tolerance-nT", "1e9"),
              ("conrad_wic_2024-05-10T17_900s.cdf", "parameters.scale_y", "0.9..1.1", "valley", "--hold")),
     BadInput("scalar-tolerance-zero", "scalar fit", "a non-positive --tolerance-nT",
              _scalar(_sc_rows, extra=("--tolerance-nT", "0")), ("--tolerance-nT", "positive")),

@@ -154,7 +154,11 @@ def _field(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     import cdflib
 
     c = cdflib.CDF(str(path))
-    return c.varget("B_sc"), c.varget("B_sc_sigma_total"), c.varget("quality").astype(int), c.varget("B_sensor")
+    bs = c.varget("B_sensor")
+    if "B_sc" not in c.cdf_info().zVariables:  # a calibration with no spacecraft frame (IMAP): no such block
+        nan = np.full(np.shape(bs), np.nan)
+        return nan, nan, c.varget("quality").astype(int), bs
+    return c.varget("B_sc"), c.varget("B_sc_sigma_total"), c.varget("quality").astype(int), bs
 
 
 def _truth() -> np.ndarray:
