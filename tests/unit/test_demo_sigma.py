@@ -1,6 +1,6 @@
 """The demo's calibration-only sigma against its own error over demo seeds (issue 24, item 7).
 
-:mod:`fluxcal.experiments.demo_sigma`: the block statistic on synthetic errors of known size
+:mod:`fluxcal.demo_sigma`: the block statistic on synthetic errors of known size
 (fast), and a few quick demo runs whose standardized errors must lie where an honest sigma puts
 them (slow).
 """
@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fluxcal.experiments.demo_sigma import (
+from fluxcal.demo_sigma import (
     block_pulls,
     demo_sigma_run,
     demo_sigma_table,

@@ -48,6 +48,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("experiments",),       # studies that simulate, fit and compare: frozen result objects
     ("report",),            # draws the experiments' results and the documents; computes no science
     ("demo", "capability"),  # end-to-end runs: simulate, fit, apply, report
+    ("demo_sigma",),        # the demo's steps over many seeds (coverage of its calibration-only sigma)
     ("cli",),               # the command line, over everything
     ("__main__",),          # ``python -m fluxcal``
 )

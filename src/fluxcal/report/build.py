@@ -425,7 +425,7 @@ def telemetry_section(report: Report, res: CalibrationResults) -> Section:
                  ("std of (L1 − truth − sensor noise) / σ_calibration", getattr(acc, "pull_std_calibration", None),
                   "calibration-only error (the simulated sensor noise removed) against the calibration-only σ; "
                   "the day shares one draw of the calibration errors, so its spread over the day is no coverage "
-                  "test (over demo seeds: python -m fluxcal.experiments.demo_sigma)")]
+                  "test (over demo seeds: python -m fluxcal.demo_sigma)")]
         rows = [[name, *[float(v[i]) for i in range(3)], meaning] for name, v, meaning in pulls
                 if v is not None and np.all(np.isfinite(v))]
         if rows:

@@ -14,7 +14,7 @@ quantization's white part).  Across runs ``z`` has standard deviation 1 and ``|z
 
 :func:`demo_sigma_run` runs the demo's steps (no report, no figures) for one seed in a
 temporary folder; :func:`demo_sigma_table` aggregates runs.  Run
-``python -m fluxcal.experiments.demo_sigma --seeds 30 [--full] [--workers 2]`` for the table
+``python -m fluxcal.demo_sigma --seeds 30 [--full] [--workers 2]`` for the table
 (a quick run costs about 25 s of CPU).
 """
 
