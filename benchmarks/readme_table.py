@@ -85,14 +85,10 @@ def write_imap(folder: Path, n: int) -> tuple[Path, Path]:
     """An IMAP MAG L1A CDF of ``n`` MAGo vectors (8 Hz from 2024-06-15; counts walking within 16 bits,
     ranges 0-3 in blocks, every 7th block compressed at width 18) and the L1B calibration CDF that comes
     with imap-processing (fluxcal's copy of it)."""
+    import bench_imap  # (its L1A vectors and flags: the same input in both benchmarks)
     from fluxcal.calibration.imap import builtin_calibration_path
 
-    rng = np.random.default_rng(3)
-    counts = np.clip(np.cumsum(rng.integers(-40, 41, size=(n, 3)), axis=0), -32000, 32000)
-    block = np.arange(n) // 4096
-    vectors = np.concatenate([counts, (block % 4)[:, None]], axis=1).astype(np.int64)
-    flags = np.zeros((n, 2), np.int8)
-    flags[block % 7 == 3] = (1, 18)
+    _, vectors, flags = bench_imap.l1a_arrays(n)
     return _imap_fixtures().write_imap_l1a(folder / f"imap_l1a_{n}.cdf", vectors, flags), builtin_calibration_path()
 
 
