@@ -15,9 +15,10 @@ with one call, with no attributes:
   :data:`DEFAULT_COMPRESSION` as ``apply`` writes by default (``--compress LEVEL`` for another, 0 none),
   deflated by the same library as ``apply``'s writer (ISA-L at levels 1-3 when installed);
 * an IMAP MAG L1A CDF (``epoch``, ``vectors`` (N, 4), ``compression_flags``) -> the same without the
-  spacecraft-frame block (:data:`SC_KEYS`: IMAP has no spacecraft frame, fluxcal leaves it out) plus
-  IMAP's L1B variables, :data:`IMAP_VARIABLES`, but ``epoch`` not written a second time (fluxcal's
-  ``epoch`` shares ``Epoch``'s blocks, :data:`SHARED`);
+  spacecraft-frame block (:data:`SC_KEYS`: IMAP has no spacecraft frame, fluxcal leaves it out) and
+  without ``B_sensor`` (fluxcal stores it once, as IMAP's ``vectors[:, :3]``), plus IMAP's L1B variables,
+  :data:`IMAP_VARIABLES`, but ``epoch`` not written a second time (fluxcal's ``epoch`` shares ``Epoch``'s
+  blocks, :data:`SHARED`);
 * ``OUT.nc`` -> the variables of fluxcal's NetCDF writer (:data:`NC_VARIABLES`, h5netcdf, chunks of
   8192 records as fluxcal's), one slice assignment each.
 
@@ -160,7 +161,7 @@ def _write_cdf_vars(path: Path, l0: dict[str, np.ndarray], compression: int) -> 
 
     imap = "flags" in l0
     shared = {k for k, _ in SHARED}
-    variables = tuple(v for v in L1_VARIABLES if not (imap and v[0] in SC_KEYS)) + (
+    variables = tuple(v for v in L1_VARIABLES if not (imap and v[0] in (*SC_KEYS, "b_sensor"))) + (
         tuple(v for v in IMAP_VARIABLES if v[0] not in shared) if imap else ())
     C = cdflib.cdfwrite.CDF
     types = {"<i8": C.CDF_TIME_TT2000, "<f8": C.CDF_DOUBLE, "<u2": C.CDF_UINT2, "<i1": C.CDF_INT1, "<i2": C.CDF_INT2,

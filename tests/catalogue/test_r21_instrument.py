@@ -154,7 +154,8 @@ def _field(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     import cdflib
 
     c = cdflib.CDF(str(path))
-    bs = c.varget("B_sensor")
+    # IMAP's L1B layout stores B once, as vectors[:, :3]
+    bs = c.varget("B_sensor") if "B_sensor" in c.cdf_info().zVariables else c.varget("vectors")[:, :3]
     if "B_sc" not in c.cdf_info().zVariables:  # a calibration with no spacecraft frame (IMAP): no such block
         nan = np.full(np.shape(bs), np.nan)
         return nan, nan, c.varget("quality").astype(int), bs

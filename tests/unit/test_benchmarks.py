@@ -174,5 +174,6 @@ def test_imap_benchmark_compares_the_same_work(tmp_path):
     np.testing.assert_array_equal(a.varget("epoch"), b.varget("epoch"))
     va, vb = np.asarray(a.varget("vectors")), np.asarray(b.varget("vectors"))
     assert va.shape == vb.shape == (3000, 4) and np.abs(va - vb).max() <= 1.5e-11 * np.abs(va).max()
-    assert "B_sc" not in b.cdf_info().zVariables and b.varinq("B_sensor").Compress >= 1
+    names = b.cdf_info().zVariables
+    assert "B_sc" not in names and "B_sensor" not in names and b.varinq("vectors").Compress >= 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fx.cdf", "imap.cdf", "l1a.cdf"]

@@ -163,7 +163,7 @@ def test_apply_equals_imap_l1b_per_vector(tmp_path, source, sensor):
     assert len(df) == len(vec)
     assert np.abs(df[["bx_sensor", "by_sensor", "bz_sensor"]].to_numpy() - want).max() <= 1e-9  # repr text: exact
     np.testing.assert_array_equal(df["range"].to_numpy(), vec[:, 3])
-    b = np.asarray(cdflib.CDF(str(tmp_path / "l1b.cdf")).varget("B_sensor"))
+    b = np.asarray(cdflib.CDF(str(tmp_path / "l1b.cdf")).varget("vectors"))[:, :3]  # IMAP's layout: B once
     np.testing.assert_allclose(b, want, rtol=1e-13, atol=1e-9)
     assert not np.isnan(b).any()
 
@@ -362,7 +362,7 @@ def test_non_integer_counts_are_calibrated_as_imap_does(tmp_path):
 
 
 def test_csv_b_is_the_exact_float64(tmp_path):
-    """The IMAP CSV writes B to the last bit (repr): it reads back equal to the CDF's B_sensor, even near 75000 nT."""
+    """The IMAP CSV writes B to the last bit (repr): equal to the CDF's B (vectors), even near 75000 nT."""
     import cdflib
 
     vec = np.array([[32767, -32768, 32767, 0], [-32768, 32767, 1, 0], [12345, -54, 7, 0], [3, 2, 1, 3]])
@@ -371,7 +371,7 @@ def test_csv_b_is_the_exact_float64(tmp_path):
     for out in ("l1b.csv", "l1b.cdf"):
         assert run_cli(["apply", p, "--calibration", CAL, "--out", tmp_path / out]).code == 0
     b_csv = _csv(tmp_path / "l1b.csv")[["bx_sensor", "by_sensor", "bz_sensor"]].to_numpy()
-    b_cdf = np.asarray(cdflib.CDF(str(tmp_path / "l1b.cdf")).varget("B_sensor"))
+    b_cdf = np.asarray(cdflib.CDF(str(tmp_path / "l1b.cdf")).varget("vectors"))[:, :3]
     assert np.abs(b_cdf).max() > 70000
     np.testing.assert_array_equal(b_csv, b_cdf)
     np.testing.assert_allclose(b_csv, _expected(vec, fl, _raw_matrices(CAL)["MAGo"]), rtol=1e-15, atol=1e-10)

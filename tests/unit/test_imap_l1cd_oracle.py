@@ -28,6 +28,7 @@ from fluxcal.calibration.imap_l2 import (
     apply_l2_offsets,
     apply_spin_offsets,
 )
+from fluxcal.pipeline.l1 import read_l1
 from tests.catalogue.harness import run_cli
 from tests.unit.test_imap_oracle import ORACLE, WHY
 
@@ -152,7 +153,9 @@ def test_fluxcal_l1b_has_imap_layout_beside_its_own(oracle):
     for k in ("is_mago", "is_active", "all_vectors_primary", "vectors_per_second", "missing_sequences"):
         assert [str(x) for x in g[k]] == [str(x) for x in gi[k]], k
     v = f.varget("vectors")
-    np.testing.assert_array_equal(v[:, :3], f.varget("B_sensor"))
+    # B_sensor is stored once, as vectors[:, :3]; fluxcal's L1 reader takes it from there
+    assert "B_sensor" not in f.cdf_info().zVariables
+    np.testing.assert_array_equal(v[:, :3], read_l1(work / "fluxcal-mago-shipped.cdf").b_sensor)
     np.testing.assert_array_equal(v[:, 3], f.varget("range"))
     np.testing.assert_array_equal(f.varget("epoch"), f.varget("Epoch"))
     np.testing.assert_array_equal(f.varget("epoch"), i.varget("epoch"))

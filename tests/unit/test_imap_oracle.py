@@ -179,7 +179,7 @@ def test_fluxcal_apply_reproduces_imap_l1b(oracle, name, tmp_path):
 
     f = cdflib.CDF(str(cdf))
     tt = np.asarray(f.varget("Epoch"), np.int64)
-    b = np.asarray(f.varget("B_sensor"))
+    b = np.asarray(f.varget("vectors"))[:, :3]  # IMAP's layout: fluxcal's B_sensor is not stored twice
     assert np.abs(tt - ref["epoch"]).max() <= TOL_NS
     assert np.abs(b - ref["vectors"][:, :3]).max() <= TOL_NT
     g = f.globalattsget()

@@ -304,11 +304,15 @@ def test_imap_epoch_shares_the_epoch_blocks(tmp_path) -> None:
         x = cdflib.CDF(str(out))
         np.testing.assert_array_equal(x.varget("epoch"), x.varget("Epoch"))
         assert np.asarray(x.varget("vectors")).shape == (4123, 4)
-        assert "B_sc" not in x.cdf_info().zVariables
+        assert "B_sc" not in x.cdf_info().zVariables and "B_sensor" not in x.cdf_info().zVariables
+        v, b = x.varget("vectors"), np.concatenate([p["b_sensor"] for p in parts])  # B stored once: vectors
+        ok = np.isfinite(np.concatenate([p["range"] for p in parts]))  # a row without a range is IMAP's fill
+        np.testing.assert_array_equal(v[ok, :3], b[ok])
+        assert (v[~ok] == writers.CDFWriter.IMAP_FILL_F8).all() and (~ok).sum() == 2
         sizes[level] = out.stat().st_size
-    # uncompressed: 8 (Epoch) + 24 (B_sensor) + 2 x 12 (float32 sigmas) + 5 (quality, range, set) + 32 + 2
-    # (IMAP's vectors, compression_flags) bytes per record, plus headers: epoch adds nothing
-    assert 95 * 4123 < sizes[0] < 95 * 4123 + 40_000
+    # uncompressed: 8 (Epoch) + 2 x 12 (float32 sigmas) + 5 (quality, range, set) + 32 + 2 (IMAP's vectors,
+    # compression_flags) bytes per record, plus headers: epoch adds nothing, B_sensor is vectors[:, :3]
+    assert 71 * 4123 < sizes[0] < 71 * 4123 + 40_000
 
 
 def test_parallel_deflate_gives_the_bytes_of_one_thread(tmp_path, monkeypatch) -> None:

@@ -75,6 +75,12 @@ def _cdf(path: Path) -> L1Data:
     def vec(name: str) -> np.ndarray:
         if name.startswith("B_sc") and name not in names:  # no spacecraft frame (e.g. IMAP MAG): NaN
             return np.full((n, 3), np.nan)
+        if name == "B_sensor" and name not in names and "vectors" in names:
+            # IMAP's L1B layout: B_sensor is stored once, as vectors[:, :3] (IMAP's FILLVAL where not computed)
+            v = np.asarray(cdf.varget("vectors"), float).reshape(-1, 4)[:, :3].copy()
+            fill = cdf.varattsget("vectors").get("FILLVAL", 9.223372036854775807e18)
+            v[v == float(np.ravel(fill)[0])] = np.nan
+            return v
         a = np.asarray(cdf.varget(name), float).reshape(-1, 3)
         fill = cdf.varattsget(name).get("FILLVAL", -1e31)
         a[a == float(np.ravel(fill)[0])] = np.nan
@@ -93,8 +99,8 @@ def _cdf(path: Path) -> L1Data:
                      np.asarray(cdf.varget("quality"), np.int64), np.where(range_index < 0, -1, range_index), str(path),
                      *total)
     except (ValueError, KeyError) as e:
-        raise InputError(str(path), None, "an L1 CDF of `fluxcal apply` (Epoch, B_sensor, B_sc, their sigmas, "
-                         "quality, range)", str(e)) from None
+        raise InputError(str(path), None, "an L1 CDF of `fluxcal apply` (Epoch, B_sensor or IMAP's vectors, B_sc, "
+                         "their sigmas, quality, range)", str(e)) from None
     return out
 
 

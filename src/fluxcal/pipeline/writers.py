@@ -472,17 +472,18 @@ class CDFWriter(L1Writer):
     ``meta["spacecraft_frame"]`` False (a calibration without a rotation chain: no spacecraft frame, the
     B_sc block would be all fill) ``B_sc``, ``B_sc_sigma`` and ``B_sc_sigma_total`` are left out.
 
-    IMAP MAG input (``meta["imap_l1b"]``, set by :class:`fluxcal.pipeline.imap_l1a.ImapL1AReader`) adds
-    IMAP's own L1B layout beside fluxcal's variables, so that imap_processing's ``mag_l1c`` (and
-    ``mag_l1d``/``mag_l2``) take the file: ``Logical_source`` ``imap_mag_l1b_{norm,burst}-{mago,magi}``
-    (fluxcal's ``Logical_source`` is replaced; its other attributes stay), the L1A's ``is_mago``,
-    ``is_active``, ``all_vectors_primary``, ``missing_sequences`` and ``vectors_per_second`` (its times +
-    the time shift), and the variables ``epoch`` (CDF_TIME_TT2000, the shifted epoch, = ``Epoch``: its
-    index points at Epoch's data blocks, stored once),
-    ``vectors`` (N, 4) CDF_DOUBLE = B_sensor x, y, z (nT, URFO/URFI) and the range (IMAP's FILLVAL
-    9.223372036854776e18 where fluxcal's B is fill), ``compression_flags`` (N, 2) CDF_INT1 as in the
-    L1A (−128 where a flag is not an int8), and IMAP's non-record support ``direction`` (4),
-    ``compression`` (2), ``direction_label``, ``compression_label``.
+    IMAP MAG input (``meta["imap_l1b"]``, set by :class:`fluxcal.pipeline.imap_l1a.ImapL1AReader`) writes IMAP's
+    own L1B layout with fluxcal's sigma, quality, range and set variables beside it, so that imap_processing's
+    ``mag_l1c`` (and ``mag_l1d``/``mag_l2``) take the file: ``Logical_source``
+    ``imap_mag_l1b_{norm,burst}-{mago,magi}`` (fluxcal's ``Logical_source`` is replaced; its other attributes
+    stay), the L1A's ``is_mago``, ``is_active``, ``all_vectors_primary``, ``missing_sequences`` and
+    ``vectors_per_second`` (its times + the time shift), and the variables ``epoch`` (CDF_TIME_TT2000, the shifted
+    epoch, = ``Epoch``: its index points at Epoch's data blocks, stored once), ``vectors`` (N, 4) CDF_DOUBLE =
+    B_sensor x, y, z (nT, URFO/URFI) and the range (IMAP's FILLVAL 9.223372036854776e18 where fluxcal's B is fill;
+    fluxcal's own ``B_sensor`` is not written: it would hold the same numbers again and double the file, and
+    :func:`fluxcal.pipeline.l1.read_l1` takes ``vectors[:, :3]`` for it, NaN at the fill), ``compression_flags``
+    (N, 2) CDF_INT1 as in the L1A (−128 where a flag is not an int8), and IMAP's non-record support ``direction``
+    (4), ``compression`` (2), ``direction_label``, ``compression_label``.
     """
 
     suffix = ".part.cdf"
@@ -521,7 +522,11 @@ class CDFWriter(L1Writer):
         self._imap = (self.meta or {}).get("imap_l1b") or None
         #: False: no spacecraft frame (the calibration has no rotation chain): no B_sc block in the file
         self.spacecraft_frame = bool((self.meta or {}).get("spacecraft_frame", True))
-        self._vars = tuple(v for v in self._VARS if self.spacecraft_frame or v[0] not in SC_KEYS) + (
+        #: fluxcal's variables left out of this file: the B_sc block without a spacecraft frame, and with
+        #: IMAP's layout ``B_sensor``, whose numbers are ``vectors[:, :3]`` (stored once, as IMAP stores them)
+        self._omit = (frozenset(() if self.spacecraft_frame else SC_KEYS)
+                      | frozenset(("b_sensor",) if self._imap else ()))
+        self._vars = tuple(v for v in self._VARS if v[0] not in self._omit) + (
             self._IMAP_VARS if self._imap else ())
         self._blocks: dict[str, list[tuple[int, int, int]]] = {k: [] for k, *_ in self._vars}
         self._tmin: int | None = None
@@ -567,7 +572,7 @@ class CDFWriter(L1Writer):
                 ok8 = np.isfinite(fl) & (fl == np.round(fl)) & (fl >= -127) & (fl <= 127)
             data["imap_compression_flags"] = np.where(ok8, np.where(ok8, fl, 0), FILL_I1).astype(np.int8)
         for k in ("b_sensor", "b_sc", "sigma_sensor", "sigma_sc", *TOTAL_SIGMA_KEYS):
-            if k in SC_KEYS and not self.spacecraft_frame:
+            if k in self._omit:
                 continue
             a = _total_sigma(chunk, k, n) if k in TOTAL_SIGMA_KEYS else np.asarray(chunk[k], np.float64)
             if k in SIGMA_KEYS:
@@ -661,7 +666,7 @@ class CDFWriter(L1Writer):
                     ("sigma_sc", "B_sc_sigma", "spacecraft frame", "SC"),
                     ("sigma_total_sensor", "B_sensor_sigma_total", sframe, "SENSOR_MIRROR"),
                     ("sigma_total_sc", "B_sc_sigma_total", "spacecraft frame", "SC")):
-                if k in SC_KEYS and not self.spacecraft_frame:
+                if k in self._omit:
                     continue
                 sigma = k.startswith("sigma")
                 cdf.write_var({**_spec(label, C.CDF_FLOAT if sigma else C.CDF_DOUBLE, dims=[3]), **data_spec},
