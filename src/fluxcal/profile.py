@@ -44,6 +44,7 @@ __all__ = [
     "RangeSpec",
     "builtin_profiles",
     "load_profile",
+    "peek_profile",
     "profile_reference",
 ]
 
@@ -376,6 +377,19 @@ def load_profile(name_or_path: str | os.PathLike[str]) -> InstrumentProfile:
         raise InputError("instrument", None, f"a built-in profile ({', '.join(builtin_profiles())}) "
                          "or a path to a profile TOML file", repr(s))
     return _profile_from(load_toml(p), str(p))
+
+
+def peek_profile(name_or_path: str | os.PathLike[str]) -> InstrumentProfile:
+    """The profile of :func:`load_profile`, for a caller that only reads it (its name, ranges, metadata).
+
+    A built-in profile is the process's one parsed copy, not a private copy: the caller must not change
+    it (a run asks for its instrument's profile several times; :func:`load_profile`'s deep copy costs
+    more than the question).  A profile file is loaded as :func:`load_profile` loads it.
+    """
+    s = str(name_or_path)
+    if s in _builtin_names():
+        return _builtin_profile(s)
+    return load_profile(s)
 
 
 @functools.cache

@@ -31,8 +31,6 @@ __all__ = ["ANGLE_ELEMENTS", "GeomagSeries", "describe_geomag", "read_geomag", "
 #: Elements that are angles (degrees in a :class:`GeomagSeries`; minutes of arc in IAGA-2002).
 ANGLE_ELEMENTS = frozenset({"D", "I"})
 
-_CDF_MAGIC = (b"\xcd\xf3\x00\x01", b"\xcd\xf2\x60\x02", b"\x00\x00\xff\xff")
-
 
 @dataclass(frozen=True)
 class GeomagSeries:
@@ -128,32 +126,11 @@ class GeomagSeries:
 
 
 def sniff(path: str | os.PathLike[str]) -> str | None:
-    """The INTERMAGNET format of a file by its content: ``"IAGA-2002"``, ``"ImagCDF"`` or None.
+    """The INTERMAGNET format of a file by its content: ``"IAGA-2002"``, ``"ImagCDF"`` or None
+    (:func:`fluxcal.io.sniff.geomag_format`, which needs none of this module's imports)."""
+    from fluxcal.io.sniff import geomag_format
 
-    IAGA-2002: the first line is the ``Format`` header naming IAGA-2002. ImagCDF: a CDF whose
-    ``FormatDescription`` global attribute names the INTERMAGNET CDF format. Anything else (or an
-    unreadable file) is None.
-    """
-    p = Path(path)
-    try:
-        with open(p, "rb") as fh:
-            head = fh.read(256)
-    except OSError:
-        return None
-    if head[:4] in _CDF_MAGIC:
-        try:
-            import cdflib
-
-            g = cdflib.CDF(str(p)).globalattsget()
-        except Exception:  # not readable as CDF: the CDF readers say why
-            return None
-        fd = g.get("FormatDescription")
-        text = " ".join(map(str, fd)) if isinstance(fd, list) else str(fd or "")
-        return "ImagCDF" if "intermagnet" in text.lower() else None
-    first = head.split(b"\n", 1)[0].decode("ascii", "replace").strip().lower()
-    if first.startswith("format") and "iaga-2002" in first.replace(" ", ""):
-        return "IAGA-2002"
-    return None
+    return geomag_format(path)
 
 
 def read_geomag(path: str | os.PathLike[str]) -> GeomagSeries:

@@ -58,7 +58,7 @@ import numpy as np
 
 from fluxcal.errors import InputError
 from fluxcal.io.tt2000 import TimeError, tt2000_to_datetime64
-from fluxcal.pipeline.readers import DEFAULT_CHUNK, InputReader, L0Chunk
+from fluxcal.pipeline.readers import DEFAULT_CHUNK, InputReader, L0Chunk, _logical_source, is_imap_l1a
 
 __all__ = [
     "IMAP_PASSTHROUGH",
@@ -170,31 +170,6 @@ def _open(path: str | os.PathLike[str]):
     return _open_cdf(path)
 
 
-def _logical_source(cdf, src: str) -> str | None:
-    try:
-        g = cdf.globalattsget()
-    except Exception:
-        return None
-    v = (g or {}).get("Logical_source")
-    if isinstance(v, list | tuple):
-        v = v[0] if v else None
-    return None if v is None else str(v).strip()
-
-
-def is_imap_l1a(path: str | os.PathLike[str]) -> bool:
-    """True if ``path`` is a CDF whose ``Logical_source`` starts with ``imap_`` (an IMAP product)."""
-    try:
-        with open(path, "rb") as fh:
-            if fh.read(4) not in (b"\xcd\xf3\x00\x01", b"\xcd\xf2\x60\x02"):
-                return False
-        import cdflib
-
-        ls = _logical_source(cdflib.CDF(str(path)), str(path))
-    except Exception:
-        return False
-    return ls is not None and ls.lower().startswith("imap_")
-
-
 def imap_l1a_info(path: str | os.PathLike[str]) -> ImapL1AInfo:
     """Check an IMAP MAG L1A CDF's structure and return what it is.
 
@@ -212,7 +187,11 @@ def imap_l1a_info(path: str | os.PathLike[str]) -> ImapL1AInfo:
 def _layout(path: str | os.PathLike[str]):
     src = str(path)
     cdf, cinfo = _open(path)
-    ls = _logical_source(cdf, src)
+    try:
+        g = cdf.globalattsget()
+    except Exception:  # unreadable attributes: no Logical_source, refused below
+        g = None
+    ls = _logical_source(g)
     m = IMAP_SOURCE.match(ls or "")
     if not m:
         raise InputError(src, "global attribute 'Logical_source'",

@@ -94,19 +94,19 @@ def same_instrument(a: str, b: str) -> bool:
 @functools.lru_cache(maxsize=64)
 def _canonical(name: str) -> str:
     """A built-in profile's name for ``name`` (a name or a profile TOML path); else ``name`` itself."""
-    from fluxcal.profile import load_profile
+    from fluxcal.profile import peek_profile
 
     try:
-        return load_profile(name).name
+        return peek_profile(name).name
     except (InputError, OSError, ValueError):
         return str(name)
 
 
 def _cdf_logical_source(path: Path) -> str | None:
     try:
-        import cdflib
+        from fluxcal.io.cdfhead import global_attrs
 
-        g = cdflib.CDF(str(path)).globalattsget() or {}
+        g = global_attrs(path)
     except Exception:  # an unreadable CDF is the reader's to refuse, with its own message
         return None
     v = g.get("Logical_source")

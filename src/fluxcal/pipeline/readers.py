@@ -176,14 +176,57 @@ class L0Reader(InputReader):
 def reader_for(path: str | os.PathLike[str]) -> InputReader:
     """The :class:`InputReader` of a file: IMAP MAG L1A (its ``Logical_source``), spinner data (a
     ``spin_phase_deg`` column: :class:`fluxcal.pipeline.spin_reader.SpinReader`), else fluxcal's L0."""
-    from fluxcal.pipeline.imap_l1a import ImapL1AReader, is_imap_l1a
-    from fluxcal.pipeline.spin_reader import SpinReader, is_spin_data
+    if is_imap_l1a(path):  # the reader's module only when it is needed
+        from fluxcal.pipeline.imap_l1a import ImapL1AReader
 
-    if is_imap_l1a(path):
         return ImapL1AReader()
     if is_spin_data(path):
+        from fluxcal.pipeline.spin_reader import SpinReader
+
         return SpinReader()
     return L0Reader()
+
+
+def _logical_source(g: dict[str, Any] | None) -> str | None:
+    """The ``Logical_source`` global attribute of a CDF's ``globalattsget()`` (None: absent)."""
+    v = (g or {}).get("Logical_source")
+    if isinstance(v, list | tuple):
+        v = v[0] if v else None
+    return None if v is None else str(v).strip()
+
+
+def is_imap_l1a(path: str | os.PathLike[str]) -> bool:
+    """True if ``path`` is a CDF whose ``Logical_source`` starts with ``imap_`` (an IMAP product); the
+    header is read once per process (:mod:`fluxcal.io.cdfhead`)."""
+    try:
+        with open(path, "rb") as fh:
+            if fh.read(4) not in (b"\xcd\xf3\x00\x01", b"\xcd\xf2\x60\x02"):
+                return False
+        from fluxcal.io.cdfhead import global_attrs
+
+        ls = _logical_source(global_attrs(path))
+    except Exception:
+        return False
+    return ls is not None and ls.lower().startswith("imap_")
+
+
+def is_spin_data(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` holds spinner data: a CSV whose header has ``spin_phase_deg`` and ``bx``, or a CDF
+    with a ``spin_phase_deg`` variable (:class:`fluxcal.pipeline.spin_reader.SpinReader` reads it)."""
+    p = Path(path)
+    if not p.is_file():
+        return False
+    try:
+        if l0_format(p) == "cdf":
+            from fluxcal.io.cdfhead import cdf_info
+
+            info = cdf_info(p)
+            return "spin_phase_deg" in list(info.zVariables) + list(info.rVariables)
+        with open(p, encoding="utf-8", newline="") as fh:
+            names = {h.strip() for h in fh.readline().rstrip("\r\n").split(",")}
+    except Exception:  # unreadable: not recognised here; the L0 reader then names the problem
+        return False
+    return {"spin_phase_deg", "bx", "by", "bz"} <= names
 
 
 def _order_key(ch: L0Chunk, last_tt: int | None) -> np.ndarray:

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from fluxcal.pipeline.readers import InputReader, L0Chunk, l0_format
+from fluxcal.pipeline.readers import InputReader, L0Chunk, is_spin_data
 
 __all__ = ["SpinChunk", "SpinReader", "is_spin_calibration", "is_spin_data", "is_spin_json"]
 
@@ -49,25 +49,6 @@ class SpinChunk(L0Chunk):
     """
 
     phase_deg: np.ndarray | None = None
-
-
-def is_spin_data(path: str | os.PathLike[str]) -> bool:
-    """Whether ``path`` holds spinner data: a CSV whose header has ``spin_phase_deg`` and ``bx``, or a CDF
-    with a ``spin_phase_deg`` variable."""
-    p = Path(path)
-    if not p.is_file():
-        return False
-    try:
-        if l0_format(p) == "cdf":
-            import cdflib
-
-            info = cdflib.CDF(str(p)).cdf_info()
-            return "spin_phase_deg" in list(info.zVariables) + list(info.rVariables)
-        with open(p, encoding="utf-8", newline="") as fh:
-            names = {h.strip() for h in fh.readline().rstrip("\r\n").split(",")}
-    except Exception:  # unreadable: not recognised here; the L0 reader then names the problem
-        return False
-    return {"spin_phase_deg", "bx", "by", "bz"} <= names
 
 
 def is_spin_json(path: str | os.PathLike[str]) -> bool:

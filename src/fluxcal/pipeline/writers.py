@@ -815,11 +815,11 @@ def _set_index_attrs() -> dict[str, Any]:
 def _range_attrs(meta: dict[str, Any] | None = None) -> dict[str, Any]:
     """Attributes of the ``range`` variable; VALIDMAX is the instrument profile's highest range (3 without one)."""
     from fluxcal.errors import InputError
-    from fluxcal.profile import load_profile
+    from fluxcal.profile import peek_profile
 
     top = 3
     try:
-        top = max(load_profile(str((meta or {}).get("instrument"))).ranges)
+        top = max(peek_profile(str((meta or {}).get("instrument"))).ranges)
     except InputError:
         pass
     return {"FIELDNAM": "range", "CATDESC": "measurement range in use (0 most sensitive)", "VAR_TYPE": "support_data",
@@ -832,10 +832,10 @@ def _instrument_metadata(inst: str) -> dict[str, str]:
     """The ``[output]`` metadata of the instrument's profile; generic metadata *of that name* when the
     name is not a loadable profile (never another instrument's)."""
     from fluxcal.errors import InputError
-    from fluxcal.profile import OutputMetadata, load_profile
+    from fluxcal.profile import OutputMetadata, peek_profile
 
     try:
-        return load_profile(inst).metadata.to_dict()
+        return peek_profile(inst).metadata.to_dict()
     except InputError:
         return OutputMetadata.default(inst).to_dict()
 
