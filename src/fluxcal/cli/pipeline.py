@@ -338,7 +338,8 @@ def register(groups: dict[str, Any], top: Any) -> None:
                    "and to select one of several in --store (default: the instrument the input names, else the "
                    "calibrations' own, said as a note)")
     p.add_argument("--out", required=True, help="L1 output: .csv, .cdf or .nc (a folder for a folder L0)")
-    p.add_argument("--chunk-size", type=positive_int, default=1 << 18, help="records per chunk (default 262144)")
+    p.add_argument("--chunk-size", type=positive_int, default=None,
+                   help="records per chunk (default: 262144, or about a quarter of a smaller file, at least 16384)")
     p.add_argument("--no-uncertainty", action="store_true", help="skip the per-vector uncertainty (NaN sigmas)")
     p.add_argument("--engine", choices=("auto", "compiled", "numba", "numpy"), default="auto",
                    help="the chain's implementation: the C kernel built with the package when installed, else numba's "

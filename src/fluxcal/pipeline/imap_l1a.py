@@ -536,7 +536,7 @@ def load_imap_calibration(calibration, instrument: str = "imap-mag"):
 
 
 def apply_imap_file(l1a: str | os.PathLike[str], out: str | os.PathLike[str], calibration,
-                    chunk_size: int = DEFAULT_CHUNK, instrument: str = "imap-mag", with_sigma: bool = True,
+                    chunk_size: int | None = None, instrument: str = "imap-mag", with_sigma: bool = True,
                     progress: bool = False, compression: int = 0, engine: str = "auto"):
     """Calibrate one IMAP MAG L1A CDF into an L1 file (``.csv``, ``.cdf`` or ``.nc``), atomically: the one
     file driver :func:`fluxcal.pipeline.run.apply_file` with :class:`ImapL1AReader` and this calibration.

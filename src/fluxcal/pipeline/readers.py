@@ -41,10 +41,25 @@ from fluxcal.io.tt2000 import TimeError, tt2000_to_datetime64
 if TYPE_CHECKING:
     from fluxcal.calibration.model import Calibration, SensorCalibration
 
-__all__ = ["InputReader", "L0Chunk", "L0Reader", "count_records", "iter_l0", "iter_l0_cdf", "iter_l0_csv",
-           "l0_format", "reader_for", "with_epoch"]
+__all__ = ["InputReader", "L0Chunk", "L0Reader", "auto_chunk", "count_records", "iter_l0", "iter_l0_cdf",
+           "iter_l0_csv", "l0_format", "reader_for", "with_epoch"]
 
 DEFAULT_CHUNK = 1 << 18
+#: the smallest chunk :func:`auto_chunk` picks (below it a chunk's fixed costs show)
+MIN_AUTO_CHUNK = 1 << 14
+#: chunks :func:`auto_chunk` aims at in a file of fewer than that many DEFAULT_CHUNK records
+AUTO_CHUNKS = 4
+
+
+def auto_chunk(records: int | None) -> int:
+    """Records per chunk for a file of ``records`` records (None: unknown): :data:`DEFAULT_CHUNK`, but a
+    file of fewer than :data:`AUTO_CHUNKS` such chunks is cut into about :data:`AUTO_CHUNKS`, each at least
+    :data:`MIN_AUTO_CHUNK` records, so that the writer's thread (which converts, deflates and writes one
+    chunk) runs beside the reading and calibrating of the next one instead of after the whole file.  The
+    output does not depend on the chunk size."""
+    if records is None or records <= 0:
+        return DEFAULT_CHUNK
+    return int(min(DEFAULT_CHUNK, max(MIN_AUTO_CHUNK, -(-int(records) // AUTO_CHUNKS))))
 
 
 @dataclass(frozen=True)

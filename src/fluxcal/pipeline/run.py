@@ -27,7 +27,7 @@ from fluxcal.io.guard import check_out_folder, generation_date
 from fluxcal.io.limits import file_sha256
 from fluxcal.pipeline.chain import calibrate_arrays, make_tables, resolve_engine
 from fluxcal.pipeline.quality import digit_flags
-from fluxcal.pipeline.readers import DEFAULT_CHUNK, InputReader, L0Chunk, iter_l0, reader_for
+from fluxcal.pipeline.readers import DEFAULT_CHUNK, InputReader, L0Chunk, auto_chunk, iter_l0, reader_for
 from fluxcal.pipeline.writers import open_writer
 
 __all__ = ["FolderRefused", "RunSummary", "apply_directory", "apply_file", "calibrate_l0", "iter_calibrated"]
@@ -147,7 +147,7 @@ def calibrate_l0(l0: str | os.PathLike[str], sets: list[Calibration], chunk_size
 
 
 def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: list[Calibration],
-               chunk_size: int = DEFAULT_CHUNK, with_sigma: bool = True, engine: str = "auto",
+               chunk_size: int | None = None, with_sigma: bool = True, engine: str = "auto",
                progress: bool = False, compression: int = 0, reader: InputReader | None = None,
                instrument: str | None = None) -> RunSummary:
     """Calibrate one input file into one L1 file (``.csv``, ``.cdf`` or ``.nc``), atomically: the one file
@@ -165,8 +165,10 @@ def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: li
     ``reader`` (:class:`~fluxcal.pipeline.readers.InputReader`; default :func:`~fluxcal.pipeline.readers.reader_for`
     the file: fluxcal's L0 CSV/CDF or an IMAP MAG L1A CDF) says how the file is read, which sensor of the
     calibrations its counts come from, and what its format adds to the output.  Chunks are read and
-    calibrated on this thread and written on a second one (:func:`write_behind`); ``compression`` is the
-    gzip level 0-9 of a CDF output's record data.
+    calibrated on this thread and written on a second one (:func:`write_behind`); ``chunk_size`` records
+    per chunk (None: :func:`~fluxcal.pipeline.readers.auto_chunk` of the file's record count, so that the two
+    threads overlap in a file of a few chunks too); ``compression`` is the gzip level 0-9 of a CDF output's
+    record data.
 
     Raises
     ------
@@ -207,6 +209,8 @@ def apply_file(l0: str | os.PathLike[str], out: str | os.PathLike[str], sets: li
 
         # a total (exact for CDF, estimated from the size for CSV) gives the bar its rate and ETA
         bar = tqdm(total=reader.records(l0), unit="rec", unit_scale=True, desc=l0.name, leave=False)
+    if chunk_size is None:
+        chunk_size = auto_chunk(reader.records(l0))
     try:
         with open_writer(out, meta, compression) as w:
             parts = iter_calibrated(reader.chunks(l0, chunk_size), sets, with_sigma, engine, sensor=sensor,
@@ -345,7 +349,7 @@ def _calibration_attributes(sets: list[Calibration]) -> dict[str, str]:
     return att
 
 
-def _task(l0: str, out: str, sets: list[Calibration], chunk_size: int, with_sigma: bool,
+def _task(l0: str, out: str, sets: list[Calibration], chunk_size: int | None, with_sigma: bool,
           kernel_threads: int | None = 1, compression: int = 0, instrument: str | None = None) -> dict[str, Any]:
     from fluxcal.pipeline._memory import keep_freed_memory
 
@@ -443,7 +447,7 @@ def _local_plan(files: list[Path], n_workers: int | None) -> tuple[int, str]:
 
 def apply_directory(folder: str | os.PathLike[str], out_dir: str | os.PathLike[str], sets: list[Calibration],
                     out_format: str = "cdf", scheduler: str | None = None, n_workers: int | None = None,
-                    chunk_size: int = DEFAULT_CHUNK, with_sigma: bool = True, progress: bool = True,
+                    chunk_size: int | None = None, with_sigma: bool = True, progress: bool = True,
                     client=None, compression: int = 0, instrument: str | None = None) -> list[dict[str, object]]:
     """Calibrate every L0 file of ``folder`` into ``out_dir/<stem>_l1.<out_format>``, on dask.distributed.
 
@@ -532,7 +536,7 @@ def apply_directory(folder: str | os.PathLike[str], out_dir: str | os.PathLike[s
     return ordered
 
 
-def _run_dask(files: list[Path], outs: list[str], sets: list[Calibration], chunk_size: int, with_sigma: bool,
+def _run_dask(files: list[Path], outs: list[str], sets: list[Calibration], chunk_size: int | None, with_sigma: bool,
               scheduler: str | None, n_workers: int, client, results: dict[str, dict[str, Any]], bar,
               compression: int = 0, instrument: str | None = None) -> None:
     """Run :func:`_task` for every file on dask; a cluster and client made here are closed before returning.
