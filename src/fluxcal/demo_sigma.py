@@ -25,7 +25,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["DemoSigmaRun", "DemoSigmaTable", "demo_sigma_run", "demo_sigma_table", "rms_interval"]
+__all__ = ["TERMS", "DemoSigmaRun", "DemoSigmaTable", "DemoSigmaTerms", "demo_sigma_run", "demo_sigma_table",
+           "demo_sigma_terms_lines", "demo_sigma_terms_run", "rms_interval", "select_blocks"]
 
 BLOCK_S = 60.0
 BLOCKS_PER_RANGE = {0: 8, 1: 2}
@@ -73,6 +74,47 @@ class DemoSigmaRun:
     white_nT: np.ndarray
 
 
+def select_blocks(good: np.ndarray, range_index: np.ndarray, m: int, per_range: dict[int, int] | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """The well-separated blocks of :func:`block_pulls`: block numbers and their ranges.
+
+    Parameters
+    ----------
+    good : ndarray, shape (N,), bool
+        Good samples.
+    range_index : ndarray, shape (N,), int
+        Measurement range per sample.
+    m : int
+        Samples per block (blocks are ``[k m, (k + 1) m)``; they qualify when every sample is good and
+        in one range).
+    per_range : dict of int to int, optional
+        Blocks per range, spread evenly over that range's qualifying blocks (default
+        :data:`BLOCKS_PER_RANGE`).
+
+    Returns
+    -------
+    idx : ndarray, shape (K,), int
+        Block numbers (sample ``k m`` starts block ``k``), by range then time.
+    rng : ndarray, shape (K,), int
+        Range of each block.
+    """
+    per_range = BLOCKS_PER_RANGE if per_range is None else per_range
+    nb = good.shape[0] // m
+    g = good[: nb * m].reshape(nb, m)
+    r = range_index[: nb * m].reshape(nb, m)
+    ok = g.all(axis=1) & (r == r[:, :1]).all(axis=1)
+    sel: list[int] = []
+    rng: list[int] = []
+    for rr, k in sorted(per_range.items()):
+        q = np.flatnonzero(ok & (r[:, 0] == rr))
+        if q.size == 0:
+            continue
+        pick = np.unique(q[np.round(np.linspace(0, q.size - 1, min(k, q.size))).astype(int)])
+        sel += pick.tolist()
+        rng += [rr] * pick.size
+    return np.asarray(sel, int), np.asarray(rng, int)
+
+
 def block_pulls(err: np.ndarray, sigma: np.ndarray, good: np.ndarray, range_index: np.ndarray, rate_Hz: float,
                 block_s: float = BLOCK_S, per_range: dict[int, int] | None = None
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -113,28 +155,15 @@ def block_pulls(err: np.ndarray, sigma: np.ndarray, good: np.ndarray, range_inde
     white : ndarray, shape (K, 3), nT
         Within-block std of ``err``.
     """
-    per_range = BLOCKS_PER_RANGE if per_range is None else per_range
     m = round(block_s * rate_Hz)
     nb = err.shape[0] // m
-    g = good[: nb * m].reshape(nb, m)
-    r = range_index[: nb * m].reshape(nb, m)
-    ok = g.all(axis=1) & (r == r[:, :1]).all(axis=1)
-    sel: list[int] = []
-    rng: list[int] = []
-    for rr, k in sorted(per_range.items()):
-        q = np.flatnonzero(ok & (r[:, 0] == rr))
-        if q.size == 0:
-            continue
-        pick = np.unique(q[np.round(np.linspace(0, q.size - 1, min(k, q.size))).astype(int)])
-        sel += pick.tolist()
-        rng += [rr] * pick.size
-    idx = np.asarray(sel, int)
+    idx, rng_arr = select_blocks(good, range_index, m, per_range)
     e = err[: nb * m].reshape(nb, m, 3)[idx]
     s = sigma[: nb * m].reshape(nb, m, 3)[idx]
     var = np.mean(s ** 2, axis=1)
     white = e.var(axis=1)
     sys = np.sqrt(np.maximum(var - white, 0.01 * var))
-    return (np.asarray(rng, int), idx * m / rate_Hz, e.mean(axis=1) / sys, e[:, m // 2] / s[:, m // 2],
+    return (rng_arr, idx * m / rate_Hz, e.mean(axis=1) / sys, e[:, m // 2] / s[:, m // 2],
             np.sqrt(var), np.sqrt(white))
 
 
@@ -281,6 +310,289 @@ def demo_sigma_table(runs: list[DemoSigmaRun]) -> DemoSigmaTable:
                           np.mean([run.white_nT for run in runs], axis=0))
 
 
+# ------------------------------------------------------------------------------ per-term decomposition
+TERMS: tuple[str, ...] = ("offset", "temperature", "sensitivity", "matrix", "alignment", "quantization")
+"""The calibration terms of the SELENE chain ``B_sc = R(t)ᵀ Mx (A d − B_offset(T))``, in the order of
+:attr:`DemoSigmaTerms.error_nT`: the zero offset at the reference temperature, its temperature model
+(offset and sensitivity slopes), the sensitivities ``A``, the matrix ``Mx = Cε⁻¹`` (sensor angles), the
+in-flight alignment ``R(t)``, and the 16-bit quantization (with the sensor noise's part that a block
+mean leaves)."""
+
+
+@dataclass(frozen=True)
+class DemoSigmaTerms:
+    """One demo run's calibration-only error split into its terms, each against its own sigma.
+
+    Each term's error is the change of the calibrated field when that term alone is replaced by the
+    simulators' truth (the chain is linear in each term to far better than the sigmas, so the terms add
+    up to the total error; :attr:`closure_nT` is what is left).
+
+    Attributes
+    ----------
+    seed : int
+    quick : bool
+    block_range : ndarray, shape (K,), int
+        The blocks of :func:`select_blocks` (the same as :class:`DemoSigmaRun`'s).
+    block_start_s : ndarray, shape (K,), s
+    error_nT : ndarray, shape (T, K, 3), nT
+        Per term of :data:`TERMS`, the block-mean spacecraft-frame error that term causes (sign:
+        L1 minus truth); ``quantization`` is the fully true chain's block mean minus ``seen``.
+    sigma_nT : ndarray, shape (T, K, 3), nT
+        Per term, the block's rms of the one-sigma that the pipeline gives that term alone
+        (``temperature`` has none: the chain carries no covariance of the temperature model).
+    total_error_nT : ndarray, shape (K, 3), nT
+        Block mean of ``L1 − seen`` (the L1 file's ``B_sc``).
+    total_sigma_nT : ndarray, shape (K, 3), nT
+        ``sqrt(mean(B_sc_sigma²))`` over the block (the L1 file's).
+    closure_nT : ndarray, shape (K, 3), nT
+        ``total_error_nT`` minus the sum of the terms' errors.
+    param_names : tuple of str
+        Names of the scalar calibration parameters in :attr:`param_pull`.
+    param_pull : ndarray, shape (P,)
+        ``(estimate − truth) / sigma`` of each parameter as written in the calibration documents:
+        ``A{r}{axis}`` (RESULT.json's sensitivity of range r), ``phi_x`` .. ``theta_z`` (its average
+        sensor angles), ``off{r}{axis}`` (OFFSETS.json's offset and total ``offset_sigma_nT``),
+        ``slope{r}{axis}`` (its full fit's temperature slope against its sigma; the truth is 0).
+    slope_used : ndarray, shape (R, 3), bool
+        Whether OFFSETS.json's temperature model carries a non-zero offset slope (range r, axis).
+    align_pull : ndarray, shape (K, 3)
+        ``(estimate − truth) / sigma`` of the alignment angles (α, β, γ) at each block's middle (the
+        interpolated trend against the simulated mast).
+    """
+
+    seed: int
+    quick: bool
+    block_range: np.ndarray
+    block_start_s: np.ndarray
+    error_nT: np.ndarray
+    sigma_nT: np.ndarray
+    total_error_nT: np.ndarray
+    total_sigma_nT: np.ndarray
+    closure_nT: np.ndarray
+    param_names: tuple[str, ...]
+    param_pull: np.ndarray
+    slope_used: np.ndarray
+    align_pull: np.ndarray
+
+
+def _run_steps(seed: int, quick: bool, skip: tuple[str, ...] = ()) -> tuple[Any, dict[str, Any]]:
+    """Run the demo's steps for one seed in a temporary folder; return the context and what the
+    caller needs from the folder before it goes (the truth arrays, the L0, the documents)."""
+    import json
+    import os
+    import tempfile
+    from pathlib import Path
+
+    from fluxcal.calibration.selene import load_calibration
+    from fluxcal.demo import STEPS, _Ctx
+    from fluxcal.pipeline.readers import iter_l0
+    from fluxcal.profile import load_profile
+
+    cwd = os.getcwd()
+    with tempfile.TemporaryDirectory(prefix="fluxcal-demo-sigma-") as tmp:
+        try:
+            os.chdir(tmp)  # as run_demo: the documents name their files relative to the demo folder
+            ctx = _Ctx(Path("."), seed, quick, load_profile("selene-lmag"))
+            for name, step in STEPS:
+                if name not in skip:
+                    step(ctx)
+            got: dict[str, Any] = {}
+            with np.load(ctx.inputs("telemetry") / "truth.npz") as f:
+                got["seen"] = np.asarray(f["b_sc_seen_nT"], float)
+            if skip:
+                chunks = list(iter_l0(ctx.inputs("telemetry") / "selene_lmag_l0_day.cdf"))
+                got["digits"] = np.concatenate([c.digits for c in chunks])
+                got["range"] = np.concatenate([c.range for c in chunks])
+                got["time_ns"] = np.concatenate([c.time_ns for c in chunks])
+                got["temperature_C"] = np.concatenate([np.asarray(c.temperature_C, float) for c in chunks])
+                got["cal"] = load_calibration(ctx.files["ground"], ctx.files["offsets"], ctx.files["alignment"],
+                                              None, alignment_source="trend")
+                got["ground"] = json.loads(Path(ctx.files["ground"]).read_text())
+                got["offsets"] = json.loads(Path(ctx.files["offsets"]).read_text())
+        finally:
+            os.chdir(cwd)
+    return ctx, got
+
+
+def demo_sigma_terms_run(seed: int, quick: bool = True) -> DemoSigmaTerms:
+    """Run the demo's experiments for one seed and split its calibration-only error by term.
+
+    The SAM-C coil-model step is left out (nothing downstream of it enters the telemetry day; the
+    other steps and their seeds are the demo's).  Parameters as :func:`demo_sigma_run`.
+
+    Returns
+    -------
+    DemoSigmaTerms
+    """
+    from dataclasses import replace
+
+    from fluxcal.profile import SENSOR_ANGLE_KEYS
+    from fluxcal.simulate import c_epsilon_truth, rotation_truth
+    from fluxcal.simulate.telemetry import NEVER, Alignment
+
+    ctx, got = _run_steps(seed, quick, skip=("SAM-C coil models",))
+    prof = ctx.profile
+    l1 = ctx.parts["l1"]
+    seen = got["seen"]
+    err = l1.b_sc - seen
+    good = l1.good & np.isfinite(err).all(axis=1) & np.isfinite(l1.sigma_sc).all(axis=1)
+    m = round(BLOCK_S * prof.sampling_rate_Hz)
+    idx, rng = select_blocks(good, l1.range_index, m)
+    k = idx.size
+    si = (idx[:, None] * m + np.arange(m)[None, :]).ravel()            # the blocks' samples, block by block
+    counts, rr = got["digits"][si], got["range"][si]
+    t_ns, temp = got["time_ns"][si], got["temperature_C"][si]
+
+    sensor = got["cal"].sensor()
+    stage = sensor.rotations[0]
+    bare = replace(sensor, rotations=())
+    # the truth: one physical sensor (Table 6 A, the average angles, Table 7 offsets, no temperature terms)
+    a_t = {r: np.asarray(prof.ranges[r].sensitivity, float) for r in prof.ranges}
+    o_t = {r: np.asarray(prof.ranges[r].offset_nT, float) for r in prof.ranges}
+    ang_t = np.radians([prof.sensor_angles_deg[key] for key in SENSOR_ANGLE_KEYS])
+    mx_t = np.linalg.inv(c_epsilon_truth(ang_t))
+    samc = ctx.truth["samc"]
+    t0 = np.datetime64(ctx.truth["start_utc"], "ns").astype(np.int64)
+    ev = t0 + np.round(samc.time_s * 1e9).astype(np.int64) + ctx.truth["samc_shift_ns"]
+    truth_align = Alignment(np.radians(prof.attitude_deg), ev, np.radians(samc.angles_deg), np.zeros((ev.size, 3)),
+                            np.full(ev.size, NEVER[0]), np.full(ev.size, NEVER[1]), False)
+    ang_align_t, _ = truth_align.angles_at(t_ns)
+    to_sc_t = np.swapaxes(rotation_truth(ang_align_t), 1, 2)          # true mirror -> spacecraft
+    to_sc, _, align_sig = stage.interpolate(t_ns + bare.time_shift_ns)
+
+    swaps = {"offset": lambda r, rc: {"offset_before": o_t[r]},
+             "temperature": lambda r, rc: {"offset_before_slope_per_C": np.zeros(3), "gain_slope_per_C": np.zeros(3)},
+             "sensitivity": lambda r, rc: {"gain": a_t[r]},
+             "matrix": lambda r, rc: {"matrix": mx_t}}
+
+    def mirror(changes: list[str]) -> np.ndarray:
+        ranges = {r: replace(rc, **{key: v for c in changes for key, v in swaps[c](r, rc).items()})
+                  for r, rc in bare.ranges.items()}
+        return np.asarray(replace(bare, ranges=ranges).apply(counts, rr, t_ns, temp, with_sigma=False)["b_sensor"])
+
+    def sc(b: np.ndarray, rot: np.ndarray) -> np.ndarray:
+        return np.einsum("nij,nj->ni", rot, b)
+
+    b_est = mirror([])
+    parts = {c: sc(b_est - mirror([c]), to_sc_t) for c in swaps}
+    parts["alignment"] = sc(b_est, to_sc) - sc(b_est, to_sc_t)
+    parts["quantization"] = sc(mirror(list(swaps)), to_sc_t) - seen[si]
+
+    def block_mean(x: np.ndarray) -> np.ndarray:
+        return x.reshape(k, m, 3).mean(axis=1)
+
+    error = np.stack([block_mean(parts[c]) for c in TERMS])
+    total = block_mean(err[si])
+    # each term's sigma alone: the chain's covariance with every other source switched off
+    off = {"gain_cov": None, "offset_before_cov": None, "matrix_cov": None, "quantization_counts": 0.0}
+    keep = {"offset": "offset_before_cov", "sensitivity": "gain_cov", "matrix": "matrix_cov",
+            "quantization": "quantization_counts"}
+    still = replace(stage, angle_sigma_rad=np.zeros_like(stage.angle_sigma_rad))
+    sig = np.zeros((len(TERMS), k, 3))
+    for i, c in enumerate(TERMS):
+        if c == "temperature":
+            continue
+        ranges = {r: replace(rc, **{key: (getattr(rc, key) if keep.get(c) == key else v) for key, v in off.items()})
+                  for r, rc in bare.ranges.items()}
+        one = replace(bare, ranges=ranges, rotations=(stage if c == "alignment" else still,))
+        s_out = np.asarray(one.apply(counts, rr, t_ns, temp)["sigma_out"])
+        sig[i] = np.sqrt(block_mean(s_out ** 2))
+    # the parameters as the documents write them
+    names: list[str] = []
+    pulls: list[float] = []
+    g, o = got["ground"], got["offsets"]
+    nr = max(prof.ranges) + 1
+    for r in range(nr):
+        gr = g["ranges"].get(str(r))
+        if gr is None:
+            continue
+        for j, ax in enumerate("xyz"):
+            names.append(f"A{r}{ax}")
+            pulls.append((gr["sensitivity_nT_per_digit"][ax] - a_t[r][j]) / gr["sensitivity_sigma"][ax])
+    av = g["average"]
+    for j, key in enumerate(SENSOR_ANGLE_KEYS):
+        names.append(key)
+        pulls.append((np.radians(av["sensor_angles_deg"][key]) - ang_t[j])
+                     / np.radians(av["sensor_angles_sigma_deg"][key]))
+    slope_used = np.zeros((nr, 3), bool)
+    for r in range(nr):
+        orng = o["ranges"].get(str(r))
+        if orng is None:
+            continue
+        for j, ax in enumerate("xyz"):
+            names.append(f"off{r}{ax}")
+            pulls.append((orng["offset_nT"][ax] - o_t[r][j]) / orng["offset_sigma_nT"][ax])
+        for j, ax in enumerate("xyz"):
+            names.append(f"slope{r}{ax}")
+            pulls.append(orng["temperature_slope_nT_per_C"][ax] / orng["temperature_slope_sigma"][ax])
+            slope_used[r, j] = orng["temperature_model"]["offset_slope_nT_per_C"][ax] != 0.0
+    from fluxcal.geometry import rotation_angles_batch
+
+    mid = np.arange(k) * m + m // 2
+    ang_est = rotation_angles_batch(np.swapaxes(to_sc[mid], 1, 2))
+    d_ang = (ang_est - ang_align_t[mid] + np.pi) % (2 * np.pi) - np.pi
+    align_pull = d_ang / align_sig[mid]
+    return DemoSigmaTerms(seed, quick, rng, idx * m / prof.sampling_rate_Hz, error, sig, total,
+                          np.sqrt(block_mean(l1.sigma_sc[si] ** 2)), total - error.sum(axis=0), tuple(names),
+                          np.asarray(pulls, float), slope_used, align_pull)
+
+
+def demo_sigma_terms_lines(runs: list[DemoSigmaTerms]) -> list[str]:
+    """The per-term table over runs, as text.
+
+    Per range and spacecraft-frame axis and per term: the rms over runs and blocks of the term's
+    block-mean error (nT), of its sigma (nT), and of their ratio (the term's pull: 1 when that term's
+    sigma is honest); then the rms total pull, the correlations between the terms' errors (a missing
+    covariance shows as a correlation the quadrature sum ignores), and the rms of each document
+    parameter's pull.
+    """
+    out = [f"# {len(runs)} runs; 95 % interval of an rms over {len(runs)} independent pulls: "
+           + "{:.2f}-{:.2f}".format(*rms_interval(len(runs)))]
+    rngs = sorted({int(r) for run in runs for r in run.block_range})
+    for r in rngs:
+        e = np.concatenate([run.error_nT[:, run.block_range == r] for run in runs], axis=1)     # (T, B, 3)
+        s = np.concatenate([run.sigma_nT[:, run.block_range == r] for run in runs], axis=1)
+        tot = np.concatenate([run.total_error_nT[run.block_range == r] for run in runs])
+        tsig = np.concatenate([run.total_sigma_nT[run.block_range == r] for run in runs])
+        clo = np.concatenate([run.closure_nT[run.block_range == r] for run in runs])
+        out.append(f"range {r}: {tot.shape[0]} blocks; per axis x / y / z")
+        out.append("  term          rms error (nT)              rms sigma (nT)              rms pull")
+        for i, c in enumerate(TERMS):
+            re_ = np.sqrt(np.mean(e[i] ** 2, axis=0))
+            rs = np.sqrt(np.mean(s[i] ** 2, axis=0))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                rp = np.sqrt(np.mean((e[i] / s[i]) ** 2, axis=0))
+            out.append(f"  {c:<12}  " + " ".join(f"{v:8.5f}" for v in re_) + "    "
+                       + " ".join(f"{v:8.5f}" for v in rs) + "    " + " ".join(f"{v:6.2f}" for v in rp))
+        out.append("  total         " + " ".join(f"{v:8.5f}" for v in np.sqrt(np.mean(tot ** 2, axis=0))) + "    "
+                   + " ".join(f"{v:8.5f}" for v in np.sqrt(np.mean(tsig ** 2, axis=0))) + "    "
+                   + " ".join(f"{v:6.2f}" for v in np.sqrt(np.mean((tot / tsig) ** 2, axis=0))))
+        out.append("  closure (total - sum of terms), rms nT: " + " ".join(f"{v:.1e}" for v in
+                                                                          np.sqrt(np.mean(clo ** 2, axis=0))))
+        for a, ax in enumerate("xyz"):
+            live = [i for i in range(len(TERMS)) if np.any(e[i, :, a] != 0)]
+            c = np.corrcoef(e[live, :, a])
+            pairs = [f"{TERMS[i]}/{TERMS[j]} {c[p, q]:+.2f}" for p, i in enumerate(live) for q, j in enumerate(live)
+                     if q > p and abs(c[p, q]) > 0.2]
+            out.append(f"  {ax}: correlations |r| > 0.2 between the terms' errors: " + (", ".join(pairs) or "none"))
+    names = runs[0].param_names
+    pp = np.array([run.param_pull for run in runs])
+    out.append("document parameters, rms of (estimate - truth)/sigma over runs:")
+    out.append("  " + ", ".join(f"{n} {v:.2f}" for n, v in zip(names, np.sqrt(np.mean(pp ** 2, axis=0)))))
+    su = np.array([run.slope_used for run in runs])
+    out.append("fraction of runs whose OFFSETS temperature model carries an offset slope (range x axis): "
+               + "; ".join(f"r{r} " + "/".join(f"{v:.2f}" for v in su[:, r].mean(axis=0)) for r in range(su.shape[1])))
+    for r in rngs:
+        ap = np.concatenate([run.align_pull[run.block_range == r] for run in runs])
+        out.append(f"alignment angles at range-{r} block middles, rms pull (alpha/beta/gamma): "
+                   + " / ".join(f"{v:.2f}" for v in np.sqrt(np.mean(ap ** 2, axis=0))))
+    return out
+
+
+_TERM_FIELDS = ("block_range", "block_start_s", "error_nT", "sigma_nT", "total_error_nT", "total_sigma_nT",
+                "closure_nT", "param_pull", "slope_used", "align_pull")
+
+
 _FIELDS = ("block_range", "block_start_s", "z", "z_sample", "sigma_nT", "within_run_std", "white_nT")
 
 
@@ -290,6 +602,47 @@ def _cpu(t: Any) -> float:
 
 def _one(args: tuple[int, bool]) -> DemoSigmaRun:
     return demo_sigma_run(*args)
+
+
+def _one_terms(args: tuple[int, bool]) -> DemoSigmaTerms:
+    return demo_sigma_terms_run(*args)
+
+
+def _terms_main(seeds: list[int], quick: bool, workers: int, save: Any) -> None:
+    """``--terms``: the per-term table (:func:`demo_sigma_terms_lines`) over ``seeds``."""
+    import json
+    import os
+
+    done: dict[int, DemoSigmaTerms] = {}
+    if save is not None and save.exists():
+        for line in save.read_text().splitlines():
+            d = json.loads(line)
+            if d["quick"] == quick:
+                arrays = {k: np.asarray(d[k]) for k in _TERM_FIELDS}
+                done[d["seed"]] = DemoSigmaTerms(seed=d["seed"], quick=d["quick"],
+                                                 param_names=tuple(d["param_names"]), **arrays)
+    todo = [(s, quick) for s in seeds if s not in done]
+    t0 = os.times()
+
+    def keep(run: DemoSigmaTerms) -> None:
+        done[run.seed] = run
+        if save is not None:
+            with save.open("a") as fh:
+                fh.write(json.dumps({"seed": run.seed, "quick": run.quick, "param_names": list(run.param_names),
+                                     **{k: getattr(run, k).tolist() for k in _TERM_FIELDS}}) + "\n")
+
+    if workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(workers) as ex:
+            for run in ex.map(_one_terms, todo):
+                keep(run)
+    else:
+        for args in todo:
+            keep(_one_terms(args))
+    print(f"# {'quick' if quick else 'full'} demo, seeds {seeds[0]}-{seeds[-1]}; CPU "
+          f"{_cpu(os.times()) - _cpu(t0):.0f} s for the {len(todo)} new runs", flush=True)
+    print("\n".join(demo_sigma_terms_lines([done[s] for s in seeds])))
 
 
 def _main() -> None:
@@ -304,8 +657,13 @@ def _main() -> None:
     ap.add_argument("--full", action="store_true", help="the full demo (24 h of telemetry), not --quick")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--save", type=Path, default=None, help="JSON lines of the runs (appended; reused)")
+    ap.add_argument("--terms", action="store_true",
+                    help="split the calibration-only error by term against each term's sigma (DemoSigmaTerms)")
     a = ap.parse_args()
     quick = not a.full
+    if a.terms:
+        _terms_main(list(range(a.seed0, a.seed0 + a.seeds)), quick, a.workers, a.save)
+        return
     done: dict[int, DemoSigmaRun] = {}
     if a.save is not None and a.save.exists():
         for line in a.save.read_text().splitlines():

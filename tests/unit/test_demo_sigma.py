@@ -75,3 +75,24 @@ def test_quick_demo_calibration_sigma_covers_its_error_over_seeds():
     assert np.all(np.isfinite(tab.within_run_std)) and tab.runs == len(seeds)
     # the calibration-only sigma is the small part of the total (the simulated noise is 0.03 nT)
     assert np.all(tab.sigma_nT[0] > 0) and np.all(tab.sigma_nT[0] < 0.03)
+
+
+@pytest.mark.slow
+def test_terms_add_up_to_the_error_and_their_variances_to_the_reported_one():
+    """One quick demo split by term (:func:`demo_sigma_terms_run`): the terms' errors sum to the L1's
+    error (the chain is linear in each term to far below its sigma), the terms' variances to the L1's
+    ``B_sc_sigma²``, the fully true chain leaves only the quantization (which a block mean removes), and
+    the blocks are the coverage run's."""
+    from fluxcal.demo_sigma import TERMS, demo_sigma_terms_run
+
+    run = demo_sigma_terms_run(2007, quick=True)
+    assert run.error_nT.shape == (len(TERMS), run.block_range.size, 3)
+    assert np.all(np.abs(run.closure_nT) < 1e-3 * run.total_sigma_nT)
+    np.testing.assert_allclose(np.sqrt((run.sigma_nT ** 2).sum(axis=0)), run.total_sigma_nT, rtol=1e-4)
+    q = TERMS.index("quantization")
+    assert np.all(np.abs(run.error_nT[q]) < 0.05 * run.sigma_nT[q])
+    # the calibration's own terms are not negligible against their sigmas: the split tests something
+    a = TERMS.index("alignment")
+    assert np.sqrt(np.mean((run.error_nT[a] / run.sigma_nT[a]) ** 2)) > 0.2
+    assert set(run.block_range.tolist()) == {0, 1} and len(run.param_pull) == len(run.param_names)
+    assert np.all(np.isfinite(run.param_pull)) and np.all(np.isfinite(run.align_pull))
