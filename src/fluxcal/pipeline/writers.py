@@ -320,6 +320,7 @@ class NetCDFWriter(L1Writer):
         cv = f.create_variable("component", ("component",), "S1")
         cv[:] = np.array([b"x", b"y", b"z"])
         self._vars = {}
+        self._ds: dict[str, Any] | None = None
         for name, frame, what in (("b_sensor", "orthogonal sensor-mirror frame", "calibrated field"),
                                   ("b_sc", "spacecraft frame", "calibrated field"),
                                   ("sigma_sensor", "orthogonal sensor-mirror frame",
@@ -341,7 +342,7 @@ class NetCDFWriter(L1Writer):
         sv = f.create_variable("calibration_set", ("time",), np.int16, chunks=(8192,), fillvalue=np.int16(-1))
         sv.attrs["long_name"] = SET_INDEX_DESCRIPTION
         self._vars.update({"quality": q, "range": rv, "time": tv, "calibration_set": sv})
-        f.attrs.update(_global_attrs(self.meta, as_lists=False))
+        # the global attributes are written once, when the file closes (the driver completes them then)
 
     def write(self, chunk):
         from fluxcal.io.guard import ensure_room
@@ -350,20 +351,30 @@ class NetCDFWriter(L1Writer):
         ensure_room(self.tmp, 110 * n)  # ~107 bytes per record; HDF5 may crash on a failed write: ask first
         lo, hi = self.n, self.n + n
         self._f.resize_dimension("time", hi)
-        self._vars["time"][lo:hi] = np.asarray(chunk["time_ns"], np.int64)
+        # the slices go to the HDF5 datasets themselves: through h5netcdf's Variable each assignment looks
+        # the dataset up by path and checks the unlimited dimension's length over every variable (about 2/3
+        # of a small file's write time), for the same bytes
+        ds = self._datasets()
+        ds["time"][lo:hi] = np.asarray(chunk["time_ns"], np.int64)
         for k in ("b_sensor", "b_sc", "sigma_sensor", "sigma_sc"):
-            self._vars[k][lo:hi, :] = chunk[k]
+            ds[k][lo:hi, :] = chunk[k]
         for k in TOTAL_SIGMA_KEYS:
-            self._vars[k][lo:hi, :] = _total_sigma(chunk, k, n)
-        self._vars["quality"][lo:hi] = chunk["quality"]
+            ds[k][lo:hi, :] = _total_sigma(chunk, k, n)
+        ds["quality"][lo:hi] = chunk["quality"]
         r = np.asarray(chunk["range"], np.float64)
         ok = np.isfinite(r) & (np.abs(r) < 127)
-        self._vars["range"][lo:hi] = np.where(ok, np.where(ok, r, 0.0), FILL_I1).astype(np.int8)
-        self._vars["calibration_set"][lo:hi] = _set_index(chunk, n)
+        ds["range"][lo:hi] = np.where(ok, np.where(ok, r, 0.0), FILL_I1).astype(np.int8)
+        ds["calibration_set"][lo:hi] = _set_index(chunk, n)
         self.n = hi
 
+    def _datasets(self) -> dict[str, Any]:
+        """The h5py datasets of the record variables (h5netcdf's ``Variable._h5ds``), looked up once."""
+        if self._ds is None:
+            self._ds = {k: v._h5ds for k, v in self._vars.items()}
+        return self._ds
+
     def _finish(self):
-        # the global attributes again: the driver completes Calibration_warnings once the records are through
+        # the global attributes, once: the driver completes Calibration_warnings once the records are through
         self._f.attrs.update(_global_attrs(self.meta, as_lists=False))
         self._f.close()
 
