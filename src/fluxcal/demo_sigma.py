@@ -181,30 +181,16 @@ def demo_sigma_run(seed: int, quick: bool = True) -> DemoSigmaRun:
     -------
     DemoSigmaRun
     """
-    import os
-    import tempfile
-    from pathlib import Path
+    ctx, got = _run_steps(seed, quick)
+    return _coverage_run(seed, quick, ctx.parts["l1"], got["seen"], ctx.profile.sampling_rate_Hz)
 
-    from fluxcal.demo import STEPS, _Ctx
-    from fluxcal.profile import load_profile
 
-    cwd = os.getcwd()
-    with tempfile.TemporaryDirectory(prefix="fluxcal-demo-sigma-") as tmp:
-        try:
-            os.chdir(tmp)  # as run_demo: the documents name their files relative to the demo folder
-            ctx = _Ctx(Path("."), seed, quick, load_profile("selene-lmag"))
-            for _, step in STEPS:
-                step(ctx)
-            with np.load(ctx.inputs("telemetry") / "truth.npz") as f:
-                seen = np.asarray(f["b_sc_seen_nT"], float)
-        finally:
-            os.chdir(cwd)
-    l1 = ctx.parts["l1"]
+def _coverage_run(seed: int, quick: bool, l1: Any, seen: np.ndarray, rate_Hz: float) -> DemoSigmaRun:
+    """:class:`DemoSigmaRun` of an L1 (:class:`fluxcal.pipeline.l1.L1Data`) against the field seen (N, 3), nT."""
     err = l1.b_sc - seen
     good = l1.good & np.isfinite(err).all(axis=1) & np.isfinite(l1.sigma_sc).all(axis=1)
     within = np.std(err[good] / l1.sigma_sc[good], axis=0)
-    rng, start, z, zs, sig, white = block_pulls(err, l1.sigma_sc, good, l1.range_index,
-                                                ctx.profile.sampling_rate_Hz)
+    rng, start, z, zs, sig, white = block_pulls(err, l1.sigma_sc, good, l1.range_index, rate_Hz)
     return DemoSigmaRun(seed, quick, rng, start, z, zs, sig, within, np.sqrt(np.mean(white ** 2, axis=0)))
 
 
@@ -358,6 +344,8 @@ class DemoSigmaTerms:
     align_pull : ndarray, shape (K, 3)
         ``(estimate − truth) / sigma`` of the alignment angles (α, β, γ) at each block's middle (the
         interpolated trend against the simulated mast).
+    coverage : DemoSigmaRun or None
+        The same run's coverage statistics (:func:`demo_sigma_run`'s, from the same L1).
     """
 
     seed: int
@@ -373,6 +361,7 @@ class DemoSigmaTerms:
     param_pull: np.ndarray
     slope_used: np.ndarray
     align_pull: np.ndarray
+    coverage: DemoSigmaRun | None = None
 
 
 def _run_steps(seed: int, quick: bool, skip: tuple[str, ...] = ()) -> tuple[Any, dict[str, Any]]:
@@ -534,7 +523,8 @@ def demo_sigma_terms_run(seed: int, quick: bool = True) -> DemoSigmaTerms:
     align_pull = d_ang / align_sig[mid]
     return DemoSigmaTerms(seed, quick, rng, idx * m / prof.sampling_rate_Hz, error, sig, total,
                           np.sqrt(block_mean(l1.sigma_sc[si] ** 2)), total - error.sum(axis=0), tuple(names),
-                          np.asarray(pulls, float), slope_used, align_pull)
+                          np.asarray(pulls, float), slope_used, align_pull,
+                          _coverage_run(seed, quick, l1, seen, prof.sampling_rate_Hz))
 
 
 def demo_sigma_terms_lines(runs: list[DemoSigmaTerms]) -> list[str]:
@@ -618,9 +608,11 @@ def _terms_main(seeds: list[int], quick: bool, workers: int, save: Any) -> None:
         for line in save.read_text().splitlines():
             d = json.loads(line)
             if d["quick"] == quick:
-                arrays = {k: np.asarray(d[k]) for k in _TERM_FIELDS}
-                done[d["seed"]] = DemoSigmaTerms(seed=d["seed"], quick=d["quick"],
-                                                 param_names=tuple(d["param_names"]), **arrays)
+                a = {k: np.asarray(d[k]) for k in _TERM_FIELDS}
+                done[d["seed"]] = DemoSigmaTerms(
+                    d["seed"], d["quick"], a["block_range"], a["block_start_s"], a["error_nT"], a["sigma_nT"],
+                    a["total_error_nT"], a["total_sigma_nT"], a["closure_nT"], tuple(d["param_names"]),
+                    a["param_pull"], a["slope_used"], a["align_pull"])
     todo = [(s, quick) for s in seeds if s not in done]
     t0 = os.times()
 
@@ -630,6 +622,11 @@ def _terms_main(seeds: list[int], quick: bool, workers: int, save: Any) -> None:
             with save.open("a") as fh:
                 fh.write(json.dumps({"seed": run.seed, "quick": run.quick, "param_names": list(run.param_names),
                                      **{k: getattr(run, k).tolist() for k in _TERM_FIELDS}}) + "\n")
+            if run.coverage is not None:   # the coverage table's runs too (read back by --save without --terms)
+                c = run.coverage
+                with save.with_name(save.stem + "_coverage.jsonl").open("a") as fh:
+                    fh.write(json.dumps({"seed": c.seed, "quick": c.quick, **{
+                        k: getattr(c, k).tolist() for k in _FIELDS}}) + "\n")
 
     if workers > 1:
         from concurrent.futures import ProcessPoolExecutor

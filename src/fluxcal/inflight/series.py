@@ -9,7 +9,10 @@ events' mid-times (``utc`` column when present, else null; ``time_s`` always, as
 
 Trend: a Gaussian-kernel, inverse-variance weighted local-linear smoother of each angle
 over ``time_s`` (bandwidth default: twice the median event spacing), with its propagated
-standard deviation.
+standard deviation plus the variation of the events about the trend beyond their own sigmas
+(:func:`unresolved_variance`: a drift the kernel cannot follow, such as the mast's orbital
+thermal cycle when the events are a quarter orbit apart; without it the trend's sigma was
+noise propagation only and its pulls over 200 simulated days had rms 1.17 / 1.24 / 1.11).
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ from numpy.typing import NDArray
 
 from fluxcal.inflight.fit import AlignmentFit
 
-__all__ = ["alignment_document", "default_bandwidth", "smooth_series", "validity_intervals"]
+__all__ = ["alignment_document", "default_bandwidth", "smooth_series", "unresolved_variance", "validity_intervals"]
 
 
 def validity_intervals(t: NDArray[np.float64], margin: bool = True) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -48,7 +51,8 @@ def default_bandwidth(t: NDArray[np.float64]) -> float:
 
 
 def smooth_series(t: NDArray[np.float64], y: NDArray[np.float64], sigma: NDArray[np.float64],
-                  bandwidth_s: float | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+                  bandwidth_s: float | None = None, unresolved: bool = False
+                  ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Inverse-variance weighted Gaussian-kernel local-linear smoother.
 
     Parameters
@@ -58,17 +62,67 @@ def smooth_series(t: NDArray[np.float64], y: NDArray[np.float64], sigma: NDArray
         Values and their standard deviations.
     bandwidth_s : float, optional
         Kernel standard deviation (default twice the median spacing).
+    unresolved : bool
+        Add to ``trend_sigma`` the variation of the truth that the kernel cannot follow (see
+        :func:`unresolved_variance`): the trend then stands for the value *at* each time, not for a
+        smooth part of it.  False: noise propagation only.
 
     Returns
     -------
     trend, trend_sigma : ndarray, shape (E, ...)
-        The smoothed values at ``t`` and their standard deviations (noise propagation only).
+        The smoothed values at ``t`` and their standard deviations (noise propagation, plus the
+        unresolved variation with ``unresolved``).
     """
+    trend, tsig, _ = _smooth(t, y, sigma, bandwidth_s, unresolved)
+    return trend, tsig
+
+
+def unresolved_variance(r: NDArray[np.float64], sigma: NDArray[np.float64], noise_sigma: NDArray[np.float64],
+                        lii: NDArray[np.float64], qi: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Variance of the truth about the smoother's trend, by moments from the scatter of the data about it.
+
+    Model: ``y_i = f(t_i) + η_i + ε_i`` with ``f`` what the kernel follows, ``ε_i`` the noise (variance
+    ``σ_i²``) and ``η_i`` the rest (independent, variance ``s²``: a drift faster than the bandwidth, or
+    one whose shape the local line misses).  The residuals ``r = (I − L) y`` of the smoother matrix
+    ``L`` then have ``E Σ w_i r_i² = Σ w_i (σ_i² (1 − 2 L_ii) + Σ_k L_ik² σ_k²) + s² Σ w_i (1 − 2 L_ii +
+    Σ_k L_ik²)`` (``w = 1/σ²``); ``s²`` is solved from it and truncated at 0 (a method-of-moments
+    random-effects variance, as DerSimonian and Laird's).  The trend's error at ``t_j`` then has the
+    added variance ``s² (1 − 2 L_jj + Σ_k L_jk²)``.
+
+    Parameters
+    ----------
+    r : ndarray, shape (E, C)
+        Residuals ``y − trend`` per column.
+    sigma : ndarray, shape (E, C)
+        The data's standard deviations.
+    noise_sigma : ndarray, shape (E, C)
+        The trend's noise-only standard deviations ``sqrt(Σ_k L_ik² σ_k²)``.
+    lii, qi : ndarray, shape (E, C)
+        ``L_ii`` and ``Σ_k L_ik²`` of each row.
+
+    Returns
+    -------
+    ndarray, shape (C,)
+        ``s²`` per column (units of ``y`` squared).
+    """
+    w = 1.0 / np.maximum(sigma, 1e-300) ** 2
+    num = np.sum(w * r ** 2, axis=0) - np.sum(w * (sigma ** 2 * (1.0 - 2.0 * lii) + noise_sigma ** 2), axis=0)
+    den = np.sum(w * (1.0 - 2.0 * lii + qi), axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s2 = np.where(den > 0, num / den, 0.0)
+    return np.maximum(s2, 0.0)
+
+
+def _smooth(t: NDArray[np.float64], y: NDArray[np.float64], sigma: NDArray[np.float64],
+            bandwidth_s: float | None, unresolved: bool
+            ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`smooth_series`, also returning ``s²`` of :func:`unresolved_variance` (shape ``y.shape[1:]``;
+    zeros without ``unresolved``)."""
     t = np.asarray(t, float)
     y = np.asarray(y, float)
     s = np.asarray(sigma, float)
     if t.size < 2:
-        return y.copy(), s.copy()
+        return y.copy(), s.copy(), np.zeros(y.shape[1:])
     if bandwidth_s is None:
         bandwidth_s = default_bandwidth(t)
     order = np.argsort(t, kind="stable")
@@ -77,6 +131,8 @@ def smooth_series(t: NDArray[np.float64], y: NDArray[np.float64], sigma: NDArray
     ww = 1.0 / np.maximum(s.reshape(t.size, -1)[order], 1e-300) ** 2
     out = np.empty_like(yy)
     osig = np.empty_like(yy)
+    lii = np.empty_like(yy)                              # L_ii and sum_k L_ik^2 of each row (unresolved)
+    qi = np.empty_like(yy)
     block = 256                                          # target rows per block
     reach = 8.0 * bandwidth_s                            # kernel weights beyond 8 sigma are < 1e-14
     for b0 in range(0, ts.size, block):
@@ -95,10 +151,18 @@ def smooth_series(t: NDArray[np.float64], y: NDArray[np.float64], sigma: NDArray
                           w / s0[:, None])
             out[b0:b1, j] = lw @ yy[lo:hi, j]
             osig[b0:b1, j] = np.sqrt((lw**2) @ (1.0 / ww[lo:hi, j]))
+            if unresolved:
+                rows = np.arange(b1 - b0)
+                lii[b0:b1, j] = lw[rows, rows + (b0 - lo)]
+                qi[b0:b1, j] = (lw**2).sum(1)
+    s2 = np.zeros(yy.shape[1])
+    if unresolved:
+        s2 = unresolved_variance(yy - out, 1.0 / np.sqrt(ww), osig, lii, qi)
+        osig = np.sqrt(osig**2 + s2[None, :] * np.maximum(1.0 - 2.0 * lii + qi, 0.0))
     inv = np.empty_like(order)
     inv[order] = np.arange(order.size)
     out, osig = out[inv], osig[inv]
-    return out.reshape(y.shape), osig.reshape(y.shape)
+    return out.reshape(y.shape), osig.reshape(y.shape), s2.reshape(y.shape[1:])
 
 
 def _iso(t: Any) -> str | None:
@@ -199,10 +263,14 @@ def alignment_document(fit: AlignmentFit, instrument: str, version: str, bandwid
                        "and last extended by the same half-spacing (a single event: open-ended, null)")
     if trend and ai:
         bw = default_bandwidth(ts) if bandwidth_s is None else float(bandwidth_s)
-        tr, trs = smooth_series(ts, ee[order][:, ai], es[order][:, ai], bw)
+        tr, trs, s2 = _smooth(ts, ee[order][:, ai], es[order][:, ai], bw, True)
         tr_l, trs_l = tr.tolist(), trs.tolist()
         doc["trend"] = {"method": "inverse-variance weighted Gaussian-kernel local-linear smoother",
-                        "bandwidth_s": bw, "points": [
+                        "bandwidth_s": bw,
+                        "sigma_method": "noise propagation plus the events' variation about the trend beyond "
+                                        "their sigmas (method of moments, fluxcal.inflight.series."
+                                        "unresolved_variance)",
+                        "unresolved_sigma": dict(zip(ang, np.sqrt(s2).tolist())), "points": [
                             {"event": ev.labels[i], "time": time_l[i], "time_s": ts_l[j],
                              **dict(zip(ang, tr_l[j])), "sigma": dict(zip(ang, trs_l[j]))}
                             for j, i in enumerate(order_l)]}
