@@ -349,3 +349,35 @@ def test_deflate_block_uses_isal_at_its_levels_and_inflates_with_zlib():
         c = deflate_block(raw, level)
         assert c[:10] == deflate_block(raw, level)[:10] and c[4:8] == b"\0\0\0\0"  # no time stamp
         assert gzip.decompress(c) == raw and len(c) < len(raw)
+
+
+def test_the_constant_time_attribute_links_write_cdflib_s_bytes(tmp_path, monkeypatch) -> None:
+    """The writer's AEDR linking (``writers._linking_cdf_class``) gives byte for byte the file of cdflib's
+    own chain walk, for fluxcal's variables in order and for entries that cdflib must insert mid-chain."""
+    g = np.random.default_rng(12)
+    parts = [_chunk(g, 0, 3000), _chunk(g, 3000, 77)]
+    meta = {"generation_date": "2020-01-01T00:00:00Z"}
+    out = {}
+    for name, cls in (("fast", None), ("cdflib", cdflib.cdfwrite.CDF)):
+        monkeypatch.setattr(writers, "_LINKING_CDF", cls)
+        with open_writer(tmp_path / f"{name}.cdf", meta, compression=1) as w:
+            for p in parts:
+                w.write(p)
+        out[name] = (tmp_path / f"{name}.cdf").read_bytes()
+    assert out["fast"] == out["cdflib"]
+    monkeypatch.setattr(writers, "_LINKING_CDF", None)
+    for order in ((0, 1, 2), (2, 0, 1)):  # out of order: the later entries go to cdflib's walk
+        files = []
+        for cls in (writers._linking_cdf_class(), cdflib.cdfwrite.CDF):
+            p = tmp_path / f"o{order}{cls.__name__}.cdf"
+            c = cls(str(p), cdf_spec={"Majority": "Row_major"}, delete=True)
+            for k in range(3):
+                c.write_var({"Variable": f"v{k}", "Var_Type": "zVariable", "Data_Type": c.CDF_DOUBLE,
+                             "Num_Elements": 1, "Rec_Vary": True, "Dim_Sizes": []}, None, np.arange(3.0) + k)
+            c.write_variableattrs({"FIELDNAM": {f"v{k}": f"var {k}" for k in order},
+                                   "UNITS": {f"v{k}": "nT" for k in order}})
+            c.close()
+            files.append(p)
+        assert files[0].read_bytes() == files[1].read_bytes()
+        r = cdflib.CDF(str(files[0]))
+        assert [r.varattsget(f"v{k}")["FIELDNAM"] for k in range(3)] == ["var 0", "var 1", "var 2"]

@@ -520,11 +520,9 @@ class CDFWriter(L1Writer):
         if not isinstance(compression, int) or not 0 <= compression <= 9:
             raise InputError("--compress", None, "a gzip level 0-9", repr(compression))
         super().__init__(path, meta)
-        import cdflib
-
         self.compression = compression
         self.tmp.unlink()  # cdflib creates the file itself (CDR and GDR)
-        self._cdf = cdflib.cdfwrite.CDF(str(self.tmp), cdf_spec={"Majority": "Row_major", "Compressed": False,
+        self._cdf = _linking_cdf_class()(str(self.tmp), cdf_spec={"Majority": "Row_major", "Compressed": False,
                                                                   "Checksum": False, "rDim_sizes": []}, delete=True)
         if self._cdf._encoding != self._cdf.IBMPC_ENCODING:  # pragma: no cover - IBM PC everywhere but SunOS SPARC
             raise RuntimeError("the streaming CDF writer writes little-endian (IBMPC) CDFs only")
@@ -706,6 +704,49 @@ class CDFWriter(L1Writer):
         with contextlib.suppress(Exception):
             self._fh.close()
         super().abort()
+
+
+_LINKING_CDF: Any = None
+
+
+def _linking_cdf_class() -> Any:
+    """cdflib's CDF writer with the variable attributes linked in constant time.
+
+    cdflib appends each variable-attribute entry (AEDR) by walking the attribute's chain of entries from
+    its head, one seek and read per entry, to find where the new one goes: O(n²) over a file's
+    variables (3,500 seeks for the ~200 entries of an L1 CDF, about half of the attribute write).  The
+    writer here remembers each attribute's last entry and, when the new entry's variable number is
+    higher (fluxcal writes variables in order), links it after that one and updates the ADR's count
+    and maximum exactly as cdflib does; any other case goes to cdflib's own walk.  The file's bytes
+    are the same (``tests/unit/test_writers_cdf.py``)."""
+    global _LINKING_CDF
+    if _LINKING_CDF is not None:
+        return _LINKING_CDF
+    import cdflib
+
+    class LinkingCDF(cdflib.cdfwrite.CDF):  # type: ignore[misc]
+        def _update_aedr_link(self, f: Any, attrNum: int, zVar: bool, varNum: int, offset: int) -> None:
+            tails = self.__dict__.setdefault("_fluxcal_aedr_tails", {})
+            key = (attrNum, bool(zVar))
+            adr = self.attrsinfo[attrNum][2]
+            at = adr + (56 if zVar else 36)  # the ADR's NzEntries / NgrEntries, then MAXzEntry / MAXgrEntry
+            f.seek(at, 0)
+            entries = int.from_bytes(f.read(4), "big", signed=True)
+            max_entry = int.from_bytes(f.read(4), "big", signed=True)
+            tail = tails.get(key)
+            if tail is not None and entries > 0 and varNum > tail[1]:
+                self._update_offset_value(f, tail[0] + 12, 8, offset)  # the last entry's AEDRnext
+                self._update_offset_value(f, at, 4, entries + 1)
+                if max_entry < varNum:
+                    self._update_offset_value(f, at + 4, 4, varNum)
+                tails[key] = (offset, varNum)
+                return
+            super()._update_aedr_link(f, attrNum, zVar, varNum, offset)
+            if entries == 0:  # the chain's first entry: its tail from now on
+                tails[key] = (offset, varNum)
+
+    _LINKING_CDF = LinkingCDF
+    return LinkingCDF
 
 
 def _imap_global_attrs(imap: dict[str, Any]) -> dict[str, Any]:
