@@ -724,7 +724,7 @@ def _linking_cdf_class() -> Any:
         return _LINKING_CDF
     import cdflib
 
-    class LinkingCDF(cdflib.cdfwrite.CDF):  # type: ignore[misc]
+    class LinkingCDF(cdflib.cdfwrite.CDF):
         def _update_aedr_link(self, f: Any, attrNum: int, zVar: bool, varNum: int, offset: int) -> None:
             tails = self.__dict__.setdefault("_fluxcal_aedr_tails", {})
             key = (attrNum, bool(zVar))
