@@ -3,7 +3,8 @@
 Usage::
 
     .venv/bin/python benchmarks/readme_table.py [--sizes 1e3,2e4,2e5,2e6] [--reps 3] [--json OUT.json]
-                                                [--kinds cdf,csv,nc,imap] [--no-alignment] [--rss-sizes 2e7]
+                                                [--kinds cdf,csv,nc,imap,iaga,imagcdf] [--no-alignment]
+                                                [--rss-sizes 2e7]
 
 For each input kind and size, three commands run as fresh processes, alternately, after one untimed
 warm-up round, and the minimum wall of ``--reps`` rounds is kept (the least disturbed run):
@@ -16,17 +17,23 @@ warm-up round, and the minimum wall of ``--reps`` rounds is kept (the least dist
   be in the page cache when it exits).
 
 Kinds: ``cdf`` (L0 CDF -> L1 CDF), ``csv`` (L0 CSV -> L1 CDF), ``nc`` (L0 CDF -> L1 NetCDF), ``imap``
-(IMAP MAG L1A -> L1B CDF, with an IMAP L1B calibration CDF; sizes up to 2e6).  Each row is printed as
-soon as it is measured, with the 1-minute load average before and after it (``os.getloadavg``) and
-the peak RSS of ``apply`` (GNU time's ``%M``, the largest over the timed runs).  Then, unless
+(IMAP MAG L1A -> L1B CDF, with an IMAP L1B calibration CDF; sizes up to 2e6), ``iaga`` and ``imagcdf``
+(observatory data: a synthetic 1-second HEZF variometer file, IAGA-2002 or ImagCDF, through USGS's
+adjusted matrix for Boulder, ``apply VARIO --calibration adjbou_state_.json --out ADJ`` in the same
+format; sizes up to :data:`OBS_MAX`, 2e6: an IAGA-2002 second file is one day, 86,400 records, so
+the larger sizes serve the ratio only, and ``apply`` reads and writes an observatory file whole).
+Each row is printed as soon as it is measured, with the 1-minute load average before and after it
+(``os.getloadavg``) and the peak RSS of ``apply`` (GNU time's ``%M``, the largest over the timed runs).  Then, unless
 ``--no-alignment``: ``apply`` CDF->CDF at the largest size up to 2e6 with an alignment series of 24 and
 of 1,000 slerped events against the same with a constant alignment.  ``--rss-sizes``: sizes at which
 ``apply`` runs once per kind (no floor, no ratio: a 2e7-record file takes minutes) for its peak RSS
 and wall, beside the peak RSS of the table's sizes.
 
 Inputs are simulated telemetry (all four ranges, switches, saturation) tiled in time at 32 Hz, written
-block by block (bounded memory at any size); they live in a temporary folder that is removed at the
-end.  Walls depend on the machine and its load; the ratios are taken side by side in one run.
+block by block (bounded memory at any size); the observatory kinds' are :func:`geomag_block`'s series
+(IAGA-2002 written in blocks; the ImagCDF built whole for fluxcal's writer, 80 MB at 2e6 records).
+They live in a temporary folder that is removed at the end.  Walls depend on the machine and its load;
+the ratios are taken side by side in one run.
 """
 
 from __future__ import annotations
@@ -49,7 +56,9 @@ sys.path.insert(0, str(ROOT / "src"))
 import bench_io  # noqa: E402  (the child-process runner and the alignment series builder)
 
 KINDS = {"cdf": ("cdf", "cdf", "L0 CDF → L1 CDF"), "csv": ("csv", "cdf", "L0 CSV → L1 CDF"),
-         "nc": ("cdf", "nc", "L0 CDF → L1 NetCDF"), "imap": ("imap", "cdf", "IMAP MAG L1A → L1B CDF")}
+         "nc": ("cdf", "nc", "L0 CDF → L1 NetCDF"), "imap": ("imap", "cdf", "IMAP MAG L1A → L1B CDF"),
+         "iaga": ("iaga", "sec", "IAGA-2002 1-s HEZF → adjusted IAGA-2002"),
+         "imagcdf": ("imagcdf", "cdf", "ImagCDF 1-s HEZF → adjusted ImagCDF")}
 IMAP_MAX = 2_000_000
 PIECE = 1 << 16
 
@@ -71,6 +80,112 @@ def write_l0(path: Path, n: int) -> Path:
 
     write_l0_stream(path, blocks())
     return path
+
+
+#: The observatory kinds' largest size (IAGA-2002 second files are daily, 86,400 records, minute files
+#: monthly, 44,640; ImagCDF files daily to monthly): larger sizes are measured only for the ratio.
+OBS_MAX = 2_000_000
+#: The adjusted matrix of the observatory kinds: USGS's state for Boulder (4x4 HEZ -> XYZ, pier correction
+#: -22 nT, no time interval: it applies at the synthetic dates).
+OBS_CALIBRATION = ROOT / "tests" / "data" / "observatory" / "usgs-bou" / "adjbou_state_.json"
+#: First sample of the synthetic variometer files (UTC).
+OBS_START = np.datetime64("2020-05-20T00:00:00", "ns")
+_OBS_HEADER = (("Format", "IAGA-2002"), ("Source of Data", "fluxcal benchmark (synthetic, BOU-like values)"),
+               ("Station Name", "Boulder"), ("IAGA CODE", "BOU"), ("Geodetic Latitude", "40.137"),
+               ("Geodetic Longitude", "254.763"), ("Elevation", "1682"), ("Reported", "HEZF"),
+               ("Sensor Orientation", "HDZF"), ("Digital Sampling", "0.01 second"),
+               ("Data Interval Type", "{interval}"), ("Data Type", "variation"))
+
+
+def geomag_block(lo: int, m: int, n: int, cadence_s: float = 1.0) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Records ``lo .. lo+m-1`` of an ``n``-record synthetic variometer series (deterministic: the noise is
+    seeded by ``lo``, and both files are built from the same blocks of :data:`PIECE` records).
+
+    Returns
+    -------
+    ndarray, shape (m,), int64
+        UTC ns from :data:`OBS_START`, every ``cadence_s`` seconds.
+    dict of str to ndarray, shape (m,), float64
+        H, E, Z, F in nT (Boulder-like levels: H 20,800, E -80, Z 47,600, F their norm plus a -0.7 nT
+        instrument difference), with a 30 nT daily variation, a 12-minute 2 nT pulsation and 0.05 nT of
+        seeded noise; NaN (written 99999.00 / fill) in three gaps: every element of 5 records at n/4, F
+        of 3 records at n/2, Z of 2 records at 3n/4.
+    """
+    i = np.arange(lo, lo + m, dtype=np.int64)
+    step = round(cadence_s * 1e9)
+    t_ns = OBS_START.astype(np.int64) + i * step
+    day = 2 * np.pi * (i * cadence_s) / 86400.0
+    pul = 2 * np.pi * (i * cadence_s) / 720.0
+    noise = np.random.default_rng([7, lo]).normal(0.0, 0.05, (4, m))
+    h = 20800.0 + 30.0 * np.sin(day) + 2.0 * np.sin(pul) + noise[0]
+    e = -80.0 + 12.0 * np.cos(day) + 1.0 * np.cos(pul) + noise[1]
+    z = 47600.0 - 10.0 * np.sin(day + 0.5) + noise[2]
+    f = np.sqrt(h ** 2 + e ** 2 + z ** 2) - 0.7 + noise[3]
+    for start, count, els in ((n // 4, 5, (h, e, z, f)), (n // 2, 3, (f,)), (3 * n // 4, 2, (z,))):
+        sel = (i >= start) & (i < start + count)
+        for a in els:
+            a[sel] = np.nan
+    return t_ns, {"H": h, "E": e, "Z": z, "F": f}
+
+
+def _iaga_header(cadence_s: float) -> bytes:
+    interval = {1.0: "1-second", 60.0: "1-minute"}.get(cadence_s, f"{cadence_s:g}-second")
+    lines = [f" {k:<23}{v.format(interval=interval):<45}|" for k, v in _OBS_HEADER]
+    lines.append(" # Synthetic variometer data for fluxcal's benchmarks (not BOU's). |")
+    lines.append("DATE       TIME         DOY     BOUH      BOUE      BOUZ      BOUF   |")
+    return ("\n".join(lines) + "\n").encode("ascii")
+
+
+def write_iaga(path: Path, n: int, cadence_s: float = 1.0) -> Path:
+    """An IAGA-2002 variometer file (HEZF) of ``n`` records of :func:`geomag_block`, written in blocks of
+    :data:`PIECE` rows (bounded memory at any size): the fixed 71-byte rows of the format."""
+    from io_floor import IAGA_ROW, format_fixed
+
+    with open(path, "wb") as fh:
+        fh.write(_iaga_header(cadence_s))
+        for lo in range(0, n, PIECE):
+            m = min(PIECE, n - lo)
+            t_ns, el = geomag_block(lo, m, n, cadence_s)
+            t = t_ns.astype("datetime64[ns]")
+            rows = np.empty((m, IAGA_ROW), np.uint8)
+            stamp = np.datetime_as_string(t, unit="ms").astype("S23")
+            rows[:, :23] = np.frombuffer(stamp.tobytes(), np.uint8).reshape(m, 23)
+            rows[:, 10] = 32  # the ISO 'T'
+            doy = (t.astype("datetime64[D]") - t.astype("datetime64[Y]").astype("datetime64[D]")).astype(np.int64) + 1
+            rows[:, 23:30] = 32
+            for j, div in enumerate((100, 10, 1)):
+                rows[:, 24 + j] = 48 + (doy // div) % 10
+            for j, code in enumerate("HEZF"):
+                rows[:, 30 + 10 * j:40 + 10 * j] = format_fixed(el[code])
+            rows[:, 70] = 10
+            fh.write(rows.tobytes())
+    return path
+
+
+def write_imagcdf_input(path: Path, n: int, cadence_s: float = 1.0) -> Path:
+    """The same series as :func:`write_iaga` as an ImagCDF (HEZF, level 1), through fluxcal's own writer.
+
+    The series is built whole in memory for the writer (five float64/int64 arrays: 80 MB at 2e6 records,
+    :data:`OBS_MAX`)."""
+    from fluxcal.io.geomag import GeomagSeries, write_geomag
+
+    blocks = [geomag_block(lo, min(PIECE, n - lo), n, cadence_s) for lo in range(0, n, PIECE)]
+    t = np.concatenate([b[0] for b in blocks])
+    el = {k: np.concatenate([b[1][k] for b in blocks]) for k in "HEZF"}
+    del blocks
+    interval = {1.0: "1-second", 60.0: "1-minute"}.get(cadence_s, f"{cadence_s:g}-second")
+    header = {k: v.format(interval=interval) for k, v in _OBS_HEADER}
+    series = GeomagSeries(time=t.astype("datetime64[ns]"), elements=el, header=header, layout=("H", "E", "Z", "F"),
+                          format="IAGA-2002")
+    write_geomag(path, series)
+    return path
+
+
+def observatory_input(folder: Path, kind: str, n: int) -> Path:
+    """The ``n``-record variometer file of an observatory kind (``"iaga"``: ``.sec``; ``"imagcdf"``: ``.cdf``)."""
+    if kind == "iaga":
+        return write_iaga(folder / f"vario_{n}.sec", n)
+    return write_imagcdf_input(folder / f"vario_{n}.cdf", n)
 
 
 def _imap_fixtures():
@@ -150,6 +265,10 @@ def run(sizes: list[int], kinds: list[str], reps: int, alignment: bool) -> list[
                         continue
                     l1a, ical = write_imap(d, n)
                     inputs[kind] = (l1a, ["--calibration", str(ical)])
+                elif src in ("iaga", "imagcdf"):
+                    if n > OBS_MAX:
+                        continue
+                    inputs[kind] = (observatory_input(d, src, n), ["--calibration", str(OBS_CALIBRATION)])
                 else:
                     p = d / f"l0_{n}.{src}"
                     if not p.exists():
@@ -210,7 +329,7 @@ def _series(d: Path, series24: Path, events: int) -> Path:
 
 
 def rss_rows(sizes: list[int], kinds: list[str]) -> list[dict]:
-    """Peak RSS and wall of one ``apply`` per kind at each size (IMAP: up to 2e6)."""
+    """Peak RSS and wall of one ``apply`` per kind at each size (IMAP and the observatory kinds: up to 2e6)."""
     from fluxcal.simulate.telemetry import true_calibration, write_calibration_files
 
     rows: list[dict] = []
@@ -227,6 +346,10 @@ def rss_rows(sizes: list[int], kinds: list[str]) -> list[dict]:
                         continue
                     inp, ical = write_imap(d, n)
                     cal = ["--calibration", str(ical)]
+                elif src in ("iaga", "imagcdf"):
+                    if n > OBS_MAX:
+                        continue
+                    inp, cal = observatory_input(d, src, n), ["--calibration", str(OBS_CALIBRATION)]
                 else:
                     inp, cal = d / f"l0_{n}.{src}", tel_cal
                     if not inp.exists():
@@ -238,7 +361,7 @@ def rss_rows(sizes: list[int], kinds: list[str]) -> list[dict]:
                 print(f"| {what}, {n:.0e} records, one run | {wall:.2f} s | peak RSS **{rss:.0f} MiB** "
                       f"| load {l0:.1f}–{_load():.1f} |", flush=True)
                 (d / f"out.{outfmt}").unlink(missing_ok=True)
-                if src == "imap":
+                if src in ("imap", "iaga", "imagcdf"):
                     inp.unlink()
             for p in d.glob(f"l0_{n}.*"):
                 p.unlink()
@@ -248,7 +371,8 @@ def rss_rows(sizes: list[int], kinds: list[str]) -> list[dict]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", default="1e3,2e4,2e5,2e6", help="records, comma-separated (default 1e3,2e4,2e5,2e6)")
-    ap.add_argument("--kinds", default="cdf,csv,nc,imap", help="input kinds: cdf, csv, nc, imap")
+    ap.add_argument("--kinds", default="cdf,csv,nc,imap,iaga,imagcdf",
+                    help="input kinds: cdf, csv, nc, imap, iaga (IAGA-2002 observatory data), imagcdf (ImagCDF)")
     ap.add_argument("--reps", type=int, default=3, help="timed rounds (min kept), after one warm-up round")
     ap.add_argument("--no-alignment", action="store_true", help="skip the time-varying alignment rows")
     ap.add_argument("--rss-sizes", default="", help="sizes run once per kind for the peak RSS only (e.g. 2e7)")

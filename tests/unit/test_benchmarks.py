@@ -177,3 +177,80 @@ def test_imap_benchmark_compares_the_same_work(tmp_path):
     names = b.cdf_info().zVariables
     assert "B_sc" not in names and "B_sensor" not in names and b.varinq("vectors").Compress >= 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fx.cdf", "imap.cdf", "l1a.cdf"]
+
+
+def test_observatory_inputs_hold_the_same_series(tmp_path):
+    """The README table's observatory inputs: the IAGA-2002 and the ImagCDF file hold the same HEZF series
+    (to the IAGA-2002 cent), one sample a second, with the generator's gaps (NaN) where it puts them."""
+    from fluxcal.io.geomag import read_geomag
+
+    table = _load("readme_table")
+    n = 70_000  # two blocks of the generator
+    a = read_geomag(table.write_iaga(tmp_path / "v.sec", n))
+    b = read_geomag(table.write_imagcdf_input(tmp_path / "v.cdf", n))
+    assert (a.format, b.format) == ("IAGA-2002", "ImagCDF") and a.layout == b.layout == ("H", "E", "Z", "F")
+    np.testing.assert_array_equal(a.time, b.time)
+    assert np.all(np.diff(a.time.astype(np.int64)) == 1_000_000_000) and a.time.shape == (n,)
+    for k in "HEZF":
+        np.testing.assert_array_equal(np.isnan(a.elements[k]), np.isnan(b.elements[k]))
+        assert np.nanmax(np.abs(a.elements[k] - b.elements[k])) <= 0.005 + 1e-9
+    assert a.missing() == {"H": 5, "E": 5, "Z": 7, "F": 8}
+    assert np.isnan(a.elements["H"][n // 4:n // 4 + 5]).all() and np.isnan(a.elements["Z"][3 * n // 4 + 1])
+    assert 20_700 < np.nanmin(a.elements["H"]) and np.nanmax(a.elements["F"]) < 52_100
+
+
+def test_observatory_floor_writes_what_apply_writes(tmp_path):
+    """The IAGA-2002 and ImagCDF floors write apply's records: the same record count and bytes per record
+    (within 2 %: apply's header and attributes are its own), the ImagCDF with apply's variables and types;
+    the floor's values are the multiply-add of the input, missing kept missing."""
+    from fluxcal.cli.main import main
+
+    floor, table = _load("io_floor"), _load("readme_table")
+    n = 20_000
+    cal = str(table.OBS_CALIBRATION)
+    for kind, suffix in (("iaga", "sec"), ("imagcdf", "cdf")):
+        vario = table.observatory_input(tmp_path, kind, n)
+        out, fl = tmp_path / f"apply.{suffix}", tmp_path / f"floor.{suffix}"
+        assert main(["apply", str(vario), "--calibration", cal, "--out", str(out), "--no-progress"]) == 0
+        assert floor.main(["--durable", str(vario), str(fl)]) == 0
+        if kind == "iaga":
+            counts = [sum(1 for ln in p.read_bytes().splitlines() if ln[:2] == b"20") for p in (out, fl)]
+            got = floor.read_iaga(fl)
+            src = floor.read_iaga(vario)
+            np.testing.assert_allclose(got["values"][:, 0], src["values"][:, 0], atol=0.005 + 1e-9)
+            np.testing.assert_array_equal(np.isnan(got["values"]), np.isnan(src["values"]))
+        else:
+            a, f = cdflib.CDF(str(out)), cdflib.CDF(str(fl))
+            counts = [x.varinq("GeomagneticVectorTimes").Last_Rec + 1 for x in (a, f)]
+            kinds = [{v: x.varinq(v).Data_Type_Description for v in x.cdf_info().zVariables} for x in (a, f)]
+            assert kinds[0] == kinds[1] and list(kinds[0]) == list(kinds[1])
+            np.testing.assert_array_equal(f.varget("GeomagneticScalarTimes"), a.varget("GeomagneticScalarTimes"))
+            np.testing.assert_array_equal(f.varget("GeomagneticFieldZ") == 99999.0,
+                                          a.varget("GeomagneticFieldZ") == 99999.0)
+        assert counts == [n, n], kind
+        per_record = [p.stat().st_size / n for p in (out, fl)]
+        assert abs(per_record[1] / per_record[0] - 1) < 0.02, (kind, per_record)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["apply.cdf", "apply.sec", "floor.cdf", "floor.sec",
+                                                          f"vario_{n}.cdf", f"vario_{n}.sec"]
+
+
+def test_observatory_floor_formats_like_python_and_imports_nothing_of_fluxcal(tmp_path):
+    """The floor's ``%10.2f`` is Python's (bar exact half cents) and reads back what it wrote; its
+    observatory paths import nothing of fluxcal."""
+    floor, table = _load("io_floor"), _load("readme_table")
+    rng = np.random.default_rng(3)
+    v = np.concatenate([rng.normal(0.0, 3e4, 20_000), rng.normal(0.0, 1.0, 2000),
+                        [np.nan, 0.0, -0.0, -0.004, 99999.0, -99999.99, 9_999_999.99]])
+    got = np.array([bytes(r) for r in floor.format_fixed(v)])
+    want = np.array([f"{99999.0 if np.isnan(x) else x:10.2f}".encode() for x in v])
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(floor.parse_fixed(floor.format_fixed(v)), np.round(np.nan_to_num(v, nan=99999.0), 2))
+    code = ("import runpy, sys\n"
+            f"floor = runpy.run_path({str(BENCH / 'io_floor.py')!r})\n"
+            "assert floor['main'](sys.argv[1:]) == 0\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('fluxcal', 'numba', 'scipy')))")
+    for kind, suffix in (("iaga", "sec"), ("imagcdf", "cdf")):
+        vario = table.observatory_input(tmp_path, kind, 3000)
+        res = subprocess.run([sys.executable, "-c", code, str(vario), str(tmp_path / f"f.{suffix}")],
+                             capture_output=True, text=True, check=True, cwd=tmp_path)
+        assert res.stdout.strip() == "[]", res.stdout
