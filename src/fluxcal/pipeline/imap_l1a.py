@@ -350,12 +350,22 @@ def count_flags(ch: ImapL1AChunk, inst: ImapInstrument, count_min: float = -np.i
     assert ch.rescale is not None  # set by the reader (iter_imap_l1a)
     q = np.zeros(len(ch), np.uint16)
     nan = np.isnan(d)
+    # a comparison with NaN is False, so a NaN count is never out of limits nor saturated; the tests that
+    # cannot fire (infinite limits, every rescale finite: IMAP's own calibration) are not run
+    bad = np.zeros(d.shape, bool)
     with np.errstate(invalid="ignore", over="ignore"):
-        bad = ~nan & ((d < count_min) | (d > count_max) | ~np.isfinite(ch.rescale)[:, None])
+        if count_min > -np.inf:
+            bad |= d < count_min
+        if count_max < np.inf:
+            bad |= d > count_max
+        finite = np.isfinite(ch.rescale)
+        if not finite.all():
+            bad |= ~nan & ~finite[:, None]
         if integer_counts:
             bad |= ~nan & (d != np.round(d))
         c = d * ch.rescale[:, None]
-        sat = ~nan & ~bad & ((c <= inst.digit_min) | (c >= inst.digit_max))
+        sat = (c <= inst.digit_min) | (c >= inst.digit_max)
+        sat &= ~bad
     q[nan.any(axis=1) | np.isnan(ch.range)] |= FILL
     q[bad.any(axis=1)] |= INVALID_DIGITS
     q[sat.any(axis=1)] |= SATURATED
