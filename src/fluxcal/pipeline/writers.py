@@ -571,10 +571,14 @@ class CDFWriter(L1Writer):
 
             bad_rows = np.flatnonzero((np.asarray(chunk["quality"]) & NAN_MASK) != 0)
         if self._imap:  # before the fill values of fluxcal's variables (an owned chunk is filled in place)
-            vec = np.column_stack([np.asarray(chunk["b_sensor"], np.float64).reshape(n, 3), r])
+            vec = np.empty((n, 4))
+            vec[:, :3] = np.asarray(chunk["b_sensor"], np.float64).reshape(n, 3)
+            vec[:, 3] = r
             data["imap_epoch"] = tt  # written once: its blocks are Epoch's (_SHARED)
-            finite = np.asarray(np.isfinite(vec).all(axis=1))
-            data["imap_vectors"] = np.where(finite[:, None], vec, self.IMAP_FILL_F8)
+            unfinished = ~np.isfinite(vec).all(axis=1)
+            if unfinished.any():  # a row that is not all finite is IMAP's fill, whole
+                vec[unfinished] = self.IMAP_FILL_F8
+            data["imap_vectors"] = vec
             fl = chunk.get("compression_flags") if hasattr(chunk, "get") else None
             fl = np.zeros((n, 2)) if fl is None else np.asarray(fl, np.float64).reshape(n, 2)
             with np.errstate(invalid="ignore"):
