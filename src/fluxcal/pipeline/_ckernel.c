@@ -19,7 +19,25 @@
 #include <Python.h>
 #include <math.h>
 #include <stdint.h>
+#include <stdlib.h>
 #include <string.h>
+
+/* Two doubles side by side (SSE2 on x86-64, NEON on arm64: both in the baseline, no -march): GCC's and
+ * Clang's vector extensions; each lane's arithmetic is the scalar's, operation for operation (IEEE 754 per
+ * lane), so the numbers do not change.  Other compilers take the scalar code. */
+#if (defined(__GNUC__) || defined(__clang__)) && !defined(FLUXCAL_NO_V2D)
+#define HAVE_V2D 1
+typedef double v2d __attribute__((vector_size(16)));
+typedef double v2d_u __attribute__((vector_size(16), aligned(8))); /* an unaligned load or store */
+#endif
+
+/* x is an integer (x finite or infinite, not NaN): floor(x) == x without libm's floor (x86-64's baseline has
+ * no rounding instruction, so GCC calls it): every double of magnitude >= 2^52 is an integer, and below it
+ * truncation to int64 is exact for integers and changes every non-integer. */
+static inline int integral(double x)
+{
+    return !(fabs(x) < 4503599627370496.0) || (double)(int64_t)x == x;
+}
 
 /* The argument layout: fluxcal.pipeline.chain checks it before it uses this module. */
 #define KERNEL_ABI 1
@@ -40,6 +58,12 @@
 #define NAN_MASK (FILL | INVALID_DIGITS | INVALID_RANGE | UNCALIBRATED_RANGE) /* the rows left NaN */
 
 #define NARGS 52
+/* The per-calibration constants of the out-frame sigma of a fixed rotation, set once per call (set_t):
+ * SET_XX + 3 k + p, the products of row p of rot0 (x0 x0, x1 x1, x2 x2, x0 x1, x0 x2, x1 x2)[k];
+ * SET_DV + 9 ax + 3 k + p = drot0[ax][p][k]; rows p = 0, 1 side by side. */
+#define SET_XX 0
+#define SET_DV 18
+#define SET_T 45
 
 typedef struct {
     Py_buffer view;
@@ -212,6 +236,8 @@ typedef struct {
     /* tables (S, R, ...) */
     const double *gain, *gslope, *tref, *ob, *obslope; const uint8_t *obcnt;
     const double *mx, *oa, *gcov, *obcov, *w6, *mc6, *oa6, *quant;
+    double *pairs_t; /* (S, R, 12, 6): w6 then mc6 transposed, [q][p] (correct() fills it): pair p's terms side by side */
+    double *set_t;   /* (S, SET_T): per calibration, from rot0 and drot0 (correct() fills it; see SET_XX, SET_DV) */
     /* rotation stage (S, ...) */
     const int64_t *nstage, *kind, *nkeys, *t0; const double *key_t, *key_q, *key_sig, *rot0, *drot0, *sig0;
     const double *noise2;
@@ -234,7 +260,7 @@ static void flag_one(const kargs *a, Py_ssize_t i)
         double x = a->counts[3 * i + j];
         if (isnan(x)) {
             fill = 1;
-        } else if (x < lo || x > hi || (a->integer[s] && x != floor(x))) {
+        } else if (x < lo || x > hi || (a->integer[s] && !integral(x))) {
             bad = 1;
         } else if (x == lo || x == hi) {
             sat = 1;
@@ -255,7 +281,7 @@ static void flag_one(const kargs *a, Py_ssize_t i)
     if (pa != x || pb != x) { /* NaN != NaN: a NaN range counts as a change */
         qi |= RANGE_SWITCH;
     }
-    if (isfinite(x) && x >= 0.0 && x <= (double)(a->n_ranges[s] - 1) && x == floor(x)) {
+    if (isfinite(x) && x >= 0.0 && x <= (double)(a->n_ranges[s] - 1) && integral(x)) {
         int64_t rr = (int64_t)x;
         a->range_index[i] = rr;
         if (!a->calibrated[s * a->R + rr]) {
@@ -449,22 +475,41 @@ static Py_ssize_t run(const kargs *a)
         cu[5] = v1 * v2 * gc[5] + h1 * h2 * oc[5];
         e[0] = u0 * u0; e[1] = u1 * u1; e[2] = u2 * u2; e[3] = u0 * u1; e[4] = u0 * u2; e[5] = u1 * u2;
         /* Sigma_B = Mx Sigma_u Mx^T + J_M Sigma_M J_M^T + Sigma_oa on the same pairs (pair_tables) */
-        const double *w6 = a->w6 + 36 * sr, *mc6 = a->mc6 + 36 * sr, *oa6 = a->oa6 + 6 * sr;
+        const double *oa6 = a->oa6 + 6 * sr;
         /* each cb[p] summed in the numba kernel's order (oa6, then w6 . cu, then mc6 . e), the six sums side by
-         * side in registers: six chains of 12 dependent additions instead of one of 72 (strict IEEE 754 keeps
-         * each sum's order; only the independent sums are interleaved) */
-        double a0 = oa6[0], a1 = oa6[1], a2 = oa6[2], a3 = oa6[3], a4 = oa6[4], a5 = oa6[5];
-#define PAIR_STEP(tab, q, c)                                                                              \
+         * side: six chains of 12 dependent additions instead of one of 72, two sums to a vector register where
+         * the compiler has them (strict IEEE 754 keeps each sum's order; only the independent sums are
+         * interleaved), from the tables transposed once per call (pairs_t: term q of the six sums contiguous) */
+        const double *pt = a->pairs_t + 72 * sr;
+#ifdef HAVE_V2D
+        v2d a01 = {oa6[0], oa6[1]}, a23 = {oa6[2], oa6[3]}, a45 = {oa6[4], oa6[5]};
+#define PAIR_STEP(q, c)                                                                                   \
         do {                                                                                              \
             double c_ = (c);                                                                              \
-            a0 = a0 + (tab)[q] * c_; a1 = a1 + (tab)[6 + (q)] * c_; a2 = a2 + (tab)[12 + (q)] * c_;       \
-            a3 = a3 + (tab)[18 + (q)] * c_; a4 = a4 + (tab)[24 + (q)] * c_; a5 = a5 + (tab)[30 + (q)] * c_; \
+            v2d cc_ = {c_, c_};                                                                           \
+            const double *t_ = pt + 6 * (q);                                                              \
+            a01 = a01 + *(const v2d_u *)t_ * cc_;                                                         \
+            a23 = a23 + *(const v2d_u *)(t_ + 2) * cc_;                                                   \
+            a45 = a45 + *(const v2d_u *)(t_ + 4) * cc_;                                                   \
         } while (0)
-        PAIR_STEP(w6, 0, cu[0]); PAIR_STEP(w6, 1, cu[1]); PAIR_STEP(w6, 2, cu[2]);
-        PAIR_STEP(w6, 3, cu[3]); PAIR_STEP(w6, 4, cu[4]); PAIR_STEP(w6, 5, cu[5]);
-        PAIR_STEP(mc6, 0, e[0]); PAIR_STEP(mc6, 1, e[1]); PAIR_STEP(mc6, 2, e[2]);
-        PAIR_STEP(mc6, 3, e[3]); PAIR_STEP(mc6, 4, e[4]); PAIR_STEP(mc6, 5, e[5]);
+#else
+        double a0 = oa6[0], a1 = oa6[1], a2 = oa6[2], a3 = oa6[3], a4 = oa6[4], a5 = oa6[5];
+#define PAIR_STEP(q, c)                                                                                   \
+        do {                                                                                              \
+            double c_ = (c);                                                                              \
+            const double *t_ = pt + 6 * (q);                                                              \
+            a0 = a0 + t_[0] * c_; a1 = a1 + t_[1] * c_; a2 = a2 + t_[2] * c_;                             \
+            a3 = a3 + t_[3] * c_; a4 = a4 + t_[4] * c_; a5 = a5 + t_[5] * c_;                             \
+        } while (0)
+#endif
+        PAIR_STEP(0, cu[0]); PAIR_STEP(1, cu[1]); PAIR_STEP(2, cu[2]);
+        PAIR_STEP(3, cu[3]); PAIR_STEP(4, cu[4]); PAIR_STEP(5, cu[5]);
+        PAIR_STEP(6, e[0]); PAIR_STEP(7, e[1]); PAIR_STEP(8, e[2]);
+        PAIR_STEP(9, e[3]); PAIR_STEP(10, e[4]); PAIR_STEP(11, e[5]);
 #undef PAIR_STEP
+#ifdef HAVE_V2D
+        double a0 = a01[0], a1 = a01[1], a2 = a23[0], a3 = a23[1], a4 = a45[0], a5 = a45[1];
+#endif
         cb[0] = a0; cb[1] = a1; cb[2] = a2; cb[3] = a3; cb[4] = a4; cb[5] = a5;
         sm[0] = sqrt(cb[0]);
         sm[1] = sqrt(cb[1]);
@@ -488,16 +533,66 @@ static Py_ssize_t run(const kargs *a)
          *   kind 1 (M = R):   dv_a = M (b1, -b0, 0), dv_b = M (-ca b2, -sa b2, ca b0 + sa b1), dv_g = (0, e2, -e1)
          *   kind 2 (M = R^T): dv_a = (-e1, e0, 0), dv_b = (ca e2, sa e2, -(ca e0 + sa e1)), dv_g = M (0, -b2, b1)
          * with e = B_out = M B_sensor. */
-        double dv[3][3];
-        if (fixed) {
-            const double *d = a->drot0 + 27 * s;
-            for (int ax = 0; ax < 3; ax++) {
-                for (int p = 0; p < 3; p++) {
-                    const double *dp = d + 9 * ax + 3 * p;
-                    dv[ax][p] = dp[0] * b0 + dp[1] * b1 + dp[2] * b2;
-                }
+        if (fixed) { /* a fixed rotation: its per-calibration products (set_t), rows 0 and 1 side by side */
+            const double *st = a->set_t + SET_T * s;
+            const double *xx = st + SET_XX, *d = st + SET_DV;
+            const double s2[3] = {sa0 * sa0, sa1 * sa1, sa2 * sa2}; /* the angles' variances (hb = 1 here) */
+            double dv[3][3], vv[3];
+            for (int ax = 0; ax < 3; ax++) { /* dv[ax][p] = drot0[ax][p] . B_sensor */
+                const double *dk = d + 9 * ax;
+#ifdef HAVE_V2D
+                v2d bb0 = {b0, b0}, bb1 = {b1, b1}, bb2 = {b2, b2};
+                v2d d01 = *(const v2d_u *)dk * bb0 + *(const v2d_u *)(dk + 3) * bb1 + *(const v2d_u *)(dk + 6) * bb2;
+                dv[ax][0] = d01[0];
+                dv[ax][1] = d01[1];
+#else
+                dv[ax][0] = dk[0] * b0 + dk[3] * b1 + dk[6] * b2;
+                dv[ax][1] = dk[1] * b0 + dk[4] * b1 + dk[7] * b2;
+#endif
+                dv[ax][2] = dk[2] * b0 + dk[5] * b1 + dk[8] * b2;
             }
-        } else if (kd == 1) {
+            /* v = x0 x0 cb0 + x1 x1 cb1 + x2 x2 cb2 + 2 (x0 x1 cb3 + x0 x2 cb4 + x1 x2 cb5) + sum_ax s2 dv^2 with
+             * (x0, x1, x2) row p of rot0, in that order (the products from set_t, formed as below) */
+#ifdef HAVE_V2D
+            {
+                v2d c0 = {cb[0], cb[0]}, c1 = {cb[1], cb[1]}, c2 = {cb[2], cb[2]};
+                v2d c3 = {cb[3], cb[3]}, c4 = {cb[4], cb[4]}, c5 = {cb[5], cb[5]}, two = {2.0, 2.0};
+                v2d v01 = (*(const v2d_u *)xx * c0 + *(const v2d_u *)(xx + 3) * c1 + *(const v2d_u *)(xx + 6) * c2
+                           + two * (*(const v2d_u *)(xx + 9) * c3 + *(const v2d_u *)(xx + 12) * c4
+                                    + *(const v2d_u *)(xx + 15) * c5));
+                for (int ax = 0; ax < 3; ax++) {
+                    double w = s2[ax];
+                    if (w != 0.0) {
+                        v2d ww = {w, w}, dd = {dv[ax][0], dv[ax][1]};
+                        v01 = v01 + ww * dd * dd;
+                    }
+                }
+                vv[0] = v01[0];
+                vv[1] = v01[1];
+            }
+            for (int p = 2; p < 3; p++) {
+#else
+            for (int p = 0; p < 3; p++) {
+#endif
+                double v = (xx[p] * cb[0] + xx[3 + p] * cb[1] + xx[6 + p] * cb[2]
+                            + 2.0 * (xx[9 + p] * cb[3] + xx[12 + p] * cb[4] + xx[15 + p] * cb[5]));
+                for (int ax = 0; ax < 3; ax++) {
+                    double w = s2[ax];
+                    if (w != 0.0) {
+                        double dd = dv[ax][p];
+                        v += w * dd * dd;
+                    }
+                }
+                vv[p] = v;
+            }
+            for (int p = 0; p < 3; p++) {
+                so[p] = sqrt(vv[p]);
+                to[p] = sqrt(vv[p] + nz);
+            }
+            continue;
+        }
+        double dv[3][3]; /* a series */
+        if (kd == 1) {
             double y0 = -ca * b2, y1 = -sn * b2, y2 = ca * b0 + sn * b1;
             dv[0][0] = r00 * b1 - r01 * b0;
             dv[0][1] = r10 * b1 - r11 * b0;
@@ -676,6 +771,39 @@ static PyObject *correct(PyObject *self, PyObject *const *args, Py_ssize_t nargs
             goto done;
         }
     }
+    /* the pair tables transposed: pairs_t[sr][q][p] = w6[sr][p][q] (q < 6), mc6[sr][p][q - 6] (q >= 6) */
+    a.pairs_t = malloc(sizeof(double) * (72 * (size_t)a.S * (size_t)a.R + SET_T * (size_t)a.S + 1));
+    if (a.pairs_t == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    a.set_t = a.pairs_t + 72 * a.S * a.R;
+    for (Py_ssize_t s = 0; s < a.S; s++) { /* the products of rot0's rows and drot0 transposed (SET_XX, SET_DV) */
+        const double *r0 = a.rot0 + 9 * s, *d = a.drot0 + 27 * s;
+        double *st = a.set_t + SET_T * s;
+        for (int p = 0; p < 3; p++) {
+            const double *x = r0 + 3 * p;
+            st[SET_XX + p] = x[0] * x[0];
+            st[SET_XX + 3 + p] = x[1] * x[1];
+            st[SET_XX + 6 + p] = x[2] * x[2];
+            st[SET_XX + 9 + p] = x[0] * x[1];
+            st[SET_XX + 12 + p] = x[0] * x[2];
+            st[SET_XX + 15 + p] = x[1] * x[2];
+            for (int ax = 0; ax < 3; ax++) {
+                for (int k = 0; k < 3; k++) {
+                    st[SET_DV + 9 * ax + 3 * k + p] = d[9 * ax + 3 * p + k];
+                }
+            }
+        }
+    }
+    for (Py_ssize_t sr = 0; sr < a.S * a.R; sr++) {
+        for (int p = 0; p < 6; p++) {
+            for (int q = 0; q < 6; q++) {
+                a.pairs_t[72 * sr + 6 * q + p] = a.w6[36 * sr + 6 * p + q];
+                a.pairs_t[72 * sr + 6 * (q + 6) + p] = a.mc6[36 * sr + 6 * p + q];
+            }
+        }
+    }
     Py_ssize_t bad;
     Py_BEGIN_ALLOW_THREADS
     bad = run(&a);
@@ -689,6 +817,7 @@ static PyObject *correct(PyObject *self, PyObject *const *args, Py_ssize_t nargs
     result = Py_None;
     Py_INCREF(result);
 done:
+    free(a.pairs_t);
     for (int j = 0; j < NARGS; j++) {
         if (bufs[j].held) {
             PyBuffer_Release(&bufs[j].view);
