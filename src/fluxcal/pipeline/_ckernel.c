@@ -64,6 +64,13 @@ static inline int integral(double x)
 #define SET_XX 0
 #define SET_DV 18
 #define SET_T 45
+/* Per calibration and range (pairs_t), set once per call: PAIRS_T + 6 q + p, the terms of the six pair sums
+ * of Sigma_B (w6[p][q], then mc6[p][q - 6] for q >= 6); MX_T + 2 k + p = mx[p][k] (rows 0, 1 side by
+ * side); COV_T: gcov's (00, 11, 22, 01, 02, 12) entries, then obcov's. */
+#define PAIRS_T 0
+#define MX_T 72
+#define COV_T 78
+#define SR_T 90
 
 typedef struct {
     Py_buffer view;
@@ -216,14 +223,35 @@ static void arc_matrix(const arc_t *arc, const double *q0, const double *q1, dou
     double x = f * arc->om, sn, cs;
     if (arc->poly) {
         double x2 = x * x;
+#ifdef HAVE_V2D
+        /* the two series side by side, sine's one level shorter: its innermost 1/362880 + x2 * 0 is 1/362880
+         * exactly, so each lane is the scalar Horner scheme below, operation for operation */
+        v2d z = {x2, x2}, p = {0.0, -1.0 / 3628800.0};
+        p = (v2d){1.0 / 362880.0, 1.0 / 40320.0} + z * p;
+        p = (v2d){-1.0 / 5040.0, -1.0 / 720.0} + z * p;
+        p = (v2d){1.0 / 120.0, 1.0 / 24.0} + z * p;
+        p = (v2d){-1.0 / 6.0, -0.5} + z * p;
+        p = (v2d){x, 1.0} + (v2d){x * x2, x2} * p;
+        sn = p[0];
+        cs = p[1];
+#else
         sn = x + x * x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0 + x2 * (1.0 / 362880.0))));
         cs = 1.0 + x2 * (-0.5 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40320.0 + x2 * (-1.0 / 3628800.0)))));
+#endif
     } else {
         sn = sin(x);
         cs = cos(x);
     }
     double a = cs * sn, b = sn * sn;
-    for (int k = 0; k < 9; k++) {
+    int k0 = 0;
+#ifdef HAVE_V2D
+    v2d aa = {a, a}, bb = {b, b};
+    for (; k0 < 8; k0 += 2) {
+        *(v2d_u *)(m + k0) = *(const v2d_u *)(arc->ma + k0) + aa * *(const v2d_u *)(arc->mb + k0)
+                             + bb * *(const v2d_u *)(arc->mc + k0);
+    }
+#endif
+    for (int k = k0; k < 9; k++) {
         m[k] = arc->ma[k] + a * arc->mb[k] + b * arc->mc[k];
     }
 }
@@ -236,7 +264,7 @@ typedef struct {
     /* tables (S, R, ...) */
     const double *gain, *gslope, *tref, *ob, *obslope; const uint8_t *obcnt;
     const double *mx, *oa, *gcov, *obcov, *w6, *mc6, *oa6, *quant;
-    double *pairs_t; /* (S, R, 12, 6): w6 then mc6 transposed, [q][p] (correct() fills it): pair p's terms side by side */
+    double *pairs_t; /* (S, R, SR_T) (correct() fills it): per calibration and range, PAIRS_T, MX_T, COV_T */
     double *set_t;   /* (S, SET_T): per calibration, from rot0 and drot0 (correct() fills it; see SET_XX, SET_DV) */
     /* rotation stage (S, ...) */
     const int64_t *nstage, *kind, *nkeys, *t0; const double *key_t, *key_q, *key_sig, *rot0, *drot0, *sig0;
@@ -339,26 +367,59 @@ static Py_ssize_t run(const kargs *a)
         int cnt = a->obcnt[sr];
         const double *gs = a->gslope + 3 * sr, *gn = a->gain + 3 * sr, *obb = a->ob + 3 * sr;
         const double *obs = a->obslope + 3 * sr, *m = a->mx + 9 * sr, *oa = a->oa + 3 * sr;
-        double f0 = 1.0 + gs[0] * dt;
-        double f1 = 1.0 + gs[1] * dt;
+        const double *ci = a->counts + 3 * i;
+        /* component 2 here; components 0 and 1 below, side by side where there are vectors */
+        double f1, g1, w1, w2, u0, u1, u2, b0, b1, b2;
         double f2 = 1.0 + gs[2] * dt;
-        double g0 = gn[0] * f0, g1 = gn[1] * f1, g2 = gn[2] * f2;
+        double g2 = gn[2] * f2;
+        double o2 = obb[2] + obs[2] * dt;
+        double c2 = ci[2] * k;
+        if (cnt) {
+            w2 = c2 - o2;
+            u2 = g2 * w2;
+        } else {
+            w2 = c2;
+            u2 = g2 * c2 - o2;
+        }
+#ifdef HAVE_V2D
+        const double *mt = a->pairs_t + SR_T * sr + MX_T;
+        v2d dd = {dt, dt}, one = {1.0, 1.0}, kk = {k, k};
+        v2d F = one + *(const v2d_u *)gs * dd;
+        v2d G = *(const v2d_u *)gn * F;
+        v2d O = *(const v2d_u *)obb + *(const v2d_u *)obs * dd;
+        v2d C = *(const v2d_u *)ci * kk;
+        v2d W, U;
+        if (cnt) {
+            W = C - O;
+            U = G * W;
+        } else {
+            W = C;
+            U = G * C - O;
+        }
+        v2d uu0 = {U[0], U[0]}, uu1 = {U[1], U[1]}, uu2 = {u2, u2};
+        v2d B = *(const v2d_u *)mt * uu0 + *(const v2d_u *)(mt + 2) * uu1 + *(const v2d_u *)(mt + 4) * uu2
+                + *(const v2d_u *)oa;
+        f1 = F[1]; g1 = G[1]; w1 = W[1];
+        u0 = U[0]; u1 = U[1]; b0 = B[0]; b1 = B[1];
+#else
+        double f0 = 1.0 + gs[0] * dt, w0;
+        f1 = 1.0 + gs[1] * dt;
+        double g0 = gn[0] * f0;
+        g1 = gn[1] * f1;
         double o0 = obb[0] + obs[0] * dt;
         double o1 = obb[1] + obs[1] * dt;
-        double o2 = obb[2] + obs[2] * dt;
-        const double *ci = a->counts + 3 * i;
-        double c0 = ci[0] * k, c1 = ci[1] * k, c2 = ci[2] * k;
-        double w0, w1, w2, u0, u1, u2;
+        double c0 = ci[0] * k, c1 = ci[1] * k;
         if (cnt) {
-            w0 = c0 - o0; w1 = c1 - o1; w2 = c2 - o2;
-            u0 = g0 * w0; u1 = g1 * w1; u2 = g2 * w2;
+            w0 = c0 - o0; w1 = c1 - o1;
+            u0 = g0 * w0; u1 = g1 * w1;
         } else {
-            w0 = c0; w1 = c1; w2 = c2;
-            u0 = g0 * c0 - o0; u1 = g1 * c1 - o1; u2 = g2 * c2 - o2;
+            w0 = c0; w1 = c1;
+            u0 = g0 * c0 - o0; u1 = g1 * c1 - o1;
         }
-        double b0 = m[0] * u0 + m[1] * u1 + m[2] * u2 + oa[0];
-        double b1 = m[3] * u0 + m[4] * u1 + m[5] * u2 + oa[1];
-        double b2 = m[6] * u0 + m[7] * u1 + m[8] * u2 + oa[2];
+        b0 = m[0] * u0 + m[1] * u1 + m[2] * u2 + oa[0];
+        b1 = m[3] * u0 + m[4] * u1 + m[5] * u2 + oa[1];
+#endif
+        b2 = m[6] * u0 + m[7] * u1 + m[8] * u2 + oa[2];
         bm[0] = b0;
         bm[1] = b1;
         bm[2] = b2;
@@ -458,20 +519,32 @@ static Py_ssize_t run(const kargs *a)
             continue;
         }
         /* Sigma_u on the pairs (00, 11, 22, 01, 02, 12): gain covariance, offset covariance, quantization */
-        double h0 = 1.0, h1 = 1.0, h2 = 1.0;
-        if (cnt) {
-            h0 = g0; h1 = g1; h2 = g2;
-        }
-        double v0 = w0 * f0, v1 = w1 * f1, v2 = w2 * f2;
+        double h1 = cnt ? g1 : 1.0, h2 = cnt ? g2 : 1.0; /* the offsets' factors: the gain, or 1 */
+        double v1 = w1 * f1, v2 = w2 * f2;
         double qk = a->quant[sr] * k;
         qk = qk * qk * (1.0 / 12.0);
         const double *gc = a->gcov + 9 * sr, *oc = a->obcov + 9 * sr;
         double cu[6], e[6], cb[6];
+#ifdef HAVE_V2D
+        { /* (cu0, cu1) and (cu3, cu4) side by side, from gcov's and obcov's entries by pair (COV_T) */
+            const double *cv = a->pairs_t + SR_T * sr + COV_T;
+            v2d V = W * F, H = cnt ? G : one, qq = {qk, qk};
+            v2d d01 = V * V * *(const v2d_u *)cv + H * H * *(const v2d_u *)(cv + 6) + G * G * qq;
+            v2d vx = {V[0], V[0]}, vy = {V[1], v2}, hx = {H[0], H[0]}, hy = {H[1], h2};
+            v2d x34 = vx * vy * *(const v2d_u *)(cv + 3) + hx * hy * *(const v2d_u *)(cv + 9);
+            cu[0] = d01[0];
+            cu[1] = d01[1];
+            cu[3] = x34[0];
+            cu[4] = x34[1];
+        }
+#else
+        double h0 = cnt ? g0 : 1.0, v0 = w0 * f0;
         cu[0] = v0 * v0 * gc[0] + h0 * h0 * oc[0] + g0 * g0 * qk;
         cu[1] = v1 * v1 * gc[4] + h1 * h1 * oc[4] + g1 * g1 * qk;
-        cu[2] = v2 * v2 * gc[8] + h2 * h2 * oc[8] + g2 * g2 * qk;
         cu[3] = v0 * v1 * gc[1] + h0 * h1 * oc[1];
         cu[4] = v0 * v2 * gc[2] + h0 * h2 * oc[2];
+#endif
+        cu[2] = v2 * v2 * gc[8] + h2 * h2 * oc[8] + g2 * g2 * qk;
         cu[5] = v1 * v2 * gc[5] + h1 * h2 * oc[5];
         e[0] = u0 * u0; e[1] = u1 * u1; e[2] = u2 * u2; e[3] = u0 * u1; e[4] = u0 * u2; e[5] = u1 * u2;
         /* Sigma_B = Mx Sigma_u Mx^T + J_M Sigma_M J_M^T + Sigma_oa on the same pairs (pair_tables) */
@@ -480,7 +553,7 @@ static Py_ssize_t run(const kargs *a)
          * side: six chains of 12 dependent additions instead of one of 72, two sums to a vector register where
          * the compiler has them (strict IEEE 754 keeps each sum's order; only the independent sums are
          * interleaved), from the tables transposed once per call (pairs_t: term q of the six sums contiguous) */
-        const double *pt = a->pairs_t + 72 * sr;
+        const double *pt = a->pairs_t + SR_T * sr + PAIRS_T;
 #ifdef HAVE_V2D
         v2d a01 = {oa6[0], oa6[1]}, a23 = {oa6[2], oa6[3]}, a45 = {oa6[4], oa6[5]};
 #define PAIR_STEP(q, c)                                                                                   \
@@ -771,13 +844,13 @@ static PyObject *correct(PyObject *self, PyObject *const *args, Py_ssize_t nargs
             goto done;
         }
     }
-    /* the pair tables transposed: pairs_t[sr][q][p] = w6[sr][p][q] (q < 6), mc6[sr][p][q - 6] (q >= 6) */
-    a.pairs_t = malloc(sizeof(double) * (72 * (size_t)a.S * (size_t)a.R + SET_T * (size_t)a.S + 1));
+    /* the tables by calibration and range, rearranged (PAIRS_T, MX_T, COV_T) */
+    a.pairs_t = malloc(sizeof(double) * (SR_T * (size_t)a.S * (size_t)a.R + SET_T * (size_t)a.S + 1));
     if (a.pairs_t == NULL) {
         PyErr_NoMemory();
         goto done;
     }
-    a.set_t = a.pairs_t + 72 * a.S * a.R;
+    a.set_t = a.pairs_t + SR_T * a.S * a.R;
     for (Py_ssize_t s = 0; s < a.S; s++) { /* the products of rot0's rows and drot0 transposed (SET_XX, SET_DV) */
         const double *r0 = a.rot0 + 9 * s, *d = a.drot0 + 27 * s;
         double *st = a.set_t + SET_T * s;
@@ -799,9 +872,18 @@ static PyObject *correct(PyObject *self, PyObject *const *args, Py_ssize_t nargs
     for (Py_ssize_t sr = 0; sr < a.S * a.R; sr++) {
         for (int p = 0; p < 6; p++) {
             for (int q = 0; q < 6; q++) {
-                a.pairs_t[72 * sr + 6 * q + p] = a.w6[36 * sr + 6 * p + q];
-                a.pairs_t[72 * sr + 6 * (q + 6) + p] = a.mc6[36 * sr + 6 * p + q];
+                a.pairs_t[SR_T * sr + PAIRS_T + 6 * q + p] = a.w6[36 * sr + 6 * p + q];
+                a.pairs_t[SR_T * sr + PAIRS_T + 6 * (q + 6) + p] = a.mc6[36 * sr + 6 * p + q];
             }
+        }
+        static const int pair_idx[6] = {0, 4, 8, 1, 2, 5}; /* (00, 11, 22, 01, 02, 12) of a row-major 3x3 */
+        for (int k = 0; k < 3; k++) {
+            a.pairs_t[SR_T * sr + MX_T + 2 * k] = a.mx[9 * sr + k];
+            a.pairs_t[SR_T * sr + MX_T + 2 * k + 1] = a.mx[9 * sr + 3 + k];
+        }
+        for (int j = 0; j < 6; j++) {
+            a.pairs_t[SR_T * sr + COV_T + j] = a.gcov[9 * sr + pair_idx[j]];
+            a.pairs_t[SR_T * sr + COV_T + 6 + j] = a.obcov[9 * sr + pair_idx[j]];
         }
     }
     Py_ssize_t bad;
