@@ -6,8 +6,10 @@ Usage::
     .venv/bin/python benchmarks/io_floor.py [--durable] VARIO.(min|sec) OUT.(min|sec)     (IAGA-2002)
     .venv/bin/python benchmarks/io_floor.py [--durable] [--compress LEVEL] VARIO.cdf OUT.cdf  (ImagCDF)
 
-No calibration: the input is read in one go (cdflib ``varget`` of every variable, or
-``pandas.read_csv`` with typed columns and vectorised ISO time parsing), the output arrays of
+No calibration: the input is read in one go (cdflib ``varget`` of every variable, or pyarrow's
+multithreaded ``pyarrow.csv.read_csv`` with typed columns, ISO times parsed by Arrow, the values taken
+from Arrow's buffers: the fastest CSV reader at hand, and the one ``apply`` streams with; pandas'
+``read_csv`` and ``to_datetime``, with pandas' 0.3 s import, made a floor ``apply`` now beats), the output arrays of
 the right shapes and types are made from it with one cheap operation each, and each is written
 with one call, with no attributes:
 
@@ -38,7 +40,7 @@ with one call, with no attributes:
 and its folder fsynced, as ``fluxcal apply`` publishes every output (``fluxcal.io.atomic``/``guard``);
 without it the output stays in the page cache (the page-cache floor, the lower of the two).
 
-It imports numpy, pandas (CSV only), cdflib and h5netcdf (NetCDF only), nothing of fluxcal.
+It imports numpy, pyarrow (CSV only), cdflib and h5netcdf (NetCDF only), nothing of fluxcal.
 ``--compress LEVEL`` applies to the CDF outputs (an ImagCDF: none unless given, as ``apply``'s).
 ``benchmarks/readme_table.py`` and ``benchmarks/bench_io.py`` run it alternately with
 ``fluxcal apply`` on the same file and report the ratios.
@@ -49,6 +51,7 @@ from __future__ import annotations
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -89,13 +92,22 @@ def read_l0(path: Path) -> dict[str, np.ndarray]:
                     "flags": np.asarray(cdf.varget("compression_flags"))}
         return {"tt2000": np.asarray(cdf.varget("Epoch"), np.int64), "digits": np.asarray(cdf.varget("digits")),
                 "range": np.asarray(cdf.varget("range")), "temperature_C": np.asarray(cdf.varget("temperature_C"))}
-    import pandas as pd
+    import pyarrow as pa
+    import pyarrow.csv as pcsv
 
-    df = pd.read_csv(path, dtype={"range": np.float64, "mx": np.float64, "my": np.float64, "mz": np.float64,
-                                  "temperature_C": np.float64}, engine="c")
-    t = pd.to_datetime(df["time"], format="ISO8601", utc=True).dt.as_unit("ns").astype("int64").to_numpy()
-    return {"tt2000": t, "digits": df[["mx", "my", "mz"]].to_numpy(), "range": df["range"].to_numpy(),
-            "temperature_C": df["temperature_C"].to_numpy()}
+    with open(path, encoding="utf-8") as fh:
+        fh.readline()
+        zoned = fh.readline().split(",", 1)[0].strip().endswith("Z")
+    types = {c: pa.float64() for c in ("range", "mx", "my", "mz", "temperature_C")}
+    types["time"] = pa.timestamp("ns", tz="UTC") if zoned else pa.timestamp("ns")
+    tab = pcsv.read_csv(path, convert_options=pcsv.ConvertOptions(column_types=types))
+
+    def col(name: str, dtype: Any) -> np.ndarray:  # the values from Arrow's buffer (to_numpy imports pandas)
+        a = tab.column(name).combine_chunks()
+        return np.frombuffer(a.buffers()[1], dtype, len(a), a.offset * np.dtype(dtype).itemsize)
+
+    return {"tt2000": col("time", np.int64), "digits": np.stack([col(c, np.float64) for c in ("mx", "my", "mz")], 1),
+            "range": col("range", np.float64), "temperature_C": col("temperature_C", np.float64)}
 
 
 def write_l1(path: Path, l0: dict[str, np.ndarray], durable: bool = False,

@@ -120,3 +120,32 @@ def test_fluxcal_help_loads_no_heavy_module():
 def test_the_probe_sees_a_heavy_import():
     """The subprocess probe is not blind: importing scipy.stats shows scipy."""
     assert _loaded_by("import scipy.stats") == ["scipy"]
+
+
+def test_apply_of_a_csv_and_a_cdf_loads_only_their_readers_and_writer(tmp_path):
+    """``apply`` of a well-formed L0 CSV reads it with pyarrow without pandas (pandas' import is 0.3 s of
+    a small file's run), and of an L0 CDF with cdflib alone; neither loads scipy or numba (the C kernel)."""
+    from fluxcal.simulate.telemetry import (
+        simulate_telemetry,
+        true_calibration,
+        write_calibration_files,
+        write_l0_cdf,
+        write_l0_csv,
+    )
+
+    sim = simulate_telemetry(n=500, seed=2)
+    files = write_calibration_files(tmp_path, true_calibration())
+    cal = ["--ground", str(files["ground"]), "--offsets", str(files["offsets"]), "--alignment", str(files["alignment"])]
+    from fluxcal.pipeline.chain import compiled_kernel
+
+    compiled = compiled_kernel()[0] is not None
+    for l0, want in ((write_l0_csv(tmp_path / "l0.csv", sim), ["cdflib", "pyarrow"]),
+                     (write_l0_cdf(tmp_path / "l0.cdf", sim), ["cdflib"])):
+        code = ("import contextlib, io\nfrom fluxcal.cli.main import main\n"
+                "with contextlib.redirect_stdout(io.StringIO()):\n"
+                f"    assert main(['apply', {str(l0)!r}, *{cal!r}, '--out', {str(tmp_path / 'l1.cdf')!r}, "
+                "'--overwrite', '--no-progress']) == 0\n")
+        got = _loaded_by(code)
+        assert "pandas" not in got and "scipy" not in got, got
+        if compiled:  # the numba kernel is the fallback of a missing compiled one
+            assert got == want, got

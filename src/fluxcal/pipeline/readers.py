@@ -400,11 +400,11 @@ def _iter_csv_arrow(path, names: list[str], has_t: bool, chunk_size: int,
             tcol = batch.column("time")
             if tcol.null_count:
                 raise _Fallback
-            arr = {"time": tcol.to_numpy().view(np.int64)}
+            arr = {"time": _arrow_values(tcol, np.int64)}
             if not (_NS_LO <= int(arr["time"].min()) and int(arr["time"].max()) < _NS_HI):
                 raise _Fallback  # a year outside 1678-2261: the exact path names its line
             for c in cols[1:]:
-                arr[c] = batch.column(c).to_numpy(zero_copy_only=False).astype(np.float64, copy=False)
+                arr[c] = _arrow_values(batch.column(c), np.float64)
             pend.append(arr)
             npend += batch.num_rows
             while npend >= chunk_size:
@@ -416,6 +416,17 @@ def _iter_csv_arrow(path, names: list[str], has_t: bool, chunk_size: int,
             yield ch
 
     return gen()
+
+
+def _arrow_values(col: Any, dtype: Any) -> np.ndarray:
+    """A copy of an Arrow column's values (``dtype``: int64 for a timestamp's ns, float64), read from its
+    data buffer when it has no nulls; a column with nulls (empty number fields: NaN) goes through
+    ``to_numpy``.  The buffer is read directly because ``to_numpy()`` and ``view()`` import pandas on
+    first use, 0.3 s of a small file's run, for the same numbers."""
+    if col.null_count == 0:
+        item = np.dtype(dtype).itemsize
+        return np.frombuffer(col.buffers()[1], dtype, len(col), col.offset * item).copy()
+    return np.asarray(col.to_numpy(zero_copy_only=False), dtype)
 
 
 def _take(pend: list[dict[str, np.ndarray]], npend: int, n: int, start: int,
