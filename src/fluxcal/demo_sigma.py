@@ -16,6 +16,14 @@ quantization's white part).  Across runs ``z`` has standard deviation 1 and ``|z
 temporary folder; :func:`demo_sigma_table` aggregates runs.  Run
 ``python -m fluxcal.demo_sigma --seeds 30 [--full] [--workers 2]`` for the table
 (a quick run costs about 25 s of CPU).
+
+:func:`demo_sigma_terms_run` splits one run's calibration-only error by term (:data:`TERMS`: each term
+swapped for the simulators' truth, each term's own sigma from the chain) and
+:func:`demo_sigma_terms_lines` tabulates the per-term pulls over runs
+(``python -m fluxcal.demo_sigma --terms --seeds 120 [--save runs.jsonl]``; with ``--save`` the same
+runs' coverage statistics go to ``runs_coverage.jsonl``, which ``--save`` without ``--terms`` reads).
+The split found the quick demo's range-1 z shortfall in the in-flight alignment trend's sigma
+(:func:`fluxcal.inflight.series.unresolved_variance`).
 """
 
 from __future__ import annotations
