@@ -4,8 +4,9 @@ code's operations in the scalar code's order; other compilers take the scalar co
 the same bits: the installed build against the same source compiled here with ``-DFLUXCAL_NO_V2D`` (the
 scalar code, setup.py's strict IEEE flags), on every branch of the kernel (counts and nT offsets,
 temperature, covariances, no/fixed/slerped rotation of each kind and arc branch, NaN rows, two
-calibrations, with and without sigma).  Skipped where there is no C compiler, no Python headers or no
-source beside the installed module (a wheel)."""
+calibrations, with and without sigma) and every count flag (the vector build tests the usual case,
+every component inside the limits, first).  Skipped where there is no C compiler, no Python headers or
+no source beside the installed module (a wheel)."""
 
 from __future__ import annotations
 
@@ -22,7 +23,7 @@ import numpy as np
 import pytest
 
 from fluxcal.calibration.model import Calibration
-from fluxcal.pipeline import calibrate_arrays, chain
+from fluxcal.pipeline import calibrate_arrays, chain, quality
 from tests.unit.test_calibration_model import HOUR, T0, general_calibration, general_sensor
 from tests.unit.test_kernel_series import KEY_T, _cal, _stage
 from tests.unit.test_pipeline_model import KEYS, _compiled_or_skip, _stream
@@ -57,6 +58,7 @@ def _cases():
     c, rng, t, temp, k = _stream(3000, seed=5)
     c[::97] = np.nan  # NaN rows (fill)
     rng[5::211], rng[7::211] = 0.5, -1.0  # invalid ranges
+    c[3::101, 0], c[4::103, 1], c[6::107, 2] = 2**19 - 1, -(2**19), 1e7  # saturated, saturated, invalid digits
     two = [general_calibration(), Calibration("test-fgm", {"S1": general_sensor(series=False)},
                                               valid_from_ns=T0 + 4 * HOUR)]
     yield "two calibrations, slerped and fixed Euler stages", two, "S1", c, rng, t, temp, k
@@ -85,6 +87,8 @@ def test_vector_build_gives_the_scalar_builds_bits(scalar_kernel, monkeypatch, w
         ok = (a["quality"] & chain.NAN_MASK) == 0
         assert ok.sum() > 300 and (~ok).sum() > 0, name
         np.testing.assert_array_equal(a["quality"], b["quality"], err_msg=name)
+        for bit in ("FILL", "SATURATED", "INVALID_DIGITS", "INVALID_RANGE"):
+            assert (a["quality"] & quality.BITS[bit]).any(), (name, bit)
         for key in KEYS:
             if key.startswith("sigma") and not with_sigma:
                 assert np.isnan(a[key]).all(), (name, key)

@@ -284,16 +284,36 @@ static void flag_one(const kargs *a, Py_ssize_t i)
     int64_t s = a->set_idx[i];
     double lo = a->count_min[s], hi = a->count_max[s];
     int fill = 0, bad = 0, sat = 0;
+    const double *cx = a->counts + 3 * i;
+    int integer = a->integer[s];
+#ifdef HAVE_V2D
+    /* the usual case first, components 0 and 1 side by side: every component strictly inside the limits
+     * (so not NaN) and an integer where the ADC gives integers; then none of the three flags is set */
+    v2d X = *(const v2d_u *)cx, LO = {lo, lo}, HI = {hi, hi}, big = {4503599627370496.0, 4503599627370496.0};
+    __typeof__(X > LO) in = (X > LO) & (X < HI); /* lanes -1 (true) or 0 */
+    if (integer) {
+        v2d ax = {fabs(X[0]), fabs(X[1])};
+        in &= (ax >= big) | ((ax + big) - big == ax);
+    }
+    double x2 = cx[2];
+    if ((in[0] & in[1]) && x2 > lo && x2 < hi && (!integer || integral(x2))) {
+        goto counts_done;
+    }
+#endif
     for (int j = 0; j < 3; j++) {
-        double x = a->counts[3 * i + j];
+        double x = cx[j];
         if (isnan(x)) {
             fill = 1;
-        } else if (x < lo || x > hi || (a->integer[s] && !integral(x))) {
+        } else if (x < lo || x > hi || (integer && !integral(x))) {
             bad = 1;
         } else if (x == lo || x == hi) {
             sat = 1;
         }
     }
+#ifdef HAVE_V2D
+counts_done:
+#endif
+    ;
     double k = a->rescale[i];
     if (!isfinite(k)) {
         bad = 1;
