@@ -111,8 +111,10 @@ def test_the_bootstrap_is_seeded_by_the_data_and_reproducible():
     y2 = [yy.copy() for yy in y]
     y2[0][0] += 1e-6                                        # other data: another seed, another critical value
     assert correlated_poly_fits(b, y2, o, grp, n_boot=99)[3].critical != one[3].critical
-    assert correlated_poly_fits(b, y2, o, grp, n_boot=99, seed=5)[3].critical == \
-        correlated_poly_fits(b, y, o, grp, n_boot=99, seed=5)[3].critical != one[3].critical
+    # the seed fixes the draws: the same critical value up to the rounding of the perturbed level variance
+    fixed = correlated_poly_fits(b, y2, o, grp, n_boot=99, seed=5)[3].critical
+    assert fixed == pytest.approx(correlated_poly_fits(b, y, o, grp, n_boot=99, seed=5)[3].critical, rel=1e-12)
+    assert fixed != one[3].critical
 
 
 def test_the_scaled_covariance_makes_the_f_test_the_bootstrap_test():
@@ -154,6 +156,42 @@ def test_large_readings_lose_no_precision_and_a_flat_likelihood_picks_white_erro
     b3, y3, o3, g3 = _range3_like(rng)
     flat = correlated_poly_fits(b3, y3, o3, g3, n_boot=39)[3]
     assert flat.loglik_gain == 0.0 and flat.share_reml == 0.0 and flat.rho_reml == 0.0, flat
+    # the test must hold for a correlation the data cannot see: the second null is the grid's strongest
+    assert flat.null_share in (0.0, 1.0) and flat.null_rho in (0.0, 0.99), flat
+
+
+def test_exactly_linear_integer_level_means_are_a_flat_likelihood_not_rounding_noise():
+    """Quantization-limited runs whose level means lie exactly on the line give residuals of exactly zero:
+    log(0) would turn the REML likelihood into rounding noise and pick an arbitrary correlation."""
+    from fluxcal.ground.linearity import ROUNDING_VARIANCE, correlated_poly_fits
+
+    rng = np.random.default_rng(6)
+    b3, y3, o3, g3 = _range3_like(rng)
+    y3 = [np.rint(yy) for yy in y3]
+    for k in (0, 3, 6):                                     # every run of group 0 exactly linear
+        y3[k] = 1e4 + 3000.0 * b3[k] / b3[k].max()
+    _nu, cov, _dof, corr = correlated_poly_fits(b3, y3, o3, g3, quantum=ROUNDING_VARIANCE, n_boot=39)
+    assert (corr.share_reml, corr.rho_reml, corr.loglik_gain) == (0.0, 0.0, 0.0), corr
+    assert np.isfinite(corr.critical) and corr.critical > 0 and all(np.all(np.isfinite(c)) for c in cov), corr
+
+
+def test_the_bootstrap_statistic_is_the_wald_statistic_at_the_reml_estimate():
+    """"bootstrap" reports (and tests) the coefficients at the REML estimate; "bootstrap-bound" (issue 24
+    round 1) at the least favourable point of the confidence set, whose statistic is never larger."""
+    from fluxcal.ground.linearity import correlated_poly_fits
+
+    rng = np.random.default_rng(12)
+    b, y, o = _ar1_runs(rng, 9, 0.9, 0.7)
+    grp = [k % 3 for k in range(9)]
+    new = correlated_poly_fits(b, y, o, grp, n_boot=39)
+    old = correlated_poly_fits(b, y, o, grp, n_boot=39, method="bootstrap-bound")
+    assert (new[3].share, new[3].rho) == (new[3].share_reml, new[3].rho_reml), new[3]
+    assert old[3].method == "bootstrap-bound" and new[3].method == "bootstrap"
+
+    def w(res):
+        return sum(float(n @ np.linalg.solve(c, n)) for n, c in zip(res[0], res[1])) * res[3].scale
+
+    assert w(old) <= w(new) * (1 + 1e-12), (w(old), w(new))
 
 
 def test_bad_settings_are_refused():
@@ -202,3 +240,42 @@ def test_simulated_campaigns_with_a_60_s_disturbance_false_alarms_and_power():
     nl = linearity_rates(60.0, 1e-3, runs=30, seed=200, samples_per_level=16, ranges=[2, 3], methods=("bootstrap",),
                          n_boot=99)
     assert all(v >= 0.9 for v in nl.detected["bootstrap"].values()), nl
+
+
+def test_the_critical_value_is_the_larger_quantile_at_the_estimate_and_the_most_correlated_plausible_point():
+    """Replicates of the plug-in statistic at the REML estimate and at the most correlated point of the 25 %
+    confidence set (each with its REML level variance, the same seeded draws): the critical value is the
+    larger 1 - alpha quantile of the two (recomputed here from the private pieces)."""
+    from fluxcal.ground import linearity as lin
+
+    rng = np.random.default_rng(21)
+    b, y, o = _ar1_runs(rng, 9, 0.9, 0.8)
+    grp = [k % 3 for k in range(9)]
+    nb, sd = 39, 77
+    _nu, _cov, _dof, corr = lin.correlated_poly_fits(b, y, o, grp, n_boot=nb, seed=sd)
+    shares, rhos = (g.ravel() for g in np.meshgrid(lin._SHARE_GRID, lin._RHO_GRID, indexing="ij"))
+    parts, qg, dg, ld = [], dict.fromkeys(range(3), 0.0), dict.fromkeys(range(3), 0), 0.0
+    for bb, yy, oo, k in zip(b, y, o, grp):
+        d = lin._design(bb, oo, shares, rhos)
+        q = np.sum((d.root @ yy) ** 2, axis=-1)
+        parts.append((k, bb.size - 4, q, d, yy))
+        qg[k] = qg[k] + q
+        dg[k] += bb.size - 4
+        ld = ld + d.ld
+    ll = -0.5 * ld - sum(0.5 * dg[k] * np.log(qg[k] / dg[k]) for k in range(3))
+    top = int(np.argmax(ll))
+    assert (shares[top], rhos[top]) == (corr.share_reml, corr.rho_reml)
+    inner = np.flatnonzero(ll >= ll[top] + np.log1p(-0.25))          # chi2(2) quantile / 2 = -log(1 - 0.25)
+    lag = np.abs(np.arange(7)[:, None] - np.arange(7)[None, :])
+    strength = shares * np.mean(rhos[:, None] ** lag[lag > 0][None, :], axis=1)
+    second = int(inner[np.argmax(strength[inner])])
+    assert second != top and strength[second] > strength[top]
+    kq = int(np.ceil((nb + 1) * 0.95)) - 1
+
+    def quantile(pt):
+        s2 = {k: float(qg[k][pt]) / dg[k] for k in range(3)}
+        w, _t, _s = lin._bootstrap_wald(parts, dg, ld, shares[pt], rhos[pt], s2, 0.0, nb, np.random.default_rng(sd))
+        return np.sort(w)[kq]
+
+    assert corr.critical == pytest.approx(max(quantile(top), quantile(second)), rel=1e-12)
+    assert (corr.null_share, corr.null_rho) in ((shares[top], rhos[top]), (shares[second], rhos[second]))

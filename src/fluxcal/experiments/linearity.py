@@ -4,9 +4,11 @@ Perfectly linear (and, for the power, cubically non-linear) campaigns from
 :func:`fluxcal.simulate.ground.simulate_ground`, with the disturbance's correlation time set per
 case; each range is tested by :func:`fluxcal.ground.linearity.linearity_test` on the level means of
 the loaded axis, once with white level errors (the test before issue 24) and once with the errors'
-correlation in time estimated (:func:`fluxcal.ground.linearity.correlated_poly_fits`), referred
-either to the least favourable point of its confidence set or (the ground fit's) to a parametric
-bootstrap under the fitted null.  Only the linearity part of the ground fit runs, so a few hundred
+correlation in time estimated (:func:`fluxcal.ground.linearity.correlated_poly_fits`): the least
+favourable point of its confidence set referred to the F distribution (``bound``), that statistic
+referred to a parametric bootstrap at two nulls (``bootstrap-bound``, issue 24 round 1), or (the
+ground fit's, ``bootstrap``) the Wald statistic at the REML estimate referred to a parametric
+bootstrap at the bias-corrected REML estimate.  Only the linearity part of the ground fit runs, so a few hundred
 campaigns take minutes.
 
 Run ``python -m fluxcal.experiments.linearity [--runs 200] [--n-boot 199]`` for the table.
@@ -34,8 +36,10 @@ __all__ = ["METHODS", "LinearityRate", "range_linearity", "linearity_rates"]
 
 
 #: The methods compared: white level errors (before issue 24), the least favourable bound of the
-#: correlation's confidence set, and the parametric bootstrap under the fitted null (the ground fit's).
-METHODS = ("white", "bound", "bootstrap")
+#: correlation's confidence set, that bound referred to a bootstrap at two nulls (issue 24 round 1), and
+#: the Wald statistic at the REML estimate referred to a bootstrap at the bias-corrected estimate (the
+#: ground fit's; :func:`fluxcal.ground.linearity.correlated_poly_fits`).
+METHODS = ("white", "bound", "bootstrap-bound", "bootstrap")
 
 
 def _range_runs(rd: RangeData, ks: np.ndarray) -> tuple[list, list, list, list[int]]:
@@ -66,10 +70,12 @@ def range_linearity(rd: RangeData, ks: np.ndarray, method: str = "bootstrap", sp
     ks : ndarray, shape (S, 3, 3)
         K of each setup (coil-mirror to sensor-mirror frame); the loaded axis of the run of coil
         axis ``j`` is ``argmax |K[:, j]|``.
-    method : {"bootstrap", "bound", "white"}
+    method : {"bootstrap", "bootstrap-bound", "bound", "white"}
         How the level errors' correlation in time enters (:func:`~fluxcal.ground.linearity.correlated_poly_fits`):
-        the parametric bootstrap under the fitted null (the ground fit's), the least favourable
-        member of the correlation's confidence set, or none (white errors: the test before issue 24).
+        the Wald statistic at the REML estimate referred to a parametric bootstrap at the
+        bias-corrected estimate (the ground fit's), the least favourable member of the correlation's
+        confidence set referred to a bootstrap at two nulls (issue 24 round 1) or to the F
+        distribution, or none (white errors: the test before issue 24).
     spec, alpha : float
     quantum : float, optional
         Floor of the level-mean variance, digits² (default :data:`~fluxcal.ground.linearity.ROUNDING_VARIANCE`,
@@ -88,7 +94,7 @@ def range_linearity(rd: RangeData, ks: np.ndarray, method: str = "bootstrap", sp
     correlated = method != "white"
     q = (ROUNDING_VARIANCE if correlated else 0.0) if quantum is None else float(quantum)
     nu, cov, dof, _corr = correlated_poly_fits(b_runs, y_runs, o_runs, grp, correlated=correlated, quantum=q,
-                                               method="bound" if method == "bound" else "bootstrap", alpha=alpha,
+                                               method=method if correlated else "bootstrap", alpha=alpha,
                                                n_boot=n_boot)
     use = [k for k in range(len(nu)) if nu[k].size]
     if not use or len({nu[k].size for k in use}) != 1:

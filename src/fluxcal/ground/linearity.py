@@ -9,9 +9,9 @@ of freedom).  An ambient disturbance that outlives a level makes the level error
 correlated in time, and the level order 0, +b1, −b1, +b2, ... turns its drift into a quadratic term:
 :func:`correlated_poly_fits` (used by the ground fit) therefore fits by generalized least squares
 with an AR(1)-plus-white model of the level errors in acquisition order, its two parameters
-estimated by REML over the range; the coefficients are taken at the least favourable value of their
-confidence set, and their covariance is scaled so that the test below has its nominal level, by a
-parametric bootstrap of the range under the fitted null; white errors give back the ordinary fit.
+estimated by REML over the range; the coefficients are taken at the REML estimate, and their
+covariance is scaled so that the test below has its nominal level, by a parametric bootstrap of the
+range at the estimate and at its bias-corrected value; white errors give back the ordinary fit.
 
 * **Detection** (:func:`linearity_test`): the Wald statistic ``W = Σ_runs νᵀ Cov(ν)⁻¹ ν`` over all
   runs of a range; ``W / m ~ F(m, dof)`` for a perfectly linear sensor (``m`` coefficients in all)
@@ -34,8 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["N_BOOT", "ROUNDING_VARIANCE", "LevelCorrelation", "LinearityTest", "correlated_poly_fits", "first_rows",
-           "linearity_test", "poly_coefficients"]
+__all__ = ["METHODS", "N_BOOT", "ROUNDING_VARIANCE", "LevelCorrelation", "LinearityTest", "correlated_poly_fits",
+           "first_rows", "linearity_test", "poly_coefficients"]
 
 
 def poly_coefficients(b: NDArray[np.float64], y: NDArray[np.float64], sigma: float | NDArray[np.float64],
@@ -186,7 +186,10 @@ class LevelCorrelation:
         Bootstrap critical value of the joint Wald statistic ``W`` (sum over runs, before the
         scaling; the larger ``1 − alpha`` quantile of the two nulls; NaN unless ``"bootstrap"``).
     n_boot : int
-        Bootstrap replicates (0 unless ``"bootstrap"``).
+        Bootstrap replicates (0 unless a bootstrap method).
+    null_share, null_rho : float
+        ``(c, ρ)`` of the (first-level) null whose quantile is the critical value (NaN unless a
+        bootstrap method).
     """
 
     share: float = 0.0
@@ -198,6 +201,8 @@ class LevelCorrelation:
     scale: float = 1.0
     critical: float = float("nan")
     n_boot: int = 0
+    null_share: float = float("nan")
+    null_rho: float = float("nan")
 
 
 #: Variance of the rounding error of an integer reading that the noise does not dither, digits²: the
@@ -221,6 +226,10 @@ def first_rows(sample_level: NDArray[np.int64], n_levels: int) -> NDArray[np.int
     first = np.full(int(n_levels), np.iinfo(np.int64).max)
     np.minimum.at(first, np.asarray(sample_level), np.arange(np.size(sample_level)))
     return first
+
+
+#: How :func:`correlated_poly_fits` refers the statistic to its level (see there).
+METHODS = ("bootstrap", "bootstrap-bound", "bound")
 
 
 #: The REML grid: correlated share and consecutive-level correlation.
@@ -303,28 +312,37 @@ def correlated_poly_fits(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray
     estimated from a few residuals per run, the joint Wald statistic ``W`` of the range is no longer
     ``m F(m, dof)``; how it is referred to its level is ``method``:
 
-    * ``"bootstrap"`` (default): the statistic of ``"bound"`` (``W`` at the least favourable member of
-      the confidence set), referred to a parametric bootstrap under the fitted null instead of the
-      F distribution, for which it is conservative.  ``n_boot`` sets of level errors are drawn
-      from the AR(1)-plus-white model (``σ²`` of each group at its REML value there, at least
-      ``quantum``), with the range's own levels, acquisition order and groups; each is refitted
-      exactly as the data (REML on the grid, its confidence set, the smallest ``W`` in it, the
-      ``quantum`` floor).  ``W`` depends on the level errors only (the GLS fit is equivariant in
-      ``c + g u`` and ``g`` cancels from ``νᵀ Cov(ν)⁻¹ ν``), so the null needs no other
-      parameter.  It is drawn at two points, the REML estimate and the most correlated point
-      (largest mean correlation between a run's levels) of the smaller confidence set of level
-      ``null_confidence``, and the larger of their ``1 − alpha`` quantiles is the critical value:
-      from a few residuals per run REML underestimates a strong correlation, and the statistic's
-      quantile grows with it (at the REML estimate alone the false-alarm rate was 9.5 % for
-      ``c = 0.95, ρ = 0.9``; with both, 3.5-5.5 % from white to that, 200 seeded ranges each).
-      Where the likelihood cannot tell the correlation at all (one residual per run), the two
-      points are white errors and the strongest correlation of the grid.  The covariance returned
-      is the GLS covariance at the least favourable point times ``scale = W_crit / (m
+    * ``"bootstrap"`` (default): ``W`` at the REML estimate (the GLS fit there, the pooled REML
+      ``σ²`` at least ``quantum``), referred to a parametric bootstrap instead of the F
+      distribution.  ``n_boot`` sets of level errors are drawn from the AR(1)-plus-white model
+      (``σ²`` of each group at its REML value there, at least ``quantum``), with the range's own
+      levels, acquisition order and groups; each is refitted exactly as the data (REML on the
+      grid, ``W`` at its own estimate, the ``quantum`` floor).  ``W`` depends on the level errors
+      only (the GLS fit is equivariant in ``c + g u`` and ``g`` cancels from ``νᵀ Cov(ν)⁻¹ ν``), so
+      the null needs no other parameter.  It is drawn at two points, the REML estimate and the
+      most correlated point (largest mean correlation between a run's levels) of the smaller
+      confidence set of level ``null_confidence``, and the larger of their ``1 − alpha`` quantiles
+      is the critical value.  Why: from 3-5 residuals per run the REML estimate of ``ρ`` hardly
+      follows the truth (in the simulated campaigns of ranges 0-2 its mean is 0.33-0.39 /
+      0.66-0.69 / 0.80-0.85 where the level errors have ``ρ`` ≈ 0 / 0.58 / 0.91), and the
+      statistic's quantile grows with the correlation, so a null at the estimate alone is
+      liberal at strong correlation (6-10.5 % at 60 s); the bias-corrected estimate
+      ``2 θ̂ − mean(θ*)`` as second null does not help there (the replicates at ``θ̂`` show almost
+      no bias where the bias at the truth is −0.1: 6 / 10 / 6.5 %), nor did a fast double
+      bootstrap (9-15 %).  ``W`` at the estimate rather than the least favourable point
+      of ``"bound"``: that minimum over the 95 % set was made for the F reference and is
+      conservative against a bootstrap too (1.5-4 % at 10 s with the estimate alone).  Where the
+      likelihood cannot tell the correlation at all (one residual per run and one design, or runs
+      whose residuals are exactly zero: integer level means of a quantization-limited range) the
+      estimate is white errors and the second null the strongest correlation of the grid.  The
+      covariance returned is the GLS covariance at the estimate times ``scale = W_crit / (m
       F⁻¹_{1−alpha}(m, dof))``: :func:`linearity_test` on it detects exactly when ``W`` exceeds
       the critical value (its p-value is exact at ``alpha``, an approximation elsewhere), and its
-      coefficient bounds carry the same scale (usually below 1: the bound's covariance is
-      pessimistic).  The draws are seeded from a hash of the inputs (``seed`` overrides), so a fit
-      is reproducible bit for bit; the two nulls use the same draws.
+      coefficient bounds carry the same scale.  The draws are seeded from a hash of the inputs
+      (``seed`` overrides), so a fit is reproducible bit for bit; the two nulls use the same draws.
+    * ``"bootstrap-bound"`` (issue 24 round 1, kept for comparison): the statistic of ``"bound"``
+      referred to the same bootstrap at the same two nulls, each replicate refitted with its own
+      confidence set and least favourable point.
     * ``"bound"``: the least favourable member of the REML likelihood-ratio confidence set of level
       ``confidence`` (the smallest ``W``; Berger & Boos 1994): valid for any ``(c, ρ)`` in the set,
       but conservative with the F reference (the method before the bootstrap, kept for comparison).
@@ -350,7 +368,7 @@ def correlated_poly_fits(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray
         where the estimate is below one rounding variance).
     confidence : float
         Level of the REML confidence set of ``(c, ρ)`` over which the least favourable point is taken.
-    method : {"bootstrap", "bound"}
+    method : {"bootstrap", "bootstrap-bound", "bound"}
     alpha : float
         Level of the test the bootstrap calibrates (use the same in :func:`linearity_test`).
     n_boot : int
@@ -375,19 +393,20 @@ def correlated_poly_fits(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray
     Raises
     ------
     ValueError
-        ``method`` not one of the two, ``n_boot`` below 19 or ``alpha`` outside (0, 1).
+        ``method`` not one of :data:`METHODS`, ``n_boot`` below 19 or ``alpha`` outside (0, 1).
 
     Notes
     -----
     Cost: the grid's matrices depend on the design only and are computed once per distinct run
-    design; a bootstrap replicate costs one ``(G (L − 1)) × L`` product per run (``G`` = 504 grid
-    points): with the default 199 replicates and two nulls about 0.3 s of CPU for a range of 9
-    runs of 7 levels (1.3 s for 999).
+    design; a bootstrap round is one ``(G (L − p)) × L`` by ``L × (R B)`` product per distinct
+    design (``G`` = 504 grid points, ``R`` runs, ``B`` replicates, all at once), and the plug-in
+    statistic gathers each replicate's Wald rows at its own estimate only: with the default 199
+    replicates and two nulls about 0.08 s of CPU for a range of 9 runs (0.3 s before).
     """
     from scipy import stats
 
-    if method not in ("bootstrap", "bound"):
-        raise ValueError(f"The 'method' parameter of correlated_poly_fits must be 'bootstrap' or 'bound'. "
+    if method not in METHODS:
+        raise ValueError(f"The 'method' parameter of correlated_poly_fits must be one of {METHODS}. "
                          f"Got {method!r} instead.")
     if not 0.0 < alpha < 1.0:
         raise ValueError(f"The 'alpha' parameter of correlated_poly_fits must be in (0, 1). Got {alpha!r} instead.")
@@ -420,7 +439,7 @@ def correlated_poly_fits(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray
     cov_out = [np.empty((0, 0)) for _ in range(nrun)]
     dof_out = np.zeros(nrun)
     if not parts:
-        return nu_out, cov_out, dof_out, LevelCorrelation(method="bootstrap" if correlated else "white")
+        return nu_out, cov_out, dof_out, LevelCorrelation(method=method if correlated else "white")
     groups = sorted({p[0] for p in parts})
     qg = {k: np.zeros(ng) for k in groups}
     dg = dict.fromkeys(groups, 0)
@@ -434,6 +453,14 @@ def correlated_poly_fits(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray
         ll -= 0.5 * dg[k] * np.log(np.maximum(qg[k] / max(dg[k], 1), 1e-300))
     top = int(_reml_top(ll[:, None])[0])
     white = int(np.flatnonzero(shares == 0.0)[0])
+    # one residual per run and one design for all runs: the likelihood does not depend on (c, ρ) at all (up to
+    # rounding, which exactly integer level means of a quantization-limited range turn into noise): white errors
+    # (the methods of issue 24 round 1 kept as they were)
+    flat = correlated and ((len({id(p[3]) for p in parts}) == 1 and parts[0][1] == 1)
+                           or bool(np.ptp(ll) <= 1e-9 * max(1.0, abs(float(ll[top])))))
+    if flat and method == "bootstrap":
+        top = white
+        ll = np.full(ng, ll[white])
     wald = np.zeros(ng)
     per_run = []
     for k, _dd, _q, d, y in parts:
@@ -446,27 +473,40 @@ def correlated_poly_fits(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray
         wald += np.einsum("gi,gi->g", nu, np.linalg.solve(cov, nu[..., None])[..., 0])
         per_run.append((nu, cov, dg[k]))
     scale, critical, used, nb, best = 1.0, float("nan"), "white", 0, top
+    null_c, null_r = float("nan"), float("nan")
+    drop = 0.5 * _chi2_2(confidence)
     if correlated:
-        # every grid point the data do not reject (REML likelihood ratio, 2 parameters), then the one that
-        # makes the joint Wald statistic smallest: the test holds for any correlation in the confidence set
-        plaus = ll >= ll[top] - 0.5 * _chi2_2(confidence)
-        best = int(np.flatnonzero(plaus)[np.argmin(wald[plaus])])
         used = method
-    if correlated and method == "bootstrap":
+        if method != "bootstrap":
+            # every grid point the data do not reject (REML likelihood ratio, 2 parameters), then the one that
+            # makes the joint Wald statistic smallest: the test holds for any correlation in the confidence set
+            plaus = ll >= ll[top] - drop
+            best = int(np.flatnonzero(plaus)[np.argmin(wald[plaus])])
+    if correlated and method != "bound":
         nb = int(n_boot)
         sd = _seed(b_runs, y_runs, order_runs, group) if seed is None else int(seed)
-        # the nulls: the REML estimate, and the most correlated point of the smaller set `null_confidence` (REML
-        # underestimates a strong correlation from a few residuals, and the statistic's quantile grows with it)
+        kq = min(int(np.ceil((nb + 1) * (1.0 - alpha))) - 1, nb - 1)
         inner = np.flatnonzero(ll >= ll[top] - 0.5 * _chi2_2(null_confidence))
         lag0 = parts[0][3].lag
-        strength = shares * np.array([np.mean(rr ** lag0[lag0 > 0]) for rr in rhos])
-        kq = min(int(np.ceil((nb + 1) * (1.0 - alpha))) - 1, nb - 1)
-        ones = np.ones(nb)
-        for pt in dict.fromkeys([top, int(inner[np.argmax(strength[inner])])]):
-            s2_null = {k: ones * max(float(qg[k][pt]) / max(dg[k], 1), quantum) for k in groups}
-            w_boot, _t, _s = _bootstrap_wald(parts, dg, ld_sum, ones * shares[pt], ones * rhos[pt], s2_null, quantum,
-                                             np.random.default_rng(sd), drop=0.5 * _chi2_2(confidence))
-            critical = float(np.nanmax([critical, np.sort(w_boot)[kq]]))
+        off = lag0[lag0 > 0]
+        strength = shares * np.mean(rhos[:, None] ** off[None, :], axis=1)
+
+        def quantile(pt: int) -> float:
+            # the 1 − alpha quantile of the replicates at grid point `pt`, each group's level variance its REML value
+            s2n = {k: max(float(qg[k][pt]) / max(dg[k], 1), quantum) for k in groups}
+            w_b, _t, _s = _bootstrap_wald(parts, dg, ld_sum, float(shares[pt]), float(rhos[pt]), s2n, quantum, nb,
+                                          np.random.default_rng(sd), drop=None if method == "bootstrap" else drop)
+            return float(np.sort(w_b)[kq])
+
+        # two nulls, the larger quantile: the REML estimate, and the most correlated point of the smaller
+        # confidence set `null_confidence` (the strongest correlation of the grid where the likelihood is flat)
+        critical = quantile(top)
+        null_c, null_r = float(shares[top]), float(rhos[top])
+        second = int(inner[np.argmax(strength[inner])])
+        if second != top:
+            crit2 = quantile(second)
+            if crit2 > critical:
+                critical, null_c, null_r = crit2, float(shares[second]), float(rhos[second])
         m = sum(d.deg - 1 for _k, _dd, _q, d, _y in parts)
         dof_test = max(float(min(dg[k] for k in groups)), 1.0)
         scale = critical / (m * float(stats.f.isf(alpha, m, dof_test)))
@@ -476,7 +516,8 @@ def correlated_poly_fits(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray
         dof_out[r] = dd
     return nu_out, cov_out, dof_out, LevelCorrelation(float(shares[best]), float(rhos[best]),
                                                       float(ll[top] - ll[white]), float(shares[top]),
-                                                      float(rhos[top]), used, float(scale), critical, nb)
+                                                      float(rhos[top]), used, float(scale), critical, nb,
+                                                      null_c, null_r)
 
 
 def _reml_top(ll: NDArray[np.float64]) -> NDArray[np.int64]:
@@ -492,56 +533,77 @@ def _reml_top(ll: NDArray[np.float64]) -> NDArray[np.int64]:
 
 
 def _bootstrap_wald(parts: list[tuple[int, int, NDArray[np.float64], _Design, NDArray[np.float64]]],
-                    dg: dict[int, int], ld_sum: NDArray[np.float64], share: NDArray[np.float64],
-                    rho: NDArray[np.float64], s2_null: dict[int, NDArray[np.float64]], quantum: float,
-                    rng: np.random.Generator, drop: float | None = None, chunk: int = 128,
-                    ) -> tuple[NDArray[np.float64], NDArray[np.int64], dict[int, NDArray[np.float64]]]:
-    """Joint Wald statistics of null ranges, each drawn at its own ``(c, ρ, σ²)`` and refitted by REML.
+                    dg: dict[int, int], ld_sum: NDArray[np.float64], share: float | NDArray[np.float64],
+                    rho: float | NDArray[np.float64], s2_null: dict[int, float] | dict[int, NDArray[np.float64]],
+                    quantum: float, n_boot: int, rng: np.random.Generator, drop: float | None = None,
+                    chunk: int = 128) -> tuple[NDArray[np.float64], NDArray[np.int64], dict[int, NDArray[np.float64]]]:
+    """Joint Wald statistics of null ranges drawn at ``(c, ρ, σ²)`` and refitted by REML, all replicates at once.
 
     Parameters
     ----------
-    share, rho : ndarray, shape (B,)
-        The null's correlated share and consecutive-level correlation, per replicate.
-    s2_null : dict of int to ndarray, shape (B,)
-        Level-mean variance of each noise group, per replicate, digits².
+    share, rho : float or ndarray, shape (n_boot,)
+        The null's correlated share and consecutive-level correlation (one for all replicates, or one each).
+    s2_null : dict of int to float or ndarray, shape (n_boot,)
+        Level-mean variance of each noise group, digits².
+    n_boot : int
+        Replicates.
     drop : float, optional
-        None: ``W`` at each replicate's REML maximum; a number: the smallest ``W`` over the grid
-        points whose REML log-likelihood is within ``drop`` of the maximum (the ``"bound"`` statistic).
+        None: ``W`` at each replicate's REML maximum (the ``"bootstrap"`` statistic); a number: the
+        smallest ``W`` over the grid points whose REML log-likelihood is within ``drop`` of the maximum
+        (the ``"bound"`` statistic).
 
     Returns
     -------
-    w : ndarray, shape (B,)
-    top : ndarray of int, shape (B,)
+    w : ndarray, shape (n_boot,)
+    top : ndarray of int, shape (n_boot,)
         Each replicate's REML maximum on the grid.
-    s2_top : dict of int to ndarray, shape (B,)
+    s2_top : dict of int to ndarray, shape (n_boot,)
         Each replicate's REML level variance per group there (not floored).
+
+    Notes
+    -----
+    Vectorised over the replicates: per distinct run design one ``(G (L − p)) × L`` by ``L × (R B)``
+    product gives every replicate's REML quadratic forms on the whole grid for all ``R`` runs of the
+    design, and the plug-in Wald form needs only each replicate's own maximum (a gather of
+    ``(d − 1) × L`` rows), not the grid.
     """
-    n_boot = share.size
+    shr = np.broadcast_to(np.asarray(share, dtype=float), (n_boot,))
+    rh = np.broadcast_to(np.asarray(rho, dtype=float), (n_boot,))
+    s2b = {k: np.broadcast_to(np.asarray(v, dtype=float), (n_boot,)) for k, v in s2_null.items()}
+    pairs, inv = np.unique(np.stack([shr, rh]), axis=1, return_inverse=True)
+    inv = np.ravel(inv)
     out = np.empty(n_boot)
     tops = np.empty(n_boot, dtype=np.int64)
     s2_tops = {k: np.empty(n_boot) for k in dg}
     ng = ld_sum.size
-    pairs, inv = np.unique(np.stack([share, rho]), axis=1, return_inverse=True)
-    chols: dict[int, NDArray[np.float64]] = {}
+    designs: dict[int, tuple[_Design, NDArray[np.floating], list[int]]] = {}     # the runs of each distinct design
+    for r, (_k, _dd, _q, d, _y) in enumerate(parts):
+        if id(d) not in designs:
+            lsz = d.lag.shape[0]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                corr = np.where(d.lag == 0, 1.0, pairs[1][:, None, None] ** d.lag)
+            designs[id(d)] = (d, np.linalg.cholesky((1.0 - pairs[0])[:, None, None] * np.eye(lsz)
+                                                    + pairs[0][:, None, None] * corr), [])    # (P, L, L)
+            designs[id(d)][2].append(r)
+        else:
+            designs[id(d)][2].append(r)
     for start in range(0, n_boot, chunk):
         sl = slice(start, min(start + chunk, n_boot))
         nb = sl.stop - sl.start
         cols = np.arange(nb)
+        z = [rng.standard_normal((nb, d.lag.shape[0])) for _k, _dd, _q, d, _y in parts]    # run by run, as drawn
         qtot = {k: np.zeros((ng, nb)) for k in dg}
         draws = []
-        for k, _dd, _q, d, _y in parts:
-            if id(d) not in chols:
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    corr = np.where(d.lag == 0, 1.0, pairs[1][:, None, None] ** d.lag)
-                chols[id(d)] = np.linalg.cholesky((1.0 - pairs[0])[:, None, None] * np.eye(d.lag.shape[0])
-                                                  + pairs[0][:, None, None] * corr)       # (P, L, L)
-            z = rng.standard_normal((nb, d.lag.shape[0]))
-            yb = (np.sqrt(s2_null[k][sl])[:, None] * np.einsum("bij,bj->bi", chols[id(d)][inv[sl]], z)).T   # (L, B)
-            lsz, nr, nm = yb.shape[0], d.root.shape[1], d.white.shape[1]
-            both = (np.concatenate([d.root, d.white], axis=1).reshape(ng * (nr + nm), lsz) @ yb) ** 2
-            both = both.reshape(ng, nr + nm, nb)
-            qtot[k] += np.sum(both[:, :nr], axis=1)
-            draws.append((k, d, yb, np.sum(both[:, nr:], axis=1)))
+        for d, chol, runs in designs.values():
+            # every run of the design in one product: (G (L − p)) × L by L × (R B)
+            lsz, nr = d.lag.shape[0], d.root.shape[1]
+            c_b = chol[inv[sl]]                                                                # (B, L, L)
+            yb = np.concatenate([np.einsum("bij,bj->ib", c_b, z[r]) * np.sqrt(s2b[parts[r][0]][sl]) for r in runs],
+                                axis=1)                                                        # (L, R B)
+            q = np.sum(((d.root.reshape(ng * nr, lsz) @ yb) ** 2).reshape(ng, nr, len(runs), nb), axis=1)
+            for i, r in enumerate(runs):
+                qtot[parts[r][0]] += q[:, i]
+            draws.append((d, runs, yb.reshape(lsz, len(runs), nb)))
         ll = -0.5 * ld_sum[:, None]
         for k in dg:
             ll = ll - 0.5 * dg[k] * np.log(np.maximum(qtot[k] / max(dg[k], 1), 1e-300))
@@ -550,14 +612,19 @@ def _bootstrap_wald(parts: list[tuple[int, int, NDArray[np.float64], _Design, ND
         for k in dg:
             s2_tops[k][sl] = qtot[k][top, cols] / max(dg[k], 1)
         if drop is None:
-            s2 = {k: np.maximum(s2_tops[k][sl], quantum) for k in dg}
             w = np.zeros(nb)
-            for k, _d, _yb, wk in draws:
-                w += wk[top, cols] / s2[k]
+            for d, runs, yr in draws:
+                wr = np.sum(np.einsum("bml,lrb->rbm", d.white[top], yr) ** 2, axis=2)        # (R, B)
+                for i, r in enumerate(runs):
+                    w += wr[i] / np.maximum(s2_tops[parts[r][0]][sl], quantum)
         else:
             wg = np.zeros((ng, nb))
-            for k, _d, _yb, wk in draws:
-                wg += wk / np.maximum(qtot[k] / max(dg[k], 1), quantum)
+            for d, runs, yr in draws:
+                nm, lsz = d.white.shape[1], d.lag.shape[0]
+                wk = np.sum(((d.white.reshape(ng * nm, lsz) @ yr.reshape(lsz, -1)) ** 2).reshape(ng, nm, len(runs), nb),
+                            axis=1)
+                for i, r in enumerate(runs):
+                    wg += wk[:, i] / np.maximum(qtot[parts[r][0]] / max(dg[parts[r][0]], 1), quantum)
             w = np.min(np.where(ll >= np.max(ll, axis=0) - drop, wg, np.inf), axis=0)
         out[sl] = w
     return out, tops, s2_tops
