@@ -24,7 +24,8 @@
 
 /* Two doubles side by side (SSE2 on x86-64, NEON on arm64: both in the baseline, no -march): GCC's and
  * Clang's vector extensions; each lane's arithmetic is the scalar's, operation for operation (IEEE 754 per
- * lane), so the numbers do not change.  Other compilers take the scalar code. */
+ * lane), so the numbers do not change.  Other compilers take the scalar code, as does a build with
+ * -DFLUXCAL_NO_V2D (tests/unit/test_ckernel_simd.py: both builds give the same bits). */
 #if (defined(__GNUC__) || defined(__clang__)) && !defined(FLUXCAL_NO_V2D)
 #define HAVE_V2D 1
 typedef double v2d __attribute__((vector_size(16)));
