@@ -176,17 +176,17 @@ def test_exactly_linear_integer_level_means_are_a_flat_likelihood_not_rounding_n
 
 
 def test_the_bootstrap_statistic_is_the_wald_statistic_at_the_reml_estimate():
-    """"bootstrap" reports (and tests) the coefficients at the REML estimate; "bootstrap-bound" (issue 24
-    round 1) at the least favourable point of the confidence set, whose statistic is never larger."""
+    """"bootstrap-estimate" reports (and tests) the coefficients at the REML estimate; "bootstrap" (the ground
+    fit's) at the least favourable point of the confidence set, whose statistic is never larger."""
     from fluxcal.ground.linearity import correlated_poly_fits
 
     rng = np.random.default_rng(12)
     b, y, o = _ar1_runs(rng, 9, 0.9, 0.7)
     grp = [k % 3 for k in range(9)]
-    new = correlated_poly_fits(b, y, o, grp, n_boot=39)
-    old = correlated_poly_fits(b, y, o, grp, n_boot=39, method="bootstrap-bound")
+    new = correlated_poly_fits(b, y, o, grp, n_boot=39, method="bootstrap-estimate")
+    old = correlated_poly_fits(b, y, o, grp, n_boot=39)
     assert (new[3].share, new[3].rho) == (new[3].share_reml, new[3].rho_reml), new[3]
-    assert old[3].method == "bootstrap-bound" and new[3].method == "bootstrap"
+    assert old[3].method == "bootstrap" and new[3].method == "bootstrap-estimate"
 
     def w(res):
         return sum(float(n @ np.linalg.solve(c, n)) for n, c in zip(res[0], res[1])) * res[3].scale
@@ -198,7 +198,7 @@ def test_bad_settings_are_refused():
     from fluxcal.ground.linearity import correlated_poly_fits
 
     b, y, o = _ar1_runs(np.random.default_rng(1), 3, 0.0, 0.0)
-    for kw in ({"method": "reml"}, {"n_boot": 10}, {"alpha": 1.5}):
+    for kw in ({"method": "reml"}, {"method": "bootstrap-bound"}, {"n_boot": 10}, {"alpha": 1.5}):
         with pytest.raises(ValueError, match=next(iter(kw))):
             correlated_poly_fits(b, y, o, [0, 1, 2], **kw)
 
@@ -243,16 +243,16 @@ def test_simulated_campaigns_with_a_60_s_disturbance_false_alarms_and_power():
 
 
 def test_the_critical_value_is_the_larger_quantile_at_the_estimate_and_the_most_correlated_plausible_point():
-    """Replicates of the plug-in statistic at the REML estimate and at the most correlated point of the 25 %
-    confidence set (each with its REML level variance, the same seeded draws): the critical value is the
-    larger 1 - alpha quantile of the two (recomputed here from the private pieces)."""
+    """Replicates of the statistic at the REML estimate ("bootstrap-estimate") drawn at the REML estimate and at
+    the most correlated point of the 25 % confidence set (each with its REML level variance, the same seeded
+    draws): the critical value is the larger 1 - alpha quantile of the two (recomputed from the private pieces)."""
     from fluxcal.ground import linearity as lin
 
     rng = np.random.default_rng(21)
     b, y, o = _ar1_runs(rng, 9, 0.9, 0.8)
     grp = [k % 3 for k in range(9)]
     nb, sd = 39, 77
-    _nu, _cov, _dof, corr = lin.correlated_poly_fits(b, y, o, grp, n_boot=nb, seed=sd)
+    _nu, _cov, _dof, corr = lin.correlated_poly_fits(b, y, o, grp, n_boot=nb, seed=sd, method="bootstrap-estimate")
     shares, rhos = (g.ravel() for g in np.meshgrid(lin._SHARE_GRID, lin._RHO_GRID, indexing="ij"))
     parts, qg, dg, ld = [], dict.fromkeys(range(3), 0.0), dict.fromkeys(range(3), 0), 0.0
     for bb, yy, oo, k in zip(b, y, o, grp):

@@ -5,11 +5,10 @@ Perfectly linear (and, for the power, cubically non-linear) campaigns from
 case; each range is tested by :func:`fluxcal.ground.linearity.linearity_test` on the level means of
 the loaded axis, once with white level errors (the test before issue 24) and once with the errors'
 correlation in time estimated (:func:`fluxcal.ground.linearity.correlated_poly_fits`): the least
-favourable point of its confidence set referred to the F distribution (``bound``), that statistic
-referred to a parametric bootstrap at two nulls (``bootstrap-bound``, issue 24 round 1), or (the
-ground fit's, ``bootstrap``) the Wald statistic at the REML estimate referred to a parametric
-bootstrap at the bias-corrected REML estimate.  Only the linearity part of the ground fit runs, so a few hundred
-campaigns take minutes.
+favourable point of its confidence set referred to the F distribution (``bound``) or (the ground
+fit's, ``bootstrap``) to a parametric bootstrap at two nulls, or the Wald statistic at the REML
+estimate referred to the same bootstrap (``bootstrap-estimate``).  Only the linearity part of the
+ground fit runs, so a few hundred campaigns take minutes.
 
 Run ``python -m fluxcal.experiments.linearity [--runs 200] [--n-boot 199]`` for the table.
 """
@@ -36,10 +35,10 @@ __all__ = ["METHODS", "LinearityRate", "range_linearity", "linearity_rates"]
 
 
 #: The methods compared: white level errors (before issue 24), the least favourable bound of the
-#: correlation's confidence set, that bound referred to a bootstrap at two nulls (issue 24 round 1), and
-#: the Wald statistic at the REML estimate referred to a bootstrap at the bias-corrected estimate (the
-#: ground fit's; :func:`fluxcal.ground.linearity.correlated_poly_fits`).
-METHODS = ("white", "bound", "bootstrap-bound", "bootstrap")
+#: correlation's confidence set, that bound referred to a bootstrap at two nulls (the ground fit's), and
+#: the Wald statistic at the REML estimate referred to the same bootstrap
+#: (:func:`fluxcal.ground.linearity.correlated_poly_fits`).
+METHODS = ("white", "bound", "bootstrap", "bootstrap-estimate")
 
 
 def _range_runs(rd: RangeData, ks: np.ndarray) -> tuple[list, list, list, list[int]]:
@@ -70,12 +69,12 @@ def range_linearity(rd: RangeData, ks: np.ndarray, method: str = "bootstrap", sp
     ks : ndarray, shape (S, 3, 3)
         K of each setup (coil-mirror to sensor-mirror frame); the loaded axis of the run of coil
         axis ``j`` is ``argmax |K[:, j]|``.
-    method : {"bootstrap", "bootstrap-bound", "bound", "white"}
+    method : {"bootstrap", "bootstrap-estimate", "bound", "white"}
         How the level errors' correlation in time enters (:func:`~fluxcal.ground.linearity.correlated_poly_fits`):
-        the Wald statistic at the REML estimate referred to a parametric bootstrap at the
-        bias-corrected estimate (the ground fit's), the least favourable member of the correlation's
-        confidence set referred to a bootstrap at two nulls (issue 24 round 1) or to the F
-        distribution, or none (white errors: the test before issue 24).
+        the least favourable member of the correlation's confidence set referred to a parametric
+        bootstrap at two nulls (the ground fit's) or to the F distribution, the Wald statistic at
+        the REML estimate referred to the same bootstrap, or none (white errors: the test before
+        issue 24).
     spec, alpha : float
     quantum : float, optional
         Floor of the level-mean variance, digits² (default :data:`~fluxcal.ground.linearity.ROUNDING_VARIANCE`,

@@ -9,9 +9,9 @@ of freedom).  An ambient disturbance that outlives a level makes the level error
 correlated in time, and the level order 0, +b1, −b1, +b2, ... turns its drift into a quadratic term:
 :func:`correlated_poly_fits` (used by the ground fit) therefore fits by generalized least squares
 with an AR(1)-plus-white model of the level errors in acquisition order, its two parameters
-estimated by REML over the range; the coefficients are taken at the REML estimate, and their
-covariance is scaled so that the test below has its nominal level, by a parametric bootstrap of the
-range at the estimate and at its bias-corrected value; white errors give back the ordinary fit.
+estimated by REML over the range; the coefficients are taken at the least favourable value of their
+confidence set, and their covariance is scaled so that the test below has its nominal level, by a
+parametric bootstrap of the range under the fitted null; white errors give back the ordinary fit.
 
 * **Detection** (:func:`linearity_test`): the Wald statistic ``W = Σ_runs νᵀ Cov(ν)⁻¹ ν`` over all
   runs of a range; ``W / m ~ F(m, dof)`` for a perfectly linear sensor (``m`` coefficients in all)
@@ -229,7 +229,7 @@ def first_rows(sample_level: NDArray[np.int64], n_levels: int) -> NDArray[np.int
 
 
 #: How :func:`correlated_poly_fits` refers the statistic to its level (see there).
-METHODS = ("bootstrap", "bootstrap-bound", "bound")
+METHODS = ("bootstrap", "bootstrap-estimate", "bound")
 
 
 #: The REML grid: correlated share and consecutive-level correlation.
@@ -312,37 +312,43 @@ def correlated_poly_fits(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray
     estimated from a few residuals per run, the joint Wald statistic ``W`` of the range is no longer
     ``m F(m, dof)``; how it is referred to its level is ``method``:
 
-    * ``"bootstrap"`` (default): ``W`` at the REML estimate (the GLS fit there, the pooled REML
-      ``σ²`` at least ``quantum``), referred to a parametric bootstrap instead of the F
-      distribution.  ``n_boot`` sets of level errors are drawn from the AR(1)-plus-white model
-      (``σ²`` of each group at its REML value there, at least ``quantum``), with the range's own
-      levels, acquisition order and groups; each is refitted exactly as the data (REML on the
-      grid, ``W`` at its own estimate, the ``quantum`` floor).  ``W`` depends on the level errors
-      only (the GLS fit is equivariant in ``c + g u`` and ``g`` cancels from ``νᵀ Cov(ν)⁻¹ ν``), so
-      the null needs no other parameter.  It is drawn at two points, the REML estimate and the
-      most correlated point (largest mean correlation between a run's levels) of the smaller
-      confidence set of level ``null_confidence``, and the larger of their ``1 − alpha`` quantiles
-      is the critical value.  Why: from 3-5 residuals per run the REML estimate of ``ρ`` hardly
-      follows the truth (in the simulated campaigns of ranges 0-2 its mean is 0.33-0.39 /
-      0.66-0.69 / 0.80-0.85 where the level errors have ``ρ`` ≈ 0 / 0.58 / 0.91), and the
-      statistic's quantile grows with the correlation, so a null at the estimate alone is
-      liberal at strong correlation (6-10.5 % at 60 s); the bias-corrected estimate
-      ``2 θ̂ − mean(θ*)`` as second null does not help there (the replicates at ``θ̂`` show almost
-      no bias where the bias at the truth is −0.1: 6 / 10 / 6.5 %), nor did a fast double
-      bootstrap (9-15 %).  ``W`` at the estimate rather than the least favourable point
-      of ``"bound"``: that minimum over the 95 % set was made for the F reference and is
-      conservative against a bootstrap too (1.5-4 % at 10 s with the estimate alone).  Where the
-      likelihood cannot tell the correlation at all (one residual per run and one design, or runs
-      whose residuals are exactly zero: integer level means of a quantization-limited range) the
-      estimate is white errors and the second null the strongest correlation of the grid.  The
-      covariance returned is the GLS covariance at the estimate times ``scale = W_crit / (m
-      F⁻¹_{1−alpha}(m, dof))``: :func:`linearity_test` on it detects exactly when ``W`` exceeds
-      the critical value (its p-value is exact at ``alpha``, an approximation elsewhere), and its
-      coefficient bounds carry the same scale.  The draws are seeded from a hash of the inputs
-      (``seed`` overrides), so a fit is reproducible bit for bit; the two nulls use the same draws.
-    * ``"bootstrap-bound"`` (issue 24 round 1, kept for comparison): the statistic of ``"bound"``
-      referred to the same bootstrap at the same two nulls, each replicate refitted with its own
-      confidence set and least favourable point.
+    * ``"bootstrap"`` (default): the statistic of ``"bound"`` (``W`` at the least favourable member of
+      the confidence set), referred to a parametric bootstrap under the fitted null instead of the
+      F distribution, for which it is conservative.  ``n_boot`` sets of level errors are drawn
+      from the AR(1)-plus-white model (``σ²`` of each group at its REML value there, at least
+      ``quantum``), with the range's own levels, acquisition order and groups; each is refitted
+      exactly as the data (REML on the grid, its confidence set, the smallest ``W`` in it, the
+      ``quantum`` floor).  ``W`` depends on the level errors only (the GLS fit is equivariant in
+      ``c + g u`` and ``g`` cancels from ``νᵀ Cov(ν)⁻¹ ν``), so the null needs no other
+      parameter.  It is drawn at two points, the REML estimate and the most correlated point
+      (largest mean correlation between a run's levels) of the smaller confidence set of level
+      ``null_confidence``, and the larger of their ``1 − alpha`` quantiles is the critical value:
+      from a few residuals per run REML underestimates a strong correlation, and the statistic's
+      quantile grows with it (at the REML estimate alone the false-alarm rate was 9.5 % for
+      ``c = 0.95, ρ = 0.9``; with both, 3.5-5.5 % from white to that, 200 seeded ranges each).
+      Where the likelihood cannot tell the correlation at all (one residual per run and one
+      design, or runs whose residuals are exactly zero: integer level means of a
+      quantization-limited range, whose ``log 0`` would make it rounding noise) the estimate is
+      white errors, every correlation is in the set and the second null is the strongest
+      correlation of the grid.  The covariance returned is the GLS covariance at the least
+      favourable point times ``scale = W_crit / (m F⁻¹_{1−alpha}(m, dof))``:
+      :func:`linearity_test` on it detects exactly when ``W`` exceeds the critical value (its
+      p-value is exact at ``alpha``, an approximation elsewhere), and its coefficient bounds carry
+      the same scale (usually below 1: the bound's covariance is pessimistic).  The draws are
+      seeded from a hash of the inputs (``seed`` overrides), so a fit is reproducible bit for bit;
+      the two nulls use the same draws.  Why not other references (issue 24 round 2, 200 seeded
+      simulated campaigns per case): from 3-5 residuals per run the REML estimate of ``ρ`` hardly
+      follows the truth (ranges 0-2: mean 0.33-0.39 / 0.66-0.69 / 0.80-0.85 where the level
+      errors have ``ρ`` ≈ 0 / 0.58 / 0.91), so a null at or near the estimate is liberal at strong
+      correlation and a guard for that is conservative elsewhere: the bias-corrected estimate
+      ``2 θ̂ − mean(θ*)`` as second null (the replicates at ``θ̂`` show almost no bias where the
+      bias at the truth is −0.1) and a fast double bootstrap both left 9-15 % at 60 s; the
+      statistic at the estimate (``"bootstrap-estimate"``) moves the conservative cells from a
+      10 s to a 1 s disturbance.
+    * ``"bootstrap-estimate"`` (kept for comparison): ``W`` at the REML estimate (the GLS fit
+      there, the pooled REML ``σ²`` at least ``quantum``), each replicate refitted the same way
+      (``W`` at its own estimate), the same two nulls; where the likelihood is flat, as
+      ``"bootstrap"``.
     * ``"bound"``: the least favourable member of the REML likelihood-ratio confidence set of level
       ``confidence`` (the smallest ``W``; Berger & Boos 1994): valid for any ``(c, ρ)`` in the set,
       but conservative with the F reference (the method before the bootstrap, kept for comparison).
@@ -368,7 +374,7 @@ def correlated_poly_fits(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray
         where the estimate is below one rounding variance).
     confidence : float
         Level of the REML confidence set of ``(c, ρ)`` over which the least favourable point is taken.
-    method : {"bootstrap", "bootstrap-bound", "bound"}
+    method : {"bootstrap", "bootstrap-estimate", "bound"}
     alpha : float
         Level of the test the bootstrap calibrates (use the same in :func:`linearity_test`).
     n_boot : int
@@ -399,9 +405,10 @@ def correlated_poly_fits(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray
     -----
     Cost: the grid's matrices depend on the design only and are computed once per distinct run
     design; a bootstrap round is one ``(G (L − p)) × L`` by ``L × (R B)`` product per distinct
-    design (``G`` = 504 grid points, ``R`` runs, ``B`` replicates, all at once), and the plug-in
-    statistic gathers each replicate's Wald rows at its own estimate only: with the default 199
-    replicates and two nulls about 0.08 s of CPU for a range of 9 runs (0.3 s before).
+    design (``G`` = 504 grid points, ``R`` runs, ``B`` replicates, all at once; ``"bootstrap"``
+    needs the Wald rows on the whole grid for its minimum, ``"bootstrap-estimate"`` gathers each
+    replicate's at its own estimate only): with the default 199 replicates and two nulls about
+    0.15 s of CPU for a range of 9 runs (0.3 s before; 0.08 s for ``"bootstrap-estimate"``).
     """
     from scipy import stats
 
@@ -455,10 +462,9 @@ def correlated_poly_fits(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray
     white = int(np.flatnonzero(shares == 0.0)[0])
     # one residual per run and one design for all runs: the likelihood does not depend on (c, ρ) at all (up to
     # rounding, which exactly integer level means of a quantization-limited range turn into noise): white errors
-    # (the methods of issue 24 round 1 kept as they were)
     flat = correlated and ((len({id(p[3]) for p in parts}) == 1 and parts[0][1] == 1)
                            or bool(np.ptp(ll) <= 1e-9 * max(1.0, abs(float(ll[top])))))
-    if flat and method == "bootstrap":
+    if flat and method != "bound":
         top = white
         ll = np.full(ng, ll[white])
     wald = np.zeros(ng)
@@ -475,11 +481,13 @@ def correlated_poly_fits(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray
     scale, critical, used, nb, best = 1.0, float("nan"), "white", 0, top
     null_c, null_r = float("nan"), float("nan")
     drop = 0.5 * _chi2_2(confidence)
+    bound_stat = False
     if correlated:
         used = method
-        if method != "bootstrap":
+        if bound_stat := method != "bootstrap-estimate" or flat:
             # every grid point the data do not reject (REML likelihood ratio, 2 parameters), then the one that
             # makes the joint Wald statistic smallest: the test holds for any correlation in the confidence set
+            # (where the likelihood is flat, every correlation: a statistic that depends on none)
             plaus = ll >= ll[top] - drop
             best = int(np.flatnonzero(plaus)[np.argmin(wald[plaus])])
     if correlated and method != "bound":
@@ -495,7 +503,7 @@ def correlated_poly_fits(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray
             # the 1 − alpha quantile of the replicates at grid point `pt`, each group's level variance its REML value
             s2n = {k: max(float(qg[k][pt]) / max(dg[k], 1), quantum) for k in groups}
             w_b, _t, _s = _bootstrap_wald(parts, dg, ld_sum, float(shares[pt]), float(rhos[pt]), s2n, quantum, nb,
-                                          np.random.default_rng(sd), drop=None if method == "bootstrap" else drop)
+                                          np.random.default_rng(sd), drop=drop if bound_stat else None)
             return float(np.sort(w_b)[kq])
 
         # two nulls, the larger quantile: the REML estimate, and the most correlated point of the smaller
