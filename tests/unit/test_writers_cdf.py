@@ -381,3 +381,23 @@ def test_the_constant_time_attribute_links_write_cdflib_s_bytes(tmp_path, monkey
         assert files[0].read_bytes() == files[1].read_bytes()
         r = cdflib.CDF(str(files[0]))
         assert [r.varattsget(f"v{k}")["FIELDNAM"] for k in range(3)] == ["var 0", "var 1", "var 2"]
+
+
+def test_the_cdf_writer_starts_no_uname_process(tmp_path) -> None:
+    """cdflib's writer asks ``platform.uname()[5]`` (a ``uname -p`` child process on Linux, 6 ms) only to
+    spot SunOS sparc; fluxcal's writer answers it without one, and writes IBM PC encoding as before."""
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np\nfrom fluxcal.pipeline.writers import open_writer\n"
+            f"with open_writer({str(tmp_path / 'a.cdf')!r}, {{'generation_date': '2020-01-01T00:00:00Z'}}) as w:\n"
+            "    pass\nprint('subprocess' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split()[-1] == "False", out.stdout
+    assert cdflib.CDF(str(tmp_path / "a.cdf")).cdf_info().Encoding == 6  # IBMPC
+    p = writers._CdflibPlatform()
+    import platform
+
+    assert p.system() == platform.system() and len(p.uname()) == 6
+    if platform.system() != "SunOS":
+        assert p.uname()[5] == "" and p.uname()[:5] == tuple(platform.uname())[:5]

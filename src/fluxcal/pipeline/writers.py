@@ -686,7 +686,8 @@ class CDFWriter(L1Writer):
                               _vector_attrs(label, frame, coord, sigma=sigma))
                 lab = np.array([f"{c}_{'sensor' if coord != 'SC' else 'sc'}" for c in ("Bx", "By", "Bz")])
                 if k.startswith("sigma"):
-                    lab = np.char.add("sigma_total_" if "total" in k else "sigma_", lab)
+                    pre = "sigma_total_" if "total" in k else "sigma_"  # (np.char would import numpy.char: 2 ms)
+                    lab = np.array([pre + s for s in lab])
                 cdf.write_var(_spec(f"{label}_labl", C.CDF_CHAR, num_elements=16, rec_vary=False, dims=[3]),
                               {"FIELDNAM": f"{label} labels", "CATDESC": f"component labels of {label}",
                                "VAR_TYPE": "metadata", "FORMAT": "A16"},
@@ -713,6 +714,34 @@ class CDFWriter(L1Writer):
 _LINKING_CDF: Any = None
 
 
+class _CdflibPlatform:
+    """What cdflib's CDF writer asks of :mod:`platform` (``system()``, ``uname()[5]``, to pick the SUN
+    encoding on SunOS sparc), without the subprocess: ``platform.uname()[5]``, the processor, runs
+    ``uname -p`` in a child process on Linux (6 ms of every writer's start, once per process).  Off SunOS
+    the writer's choice does not depend on the processor, which is then given as ``""``; on SunOS the
+    real ``platform.uname()`` answers."""
+
+    @staticmethod
+    def system() -> str:
+        import platform
+
+        return platform.system()
+
+    @staticmethod
+    def uname() -> tuple[str, ...]:
+        import platform
+
+        if platform.system() == "SunOS":
+            return tuple(platform.uname())
+        u = platform.uname()
+        return (u.system, u.node, u.release, u.version, u.machine, "")
+
+    def __getattr__(self, name: str) -> Any:  # anything else cdflib may ask: the real module's
+        import platform
+
+        return getattr(platform, name)
+
+
 def _linking_cdf_class() -> Any:
     """cdflib's CDF writer with the variable attributes linked in constant time.
 
@@ -727,6 +756,10 @@ def _linking_cdf_class() -> Any:
     if _LINKING_CDF is not None:
         return _LINKING_CDF
     import cdflib
+    import cdflib.cdfwrite
+
+    if not isinstance(cdflib.cdfwrite.pf, _CdflibPlatform):
+        cdflib.cdfwrite.pf = _CdflibPlatform()
 
     class LinkingCDF(cdflib.cdfwrite.CDF):
         def _update_aedr_link(self, f: Any, attrNum: int, zVar: bool, varNum: int, offset: int) -> None:
