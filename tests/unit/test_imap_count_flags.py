@@ -46,3 +46,12 @@ def test_count_flags_follow_the_rule(lo, hi, integer) -> None:
     want = _rule(d, rescale, rng, inst, lo, hi, integer)
     np.testing.assert_array_equal(got, want)
     assert (got & SATURATED).any() and (got & FILL).any() and ((got & INVALID_DIGITS).any() or not integer)
+
+
+def test_rows_any_is_any_along_the_rows() -> None:
+    from fluxcal.pipeline.quality import rows_any
+
+    g = np.random.default_rng(4)
+    for shape in ((0, 3), (1, 3), (50, 1), (50, 3), (50, 4), (7, 0)):
+        a = g.random(shape) < 0.2
+        np.testing.assert_array_equal(rows_any(a), a.any(axis=1))

@@ -344,7 +344,7 @@ def count_flags(ch: ImapL1AChunk, inst: ImapInstrument, count_min: float = -np.i
     is not finite (a NaN compression width).  Every compression width gives IMAP's ``2^(16 − width)``,
     width 0 included.
     """
-    from fluxcal.pipeline.quality import FILL, INVALID_DIGITS, SATURATED
+    from fluxcal.pipeline.quality import FILL, INVALID_DIGITS, SATURATED, rows_any
 
     d = ch.digits
     assert ch.rescale is not None  # set by the reader (iter_imap_l1a)
@@ -366,9 +366,9 @@ def count_flags(ch: ImapL1AChunk, inst: ImapInstrument, count_min: float = -np.i
         c = d * ch.rescale[:, None]
         sat = (c <= inst.digit_min) | (c >= inst.digit_max)
         sat &= ~bad
-    q[nan.any(axis=1) | np.isnan(ch.range)] |= FILL
-    q[bad.any(axis=1)] |= INVALID_DIGITS
-    q[sat.any(axis=1)] |= SATURATED
+    q[rows_any(nan) | np.isnan(ch.range)] |= FILL
+    q[rows_any(bad)] |= INVALID_DIGITS
+    q[rows_any(sat)] |= SATURATED
     return q
 
 

@@ -44,6 +44,7 @@ __all__ = [
     "describe_bits",
     "digit_flags",
     "range_switch_flags",
+    "rows_any",
 ]
 
 SATURATED = 1 << 0
@@ -97,6 +98,18 @@ def describe_bits() -> dict[str, str]:
     return dict(MEANINGS)
 
 
+def rows_any(a: np.ndarray) -> np.ndarray:
+    """``a.any(axis=1)`` of a boolean (N, K) array, as K column ORs: the same result, about 8x faster for the
+    few components of a vector (numpy's reduction along a short last axis pays its setup per row)."""
+    a = np.asarray(a, bool)
+    if a.ndim != 2 or a.shape[1] == 0:
+        return np.asarray(a.any(axis=1))
+    out = a[:, 0].copy()
+    for j in range(1, a.shape[1]):
+        out |= a[:, j]
+    return out
+
+
 def digit_flags(digits: np.ndarray, digit_min: float = -32768, digit_max: float = 32767) -> np.ndarray:
     """Flags of the raw digits: FILL (NaN), INVALID_DIGITS (out of range, non-integer), SATURATED.
 
@@ -111,9 +124,9 @@ def digit_flags(digits: np.ndarray, digit_min: float = -32768, digit_max: float 
     with np.errstate(invalid="ignore"):
         bad = ~nan & ((d < digit_min) | (d > digit_max) | (d != np.round(d)))
         sat = ~nan & ~bad & ((d == digit_min) | (d == digit_max))
-    q[nan.any(axis=1)] |= FILL
-    q[bad.any(axis=1)] |= INVALID_DIGITS
-    q[sat.any(axis=1)] |= SATURATED
+    q[rows_any(nan)] |= FILL
+    q[rows_any(bad)] |= INVALID_DIGITS
+    q[rows_any(sat)] |= SATURATED
     return q
 
 

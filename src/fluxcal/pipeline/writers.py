@@ -25,7 +25,7 @@ import numpy as np
 from fluxcal import __version__
 from fluxcal.errors import InputError
 from fluxcal.io.tt2000 import TimeError, datetime64_to_tt2000, tt2000_to_iso
-from fluxcal.pipeline.quality import BITS
+from fluxcal.pipeline.quality import BITS, rows_any
 
 __all__ = ["CDFWriter", "CSVWriter", "L1Writer", "NetCDFWriter", "open_writer"]
 
@@ -575,7 +575,7 @@ class CDFWriter(L1Writer):
             vec[:, :3] = np.asarray(chunk["b_sensor"], np.float64).reshape(n, 3)
             vec[:, 3] = r
             data["imap_epoch"] = tt  # written once: its blocks are Epoch's (_SHARED)
-            unfinished = ~np.isfinite(vec).all(axis=1)
+            unfinished = rows_any(~np.isfinite(vec))
             if unfinished.any():  # a row that is not all finite is IMAP's fill, whole
                 vec[unfinished] = self.IMAP_FILL_F8
             data["imap_vectors"] = vec
