@@ -191,6 +191,7 @@ def _layout(path: str | os.PathLike[str]):
         g = cdf.globalattsget()
     except Exception:  # unreadable attributes: no Logical_source, refused below
         g = None
+    g = g or {}  # parsed once: the Logical_source and the attributes passed through to the L1B
     ls = _logical_source(g)
     m = IMAP_SOURCE.match(ls or "")
     if not m:
@@ -222,10 +223,6 @@ def _layout(path: str | os.PathLike[str]):
     n = shapes["epoch"]
     if n <= 0:
         raise InputError(src, "variable 'epoch'", "at least 1 record", "0")
-    try:
-        g = cdf.globalattsget() or {}
-    except Exception:
-        g = {}
     keep = {k: list(g[k]) if isinstance(g[k], list | tuple) else [g[k]] for k in IMAP_PASSTHROUGH if k in g}
     return ImapL1AInfo(src, ls, m.group(1), _SENSOR[m.group(2)], n, keep), cdf
 
