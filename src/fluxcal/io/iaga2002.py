@@ -197,6 +197,16 @@ def _parse_rows(raw: bytes, start: int, col_line: int, ncols: int, src: str,
     return _tokenized(data, col_line, ncols, src, names)
 
 
+def _digits_value(d: np.ndarray, cols: tuple[int, ...]) -> np.ndarray:
+    """The decimal integer of digit values ``d[:, cols]`` (most significant first), int64, by Horner's rule
+    on whole columns."""
+    acc = d[:, cols[0]].astype(np.int64)
+    for c in cols[1:]:
+        acc *= 10
+        acc += d[:, c]
+    return acc
+
+
 def _isdig(c: np.ndarray) -> np.ndarray:
     return (c >= 48) & (c <= 57)
 
@@ -233,7 +243,6 @@ def _fixed_width(data: np.ndarray, ncols: int) -> tuple[np.ndarray, np.ndarray] 
     if times is None:
         return None
     values = np.empty((n, ncols), dtype=np.float64)
-    w = np.array([1e8, 1e7, 1e6, 1e5, 1e4, 1e3, 1e2, 0.0, 10.0, 1.0])
     for a in range(0, n, _BLOCK_ROWS):
         f = np.ascontiguousarray(m[a:a + _BLOCK_ROWS, 30:width]).reshape(-1, 10)
         if not ((f[:, 7] == 46).all() and _isdig(f[:, 6]).all() and _isdig(f[:, 8]).all() and _isdig(f[:, 9]).all()):
@@ -245,7 +254,8 @@ def _fixed_width(data: np.ndarray, ncols: int) -> tuple[np.ndarray, np.ndarray] 
         minus = cls == 1
         if not ((cls[:, 1:] >= cls[:, :-1]).all() and (minus.sum(axis=1) <= 1).all()):
             return None
-        v = (_dig(f).astype(np.float64) @ w) / 100.0  # exact integer mantissa, one rounding: float(text)
+        # the digits' integer (exact in int64 and in float64, < 2^53), then one rounding: float(text)
+        v = _digits_value(_dig(f), (0, 1, 2, 3, 4, 5, 6, 8, 9)).astype(np.float64) / 100.0
         v[minus.any(axis=1)] *= -1.0
         values[a:a + _BLOCK_ROWS] = v.reshape(-1, ncols)
     return times, values
@@ -360,10 +370,8 @@ def _times(d: np.ndarray, t: np.ndarray, doy_c: np.ndarray, doy_w: np.ndarray, e
     ok_d &= (mo >= 1) & (mo <= 12) & (dd >= 1) & (dd <= mdays) & (y >= 1678) & (y <= 2261)
     days_u = days_from_civil(y, mo, dd)
     doy_u = days_u - days_from_civil(y, np.ones_like(y), np.ones_like(y)) + 1
-    parts = _dig(t).astype(np.float64) @ np.array(
-        [[10, 0, 0, 0], [1, 0, 0, 0], [0, 0, 0, 0], [0, 10, 0, 0], [0, 1, 0, 0], [0, 0, 0, 0],
-         [0, 0, 10, 0], [0, 0, 1, 0], [0, 0, 0, 0], [0, 0, 0, 100], [0, 0, 0, 10], [0, 0, 0, 1]], dtype=np.float64)
-    hh, mi, ss, ms = (parts[:, k].astype(np.int64) for k in range(4))
+    td = _dig(t)  # hh:mm:ss.sss digits, column by column (a (N, 12) @ (12, 4) product costs 10-30x more)
+    hh, mi, ss, ms = (_digits_value(td, cols) for cols in ((0, 1), (3, 4), (6, 7), (9, 10, 11)))
     leap = (ss == 60) & (hh == 23) & (mi == 59)  # 23:59:60.sss: valid on a day that ends with a leap second
     if leap.any():
         from fluxcal.io.tt2000 import day_ends_with_leap_second
