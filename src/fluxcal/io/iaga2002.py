@@ -208,7 +208,19 @@ def _digits_value(d: np.ndarray, cols: tuple[int, ...]) -> np.ndarray:
 
 
 def _isdig(c: np.ndarray) -> np.ndarray:
+    """ASCII digits among bytes (uint8: one subtraction, wrapping below '0', and one comparison)."""
+    if c.dtype == np.uint8:
+        return (c - np.uint8(48)) < 10
     return (c >= 48) & (c <= 57)
+
+
+def _any_cols(a: np.ndarray) -> np.ndarray:
+    """``a.any(axis=1)`` of a boolean (N, K) array as K column ORs (the reduction along a short last axis
+    costs several times more)."""
+    out = a[:, 0].copy()
+    for j in range(1, a.shape[1]):
+        out |= a[:, j]
+    return out
 
 
 def _dig(c: np.ndarray) -> np.ndarray:
@@ -234,10 +246,9 @@ def _fixed_width(data: np.ndarray, ncols: int) -> tuple[np.ndarray, np.ndarray] 
     m = data.reshape(n, width + 1)
     if not (m[:, width] == 10).all():
         return None
-    digit_cols = np.flatnonzero(_ROW == ord("d"))
-    other_cols = np.flatnonzero(_ROW != ord("d"))
+    digit = _ROW == ord("d")
     prefix = m[:, :30]
-    if not ((prefix[:, other_cols] == _ROW[other_cols]).all() and _isdig(prefix[:, digit_cols]).all()):
+    if not (((prefix == _ROW) | digit).all() and (_isdig(prefix) | ~digit).all()):
         return None
     times = _times(m[:, 0:10], m[:, 11:23], m[:, 24:27], np.full(n, 3), None)
     if times is None:
@@ -252,11 +263,13 @@ def _fixed_width(data: np.ndarray, ncols: int) -> tuple[np.ndarray, np.ndarray] 
             return None
         cls = (lead >= 45).view(np.uint8) + (lead >= 48).view(np.uint8)  # 0 blank, 1 minus, 2 digit
         minus = cls == 1
-        if not ((cls[:, 1:] >= cls[:, :-1]).all() and (minus.sum(axis=1) <= 1).all()):
+        # blanks, then a minus sign or none, then digits: non-decreasing classes put the minus signs side by
+        # side, so "at most one" is "no two adjacent"
+        if not ((cls[:, 1:] >= cls[:, :-1]).all() and not (minus[:, 1:] & minus[:, :-1]).any()):
             return None
         # the digits' integer (exact in int64 and in float64, < 2^53), then one rounding: float(text)
         v = _digits_value(_dig(f), (0, 1, 2, 3, 4, 5, 6, 8, 9)).astype(np.float64) / 100.0
-        v[minus.any(axis=1)] *= -1.0
+        v[_any_cols(minus)] *= -1.0
         values[a:a + _BLOCK_ROWS] = v.reshape(-1, ncols)
     return times, values
 
