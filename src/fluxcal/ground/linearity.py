@@ -254,6 +254,9 @@ class _Design:
     ainv: NDArray[np.float64]      # (G, p, p)
     wald: NDArray[np.float64]      # (G, d-1, d-1): inverse of ainv's non-linear block
     white: NDArray[np.float64]     # (G, d-1, L): |white y|² = (hat y)_nlᵀ wald (hat y)_nl, the Wald form times σ²
+    pairs: tuple[NDArray[np.int64], NDArray[np.int64]]   # upper triangle (l ≤ k) of an L × L matrix
+    root_q: NDArray[np.float64]    # (G, L(L+1)/2): |root y|² = root_q @ (y_l y_k over the pairs), for error draws
+    white_q: NDArray[np.float64]   # (G, L(L+1)/2): |white y|² likewise
 
 
 def _design(b: NDArray[np.float64], order: NDArray[np.float64], shares: NDArray[np.float64],
@@ -275,7 +278,14 @@ def _design(b: NDArray[np.float64], order: NDArray[np.float64], shares: NDArray[
     root = (vec[:, :, deg + 1:] * np.sqrt(np.maximum(val[:, None, deg + 1:], 0.0))).transpose(0, 2, 1)
     wald = np.linalg.inv(ainv[:, 2:, 2:])
     white = np.linalg.cholesky(wald).transpose(0, 2, 1) @ hat[:, 2:, :]
-    return _Design(deg, lag, ld, hat, root, ainv, wald, white)
+    # the two quadratic forms packed on the upper triangle (off-diagonal terms twice): one (G × L(L+1)/2) product
+    # per draw instead of squaring a (G (L − p)) × draws intermediate; for zero-mean error draws only (data keep
+    # |root y|², which does not cancel for level means of ~1e4 digits)
+    iu = np.triu_indices(b.size)
+    twice = np.where(iu[0] == iu[1], 1.0, 2.0)
+    root_q = np.einsum("gil,gik->glk", root, root)[:, iu[0], iu[1]] * twice
+    white_q = np.einsum("gil,gik->glk", white, white)[:, iu[0], iu[1]] * twice
+    return _Design(deg, lag, ld, hat, root, ainv, wald, white, (iu[0], iu[1]), root_q, white_q)
 
 
 def _seed(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray[np.float64]],
@@ -404,11 +414,11 @@ def correlated_poly_fits(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray
     Notes
     -----
     Cost: the grid's matrices depend on the design only and are computed once per distinct run
-    design; a bootstrap round is one ``(G (L − p)) × L`` by ``L × (R B)`` product per distinct
+    design; a bootstrap round is one ``G × L(L+1)/2`` by ``L(L+1)/2 × (R B)`` product per distinct
     design (``G`` = 504 grid points, ``R`` runs, ``B`` replicates, all at once; ``"bootstrap"``
     needs the Wald rows on the whole grid for its minimum, ``"bootstrap-estimate"`` gathers each
     replicate's at its own estimate only): with the default 199 replicates and two nulls about
-    0.15 s of CPU for a range of 9 runs (0.3 s before; 0.08 s for ``"bootstrap-estimate"``).
+    0.14 s of CPU for a range of 9 runs (0.22-0.35 s before; 0.10-0.12 s for ``"bootstrap-estimate"``).
     """
     from scipy import stats
 
@@ -570,9 +580,10 @@ def _bootstrap_wald(parts: list[tuple[int, int, NDArray[np.float64], _Design, ND
 
     Notes
     -----
-    Vectorised over the replicates: per distinct run design one ``(G (L − p)) × L`` by ``L × (R B)``
-    product gives every replicate's REML quadratic forms on the whole grid for all ``R`` runs of the
-    design, and the plug-in Wald form needs only each replicate's own maximum (a gather of
+    Vectorised over the replicates: per distinct run design one ``G × L(L+1)/2`` by ``L(L+1)/2 × (R B)``
+    product (the quadratic form packed on its upper triangle) gives every replicate's REML quadratic
+    forms on the whole grid for all ``R`` runs of the design (the Wald forms of ``"bootstrap"`` the
+    same way); the Wald form at the estimate needs only each replicate's own maximum (a gather of
     ``(d − 1) × L`` rows), not the grid.
     """
     shr = np.broadcast_to(np.asarray(share, dtype=float), (n_boot,))
@@ -604,11 +615,11 @@ def _bootstrap_wald(parts: list[tuple[int, int, NDArray[np.float64], _Design, ND
         draws = []
         for d, chol, runs in designs.values():
             # every run of the design in one product: (G (L − p)) × L by L × (R B)
-            lsz, nr = d.lag.shape[0], d.root.shape[1]
+            lsz = d.lag.shape[0]
             c_b = chol[inv[sl]]                                                                # (B, L, L)
             yb = np.concatenate([np.einsum("bij,bj->ib", c_b, z[r]) * np.sqrt(s2b[parts[r][0]][sl]) for r in runs],
                                 axis=1)                                                        # (L, R B)
-            q = np.sum(((d.root.reshape(ng * nr, lsz) @ yb) ** 2).reshape(ng, nr, len(runs), nb), axis=1)
+            q = (d.root_q @ (yb[d.pairs[0]] * yb[d.pairs[1]])).reshape(ng, len(runs), nb)
             for i, r in enumerate(runs):
                 qtot[parts[r][0]] += q[:, i]
             draws.append((d, runs, yb.reshape(lsz, len(runs), nb)))
@@ -628,9 +639,8 @@ def _bootstrap_wald(parts: list[tuple[int, int, NDArray[np.float64], _Design, ND
         else:
             wg = np.zeros((ng, nb))
             for d, runs, yr in draws:
-                nm, lsz = d.white.shape[1], d.lag.shape[0]
-                wk = np.sum(((d.white.reshape(ng * nm, lsz) @ yr.reshape(lsz, -1)) ** 2).reshape(ng, nm, len(runs), nb),
-                            axis=1)
+                yf = yr.reshape(yr.shape[0], -1)
+                wk = (d.white_q @ (yf[d.pairs[0]] * yf[d.pairs[1]])).reshape(ng, len(runs), nb)
                 for i, r in enumerate(runs):
                     wg += wk[:, i] / np.maximum(qtot[parts[r][0]] / max(dg[parts[r][0]], 1), quantum)
             w = np.min(np.where(ll >= np.max(ll, axis=0) - drop, wg, np.inf), axis=0)
