@@ -10,6 +10,7 @@ import cdflib
 import numpy as np
 import pytest
 
+from fluxcal.io import cdfwriter
 from fluxcal.io.tt2000 import datetime64_to_tt2000
 from fluxcal.pipeline import writers
 from fluxcal.pipeline.writers import CDFWriter, open_writer
@@ -352,23 +353,23 @@ def test_deflate_block_uses_isal_at_its_levels_and_inflates_with_zlib():
 
 
 def test_the_constant_time_attribute_links_write_cdflib_s_bytes(tmp_path, monkeypatch) -> None:
-    """The writer's AEDR linking (``writers._linking_cdf_class``) gives byte for byte the file of cdflib's
+    """The writer's AEDR linking (``fluxcal.io.cdfwriter.linking_cdf_class``) gives byte for byte the file of cdflib's
     own chain walk, for fluxcal's variables in order and for entries that cdflib must insert mid-chain."""
     g = np.random.default_rng(12)
     parts = [_chunk(g, 0, 3000), _chunk(g, 3000, 77)]
     meta = {"generation_date": "2020-01-01T00:00:00Z"}
     out = {}
     for name, cls in (("fast", None), ("cdflib", cdflib.cdfwrite.CDF)):
-        monkeypatch.setattr(writers, "_LINKING_CDF", cls)
+        monkeypatch.setattr(cdfwriter, "LINKING_CDF", cls)
         with open_writer(tmp_path / f"{name}.cdf", meta, compression=1) as w:
             for p in parts:
                 w.write(p)
         out[name] = (tmp_path / f"{name}.cdf").read_bytes()
     assert out["fast"] == out["cdflib"]
-    monkeypatch.setattr(writers, "_LINKING_CDF", None)
+    monkeypatch.setattr(cdfwriter, "LINKING_CDF", None)
     for order in ((0, 1, 2), (2, 0, 1)):  # out of order: the later entries go to cdflib's walk
         files = []
-        for cls in (writers._linking_cdf_class(), cdflib.cdfwrite.CDF):
+        for cls in (cdfwriter.linking_cdf_class(), cdflib.cdfwrite.CDF):
             p = tmp_path / f"o{order}{cls.__name__}.cdf"
             c = cls(str(p), cdf_spec={"Majority": "Row_major"}, delete=True)
             for k in range(3):
@@ -395,7 +396,7 @@ def test_the_cdf_writer_starts_no_uname_process(tmp_path) -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split()[-1] == "False", out.stdout
     assert cdflib.CDF(str(tmp_path / "a.cdf")).cdf_info().Encoding == 6  # IBMPC
-    p = writers._CdflibPlatform()
+    p = cdfwriter.CdflibPlatform()
     import platform
 
     assert p.system() == platform.system() and len(p.uname()) == 6

@@ -233,10 +233,12 @@ def write_imagcdf(path: str | os.PathLike[str], series: GeomagSeries, compressio
     os.close(fd)
     os.unlink(tmp)  # cdflib creates the file itself
     guard.register_temporary(tmp)
+    from fluxcal.io.cdfwriter import linking_cdf_class
+
     C = cdflib.cdfwrite.CDF
     try:
-        cdf = C(tmp, cdf_spec={"Majority": "Row_major", "Compressed": False, "Checksum": False, "rDim_sizes": []},
-                delete=True)
+        spec = {"Majority": "Row_major", "Compressed": False, "Checksum": False, "rDim_sizes": []}
+        cdf = linking_cdf_class()(tmp, cdf_spec=spec, delete=True)
         try:
             g = imagcdf_header(series)
             cdf.write_globalattrs({k: {0: _attr(v)} for k, v in g.items() if str(v).strip()})

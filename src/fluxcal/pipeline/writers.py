@@ -24,6 +24,7 @@ import numpy as np
 
 from fluxcal import __version__
 from fluxcal.errors import InputError
+from fluxcal.io.cdfwriter import linking_cdf_class
 from fluxcal.io.tt2000 import TimeError, datetime64_to_tt2000, tt2000_to_iso
 from fluxcal.pipeline.quality import BITS, rows_any
 
@@ -522,7 +523,7 @@ class CDFWriter(L1Writer):
         super().__init__(path, meta)
         self.compression = compression
         self.tmp.unlink()  # cdflib creates the file itself (CDR and GDR)
-        self._cdf = _linking_cdf_class()(str(self.tmp), cdf_spec={"Majority": "Row_major", "Compressed": False,
+        self._cdf = linking_cdf_class()(str(self.tmp), cdf_spec={"Majority": "Row_major", "Compressed": False,
                                                                   "Checksum": False, "rDim_sizes": []}, delete=True)
         if self._cdf._encoding != self._cdf.IBMPC_ENCODING:  # pragma: no cover - IBM PC everywhere but SunOS SPARC
             raise RuntimeError("the streaming CDF writer writes little-endian (IBMPC) CDFs only")
@@ -709,81 +710,6 @@ class CDFWriter(L1Writer):
         with contextlib.suppress(Exception):
             self._fh.close()
         super().abort()
-
-
-_LINKING_CDF: Any = None
-
-
-class _CdflibPlatform:
-    """What cdflib's CDF writer asks of :mod:`platform` (``system()``, ``uname()[5]``, to pick the SUN
-    encoding on SunOS sparc), without the subprocess: ``platform.uname()[5]``, the processor, runs
-    ``uname -p`` in a child process on Linux (6 ms of every writer's start, once per process).  Off SunOS
-    the writer's choice does not depend on the processor, which is then given as ``""``; on SunOS the
-    real ``platform.uname()`` answers."""
-
-    @staticmethod
-    def system() -> str:
-        import platform
-
-        return platform.system()
-
-    @staticmethod
-    def uname() -> tuple[str, ...]:
-        import platform
-
-        if platform.system() == "SunOS":
-            return tuple(platform.uname())
-        u = platform.uname()
-        return (u.system, u.node, u.release, u.version, u.machine, "")
-
-    def __getattr__(self, name: str) -> Any:  # anything else cdflib may ask: the real module's
-        import platform
-
-        return getattr(platform, name)
-
-
-def _linking_cdf_class() -> Any:
-    """cdflib's CDF writer with the variable attributes linked in constant time.
-
-    cdflib appends each variable-attribute entry (AEDR) by walking the attribute's chain of entries from
-    its head, one seek and read per entry, to find where the new one goes: O(n²) over a file's
-    variables (3,500 seeks for the ~200 entries of an L1 CDF, about half of the attribute write).  The
-    writer here remembers each attribute's last entry and, when the new entry's variable number is
-    higher (fluxcal writes variables in order), links it after that one and updates the ADR's count
-    and maximum exactly as cdflib does; any other case goes to cdflib's own walk.  The file's bytes
-    are the same (``tests/unit/test_writers_cdf.py``)."""
-    global _LINKING_CDF
-    if _LINKING_CDF is not None:
-        return _LINKING_CDF
-    import cdflib
-    import cdflib.cdfwrite
-
-    if not isinstance(cdflib.cdfwrite.pf, _CdflibPlatform):
-        cdflib.cdfwrite.pf = _CdflibPlatform()
-
-    class LinkingCDF(cdflib.cdfwrite.CDF):
-        def _update_aedr_link(self, f: Any, attrNum: int, zVar: bool, varNum: int, offset: int) -> None:
-            tails = self.__dict__.setdefault("_fluxcal_aedr_tails", {})
-            key = (attrNum, bool(zVar))
-            adr = self.attrsinfo[attrNum][2]
-            at = adr + (56 if zVar else 36)  # the ADR's NzEntries / NgrEntries, then MAXzEntry / MAXgrEntry
-            f.seek(at, 0)
-            entries = int.from_bytes(f.read(4), "big", signed=True)
-            max_entry = int.from_bytes(f.read(4), "big", signed=True)
-            tail = tails.get(key)
-            if tail is not None and entries > 0 and varNum > tail[1]:
-                self._update_offset_value(f, tail[0] + 12, 8, offset)  # the last entry's AEDRnext
-                self._update_offset_value(f, at, 4, entries + 1)
-                if max_entry < varNum:
-                    self._update_offset_value(f, at + 4, 4, varNum)
-                tails[key] = (offset, varNum)
-                return
-            super()._update_aedr_link(f, attrNum, zVar, varNum, offset)
-            if entries == 0:  # the chain's first entry: its tail from now on
-                tails[key] = (offset, varNum)
-
-    _LINKING_CDF = LinkingCDF
-    return LinkingCDF
 
 
 def _imap_global_attrs(imap: dict[str, Any]) -> dict[str, Any]:
