@@ -102,7 +102,7 @@ def apply_with_calibration(args: argparse.Namespace) -> int:
     if not cal.is_file():
         raise InputError(str(cal), None, "an existing calibration file (IMAP calibration CDF or CAL.json)",
                          "no such file")
-    from fluxcal.io.sniff import geomag_format as sniff
+    from fluxcal.io.inspect import geomag_format as sniff
 
     if l1a.is_file() and sniff(l1a):  # contract section 9: observatory data (IAGA-2002, ImagCDF) + ADJUSTED.json
         return _apply_observatory(args, l1a, cal)

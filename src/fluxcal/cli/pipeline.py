@@ -111,7 +111,7 @@ def _apply(args: argparse.Namespace) -> int:
 
     keep_freed_memory()  # chunks reuse the memory of the previous ones (no page faults per chunk)
 
-    from fluxcal.io.sniff import geomag_format as sniff
+    from fluxcal.io.inspect import geomag_format as sniff
 
     kind = sniff(args.l0) if Path(args.l0).is_file() else None
     if kind and not getattr(args, "calibration", None):  # contract section 9: observatory data take ADJUSTED.json

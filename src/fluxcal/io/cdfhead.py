@@ -21,7 +21,7 @@ import threading
 from collections import OrderedDict
 from typing import Any
 
-__all__ = ["KEEP", "cdf_info", "global_attrs", "clear"]
+__all__ = ["KEEP", "cdf_info", "clear", "global_attrs", "header_cdf"]
 
 #: files whose header is kept (a folder run asks about one file at a time)
 KEEP = 4
@@ -59,6 +59,12 @@ def _entry(path: str | os.PathLike[str]) -> dict[str, Any]:
         while len(_cache) > KEEP:
             _cache.popitem(last=False)
     return entry
+
+
+def header_cdf(path: str | os.PathLike[str]) -> Any:
+    """The cached cdflib ``CDF`` of ``path``, for questions about its header (``varinq``, attributes); shared:
+    a reader of its records opens its own."""
+    return _entry(path)["cdf"]
 
 
 def global_attrs(path: str | os.PathLike[str]) -> dict[str, Any]:

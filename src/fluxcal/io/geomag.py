@@ -127,8 +127,8 @@ class GeomagSeries:
 
 def sniff(path: str | os.PathLike[str]) -> str | None:
     """The INTERMAGNET format of a file by its content: ``"IAGA-2002"``, ``"ImagCDF"`` or None
-    (:func:`fluxcal.io.sniff.geomag_format`, which needs none of this module's imports)."""
-    from fluxcal.io.sniff import geomag_format
+    (:func:`fluxcal.io.inspect.geomag_format`, which needs none of this module's imports)."""
+    from fluxcal.io.inspect import geomag_format
 
     return geomag_format(path)
 

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from fluxcal.errors import InputError
+from fluxcal.io.arrays import rows_any
 from fluxcal.io.geomag import ANGLE_ELEMENTS, GeomagSeries
 
 __all__ = ["MISSING", "read_iaga2002", "write_iaga2002"]
@@ -214,15 +215,6 @@ def _isdig(c: np.ndarray) -> np.ndarray:
     return (c >= 48) & (c <= 57)
 
 
-def _any_cols(a: np.ndarray) -> np.ndarray:
-    """``a.any(axis=1)`` of a boolean (N, K) array as K column ORs (the reduction along a short last axis
-    costs several times more)."""
-    out = a[:, 0].copy()
-    for j in range(1, a.shape[1]):
-        out |= a[:, j]
-    return out
-
-
 def _dig(c: np.ndarray) -> np.ndarray:
     """Digit values of ASCII bytes; blanks, '-', '.' (all below '0') give 0."""
     return np.maximum(c, 48) - 48
@@ -269,7 +261,7 @@ def _fixed_width(data: np.ndarray, ncols: int) -> tuple[np.ndarray, np.ndarray] 
             return None
         # the digits' integer (exact in int64 and in float64, < 2^53), then one rounding: float(text)
         v = _digits_value(_dig(f), (0, 1, 2, 3, 4, 5, 6, 8, 9)).astype(np.float64) / 100.0
-        v[_any_cols(minus)] *= -1.0
+        v[rows_any(minus)] *= -1.0
         values[a:a + _BLOCK_ROWS] = v.reshape(-1, ncols)
     return times, values
 

@@ -264,12 +264,14 @@ def _fill(cdf, name: str) -> Any:
 
 
 def iter_imap_l1a(path: str | os.PathLike[str], chunk_size: int = DEFAULT_CHUNK,
-                  instrument: ImapInstrument | None = None) -> Iterator[ImapL1AChunk]:
-    """Chunks of an IMAP MAG L1A CDF (see the module docstring); structure checked first."""
+                  instrument: ImapInstrument | None = None, layout: tuple[Any, Any] | None = None
+                  ) -> Iterator[ImapL1AChunk]:
+    """Chunks of an IMAP MAG L1A CDF (see the module docstring); structure checked first (``layout``: the
+    ``(info, open CDF)`` of that check when the caller has made it already)."""
     from fluxcal.pipeline.readers import _RecordReader
 
     inst = instrument or imap_instrument()
-    info, cdf = _layout(path)
+    info, cdf = layout if layout is not None else _layout(path)
     src = info.source
     vfill = _fill(cdf, "vectors")
     readers = {v: _RecordReader(cdf, v) for v in ("epoch", "vectors", "compression_flags")}
@@ -450,14 +452,14 @@ class ImapL1AReader(InputReader):
 
     def __init__(self, instrument: str | ImapInstrument = "imap-mag") -> None:
         self.inst = instrument if isinstance(instrument, ImapInstrument) else imap_instrument(instrument)
-        self._info: dict[str, ImapL1AInfo] = {}
+        self._info: dict[str, tuple[ImapL1AInfo, Any]] = {}  # (info, the open CDF) per file
 
     def info(self, path: str | os.PathLike[str]) -> ImapL1AInfo:
         """:func:`imap_l1a_info` of ``path`` (read once per file)."""
         key = str(path)
-        if key not in self._info:
-            self._info[key] = imap_l1a_info(path)
-        return self._info[key]
+        if key not in self._info:  # the structure check; its open CDF is read by chunks()
+            self._info[key] = _layout(path)
+        return self._info[key][0]
 
     def records(self, path: Path) -> int | None:
         return self.info(path).records
@@ -499,7 +501,7 @@ class ImapL1AReader(InputReader):
         return out
 
     def chunks(self, path: Path, chunk_size: int) -> Any:
-        return iter_imap_l1a(path, chunk_size, self.inst)
+        return iter_imap_l1a(path, chunk_size, self.inst, self._info.get(str(path)))
 
     def flags(self, chunk: Any, sensor: Any) -> np.ndarray:
         return count_flags(chunk, self.inst, sensor.count_min, sensor.count_max, sensor.integer_counts)

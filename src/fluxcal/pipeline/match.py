@@ -103,17 +103,15 @@ def _canonical(name: str) -> str:
 
 
 def _cdf_logical_source(path: Path) -> str | None:
+    from fluxcal.pipeline.readers import _logical_source
+
     try:
         from fluxcal.io.cdfhead import global_attrs
 
         g = global_attrs(path)
     except Exception:  # an unreadable CDF is the reader's to refuse, with its own message
         return None
-    v = g.get("Logical_source")
-    if isinstance(v, list | tuple):
-        v = v[0] if v else None
-    v = None if v is None else str(v).strip()
-    return v or None
+    return _logical_source(g) or None
 
 
 def data_identity(reader: Any, path: str | os.PathLike[str]) -> DataIdentity:

@@ -28,6 +28,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from fluxcal.io.arrays import rows_any
+
 __all__ = [
     "BITS",
     "FILL",
@@ -96,18 +98,6 @@ def describe(q: int) -> list[str]:
 def describe_bits() -> dict[str, str]:
     """Bit name -> meaning, in bit order."""
     return dict(MEANINGS)
-
-
-def rows_any(a: np.ndarray) -> np.ndarray:
-    """``a.any(axis=1)`` of a boolean (N, K) array, as K column ORs: the same result, about 8x faster for the
-    few components of a vector (numpy's reduction along a short last axis pays its setup per row)."""
-    a = np.asarray(a, bool)
-    if a.ndim != 2 or a.shape[1] == 0:
-        return np.asarray(a.any(axis=1))
-    out = a[:, 0].copy()
-    for j in range(1, a.shape[1]):
-        out |= a[:, j]
-    return out
 
 
 def digit_flags(digits: np.ndarray, digit_min: float = -32768, digit_max: float = 32767) -> np.ndarray:
