@@ -223,25 +223,168 @@ def test_the_bootstrap_test_holds_its_5_percent_from_white_to_strongly_correlate
 
 
 @pytest.mark.slow
-def test_simulated_campaigns_with_a_60_s_disturbance_false_alarms_and_power():
-    """The simulator's disturbance correlated over 60 s, 200 linear campaigns (the seeds of the table in
-    docs/paper-reproduction.md): the bootstrap test says "detected" in 4 / 3 / 4 % of ranges 0-2 (5 % +- 2
-    binomial sd of n: 1.9-8.1 %) and in 0.5 % of range-3, whose one residual per run cannot tell the
-    correlation (the test guards against the strongest, so it may only be conservative there: at most the
-    upper bound is asserted); "out of spec" in at most 5 %, where the white test fires in 15-70 %; a cubic
-    non-linearity of the profile's spec (1e-3 at full field) detected in nearly every campaign of ranges
-    2-3, where the campaign resolves it (in ranges 0-1, 1e-3 of 60 or 240 nT is well below the 0.5 nT
-    disturbance)."""
+@pytest.mark.parametrize("tau", [1.0, 10.0, 60.0])
+def test_simulated_campaigns_with_a_correlated_disturbance_false_alarms_and_power(tau):
+    """The simulator's disturbance correlated over 1, 10 and 60 s, 200 linear campaigns each (the seeds of
+    the table in docs/paper-reproduction.md), tested as the ground fit does (the repeated-runs sign-flip
+    test, ties broken at random): "detected" in each range within 5 % +- 3 binomial sd of n (0.4-9.6 %;
+    with 12 cells of an exact test, one outside 2 sd is no surprise) and over the 4 ranges within 5 % +-
+    2 sd of 4 n (3.5-6.5 %); measured 4 / 6.5 / 7 / 3.5, 5.5 / 5 / 2 / 4 and 4.5 / 3 / 4 / 5 % at 1 / 10 /
+    60 s (range 3's integer level means repeat to the digit in 15-41 % of its runs: counting the ties as
+    extreme it was at 0.5-2.5 %); "out of spec" in at most 5 %, where the white test fires in 15-70 % at
+    10-60 s; a cubic non-linearity of the profile's spec (1e-3 at full field) detected in nearly every
+    campaign of range 3 and, at 60 s, of range 2 (in ranges 0-1, 1e-3 of 60 or 240 nT is well below the
+    0.5 nT disturbance)."""
     from fluxcal.experiments.linearity import linearity_rates
 
     n = 200
-    lin = linearity_rates(60.0, 0.0, runs=n, seed=0, samples_per_level=16, methods=("white", "bootstrap"),
-                          n_boot=99)
-    lo, hi = 0.05 - 2 * np.sqrt(0.05 * 0.95 / n), 0.05 + 2 * np.sqrt(0.05 * 0.95 / n)
-    det = lin.detected["bootstrap"]
-    assert all(lo <= det[r] <= hi for r in (0, 1, 2)) and det[3] <= hi, lin
-    assert all(v <= 0.05 for v in lin.out_of_spec["bootstrap"].values()), lin
-    assert lin.detected["white"][0] > 0.3, lin
-    nl = linearity_rates(60.0, 1e-3, runs=30, seed=200, samples_per_level=16, ranges=[2, 3], methods=("bootstrap",),
-                         n_boot=99)
-    assert all(v >= 0.9 for v in nl.detected["bootstrap"].values()), nl
+    lin = linearity_rates(tau, 0.0, runs=n, seed=0, samples_per_level=16, methods=("repeated-runs", "white"))
+    sd = np.sqrt(0.05 * 0.95 / n)
+    det = lin.detected["repeated-runs"]
+    assert all(0.05 - 3 * sd <= v <= 0.05 + 3 * sd for v in det.values()), lin
+    assert abs(np.mean(list(det.values())) - 0.05) <= 2 * sd / 2, lin
+    assert all(v <= 0.05 for v in lin.out_of_spec["repeated-runs"].values()), lin
+    if tau > 1.0:
+        assert lin.detected["white"][0] > 0.15, lin
+    nl = linearity_rates(tau, 1e-3, runs=30, seed=200, samples_per_level=16, ranges=[2, 3] if tau == 60.0 else [3],
+                         methods=("repeated-runs",))
+    assert all(v >= 0.9 for v in nl.detected["repeated-runs"].values()), nl
+
+
+# --- the repeated-runs sign-flip test (the ground fit's since issue 24 round 2) -------------------------------------
+
+
+def _brute_force_p(b_runs, y_runs, group):
+    """The sign-flip p-value from scratch: every one of the 2^R sign vectors (no pattern folded), Wilks' Λ
+    of the runs' white-normalized coefficients; the fractions at least as extreme as the data and more."""
+    import itertools
+
+    zs, axis = [], []
+    for a in sorted(set(group)):
+        rows = [k for k in range(len(b_runs)) if group[k] == a]
+        rss, dof, fits = 0.0, 0, []
+        for k in rows:
+            b, y = b_runs[k], y_runs[k]
+            x = np.vander(b / np.abs(b).max(), 4, increasing=True)
+            c = np.linalg.solve(x.T @ x, x.T @ y)
+            rss += float(np.sum((y - x @ c) ** 2))
+            dof += b.size - 4
+            nu = np.array([c[2] / abs(c[1]), c[3] / c[1]])
+            fits.append((nu, np.linalg.inv(x.T @ x)[2:, 2:] / c[1] ** 2))
+        for nu, cv in fits:
+            zs.append(np.linalg.solve(np.linalg.cholesky(cv * rss / dof), nu))
+            axis.append(a)
+    zs, axis = np.array(zs), np.array(axis)
+
+    def lam(s):
+        e, h = np.zeros((2, 2)), np.zeros((2, 2))
+        for a in set(axis.tolist()):
+            w = zs[axis == a] * s[axis == a][:, None]
+            m = w.mean(axis=0)
+            e += (w - m).T @ (w - m)
+            h += len(w) * np.outer(m, m)
+        return np.linalg.det(e) / np.linalg.det(e + h)
+
+    obs = lam(np.ones(len(zs)))
+    vals = np.array([lam(np.array(s)) for s in itertools.product((1.0, -1.0), repeat=len(zs))])
+    return float(np.mean(vals <= obs * (1 + 1e-9))), float(np.mean(vals < obs * (1 - 1e-9)))
+
+
+def test_the_sign_flip_p_value_is_the_brute_force_one():
+    from fluxcal.ground.linearity import repeated_runs_test
+
+    rng = np.random.default_rng(21)
+    for k in range(6):
+        b, y, _o = _ar1_runs(rng, 9, 0.8, 0.7)
+        y = [yy + 0.3 * k * (bb / bb.max()) ** 2 for yy, bb in zip(y, b)]     # from linear to clearly not
+        grp = [j % 3 for j in range(9)]
+        t = repeated_runs_test(b, y, grp)
+        assert t is not None and t.method == "repeated-runs" and t.patterns == 64 and t.m == 6 and t.dof == 6
+        ge, gt = _brute_force_p(b, y, grp)
+        assert t.p_value_conservative == pytest.approx(ge, abs=1e-12), k
+        # the data's own statistic: its pattern with all runs of any axes flipped (8 of 512, one of the 64 folded
+        # patterns), its place among them broken by a uniform draw
+        assert gt <= t.p_value <= ge and t.ties == 1 and ge - gt == pytest.approx(8 / 512), k
+        assert t.detected == (t.p_value <= 0.05)
+        assert repeated_runs_test(b, y, grp) == t                             # seeded from the data
+
+
+def test_the_axis_non_linearity_has_the_sensor_axis_sign_whatever_the_coil_sign():
+    """A reading v (1 + q v + k v²) of a field entering the axis with either sign: the even term relative
+    to |g| and the odd term relative to the signed slope give the axis's own (q, k) in every run."""
+    from fluxcal.ground.linearity import repeated_runs_test
+
+    u = np.array([0.0, 0.25, -0.25, 0.5, -0.5, 1.0, -1.0])
+    b = 60000.0 * u
+    rng = np.random.default_rng(3)
+    b_runs, y_runs = [], []
+    truth = np.array([[2e-3, 5e-3], [-1e-3, 4e-3], [3e-3, -2e-3]])       # (q, k) of each sensor axis
+    for q, k in truth:
+        for sign in (1.0, -1.0, 1.0):
+            v = 1e4 * sign * u
+            y_runs.append(50.0 + v * (1 + q * v / 1e4 + k * (v / 1e4) ** 2) + 1e-3 * rng.standard_normal(7))
+            b_runs.append(b)
+    t = repeated_runs_test(b_runs, y_runs, [0, 0, 0, 1, 1, 1, 2, 2, 2])
+    np.testing.assert_allclose(np.array(t.axis_coefficients), truth, rtol=1e-3)
+    assert t.detected and t.out_of_spec and t.verdict == "out of spec" and np.all(np.array(t.axis_sigma) < 1e-5)
+
+
+def test_too_few_repeated_runs_leave_the_test_to_the_model():
+    """Two runs per axis: 2^3 = 8 patterns, a p-value never below 1/8; one run per axis: no scatter."""
+    from fluxcal.ground.linearity import repeated_runs_test
+
+    rng = np.random.default_rng(9)
+    b, y, _o = _ar1_runs(rng, 6, 0.0, 0.0)
+    assert repeated_runs_test(b, y, [0, 0, 1, 1, 2, 2]) is None
+    assert repeated_runs_test(b[:3], y[:3], [0, 1, 2]) is None
+    b4, y4, _o = _ar1_runs(rng, 4, 0.0, 0.0, levels=(0, 1))            # three levels: no polynomial to test
+    assert repeated_runs_test(b4, y4, [0, 0, 0, 0]) is None
+
+
+def test_many_runs_use_seeded_random_patterns_close_to_the_exact_p_value():
+    """6 runs on each of 3 axes: 2^15 patterns; 1999 random ones seeded from the data give the exact
+    p-value within its Monte Carlo error (4 binomial sd) and the same answer on a second call."""
+    from fluxcal.ground.linearity import repeated_runs_test
+
+    rng = np.random.default_rng(17)
+    b, y, _o = _ar1_runs(rng, 18, 0.5, 0.6)
+    y = [yy + 0.25 * (bb / bb.max()) ** 3 for yy, bb in zip(y, b)]
+    grp = [j % 3 for j in range(18)]
+    mc = repeated_runs_test(b, y, grp)
+    exact = repeated_runs_test(b, y, grp, max_patterns=2 ** 15)
+    assert mc.patterns == 1999 and exact.patterns == 2 ** 15
+    assert mc.p_value == repeated_runs_test(b, y, grp).p_value
+    sd = np.sqrt(max(exact.p_value * (1 - exact.p_value), 1e-4) / 1999)
+    assert abs(mc.p_value - exact.p_value) < 4 * sd + 1 / 2000, (mc.p_value, exact.p_value)
+
+
+@pytest.mark.parametrize("share,rho,dist", [(0.0, 0.0, "normal"), (0.5, 0.6, "normal"), (0.95, 0.9, "normal"),
+                                            (0.0, 0.0, "laplace")])
+def test_the_sign_flip_test_holds_its_level_whatever_the_level_errors(share, rho, dist):
+    """9 runs of 7 levels in 3 groups, 400 seeded linear ranges per case: "detected" within 5 % +- 2 binomial
+    sd (2.8-7.2 %; ties broken at random make the level exactly 5 %, not 3/64) from white to strongly
+    correlated errors and with heavy-tailed (Laplace) ones -- where the model-based tests need their
+    correlation estimate; "out of spec" below 5 %.  A cubic of 5 level sigmas at full field (2.7 sigma of one run's
+    cubic, 4.7 of an axis's mean over its 3 runs) is found in 92-100 % of 100 ranges (measured)."""
+    from fluxcal.ground.linearity import repeated_runs_test
+
+    rng = np.random.default_rng(31)
+    n, hits, oos = 400, 0, 0
+    grp = [k % 3 for k in range(9)]
+    for _ in range(n):
+        b, y, _o = _ar1_runs(rng, 9, share, rho)
+        if dist == "laplace":
+            y = [50.0 + 1000.0 * bb / bb.max() + rng.laplace(0.0, 1 / np.sqrt(2), bb.size) for bb in b]
+        t = repeated_runs_test(b, y, grp, spec=1e-4)
+        hits += t.detected
+        oos += t.out_of_spec
+    level = 0.05
+    sd = np.sqrt(level * (1 - level) / n)
+    assert level - 2 * sd <= hits / n <= level + 2 * sd, hits
+    assert oos / n < 0.05
+    found = 0
+    for _ in range(50):
+        b, y, _o = _ar1_runs(rng, 9, share, rho)
+        y = [yy + 5.0 * (bb / bb.max()) ** 3 for yy, bb in zip(y, b)]
+        found += repeated_runs_test(b, y, grp).detected
+    assert found >= 40, found

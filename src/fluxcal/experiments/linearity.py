@@ -2,15 +2,18 @@
 
 Perfectly linear (and, for the power, cubically non-linear) campaigns from
 :func:`fluxcal.simulate.ground.simulate_ground`, with the disturbance's correlation time set per
-case; each range is tested by :func:`fluxcal.ground.linearity.linearity_test` on the level means of
-the loaded axis, once with white level errors (the test before issue 24) and once with the errors'
-correlation in time estimated (:func:`fluxcal.ground.linearity.correlated_poly_fits`): the least
-favourable point of its confidence set referred to the F distribution (``bound``) or (the ground
-fit's, ``bootstrap``) to a parametric bootstrap at two nulls, or the Wald statistic at the REML
+case; each range is tested on the level means of the loaded axis as the ground fit does (the
+sign-flip test over the repeated runs of each sensor axis,
+:func:`fluxcal.ground.linearity.repeated_runs_test`), and for comparison by
+:func:`fluxcal.ground.linearity.linearity_test` once with white level errors (the test before issue
+24) and once with the errors' correlation in time estimated
+(:func:`fluxcal.ground.linearity.correlated_poly_fits`): the least favourable point of its
+confidence set referred to the F distribution (``bound``) or to a parametric bootstrap at two nulls
+(``bootstrap``, the ground fit's before round 2 and its fallback), or the Wald statistic at the REML
 estimate referred to the same bootstrap (``bootstrap-estimate``).  Only the linearity part of the
 ground fit runs, so a few hundred campaigns take minutes.
 
-Run ``python -m fluxcal.experiments.linearity [--runs 200] [--n-boot 199]`` for the table.
+Run ``python -m fluxcal.experiments.linearity [--runs 200] [--methods repeated-runs white]`` for the table.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from fluxcal.ground.linearity import (
     correlated_poly_fits,
     first_rows,
     linearity_test,
+    repeated_runs_test,
 )
 from fluxcal.ground.solver import level_means
 from fluxcal.simulate.ground import simulate_ground
@@ -34,11 +38,12 @@ from fluxcal.simulate.ground import simulate_ground
 __all__ = ["METHODS", "LinearityRate", "range_linearity", "linearity_rates"]
 
 
-#: The methods compared: white level errors (before issue 24), the least favourable bound of the
-#: correlation's confidence set, that bound referred to a bootstrap at two nulls (the ground fit's), and
-#: the Wald statistic at the REML estimate referred to the same bootstrap
-#: (:func:`fluxcal.ground.linearity.correlated_poly_fits`).
-METHODS = ("white", "bound", "bootstrap", "bootstrap-estimate")
+#: The methods compared: the sign-flip test over the repeated runs of each sensor axis (the ground
+#: fit's, :func:`fluxcal.ground.linearity.repeated_runs_test`), white level errors (before issue 24),
+#: the least favourable bound of the correlation's confidence set, that bound referred to a bootstrap
+#: at two nulls (the ground fit's before round 2, and its fallback), and the Wald statistic at the
+#: REML estimate referred to the same bootstrap (:func:`fluxcal.ground.linearity.correlated_poly_fits`).
+METHODS = ("repeated-runs", "white", "bound", "bootstrap", "bootstrap-estimate")
 
 
 def _range_runs(rd: RangeData, ks: np.ndarray) -> tuple[list, list, list, list[int]]:
@@ -57,7 +62,7 @@ def _range_runs(rd: RangeData, ks: np.ndarray) -> tuple[list, list, list, list[i
     return b_runs, y_runs, o_runs, grp
 
 
-def range_linearity(rd: RangeData, ks: np.ndarray, method: str = "bootstrap", spec: float = 1e-3,
+def range_linearity(rd: RangeData, ks: np.ndarray, method: str = "repeated-runs", spec: float = 1e-3,
                     alpha: float = 0.05, quantum: float | None = None,
                     n_boot: int = N_BOOT) -> LinearityTest | None:
     """The linearity test of one range from its samples (as the ground fit runs it).
@@ -69,12 +74,14 @@ def range_linearity(rd: RangeData, ks: np.ndarray, method: str = "bootstrap", sp
     ks : ndarray, shape (S, 3, 3)
         K of each setup (coil-mirror to sensor-mirror frame); the loaded axis of the run of coil
         axis ``j`` is ``argmax |K[:, j]|``.
-    method : {"bootstrap", "bootstrap-estimate", "bound", "white"}
-        How the level errors' correlation in time enters (:func:`~fluxcal.ground.linearity.correlated_poly_fits`):
-        the least favourable member of the correlation's confidence set referred to a parametric
-        bootstrap at two nulls (the ground fit's) or to the F distribution, the Wald statistic at
-        the REML estimate referred to the same bootstrap, or none (white errors: the test before
-        issue 24).
+    method : {"repeated-runs", "bootstrap", "bootstrap-estimate", "bound", "white"}
+        ``"repeated-runs"``: the sign-flip test over the runs of each sensor axis (the ground fit's,
+        :func:`~fluxcal.ground.linearity.repeated_runs_test`; ``"bootstrap"`` where the runs cannot
+        make it).  Otherwise how the level errors' correlation in time enters
+        (:func:`~fluxcal.ground.linearity.correlated_poly_fits`): the least favourable member of the
+        correlation's confidence set referred to a parametric bootstrap at two nulls or to the F
+        distribution, the Wald statistic at the REML estimate referred to the same bootstrap, or
+        none (white errors: the test before issue 24).
     spec, alpha : float
     quantum : float, optional
         Floor of the level-mean variance, digits² (default :data:`~fluxcal.ground.linearity.ROUNDING_VARIANCE`,
@@ -90,6 +97,12 @@ def range_linearity(rd: RangeData, ks: np.ndarray, method: str = "bootstrap", sp
     if method not in METHODS:
         raise ValueError(f"The 'method' parameter of range_linearity must be one of {METHODS}. Got {method!r} instead.")
     b_runs, y_runs, o_runs, grp = _range_runs(rd, ks)
+    if method == "repeated-runs":
+        t = repeated_runs_test(b_runs, y_runs, grp, spec=spec, alpha=alpha,
+                               quantum=ROUNDING_VARIANCE if quantum is None else float(quantum))
+        if t is not None:
+            return t
+        method = "bootstrap"                          # too few repeated runs: the ground fit's fallback
     correlated = method != "white"
     q = (ROUNDING_VARIANCE if correlated else 0.0) if quantum is None else float(quantum)
     nu, cov, dof, _corr = correlated_poly_fits(b_runs, y_runs, o_runs, grp, correlated=correlated, quantum=q,

@@ -37,7 +37,14 @@ from fluxcal.errors import ConvergenceWarning, FluxcalError, IllConditionedWarni
 from fluxcal.geometry import coil_interaxis_angles, sensor_interaxis_angles
 from fluxcal.ground.campaign import Campaign, RangeData
 from fluxcal.ground.identifiability import DesignReport, require_identifiable
-from fluxcal.ground.linearity import ROUNDING_VARIANCE, LinearityTest, correlated_poly_fits, first_rows, linearity_test
+from fluxcal.ground.linearity import (
+    ROUNDING_VARIANCE,
+    LinearityTest,
+    correlated_poly_fits,
+    first_rows,
+    linearity_test,
+    repeated_runs_test,
+)
 from fluxcal.ground.model import PARAM_NAMES, lack_of_fit_dof, matrices, slope_jacobian, slope_matrices
 from fluxcal.ground.solver import gauss_newton, level_means, line_fits
 from fluxcal.profile import COIL_ANGLE_KEYS, SENSOR_ANGLE_KEYS
@@ -76,7 +83,8 @@ class Linearity:
     poly_covariance_rel : tuple of tuple of float
         Their covariance (generalized least squares), with the level noise about the polynomial pooled
         over the runs of the axis and the level errors' correlation in time estimated over the range
-        (:func:`fluxcal.ground.linearity.correlated_poly_fits`).
+        (:func:`fluxcal.ground.linearity.correlated_poly_fits`: the least favourable point of its
+        confidence set where the range's test is the repeated-runs one, else referred to its bootstrap).
     poly_noise_dof : float
         Degrees of freedom of that pooled noise.
     """
@@ -137,6 +145,10 @@ class RangeFit:
         scatter about the run lines alone (9 S − 15 degrees of freedom).  Near 1 when the level errors
         are independent; well below 1 hints at errors correlated between levels (sigmas too large),
         well above 1 at a model error or drifts within runs.
+    linearity_result : LinearityTest or None
+        The range's linearity test as the fit ran it (:func:`fluxcal.ground.linearity.repeated_runs_test`
+        over the repeated runs of each sensor axis); None where the runs cannot make that test, and
+        :attr:`linearity_test` is then the model-based test of the per-run coefficients.
     """
 
     index: int
@@ -159,6 +171,7 @@ class RangeFit:
     n_bootstrap: int = 0
     loss: str = "linear"
     lack_of_fit_chi2: float = float("nan")
+    linearity_result: LinearityTest | None = None
 
     @property
     def sigma(self) -> NDArray[np.float64]:
@@ -200,7 +213,13 @@ class RangeFit:
 
     @property
     def linearity_test(self) -> LinearityTest | None:
-        """The calibrated linearity test over all runs (:mod:`fluxcal.ground.linearity`), spec 1e-3 (Table 1)."""
+        """The calibrated linearity test of the range (:mod:`fluxcal.ground.linearity`), spec 1e-3 (Table 1).
+
+        The repeated-runs sign-flip test the fit ran (:attr:`linearity_result`); where the runs cannot
+        make it, the Wald test of the per-run coefficients with their bootstrap-scaled covariance.
+        """
+        if self.linearity_result is not None:
+            return self.linearity_result
         runs = [lin for lin in self.linearity if lin.poly_coefficients_rel]
         if not runs or len({len(lin.poly_coefficients_rel) for lin in runs}) != 1:
             return None
@@ -434,21 +453,28 @@ def _linearity(rd: RangeData, names: tuple[str, ...], ks: NDArray[np.float64], l
             pn, ps = _poly_nonlinearity(lm.b[lsel], lm.y[lsel, i], float(sigma[i]))
             out.append(Linearity(sname, "xyz"[j], "xyz"[i], r, nl, pn, ps))
             runs.append((len(out) - 1, lm.b[lsel], lm.y[lsel, i], i, lsel))
-    # the calibrated test: noise of a level mean about the polynomial itself, pooled per loaded axis (the
-    # straight-line fit's noise would contain the non-linearity being tested), with the level errors'
-    # correlation in time estimated (an ambient disturbance that outlives a level drifts along the run);
-    # the levels' acquisition order is their first sample's row
+    # the test: the runs of each loaded sensor axis (one per setup) are repeated measurements of its
+    # non-linearity, and a sign-flip test over them holds its level whatever the level errors' correlation
+    # in time (repeated_runs_test); where there are too few repeated runs, the model-based test: noise of a
+    # level mean about the polynomial itself, pooled per loaded axis, with the level errors' correlation in
+    # time estimated and the statistic referred to a parametric bootstrap.  The per-run coefficients are the
+    # GLS ones either way (at the least favourable point of the correlation's confidence set where the
+    # repeated-runs test decides: no bootstrap is then run); the levels' acquisition order is their first
+    # sample's row
+    b_list = [b for _k, b, _y, _i, _s in runs]
+    y_list = [y for _k, _b, y, _i, _s in runs]
+    g_list = [i for _k, _b, _y, i, _s in runs]
+    test = repeated_runs_test(b_list, y_list, g_list, spec=1e-3, alpha=0.05, quantum=ROUNDING_VARIANCE)
     first = first_rows(lm.sample_level, lm.n.size)
-    nu, cv, dof, _corr = correlated_poly_fits([b for _k, b, _y, _i, _s in runs], [y for _k, _b, y, _i, _s in runs],
-                                              [first[lsel] for _k, _b, _y, _i, lsel in runs],
-                                              [i for _k, _b, _y, i, _s in runs], correlated=True,
-                                              quantum=ROUNDING_VARIANCE)
+    nu, cv, dof, _corr = correlated_poly_fits(b_list, y_list, [first[lsel] for _k, _b, _y, _i, lsel in runs], g_list,
+                                              correlated=True, quantum=ROUNDING_VARIANCE,
+                                              method="bound" if test is not None else "bootstrap")
     for (k, _b, _y, _i, _s), nu_k, cv_k, dof_k in zip(runs, nu, cv, dof):
         if nu_k.size:
             out[k] = replace(out[k], poly_coefficients_rel=tuple(nu_k.tolist()),
                              poly_covariance_rel=tuple(tuple(row) for row in cv_k.tolist()),
                              poly_noise_dof=float(dof_k))
-    return tuple(out)
+    return tuple(out), test
 
 
 def _start(g_obs: NDArray[np.float64], weight: NDArray[np.float64], ks: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -565,8 +591,8 @@ def fit_range(campaign: Campaign, index: int, loss: str = "linear", bootstrap: i
     pred_lev = cfit[run_s, :, run_j] + gfit[run_s, :, run_j] * lm.b[:, None]   # (L, 3)
     res_samples = rd.digits - pred_lev[lm.sample_level]
     rms_axis = np.sqrt(np.mean(res_samples ** 2, axis=0))
-    lin = _linearity(RangeData(rd.index, setup, rd.coil_axis, rd.applied_nT, rd.digits, rd.lines), names, ks, lm,
-                     slopes, sig)
+    lin, lin_test = _linearity(RangeData(rd.index, setup, rd.coil_axis, rd.applied_nT, rd.digits, rd.lines), names,
+                               ks, lm, slopes, sig)
     sig_w = np.sqrt(np.maximum(slopes.ss_within / max(n_lev - 2 * n_runs, 1), 1e-30))
     lof = float(np.sum(slopes.sbb * ((slopes.g - gfit) / sig_w[None, :, None]) ** 2) / lack_of_fit_dof(ns))
     bcov = None
@@ -580,7 +606,7 @@ def fit_range(campaign: Campaign, index: int, loss: str = "linear", bootstrap: i
                     noise_digits=sig, residual_rms_digits=float(np.sqrt(np.mean(res_samples ** 2))),
                     residual_rms_axis=rms_axis, design=design, linearity=lin, setups=names,
                     bootstrap_covariance=bcov, n_bootstrap=int(bootstrap), loss=loss,
-                    lack_of_fit_chi2=lof)
+                    lack_of_fit_chi2=lof, linearity_result=lin_test)
 
 
 def _axis_sigma(slopes, p: NDArray[np.float64], ks: NDArray[np.float64], dof_axis: int) -> NDArray[np.float64]:

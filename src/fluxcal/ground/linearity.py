@@ -3,27 +3,37 @@
 For each run (setup, coil axis) the level means of the loaded sensor axis are fitted with
 ``y = c + g u + q u² + k u³`` (``u = b / b_max``; quadratic only with fewer than five levels).  The
 relative non-linear coefficients ``ν = (q, k) / |g|`` are the deviations from a straight line at
-full applied field, relative to the reading there (Table 1 asks for less than 1e-3), with
-covariance ``σ² [(XᵀX)⁻¹]_{νν} / g²`` (``σ`` the level-mean noise of the axis, ``dof`` its degrees
-of freedom).  An ambient disturbance that outlives a level makes the level errors of a run
-correlated in time, and the level order 0, +b1, −b1, +b2, ... turns its drift into a quadratic term:
-:func:`correlated_poly_fits` (used by the ground fit) therefore fits by generalized least squares
-with an AR(1)-plus-white model of the level errors in acquisition order, its two parameters
-estimated by REML over the range; the coefficients are taken at the least favourable value of their
-confidence set, and their covariance is scaled so that the test below has its nominal level, by a
-parametric bootstrap of the range under the fitted null; white errors give back the ordinary fit.
+full applied field, relative to the reading there (Table 1 asks for less than 1e-3; the
+repeated-runs test takes the odd term relative to the signed slope, the sensor axis's own sense).
 
-* **Detection** (:func:`linearity_test`): the Wald statistic ``W = Σ_runs νᵀ Cov(ν)⁻¹ ν`` over all
-  runs of a range; ``W / m ~ F(m, dof)`` for a perfectly linear sensor (``m`` coefficients in all)
-  with white level errors, so "non-linearity detected" (``p < alpha``) has false-alarm rate
-  ``alpha`` (Monte Carlo in tests/unit/test_ground_fit.py); with the correlation estimated, the
-  bootstrap's scale of the covariance puts the same F critical value at the bootstrap's
-  ``1 − alpha`` quantile (Monte Carlo in tests/unit/test_ground_linearity.py).
-* **Out of spec** only when the non-linearity is detected (``p < alpha``) *and* some coefficient
-  exceeds the spec with significance: its one-sided lower bound ``|ν| − t σ_ν`` is above ``spec``,
-  with ``t`` the Student quantile for ``dof`` Bonferroni-adjusted over the ``m`` coefficients (so a
-  linear sensor is called out of spec with probability below ``alpha``).
-  **Within spec** when every upper bound ``|ν| + z σ_ν`` is below ``spec``; otherwise not resolved.
+* **The ground fit's test** (:func:`repeated_runs_test`, issue 24 round 2): each sensor axis is
+  loaded in one run per setup, and a non-linearity is the axis's own, the same in each of its runs,
+  while an ambient disturbance drifts differently in every run.  The runs of an axis are repeated
+  measurements, and a sign-flip randomization test over whole runs (Wilks' Λ of the axes' means
+  against their between-run scatter) holds its level whatever the level errors' correlation in
+  time, distribution or variance, as long as each run's errors are symmetric about zero and
+  independent of the other runs'.  The axes' coefficients carry the between-run scatter as their
+  uncertainty.
+* **The model-based test** (where there are too few repeated runs, and for comparison): an
+  ambient disturbance that outlives a level makes the level errors of a run correlated in time,
+  and the level order 0, +b1, −b1, +b2, ... turns its drift into a quadratic term:
+  :func:`correlated_poly_fits` fits by generalized least squares with an AR(1)-plus-white model of
+  the level errors in acquisition order, its two parameters estimated by REML over the range; the
+  coefficients are taken at the least favourable value of their confidence set, and their
+  covariance is scaled so that the test below has its nominal level, by a parametric bootstrap of
+  the range under the fitted null; white errors give back the ordinary fit.  The Wald statistic
+  ``W = Σ_runs νᵀ Cov(ν)⁻¹ ν`` over all runs of a range (:func:`linearity_test`) is ``m F(m, dof)``
+  for a perfectly linear sensor with white level errors (``m`` coefficients in all; Monte Carlo in
+  tests/unit/test_ground_fit.py); with the correlation estimated, the bootstrap's scale of the
+  covariance puts the same F critical value at the bootstrap's ``1 − alpha`` quantile.  From 3-5
+  residuals per run the correlation is poorly estimated, and that test is conservative at some
+  correlation times (docs/paper-reproduction.md).
+* **Out of spec** only when the non-linearity is detected (``p < alpha``; ``p ≤ alpha`` for the
+  randomization p-value) *and* some coefficient exceeds the spec with significance: its one-sided
+  lower bound ``|ν| − t σ_ν`` is above ``spec``, with ``t`` the Student quantile for ``dof``
+  Bonferroni-adjusted over the ``m`` coefficients (so a linear sensor is called out of spec with
+  probability below ``alpha``).  **Within spec** when every upper bound ``|ν| + t σ_ν`` is below
+  ``spec``; otherwise not resolved.
 """
 
 from __future__ import annotations
@@ -34,8 +44,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["METHODS", "N_BOOT", "ROUNDING_VARIANCE", "LevelCorrelation", "LinearityTest", "correlated_poly_fits",
-           "first_rows", "linearity_test", "poly_coefficients"]
+__all__ = ["MAX_PATTERNS", "METHODS", "N_BOOT", "N_FLIPS", "ROUNDING_VARIANCE", "LevelCorrelation", "LinearityTest",
+           "correlated_poly_fits", "first_rows", "linearity_test", "poly_coefficients", "repeated_runs_test"]
 
 
 def poly_coefficients(b: NDArray[np.float64], y: NDArray[np.float64], sigma: float | NDArray[np.float64],
@@ -80,18 +90,36 @@ class LinearityTest:
     Attributes
     ----------
     statistic : float
-        ``W / m``.
+        ``W / m`` (``"wald"``); for ``"repeated-runs"`` Rao's F form of Wilks' Λ (F-distributed for
+        Gaussian errors; the p-value does not use that).
     m : int
-        Number of non-linear coefficients tested.
+        Number of non-linear coefficients tested (``"repeated-runs"``: per sensor axis, not per run).
     dof : float
-        Degrees of freedom of the noise estimate.
+        Degrees of freedom of the noise estimate (``"repeated-runs"``: of the between-run scatter).
     p_value : float
     detected : bool
-        ``p_value < alpha``.
+        ``p_value < alpha`` (``"wald"``) or ``p_value <= alpha`` (``"repeated-runs"``: an exact
+        randomization p-value, whose level is at most ``alpha`` that way).
     out_of_spec, within_spec : bool
     verdict : str
         ``"out of spec"``, ``"within spec"`` or ``"not resolved"``.
     alpha, spec : float
+    method : str
+        ``"wald"`` (:func:`linearity_test`) or ``"repeated-runs"`` (:func:`repeated_runs_test`).
+    patterns : int
+        Sign patterns of the randomization reference (0 for ``"wald"``).
+    axes : tuple of int
+        Sensor axes tested (``"repeated-runs"``; 0, 1, 2 for x, y, z).
+    axis_runs : tuple of int
+        Runs of each axis.
+    axis_coefficients, axis_sigma : tuple of tuple of float
+        Each axis's relative non-linear coefficients (the mean over its runs of ``(q / |g|, k / g)``)
+        and their one-sigma uncertainty from the between-run scatter.
+    ties : int
+        Patterns whose statistic equals the data's (the data's own included; ``"repeated-runs"``).
+    p_value_conservative : float
+        The randomization p-value with every tie counted as extreme (``p_value`` breaks the ties at
+        random; ``"repeated-runs"``).
     """
 
     statistic: float
@@ -104,13 +132,31 @@ class LinearityTest:
     verdict: str
     alpha: float
     spec: float
+    method: str = "wald"
+    patterns: int = 0
+    axes: tuple[int, ...] = ()
+    axis_runs: tuple[int, ...] = ()
+    axis_coefficients: tuple[tuple[float, ...], ...] = ()
+    axis_sigma: tuple[tuple[float, ...], ...] = ()
+    ties: int = 0
+    p_value_conservative: float = float("nan")
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready."""
-        return {"statistic_F": float(self.statistic), "coefficients": int(self.m), "dof": float(self.dof),
-                "p_value": float(self.p_value), "nonlinearity_detected": bool(self.detected),
-                "out_of_spec": bool(self.out_of_spec), "within_spec": bool(self.within_spec),
-                "verdict": self.verdict, "alpha": self.alpha, "spec": self.spec}
+        out: dict[str, object] = {
+            "statistic_F": float(self.statistic), "coefficients": int(self.m), "dof": float(self.dof),
+            "p_value": float(self.p_value), "nonlinearity_detected": bool(self.detected),
+            "out_of_spec": bool(self.out_of_spec), "within_spec": bool(self.within_spec),
+            "verdict": self.verdict, "alpha": self.alpha, "spec": self.spec, "method": self.method}
+        if self.method == "repeated-runs":
+            out["sign_patterns"] = int(self.patterns)
+            out["sign_pattern_ties"] = int(self.ties)
+            out["p_value_conservative"] = float(self.p_value_conservative)
+            out["axes"] = [{"sensor_axis": "xyz"[a] if 0 <= a < 3 else str(a), "runs": int(n),
+                            "coefficients_rel": list(c), "coefficients_sigma_rel": list(sg)}
+                           for a, n, c, sg in zip(self.axes, self.axis_runs, self.axis_coefficients,
+                                                  self.axis_sigma)]
+        return out
 
 
 def linearity_test(nu: NDArray[np.float64], cov: NDArray[np.float64], dof: float, spec: float = 1e-3,
@@ -155,6 +201,202 @@ def linearity_test(nu: NDArray[np.float64], cov: NDArray[np.float64], dof: float
         return LinearityTest(float(stat), m, dof, float(p), bool(p < alpha), bool(out), bool(within), str(verdict),
                              float(alpha), float(spec))
     return LinearityTest(stat, m, dof, p, p < alpha, out, within, verdict, float(alpha), float(spec))  # type: ignore[arg-type]
+
+
+#: Sign patterns of :func:`repeated_runs_test` enumerated exactly up to this many; beyond, a seeded
+#: Monte Carlo of :data:`N_FLIPS` patterns.
+MAX_PATTERNS = 4096
+
+#: Random sign patterns of :func:`repeated_runs_test` where there are too many to enumerate
+#: (``(N_FLIPS + 1) * 0.05`` is an integer).
+N_FLIPS = 1999
+
+
+def repeated_runs_test(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray[np.float64]], group: list[int],
+                       spec: float = 1e-3, alpha: float = 0.05, quantum: float = 0.0, seed: int | None = None,
+                       max_patterns: int = MAX_PATTERNS, n_flips: int = N_FLIPS) -> LinearityTest | None:
+    """Linearity from repeated runs of each sensor axis: an exact sign-flip test that needs no noise model.
+
+    Each run's level means are fitted by ordinary least squares with ``c + g u + q u² + k u³``
+    (``u = b / b_max``; quadratic with fewer than five levels) and give ``ν_r = (q / |g|, k / g)``:
+    the sensor axis's relative deviation from a straight line at full applied field, in the axis's
+    own sense (the odd term relative to the signed slope, so a run whose coil field enters the axis
+    with the opposite sign gives the same ``ν``; the even term relative to ``|g|`` likewise).  A
+    non-linearity is a property of the sensor axis, the same in each of its runs (one per setup);
+    an ambient disturbance, whatever its correlation in time, drifts differently in every run.  So
+    the runs of one axis are repeated measurements of one ``ν``, and their scatter is the error
+    estimate: no correlation model, no REML, no bootstrap (issue 24 round 2: from 3-5 residuals per
+    run the correlation of the level errors cannot be estimated well enough for a model-based
+    reference to hold its level from 1 to 60 s).
+
+    The statistic is Wilks' Λ = det E / det(E + H) of the runs' ``z_r = L_r⁻¹ ν_r`` (``L_r`` the
+    Cholesky factor of ``ν_r``'s white-noise covariance with the axis's pooled residual variance,
+    at least ``quantum``: only a scale per axis, so the axes weigh alike), ``H = Σ_a n_a z̄_a z̄_aᵀ``
+    the axes' means and ``E`` the scatter about them (a singular ``E``, a scatter that vanishes to the
+    last digit, counts as the most extreme value and ties with every pattern that keeps it singular).
+    Its reference is the randomization distribution over sign flips of whole runs: under "linear", each run's level
+    errors are symmetric about zero and independent of the other runs' (a zero-mean disturbance,
+    sensor noise, coil level errors), so every flip of the signs of the runs' error vectors is as
+    likely as the data, ``E + H`` is the same for all of them and only ``H`` changes.  Λ is invariant
+    to a flip of all runs of an axis, so ``Π_a 2^(n_a − 1)`` patterns are distinct: all are
+    enumerated when there are at most ``max_patterns``, else ``n_flips`` random ones beside the
+    data's own.  The p-value is ``(above + U ties) / N``: the patterns more extreme than the data,
+    plus those tied with it (the data's own included) times a uniform ``U`` drawn from a seed that
+    is a hash of the inputs.  That is the randomized permutation test, whose level is exactly
+    ``alpha`` (not below it by the discreteness of 64 patterns, 3 / 64 = 4.7 %, and far below it
+    where quantized readings repeat to the digit and many patterns tie: range-3 of SELENE, where
+    counting the ties as extreme detected in 0.5-1.5 % of linear campaigns at 10-60 s), and the same
+    data always give the same verdict.  ``p_value_conservative`` counts every tie as extreme.
+    "Detected" is ``p ≤ alpha``.
+
+    The axes' coefficients (their runs' mean) carry the between-run scatter as covariance
+    (``L_a (E / f) L_aᵀ / n_a``, ``L_a`` the mean factor of the axis's runs, ``f = Σ_a (n_a − 1)``;
+    each variance at least that of the readings' rounding alone, ``quantum`` per level mean);
+    "out of spec" needs the non-linearity detected and some coefficient's lower bound
+    ``|ν_a| − t σ`` above ``spec`` (``t`` Student's for ``f`` degrees of freedom at ``alpha / (2 m)``:
+    simultaneous two-sided bounds on the ``m`` coefficients, so that "out of spec" alone has a level
+    below ``alpha`` wherever ``|ν| ≤ spec``), "within spec" every upper bound ``|ν_a| + t σ`` below it.
+
+    Parameters
+    ----------
+    b_runs : list of ndarray, shape (L_r,), nT
+        Applied field of each level of each run.
+    y_runs : list of ndarray, shape (L_r,), digits
+        Level means of the run's loaded sensor axis.
+    group : list of int
+        The loaded sensor axis of each run (0, 1, 2 for x, y, z).
+    spec, alpha : float
+    quantum : float
+        Floor of the level-mean variance, digits² (``1/12``: rounding of integer readings).
+    seed : int, optional
+        Seed of the tie-break and of the random patterns (those only beyond ``max_patterns``);
+        default a hash of the inputs.
+    max_patterns, n_flips : int
+
+    Returns
+    -------
+    LinearityTest or None
+        None where the runs cannot make the test: fewer levels than a polynomial needs, runs of
+        different polynomial degrees, an axis whose runs are all flat, a between-run scatter with
+        fewer degrees of freedom than coefficients per axis, or fewer than ``1 / alpha`` distinct
+        patterns (a test that could never detect at ``alpha``).  The caller then uses the
+        model-based test (:func:`correlated_poly_fits`).
+    """
+    from scipy import stats
+
+    fits: list[tuple[int, int, NDArray[np.float64], NDArray[np.float64], float, int]] = []
+    for b, y, k in zip(b_runs, y_runs, group):
+        b, y = np.asarray(b, dtype=float), np.asarray(y, dtype=float)
+        nlev = np.unique(b).size
+        deg = 3 if nlev >= 5 else 2
+        if nlev < deg + 2:
+            continue
+        x = (b / np.max(np.abs(b)))[:, None] ** np.arange(deg + 1)
+        coef, *_ = np.linalg.lstsq(x, y, rcond=None)
+        resid = y - x @ coef
+        g = float(coef[1])
+        if not (np.isfinite(g) and g != 0.0):
+            return None
+        nu = coef[2:] / abs(g)
+        nu[1::2] *= np.sign(g)                         # odd powers: relative to the signed slope
+        xtx_inv = np.linalg.inv(x.T @ x)
+        fits.append((int(k), deg, nu, xtx_inv[2:, 2:] / g ** 2, float(resid @ resid), b.size - deg - 1))
+    if not fits or len({f[1] for f in fits}) != 1:
+        return None
+    p = fits[0][1] - 1
+    axes = sorted({f[0] for f in fits})
+    s2 = {}
+    for a in axes:
+        rss = sum(f[4] for f in fits if f[0] == a)
+        dof = sum(f[5] for f in fits if f[0] == a)
+        s2[a] = max(rss / dof if dof > 0 else 0.0, float(quantum))
+        if not s2[a] > 0.0:
+            return None
+    n_a = {a: sum(1 for f in fits if f[0] == a) for a in axes}
+    f_err = sum(n - 1 for n in n_a.values())
+    n_pat = 1
+    for n in n_a.values():
+        n_pat *= 2 ** (n - 1)
+    if f_err < p or n_pat * alpha < 1.0:
+        return None
+    chol = {a: [np.linalg.cholesky(f[3] * s2[a]) for f in fits if f[0] == a] for a in axes}
+    zs = {a: np.array([np.linalg.solve(c, f[2]) for c, f in zip(chol[a], [f for f in fits if f[0] == a])])
+          for a in axes}
+    base = sum(z.T @ z for z in zs.values())                                # E + H: the same for every pattern
+
+    def hyp(signs: dict[int, NDArray[np.float64]]) -> NDArray[np.float64]:
+        # H of each sign pattern: signs[a] is (P, n_a)
+        h = 0.0
+        for a in axes:
+            m = signs[a] @ zs[a] / np.sqrt(n_a[a])                           # (P, p): sqrt(n) z̄
+            h = h + np.einsum("ki,kj->kij", m, m)
+        return np.asarray(h)
+
+    def stat(h: NDArray[np.float64]) -> NDArray[np.float64]:
+        sgn, ld = np.linalg.slogdet(base - h)
+        return np.where(sgn > 0, -ld, np.inf)
+
+    obs = float(stat(hyp({a: np.ones((1, n_a[a])) for a in axes}))[0])
+    rng = np.random.default_rng(_seed(list(b_runs), list(y_runs), [np.zeros(1)], list(group)) if seed is None
+                                else int(seed))
+    u_tie = float(rng.uniform())                      # drawn first: the same tie-break for either reference
+    if n_pat <= max_patterns:
+        import itertools
+
+        grids = []
+        for a in axes:
+            pats = np.array([(1.0, *s) for s in itertools.product((1.0, -1.0), repeat=n_a[a] - 1)])
+            grids.append(pats)
+        idx = np.meshgrid(*[np.arange(g.shape[0]) for g in grids], indexing="ij")
+        signs = {a: grids[i][idx[i].ravel()] for i, a in enumerate(axes)}
+        st = stat(hyp(signs))                         # the data's own pattern among them
+        extra = 0
+        used = n_pat
+    else:
+        signs = {a: rng.choice((-1.0, 1.0), size=(int(n_flips), n_a[a])) for a in axes}
+        st = stat(hyp(signs))
+        extra = 1                                     # the data's pattern beside the random ones
+        used = int(n_flips)
+    if np.isfinite(obs):
+        tol = 1e-9 * max(1.0, abs(obs))
+        above, ties = int(np.sum(st > obs + tol)), int(np.sum(np.abs(st - obs) <= tol)) + extra
+    else:
+        above, ties = 0, int(np.sum(~np.isfinite(st))) + extra
+    total = st.size + extra
+    p_conservative = (above + ties) / total
+    # ties broken at random (seeded from the data: the same data, the same verdict): the test's level is then
+    # alpha exactly, where counting ties as extreme makes it conservative -- by far where quantized readings
+    # repeat to the digit and many patterns give the data's own statistic
+    p_value = (above + u_tie * ties) / total
+    e_obs = base - hyp({a: np.ones((1, n_a[a])) for a in axes})[0]
+    lam = np.linalg.det(e_obs) / np.linalg.det(base)
+    q_h = len(axes)
+    if p == 1:
+        f_stat = (1.0 - lam) / lam * f_err / q_h if lam > 0 else np.inf
+    else:
+        rl = np.sqrt(max(lam, 0.0))
+        f_stat = (1.0 - rl) / rl * (f_err - 1) / q_h if rl > 0 else np.inf
+    sig_z = e_obs / f_err
+    m = p * len(axes)
+    t = float(stats.t.isf(alpha / (2 * m), f_err))        # two-sided: the bounds are on |ν|
+    detected = p_value <= alpha
+    nus, sigs = [], []
+    for a in axes:
+        la = np.mean(np.array(chol[a]), axis=0)
+        cov = la @ sig_z @ la.T / n_a[a]
+        # never tighter than the rounding of the readings alone allows (a scatter that vanishes to the digit)
+        floor = np.mean([np.diag(f[3]) for f in fits if f[0] == a], axis=0) * float(quantum) / n_a[a]
+        nus.append(np.mean([f[2] for f in fits if f[0] == a], axis=0))
+        sigs.append(np.sqrt(np.maximum(np.diag(cov), floor)))
+    nu_a, sg_a = np.array(nus), np.array(sigs)
+    out = bool(detected and np.any(np.abs(nu_a) - t * sg_a > spec))
+    within = bool(np.all(np.abs(nu_a) + t * sg_a < spec))
+    verdict = "out of spec" if out else ("within spec" if within else "not resolved")
+    return LinearityTest(float(f_stat), m, float(f_err), float(p_value), bool(detected), out, within, verdict,
+                         float(alpha), float(spec), "repeated-runs", int(used), tuple(axes),
+                         tuple(n_a[a] for a in axes),
+                         tuple(tuple(map(float, v)) for v in nu_a), tuple(tuple(map(float, v)) for v in sg_a),
+                         int(ties), float(p_conservative))
 
 
 @dataclass(frozen=True)

@@ -63,9 +63,10 @@ def residual_figure(result: dict[str, Any]):
     """Non-linearity of every run against the Table 1 specification (1e-3), per range.
 
     Points: the larger relative polynomial coefficient ``|ν|`` of each run (deviation from a straight
-    line at full field over the reading there), error bars its one sigma; the range's verdict of the
-    calibrated test (:mod:`fluxcal.ground.linearity`: out of spec only above 1e-3 with significance)
-    in the legend.  Falls back to the max-residual bound for results written before issue 14.
+    line at full field over the reading there), error bars its one sigma; open squares: each sensor
+    axis's mean over its repeated runs with the between-run sigma (the repeated-runs test); the
+    range's verdict of the calibrated test (:mod:`fluxcal.ground.linearity`: out of spec only above
+    1e-3 with significance) in the legend.  Falls back to the max-residual bound for results written before issue 14.
     """
     fig = _fig(figsize=(6, 3.4))
     ax = fig.subplots()
@@ -81,6 +82,14 @@ def residual_figure(result: dict[str, Any]):
             err = np.array([s_[j] for s_, j in zip(sg, i)])
             xs = np.full(len(val), k) + np.linspace(-0.2, 0.2, len(val))
             ax.errorbar(xs, np.maximum(val, 1e-7), yerr=err, fmt="o", ms=4, capsize=2, color=f"C{k}", label=label)
+            axes = test.get("axes") or []
+            if axes:      # the repeated-runs test: each sensor axis's mean over its runs, the between-run sigma
+                nu_a = [np.abs(np.asarray(x_["coefficients_rel"], float)) for x_ in axes]
+                sg_a = [np.asarray(x_["coefficients_sigma_rel"], float) for x_ in axes]
+                j = [int(np.argmax(a)) for a in nu_a]
+                ax.errorbar(np.full(len(axes), k + 0.32), np.maximum([a[i] for a, i in zip(nu_a, j)], 1e-7),
+                            yerr=[s_[i] for s_, i in zip(sg_a, j)], fmt="s", ms=5, capsize=2, mfc="none",
+                            color=f"C{k}", label="axis means, repeated runs (±1σ)" if k == 0 else None)
         else:
             nl = [x["nonlinearity"] for x in runs]
             ax.semilogy(np.full(len(nl), k) + np.linspace(-0.2, 0.2, len(nl)), nl, "o", ms=4, label=label)
