@@ -388,3 +388,31 @@ def test_the_sign_flip_test_holds_its_level_whatever_the_level_errors(share, rho
         y = [yy + 5.0 * (bb / bb.max()) ** 3 for yy, bb in zip(y, b)]
         found += repeated_runs_test(b, y, grp).detected
     assert found >= 40, found
+
+
+def test_the_sign_flip_p_value_does_not_depend_on_the_order_of_runs_or_an_axis_gain():
+    """Invariances of the repeated-runs statistic (property test): listing the runs in another order, or an
+    axis read with another gain (all its level means times a factor), gives the same tie-counting p-value
+    and the same axis coefficients (ν is relative to the slope)."""
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    from fluxcal.ground.linearity import repeated_runs_test
+
+    @settings(max_examples=25, deadline=None, derandomize=True)
+    @given(st.integers(0, 2**31 - 1), st.permutations(list(range(9))), st.floats(0.2, 5.0), st.integers(0, 2))
+    def check(seed, order, gain, axis):
+        rng = np.random.default_rng(seed)
+        b, y, _o = _ar1_runs(rng, 9, 0.7, 0.8)
+        y = [yy + 0.5 * rng.normal() * (bb / bb.max()) ** 2 for yy, bb in zip(y, b)]
+        grp = [k % 3 for k in range(9)]
+        ref = repeated_runs_test(b, y, grp)
+        perm = repeated_runs_test([b[k] for k in order], [y[k] for k in order], [grp[k] for k in order])
+        assert perm.p_value_conservative == pytest.approx(ref.p_value_conservative, abs=1e-12)
+        np.testing.assert_allclose(perm.axis_coefficients, ref.axis_coefficients, rtol=1e-9, atol=1e-15)
+        scaled = repeated_runs_test(b, [yy * gain if g == axis else yy for yy, g in zip(y, grp)], grp)
+        assert scaled.p_value_conservative == pytest.approx(ref.p_value_conservative, abs=1e-12)
+        np.testing.assert_allclose(scaled.axis_coefficients, ref.axis_coefficients, rtol=1e-9, atol=1e-15)
+        np.testing.assert_allclose(scaled.axis_sigma, ref.axis_sigma, rtol=1e-9)
+
+    check()
