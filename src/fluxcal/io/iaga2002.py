@@ -22,6 +22,8 @@ from __future__ import annotations
 import math
 import os
 import re
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +32,7 @@ from fluxcal.errors import InputError
 from fluxcal.io.arrays import rows_any
 from fluxcal.io.geomag import ANGLE_ELEMENTS, GeomagSeries
 
-__all__ = ["MISSING", "read_iaga2002", "write_iaga2002"]
+__all__ = ["BLOCK_ROWS", "MISSING", "IagaBlocks", "read_iaga2002", "write_iaga2002"]
 
 #: The value written for a missing sample.
 MISSING = 99999.0
@@ -95,9 +97,38 @@ def read_iaga2002(path: str | os.PathLike[str]) -> GeomagSeries:
         raise InputError(src, None, "an existing IAGA-2002 file", "no such file") from None
     except OSError as exc:
         raise InputError(src, None, "a readable IAGA-2002 file", str(exc.strerror or exc)) from None
+    raw = _newlines(raw)
+    head = _parse_header(raw, src, complete=True)
+    assert head is not None  # complete=True: a header without a column line raised
+    time, values = _parse_rows(raw, head.pos, head.col_line, len(head.names), src, head.names)
+    return _series_of(head, time, values, src)
+
+
+def _newlines(raw: bytes) -> bytes:
+    """CR LF and lone CR line ends as LF (applied to line-aligned pieces it gives what it gives the whole)."""
     if b"\r" in raw:
-        raw = raw.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
-    # --- the header block: every line up to and including the column line (DATE TIME DOY ...)
+        return raw.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+    return raw
+
+
+@dataclass(frozen=True)
+class _Head:
+    """What the header block of an IAGA-2002 file says (the lines up to and including the column line)."""
+
+    header: dict[str, str]
+    comments: tuple[str, ...]
+    layout: tuple[str, ...]
+    names: list[str]
+    col_line: int
+    pos: int  # the byte offset of the first data line
+
+
+def _parse_header(raw: bytes, src: str, complete: bool) -> _Head | None:
+    """The header block at the start of ``raw`` (LF line ends), checked.
+
+    ``complete`` False: ``raw`` is a line-aligned prefix of the file and None means "no column line yet,
+    read more"; True: ``raw`` is the whole file and no column line is an error.
+    """
     header: dict[str, str] = {}
     comments: list[str] = []
     pos = 0
@@ -132,6 +163,8 @@ def read_iaga2002(path: str | os.PathLike[str]) -> GeomagSeries:
         key, value = _split_header_line(body)
         header[key] = value
     if columns is None:
+        if not complete:
+            return None
         raise InputError(src, None, "a column line 'DATE TIME DOY ...' ending the header", "none")
     col_line = line_no
     lower = {_norm(k): k for k in header}
@@ -157,16 +190,139 @@ def read_iaga2002(path: str | os.PathLike[str]) -> GeomagSeries:
         raise InputError(src, f"line {_line_of(raw, 'reported')}, 'Reported'",
                          f"the elements of the column line ({''.join(layout)})", repr(reported),
                          "the header must describe the columns the file holds")
-    time, values = _parse_rows(raw, pos, col_line, len(names), src, names)
+    return _Head(header, tuple(comments), tuple(layout), names, col_line, pos)
+
+
+def _series_of(head: _Head, time: np.ndarray, values: np.ndarray, src: str) -> GeomagSeries:
+    """The series of parsed rows: missing markers as NaN, D and I in degrees."""
     elements: dict[str, np.ndarray] = {}
-    for j, code in enumerate(layout):
+    for j, code in enumerate(head.layout):
         if code == "NUL":
             continue
         v = values[:, j]
         v[v >= _MISSING_FROM] = np.nan
         elements[code] = v / 60.0 if code in ANGLE_ELEMENTS else v
-    return GeomagSeries(time=time, elements=elements, header=header, comments=tuple(comments), layout=tuple(layout),
-                        source=src, format="IAGA-2002")
+    return GeomagSeries(time=time, elements=elements, header=head.header, comments=head.comments,
+                        layout=head.layout, source=src, format="IAGA-2002")
+
+
+#: The first byte of a data line's field (the tokenizer's non-blank bytes: not space, tab or LF).
+_FILLED = re.compile(rb"[^ \t\n]")
+#: Data rows per block of :class:`IagaBlocks` (peak RSS of `fluxcal apply` ~75 MB for four columns).
+BLOCK_ROWS = 1 << 16
+
+
+class IagaBlocks:
+    """An IAGA-2002 file read in blocks of rows: the header once, then the data a block at a time.
+
+    ``with IagaBlocks(path) as r:`` parses and checks the header (:attr:`head`: a series of no rows with
+    the header, comments and layout); iterating gives the data as :class:`GeomagSeries` of at most
+    ``block_rows`` rows each, in file order, each parsed by the reader of :func:`read_iaga2002` (the
+    same values and times: the concatenated blocks are the series :func:`read_iaga2002` returns), with
+    its checks and line numbers; times are also checked to increase across blocks. Memory is bounded
+    by the block size, not the file's.
+
+    Parameters
+    ----------
+    path : path-like
+        The IAGA-2002 file.
+    block_rows : int
+        Lines of data per block (blank lines count; at least 1).
+
+    Raises
+    ------
+    InputError
+        What :func:`read_iaga2002` refuses: the header's faults when opened, a data row's while
+        iterating (a file with several faults may be refused for another of them than
+        :func:`read_iaga2002` names first: the blocks are checked in order).
+    """
+
+    def __init__(self, path: str | os.PathLike[str], block_rows: int = BLOCK_ROWS) -> None:
+        self.source = str(Path(path))
+        self.block_rows = max(1, int(block_rows))
+        try:
+            self._fh = open(path, "rb")  # closed by close() / __exit__
+        except FileNotFoundError:
+            raise InputError(self.source, None, "an existing IAGA-2002 file", "no such file") from None
+        except OSError as exc:
+            raise InputError(self.source, None, "a readable IAGA-2002 file", str(exc.strerror or exc)) from None
+        self._carry = b""
+        self._read_size = 1 << 16
+        try:
+            prefix = b""
+            while True:
+                chunk = self._next_chunk()
+                if chunk is not None:
+                    prefix += chunk
+                head = _parse_header(prefix, self.source, complete=chunk is None)
+                if head is not None:
+                    break
+        except BaseException:
+            self.close()
+            raise
+        self._head = head
+        self._rest = prefix[head.pos:]
+        self._read_size = max(1 << 16, self.block_rows * (31 + 10 * len(head.names)))
+        self.head = _series_of(head, np.empty(0, "datetime64[ns]"), np.empty((0, len(head.names))), self.source)
+
+    def _next_chunk(self) -> bytes | None:
+        """The next line-aligned piece of the file with LF line ends, or None at its end."""
+        while True:
+            buf = self._fh.read(self._read_size)
+            if not buf:
+                rest, self._carry = self._carry, b""
+                return _newlines(rest) if rest else None
+            buf = self._carry + buf
+            cut = buf.rfind(b"\n") + 1
+            if cut == 0:
+                self._carry = buf
+                continue
+            self._carry = buf[cut:]
+            return _newlines(buf[:cut])
+
+    def __iter__(self) -> Iterator[GeomagSeries]:
+        head, src, n = self._head, self.source, self.block_rows
+        pending, self._rest = self._rest, b""
+        line0 = head.col_line  # lines before the pending bytes
+        last: int | None = None  # the previous block's last time (ns)
+        rows = 0
+        eof = False
+        while pending or not eof:
+            nl = np.flatnonzero(np.frombuffer(pending, np.uint8) == 10)
+            while nl.size < n and not eof:
+                chunk = self._next_chunk()
+                if chunk is None:
+                    eof = True
+                    break
+                pending += chunk
+                nl = np.flatnonzero(np.frombuffer(pending, np.uint8) == 10)
+            cut = int(nl[n - 1]) + 1 if nl.size >= n else len(pending)
+            block, pending = pending[:cut], pending[cut:]
+            lines = min(int(nl.size), n)
+            filled = _FILLED.search(block)
+            if filled is not None:  # not only blank lines (the tokenizer skips those)
+                time, values = _parse_rows(block, 0, head.col_line, len(head.names), src, head.names, first=line0)
+                t0 = int(time[0].astype(np.int64))
+                if last is not None and t0 <= last:
+                    line = line0 + 1 + block.count(b"\n", 0, filled.start())
+                    raise InputError(src, f"line {line}, column 'TIME'", "strictly increasing times",
+                                     "a repeated time" if t0 == last else "an earlier time")
+                last = int(time[-1].astype(np.int64))
+                rows += time.shape[0]
+                yield _series_of(head, time, values, src)
+            line0 += lines
+        if rows == 0:
+            raise InputError(src, None, "data rows after the column line", "none")
+
+    def close(self) -> None:
+        """Close the file."""
+        self._fh.close()
+
+    def __enter__(self) -> IagaBlocks:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def _line_of(raw: bytes, norm_key: str) -> int:
@@ -179,12 +335,14 @@ def _line_of(raw: bytes, norm_key: str) -> int:
 
 
 def _parse_rows(raw: bytes, start: int, col_line: int, ncols: int, src: str,
-                names: list[str]) -> tuple[np.ndarray, np.ndarray]:
+                names: list[str], first: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Times (datetime64[ns]) and values (float64, shape (N, ncols)) of the data rows, vectorised.
 
     The usual file (every row the format's fixed columns: 70 characters, values ``%10.2f``) is cut
     into a (rows, 70) byte matrix and read column by column; any other layout (other spacing, other
     decimals) goes through a whitespace tokenizer, also vectorised, which also words the errors.
+    ``first``: the number of lines before ``raw[start:]`` in the file (``col_line`` when it follows the
+    column line; more for a later block of :class:`IagaBlocks`), for the line numbers of errors.
     """
     data = np.frombuffer(raw, dtype=np.uint8)[start:]
     if data.size and data[-1] != 10:
@@ -195,7 +353,7 @@ def _parse_rows(raw: bytes, start: int, col_line: int, ncols: int, src: str,
         dt = np.diff(time.astype(np.int64))
         if not (dt <= 0).any():
             return time, values
-    return _tokenized(data, col_line, ncols, src, names)
+    return _tokenized(data, col_line, ncols, src, names, col_line if first is None else first)
 
 
 def _digits_value(d: np.ndarray, cols: tuple[int, ...]) -> np.ndarray:
@@ -267,7 +425,7 @@ def _fixed_width(data: np.ndarray, ncols: int) -> tuple[np.ndarray, np.ndarray] 
 
 
 def _tokenized(data: np.ndarray, col_line: int, ncols: int, src: str,
-               names: list[str]) -> tuple[np.ndarray, np.ndarray]:
+               names: list[str], first: int) -> tuple[np.ndarray, np.ndarray]:
     """Any whitespace-separated layout: tokens found by byte classes, one row per non-blank line."""
     if data.size == 0:
         raise InputError(src, None, "data rows after the column line", "none")
@@ -283,7 +441,7 @@ def _tokenized(data: np.ndarray, col_line: int, ncols: int, src: str,
     bad = np.flatnonzero((per_line != want) & (per_line != 0))
     if bad.size:
         i = int(bad[0])
-        raise InputError(src, f"line {col_line + 1 + i}",
+        raise InputError(src, f"line {first + 1 + i}",
                          f"{want} fields (DATE TIME DOY and the {ncols} columns of line {col_line})",
                          f"{int(per_line[i])} fields", "the header must describe the columns the file holds")
     rows = np.flatnonzero(per_line)  # blank lines are skipped
@@ -292,7 +450,7 @@ def _tokenized(data: np.ndarray, col_line: int, ncols: int, src: str,
         raise InputError(src, None, "data rows after the column line", "none")
     starts = tok_start.reshape(n, want)
     lens = (tok_end - tok_start).reshape(n, want)
-    line_numbers = col_line + 1 + rows
+    line_numbers = first + 1 + rows
 
     def text(i: int, k: int) -> str:
         return bytes(data[starts[i, k]:starts[i, k] + lens[i, k]]).decode("ascii", "replace")
@@ -566,6 +724,22 @@ def write_iaga2002(path: str | os.PathLike[str], series: GeomagSeries) -> None:
     """
     from fluxcal.io.atomic import atomic_write
 
+    layout = iaga_layout(path, series)
+    head = iaga_head(series, layout)
+    buf = iaga_rows(path, series, layout)
+    with atomic_write(path, "wb") as fh:
+        fh.write(head)
+        fh.write(buf.data)
+
+
+def iaga_layout(path: str | os.PathLike[str], series: GeomagSeries) -> list[str]:
+    """The four column codes :func:`write_iaga2002` writes for ``series`` (padded with ``NUL``).
+
+    Raises
+    ------
+    InputError
+        More than four elements, or an element without a code of the format.
+    """
     layout = list(series.layout or series.elements)
     if len(layout) > 4:
         raise InputError(str(path), None, "at most four IAGA-2002 columns", f"{len(layout)} ({''.join(layout)})",
@@ -573,7 +747,12 @@ def write_iaga2002(path: str | os.PathLike[str], series: GeomagSeries) -> None:
     for code in layout:
         if code not in _CODES:
             raise InputError(str(path), None, f"element codes among {', '.join(_CODES)}", repr(code))
-    layout += ["NUL"] * (4 - len(layout))
+    return layout + ["NUL"] * (4 - len(layout))
+
+
+def iaga_head(series: GeomagSeries, layout: list[str]) -> bytes:
+    """The header block (header lines, comments, column line) that :func:`write_iaga2002` writes, ASCII bytes;
+    ``layout`` from :func:`iaga_layout`."""
     station = series.station.upper() or "XXX"
     header, comments = iaga_header(series)
     present = {_norm(k): k for k in header}
@@ -586,7 +765,18 @@ def write_iaga2002(path: str | os.PathLike[str], series: GeomagSeries) -> None:
     lines += [f" # {c:<66}|" for c in comments]
     names = [station + code for code in layout]
     lines.append("DATE       TIME         DOY     " + "".join(f"{nm:<10}" for nm in names[:-1]) + f"{names[-1]:<7}|")
-    head = ("\n".join(lines) + "\n").encode("ascii", "replace")
+    return ("\n".join(lines) + "\n").encode("ascii", "replace")
+
+
+def iaga_rows(path: str | os.PathLike[str], series: GeomagSeries, layout: list[str]) -> np.ndarray:
+    """The data rows of ``series`` as :func:`write_iaga2002` writes them: a (N, 71) uint8 array (each row its
+    line with the LF); row by row, so the rows of consecutive pieces of a series are the rows of the whole.
+
+    Raises
+    ------
+    InputError
+        Times before 1678 or after 2261, a value that does not fit ten columns.
+    """
     n = series.time.shape[0]
     ns = series.time.astype("datetime64[ns]").astype(np.int64)
     days = np.floor_divide(ns, _NS_PER_DAY)
@@ -631,6 +821,5 @@ def write_iaga2002(path: str | os.PathLike[str], series: GeomagSeries) -> None:
             if code in ANGLE_ELEMENTS:
                 vals = vals * 60.0
         buf[:, 30 + 10 * j:40 + 10 * j] = _format_values(vals)
-    with atomic_write(path, "wb") as fh:
-        fh.write(head)
-        fh.write(buf.tobytes())
+    return buf
+

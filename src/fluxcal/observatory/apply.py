@@ -27,13 +27,14 @@ Calibrations accepted (:meth:`AdjustedState.from_json`):
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
 import os
 import textwrap
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
@@ -232,6 +233,22 @@ def adjust(series: GeomagSeries, state: AdjustedState) -> tuple[GeomagSeries, di
     InputError
         An input element the matrix needs is not in the series.
     """
+    adjusted, outside, sig = _adjust_parts(series, state)
+    info: dict[str, Any] = {"outside": outside, "sigma_nT": None}
+    if sig is not None:
+        info["sigma_nT"] = {e: (float(np.nanmedian(sig[r])) if np.isfinite(sig[r]).any() else None)
+                            for r, e in enumerate(state.outputs)}
+    return adjusted, info
+
+
+def _adjust_parts(series: GeomagSeries, state: AdjustedState) -> tuple[GeomagSeries, int, np.ndarray | None]:
+    """:func:`adjust` before the summary: the adjusted series, the samples outside the schedule and the
+    per-sample 1-sigma (shape (len(outputs), N), NaN where none; None without a covariance).
+
+    Every output sample is a function of its own input sample alone, computed by elementwise operations
+    in a fixed order (no matrix product, whose rounding may depend on the number of columns), so the
+    samples of consecutive pieces of a series are bit for bit the samples of the whole.
+    """
     need = state.inputs
     missing = [e for e in need if e not in series.elements]
     if missing:
@@ -240,10 +257,12 @@ def adjust(series: GeomagSeries, state: AdjustedState) -> tuple[GeomagSeries, di
                          f"{', '.join(series.elements) or 'no elements'} (columns {''.join(series.layout)})",
                          "adjusted matrices map variometer H, E, Z ordinates; convert D to E = H sin D first")
     n = series.time.shape[0]
-    v = np.vstack([np.asarray(series.elements[e], dtype=np.float64) for e in need] + [np.ones(n)])
-    out = np.full((len(need), n), np.nan)
+    k = len(need)
+    v = [np.asarray(series.elements[e], dtype=np.float64) for e in need]
+    out = np.full((k, n), np.nan)
     f_add = np.full(n, np.nan)
-    sig = np.full((len(need), n), np.nan)
+    with_sigma = any(p.covariance is not None for p in state.pieces)
+    sig = np.full((k, n), np.nan) if with_sigma else None
     t = series.time.astype("datetime64[ns]").astype(np.int64)
     covered = np.zeros(n, dtype=bool)
     for p in state.pieces:
@@ -254,13 +273,23 @@ def adjust(series: GeomagSeries, state: AdjustedState) -> tuple[GeomagSeries, di
             sel &= t < p.end_ns
         sel &= ~covered
         covered |= sel
-        out[:, sel] = (p.matrix @ v[:, sel])[:-1]
+        vs = [x[sel] for x in v]
+        for r in range(k):  # row r of the affine matrix: M[r, 0] x0 + M[r, 1] x1 (+ M[r, 2] x2) + M[r, -1]
+            acc = p.matrix[r, 0] * vs[0]
+            for c in range(1, k):
+                acc += p.matrix[r, c] * vs[c]
+            acc += p.matrix[r, k]
+            out[r, sel] = acc
         f_add[sel] = p.pier_correction
-        if p.covariance is not None:
-            for r in range(3):
+        if p.covariance is not None and sig is not None:
+            vs.append(np.ones(vs[0].shape[0]))
+            for r in range(3):  # sqrt(v^T C_r v), v = [H, E, Z, 1], the 16 terms in row-major order
                 block = p.covariance[4 * r:4 * r + 4, 4 * r:4 * r + 4]
-                vs = v[:, sel]
-                sig[r, sel] = np.sqrt(np.clip(np.einsum("in,ij,jn->n", vs, block, vs), 0.0, None))
+                q = np.zeros(vs[0].shape[0])
+                for i in range(4):
+                    for j in range(4):
+                        q += block[i, j] * vs[i] * vs[j]
+                sig[r, sel] = np.sqrt(np.clip(q, 0.0, None))
     elements: dict[str, np.ndarray] = dict(zip(state.outputs, out, strict=True))
     layout = list(state.outputs)
     if state.horizontal and "Z" in series.elements:
@@ -272,18 +301,15 @@ def adjust(series: GeomagSeries, state: AdjustedState) -> tuple[GeomagSeries, di
             layout.append(scalar)
     if state.horizontal:  # keep the file's own column order (USGS's reverse-polarity product)
         layout = [c for c in series.layout if c in elements or c == "NUL"]
-    info: dict[str, Any] = {"outside": int((~covered).sum()), "sigma_nT": None}
-    if any(p.covariance is not None for p in state.pieces):
-        info["sigma_nT"] = {e: (float(np.nanmedian(sig[r])) if np.isfinite(sig[r]).any() else None)
-                            for r, e in enumerate(state.outputs)}
-    return series.with_elements(elements, tuple(layout)), info
+    return series.with_elements(elements, tuple(layout)), int((~covered).sum()), sig
 
 
 _OUT_SUFFIXES = (".min", ".sec", ".hor", ".day", ".txt", ".iaga", ".cdf")
 
 
 def apply_adjusted_file(vario: str | os.PathLike[str], calibration: str | os.PathLike[str],
-                        out: str | os.PathLike[str], version: str, compression: int | None = None) -> dict[str, Any]:
+                        out: str | os.PathLike[str], version: str, compression: int | None = None,
+                        block_rows: int | None = None) -> dict[str, Any]:
     """``fluxcal apply VARIO --calibration ADJUSTED.json --out ADJUSTED``: read, adjust, write, summarise.
 
     ``VARIO`` is IAGA-2002 or ImagCDF (by content); the output format follows ``out``'s name
@@ -291,36 +317,187 @@ def apply_adjusted_file(vario: str | os.PathLike[str], calibration: str | os.Pat
     ``Reported`` XYZF (for a HEZ matrix), ``Data Type`` adjusted (ImagCDF ``PublicationLevel`` 2), and
     comment lines naming the calibration, its SHA-256 and fluxcal's version.
 
+    IAGA-2002 to IAGA-2002 goes in blocks of ``block_rows`` data lines (default
+    :data:`fluxcal.io.iaga2002.BLOCK_ROWS`; memory bounded by the block, not the file): the same output
+    bytes and summary as the whole file at once. The other pairs (ImagCDF in or out) read and write the
+    whole file (``block_rows`` is then unused).
+
     Returns
     -------
     dict
         ``input``, ``output``, ``calibration``, ``records``, ``missing`` per output element,
         ``outside_schedule``, ``sigma_nT`` (median per element, or None), ``pier_correction``.
     """
-    from fluxcal.io.geomag import output_format, read_geomag, write_geomag
+    from fluxcal.io.geomag import output_format, read_geomag, sniff, write_geomag
 
-    output_format(out)  # a name that says the format, before any work
+    fmt = output_format(out)  # a name that says the format, before any work
     state = AdjustedState.from_json(calibration)
+    if fmt == "IAGA-2002" and not compression and sniff(vario) == "IAGA-2002":
+        from fluxcal.io.iaga2002 import BLOCK_ROWS
+
+        return _apply_iaga_blocks(vario, calibration, out, version, state, block_rows or BLOCK_ROWS)
     series = read_geomag(vario)
     adjusted, info = adjust(series, state)
+    header, comments = _output_header(adjusted, series.format, state, info["sigma_nT"], calibration, version)
+    adjusted = adjusted.with_elements(adjusted.elements, adjusted.layout, header=header, comments=comments,
+                                      source="")
+    write_geomag(out, adjusted, compression=compression)
+    return _summary(vario, out, calibration, state, int(adjusted.time.shape[0]),
+                    [c for c in adjusted.layout if c != "NUL"], adjusted.missing(), info)
+
+
+def _output_header(adjusted: GeomagSeries, fmt: str, state: AdjustedState, sigma: dict[str, Any] | None,
+                   calibration: str | os.PathLike[str], version: str) -> tuple[dict[str, Any], tuple[str, ...]]:
+    """The output's header (``Data Type`` adjusted / ``PublicationLevel`` 2) and comments (the input's and
+    the note of what was done: calibration, its SHA-256, fluxcal's version, the median 1-sigma)."""
     name = Path(str(calibration)).name
     how = ("[X,Y,Z,1] = M [H,E,Z,1]" if not state.horizontal else "[H',E',1] = M [H,E,1]")
     note = (f"Adjusted by fluxcal {version}: {how} with {name} (sha256 {state.sha256[:16]}), "
             f"F + pier correction {state.pier_correction:g} nT.")
-    if info["sigma_nT"]:
+    if sigma:
         note += " Median 1-sigma from the matrix covariance: " + ", ".join(
-            f"{k} {v:.2g} nT" for k, v in info["sigma_nT"].items() if v is not None) + "."
+            f"{k} {v:.2g} nT" for k, v in sigma.items() if v is not None) + "."
     header = dict(adjusted.header)
-    if series.format == "IAGA-2002":
+    if fmt == "IAGA-2002":
         key = next((k for k in header if k.replace(" ", "").lower() == "datatype"), "Data Type")
         header[key] = "adjusted"
     else:
         header["PublicationLevel"] = "2"
-    comments = tuple(adjusted.comments) + tuple(textwrap.wrap(note, 66))
-    adjusted = adjusted.with_elements(adjusted.elements, adjusted.layout, header=header, comments=comments,
-                                      source="")
-    write_geomag(out, adjusted, compression=compression)
+    return header, tuple(adjusted.comments) + tuple(textwrap.wrap(note, 66))
+
+
+def _summary(vario: str | os.PathLike[str], out: str | os.PathLike[str], calibration: str | os.PathLike[str],
+             state: AdjustedState, records: int, elements: list[str], missing: dict[str, int],
+             info: dict[str, Any]) -> dict[str, Any]:
     return {"input": str(vario), "output": str(out), "calibration": str(calibration), "calibration_kind": state.kind,
-            "records": int(adjusted.time.shape[0]), "elements": [c for c in adjusted.layout if c != "NUL"],
-            "missing": adjusted.missing(), "outside_schedule": info["outside"], "sigma_nT": info["sigma_nT"],
-            "pier_correction": state.pier_correction}
+            "records": records, "elements": elements, "missing": missing, "outside_schedule": info["outside"],
+            "sigma_nT": info["sigma_nT"], "pier_correction": state.pier_correction}
+
+
+def _apply_iaga_blocks(vario: str | os.PathLike[str], calibration: str | os.PathLike[str],
+                       out: str | os.PathLike[str], version: str, state: AdjustedState,
+                       block_rows: int) -> dict[str, Any]:
+    """IAGA-2002 in, IAGA-2002 out, a block of rows at a time (:class:`fluxcal.io.iaga2002.IagaBlocks`).
+
+    Without a covariance the header is known before the data: it is written, then each block's rows, to
+    the temporary output file (:func:`fluxcal.io.atomic.atomic_write`: renamed into place only when
+    complete). With one, the header's note holds the median 1-sigma over all samples: the rows go to an
+    unnamed spool file and each element's finite 1-sigmas (float64) to another, the median is selected
+    exactly from those files (:func:`_spooled_median`), then the header and the spooled rows are copied
+    into the output. Faults are refused in the whole-file path's order where they are of different
+    kinds: the data's (every block read) before a missing input element or a value too wide to write.
+    """
+    import shutil
+    import tempfile
+
+    from fluxcal.io.atomic import atomic_write
+    from fluxcal.io.iaga2002 import IagaBlocks, iaga_head, iaga_layout, iaga_rows
+
+    with IagaBlocks(vario, block_rows) as reader:
+        try:
+            template, _, _ = _adjust_parts(reader.head, state)
+        except InputError:
+            for _ in reader:  # a fault of the data is refused first, as when the file is read whole
+                pass
+            raise
+        elements = [c for c in template.layout if c != "NUL"]
+        missing = dict.fromkeys(template.elements, 0)
+        layout = iaga_layout(out, template)
+        with_sigma = any(p.covariance is not None for p in state.pieces)
+        info: dict[str, Any] = {"outside": 0, "sigma_nT": None}
+        records = 0
+        late: InputError | None = None  # a value the format cannot hold: refused after the data are read
+
+        def finish(sigma: dict[str, Any] | None) -> bytes:
+            header, comments = _output_header(template, "IAGA-2002", state, sigma, calibration, version)
+            return iaga_head(template.with_elements(template.elements, template.layout, header=header,
+                                                    comments=comments, source=""), layout)
+
+        with atomic_write(out, "wb") as fh, contextlib.ExitStack() as spools:
+            rows_fh: IO[Any] = fh
+            if with_sigma:
+                folder = Path(out).absolute().parent  # beside the output (made by atomic_write when new)
+                rows_fh = spools.enter_context(tempfile.TemporaryFile(dir=folder))
+                sig_fh = [spools.enter_context(tempfile.TemporaryFile(dir=folder)) for _ in state.outputs]
+                sig_n = [0] * len(state.outputs)
+            else:
+                fh.write(finish(None))
+            for block in reader:
+                adjusted, outside, sig = _adjust_parts(block, state)
+                records += block.time.shape[0]
+                info["outside"] += outside
+                for key, count in adjusted.missing().items():
+                    missing[key] += count
+                if late is None:
+                    try:
+                        rows_fh.write(iaga_rows(out, adjusted, layout).data)
+                    except InputError as exc:
+                        late = exc
+                if sig is not None:
+                    for r, f in enumerate(sig_fh):
+                        good = sig[r][np.isfinite(sig[r])]
+                        f.write(good.data)
+                        sig_n[r] += good.shape[0]
+            if late is not None:
+                raise late
+            if with_sigma:
+                info["sigma_nT"] = {e: _spooled_median(f, m) for e, f, m in zip(state.outputs, sig_fh, sig_n,
+                                                                                 strict=True)}
+                fh.write(finish(info["sigma_nT"]))
+                rows_fh.seek(0)
+                shutil.copyfileobj(rows_fh, fh, 1 << 20)
+    return _summary(vario, out, calibration, state, records, elements, missing, info)
+
+
+#: Values gathered in memory at most to select an order statistic of a spooled array (8 MB).
+_SELECT_BUDGET = 1 << 20
+
+
+def _spooled_median(fh: Any, n: int) -> float | None:
+    """The median of the ``n`` finite, non-negative float64 values written to the file ``fh``, exactly
+    :func:`numpy.nanmedian`'s (the mean of the two middle values for even ``n``), in bounded memory.
+
+    Each middle order statistic is found by radix selection on the values' bit patterns (monotonic for
+    non-negative doubles): 16 bits per pass over the file until at most :data:`_SELECT_BUDGET` candidates
+    remain, which are then partitioned in memory.
+    """
+    if n == 0:
+        return None
+    picks = [_select(fh, n, k) for k in sorted({(n - 1) // 2, n // 2})]
+    return float(np.median(np.array(picks)))
+
+
+def _spool_pieces(fh: Any) -> Any:
+    fh.seek(0)
+    while True:
+        raw = fh.read(8 << 17)
+        if not raw:
+            return
+        yield np.frombuffer(raw, np.float64)
+
+
+def _select(fh: Any, n: int, k: int) -> float:
+    """The ``k``-th smallest (0-based) of the ``n`` values spooled in ``fh`` (see :func:`_spooled_median`)."""
+    shift, prefix, below, count = 64, 0, 0, n  # candidates: keys whose bits above ``shift`` are ``prefix``
+    while count > _SELECT_BUDGET and shift > 0:
+        shift -= 16
+        hist = np.zeros(1 << 16, np.int64)
+        for v in _spool_pieces(fh):
+            key = (v + 0.0).view(np.uint64)  # -0.0 as +0.0
+            if shift < 48:
+                key = key[(key >> np.uint64(shift + 16)) == np.uint64(prefix)]
+            hist += np.bincount(((key >> np.uint64(shift)) & np.uint64(0xFFFF)).astype(np.intp), minlength=1 << 16)
+        cum = np.cumsum(hist)
+        b = int(np.searchsorted(cum, k - below, side="right"))
+        below += int(cum[b - 1]) if b else 0
+        prefix = (prefix << 16) | b
+        count = int(hist[b])
+    if shift == 0:  # every candidate has this bit pattern: the value itself
+        return float(np.array([prefix], np.uint64).view(np.float64)[0])
+    gathered = []
+    for v in _spool_pieces(fh):
+        if shift < 64:
+            v = v[((v + 0.0).view(np.uint64) >> np.uint64(shift)) == np.uint64(prefix)]
+        gathered.append(v)
+    cand = np.concatenate(gathered) if gathered else np.empty(0)
+    return float(np.partition(cand, k - below)[k - below])
