@@ -244,6 +244,7 @@ def test_simulated_campaigns_with_a_correlated_disturbance_false_alarms_and_powe
     assert all(0.05 - 3 * sd <= v <= 0.05 + 3 * sd for v in det.values()), lin
     assert abs(np.mean(list(det.values())) - 0.05) <= 2 * sd / 2, lin
     assert all(v <= 0.05 for v in lin.out_of_spec["repeated-runs"].values()), lin
+    assert lin.out_of_spec_any["repeated-runs"] <= 0.05, lin            # judged per campaign: 0.5-2.5 % measured
     if tau > 1.0:
         assert lin.detected["white"][0] > 0.15, lin
     nl = linearity_rates(tau, 1e-3, runs=30, seed=200, samples_per_level=16, ranges=[2, 3] if tau == 60.0 else [3],

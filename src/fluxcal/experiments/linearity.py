@@ -134,6 +134,9 @@ class LinearityRate:
         Fraction called "out of spec".
     seconds : dict of str to float
         CPU seconds of the tests of each method over all campaigns and ranges.
+    detected_any, out_of_spec_any : dict of str to float
+        Per method, the fraction of campaigns with the verdict in at least one range (a campaign is
+        judged as a whole: "is this sensor linear?").
     """
 
     tau_s: float
@@ -142,6 +145,8 @@ class LinearityRate:
     detected: dict[str, dict[int, float]]
     out_of_spec: dict[str, dict[int, float]]
     seconds: dict[str, float]
+    detected_any: dict[str, float] | None = None
+    out_of_spec_any: dict[str, float] | None = None
 
 
 def linearity_rates(tau_s: float, nonlinearity: float = 0.0, runs: int = 200, seed: int = 0,
@@ -179,10 +184,14 @@ def linearity_rates(tau_s: float, nonlinearity: float = 0.0, runs: int = 200, se
     det: dict[str, dict[int, int]] = {m: {} for m in methods}
     oos: dict[str, dict[int, int]] = {m: {} for m in methods}
     sec = dict.fromkeys(methods, 0.0)
+    det_any = dict.fromkeys(methods, 0)
+    oos_any = dict.fromkeys(methods, 0)
     for s in range(seed, seed + runs):
         camp = simulate_ground(profile, seed=s, ranges=ranges, samples_per_level=samples_per_level,
                                disturbance_tau_s=tau_s, nonlinearity=nonlinearity,
                                **simulate).campaign()  # type: ignore[arg-type]
+        hit_d = dict.fromkeys(methods, False)
+        hit_o = dict.fromkeys(methods, False)
         for r, rd in camp.ranges.items():
             for m in methods:
                 t0 = time.process_time()
@@ -190,12 +199,18 @@ def linearity_rates(tau_s: float, nonlinearity: float = 0.0, runs: int = 200, se
                 sec[m] += time.process_time() - t0
                 det[m][r] = det[m].get(r, 0) + int(t is not None and t.detected)
                 oos[m][r] = oos[m].get(r, 0) + int(t is not None and t.out_of_spec)
+                hit_d[m] |= bool(t is not None and t.detected)
+                hit_o[m] |= bool(t is not None and t.out_of_spec)
+        for m in methods:
+            det_any[m] += hit_d[m]
+            oos_any[m] += hit_o[m]
 
     def rate(cnt: dict[int, int]) -> dict[int, float]:
         return {r: v / runs for r, v in sorted(cnt.items())}
 
     return LinearityRate(tau_s, nonlinearity, runs, {m: rate(det[m]) for m in methods},
-                         {m: rate(oos[m]) for m in methods}, sec)
+                         {m: rate(oos[m]) for m in methods}, sec, {m: det_any[m] / runs for m in methods},
+                         {m: oos_any[m] / runs for m in methods})
 
 
 def _main() -> None:
@@ -222,6 +237,9 @@ def _main() -> None:
                 cells = [f"{res.detected[m][r]:{len(m) + 10}.3f}" for m in ms]
                 cells += [f"{res.out_of_spec[m][r]:{len(m) + 13}.3f}" for m in ms]
                 print(f"{tau:5g}  {nl:6.0e}  {r:5d}  " + "  ".join(cells), flush=True)
+            print("# campaigns with some range detected / out of spec: " + ", ".join(
+                f"{m} {res.detected_any[m]:.3f} / {res.out_of_spec_any[m]:.3f}" for m in ms  # type: ignore[index]
+            ), flush=True)
             print("# CPU s per range test: " + ", ".join(
                 f"{m} {res.seconds[m] / (res.runs * len(res.detected[m])):.3f}" for m in ms), flush=True)
 
