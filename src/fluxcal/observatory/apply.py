@@ -317,10 +317,10 @@ def apply_adjusted_file(vario: str | os.PathLike[str], calibration: str | os.Pat
     ``Reported`` XYZF (for a HEZ matrix), ``Data Type`` adjusted (ImagCDF ``PublicationLevel`` 2), and
     comment lines naming the calibration, its SHA-256 and fluxcal's version.
 
-    IAGA-2002 to IAGA-2002 goes in blocks of ``block_rows`` data lines (default
+    IAGA-2002 to IAGA-2002 goes in blocks of ``block_rows`` data lines (None: the default
     :data:`fluxcal.io.iaga2002.BLOCK_ROWS`; memory bounded by the block, not the file): the same output
-    bytes and summary as the whole file at once. The other pairs (ImagCDF in or out) read and write the
-    whole file (``block_rows`` is then unused).
+    bytes and summary as the whole file at once (``block_rows=0``). The other pairs (ImagCDF in or out)
+    read and write the whole file (``block_rows`` is then unused).
 
     Returns
     -------
@@ -332,7 +332,7 @@ def apply_adjusted_file(vario: str | os.PathLike[str], calibration: str | os.Pat
 
     fmt = output_format(out)  # a name that says the format, before any work
     state = AdjustedState.from_json(calibration)
-    if fmt == "IAGA-2002" and not compression and sniff(vario) == "IAGA-2002":
+    if block_rows != 0 and fmt == "IAGA-2002" and not compression and sniff(vario) == "IAGA-2002":
         from fluxcal.io.iaga2002 import BLOCK_ROWS
 
         return _apply_iaga_blocks(vario, calibration, out, version, state, block_rows or BLOCK_ROWS)
@@ -449,8 +449,8 @@ def _apply_iaga_blocks(vario: str | os.PathLike[str], calibration: str | os.Path
     return _summary(vario, out, calibration, state, records, elements, missing, info)
 
 
-#: Values gathered in memory at most to select an order statistic of a spooled array (8 MB).
-_SELECT_BUDGET = 1 << 20
+#: Values gathered in memory at most to select an order statistic of a spooled array (512 kB).
+_SELECT_BUDGET = 1 << 16
 
 
 def _spooled_median(fh: Any, n: int) -> float | None:
@@ -470,7 +470,7 @@ def _spooled_median(fh: Any, n: int) -> float | None:
 def _spool_pieces(fh: Any) -> Any:
     fh.seek(0)
     while True:
-        raw = fh.read(8 << 17)
+        raw = fh.read(8 << 15)
         if not raw:
             return
         yield np.frombuffer(raw, np.float64)
