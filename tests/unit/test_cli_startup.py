@@ -1,0 +1,63 @@
+"""The process entry point defers the standard-library modules cdflib imports and a run never uses
+(fluxcal.cli._startup): ``urllib.request`` and, through it, http.client, ssl, socket and email."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+
+NETWORK = ("urllib.request", "http.client", "ssl", "socket", "email.parser")
+
+
+def _run(code: str) -> list[str]:
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    return ast.literal_eval(out.stdout.strip().splitlines()[-1])
+
+
+def _real(names: tuple[str, ...]) -> str:
+    """Code printing which of ``names`` are really imported (a stand-in does not count)."""
+    return (f"from fluxcal.cli._startup import _Deferred\n"
+            f"print(sorted(m for m in {names!r} if m in sys.modules and not isinstance(sys.modules[m], _Deferred)))")
+
+
+def test_apply_of_a_cdf_never_loads_the_network_modules(tmp_path):
+    """``fluxcal apply`` of an L0 CDF through the process entry point: cdflib reads and writes without them."""
+    from fluxcal.simulate.telemetry import simulate_telemetry, true_calibration, write_calibration_files, write_l0_cdf
+
+    l0 = write_l0_cdf(tmp_path / "l0.cdf", simulate_telemetry(n=300, seed=4))
+    files = write_calibration_files(tmp_path, true_calibration())
+    argv = ["fluxcal", "apply", str(l0), "--ground", str(files["ground"]), "--offsets", str(files["offsets"]),
+            "--alignment", str(files["alignment"]), "--out", str(tmp_path / "l1.cdf"), "--no-progress"]
+    code = (f"import contextlib, io, sys\nsys.argv = {argv!r}\nfrom fluxcal.cli.main import entry\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n    assert entry() == 0\n" + _real(NETWORK))
+    assert _run(code) == []
+    assert (tmp_path / "l1.cdf").stat().st_size > 0
+
+
+def test_the_deferred_module_loads_on_first_use_and_is_then_the_real_one():
+    """A stand-in until used; ``urllib.request.X``, ``from urllib.request import X`` and ``import urllib.request``
+    then all give the real module's names, and it is imported once."""
+    code = ("import sys\nfrom fluxcal.cli._startup import _Deferred, defer_unused_modules\n"
+            "assert defer_unused_modules() == ['urllib.request']\n"
+            "assert defer_unused_modules() == []\n"
+            "import cdflib\n"
+            "assert isinstance(sys.modules['urllib.request'], _Deferred) and 'http.client' not in sys.modules\n"
+            "import urllib.request\n"
+            "stub = urllib.request\n"
+            "req = urllib.request.Request('http://example.invalid/x.cdf')\n"
+            "assert req.full_url == 'http://example.invalid/x.cdf'\n"
+            "from urllib.request import urlopen, Request\n"
+            "real = sys.modules['urllib.request']\n"
+            "assert not isinstance(real, _Deferred) and urllib.request is real and Request is real.Request\n"
+            "assert stub.urlopen is real.urlopen is urlopen\n"
+            "import urllib.request as again\n"
+            "assert again is real\n" + _real(NETWORK[:2]))
+    assert _run(code) == ["http.client", "urllib.request"]
+
+
+def test_an_already_imported_module_is_left_alone():
+    code = ("import sys, urllib.request\nfrom fluxcal.cli._startup import defer_unused_modules\n"
+            "before = sys.modules['urllib.request']\nassert defer_unused_modules() == []\n"
+            "print([sys.modules['urllib.request'] is before])")
+    assert _run(code) == [True]
