@@ -245,9 +245,11 @@ def _adjust_parts(series: GeomagSeries, state: AdjustedState) -> tuple[GeomagSer
     """:func:`adjust` before the summary: the adjusted series, the samples outside the schedule and the
     per-sample 1-sigma (shape (len(outputs), N), NaN where none; None without a covariance).
 
-    Every output sample is a function of its own input sample alone, computed by elementwise operations
-    in a fixed order (no matrix product, whose rounding may depend on the number of columns), so the
-    samples of consecutive pieces of a series are bit for bit the samples of the whole.
+    Every output sample is a function of its own input sample alone, and the same double whether the
+    series is whole or one block of it: the matrix product is taken over all the block's columns (numpy's
+    product with BLAS gives each column the same double for any number of columns from two up, but a
+    one-column product rounds otherwise, so a single sample is doubled), the 1-sigma's quadratic form is
+    elementwise (``einsum``), the rest elementwise.
     """
     need = state.inputs
     missing = [e for e in need if e not in series.elements]
@@ -257,12 +259,12 @@ def _adjust_parts(series: GeomagSeries, state: AdjustedState) -> tuple[GeomagSer
                          f"{', '.join(series.elements) or 'no elements'} (columns {''.join(series.layout)})",
                          "adjusted matrices map variometer H, E, Z ordinates; convert D to E = H sin D first")
     n = series.time.shape[0]
-    k = len(need)
-    v = [np.asarray(series.elements[e], dtype=np.float64) for e in need]
-    out = np.full((k, n), np.nan)
+    v = np.vstack([np.asarray(series.elements[e], dtype=np.float64) for e in need] + [np.ones(n)])
+    vv = np.repeat(v, 2, axis=1) if n == 1 else v
+    out = np.full((len(need), n), np.nan)
     f_add = np.full(n, np.nan)
     with_sigma = any(p.covariance is not None for p in state.pieces)
-    sig = np.full((k, n), np.nan) if with_sigma else None
+    sig = np.full((len(need), n), np.nan) if with_sigma else None
     t = series.time.astype("datetime64[ns]").astype(np.int64)
     covered = np.zeros(n, dtype=bool)
     for p in state.pieces:
@@ -272,24 +274,16 @@ def _adjust_parts(series: GeomagSeries, state: AdjustedState) -> tuple[GeomagSer
         if p.end_ns is not None:
             sel &= t < p.end_ns
         sel &= ~covered
+        if not sel.any():
+            continue
         covered |= sel
-        vs = [x[sel] for x in v]
-        for r in range(k):  # row r of the affine matrix: M[r, 0] x0 + M[r, 1] x1 (+ M[r, 2] x2) + M[r, -1]
-            acc = p.matrix[r, 0] * vs[0]
-            for c in range(1, k):
-                acc += p.matrix[r, c] * vs[c]
-            acc += p.matrix[r, k]
-            out[r, sel] = acc
+        out[:, sel] = (p.matrix @ vv)[:-1, :n][:, sel]
         f_add[sel] = p.pier_correction
         if p.covariance is not None and sig is not None:
-            vs.append(np.ones(vs[0].shape[0]))
-            for r in range(3):  # sqrt(v^T C_r v), v = [H, E, Z, 1], the 16 terms in row-major order
+            vs = v[:, sel]
+            for r in range(3):
                 block = p.covariance[4 * r:4 * r + 4, 4 * r:4 * r + 4]
-                q = np.zeros(vs[0].shape[0])
-                for i in range(4):
-                    for j in range(4):
-                        q += block[i, j] * vs[i] * vs[j]
-                sig[r, sel] = np.sqrt(np.clip(q, 0.0, None))
+                sig[r, sel] = np.sqrt(np.clip(np.einsum("in,ij,jn->n", vs, block, vs), 0.0, None))
     elements: dict[str, np.ndarray] = dict(zip(state.outputs, out, strict=True))
     layout = list(state.outputs)
     if state.horizontal and "Z" in series.elements:
