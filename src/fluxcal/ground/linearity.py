@@ -98,8 +98,8 @@ class LinearityTest:
         Degrees of freedom of the noise estimate (``"repeated-runs"``: of the between-run scatter).
     p_value : float
     detected : bool
-        ``p_value < alpha`` (``"wald"``) or ``p_value <= alpha`` (``"repeated-runs"``: an exact
-        randomization p-value, whose level is at most ``alpha`` that way).
+        ``p_value < alpha`` (``"wald"``) or ``p_value <= alpha`` (``"repeated-runs"``: a randomized
+        permutation p-value, ties broken by a draw seeded from the data; the level is ``alpha``).
     out_of_spec, within_spec : bool
     verdict : str
         ``"out of spec"``, ``"within spec"`` or ``"not resolved"``.
@@ -234,8 +234,8 @@ def repeated_runs_test(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray[n
     at least ``quantum``: only a scale per axis, so the axes weigh alike), ``H = Σ_a n_a z̄_a z̄_aᵀ``
     the axes' means and ``E`` the scatter about them (a singular ``E``, a scatter that vanishes to the
     last digit, counts as the most extreme value and ties with every pattern that keeps it singular).
-    Its reference is the randomization distribution over sign flips of whole runs: under "linear", each run's level
-    errors are symmetric about zero and independent of the other runs' (a zero-mean disturbance,
+    Its reference is the randomization distribution over sign flips of whole runs: under "linear",
+    each run's level errors are symmetric about zero and independent of the other runs' (a zero-mean disturbance,
     sensor noise, coil level errors), so every flip of the signs of the runs' error vectors is as
     likely as the data, ``E + H`` is the same for all of them and only ``H`` changes.  Λ is invariant
     to a flip of all runs of an axis, so ``Π_a 2^(n_a − 1)`` patterns are distinct: all are
