@@ -296,3 +296,40 @@ def test_peak_rss_flat_in_the_file_size(tmp_path):
         assert big <= 2.0 * max(small, 2048), (cal.name, peaks)
     whole = {n: _peak_kb(p, BOU / "adjbou_state_.json", tmp_path / "o.sec", 0) for n, p in files.items()}
     assert whole[200_000] - whole[10] > 4 * max(whole[20_000] - whole[10], 2048), whole  # the test can fail
+
+
+def test_header_only_and_trailing_blank_lines(tmp_path):
+    """No data rows: the same refusal and no output; blank lines after the last row (a last block of blanks
+    only): the same bytes."""
+    vario = _vario(tmp_path, 300)
+    raw = vario.read_bytes()
+    head = raw[:raw.index(b"\n", raw.index(b"DATE")) + 1]
+    (tmp_path / "head.sec").write_bytes(head + b"\n  \n")
+    msgs = []
+    for block_rows in (0, 2):
+        with pytest.raises(InputError) as exc:
+            apply_adjusted_file(tmp_path / "head.sec", BOU / "adjbou_state_.json", tmp_path / "o.sec", "9.9",
+                                block_rows=block_rows)
+        msgs.append(str(exc.value))
+    assert msgs[0] == msgs[1] and "data rows after the column line" in msgs[0]
+    assert not (tmp_path / "o.sec").exists()
+    (tmp_path / "tail.sec").write_bytes(raw + b"\n\n   \n\n")
+    for block_rows in (3, 300, 301):
+        _both(tmp_path / "tail.sec", BOU / "adjbou_state_.json", tmp_path, block_rows)
+
+
+def test_leap_second_row_in_a_later_block(tmp_path):
+    """2016-12-31 23:59:60 (a day that ends with a leap second) first in the third 50-row block: written back as
+    read."""
+    s = _series(200, start="2016-12-31T23:58:20")
+    vario = tmp_path / "leap.sec"
+    write_iaga2002(vario, s)
+    text = vario.read_bytes()
+    rows = text.split(b"\n")
+    start = next(i for i, ln in enumerate(rows) if ln.startswith(b"DATE")) + 1
+    # 23:59:60 inserted after 23:59:59 (data row 100), the last row dropped
+    at = next(i for i in range(start, len(rows)) if rows[i].startswith(b"2016-12-31 23:59:59"))
+    leap = rows[at].replace(b"23:59:59.000", b"23:59:60.000")
+    (tmp_path / "leap2.sec").write_bytes(b"\n".join([*rows[:at + 1], leap, *rows[at + 1:-2]]) + b"\n")
+    _both(tmp_path / "leap2.sec", BOU / "adjbou_state_.json", tmp_path, 50)
+    assert b"2016-12-31 23:59:60.000" in (tmp_path / "blocks.sec").read_bytes()
