@@ -312,9 +312,11 @@ def apply_adjusted_file(vario: str | os.PathLike[str], calibration: str | os.Pat
     comment lines naming the calibration, its SHA-256 and fluxcal's version.
 
     IAGA-2002 to IAGA-2002 goes in blocks of ``block_rows`` data lines (None: the default
-    :data:`fluxcal.io.iaga2002.BLOCK_ROWS`; memory bounded by the block, not the file): the same output
-    bytes and summary as the whole file at once (``block_rows=0``). The other pairs (ImagCDF in or out)
-    read and write the whole file (``block_rows`` is then unused).
+    :data:`fluxcal.io.iaga2002.BLOCK_ROWS`; memory bounded by the block, not the file), and so does ImagCDF
+    to ImagCDF without ``compression`` where :class:`fluxcal.io.imagcdf.ImagcdfBlocks` takes the input
+    (uncompressed variables, scalar elements on the vector's times): the same output bytes and summary as
+    the whole file at once (``block_rows=0``). The other cases (across formats, compressed CDFs) read and
+    write the whole file.
 
     Returns
     -------
@@ -326,10 +328,18 @@ def apply_adjusted_file(vario: str | os.PathLike[str], calibration: str | os.Pat
 
     fmt = output_format(out)  # a name that says the format, before any work
     state = AdjustedState.from_json(calibration)
-    if block_rows != 0 and fmt == "IAGA-2002" and not compression and sniff(vario) == "IAGA-2002":
+    kind = sniff(vario) if block_rows != 0 and not compression else None
+    if kind == fmt == "IAGA-2002":
         from fluxcal.io.iaga2002 import BLOCK_ROWS
 
         return _apply_iaga_blocks(vario, calibration, out, version, state, block_rows or BLOCK_ROWS)
+    if kind == fmt == "ImagCDF":
+        from fluxcal.io.iaga2002 import BLOCK_ROWS
+        from fluxcal.io.imagcdf import ImagcdfBlocks
+
+        reader = ImagcdfBlocks.open(vario, block_rows or BLOCK_ROWS)
+        if reader is not None:
+            return _apply_imagcdf_blocks(reader, vario, calibration, out, version, state)
     series = read_geomag(vario)
     adjusted, info = adjust(series, state)
     header, comments = _output_header(adjusted, series.format, state, info["sigma_nT"], calibration, version)
@@ -441,6 +451,71 @@ def _apply_iaga_blocks(vario: str | os.PathLike[str], calibration: str | os.Path
                 rows_fh.seek(0)
                 shutil.copyfileobj(rows_fh, fh, 1 << 20)
     return _summary(vario, out, calibration, state, records, elements, missing, info)
+
+
+def _apply_imagcdf_blocks(reader: Any, vario: str | os.PathLike[str], calibration: str | os.PathLike[str],
+                          out: str | os.PathLike[str], version: str, state: AdjustedState) -> dict[str, Any]:
+    """ImagCDF in, ImagCDF out, a block of records at a time (:class:`fluxcal.io.imagcdf.ImagcdfBlocks`).
+
+    A CDF's global attributes come before its variables, and the note of what was done (with the median
+    1-sigma) is one of them: each output variable (the TT2000 times, each element with ``FILLVAL`` for a
+    missing sample) and each element's finite 1-sigmas are spooled to unnamed files beside the output; then
+    :func:`fluxcal.io.imagcdf.write_imagcdf` writes the file from them, one data block per variable as for
+    arrays (the same bytes). Refusal order as :func:`_apply_iaga_blocks`.
+    """
+    import tempfile
+
+    from fluxcal.io.imagcdf import FILL, _Spooled, write_imagcdf
+    from fluxcal.io.tt2000 import TimeError, datetime64_to_tt2000
+
+    with reader, contextlib.ExitStack() as spools:
+        try:
+            template, _, _ = _adjust_parts(reader.head, state)
+        except InputError:
+            for _ in reader:  # a fault of the data is refused first, as when the file is read whole
+                pass
+            raise
+        folder = Path(out).absolute().parent
+        where = str(folder) if folder.is_dir() else None
+
+        def spool() -> Any:
+            return spools.enter_context(tempfile.TemporaryFile(dir=where))
+
+        codes = [c for c in template.layout if c != "NUL"]
+        files = {"time": spool(), **{c: spool() for c in codes}}
+        with_sigma = any(p.covariance is not None for p in state.pieces)
+        sig_fh = [spool() for _ in state.outputs] if with_sigma else []
+        sig_n = [0] * len(sig_fh)
+        missing = dict.fromkeys(template.elements, 0)
+        info: dict[str, Any] = {"outside": 0, "sigma_nT": None}
+        records = 0
+        for block in reader:
+            adjusted, outside, sig = _adjust_parts(block, state)
+            try:
+                tt = datetime64_to_tt2000(adjusted.time)
+            except TimeError as exc:  # pragma: no cover - times read from TT2000 convert back
+                raise InputError(str(out), f"record {records + exc.index}", exc.expected, exc.shown) from None
+            files["time"].write(np.ascontiguousarray(tt, dtype=np.int64).data)
+            for c in codes:
+                v = np.asarray(adjusted.elements[c], dtype=np.float64)
+                files[c].write(np.where(np.isnan(v), FILL, v).data)
+            records += block.time.shape[0]
+            info["outside"] += outside
+            for key, count in adjusted.missing().items():
+                missing[key] += count
+            if sig is not None:
+                for r, f in enumerate(sig_fh):
+                    good = sig[r][np.isfinite(sig[r])]
+                    f.write(good.data)
+                    sig_n[r] += good.shape[0]
+        if with_sigma:
+            info["sigma_nT"] = {e: _spooled_median(f, m) for e, f, m in zip(state.outputs, sig_fh, sig_n, strict=True)}
+        header, comments = _output_header(template, "ImagCDF", state, info["sigma_nT"], calibration, version)
+        result = template.with_elements(template.elements, template.layout, header=header, comments=comments,
+                                        source="")
+        data = {k: _Spooled(f, np.int64 if k == "time" else np.float64, records) for k, f in files.items()}
+        write_imagcdf(out, result, spooled=data)
+    return _summary(vario, out, calibration, state, records, codes, missing, info)
 
 
 #: Values gathered in memory at most to select an order statistic of a spooled array (512 kB).
