@@ -417,3 +417,16 @@ def test_imagcdf_peak_rss_flat_in_the_file_size(tmp_path):
         assert big <= 3.0 * max(small, 2048), (cal.name, peaks)
     whole = {n: _peak_kb(p, BOU / "adjbou_state_.json", tmp_path / "o.cdf", 0) for n, p in files.items()}
     assert whole[200_000] - whole[10] > 4 * max(whole[20_000] - whole[10], 2048), whole
+
+
+def test_iaga_to_imagcdf_blocks_equal_whole(tmp_path):
+    """IAGA-2002 in, ImagCDF out (the attributes from the IAGA-2002 header, 'adjusted' as PublicationLevel 2): the
+    same bytes in blocks; a bad row in a later block refused as whole, no output."""
+    vario = _vario(tmp_path, 1500, seed=6)
+    for cal in (BOU / "adjbou_state_.json", _adjusted(tmp_path)):
+        for block_rows in (1, 100, 2000):
+            _both(vario, cal, tmp_path, block_rows, ".cdf")
+    bad, line = _corrupt(vario, 1200, "value", b"x")
+    with pytest.raises(InputError) as exc:
+        apply_adjusted_file(bad, BOU / "adjbou_state_.json", tmp_path / "o.cdf", "9.9", block_rows=100)
+    assert f"line {line}," in str(exc.value) and not (tmp_path / "o.cdf").exists()

@@ -531,11 +531,12 @@ def _read_records(cdf: Any, name: str, start: int, end: int, dtype: str) -> np.n
         nbytes = (hi - lo + 1) * dt.itemsize
         buf = f.read(nbytes)
         if len(buf) != nbytes:
-            raise InputError(str(cdf.file), f"variable {name!r}", "a readable variable", "a short data block")
+            raise InputError(str(getattr(cdf, "file", "")), f"variable {name!r}", "a readable variable",
+                             "a short data block")
         parts.append(np.frombuffer(buf, dt))
     arr = np.concatenate(parts) if parts else np.empty(0, dt)
     if arr.size != end - start:
-        raise InputError(str(cdf.file), f"variable {name!r}", "a readable variable", "records missing")
+        raise InputError(str(getattr(cdf, "file", "")), f"variable {name!r}", "a readable variable", "records missing")
     return arr.astype(dtype)
 
 

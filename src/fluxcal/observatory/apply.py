@@ -312,11 +312,11 @@ def apply_adjusted_file(vario: str | os.PathLike[str], calibration: str | os.Pat
     comment lines naming the calibration, its SHA-256 and fluxcal's version.
 
     IAGA-2002 to IAGA-2002 goes in blocks of ``block_rows`` data lines (None: the default
-    :data:`fluxcal.io.iaga2002.BLOCK_ROWS`; memory bounded by the block, not the file), and so does ImagCDF
-    to ImagCDF without ``compression`` where :class:`fluxcal.io.imagcdf.ImagcdfBlocks` takes the input
-    (uncompressed variables, scalar elements on the vector's times): the same output bytes and summary as
-    the whole file at once (``block_rows=0``). The other cases (across formats, compressed CDFs) read and
-    write the whole file.
+    :data:`fluxcal.io.iaga2002.BLOCK_ROWS`; memory bounded by the block, not the file), and so do
+    IAGA-2002 to ImagCDF and ImagCDF to ImagCDF without ``compression`` where
+    :class:`fluxcal.io.imagcdf.ImagcdfBlocks` takes the input (uncompressed variables, scalar elements on
+    the vector's times): the same output bytes and summary as the whole file at once (``block_rows=0``).
+    The other cases (ImagCDF to IAGA-2002, compressed CDFs, ``compression``) read and write the whole file.
 
     Returns
     -------
@@ -333,11 +333,12 @@ def apply_adjusted_file(vario: str | os.PathLike[str], calibration: str | os.Pat
         from fluxcal.io.iaga2002 import BLOCK_ROWS
 
         return _apply_iaga_blocks(vario, calibration, out, version, state, block_rows or BLOCK_ROWS)
-    if kind == fmt == "ImagCDF":
-        from fluxcal.io.iaga2002 import BLOCK_ROWS
+    if kind is not None and fmt == "ImagCDF":
+        from fluxcal.io.iaga2002 import BLOCK_ROWS, IagaBlocks
         from fluxcal.io.imagcdf import ImagcdfBlocks
 
-        reader = ImagcdfBlocks.open(vario, block_rows or BLOCK_ROWS)
+        reader: Any = (ImagcdfBlocks.open(vario, block_rows or BLOCK_ROWS) if kind == "ImagCDF"
+                       else IagaBlocks(vario, block_rows or BLOCK_ROWS) if kind == "IAGA-2002" else None)
         if reader is not None:
             return _apply_imagcdf_blocks(reader, vario, calibration, out, version, state)
     series = read_geomag(vario)
@@ -455,7 +456,8 @@ def _apply_iaga_blocks(vario: str | os.PathLike[str], calibration: str | os.Path
 
 def _apply_imagcdf_blocks(reader: Any, vario: str | os.PathLike[str], calibration: str | os.PathLike[str],
                           out: str | os.PathLike[str], version: str, state: AdjustedState) -> dict[str, Any]:
-    """ImagCDF in, ImagCDF out, a block of records at a time (:class:`fluxcal.io.imagcdf.ImagcdfBlocks`).
+    """ImagCDF out, a block of records at a time (``reader``: :class:`fluxcal.io.imagcdf.ImagcdfBlocks` or
+    :class:`fluxcal.io.iaga2002.IagaBlocks`).
 
     A CDF's global attributes come before its variables, and the note of what was done (with the median
     1-sigma) is one of them: each output variable (the TT2000 times, each element with ``FILLVAL`` for a
@@ -510,7 +512,7 @@ def _apply_imagcdf_blocks(reader: Any, vario: str | os.PathLike[str], calibratio
                     sig_n[r] += good.shape[0]
         if with_sigma:
             info["sigma_nT"] = {e: _spooled_median(f, m) for e, f, m in zip(state.outputs, sig_fh, sig_n, strict=True)}
-        header, comments = _output_header(template, "ImagCDF", state, info["sigma_nT"], calibration, version)
+        header, comments = _output_header(template, template.format, state, info["sigma_nT"], calibration, version)
         result = template.with_elements(template.elements, template.layout, header=header, comments=comments,
                                         source="")
         data = {k: _Spooled(f, np.int64 if k == "time" else np.float64, records) for k, f in files.items()}
