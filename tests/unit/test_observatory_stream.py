@@ -430,3 +430,17 @@ def test_iaga_to_imagcdf_blocks_equal_whole(tmp_path):
     with pytest.raises(InputError) as exc:
         apply_adjusted_file(bad, BOU / "adjbou_state_.json", tmp_path / "o.cdf", "9.9", block_rows=100)
     assert f"line {line}," in str(exc.value) and not (tmp_path / "o.cdf").exists()
+
+
+@pytest.mark.parametrize("step_s", [1.0, 60.0])
+def test_imagcdf_to_iaga_blocks_equal_whole(tmp_path, step_s):
+    """ImagCDF in, IAGA-2002 out: the header from the global attributes, its Data Interval Type from the median
+    sample interval (selected from the spooled intervals): the same bytes in blocks, with and without a
+    covariance, with odd and even record counts."""
+    for n in (1501, 1502):
+        vario = _imagcdf(tmp_path, n, f"v{n}.cdf", step_s=step_s, seed=8)
+        for cal in (BOU / "adjbou_state_.json", _adjusted(tmp_path)):
+            for block_rows in (1, 100, 2000):
+                _both(vario, cal, tmp_path, block_rows, ".min")
+        want = "1-second" if step_s == 1 else "1-minute"
+        assert read_iaga2002(tmp_path / "blocks.min").header["Data Interval Type"] == want

@@ -680,16 +680,17 @@ def _format_values(v: np.ndarray) -> np.ndarray:
 _LEVEL_TYPES = {"1": "variation", "2": "provisional", "3": "quasi-definitive", "4": "definitive"}
 
 
-def iaga_header(series: GeomagSeries) -> tuple[dict[str, str], tuple[str, ...]]:
+def iaga_header(series: GeomagSeries, interval_s: float | None = None) -> tuple[dict[str, str], tuple[str, ...]]:
     """The header lines and comments to write: an IAGA-2002 series' own, or those an ImagCDF's global
     attributes give (institution, observatory, IAGA code, position, orientation, publication level as
-    data type; its ``Comments`` attribute as comment lines)."""
+    data type, ``Data Interval Type`` from the median sample interval: ``series.interval_s`` unless
+    ``interval_s`` gives it, s; its ``Comments`` attribute as comment lines)."""
     if series.format != "ImagCDF":
         return dict(series.header), tuple(series.comments)
     import textwrap
 
     h = series.header_value
-    step = series.interval_s
+    step = series.interval_s if interval_s is None else interval_s
     interval = {60.0: "1-minute", 1.0: "1-second", 3600.0: "1-hour", 86400.0: "1-day"}.get(step or 0.0, "")
     header = {"Format": "IAGA-2002", "Source of Data": str(h("Institution") or ""),
               "Station Name": str(h("ObservatoryName") or ""), "IAGA Code": series.station,
@@ -750,11 +751,11 @@ def iaga_layout(path: str | os.PathLike[str], series: GeomagSeries) -> list[str]
     return layout + ["NUL"] * (4 - len(layout))
 
 
-def iaga_head(series: GeomagSeries, layout: list[str]) -> bytes:
+def iaga_head(series: GeomagSeries, layout: list[str], interval_s: float | None = None) -> bytes:
     """The header block (header lines, comments, column line) that :func:`write_iaga2002` writes, ASCII bytes;
-    ``layout`` from :func:`iaga_layout`."""
+    ``layout`` from :func:`iaga_layout`, ``interval_s`` as for :func:`iaga_header`."""
     station = series.station.upper() or "XXX"
-    header, comments = iaga_header(series)
+    header, comments = iaga_header(series, interval_s)
     present = {_norm(k): k for k in header}
     for key in _STANDARD_KEYS:
         if _norm(key) not in present:

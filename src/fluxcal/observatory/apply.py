@@ -312,11 +312,11 @@ def apply_adjusted_file(vario: str | os.PathLike[str], calibration: str | os.Pat
     comment lines naming the calibration, its SHA-256 and fluxcal's version.
 
     IAGA-2002 to IAGA-2002 goes in blocks of ``block_rows`` data lines (None: the default
-    :data:`fluxcal.io.iaga2002.BLOCK_ROWS`; memory bounded by the block, not the file), and so do
-    IAGA-2002 to ImagCDF and ImagCDF to ImagCDF without ``compression`` where
-    :class:`fluxcal.io.imagcdf.ImagcdfBlocks` takes the input (uncompressed variables, scalar elements on
-    the vector's times): the same output bytes and summary as the whole file at once (``block_rows=0``).
-    The other cases (ImagCDF to IAGA-2002, compressed CDFs, ``compression``) read and write the whole file.
+    :data:`fluxcal.io.iaga2002.BLOCK_ROWS`; memory bounded by the block, not the file), and so does every
+    other pair without ``compression`` where an ImagCDF input is one :class:`fluxcal.io.imagcdf.ImagcdfBlocks`
+    takes (uncompressed variables, scalar elements on the vector's times): the same output bytes and summary
+    as the whole file at once (``block_rows=0``). The other cases (a compressed CDF, F on times of its own,
+    ``compression``) read and write the whole file.
 
     Returns
     -------
@@ -329,17 +329,16 @@ def apply_adjusted_file(vario: str | os.PathLike[str], calibration: str | os.Pat
     fmt = output_format(out)  # a name that says the format, before any work
     state = AdjustedState.from_json(calibration)
     kind = sniff(vario) if block_rows != 0 and not compression else None
-    if kind == fmt == "IAGA-2002":
-        from fluxcal.io.iaga2002 import BLOCK_ROWS
-
-        return _apply_iaga_blocks(vario, calibration, out, version, state, block_rows or BLOCK_ROWS)
-    if kind is not None and fmt == "ImagCDF":
+    if kind is not None:
         from fluxcal.io.iaga2002 import BLOCK_ROWS, IagaBlocks
         from fluxcal.io.imagcdf import ImagcdfBlocks
 
-        reader: Any = (ImagcdfBlocks.open(vario, block_rows or BLOCK_ROWS) if kind == "ImagCDF"
-                       else IagaBlocks(vario, block_rows or BLOCK_ROWS) if kind == "IAGA-2002" else None)
+        rows = block_rows or BLOCK_ROWS
+        reader: Any = (ImagcdfBlocks.open(vario, rows) if kind == "ImagCDF"
+                       else IagaBlocks(vario, rows) if kind == "IAGA-2002" else None)
         if reader is not None:
+            if fmt == "IAGA-2002":
+                return _apply_iaga_blocks(reader, vario, calibration, out, version, state)
             return _apply_imagcdf_blocks(reader, vario, calibration, out, version, state)
     series = read_geomag(vario)
     adjusted, info = adjust(series, state)
@@ -379,26 +378,27 @@ def _summary(vario: str | os.PathLike[str], out: str | os.PathLike[str], calibra
             "sigma_nT": info["sigma_nT"], "pier_correction": state.pier_correction}
 
 
-def _apply_iaga_blocks(vario: str | os.PathLike[str], calibration: str | os.PathLike[str],
-                       out: str | os.PathLike[str], version: str, state: AdjustedState,
-                       block_rows: int) -> dict[str, Any]:
-    """IAGA-2002 in, IAGA-2002 out, a block of rows at a time (:class:`fluxcal.io.iaga2002.IagaBlocks`).
+def _apply_iaga_blocks(reader: Any, vario: str | os.PathLike[str], calibration: str | os.PathLike[str],
+                       out: str | os.PathLike[str], version: str, state: AdjustedState) -> dict[str, Any]:
+    """IAGA-2002 out, a block of rows at a time (``reader``: :class:`fluxcal.io.iaga2002.IagaBlocks` or
+    :class:`fluxcal.io.imagcdf.ImagcdfBlocks`).
 
-    Without a covariance the header is known before the data: it is written, then each block's rows, to
-    the temporary output file (:func:`fluxcal.io.atomic.atomic_write`: renamed into place only when
-    complete). With one, the header's note holds the median 1-sigma over all samples: the rows go to an
-    unnamed spool file and each element's finite 1-sigmas (float64) to another, the median is selected
-    exactly from those files (:func:`_spooled_median`), then the header and the spooled rows are copied
-    into the output. Faults are refused in the whole-file path's order where they are of different
+    From IAGA-2002 without a covariance the header is known before the data: it is written, then each
+    block's rows, to the temporary output file (:func:`fluxcal.io.atomic.atomic_write`: renamed into place
+    only when complete). With one, the header's note holds the median 1-sigma over all samples (and from
+    ImagCDF, its ``Data Interval Type`` the median sample interval): the rows go to an unnamed spool file
+    and each element's finite 1-sigmas (the sample intervals) as float64 to another, the medians are
+    selected exactly from those files (:func:`_spooled_median`), then the header and the spooled rows are
+    copied into the output. Faults are refused in the whole-file path's order where they are of different
     kinds: the data's (every block read) before a missing input element or a value too wide to write.
     """
     import shutil
     import tempfile
 
     from fluxcal.io.atomic import atomic_write
-    from fluxcal.io.iaga2002 import IagaBlocks, iaga_head, iaga_layout, iaga_rows
+    from fluxcal.io.iaga2002 import iaga_head, iaga_layout, iaga_rows
 
-    with IagaBlocks(vario, block_rows) as reader:
+    with reader:
         try:
             template, _, _ = _adjust_parts(reader.head, state)
         except InputError:
@@ -413,21 +413,32 @@ def _apply_iaga_blocks(vario: str | os.PathLike[str], calibration: str | os.Path
         records = 0
         late: InputError | None = None  # a value the format cannot hold: refused after the data are read
 
-        def finish(sigma: dict[str, Any] | None) -> bytes:
-            header, comments = _output_header(template, "IAGA-2002", state, sigma, calibration, version)
+        from_cdf = template.format == "ImagCDF"
+        last: int | None = None  # the previous block's last time (ns), for the sample intervals
+        steps = 0
+
+        def finish(sigma: dict[str, Any] | None, interval_s: float | None = None) -> bytes:
+            header, comments = _output_header(template, template.format, state, sigma, calibration, version)
             return iaga_head(template.with_elements(template.elements, template.layout, header=header,
-                                                    comments=comments, source=""), layout)
+                                                    comments=comments, source=""), layout, interval_s)
 
         with atomic_write(out, "wb") as fh, contextlib.ExitStack() as spools:
             rows_fh: IO[Any] = fh
-            if with_sigma:
-                folder = Path(out).absolute().parent  # beside the output (made by atomic_write when new)
+            folder = Path(out).absolute().parent  # beside the output (made by atomic_write when new)
+            if with_sigma or from_cdf:
                 rows_fh = spools.enter_context(tempfile.TemporaryFile(dir=folder))
                 sig_fh = [spools.enter_context(tempfile.TemporaryFile(dir=folder)) for _ in state.outputs]
                 sig_n = [0] * len(state.outputs)
+                step_fh = spools.enter_context(tempfile.TemporaryFile(dir=folder))
             else:
                 fh.write(finish(None))
             for block in reader:
+                if from_cdf and block.time.shape[0]:
+                    ti = block.time.astype(np.int64)
+                    d = np.diff(ti) if last is None else np.diff(np.concatenate([[last], ti]))
+                    step_fh.write(d.astype(np.float64).data)
+                    steps += d.shape[0]
+                    last = int(ti[-1])
                 adjusted, outside, sig = _adjust_parts(block, state)
                 records += block.time.shape[0]
                 info["outside"] += outside
@@ -445,10 +456,12 @@ def _apply_iaga_blocks(vario: str | os.PathLike[str], calibration: str | os.Path
                         sig_n[r] += good.shape[0]
             if late is not None:
                 raise late
-            if with_sigma:
-                info["sigma_nT"] = {e: _spooled_median(f, m) for e, f, m in zip(state.outputs, sig_fh, sig_n,
-                                                                                 strict=True)}
-                fh.write(finish(info["sigma_nT"]))
+            if with_sigma or from_cdf:
+                if with_sigma:
+                    info["sigma_nT"] = {e: _spooled_median(f, m) for e, f, m in zip(state.outputs, sig_fh, sig_n,
+                                                                                     strict=True)}
+                step = _spooled_median(step_fh, steps) if from_cdf else None  # the median sample interval, ns
+                fh.write(finish(info["sigma_nT"], None if step is None else step / 1e9))
                 rows_fh.seek(0)
                 shutil.copyfileobj(rows_fh, fh, 1 << 20)
     return _summary(vario, out, calibration, state, records, elements, missing, info)
