@@ -55,17 +55,21 @@ def _run(cmd: list[str]) -> tuple[float, float]:
         t0 = time.perf_counter()
         p = subprocess.Popen(full, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         hwm = 0
+        err_b = b""
+        if timer.exists():
+            _out, err_b = p.communicate()  # the exit seen at once: no 10 ms polling steps in the wall time
         while p.poll() is None:
-            if not timer.exists():
-                try:
-                    for line in Path(f"/proc/{p.pid}/status").read_text().splitlines():
-                        if line.startswith("VmHWM:"):
-                            hwm = max(hwm, int(line.split()[1]))
-                except (OSError, ValueError):
-                    pass
+            try:
+                for line in Path(f"/proc/{p.pid}/status").read_text().splitlines():
+                    if line.startswith("VmHWM:"):
+                        hwm = max(hwm, int(line.split()[1]))
+            except (OSError, ValueError):
+                pass
             time.sleep(0.01)
         wall = time.perf_counter() - t0
-        err = p.stderr.read().decode() if p.stderr else ""
+        if not timer.exists() and p.stderr:
+            err_b = p.stderr.read()
+        err = err_b.decode()
         if p.returncode != 0:
             raise RuntimeError(f"{' '.join(cmd[:4])} ... failed ({p.returncode}): {err[-300:]}")
         if timer.exists():

@@ -61,3 +61,21 @@ def test_an_already_imported_module_is_left_alone():
             "before = sys.modules['urllib.request']\nassert defer_unused_modules() == []\n"
             "print([sys.modules['urllib.request'] is before])")
     assert _run(code) == [True]
+
+
+def test_observatory_apply_loads_neither_the_telemetry_pipeline_nor_cdflib(tmp_path):
+    """``fluxcal apply VARIO.min --calibration STATE --out ADJ.min`` (IAGA-2002, USGS's Boulder month and its horizontal
+    adjusted state) imports the observatory apply path alone: not the telemetry pipeline, not the SELENE
+    calibration documents, not the DI-flux or adjusted-fit modules, not cdflib (fluxcal's own imports
+    43 -> 9 ms for this command, ``python -X importtime``)."""
+    from pathlib import Path
+
+    data = Path(__file__).resolve().parents[1] / "data" / "observatory" / "usgs-bou"
+    argv = ["fluxcal", "apply", str(data / "BOU202005vmin.min"), "--calibration", str(data / "adjbou_state_HE_.json"),
+            "--out", str(tmp_path / "adj.min"), "--no-progress"]
+    names = ("fluxcal.pipeline", "fluxcal.calibration", "fluxcal.observatory.absolutes", "fluxcal.observatory.adjusted",
+             "cdflib", "scipy")
+    code = (f"import contextlib, io, sys\nsys.argv = {argv!r}\nfrom fluxcal.cli.main import entry\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n    assert entry() == 0\n" + _real(names))
+    assert _run(code) == []
+    assert (tmp_path / "adj.min").stat().st_size > 0

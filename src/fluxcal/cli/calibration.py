@@ -88,9 +88,8 @@ def _show_store(args: argparse.Namespace, path: Path) -> int:
 
 def apply_with_calibration(args: argparse.Namespace) -> int:
     """``fluxcal apply L1A.cdf --calibration CAL --out L1B.(csv|cdf|nc)`` (contract section 7); a fluxcal L0
-    (CSV/CDF, not an IMAP product) with a CAL.json goes to :func:`_apply_model_file` (any instrument)."""
-    from fluxcal.pipeline.imap_l1a import apply_imap_file
-
+    (CSV/CDF, not an IMAP product) with a CAL.json goes to :func:`_apply_model_file` (any instrument).
+    Observatory data go to :func:`_apply_observatory` before the telemetry pipeline is imported."""
     for opt in ("ground", "offsets", "alignment", "store"):
         if getattr(args, opt, None):
             raise InputError("--calibration", None, f"either --calibration or --{opt}", "both")
@@ -106,6 +105,10 @@ def apply_with_calibration(args: argparse.Namespace) -> int:
 
     if l1a.is_file() and sniff(l1a):  # contract section 9: observatory data (IAGA-2002, ImagCDF) + ADJUSTED.json
         return _apply_observatory(args, l1a, cal)
+    from fluxcal.pipeline import keep_freed_memory
+    from fluxcal.pipeline.imap_l1a import apply_imap_file
+
+    keep_freed_memory()  # chunks reuse the memory of the previous ones (no page faults per chunk)
     if l1a.is_dir():
         raise InputError(str(l1a), None, "one IMAP MAG L1A CDF with --calibration", "a folder")
     if not l1a.is_file():

@@ -106,11 +106,6 @@ def _spinner_input(l0: str) -> bool | None:
 
 
 def _apply(args: argparse.Namespace) -> int:
-    from fluxcal.pipeline import keep_freed_memory
-    from fluxcal.pipeline.run import apply_directory, apply_file
-
-    keep_freed_memory()  # chunks reuse the memory of the previous ones (no page faults per chunk)
-
     from fluxcal.io.inspect import geomag_format as sniff
 
     kind = sniff(args.l0) if Path(args.l0).is_file() else None
@@ -122,7 +117,11 @@ def _apply(args: argparse.Namespace) -> int:
     if getattr(args, "calibration", None):  # contract section 7: one calibration file (IMAP CDF or CAL.json)
         from fluxcal.cli.calibration import apply_with_calibration
 
-        return apply_with_calibration(args)
+        return apply_with_calibration(args)   # (observatory data never load the telemetry pipeline)
+    from fluxcal.pipeline import keep_freed_memory
+    from fluxcal.pipeline.run import apply_directory, apply_file
+
+    keep_freed_memory()  # chunks reuse the memory of the previous ones (no page faults per chunk)
     l0 = Path(args.l0)
     if not l0.exists():
         raise InputError(str(l0), None, "an existing L0 file or folder", "no such file")

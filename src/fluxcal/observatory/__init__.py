@@ -12,35 +12,55 @@ Frames: variometer ordinates H (magnetic north-ish), E (east), Z (down), nT; geo
 Y east, Z down; declination D east of north and inclination I positive downward, degrees.
 """
 
-from fluxcal.observatory.absolutes import ReducedReading, compare_with_stored, field_at, reduce_reading, reduce_readings
-from fluxcal.observatory.adjusted import (
-    DEFAULT_STAGES,
-    AdjustedFit,
-    AdjustedInputs,
-    AdjustedMatrix,
-    BlockSpread,
-    Stage,
-    block_spread,
-    fit_adjusted,
-    inputs_from_readings,
-)
-from fluxcal.observatory.baselines import (
-    BaselineSeries,
-    adopted_daily,
-    baseline_series,
-    format_ibfv,
-    read_ibfv,
-    write_ibfv,
-)
-from fluxcal.observatory.readings import (
-    Absolute,
-    Measurement,
-    Reading,
-    parse_readings,
-    read_magpy_di,
-    read_readings,
-    reading_to_dict,
-)
+import importlib
+from typing import Any
+
+#: Where each exported name lives: the submodules load when a name is first asked for, so the
+#: observatory ``apply`` (``fluxcal.observatory.apply``) does not import the DI-flux and adjusted-fit
+#: modules it never uses (issue 25: start-up per process).
+_EXPORTS = {
+    "Absolute": "readings",
+    "AdjustedFit": "adjusted",
+    "AdjustedInputs": "adjusted",
+    "AdjustedMatrix": "adjusted",
+    "BaselineSeries": "baselines",
+    "BlockSpread": "adjusted",
+    "DEFAULT_STAGES": "adjusted",
+    "Measurement": "readings",
+    "Reading": "readings",
+    "ReducedReading": "absolutes",
+    "Stage": "adjusted",
+    "adopted_daily": "baselines",
+    "baseline_series": "baselines",
+    "block_spread": "adjusted",
+    "compare_with_stored": "absolutes",
+    "field_at": "absolutes",
+    "fit_adjusted": "adjusted",
+    "format_ibfv": "baselines",
+    "inputs_from_readings": "adjusted",
+    "parse_readings": "readings",
+    "read_ibfv": "baselines",
+    "read_magpy_di": "readings",
+    "read_readings": "readings",
+    "reading_to_dict": "readings",
+    "reduce_reading": "absolutes",
+    "reduce_readings": "absolutes",
+    "write_ibfv": "baselines",
+}
+
+
+def __getattr__(name: str) -> Any:
+    mod = _EXPORTS.get(name)
+    if mod is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{mod}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))
+
 
 __all__ = [
     "DEFAULT_STAGES",
