@@ -20,14 +20,16 @@ Kinds: ``cdf`` (L0 CDF -> L1 CDF), ``csv`` (L0 CSV -> L1 CDF), ``nc`` (L0 CDF ->
 (IMAP MAG L1A -> L1B CDF, with an IMAP L1B calibration CDF; sizes up to 2e6), ``iaga`` and ``imagcdf``
 (observatory data: a synthetic 1-second HEZF variometer file, IAGA-2002 or ImagCDF, through USGS's
 adjusted matrix for Boulder, ``apply VARIO --calibration adjbou_state_.json --out ADJ`` in the same
-format; sizes up to :data:`OBS_MAX`, 2e6: an IAGA-2002 second file is one day, 86,400 records, so
-the larger sizes serve the ratio only, and ``apply`` reads and writes an observatory file whole).
+format; table sizes up to :data:`OBS_MAX`, 2e6: an IAGA-2002 second file is one day, 86,400 records,
+so the larger sizes serve the ratio and the memory only; ``apply`` reads and writes an observatory
+file in blocks, so its peak RSS stays flat).
 Each row is printed as soon as it is measured, with the 1-minute load average before and after it
 (``os.getloadavg``) and the peak RSS of ``apply`` (GNU time's ``%M``, the largest over the timed runs).  Then, unless
 ``--no-alignment``: ``apply`` CDF->CDF at the largest size up to 2e6 with an alignment series of 24 and
 of 1,000 slerped events against the same with a constant alignment.  ``--rss-sizes``: sizes at which
 ``apply`` runs once per kind (no floor, no ratio: a 2e7-record file takes minutes) for its peak RSS
-and wall, beside the peak RSS of the table's sizes.
+and wall, beside the peak RSS of the table's sizes (every kind, IMAP and the observatory ones up to
+:data:`RSS_MAX`, 2e7).
 
 Inputs are simulated telemetry (all four ranges, switches, saturation) tiled in time at 32 Hz, written
 block by block (bounded memory at any size); the observatory kinds' are :func:`geomag_block`'s series
@@ -328,8 +330,14 @@ def _series(d: Path, series24: Path, events: int) -> Path:
     return path
 
 
+#: The largest size of the one-run RSS rows for IMAP and the observatory kinds (their inputs are made up
+#: to it; the ratio table stops at :data:`IMAP_MAX` / :data:`OBS_MAX`).
+RSS_MAX = 20_000_000
+
+
 def rss_rows(sizes: list[int], kinds: list[str]) -> list[dict]:
-    """Peak RSS and wall of one ``apply`` per kind at each size (IMAP and the observatory kinds: up to 2e6)."""
+    """Peak RSS and wall of one ``apply`` per kind at each size (IMAP and the observatory kinds: up to
+    :data:`RSS_MAX`, 2e7)."""
     from fluxcal.simulate.telemetry import true_calibration, write_calibration_files
 
     rows: list[dict] = []
@@ -342,12 +350,12 @@ def rss_rows(sizes: list[int], kinds: list[str]) -> list[dict]:
             for kind in kinds:
                 src, outfmt, what = KINDS[kind]
                 if src == "imap":
-                    if n > IMAP_MAX:
+                    if n > RSS_MAX:
                         continue
                     inp, ical = write_imap(d, n)
                     cal = ["--calibration", str(ical)]
                 elif src in ("iaga", "imagcdf"):
-                    if n > OBS_MAX:
+                    if n > RSS_MAX:
                         continue
                     inp, cal = observatory_input(d, src, n), ["--calibration", str(OBS_CALIBRATION)]
                 else:
