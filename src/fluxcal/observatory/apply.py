@@ -241,6 +241,18 @@ def adjust(series: GeomagSeries, state: AdjustedState) -> tuple[GeomagSeries, di
     return adjusted, info
 
 
+def _block_template(reader: Any, state: AdjustedState) -> GeomagSeries:
+    """The output layout of a block reader's series (its head adjusted); where the state refuses the
+    elements, every block is read first, so that a fault of the data is refused before, as when the file
+    is read whole."""
+    try:
+        return _adjust_parts(reader.head, state)[0]
+    except InputError:
+        for _ in reader:
+            pass
+        raise
+
+
 def _adjust_parts(series: GeomagSeries, state: AdjustedState) -> tuple[GeomagSeries, int, np.ndarray | None]:
     """:func:`adjust` before the summary: the adjusted series, the samples outside the schedule and the
     per-sample 1-sigma (shape (len(outputs), N), NaN where none; None without a covariance).
@@ -399,12 +411,7 @@ def _apply_iaga_blocks(reader: Any, vario: str | os.PathLike[str], calibration: 
     from fluxcal.io.iaga2002 import iaga_head, iaga_layout, iaga_rows
 
     with reader:
-        try:
-            template, _, _ = _adjust_parts(reader.head, state)
-        except InputError:
-            for _ in reader:  # a fault of the data is refused first, as when the file is read whole
-                pass
-            raise
+        template = _block_template(reader, state)
         elements = [c for c in template.layout if c != "NUL"]
         missing = dict.fromkeys(template.elements, 0)
         layout = iaga_layout(out, template)
@@ -484,12 +491,7 @@ def _apply_imagcdf_blocks(reader: Any, vario: str | os.PathLike[str], calibratio
     from fluxcal.io.tt2000 import TimeError, datetime64_to_tt2000
 
     with reader, contextlib.ExitStack() as spools:
-        try:
-            template, _, _ = _adjust_parts(reader.head, state)
-        except InputError:
-            for _ in reader:  # a fault of the data is refused first, as when the file is read whole
-                pass
-            raise
+        template = _block_template(reader, state)
         folder = Path(out).absolute().parent
         where = str(folder) if folder.is_dir() else None
 
