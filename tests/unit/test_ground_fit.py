@@ -232,7 +232,8 @@ def test_linear_simulated_campaigns_are_not_called_out_of_spec():
     fit tests each range over the repeated runs of its sensor axes (3 axes x 2 coefficients); "out of spec"
     in a linear campaign is a false alarm of rate below 5 % (0-2 % measured over 200 campaigns per case,
     docs/paper-reproduction.md): 16 ranges of 4 seeded campaigns with at most one (P(two or more) < 2 %
-    at 2 %; seed 3's range 0 is one: two axes' quadratic 4 sigma from zero)."""
+    at 2 %; measured none: seed 3's range 0 is detected, p 0.022, two axes' quadratic 4 sigma from zero,
+    but its simultaneous two-sided bounds do not clear the spec)."""
     called = []
     for seed in (0, 1, 2, 3):
         res = fit_campaign(simulate_ground(seed=seed).campaign())
