@@ -499,13 +499,18 @@ def demo_sigma_terms_run(seed: int, quick: bool = True) -> DemoSigmaTerms:
     pulls: list[float] = []
     g, o = got["ground"], got["offsets"]
     nr = max(prof.ranges) + 1
+
+    def per_axis(name: str, est: dict, sigma: dict, truth) -> None:
+        # one pull per sensor axis: (estimate - truth) / sigma, named e.g. A0x
+        for j, ax in enumerate("xyz"):
+            names.append(f"{name}{ax}")
+            pulls.append((est[ax] - truth[j]) / sigma[ax])
+
     for r in range(nr):
         gr = g["ranges"].get(str(r))
         if gr is None:
             continue
-        for j, ax in enumerate("xyz"):
-            names.append(f"A{r}{ax}")
-            pulls.append((gr["sensitivity_nT_per_digit"][ax] - a_t[r][j]) / gr["sensitivity_sigma"][ax])
+        per_axis(f"A{r}", gr["sensitivity_nT_per_digit"], gr["sensitivity_sigma"], a_t[r])
     av = g["average"]
     for j, key in enumerate(SENSOR_ANGLE_KEYS):
         names.append(key)
@@ -516,12 +521,9 @@ def demo_sigma_terms_run(seed: int, quick: bool = True) -> DemoSigmaTerms:
         orng = o["ranges"].get(str(r))
         if orng is None:
             continue
+        per_axis(f"off{r}", orng["offset_nT"], orng["offset_sigma_nT"], o_t[r])
+        per_axis(f"slope{r}", orng["temperature_slope_nT_per_C"], orng["temperature_slope_sigma"], (0.0, 0.0, 0.0))
         for j, ax in enumerate("xyz"):
-            names.append(f"off{r}{ax}")
-            pulls.append((orng["offset_nT"][ax] - o_t[r][j]) / orng["offset_sigma_nT"][ax])
-        for j, ax in enumerate("xyz"):
-            names.append(f"slope{r}{ax}")
-            pulls.append(orng["temperature_slope_nT_per_C"][ax] / orng["temperature_slope_sigma"][ax])
             slope_used[r, j] = orng["temperature_model"]["offset_slope_nT_per_C"][ax] != 0.0
     from fluxcal.geometry import rotation_angles_batch
 

@@ -305,23 +305,23 @@ def repeated_runs_test(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray[n
         return None
     p = fits[0][1] - 1
     axes = sorted({f[0] for f in fits})
+    by_axis = {a: [f for f in fits if f[0] == a] for a in axes}
     s2 = {}
-    for a in axes:
-        rss = sum(f[4] for f in fits if f[0] == a)
-        dof = sum(f[5] for f in fits if f[0] == a)
+    for a, runs in by_axis.items():
+        rss = sum(f[4] for f in runs)
+        dof = sum(f[5] for f in runs)
         s2[a] = max(rss / dof if dof > 0 else 0.0, float(quantum))
         if not s2[a] > 0.0:
             return None
-    n_a = {a: sum(1 for f in fits if f[0] == a) for a in axes}
+    n_a = {a: len(runs) for a, runs in by_axis.items()}
     f_err = sum(n - 1 for n in n_a.values())
     n_pat = 1
     for n in n_a.values():
         n_pat *= 2 ** (n - 1)
     if f_err < p or n_pat * alpha < 1.0:
         return None
-    chol = {a: [np.linalg.cholesky(f[3] * s2[a]) for f in fits if f[0] == a] for a in axes}
-    zs = {a: np.array([np.linalg.solve(c, f[2]) for c, f in zip(chol[a], [f for f in fits if f[0] == a])])
-          for a in axes}
+    chol = {a: [np.linalg.cholesky(f[3] * s2[a]) for f in runs] for a, runs in by_axis.items()}
+    zs = {a: np.array([np.linalg.solve(c, f[2]) for c, f in zip(chol[a], runs)]) for a, runs in by_axis.items()}
     base = sum(z.T @ z for z in zs.values())                                # E + H: the same for every pattern
 
     def hyp(signs: dict[int, NDArray[np.float64]]) -> NDArray[np.float64]:
@@ -336,7 +336,8 @@ def repeated_runs_test(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray[n
         sgn, ld = np.linalg.slogdet(base - h)
         return np.where(sgn > 0, -ld, np.inf)
 
-    obs = float(stat(hyp({a: np.ones((1, n_a[a])) for a in axes}))[0])
+    h_obs = hyp({a: np.ones((1, n_a[a])) for a in axes})[0]              # H of the data's own signs
+    obs = float(stat(h_obs[None])[0])
     rng = np.random.default_rng(_seed(list(b_runs), list(y_runs), [np.zeros(1)], list(group)) if seed is None
                                 else int(seed))
     u_tie = float(rng.uniform())                      # drawn first: the same tie-break for either reference
@@ -368,7 +369,7 @@ def repeated_runs_test(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray[n
     # alpha exactly, where counting ties as extreme makes it conservative -- by far where quantized readings
     # repeat to the digit and many patterns give the data's own statistic
     p_value = (above + u_tie * ties) / total
-    e_obs = base - hyp({a: np.ones((1, n_a[a])) for a in axes})[0]
+    e_obs = base - h_obs
     lam = np.linalg.det(e_obs) / np.linalg.det(base)
     q_h = len(axes)
     if p == 1:
@@ -385,8 +386,8 @@ def repeated_runs_test(b_runs: list[NDArray[np.float64]], y_runs: list[NDArray[n
         la = np.mean(np.array(chol[a]), axis=0)
         cov = la @ sig_z @ la.T / n_a[a]
         # never tighter than the rounding of the readings alone allows (a scatter that vanishes to the digit)
-        floor = np.mean([np.diag(f[3]) for f in fits if f[0] == a], axis=0) * float(quantum) / n_a[a]
-        nus.append(np.mean([f[2] for f in fits if f[0] == a], axis=0))
+        floor = np.mean([np.diag(f[3]) for f in by_axis[a]], axis=0) * float(quantum) / n_a[a]
+        nus.append(np.mean([f[2] for f in by_axis[a]], axis=0))
         sigs.append(np.sqrt(np.maximum(np.diag(cov), floor)))
     nu_a, sg_a = np.array(nus), np.array(sigs)
     out = bool(detected and np.any(np.abs(nu_a) - t * sg_a > spec))
