@@ -79,3 +79,26 @@ def test_observatory_apply_loads_neither_the_telemetry_pipeline_nor_cdflib(tmp_p
             "with contextlib.redirect_stdout(io.StringIO()):\n    assert entry() == 0\n" + _real(names))
     assert _run(code) == []
     assert (tmp_path / "adj.min").stat().st_size > 0
+
+
+def test_imap_apply_loads_the_model_but_not_the_documents_nor_the_spin_reader(tmp_path):
+    """``fluxcal apply L1A.cdf --calibration IMAP_CAL.cdf --out L1B.cdf`` imports the calibration model and the
+    IMAP path only: not the SELENE calibration documents (RESULT/OFFSETS/ALIGNMENT/SCALAR.json readers), not the
+    SPIN.json reader (a CDF calibration is no SPIN.json), not numba or scipy (the packages' exports load on first
+    use: ``fluxcal.pipeline`` and ``fluxcal.calibration`` are PEP 562 modules)."""
+    import numpy as np
+
+    from fluxcal.calibration.imap import builtin_calibration_path
+    from tests.imap_fixtures import write_imap_l1a
+
+    rng = np.random.default_rng(5)
+    vectors = np.concatenate([rng.integers(-3000, 3000, (500, 3)), np.zeros((500, 1), np.int64)], axis=1)
+    l1a = write_imap_l1a(tmp_path / "imap_mag_l1a_norm-mago_20240615_v001.cdf", vectors)
+    argv = ["fluxcal", "apply", str(l1a), "--calibration", str(builtin_calibration_path()), "--out",
+            str(tmp_path / "l1b.cdf"), "--no-progress"]
+    names = ("fluxcal.calibration.documents", "fluxcal.calibration.selene", "fluxcal.pipeline.spin_reader",
+             "fluxcal.calibration.model", "numba", "scipy")
+    code = (f"import contextlib, io, sys\nsys.argv = {argv!r}\nfrom fluxcal.cli.main import entry\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n    assert entry() == 0\n" + _real(names))
+    assert _run(code) == ["fluxcal.calibration.model"]
+    assert (tmp_path / "l1b.cdf").stat().st_size > 0

@@ -113,17 +113,18 @@ def apply_with_calibration(args: argparse.Namespace) -> int:
         raise InputError(str(l1a), None, "one IMAP MAG L1A CDF with --calibration", "a folder")
     if not l1a.is_file():
         raise InputError(str(l1a), None, "an existing IMAP MAG L1A CDF", "no such file")
-    from fluxcal.pipeline.spin_reader import is_spin_json
-
-    if is_spin_json(cal):  # contract section 8: a SPIN.json on spinner data (the driver refuses other data)
-        return _apply_spin_file(args, l1a, cal)
-    from fluxcal.pipeline.imap_l1a import is_imap_l1a
-
     try:
         with open(cal, "rb") as fh:
             cal_is_cdf = fh.read(4) in (b"\xcd\xf3\x00\x01", b"\xcd\xf2\x60\x02")
     except OSError as exc:
         raise InputError(str(cal), None, "a readable calibration file", str(exc.strerror or exc)) from None
+    if not cal_is_cdf:  # a CDF is no SPIN.json: its reader is not imported for an IMAP calibration CDF
+        from fluxcal.pipeline.spin_reader import is_spin_json
+
+        if is_spin_json(cal):  # contract section 8: a SPIN.json on spinner data (the driver refuses other data)
+            return _apply_spin_file(args, l1a, cal)
+    from fluxcal.pipeline.imap_l1a import is_imap_l1a
+
     if not cal_is_cdf and not is_imap_l1a(l1a):  # (HB1b) CAL.json + a fluxcal L0 (CSV/CDF) of any instrument
         return _apply_model_file(args, l1a, cal)
     from fluxcal.pipeline.readers import l0_format

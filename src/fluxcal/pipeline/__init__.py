@@ -14,13 +14,49 @@ open_writer(path, meta) -> L1Writer                                          (.c
 quality: the bit mask (SATURATED, FILL, RANGE_SWITCH, ...)
 """
 
-from fluxcal.calibration.selene import load_calibration
-from fluxcal.pipeline import quality
-from fluxcal.pipeline._memory import keep_freed_memory
-from fluxcal.pipeline.chain import calibrate, calibrate_arrays, correct_numpy, make_tables, to_dataset
-from fluxcal.pipeline.readers import L0Chunk, iter_l0
-from fluxcal.pipeline.run import RunSummary, apply_directory, apply_file, calibrate_l0, iter_calibrated
-from fluxcal.pipeline.writers import open_writer
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # the names for type checkers; at run time each loads on first use (below)
+    from fluxcal.calibration.selene import load_calibration
+    from fluxcal.pipeline import quality
+    from fluxcal.pipeline._memory import keep_freed_memory
+    from fluxcal.pipeline.chain import calibrate, calibrate_arrays, correct_numpy, make_tables, to_dataset
+    from fluxcal.pipeline.readers import L0Chunk, iter_l0
+    from fluxcal.pipeline.run import RunSummary, apply_directory, apply_file, calibrate_l0, iter_calibrated
+    from fluxcal.pipeline.writers import open_writer
+
+#: Where each exported name lives.  The modules load when a name is first asked for, so a command that
+#: needs one of them (``apply`` of an IMAP L1A needs neither the SELENE documents nor the CSV reader's
+#: helpers) does not pay for the others' imports (issue 25: start-up per process).
+_EXPORTS = {
+    "load_calibration": "fluxcal.calibration.selene",
+    "keep_freed_memory": "fluxcal.pipeline._memory",
+    **dict.fromkeys(("calibrate", "calibrate_arrays", "correct_numpy", "make_tables", "to_dataset"),
+                    "fluxcal.pipeline.chain"),
+    **dict.fromkeys(("L0Chunk", "iter_l0"), "fluxcal.pipeline.readers"),
+    **dict.fromkeys(("RunSummary", "apply_directory", "apply_file", "calibrate_l0", "iter_calibrated"),
+                    "fluxcal.pipeline.run"),
+    "open_writer": "fluxcal.pipeline.writers",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name == "quality":  # a submodule among the exports
+        return importlib.import_module(f"{__name__}.quality")
+    mod = _EXPORTS.get(name)
+    if mod is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(mod), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS) | {"quality"})
+
 
 __all__ = [
     "L0Chunk",
