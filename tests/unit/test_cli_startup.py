@@ -102,3 +102,36 @@ def test_imap_apply_loads_the_model_but_not_the_documents_nor_the_spin_reader(tm
             "with contextlib.redirect_stdout(io.StringIO()):\n    assert entry() == 0\n" + _real(names))
     assert _run(code) == ["fluxcal.calibration.model"]
     assert (tmp_path / "l1b.cdf").stat().st_size > 0
+
+
+def test_apply_runs_with_one_blas_thread_unless_the_user_says_otherwise():
+    """``apply`` (no threaded BLAS work) sets OPENBLAS_NUM_THREADS=1 before numpy is imported; a value the user
+    set is kept; other commands, and a process that has imported numpy already, are left alone."""
+    import os
+
+    from fluxcal.cli._startup import single_blas_thread
+
+    code = ("import os, sys\nfrom fluxcal.cli._startup import single_blas_thread\n"
+            "assert 'numpy' not in sys.modules  # the entry point runs before numpy is imported\n"
+            "done = single_blas_thread(sys.argv[1:])\nimport numpy\n"
+            "print([done, os.environ.get('OPENBLAS_NUM_THREADS')])")
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+
+    def run(*argv: str, **extra: str) -> list:
+        out = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, timeout=120,
+                             check=True, env={**env, **extra})
+        return ast.literal_eval(out.stdout.strip().splitlines()[-1])
+
+    assert run("apply", "x.cdf") == [True, "1"]
+    assert run("apply", "x.cdf", OPENBLAS_NUM_THREADS="2") == [False, "2"]
+    assert run("ground", "fit") == [False, None]
+    assert run() == [False, None]
+    import numpy  # noqa: F401  (this process has it: nothing is set)
+
+    assert single_blas_thread(["apply"]) is False
+
+
+def test_the_entry_point_imports_no_numpy_before_it_sets_the_blas_threads():
+    """``fluxcal.cli.main`` (what the console script and ``python -m fluxcal`` import first) loads no numpy, so
+    the variable set by :func:`fluxcal.cli._startup.single_blas_thread` reaches OpenBLAS."""
+    assert _run("import sys\nfrom fluxcal.cli.main import entry\nprint(['numpy' in sys.modules])") == [False]

@@ -11,6 +11,12 @@ names.  Nothing behaves differently; a process that never opens a URL never load
 
 Only the process entry point (:func:`fluxcal.cli.main.entry`) calls it: ``import fluxcal`` and
 :func:`fluxcal.cli.main.main` in another program leave ``sys.modules`` alone.
+
+The entry point also calls :func:`single_blas_thread` for the commands that make no use of a threaded
+BLAS (:data:`NO_BLAS_COMMANDS`): numpy's OpenBLAS starts one thread per core when numpy is imported, and
+those threads spin for about 0.1 s of CPU before they sleep, in every process (``python -c "import numpy"``:
+0.26 s CPU for 0.18 s wall on 2 cores, 0.16 s with one thread).  ``apply``'s chain is the C kernel (or
+numba's) and its own reader and writer threads, never a BLAS call on large matrices.
 """
 
 from __future__ import annotations
@@ -21,7 +27,10 @@ import threading
 import types
 from typing import Any
 
-__all__ = ["DEFERRED", "defer_unused_modules"]
+__all__ = ["DEFERRED", "NO_BLAS_COMMANDS", "defer_unused_modules", "single_blas_thread"]
+
+#: The commands that run no threaded BLAS work (their processes get one OpenBLAS thread).
+NO_BLAS_COMMANDS = frozenset({"apply"})
 
 #: Modules replaced by a stand-in until first use.
 DEFERRED = ("urllib.request",)
@@ -71,3 +80,26 @@ def defer_unused_modules() -> list[str]:
         sys.modules[name] = stub
         done.append(name)
     return done
+
+
+def single_blas_thread(argv: list[str]) -> bool:
+    """One OpenBLAS thread (``OPENBLAS_NUM_THREADS=1``) for a command of :data:`NO_BLAS_COMMANDS`, set before
+    numpy is imported and only where the user has not set it (their value always wins); the variable is
+    inherited by the processes the command starts (``apply FOLDER``'s dask workers).
+
+    Parameters
+    ----------
+    argv : list of str
+        The command line after the program name (``sys.argv[1:]``).
+
+    Returns
+    -------
+    bool
+        Whether the variable was set here (False: another command, numpy already imported, or set already).
+    """
+    import os
+
+    if not argv or argv[0] not in NO_BLAS_COMMANDS or "numpy" in sys.modules or "OPENBLAS_NUM_THREADS" in os.environ:
+        return False
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"
+    return True

@@ -201,12 +201,13 @@ def entry() -> int:
 
     A closed stdout pipe (``fluxcal info X | head -1``) ends the process quietly with status 141
     (128 + SIGPIPE, what a shell reports for a tool ended by the closed pipe), never as bad input.
-    Standard-library modules that cdflib imports and a run never uses load only if used
-    (:mod:`fluxcal.cli._startup`).
+    Standard-library modules that cdflib imports and a run never uses load only if used, and ``apply``
+    runs with one OpenBLAS thread unless the environment says otherwise (:mod:`fluxcal.cli._startup`).
     """
-    from fluxcal.cli._startup import defer_unused_modules
+    from fluxcal.cli._startup import defer_unused_modules, single_blas_thread
 
     defer_unused_modules()
+    single_blas_thread(sys.argv[1:])  # before numpy is imported
     code = main(process=True)
     try:
         sys.stdout.flush()
