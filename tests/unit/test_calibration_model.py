@@ -432,3 +432,26 @@ def test_rotation_stage_outside_equals_the_interval_by_interval_test():
         np.testing.assert_array_equal(st_.outside(t), brute)
         starts, ends = _interval_union(lo, hi)
         assert np.all(starts[1:] > ends[:-1])  # disjoint and sorted
+
+
+def test_a_rotation_series_names_its_first_improper_key():
+    """The keys of a rotation series are checked all at once (a series may hold thousands): the first key that
+    is not a proper rotation (a reflection, a scaled matrix, an inversion) is named, and the verdict on each key is
+    numpy.allclose(M M^T, I, atol=1e-9) and det M > 0, key by key."""
+    from fluxcal.geometry import rotation_and_derivatives
+
+    rng = np.random.default_rng(11)
+    good = rotation_and_derivatives(rng.uniform(-3, 3, (6, 3)))[0]
+    for j, bad in ((3, np.diag([1.0, 1.0, -1.0])), (5, good[5] * (1 + 1e-4)), (1, -good[1])):
+        m = good.copy()
+        m[j] = bad
+        with pytest.raises(InputError, match=f"key {j}.*proper rotation"):
+            RotationStage("s", "a", "b", "matrix", np.arange(6, dtype=np.int64), m)
+    # off-diagonal errors of M M^T from 0 to a few 1e-9 (atol 1e-9 there; the diagonal also has rtol 1e-5)
+    near = good + rng.choice([0.0, 2e-10, 3e-9], size=(6, 1, 1)) * rng.standard_normal((6, 3, 3))
+    expected = [bool(np.allclose(k @ k.T, np.eye(3), atol=1e-9) and np.linalg.det(k) > 0) for k in near]
+    if all(expected):
+        assert RotationStage("s", "a", "b", "matrix", np.arange(6, dtype=np.int64), near).n_keys == 6
+    else:
+        with pytest.raises(InputError, match=f"key {expected.index(False)}"):
+            RotationStage("s", "a", "b", "matrix", np.arange(6, dtype=np.int64), near)

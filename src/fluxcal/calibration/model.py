@@ -421,11 +421,15 @@ class RotationStage:
             m = np.ascontiguousarray(m)
             m.setflags(write=False)
             sig = np.zeros((k, 3)) if self.angle_sigma_rad is None else np.abs(np.asarray(self.angle_sigma_rad, float))
-        for j in range(k):
-            mm = m[j]
-            if not (np.allclose(mm @ mm.T, np.eye(3), atol=1e-9) and np.linalg.det(mm) > 0):
-                raise InputError(_SRC, f"rotation {self.name!r} key {j}", "a proper rotation matrix",
-                                 "a matrix that is not orthonormal with determinant +1")
+        # every key at once (a series may hold thousands): numpy.allclose(M M^T, I, atol=1e-9) and det M > 0
+        eye = np.eye(3)
+        with np.errstate(invalid="ignore"):
+            ortho = (np.abs(m @ np.swapaxes(m, -1, -2) - eye) <= 1e-9 + 1e-5 * eye).all(axis=(1, 2))
+            proper = ortho & (np.linalg.det(m) > 0)
+        if not proper.all():
+            j = int(np.flatnonzero(~proper)[0])
+            raise InputError(_SRC, f"rotation {self.name!r} key {j}", "a proper rotation matrix",
+                             "a matrix that is not orthonormal with determinant +1")
         s(self, "matrices", m)
         s(self, "angle_sigma_rad", _arr(sig, (k, 3), f"rotation {self.name!r} angle_sigma_rad"))
         vf = np.full(k, NEVER[0], np.int64) if self.valid_from_ns is None else np.asarray(self.valid_from_ns, np.int64)
