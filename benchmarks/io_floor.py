@@ -17,7 +17,8 @@ with one call, with no attributes:
   (``Epoch``, the (N, 3) doubles ``B_sensor``, ``B_sc``, their four float32 sigmas, ``quality`` UINT2,
   ``range`` INT1, ``calibration_set`` INT2), one cdflib ``write_var`` each, gzip level
   :data:`DEFAULT_COMPRESSION` as ``apply`` writes by default (``--compress LEVEL`` for another, 0 none),
-  deflated by the same library as ``apply``'s writer (ISA-L at levels 1-3 when installed);
+  deflated by the same library as ``apply``'s writer (ISA-L at levels 1-3 when installed); a compressed
+  input is inflated by the same library as ``apply``'s readers (ISA-L when installed);
 * an IMAP MAG L1A CDF (``epoch``, ``vectors`` (N, 4), ``compression_flags``) -> the same without the
   spacecraft-frame block (:data:`SC_KEYS`: IMAP has no spacecraft frame, fluxcal leaves it out) and
   without ``B_sensor`` (fluxcal stores it once, as IMAP's ``vectors[:, :3]``), plus IMAP's L1B variables,
@@ -85,6 +86,7 @@ def read_l0(path: Path) -> dict[str, np.ndarray]:
     if path.suffix.lower() == ".cdf":
         import cdflib
 
+        _inflate_as_apply()
         cdf = cdflib.CDF(str(path))
         if "vectors" in cdf.cdf_info().zVariables:  # IMAP MAG L1A
             v = np.asarray(cdf.varget("vectors"))
@@ -165,6 +167,20 @@ def _values(l0: dict[str, np.ndarray], k: int, dt: str, nval: int) -> np.ndarray
     if dt == "<i1":
         return np.asarray(l0["flags"], np.int8)
     return np.zeros((n, nval) if nval > 1 else n, np.dtype(dt))
+
+
+def _inflate_as_apply() -> None:
+    """cdflib inflates compressed input blocks with ISA-L when it is installed, as ``apply``'s readers have it
+    do (``fluxcal.pipeline.readers.use_fast_inflate``; not imported: the floor imports nothing of fluxcal)."""
+    import cdflib.cdfread as cdfread
+
+    if getattr(cdfread.gzip_inflate, "__module__", "") != "gzip":  # libdeflate: apply keeps it too
+        return
+    try:
+        from isal import igzip
+    except ImportError:
+        return
+    cdfread.gzip_inflate = igzip.decompress
 
 
 def _isal_gzip(data: bytes, level: int) -> bytes:
@@ -345,6 +361,7 @@ def read_imagcdf(path: Path) -> dict[str, np.ndarray]:
     (by element code, float64 with the fill value as NaN), cdflib ``varget`` each."""
     import cdflib
 
+    _inflate_as_apply()
     cdf = cdflib.CDF(str(path))
     names = cdf.cdf_info().zVariables
     out: dict[str, np.ndarray] = {"vector_times": np.asarray(cdf.varget("GeomagneticVectorTimes"), np.int64)}

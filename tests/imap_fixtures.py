@@ -24,11 +24,12 @@ def write_imap_l1a(path: Path, vectors: np.ndarray, flags: np.ndarray | None = N
                    epoch: np.ndarray | None = None, logical_source: str | None = "imap_mag_l1a_norm-mago",
                    skip: tuple[str, ...] = (), vector_dims: int = 4, vectors_type: str = "CDF_INT8",
                    vectors_fill: Any = VEC_FILL, flags_type: str = "CDF_INT1",
-                   epoch_type: str = "CDF_TIME_TT2000") -> Path:
+                   epoch_type: str = "CDF_TIME_TT2000", compress: int = 0) -> Path:
     """Write an IMAP MAG L1A CDF; ``vectors`` (N, 4), ``flags`` (N, 2), ``epoch`` TT2000 (N,).
 
     ``vectors_type``/``flags_type``/``epoch_type``: the CDF data types (imap_processing's ``write_cdf`` takes
     them from the numpy dtypes of a dataset built by hand: e.g. CDF_INT4 vectors with FILLVAL −1).
+    ``compress``: the gzip level of every variable's record data (imap-processing's ``write_cdf``: 6).
     """
     import cdflib
 
@@ -51,7 +52,7 @@ def write_imap_l1a(path: Path, vectors: np.ndarray, flags: np.ndarray | None = N
 
         def spec(name, dtype, dims):
             return {"Variable": name, "Var_Type": "zVariable", "Data_Type": dtype, "Num_Elements": 1,
-                    "Rec_Vary": True, "Dim_Sizes": dims, "Compress": 0, "Sparse": "no_sparse"}
+                    "Rec_Vary": True, "Dim_Sizes": dims, "Compress": compress, "Sparse": "no_sparse"}
 
         if "epoch" not in skip:
             e = epoch if epoch_type != "CDF_EPOCH" else epoch.astype(np.float64) / 1e6 + 63113904000000.0

@@ -69,7 +69,9 @@ def _cdf(path: Path) -> L1Data:
     import cdflib
 
     from fluxcal.io.tt2000 import tt2000_to_datetime64
+    from fluxcal.pipeline.readers import use_fast_inflate
 
+    use_fast_inflate()  # the L1's deflated blocks inflated by ISA-L
     cdf = cdflib.CDF(str(path))
 
     def vec(name: str) -> np.ndarray:
