@@ -18,7 +18,13 @@ the L1B CDF.
   layout beside fluxcal's variables, each chunk deflated at ``DEFAULT_COMPRESSION`` on the writer thread,
   fsynced and renamed into place).
 
-The two alternate, one untimed round first, min of ``--reps`` (>= 3) rounds of the wall time and of the
+The **durable floor** runs beside them (``benchmarks/io_floor.py --durable L1A OUT.cdf``: numpy and cdflib
+imported, the L1A read whole, the same L1B variables written once each with the same storage, fsynced and
+renamed, nothing of fluxcal; ``readme_table.py``'s IMAP row).  Its speed-up over imap-processing, IMAP /
+floor, is the **ceiling** of any program that must import numpy and cdflib, read this L1A and write this
+L1B: fluxcal's speed-up can only approach it.
+
+The three alternate, one untimed round first, min of ``--reps`` (>= 3) rounds of the wall time and of the
 CPU time (user + system, GNU time's ``%U + %S``; on a loaded machine the wall of a two-thread process
 says less than its CPU); the output sizes of both and the load (1-minute average) before and after
 each size are printed.  ``--levels``: fluxcal's wall, CPU and output size at ``--compress 0..9`` on the
@@ -177,6 +183,11 @@ def imap_l1b(l1a: Path, cal: Path, out: Path) -> None:
     shutil.rmtree(work, ignore_errors=True)
 
 
+def _floor_command(l1a: Path, d: Path) -> list[str]:
+    """The durable I/O floor of the same L1A -> L1B (``io_floor.py --durable``)."""
+    return [sys.executable, str(HERE / "io_floor.py"), "--durable", str(l1a), str(d / "floor_l1b.cdf")]
+
+
 def _commands(l1a: Path, cal: Path, d: Path, level: int | None = None) -> tuple[list[str], list[str]]:
     lv = [] if level is None else ["--compress", str(level)]
     fx = [sys.executable, "-m", "fluxcal", "apply", str(l1a), "--calibration", str(cal), "--out",
@@ -199,13 +210,16 @@ def _l1a(d: Path, n: int) -> Path:
 
 
 def compare(n: int, d: Path, reps: int = 3) -> dict:
-    """fluxcal and imap-processing on one L1A of ``n`` vectors: min walls and CPU, peak RSS, sizes, load."""
+    """fluxcal, imap-processing and the durable floor on one L1A of ``n`` vectors: min walls and CPU, peak
+    RSS, sizes, load; ``ceiling``: imap-processing's wall / the floor's (the most any program reading this
+    L1A and writing this L1B with numpy and cdflib could be faster), ``of_ceiling``: speedup / ceiling."""
     l1a, cal = _l1a(d, n), calibration_path()
     fx, im = _commands(l1a, cal, d)
     load0 = _load()
-    (fx_s, im_s), (fx_c, im_c), (fx_m, im_m) = _alternate([fx, im], reps=reps)
+    (fx_s, im_s, fl_s), (fx_c, im_c, fl_c), (fx_m, im_m, _) = _alternate([fx, im, _floor_command(l1a, d)], reps=reps)
     return {"records": n, "fluxcal_s": fx_s, "imap_s": im_s, "speedup": im_s / fx_s, "fluxcal_cpu_s": fx_c,
             "imap_cpu_s": im_c, "cpu_speedup": im_c / fx_c, "fluxcal_rss_mib": fx_m, "imap_rss_mib": im_m,
+            "floor_s": fl_s, "floor_cpu_s": fl_c, "ceiling": im_s / fl_s, "of_ceiling": (im_s / fx_s) / (im_s / fl_s),
             "fluxcal_bytes": (d / "fluxcal_l1b.cdf").stat().st_size, "imap_bytes": (d / "imap_l1b.cdf").stat().st_size,
             "l1a_bytes": l1a.stat().st_size, "load": (load0, _load())}
 
@@ -234,7 +248,8 @@ def run(quick: bool = False) -> list[dict]:
                          "baseline": "imap-processing mag_l1b (load_cdf, mag_l1b, write_cdf)",
                          "baseline_seconds": r["imap_s"], "ratio": r["fluxcal_s"] / r["imap_s"],
                          "note": f"ratio = fluxcal / imap-processing wall ({r['speedup']:.1f}x faster, CPU "
-                                 f"{r['cpu_speedup']:.1f}x; target >= 10x); L1B {r['fluxcal_bytes'] / 1e6:.1f} MB vs "
+                                 f"{r['cpu_speedup']:.1f}x; target >= 10x; the durable floor {r['ceiling']:.1f}x, the "
+                                 f"ceiling); L1B {r['fluxcal_bytes'] / 1e6:.1f} MB vs "
                                  f"{r['imap_bytes'] / 1e6:.1f} MB; load {r['load'][0]:.1f}-{r['load'][1]:.1f}"})
     return rows
 
@@ -256,12 +271,14 @@ def main(argv: list[str] | None = None) -> int:
     sizes = [int(float(s)) for s in args.sizes.split(",")]
     with tempfile.TemporaryDirectory(prefix="fluxcal-bench-imap-") as tmp:
         d = Path(tmp)
-        print("| vectors | fluxcal wall (s) | IMAP wall (s) | faster (wall) | fluxcal CPU (s) | IMAP CPU (s) "
-              "| faster (CPU) | fluxcal L1B (MB) | IMAP L1B (MB) | L1A (MB) | peak RSS fluxcal / IMAP (MiB) | load |")
-        print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+        print("| vectors | fluxcal wall (s) | IMAP wall (s) | faster (wall) | durable floor (s) "
+              "| ceiling: IMAP / floor | fluxcal CPU (s) | IMAP CPU (s) | faster (CPU) | fluxcal L1B (MB) "
+              "| IMAP L1B (MB) | L1A (MB) | peak RSS fluxcal / IMAP (MiB) | load |")
+        print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
         for n in sizes:
             r = compare(n, d, args.reps)
-            print(f"| {n:.0e} | {r['fluxcal_s']:.2f} | {r['imap_s']:.2f} | {r['speedup']:.1f}x | "
+            print(f"| {n:.0e} | {r['fluxcal_s']:.3f} | {r['imap_s']:.2f} | {r['speedup']:.1f}x | {r['floor_s']:.3f} | "
+                  f"{r['ceiling']:.1f}x | "
                   f"{r['fluxcal_cpu_s']:.2f} | {r['imap_cpu_s']:.2f} | {r['cpu_speedup']:.1f}x | "
                   f"{r['fluxcal_bytes'] / 1e6:.2f} | {r['imap_bytes'] / 1e6:.2f} | {r['l1a_bytes'] / 1e6:.2f} | "
                   f"{r['fluxcal_rss_mib']:.0f} / {r['imap_rss_mib']:.0f} | {r['load'][0]:.1f}-{r['load'][1]:.1f} |",
