@@ -2,12 +2,14 @@
 
 Usage::
 
-    .venv/bin/python benchmarks/readme_table.py [--sizes 1e3,2e4,2e5,2e6] [--reps 3] [--json OUT.json]
+    .venv/bin/python benchmarks/readme_table.py [--sizes 1e3,2e4,2e5,2e6,2e7] [--reps 5] [--json OUT.json]
                                                 [--kinds cdf,csv,nc,imap,iaga,imagcdf] [--no-alignment]
-                                                [--rss-sizes 2e7]
+                                                [--rss-sizes SIZES]
 
 For each input kind and size, three commands run as fresh processes, alternately, after one untimed
-warm-up round, and the minimum wall of ``--reps`` rounds is kept (the least disturbed run):
+warm-up round, and the minimum wall of the timed rounds is kept (the least disturbed run): ``--reps``
+rounds up to 2e5 records, at most 3 up to 2e6, one above (a 2e7-record IAGA-2002 ``apply`` takes half a
+minute; :func:`rounds`):
 
 * ``fluxcal apply`` (the default options: uncompressed CDF, sigmas, progress off);
 * the durable floor, ``benchmarks/io_floor.py --durable``: read the same input whole, write the same
@@ -17,10 +19,10 @@ warm-up round, and the minimum wall of ``--reps`` rounds is kept (the least dist
   be in the page cache when it exits).
 
 Kinds: ``cdf`` (L0 CDF -> L1 CDF), ``csv`` (L0 CSV -> L1 CDF), ``nc`` (L0 CDF -> L1 NetCDF), ``imap``
-(IMAP MAG L1A -> L1B CDF, with an IMAP L1B calibration CDF; sizes up to 2e6), ``iaga`` and ``imagcdf``
+(IMAP MAG L1A -> L1B CDF, with an IMAP L1B calibration CDF), ``iaga`` and ``imagcdf``
 (observatory data: a synthetic 1-second HEZF variometer file, IAGA-2002 or ImagCDF, through USGS's
 adjusted matrix for Boulder, ``apply VARIO --calibration adjbou_state_.json --out ADJ`` in the same
-format; table sizes up to :data:`OBS_MAX`, 2e6: an IAGA-2002 second file is one day, 86,400 records,
+format; table sizes up to :data:`OBS_MAX`, 2e7: an IAGA-2002 second file is one day, 86,400 records,
 so the larger sizes serve the ratio and the memory only; ``apply`` reads and writes an observatory
 file in blocks, so its peak RSS stays flat).
 Each row is printed as soon as it is measured, with the 1-minute load average before and after it
@@ -61,7 +63,7 @@ KINDS = {"cdf": ("cdf", "cdf", "L0 CDF → L1 CDF"), "csv": ("csv", "cdf", "L0 C
          "nc": ("cdf", "nc", "L0 CDF → L1 NetCDF"), "imap": ("imap", "cdf", "IMAP MAG L1A → L1B CDF"),
          "iaga": ("iaga", "sec", "IAGA-2002 1-s HEZF → adjusted IAGA-2002"),
          "imagcdf": ("imagcdf", "cdf", "ImagCDF 1-s HEZF → adjusted ImagCDF")}
-IMAP_MAX = 2_000_000
+IMAP_MAX = 20_000_000
 PIECE = 1 << 16
 
 
@@ -86,7 +88,7 @@ def write_l0(path: Path, n: int) -> Path:
 
 #: The observatory kinds' largest size (IAGA-2002 second files are daily, 86,400 records, minute files
 #: monthly, 44,640; ImagCDF files daily to monthly): larger sizes are measured only for the ratio.
-OBS_MAX = 2_000_000
+OBS_MAX = 20_000_000
 #: The adjusted matrix of the observatory kinds: USGS's state for Boulder (4x4 HEZ -> XYZ, pier correction
 #: -22 nT, no time interval: it applies at the synthetic dates).
 OBS_CALIBRATION = ROOT / "tests" / "data" / "observatory" / "usgs-bou" / "adjbou_state_.json"
@@ -213,6 +215,12 @@ def _load() -> float:
     return os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
 
 
+def rounds(n: int, reps: int) -> int:
+    """Timed rounds at ``n`` records: ``reps`` up to 2e5, at most 3 up to 2e6, one above (after the warm-up:
+    the larger runs are long enough that the machine's moment-to-moment speed averages out within one)."""
+    return reps if n <= 200_000 else min(reps, 3) if n <= 2_000_000 else 1
+
+
 def _alternate(cmds: list[list[str]], reps: int) -> tuple[list[float], list[float]]:
     """Min wall and max peak RSS (MiB) of each command over ``reps`` alternating rounds after a warm-up."""
     for c in cmds:
@@ -281,7 +289,7 @@ def run(sizes: list[int], kinds: list[str], reps: int, alignment: bool) -> list[
                 l0 = _load()
                 (fx, fd, fc), (rx, _, _) = _alternate(
                     [_apply_cmd(inp, out, cal), [*floor, "--durable", str(inp), str(d / f"floor.{outfmt}")],
-                     [*floor, str(inp), str(d / f"floor_cache.{outfmt}")]], reps)
+                     [*floor, str(inp), str(d / f"floor_cache.{outfmt}")]], rounds(n, reps))
                 rows.append(_row(kind, n, fx, fd, fc, rx, (l0, _load())))
                 print(_md(rows[-1]), flush=True)
                 for p in (out, d / f"floor.{outfmt}", d / f"floor_cache.{outfmt}"):
@@ -378,10 +386,12 @@ def rss_rows(sizes: list[int], kinds: list[str]) -> list[dict]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--sizes", default="1e3,2e4,2e5,2e6", help="records, comma-separated (default 1e3,2e4,2e5,2e6)")
+    ap.add_argument("--sizes", default="1e3,2e4,2e5,2e6,2e7",
+                    help="records, comma-separated (default 1e3,2e4,2e5,2e6,2e7)")
     ap.add_argument("--kinds", default="cdf,csv,nc,imap,iaga,imagcdf",
                     help="input kinds: cdf, csv, nc, imap, iaga (IAGA-2002 observatory data), imagcdf (ImagCDF)")
-    ap.add_argument("--reps", type=int, default=3, help="timed rounds (min kept), after one warm-up round")
+    ap.add_argument("--reps", type=int, default=5, help="timed rounds up to 2e5 records (min kept; at most 3 up "
+                    "to 2e6, one above), after one warm-up round")
     ap.add_argument("--no-alignment", action="store_true", help="skip the time-varying alignment rows")
     ap.add_argument("--rss-sizes", default="", help="sizes run once per kind for the peak RSS only (e.g. 2e7)")
     ap.add_argument("--json", default=None, help="also write the rows as JSON")
