@@ -21,12 +21,15 @@ the L1B CDF.
 The **durable floor** runs beside them (``benchmarks/io_floor.py --durable L1A OUT.cdf``: numpy and cdflib
 imported, the L1A read whole, the same L1B variables written once each with the same storage, fsynced and
 renamed, nothing of fluxcal; ``readme_table.py``'s IMAP row).  Its speed-up over imap-processing, IMAP /
-floor, is the **ceiling** of any program that must import numpy and cdflib, read this L1A and write this
-L1B: fluxcal's speed-up can only approach it.
+floor, is the **ceiling**: the speed-up of a program that imports numpy and cdflib, reads this L1A and
+writes this L1B and does nothing else, on one thread; fluxcal goes above it only where its reading,
+calibrating and writing threads overlap by more than its own work costs (large files).
 
-The three alternate, one untimed round first, min of ``--reps`` (>= 3) rounds of the wall time and of the
-CPU time (user + system, GNU time's ``%U + %S``; on a loaded machine the wall of a two-thread process
-says less than its CPU); the output sizes of both and the load (1-minute average) before and after
+The three alternate, one untimed round first, then ``--reps`` (>= 3) timed rounds of the wall time and of
+the CPU time (user + system, GNU time's ``%U + %S``; on a loaded machine the wall of a two-thread process
+says less than its CPU): the medians are shown, and each speed-up is the median over rounds of that
+round's ratio (a round's commands run back to back, at one moment of the machine's drifting speed); the
+output sizes of both and the load (1-minute average) before and after
 each size are printed.  ``--levels``: fluxcal's wall, CPU and output size at ``--compress 0..9`` on the
 largest size (the measurement behind the default level).  The L1A is made in a child process too, so
 this process stays small.  Bytecode caching is on for the children.  Needs imap-processing (the test
@@ -77,17 +80,27 @@ def _run(cmd: list[str]) -> tuple[float, float, float]:
     return wall, ru.ru_utime + ru.ru_stime, float("nan")
 
 
-def _alternate(cmds: list[list[str]], reps: int) -> tuple[list[float], list[float], list[float]]:
-    """Min wall, min CPU and max peak RSS of each command over ``reps`` alternating rounds, after one
-    untimed round (bytecode written, files in the page cache)."""
+def _alternate(cmds: list[list[str]], reps: int) -> tuple[list[list[float]], list[list[float]], list[float]]:
+    """Every timed wall and CPU time of each command over ``reps`` alternating rounds, after one untimed
+    round (bytecode written, files in the page cache), and each command's largest peak RSS."""
     for c in cmds:
         _run(c)
-    wall, cpu, rss = ([float("inf")] * len(cmds), [float("inf")] * len(cmds), [0.0] * len(cmds))
+    wall: list[list[float]] = [[] for _ in cmds]
+    cpu: list[list[float]] = [[] for _ in cmds]
+    rss = [0.0] * len(cmds)
     for _ in range(reps):
         for i, c in enumerate(cmds):
             w, u, r = _run(c)
-            wall[i], cpu[i], rss[i] = min(wall[i], w), min(cpu[i], u), max(rss[i], r)
+            wall[i].append(w)
+            cpu[i].append(u)
+            rss[i] = max(rss[i], r)
     return wall, cpu, rss
+
+
+def _paired(a: list[float], b: list[float]) -> float:
+    """The median over rounds of ``a[j] / b[j]`` (a round's commands run back to back, at one moment of the
+    machine's drifting speed)."""
+    return float(np.median(np.asarray(a) / np.asarray(b)))
 
 
 def _imap_data_dir(work: Path) -> None:
@@ -216,16 +229,20 @@ def compare(n: int, d: Path, reps: int = 3) -> dict:
     l1a, cal = _l1a(d, n), calibration_path()
     fx, im = _commands(l1a, cal, d)
     load0 = _load()
-    (fx_s, im_s, fl_s), (fx_c, im_c, fl_c), (fx_m, im_m, _) = _alternate([fx, im, _floor_command(l1a, d)], reps=reps)
-    return {"records": n, "fluxcal_s": fx_s, "imap_s": im_s, "speedup": im_s / fx_s, "fluxcal_cpu_s": fx_c,
-            "imap_cpu_s": im_c, "cpu_speedup": im_c / fx_c, "fluxcal_rss_mib": fx_m, "imap_rss_mib": im_m,
-            "floor_s": fl_s, "floor_cpu_s": fl_c, "ceiling": im_s / fl_s, "of_ceiling": (im_s / fx_s) / (im_s / fl_s),
+    (fxw, imw, flw), (fxc, imc, flc), (fx_m, im_m, _) = _alternate([fx, im, _floor_command(l1a, d)], reps=reps)
+    med = {k: float(np.median(v)) for k, v in (("fx", fxw), ("im", imw), ("fl", flw), ("fxc", fxc), ("imc", imc),
+                                              ("flc", flc))}
+    return {"records": n, "rounds": reps, "fluxcal_s": med["fx"], "imap_s": med["im"], "speedup": _paired(imw, fxw),
+            "fluxcal_cpu_s": med["fxc"], "imap_cpu_s": med["imc"], "cpu_speedup": _paired(imc, fxc),
+            "fluxcal_rss_mib": fx_m, "imap_rss_mib": im_m, "floor_s": med["fl"], "floor_cpu_s": med["flc"],
+            "ceiling": _paired(imw, flw), "of_ceiling": _paired(flw, fxw),
+            "fluxcal_min_s": min(fxw), "imap_min_s": min(imw), "floor_min_s": min(flw),
             "fluxcal_bytes": (d / "fluxcal_l1b.cdf").stat().st_size, "imap_bytes": (d / "imap_l1b.cdf").stat().st_size,
             "l1a_bytes": l1a.stat().st_size, "load": (load0, _load())}
 
 
 def levels(n: int, d: Path, reps: int = 3) -> list[dict]:
-    """fluxcal's wall and CPU (min of ``reps``, the levels alternating) and L1B size at ``--compress 0..9``."""
+    """fluxcal's wall and CPU (median of ``reps``, the levels alternating) and L1B size at ``--compress 0..9``."""
     l1a, cal = _l1a(d, n), calibration_path()
     cmds = []
     for level in range(10):
@@ -235,7 +252,7 @@ def levels(n: int, d: Path, reps: int = 3) -> list[dict]:
     load0 = _load()
     walls, cpus, _rss = _alternate(cmds, reps=reps)
     return [{"level": lv, "seconds": w, "cpu_s": c, "bytes": (d / f"fluxcal_l{lv}.cdf").stat().st_size,
-             "load": (load0, _load())} for lv, (w, c) in enumerate(zip(walls, cpus))]
+             "load": (load0, _load())} for lv, (w, c) in enumerate(zip(map(np.median, walls), map(np.median, cpus)))]
 
 
 def run(quick: bool = False) -> list[dict]:

@@ -7,9 +7,11 @@ Usage::
                                                 [--rss-sizes SIZES]
 
 For each input kind and size, three commands run as fresh processes, alternately, after one untimed
-warm-up round, and the minimum wall of the timed rounds is kept (the least disturbed run): ``--reps``
-rounds up to 2e5 records, at most 3 up to 2e6, one above (a 2e7-record IAGA-2002 ``apply`` takes half a
-minute; :func:`rounds`):
+warm-up round: ``--reps`` timed rounds up to 2e5 records, at most 3 up to 2e6, one above (a 2e7-record
+IAGA-2002 ``apply`` takes half a minute; :func:`rounds`).  The table shows the median wall of each
+command and, as the ratios, the median over rounds of each round's ratio (:func:`paired_ratio`: the
+commands of a round run back to back, at one moment of the machine's speed; the JSON also keeps the
+minimum walls):
 
 * ``fluxcal apply`` (the default options: uncompressed CDF, sigmas, progress off);
 * the durable floor, ``benchmarks/io_floor.py --durable``: read the same input whole, write the same
@@ -221,16 +223,26 @@ def rounds(n: int, reps: int) -> int:
     return reps if n <= 200_000 else min(reps, 3) if n <= 2_000_000 else 1
 
 
-def _alternate(cmds: list[list[str]], reps: int) -> tuple[list[float], list[float]]:
-    """Min wall and max peak RSS (MiB) of each command over ``reps`` alternating rounds after a warm-up."""
+def _alternate(cmds: list[list[str]], reps: int) -> tuple[list[list[float]], list[float]]:
+    """Every timed wall of each command over ``reps`` alternating rounds after a warm-up (round ``j`` is
+    element ``j`` of each list), and each command's largest peak RSS (MiB)."""
     for c in cmds:
         bench_io._run(c)
-    wall, rss = [float("inf")] * len(cmds), [0.0] * len(cmds)
+    walls: list[list[float]] = [[] for _ in cmds]
+    rss = [0.0] * len(cmds)
     for _ in range(reps):
         for i, c in enumerate(cmds):
             w, r = bench_io._run(c)
-            wall[i], rss[i] = min(wall[i], w), max(rss[i], r)
-    return wall, rss
+            walls[i].append(w)
+            rss[i] = max(rss[i], r)
+    return walls, rss
+
+
+def paired_ratio(a: list[float], b: list[float]) -> float:
+    """The median over rounds of ``a[j] / b[j]``: each round runs the commands one after the other, so its
+    ratio is taken at one moment of the machine's speed (which drifts here by tens of per cent from one
+    minute to the next, and a minimum over rounds catches one command's fast moment but not the other's)."""
+    return float(np.median(np.asarray(a) / np.asarray(b)))
 
 
 def _apply_cmd(inp: Path, out: Path, cal: list[str]) -> list[str]:
@@ -238,9 +250,14 @@ def _apply_cmd(inp: Path, out: Path, cal: list[str]) -> list[str]:
             "--overwrite"]
 
 
-def _row(kind: str, n: int, apply_s: float, durable_s: float, cache_s: float, rss: float, load: tuple) -> dict:
-    return {"kind": kind, "what": KINDS[kind][2], "records": n, "apply_s": apply_s, "durable_floor_s": durable_s,
-            "cache_floor_s": cache_s, "ratio_durable": apply_s / durable_s, "ratio_cache": apply_s / cache_s,
+def _row(kind: str, n: int, walls: list[list[float]], rss: float, load: tuple) -> dict:
+    """One table row from the rounds' walls of apply, the durable floor and the page-cache floor: median walls,
+    minimum walls, and the median per-round ratios (:func:`paired_ratio`)."""
+    fx, fd, fc = walls
+    return {"kind": kind, "what": KINDS[kind][2], "records": n, "rounds": len(fx),
+            "apply_s": float(np.median(fx)), "durable_floor_s": float(np.median(fd)),
+            "cache_floor_s": float(np.median(fc)), "apply_min_s": min(fx), "durable_floor_min_s": min(fd),
+            "cache_floor_min_s": min(fc), "ratio_durable": paired_ratio(fx, fd), "ratio_cache": paired_ratio(fx, fc),
             "apply_peak_rss_mib": rss, "load": load}
 
 
@@ -287,10 +304,10 @@ def run(sizes: list[int], kinds: list[str], reps: int, alignment: bool) -> list[
                 inp, cal = inputs[kind]
                 out = d / f"out_{kind}.{outfmt}"
                 l0 = _load()
-                (fx, fd, fc), (rx, _, _) = _alternate(
+                walls, (rx, _, _) = _alternate(
                     [_apply_cmd(inp, out, cal), [*floor, "--durable", str(inp), str(d / f"floor.{outfmt}")],
                      [*floor, str(inp), str(d / f"floor_cache.{outfmt}")]], rounds(n, reps))
-                rows.append(_row(kind, n, fx, fd, fc, rx, (l0, _load())))
+                rows.append(_row(kind, n, walls, rx, (l0, _load())))
                 print(_md(rows[-1]), flush=True)
                 for p in (out, d / f"floor.{outfmt}", d / f"floor_cache.{outfmt}"):
                     p.unlink(missing_ok=True)
@@ -312,7 +329,8 @@ def _alignment_rows(d: Path, l0: Path, files: dict, n: int, reps: int) -> list[d
         l0ad = _load()
         (fs, fc), _ = _alternate([_apply_cmd(l0, d / "series.cdf", [*base, "--alignment", str(path)]), const], reps)
         rows.append({"what": f"time-varying alignment ({events} slerped events), L0 CDF → L1 CDF, {n:.0e} records",
-                     "seconds": fs, "baseline": "constant alignment", "baseline_seconds": fc, "ratio": fs / fc,
+                     "seconds": float(np.median(fs)), "baseline": "constant alignment",
+                     "baseline_seconds": float(np.median(fc)), "ratio": paired_ratio(fs, fc), "rounds": len(fs),
                      "load": (l0ad, _load())})
         print(_md(rows[-1]), flush=True)
     return rows
