@@ -7,8 +7,8 @@ Usage::
                                                 [--rss-sizes SIZES]
 
 For each input kind and size, three commands run as fresh processes, alternately, after one untimed
-warm-up round: ``--reps`` timed rounds up to 2e5 records, at most 3 up to 2e6, one above (a 2e7-record
-IAGA-2002 ``apply`` takes half a minute; :func:`rounds`).  The table shows the median wall of each
+warm-up round: ``--reps`` timed rounds up to 2e5 records, at most 3 up to 2e6, one above without the
+warm-up (a 2e7-record IAGA-2002 ``apply`` takes half a minute; :func:`rounds`).  The table shows the median wall of each
 command and, as the ratios, the median over rounds of each round's ratio (:func:`paired_ratio`: the
 commands of a round run back to back, at one moment of the machine's speed; the JSON also keeps the
 minimum walls):
@@ -223,10 +223,12 @@ def rounds(n: int, reps: int) -> int:
     return reps if n <= 200_000 else min(reps, 3) if n <= 2_000_000 else 1
 
 
-def _alternate(cmds: list[list[str]], reps: int) -> tuple[list[list[float]], list[float]]:
+def _alternate(cmds: list[list[str]], reps: int, warm: bool = True) -> tuple[list[list[float]], list[float]]:
     """Every timed wall of each command over ``reps`` alternating rounds after a warm-up (round ``j`` is
-    element ``j`` of each list), and each command's largest peak RSS (MiB)."""
-    for c in cmds:
+    element ``j`` of each list), and each command's largest peak RSS (MiB).  ``warm=False`` skips the
+    warm-up (the table's sizes above 2e6: the imports are cached by the smaller sizes' runs, the input by
+    its writing, and a warm-up would double rows of half a minute)."""
+    for c in cmds if warm else ():
         bench_io._run(c)
     walls: list[list[float]] = [[] for _ in cmds]
     rss = [0.0] * len(cmds)
@@ -306,7 +308,7 @@ def run(sizes: list[int], kinds: list[str], reps: int, alignment: bool) -> list[
                 l0 = _load()
                 walls, (rx, _, _) = _alternate(
                     [_apply_cmd(inp, out, cal), [*floor, "--durable", str(inp), str(d / f"floor.{outfmt}")],
-                     [*floor, str(inp), str(d / f"floor_cache.{outfmt}")]], rounds(n, reps))
+                     [*floor, str(inp), str(d / f"floor_cache.{outfmt}")]], rounds(n, reps), warm=n <= 2_000_000)
                 rows.append(_row(kind, n, walls, rx, (l0, _load())))
                 print(_md(rows[-1]), flush=True)
                 for p in (out, d / f"floor.{outfmt}", d / f"floor_cache.{outfmt}"):
