@@ -6,6 +6,7 @@ from __future__ import annotations
 import ast
 import subprocess
 import sys
+import textwrap
 
 NETWORK = ("urllib.request", "http.client", "ssl", "socket", "email.parser")
 
@@ -135,3 +136,29 @@ def test_the_entry_point_imports_no_numpy_before_it_sets_the_blas_threads():
     """``fluxcal.cli.main`` (what the console script and ``python -m fluxcal`` import first) loads no numpy, so
     the variable set by :func:`fluxcal.cli._startup.single_blas_thread` reaches OpenBLAS."""
     assert _run("import sys\nfrom fluxcal.cli.main import entry\nprint(['numpy' in sys.modules])") == [False]
+
+
+def test_lazy_exports_resolve_to_their_modules_objects_and_nothing_else():
+    """Every export of ``fluxcal.pipeline`` and ``fluxcal.calibration`` is its module's own object, loaded only
+    when asked for; ``dir`` lists them; an unknown name is an AttributeError naming the package."""
+    code = textwrap.dedent("""
+        import importlib, sys
+        import fluxcal.pipeline as p, fluxcal.calibration as c
+        assert "fluxcal.pipeline.run" not in sys.modules and "fluxcal.calibration.documents" not in sys.modules
+        for pkg in (p, c):
+            for name, mod in pkg._EXPORTS.items():
+                assert name in dir(pkg), name
+                assert getattr(pkg, name) is getattr(importlib.import_module(mod), name), name
+                assert name in vars(pkg), name  # kept: the next access is a plain attribute
+        from fluxcal.pipeline import quality
+        assert quality is sys.modules["fluxcal.pipeline.quality"] and "quality" in dir(p)
+        try:
+            p.no_such_name
+        except AttributeError as exc:
+            assert "fluxcal.pipeline" in str(exc) and "no_such_name" in str(exc), exc
+        else:
+            raise AssertionError("an unknown name resolved")
+        print("ok")
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr

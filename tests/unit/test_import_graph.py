@@ -34,8 +34,9 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("errors", "data", "profiles"),  # the error classes (standard library only); the shipped data files
     # leaves over the errors: the standard library and numpy. ``fluxcal`` is the package's own ``__init__``
     # (``__version__``, the error classes; every submodule import runs it first); ``_optional`` imports an
-    # optional extra's module at the point of use or names the extra to install
-    ("fluxcal", "geometry", "_results", "_thresholds", "_optional", "paper"),
+    # optional extra's module at the point of use or names the extra to install; ``_lazy`` a package's
+    # exports loaded on first use (PEP 562)
+    ("fluxcal", "geometry", "_results", "_thresholds", "_optional", "_lazy", "paper"),
     ("io",),                # files: atomic writes, bounded readers, CSV/TOML/JSON, TT2000
     ("profile",),           # instrument profiles (read with io)
     ("coils",),             # coil field models: inflight's forward model evaluates them

@@ -16,8 +16,9 @@ quality: the bit mask (SATURATED, FILL, RANGE_SWITCH, ...)
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from fluxcal._lazy import lazy_exports
 
 if TYPE_CHECKING:  # the names for type checkers; at run time each loads on first use (below)
     from fluxcal.calibration.selene import load_calibration
@@ -43,19 +44,7 @@ _EXPORTS = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    if name == "quality":  # a submodule among the exports
-        return importlib.import_module(f"{__name__}.quality")
-    mod = _EXPORTS.get(name)
-    if mod is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(mod), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_EXPORTS) | {"quality"})
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, ("quality",))
 
 
 __all__ = [
