@@ -76,8 +76,9 @@ SHARED = (("imap_epoch", "epoch"),)
 IMAP_VARIABLES = (("imap_epoch", "epoch", "<i8", 1), ("imap_vectors", "vectors", "<f8", 4),
                   ("imap_compression_flags", "compression_flags", "<i1", 2))
 #: The record-varying variables of fluxcal's NetCDF writer: (name, dtype, values per record).
-NC_VARIABLES = (("time", "<i8", 1), ("b_sensor", "<f8", 3), ("b_sc", "<f8", 3), ("sigma_sensor", "<f8", 3),
-                ("sigma_sc", "<f8", 3), ("sigma_total_sensor", "<f8", 3), ("sigma_total_sc", "<f8", 3),
+NC_VARIABLES = (("time", "<i8", 1), ("epoch_tt2000", "<i8", 1), ("b_sensor", "<f8", 3), ("b_sc", "<f8", 3),
+                ("sigma_sensor", "<f4", 3), ("sigma_sc", "<f4", 3), ("sigma_total_sensor", "<f4", 3),
+                ("sigma_total_sc", "<f4", 3),
                 ("quality", "<u2", 1), ("range", "<i1", 1), ("calibration_set", "<i2", 1))
 
 

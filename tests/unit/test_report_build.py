@@ -128,8 +128,8 @@ def test_l1_reader_reads_back_what_the_writers_wrote(tmp_path, suffix):
     tol = 1e-6 if suffix == ".csv" else 0.0
     np.testing.assert_allclose(d.b_sc, c["b_sc"], atol=tol, equal_nan=True)
     np.testing.assert_allclose(d.b_sensor, c["b_sensor"], atol=tol)
-    # sigmas: the CSV's 4 digits; the CDF's float32 (half an ulp); NetCDF's float64 exactly
-    srtol = {".csv": 1e-3, ".cdf": np.finfo(np.float32).eps / 2}.get(suffix, 0.0)
+    # sigmas: the CSV's 4 digits; the CDF's and the NetCDF's float32 (half an ulp)
+    srtol = 1e-3 if suffix == ".csv" else np.finfo(np.float32).eps / 2
     np.testing.assert_allclose(d.sigma_sc, c["sigma_sc"], rtol=srtol)
     for key in ("sigma_total_sensor", "sigma_total_sc"):  # the total sigma (calibration and sensor noise)
         np.testing.assert_allclose(getattr(d, key), c[key], rtol=srtol)

@@ -246,7 +246,11 @@ def test_l0_csv_leap_out_of_order_refused(tmp_path):
 
 
 def test_writers_keep_the_leap_second(tmp_path):
-    """apply of the leap-second L0 CDF: the L1 CDF's Epoch equals the input's, the CSV's text is cdflib's."""
+    """apply of the leap-second L0 CDF: the L1 CDF's Epoch and the NetCDF's epoch_tt2000 equal the input's
+    (the NetCDF's UTC ``time`` holds the leap second's 32 samples at the day's last ns), the CSV's text is
+    cdflib's."""
+    import h5netcdf
+
     from fluxcal.pipeline.run import apply_file
     from tests.strategies_pipeline import calibration
 
@@ -254,8 +258,16 @@ def test_writers_keep_the_leap_second(tmp_path):
     l0 = _l0_cdf(tmp_path / "l0.cdf", tt, dig)
     apply_file(l0, tmp_path / "l1.cdf", [calibration()])
     apply_file(l0, tmp_path / "l1.csv", [calibration()])
+    apply_file(l0, tmp_path / "l1.nc", [calibration()], chunk_size=7)
     epoch = np.asarray(cdflib.CDF(str(tmp_path / "l1.cdf")).varget("Epoch"), np.int64)
     assert (epoch == tt).all()
+    with h5netcdf.File(tmp_path / "l1.nc", "r") as f:
+        nc_tt, nc_utc = np.asarray(f["epoch_tt2000"][:]), np.asarray(f["time"][:])
+        assert f["sigma_sensor"].dtype == np.float32 and f["b_sensor"].dtype == np.float64
+    assert (nc_tt == tt).all() and (np.diff(nc_tt) > 0).all()
+    last_ns = np.datetime64("2008-12-31T23:59:59.999999999", "ns").astype(np.int64)
+    assert np.count_nonzero(nc_utc == last_ns) == 32 and (np.diff(nc_utc) >= 0).all()
+    assert (nc_utc == tt2000_to_datetime64(tt).astype(np.int64)).all()
     times = [ln.split(",", 1)[0] for ln in (tmp_path / "l1.csv").read_text().splitlines()[1:]]
     assert times == [f"{cdflib.cdfepoch.encode_tt2000(int(v))}Z" for v in tt]
     assert sum(":60." in t for t in times) == 32
@@ -268,3 +280,18 @@ def test_leap_second_stand_in_round_trip():
     tt = datetime64_to_tt2000(leap)
     assert tt[0] == _tt(2016, 12, 31, 23, 59, 60) and tt[1] == _tt(2016, 12, 30, 23, 59, 59, 999, 999, 999)
     assert tt2000_to_iso(tt).tolist() == ["2016-12-31T23:59:60.000000000", "2016-12-30T23:59:59.999999999"]
+
+
+@pytest.mark.parametrize(("suffix", "variable"), [(".nc", "epoch_tt2000"), (".cdf", "Epoch")])
+def test_a_time_tt2000_cannot_hold_is_refused_by_the_time_writers(tmp_path, suffix, variable):
+    """An L0 CSV of 1700 (UTC, which fluxcal reads from 1678) cannot be written as TT2000 (from 1708): the L1
+    CDF's Epoch and the NetCDF's epoch_tt2000 refuse it, naming the variable, and leave no output."""
+    from fluxcal.pipeline.run import apply_file
+    from tests.strategies_pipeline import calibration
+
+    p = tmp_path / "l0.csv"
+    p.write_text("time,range,mx,my,mz\n1700-06-01T00:00:00Z,0,1,2,3\n1700-06-01T00:00:01Z,0,1,2,3\n")
+    out = tmp_path / f"l1{suffix}"
+    with pytest.raises(InputError, match=rf"variable '{variable}'.*1708"):
+        apply_file(p, out, [calibration()])
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["l0.csv"]

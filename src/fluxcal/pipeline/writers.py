@@ -175,16 +175,17 @@ class L1Writer:
             self.abort()
 
 
-def _epoch(chunk: dict[str, np.ndarray], path: Path) -> np.ndarray:
+def _epoch(chunk: dict[str, np.ndarray], path: Path, variable: str = "Epoch") -> np.ndarray:
     """The chunk's TT2000 epochs: its exact ``epoch_tt2000`` (a CDF input's, leap seconds kept) when it
-    has one, else its UTC ``time_ns`` converted (a time before 1708, which TT2000 cannot hold, refused)."""
+    has one, else its UTC ``time_ns`` converted (a time before 1708, which TT2000 cannot hold, refused,
+    naming the output's ``variable``)."""
     tt = chunk.get("epoch_tt2000") if hasattr(chunk, "get") else None
     if tt is not None:
         return np.asarray(tt, np.int64)
     try:
         return datetime64_to_tt2000(np.asarray(chunk["time_ns"], np.int64).astype("datetime64[ns]"))
     except TimeError as exc:
-        raise InputError(str(path), "variable 'Epoch'", exc.expected, exc.shown) from None
+        raise InputError(str(path), f"variable '{variable}'", exc.expected, exc.shown) from None
 
 
 def _iso_times(chunk: dict[str, np.ndarray], path: Path) -> np.ndarray:
@@ -296,7 +297,11 @@ def _finite_or_nan(x: np.ndarray) -> list[float]:
 class NetCDFWriter(L1Writer):
     """NetCDF-4 (HDF5 via h5netcdf), appending along an unlimited ``time`` dimension.
 
-    Readable with ``xarray.open_dataset(path, engine="h5netcdf")``.
+    Readable with ``xarray.open_dataset(path, engine="h5netcdf")``.  ``time`` is UTC in ns since 1970 (86,400
+    s a day, CF's ``proleptic_gregorian``: a sample inside a leap second takes the day's last ns);
+    ``epoch_tt2000`` is the same instant exactly, as the L1 CDF's ``Epoch`` (TT2000: SI ns since J2000, leap
+    seconds counted), so samples inside a leap second stay distinct and in order.  The field is float64
+    (nT); the sigmas are float32 (a 1-sigma needs no float64, as in the L1 CDF), NaN where not computed.
     """
 
     suffix = ".part.nc"
@@ -318,6 +323,12 @@ class NetCDFWriter(L1Writer):
         tv = f.create_variable("time", ("time",), np.int64, chunks=(8192,))
         tv.attrs.update({"units": "nanoseconds since 1970-01-01T00:00:00", "calendar": "proleptic_gregorian",
                          "standard_name": "time", "long_name": "sample time (UTC)"})
+        ev = f.create_variable("epoch_tt2000", ("time",), np.int64, chunks=(8192,))
+        # no "units: ... since ..." (xarray would decode it as a UTC calendar, which has no leap seconds)
+        ev.attrs.update({"units": "ns", "reference_epoch": "2000-01-01T12:00:00 TT (J2000)",
+                         "time_standard": "CDF TT2000: SI ns since J2000 TT, leap seconds counted",
+                         "long_name": "sample time as CDF TT2000 (exact inside a leap second, as the L1 CDF's "
+                                      "Epoch)"})
         cv = f.create_variable("component", ("component",), "S1")
         cv[:] = np.array([b"x", b"y", b"z"])
         self._vars = {}
@@ -331,7 +342,8 @@ class NetCDFWriter(L1Writer):
                                    "1-sigma total uncertainty (calibration and sensor noise)"),
                                   ("sigma_total_sc", "spacecraft frame",
                                    "1-sigma total uncertainty (calibration and sensor noise)")):
-            v = f.create_variable(name, ("time", "component"), np.float64, chunks=(8192, 3), fillvalue=np.nan)
+            dt = np.float64 if name.startswith("b_") else np.float32  # sigmas at the precision they carry
+            v = f.create_variable(name, ("time", "component"), dt, chunks=(8192, 3), fillvalue=dt(np.nan))
             v.attrs.update({"units": "nT", "long_name": f"{what}, {frame}", "coordinate_system": frame})
             self._vars[name] = v
         q = f.create_variable("quality", ("time",), np.uint16, chunks=(8192,))
@@ -342,14 +354,14 @@ class NetCDFWriter(L1Writer):
         rv.attrs["long_name"] = "measurement range in use"
         sv = f.create_variable("calibration_set", ("time",), np.int16, chunks=(8192,), fillvalue=np.int16(-1))
         sv.attrs["long_name"] = SET_INDEX_DESCRIPTION
-        self._vars.update({"quality": q, "range": rv, "time": tv, "calibration_set": sv})
+        self._vars.update({"quality": q, "range": rv, "time": tv, "epoch_tt2000": ev, "calibration_set": sv})
         # the global attributes are written once, when the file closes (the driver completes them then)
 
     def write(self, chunk):
         from fluxcal.io.guard import ensure_room
 
         n = len(chunk["time_ns"])
-        ensure_room(self.tmp, 110 * n)  # ~107 bytes per record; HDF5 may crash on a failed write: ask first
+        ensure_room(self.tmp, 120 * n)  # ~117 bytes per record; HDF5 may crash on a failed write: ask first
         lo, hi = self.n, self.n + n
         self._f.resize_dimension("time", hi)
         # the slices go to the HDF5 datasets themselves: through h5netcdf's Variable each assignment looks
@@ -357,6 +369,7 @@ class NetCDFWriter(L1Writer):
         # of a small file's write time), for the same bytes
         ds = self._datasets()
         ds["time"][lo:hi] = np.asarray(chunk["time_ns"], np.int64)
+        ds["epoch_tt2000"][lo:hi] = _epoch(chunk, self.path, "epoch_tt2000")
         for k in ("b_sensor", "b_sc", "sigma_sensor", "sigma_sc"):
             ds[k][lo:hi, :] = chunk[k]
         for k in TOTAL_SIGMA_KEYS:
