@@ -98,7 +98,7 @@ def _spin_fit(args: argparse.Namespace) -> int:
         d = read_spin_data(args.data)
         bar.next()
         res = fit_spin(d.time, d.phase_deg, d.b, args.interval_hours, args.oz_interval_s, source=str(args.data),
-                       row_offset=d.row_offset, row_label=d.row_label)
+                       row_offset=d.row_offset, row_label=d.row_label, elapsed_s=d.elapsed_s())
         bar.next()
     doc = res.to_dict(args.instrument, __version__)
     write_json(args.out, doc)
@@ -147,9 +147,13 @@ def _gradiometry(args: argparse.Namespace) -> int:
                          f"the same file as {args.outboard}")
     o = read_spin_data(args.outboard)
     i = read_spin_data(args.inboard)
-    if o.time.shape != i.time.shape or not np.array_equal(o.time, i.time):
-        found = (f"{i.time.size} samples against {o.time.size}" if o.time.shape != i.time.shape else
-                 f"sample {int(np.flatnonzero(o.time != i.time)[0])} at {i.time[np.flatnonzero(o.time != i.time)[0]]}")
+    # the exact times (TT2000) where both files have them, else UTC ns on both sides
+    exact = o.tt2000 is not None and i.tt2000 is not None
+    ot, it = ((o.exact_ns(), i.exact_ns()) if exact else
+              (o.time.astype("datetime64[ns]").astype(np.int64), i.time.astype("datetime64[ns]").astype(np.int64)))
+    if ot.shape != it.shape or not np.array_equal(ot, it):
+        found = (f"{i.time.size} samples against {o.time.size}" if ot.shape != it.shape else
+                 f"sample {int(np.flatnonzero(ot != it)[0])} at {i.time[np.flatnonzero(ot != it)[0]]}")
         raise InputError(str(args.inboard), None, f"the same sample times as {args.outboard} (simultaneous sensors)",
                          found, "resample both sensors onto one time base")
     if np.array_equal(o.b, i.b) or (o.sensor and o.sensor == i.sensor):
@@ -165,7 +169,7 @@ def _gradiometry(args: argparse.Namespace) -> int:
             bo, bi = (fixed, bi) if name == "o" else (bo, fixed)
     from fluxcal.spin import unwrap_phase
 
-    sec = (o.time - o.time[0]).astype("timedelta64[ns]").astype(np.int64) * 1e-9
+    sec = o.elapsed_s()
     ph, _ = unwrap_phase(sec, o.phase_deg, str(args.outboard), o.row_offset, o.row_label)
     gap = np.abs(np.mod(i.phase_deg - o.phase_deg + 180.0, 360.0) - 180.0)
     if gap.max() > 1.0:
@@ -190,7 +194,7 @@ def _gradiometry(args: argparse.Namespace) -> int:
                              g.note, "drop --apply")
         from fluxcal.simulate.spinner import write_spin_csv
 
-        write_spin_csv(args.apply_out, o.time, apply_gradiometry(bo, bi, g.kappa), o.phase_deg)
+        write_spin_csv(args.apply_out, o.time, apply_gradiometry(bo, bi, g.kappa), o.phase_deg, o.tt2000)
     write_json(args.out, doc)
     if args.json:
         import json

@@ -206,11 +206,22 @@ def write_spinner(sim: Spinner, folder: str | os.PathLike[str], fmt: str = "csv"
     return paths
 
 
-def write_spin_csv(path: str | os.PathLike[str], time: np.ndarray, m: np.ndarray, phase_deg: np.ndarray) -> None:
-    """Write the spin-fit input CSV ``time, bx, by, bz, spin_phase_deg`` atomically."""
+def write_spin_csv(path: str | os.PathLike[str], time: np.ndarray, m: np.ndarray, phase_deg: np.ndarray,
+                   tt2000: np.ndarray | None = None) -> None:
+    """Write the spin-fit input CSV ``time, bx, by, bz, spin_phase_deg`` atomically.
+
+    ``time`` (N,) datetime64 UTC is written to the microsecond; ``tt2000`` (N,) int64, when given, are the
+    same instants exactly (TT2000 ns) and are written instead, a sample inside a leap second as
+    ``23:59:60.…Z``.
+    """
     from fluxcal.io.atomic import atomic_write
 
-    ts = np.datetime_as_string(time.astype("datetime64[us]"), unit="us")
+    if tt2000 is not None:
+        from fluxcal.io.tt2000 import tt2000_to_iso
+
+        ts = tt2000_to_iso(np.asarray(tt2000, np.int64), unit="us")
+    else:
+        ts = np.datetime_as_string(time.astype("datetime64[us]"), unit="us")
     with atomic_write(path) as fh:
         fh.write("time,bx,by,bz,spin_phase_deg\n")
         fh.write("".join(f"{t}Z,{a:.6f},{b:.6f},{c:.6f},{p:.6f}\n"
@@ -218,8 +229,11 @@ def write_spin_csv(path: str | os.PathLike[str], time: np.ndarray, m: np.ndarray
 
 
 def write_spin_cdf(path: str | os.PathLike[str], time: np.ndarray, m: np.ndarray, phase_deg: np.ndarray,
-                   sensor: str) -> None:
-    """Write the spin-fit input as a CDF: ``epoch`` (TT2000), ``b`` (N, 3) nT, ``spin_phase_deg``."""
+                   sensor: str, tt2000: np.ndarray | None = None) -> None:
+    """Write the spin-fit input as a CDF: ``epoch`` (TT2000), ``b`` (N, 3) nT, ``spin_phase_deg``.
+
+    ``epoch`` is ``time`` (UTC datetime64) converted, or ``tt2000`` (N,) int64 as given (exact inside a
+    leap second)."""
     import tempfile
 
     import cdflib.cdfwrite as cw
@@ -231,7 +245,8 @@ def write_spin_cdf(path: str | os.PathLike[str], time: np.ndarray, m: np.ndarray
         tmp = Path(d) / "spin.cdf"
         cdf = cw.CDF(str(tmp))
         cdf.write_globalattrs({"Logical_source": {0: f"fluxcal_spin_{sensor}"}, "Sensor": {0: sensor}})
-        for name, data, ctype, dims in (("epoch", datetime64_to_tt2000(time), 33, []),
+        epoch = datetime64_to_tt2000(time) if tt2000 is None else np.asarray(tt2000, np.int64)
+        for name, data, ctype, dims in (("epoch", epoch, 33, []),
                                         ("b", np.asarray(m, float), 45, [3]),
                                         ("spin_phase_deg", np.asarray(phase_deg, float), 45, [])):
             spec = {"Variable": name, "Data_Type": ctype, "Num_Elements": 1, "Rec_Vary": True,

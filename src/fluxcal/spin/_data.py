@@ -4,6 +4,11 @@ CSV: columns ``time`` (ISO 8601 UTC), ``bx, by, bz`` (nT) and ``spin_phase_deg``
 ignored.  CDF: ``epoch`` (TT2000; or ``time``/``Epoch``), the field ``b`` (N, 3) nT (or ``bx, by, bz``)
 and ``spin_phase_deg``, as ``fluxcal simulate spinner --format cdf`` writes them.  Times must increase
 strictly; every value must be finite.
+
+Times are UTC with leap seconds: a CDF's TT2000 epochs, and a CSV's times when one of them lies inside a
+leap second (``23:59:60.…Z``), are kept exactly (:attr:`SpinData.tt2000`), so samples inside a leap second
+stay distinct and the fits' time axis, :meth:`SpinData.elapsed_s`, counts SI seconds across it (the UTC
+``time``, 86,400 s a day, gives them all the day's last ns).
 """
 
 from __future__ import annotations
@@ -36,6 +41,9 @@ class SpinData:
         The file's number of sample 0 (2: CSV line; 0: CDF record).
     row_label : str
         ``"line"`` or ``"record"``.
+    tt2000 : ndarray, shape (N,), int64, or None
+        The same instants exactly, as TT2000 ns (a CDF's epochs; a CSV's where one of its times lies in a
+        leap second); None: ``time`` is exact (no leap second).
     """
 
     time: np.ndarray
@@ -45,6 +53,23 @@ class SpinData:
     sensor: str = ""
     row_offset: int = 2
     row_label: str = "line"
+    tt2000: np.ndarray | None = None
+
+    def exact_ns(self) -> np.ndarray:
+        """The sample times as int64 ns that order and subtract exactly: TT2000 where known, else UTC ns.
+
+        Returns
+        -------
+        ndarray, shape (N,), int64
+        """
+        if self.tt2000 is not None:
+            return np.asarray(self.tt2000, np.int64)
+        return self.time.astype("datetime64[ns]").astype(np.int64)
+
+    def elapsed_s(self) -> np.ndarray:
+        """SI seconds since the first sample (a leap second inside the file counted), shape (N,), s."""
+        t = self.exact_ns()
+        return (t - t[0]).astype(float) * 1e-9
 
 
 def read_spin_data(path: str | os.PathLike[str]) -> SpinData:
@@ -64,18 +89,32 @@ def read_spin_data(path: str | os.PathLike[str]) -> SpinData:
         d = _read_cdf(p)
         row0, unit = 0, "record"
     else:
-        from fluxcal.io.tables import Column, read_csv
+        from fluxcal.io.tables import Column, parse_times, read_csv
+        from fluxcal.io.tt2000 import parse_iso_array
 
-        tab = read_csv(p, [Column("time", "time"), Column("bx"), Column("by"), Column("bz"),
+        tab = read_csv(p, [Column("time", "str"), Column("bx"), Column("by"), Column("bz"),
                            Column("spin_phase_deg")], min_rows=2)
-        d = SpinData(tab["time"], np.column_stack([tab["bx"], tab["by"], tab["bz"]]), tab["spin_phase_deg"], src)
+        raw = [str(v) for v in tab["time"]]
+        time = parse_times(raw, src, "time")  # every refusal worded as for any CSV time column
+        tt = parse_iso_array(raw)[1] if any(":60" in v for v in raw) else None  # exact inside a leap second
+        d = SpinData(time, np.column_stack([tab["bx"], tab["by"], tab["bz"]]), tab["spin_phase_deg"], src,
+                     tt2000=tt)
         row0, unit = 2, "line"
-    bad = np.flatnonzero(np.diff(d.time.astype("datetime64[ns]").astype(np.int64)) <= 0)
+    bad = np.flatnonzero(np.diff(d.exact_ns()) <= 0)
     if bad.size:
         i = int(bad[0]) + 1
         raise InputError(src, f"{unit} {i + row0}, column 'time'", "strictly increasing times",
-                         f"{d.time[i]} after {d.time[i - 1]}")
+                         f"{_shown(d, i)} after {_shown(d, i - 1)}")
     return d
+
+
+def _shown(d: SpinData, i: int) -> str:
+    """Sample ``i``'s time as ISO text (``23:59:60.…`` inside a leap second)."""
+    if d.tt2000 is None:
+        return str(d.time[i])
+    from fluxcal.io.tt2000 import tt2000_to_iso
+
+    return str(tt2000_to_iso(np.asarray(d.tt2000[i:i + 1], np.int64))[0])
 
 
 def _read_cdf(p: Path) -> SpinData:
@@ -127,4 +166,4 @@ def _read_cdf(p: Path) -> SpinData:
     if isinstance(g, dict) and "Sensor" in g:
         val = g["Sensor"]
         sensor = str(val[0] if isinstance(val, (list, tuple)) else val)
-    return SpinData(t, b, ph, src, sensor, 0, "record")
+    return SpinData(t, b, ph, src, sensor, 0, "record", np.asarray(tt, dtype=np.int64).reshape(-1))

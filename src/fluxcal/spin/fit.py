@@ -334,7 +334,7 @@ def _propagated_oz_variance(seconds: np.ndarray, phase_rad: np.ndarray, m: np.nd
 
 def fit_spin(time: np.ndarray, phase_deg: np.ndarray, m: np.ndarray, interval_hours: float | None = None,
              oz_interval_s: float = 600.0, source: str = "DATA", row_offset: int = 2,
-             row_label: str = "line") -> SpinFit:
+             row_label: str = "line", elapsed_s: np.ndarray | None = None) -> SpinFit:
     """Fit the spin calibration of one sensor, per interval.
 
     Parameters
@@ -353,6 +353,10 @@ def fit_spin(time: np.ndarray, phase_deg: np.ndarray, m: np.ndarray, interval_ho
         The file, for error messages.
     row_offset, row_label : int, str
         How the file counts its samples, for error messages (:func:`fluxcal.spin.model.unwrap_phase`).
+    elapsed_s : ndarray, shape (N,), s, optional
+        SI seconds since the first sample (:meth:`fluxcal.spin.SpinData.elapsed_s`: a leap second inside
+        the data counted); default ``time`` minus its first element (UTC ns, exact where the data hold no
+        leap second).
 
     Returns
     -------
@@ -364,7 +368,9 @@ def fit_spin(time: np.ndarray, phase_deg: np.ndarray, m: np.ndarray, interval_ho
         A spin phase that does not grow or goes backwards, fewer than :data:`MIN_SPINS` spins.
     """
     t = np.asarray(time).astype("datetime64[ns]")
-    sec = (t - t[0]).astype(np.int64).astype(float) * 1e-9
+    sec = (t - t[0]).astype(np.int64).astype(float) * 1e-9 if elapsed_s is None else np.asarray(elapsed_s, float)
+    if sec.shape != t.shape:
+        raise ValueError(f"elapsed_s has shape {sec.shape}, time {t.shape}")
     ph, _ = unwrap_phase(sec, phase_deg, source, row_offset, row_label)
     spins = (ph[-1] - ph[0]) / (2 * np.pi)
     if spins < MIN_SPINS:
