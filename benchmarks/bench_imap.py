@@ -2,7 +2,7 @@
 
 Usage::
 
-    .venv/bin/python benchmarks/bench_imap.py [--sizes 1e5,1e6] [--reps 3] [--levels]
+    .venv/bin/python benchmarks/bench_imap.py [--sizes 1e5,1e6] [--reps 3] [--levels] [--archive K]
     .venv/bin/python benchmarks/run.py --only imap
 
 The L1A is written by imap-processing itself (its attribute manager and ``write_cdf``, as its
@@ -31,7 +31,10 @@ says less than its CPU): the medians are shown, and each speed-up is the median 
 round's ratio (a round's commands run back to back, at one moment of the machine's drifting speed); the
 output sizes of both and the load (1-minute average) before and after
 each size are printed.  ``--levels``: fluxcal's wall, CPU and output size at ``--compress 0..9`` on the
-largest size (the measurement behind the default level).  The L1A is made in a child process too, so
+largest size (the measurement behind the default level).  ``--archive K``: a folder of K L1As of the
+smallest size, each side in one process (start-up paid once): ``fluxcal apply FOLDER --calibration CAL`` against
+imap-processing's ``mag_l1b`` looping over the files (:func:`archive`), the way a mission archive is
+reprocessed.  The L1A is made in a child process too, so
 this process stays small.  Bytecode caching is on for the children.  Needs imap-processing (the test
 extra).
 """
@@ -241,6 +244,39 @@ def compare(n: int, d: Path, reps: int = 3) -> dict:
             "l1a_bytes": l1a.stat().st_size, "load": (load0, _load())}
 
 
+def imap_l1b_many(folder: Path, cal: Path, out_dir: Path) -> None:
+    """imap-processing's L1B of every L1A of ``folder``, one after the other in this process (its imports paid
+    once, as ``fluxcal apply FOLDER`` pays its own once): :func:`imap_l1b` per file, into ``out_dir``."""
+    out_dir.mkdir(exist_ok=True)
+    for l1a in sorted(folder.glob("*.cdf")):
+        imap_l1b(l1a, cal, out_dir / f"{l1a.stem}_l1b.cdf")
+
+
+def archive(n: int, k: int, d: Path, reps: int = 3) -> dict:
+    """A folder of ``k`` L1As of ``n`` vectors each, start-up paid once on both sides: ``fluxcal apply FOLDER
+    --calibration CAL --out DIR`` (one process) against :func:`imap_l1b_many` (one process): median walls and
+    CPU, the median of the per-round speed-ups, and both per file."""
+    src, cal = _l1a(d, n), calibration_path()
+    folder = d / f"archive_{n}_{k}"
+    folder.mkdir(exist_ok=True)
+    for i in range(k):  # distinct names, one per day (the same vectors: the work per file is the same)
+        dst = folder / f"imap_mag_l1a_norm-mago_2024{6 + i // 28:02d}{1 + i % 28:02d}_v001.cdf"
+        if not dst.exists():
+            shutil.copyfile(src, dst)
+    out_fx, out_im = d / "archive_fluxcal", d / "archive_imap"
+    out_fx.mkdir(exist_ok=True)
+    fx = [sys.executable, "-m", "fluxcal", "apply", str(folder), "--calibration", str(cal), "--out", str(out_fx),
+          "--no-progress", "--overwrite"]
+    im = [sys.executable, str(Path(__file__).resolve()), "--imap-run-many", str(folder), str(cal), str(out_im)]
+    load0 = _load()
+    (fxw, imw), (fxc, imc), _ = _alternate([fx, im], reps=reps)
+    return {"files": k, "records": n, "rounds": reps, "fluxcal_s": float(np.median(fxw)),
+            "imap_s": float(np.median(imw)), "speedup": _paired(imw, fxw), "fluxcal_cpu_s": float(np.median(fxc)),
+            "imap_cpu_s": float(np.median(imc)), "cpu_speedup": _paired(imc, fxc),
+            "fluxcal_per_file_s": float(np.median(fxw)) / k, "imap_per_file_s": float(np.median(imw)) / k,
+            "load": (load0, _load())}
+
+
 def levels(n: int, d: Path, reps: int = 3) -> list[dict]:
     """fluxcal's wall and CPU (median of ``reps``, the levels alternating) and L1B size at ``--compress 0..9``."""
     l1a, cal = _l1a(d, n), calibration_path()
@@ -276,11 +312,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", default="1e5,1e6", help="vector counts, comma-separated (default 1e5,1e6)")
     ap.add_argument("--reps", type=int, default=3, help="timed rounds, min taken (default 3)")
     ap.add_argument("--levels", action="store_true", help="also fluxcal at --compress 0..9 on the largest size")
+    ap.add_argument("--archive", type=int, default=0, metavar="K",
+                    help="also a folder of K L1As of the smallest size: apply FOLDER against imap-processing looping "
+                         "in one process")
     ap.add_argument("--imap-run", nargs=3, metavar=("L1A", "CAL", "OUT"), help=argparse.SUPPRESS)
+    ap.add_argument("--imap-run-many", nargs=3, metavar=("FOLDER", "CAL", "OUT_DIR"), help=argparse.SUPPRESS)
     ap.add_argument("--make-l1a", nargs=2, metavar=("N", "OUT"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.imap_run:  # the child process of the imap-processing side
         imap_l1b(*(Path(p) for p in args.imap_run))
+        return 0
+    if args.imap_run_many:  # the same, a folder in one process (--archive)
+        imap_l1b_many(*(Path(p) for p in args.imap_run_many))
         return 0
     if args.make_l1a:
         write_imap_l1a(Path(args.make_l1a[1]), int(args.make_l1a[0]))
@@ -300,6 +343,15 @@ def main(argv: list[str] | None = None) -> int:
                   f"{r['fluxcal_bytes'] / 1e6:.2f} | {r['imap_bytes'] / 1e6:.2f} | {r['l1a_bytes'] / 1e6:.2f} | "
                   f"{r['fluxcal_rss_mib']:.0f} / {r['imap_rss_mib']:.0f} | {r['load'][0]:.1f}-{r['load'][1]:.1f} |",
                   flush=True)
+        if args.archive:
+            r = archive(min(sizes), args.archive, d, args.reps)
+            print(f"\n| folder of {r['files']} L1As × {r['records']:.0e} vectors, one process each | fluxcal wall (s) "
+                  "| IMAP wall (s) | faster (wall) | fluxcal CPU (s) | IMAP CPU (s) | faster (CPU) "
+                  "| per file fluxcal / IMAP (s) | load |\n|---|---:|---:|---:|---:|---:|---:|---:|---|")
+            print(f"| `apply FOLDER` / imap-processing looping | {r['fluxcal_s']:.3f} | {r['imap_s']:.2f} | "
+                  f"{r['speedup']:.1f}x | {r['fluxcal_cpu_s']:.2f} | {r['imap_cpu_s']:.2f} | {r['cpu_speedup']:.1f}x | "
+                  f"{r['fluxcal_per_file_s']:.3f} / {r['imap_per_file_s']:.3f} | "
+                  f"{r['load'][0]:.1f}-{r['load'][1]:.1f} |", flush=True)
         if args.levels:
             print("\n| --compress | fluxcal wall (s) | fluxcal CPU (s) | L1B (MB) | B/vector | load |\n"
                   "|---:|---:|---:|---:|---:|---|")

@@ -74,6 +74,20 @@ def _csv_l0(t: Path) -> Path:
     return p
 
 
+def _folder_with_spin_json(t: Path) -> tuple[list[str], list[Path]]:
+    """A folder of one L1A and a SPIN.json as its calibration (a SPIN.json applies to one spinner file)."""
+    import json
+
+    d, out = t / "l1a", t / "out"
+    d.mkdir()
+    out.mkdir()
+    write_imap_l1a(d / "imap_mag_l1a_norm-mago_20240615_v001.cdf", VEC)
+    spin = t / "SPIN.json"
+    spin.write_text(json.dumps({"fluxcal_version": "0.1", "intervals": []}))
+    return (["apply", str(d), "--calibration", str(spin), "--out", str(out)],
+            [out / "imap_mag_l1a_norm-mago_20240615_v001_l1.cdf"])
+
+
 def _not_cal_json(t: Path) -> Path:
     p = t / "other.json"
     p.write_text('{"hello": 1}')
@@ -132,6 +146,8 @@ CASES = [
              "IMAP calibration matrices with two records (2, 3, 3, 4): which one applies is unknown",
              lambda t: _apply(t, _l1a(t), _cal(t, mago=np.stack([_raw()["MAGo"]] * 2))),
              ("'MFOTOURFO'", "(2, 3, 3, 4)")),
+    BadInput("imap-folder-spin-json", "apply --calibration", "a folder of L1As with a SPIN.json as --calibration",
+             _folder_with_spin_json, ("SPIN.json", "an IMAP calibration CDF or a CAL.json for a folder")),
     BadInput("imap-show-no-mfo", "calibration show", "calibration show of an IMAP calibration CDF without MFOTOURFO",
              lambda t: (["calibration", "show", str(_cal(t, skip=("MFOTOURFO",)))], []), ("'MFOTOURFO'",)),
     BadInput("imap-show-other-json", "calibration show", "calibration show of a JSON document that is no calibration",

@@ -147,3 +147,26 @@ def test_calibration_json_and_ground_together_are_refused(calibrations, tmp_path
     msg = _one_line_error([calibrations["l0_csv"], "--calibration", calibrations["cal"], "--ground",
                            calibrations["ground"], "--out", tmp_path / "l1.cdf"])
     assert "--calibration" in msg and "--ground" in msg
+
+
+def test_a_folder_with_calibration_json_equals_each_files_own_apply(calibrations, tmp_path):
+    """``apply FOLDER --calibration CAL.json --out DIR``: the CAL.json loaded once for every L0 of the folder (CSV
+    and CDF), each output the same as that file's own ``apply --calibration`` to the bit."""
+    import shutil
+
+    f = calibrations
+    folder, out = tmp_path / "l0", tmp_path / "l1"
+    folder.mkdir()
+    out.mkdir()
+    shutil.copy(f["l0_csv"], folder / "day_a.csv")
+    shutil.copy(f["l0_cdf"], folder / "day_b.cdf")
+    res = run_cli(["apply", folder, "--calibration", f["cal"], "--out", out, "--format", "nc", "--no-progress"])
+    assert res.code == 0, res.stderr
+    assert json.loads(res.stdout.strip().splitlines()[-1])["files"] == 2
+    for name in ("day_a.csv", "day_b.cdf"):
+        one = tmp_path / f"{name}.nc"
+        _apply([folder / name, "--calibration", f["cal"], "--out", one])
+        da, db = read_l1(out / f"{name.split('.')[0]}_l1.nc"), read_l1(one)
+        assert np.array_equal(da.time, db.time) and np.array_equal(da.quality, db.quality)
+        for field in FIELDS:
+            np.testing.assert_array_equal(getattr(da, field), getattr(db, field), err_msg=f"{name}: {field}")

@@ -179,6 +179,33 @@ def test_imap_benchmark_compares_the_same_work(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fx.cdf", "imap.cdf", "l1a.cdf"]
 
 
+def test_imap_archive_benchmark_compares_the_same_work(tmp_path):
+    """bench_imap --archive: imap-processing looping over a folder and fluxcal's ``apply FOLDER`` write one L1B
+    per L1A with the same vectors and epochs."""
+    import shutil
+
+    import pytest
+
+    pytest.importorskip("imap_processing")
+    from fluxcal.cli.main import main
+
+    bench = _load("bench_imap")
+    folder, fx, im = tmp_path / "l1a", tmp_path / "fx", tmp_path / "im"
+    folder.mkdir()
+    fx.mkdir()
+    l1a = bench.write_imap_l1a(folder / "imap_mag_l1a_norm-mago_20240615_v001.cdf", 2000)
+    shutil.copyfile(l1a, folder / "imap_mag_l1a_norm-mago_20240616_v001.cdf")
+    cal = bench.calibration_path()
+    bench.imap_l1b_many(folder, cal, im)
+    assert main(["apply", str(folder), "--calibration", str(cal), "--out", str(fx), "--no-progress"]) == 0
+    for f in sorted(folder.iterdir()):
+        a, b = cdflib.CDF(str(im / f"{f.stem}_l1b.cdf")), cdflib.CDF(str(fx / f"{f.stem}_l1.cdf"))
+        np.testing.assert_array_equal(a.varget("epoch"), b.varget("epoch"))
+        va, vb = np.asarray(a.varget("vectors")), np.asarray(b.varget("vectors"))
+        assert va.shape == vb.shape == (2000, 4) and np.abs(va - vb).max() <= 1.5e-11 * np.abs(va).max()
+    assert len(list(im.iterdir())) == len(list(fx.iterdir())) == 2
+
+
 def test_observatory_inputs_hold_the_same_series(tmp_path):
     """The README table's observatory inputs: the IAGA-2002 and the ImagCDF file hold the same HEZF series
     (to the IAGA-2002 cent), one sample a second, with the generator's gaps (NaN) where it puts them."""

@@ -110,7 +110,7 @@ def apply_with_calibration(args: argparse.Namespace) -> int:
 
     keep_freed_memory()  # chunks reuse the memory of the previous ones (no page faults per chunk)
     if l1a.is_dir():
-        raise InputError(str(l1a), None, "one IMAP MAG L1A CDF with --calibration", "a folder")
+        return _apply_folder(args, l1a, cal)
     if not l1a.is_file():
         raise InputError(str(l1a), None, "an existing IMAP MAG L1A CDF", "no such file")
     try:
@@ -182,6 +182,61 @@ def _print_spin_summary(summary: dict[str, Any]) -> int:
     """The JSON summary on stdout (the records outside every interval's validity are said by the driver,
     :func:`fluxcal.pipeline.run.apply_file`, with their spans)."""
     print(json.dumps(summary))
+    return 0
+
+
+def _folder_calibration(args: argparse.Namespace, cal_path: Path) -> Any:
+    """The one model :class:`~fluxcal.calibration.model.Calibration` of a folder run, loaded once: IMAP MAG's L1B
+    calibration CDF (every sensor; each L1A takes its own) or fluxcal's CAL.json."""
+    import dataclasses
+
+    try:
+        with open(cal_path, "rb") as fh:
+            is_cdf = fh.read(4) in (b"\xcd\xf3\x00\x01", b"\xcd\xf2\x60\x02")
+    except OSError as exc:
+        raise InputError(str(cal_path), None, "a readable calibration file", str(exc.strerror or exc)) from None
+    if is_cdf:
+        from fluxcal.pipeline.imap_l1a import load_imap_calibration
+        from fluxcal.profile import load_profile
+
+        cal = load_imap_calibration(cal_path, load_profile(args.instrument or "imap-mag").name)
+    else:
+        from fluxcal.pipeline.spin_reader import is_spin_json
+
+        if is_spin_json(cal_path):
+            raise InputError(str(cal_path), None, "an IMAP calibration CDF or a CAL.json for a folder",
+                             "a SPIN.json", "apply a SPIN.json to one spinner file at a time")
+        from fluxcal.calibration.model import Calibration
+
+        cal = Calibration.from_json(cal_path)
+        if args.instrument:
+            from fluxcal.profile import load_profile
+
+            name = load_profile(args.instrument).name
+            if cal.instrument != name:
+                raise InputError(str(cal_path), "key 'instrument'", f"a calibration of {name!r} (--instrument)",
+                                 repr(cal.instrument))
+    return dataclasses.replace(cal, provenance={**cal.provenance, "file": str(cal_path)})  # named in messages
+
+
+def _apply_folder(args: argparse.Namespace, folder: Path, cal_path: Path) -> int:
+    """``fluxcal apply FOLDER --calibration CAL --out OUT_DIR [--format cdf|csv|nc]``: every ``*.cdf``/``*.csv`` of
+    the folder (IMAP MAG L1As, or fluxcal L0 files of the calibration's instrument) calibrated with the one
+    calibration, loaded once, into ``OUT_DIR/<stem>_l1.<format>`` by
+    :func:`fluxcal.pipeline.run.apply_directory` (one process, or a dask cluster with ``--workers``/
+    ``--scheduler``; start-up paid once per folder).  Each file is checked against the calibration's instrument
+    as a single file is; a refused file is named, one line, and the sound files' outputs are kept."""
+    from fluxcal.cli.pipeline import _folder_outputs, _progress
+    from fluxcal.pipeline.run import apply_directory
+
+    _folder_outputs(folder, args)
+    level = compression_level(args, args.format)
+    cal = _folder_calibration(args, cal_path)
+    res = apply_directory(folder, args.out, [cal], out_format=args.format, scheduler=args.scheduler,
+                          n_workers=args.workers, chunk_size=args.chunk_size, with_sigma=not args.no_uncertainty,
+                          progress=_progress(args), compression=level, instrument=args.instrument)
+    print(json.dumps({"files": len(res), "records": sum(int(r["records"]) for r in res),
+                      "flagged": sum(int(r["flagged"]) for r in res), "outputs": [r["output"] for r in res]}))
     return 0
 
 
