@@ -49,6 +49,10 @@ class NaturalData:
         Samples dropped because a CDF marked them as fill (missing) or not good (L1 quality).
     field_names : tuple of str
         The variables or columns the vector came from.
+    tt2000 : ndarray, shape (N,), int64, or None
+        The same instants exactly, as TT2000 ns: a CDF's ``CDF_TIME_TT2000`` times, a CSV's where one of
+        them lies inside a leap second (``23:59:60.…Z``, as fluxcal's L1 CSV writes it); None: ``time`` is
+        exact.  UTC ``time`` (86,400 s a day) gives a leap second's samples the day's last ns.
     """
 
     time: np.ndarray
@@ -57,11 +61,19 @@ class NaturalData:
     source: str
     dropped: int = 0
     field_names: tuple[str, ...] = ("bx", "by", "bz")
+    tt2000: np.ndarray | None = None
+
+    def exact_ns(self) -> np.ndarray:
+        """Sample times as int64 ns that order and subtract exactly (TT2000 where known, else UTC ns), (N,)."""
+        if self.tt2000 is not None:
+            return np.asarray(self.tt2000, np.int64)
+        return self.time.astype("datetime64[ns]").astype(np.int64)
 
     @property
     def seconds(self) -> np.ndarray:
-        """Seconds since the first sample, shape (N,)."""
-        return (self.time - self.time[0]).astype("timedelta64[ns]").astype(np.float64) * 1e-9
+        """SI seconds since the first sample (a leap second inside the data counted), shape (N,)."""
+        t = self.exact_ns()
+        return (t - t[0]).astype(np.float64) * 1e-9
 
 
 #: Largest plausible field component or intensity (nT): the strongest planetary surface field is
@@ -112,7 +124,7 @@ def read_natural(path: str | os.PathLike[str], need_scalar: bool = False, min_ro
         l1 = not set(names) <= header and {"bx_sensor", "by_sensor", "bz_sensor"} <= header
         if l1:  # the L1 CSV of CONTRACT §5: the sensor-mirror-frame columns and the quality flag
             names = ("bx_sensor", "by_sensor", "bz_sensor")
-        cols = [Column("time", "time"), *(Column(c) for c in names)]
+        cols = [Column("time", "str"), *(Column(c) for c in names)]
         if l1 and "quality" in header:
             cols.append(Column("quality", "int"))
         if range_index is not None and "range" in header:
@@ -121,7 +133,12 @@ def read_natural(path: str | os.PathLike[str], need_scalar: bool = False, min_ro
             cols.append(Column("f"))
         tab = read_csv(p, cols, min_rows=1)
         b = np.column_stack([tab[c] for c in names])
-        t, f, dropped = tab["time"], tab.get("f"), 0
+        from fluxcal.io.tables import parse_times
+        from fluxcal.io.tt2000 import parse_iso_array
+
+        raw = [str(v) for v in tab["time"]]
+        t, f, dropped = parse_times(raw, src, "time"), tab.get("f"), 0  # every refusal as any CSV time column
+        tt = parse_iso_array(raw)[1] if any(":60" in v for v in raw) else None  # exact inside a leap second
         good = np.ones(t.shape[0], dtype=bool)
         if "quality" in tab:
             good &= tab["quality"] == 0
@@ -130,7 +147,8 @@ def read_natural(path: str | os.PathLike[str], need_scalar: bool = False, min_ro
         if not good.all():
             dropped = int((~good).sum())
             t, b, f = t[good], b[good], None if f is None else f[good]
-        data = NaturalData(t, b, f, src, dropped, names)
+            tt = None if tt is None else tt[good]
+        data = NaturalData(t, b, f, src, dropped, names, tt)
     _check(data, min_rows, need_scalar)
     return data
 
@@ -184,7 +202,7 @@ def _check(d: NaturalData, min_rows: int, need_scalar: bool) -> None:
     if np.isnat(d.time).any():
         i = int(np.flatnonzero(np.isnat(d.time))[0])
         raise InputError(d.source, _row(d, i, "time"), "a valid time", "NaT")
-    dt = np.diff(d.time.astype("datetime64[ns]").astype(np.int64))
+    dt = np.diff(d.exact_ns())
     bad = np.flatnonzero(dt <= 0)
     if bad.size:
         i = int(bad[0]) + 1
@@ -422,6 +440,17 @@ def _read_cdf(p: Path, need_scalar: bool, field: str | None, scalar: str | None,
                          f"{exc}") from None
     if t.shape[0] != b.shape[0]:
         raise InputError(src, f"variable {tvar!r}", f"{b.shape[0]} records like the field", f"{t.shape[0]}")
+    try:  # TT2000 counts leap seconds: kept exactly (the samples inside one are distinct and in order)
+        tt = np.asarray(raw_t, np.int64).ravel() if cdf.varinq(tvar).Data_Type == 33 else None
+    except Exception:
+        tt = None
+    if tt is not None:
+        from fluxcal.io.tt2000 import TimeError, tt2000_to_datetime64
+
+        try:
+            t = tt2000_to_datetime64(tt)
+        except TimeError as exc:
+            raise InputError(src, f"variable {tvar!r}, record {exc.index}", exc.expected, exc.shown) from None
     # --- fill values mark missing samples: drop them
     missing = ~np.isfinite(b).all(axis=1)
     for j, fv in enumerate(fills):
@@ -444,4 +473,4 @@ def _read_cdf(p: Path, need_scalar: bool, field: str | None, scalar: str | None,
             missing |= rv != range_index
     keep = ~missing
     return NaturalData(t[keep], b[keep], None if f is None else f[keep], src, int(missing.sum()),
-                       tuple(vec_vars))
+                       tuple(vec_vars), None if tt is None else tt[keep])
