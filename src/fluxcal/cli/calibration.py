@@ -113,11 +113,7 @@ def apply_with_calibration(args: argparse.Namespace) -> int:
         return _apply_folder(args, l1a, cal)
     if not l1a.is_file():
         raise InputError(str(l1a), None, "an existing IMAP MAG L1A CDF", "no such file")
-    try:
-        with open(cal, "rb") as fh:
-            cal_is_cdf = fh.read(4) in (b"\xcd\xf3\x00\x01", b"\xcd\xf2\x60\x02")
-    except OSError as exc:
-        raise InputError(str(cal), None, "a readable calibration file", str(exc.strerror or exc)) from None
+    cal_is_cdf = _is_cdf(cal)
     if not cal_is_cdf:  # a CDF is no SPIN.json: its reader is not imported for an IMAP calibration CDF
         from fluxcal.pipeline.spin_reader import is_spin_json
 
@@ -185,38 +181,52 @@ def _print_spin_summary(summary: dict[str, Any]) -> int:
     return 0
 
 
+def _is_cdf(path: Path) -> bool:
+    """Whether ``path`` starts with a CDF's magic number (an IMAP calibration CDF, not a JSON document)."""
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(4) in (b"\xcd\xf3\x00\x01", b"\xcd\xf2\x60\x02")
+    except OSError as exc:
+        raise InputError(str(path), None, "a readable calibration file", str(exc.strerror or exc)) from None
+
+
+def _named(cal: Any, cal_path: Path) -> Any:
+    """``cal`` with its file in the provenance (named in the messages of :mod:`fluxcal.pipeline.match`)."""
+    import dataclasses
+
+    return dataclasses.replace(cal, provenance={**cal.provenance, "file": str(cal_path)})
+
+
+def _calibration_json(args: argparse.Namespace, cal_path: Path) -> Any:
+    """fluxcal's CAL.json as a model Calibration, named by its file, refused when ``--instrument`` names
+    another instrument."""
+    from fluxcal.calibration.model import Calibration
+
+    cal = _named(Calibration.from_json(cal_path), cal_path)
+    if args.instrument:
+        from fluxcal.profile import load_profile
+
+        name = load_profile(args.instrument).name
+        if cal.instrument != name:
+            raise InputError(str(cal_path), "key 'instrument'", f"a calibration of {name!r} (--instrument)",
+                             repr(cal.instrument))
+    return cal
+
+
 def _folder_calibration(args: argparse.Namespace, cal_path: Path) -> Any:
     """The one model :class:`~fluxcal.calibration.model.Calibration` of a folder run, loaded once: IMAP MAG's L1B
     calibration CDF (every sensor; each L1A takes its own) or fluxcal's CAL.json."""
-    import dataclasses
-
-    try:
-        with open(cal_path, "rb") as fh:
-            is_cdf = fh.read(4) in (b"\xcd\xf3\x00\x01", b"\xcd\xf2\x60\x02")
-    except OSError as exc:
-        raise InputError(str(cal_path), None, "a readable calibration file", str(exc.strerror or exc)) from None
-    if is_cdf:
+    if _is_cdf(cal_path):
         from fluxcal.pipeline.imap_l1a import load_imap_calibration
         from fluxcal.profile import load_profile
 
-        cal = load_imap_calibration(cal_path, load_profile(args.instrument or "imap-mag").name)
-    else:
-        from fluxcal.pipeline.spin_reader import is_spin_json
+        return _named(load_imap_calibration(cal_path, load_profile(args.instrument or "imap-mag").name), cal_path)
+    from fluxcal.pipeline.spin_reader import is_spin_json
 
-        if is_spin_json(cal_path):
-            raise InputError(str(cal_path), None, "an IMAP calibration CDF or a CAL.json for a folder",
-                             "a SPIN.json", "apply a SPIN.json to one spinner file at a time")
-        from fluxcal.calibration.model import Calibration
-
-        cal = Calibration.from_json(cal_path)
-        if args.instrument:
-            from fluxcal.profile import load_profile
-
-            name = load_profile(args.instrument).name
-            if cal.instrument != name:
-                raise InputError(str(cal_path), "key 'instrument'", f"a calibration of {name!r} (--instrument)",
-                                 repr(cal.instrument))
-    return dataclasses.replace(cal, provenance={**cal.provenance, "file": str(cal_path)})  # named in messages
+    if is_spin_json(cal_path):
+        raise InputError(str(cal_path), None, "an IMAP calibration CDF or a CAL.json for a folder",
+                         "a SPIN.json", "apply a SPIN.json to one spinner file at a time")
+    return _calibration_json(args, cal_path)
 
 
 def _apply_folder(args: argparse.Namespace, folder: Path, cal_path: Path) -> int:
@@ -226,7 +236,7 @@ def _apply_folder(args: argparse.Namespace, folder: Path, cal_path: Path) -> int
     :func:`fluxcal.pipeline.run.apply_directory` (one process, or a dask cluster with ``--workers``/
     ``--scheduler``; start-up paid once per folder).  Each file is checked against the calibration's instrument
     as a single file is; a refused file is named, one line, and the sound files' outputs are kept."""
-    from fluxcal.cli.pipeline import _folder_outputs, _progress
+    from fluxcal.cli.pipeline import _folder_outputs, _progress, folder_summary
     from fluxcal.pipeline.run import apply_directory
 
     _folder_outputs(folder, args)
@@ -235,8 +245,7 @@ def _apply_folder(args: argparse.Namespace, folder: Path, cal_path: Path) -> int
     res = apply_directory(folder, args.out, [cal], out_format=args.format, scheduler=args.scheduler,
                           n_workers=args.workers, chunk_size=args.chunk_size, with_sigma=not args.no_uncertainty,
                           progress=_progress(args), compression=level, instrument=args.instrument)
-    print(json.dumps({"files": len(res), "records": sum(int(r["records"]) for r in res),
-                      "flagged": sum(int(r["flagged"]) for r in res), "outputs": [r["output"] for r in res]}))
+    print(json.dumps(folder_summary(res)))
     return 0
 
 
@@ -247,20 +256,9 @@ def _apply_model_file(args: argparse.Namespace, l0: Path, cal_path: Path) -> int
     """
     import sys
 
-    from fluxcal.calibration.model import Calibration
     from fluxcal.pipeline.run import apply_file
 
-    cal = Calibration.from_json(cal_path)
-    import dataclasses
-
-    cal = dataclasses.replace(cal, provenance={**cal.provenance, "file": str(cal_path)})  # named in messages
-    if args.instrument:
-        from fluxcal.profile import load_profile
-
-        name = load_profile(args.instrument).name
-        if cal.instrument != name:
-            raise InputError(str(cal_path), "key 'instrument'", f"a calibration of {name!r} (--instrument)",
-                             repr(cal.instrument))
+    cal = _calibration_json(args, cal_path)
     if len(cal.sensors) != 1:
         raise InputError(str(cal_path), "key 'sensors'", "one sensor for a fluxcal L0 file (IMAP MAG: give the "
                          "sensor's L1A CDF)", f"{len(cal.sensors)} sensors ({', '.join(cal.sensors)})")

@@ -136,8 +136,7 @@ def _apply(args: argparse.Namespace) -> int:
                               n_workers=args.workers, chunk_size=args.chunk_size,
                               with_sigma=not args.no_uncertainty, progress=_progress(args), compression=level,
                               instrument=args.instrument)
-        summary = {"files": len(res), "records": sum(int(r["records"]) for r in res),
-                   "flagged": sum(int(r["flagged"]) for r in res), "outputs": [r["output"] for r in res]}
+        summary = folder_summary(res)
     else:
         if Path(args.out).is_dir():
             raise InputError("--out", None, "an output file name (.csv, .cdf or .nc) for one L0 file",
@@ -149,6 +148,13 @@ def _apply(args: argparse.Namespace) -> int:
         print(line, file=sys.stderr)
     print(json.dumps(summary))
     return 0
+
+
+def folder_summary(res: list[dict[str, Any]]) -> dict[str, Any]:
+    """The stdout JSON of a folder run: files, records, flagged samples and the outputs, from
+    :func:`fluxcal.pipeline.run.apply_directory`'s per-file summaries."""
+    return {"files": len(res), "records": sum(int(r["records"]) for r in res),
+            "flagged": sum(int(r["flagged"]) for r in res), "outputs": [r["output"] for r in res]}
 
 
 def _folder_outputs(l0: Path, args: argparse.Namespace) -> None:

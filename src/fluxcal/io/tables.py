@@ -283,6 +283,18 @@ def parse_times(raw: list[str] | np.ndarray, src: str = "<input>", name: str = "
     return ns.astype("datetime64[ns]")
 
 
+def parse_times_exact(raw: list[str] | np.ndarray, src: str = "<input>",
+                      name: str = "time") -> tuple[np.ndarray, np.ndarray | None]:
+    """:func:`parse_times` (UTC ``datetime64[ns]``, every refusal worded the same), and the TT2000 ns (N,) int64
+    of every element when one of them lies inside a leap second (``23:59:60.…``: UTC ns give it the day's
+    last ns, TT2000 keeps it distinct and in order), else None."""
+    from fluxcal.io.tt2000 import parse_iso_array
+
+    items = [str(s) for s in raw]
+    utc = parse_times(items, src, name)
+    return utc, (parse_iso_array(items)[1] if any(":60" in s for s in items) else None)
+
+
 def check_time_span(text: str, t: np.datetime64, src: str, where: str | None, shown: object | None = None) -> None:
     """Refuse a parsed time whose year did not survive ``datetime64[ns]`` (it spans 1678-2261 only).
 

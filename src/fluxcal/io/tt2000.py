@@ -198,6 +198,19 @@ def tt2000_to_datetime64(tt: np.ndarray) -> np.ndarray:
     return out
 
 
+def exact_ns(time: np.ndarray, tt2000: np.ndarray | None) -> np.ndarray:
+    """Sample times as int64 ns that order and subtract exactly: ``tt2000`` where known (leap seconds
+    counted), else ``time`` (UTC ``datetime64``) in ns.
+
+    Returns
+    -------
+    ndarray, shape (N,), int64
+    """
+    if tt2000 is not None:
+        return np.asarray(tt2000, np.int64)
+    return np.asarray(time).astype("datetime64[ns]").astype(np.int64)
+
+
 def tt2000_to_iso(tt: np.ndarray, unit: str = "ns") -> np.ndarray:
     """TT2000 int64 ns -> ISO 8601 UTC text without the ``Z`` (leap seconds as ``23:59:60.…``).
 

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from fluxcal.errors import InputError
-from fluxcal.io.tables import Column, read_csv
+from fluxcal.io.tables import Column, parse_times_exact, read_csv
 
 __all__ = ["NaturalData", "read_natural"]
 
@@ -64,10 +64,10 @@ class NaturalData:
     tt2000: np.ndarray | None = None
 
     def exact_ns(self) -> np.ndarray:
-        """Sample times as int64 ns that order and subtract exactly (TT2000 where known, else UTC ns), (N,)."""
-        if self.tt2000 is not None:
-            return np.asarray(self.tt2000, np.int64)
-        return self.time.astype("datetime64[ns]").astype(np.int64)
+        """Sample times as int64 ns that order and subtract exactly (:func:`fluxcal.io.tt2000.exact_ns`), (N,)."""
+        from fluxcal.io.tt2000 import exact_ns
+
+        return exact_ns(self.time, self.tt2000)
 
     @property
     def seconds(self) -> np.ndarray:
@@ -133,12 +133,7 @@ def read_natural(path: str | os.PathLike[str], need_scalar: bool = False, min_ro
             cols.append(Column("f"))
         tab = read_csv(p, cols, min_rows=1)
         b = np.column_stack([tab[c] for c in names])
-        from fluxcal.io.tables import parse_times
-        from fluxcal.io.tt2000 import parse_iso_array
-
-        raw = [str(v) for v in tab["time"]]
-        t, f, dropped = parse_times(raw, src, "time"), tab.get("f"), 0  # every refusal as any CSV time column
-        tt = parse_iso_array(raw)[1] if any(":60" in v for v in raw) else None  # exact inside a leap second
+        (t, tt), f, dropped = parse_times_exact(tab["time"], src, "time"), tab.get("f"), 0  # exact in a leap second
         good = np.ones(t.shape[0], dtype=bool)
         if "quality" in tab:
             good &= tab["quality"] == 0

@@ -56,15 +56,10 @@ class SpinData:
     tt2000: np.ndarray | None = None
 
     def exact_ns(self) -> np.ndarray:
-        """The sample times as int64 ns that order and subtract exactly: TT2000 where known, else UTC ns.
+        """The sample times as int64 ns that order and subtract exactly (:func:`fluxcal.io.tt2000.exact_ns`)."""
+        from fluxcal.io.tt2000 import exact_ns
 
-        Returns
-        -------
-        ndarray, shape (N,), int64
-        """
-        if self.tt2000 is not None:
-            return np.asarray(self.tt2000, np.int64)
-        return self.time.astype("datetime64[ns]").astype(np.int64)
+        return exact_ns(self.time, self.tt2000)
 
     def elapsed_s(self) -> np.ndarray:
         """SI seconds since the first sample (a leap second inside the file counted), shape (N,), s."""
@@ -89,14 +84,11 @@ def read_spin_data(path: str | os.PathLike[str]) -> SpinData:
         d = _read_cdf(p)
         row0, unit = 0, "record"
     else:
-        from fluxcal.io.tables import Column, parse_times, read_csv
-        from fluxcal.io.tt2000 import parse_iso_array
+        from fluxcal.io.tables import Column, parse_times_exact, read_csv
 
         tab = read_csv(p, [Column("time", "str"), Column("bx"), Column("by"), Column("bz"),
                            Column("spin_phase_deg")], min_rows=2)
-        raw = [str(v) for v in tab["time"]]
-        time = parse_times(raw, src, "time")  # every refusal worded as for any CSV time column
-        tt = parse_iso_array(raw)[1] if any(":60" in v for v in raw) else None  # exact inside a leap second
+        time, tt = parse_times_exact(tab["time"], src, "time")  # exact inside a leap second
         d = SpinData(time, np.column_stack([tab["bx"], tab["by"], tab["bz"]]), tab["spin_phase_deg"], src,
                      tt2000=tt)
         row0, unit = 2, "line"
